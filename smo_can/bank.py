@@ -1,0 +1,116 @@
+"""Road bank / lateral-acceleration bias estimator.
+
+In quasi-steady, linear-region driving the lateral velocity derivative is
+close to zero, so a_y - u r_m is the disturbance: the gravity component of
+the road bank plus the accelerometer offset. Sign convention (ISO roll):
+v_dot = a_y - u r - g sin(phi), phi > 0 when the vehicle's left side is
+higher, so the bias is g sin(phi) + offset [m/s^2]. The estimator low-passes
+that where the driving is quasi-steady and holds it elsewhere.
+"""
+
+from __future__ import annotations
+
+import math
+
+from smo_can.bicycle import bank_angle_from_bias
+from smo_can.vehicle import BankEstimatorTuning, VehicleParameters
+
+_DERIVATIVE_FILTER_TIME = 0.1
+"""Time constant of the filters that differentiate yaw rate and steering [s]."""
+
+
+class BankBiasEstimator:
+    """Estimates the lateral-acceleration bias [m/s^2] and its bank angle [rad]."""
+
+    __slots__ = (
+        "_filtered_steering",
+        "_filtered_yaw_rate",
+        "_initialized",
+        "_minimum_speed",
+        "_quasi_steady_time",
+        "_steering_rate",
+        "_tuning",
+        "_vehicle",
+        "_yaw_acceleration",
+        "bias",
+        "learning",
+    )
+
+    def __init__(
+        self, vehicle: VehicleParameters, tuning: BankEstimatorTuning, minimum_speed: float
+    ) -> None:
+        self._vehicle = vehicle
+        self._tuning = tuning
+        self._minimum_speed = minimum_speed
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the bias and the derivative filters."""
+        self.bias = 0.0
+        """Current lateral acceleration bias estimate [m/s^2]."""
+        self.learning = False
+        """True while the last update was quasi-steady and updated the bias."""
+        self._initialized = False
+        self._filtered_yaw_rate = 0.0
+        self._filtered_steering = 0.0
+        self._yaw_acceleration = 0.0
+        self._steering_rate = 0.0
+        self._quasi_steady_time = 0.0
+
+    @property
+    def bank_angle(self) -> float:
+        """Bank angle [rad] equivalent to the current bias (left side higher > 0)."""
+        return bank_angle_from_bias(self.bias)
+
+    def update(
+        self,
+        steering_wheel_angle: float,
+        yaw_rate: float,
+        lateral_acceleration: float,
+        speed: float,
+        dt: float,
+    ) -> float:
+        """Advance by ``dt`` [s] and return the bias [m/s^2].
+
+        Inputs: steering wheel angle [rad], measured yaw rate [rad/s],
+        measured lateral acceleration [m/s^2], speed [m/s].
+        """
+        tuning = self._tuning
+        if not self._initialized:
+            self._filtered_yaw_rate = yaw_rate
+            self._filtered_steering = steering_wheel_angle
+            self._initialized = True
+        k = dt / (_DERIVATIVE_FILTER_TIME + dt)
+        new_yaw = self._filtered_yaw_rate + k * (yaw_rate - self._filtered_yaw_rate)
+        new_steer = self._filtered_steering + k * (steering_wheel_angle - self._filtered_steering)
+        if dt > 0.0:
+            self._yaw_acceleration = (new_yaw - self._filtered_yaw_rate) / dt
+            self._steering_rate = (new_steer - self._filtered_steering) / dt
+        self._filtered_yaw_rate = new_yaw
+        self._filtered_steering = new_steer
+
+        quasi_steady = False
+        if speed >= self._minimum_speed:
+            reference = self._vehicle.steady_state_yaw_rate(
+                steering_wheel_angle / self._vehicle.steering_ratio, speed
+            )
+            quasi_steady = (
+                abs(yaw_rate - reference) <= tuning.yaw_rate_tolerance + 0.1 * abs(reference)
+                and abs(self._yaw_acceleration) <= tuning.yaw_acceleration_limit
+                and abs(self._steering_rate) <= tuning.steering_rate_limit
+                and abs(lateral_acceleration) <= tuning.lateral_acceleration_limit
+            )
+        if quasi_steady:
+            self._quasi_steady_time += dt
+        else:
+            self._quasi_steady_time = 0.0
+        self.learning = quasi_steady and self._quasi_steady_time >= tuning.settle_time
+        if self.learning:
+            raw = lateral_acceleration - speed * yaw_rate
+            # Straight driving is the most trustworthy; learn more slowly when cornering.
+            time_constant = tuning.time_constant * (1.0 + abs(lateral_acceleration))
+            bias = self.bias + dt / (time_constant + dt) * (raw - self.bias)
+            limit = tuning.maximum_bias
+            if math.isfinite(bias):
+                self.bias = limit if bias > limit else -limit if bias < -limit else bias
+        return self.bias

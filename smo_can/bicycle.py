@@ -1,0 +1,99 @@
+"""Linear single-track (bicycle) model pieces shared by the estimators.
+
+Pure float arithmetic: a 2x2 step in CPython is several times faster with
+floats than with numpy arrays (see ``tools/bench_step.py``).
+"""
+
+from __future__ import annotations
+
+import math
+
+from smo_can.estimate import Estimate
+from smo_can.vehicle import GRAVITY, VehicleParameters
+
+
+def observer_state_step(
+    vehicle: VehicleParameters,
+    lateral_velocity: float,
+    yaw_rate: float,
+    front_cornering_stiffness: float,
+    rear_cornering_stiffness: float,
+    road_wheel_angle: float,
+    speed: float,
+    measured_yaw_rate: float,
+    yaw_rate_gain: float,
+    dt: float,
+) -> tuple[float, float]:
+    """One backward-Euler step of the bicycle-model observer (paper eq. 1).
+
+    x_hat_dot = W(x_hat) theta + [-u r_hat, 0] + L (r_m - r_hat) with
+    L = [-u, yaw_rate_gain]. The first entry makes the kinematic term use
+    the measured yaw rate; with it A - L C has trace < 0 and determinant
+    c_f c_r (a + b)^2 / (m I u^2) + ... > 0 for every positive stiffness and
+    speed, so the observer is stable over the whole stiffness box. Backward
+    Euler keeps that for any dt. ``speed`` must be positive [m/s]; returns
+    the new (lateral_velocity [m/s], yaw_rate [rad/s]).
+    """
+    m = vehicle.mass
+    inertia = vehicle.yaw_inertia
+    a = vehicle.cg_to_front_axle
+    b = vehicle.cg_to_rear_axle
+    cf = front_cornering_stiffness
+    cr = rear_cornering_stiffness
+    mu_ = m * speed
+    iu = inertia * speed
+    coupling = b * cr - a * cf
+    a11 = -(cf + cr) / mu_
+    a12 = coupling / mu_  # the -u of A cancels against L[0] = -u
+    a21 = coupling / iu
+    a22 = -(a * a * cf + b * b * cr) / iu - yaw_rate_gain
+    f1 = cf * road_wheel_angle / m - speed * measured_yaw_rate
+    f2 = a * cf * road_wheel_angle / inertia + yaw_rate_gain * measured_yaw_rate
+    # (I - dt A) x_next = x + dt f
+    m11 = 1.0 - dt * a11
+    m12 = -dt * a12
+    m21 = -dt * a21
+    m22 = 1.0 - dt * a22
+    rhs1 = lateral_velocity + dt * f1
+    rhs2 = yaw_rate + dt * f2
+    det = m11 * m22 - m12 * m21
+    return (m22 * rhs1 - m12 * rhs2) / det, (m11 * rhs2 - m21 * rhs1) / det
+
+
+def bank_angle_from_bias(lateral_acceleration_bias: float) -> float:
+    """Bank angle [rad] whose gravity component equals the bias [m/s^2]."""
+    ratio = lateral_acceleration_bias / GRAVITY
+    return math.asin(max(-1.0, min(1.0, ratio)))
+
+
+def build_estimate(
+    vehicle: VehicleParameters,
+    lateral_velocity: float,
+    yaw_rate: float,
+    road_wheel_angle: float,
+    speed: float,
+    front_cornering_stiffness: float,
+    rear_cornering_stiffness: float,
+    virtual_lateral_velocity: float,
+    lateral_acceleration_bias: float,
+    valid: bool,
+) -> Estimate:
+    """Derive the slip angles from a state and package an :class:`Estimate`.
+
+    atan2 keeps every angle finite at standstill and when reversing; those
+    cases are flagged invalid by the caller.
+    """
+    return Estimate(
+        lateral_velocity=lateral_velocity,
+        yaw_rate=yaw_rate,
+        body_slip_angle=math.atan2(lateral_velocity, speed),
+        rear_slip_angle=math.atan2(lateral_velocity - vehicle.cg_to_rear_axle * yaw_rate, speed),
+        front_slip_angle=road_wheel_angle
+        - math.atan2(lateral_velocity + vehicle.cg_to_front_axle * yaw_rate, speed),
+        front_cornering_stiffness=front_cornering_stiffness,
+        rear_cornering_stiffness=rear_cornering_stiffness,
+        virtual_lateral_velocity=virtual_lateral_velocity,
+        lateral_acceleration_bias=lateral_acceleration_bias,
+        bank_angle=bank_angle_from_bias(lateral_acceleration_bias),
+        valid=valid,
+    )

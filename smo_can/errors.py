@@ -1,0 +1,13 @@
+"""Exception types shared across smo-can."""
+
+
+class SmoCanError(Exception):
+    """Base class of every error smo-can raises on purpose."""
+
+
+class ConfigError(SmoCanError, ValueError):
+    """A configuration file or value is missing, malformed or out of range."""
+
+
+class DriveFormatError(SmoCanError, ValueError):
+    """A logged-drive CSV file does not follow the exchange format."""

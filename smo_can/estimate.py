@@ -1,0 +1,79 @@
+"""Samples in, estimates out: the protocol every estimator follows.
+
+SI units and ISO 8855 axes (x forward, y left, z up; yaw rate and steering
+wheel angle positive to the left).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+
+@dataclass(slots=True)
+class SensorSample:
+    """One set of ESC sensor values as seen by the estimator at a tick."""
+
+    steering_wheel_angle: float
+    """Steering wheel angle [rad], positive to the left."""
+    yaw_rate: float
+    """Measured yaw rate [rad/s], positive to the left."""
+    lateral_acceleration: float
+    """Measured lateral acceleration (specific force) [m/s^2], positive to the left."""
+    longitudinal_acceleration: float
+    """Measured longitudinal acceleration [m/s^2], positive forward."""
+    vehicle_speed: float
+    """Vehicle speed over ground [m/s], negative when reversing."""
+
+    def is_finite(self) -> bool:
+        """True when every value is a finite number."""
+        return (
+            math.isfinite(self.steering_wheel_angle)
+            and math.isfinite(self.yaw_rate)
+            and math.isfinite(self.lateral_acceleration)
+            and math.isfinite(self.longitudinal_acceleration)
+            and math.isfinite(self.vehicle_speed)
+        )
+
+
+@dataclass(slots=True, frozen=True)
+class Estimate:
+    """What an estimator reports after one step."""
+
+    lateral_velocity: float
+    """Lateral velocity at the CG [m/s]."""
+    yaw_rate: float
+    """Estimated yaw rate [rad/s]."""
+    body_slip_angle: float
+    """Body side slip angle beta = atan2(v, u) [rad]."""
+    rear_slip_angle: float
+    """Rear-axle side slip angle atan2(v - b r, u) [rad]."""
+    front_slip_angle: float
+    """Front tire slip angle delta - atan2(v + a r, u) [rad] (positive gives a left force)."""
+    front_cornering_stiffness: float
+    """Front axle cornering stiffness in use [N/rad]."""
+    rear_cornering_stiffness: float
+    """Rear axle cornering stiffness in use [N/rad]."""
+    virtual_lateral_velocity: float
+    """Virtual measurement v_hat + z [m/s] (equals lateral_velocity where not defined)."""
+    lateral_acceleration_bias: float
+    """Removed lateral acceleration bias (bank plus sensor offset) [m/s^2]."""
+    bank_angle: float
+    """Bank angle equivalent to the bias [rad], positive when the left side is higher."""
+    valid: bool
+    """False below the operating speed, on non-finite input, or before the first step."""
+
+
+class Estimator(Protocol):
+    """A lateral velocity estimator: call :meth:`step` once per tick."""
+
+    name: str
+
+    def step(self, sample: SensorSample, dt: float) -> Estimate:
+        """Advance by ``dt`` seconds with ``sample`` and return the new estimate."""
+        ...
+
+    def reset(self) -> None:
+        """Return to the initial state (straight driving, nominal stiffness)."""
+        ...

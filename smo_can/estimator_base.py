@@ -1,0 +1,120 @@
+"""What every estimator shares: input checks, bias removal, low speed, validity.
+
+Subclasses implement :meth:`EstimatorBase._advance` (one step in the
+operating range) and :meth:`EstimatorBase._reset_state`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from smo_can.bank import BankBiasEstimator
+from smo_can.bicycle import build_estimate
+from smo_can.estimate import Estimate, SensorSample
+from smo_can.vehicle import VehicleConfig
+
+MAXIMUM_STEP = 0.05
+"""Longest dt [s] integrated as one step; a longer gap is integrated as this."""
+
+SPEED_HYSTERESIS = 0.5
+"""Extra speed [m/s] above ``minimum_speed`` needed to become valid again."""
+
+
+class EstimatorBase:
+    """Template for the estimators: bias, low-speed hold and validity in one place."""
+
+    name = "base"
+
+    def __init__(self, config: VehicleConfig) -> None:
+        self.config = config
+        self.vehicle = config.vehicle
+        self.minimum_speed = config.observer.minimum_speed
+        self._decay_time = config.observer.low_speed_decay_time
+        self.bank = BankBiasEstimator(config.vehicle, config.bank_estimator, self.minimum_speed)
+        self.lateral_velocity = 0.0
+        """Estimated lateral velocity [m/s]."""
+        self.yaw_rate = 0.0
+        """Estimated yaw rate [rad/s]."""
+        self.front_cornering_stiffness = config.vehicle.front_cornering_stiffness
+        """Front axle cornering stiffness in use [N/rad]."""
+        self.rear_cornering_stiffness = config.vehicle.rear_cornering_stiffness
+        """Rear axle cornering stiffness in use [N/rad]."""
+        self.virtual_lateral_velocity = 0.0
+        """Virtual measurement [m/s] (the lateral velocity where an estimator has none)."""
+        self._active = False
+        self._last: Estimate | None = None
+        self.reset()
+
+    def reset(self) -> None:
+        """Straight driving, nominal stiffness, no bias."""
+        self.lateral_velocity = 0.0
+        self.yaw_rate = 0.0
+        self.front_cornering_stiffness = self.vehicle.front_cornering_stiffness
+        self.rear_cornering_stiffness = self.vehicle.rear_cornering_stiffness
+        self.virtual_lateral_velocity = 0.0
+        self._active = False
+        self._last = None
+        self.bank.reset()
+        self._reset_state()
+
+    def _reset_state(self) -> None:
+        """Reset the subclass's own state."""
+
+    def _enter_operating_range(self, sample: SensorSample) -> None:
+        """Called on the first step at or above the operating speed."""
+
+    def _advance(
+        self, sample: SensorSample, road_wheel_angle: float, bias: float, dt: float
+    ) -> None:
+        """One step in the operating range (speed >= minimum, finite input)."""
+        raise NotImplementedError
+
+    def step(self, sample: SensorSample, dt: float) -> Estimate:
+        """Advance by ``dt`` [s] with one sensor sample; return the estimate."""
+        if not (sample.is_finite() and math.isfinite(dt)) or dt <= 0.0:
+            return self._hold_invalid()
+        if dt > MAXIMUM_STEP:
+            dt = MAXIMUM_STEP
+        speed = sample.vehicle_speed
+        road_wheel_angle = sample.steering_wheel_angle / self.vehicle.steering_ratio
+        bias = self.bank.update(
+            sample.steering_wheel_angle, sample.yaw_rate, sample.lateral_acceleration, speed, dt
+        )
+        threshold = self.minimum_speed + (0.0 if self._active else SPEED_HYSTERESIS)
+        if speed < threshold:
+            # Below the operating speed: adaptation frozen, state decays, output invalid.
+            self._active = False
+            self.lateral_velocity *= math.exp(-dt / self._decay_time)
+            self.yaw_rate = sample.yaw_rate
+            self.virtual_lateral_velocity = self.lateral_velocity
+            valid = False
+        else:
+            if not self._active:
+                self._active = True
+                self._enter_operating_range(sample)
+            self._advance(sample, road_wheel_angle, bias, dt)
+            valid = True
+            if not (
+                math.isfinite(self.lateral_velocity)
+                and math.isfinite(self.yaw_rate)
+                and math.isfinite(self.virtual_lateral_velocity)
+            ):  # cannot happen with finite input; never let it reach the bus
+                self.reset()
+                return self._hold_invalid()
+        estimate = build_estimate(
+            self.vehicle, self.lateral_velocity, self.yaw_rate, road_wheel_angle, speed,
+            self.front_cornering_stiffness, self.rear_cornering_stiffness,
+            self.virtual_lateral_velocity, bias, valid,
+        )
+        self._last = estimate
+        return estimate
+
+    def _hold_invalid(self) -> Estimate:
+        """Repeat the last values flagged invalid (neutral values before the first step)."""
+        if self._last is None:
+            return build_estimate(
+                self.vehicle, 0.0, 0.0, 0.0, 1.0, self.front_cornering_stiffness,
+                self.rear_cornering_stiffness, 0.0, 0.0, False,
+            )
+        return dataclasses.replace(self._last, valid=False)

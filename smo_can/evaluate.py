@@ -1,0 +1,80 @@
+"""Run an estimator over a drive and score it against the reference (pure numerics)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from smo_can.drive import Drive, FloatArray
+from smo_can.estimate import Estimator
+
+TRACE_COLUMNS = (
+    "lateral_velocity",
+    "body_slip_angle",
+    "rear_slip_angle",
+    "front_slip_angle",
+    "front_cornering_stiffness",
+    "rear_cornering_stiffness",
+    "virtual_lateral_velocity",
+    "lateral_acceleration_bias",
+    "bank_angle",
+)
+
+
+@dataclass
+class EstimateTrace:
+    """Estimator outputs per drive row: columns as in :data:`TRACE_COLUMNS`, plus validity."""
+
+    time: FloatArray
+    columns: dict[str, FloatArray]
+    valid: FloatArray
+
+
+def run_estimator(estimator: Estimator, drive: Drive) -> EstimateTrace:
+    """Step ``estimator`` once per row of ``drive`` with the row's own dt."""
+    n = len(drive)
+    out = np.zeros((len(TRACE_COLUMNS), n))
+    valid = np.zeros(n)
+    previous_time: float | None = None
+    for i, (t, sample) in enumerate(drive.samples()):
+        dt = 0.01 if previous_time is None else t - previous_time
+        previous_time = t
+        e = estimator.step(sample, dt)
+        out[0, i] = e.lateral_velocity
+        out[1, i] = e.body_slip_angle
+        out[2, i] = e.rear_slip_angle
+        out[3, i] = e.front_slip_angle
+        out[4, i] = e.front_cornering_stiffness
+        out[5, i] = e.rear_cornering_stiffness
+        out[6, i] = e.virtual_lateral_velocity
+        out[7, i] = e.lateral_acceleration_bias
+        out[8, i] = e.bank_angle
+        valid[i] = 1.0 if e.valid else 0.0
+    return EstimateTrace(drive.time, dict(zip(TRACE_COLUMNS, out, strict=True)), valid)
+
+
+@dataclass(frozen=True)
+class ErrorStats:
+    """RMS and peak absolute error over the scored rows (units of the quantity)."""
+
+    rms: float
+    peak: float
+    count: int
+
+
+def error_stats(estimate: FloatArray, reference: FloatArray, mask: FloatArray) -> ErrorStats:
+    """Error statistics of ``estimate - reference`` where ``mask`` is true."""
+    selected = mask.astype(bool)
+    if not np.any(selected):
+        return ErrorStats(math.nan, math.nan, 0)
+    error = estimate[selected] - reference[selected]
+    return ErrorStats(
+        float(np.sqrt(np.mean(error * error))), float(np.max(np.abs(error))), int(selected.sum())
+    )
+
+
+def score_mask(drive: Drive, trace: EstimateTrace, minimum_speed: float) -> FloatArray:
+    """Rows that are scored: the estimate is valid and the speed is in range."""
+    return (trace.valid > 0.5) & (drive.vehicle_speed >= minimum_speed)  # type: ignore[no-any-return]

@@ -1,0 +1,1 @@
+"""Vehicle simulators that make drives with ground truth (not used by the daemon)."""

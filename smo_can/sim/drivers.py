@@ -1,0 +1,183 @@
+"""Simulated drivers: steering and pedal commands from the true state."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from smo_can.sim.vehicle_model import SimVehicleParameters, VehicleState
+from smo_can.vehicle import GRAVITY
+
+Profile = Callable[[float], float]
+
+
+@dataclass(slots=True)
+class Command:
+    """Driver output: steering wheel angle [rad], drive and brake force [N] (both >= 0)."""
+
+    steering_wheel_angle: float = 0.0
+    drive_force: float = 0.0
+    brake_force: float = 0.0
+
+
+class Driver:
+    """Base driver: a PI speed controller; subclasses add steering."""
+
+    def __init__(
+        self,
+        vehicle: SimVehicleParameters,
+        target_speed: Profile,
+        *,
+        brake_deceleration: Profile | None = None,
+        max_drive_acceleration: float = 3.0,
+        speed_gain: float = 1.5,
+    ) -> None:
+        self.vehicle = vehicle
+        self.target_speed = target_speed
+        self.brake_deceleration = brake_deceleration
+        self.max_drive_acceleration = max_drive_acceleration
+        self.speed_gain = speed_gain
+        self._integral = 0.0
+
+    def pedals(self, t: float, s: VehicleState, dt: float) -> tuple[float, float]:
+        """(drive force, brake force) [N]."""
+        p = self.vehicle
+        if self.brake_deceleration is not None:
+            decel = self.brake_deceleration(t)
+            if decel > 0.0:
+                self._integral = 0.0
+                return 0.0, p.mass * decel
+        error = self.target_speed(t) - s.u
+        self._integral = max(-2.0, min(2.0, self._integral + 0.3 * error * dt))
+        acceleration = self.speed_gain * error + self._integral
+        resistance = p.drag_coefficient * s.u * abs(s.u) + p.rolling_resistance * p.mass * GRAVITY
+        force = p.mass * acceleration + (resistance if s.u > 0.1 else 0.0)
+        if force >= 0.0:
+            return min(force, p.mass * self.max_drive_acceleration), 0.0
+        return 0.0, -force
+
+    def steering(self, t: float, s: VehicleState) -> float:
+        """Steering wheel angle [rad]."""
+        return 0.0
+
+    def command(self, t: float, s: VehicleState, dt: float) -> Command:
+        """Everything the driver does at time t [s] (called every dt [s])."""
+        drive, brake = self.pedals(t, s, dt)
+        return Command(self.steering(t, s), drive, brake)
+
+
+class OpenLoopDriver(Driver):
+    """Steering wheel angle as a function of time."""
+
+    def __init__(
+        self, vehicle: SimVehicleParameters, target_speed: Profile, steering: Profile, **kw: object
+    ) -> None:
+        super().__init__(vehicle, target_speed, **kw)  # type: ignore[arg-type]
+        self._steering = steering
+
+    def steering(self, t: float, s: VehicleState) -> float:
+        return self._steering(t)
+
+
+class PathDriver(Driver):
+    """Pure-pursuit path follower; the path is a signed lateral error function.
+
+    ``lateral_error(x, y)`` returns how far [m] the point (x, y) lies to the
+    right of the path (positive: steer left); ``curvature(x, y)`` the path's
+    curvature [1/m] as feed-forward.
+    """
+
+    def __init__(
+        self,
+        vehicle: SimVehicleParameters,
+        target_speed: Profile,
+        lateral_error: Callable[[float, float], float],
+        curvature: Callable[[float, float], float] | None = None,
+        *,
+        preview_time: float = 0.9,
+        yaw_rate_feedback: float = 0.15,
+        **kw: object,
+    ) -> None:
+        super().__init__(vehicle, target_speed, **kw)  # type: ignore[arg-type]
+        self.lateral_error = lateral_error
+        self.curvature = curvature
+        self.preview_time = preview_time
+        self.yaw_rate_feedback = yaw_rate_feedback
+        """Counter-steer on yaw rate error [rad road wheel per rad/s]: a skilled driver."""
+
+    def steering(self, t: float, s: VehicleState) -> float:
+        p = self.vehicle
+        lookahead = max(4.0, self.preview_time * s.u)
+        course = s.heading + math.atan2(s.v, max(s.u, 1.0))
+        xa = s.x + lookahead * math.cos(course)
+        ya = s.y + lookahead * math.sin(course)
+        error = self.lateral_error(xa, ya)
+        kappa = self.curvature(s.x, s.y) if self.curvature is not None else 0.0
+        kappa_command = kappa + 2.0 * error / (lookahead * lookahead)
+        delta = p.wheelbase * kappa_command + self.yaw_rate_feedback * (
+            s.u * kappa_command - s.r
+        )
+        limit = math.radians(600.0) / p.steering_ratio
+        delta = max(-limit, min(limit, delta))
+        return delta * p.steering_ratio
+
+
+class DriftDriver(Driver):
+    """Holds a yaw rate with the steering and meters rear-axle slip with rear drive force.
+
+    For the slow J-turn / side drift: the driver keeps turning at
+    ``target_yaw_rate(t)`` and lets the rear step out at the pace of
+    ``target_rear_slip(t)`` by throttle, cutting back the steering as it goes.
+    """
+
+    def __init__(
+        self,
+        vehicle: SimVehicleParameters,
+        target_speed: Profile,
+        target_yaw_rate: Profile,
+        target_rear_slip: Profile,
+        drift_start: float,
+        **kw: object,
+    ) -> None:
+        super().__init__(vehicle, target_speed, **kw)  # type: ignore[arg-type]
+        self.target_yaw_rate = target_yaw_rate
+        self.target_rear_slip = target_rear_slip
+        self.drift_start = drift_start
+        self._steer = 0.0
+        self._throttle = 0.0
+        self.throttle_gain = 60000.0
+        """Rear drive force per rad of rear slip shortfall [N/rad]."""
+        self.throttle_integral_gain = 10000.0
+        """[N/(rad s)]"""
+        self.throttle_damping = 40000.0
+        """Rear drive force per rad/s of rear slip growth [N s/rad]."""
+        self.steering_gain = 1.0
+        """Proportional steering on yaw rate error [rad per rad/s]."""
+        self._last_slip: float | None = None
+
+    def command(self, t: float, s: VehicleState, dt: float) -> Command:
+        p = self.vehicle
+        r_target = self.target_yaw_rate(t)
+        # steering: feed-forward plus integral action on yaw rate
+        feedforward = p.wheelbase * r_target / max(s.u, 1.0)
+        self._steer += dt * 1.2 * (r_target - s.r)
+        limit = math.radians(600.0) / p.steering_ratio
+        self._steer = max(-limit, min(limit, self._steer))
+        delta = max(-limit, min(limit, feedforward + self._steer + self.steering_gain * (r_target - s.r)))
+        swa = delta * p.steering_ratio
+        if t < self.drift_start or (
+            self.brake_deceleration is not None and self.brake_deceleration(t) > 0
+        ):
+            drive, brake = self.pedals(t, s, dt)
+            return Command(swa, drive, brake)
+        rear_slip = math.atan2(s.v - p.cg_to_rear_axle * s.r, max(s.u, 1.0))
+        slip_error = abs(self.target_rear_slip(t)) - abs(rear_slip)
+        slip_rate = (abs(rear_slip) - self._last_slip) / dt if self._last_slip is not None else 0.0
+        self._last_slip = abs(rear_slip)
+        self._throttle = max(0.0, self._throttle + dt * self.throttle_integral_gain * slip_error)
+        drive = min(
+            self._throttle + self.throttle_gain * slip_error - self.throttle_damping * slip_rate,
+            p.mass * 4.0,
+        )
+        return Command(swa, max(0.0, drive), 0.0)

@@ -1,0 +1,264 @@
+"""Vehicle parameters and estimator tuning, loaded from a TOML file.
+
+A vehicle needs only its ``[vehicle]`` table; every tuning default is
+derived from it (see :mod:`smo_can.observer`). Optional tables:
+``[stiffness_bounds]``, ``[observer]`` and ``[bank_estimator]``.
+All values are SI: kg, m, kg m^2, N/rad, s, rad.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, TypeVar
+
+from smo_can.errors import ConfigError
+
+GRAVITY = 9.80665
+"""Standard gravity [m/s^2]."""
+
+
+def _spec(unit: str, doc: str, *, positive: bool = True) -> dict[str, Any]:
+    return {"unit": unit, "doc": doc, "positive": positive}
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleParameters:
+    """The bicycle-model parameters of one vehicle (the ``[vehicle]`` table)."""
+
+    mass: float = field(metadata=_spec("kg", "vehicle mass"))
+    yaw_inertia: float = field(metadata=_spec("kg m^2", "yaw moment of inertia"))
+    cg_to_front_axle: float = field(metadata=_spec("m", "distance from CG to front axle"))
+    cg_to_rear_axle: float = field(metadata=_spec("m", "distance from CG to rear axle"))
+    steering_ratio: float = field(metadata=_spec("-", "steering wheel to road wheel ratio"))
+    front_cornering_stiffness: float = field(
+        metadata=_spec("N/rad", "nominal front axle cornering stiffness")
+    )
+    rear_cornering_stiffness: float = field(
+        metadata=_spec("N/rad", "nominal rear axle cornering stiffness")
+    )
+
+    @property
+    def wheelbase(self) -> float:
+        """Wheelbase [m]."""
+        return self.cg_to_front_axle + self.cg_to_rear_axle
+
+    @property
+    def understeer_gradient(self) -> float:
+        """Linear understeer gradient K_us [rad/(m/s^2)] at nominal stiffness."""
+        return (self.mass / self.wheelbase) * (
+            self.cg_to_rear_axle / self.front_cornering_stiffness
+            - self.cg_to_front_axle / self.rear_cornering_stiffness
+        )
+
+    def steady_state_yaw_rate(self, road_wheel_angle: float, speed: float) -> float:
+        """Linear steady-state yaw rate [rad/s] for a road wheel angle [rad] at speed [m/s]."""
+        denominator = self.wheelbase + self.understeer_gradient * speed * speed
+        if denominator < 0.2 * self.wheelbase:  # beyond the critical speed of an oversteerer
+            denominator = 0.2 * self.wheelbase
+        return speed * road_wheel_angle / denominator
+
+
+@dataclass(frozen=True, slots=True)
+class StiffnessBounds:
+    """Projection box of the adapted cornering stiffnesses, as fractions of nominal.
+
+    ``min_fraction`` must admit the secant stiffness of a saturated axle on
+    snow or ice (around 0.1 of nominal); ``max_fraction`` sits above nominal.
+    """
+
+    min_fraction: float = field(
+        default=0.05, metadata=_spec("-", "lower bound as a fraction of nominal stiffness")
+    )
+    max_fraction: float = field(
+        default=1.5, metadata=_spec("-", "upper bound as a fraction of nominal stiffness")
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class ObserverTuning:
+    """Tuning of the sliding-mode observer (the ``[observer]`` table).
+
+    Gains are dimensionless or in 1/s and are scaled internally by the
+    vehicle's nominal stiffness, mass and inertia, so one set serves any car.
+    """
+
+    virtual_measurement_bandwidth: float = field(
+        default=0.4, metadata=_spec("1/s", "lambda of the virtual measurement filter")
+    )
+    adaptation_rate: float = field(
+        default=4.0, metadata=_spec("1/s", "normalized stiffness adaptation rate")
+    )
+    yaw_rate_weight: float = field(
+        default=0.1,
+        metadata=_spec("-", "weight of the yaw rate error against the virtual error", positive=False),
+    )
+    yaw_rate_gain: float = field(
+        default=8.0, metadata=_spec("1/s", "observer gain l2 on the yaw rate error")
+    )
+    boundary_layer: float = field(
+        default=0.0,
+        metadata=_spec(
+            "m/s", "boundary layer of sat() in place of sign(); 0 selects sign()", positive=False
+        ),
+    )
+    minimum_speed: float = field(
+        default=4.0, metadata=_spec("m/s", "speed below which adaptation is frozen")
+    )
+    low_speed_decay_time: float = field(
+        default=0.5, metadata=_spec("s", "time constant of the state decay below minimum speed")
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class BankEstimatorTuning:
+    """Tuning of the bank / lateral-acceleration bias estimator (``[bank_estimator]``)."""
+
+    time_constant: float = field(
+        default=1.0, metadata=_spec("s", "low-pass time constant while quasi-steady")
+    )
+    yaw_rate_tolerance: float = field(
+        default=0.02, metadata=_spec("rad/s", "allowed |r_m - r_ref| (plus 10% of |r_ref|)")
+    )
+    yaw_acceleration_limit: float = field(
+        default=0.05, metadata=_spec("rad/s^2", "allowed |d r_m / dt| (filtered)")
+    )
+    steering_rate_limit: float = field(
+        default=0.15, metadata=_spec("rad/s", "allowed |d swa / dt| of the steering wheel")
+    )
+    lateral_acceleration_limit: float = field(
+        default=4.0, metadata=_spec("m/s^2", "allowed |a_y| for the linear region")
+    )
+    maximum_bias: float = field(
+        default=2.0, metadata=_spec("m/s^2", "clamp of the bias estimate (about 12 deg bank)")
+    )
+    settle_time: float = field(
+        default=0.3, metadata=_spec("s", "how long conditions must hold before learning")
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleConfig:
+    """Everything an estimator needs: the vehicle and the (derived or given) tuning."""
+
+    vehicle: VehicleParameters
+    name: str = "vehicle"
+    stiffness_bounds: StiffnessBounds = StiffnessBounds()
+    observer: ObserverTuning = ObserverTuning()
+    bank_estimator: BankEstimatorTuning = BankEstimatorTuning()
+
+
+_T = TypeVar("_T")
+
+
+def _parse_table(cls: type[_T], table: object, table_name: str, source: str) -> _T:
+    """Build dataclass ``cls`` from a TOML table, naming any bad key and its unit."""
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{source}: [{table_name}] must be a table, got {type(table).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(table) - set(fields))
+    if unknown:
+        raise ConfigError(
+            f"{source}: [{table_name}] unknown key(s) {', '.join(map(repr, unknown))}; "
+            f"expected: {', '.join(fields)}"
+        )
+    values: dict[str, float] = {}
+    for name, f in fields.items():
+        unit = f.metadata["unit"]
+        doc = f.metadata["doc"]
+        if name not in table:
+            if f.default is dataclasses.MISSING:
+                raise ConfigError(
+                    f"{source}: [{table_name}] missing key '{name}' ({doc}, in {unit})"
+                )
+            continue
+        raw = table[name]
+        if isinstance(raw, bool) or not isinstance(raw, int | float):
+            raise ConfigError(
+                f"{source}: [{table_name}] {name} = {raw!r}: expected a number in {unit} ({doc})"
+            )
+        value = float(raw)
+        if not math.isfinite(value):
+            raise ConfigError(f"{source}: [{table_name}] {name} = {raw!r}: must be finite ({unit})")
+        if f.metadata["positive"] and value <= 0.0:
+            raise ConfigError(
+                f"{source}: [{table_name}] {name} = {raw!r}: expected a positive number in {unit}"
+            )
+        if value < 0.0:
+            raise ConfigError(
+                f"{source}: [{table_name}] {name} = {raw!r}: expected a non-negative number in {unit}"
+            )
+        values[name] = value
+    return cls(**values)
+
+
+_TABLES = ("vehicle", "stiffness_bounds", "observer", "bank_estimator")
+
+
+def parse_vehicle_config(document: Mapping[str, Any], source: str = "<config>") -> VehicleConfig:
+    """Validate a parsed TOML document into a :class:`VehicleConfig`."""
+    if "vehicle" not in document:
+        raise ConfigError(f"{source}: missing table [vehicle] (mass, yaw_inertia, ...)")
+    unknown = sorted(set(document) - set(_TABLES) - {"name"})
+    if unknown:
+        raise ConfigError(
+            f"{source}: unknown table(s) {', '.join(map(repr, unknown))}; expected: "
+            f"{', '.join(_TABLES)}"
+        )
+    vehicle_table = dict(document["vehicle"]) if isinstance(document["vehicle"], Mapping) else None
+    if vehicle_table is None:
+        raise ConfigError(f"{source}: [vehicle] must be a table")
+    name = vehicle_table.pop("name", document.get("name", "vehicle"))
+    if not isinstance(name, str):
+        raise ConfigError(f"{source}: [vehicle] name = {name!r}: expected a string")
+    vehicle = _parse_table(VehicleParameters, vehicle_table, "vehicle", source)
+    bounds = _parse_table(StiffnessBounds, document.get("stiffness_bounds", {}),
+                          "stiffness_bounds", source)
+    if not bounds.min_fraction < 1.0 < bounds.max_fraction:
+        raise ConfigError(
+            f"{source}: [stiffness_bounds] expected min_fraction < 1 < max_fraction, got "
+            f"{bounds.min_fraction} and {bounds.max_fraction}"
+        )
+    observer = _parse_table(ObserverTuning, document.get("observer", {}), "observer", source)
+    bank = _parse_table(
+        BankEstimatorTuning, document.get("bank_estimator", {}), "bank_estimator", source
+    )
+    return VehicleConfig(vehicle, name, bounds, observer, bank)
+
+
+def load_vehicle_config(path: str | Path) -> VehicleConfig:
+    """Read and validate a vehicle TOML file."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: vehicle file not found") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read vehicle file: {exc.strerror}") from None
+    try:
+        document = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    return parse_vehicle_config(document, str(path))
+
+
+DEFAULT_VEHICLE_RESOURCE = "sedan.toml"
+
+
+def load_default_vehicle_config() -> VehicleConfig:
+    """The embedded default vehicle (a mid-size sedan)."""
+    text = resources.files("smo_can.data").joinpath(DEFAULT_VEHICLE_RESOURCE).read_text("utf-8")
+    return parse_vehicle_config(tomllib.loads(text), f"<embedded {DEFAULT_VEHICLE_RESOURCE}>")
+
+
+def vehicle_config_to_toml(config: VehicleConfig) -> str:
+    """Serialize the ``[vehicle]`` table (and name) of a config as TOML text."""
+    lines = ["[vehicle]", f'name = "{config.name}"']
+    for f in dataclasses.fields(config.vehicle):
+        lines.append(f"{f.name} = {getattr(config.vehicle, f.name)!r}  # {f.metadata['unit']}")
+    return "\n".join(lines) + "\n"
