@@ -15,8 +15,10 @@ import math
 from smo_can.bicycle import bank_angle_from_bias
 from smo_can.vehicle import BankEstimatorTuning, VehicleParameters
 
-_DERIVATIVE_FILTER_TIME = 0.1
-"""Time constant of the filters that differentiate yaw rate and steering [s]."""
+_SIGNAL_FILTER_TIME = 0.1
+"""Time constant of the low-pass on yaw rate and steering before differentiating [s]."""
+_DERIVATIVE_FILTER_TIME = 0.2
+"""Time constant of the low-pass on their difference quotients [s]."""
 
 
 class BankBiasEstimator:
@@ -80,12 +82,17 @@ class BankBiasEstimator:
             self._filtered_yaw_rate = yaw_rate
             self._filtered_steering = steering_wheel_angle
             self._initialized = True
-        k = dt / (_DERIVATIVE_FILTER_TIME + dt)
+        k = dt / (_SIGNAL_FILTER_TIME + dt)
         new_yaw = self._filtered_yaw_rate + k * (yaw_rate - self._filtered_yaw_rate)
         new_steer = self._filtered_steering + k * (steering_wheel_angle - self._filtered_steering)
         if dt > 0.0:
-            self._yaw_acceleration = (new_yaw - self._filtered_yaw_rate) / dt
-            self._steering_rate = (new_steer - self._filtered_steering) / dt
+            kd = dt / (_DERIVATIVE_FILTER_TIME + dt)
+            self._yaw_acceleration += kd * (
+                (new_yaw - self._filtered_yaw_rate) / dt - self._yaw_acceleration
+            )
+            self._steering_rate += kd * (
+                (new_steer - self._filtered_steering) / dt - self._steering_rate
+            )
         self._filtered_yaw_rate = new_yaw
         self._filtered_steering = new_steer
 
@@ -108,7 +115,7 @@ class BankBiasEstimator:
         if self.learning:
             raw = lateral_acceleration - speed * yaw_rate
             # Straight driving is the most trustworthy; learn more slowly when cornering.
-            time_constant = tuning.time_constant * (1.0 + abs(lateral_acceleration))
+            time_constant = tuning.time_constant * (1.0 + abs(speed * yaw_rate))
             bias = self.bias + dt / (time_constant + dt) * (raw - self.bias)
             limit = tuning.maximum_bias
             if math.isfinite(bias):

@@ -23,6 +23,7 @@ def observer_state_step(
     measured_yaw_rate: float,
     yaw_rate_gain: float,
     dt: float,
+    lateral_disturbance: float = 0.0,
 ) -> tuple[float, float]:
     """One backward-Euler step of the bicycle-model observer (paper eq. 1).
 
@@ -31,7 +32,9 @@ def observer_state_step(
     the measured yaw rate; with it A - L C has trace < 0 and determinant
     c_f c_r (a + b)^2 / (m I u^2) + ... > 0 for every positive stiffness and
     speed, so the observer is stable over the whole stiffness box. Backward
-    Euler keeps that for any dt. ``speed`` must be positive [m/s]; returns
+    Euler keeps that for any dt. ``lateral_disturbance`` [m/s^2] is subtracted
+    from v_dot (the road bank's g sin(phi), when known). ``speed`` must be
+    positive [m/s]; returns
     the new (lateral_velocity [m/s], yaw_rate [rad/s]).
     """
     m = vehicle.mass
@@ -47,7 +50,7 @@ def observer_state_step(
     a12 = coupling / mu_  # the -u of A cancels against L[0] = -u
     a21 = coupling / iu
     a22 = -(a * a * cf + b * b * cr) / iu - yaw_rate_gain
-    f1 = cf * road_wheel_angle / m - speed * measured_yaw_rate
+    f1 = cf * road_wheel_angle / m - speed * measured_yaw_rate - lateral_disturbance
     f2 = a * cf * road_wheel_angle / inertia + yaw_rate_gain * measured_yaw_rate
     # (I - dt A) x_next = x + dt f
     m11 = 1.0 - dt * a11

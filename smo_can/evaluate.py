@@ -75,6 +75,67 @@ def error_stats(estimate: FloatArray, reference: FloatArray, mask: FloatArray) -
     )
 
 
-def score_mask(drive: Drive, trace: EstimateTrace, minimum_speed: float) -> FloatArray:
+SCORING_SPEED = 5.0
+"""Rows below this measured speed [m/s] are not scored (every estimator is invalid there)."""
+
+
+def score_mask(drive: Drive, trace: EstimateTrace, minimum_speed: float = SCORING_SPEED) -> FloatArray:
     """Rows that are scored: the estimate is valid and the speed is in range."""
     return (trace.valid > 0.5) & (drive.vehicle_speed >= minimum_speed)  # type: ignore[no-any-return]
+
+
+@dataclass(frozen=True)
+class DriveScore:
+    """How one estimator did on one drive (angles in degrees, bias in m/s^2)."""
+
+    drive: str
+    estimator: str
+    rear_slip_rms_deg: float
+    rear_slip_peak_deg: float
+    body_slip_rms_deg: float
+    body_slip_peak_deg: float
+    bias_rms: float
+    """RMS error of the bias estimate [m/s^2] (NaN when the drive has no true bias)."""
+    bank_rms_deg: float
+    """RMS error of the bank angle estimate [deg] (NaN without a bank reference)."""
+    scored_fraction: float
+    """Fraction of rows scored (valid estimate at speed)."""
+    finite: bool
+    """True when every output of every row was finite."""
+
+
+def score_trace(drive: Drive, trace: EstimateTrace, estimator: str) -> DriveScore:
+    """Score a trace against the drive's reference columns."""
+    mask = score_mask(drive, trace)
+    nan = math.nan
+
+    def angle_stats(name: str) -> ErrorStats:
+        if name not in drive.reference:
+            return ErrorStats(nan, nan, 0)
+        return error_stats(
+            np.degrees(trace.columns[name]), np.degrees(drive.reference[name]), mask
+        )
+
+    rear = angle_stats("rear_slip_angle")
+    body = angle_stats("body_slip_angle")
+    bias = (
+        error_stats(
+            trace.columns["lateral_acceleration_bias"],
+            drive.extra["true_lateral_acceleration_bias"], mask,
+        ).rms
+        if "true_lateral_acceleration_bias" in drive.extra
+        else nan
+    )
+    bank = (
+        error_stats(
+            np.degrees(trace.columns["bank_angle"]), np.degrees(drive.reference["bank_angle"]),
+            mask,
+        ).rms
+        if "bank_angle" in drive.reference
+        else nan
+    )
+    finite = all(bool(np.all(np.isfinite(column))) for column in trace.columns.values())
+    return DriveScore(
+        drive.name, estimator, rear.rms, rear.peak, body.rms, body.peak, bias, bank,
+        float(np.mean(mask)) if len(mask) else 0.0, finite,
+    )

@@ -65,6 +65,8 @@ class SlidingModeObserver(EstimatorBase):
             vehicle.yaw_inertia
         )
         self._yaw_rate_gain = tuning.yaw_rate_gain
+        self._bank_share = tuning.bias_in_model
+        self._slip_dead_zone = tuning.adaptation_slip_dead_zone
         self._bandwidth = tuning.virtual_measurement_bandwidth
         self._boundary_lateral = tuning.boundary_layer
         # The yaw-rate boundary layer matches the lateral one through the wheelbase.
@@ -91,7 +93,7 @@ class SlidingModeObserver(EstimatorBase):
         cr = self.rear_cornering_stiffness
         v_new, r_new = observer_state_step(
             vehicle, v, self.yaw_rate, cf, cr, road_wheel_angle, speed,
-            measured_yaw_rate, self._yaw_rate_gain, dt,
+            measured_yaw_rate, self._yaw_rate_gain, dt, self._bank_share * bias,
         )
         # Virtual measurement: z_dot = -lambda z + (v_dot_m - v_hat_dot), backward Euler.
         measured_derivative = sample.lateral_acceleration - speed * measured_yaw_rate - bias
@@ -102,6 +104,12 @@ class SlidingModeObserver(EstimatorBase):
         inv_speed = 1.0 / speed
         front_slip = road_wheel_angle - (v_new + vehicle.cg_to_front_axle * r_new) * inv_speed
         rear_slip = (vehicle.cg_to_rear_axle * r_new - v_new) * inv_speed
+        # Small slip angles carry little information against sensor and bias errors:
+        # a smooth dead zone scales the adaptation by min(1, |alpha| / alpha_0).
+        dead_zone = self._slip_dead_zone
+        if dead_zone > 0.0:
+            front_slip *= min(1.0, abs(front_slip) / dead_zone)
+            rear_slip *= min(1.0, abs(rear_slip) / dead_zone)
         s_lateral = _switch(z, self._boundary_lateral)
         s_yaw = _switch(measured_yaw_rate - r_new, self._boundary_yaw)
         cf += dt * front_slip * (self._gain_front_lateral * s_lateral + self._gain_front_yaw * s_yaw)

@@ -92,14 +92,24 @@ class ObserverTuning:
         default=0.4, metadata=_spec("1/s", "lambda of the virtual measurement filter")
     )
     adaptation_rate: float = field(
-        default=4.0, metadata=_spec("1/s", "normalized stiffness adaptation rate")
+        default=4.0, metadata=_spec("1/s", "normalized stiffness adaptation rate gamma")
     )
     yaw_rate_weight: float = field(
-        default=0.1,
+        default=1.0,
         metadata=_spec("-", "weight of the yaw rate error against the virtual error", positive=False),
     )
     yaw_rate_gain: float = field(
-        default=8.0, metadata=_spec("1/s", "observer gain l2 on the yaw rate error")
+        default=40.0, metadata=_spec("1/s", "observer gain l2 on the yaw rate error")
+    )
+    adaptation_slip_dead_zone: float = field(
+        default=0.01,
+        metadata=_spec("rad", "slip angle below which adaptation fades out (smooth dead zone)",
+                       positive=False),
+    )
+    bias_in_model: float = field(
+        default=1.0,
+        metadata=_spec("-", "share of the estimated bias treated as road bank in the model",
+                       positive=False),
     )
     boundary_layer: float = field(
         default=0.0,
@@ -120,7 +130,7 @@ class BankEstimatorTuning:
     """Tuning of the bank / lateral-acceleration bias estimator (``[bank_estimator]``)."""
 
     time_constant: float = field(
-        default=1.0, metadata=_spec("s", "low-pass time constant while quasi-steady")
+        default=0.5, metadata=_spec("s", "low-pass time constant while quasi-steady")
     )
     yaw_rate_tolerance: float = field(
         default=0.02, metadata=_spec("rad/s", "allowed |r_m - r_ref| (plus 10% of |r_ref|)")

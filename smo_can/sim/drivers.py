@@ -155,6 +155,9 @@ class DriftDriver(Driver):
         self.steering_gain = 1.0
         """Proportional steering on yaw rate error [rad per rad/s]."""
         self._last_slip: float | None = None
+        self.powertrain_lag = 0.1
+        """Lag of the drive force behind the pedal demand [s]."""
+        self._drive = 0.0
 
     def command(self, t: float, s: VehicleState, dt: float) -> Command:
         p = self.vehicle
@@ -164,7 +167,8 @@ class DriftDriver(Driver):
         self._steer += dt * 1.2 * (r_target - s.r)
         limit = math.radians(600.0) / p.steering_ratio
         self._steer = max(-limit, min(limit, self._steer))
-        delta = max(-limit, min(limit, feedforward + self._steer + self.steering_gain * (r_target - s.r)))
+        delta = feedforward + self._steer + self.steering_gain * (r_target - s.r)
+        delta = max(-limit, min(limit, delta))
         swa = delta * p.steering_ratio
         if t < self.drift_start or (
             self.brake_deceleration is not None and self.brake_deceleration(t) > 0
@@ -176,8 +180,10 @@ class DriftDriver(Driver):
         slip_rate = (abs(rear_slip) - self._last_slip) / dt if self._last_slip is not None else 0.0
         self._last_slip = abs(rear_slip)
         self._throttle = max(0.0, self._throttle + dt * self.throttle_integral_gain * slip_error)
-        drive = min(
+        demand = min(
             self._throttle + self.throttle_gain * slip_error - self.throttle_damping * slip_rate,
             p.mass * 4.0,
         )
-        return Command(swa, max(0.0, drive), 0.0)
+        # The powertrain follows the pedal with a lag (no chatter at the command rate).
+        self._drive += dt / (self.powertrain_lag + dt) * (max(0.0, demand) - self._drive)
+        return Command(swa, self._drive, 0.0)

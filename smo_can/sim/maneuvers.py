@@ -17,6 +17,7 @@ from smo_can.sim.sensors import SensorParameters
 from smo_can.sim.simulate import Scenario, simulate
 from smo_can.sim.tire import TireParameters
 from smo_can.sim.vehicle_model import SimVehicleParameters
+from smo_can.vehicle import VehicleConfig
 
 DEG = math.pi / 180.0
 
@@ -87,19 +88,8 @@ class Maneuver:
     description: str
     make: Callable[[int], Drive]
     """Seed -> drive."""
-
-
-def _lti(event: str) -> Callable[[int], Drive]:
-    def make(seed: int) -> Drive:
-        drive = lti.section4_drive(SimVehicleParameters().nominal_bicycle(), event)
-        drive.name = f"lti_{event}"
-        return drive
-
-    return make
-
-
-def _sim(scenario: Callable[[int], Scenario]) -> Callable[[int], Drive]:
-    return lambda seed: simulate(scenario(seed))
+    vehicle: SimVehicleParameters
+    """The simulated car; its ``nominal_bicycle()`` is the drive's vehicle TOML."""
 
 
 def step_steer(seed: int) -> Scenario:
@@ -129,7 +119,7 @@ def slow_j_turn_snow(seed: int) -> Scenario:
     def target_rear_slip(t: float) -> float:
         # ~2 deg/s from 4 to 6 s and ~5 deg/s from 6 to 8 s into the maneuver (paper Fig. 5.1)
         t0 = 3.0
-        return -(ramp(t, t0 + 4, t0 + 6, 0.0, 4.0) + ramp(t, t0 + 6, t0 + 8.5, 0.0, 12.0)) * DEG
+        return -(ramp(t, t0 + 4, t0 + 6, 0.0, 4.0) + ramp(t, t0 + 6, t0 + 8.5, 0.0, 10.0)) * DEG
 
     def driver(p: SimVehicleParameters) -> DriftDriver:
         return DriftDriver(
@@ -188,40 +178,180 @@ def continuous_lane_changes_snow(seed: int) -> Scenario:
 
 
 def slalom_bank_high_mu(seed: int) -> Scenario:
-    """Slalom on dry asphalt over a road bank that varies up to 8 deg; rear slip ~5 deg."""
-    steer = sine_steer(3.0, 0.6, [85 * DEG] * 10)
+    """Slalom on dry asphalt on a banked road (6 deg, varying +-2 deg); rear slip ~5 deg."""
+    steer = sine_steer(5.0, 0.6, [85 * DEG] * 10)
+
+    def bank(t: float) -> float:
+        varying = 2.0 * math.sin(2.0 * math.pi * (t - 5.0) / 8.0) if t > 5.0 else 0.0
+        return (6.0 * smooth_step((t - 0.5) / 2.0) + varying) * DEG
+
     return Scenario(
-        "slalom_bank_high_mu", 14.0,
-        lambda p: OpenLoopDriver(p, constant(19.0), steer), 19.0, mu=constant(1.0),
-        bank=lambda t: 8 * DEG * smooth_step((t - 2.0) / 4.0) * (1.0 - 0.5 * smooth_step((t - 9) / 3)),
+        "slalom_bank_high_mu", 16.0,
+        lambda p: OpenLoopDriver(p, constant(19.0), steer), 19.0, mu=constant(1.0), bank=bank,
         seed=seed,
     )
 
 
+def bank_straight(seed: int) -> Scenario:
+    """Straight driving at 22 m/s over a bank changing 0 -> 7 deg -> 0 (driver holds the lane)."""
+
+    def bank(t: float) -> float:
+        return 7.0 * DEG * (smooth_step((t - 3.0) / 4.0) - smooth_step((t - 11.0) / 4.0))
+
+    return Scenario(
+        "bank_straight", 18.0,
+        lambda p: PathDriver(p, constant(22.0), lane_path([])), 22.0, bank=bank, seed=seed,
+    )
+
+
+def brake_in_turn(seed: int) -> Scenario:
+    """Steady 100 m circle at 24 m/s on dry asphalt, then braking at 6 m/s^2 in the turn."""
+    error, curvature = circle_path(100.0)
+    return Scenario(
+        "brake_in_turn", 10.0,
+        lambda p: PathDriver(
+            p, constant(24.0), error, curvature,
+            brake_deceleration=lambda t: 6.0 if 6.0 < t < 9.0 else 0.0,
+        ),
+        24.0, seed=seed,
+    )
+
+
+def standstill_drive_off_stop(seed: int) -> Scenario:
+    """Standing still, driving off to 15 m/s with a curve, and stopping again."""
+    steer = sine_steer(7.0, 0.2, [40 * DEG, 40 * DEG])
+
+    def speed(t: float) -> float:
+        return ramp(t, 2.0, 9.5, 0.0, 15.0) if t < 14.0 else ramp(t, 14.0, 19.0, 15.0, 0.0)
+
+    return Scenario(
+        "standstill_drive_off_stop", 22.0,
+        lambda p: OpenLoopDriver(
+            p, speed, steer, brake_deceleration=lambda t: 3.5 if t > 14.0 and t < 19.5 else 0.0
+        ),
+        0.0, seed=seed,
+    )
+
+
+def low_speed_maneuvering(seed: int) -> Scenario:
+    """Parking-lot driving at 1-3 m/s with large steering, below the observer's range."""
+    steer = sine_steer(2.0, 0.1, [400 * DEG, 450 * DEG])
+    return Scenario(
+        "low_speed_maneuvering", 14.0,
+        lambda p: OpenLoopDriver(p, lambda t: ramp(t, 0.0, 3.0, 1.0, 3.0), steer), 1.0,
+        seed=seed,
+    )
+
+
+def circle_to_limit(seed: int) -> Scenario:
+    """Steady 60 m circle, front-wheel drive, speed rising 12 -> 25 m/s past the dry limit."""
+    error, curvature = circle_path(60.0)
+    return Scenario(
+        "circle_to_limit", 30.0,
+        lambda p: PathDriver(p, lambda t: ramp(t, 3.0, 28.0, 12.0, 25.0), error, curvature),
+        12.0, seed=seed, vehicle=SimVehicleParameters(drive="front"),
+    )
+
+
+def sensor_offset(seed: int) -> Scenario:
+    """Lane changes at 20 m/s on dry asphalt with large sensor offsets (0.5 m/s^2, 1 deg/s)."""
+    path = lane_path([(80.0, 40.0, 3.5), (160.0, 40.0, -3.5), (240.0, 40.0, 3.5)])
+    return Scenario(
+        "sensor_offset", 16.0,
+        lambda p: PathDriver(p, constant(20.0), path), 20.0, seed=seed,
+        sensors=SensorParameters(lateral_acceleration_offset=0.5, yaw_rate_offset=1.0 * DEG),
+    )
+
+
+def lane_change_ice(seed: int) -> Scenario:
+    """Lane changes on ice (mu 0.15) at 12 m/s with the rear stepping out (~8 deg)."""
+    yaw, slip = drift_lane_changes(3.0, 0.22, 10 * DEG, 9 * DEG, 3)
+    return Scenario(
+        "lane_change_ice", 14.0,
+        lambda p: DriftDriver(p, constant(12.0), yaw, slip, 3.0), 12.0, mu=constant(0.15),
+        seed=seed,
+    )
+
+
+SUV = SimVehicleParameters(
+    mass=2300.0, yaw_inertia=4400.0, cg_to_front_axle=1.35, cg_to_rear_axle=1.60,
+    track_front=1.65, track_rear=1.65, cg_height=0.72, steering_ratio=17.5,
+    roll_stiffness_front_share=0.6, drag_coefficient=0.55, drive="rear", brake_front_share=0.7,
+    front_tire=TireParameters(stiffness_peak=105000.0, stiffness_load=9500.0, shape=1.35,
+                              curvature=-0.3, nominal_load=5500.0, relaxation_length=0.55),
+    rear_tire=TireParameters(stiffness_peak=115000.0, stiffness_load=9500.0, shape=1.35,
+                             curvature=-0.3, nominal_load=5500.0, relaxation_length=0.55),
+)
+"""A second, different car: heavier, taller, longer, other tires and steering."""
+
+
+def suv_slow_j_turn_snow(seed: int) -> Scenario:
+    """The slow J-turn on snow with the SUV."""
+    return replace(slow_j_turn_snow(seed), name="suv_slow_j_turn_snow", vehicle=SUV)
+
+
+def suv_slalom_bank_high_mu(seed: int) -> Scenario:
+    """The banked slalom with the SUV (lower amplitude: the SUV's slower steering)."""
+    steer = sine_steer(5.0, 0.5, [80 * DEG] * 8)
+    return replace(
+        slalom_bank_high_mu(seed), name="suv_slalom_bank_high_mu", vehicle=SUV,
+        make_driver=lambda p: OpenLoopDriver(p, constant(19.0), steer),
+    )
+
+
+def suv_continuous_lane_changes_snow(seed: int) -> Scenario:
+    """Continuous lane changes on packed snow with the SUV."""
+    return replace(
+        continuous_lane_changes_snow(seed), name="suv_continuous_lane_changes_snow", vehicle=SUV
+    )
+
+
 MANEUVERS: dict[str, Maneuver] = {}
+"""The library, by name."""
 
 
-def _register(name: str, group: str, description: str, make: Callable[[int], Drive]) -> None:
-    MANEUVERS[name] = Maneuver(name, group, description, make)
+def _lti(event: str) -> Callable[[int], Drive]:
+    def make(seed: int) -> Drive:
+        drive = lti.section4_drive(SimVehicleParameters().nominal_bicycle(), event)
+        drive.name = f"lti_{event}"
+        return drive
+
+    return make
 
 
-_register("lti_step_steer", "section4", "Section 4 step steer on the LTI model, ideal sensors",
-          _lti("step_steer"))
-_register("lti_slalom_and_turn", "section4", "Section 4 slalom and turn on the LTI model",
-          _lti("slalom_and_turn"))
-_register("step_steer", "section4", step_steer.__doc__ or "", _sim(step_steer))
-_register("slalom_and_turn", "section4", slalom_and_turn.__doc__ or "", _sim(slalom_and_turn))
-_register("slow_j_turn_snow", "section5", slow_j_turn_snow.__doc__ or "", _sim(slow_j_turn_snow))
-_register("wide_lane_change_low_mu", "section5", wide_lane_change_low_mu.__doc__ or "",
-          _sim(wide_lane_change_low_mu))
-_register("continuous_lane_changes_snow", "section5", continuous_lane_changes_snow.__doc__ or "",
-          _sim(continuous_lane_changes_snow))
-_register("slalom_bank_high_mu", "section5", slalom_bank_high_mu.__doc__ or "",
-          _sim(slalom_bank_high_mu))
+for _event, _doc in (
+    ("step_steer", "Section 4 step steer on the LTI model with ideal sensors"),
+    ("slalom_and_turn", "Section 4 slalom and turn on the LTI model with ideal sensors"),
+):
+    MANEUVERS[f"lti_{_event}"] = Maneuver(
+        f"lti_{_event}", "section4", _doc, _lti(_event), SimVehicleParameters()
+    )
 
-_unused = (replace, PathDriver, SensorParameters, TireParameters)
+for _group, _scenarios in (
+    ("section4", (step_steer, slalom_and_turn)),
+    ("section5", (slow_j_turn_snow, wide_lane_change_low_mu, continuous_lane_changes_snow,
+                  slalom_bank_high_mu)),
+    ("beyond", (bank_straight, brake_in_turn, standstill_drive_off_stop, low_speed_maneuvering,
+                circle_to_limit, sensor_offset, lane_change_ice)),
+    ("other_vehicle", (suv_slow_j_turn_snow, suv_slalom_bank_high_mu,
+                       suv_continuous_lane_changes_snow)),
+):
+    for _scenario in _scenarios:
+        MANEUVERS[_scenario.__name__] = Maneuver(
+            _scenario.__name__, _group, " ".join((_scenario.__doc__ or "").split()),
+            (lambda f: lambda seed: simulate(f(seed)))(_scenario), _scenario(1).vehicle,
+        )
 
 
 def make_drive(name: str, seed: int = 1) -> Drive:
     """The named maneuver's drive for a seed."""
-    return MANEUVERS[name].make(seed)
+    try:
+        maneuver = MANEUVERS[name]
+    except KeyError:
+        raise KeyError(f"unknown maneuver {name!r}; expected one of: {', '.join(MANEUVERS)}") from None
+    return maneuver.make(seed)
+
+
+def vehicle_config_for(name: str) -> VehicleConfig:
+    """The vehicle TOML an engineer would write for the maneuver's car (default tuning)."""
+    return VehicleConfig(MANEUVERS[name].vehicle.nominal_bicycle(), name=name)

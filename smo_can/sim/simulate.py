@@ -12,6 +12,7 @@ from smo_can.drive import Drive
 from smo_can.sim.drivers import Driver
 from smo_can.sim.sensors import SensorParameters
 from smo_can.sim.vehicle_model import Outputs, SimVehicleParameters, VehicleModel, VehicleState
+from smo_can.vehicle import GRAVITY
 
 INTEGRATION_STEP = 0.001
 """RK4 step of the vehicle model [s]."""
@@ -150,6 +151,9 @@ def _sample_sensors(
             "mu": rec["mu"],
             "front_secant_cornering_stiffness": front_secant,
             "rear_secant_cornering_stiffness": rear_secant,
+            "true_lateral_acceleration_bias": GRAVITY * np.sin(rec["bank"])
+            + sp.lateral_acceleration_offset
+            - rec["wheel_speed"] * sp.yaw_rate_offset,
             "position_x": rec["x"],
             "position_y": rec["y"],
         },

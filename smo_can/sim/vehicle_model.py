@@ -111,7 +111,7 @@ class Outputs:
     specific_force_y: float = 0.0
     """What a body-fixed lateral accelerometer measures [m/s^2]."""
     wheel_speed_mean: float = 0.0
-    """Mean longitudinal speed of the four wheel centres in their own frames [m/s]."""
+    """Mean rolling speed of the unsteered rear wheels [m/s] (an ESC's reference speed)."""
     front_axle_force: float = 0.0
     """Front axle lateral force perpendicular to the wheels [N]."""
     rear_axle_force: float = 0.0
@@ -200,7 +200,8 @@ class VehicleModel:
             c, sn = math.cos(angle), math.sin(angle)
             vx_w = vx * c + vy * sn
             vy_w = -vx * sn + vy * c
-            wheel_speed += vx_w
+            if i >= 2:
+                wheel_speed += vx_w
             steady_slip = -math.atan2(vy_w, max(abs(vx_w), 0.5))
             tire = p.front_tire if i < 2 else p.rear_tire
             d_slip[i] = max(abs(vx_w), 1.0) / tire.relaxation_length * (steady_slip - slips[i])
@@ -228,7 +229,7 @@ class VehicleModel:
         if out is not None:
             out.specific_force_x = ax
             out.specific_force_y = ay
-            out.wheel_speed_mean = 0.25 * wheel_speed
+            out.wheel_speed_mean = 0.5 * wheel_speed
             out.front_axle_force = front_lateral
             out.rear_axle_force = rear_lateral
             speed = max(abs(u), 0.5)
