@@ -11,6 +11,7 @@ that where the driving is quasi-steady and holds it elsewhere.
 from __future__ import annotations
 
 import math
+from collections import deque
 
 from smo_can.bicycle import bank_angle_from_bias
 from smo_can.vehicle import BankEstimatorTuning, VehicleParameters
@@ -29,6 +30,7 @@ class BankBiasEstimator:
         "_filtered_yaw_rate",
         "_initialized",
         "_minimum_speed",
+        "_pending",
         "_quasi_steady_time",
         "_steering_rate",
         "_tuning",
@@ -44,6 +46,9 @@ class BankBiasEstimator:
         self._vehicle = vehicle
         self._tuning = tuning
         self._minimum_speed = minimum_speed
+        self._pending: deque[tuple[float, float, float, float]] = deque()
+        """Quasi-steady samples awaiting release: (arrival time in the window [s],
+        a_y - u r_m [m/s^2], |u r_m| [m/s^2], dt [s])."""
         self.reset()
 
     def reset(self) -> None:
@@ -51,13 +56,14 @@ class BankBiasEstimator:
         self.bias = 0.0
         """Current lateral acceleration bias estimate [m/s^2]."""
         self.learning = False
-        """True while the last update was quasi-steady and updated the bias."""
+        """True while the conditions have held long enough for samples to be learned."""
         self._initialized = False
         self._filtered_yaw_rate = 0.0
         self._filtered_steering = 0.0
         self._yaw_acceleration = 0.0
         self._steering_rate = 0.0
         self._quasi_steady_time = 0.0
+        self._pending.clear()
 
     @property
     def bank_angle(self) -> float:
@@ -107,17 +113,28 @@ class BankBiasEstimator:
                 and abs(self._steering_rate) <= tuning.steering_rate_limit
                 and abs(lateral_acceleration) <= tuning.lateral_acceleration_limit
             )
-        if quasi_steady:
-            self._quasi_steady_time += dt
-        else:
+        pending = self._pending
+        if not quasi_steady:
+            # The filtered derivatives lag: samples just before the break are suspect too.
+            pending.clear()
             self._quasi_steady_time = 0.0
-        self.learning = quasi_steady and self._quasi_steady_time >= tuning.settle_time
-        if self.learning:
-            raw = lateral_acceleration - speed * yaw_rate
+            self.learning = False
+            return self.bias
+        self._quasi_steady_time += dt
+        now = self._quasi_steady_time
+        pending.append((now, lateral_acceleration - speed * yaw_rate, abs(speed * yaw_rate), dt))
+        self.learning = now >= 2.0 * tuning.settle_time
+        # A sample is learned only once the conditions held for settle_time before it
+        # and for settle_time after it (a delay line, released when old enough).
+        limit = tuning.maximum_bias
+        settle = tuning.settle_time
+        while pending and now - pending[0][0] >= settle:
+            arrival, raw, centripetal, sample_dt = pending.popleft()
+            if arrival < settle:
+                continue
             # Straight driving is the most trustworthy; learn more slowly when cornering.
-            time_constant = tuning.time_constant * (1.0 + abs(speed * yaw_rate))
-            bias = self.bias + dt / (time_constant + dt) * (raw - self.bias)
-            limit = tuning.maximum_bias
+            time_constant = tuning.time_constant * (1.0 + centripetal)
+            bias = self.bias + sample_dt / (time_constant + sample_dt) * (raw - self.bias)
             if math.isfinite(bias):
                 self.bias = limit if bias > limit else -limit if bias < -limit else bias
         return self.bias

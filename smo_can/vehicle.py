@@ -130,7 +130,7 @@ class BankEstimatorTuning:
     """Tuning of the bank / lateral-acceleration bias estimator (``[bank_estimator]``)."""
 
     time_constant: float = field(
-        default=0.5, metadata=_spec("s", "low-pass time constant while quasi-steady")
+        default=0.3, metadata=_spec("s", "low-pass time constant while quasi-steady")
     )
     yaw_rate_tolerance: float = field(
         default=0.02, metadata=_spec("rad/s", "allowed |r_m - r_ref| (plus 10% of |r_ref|)")
@@ -148,7 +148,7 @@ class BankEstimatorTuning:
         default=2.0, metadata=_spec("m/s^2", "clamp of the bias estimate (about 12 deg bank)")
     )
     settle_time: float = field(
-        default=0.3, metadata=_spec("s", "how long conditions must hold before learning")
+        default=0.1, metadata=_spec("s", "how long conditions must hold before and after a learned sample")
     )
 
 

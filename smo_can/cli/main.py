@@ -1,0 +1,51 @@
+"""The ``smo-can`` command: one sub-command per module in :mod:`smo_can.cli.subparsers`."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from smo_can import __version__
+from smo_can.cli.subparsers import estimate, maneuvers, section4, simulate
+from smo_can.errors import SmoCanError
+
+EXIT_OK = 0
+EXIT_USAGE = 2
+EXIT_CONFIG = 3
+"""A configuration or input file is missing or invalid."""
+
+_SUBCOMMANDS = (section4, simulate, estimate, maneuvers)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every sub-command registered."""
+    parser = argparse.ArgumentParser(
+        prog="smo-can",
+        description="Lateral velocity and side slip estimation from ESC sensors "
+        "(Tseng's adaptive sliding-mode observer).",
+    )
+    parser.add_argument("--version", action="version", version=f"smo-can {__version__}")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    subparsers.required = True
+    for module in _SUBCOMMANDS:
+        module.add_subparser(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the process exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        result: int = args.func(args)
+    except SmoCanError as exc:
+        print(f"smo-can {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    except BrokenPipeError:  # e.g. piped into head
+        return EXIT_OK
+    return result
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""One module per ``smo-can`` sub-command, each with ``add_subparser``."""

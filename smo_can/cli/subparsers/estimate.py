@@ -1,0 +1,64 @@
+"""``smo-can estimate``: run an estimator over a logged-drive CSV.
+
+Writes the estimate CSV and, when the drive has reference columns, prints
+the RMS/peak error summary. The vehicle TOML defaults to the one beside the
+drive (same name, ``.toml``), else the embedded default vehicle.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from smo_can.cli.common import load_vehicle, score_table
+from smo_can.drive import read_drive_csv
+from smo_can.estimate_csv import write_estimate_csv
+from smo_can.estimators import ESTIMATORS, make_estimator
+from smo_can.evaluate import run_estimator, score_trace
+
+
+def _run(args: argparse.Namespace) -> int:
+    drive = read_drive_csv(args.drive)
+    vehicle_path = args.vehicle
+    if vehicle_path is None:
+        sibling = Path(args.drive).with_suffix(".toml")
+        if sibling.exists():
+            vehicle_path = str(sibling)
+    config = load_vehicle(vehicle_path)
+    print(f"{drive.name}: {len(drive)} rows, vehicle {vehicle_path or '<embedded default>'}")
+    scores = []
+    for name in args.estimator:
+        trace = run_estimator(make_estimator(name, config), drive)
+        if args.csv is not None and name == args.estimator[0]:
+            write_estimate_csv(trace, args.csv, all_columns=args.all_columns)
+            print(f"wrote {args.csv} ({name})")
+        scores.append(score_trace(drive, trace, name))
+    if "rear_slip_angle" in drive.reference or "body_slip_angle" in drive.reference:
+        print(score_table(scores))
+    return 0
+
+
+def add_subparser(subparsers: Any) -> None:
+    """Register ``estimate``."""
+    parser = subparsers.add_parser(
+        "estimate", help="run estimators over a logged-drive CSV", description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("drive", help="logged-drive CSV")
+    parser.add_argument("--vehicle", help="vehicle TOML")
+    parser.add_argument(
+        "--estimator", action="append", choices=list(ESTIMATORS),
+        help="estimator (repeat to compare several; the first one is written; default smo)",
+    )
+    parser.add_argument("--csv", help="write the estimate CSV here")
+    parser.add_argument("--all-columns", action="store_true",
+                        help="add front_slip_angle, virtual_lateral_velocity, bank_angle")
+    parser.set_defaults(func=_run, estimator=None)
+    parser.set_defaults(func=lambda a: _run(_with_default_estimator(a)))
+
+
+def _with_default_estimator(args: argparse.Namespace) -> argparse.Namespace:
+    if not args.estimator:
+        args.estimator = ["smo"]
+    return args

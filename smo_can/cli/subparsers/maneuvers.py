@@ -1,0 +1,22 @@
+"""``smo-can maneuvers``: list the maneuver library."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from smo_can.sim.maneuvers import MANEUVERS
+
+
+def _run(args: argparse.Namespace) -> int:
+    width = max(len(name) for name in MANEUVERS)
+    for maneuver in MANEUVERS.values():
+        print(f"{maneuver.name:<{width}}  {maneuver.group:<13}  {maneuver.description}")
+    return 0
+
+
+def add_subparser(subparsers: Any) -> None:
+    """Register ``maneuvers``."""
+    parser = subparsers.add_parser("maneuvers", help="list the simulated maneuvers",
+                                   description=__doc__)
+    parser.set_defaults(func=_run)

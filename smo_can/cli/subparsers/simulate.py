@@ -1,0 +1,49 @@
+"""``smo-can simulate``: make a logged drive (CSV + vehicle TOML) from the maneuver library."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from smo_can.drive import write_drive_csv
+from smo_can.errors import ConfigError
+from smo_can.sim.maneuvers import MANEUVERS, make_drive, vehicle_config_for
+from smo_can.vehicle import vehicle_config_to_toml
+
+
+def write_maneuver(name: str, directory: Path, seed: int) -> tuple[Path, Path]:
+    """Simulate ``name`` and write ``<name>.csv`` and ``<name>.toml`` into ``directory``."""
+    directory.mkdir(parents=True, exist_ok=True)
+    drive = make_drive(name, seed)
+    csv_path = directory / f"{name}.csv"
+    toml_path = directory / f"{name}.toml"
+    write_drive_csv(drive, csv_path)
+    toml_path.write_text(
+        f"# Vehicle of the simulated drive {name} (seed {seed})\n"
+        + vehicle_config_to_toml(vehicle_config_for(name)),
+        encoding="utf-8",
+    )
+    return csv_path, toml_path
+
+
+def _run(args: argparse.Namespace) -> int:
+    names = list(MANEUVERS) if args.maneuver == "all" else [args.maneuver]
+    for name in names:
+        if name not in MANEUVERS:
+            raise ConfigError(f"unknown maneuver {name!r}; expected one of: all, {', '.join(MANEUVERS)}")
+        csv_path, toml_path = write_maneuver(name, Path(args.directory), args.seed)
+        print(f"{name}: wrote {csv_path} and {toml_path}")
+    return 0
+
+
+def add_subparser(subparsers: Any) -> None:
+    """Register ``simulate``."""
+    parser = subparsers.add_parser(
+        "simulate", help="simulate a maneuver into a logged-drive CSV and vehicle TOML",
+        description=__doc__,
+    )
+    parser.add_argument("maneuver", help="maneuver name (see 'smo-can maneuvers') or 'all'")
+    parser.add_argument("-d", "--directory", default=".", help="output directory (default: .)")
+    parser.add_argument("--seed", type=int, default=1, help="noise seed (default 1)")
+    parser.set_defaults(func=_run)
