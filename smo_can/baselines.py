@@ -51,7 +51,7 @@ class KinematicObserver(EstimatorBase):
 
     name = "fw"
 
-    POLE_FACTOR = 1.5
+    POLE_FACTOR = 2.0
     """alpha: error poles at -alpha |r| [-]."""
     BLEND_YAW_RATE = 0.05
     """Yaw rate [rad/s] below which the model-based observer dominates."""

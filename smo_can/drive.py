@@ -145,8 +145,8 @@ def read_drive_csv(path: str | Path) -> Drive:
     if steps.size and not np.all(steps > 0.0):
         bad = int(np.argmax(steps <= 0.0))
         raise DriveFormatError(
-            f"{path}: row {bad + 3}, column time: {time[bad + 1]!r} s does not increase "
-            f"(previous row has {time[bad]!r} s)"
+            f"{path}: row {bad + 3}, column time: {float(time[bad + 1])!r} s does not increase "
+            f"(previous row has {float(time[bad])!r} s)"
         )
     return Drive(
         *(columns[name] for name in SENSOR_COLUMNS),

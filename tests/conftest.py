@@ -1,0 +1,28 @@
+"""Shared fixtures: simulated drives are made once per test session."""
+
+from __future__ import annotations
+
+import functools
+
+from smo_can.drive import Drive
+from smo_can.estimators import make_estimator
+from smo_can.evaluate import DriveScore, EstimateTrace, run_estimator, score_trace
+from smo_can.sim.maneuvers import make_drive, vehicle_config_for
+
+
+@functools.lru_cache(maxsize=None)
+def drive(name: str, seed: int = 1) -> Drive:
+    """A library drive, simulated once per session."""
+    return make_drive(name, seed)
+
+
+@functools.lru_cache(maxsize=None)
+def trace(name: str, estimator: str) -> EstimateTrace:
+    """An estimator's trace over a library drive with the drive's vehicle TOML."""
+    return run_estimator(make_estimator(estimator, vehicle_config_for(name)), drive(name))
+
+
+@functools.lru_cache(maxsize=None)
+def score(name: str, estimator: str) -> DriveScore:
+    """An estimator's score on a library drive."""
+    return score_trace(drive(name), trace(name, estimator), estimator)

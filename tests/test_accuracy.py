@@ -1,0 +1,95 @@
+"""Accuracy on the simulated drives with the default tuning (no per-maneuver retuning).
+
+The bounds pin today's measured figures (``python tools/accuracy_benchmark.py``)
+with a margin, so a regression fails; the issue's goals are RMS <= 1.0 deg
+and peak <= 2.0 deg of rear slip on each Section 5 maneuver.
+"""
+
+import numpy as np
+import pytest
+
+from conftest import drive, score, trace
+from smo_can.estimators import ESTIMATORS
+from smo_can.sim.maneuvers import MANEUVERS
+
+# drive: (rear slip RMS bound, rear slip peak bound) [deg]
+SMO_BOUNDS = {
+    "lti_step_steer": (0.05, 0.2),
+    "lti_slalom_and_turn": (0.05, 0.2),
+    "step_steer": (0.35, 0.6),
+    "slalom_and_turn": (0.45, 1.0),
+    "slow_j_turn_snow": (0.35, 0.8),
+    "wide_lane_change_low_mu": (0.3, 1.1),
+    "continuous_lane_changes_snow": (0.7, 2.0),
+    "slalom_bank_high_mu": (0.75, 2.3),
+    "bank_straight": (0.1, 0.2),
+    "brake_in_turn": (0.7, 2.1),
+    "standstill_drive_off_stop": (0.1, 0.25),
+    "circle_to_limit": (0.7, 1.2),
+    "sensor_offset": (0.25, 0.45),
+    "lane_change_ice": (0.45, 1.8),
+    "suv_slow_j_turn_snow": (0.35, 2.0),
+    "suv_slalom_bank_high_mu": (0.65, 2.0),
+    "suv_continuous_lane_changes_snow": (0.7, 2.0),
+}
+SECTION5 = [name for name, m in MANEUVERS.items() if m.group == "section5"]
+
+
+def test_every_drive_has_a_bound() -> None:
+    scored = {name for name in MANEUVERS if name != "low_speed_maneuvering"}
+    assert scored == set(SMO_BOUNDS)
+
+
+@pytest.mark.parametrize("name", list(SMO_BOUNDS))
+def test_smo_rear_slip_error_within_bounds(name: str) -> None:
+    s = score(name, "smo")
+    rms_bound, peak_bound = SMO_BOUNDS[name]
+    assert s.rear_slip_rms_deg <= rms_bound, s
+    assert s.rear_slip_peak_deg <= peak_bound, s
+    assert s.scored_fraction > 0.5
+
+
+@pytest.mark.parametrize("name", SECTION5)
+def test_smo_meets_the_rms_goal_and_beats_the_baselines(name: str) -> None:
+    smo = score(name, "smo")
+    assert smo.rear_slip_rms_deg <= 1.0
+    for baseline in ("fw", "linear", "integration"):
+        assert smo.rear_slip_rms_deg < score(name, baseline).rear_slip_rms_deg, baseline
+
+
+@pytest.mark.parametrize("name", list(MANEUVERS))
+@pytest.mark.parametrize("estimator", list(ESTIMATORS))
+def test_no_estimator_emits_nan_on_any_drive(name: str, estimator: str) -> None:
+    t = trace(name, estimator)
+    for column, values in t.columns.items():
+        assert np.all(np.isfinite(values)), (estimator, name, column)
+
+
+def test_below_the_operating_speed_nothing_is_valid() -> None:
+    for estimator in ESTIMATORS:
+        assert not np.any(trace("low_speed_maneuvering", estimator).valid)
+
+
+def test_fw_underestimates_the_slow_j_turn_like_the_paper() -> None:
+    """Paper: F&W underestimates the rear slip by ~50% (7 of 15 deg) at the drift's peak.
+
+    Here (measured) it reaches 74% of the true peak: a clear underestimate, less deep.
+    """
+    d = drive("slow_j_turn_snow")
+    window = (d.time > 9.0) & (d.time < 13.0)
+    true = np.degrees(d.reference["rear_slip_angle"][window])
+    fw = np.degrees(trace("slow_j_turn_snow", "fw").columns["rear_slip_angle"][window])
+    smo = np.degrees(trace("slow_j_turn_snow", "smo").columns["rear_slip_angle"][window])
+    peak = int(np.argmax(np.abs(true)))
+    assert abs(true[peak]) > 12.0
+    assert abs(fw[peak]) < 0.8 * abs(true[peak])
+    assert abs(smo[peak] - true[peak]) < 1.5
+
+
+@pytest.mark.parametrize("name", ["slalom_bank_high_mu", "bank_straight"])
+def test_fw_suffers_on_the_bank_and_the_smo_does_not(name: str) -> None:
+    assert score(name, "fw").rear_slip_rms_deg > 1.5 * score(name, "smo").rear_slip_rms_deg
+
+
+def test_bias_estimate_follows_the_bank_on_a_straight_road() -> None:
+    assert score("bank_straight", "smo").bias_rms < 0.15

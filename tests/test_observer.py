@@ -1,0 +1,156 @@
+"""Sliding-mode observer behaviour: edges, validity, projection, reset, protocol."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from smo_can.estimate import Estimate, SensorSample
+from smo_can.estimators import ESTIMATORS, make_estimator
+from smo_can.errors import ConfigError
+from smo_can.evaluate import run_estimator
+from smo_can.observer import SlidingModeObserver
+from smo_can.sim.lti import section4_drive
+from smo_can.vehicle import load_default_vehicle_config
+
+CONFIG = load_default_vehicle_config()
+
+
+def turning(speed: float = 20.0, swa: float = 0.6) -> SensorSample:
+    vehicle = CONFIG.vehicle
+    r = vehicle.steady_state_yaw_rate(swa / vehicle.steering_ratio, speed)
+    return SensorSample(swa, r, speed * r, 0.0, speed)
+
+
+def assert_finite(estimate: Estimate) -> None:
+    for f in dataclasses.fields(estimate):
+        value = getattr(estimate, f.name)
+        if isinstance(value, float):
+            assert math.isfinite(value), f.name
+
+
+@pytest.mark.parametrize("name", list(ESTIMATORS))
+def test_standstill_reversing_and_drive_off_stay_finite(name: str) -> None:
+    estimator = make_estimator(name, CONFIG)
+    speeds = [0.0] * 50 + [-3.0] * 50 + [0.0] * 10 + [0.05 * i for i in range(400)] + [20.0] * 100
+    for i, speed in enumerate(speeds):
+        sample = SensorSample(0.3 * math.sin(i / 20), 0.05, 0.4, 0.3, speed)
+        estimate = estimator.step(sample, 0.01)
+        assert_finite(estimate)
+        if speed < CONFIG.observer.minimum_speed:
+            assert not estimate.valid
+    assert estimate.valid
+
+
+@pytest.mark.parametrize("name", list(ESTIMATORS))
+def test_non_finite_input_holds_last_values_flagged_invalid(name: str) -> None:
+    estimator = make_estimator(name, CONFIG)
+    for _ in range(100):
+        good = estimator.step(turning(), 0.01)
+    assert good.valid
+    for bad in (
+        SensorSample(math.nan, 0.1, 1.0, 0.0, 20.0),
+        SensorSample(0.6, math.inf, 1.0, 0.0, 20.0),
+        SensorSample(0.6, 0.1, 1.0, 0.0, -math.inf),
+    ):
+        held = estimator.step(bad, 0.01)
+        assert not held.valid
+        assert held.lateral_velocity == good.lateral_velocity
+    for bad_dt in (0.0, -0.01, math.nan):
+        assert not estimator.step(turning(), bad_dt).valid
+    assert estimator.step(turning(), 0.01).valid
+
+
+def test_invalid_before_any_step_is_neutral_and_finite() -> None:
+    estimate = SlidingModeObserver(CONFIG).step(SensorSample(math.nan, 0, 0, 0, 10), 0.01)
+    assert not estimate.valid
+    assert estimate.lateral_velocity == 0.0
+    assert_finite(estimate)
+
+
+def test_low_speed_freezes_adaptation_and_decays_state() -> None:
+    observer = SlidingModeObserver(CONFIG)
+    for _ in range(300):
+        observer.step(SensorSample(0.6, 0.3, 2.0, 0.0, 20.0), 0.01)  # inconsistent: adapts
+    stiffness = (observer.front_cornering_stiffness, observer.rear_cornering_stiffness)
+    before = abs(observer.lateral_velocity)
+    assert before > 0.05
+    for _ in range(200):
+        estimate = observer.step(SensorSample(2.0, 0.5, 3.0, 0.0, 2.0), 0.01)
+        assert not estimate.valid
+    assert (observer.front_cornering_stiffness, observer.rear_cornering_stiffness) == stiffness
+    assert abs(observer.lateral_velocity) < 0.05 * before
+
+
+def test_hysteresis_on_the_minimum_speed() -> None:
+    observer = SlidingModeObserver(CONFIG)
+    u_min = CONFIG.observer.minimum_speed
+    assert not observer.step(SensorSample(0, 0, 0, 0, u_min + 0.1), 0.01).valid
+    assert observer.step(SensorSample(0, 0, 0, 0, u_min + 0.6), 0.01).valid
+    assert observer.step(SensorSample(0, 0, 0, 0, u_min + 0.1), 0.01).valid
+    assert not observer.step(SensorSample(0, 0, 0, 0, u_min - 0.1), 0.01).valid
+
+
+def test_projection_keeps_stiffness_in_the_box() -> None:
+    observer = SlidingModeObserver(CONFIG)
+    bounds = CONFIG.stiffness_bounds
+    vehicle = CONFIG.vehicle
+    # a sustained, inconsistent excitation drives the estimates into the bounds
+    for i in range(3000):
+        observer.step(SensorSample(1.5 * math.sin(i / 30), 0.0, 6.0, 0.0, 15.0), 0.01)
+        assert bounds.min_fraction * vehicle.front_cornering_stiffness <= (
+            observer.front_cornering_stiffness
+        ) <= bounds.max_fraction * vehicle.front_cornering_stiffness
+        assert bounds.min_fraction * vehicle.rear_cornering_stiffness <= (
+            observer.rear_cornering_stiffness
+        ) <= bounds.max_fraction * vehicle.rear_cornering_stiffness
+
+
+def test_reset_restores_the_initial_state() -> None:
+    observer = SlidingModeObserver(CONFIG)
+    fresh = observer.step(turning(), 0.01)
+    for _ in range(500):
+        observer.step(SensorSample(0.8, 0.2, 5.0, 0.0, 18.0), 0.01)
+    observer.reset()
+    assert observer.front_cornering_stiffness == CONFIG.vehicle.front_cornering_stiffness
+    assert observer.bank.bias == 0.0
+    assert observer.step(turning(), 0.01) == fresh
+
+
+def test_outputs_follow_their_definitions() -> None:
+    observer = SlidingModeObserver(CONFIG)
+    for _ in range(200):
+        e = observer.step(SensorSample(0.9, 0.35, 6.5, 0.0, 19.0), 0.01)
+    a, b = CONFIG.vehicle.cg_to_front_axle, CONFIG.vehicle.cg_to_rear_axle
+    delta = 0.9 / CONFIG.vehicle.steering_ratio
+    assert e.body_slip_angle == pytest.approx(math.atan2(e.lateral_velocity, 19.0))
+    assert e.rear_slip_angle == pytest.approx(math.atan2(e.lateral_velocity - b * e.yaw_rate, 19.0))
+    assert e.front_slip_angle == pytest.approx(
+        delta - math.atan2(e.lateral_velocity + a * e.yaw_rate, 19.0)
+    )
+    assert e.virtual_lateral_velocity == pytest.approx(e.lateral_velocity + observer.virtual_error)
+
+
+def test_boundary_layer_option_reduces_chattering() -> None:
+    """sat() in place of sign(): much smaller step-to-step stiffness changes, same tracking."""
+    drive = section4_drive(CONFIG.vehicle, "slalom_and_turn")
+
+    def run(boundary_layer: float) -> tuple[float, float]:
+        config = dataclasses.replace(
+            CONFIG, observer=dataclasses.replace(CONFIG.observer, boundary_layer=boundary_layer)
+        )
+        trace = run_estimator(SlidingModeObserver(config), drive)
+        rear = trace.columns["rear_cornering_stiffness"] / CONFIG.vehicle.rear_cornering_stiffness
+        error = trace.columns["lateral_velocity"] - drive.reference["lateral_velocity"]
+        return float(np.sqrt(np.mean(np.diff(rear) ** 2))), float(np.sqrt(np.mean(error**2)))
+
+    sign_chatter, sign_rms = run(0.0)
+    sat_chatter, sat_rms = run(0.05)
+    assert sat_chatter < 0.3 * sign_chatter
+    assert sat_rms < 2.0 * sign_rms
+
+
+def test_unknown_estimator_name_lists_the_choices() -> None:
+    with pytest.raises(ConfigError, match="smo, fw, linear, integration"):
+        make_estimator("kalman", CONFIG)

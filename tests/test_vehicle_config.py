@@ -1,0 +1,101 @@
+import math
+from pathlib import Path
+
+import pytest
+
+from smo_can.errors import ConfigError
+from smo_can.vehicle import (
+    load_default_vehicle_config,
+    load_vehicle_config,
+    parse_vehicle_config,
+    vehicle_config_to_toml,
+)
+
+GOOD = """
+[vehicle]
+name = "test"
+mass = 1500.0
+yaw_inertia = 2500
+cg_to_front_axle = 1.1
+cg_to_rear_axle = 1.6
+steering_ratio = 15.0
+front_cornering_stiffness = 90000.0
+rear_cornering_stiffness = 100000.0
+"""
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "vehicle.toml"
+    path.write_text(text)
+    return path
+
+
+def test_loads_a_complete_vehicle(tmp_path: Path) -> None:
+    config = load_vehicle_config(write(tmp_path, GOOD))
+    assert config.name == "test"
+    assert config.vehicle.yaw_inertia == 2500.0
+    assert config.vehicle.wheelbase == pytest.approx(2.7)
+    # tuning defaults are present without any [observer] table
+    assert config.observer.virtual_measurement_bandwidth > 0
+
+
+def test_missing_key_names_key_and_unit(tmp_path: Path) -> None:
+    text = GOOD.replace("yaw_inertia = 2500\n", "")
+    with pytest.raises(ConfigError, match=r"missing key 'yaw_inertia'.*kg m\^2"):
+        load_vehicle_config(write(tmp_path, text))
+
+
+@pytest.mark.parametrize(
+    ("line", "replacement", "pattern"),
+    [
+        ("mass = 1500.0", 'mass = "heavy"', r"mass = 'heavy': expected a number in kg"),
+        ("mass = 1500.0", "mass = -3.0", r"mass = -3.0: expected a positive number in kg"),
+        ("mass = 1500.0", "mass = true", r"mass = True: expected a number in kg"),
+        ("mass = 1500.0", "mass = nan", r"must be finite"),
+        ("steering_ratio = 15.0", "steering_ration = 15.0", r"unknown key\(s\) 'steering_ration'"),
+    ],
+)
+def test_bad_values_are_named(tmp_path: Path, line: str, replacement: str, pattern: str) -> None:
+    with pytest.raises(ConfigError, match=pattern):
+        load_vehicle_config(write(tmp_path, GOOD.replace(line, replacement)))
+
+
+def test_optional_tables_and_their_errors(tmp_path: Path) -> None:
+    config = load_vehicle_config(
+        write(tmp_path, GOOD + "[observer]\nadaptation_rate = 2.5\n[stiffness_bounds]\n"
+              "min_fraction = 0.1\n")
+    )
+    assert config.observer.adaptation_rate == 2.5
+    assert config.stiffness_bounds.min_fraction == 0.1
+    with pytest.raises(ConfigError, match=r"\[observer\] adaptation_rate = 0: expected a positive"):
+        load_vehicle_config(write(tmp_path, GOOD + "[observer]\nadaptation_rate = 0\n"))
+    with pytest.raises(ConfigError, match="min_fraction < 1 < max_fraction"):
+        load_vehicle_config(write(tmp_path, GOOD + "[stiffness_bounds]\nmax_fraction = 0.9\n"))
+    with pytest.raises(ConfigError, match=r"unknown table\(s\) 'obsrever'"):
+        load_vehicle_config(write(tmp_path, GOOD + "[obsrever]\n"))
+
+
+def test_missing_file_and_bad_toml(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="vehicle file not found"):
+        load_vehicle_config(tmp_path / "nope.toml")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_vehicle_config(write(tmp_path, "[vehicle\nmass = 1"))
+    with pytest.raises(ConfigError, match=r"missing table \[vehicle\]"):
+        parse_vehicle_config({}, "x")
+
+
+def test_default_vehicle_and_toml_round_trip(tmp_path: Path) -> None:
+    config = load_default_vehicle_config()
+    again = load_vehicle_config(write(tmp_path, vehicle_config_to_toml(config)))
+    assert again.vehicle == config.vehicle
+    assert again.name == config.name
+
+
+def test_steady_state_yaw_rate_matches_the_linear_model() -> None:
+    vehicle = load_default_vehicle_config().vehicle
+    speed, delta = 20.0, 0.02
+    k = vehicle.understeer_gradient
+    assert vehicle.steady_state_yaw_rate(delta, speed) == pytest.approx(
+        speed * delta / (vehicle.wheelbase + k * speed**2)
+    )
+    assert math.isfinite(vehicle.steady_state_yaw_rate(delta, 0.0))
