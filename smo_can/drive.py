@@ -149,7 +149,12 @@ def read_drive_csv(path: str | Path) -> Drive:
             f"(previous row has {float(time[bad])!r} s)"
         )
     return Drive(
-        *(columns[name] for name in SENSOR_COLUMNS),
+        time=columns["time"],
+        steering_wheel_angle=columns["steering_wheel_angle"],
+        yaw_rate=columns["yaw_rate"],
+        lateral_acceleration=columns["lateral_acceleration"],
+        longitudinal_acceleration=columns["longitudinal_acceleration"],
+        vehicle_speed=columns["vehicle_speed"],
         reference={name: columns[name] for name in REFERENCE_COLUMNS if name in columns},
         extra={
             name: values

@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from smo_can.drive import Drive, FloatArray
 from smo_can.estimate import Estimator
@@ -64,7 +65,9 @@ class ErrorStats:
     count: int
 
 
-def error_stats(estimate: FloatArray, reference: FloatArray, mask: FloatArray) -> ErrorStats:
+def error_stats(
+    estimate: FloatArray, reference: FloatArray, mask: npt.NDArray[np.bool_] | FloatArray
+) -> ErrorStats:
     """Error statistics of ``estimate - reference`` where ``mask`` is true."""
     selected = mask.astype(bool)
     if not np.any(selected):
@@ -79,9 +82,11 @@ SCORING_SPEED = 5.0
 """Rows below this measured speed [m/s] are not scored (every estimator is invalid there)."""
 
 
-def score_mask(drive: Drive, trace: EstimateTrace, minimum_speed: float = SCORING_SPEED) -> FloatArray:
+def score_mask(
+    drive: Drive, trace: EstimateTrace, minimum_speed: float = SCORING_SPEED
+) -> npt.NDArray[np.bool_]:
     """Rows that are scored: the estimate is valid and the speed is in range."""
-    return (trace.valid > 0.5) & (drive.vehicle_speed >= minimum_speed)  # type: ignore[no-any-return]
+    return (trace.valid > 0.5) & (drive.vehicle_speed >= minimum_speed)
 
 
 @dataclass(frozen=True)

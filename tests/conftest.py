@@ -10,19 +10,19 @@ from smo_can.evaluate import DriveScore, EstimateTrace, run_estimator, score_tra
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def drive(name: str, seed: int = 1) -> Drive:
     """A library drive, simulated once per session."""
     return make_drive(name, seed)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def trace(name: str, estimator: str) -> EstimateTrace:
     """An estimator's trace over a library drive with the drive's vehicle TOML."""
     return run_estimator(make_estimator(estimator, vehicle_config_for(name)), drive(name))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def score(name: str, estimator: str) -> DriveScore:
     """An estimator's score on a library drive."""
     return score_trace(drive(name), trace(name, estimator), estimator)

@@ -36,7 +36,7 @@ def write(tmp_path: Path, text: str) -> Path:
 
 
 def test_unknown_columns_are_kept_aside_and_order_does_not_matter(tmp_path: Path) -> None:
-    cols = list(reversed(SENSOR_COLUMNS)) + ["comment_free_number"]
+    cols = [*reversed(SENSOR_COLUMNS), "comment_free_number"]
     text = ",".join(cols) + "\n" + ",".join(["1"] * 6 + ["7"]) + "\n" + ",".join(
         ["1"] * 5 + ["2"] + ["7"]
     ) + "\n"

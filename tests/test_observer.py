@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
+from smo_can.errors import ConfigError
 from smo_can.estimate import Estimate, SensorSample
 from smo_can.estimators import ESTIMATORS, make_estimator
-from smo_can.errors import ConfigError
 from smo_can.evaluate import run_estimator
 from smo_can.observer import SlidingModeObserver
 from smo_can.sim.lti import section4_drive

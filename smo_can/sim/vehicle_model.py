@@ -99,7 +99,8 @@ class VehicleState:
     @classmethod
     def from_list(cls, values: list[float]) -> VehicleState:
         """Inverse of :meth:`as_list`."""
-        return cls(*values[:6], list(values[6:10]), values[10], values[11])
+        x, y, heading, u, v, r = values[:6]
+        return cls(x, y, heading, u, v, r, list(values[6:10]), values[10], values[11])
 
 
 @dataclass(slots=True)

@@ -1,0 +1,93 @@
+"""Per-step cost of the estimators in CPython [microseconds] (a benchmark, not a test).
+
+Prints the median (and p90) of one ``step()`` of the SMO, of each baseline
+and of the bank estimator alone, stepping through a real simulated drive,
+plus the same 2x2 observer update written with numpy for comparison.
+Goal: <= 15 us per SMO step. Usage: python tools/bench_step.py [--repeat 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from smo_can.bicycle import observer_state_step
+from smo_can.estimate import SensorSample
+from smo_can.estimators import ESTIMATORS, make_estimator
+from smo_can.sim.maneuvers import make_drive, vehicle_config_for
+
+DRIVE = "continuous_lane_changes_snow"
+
+
+def per_call_us(function: Callable[[int], object], calls: int, repeat: int) -> tuple[float, float]:
+    """(median, p90) of the per-call time [us] over ``repeat`` batches of ``calls``."""
+    batches = []
+    for _ in range(repeat):
+        start = time.perf_counter_ns()
+        for i in range(calls):
+            function(i)
+        batches.append((time.perf_counter_ns() - start) / calls / 1000.0)
+    batches.sort()
+    return statistics.median(batches), batches[min(len(batches) - 1, int(0.9 * len(batches)))]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--repeat", type=int, default=7, help="batches per figure")
+    args = parser.parse_args()
+    drive = make_drive(DRIVE)
+    config = vehicle_config_for(DRIVE)
+    samples: list[SensorSample] = [s for _, s in drive.samples()]
+    n = len(samples)
+    dts = np.diff(drive.time, prepend=drive.time[0] - 0.01).tolist()
+    print(f"{'what':<36}{'median [us]':>12}{'p90 [us]':>10}   ({n} steps of {DRIVE} per batch)")
+    for name in ESTIMATORS:
+        estimator = make_estimator(name, config)
+
+        def step(i: int, e: object = estimator) -> object:
+            return e.step(samples[i], dts[i])  # type: ignore[attr-defined]
+
+        median, p90 = per_call_us(step, n, args.repeat)
+        print(f"{name + '.step()':<36}{median:>12.2f}{p90:>10.2f}")
+
+    bank = make_estimator("smo", config).bank  # type: ignore[attr-defined]
+
+    def bank_step(i: int) -> float:
+        s = samples[i]
+        return float(bank.update(s.steering_wheel_angle, s.yaw_rate, s.lateral_acceleration,
+                                 s.vehicle_speed, dts[i]))
+
+    median, p90 = per_call_us(bank_step, n, args.repeat)
+    print(f"{'BankBiasEstimator.update()':<36}{median:>12.2f}{p90:>10.2f}")
+
+    vehicle = config.vehicle
+
+    def float_update(i: int) -> object:
+        s = samples[i]
+        return observer_state_step(vehicle, 0.1, s.yaw_rate, 1.2e5, 1.3e5, 0.01,
+                                   max(s.vehicle_speed, 5.0), s.yaw_rate, 40.0, 0.01)
+
+    def numpy_update(i: int) -> object:
+        s = samples[i]
+        u = max(s.vehicle_speed, 5.0)
+        m, inertia = vehicle.mass, vehicle.yaw_inertia
+        a, b = vehicle.cg_to_front_axle, vehicle.cg_to_rear_axle
+        cf, cr = 1.2e5, 1.3e5
+        a_lc = np.array([[-(cf + cr) / (m * u), (b * cr - a * cf) / (m * u)],
+                         [(b * cr - a * cf) / (inertia * u),
+                          -(a * a * cf + b * b * cr) / (inertia * u) - 40.0]])
+        f = np.array([cf * 0.01 / m - u * s.yaw_rate, a * cf * 0.01 / inertia + 40.0 * s.yaw_rate])
+        return np.linalg.solve(np.eye(2) - 0.01 * a_lc, np.array([0.1, s.yaw_rate]) + 0.01 * f)
+
+    for label, function in (("2x2 update, pure floats", float_update),
+                            ("2x2 update, numpy", numpy_update)):
+        median, p90 = per_call_us(function, n, args.repeat)
+        print(f"{label:<36}{median:>12.2f}{p90:>10.2f}")
+
+
+if __name__ == "__main__":
+    main()
