@@ -26,9 +26,11 @@ class BankBiasEstimator:
     """Estimates the lateral-acceleration bias [m/s^2] and its bank angle [rad]."""
 
     __slots__ = (
+        "_fast_bias",
         "_filtered_steering",
         "_filtered_yaw_rate",
         "_initialized",
+        "_learned_time",
         "_minimum_speed",
         "_pending",
         "_quasi_steady_time",
@@ -63,6 +65,8 @@ class BankBiasEstimator:
         self._yaw_acceleration = 0.0
         self._steering_rate = 0.0
         self._quasi_steady_time = 0.0
+        self._learned_time = 0.0
+        self._fast_bias = 0.0
         self._pending.clear()
 
     @property
@@ -132,9 +136,21 @@ class BankBiasEstimator:
             arrival, raw, centripetal, sample_dt = pending.popleft()
             if arrival < settle:
                 continue
+            if not math.isfinite(raw):
+                continue
             # Straight driving is the most trustworthy; learn more slowly when cornering.
-            time_constant = tuning.time_constant * (1.0 + centripetal)
-            bias = self.bias + sample_dt / (time_constant + sample_dt) * (raw - self.bias)
-            if math.isfinite(bias):
-                self.bias = limit if bias > limit else -limit if bias < -limit else bias
+            slowdown = 1.0 + centripetal / tuning.cornering_acceleration
+            # Until enough samples are learned, a running mean: a fast start.
+            self._learned_time += sample_dt
+            fast_time = min(tuning.time_constant * slowdown, self._learned_time)
+            fast = self._fast_bias + sample_dt / (fast_time + sample_dt) * (raw - self._fast_bias)
+            self._fast_bias = fast
+            # The output averages longer (less noise) unless the fast mean has moved away
+            # from it: then the road bank is changing and the output follows the fast mean.
+            slow_time = min(tuning.averaging_time * slowdown, self._learned_time)
+            if abs(fast - self.bias) > tuning.change_threshold:
+                slow_time = fast_time
+            bias = self.bias + sample_dt / (slow_time + sample_dt) * (raw - self.bias)
+            self.bias = limit if bias > limit else -limit if bias < -limit else bias
+            self._fast_bias = limit if fast > limit else -limit if fast < -limit else fast
         return self.bias

@@ -73,7 +73,7 @@ class StiffnessBounds:
     """
 
     min_fraction: float = field(
-        default=0.05, metadata=_spec("-", "lower bound as a fraction of nominal stiffness")
+        default=0.03, metadata=_spec("-", "lower bound as a fraction of nominal stiffness")
     )
     max_fraction: float = field(
         default=1.5, metadata=_spec("-", "upper bound as a fraction of nominal stiffness")
@@ -131,6 +131,16 @@ class BankEstimatorTuning:
 
     time_constant: float = field(
         default=0.3, metadata=_spec("s", "low-pass time constant while quasi-steady")
+    )
+    averaging_time: float = field(
+        default=2.0, metadata=_spec("s", "averaging time of the output while the bank is steady")
+    )
+    change_threshold: float = field(
+        default=0.05, metadata=_spec("m/s^2", "fast-slow difference that means the bank changes")
+    )
+    cornering_acceleration: float = field(
+        default=1.0,
+        metadata=_spec("m/s^2", "u r at which learning is twice as slow as when driving straight"),
     )
     yaw_rate_tolerance: float = field(
         default=0.02, metadata=_spec("rad/s", "allowed |r_m - r_ref| (plus 10% of |r_ref|)")
