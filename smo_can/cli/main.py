@@ -7,7 +7,15 @@ import sys
 from collections.abc import Sequence
 
 from smo_can import __version__
-from smo_can.cli.subparsers import estimate, maneuvers, section4, simulate
+from smo_can.cli.subparsers import (
+    csv2log,
+    estimate,
+    log2csv,
+    maneuvers,
+    replay,
+    section4,
+    simulate,
+)
 from smo_can.errors import SmoCanError
 
 EXIT_OK = 0
@@ -15,7 +23,7 @@ EXIT_USAGE = 2
 EXIT_CONFIG = 3
 """A configuration or input file is missing or invalid."""
 
-_SUBCOMMANDS = (section4, simulate, estimate, maneuvers)
+_SUBCOMMANDS = (section4, simulate, estimate, maneuvers, csv2log, replay, log2csv)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,493 @@
+"""Frame codecs: CAN frames <-> role values, with the checks cantools does not make.
+
+Pure: no bus, no loop, no clock. Messages and signal ranges are looked up once
+at construction; decoding uses cantools' compiled codecs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+from cantools.database.can import Message
+from cantools.database.errors import DecodeError
+
+from smo_can.can.config import (
+    REFERENCE_ROLES,
+    SENSOR_ROLES,
+    WHEEL_ROLES,
+    CanConfig,
+    MessageSettings,
+    SignalMapping,
+)
+from smo_can.can.e2e import CounterCheck, checksum_seed, checksum_with_seed
+from smo_can.can.layout import BitField, LittleEndianLayout
+from smo_can.estimate import Estimate, SensorSample
+
+REJECT_CLASSES = ("dlc", "crc", "counter", "range", "nan", "decode")
+"""Why an input frame was rejected (each counted in :attr:`InputDecoder.rejects`)."""
+
+_RANGE_TOLERANCE = 1e-9
+
+
+def _checksum_byte(message: Message, crc_signal: str | None) -> int:
+    if crc_signal is None:
+        return -1
+    return int(message.get_signal_by_name(crc_signal).start // 8)
+
+
+def _signal_range(message: Message, name: str) -> tuple[float, float]:
+    signal = message.get_signal_by_name(name)
+    lowest = -math.inf if signal.minimum is None else float(signal.minimum)
+    highest = math.inf if signal.maximum is None else float(signal.maximum)
+    return lowest - _RANGE_TOLERANCE, highest + _RANGE_TOLERANCE
+
+
+_Role = tuple[int, str, float, float, float, float, "str | None", "float | None"]
+"""(cache index, signal, scale, offset, low, high, reverse signal, reverse value)."""
+
+
+@dataclass
+class _Handler:
+    """Everything needed to check and decode one input message, built once."""
+
+    message: Message
+    settings: MessageSettings
+    checksum_byte: int
+    counter: CounterCheck | None
+    length: int = 0
+    seed: int = 0
+    """CRC state after the data ID bytes."""
+    roles: list[_Role] = field(default_factory=list)
+    layout: LittleEndianLayout | None = None
+    """The fast path, for plain little-endian messages."""
+    fast_roles: list[tuple[int, int, int, int, float, float, float, float, float, float,
+                           BitField | None, float | None]] = field(default_factory=list)
+    """Per role: (index, start, mask, sign bit, DBC scale, DBC offset, low, high, scale, offset,
+    reverse field, reverse value)."""
+    counter_field: BitField | None = None
+
+
+@dataclass
+class DecoderCounters:
+    """Frames seen by the decoder."""
+
+    accepted: int = 0
+    ignored: int = 0
+    """Frames with an ID that no mapped role uses (not an error)."""
+    rejects: dict[str, int] = field(default_factory=lambda: dict.fromkeys(REJECT_CLASSES, 0))
+
+    @property
+    def rejected(self) -> int:
+        """All rejected frames."""
+        return sum(self.rejects.values())
+
+
+class InputDecoder:
+    """Decodes input and reference frames into a latest-value cache of the roles.
+
+    A frame that fails a check (DLC, CRC, alive counter, DBC range, NaN, decode)
+    updates nothing and is counted by class. Values are SI and ISO 8855 after
+    the mapping's scale and offset.
+    """
+
+    def __init__(self, config: CanConfig) -> None:
+        self.config = config
+        self.roles: list[str] = [*config.inputs, *config.references]
+        """Role names by cache index."""
+        self.values: list[float] = [math.nan] * len(self.roles)
+        """Latest accepted value per role (SI), NaN until first received."""
+        self.updated: list[float] = [-math.inf] * len(self.roles)
+        """Timestamp [s] of the latest accepted value per role."""
+        self.counters = DecoderCounters()
+        self._handlers: dict[int, _Handler] = {}
+        self._periods: list[float] = [0.0] * len(self.roles)
+        mappings = {**config.inputs, **config.references}
+        for index, role in enumerate(self.roles):
+            mapping = mappings[role]
+            settings = config.messages[mapping.message]
+            message = config.database.get_message_by_name(mapping.message)
+            handler = self._handlers.get(message.frame_id)
+            if handler is None:
+                modulo = (
+                    None if settings.counter is None
+                    else 1 << message.get_signal_by_name(settings.counter).length
+                )
+                handler = _Handler(
+                    message, settings, _checksum_byte(message, settings.crc),
+                    None if modulo is None else CounterCheck(modulo, config.max_counter_skips),
+                    message.length, checksum_seed(settings.data_id),
+                )
+                if LittleEndianLayout.supports(message):
+                    handler.layout = LittleEndianLayout(message)
+                    if settings.counter is not None:
+                        handler.counter_field = handler.layout.fields[settings.counter]
+                self._handlers[message.frame_id] = handler
+            low, high = _signal_range(message, mapping.signal)
+            handler.roles.append((index, mapping.signal, mapping.scale, mapping.offset, low, high,
+                                  mapping.reverse_signal, mapping.reverse_value))
+            if handler.layout is not None:
+                fields = handler.layout.fields
+                bits = fields[mapping.signal]
+                handler.fast_roles.append((
+                    index, bits.start, bits.mask, bits.sign_bit, bits.scale, bits.offset, low, high,
+                    mapping.scale, mapping.offset,
+                    None if mapping.reverse_signal is None else fields[mapping.reverse_signal],
+                    mapping.reverse_value,
+                ))
+            self._periods[index] = settings.period * config.stale_periods
+        self._index = {role: i for i, role in enumerate(self.roles)}
+        self._sensor_indices = [self._index.get(role, -1) for role in SENSOR_ROLES]
+        self._rear_wheels = (
+            self._index.get("wheel_speed_rear_left", -1),
+            self._index.get("wheel_speed_rear_right", -1),
+        )
+        self.input_roles = [r for r in self.roles if r in SENSOR_ROLES or r in WHEEL_ROLES]
+        """Roles the estimator depends on (references excluded)."""
+        self.input_ids = sorted({
+            self.config.database.get_message_by_name(self.config.inputs[r].message).frame_id
+            for r in self.input_roles
+        } | {
+            self.config.database.get_message_by_name(m.message).frame_id
+            for m in self.config.references.values()
+        })
+        """Frame IDs the decoder uses (for kernel receive filters)."""
+        self._freshness = [(self._index[r], self._periods[self._index[r]]) for r in self.input_roles]
+
+    def reset(self) -> None:
+        """Forget every value and counter state (counters of frames are kept)."""
+        self.values[:] = [math.nan] * len(self.roles)
+        self.updated[:] = [-math.inf] * len(self.roles)
+        for handler in self._handlers.values():
+            if handler.counter is not None:
+                handler.counter.reset()
+
+    def decode(self, arbitration_id: int, data: bytes | bytearray, timestamp: float) -> bool:
+        """Check and decode one frame; True when it updated the cache."""
+        handler = self._handlers.get(arbitration_id)
+        if handler is None:
+            self.counters.ignored += 1
+            return False
+        if len(data) != handler.length:
+            self.counters.rejects["dlc"] += 1
+            return False
+        checksum_byte = handler.checksum_byte
+        if checksum_byte >= 0 and checksum_with_seed(handler.seed, data, checksum_byte) != data[
+            checksum_byte
+        ]:
+            self.counters.rejects["crc"] += 1
+            return False
+        if handler.layout is not None:
+            return self._decode_fast(handler, data, timestamp)
+        try:
+            decoded = handler.message.decode_simple(
+                data if isinstance(data, bytes) else bytes(data), decode_choices=False
+            )
+        except (DecodeError, ValueError, KeyError, IndexError):
+            self.counters.rejects["decode"] += 1
+            return False
+        counter = handler.counter
+        if counter is not None and not counter.accept(
+            int(decoded[handler.settings.counter])  # type: ignore[index, arg-type]
+        ):
+            self.counters.rejects["counter"] += 1
+            return False
+        present = []
+        for role in handler.roles:
+            raw = decoded.get(role[1])
+            if raw is None:  # another page of a multiplexed message
+                continue
+            if not role[4] <= raw <= role[5]:  # type: ignore[operator]
+                value = float(raw)  # type: ignore[arg-type]
+                reason = "nan" if value != value or value in (math.inf, -math.inf) else "range"
+                self.counters.rejects[reason] += 1
+                return False
+            present.append((role, raw))
+        values = self.values
+        updated = self.updated
+        for (index, _, scale, offset, _, _, reverse_signal, reverse_value), raw in present:
+            value = raw * scale + offset  # type: ignore[operator]
+            if reverse_signal is not None and decoded[reverse_signal] == reverse_value:
+                value = -value
+            values[index] = value
+            updated[index] = timestamp
+        self.counters.accepted += 1
+        return True
+
+    def _decode_fast(self, handler: _Handler, data: bytes | bytearray, timestamp: float) -> bool:
+        """The checks and updates of :meth:`decode` on the little-endian fast path."""
+        word = int.from_bytes(data, "little")
+        counter_field = handler.counter_field
+        if counter_field is not None and not handler.counter.accept(  # type: ignore[union-attr]
+            (word >> counter_field.start) & counter_field.mask
+        ):
+            self.counters.rejects["counter"] += 1
+            return False
+        present = []
+        # BitField.extract inlined over plain tuples: this is the hottest loop
+        for _, start, mask, sign, dbc_scale, dbc_offset, low, high, _, _, _, _ in handler.fast_roles:
+            raw = (word >> start) & mask
+            if sign and raw & sign:
+                raw -= sign << 1
+            physical = raw * dbc_scale + dbc_offset
+            if not low <= physical <= high:
+                self.counters.rejects["range"] += 1
+                return False
+            present.append(physical)
+        values = self.values
+        updated = self.updated
+        for role, physical in zip(handler.fast_roles, present, strict=True):
+            index, scale, offset, reverse, reverse_value = role[0], role[8], role[9], role[10], role[11]
+            value = physical * scale + offset
+            if reverse is not None and reverse.extract(word) == reverse_value:
+                value = -value
+            values[index] = value
+            updated[index] = timestamp
+        self.counters.accepted += 1
+        return True
+
+    def value(self, role: str) -> float:
+        """Latest value of a role (SI), NaN before the first frame."""
+        return self.values[self._index[role]]
+
+    def stale_roles(self, now: float) -> list[str]:
+        """Input roles without an accepted frame within stale_periods x their period."""
+        return [
+            role for role in self.input_roles
+            if now - self.updated[self._index[role]] > self._periods[self._index[role]]
+        ]
+
+    def inputs_fresh(self, now: float) -> bool:
+        """True when every input role is fresh (the hot path of the tick)."""
+        updated = self.updated
+        return all(now - updated[index] <= limit for index, limit in self._freshness)
+
+    def sample(self) -> SensorSample:
+        """The cached inputs as an estimator sample (NaN where never received)."""
+        values = self.values
+        swa, yaw, ay, ax, speed = (values[i] if i >= 0 else math.nan for i in self._sensor_indices)
+        if self._sensor_indices[4] < 0:
+            left, right = self._rear_wheels
+            speed = 0.5 * (values[left] + values[right])
+        return SensorSample(swa, yaw, ay, ax, speed)
+
+    def reference(self) -> dict[str, float]:
+        """Latest reference values by role (SI)."""
+        return {role: self.value(role) for role in REFERENCE_ROLES if role in self._index}
+
+
+@dataclass
+class _OutputMessage:
+    message: Message
+    settings: MessageSettings
+    checksum_byte: int
+    ranges: dict[str, tuple[float, float]]
+    counter_value: int = 0
+    counter_modulo: int = 16
+
+
+class _FrameEncoder:
+    """Encodes one message with clamping, alive counter and checksum."""
+
+    def __init__(self, message: Message, settings: MessageSettings) -> None:
+        self.message = message
+        self.settings = settings
+        self.checksum_byte = _checksum_byte(message, settings.crc)
+        self.ranges = {s.name: _signal_range(message, s.name) for s in message.signals}
+        self.counter_modulo = (
+            1 << message.get_signal_by_name(settings.counter).length if settings.counter else 1
+        )
+        self.counter_value = 0
+        self.layout = LittleEndianLayout(message) if LittleEndianLayout.supports(message) else None
+        self._seed = checksum_seed(settings.data_id)
+
+    def clamp(self, values: dict[str, float]) -> bool:
+        """Clamp values in place into their DBC range (NaN -> 0); True if any changed."""
+        clamped = False
+        ranges = self.ranges
+        for name, value in values.items():
+            low, high = ranges[name]
+            if value != value:
+                values[name] = 0.0
+                clamped = True
+            elif value < low:
+                values[name] = low + _RANGE_TOLERANCE
+                clamped = True
+            elif value > high:
+                values[name] = high - _RANGE_TOLERANCE
+                clamped = True
+        return clamped
+
+    def encode(self, values: dict[str, float]) -> tuple[bytes, bool]:
+        """(frame data, clamped): values clamped into the DBC range, counter and CRC set."""
+        clamped = self.clamp(values)
+        settings = self.settings
+        if settings.counter is not None:
+            values[settings.counter] = self.counter_value
+            self.counter_value = (self.counter_value + 1) % self.counter_modulo
+        if settings.crc is not None:
+            values[settings.crc] = 0
+        if self.layout is not None:
+            data = self.layout.pack(values)
+        else:
+            data = bytearray(self.message.encode(values, scaling=True, padding=False, strict=False))
+        if self.checksum_byte >= 0:
+            data[self.checksum_byte] = checksum_with_seed(self._seed, data, self.checksum_byte)
+        return bytes(data), clamped
+
+
+_DEGREES = 180.0 / math.pi
+
+
+class OutputEncoder:
+    """Estimate -> SMO_Estimate and SMO_Parameters frames (counter, CRC, clamped, never NaN)."""
+
+    def __init__(self, config: CanConfig) -> None:
+        database = config.output_database
+        estimate = config.output_messages["SMO_Estimate"]
+        parameters = config.output_messages["SMO_Parameters"]
+        self.estimate_id = estimate.frame_id
+        self.parameters_id = parameters.frame_id
+        self.estimate_period = estimate.period
+        self.parameters_period = parameters.period
+        self._estimate = _FrameEncoder(database.get_message_by_name(estimate.name), estimate)
+        self._parameters = _FrameEncoder(database.get_message_by_name(parameters.name), parameters)
+
+    def estimate_frame(
+        self, estimate: Estimate, input_fault: bool, below_minimum_speed: bool
+    ) -> tuple[int, bytes]:
+        """The SMO_Estimate frame; EstimateValid only when the estimate is valid and inputs OK."""
+        values = {
+            "LateralVelocity": estimate.lateral_velocity,
+            "BodySlipAngle": estimate.body_slip_angle * _DEGREES,
+            "RearSlipAngle": estimate.rear_slip_angle * _DEGREES,
+        }
+        finite = all(math.isfinite(v) for v in values.values())
+        clamped = self._estimate.clamp(values)
+        values["InputFault"] = 1.0 if input_fault else 0.0
+        values["BelowMinimumSpeed"] = 1.0 if below_minimum_speed else 0.0
+        values["OutputClamped"] = 1.0 if clamped else 0.0
+        values["EstimateValid"] = 1.0 if estimate.valid and finite and not input_fault else 0.0
+        data, _ = self._estimate.encode(values)
+        return self.estimate_id, data
+
+    def parameters_frame(self, estimate: Estimate, valid: bool) -> tuple[int, bytes]:
+        """The SMO_Parameters frame (stiffnesses, bias, bank angle)."""
+        values = {
+            "FrontCorneringStiffness": estimate.front_cornering_stiffness,
+            "RearCorneringStiffness": estimate.rear_cornering_stiffness,
+            "LateralAccelerationBias": estimate.lateral_acceleration_bias,
+            "BankAngle": estimate.bank_angle * _DEGREES,
+            "ParametersValid": 1.0 if valid else 0.0,
+        }
+        data, _ = self._parameters.encode(values)
+        return self.parameters_id, data
+
+
+def _mux_pages(message: Message) -> tuple[str | None, dict[float, set[str]]]:
+    """(multiplexer signal, page value -> signal names) of a message."""
+    for node in message.signal_tree:
+        if isinstance(node, dict):
+            (selector, pages), = node.items()
+            return selector, {
+                float(value): {n for n in names if isinstance(n, str)}
+                for value, names in pages.items()
+            }
+    return None, {}
+
+
+class InputEncoder:
+    """Role values -> input and reference frames (the inverse mapping, for csv2log and tests)."""
+
+    def __init__(self, config: CanConfig) -> None:
+        self.config = config
+        self._messages: list[tuple[_FrameEncoder, list[SignalMapping], str | None, list[float]]] = []
+        mappings = {**config.inputs, **config.references}
+        by_message: dict[str, list[SignalMapping]] = {}
+        for mapping in mappings.values():
+            by_message.setdefault(mapping.message, []).append(mapping)
+        for name, mapped in by_message.items():
+            message = config.database.get_message_by_name(name)
+            selector, pages = _mux_pages(message)
+            used_pages = sorted(
+                value for value, names in pages.items() if any(m.signal in names for m in mapped)
+            )
+            self._messages.append((_FrameEncoder(message, config.messages[name]), mapped,
+                                   selector, used_pages))
+
+    def periods(self) -> dict[int, float]:
+        """Transmit period [s] per frame ID (GenMsgCycleTime, else the configured period)."""
+        out = {}
+        for encoder, _, _, pages in self._messages:
+            cycle = encoder.message.cycle_time
+            period = cycle / 1000.0 if cycle else encoder.settings.period / max(1, len(pages))
+            out[encoder.message.frame_id] = period
+        return out
+
+    def message_ids(self, *, references: bool) -> list[int]:
+        """Frame IDs of the input messages, and of the reference messages when asked."""
+        ids = []
+        for encoder, mapped, _, _ in self._messages:
+            is_reference = all(m.role in REFERENCE_ROLES for m in mapped)
+            if references or not is_reference:
+                ids.append(encoder.message.frame_id)
+        return ids
+
+    def encode(self, frame_id: int, values: dict[str, float]) -> bytes:
+        """One frame of ``frame_id`` from role values (SI); pages of a multiplexed message
+        alternate from one call to the next."""
+        for encoder, mapped, selector, pages in self._messages:
+            if encoder.message.frame_id != frame_id:
+                continue
+            signals: dict[str, float] = {s.name: 0.0 for s in encoder.message.signals}
+            page_signals: set[str] | None = None
+            if selector is not None:
+                page = pages[encoder.counter_value % len(pages)]
+                signals[selector] = page
+                page_signals = _mux_pages(encoder.message)[1][page]
+                signals = {
+                    name: value for name, value in signals.items()
+                    if name == selector or name in page_signals or not _in_any_page(
+                        encoder.message, name)
+                }
+            for mapping in mapped:
+                if page_signals is not None and mapping.signal not in page_signals:
+                    continue
+                value = values.get(mapping.role, math.nan)
+                if mapping.reverse_signal is not None:
+                    reversing = value < 0.0
+                    signals[mapping.reverse_signal] = float(
+                        mapping.reverse_value if reversing else mapping.forward_value  # type: ignore[arg-type]
+                    )
+                    value = abs(value)
+                signals[mapping.signal] = (value - mapping.offset) / mapping.scale
+            data, _ = encoder.encode(signals)
+            return data
+        raise KeyError(f"no input message with frame ID {frame_id:#x}")
+
+
+def _in_any_page(message: Message, name: str) -> bool:
+    _, pages = _mux_pages(message)
+    return any(name in names for names in pages.values())
+
+
+def role_values(sample: SensorSample, reference: dict[str, float] | None = None) -> dict[str, float]:
+    """Role values from a sensor sample (+ reference), wheel speeds all equal to the speed."""
+    values = {
+        "steering_wheel_angle": sample.steering_wheel_angle,
+        "yaw_rate": sample.yaw_rate,
+        "lateral_acceleration": sample.lateral_acceleration,
+        "longitudinal_acceleration": sample.longitudinal_acceleration,
+        "vehicle_speed": sample.vehicle_speed,
+    }
+    for role in WHEEL_ROLES:
+        values[role] = sample.vehicle_speed
+    if reference:
+        values.update(reference)
+    return values
+
+
+def ids_of(frames: Iterable[tuple[int, bytes]]) -> list[int]:
+    """Frame IDs of (id, data) pairs."""
+    return [frame_id for frame_id, _ in frames]

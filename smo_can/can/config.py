@@ -1,0 +1,342 @@
+"""The CAN configuration: which DBC, which signal carries each input role, E2E settings.
+
+A TOML file (see ``smo_can/data/can_default.toml``)::
+
+    [can]
+    dbc = "smo_can.dbc"          # the car's DBC (relative to this file, or a bundled name)
+    output_dbc = "smo_can.dbc"   # the DBC with SMO_Estimate / SMO_Parameters (default: ours)
+    stale_periods = 4            # a role is stale after this many expected periods
+    max_counter_skips = 2        # alive-counter jumps tolerated (missed frames)
+
+    [messages.SAS_Steering]      # E2E of a message: counter / CRC signal names, data ID, period
+    counter = "AliveCounter"
+    crc = "Checksum"             # CRC-8 SAE J1850 over data ID + payload (smo_can.can.e2e)
+
+    [signals.steering_wheel_angle]   # role -> message + signal, SI = raw * scale + offset
+    message = "SAS_Steering"
+    signal = "SteeringWheelAngle"
+    scale = 0.017453292519943295     # deg -> rad; a negative scale flips the sign convention
+
+Input roles: ``steering_wheel_angle``, ``yaw_rate``, ``lateral_acceleration``,
+``longitudinal_acceleration``, and ``vehicle_speed`` or the rear wheel speeds
+``wheel_speed_rear_left`` + ``wheel_speed_rear_right`` (their mean; fronts optional).
+``[reference.*]`` maps the optional reference sensor (lateral_velocity,
+body_slip_angle, rear_slip_angle, bank_angle), never used by the observer.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cantools
+from cantools.database.can import Database, Message
+from cantools.database.errors import Error as CantoolsError
+
+from smo_can.errors import ConfigError
+
+SENSOR_ROLES = (
+    "steering_wheel_angle",
+    "yaw_rate",
+    "lateral_acceleration",
+    "longitudinal_acceleration",
+    "vehicle_speed",
+)
+"""Roles the estimator needs, in SensorSample order."""
+WHEEL_ROLES = (
+    "wheel_speed_front_left",
+    "wheel_speed_front_right",
+    "wheel_speed_rear_left",
+    "wheel_speed_rear_right",
+)
+"""Alternative to vehicle_speed: the rear two are required, the fronts are optional."""
+REFERENCE_ROLES = ("lateral_velocity", "body_slip_angle", "rear_slip_angle", "bank_angle")
+ROLE_UNITS = {
+    "steering_wheel_angle": "rad",
+    "yaw_rate": "rad/s",
+    "lateral_acceleration": "m/s^2",
+    "longitudinal_acceleration": "m/s^2",
+    "vehicle_speed": "m/s",
+    "lateral_velocity": "m/s",
+    "body_slip_angle": "rad",
+    "rear_slip_angle": "rad",
+    "bank_angle": "rad",
+    **{role: "m/s" for role in WHEEL_ROLES},
+}
+OUTPUT_MESSAGES = ("SMO_Estimate", "SMO_Parameters")
+
+_SIGNAL_KEYS = {
+    "message", "signal", "scale", "offset", "reverse_signal", "reverse_value", "forward_value",
+}
+_MESSAGE_KEYS = {"counter", "crc", "data_id", "period"}
+_CAN_KEYS = {"dbc", "output_dbc", "stale_periods", "max_counter_skips"}
+
+
+@dataclass(frozen=True)
+class SignalMapping:
+    """One role: ``SI = raw * scale + offset`` from ``message.signal``."""
+
+    role: str
+    message: str
+    signal: str
+    scale: float
+    offset: float
+    reverse_signal: str | None = None
+    """A signal that, when equal to ``reverse_value``, negates the value (driving direction)."""
+    reverse_value: float | None = None
+    forward_value: float | None = None
+    """What ``reverse_signal`` carries when not reversing (used when encoding)."""
+
+
+@dataclass(frozen=True)
+class MessageSettings:
+    """Timing and E2E of one message."""
+
+    name: str
+    frame_id: int
+    period: float
+    """Expected period [s] (from GenMsgCycleTime unless configured)."""
+    counter: str | None = None
+    crc: str | None = None
+    data_id: int = 0
+
+
+@dataclass(frozen=True)
+class CanConfig:
+    """A validated CAN configuration with its DBC databases loaded (codecs compiled once)."""
+
+    source: str
+    dbc_path: Path
+    output_dbc_path: Path
+    database: Database
+    output_database: Database
+    inputs: dict[str, SignalMapping]
+    references: dict[str, SignalMapping]
+    messages: dict[str, MessageSettings]
+    """Settings of every input and reference message, by name."""
+    output_messages: dict[str, MessageSettings]
+    stale_periods: float
+    max_counter_skips: int
+
+    @property
+    def uses_wheel_speeds(self) -> bool:
+        """True when the speed is the mean of the rear wheel speeds."""
+        return "vehicle_speed" not in self.inputs
+
+
+def bundled_dbc_directory() -> Path:
+    """Where the project's own DBC files are (source tree, or installed data files)."""
+    candidates = [
+        Path(__file__).resolve().parents[2] / "dbc",
+        Path(sys.prefix) / "share" / "smo-can" / "dbc",
+    ]
+    for candidate in candidates:
+        if (candidate / "smo_can.dbc").exists():
+            return candidate
+    raise ConfigError(
+        "cannot find the bundled dbc/smo_can.dbc (looked in "
+        + ", ".join(str(c) for c in candidates) + ")"
+    )
+
+
+def _resolve_dbc(name: str, base: Path) -> Path:
+    path = Path(name)
+    if not path.is_absolute():
+        local = base / path
+        path = local if local.exists() else bundled_dbc_directory() / path
+    if not path.exists():
+        raise ConfigError(f"DBC file {name!r} not found (looked beside the config and in dbc/)")
+    return path
+
+
+def _load_dbc(path: Path) -> Database:
+    try:
+        database = cantools.database.load_file(str(path), strict=True)
+    except (OSError, CantoolsError, ValueError) as exc:
+        raise ConfigError(f"{path}: cannot load DBC: {exc}") from None
+    if not isinstance(database, Database):
+        raise ConfigError(f"{path}: not a CAN database")
+    return database
+
+
+def _message(database: Database, name: object, where: str, dbc: Path) -> Message:
+    if not isinstance(name, str):
+        raise ConfigError(f"{where}: message must be a string naming a message of {dbc.name}")
+    try:
+        return database.get_message_by_name(name)
+    except KeyError:
+        known = ", ".join(sorted(m.name for m in database.messages))
+        raise ConfigError(f"{where}: no message {name!r} in {dbc.name}; it has: {known}") from None
+
+
+def _signal_name(message: Message, name: object, where: str) -> str:
+    names = [s.name for s in message.signals]
+    if not isinstance(name, str) or name not in names:
+        raise ConfigError(
+            f"{where}: no signal {name!r} in message {message.name}; it has: {', '.join(names)}"
+        )
+    return name
+
+
+def _number(table: Mapping[str, Any], key: str, default: float, where: str, unit: str) -> float:
+    value = table.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ConfigError(f"{where}: {key} = {value!r}: expected a finite number ({unit})")
+    return float(value)
+
+
+def _mapping(role: str, table: object, database: Database, dbc: Path, section: str) -> SignalMapping:
+    where = f"[{section}.{role}]"
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{where} must be a table with message and signal")
+    unknown = sorted(set(table) - _SIGNAL_KEYS)
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {', '.join(unknown)}; expected: "
+                          f"{', '.join(sorted(_SIGNAL_KEYS))}")
+    message = _message(database, table.get("message"), where, dbc)
+    signal = _signal_name(message, table.get("signal"), where)
+    unit = ROLE_UNITS[role]
+    scale = _number(table, "scale", 1.0, where, f"{unit} per DBC unit")
+    if scale == 0.0:
+        raise ConfigError(f"{where}: scale must not be 0")
+    reverse_signal = table.get("reverse_signal")
+    if reverse_signal is not None:
+        reverse_signal = _signal_name(message, reverse_signal, where)
+        if "reverse_value" not in table:
+            raise ConfigError(f"{where}: reverse_signal needs reverse_value")
+    return SignalMapping(
+        role, message.name, signal, scale, _number(table, "offset", 0.0, where, unit),
+        reverse_signal,
+        _number(table, "reverse_value", 0.0, where, "raw value") if reverse_signal else None,
+        _number(table, "forward_value", 1.0, where, "raw value") if reverse_signal else None,
+    )
+
+
+def _settings(
+    message: Message, table: Mapping[str, Any], where: str
+) -> MessageSettings:
+    unknown = sorted(set(table) - _MESSAGE_KEYS)
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {', '.join(unknown)}; expected: "
+                          f"{', '.join(sorted(_MESSAGE_KEYS))}")
+    cycle = message.cycle_time
+    if "period" in table:
+        period = _number(table, "period", 0.0, where, "s")
+    elif cycle:
+        period = cycle / 1000.0
+    else:
+        raise ConfigError(f"{where}: {message.name} has no GenMsgCycleTime; give period [s]")
+    if period <= 0.0:
+        raise ConfigError(f"{where}: period = {period}: expected a positive number of seconds")
+    counter = table.get("counter")
+    if counter is not None:
+        counter = _signal_name(message, counter, where)
+    crc = table.get("crc")
+    if crc is not None:
+        crc = _signal_name(message, crc, where)
+        signal = message.get_signal_by_name(crc)
+        whole_byte_start = 0 if signal.byte_order == "little_endian" else 7
+        if signal.length != 8 or signal.start % 8 != whole_byte_start:
+            raise ConfigError(f"{where}: CRC signal {crc} must be one whole byte")
+    data_id = table.get("data_id", message.frame_id)
+    if isinstance(data_id, bool) or not isinstance(data_id, int) or not 0 <= data_id <= 0xFFFF:
+        raise ConfigError(f"{where}: data_id = {data_id!r}: expected an integer 0..65535")
+    return MessageSettings(message.name, message.frame_id, period, counter, crc, data_id)
+
+
+def parse_can_config(document: Mapping[str, Any], source: str, base: Path) -> CanConfig:
+    """Validate a parsed CAN TOML document; DBC paths are relative to ``base``."""
+    unknown = sorted(set(document) - {"can", "messages", "signals", "reference"})
+    if unknown:
+        raise ConfigError(f"{source}: unknown table(s) {', '.join(unknown)}; expected: "
+                          "can, messages, signals, reference")
+    can_table = document.get("can", {})
+    unknown = sorted(set(can_table) - _CAN_KEYS)
+    if unknown:
+        raise ConfigError(f"{source}: [can] unknown key(s) {', '.join(unknown)}; expected: "
+                          f"{', '.join(sorted(_CAN_KEYS))}")
+    dbc_path = _resolve_dbc(str(can_table.get("dbc", "smo_can.dbc")), base)
+    output_dbc_path = _resolve_dbc(str(can_table.get("output_dbc", "smo_can.dbc")), base)
+    database = _load_dbc(dbc_path)
+    output_database = database if output_dbc_path == dbc_path else _load_dbc(output_dbc_path)
+
+    signals = document.get("signals", {})
+    allowed = set(SENSOR_ROLES) | set(WHEEL_ROLES)
+    unknown = sorted(set(signals) - allowed)
+    if unknown:
+        raise ConfigError(f"{source}: unknown role(s) {', '.join(unknown)} in [signals]; "
+                          f"roles: {', '.join(SENSOR_ROLES + WHEEL_ROLES)}")
+    inputs = {role: _mapping(role, table, database, dbc_path, "signals")
+              for role, table in signals.items()}
+    needed = [r for r in SENSOR_ROLES if r != "vehicle_speed" and r not in inputs]
+    if "vehicle_speed" not in inputs and not {
+        "wheel_speed_rear_left", "wheel_speed_rear_right"
+    } <= set(inputs):
+        needed.append("vehicle_speed (or wheel_speed_rear_left + wheel_speed_rear_right)")
+    if needed:
+        raise ConfigError(f"{source}: role(s) not mapped in [signals]: {', '.join(needed)}")
+
+    reference_table = document.get("reference", {})
+    unknown = sorted(set(reference_table) - set(REFERENCE_ROLES))
+    if unknown:
+        raise ConfigError(f"{source}: unknown reference role(s) {', '.join(unknown)}; roles: "
+                          f"{', '.join(REFERENCE_ROLES)}")
+    references = {role: _mapping(role, table, database, dbc_path, "reference")
+                  for role, table in reference_table.items()}
+
+    message_tables = document.get("messages", {})
+    used = {m.message for m in inputs.values()} | {m.message for m in references.values()}
+    for name in message_tables:
+        if name not in used:
+            _message(database, name, f"[messages.{name}]", dbc_path)  # names what exists
+            raise ConfigError(f"{source}: [messages.{name}] is not used by any mapped role")
+    messages = {
+        name: _settings(database.get_message_by_name(name), message_tables.get(name, {}),
+                        f"[messages.{name}]")
+        for name in sorted(used)
+    }
+    output_messages = {}
+    for name in OUTPUT_MESSAGES:
+        message = _message(output_database, name, "[can] output_dbc", output_dbc_path)
+        output_messages[name] = _settings(
+            message, {"counter": "AliveCounter", "crc": "Checksum"}, f"output {name}"
+        )
+    stale = _number(can_table, "stale_periods", 4.0, "[can]", "periods")
+    skips = can_table.get("max_counter_skips", 2)
+    if stale < 1.0:
+        raise ConfigError(f"{source}: [can] stale_periods = {stale}: expected >= 1")
+    if isinstance(skips, bool) or not isinstance(skips, int) or skips < 0:
+        raise ConfigError(f"{source}: [can] max_counter_skips = {skips!r}: expected an integer >= 0")
+    return CanConfig(source, dbc_path, output_dbc_path, database, output_database, inputs,
+                     references, messages, output_messages, stale, skips)
+
+
+def load_can_config(path: str | Path) -> CanConfig:
+    """Read and validate a CAN configuration TOML."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: CAN config file not found") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read CAN config: {exc.strerror}") from None
+    try:
+        document = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    return parse_can_config(document, str(path), path.parent)
+
+
+def default_can_config_path() -> Path:
+    """The configuration for the project's own DBC."""
+    return bundled_dbc_directory() / "smo_can.toml"
+
+
+def load_default_can_config() -> CanConfig:
+    """The default configuration (dbc/smo_can.toml for dbc/smo_can.dbc)."""
+    return load_can_config(default_can_config_path())

@@ -1,0 +1,113 @@
+"""Between drives and logs: a drive CSV as input frames (csv2log), output frames as estimates."""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+
+import can
+import numpy as np
+
+from smo_can.can.codec import InputEncoder, role_values
+from smo_can.can.config import CanConfig
+from smo_can.can.e2e import frame_checksum
+from smo_can.drive import Drive
+from smo_can.estimate import SensorSample
+from smo_can.evaluate import EstimateTrace
+
+_RADIANS = math.pi / 180.0
+
+
+def frames_from_drive(drive: Drive, config: CanConfig, *, references: bool = True
+                      ) -> Iterator[tuple[float, int, bytes]]:
+    """(time [s], ID, data) of every input (and reference) frame, in time order.
+
+    Each message is sent at its own cycle time from the drive's first row on,
+    with the latest row at or before the send time (sample and hold), alive
+    counters and checksums. Reference frames need every mapped reference role
+    among the drive's columns.
+    """
+    encoder = InputEncoder(config)
+    with_references = references and all(role in drive.reference for role in config.references)
+    ids = encoder.message_ids(references=with_references)
+    periods = encoder.periods()
+    start, end = float(drive.time[0]), float(drive.time[-1])
+    heap = [(start + 0.0001 * k, k, frame_id) for k, frame_id in enumerate(ids)]
+    heapq.heapify(heap)
+    times = drive.time
+    while heap:
+        t, k, frame_id = heapq.heappop(heap)
+        if t > end:
+            continue
+        row = int(np.searchsorted(times, t, side="right")) - 1
+        sample = SensorSample(
+            float(drive.steering_wheel_angle[row]), float(drive.yaw_rate[row]),
+            float(drive.lateral_acceleration[row]), float(drive.longitudinal_acceleration[row]),
+            float(drive.vehicle_speed[row]),
+        )
+        reference = (
+            {role: float(drive.reference[role][row]) for role in config.references}
+            if with_references else None
+        )
+        yield t, frame_id, encoder.encode(frame_id, role_values(sample, reference))
+        heapq.heappush(heap, (t + periods[frame_id], k, frame_id))
+
+
+@dataclass
+class DecodedEstimates:
+    """Estimates decoded from SMO_Estimate frames (parameters from the latest SMO_Parameters)."""
+
+    trace: EstimateTrace
+    rejected: int
+    """Output frames whose checksum or length was wrong."""
+
+
+def estimates_from_frames(messages: Iterable[can.Message], config: CanConfig) -> DecodedEstimates:
+    """Decode the observer's output frames of a capture into estimate rows (SI)."""
+    database = config.output_database
+    estimate = config.output_messages["SMO_Estimate"]
+    parameters = config.output_messages["SMO_Parameters"]
+    estimate_message = database.get_message_by_name(estimate.name)
+    parameters_message = database.get_message_by_name(parameters.name)
+    estimate_crc = estimate_message.get_signal_by_name("Checksum").start // 8
+    parameters_crc = parameters_message.get_signal_by_name("Checksum").start // 8
+    rows: list[tuple[float, ...]] = []
+    latest = (math.nan, math.nan, math.nan, math.nan)
+    rejected = 0
+    for message in messages:
+        data = bytes(message.data)
+        if message.arbitration_id == parameters.frame_id:
+            if len(data) != parameters_message.length or frame_checksum(
+                parameters.data_id, data, parameters_crc) != data[parameters_crc]:
+                rejected += 1
+                continue
+            p = parameters_message.decode_simple(data, decode_choices=False)
+            latest = (float(p["FrontCorneringStiffness"]), float(p["RearCorneringStiffness"]),  # type: ignore[arg-type]
+                      float(p["LateralAccelerationBias"]), float(p["BankAngle"]) * _RADIANS)  # type: ignore[arg-type]
+        elif message.arbitration_id == estimate.frame_id:
+            if len(data) != estimate_message.length or frame_checksum(
+                estimate.data_id, data, estimate_crc) != data[estimate_crc]:
+                rejected += 1
+                continue
+            e = estimate_message.decode_simple(data, decode_choices=False)
+            rows.append((message.timestamp, float(e["LateralVelocity"]),  # type: ignore[arg-type]
+                         float(e["BodySlipAngle"]) * _RADIANS,  # type: ignore[arg-type]
+                         float(e["RearSlipAngle"]) * _RADIANS, *latest,  # type: ignore[arg-type]
+                         float(e["EstimateValid"])))  # type: ignore[arg-type]
+    table = np.asarray(rows, dtype=np.float64).reshape(len(rows), 9)
+    nan = np.full(len(rows), np.nan)
+    columns = {
+        "lateral_velocity": table[:, 1],
+        "body_slip_angle": table[:, 2],
+        "rear_slip_angle": table[:, 3],
+        "front_slip_angle": nan,
+        "front_cornering_stiffness": table[:, 4],
+        "rear_cornering_stiffness": table[:, 5],
+        "virtual_lateral_velocity": nan,
+        "lateral_acceleration_bias": table[:, 6],
+        "bank_angle": table[:, 7],
+    }
+    return DecodedEstimates(EstimateTrace(table[:, 0], columns, table[:, 8]), rejected)
+

@@ -1,0 +1,129 @@
+"""The tick: what the daemon's loop and the offline replay both run (pure, no bus, no clock).
+
+``receive()`` feeds frames into the decoder's cache; ``tick(now)`` steps the
+estimator with the real elapsed time and returns the output frames that are
+due. A stale or failing input role keeps the output frames coming, flagged
+invalid with the last values held.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from smo_can.can.codec import InputDecoder, OutputEncoder
+from smo_can.can.config import CanConfig
+from smo_can.estimate import Estimate, Estimator, SensorSample
+
+_NAN_SAMPLE = SensorSample(math.nan, math.nan, math.nan, math.nan, math.nan)
+
+
+@dataclass(slots=True)
+class TickOutput:
+    """What one tick produced."""
+
+    time: float
+    """Tick time [s] on the frames' clock."""
+    estimate: Estimate
+    frames: list[tuple[int, bytes]]
+    """Output frames due at this tick: (arbitration ID, data)."""
+    input_fault: bool
+    """True when an input role was stale or never received."""
+    valid: bool
+    """The EstimateValid bit sent (estimate valid and inputs OK)."""
+    sample: SensorSample
+    """The decoded inputs used (NaN where stale)."""
+
+
+@dataclass
+class TickCounters:
+    """What the tick processor has seen."""
+
+    ticks: int = 0
+    estimator_steps: int = 0
+    input_fault_ticks: int = 0
+    error_frames: int = 0
+    remote_frames: int = 0
+    frames_out: int = 0
+
+
+class TickProcessor:
+    """Decoder + estimator + encoder, advanced by ``receive`` and ``tick``."""
+
+    def __init__(
+        self, config: CanConfig, estimator: Estimator, *, rate: float, minimum_speed: float
+    ) -> None:
+        if not rate > 0.0:
+            raise ValueError(f"loop rate must be positive, got {rate} Hz")
+        self.config = config
+        self.estimator = estimator
+        self.period = 1.0 / rate
+        self.minimum_speed = minimum_speed
+        self.decoder = InputDecoder(config)
+        self.encoder = OutputEncoder(config)
+        self.counters = TickCounters()
+        self._last_tick: float | None = None
+        self._last_step: float | None = None
+        self._next_estimate = -math.inf
+        self._next_parameters = -math.inf
+
+    def receive(
+        self, arbitration_id: int, data: bytes | bytearray, timestamp: float,
+        *, is_error_frame: bool = False, is_remote_frame: bool = False,
+    ) -> bool:
+        """One received frame; True when it updated the input cache."""
+        if is_error_frame:
+            self.counters.error_frames += 1
+            return False
+        if is_remote_frame:
+            self.counters.remote_frames += 1
+            return False
+        return self.decoder.decode(arbitration_id, data, timestamp)
+
+    def _due(self, now: float, next_due: float, period: float) -> tuple[bool, float]:
+        half_tick = 0.5 * self.period
+        if now + half_tick < next_due:
+            return False, next_due
+        # on time: keep the grid; after a gap: restart from now (never a burst)
+        return True, next_due + period if now - next_due < period else now + period
+
+    def tick(self, now: float) -> TickOutput:
+        """Run one tick at time ``now`` [s] (the frames' clock)."""
+        counters = self.counters
+        counters.ticks += 1
+        self._last_tick = now
+        decoder = self.decoder
+        fresh = decoder.inputs_fresh(now)
+        sample = decoder.sample() if fresh else _NAN_SAMPLE
+        dt = self.period if self._last_step is None else now - self._last_step
+        if fresh:  # every input received within its staleness limit, so finite
+            estimate = self.estimator.step(sample, dt)
+            self._last_step = now
+            counters.estimator_steps += 1
+            input_fault = False
+        else:
+            estimate = self.estimator.step(_NAN_SAMPLE, dt)  # holds the last values, invalid
+            input_fault = True
+            counters.input_fault_ticks += 1
+        speed = sample.vehicle_speed
+        below = math.isfinite(speed) and speed < self.minimum_speed
+        frames: list[tuple[int, bytes]] = []
+        encoder = self.encoder
+        due, self._next_estimate = self._due(now, self._next_estimate, encoder.estimate_period)
+        valid = estimate.valid and not input_fault
+        if due:
+            frames.append(encoder.estimate_frame(estimate, input_fault, below))
+        due, self._next_parameters = self._due(now, self._next_parameters,
+                                               encoder.parameters_period)
+        if due:
+            frames.append(encoder.parameters_frame(estimate, valid))
+        counters.frames_out += len(frames)
+        return TickOutput(now, estimate, frames, input_fault, valid, sample)
+
+    def final_frames(self) -> list[tuple[int, bytes]]:
+        """The frames to send when stopping: the last values flagged invalid."""
+        estimate = self.estimator.step(_NAN_SAMPLE, self.period)
+        return [
+            self.encoder.estimate_frame(estimate, True, False),
+            self.encoder.parameters_frame(estimate, False),
+        ]
