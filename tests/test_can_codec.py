@@ -1,0 +1,240 @@
+"""Frame codecs: every bad-frame class rejected and counted, fuzzing, outputs, mapping equivalence."""
+
+import math
+import struct
+from pathlib import Path
+
+import cantools
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from smo_can.can.codec import REJECT_CLASSES, InputDecoder, InputEncoder, OutputEncoder, role_values
+from smo_can.can.config import load_can_config, load_default_can_config
+from smo_can.can.e2e import frame_checksum
+from smo_can.can.layout import LittleEndianLayout
+from smo_can.estimate import Estimate, SensorSample
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = load_default_can_config()
+OTHER = load_can_config(ROOT / "dbc" / "examples" / "other_layout.toml")
+SAMPLE = SensorSample(0.52, -0.21, 3.4, -1.2, 17.5)
+REFERENCE = {"lateral_velocity": -0.4, "body_slip_angle": -0.02, "rear_slip_angle": -0.05,
+             "bank_angle": 0.03}
+ID = {name: m.frame_id for name, m in CONFIG.messages.items()}
+
+
+def fed(config=CONFIG, rounds: int = 2) -> tuple[InputDecoder, InputEncoder]:
+    decoder, encoder = InputDecoder(config), InputEncoder(config)
+    values = role_values(SAMPLE, REFERENCE)
+    for k in range(rounds):
+        for frame_id in encoder.message_ids(references=True):
+            assert decoder.decode(frame_id, encoder.encode(frame_id, values), 0.01 * k)
+    return decoder, encoder
+
+
+def test_decoded_values_are_si_within_quantization() -> None:
+    decoder, _ = fed()
+    s = decoder.sample()
+    assert s.steering_wheel_angle == pytest.approx(SAMPLE.steering_wheel_angle, abs=math.radians(0.05))
+    assert s.yaw_rate == pytest.approx(SAMPLE.yaw_rate, abs=math.radians(0.0025))
+    assert s.lateral_acceleration == pytest.approx(SAMPLE.lateral_acceleration, abs=0.0005)
+    assert s.vehicle_speed == pytest.approx(SAMPLE.vehicle_speed, abs=0.01 / 3.6)
+    for role, value in decoder.reference().items():
+        assert value == pytest.approx(REFERENCE[role], abs=math.radians(0.005) + 0.0005)
+    assert decoder.counters.rejected == 0
+
+
+def test_the_second_mapping_decodes_the_same_physical_values() -> None:
+    default, _ = fed(CONFIG)
+    other, _ = fed(OTHER, rounds=4)  # two pages of the multiplexed message, twice
+    a, b = default.sample(), other.sample()
+    assert b.steering_wheel_angle == pytest.approx(a.steering_wheel_angle, abs=math.radians(0.1))
+    assert b.yaw_rate == pytest.approx(a.yaw_rate, abs=math.radians(0.01))
+    assert b.lateral_acceleration == pytest.approx(a.lateral_acceleration, abs=0.002)
+    assert b.longitudinal_acceleration == pytest.approx(a.longitudinal_acceleration, abs=0.002)
+    assert b.vehicle_speed == pytest.approx(a.vehicle_speed, abs=0.01)
+    # the raw signals really use the other conventions
+    message = OTHER.database.get_message_by_name("STEER_ANGLE")
+    raw = message.decode(InputEncoder(OTHER).encode(message.frame_id, role_values(SAMPLE)))
+    assert raw["STEER_ANGLE_CW"] == pytest.approx(-math.degrees(SAMPLE.steering_wheel_angle), abs=0.07)
+
+
+def good_frame(name: str, counter: int = 2) -> bytearray:
+    message = CONFIG.database.get_message_by_name(name)
+    values = {s.name: 0.0 for s in message.signals}
+    values["AliveCounter"] = counter
+    data = bytearray(message.encode(values))
+    data[7] = frame_checksum(message.frame_id, data, 7)
+    return data
+
+
+def corrupt(kind: str) -> tuple[int, bytes]:
+    """A YRS_Inertial frame that is wrong in exactly one way (the counter continues from 1)."""
+    message = CONFIG.database.get_message_by_name("YRS_Inertial")
+    if kind == "dlc":
+        return message.frame_id, bytes(good_frame("YRS_Inertial")[:6])
+    if kind == "crc":
+        data = good_frame("YRS_Inertial")
+        data[7] ^= 0x01
+        return message.frame_id, bytes(data)
+    if kind == "counter":
+        return message.frame_id, bytes(good_frame("YRS_Inertial", counter=9))
+    if kind == "range":
+        word = int.from_bytes(good_frame("YRS_Inertial"), "little") | (0x7FFF << 16)  # +32.767 m/s^2
+        data = bytearray(word.to_bytes(8, "little"))
+        data[7] = frame_checksum(message.frame_id, data, 7)
+        return message.frame_id, bytes(data)
+    raise AssertionError(kind)
+
+
+@pytest.mark.parametrize("kind", ["dlc", "crc", "counter", "range"])
+def test_each_bad_frame_class_is_rejected_counted_and_changes_nothing(kind: str) -> None:
+    decoder = InputDecoder(CONFIG)
+    assert decoder.decode(ID["YRS_Inertial"], bytes(good_frame("YRS_Inertial", counter=1)), 1.0)
+    before = (list(decoder.values), list(decoder.updated))
+    frame_id, data = corrupt(kind)
+    assert not decoder.decode(frame_id, data, 2.0)
+    assert (decoder.values, decoder.updated) == before
+    assert decoder.counters.rejects[kind] == 1
+    assert decoder.counters.rejected == 1
+
+
+FLOAT_DBC = """VERSION ""
+NS_ :
+BS_:
+BU_: A
+BO_ 16 FLOATS: 8 A
+ SG_ Value : 0|32@1- (1,0) [-100|100] "m/s^2" A
+ SG_ Other : 32|32@1- (1,0) [-100|100] "" A
+BA_DEF_ BO_ "GenMsgCycleTime" INT 0 65535;
+BA_ "GenMsgCycleTime" BO_ 16 10;
+SIG_VALTYPE_ 16 Value : 1;
+SIG_VALTYPE_ 16 Other : 1;
+"""
+
+
+def test_nan_in_a_float_signal_and_a_bad_multiplexer_are_rejected(tmp_path: Path) -> None:
+    (tmp_path / "f.dbc").write_text(FLOAT_DBC)
+    mapping = "".join(
+        f'[signals.{role}]\nmessage = "FLOATS"\nsignal = "Value"\n'
+        for role in ("steering_wheel_angle", "yaw_rate", "lateral_acceleration",
+                     "longitudinal_acceleration", "vehicle_speed")
+    )
+    (tmp_path / "f.toml").write_text('[can]\ndbc = "f.dbc"\n' + mapping)
+    decoder = InputDecoder(load_can_config(tmp_path / "f.toml"))
+    assert decoder.decode(16, struct.pack("<ff", 1.5, 0.0), 0.0)
+    assert not decoder.decode(16, struct.pack("<ff", math.nan, 0.0), 0.1)
+    assert not decoder.decode(16, struct.pack("<ff", math.inf, 0.0), 0.1)
+    assert decoder.counters.rejects["nan"] == 2
+    assert decoder.sample().yaw_rate == 1.5
+    other = InputDecoder(OTHER)
+    page3 = bytearray([0xC0, 0, 0, 0, 0, 0, 0, 0])  # multiplexer value 3 does not exist
+    page3[7] = frame_checksum(0x91, page3, 7)
+    assert not other.decode(0x91, bytes(page3), 0.0)
+    assert other.counters.rejects["decode"] == 1
+
+
+def test_unknown_ids_are_ignored_not_rejected() -> None:
+    decoder = InputDecoder(CONFIG)
+    assert not decoder.decode(0x7FF, b"\x00" * 8, 0.0)
+    assert decoder.counters.ignored == 1
+    assert decoder.counters.rejected == 0
+
+
+def test_staleness_follows_each_message_period() -> None:
+    decoder, _ = fed()
+    last = 0.01
+    assert decoder.inputs_fresh(last + 0.039)  # 4 periods of 10 ms
+    assert decoder.stale_roles(last + 0.05) == [
+        "steering_wheel_angle", "yaw_rate", "lateral_acceleration", "longitudinal_acceleration"
+    ]
+    assert not decoder.inputs_fresh(last + 0.05)
+    assert decoder.stale_roles(last + 0.079) == decoder.stale_roles(last + 0.05)  # speed: 20 ms
+    assert "vehicle_speed" in decoder.stale_roles(last + 0.081)
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    frame_id=st.one_of(st.sampled_from([*sorted(ID.values()), 0x91, 0x25, 0x1D0]),
+                       st.integers(0, 0x7FF)),
+    data=st.binary(min_size=0, max_size=8),
+    use_other=st.booleans(),
+)
+def test_fuzzed_frames_never_raise_and_never_store_non_finite_values(
+    frame_id: int, data: bytes, use_other: bool
+) -> None:
+    decoder = InputDecoder(OTHER if use_other else CONFIG)
+    decoder.decode(frame_id, data, 0.0)
+    assert all(math.isnan(v) or math.isfinite(v) for v in decoder.values)
+    counters = decoder.counters
+    assert counters.accepted + counters.rejected + counters.ignored == 1
+    assert set(counters.rejects) == set(REJECT_CLASSES)
+
+
+def estimate(**changes: float) -> Estimate:
+    base = dict(lateral_velocity=-0.8, yaw_rate=0.3, body_slip_angle=-0.05, rear_slip_angle=-0.08,
+                front_slip_angle=0.02, front_cornering_stiffness=90000.0,
+                rear_cornering_stiffness=120000.0, virtual_lateral_velocity=-0.8,
+                lateral_acceleration_bias=0.12, bank_angle=0.012, valid=True)
+    base.update(changes)
+    return Estimate(**base)  # type: ignore[arg-type]
+
+
+def decode_output(frame_id: int, data: bytes) -> dict[str, float]:
+    database = cantools.database.load_file(str(ROOT / "dbc" / "smo_can.dbc"))
+    message = database.get_message_by_frame_id(frame_id)
+    assert data[7] == frame_checksum(frame_id, data, 7)
+    return message.decode(data, decode_choices=False)
+
+
+def test_output_frames_carry_values_counter_and_checksum() -> None:
+    encoder = OutputEncoder(CONFIG)
+    counters = []
+    for _ in range(18):
+        frame_id, data = encoder.estimate_frame(estimate(), False, False)
+        decoded = decode_output(frame_id, data)
+        counters.append(decoded["AliveCounter"])
+    assert counters == [*range(16), 0, 1]
+    assert decoded["LateralVelocity"] == pytest.approx(-0.8)
+    assert decoded["RearSlipAngle"] == pytest.approx(math.degrees(-0.08), abs=0.005)
+    assert (decoded["EstimateValid"], decoded["OutputClamped"], decoded["InputFault"]) == (1, 0, 0)
+    frame_id, data = encoder.parameters_frame(estimate(), True)
+    decoded = decode_output(frame_id, data)
+    assert decoded["FrontCorneringStiffness"] == 90000
+    assert decoded["LateralAccelerationBias"] == pytest.approx(0.12, abs=0.001)
+    assert decoded["BankAngle"] == pytest.approx(math.degrees(0.012), abs=0.05)
+
+
+def test_out_of_range_is_clamped_and_flagged_and_nan_never_reaches_the_bus() -> None:
+    encoder = OutputEncoder(CONFIG)
+    decoded = decode_output(*encoder.estimate_frame(estimate(lateral_velocity=55.0), False, False))
+    assert decoded["LateralVelocity"] == pytest.approx(30.0, abs=0.002)
+    assert decoded["OutputClamped"] == 1
+    assert decoded["EstimateValid"] == 1
+    decoded = decode_output(*encoder.estimate_frame(
+        estimate(lateral_velocity=math.nan, rear_slip_angle=math.inf), False, False))
+    assert decoded["LateralVelocity"] == 0.0
+    assert decoded["EstimateValid"] == 0
+    assert decoded["OutputClamped"] == 1
+    decoded = decode_output(*encoder.parameters_frame(
+        estimate(front_cornering_stiffness=math.nan, lateral_acceleration_bias=-9.0), True))
+    assert decoded["FrontCorneringStiffness"] == 0
+    assert decoded["LateralAccelerationBias"] == pytest.approx(-2.0, abs=0.002)
+    decoded = decode_output(*encoder.estimate_frame(estimate(), True, True))
+    assert (decoded["EstimateValid"], decoded["InputFault"], decoded["BelowMinimumSpeed"]) == (0, 1, 1)
+
+
+def test_fast_layout_matches_cantools_bit_for_bit() -> None:
+    rng = np.random.default_rng(3)
+    for message in CONFIG.database.messages:
+        layout = LittleEndianLayout(message)
+        for _ in range(300):
+            values = {s.name: float(rng.uniform(s.minimum, s.maximum)) for s in message.signals}
+            assert bytes(layout.pack(values)) == message.encode(values, strict=False)
+            data = message.encode(values, strict=False)
+            word = int.from_bytes(data, "little")
+            for name, value in message.decode(data, decode_choices=False).items():
+                assert layout.fields[name].extract(word) == pytest.approx(value, abs=1e-9)
+    assert not LittleEndianLayout.supports(OTHER.database.get_message_by_name("CHASSIS_SENSORS"))

@@ -1,0 +1,62 @@
+"""CAN configuration: the shipped configs load; mapping errors list what exists."""
+
+from pathlib import Path
+
+import pytest
+
+from smo_can.can.config import load_can_config, load_default_can_config
+from smo_can.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT = (ROOT / "dbc" / "smo_can.toml").read_text()
+
+
+def test_shipped_configs_load() -> None:
+    default = load_default_can_config()
+    assert default.messages["SAS_Steering"].period == 0.01  # from GenMsgCycleTime
+    assert default.messages["YRS_Inertial"].crc == "Checksum"
+    assert not default.uses_wheel_speeds
+    other = load_can_config(ROOT / "dbc" / "examples" / "other_layout.toml")
+    assert other.uses_wheel_speeds
+    assert other.messages["STEER_ANGLE"].data_id == 0x1234
+    assert other.output_messages["SMO_Estimate"].frame_id == 0x300
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    (tmp_path / "smo_can.dbc").write_text((ROOT / "dbc" / "smo_can.dbc").read_text())
+    path = tmp_path / "c.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "pattern"),
+    [
+        ('message = "SAS_Steering"', 'message = "SAS_Steer"',
+         r"no message 'SAS_Steer' in smo_can.dbc; it has: .*SAS_Steering"),
+        ('signal = "SteeringWheelAngle"', 'signal = "SWA"',
+         r"no signal 'SWA' in message SAS_Steering; it has: SteeringWheelAngle, SteeringWheelRate"),
+        ('[signals.yaw_rate]\nmessage = "YRS_Inertial"\nsignal = "YawRate"\n'
+         "scale = 0.017453292519943295   # deg/s -> rad/s\n", "",
+         r"role\(s\) not mapped in \[signals\]: yaw_rate"),
+        ("[signals.vehicle_speed]", "[signals.vehicle_sped]", r"unknown role\(s\) vehicle_sped"),
+        ('crc = "Checksum"          #', 'crc = "AliveCounter"  #', "must be one whole byte"),
+        ("stale_periods = 4 ", "stale_periods = 0 ", "stale_periods = 0.0: expected >= 1"),
+        ('dbc = "smo_can.dbc"', 'dbc = "missing.dbc"', "DBC file 'missing.dbc' not found"),
+        ("scale = 0.2777777777777778", 'scale = "kmh"', r"scale = 'kmh': expected a finite"),
+    ],
+)
+def test_mapping_errors_name_what_exists(tmp_path: Path, old: str, new: str, pattern: str) -> None:
+    assert old in DEFAULT
+    with pytest.raises(ConfigError, match=pattern):
+        load_can_config(write(tmp_path, DEFAULT.replace(old, new, 1)))
+
+
+def test_missing_and_malformed_files(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="CAN config file not found"):
+        load_can_config(tmp_path / "none.toml")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_can_config(write(tmp_path, "[can\n"))
+    (tmp_path / "bad.dbc").write_text("BO_ this is not a dbc")
+    with pytest.raises(ConfigError, match="cannot load DBC"):
+        load_can_config(write(tmp_path, DEFAULT.replace('dbc = "smo_can.dbc"', 'dbc = "bad.dbc"')))
