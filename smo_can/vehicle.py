@@ -282,3 +282,8 @@ def vehicle_config_to_toml(config: VehicleConfig) -> str:
     for f in dataclasses.fields(config.vehicle):
         lines.append(f"{f.name} = {getattr(config.vehicle, f.name)!r}  # {f.metadata['unit']}")
     return "\n".join(lines) + "\n"
+
+
+def load_vehicle(path: str | Path | None) -> VehicleConfig:
+    """The vehicle TOML at ``path``, or the embedded default vehicle when None."""
+    return load_default_vehicle_config() if path is None else load_vehicle_config(path)

@@ -340,3 +340,18 @@ def default_can_config_path() -> Path:
 def load_default_can_config() -> CanConfig:
     """The default configuration (dbc/smo_can.toml for dbc/smo_can.dbc)."""
     return load_can_config(default_can_config_path())
+
+
+def load_can(config: str | Path | None, dbc: str | Path | None = None) -> CanConfig:
+    """The CAN config at ``config`` (None: the bundled one), its ``[can] dbc`` optionally replaced."""
+    path = Path(config) if config is not None else default_can_config_path()
+    if dbc is None:
+        return load_can_config(path)
+    try:
+        document = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: CAN config file not found") from None
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read CAN config: {exc}") from None
+    document.setdefault("can", {})["dbc"] = str(Path(dbc).resolve())
+    return parse_can_config(document, str(path), path.parent)

@@ -111,3 +111,41 @@ def estimates_from_frames(messages: Iterable[can.Message], config: CanConfig) ->
     }
     return DecodedEstimates(EstimateTrace(table[:, 0], columns, table[:, 8]), rejected)
 
+
+
+def score_capture(messages: Iterable[can.Message], config: CanConfig
+                  ) -> tuple[Drive, EstimateTrace]:
+    """A capture of inputs, references and outputs (e.g. ``candump -L``) as drive + estimates.
+
+    Every SMO_Estimate frame is one row; the sensor and reference columns hold
+    the latest accepted input and reference frames before it, so the result
+    scores like an offline replay (:func:`smo_can.evaluate.score_trace`).
+    """
+    from smo_can.can.codec import InputDecoder
+
+    decoder = InputDecoder(config)
+    output_ids = {m.frame_id for m in config.output_messages.values()}
+    outputs: list[can.Message] = []
+    rows: list[tuple[float, ...]] = []
+    references = [role for role in ("lateral_velocity", "body_slip_angle", "rear_slip_angle",
+                                    "bank_angle") if role in decoder.roles]
+    for message in messages:
+        if message.arbitration_id in output_ids and not message.is_error_frame:
+            outputs.append(message)
+            if message.arbitration_id == config.output_messages["SMO_Estimate"].frame_id:
+                s = decoder.sample()
+                rows.append((s.steering_wheel_angle, s.yaw_rate, s.lateral_acceleration,
+                             s.longitudinal_acceleration, s.vehicle_speed,
+                             *(decoder.value(role) for role in references)))
+        elif not message.is_error_frame and not message.is_remote_frame:
+            decoder.decode(message.arbitration_id, message.data, message.timestamp)
+    estimates = estimates_from_frames(outputs, config).trace
+    table = np.asarray(rows, dtype=np.float64).reshape(len(rows), 5 + len(references))
+    drive = Drive(
+        estimates.time, table[:, 0], table[:, 1], table[:, 2], table[:, 3],
+        np.nan_to_num(table[:, 4], nan=0.0),
+        reference={role: table[:, 5 + i] for i, role in enumerate(references)
+                   if not np.all(np.isnan(table[:, 5 + i]))},
+        name="capture",
+    )
+    return drive, estimates

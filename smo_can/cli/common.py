@@ -1,20 +1,13 @@
-"""Helpers shared by the sub-commands (formatting, vehicle loading)."""
+"""Helpers shared by the sub-commands (formatting, common arguments)."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-from pathlib import Path
 
-from smo_can.can.config import CanConfig, load_can_config, load_default_can_config
-from smo_can.errors import ConfigError
+from smo_can.can.config import load_can
 from smo_can.evaluate import DriveScore
-from smo_can.vehicle import VehicleConfig, load_default_vehicle_config, load_vehicle_config
-
-
-def load_vehicle(path: str | Path | None) -> VehicleConfig:
-    """The vehicle TOML at ``path``, or the embedded default vehicle."""
-    return load_default_vehicle_config() if path is None else load_vehicle_config(path)
+from smo_can.vehicle import load_vehicle
 
 
 def _cell(value: float) -> str:
@@ -44,27 +37,11 @@ def score_table(scores: Iterable[DriveScore], *, markdown: bool = False) -> str:
     return "\n".join(fmt.format(*row) for row in [tuple(header), *rows])
 
 
-def load_can(config: str | None, dbc: str | None = None) -> CanConfig:
-    """The CAN config at ``config`` (default: the bundled one), its DBC optionally replaced."""
-    if dbc is None:
-        return load_default_can_config() if config is None else load_can_config(config)
-    import dataclasses
-    import tomllib
-
-    from smo_can.can.config import default_can_config_path, parse_can_config
-
-    path = Path(config) if config is not None else default_can_config_path()
-    try:
-        document = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise ConfigError(f"{path}: cannot read CAN config: {exc}") from None
-    document.setdefault("can", {})["dbc"] = str(Path(dbc).resolve())
-    parsed = parse_can_config(document, str(path), path.parent)
-    return dataclasses.replace(parsed)
-
-
 def add_can_arguments(parser: object) -> None:
     """--config (the CAN mapping TOML) for the CAN verbs."""
     parser.add_argument(  # type: ignore[attr-defined]
         "--config", help="CAN config TOML (default: dbc/smo_can.toml for dbc/smo_can.dbc)"
     )
+
+
+__all__ = ["add_can_arguments", "load_can", "load_vehicle", "score_table"]

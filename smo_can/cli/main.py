@@ -9,10 +9,12 @@ from collections.abc import Sequence
 from smo_can import __version__
 from smo_can.cli.subparsers import (
     csv2log,
+    demo,
     estimate,
     log2csv,
     maneuvers,
     replay,
+    run,
     section4,
     simulate,
 )
@@ -23,7 +25,7 @@ EXIT_USAGE = 2
 EXIT_CONFIG = 3
 """A configuration or input file is missing or invalid."""
 
-_SUBCOMMANDS = (section4, simulate, estimate, maneuvers, csv2log, replay, log2csv)
+_SUBCOMMANDS = (run, demo, section4, simulate, estimate, maneuvers, csv2log, replay, log2csv)
 
 
 def build_parser() -> argparse.ArgumentParser:

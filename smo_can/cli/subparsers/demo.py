@@ -1,0 +1,131 @@
+"""``smo-can demo``: the daemon on a virtual bus with a bundled logged drive, in real time.
+
+Plays the bundled slow J-turn on snow (or ``--log``) into ``smo-can run``'s
+loop over python-can's virtual interface with its recorded timing, prints a
+live line of the estimates against the reference frames, then the error
+summary, and writes the paper-style figure (measured vs estimated rear slip).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import threading
+import time
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import can
+import numpy as np
+
+from smo_can.can.codec import InputDecoder
+from smo_can.can.config import CanConfig, load_can
+from smo_can.can.logs import read_log
+from smo_can.cli.common import add_can_arguments, score_table
+from smo_can.daemon.events import setup_logging
+from smo_can.daemon.harness import run_virtual, virtual_channel
+from smo_can.daemon.loop import DaemonSettings
+
+BUNDLED_DRIVE = "slow_j_turn_snow"
+
+
+class LivePrinter(can.Listener):
+    """Prints the latest estimate and reference at most every ``interval`` seconds."""
+
+    def __init__(self, config: CanConfig, interval: float = 0.5) -> None:
+        self.decoder = InputDecoder(config)
+        self.estimate = config.output_database.get_message_by_name("SMO_Estimate")
+        self.interval = interval
+        self._last = 0.0
+        self._lock = threading.Lock()
+        self._start = time.monotonic()
+
+    def on_message_received(self, msg: can.Message) -> None:
+        if msg.arbitration_id != self.estimate.frame_id:
+            self.decoder.decode(msg.arbitration_id, msg.data, msg.timestamp)
+            return
+        now = time.monotonic()
+        with self._lock:
+            if now - self._last < self.interval:
+                return
+            self._last = now
+        e = self.estimate.decode(bytes(msg.data), decode_choices=False)
+        reference = self.decoder.reference().get("rear_slip_angle", math.nan)
+        speed = self.decoder.sample().vehicle_speed
+        print(f"t={now - self._start:6.2f} s  u={speed:5.1f} m/s  v={e['LateralVelocity']:+6.2f} m/s"
+              f"  beta={e['BodySlipAngle']:+6.2f} deg  rear={e['RearSlipAngle']:+6.2f} deg"
+              f" (ref {math.degrees(reference):+6.2f}, err "
+              f"{e['RearSlipAngle'] - math.degrees(reference):+5.2f})  valid={e['EstimateValid']}",
+              flush=True)
+
+
+def _bundled(name: str) -> Path:
+    return Path(str(resources.files("smo_can.data").joinpath("drives", name)))
+
+
+def _run(args: argparse.Namespace) -> int:
+    setup_logging()
+    log = Path(args.log) if args.log else _bundled(f"{BUNDLED_DRIVE}.log")
+    vehicle = args.vehicle or (str(log.with_suffix(".toml")) if log.with_suffix(".toml").exists()
+                               else None)
+    config = load_can(args.config)
+    messages = list(read_log(log))
+    if not messages:
+        print(f"{log}: no frames", file=sys.stderr)
+        return 3
+    print(f"demo: playing {log.name} ({messages[-1].timestamp - messages[0].timestamp:.1f} s, "
+          f"{len(messages)} frames) into the daemon on a virtual bus, vehicle {vehicle}")
+    settings = DaemonSettings(config=args.config, vehicle=vehicle, interface="virtual",
+                              channel=virtual_channel("smo-can-demo"), rate=args.rate,
+                              health_interval=5.0)
+    result = run_virtual(messages, settings, listeners=[LivePrinter(config)])
+    if result.score is not None:
+        print(score_table([result.score]))
+    if not args.no_figure:
+        _figure(result.drive.time, result.drive.reference.get("rear_slip_angle"),
+                result.estimates.columns["rear_slip_angle"], result.estimates.valid,
+                Path(args.figure))
+    return result.exit_code
+
+
+def _figure(time_s: np.ndarray, reference: np.ndarray | None, estimate: np.ndarray,
+            valid: np.ndarray, path: Path) -> None:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("demo: matplotlib is not installed (the 'plot' extra): no figure")
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    t = time_s - time_s[0]
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    if reference is not None:
+        ax.plot(t, np.degrees(reference), "k", lw=2, label="measured (reference frames)")
+    ax.plot(t, np.where(valid > 0.5, np.degrees(estimate), np.nan), "C3",
+            label="SMO estimate (daemon frames)")
+    ax.set(xlabel="time [s]", ylabel="rear axle side slip angle [deg]",
+           title="smo-can demo: live daemon on a virtual bus")
+    ax.grid(True)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    print(f"demo: wrote {path}")
+
+
+def add_subparser(subparsers: Any) -> None:
+    """Register ``demo``."""
+    parser = subparsers.add_parser("demo", help="run the daemon on a virtual bus with a drive",
+                                   description=__doc__,
+                                   formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--log", help="CAN log to play (default: the bundled slow J-turn)")
+    parser.add_argument("--vehicle", help="vehicle TOML (default: the one beside the log)")
+    add_can_arguments(parser)
+    parser.add_argument("--rate", type=float, default=100.0, help="loop rate [Hz] (100)")
+    parser.add_argument("--figure", default="out/demo_rear_slip.png", help="figure path")
+    parser.add_argument("--no-figure", action="store_true")
+    parser.set_defaults(func=_run)

@@ -1,0 +1,213 @@
+"""The bus side of the daemon: open with kernel filters, drain, send, recover.
+
+Every failure is handled here so the loop never blocks or crashes on it:
+``ENOBUFS`` / "Transmit buffer full" drops this tick's remaining frames and
+backs off; ``ENETDOWN`` / ``ENODEV`` (interface down or gone) closes the bus
+and reopens it with exponential backoff. Error frames are read and classified
+(python-can reports no bus state for SocketCAN).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import can
+
+from smo_can.daemon.events import EventLog
+from smo_can.daemon.health import BusCounters
+
+BusFactory = Callable[..., can.BusABC]
+
+CAN_ERR_CRTL = 0x00000004
+CAN_ERR_PROT = 0x00000008
+CAN_ERR_BUSOFF = 0x00000040
+CAN_ERR_BUSERROR = 0x00000080
+CAN_ERR_RESTARTED = 0x00000100
+CAN_ERR_CRTL_RX_WARNING = 0x04
+CAN_ERR_CRTL_TX_WARNING = 0x08
+CAN_ERR_CRTL_RX_PASSIVE = 0x10
+CAN_ERR_CRTL_TX_PASSIVE = 0x20
+CAN_ERR_CRTL_ACTIVE = 0x40
+
+_DOWN = {errno.ENETDOWN, errno.ENODEV, errno.ENXIO, errno.EBADF, errno.ENETUNREACH}
+_FULL = {errno.ENOBUFS, errno.EAGAIN}
+
+
+def classify_error_frame(arbitration_id: int, data: bytes | bytearray) -> tuple[str, str | None]:
+    """(class, bus state or None) of a SocketCAN error frame (linux/can/error.h)."""
+    if arbitration_id & CAN_ERR_BUSOFF:
+        return "bus-off", "bus-off"
+    if arbitration_id & CAN_ERR_RESTARTED:
+        return "restarted", "error-active"
+    if arbitration_id & CAN_ERR_CRTL and len(data) > 1:
+        status = data[1]
+        if status & (CAN_ERR_CRTL_RX_PASSIVE | CAN_ERR_CRTL_TX_PASSIVE):
+            return "error-passive", "error-passive"
+        if status & (CAN_ERR_CRTL_RX_WARNING | CAN_ERR_CRTL_TX_WARNING):
+            return "error-warning", "error-warning"
+        if status & CAN_ERR_CRTL_ACTIVE:
+            return "error-active", "error-active"
+        return "controller", None
+    if arbitration_id & (CAN_ERR_PROT | CAN_ERR_BUSERROR):
+        return "protocol", None
+    return "other", None
+
+
+def _errno_of(exc: BaseException) -> int | None:
+    code = getattr(exc, "error_code", None)
+    if isinstance(code, int):
+        return code
+    cause = exc.__cause__
+    return cause.errno if isinstance(cause, OSError) else None
+
+
+class BusManager:
+    """Owns the python-can bus; the loop calls :meth:`drain`, :meth:`send`, :meth:`maintain`."""
+
+    MAX_FRAMES_PER_DRAIN = 2000
+    """Frames read per tick at most, so a flood cannot stall the loop."""
+
+    def __init__(
+        self,
+        interface: str,
+        channel: str,
+        receive_ids: Sequence[int],
+        events: EventLog,
+        *,
+        factory: BusFactory = can.Bus,
+        clock: Callable[[], float] = time.monotonic,
+        bus_options: dict[str, Any] | None = None,
+    ) -> None:
+        self.interface = interface
+        self.channel = channel
+        self.events = events
+        self.counters = BusCounters()
+        self.state = "unknown"
+        """Bus state from error frames: error-active, error-warning, error-passive, bus-off."""
+        self._factory = factory
+        self._clock = clock
+        self._options = bus_options or {}
+        self._filters = [{"can_id": i, "can_mask": 0x7FF, "extended": False}
+                         for i in sorted(set(receive_ids))]
+        self.bus: can.BusABC | None = None
+        self._retry_at = 0.0
+        self._retry_delay = 0.1
+        self._send_resume_at = 0.0
+        self._send_backoff = 0.0
+
+    @property
+    def is_open(self) -> bool:
+        """True while the bus is open."""
+        return self.bus is not None
+
+    def set_receive_ids(self, receive_ids: Sequence[int]) -> None:
+        """New kernel filters (on a config reload)."""
+        self._filters = [{"can_id": i, "can_mask": 0x7FF, "extended": False}
+                         for i in sorted(set(receive_ids))]
+        if self.bus is not None:
+            self.bus.set_filters(self._filters)  # type: ignore[arg-type]
+
+    def open(self) -> bool:
+        """Try to open the bus once; on failure schedule the next try (backoff up to 5 s)."""
+        try:
+            self.bus = self._factory(interface=self.interface, channel=self.channel,
+                                     can_filters=self._filters, **self._options)
+        except (can.CanError, OSError, ValueError) as exc:
+            self.bus = None
+            self._retry_at = self._clock() + self._retry_delay
+            self.events.error("bus_open_failed", interface=self.interface, channel=self.channel,
+                              error=str(exc), retry_in_s=self._retry_delay)
+            self._retry_delay = min(5.0, self._retry_delay * 2.0)
+            return False
+        self._retry_delay = 0.1
+        self.events.info("bus_open", interface=self.interface, channel=self.channel,
+                         filters=",".join(f"{f['can_id']:#x}" for f in self._filters))
+        return True
+
+    def maintain(self) -> None:
+        """Reopen a closed bus when its backoff has passed (called every tick)."""
+        if self.bus is None and self._clock() >= self._retry_at:
+            self.counters.reopens += 1
+            self.open()
+
+    def _lost(self, where: str, exc: BaseException) -> None:
+        self.events.error("bus_down", interface=self.interface, channel=self.channel,
+                          where=where, error=str(exc))
+        self.close()
+        self._retry_at = self._clock() + self._retry_delay
+
+    def drain(self, receive: Callable[[int, bytes | bytearray, bool, bool], object]) -> int:
+        """Read every pending frame without blocking; returns how many were read."""
+        bus = self.bus
+        if bus is None:
+            return 0
+        count = 0
+        counters = self.counters
+        try:
+            while count < self.MAX_FRAMES_PER_DRAIN:
+                message = bus.recv(timeout=0.0)
+                if message is None:
+                    break
+                count += 1
+                if message.is_error_frame:
+                    kind, state = classify_error_frame(message.arbitration_id, message.data)
+                    counters.error_frames[kind] = counters.error_frames.get(kind, 0) + 1
+                    if state is not None and state != self.state:
+                        self.events.info("bus_state", channel=self.channel, state=state,
+                                         previous=self.state)
+                        self.state = state
+                    self.events.warning("error_frame", channel=self.channel, kind=kind,
+                                        id=f"{message.arbitration_id:#x}")
+                receive(message.arbitration_id, message.data, message.is_error_frame,
+                        message.is_remote_frame)
+            else:
+                counters.drain_limited += 1
+                self.events.warning("drain_limited", channel=self.channel,
+                                    frames=self.MAX_FRAMES_PER_DRAIN)
+        except (can.CanError, OSError) as exc:  # ENETDOWN, ENODEV, ...: reopen with backoff
+            counters.receive_errors += 1
+            self._lost("receive", exc)
+        counters.frames_in += count
+        return count
+
+    def send(self, frames: Sequence[can.Message]) -> int:
+        """Send without blocking; returns how many were sent (the rest are dropped, counted)."""
+        bus = self.bus
+        counters = self.counters
+        if bus is None:
+            counters.send_dropped += len(frames)
+            return 0
+        if self._send_backoff and self._clock() < self._send_resume_at:
+            counters.send_dropped += len(frames)
+            return 0
+        sent = 0
+        for message in frames:
+            try:
+                bus.send(message, timeout=0.0)
+            except (can.CanError, OSError) as exc:
+                code = _errno_of(exc)
+                counters.send_dropped += len(frames) - sent
+                if code in _DOWN:
+                    self._lost("send", exc)
+                else:  # ENOBUFS / "Transmit buffer full": back off, never block
+                    counters.send_errors += 1
+                    self._send_backoff = min(0.5, max(0.01, self._send_backoff * 2.0))
+                    self._send_resume_at = self._clock() + self._send_backoff
+                    self.events.warning("send_failed", channel=self.channel, error=str(exc),
+                                        errno=code, backoff_s=self._send_backoff)
+                return sent
+            sent += 1
+        self._send_backoff = 0.0
+        counters.frames_out += sent
+        return sent
+
+    def close(self) -> None:
+        """Shut the bus down (idempotent)."""
+        if self.bus is not None:
+            with contextlib.suppress(can.CanError, OSError):
+                self.bus.shutdown()
+            self.bus = None
