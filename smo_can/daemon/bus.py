@@ -108,14 +108,22 @@ class BusManager:
         """New kernel filters (on a config reload)."""
         self._filters = [{"can_id": i, "can_mask": 0x7FF, "extended": False}
                          for i in sorted(set(receive_ids))]
-        if self.bus is not None:
+        if self.bus is not None and self._kernel_filters:
             self.bus.set_filters(self._filters)  # type: ignore[arg-type]
+
+    @property
+    def _kernel_filters(self) -> bool:
+        # Only SocketCAN filters in the kernel. python-can filters other interfaces in
+        # software inside recv(), and recv(timeout=0) then returns None on a filtered
+        # frame, which would end the drain early: there the decoder ignores unused IDs.
+        return self.interface == "socketcan"
 
     def open(self) -> bool:
         """Try to open the bus once; on failure schedule the next try (backoff up to 5 s)."""
+        filters = self._filters if self._kernel_filters else None
         try:
             self.bus = self._factory(interface=self.interface, channel=self.channel,
-                                     can_filters=self._filters, **self._options)
+                                     can_filters=filters, **self._options)
         except (can.CanError, OSError, ValueError) as exc:
             self.bus = None
             self._retry_at = self._clock() + self._retry_delay

@@ -51,13 +51,14 @@ class LivePrinter(can.Listener):
             if now - self._last < self.interval:
                 return
             self._last = now
-        e = self.estimate.decode(bytes(msg.data), decode_choices=False)
+        e = {k: float(v) for k, v in  # type: ignore[arg-type]
+             self.estimate.decode_simple(bytes(msg.data), decode_choices=False).items()}
         reference = self.decoder.reference().get("rear_slip_angle", math.nan)
         speed = self.decoder.sample().vehicle_speed
         print(f"t={now - self._start:6.2f} s  u={speed:5.1f} m/s  v={e['LateralVelocity']:+6.2f} m/s"
               f"  beta={e['BodySlipAngle']:+6.2f} deg  rear={e['RearSlipAngle']:+6.2f} deg"
               f" (ref {math.degrees(reference):+6.2f}, err "
-              f"{e['RearSlipAngle'] - math.degrees(reference):+5.2f})  valid={e['EstimateValid']}",
+              f"{e['RearSlipAngle'] - math.degrees(reference):+5.2f})  valid={e['EstimateValid']:.0f}",
               flush=True)
 
 
