@@ -28,7 +28,7 @@ fi
 case "${1:-run}" in
     run)
         shift 2>/dev/null || true
-        exec .venv/bin/smo-can section4 "$@" ;;
+        exec .venv/bin/smo-can demo "$@" ;;
     test)
         shift
         exec .venv/bin/python -m pytest -q "$@" ;;

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import signal
 import time
+from array import array
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import FrameType
@@ -57,6 +58,8 @@ class DaemonSettings:
     """Extra keyword arguments for ``can.Bus`` (e.g. ``receive_own_messages``)."""
     max_ticks: int | None = None
     """Stop after this many ticks (benchmarks and tests)."""
+    record_ticks: int = 0
+    """Keep the start time of the first N ticks in ``Daemon.tick_starts`` (benchmarks)."""
 
 
 def _copy_state(old: Estimator, new: Estimator) -> None:
@@ -100,6 +103,8 @@ class Daemon:
         self.reload_requested = False
         self.channel = settings.channel
         self._now = 0.0
+        self.tick_starts = array("d", bytes(8 * settings.record_ticks))
+        """Start times [s, monotonic] of the first ``record_ticks`` ticks (preallocated)."""
 
     def _load(self) -> tuple[CanConfig, VehicleConfig]:
         return load_can(self.settings.config), load_vehicle(self.settings.vehicle)
@@ -204,6 +209,8 @@ class Daemon:
                 output = self.processor.tick(now)
                 if output.frames:
                     self.bus.send(self._messages(output.frames, now))
+                if self.ticks < self.settings.record_ticks:
+                    self.tick_starts[self.ticks] = start
                 self.ticks += 1
                 end = clock()
                 self.costs.add(end - start)
