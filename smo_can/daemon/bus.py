@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import logging
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -143,8 +144,10 @@ class BusManager:
             self.open()
 
     def _lost(self, where: str, exc: BaseException) -> None:
-        self.events.error("bus_down", interface=self.interface, channel=self.channel,
-                          where=where, error=str(exc))
+        # not rate-limited: the reopen backoff bounds how often this can happen
+        self.events.log(logging.ERROR, "bus_down", False, {
+            "interface": self.interface, "channel": self.channel, "where": where,
+            "error": str(exc)})
         self.close()
         self._retry_at = self._clock() + self._retry_delay
 

@@ -1,0 +1,124 @@
+"""The daemon on real SocketCAN (vcan), driven and inspected with can-utils and cantools."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from smo_can.can.config import load_default_can_config
+from smo_can.can.drive_log import score_capture
+from smo_can.can.e2e import frame_checksum
+from smo_can.can.logs import read_log
+from smo_can.can.replay import replay
+from smo_can.can.tick import TickProcessor
+from smo_can.estimators import make_estimator
+from smo_can.evaluate import score_trace
+from smo_can.vehicle import load_vehicle_config
+
+from .conftest import ROOT, WATCHDOG_USEC, Scenario
+
+CAN = load_default_can_config()
+ESTIMATE = CAN.output_database.get_message_by_name("SMO_Estimate")
+INPUT_IDS = {0x0C5, 0x130, 0x1B0, 0x500}
+
+
+def estimates(path):  # type: ignore[no-untyped-def]
+    return [m for m in read_log(path) if m.arbitration_id == ESTIMATE.frame_id]
+
+
+def test_ready_watchdog_and_stopping_over_the_notify_socket(scenario: Scenario) -> None:
+    texts = [text for _, text in scenario.notify]
+    assert texts[0].startswith("READY=1\nSTATUS=ticks=1 ")
+    assert texts[-1] == "STOPPING=1"
+    pings = [t for t, text in scenario.notify if text == "WATCHDOG=1"]
+    running = scenario.marks["exited"] - scenario.marks["ready"]
+    interval = WATCHDOG_USEC / 2e6
+    assert len(pings) >= 0.6 * running / interval
+    assert max(np.diff(pings)) < 2 * WATCHDOG_USEC / 1e6  # systemd would not have fired
+    assert any(text.startswith("STATUS=ticks=") for text in texts)
+
+
+def test_captured_frames_decode_with_cantools(scenario: Scenario) -> None:
+    lines = scenario.capture_a.read_text().splitlines()[:4000]
+    result = subprocess.run(
+        [sys.executable, "-m", "cantools", "decode", "--single-line",
+         str(ROOT / "dbc" / "smo_can.dbc")],
+        input="\n".join(lines) + "\n", capture_output=True, text=True, check=True, timeout=300,
+    )
+    decoded = [line for line in result.stdout.splitlines() if "SMO_Estimate(" in line]
+    assert len(decoded) > 100
+    assert "LateralVelocity:" in decoded[-1] and " m/s" in decoded[-1]
+    assert "RearSlipAngle:" in decoded[-1] and " deg" in decoded[-1]
+    assert any("YRS_Inertial(" in line and "deg/s" in line for line in result.stdout.splitlines())
+
+
+def test_live_capture_scores_like_the_offline_replay(scenario: Scenario) -> None:
+    drive, trace = score_capture(read_log(scenario.capture_a), CAN)
+    live = score_trace(drive, trace, "smo")
+    vehicle = load_vehicle_config(scenario.vehicle)
+    offline_run = replay(read_log(scenario.log), TickProcessor(
+        CAN, make_estimator("smo", vehicle), rate=100.0,
+        minimum_speed=vehicle.observer.minimum_speed))
+    offline = score_trace(offline_run.drive, offline_run.trace, "smo")
+    print(f"live {live.rear_slip_rms_deg:.2f}/{live.rear_slip_peak_deg:.2f} deg, offline "
+          f"{offline.rear_slip_rms_deg:.2f}/{offline.rear_slip_peak_deg:.2f} deg")
+    assert live.scored_fraction > 0.5
+    assert live.rear_slip_rms_deg < offline.rear_slip_rms_deg + 0.5
+
+
+def test_output_rate_counters_and_checksums(scenario: Scenario) -> None:
+    frames = estimates(scenario.capture_a)
+    times = np.array([m.timestamp for m in frames])
+    playing = scenario.marks["played"] - scenario.marks["play"]
+    assert len(frames) > 0.8 * 100 * playing  # 100 Hz, tolerating emulation overruns
+    assert all(m.data[7] == frame_checksum(ESTIMATE.frame_id, m.data, 7) for m in frames)
+    counters = np.array([m.data[6] >> 4 for m in frames])
+    steps = np.diff(counters) % 16
+    assert np.mean(steps == 1) > 0.99  # one per frame, none lost on the bus
+    assert np.median(np.diff(times)) == pytest.approx(0.01, abs=0.003)
+
+
+def test_kernel_filters_pass_only_the_input_ids(scenario: Scenario) -> None:
+    captured = list(read_log(scenario.capture_a))
+    noise = sum(1 for m in captured if m.arbitration_id in (0x7A0, 0x6F1))
+    inputs = sum(1 for m in captured if m.arbitration_id in INPUT_IDS)
+    assert noise > 1000
+    events = scenario.events()
+    flood = next(i for i, e in enumerate(events) if e["event"] == "send_failed")
+    before_flood = [e for e in events[:flood] if e["event"] == "health"]
+    # the daemon's frame count after playback (phase A): the inputs only, none of the noise
+    frames_in = int(before_flood[-1]["in"])
+    assert inputs - 50 <= frames_in <= inputs + 50
+    assert all(e["rejects"] == "0" for e in before_flood)
+
+
+def test_enobufs_drops_frames_without_stalling_the_loop(scenario: Scenario) -> None:
+    events = scenario.events()
+    failures = [e for e in events if e["event"] == "send_failed"]
+    assert failures and failures[0]["errno"] == "105"  # ENOBUFS
+    health = [e for e in events if e["event"] == "health"]
+    dropped = [int(e["dropped"]) for e in health]
+    assert max(dropped) > 0
+    ticks = [int(e["ticks"]) for e in health]
+    assert all(b > a for a, b in zip(ticks, ticks[1:], strict=False))  # never stalled
+
+
+def test_interface_removal_and_recreation_recovers(scenario: Scenario) -> None:
+    events = scenario.events()
+    kinds = [e["event"] for e in events]
+    assert "bus_down" in kinds
+    assert kinds.count("bus_open") >= 2
+    frames = estimates(scenario.capture_c)
+    valid = [ESTIMATE.decode(bytes(m.data))["EstimateValid"] for m in frames]
+    assert sum(valid) > 300  # valid estimates again after the interface came back
+
+
+def test_sigterm_exits_cleanly_with_a_last_invalid_frame(scenario: Scenario) -> None:
+    assert scenario.exit_code == 0
+    assert scenario.marks["exited"] - scenario.marks["sigterm"] < 3.0
+    frames = estimates(scenario.capture_c)
+    assert ESTIMATE.decode(bytes(frames[-1].data))["EstimateValid"] == 0
+    assert any(e["event"] == "stopped" for e in scenario.events())
