@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import subprocess
 import sys
 
@@ -103,7 +104,7 @@ def test_enobufs_drops_frames_without_stalling_the_loop(scenario: Scenario) -> N
     dropped = [int(e["dropped"]) for e in health]
     assert max(dropped) > 0
     ticks = [int(e["ticks"]) for e in health]
-    assert all(b > a for a, b in zip(ticks, ticks[1:], strict=False))  # never stalled
+    assert all(b > a for a, b in itertools.pairwise(ticks))  # never stalled
 
 
 def test_interface_removal_and_recreation_recovers(scenario: Scenario) -> None:
