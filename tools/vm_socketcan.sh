@@ -25,20 +25,27 @@ share=$(mktemp -d /tmp/smo-can-vm.XXXXXX)
 start=$(date +%s)
 echo "vm_socketcan: booting $kernel (software emulation) ..."
 set +e
+# qemu reopens its output: give it a file of its own, not our stdout (which may be a file)
 PATH="$PWD/.venv/bin:$PATH" timeout 900 vng --disable-kvm --cpus 2 --memory 2G \
     --rwdir "$share" --run "$kernel" --user root \
-    --exec "sh $PWD/tools/vm_guest.sh $share" 2>&1
+    --exec "sh $PWD/tools/vm_guest.sh $share" > "$share/console.log" 2>&1 < /dev/null
 vm=$?
 set -e
 elapsed=$(( $(date +%s) - start ))
 if [ ! -f "$share/exit_status" ]; then
     echo "vm_socketcan: the VM did not run the suite (vng exit $vm) after ${elapsed}s" >&2
+    echo "---- VM console (last 80 lines) ----" >&2
+    tail -n 80 "$share/console.log" >&2
     exit 2
 fi
 status=$(cat "$share/exit_status")
 echo "---- SocketCAN suite (in the VM) ----"
 cat "$share/pytest.log" 2>/dev/null || echo "(no pytest output)"
 echo "vm_socketcan: suite exit $status in ${elapsed}s (VM boot included); artifacts in $share"
+if [ "$status" != 0 ]; then
+    echo "---- VM console (last 40 lines) ----"
+    tail -n 40 "$share/console.log"
+fi
 if [ "$status" != 0 ] && [ -f "$share/daemon.stderr" ]; then
     echo "---- daemon stderr (last 60 lines) ----"
     tail -n 60 "$share/daemon.stderr"
