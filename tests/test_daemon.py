@@ -112,6 +112,8 @@ def test_faults_in_a_live_loop(vehicle_file: str) -> None:
             timestamp=5.0 + k * 1e-5, arbitration_id=int(garbage.integers(0x600, 0x7FF)),
             data=bytes(garbage.integers(0, 256, int(garbage.integers(0, 9)))),
             is_extended_id=False))
+    messages.append(can.Message(timestamp=5.5, arbitration_id=0x04, is_error_frame=True,
+                                data=bytes([0, 0x20, 0, 0, 0, 0, 0, 0])))  # error-passive
     messages.sort(key=lambda m: m.timestamp)
     run = run_virtual(messages, settings(vehicle_file))
     assert run.exit_code == 0
@@ -127,6 +129,8 @@ def test_faults_in_a_live_loop(vehicle_file: str) -> None:
     assert valid[(t > 5.1) & (t < 5.9)].all()
     assert run.daemon.processor.decoder.counters.ignored >= 400
     assert run.daemon.overruns <= 3
+    assert run.daemon.bus.counters.error_frames == {"error-passive": 1}
+    assert run.daemon.bus.state == "error-passive"
 
 
 class FlakyBus(can.BusABC):

@@ -103,6 +103,7 @@ class Daemon:
         self.reload_requested = False
         self.channel = settings.channel
         self._now = 0.0
+        self._outgoing: dict[int, can.Message] = {}
         self.tick_starts = array("d", bytes(8 * settings.record_ticks))
         """Start times [s, monotonic] of the first ``record_ticks`` ticks (preallocated)."""
 
@@ -167,8 +168,21 @@ class Daemon:
                                is_remote_frame=is_remote)
 
     def _messages(self, frames: list[tuple[int, bytes]], now: float) -> list[can.Message]:
-        return [can.Message(arbitration_id=i, data=d, is_extended_id=False, timestamp=now,
-                            channel=self.channel) for i, d in frames]
+        """python-can messages for the frames, one reused object per ID (no per-tick growth)."""
+        out = []
+        cache = self._outgoing
+        for arbitration_id, data in frames:
+            message = cache.get(arbitration_id)
+            if message is None:
+                message = can.Message(arbitration_id=arbitration_id, data=data,
+                                      is_extended_id=False, channel=self.channel, is_rx=False)
+                cache[arbitration_id] = message
+            else:
+                message.data = bytearray(data)
+                message.dlc = len(data)
+            message.timestamp = now
+            out.append(message)
+        return out
 
     def status_line(self) -> str:
         """The health summary (STATUS= and the periodic health event)."""
