@@ -32,6 +32,7 @@ class BankBiasEstimator:
         "_initialized",
         "_learned_time",
         "_minimum_speed",
+        "_noise_variance",
         "_pending",
         "_quasi_steady_time",
         "_steering_rate",
@@ -67,6 +68,7 @@ class BankBiasEstimator:
         self._quasi_steady_time = 0.0
         self._learned_time = 0.0
         self._fast_bias = 0.0
+        self._noise_variance = 0.0
         self._pending.clear()
 
     @property
@@ -148,7 +150,15 @@ class BankBiasEstimator:
             # The output averages longer (less noise) unless the fast mean has moved away
             # from it: then the road bank is changing and the output follows the fast mean.
             slow_time = min(tuning.averaging_time * slowdown, self._learned_time)
-            if abs(fast - self.bias) > tuning.change_threshold:
+            # "moved away" means beyond the fast mean's own noise (3 sigma), which grows
+            # at lower sample rates: sigma_fast = sigma_raw sqrt(dt / (2 tau_fast))
+            residual = raw - fast
+            self._noise_variance += sample_dt / (tuning.averaging_time + sample_dt) * (
+                residual * residual - self._noise_variance
+            )
+            threshold = max(tuning.change_threshold, 3.0 * math.sqrt(
+                self._noise_variance * sample_dt / (2.0 * fast_time)))
+            if abs(fast - self.bias) > threshold:
                 slow_time = fast_time
             bias = self.bias + sample_dt / (slow_time + sample_dt) * (raw - self.bias)
             self.bias = limit if bias > limit else -limit if bias < -limit else bias

@@ -1,0 +1,77 @@
+"""Robustness of the default tuning: the same drives with a wrong vehicle TOML or sample rate.
+
+For drives you do not have (other cars, other simulators, measured data) the vehicle TOML
+is never exact. This scores the SMO's rear slip angle (RMS / peak [deg]) with the nominal
+stiffness scaled, front/rear mismatched, mass and inertia off, and at 50 Hz instead of
+100 Hz, and with another noise seed.
+
+Usage: python tools/robustness_benchmark.py [--estimator smo] [--jobs 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from concurrent.futures import ProcessPoolExecutor
+
+from smo_can.drive import Drive
+from smo_can.estimators import ESTIMATORS, make_estimator
+from smo_can.evaluate import run_estimator, score_trace
+from smo_can.sim.maneuvers import make_drive, vehicle_config_for
+
+DRIVES = ("slow_j_turn_snow", "wide_lane_change_low_mu", "continuous_lane_changes_snow",
+          "slalom_bank_high_mu", "brake_in_turn", "circle_to_limit", "suv_slow_j_turn_snow")
+VARIANTS: dict[str, dict[str, float]] = {
+    "nominal": {},
+    "stiffness x0.7": {"front_cornering_stiffness": 0.7, "rear_cornering_stiffness": 0.7},
+    "stiffness x1.4": {"front_cornering_stiffness": 1.4, "rear_cornering_stiffness": 1.4},
+    "cf x0.7, cr x1.3": {"front_cornering_stiffness": 0.7, "rear_cornering_stiffness": 1.3},
+    "mass, inertia x1.15": {"mass": 1.15, "yaw_inertia": 1.15},
+    "50 Hz rows": {},
+    "noise seed 2": {},
+}
+
+
+def every_other_row(drive: Drive) -> Drive:
+    """The drive at half its row rate."""
+    rows = slice(None, None, 2)
+    return Drive(drive.time[rows], drive.steering_wheel_angle[rows], drive.yaw_rate[rows],
+                 drive.lateral_acceleration[rows], drive.longitudinal_acceleration[rows],
+                 drive.vehicle_speed[rows],
+                 reference={k: v[rows] for k, v in drive.reference.items()},
+                 extra={k: v[rows] for k, v in drive.extra.items()}, name=drive.name)
+
+
+def score(job: tuple[str, str, str]) -> str:
+    name, variant, estimator = job
+    drive = make_drive(name, seed=2 if variant == "noise seed 2" else 1)
+    if variant == "50 Hz rows":
+        drive = every_other_row(drive)
+    config = vehicle_config_for(name)
+    factors = VARIANTS[variant]
+    vehicle = dataclasses.replace(
+        config.vehicle, **{k: getattr(config.vehicle, k) * f for k, f in factors.items()})
+    config = dataclasses.replace(config, vehicle=vehicle)
+    s = score_trace(drive, run_estimator(make_estimator(estimator, config), drive), estimator)
+    return f"{s.rear_slip_rms_deg:.2f}/{s.rear_slip_peak_deg:.2f}"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--estimator", default="smo", choices=list(ESTIMATORS))
+    parser.add_argument("--jobs", type=int, default=2)
+    args = parser.parse_args()
+    jobs = [(name, variant, args.estimator) for variant in VARIANTS for name in DRIVES]
+    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        results = list(pool.map(score, jobs))
+    width = max(len(v) for v in VARIANTS)
+    print(f"{args.estimator} rear slip RMS/peak [deg]")
+    print(" " * width + "".join(f"{name[:16]:>18}" for name in DRIVES))
+    for i, variant in enumerate(VARIANTS):
+        row = results[i * len(DRIVES):(i + 1) * len(DRIVES)]
+        print(f"{variant:<{width}}" + "".join(f"{cell:>18}" for cell in row))
+
+
+if __name__ == "__main__":
+    main()
