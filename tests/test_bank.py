@@ -67,9 +67,9 @@ def test_noise_does_not_move_the_bias_at_50_hz() -> None:
         rng = np.random.default_rng(seed)
         bank = make()
         values = []
-        for _ in range(400):  # 8 s at 50 Hz, a_y noise 0.15 and yaw noise 0.2 deg/s RMS
+        for _ in range(400):  # 8 s at 50 Hz, a_y noise 0.25 and yaw noise 0.2 deg/s RMS
             bias = bank.update(0.0, float(rng.normal(0.0, math.radians(0.2))),
-                               0.1 + float(rng.normal(0.0, 0.15)), 20.0, 0.02)
+                               0.1 + float(rng.normal(0.0, 0.25)), 20.0, 0.02)
             values.append(bias)
         worst = max(worst, float(np.max(np.abs(np.array(values[150:]) - 0.1))))
-    assert worst < 0.06  # measured 0.03; the 0.3 s fast mean alone wanders to 0.1
+    assert worst < 0.07  # measured 0.052; without the noise band 0.103
