@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from smo_can.errors import ConfigError
+from smo_can.toml_files import read_toml
 
 GRAVITY = 9.80665
 """Standard gravity [m/s^2]."""
@@ -253,18 +254,7 @@ def parse_vehicle_config(document: Mapping[str, Any], source: str = "<config>") 
 
 def load_vehicle_config(path: str | Path) -> VehicleConfig:
     """Read and validate a vehicle TOML file."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: vehicle file not found") from None
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read vehicle file: {exc.strerror}") from None
-    try:
-        document = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    return parse_vehicle_config(document, str(path))
+    return parse_vehicle_config(read_toml(path, "vehicle file"), str(path))
 
 
 DEFAULT_VEHICLE_RESOURCE = "sedan.toml"

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import math
 import sys
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,7 +37,9 @@ import cantools
 from cantools.database.can import Database, Message
 from cantools.database.errors import Error as CantoolsError
 
+from smo_can.drive import COLUMN_UNITS, REFERENCE_COLUMNS
 from smo_can.errors import ConfigError
+from smo_can.toml_files import read_toml
 
 SENSOR_ROLES = (
     "steering_wheel_angle",
@@ -55,19 +56,13 @@ WHEEL_ROLES = (
     "wheel_speed_rear_right",
 )
 """Alternative to vehicle_speed: the rear two are required, the fronts are optional."""
-REFERENCE_ROLES = ("lateral_velocity", "body_slip_angle", "rear_slip_angle", "bank_angle")
+REFERENCE_ROLES = REFERENCE_COLUMNS
+"""The reference sensor's roles: the logged-drive CSV's reference columns."""
 ROLE_UNITS = {
-    "steering_wheel_angle": "rad",
-    "yaw_rate": "rad/s",
-    "lateral_acceleration": "m/s^2",
-    "longitudinal_acceleration": "m/s^2",
-    "vehicle_speed": "m/s",
-    "lateral_velocity": "m/s",
-    "body_slip_angle": "rad",
-    "rear_slip_angle": "rad",
-    "bank_angle": "rad",
+    **{name: unit for name, unit in COLUMN_UNITS.items() if name != "time"},
     **{role: "m/s" for role in WHEEL_ROLES},
 }
+"""SI unit of each role (as in the logged-drive CSV)."""
 OUTPUT_MESSAGES = ("SMO_Estimate", "SMO_Parameters")
 
 _SIGNAL_KEYS = {
@@ -319,17 +314,7 @@ def parse_can_config(document: Mapping[str, Any], source: str, base: Path) -> Ca
 def load_can_config(path: str | Path) -> CanConfig:
     """Read and validate a CAN configuration TOML."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: CAN config file not found") from None
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read CAN config: {exc.strerror}") from None
-    try:
-        document = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    return parse_can_config(document, str(path), path.parent)
+    return parse_can_config(read_toml(path, "CAN config file"), str(path), path.parent)
 
 
 def default_can_config_path() -> Path:
@@ -347,11 +332,6 @@ def load_can(config: str | Path | None, dbc: str | Path | None = None) -> CanCon
     path = Path(config) if config is not None else default_can_config_path()
     if dbc is None:
         return load_can_config(path)
-    try:
-        document = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: CAN config file not found") from None
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise ConfigError(f"{path}: cannot read CAN config: {exc}") from None
+    document = read_toml(path, "CAN config file")
     document.setdefault("can", {})["dbc"] = str(Path(dbc).resolve())
     return parse_can_config(document, str(path), path.parent)

@@ -76,19 +76,21 @@ def estimates_from_frames(messages: Iterable[can.Message], config: CanConfig) ->
     rows: list[tuple[float, ...]] = []
     latest = (math.nan, math.nan, math.nan, math.nan)
     rejected = 0
+
+    def intact(data: bytes, length: int, data_id: int, crc_byte: int) -> bool:
+        return len(data) == length and frame_checksum(data_id, data, crc_byte) == data[crc_byte]
+
     for message in messages:
         data = bytes(message.data)
         if message.arbitration_id == parameters.frame_id:
-            if len(data) != parameters_message.length or frame_checksum(
-                parameters.data_id, data, parameters_crc) != data[parameters_crc]:
+            if not intact(data, parameters_message.length, parameters.data_id, parameters_crc):
                 rejected += 1
                 continue
             p = parameters_message.decode_simple(data, decode_choices=False)
             latest = (float(p["FrontCorneringStiffness"]), float(p["RearCorneringStiffness"]),  # type: ignore[arg-type]
                       float(p["LateralAccelerationBias"]), float(p["BankAngle"]) * _RADIANS)  # type: ignore[arg-type]
         elif message.arbitration_id == estimate.frame_id:
-            if len(data) != estimate_message.length or frame_checksum(
-                estimate.data_id, data, estimate_crc) != data[estimate_crc]:
+            if not intact(data, estimate_message.length, estimate.data_id, estimate_crc):
                 rejected += 1
                 continue
             e = estimate_message.decode_simple(data, decode_choices=False)
