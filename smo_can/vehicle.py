@@ -90,7 +90,7 @@ class ObserverTuning:
     """
 
     virtual_measurement_bandwidth: float = field(
-        default=0.4, metadata=_spec("1/s", "lambda of the virtual measurement filter")
+        default=0.6, metadata=_spec("1/s", "lambda of the virtual measurement filter")
     )
     adaptation_rate: float = field(
         default=4.0, metadata=_spec("1/s", "normalized stiffness adaptation rate gamma")

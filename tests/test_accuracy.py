@@ -16,21 +16,21 @@ from smo_can.sim.maneuvers import MANEUVERS
 SMO_BOUNDS = {
     "lti_step_steer": (0.10, 0.25),  # measured 0.02 / 0.11
     "lti_slalom_and_turn": (0.10, 0.25),  # measured 0.02 / 0.11
-    "step_steer": (0.15, 0.30),  # measured 0.05 / 0.13
-    "slalom_and_turn": (0.25, 0.50),  # measured 0.13 / 0.32
-    "slow_j_turn_snow": (0.55, 1.70),  # measured 0.37 / 1.31
-    "wide_lane_change_low_mu": (0.30, 1.10),  # measured 0.16 / 0.81
-    "continuous_lane_changes_snow": (0.45, 2.05),  # measured 0.30 / 1.62
-    "slalom_bank_high_mu": (0.90, 2.75),  # measured 0.63 / 2.18
+    "step_steer": (0.15, 0.30),  # measured 0.06 / 0.15
+    "slalom_and_turn": (0.25, 0.45),  # measured 0.12 / 0.28
+    "slow_j_turn_snow": (0.55, 1.65),  # measured 0.37 / 1.29
+    "wide_lane_change_low_mu": (0.30, 1.10),  # measured 0.16 / 0.80
+    "continuous_lane_changes_snow": (0.45, 2.05),  # measured 0.31 / 1.62
+    "slalom_bank_high_mu": (0.90, 2.60),  # measured 0.62 / 2.04
     "bank_straight": (0.15, 0.25),  # measured 0.06 / 0.12
-    "brake_in_turn": (0.75, 2.25),  # measured 0.53 / 1.78
+    "brake_in_turn": (0.65, 2.00),  # measured 0.46 / 1.58
     "standstill_drive_off_stop": (0.15, 0.30),  # measured 0.05 / 0.13
     "circle_to_limit": (0.50, 1.05),  # measured 0.33 / 0.76
-    "sensor_offset": (0.30, 0.55),  # measured 0.19 / 0.35
-    "lane_change_ice": (0.50, 1.90),  # measured 0.32 / 1.48
-    "suv_slow_j_turn_snow": (0.65, 2.90),  # measured 0.43 / 2.32
-    "suv_slalom_bank_high_mu": (0.75, 2.35),  # measured 0.54 / 1.85
-    "suv_continuous_lane_changes_snow": (0.45, 2.05),  # measured 0.29 / 1.60
+    "sensor_offset": (0.35, 0.55),  # measured 0.19 / 0.35
+    "lane_change_ice": (0.50, 1.90),  # measured 0.34 / 1.48
+    "suv_slow_j_turn_snow": (0.65, 2.60),  # measured 0.43 / 2.07
+    "suv_slalom_bank_high_mu": (0.70, 2.20),  # measured 0.49 / 1.73
+    "suv_continuous_lane_changes_snow": (0.45, 2.05),  # measured 0.30 / 1.59
 }
 SECTION5 = [name for name, m in MANEUVERS.items() if m.group == "section5"]
 

@@ -12,10 +12,10 @@ from smo_can.cli.common import load_vehicle
 from smo_can.evaluate import error_stats, run_estimator
 from smo_can.observer import SlidingModeObserver
 from smo_can.sim.lti import SECTION4_EVENTS, TRUE_STIFFNESS_FACTORS, section4_drive
-from smo_can.vehicle import VehicleConfig
+from smo_can.vehicle import ObserverTuning, VehicleConfig
 
-SMALL_LAMBDA = 0.4
-"""The default virtual-measurement bandwidth [1/s]."""
+SMALL_LAMBDA = ObserverTuning().virtual_measurement_bandwidth
+"""The default virtual-measurement bandwidth [1/s] (0.6)."""
 LARGE_LAMBDA = 20.0
 """A bandwidth at which the observer ignores the derivative information [1/s]."""
 
