@@ -7,7 +7,6 @@ at construction; decoding uses cantools' compiled codecs.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 from cantools.database.can import Message
@@ -277,16 +276,6 @@ class InputDecoder:
         return {role: self.value(role) for role in REFERENCE_ROLES if role in self._index}
 
 
-@dataclass
-class _OutputMessage:
-    message: Message
-    settings: MessageSettings
-    checksum_byte: int
-    ranges: dict[str, tuple[float, float]]
-    counter_value: int = 0
-    counter_modulo: int = 16
-
-
 class _FrameEncoder:
     """Encodes one message with clamping, alive counter and checksum."""
 
@@ -397,12 +386,28 @@ def _mux_pages(message: Message) -> tuple[str | None, dict[float, set[str]]]:
     return None, {}
 
 
+@dataclass
+class _InputMessage:
+    """How one input or reference message is encoded, worked out once."""
+
+    encoder: _FrameEncoder
+    mapped: list[SignalMapping]
+    selector: str | None
+    """Multiplexer signal, or None."""
+    pages: list[float]
+    """Multiplexer values that carry a mapped signal (alternated from frame to frame)."""
+    page_signals: dict[float, set[str]]
+    """Multiplexer value -> the signals of that page."""
+    paged: set[str]
+    """Signals that belong to some page (left out of the other pages' frames)."""
+
+
 class InputEncoder:
     """Role values -> input and reference frames (the inverse mapping, for csv2log and tests)."""
 
     def __init__(self, config: CanConfig) -> None:
         self.config = config
-        self._messages: list[tuple[_FrameEncoder, list[SignalMapping], str | None, list[float]]] = []
+        self._messages: dict[int, _InputMessage] = {}
         mappings = {**config.inputs, **config.references}
         by_message: dict[str, list[SignalMapping]] = {}
         for mapping in mappings.values():
@@ -413,63 +418,56 @@ class InputEncoder:
             used_pages = sorted(
                 value for value, names in pages.items() if any(m.signal in names for m in mapped)
             )
-            self._messages.append((_FrameEncoder(message, config.messages[name]), mapped,
-                                   selector, used_pages))
+            self._messages[message.frame_id] = _InputMessage(
+                _FrameEncoder(message, config.messages[name]), mapped, selector, used_pages,
+                pages, set().union(*pages.values()) if pages else set(),
+            )
 
     def periods(self) -> dict[int, float]:
         """Transmit period [s] per frame ID (GenMsgCycleTime, else the configured period)."""
         out = {}
-        for encoder, _, _, pages in self._messages:
-            cycle = encoder.message.cycle_time
-            period = cycle / 1000.0 if cycle else encoder.settings.period / max(1, len(pages))
-            out[encoder.message.frame_id] = period
+        for frame_id, entry in self._messages.items():
+            cycle = entry.encoder.message.cycle_time
+            out[frame_id] = (
+                cycle / 1000.0 if cycle else entry.encoder.settings.period / max(1, len(entry.pages))
+            )
         return out
 
     def message_ids(self, *, references: bool) -> list[int]:
         """Frame IDs of the input messages, and of the reference messages when asked."""
-        ids = []
-        for encoder, mapped, _, _ in self._messages:
-            is_reference = all(m.role in REFERENCE_ROLES for m in mapped)
-            if references or not is_reference:
-                ids.append(encoder.message.frame_id)
-        return ids
+        return [
+            frame_id for frame_id, entry in self._messages.items()
+            if references or not all(m.role in REFERENCE_ROLES for m in entry.mapped)
+        ]
 
     def encode(self, frame_id: int, values: dict[str, float]) -> bytes:
         """One frame of ``frame_id`` from role values (SI); pages of a multiplexed message
         alternate from one call to the next."""
-        for encoder, mapped, selector, pages in self._messages:
-            if encoder.message.frame_id != frame_id:
+        entry = self._messages.get(frame_id)
+        if entry is None:
+            raise KeyError(f"no input message with frame ID {frame_id:#x}")
+        encoder = entry.encoder
+        signals: dict[str, float] = {s.name: 0.0 for s in encoder.message.signals}
+        page_signals: set[str] | None = None
+        if entry.selector is not None:
+            page = entry.pages[encoder.counter_value % len(entry.pages)]
+            page_signals = entry.page_signals[page]
+            signals = {name: value for name, value in signals.items()
+                       if name in page_signals or name not in entry.paged}
+            signals[entry.selector] = page
+        for mapping in entry.mapped:
+            if page_signals is not None and mapping.signal not in page_signals:
                 continue
-            signals: dict[str, float] = {s.name: 0.0 for s in encoder.message.signals}
-            page_signals: set[str] | None = None
-            if selector is not None:
-                page = pages[encoder.counter_value % len(pages)]
-                signals[selector] = page
-                page_signals = _mux_pages(encoder.message)[1][page]
-                signals = {
-                    name: value for name, value in signals.items()
-                    if name == selector or name in page_signals or not _in_any_page(
-                        encoder.message, name)
-                }
-            for mapping in mapped:
-                if page_signals is not None and mapping.signal not in page_signals:
-                    continue
-                value = values.get(mapping.role, math.nan)
-                if mapping.reverse_signal is not None:
-                    reversing = value < 0.0
-                    signals[mapping.reverse_signal] = float(
-                        mapping.reverse_value if reversing else mapping.forward_value  # type: ignore[arg-type]
-                    )
-                    value = abs(value)
-                signals[mapping.signal] = (value - mapping.offset) / mapping.scale
-            data, _ = encoder.encode(signals)
-            return data
-        raise KeyError(f"no input message with frame ID {frame_id:#x}")
-
-
-def _in_any_page(message: Message, name: str) -> bool:
-    _, pages = _mux_pages(message)
-    return any(name in names for names in pages.values())
+            value = values.get(mapping.role, math.nan)
+            if mapping.reverse_signal is not None:
+                reversing = value < 0.0
+                signals[mapping.reverse_signal] = float(
+                    mapping.reverse_value if reversing else mapping.forward_value  # type: ignore[arg-type]
+                )
+                value = abs(value)
+            signals[mapping.signal] = (value - mapping.offset) / mapping.scale
+        data, _ = encoder.encode(signals)
+        return data
 
 
 def role_values(sample: SensorSample, reference: dict[str, float] | None = None) -> dict[str, float]:
@@ -486,8 +484,3 @@ def role_values(sample: SensorSample, reference: dict[str, float] | None = None)
     if reference:
         values.update(reference)
     return values
-
-
-def ids_of(frames: Iterable[tuple[int, bytes]]) -> list[int]:
-    """Frame IDs of (id, data) pairs."""
-    return [frame_id for frame_id, _ in frames]

@@ -35,7 +35,6 @@ CAN_ERR_CRTL_TX_PASSIVE = 0x20
 CAN_ERR_CRTL_ACTIVE = 0x40
 
 _DOWN = {errno.ENETDOWN, errno.ENODEV, errno.ENXIO, errno.EBADF, errno.ENETUNREACH}
-_FULL = {errno.ENOBUFS, errno.EAGAIN}
 
 
 def classify_error_frame(arbitration_id: int, data: bytes | bytearray) -> tuple[str, str | None]:

@@ -27,10 +27,11 @@ def _run(args: argparse.Namespace) -> int:
             vehicle_path = str(sibling)
     config = load_vehicle(vehicle_path)
     print(f"{drive.name}: {len(drive)} rows, vehicle {vehicle_path or '<embedded default>'}")
+    estimators = args.estimator or ["smo"]
     scores = []
-    for name in args.estimator:
+    for name in estimators:
         trace = run_estimator(make_estimator(name, config), drive)
-        if args.csv is not None and name == args.estimator[0]:
+        if args.csv is not None and name == estimators[0]:
             write_estimate_csv(trace, args.csv, all_columns=args.all_columns)
             print(f"wrote {args.csv} ({name})")
         scores.append(score_trace(drive, trace, name))
@@ -54,11 +55,4 @@ def add_subparser(subparsers: Any) -> None:
     parser.add_argument("--csv", help="write the estimate CSV here")
     parser.add_argument("--all-columns", action="store_true",
                         help="add front_slip_angle, virtual_lateral_velocity, bank_angle")
-    parser.set_defaults(func=_run, estimator=None)
-    parser.set_defaults(func=lambda a: _run(_with_default_estimator(a)))
-
-
-def _with_default_estimator(args: argparse.Namespace) -> argparse.Namespace:
-    if not args.estimator:
-        args.estimator = ["smo"]
-    return args
+    parser.set_defaults(func=_run)
