@@ -33,6 +33,10 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 INTERFACE = os.environ.get("SMO_CAN_VCAN", "")
 WATCHDOG_USEC = 2_000_000
+# candump's socket receive buffer (bytes; root forces it past rmem_max). With the default
+# ~200 KiB, candump under software emulation fell behind the 400 frames/s of noise plus the
+# drive and the kernel dropped ~2% of the frames from its socket (CI run of 2026-12-13).
+CAPTURE_BUFFER = str(16 * 1024 * 1024)
 
 
 def _socketcan_available() -> str | None:
@@ -131,7 +135,7 @@ def scenario(tmp_path_factory: pytest.TempPathFactory) -> Scenario:
             s.marks["ready"] = time.monotonic()
             # A: the drive in real time, with noise on other IDs, everything captured
             with s.capture_a.open("w") as capture:
-                candump = subprocess.Popen(["candump", "-L", INTERFACE], stdout=capture)
+                candump = subprocess.Popen(["candump", "-L", "-r", CAPTURE_BUFFER, INTERFACE], stdout=capture)
                 noise = [subprocess.Popen(["cangen", INTERFACE, "-g", "5", "-I", ident, "-L", "8",
                                            "-D", "r"]) for ident in ("7A0", "6F1")]
                 time.sleep(0.5)
@@ -160,7 +164,7 @@ def scenario(tmp_path_factory: pytest.TempPathFactory) -> Scenario:
             s.marks["recreated"] = time.monotonic()
             time.sleep(2.0)
             with s.capture_c.open("w") as capture:
-                candump = subprocess.Popen(["candump", "-L", INTERFACE], stdout=capture)
+                candump = subprocess.Popen(["candump", "-L", "-r", CAPTURE_BUFFER, INTERFACE], stdout=capture)
                 time.sleep(0.3)
                 head = directory / "head.log"
                 head.write_text("".join(s.log.read_text().splitlines(keepends=True)[:1500]))
