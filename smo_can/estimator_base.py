@@ -31,6 +31,7 @@ class EstimatorBase:
         self.vehicle = config.vehicle
         self.minimum_speed = config.observer.minimum_speed
         self._decay_time = config.observer.low_speed_decay_time
+        self._roll_pickup = config.vehicle.roll_pickup
         self.bank = BankBiasEstimator(config.vehicle, config.bank_estimator, self.minimum_speed)
         self.lateral_velocity = 0.0
         """Estimated lateral velocity [m/s]."""
@@ -76,6 +77,12 @@ class EstimatorBase:
             return self._hold_invalid()
         if dt > MAXIMUM_STEP:
             dt = MAXIMUM_STEP
+        if self._roll_pickup != 0.0:  # body roll tilts the accelerometer: a_y_m = (1 + k) a_y
+            sample = SensorSample(
+                sample.steering_wheel_angle, sample.yaw_rate,
+                sample.lateral_acceleration / (1.0 + self._roll_pickup),
+                sample.longitudinal_acceleration, sample.vehicle_speed,
+            )
         speed = sample.vehicle_speed
         road_wheel_angle = sample.steering_wheel_angle / self.vehicle.steering_ratio
         bias = self.bank.update(

@@ -9,6 +9,7 @@ All values are SI: kg, m, kg m^2, N/rad, s, rad.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import tomllib
 from collections.abc import Mapping
@@ -19,6 +20,8 @@ from typing import Any, TypeVar
 
 from smo_can.errors import ConfigError
 from smo_can.toml_files import read_toml
+
+LOGGER = logging.getLogger(__name__)
 
 GRAVITY = 9.80665
 """Standard gravity [m/s^2]."""
@@ -43,6 +46,20 @@ class VehicleParameters:
     rear_cornering_stiffness: float = field(
         metadata=_spec("N/rad", "nominal rear axle cornering stiffness")
     )
+    roll_gradient: float = field(
+        default=0.0,
+        metadata=_spec(
+            "rad/(m/s^2)",
+            "body roll per lateral acceleration (4 deg/g = 0.00712); the body-mounted "
+            "accelerometer's g sin(roll) pick-up is taken out of a_y (0: none)",
+            positive=False,
+        ),
+    )
+
+    @property
+    def roll_pickup(self) -> float:
+        """Accelerometer gain error from body roll, g * roll_gradient [-]: a_y_m = (1 + k) a_y."""
+        return GRAVITY * self.roll_gradient
 
     @property
     def wheelbase(self) -> float:
@@ -226,18 +243,31 @@ def parse_vehicle_config(document: Mapping[str, Any], source: str = "<config>") 
     if "vehicle" not in document:
         raise ConfigError(f"{source}: missing table [vehicle] (mass, yaw_inertia, ...)")
     unknown = sorted(set(document) - set(_TABLES) - {"name"})
-    if unknown:
-        raise ConfigError(
-            f"{source}: unknown table(s) {', '.join(map(repr, unknown))}; expected: "
-            f"{', '.join(_TABLES)}"
-        )
+    if unknown:  # other tools' data beside ours (e.g. [tires]) is not an error
+        LOGGER.warning("%s: ignoring unknown table(s) %s (smo-can reads %s)", source,
+                       ", ".join(map(repr, unknown)), ", ".join(_TABLES))
     vehicle_table = dict(document["vehicle"]) if isinstance(document["vehicle"], Mapping) else None
     if vehicle_table is None:
         raise ConfigError(f"{source}: [vehicle] must be a table")
     name = vehicle_table.pop("name", document.get("name", "vehicle"))
     if not isinstance(name, str):
         raise ConfigError(f"{source}: [vehicle] name = {name!r}: expected a string")
-    vehicle = _parse_table(VehicleParameters, vehicle_table, "vehicle", source)
+    # A vehicle file written by another tool may describe more of the car (track,
+    # CG height, ...): extra keys are ignored with a warning, the observer's are checked.
+    known = [f.name for f in dataclasses.fields(VehicleParameters)]
+    extra = sorted(set(vehicle_table) - set(known))
+    missing = [f.name for f in dataclasses.fields(VehicleParameters)
+               if f.name not in vehicle_table and f.default is dataclasses.MISSING]
+    if extra and missing:
+        raise ConfigError(
+            f"{source}: [vehicle] missing key(s) {', '.join(map(repr, missing))}; unknown "
+            f"key(s) {', '.join(map(repr, extra))} (a misspelling?); expected: {', '.join(known)}"
+        )
+    if extra:
+        LOGGER.warning("%s: [vehicle] ignoring key(s) the observer does not use: %s", source,
+                       ", ".join(map(repr, extra)))
+    vehicle = _parse_table(VehicleParameters, {k: v for k, v in vehicle_table.items() if k in known},
+                           "vehicle", source)
     bounds = _parse_table(StiffnessBounds, document.get("stiffness_bounds", {}),
                           "stiffness_bounds", source)
     if not bounds.min_fraction < 1.0 < bounds.max_fraction:

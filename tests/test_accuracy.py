@@ -5,12 +5,19 @@ with a margin, so a regression fails; the issue's goals are RMS <= 1.0 deg
 and peak <= 2.0 deg of rear slip on each Section 5 maneuver.
 """
 
+import dataclasses
+import math
+
 import numpy as np
 import pytest
 
 from conftest import drive, score, trace
-from smo_can.estimators import ESTIMATORS
-from smo_can.sim.maneuvers import MANEUVERS
+from smo_can.estimators import ESTIMATORS, make_estimator
+from smo_can.evaluate import run_estimator, score_trace
+from smo_can.sim import maneuvers
+from smo_can.sim.maneuvers import MANEUVERS, vehicle_config_for
+from smo_can.sim.simulate import simulate
+from smo_can.vehicle import GRAVITY
 
 # drive: (rear slip RMS bound, rear slip peak bound) [deg]
 SMO_BOUNDS = {
@@ -93,3 +100,34 @@ def test_fw_suffers_on_the_bank_and_the_smo_does_not(name: str) -> None:
 
 def test_bias_estimate_follows_the_bank_on_a_straight_road() -> None:
     assert score("bank_straight", "smo").bias_rms < 0.2  # measured 0.15 m/s^2
+
+
+def test_roll_gradient_in_the_vehicle_toml_removes_the_accelerometers_roll_pick_up() -> None:
+    """Body roll (4 deg/g) tilts a body-mounted accelerometer: a_y reads ~7% high.
+
+    Measured on the slow J-turn: 2.13 deg RMS rear slip error uncompensated,
+    0.43 deg with ``roll_gradient`` in the vehicle TOML (0.37 without roll at all).
+    """
+    gradient = math.radians(4.0) / GRAVITY
+    scenario = maneuvers.slow_j_turn_snow(1)
+    scenario = dataclasses.replace(
+        scenario, vehicle=dataclasses.replace(scenario.vehicle, roll_gradient=gradient))
+    rolled = simulate(scenario)
+    plain = drive("slow_j_turn_snow")
+    steady = rolled.time < 3.0  # straight and steady: the same car, the same sensors
+    cornering = np.abs(plain.extra["true_lateral_acceleration"]) > 1.5
+    assert np.allclose(rolled.lateral_acceleration[steady], plain.lateral_acceleration[steady],
+                       atol=0.05)
+    gain = np.median(rolled.lateral_acceleration[cornering] / plain.lateral_acceleration[cornering])
+    assert gain == pytest.approx(1.0 + GRAVITY * gradient, abs=0.02)
+    config = vehicle_config_for("slow_j_turn_snow")
+    compensated = dataclasses.replace(
+        config, vehicle=dataclasses.replace(config.vehicle, roll_gradient=gradient))
+    rms = {}
+    for estimator in ("smo", "fw"):  # the correction is shared by every estimator
+        for name, vehicle in (("without", config), ("with", compensated)):
+            run = run_estimator(make_estimator(estimator, vehicle), rolled)
+            rms[estimator, name] = score_trace(rolled, run, estimator).rear_slip_rms_deg
+        assert rms[estimator, "with"] < rms[estimator, "without"], estimator
+    assert rms["smo", "with"] < 0.4 * rms["smo", "without"]
+    assert rms["smo", "with"] < score("slow_j_turn_snow", "smo").rear_slip_rms_deg + 0.25

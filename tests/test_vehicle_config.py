@@ -52,7 +52,8 @@ def test_missing_key_names_key_and_unit(tmp_path: Path) -> None:
         ("mass = 1500.0", "mass = -3.0", r"mass = -3.0: expected a positive number in kg"),
         ("mass = 1500.0", "mass = true", r"mass = True: expected a number in kg"),
         ("mass = 1500.0", "mass = nan", r"must be finite"),
-        ("steering_ratio = 15.0", "steering_ration = 15.0", r"unknown key\(s\) 'steering_ration'"),
+        ("steering_ratio = 15.0", "steering_ration = 15.0",
+         r"missing key\(s\) 'steering_ratio'; unknown key\(s\) 'steering_ration'"),
     ],
 )
 def test_bad_values_are_named(tmp_path: Path, line: str, replacement: str, pattern: str) -> None:
@@ -71,8 +72,19 @@ def test_optional_tables_and_their_errors(tmp_path: Path) -> None:
         load_vehicle_config(write(tmp_path, GOOD + "[observer]\nadaptation_rate = 0\n"))
     with pytest.raises(ConfigError, match="min_fraction < 1 < max_fraction"):
         load_vehicle_config(write(tmp_path, GOOD + "[stiffness_bounds]\nmax_fraction = 0.9\n"))
-    with pytest.raises(ConfigError, match=r"unknown table\(s\) 'obsrever'"):
-        load_vehicle_config(write(tmp_path, GOOD + "[obsrever]\n"))
+    with pytest.raises(ConfigError, match=r"\[observer\] unknown key\(s\) 'adaptation_rat'"):
+        load_vehicle_config(write(tmp_path, GOOD + "[observer]\nadaptation_rat = 2\n"))
+
+
+def test_other_tools_keys_and_tables_are_ignored_with_a_warning(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    text = GOOD.replace("mass = 1500.0", "mass = 1500.0\ntrack_front = 1.55\ncg_height = 0.55")
+    with caplog.at_level("WARNING", logger="smo_can.vehicle"):
+        config = load_vehicle_config(write(tmp_path, text + "[tires]\nmodel = 'MF 5.2'\n"))
+    assert config.vehicle.mass == 1500.0
+    assert "'cg_height', 'track_front'" in caplog.text
+    assert "unknown table(s) 'tires'" in caplog.text
 
 
 def test_missing_file_and_bad_toml(tmp_path: Path) -> None:

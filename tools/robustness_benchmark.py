@@ -3,7 +3,8 @@
 For drives you do not have (other cars, other simulators, measured data) the vehicle TOML
 is never exact. This scores the SMO's rear slip angle (RMS / peak [deg]) with the nominal
 stiffness scaled, front/rear mismatched, mass and inertia off, and at 50 Hz instead of
-100 Hz, and with another noise seed.
+100 Hz, with another noise seed, and with 4 deg/g of body roll seen by the
+accelerometer (the vehicle TOML without and with its ``roll_gradient``).
 
 Usage: python tools/robustness_benchmark.py [--estimator smo] [--jobs 2]
 """
@@ -12,12 +13,16 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 from concurrent.futures import ProcessPoolExecutor
 
 from smo_can.drive import Drive
 from smo_can.estimators import ESTIMATORS, make_estimator
 from smo_can.evaluate import run_estimator, score_trace
+from smo_can.sim import maneuvers
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
+from smo_can.sim.simulate import simulate
+from smo_can.vehicle import GRAVITY
 
 DRIVES = ("slow_j_turn_snow", "wide_lane_change_low_mu", "continuous_lane_changes_snow",
           "slalom_bank_high_mu", "brake_in_turn", "circle_to_limit", "suv_slow_j_turn_snow")
@@ -29,7 +34,11 @@ VARIANTS: dict[str, dict[str, float]] = {
     "mass, inertia x1.15": {"mass": 1.15, "yaw_inertia": 1.15},
     "50 Hz rows": {},
     "noise seed 2": {},
+    "roll 4 deg/g": {},
+    "roll 4 deg/g in TOML": {},
 }
+ROLL_GRADIENT = math.radians(4.0) / GRAVITY
+"""Body roll of the rolled variants [rad/(m/s^2)]: 4 deg/g, a typical sedan."""
 
 
 def every_other_row(drive: Drive) -> Drive:
@@ -44,13 +53,20 @@ def every_other_row(drive: Drive) -> Drive:
 
 def score(job: tuple[str, str, str]) -> str:
     name, variant, estimator = job
-    drive = make_drive(name, seed=2 if variant == "noise seed 2" else 1)
+    if variant.startswith("roll"):  # the same maneuver with a body-mounted accelerometer
+        scenario = getattr(maneuvers, name)(1)
+        drive = simulate(dataclasses.replace(scenario, vehicle=dataclasses.replace(
+            scenario.vehicle, roll_gradient=ROLL_GRADIENT)))
+    else:
+        drive = make_drive(name, seed=2 if variant == "noise seed 2" else 1)
     if variant == "50 Hz rows":
         drive = every_other_row(drive)
     config = vehicle_config_for(name)
     factors = VARIANTS[variant]
     vehicle = dataclasses.replace(
         config.vehicle, **{k: getattr(config.vehicle, k) * f for k, f in factors.items()})
+    if variant == "roll 4 deg/g in TOML":
+        vehicle = dataclasses.replace(vehicle, roll_gradient=ROLL_GRADIENT)
     config = dataclasses.replace(config, vehicle=vehicle)
     s = score_trace(drive, run_estimator(make_estimator(estimator, config), drive), estimator)
     return f"{s.rear_slip_rms_deg:.2f}/{s.rear_slip_peak_deg:.2f}"

@@ -94,6 +94,17 @@ def simulate(scenario: Scenario) -> Drive:
     return _sample_sensors(scenario, rec, rng)
 
 
+def _lag(values: np.ndarray, time: np.ndarray, time_constant: float) -> np.ndarray:
+    """First-order lag of a sampled signal (backward Euler), starting at its first value."""
+    out = np.empty_like(values)
+    out[0] = state = float(values[0])
+    for i in range(1, len(values)):
+        dt = float(time[i] - time[i - 1])
+        state += dt / (time_constant + dt) * (float(values[i]) - state)
+        out[i] = state
+    return out
+
+
 def _sample_sensors(
     scenario: Scenario, rec: dict[str, np.ndarray], rng: np.random.Generator
 ) -> Drive:
@@ -106,6 +117,8 @@ def _sample_sensors(
     ay = rec["ay"] + sp.lateral_acceleration_offset + (
         sp.lateral_acceleration_noise * rng.standard_normal(n)
     )
+    if p.roll_gradient != 0.0:
+        ay += GRAVITY * np.sin(p.roll_gradient * _lag(rec["ay"], time, p.load_transfer_time))
     ax = rec["ax"] + sp.longitudinal_acceleration_offset + (
         sp.longitudinal_acceleration_noise * rng.standard_normal(n)
     )

@@ -41,6 +41,9 @@ class SimVehicleParameters:
     """Share of lateral load transfer taken by the front axle [-]."""
     load_transfer_time: float = 0.12
     """Lag of load transfer behind the accelerations (roll/pitch dynamics) [s]."""
+    roll_gradient: float = 0.0
+    """Body roll per lateral acceleration [rad/(m/s^2)], lagged by ``load_transfer_time``;
+    the body-mounted accelerometer picks up g sin(roll). 0: a roll-free (compensated) cluster."""
     drag_coefficient: float = 0.40
     """Aerodynamic drag F = k u^2 [N s^2/m^2]."""
     rolling_resistance: float = 0.012
@@ -75,6 +78,7 @@ class SimVehicleParameters:
             steering_ratio=self.steering_ratio,
             front_cornering_stiffness=2.0 * self.front_tire.cornering_stiffness(0.5 * front_load, mu),
             rear_cornering_stiffness=2.0 * self.rear_tire.cornering_stiffness(0.5 * rear_load, mu),
+            roll_gradient=self.roll_gradient,
         )
 
 
