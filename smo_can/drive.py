@@ -126,6 +126,13 @@ def read_drive_csv(path: str | Path) -> Drive:
                 try:
                     value = float(cell)
                 except ValueError:
+                    if name not in SENSOR_COLUMNS and (
+                        name not in REFERENCE_COLUMNS or not cell.strip()
+                    ):
+                        # a gap in a reference (no reference here) or any cell of a
+                        # column smo-can does not read (a label, a status text)
+                        values.append(math.nan)
+                        continue
                     raise DriveFormatError(
                         f"{path}: row {line_number}, column {name}: {cell!r} is not a number "
                         f"(expected {COLUMN_UNITS.get(name, 'a number')})"
@@ -142,12 +149,16 @@ def read_drive_csv(path: str | Path) -> Drive:
     columns = {name: data[:, i] for i, name in enumerate(header)}
     time = columns["time"]
     steps = np.diff(time)
-    if steps.size and not np.all(steps > 0.0):
-        bad = int(np.argmax(steps <= 0.0))
+    if steps.size and not np.all(steps >= 0.0):  # a repeated time is a row of no duration
+        bad = int(np.argmax(steps < 0.0))
         raise DriveFormatError(
-            f"{path}: row {bad + 3}, column time: {float(time[bad + 1])!r} s does not increase "
+            f"{path}: row {bad + 3}, column time: {float(time[bad + 1])!r} s goes back in time "
             f"(previous row has {float(time[bad])!r} s)"
         )
+    if not np.all(np.isfinite(time)):
+        bad = int(np.argmax(~np.isfinite(time)))
+        raise DriveFormatError(f"{path}: row {bad + 2}, column time: {float(time[bad])!r} is not "
+                               f"a finite time in s")
     return Drive(
         time=columns["time"],
         steering_wheel_angle=columns["steering_wheel_angle"],

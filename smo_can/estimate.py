@@ -26,6 +26,17 @@ class SensorSample:
     vehicle_speed: float
     """Vehicle speed over ground [m/s], negative when reversing."""
 
+    def towards(self, other: SensorSample, weight: float) -> SensorSample:
+        """The sample ``weight`` (0..1) of the way from this one to ``other`` (linear)."""
+        return SensorSample(
+            self.steering_wheel_angle + weight * (other.steering_wheel_angle - self.steering_wheel_angle),
+            self.yaw_rate + weight * (other.yaw_rate - self.yaw_rate),
+            self.lateral_acceleration + weight * (other.lateral_acceleration - self.lateral_acceleration),
+            self.longitudinal_acceleration
+            + weight * (other.longitudinal_acceleration - self.longitudinal_acceleration),
+            self.vehicle_speed + weight * (other.vehicle_speed - self.vehicle_speed),
+        )
+
     def is_finite(self) -> bool:
         """True when every value is a finite number."""
         return (

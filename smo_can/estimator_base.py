@@ -14,8 +14,15 @@ from smo_can.bicycle import build_estimate
 from smo_can.estimate import Estimate, SensorSample
 from smo_can.vehicle import VehicleConfig
 
-MAXIMUM_STEP = 0.05
-"""Longest dt [s] integrated as one step; a longer gap is integrated as this."""
+MAXIMUM_STEP = 0.1
+"""Longest dt [s] integrated (a 10 Hz drive); a longer gap is integrated as this."""
+
+INTEGRATION_STEP = 0.0125
+"""Longest step [s] of the estimator's own update. A longer dt (a 50, 20 or 10 Hz drive)
+is split into equal substeps with the inputs interpolated from the previous sample, so the
+sliding mode's discrete chattering (gamma dt of nominal stiffness per step) does not grow
+with the sample period: at 20 Hz the slow J-turn's rear slip error is 0.55 deg RMS this
+way, 2.17 deg in one step per row."""
 
 SPEED_HYSTERESIS = 0.5
 """Extra speed [m/s] above ``minimum_speed`` needed to become valid again."""
@@ -45,6 +52,7 @@ class EstimatorBase:
         """Virtual measurement [m/s] (the lateral velocity where an estimator has none)."""
         self._active = False
         self._last: Estimate | None = None
+        self._previous_sample: SensorSample | None = None
         self.reset()
 
     def reset(self) -> None:
@@ -56,6 +64,7 @@ class EstimatorBase:
         self.virtual_lateral_velocity = 0.0
         self._active = False
         self._last = None
+        self._previous_sample = None
         self.bank.reset()
         self._reset_state()
 
@@ -73,6 +82,8 @@ class EstimatorBase:
 
     def step(self, sample: SensorSample, dt: float) -> Estimate:
         """Advance by ``dt`` [s] with one sensor sample; return the estimate."""
+        if dt == 0.0 and self._last is not None and sample.is_finite():
+            return self._last  # no time has passed (a repeated timestamp): nothing to integrate
         if not (sample.is_finite() and math.isfinite(dt)) or dt <= 0.0:
             return self._hold_invalid()
         if dt > MAXIMUM_STEP:
@@ -100,7 +111,15 @@ class EstimatorBase:
             if not self._active:
                 self._active = True
                 self._enter_operating_range(sample)
-            self._advance(sample, road_wheel_angle, bias, dt)
+            if dt <= INTEGRATION_STEP:
+                self._advance(sample, road_wheel_angle, bias, dt)
+            else:  # a long row (50, 20, 10 Hz drives): substeps along the inputs' ramp
+                substeps = math.ceil(dt / INTEGRATION_STEP)
+                previous = self._previous_sample or sample
+                ratio = self.vehicle.steering_ratio
+                for k in range(1, substeps + 1):
+                    between = previous.towards(sample, k / substeps)
+                    self._advance(between, between.steering_wheel_angle / ratio, bias, dt / substeps)
             valid = True
             if not (
                 math.isfinite(self.lateral_velocity)
@@ -109,6 +128,7 @@ class EstimatorBase:
             ):  # cannot happen with finite input; never let it reach the bus
                 self.reset()
                 return self._hold_invalid()
+        self._previous_sample = sample
         estimate = build_estimate(
             self.vehicle, self.lateral_velocity, self.yaw_rate, road_wheel_angle, speed,
             self.front_cornering_stiffness, self.rear_cornering_stiffness,

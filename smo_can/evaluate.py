@@ -68,8 +68,9 @@ class ErrorStats:
 def error_stats(
     estimate: FloatArray, reference: FloatArray, mask: npt.NDArray[np.bool_] | FloatArray
 ) -> ErrorStats:
-    """Error statistics of ``estimate - reference`` where ``mask`` is true."""
-    selected = mask.astype(bool)
+    """Error statistics of ``estimate - reference`` where ``mask`` is true and the reference
+    exists (a NaN reference is a gap, e.g. an empty cell of a measured drive)."""
+    selected = mask.astype(bool) & np.isfinite(reference)
     if not np.any(selected):
         return ErrorStats(math.nan, math.nan, 0)
     error = estimate[selected] - reference[selected]

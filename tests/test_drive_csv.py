@@ -7,6 +7,7 @@ import pytest
 
 from smo_can.drive import SENSOR_COLUMNS, Drive, read_drive_csv, write_drive_csv
 from smo_can.errors import DriveFormatError
+from smo_can.evaluate import error_stats
 
 HEADER = ",".join(SENSOR_COLUMNS)
 
@@ -54,14 +55,29 @@ def test_unknown_columns_are_kept_aside_and_order_does_not_matter(tmp_path: Path
         (HEADER + "\n", "no data rows"),
         (HEADER + "\n0,0,0,0,0,1\n0.01,0,abc,0,0,1\n", r"row 3, column yaw_rate: 'abc'.*rad/s"),
         (HEADER + "\n0,0,0,0,0,1\n0.01,0,0,0,0\n", "row 3: 5 cells, header has 6"),
-        (HEADER + "\n0.02,0,0,0,0,1\n0.01,0,0,0,0,1\n", r"row 3, column time: 0.01 s does not"),
-        (HEADER + "\n0,0,0,0,0,1\n0,0,0,0,0,1\n", "does not increase"),
+        (HEADER + "\n0.02,0,0,0,0,1\n0.01,0,0,0,0,1\n", r"row 3, column time: 0.01 s goes back"),
+        (HEADER + "\n0,0,0,0,0,1\n-0.01,0,0,0,0,1\n", "goes back in time"),
+        (HEADER + "\n0,0,0,0,0,1\ninf,0,0,0,0,1\n", r"row 3, column time: inf is not a finite"),
+        (HEADER + ",rear_slip_angle\n0,0,0,0,0,1,x\n", r"row 2, column rear_slip_angle: 'x'"),
         (HEADER + "\n0,0,0,nan,0,1\n", r"row 2, column lateral_acceleration: NaN"),
     ],
 )
 def test_errors_name_row_and_column(tmp_path: Path, text: str, pattern: str) -> None:
     with pytest.raises(DriveFormatError, match=pattern):
         read_drive_csv(write(tmp_path, text))
+
+
+def test_measured_data_quirks_are_read(tmp_path: Path) -> None:
+    """A repeated timestamp, a gap in the reference, a text column of another tool."""
+    text = (HEADER + ",rear_slip_angle,maneuver\n"
+            "0,0,0,0,0,10,0.01,start\n"
+            "0.01,0,0,0,0,10,,J-turn\n"
+            "0.01,0,0,0,0,10,0.02,J-turn\n")
+    drive = read_drive_csv(write(tmp_path, text))
+    assert list(drive.time) == [0.0, 0.01, 0.01]
+    assert np.isnan(drive.reference["rear_slip_angle"][1])
+    assert np.all(np.isnan(drive.extra["maneuver"]))
+    assert error_stats(np.zeros(3), drive.reference["rear_slip_angle"], np.ones(3)).count == 2
 
 
 def test_missing_file(tmp_path: Path) -> None:

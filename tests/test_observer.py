@@ -57,9 +57,27 @@ def test_non_finite_input_holds_last_values_flagged_invalid(name: str) -> None:
         held = estimator.step(bad, 0.01)
         assert not held.valid
         assert held.lateral_velocity == good.lateral_velocity
-    for bad_dt in (0.0, -0.01, math.nan):
+    for bad_dt in (-0.01, math.nan):
         assert not estimator.step(turning(), bad_dt).valid
-    assert estimator.step(turning(), 0.01).valid
+    last = estimator.step(turning(), 0.01)
+    assert last.valid
+    assert estimator.step(turning(), 0.0) == last  # a repeated timestamp: no time, no change
+
+
+@pytest.mark.parametrize("name", list(ESTIMATORS))
+def test_a_long_row_is_integrated_in_substeps_along_the_inputs(name: str) -> None:
+    """dt = 0.05 s (a 20 Hz drive) gives what four 12.5 ms steps on the ramp give."""
+    one, four = make_estimator(name, CONFIG), make_estimator(name, CONFIG)
+    before, after = turning(swa=0.5), turning(swa=0.7)
+    for estimator in (one, four):
+        for _ in range(50):
+            estimator.step(before, 0.01)
+    long_row = one.step(after, 0.05)
+    for k in range(1, 5):
+        short = four.step(before.towards(after, k / 4), 0.0125)
+    assert long_row.lateral_velocity == pytest.approx(short.lateral_velocity, rel=1e-9, abs=1e-12)
+    assert long_row.rear_cornering_stiffness == pytest.approx(short.rear_cornering_stiffness,
+                                                              rel=1e-9)
 
 
 def test_invalid_before_any_step_is_neutral_and_finite() -> None:
