@@ -107,10 +107,10 @@ class ObserverTuning:
     """
 
     virtual_measurement_bandwidth: float = field(
-        default=0.6, metadata=_spec("1/s", "lambda of the virtual measurement filter")
+        default=2.0, metadata=_spec("1/s", "lambda of the virtual measurement filter")
     )
     adaptation_rate: float = field(
-        default=4.0, metadata=_spec("1/s", "normalized stiffness adaptation rate gamma")
+        default=6.0, metadata=_spec("1/s", "normalized stiffness adaptation rate gamma")
     )
     yaw_rate_weight: float = field(
         default=1.0,
@@ -130,7 +130,7 @@ class ObserverTuning:
                        positive=False),
     )
     boundary_layer: float = field(
-        default=0.0,
+        default=0.03,
         metadata=_spec(
             "m/s", "boundary layer of sat() in place of sign(); 0 selects sign()", positive=False
         ),

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from conftest import drive, score, trace
+from smo_can.drive import Drive
 from smo_can.estimators import ESTIMATORS, make_estimator
 from smo_can.evaluate import run_estimator, score_trace
 from smo_can.sim import maneuvers
@@ -21,23 +22,23 @@ from smo_can.vehicle import GRAVITY
 
 # drive: (rear slip RMS bound, rear slip peak bound) [deg]
 SMO_BOUNDS = {
-    "lti_step_steer": (0.10, 0.25),  # measured 0.02 / 0.11
-    "lti_slalom_and_turn": (0.10, 0.25),  # measured 0.02 / 0.11
-    "step_steer": (0.15, 0.30),  # measured 0.06 / 0.15
-    "slalom_and_turn": (0.25, 0.45),  # measured 0.12 / 0.28
-    "slow_j_turn_snow": (0.55, 1.65),  # measured 0.37 / 1.29
-    "wide_lane_change_low_mu": (0.30, 1.10),  # measured 0.16 / 0.80
-    "continuous_lane_changes_snow": (0.45, 2.05),  # measured 0.31 / 1.62
-    "slalom_bank_high_mu": (0.90, 2.60),  # measured 0.62 / 2.04
-    "bank_straight": (0.15, 0.25),  # measured 0.06 / 0.12
-    "brake_in_turn": (0.65, 2.00),  # measured 0.46 / 1.58
-    "standstill_drive_off_stop": (0.15, 0.30),  # measured 0.05 / 0.13
-    "circle_to_limit": (0.50, 1.05),  # measured 0.33 / 0.76
-    "sensor_offset": (0.35, 0.55),  # measured 0.19 / 0.35
-    "lane_change_ice": (0.50, 1.90),  # measured 0.34 / 1.48
-    "suv_slow_j_turn_snow": (0.65, 2.60),  # measured 0.43 / 2.07
-    "suv_slalom_bank_high_mu": (0.70, 2.20),  # measured 0.49 / 1.73
-    "suv_continuous_lane_changes_snow": (0.45, 2.05),  # measured 0.30 / 1.59
+    "lti_step_steer": (0.15, 0.25),  # measured 0.04 / 0.11
+    "lti_slalom_and_turn": (0.15, 0.25),  # measured 0.02 / 0.11
+    "step_steer": (0.15, 0.30),  # measured 0.07 / 0.14
+    "slalom_and_turn": (0.20, 0.35),  # measured 0.10 / 0.21
+    "slow_j_turn_snow": (0.40, 1.25),  # measured 0.27 / 0.96
+    "wide_lane_change_low_mu": (0.25, 0.50),  # measured 0.13 / 0.38
+    "continuous_lane_changes_snow": (0.35, 0.95),  # measured 0.24 / 0.74
+    "slalom_bank_high_mu": (0.75, 1.90),  # measured 0.50 / 1.46
+    "bank_straight": (0.15, 0.25),  # measured 0.07 / 0.11
+    "brake_in_turn": (0.60, 1.50),  # measured 0.39 / 1.16
+    "standstill_drive_off_stop": (0.15, 0.30),  # measured 0.06 / 0.14
+    "circle_to_limit": (0.40, 0.90),  # measured 0.27 / 0.68
+    "sensor_offset": (0.30, 0.45),  # measured 0.19 / 0.33
+    "lane_change_ice": (0.45, 1.45),  # measured 0.28 / 1.13
+    "suv_slow_j_turn_snow": (0.50, 2.50),  # measured 0.33 / 1.94
+    "suv_slalom_bank_high_mu": (0.65, 1.70),  # measured 0.42 / 1.32
+    "suv_continuous_lane_changes_snow": (0.35, 0.85),  # measured 0.23 / 0.67
 }
 SECTION5 = [name for name, m in MANEUVERS.items() if m.group == "section5"]
 
@@ -105,8 +106,8 @@ def test_bias_estimate_follows_the_bank_on_a_straight_road() -> None:
 def test_roll_gradient_in_the_vehicle_toml_removes_the_accelerometers_roll_pick_up() -> None:
     """Body roll (4 deg/g) tilts a body-mounted accelerometer: a_y reads ~7% high.
 
-    Measured on the slow J-turn: 2.13 deg RMS rear slip error uncompensated,
-    0.43 deg with ``roll_gradient`` in the vehicle TOML (0.37 without roll at all).
+    Measured on the slow J-turn: 1.63 deg RMS rear slip error uncompensated,
+    0.31 deg with ``roll_gradient`` in the vehicle TOML (0.27 without roll at all).
     """
     gradient = math.radians(4.0) / GRAVITY
     scenario = maneuvers.slow_j_turn_snow(1)
@@ -131,3 +132,18 @@ def test_roll_gradient_in_the_vehicle_toml_removes_the_accelerometers_roll_pick_
         assert rms[estimator, "with"] < rms[estimator, "without"], estimator
     assert rms["smo", "with"] < 0.4 * rms["smo", "without"]
     assert rms["smo", "with"] < score("slow_j_turn_snow", "smo").rear_slip_rms_deg + 0.25
+
+
+@pytest.mark.parametrize(("name", "every", "rms_bound"), [
+    ("slow_j_turn_snow", 5, 0.85),  # 20 Hz, measured 0.55 (2.17 in one step per row)
+    ("continuous_lane_changes_snow", 10, 0.45),  # 10 Hz, measured 0.26 (2.48)
+])
+def test_low_rate_drives_are_integrated_in_substeps(name: str, every: int, rms_bound: float) -> None:
+    full = drive(name)
+    rows = slice(None, None, every)
+    sparse = Drive(full.time[rows], full.steering_wheel_angle[rows], full.yaw_rate[rows],
+                   full.lateral_acceleration[rows], full.longitudinal_acceleration[rows],
+                   full.vehicle_speed[rows],
+                   reference={k: v[rows] for k, v in full.reference.items()}, name=name)
+    run = run_estimator(make_estimator("smo", vehicle_config_for(name)), sparse)
+    assert score_trace(sparse, run, "smo").rear_slip_rms_deg < rms_bound

@@ -13,7 +13,7 @@ from smo_can.sim.maneuvers import MANEUVERS
 def test_section4_prints_the_error_table(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["section4"]) == 0
     out = capsys.readouterr().out
-    assert "step_steer                0.60" in out and "slalom_and_turn          20.00" in out
+    assert "step_steer                0.50" in out and "slalom_and_turn          20.00" in out
 
 
 def test_maneuvers_lists_the_library(capsys: pytest.CaptureFixture[str]) -> None:

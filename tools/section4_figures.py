@@ -7,7 +7,6 @@ Needs the ``plot`` extra (matplotlib).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from pathlib import Path
 
 import matplotlib
@@ -16,7 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from smo_can.cli.subparsers.section4 import LARGE_LAMBDA, SMALL_LAMBDA
+from smo_can.cli.subparsers.section4 import LARGE_LAMBDA, SMALL_LAMBDA, section4_config
 from smo_can.evaluate import EstimateTrace, run_estimator
 from smo_can.observer import SlidingModeObserver
 from smo_can.sim.lti import section4_drive
@@ -24,9 +23,7 @@ from smo_can.vehicle import VehicleConfig, load_default_vehicle_config
 
 
 def run(config: VehicleConfig, event: str, bandwidth: float) -> EstimateTrace:
-    tuned = dataclasses.replace(
-        config, observer=dataclasses.replace(config.observer, virtual_measurement_bandwidth=bandwidth)
-    )
+    tuned = section4_config(config, bandwidth)
     return run_estimator(SlidingModeObserver(tuned), section4_drive(config.vehicle, event))
 
 

@@ -12,10 +12,14 @@ from smo_can.cli.common import load_vehicle
 from smo_can.evaluate import error_stats, run_estimator
 from smo_can.observer import SlidingModeObserver
 from smo_can.sim.lti import SECTION4_EVENTS, TRUE_STIFFNESS_FACTORS, section4_drive
-from smo_can.vehicle import ObserverTuning, VehicleConfig
+from smo_can.vehicle import VehicleConfig
 
-SMALL_LAMBDA = ObserverTuning().virtual_measurement_bandwidth
-"""The default virtual-measurement bandwidth [1/s] (0.6)."""
+SMALL_LAMBDA = 0.5
+"""A small virtual-measurement bandwidth [1/s], as the paper's Section 4 uses it.
+
+On Section 4's ideal sensors (no low-frequency error d in eq. 8) smaller is
+better; the default (``ObserverTuning``, 2.0) trades the derivative
+information against real sensors' offsets, noise and roll pick-up."""
 LARGE_LAMBDA = 20.0
 """A bandwidth at which the observer ignores the derivative information [1/s]."""
 
@@ -36,11 +40,15 @@ class Section4Result:
     rear_stiffness_ratio: float
 
 
+def section4_config(config: VehicleConfig, bandwidth: float) -> VehicleConfig:
+    """``config`` as the paper's Section 4 runs it: the given bandwidth [1/s] and sign()."""
+    return dataclasses.replace(config, observer=dataclasses.replace(
+        config.observer, virtual_measurement_bandwidth=bandwidth, boundary_layer=0.0))
+
+
 def run_section4(config: VehicleConfig, bandwidth: float, event: str) -> Section4Result:
     """Run one Section 4 event with the given virtual-measurement bandwidth [1/s]."""
-    tuned = dataclasses.replace(
-        config, observer=dataclasses.replace(config.observer, virtual_measurement_bandwidth=bandwidth)
-    )
+    tuned = section4_config(config, bandwidth)
     drive = section4_drive(config.vehicle, event)
     trace = run_estimator(SlidingModeObserver(tuned), drive)
     estimate = trace.columns["lateral_velocity"]
