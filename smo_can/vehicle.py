@@ -254,11 +254,12 @@ def parse_vehicle_config(document: Mapping[str, Any], source: str = "<config>") 
         raise ConfigError(f"{source}: [vehicle] name = {name!r}: expected a string")
     # A vehicle file written by another tool may describe more of the car (track,
     # CG height, ...): extra keys are ignored with a warning, the observer's are checked.
-    known = [f.name for f in dataclasses.fields(VehicleParameters)]
+    fields = dataclasses.fields(VehicleParameters)
+    known = [f.name for f in fields]
     extra = sorted(set(vehicle_table) - set(known))
-    missing = [f.name for f in dataclasses.fields(VehicleParameters)
+    missing = [f.name for f in fields
                if f.name not in vehicle_table and f.default is dataclasses.MISSING]
-    if extra and missing:
+    if extra and missing:  # else _parse_table names a missing key; here both, side by side
         raise ConfigError(
             f"{source}: [vehicle] missing key(s) {', '.join(map(repr, missing))}; unknown "
             f"key(s) {', '.join(map(repr, extra))} (a misspelling?); expected: {', '.join(known)}"
