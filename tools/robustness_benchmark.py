@@ -4,7 +4,8 @@ For drives you do not have (other cars, other simulators, measured data) the veh
 is never exact. This scores the SMO's rear slip angle (RMS / peak [deg]) with the nominal
 stiffness scaled, front/rear mismatched, mass and inertia off, and at 50 Hz instead of
 100 Hz, with another noise seed, and with 4 deg/g of body roll seen by the
-accelerometer (the vehicle TOML without and with its ``roll_gradient``).
+accelerometer (the vehicle TOML without and with its ``roll_gradient``), and with
+sensor gain errors (speed 2% high, a_y 3% low).
 
 Usage: python tools/robustness_benchmark.py [--estimator smo] [--jobs 2]
 """
@@ -36,7 +37,11 @@ VARIANTS: dict[str, dict[str, float]] = {
     "noise seed 2": {},
     "roll 4 deg/g": {},
     "roll 4 deg/g in TOML": {},
+    "speed x1.02": {},
+    "a_y gain x0.97": {},
 }
+SENSOR_GAINS = {"speed x1.02": ("vehicle_speed", 1.02), "a_y gain x0.97": ("lateral_acceleration", 0.97)}
+"""Gain-error variants: a 2% tire rolling radius error, a 3% accelerometer sensitivity error."""
 ROLL_GRADIENT = math.radians(4.0) / GRAVITY
 """Body roll of the rolled variants [rad/(m/s^2)]: 4 deg/g, a typical sedan."""
 
@@ -61,6 +66,9 @@ def score(job: tuple[str, str, str]) -> str:
         drive = make_drive(name, seed=2 if variant == "noise seed 2" else 1)
     if variant == "50 Hz rows":
         drive = every_other_row(drive)
+    if variant in SENSOR_GAINS:
+        column, gain = SENSOR_GAINS[variant]
+        setattr(drive, column, gain * getattr(drive, column))
     config = vehicle_config_for(name)
     factors = VARIANTS[variant]
     vehicle = dataclasses.replace(
