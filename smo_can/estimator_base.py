@@ -24,6 +24,11 @@ sliding mode's discrete chattering (gamma dt of nominal stiffness per step) does
 with the sample period: at 20 Hz the slow J-turn's rear slip error is 0.55 deg RMS this
 way, 2.17 deg in one step per row."""
 
+YAW_ACCELERATION_FILTER_TIME = 0.02
+"""Low-pass time constant [s] of the yaw acceleration for the accelerometer's lever arm
+(short: the integrated correction is x (r - r0) whatever the noise, a lag is what costs;
+0.02 s beat 0.05 and 0.1 s on the J-turn and the lane changes with the sensor 0.5 m ahead)."""
+
 SPEED_HYSTERESIS = 0.5
 """Extra speed [m/s] above ``minimum_speed`` needed to become valid again."""
 
@@ -39,6 +44,9 @@ class EstimatorBase:
         self.minimum_speed = config.observer.minimum_speed
         self._decay_time = config.observer.low_speed_decay_time
         self._roll_pickup = config.vehicle.roll_pickup
+        self._accelerometer_x = config.vehicle.accelerometer_x
+        self._previous_yaw_rate: float | None = None
+        self._yaw_acceleration = 0.0
         self.bank = BankBiasEstimator(config.vehicle, config.bank_estimator, self.minimum_speed)
         self.lateral_velocity = 0.0
         """Estimated lateral velocity [m/s]."""
@@ -65,6 +73,8 @@ class EstimatorBase:
         self._active = False
         self._last = None
         self._previous_sample = None
+        self._previous_yaw_rate = None
+        self._yaw_acceleration = 0.0
         self.bank.reset()
         self._reset_state()
 
@@ -88,12 +98,8 @@ class EstimatorBase:
             return self._hold_invalid()
         if dt > MAXIMUM_STEP:
             dt = MAXIMUM_STEP
-        if self._roll_pickup != 0.0:  # body roll tilts the accelerometer: a_y_m = (1 + k) a_y
-            sample = SensorSample(
-                sample.steering_wheel_angle, sample.yaw_rate,
-                sample.lateral_acceleration / (1.0 + self._roll_pickup),
-                sample.longitudinal_acceleration, sample.vehicle_speed,
-            )
+        if self._roll_pickup != 0.0 or self._accelerometer_x != 0.0:
+            sample = self._at_the_cg(sample, dt)
         speed = sample.vehicle_speed
         road_wheel_angle = sample.steering_wheel_angle / self.vehicle.steering_ratio
         bias = self.bank.update(
@@ -136,6 +142,24 @@ class EstimatorBase:
         )
         self._last = estimate
         return estimate
+
+    def _at_the_cg(self, sample: SensorSample, dt: float) -> SensorSample:
+        """The sample with the accelerometer's mounting errors taken out of a_y.
+
+        Body roll tilts it: a_y_m = (1 + k) a_y_s with k = g * roll_gradient; ahead of
+        the CG by x it reads a_y_s = a_y + x r_dot (r_dot: the measured yaw rate's
+        derivative, low-passed over YAW_ACCELERATION_FILTER_TIME).
+        """
+        lateral_acceleration = sample.lateral_acceleration / (1.0 + self._roll_pickup)
+        if self._accelerometer_x != 0.0:
+            if self._previous_yaw_rate is not None:
+                k = dt / (YAW_ACCELERATION_FILTER_TIME + dt)
+                self._yaw_acceleration += k * (
+                    (sample.yaw_rate - self._previous_yaw_rate) / dt - self._yaw_acceleration)
+            self._previous_yaw_rate = sample.yaw_rate
+            lateral_acceleration -= self._accelerometer_x * self._yaw_acceleration
+        return SensorSample(sample.steering_wheel_angle, sample.yaw_rate, lateral_acceleration,
+                            sample.longitudinal_acceleration, sample.vehicle_speed)
 
     def _hold_invalid(self) -> Estimate:
         """Repeat the last values flagged invalid (neutral values before the first step)."""

@@ -27,8 +27,8 @@ GRAVITY = 9.80665
 """Standard gravity [m/s^2]."""
 
 
-def _spec(unit: str, doc: str, *, positive: bool = True) -> dict[str, Any]:
-    return {"unit": unit, "doc": doc, "positive": positive}
+def _spec(unit: str, doc: str, *, positive: bool = True, signed: bool = False) -> dict[str, Any]:
+    return {"unit": unit, "doc": doc, "positive": positive and not signed, "signed": signed}
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,6 +53,15 @@ class VehicleParameters:
             "body roll per lateral acceleration (4 deg/g = 0.00712); the body-mounted "
             "accelerometer's g sin(roll) pick-up is taken out of a_y (0: none)",
             positive=False,
+        ),
+    )
+    accelerometer_x: float = field(
+        default=0.0,
+        metadata=_spec(
+            "m",
+            "accelerometer position ahead of the CG (negative: behind); the x r_dot it "
+            "reads on top of the CG's a_y is taken out (0: at the CG)",
+            signed=True,
         ),
     )
 
@@ -227,7 +236,7 @@ def _parse_table(cls: type[_T], table: object, table_name: str, source: str) -> 
             raise ConfigError(
                 f"{source}: [{table_name}] {name} = {raw!r}: expected a positive number in {unit}"
             )
-        if value < 0.0:
+        if value < 0.0 and not f.metadata["signed"]:
             raise ConfigError(
                 f"{source}: [{table_name}] {name} = {raw!r}: expected a non-negative number in {unit}"
             )

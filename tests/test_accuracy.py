@@ -147,3 +147,23 @@ def test_low_rate_drives_are_integrated_in_substeps(name: str, every: int, rms_b
                    reference={k: v[rows] for k, v in full.reference.items()}, name=name)
     run = run_estimator(make_estimator("smo", vehicle_config_for(name)), sparse)
     assert score_trace(sparse, run, "smo").rear_slip_rms_deg < rms_bound
+
+
+def test_accelerometer_position_in_the_vehicle_toml_removes_its_lever_arm() -> None:
+    """0.5 m ahead of the CG the accelerometer reads a_y + 0.5 r_dot.
+
+    Measured (J-turn, continuous lane changes): 0.40 / 0.45 deg RMS rear slip error
+    uncompensated, 0.28 / 0.25 with ``accelerometer_x`` (0.27 / 0.24 at the CG).
+    """
+    for name in ("slow_j_turn_snow", "continuous_lane_changes_snow"):
+        scenario = getattr(maneuvers, name)(1)
+        moved = simulate(dataclasses.replace(
+            scenario, vehicle=dataclasses.replace(scenario.vehicle, accelerometer_x=0.5)))
+        config = vehicle_config_for(name)
+        told = dataclasses.replace(
+            config, vehicle=dataclasses.replace(config.vehicle, accelerometer_x=0.5))
+        rms = {label: score_trace(moved, run_estimator(make_estimator("smo", c), moved),
+                                  "smo").rear_slip_rms_deg
+               for label, c in (("without", config), ("with", told))}
+        assert rms["with"] < 0.8 * rms["without"], name
+        assert rms["with"] < score(name, "smo").rear_slip_rms_deg + 0.1, name

@@ -87,6 +87,14 @@ def test_other_tools_keys_and_tables_are_ignored_with_a_warning(
     assert "unknown table(s) 'tires'" in caplog.text
 
 
+def test_mounting_keys_signs(tmp_path: Path) -> None:
+    text = GOOD.replace("mass = 1500.0", "mass = 1500.0\naccelerometer_x = -0.3")
+    assert load_vehicle_config(write(tmp_path, text)).vehicle.accelerometer_x == -0.3
+    with pytest.raises(ConfigError, match=r"roll_gradient = -0.01: expected a non-negative"):
+        load_vehicle_config(write(tmp_path, GOOD.replace("mass = 1500.0",
+                                                         "mass = 1500.0\nroll_gradient = -0.01")))
+
+
 def test_missing_file_and_bad_toml(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="vehicle file not found"):
         load_vehicle_config(tmp_path / "nope.toml")

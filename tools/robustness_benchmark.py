@@ -4,8 +4,9 @@ For drives you do not have (other cars, other simulators, measured data) the veh
 is never exact. This scores the SMO's rear slip angle (RMS / peak [deg]) with the nominal
 stiffness scaled, front/rear mismatched, mass and inertia off, and at 50 Hz instead of
 100 Hz, with another noise seed, and with 4 deg/g of body roll seen by the
-accelerometer (the vehicle TOML without and with its ``roll_gradient``), and with
-sensor gain errors (speed 2% high, a_y 3% low).
+accelerometer and with the accelerometer 0.5 m ahead of the CG (the vehicle TOML
+without and with its ``roll_gradient`` / ``accelerometer_x``), and with sensor gain
+errors (speed 2% high, a_y 3% low).
 
 Usage: python tools/robustness_benchmark.py [--estimator smo] [--jobs 2]
 """
@@ -37,6 +38,8 @@ VARIANTS: dict[str, dict[str, float]] = {
     "noise seed 2": {},
     "roll 4 deg/g": {},
     "roll 4 deg/g in TOML": {},
+    "a_y sensor 0.5 m ahead": {},
+    "0.5 m ahead in TOML": {},
     "speed x1.02": {},
     "a_y gain x0.97": {},
 }
@@ -44,6 +47,11 @@ SENSOR_GAINS = {"speed x1.02": ("vehicle_speed", 1.02), "a_y gain x0.97": ("late
 """Gain-error variants: a 2% tire rolling radius error, a 3% accelerometer sensitivity error."""
 ROLL_GRADIENT = math.radians(4.0) / GRAVITY
 """Body roll of the rolled variants [rad/(m/s^2)]: 4 deg/g, a typical sedan."""
+ACCELEROMETER_X = 0.5
+"""Accelerometer position of the moved variants [m ahead of the CG]."""
+MOUNTING = {"roll 4 deg/g": "roll_gradient", "roll 4 deg/g in TOML": "roll_gradient",
+            "a_y sensor 0.5 m ahead": "accelerometer_x", "0.5 m ahead in TOML": "accelerometer_x"}
+"""Variants simulated with a mounting effect, by the vehicle key that describes it."""
 
 
 def every_other_row(drive: Drive) -> Drive:
@@ -58,10 +66,12 @@ def every_other_row(drive: Drive) -> Drive:
 
 def score(job: tuple[str, str, str]) -> str:
     name, variant, estimator = job
-    if variant.startswith("roll"):  # the same maneuver with a body-mounted accelerometer
+    mounting = MOUNTING.get(variant)
+    value = ROLL_GRADIENT if mounting == "roll_gradient" else ACCELEROMETER_X
+    if mounting is not None:  # the same maneuver with the accelerometer mounted otherwise
         scenario = getattr(maneuvers, name)(1)
         drive = simulate(dataclasses.replace(scenario, vehicle=dataclasses.replace(
-            scenario.vehicle, roll_gradient=ROLL_GRADIENT)))
+            scenario.vehicle, **{mounting: value})))
     else:
         drive = make_drive(name, seed=2 if variant == "noise seed 2" else 1)
     if variant == "50 Hz rows":
@@ -73,8 +83,8 @@ def score(job: tuple[str, str, str]) -> str:
     factors = VARIANTS[variant]
     vehicle = dataclasses.replace(
         config.vehicle, **{k: getattr(config.vehicle, k) * f for k, f in factors.items()})
-    if variant == "roll 4 deg/g in TOML":
-        vehicle = dataclasses.replace(vehicle, roll_gradient=ROLL_GRADIENT)
+    if mounting is not None and variant.endswith("in TOML"):
+        vehicle = dataclasses.replace(vehicle, **{mounting: value})
     config = dataclasses.replace(config, vehicle=vehicle)
     s = score_trace(drive, run_estimator(make_estimator(estimator, config), drive), estimator)
     return f"{s.rear_slip_rms_deg:.2f}/{s.rear_slip_peak_deg:.2f}"

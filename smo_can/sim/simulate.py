@@ -117,6 +117,8 @@ def _sample_sensors(
     ay = rec["ay"] + sp.lateral_acceleration_offset + (
         sp.lateral_acceleration_noise * rng.standard_normal(n)
     )
+    if p.accelerometer_x != 0.0:
+        ay += p.accelerometer_x * np.gradient(rec["r"], time)
     if p.roll_gradient != 0.0:
         ay += GRAVITY * np.sin(p.roll_gradient * _lag(rec["ay"], time, p.load_transfer_time))
     ax = rec["ax"] + sp.longitudinal_acceleration_offset + (

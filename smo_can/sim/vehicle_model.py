@@ -44,6 +44,8 @@ class SimVehicleParameters:
     roll_gradient: float = 0.0
     """Body roll per lateral acceleration [rad/(m/s^2)], lagged by ``load_transfer_time``;
     the body-mounted accelerometer picks up g sin(roll). 0: a roll-free (compensated) cluster."""
+    accelerometer_x: float = 0.0
+    """Accelerometer position ahead of the CG [m]; it reads a_y + x r_dot."""
     drag_coefficient: float = 0.40
     """Aerodynamic drag F = k u^2 [N s^2/m^2]."""
     rolling_resistance: float = 0.012
@@ -79,6 +81,7 @@ class SimVehicleParameters:
             front_cornering_stiffness=2.0 * self.front_tire.cornering_stiffness(0.5 * front_load, mu),
             rear_cornering_stiffness=2.0 * self.rear_tire.cornering_stiffness(0.5 * rear_load, mu),
             roll_gradient=self.roll_gradient,
+            accelerometer_x=self.accelerometer_x,
         )
 
 
