@@ -80,6 +80,16 @@ class Drive:
         for t, swa, r, ay, ax, u in columns:
             yield t, SensorSample(swa, r, ay, ax, u)
 
+    def rows(self, selection: slice | npt.NDArray[np.bool_]) -> Drive:
+        """The drive's rows picked by a slice or boolean mask, every column alike."""
+        return Drive(
+            self.time[selection], self.steering_wheel_angle[selection], self.yaw_rate[selection],
+            self.lateral_acceleration[selection], self.longitudinal_acceleration[selection],
+            self.vehicle_speed[selection],
+            reference={k: v[selection] for k, v in self.reference.items()},
+            extra={k: v[selection] for k, v in self.extra.items()}, name=self.name,
+        )
+
     def column(self, name: str) -> FloatArray:
         """Any column by name (sensor, reference or extra)."""
         if name in SENSOR_COLUMNS:

@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 from conftest import drive, score, trace
-from smo_can.drive import Drive
 from smo_can.estimators import ESTIMATORS, make_estimator
 from smo_can.evaluate import run_estimator, score_trace
 from smo_can.sim import maneuvers
@@ -139,12 +138,7 @@ def test_roll_gradient_in_the_vehicle_toml_removes_the_accelerometers_roll_pick_
     ("continuous_lane_changes_snow", 10, 0.45),  # 10 Hz, measured 0.26 (2.48)
 ])
 def test_low_rate_drives_are_integrated_in_substeps(name: str, every: int, rms_bound: float) -> None:
-    full = drive(name)
-    rows = slice(None, None, every)
-    sparse = Drive(full.time[rows], full.steering_wheel_angle[rows], full.yaw_rate[rows],
-                   full.lateral_acceleration[rows], full.longitudinal_acceleration[rows],
-                   full.vehicle_speed[rows],
-                   reference={k: v[rows] for k, v in full.reference.items()}, name=name)
+    sparse = drive(name).rows(slice(None, None, every))
     run = run_estimator(make_estimator("smo", vehicle_config_for(name)), sparse)
     assert score_trace(sparse, run, "smo").rear_slip_rms_deg < rms_bound
 

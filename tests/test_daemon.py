@@ -39,11 +39,9 @@ def messages_of(drive: Drive, *, references: bool = True) -> list[can.Message]:
 
 def segment(name: str, start: float, end: float) -> Drive:
     d = library_drive(name)
-    rows = (d.time >= start) & (d.time <= end)
-    return Drive(d.time[rows] - start, d.steering_wheel_angle[rows], d.yaw_rate[rows],
-                 d.lateral_acceleration[rows], d.longitudinal_acceleration[rows],
-                 d.vehicle_speed[rows], reference={k: v[rows] for k, v in d.reference.items()},
-                 name=name)
+    part = d.rows((d.time >= start) & (d.time <= end))
+    part.time = part.time - start
+    return part
 
 
 @pytest.fixture(scope="module")

@@ -18,7 +18,6 @@ import dataclasses
 import math
 from concurrent.futures import ProcessPoolExecutor
 
-from smo_can.drive import Drive
 from smo_can.estimators import ESTIMATORS, make_estimator
 from smo_can.evaluate import run_estimator, score_trace
 from smo_can.sim import maneuvers
@@ -54,16 +53,6 @@ MOUNTING = {"roll 4 deg/g": "roll_gradient", "roll 4 deg/g in TOML": "roll_gradi
 """Variants simulated with a mounting effect, by the vehicle key that describes it."""
 
 
-def every_other_row(drive: Drive) -> Drive:
-    """The drive at half its row rate."""
-    rows = slice(None, None, 2)
-    return Drive(drive.time[rows], drive.steering_wheel_angle[rows], drive.yaw_rate[rows],
-                 drive.lateral_acceleration[rows], drive.longitudinal_acceleration[rows],
-                 drive.vehicle_speed[rows],
-                 reference={k: v[rows] for k, v in drive.reference.items()},
-                 extra={k: v[rows] for k, v in drive.extra.items()}, name=drive.name)
-
-
 def score(job: tuple[str, str, str]) -> str:
     name, variant, estimator = job
     mounting = MOUNTING.get(variant)
@@ -75,7 +64,7 @@ def score(job: tuple[str, str, str]) -> str:
     else:
         drive = make_drive(name, seed=2 if variant == "noise seed 2" else 1)
     if variant == "50 Hz rows":
-        drive = every_other_row(drive)
+        drive = drive.rows(slice(None, None, 2))
     if variant in SENSOR_GAINS:
         column, gain = SENSOR_GAINS[variant]
         setattr(drive, column, gain * getattr(drive, column))

@@ -19,7 +19,7 @@ from smo_can.can.logs import read_log
 from smo_can.can.replay import first_complete_row, replay
 from smo_can.can.tick import TickProcessor
 from smo_can.cli.common import add_can_arguments, load_can
-from smo_can.drive import Drive, write_drive_csv
+from smo_can.drive import write_drive_csv
 from smo_can.estimate_csv import write_estimate_csv
 from smo_can.estimators import make_estimator
 from smo_can.vehicle import load_default_vehicle_config
@@ -39,14 +39,8 @@ def _run(args: argparse.Namespace) -> int:
     result = replay(read_log(args.log), processor)
     drive = result.drive
     first = first_complete_row(drive)
-    rows = slice(first, None)
-    trimmed = Drive(
-        drive.time[rows], drive.steering_wheel_angle[rows], drive.yaw_rate[rows],
-        drive.lateral_acceleration[rows], drive.longitudinal_acceleration[rows],
-        drive.vehicle_speed[rows],
-        reference={k: np.nan_to_num(v[rows], nan=0.0) for k, v in drive.reference.items()},
-        name=drive.name,
-    )
+    trimmed = drive.rows(slice(first, None))
+    trimmed.reference = {k: np.nan_to_num(v, nan=0.0) for k, v in trimmed.reference.items()}
     write_drive_csv(trimmed, args.output)
     d = processor.decoder.counters
     print(f"{args.log}: {len(trimmed)} rows to {args.output} (frames accepted {d.accepted}, "
