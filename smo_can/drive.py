@@ -6,12 +6,18 @@ Header row, SI units, ISO 8855 signs. Required sensor columns:
 ``vehicle_speed`` [m/s]. Optional reference columns: ``lateral_velocity``
 [m/s], ``body_slip_angle`` [rad], ``rear_slip_angle`` [rad], ``bank_angle``
 [rad]. Any other column is kept in :attr:`Drive.extra` and otherwise ignored.
+
+The file must be UTF-8 (a byte order mark is accepted); every column name must
+be unique; the sensor and reference cells must be plain numbers (``1_000`` is
+refused) within the physical ranges of :data:`COLUMN_RANGES`.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import math
+import os
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,6 +51,22 @@ COLUMN_UNITS = {
     "rear_slip_angle": "rad",
     "bank_angle": "rad",
 }
+TIME_LIMIT = 1e10
+"""Largest |time| [s] of a drive row or a log frame (Unix time is about 1.7e9 s)."""
+COLUMN_RANGES = {
+    "time": (-TIME_LIMIT, TIME_LIMIT),
+    "steering_wheel_angle": (-25.0, 25.0),      # 4 turns of the wheel
+    "yaw_rate": (-10.0, 10.0),                  # 573 deg/s: a spin
+    "lateral_acceleration": (-50.0, 50.0),      # 5 g
+    "longitudinal_acceleration": (-50.0, 50.0),
+    "vehicle_speed": (-150.0, 150.0),           # 540 km/h (negative: reversing)
+    "lateral_velocity": (-50.0, 50.0),
+    "body_slip_angle": (-math.pi, math.pi),
+    "rear_slip_angle": (-math.pi, math.pi),
+    "bank_angle": (-0.5 * math.pi, 0.5 * math.pi),
+}
+"""Physical range (inclusive, SI) of each sensor and reference column; outside it a cell
+is refused (it is a unit mix-up or a corrupt file, not a measurement)."""
 
 
 @dataclass
@@ -102,28 +124,53 @@ class Drive:
         raise KeyError(name)
 
 
-def read_drive_csv(path: str | Path) -> Drive:
-    """Read a logged-drive CSV, naming row and column of any bad cell."""
-    path = Path(path)
+def _text(path: Path) -> str:
+    """The file as text: UTF-8, with or without a byte order mark."""
     try:
-        handle = path.open(newline="", encoding="utf-8")
+        data = path.read_bytes()
     except FileNotFoundError:
         raise DriveFormatError(f"{path}: drive file not found") from None
     except OSError as exc:
         raise DriveFormatError(f"{path}: cannot read drive file: {exc.strerror}") from None
-    with handle:
-        reader = csv.reader(handle)
-        try:
-            header = [name.strip() for name in next(reader)]
-        except StopIteration:
-            raise DriveFormatError(f"{path}: empty file, expected a header row") from None
-        missing = [name for name in SENSOR_COLUMNS if name not in header]
-        if missing:
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        column = exc.start - (data.rfind(b"\n", 0, exc.start) + 1) + 1
+        raise DriveFormatError(
+            f"{path}: line {line}, character {column}: byte {data[exc.start]:#04x} is not "
+            "UTF-8; a drive CSV must be UTF-8 text"
+        ) from None
+
+
+def read_drive_csv(path: str | Path) -> Drive:
+    """Read a logged-drive CSV, naming row and column of any bad cell."""
+    path = Path(path)
+    reader = csv.reader(io.StringIO(_text(path), newline=""))
+    try:
+        header = [name.strip() for name in next(reader)]
+    except StopIteration:
+        raise DriveFormatError(f"{path}: empty file, expected a header row") from None
+    except csv.Error as exc:
+        raise DriveFormatError(f"{path}: row 1: not CSV: {exc}") from None
+    seen: dict[str, int] = {}
+    for position, name in enumerate(header, start=1):
+        if name in seen:
             raise DriveFormatError(
-                f"{path}: missing required column(s) {', '.join(missing)}; "
-                f"header has: {', '.join(header)}"
+                f"{path}: column {name!r} is given twice (columns {seen[name]} and {position}); "
+                "every column name must be unique"
             )
-        rows: list[list[float]] = []
+        seen[name] = position
+    missing = [name for name in SENSOR_COLUMNS if name not in header]
+    if missing:
+        raise DriveFormatError(
+            f"{path}: missing required column(s) {', '.join(missing)}; "
+            f"header has: {', '.join(header)}"
+        )
+    rows: list[list[float]] = []
+    lines: list[int] = []
+    line_number = 1
+    try:
         for line_number, row in enumerate(reader, start=2):
             if not row or all(not cell.strip() for cell in row):
                 continue
@@ -135,6 +182,8 @@ def read_drive_csv(path: str | Path) -> Drive:
             for name, cell in zip(header, row, strict=True):
                 try:
                     value = float(cell)
+                    if "_" in cell:
+                        raise ValueError(cell)
                 except ValueError:
                     if name not in SENSOR_COLUMNS and (
                         name not in REFERENCE_COLUMNS or not cell.strip()
@@ -145,7 +194,8 @@ def read_drive_csv(path: str | Path) -> Drive:
                         continue
                     raise DriveFormatError(
                         f"{path}: row {line_number}, column {name}: {cell!r} is not a number "
-                        f"(expected {COLUMN_UNITS.get(name, 'a number')})"
+                        f"(expected a plain decimal number in "
+                        f"{COLUMN_UNITS.get(name, 'any unit')})"
                     ) from None
                 if math.isnan(value) and name in SENSOR_COLUMNS:
                     raise DriveFormatError(
@@ -153,6 +203,9 @@ def read_drive_csv(path: str | Path) -> Drive:
                     )
                 values.append(value)
             rows.append(values)
+            lines.append(line_number)
+    except csv.Error as exc:
+        raise DriveFormatError(f"{path}: row {line_number + 1}: not CSV: {exc}") from None
     if not rows:
         raise DriveFormatError(f"{path}: no data rows after the header")
     data = np.asarray(rows, dtype=np.float64)
@@ -162,13 +215,24 @@ def read_drive_csv(path: str | Path) -> Drive:
     if steps.size and not np.all(steps >= 0.0):  # a repeated time is a row of no duration
         bad = int(np.argmax(steps < 0.0))
         raise DriveFormatError(
-            f"{path}: row {bad + 3}, column time: {float(time[bad + 1])!r} s goes back in time "
-            f"(previous row has {float(time[bad])!r} s)"
+            f"{path}: row {lines[bad + 1]}, column time: {float(time[bad + 1])!r} s goes back "
+            f"in time (previous row has {float(time[bad])!r} s)"
         )
     if not np.all(np.isfinite(time)):
         bad = int(np.argmax(~np.isfinite(time)))
-        raise DriveFormatError(f"{path}: row {bad + 2}, column time: {float(time[bad])!r} is not "
-                               f"a finite time in s")
+        raise DriveFormatError(f"{path}: row {lines[bad]}, column time: {float(time[bad])!r} is "
+                               f"not a finite time in s")
+    for name, (low, high) in COLUMN_RANGES.items():
+        if name not in columns:
+            continue
+        column = columns[name]
+        outside = (column < low) | (column > high)  # NaN (a reference gap) is neither
+        if outside.any():
+            bad = int(np.argmax(outside))
+            raise DriveFormatError(
+                f"{path}: row {lines[bad]}, column {name}: {float(column[bad])!r} is outside the "
+                f"physical range {low:g} to {high:g} {COLUMN_UNITS[name]}"
+            )
     return Drive(
         time=columns["time"],
         steering_wheel_angle=columns["steering_wheel_angle"],
@@ -187,13 +251,20 @@ def read_drive_csv(path: str | Path) -> Drive:
 
 
 def write_drive_csv(drive: Drive, path: str | Path, *, include_extra: bool = True) -> None:
-    """Write a drive as CSV (sensor columns, then reference, then extra columns)."""
+    """Write a drive as CSV (sensor columns, then reference, then extra columns), atomically
+    (a temporary file beside it, then renamed)."""
     names = list(SENSOR_COLUMNS) + list(drive.reference)
     if include_extra:
         names += list(drive.extra)
     data = np.column_stack([drive.column(name) for name in names])
-    with Path(path).open("w", newline="", encoding="utf-8") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(names)
-        for row in data.tolist():
-            writer.writerow([repr(value) for value in row])
+    path = Path(path)
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with temporary.open("w", newline="", encoding="utf-8") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(names)
+            for row in data.tolist():
+                writer.writerow([repr(value) for value in row])
+        os.replace(temporary, path)  # atomic: a crash leaves the old file or the new one
+    finally:
+        temporary.unlink(missing_ok=True)

@@ -212,7 +212,7 @@ def test_out_of_range_is_clamped_and_flagged_and_nan_never_reaches_the_bus() -> 
     decoded = decode_output(*encoder.estimate_frame(estimate(lateral_velocity=55.0), False, False))
     assert decoded["LateralVelocity"] == pytest.approx(30.0, abs=0.002)
     assert decoded["OutputClamped"] == 1
-    assert decoded["EstimateValid"] == 1
+    assert decoded["EstimateValid"] == 0  # a value pinned at the range end is not an estimate
     decoded = decode_output(*encoder.estimate_frame(
         estimate(lateral_velocity=math.nan, rear_slip_angle=math.inf), False, False))
     assert decoded["LateralVelocity"] == 0.0
@@ -222,6 +222,7 @@ def test_out_of_range_is_clamped_and_flagged_and_nan_never_reaches_the_bus() -> 
         estimate(front_cornering_stiffness=math.nan, lateral_acceleration_bias=-9.0), True))
     assert decoded["FrontCorneringStiffness"] == 0
     assert decoded["LateralAccelerationBias"] == pytest.approx(-2.0, abs=0.002)
+    assert decoded["ParametersValid"] == 0
     decoded = decode_output(*encoder.estimate_frame(estimate(), True, True))
     assert (decoded["EstimateValid"], decoded["InputFault"], decoded["BelowMinimumSpeed"]) == (0, 1, 1)
 

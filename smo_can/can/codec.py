@@ -24,7 +24,7 @@ from smo_can.can.e2e import CounterCheck, checksum_seed, checksum_with_seed
 from smo_can.can.layout import BitField, LittleEndianLayout
 from smo_can.estimate import Estimate, SensorSample
 
-REJECT_CLASSES = ("dlc", "crc", "counter", "range", "nan", "decode")
+REJECT_CLASSES = ("dlc", "crc", "counter", "status", "range", "nan", "decode")
 """Why an input frame was rejected (each counted in :attr:`InputDecoder.rejects`)."""
 
 _RANGE_TOLERANCE = 1e-9
@@ -66,6 +66,11 @@ class _Handler:
     """Per role: (index, start, mask, sign bit, DBC scale, DBC offset, low, high, scale, offset,
     reverse field, reverse value)."""
     counter_field: BitField | None = None
+    status_field: BitField | None = None
+    """The sender's status signal on the fast path (``settings.status`` on the slow one)."""
+    usable: frozenset[int] = frozenset()
+    role_indices: list[int] = field(default_factory=list)
+    """Cache indices of the roles of this message (faulted by a bad status)."""
 
 
 @dataclass
@@ -75,6 +80,8 @@ class DecoderCounters:
     accepted: int = 0
     ignored: int = 0
     """Frames with an ID that no mapped role uses (not an error)."""
+    lookalikes: int = 0
+    """Of the ignored: frames whose ID number is an input's in the other format (11/29-bit)."""
     rejects: dict[str, int] = field(default_factory=lambda: dict.fromkeys(REJECT_CLASSES, 0))
 
     @property
@@ -87,8 +94,13 @@ class InputDecoder:
     """Decodes input and reference frames into a latest-value cache of the roles.
 
     A frame that fails a check (DLC, CRC, alive counter, DBC range, NaN, decode)
-    updates nothing and is counted by class. Values are SI and ISO 8855 after
-    the mapping's scale and offset.
+    updates nothing and is counted by class. A frame whose sender status says
+    not usable (``status``/``usable`` of the message) is counted as ``status``
+    and faults the message's input roles at once (they read as stale until a
+    usable frame comes). A frame's identity is (ID, extended flag): a 29-bit
+    frame whose number equals an 11-bit input's ID (or the reverse) is ignored
+    and counted in ``lookalikes``. Values are SI and ISO 8855 after the
+    mapping's scale and offset.
     """
 
     def __init__(self, config: CanConfig) -> None:
@@ -101,13 +113,19 @@ class InputDecoder:
         """Timestamp [s] of the latest accepted value per role."""
         self.counters = DecoderCounters()
         self._handlers: dict[int, _Handler] = {}
+        """Handlers of 11-bit frame IDs."""
+        self._extended: dict[int, _Handler] = {}
+        """Handlers of 29-bit frame IDs."""
+        self.status_faulted: list[bool] = [False] * len(self.roles)
+        """Per role: the latest frame of its message had a not-usable status."""
         self._periods: list[float] = [0.0] * len(self.roles)
         mappings = {**config.inputs, **config.references}
         for index, role in enumerate(self.roles):
             mapping = mappings[role]
             settings = config.messages[mapping.message]
             message = config.database.get_message_by_name(mapping.message)
-            handler = self._handlers.get(message.frame_id)
+            table = self._extended if settings.extended else self._handlers
+            handler = table.get(message.frame_id)
             if handler is None:
                 modulo = (
                     None if settings.counter is None
@@ -117,12 +135,16 @@ class InputDecoder:
                     message, settings, _checksum_byte(message, settings.crc),
                     None if modulo is None else CounterCheck(modulo, config.max_counter_skips),
                     message.length, checksum_seed(settings.data_id),
+                    usable=settings.usable,
                 )
                 if LittleEndianLayout.supports(message):
                     handler.layout = LittleEndianLayout(message)
                     if settings.counter is not None:
                         handler.counter_field = handler.layout.fields[settings.counter]
-                self._handlers[message.frame_id] = handler
+                    if settings.status is not None:
+                        handler.status_field = handler.layout.fields[settings.status]
+                table[message.frame_id] = handler
+            handler.role_indices.append(index)
             low, high = _signal_range(message, mapping.signal)
             handler.roles.append((index, mapping.signal, mapping.scale, mapping.offset, low, high,
                                   mapping.reverse_signal, mapping.reverse_value))
@@ -151,23 +173,43 @@ class InputDecoder:
             self.config.database.get_message_by_name(m.message).frame_id
             for m in self.config.references.values()
         })
-        """Frame IDs the decoder uses (for kernel receive filters)."""
+        """Frame IDs the decoder uses (for kernel receive filters; see ``extended_ids``)."""
+        self.extended_ids = sorted(self._extended)
+        """Of ``input_ids``, those that are 29-bit IDs."""
         self._freshness = [(self._index[r], self._periods[self._index[r]]) for r in self.input_roles]
 
     def reset(self) -> None:
         """Forget every value and counter state (counters of frames are kept)."""
         self.values[:] = [math.nan] * len(self.roles)
         self.updated[:] = [-math.inf] * len(self.roles)
-        for handler in self._handlers.values():
+        self.status_faulted[:] = [False] * len(self.roles)
+        for handler in [*self._handlers.values(), *self._extended.values()]:
             if handler.counter is not None:
                 handler.counter.reset()
 
-    def decode(self, arbitration_id: int, data: bytes | bytearray, timestamp: float) -> bool:
+    def _status_fault(self, handler: _Handler) -> bool:
+        """A frame whose sender says its values are not usable: fault the message's roles."""
+        self.counters.rejects["status"] += 1
+        updated = self.updated
+        faulted = self.status_faulted
+        for index in handler.role_indices:
+            updated[index] = -math.inf
+            faulted[index] = True
+        return False
+
+    def _ignore(self, arbitration_id: int, is_extended_id: bool) -> bool:
+        counters = self.counters
+        counters.ignored += 1
+        if arbitration_id in (self._handlers if is_extended_id else self._extended):
+            counters.lookalikes += 1
+        return False
+
+    def decode(self, arbitration_id: int, data: bytes | bytearray, timestamp: float,
+               is_extended_id: bool = False) -> bool:
         """Check and decode one frame; True when it updated the cache."""
-        handler = self._handlers.get(arbitration_id)
+        handler = (self._extended if is_extended_id else self._handlers).get(arbitration_id)
         if handler is None:
-            self.counters.ignored += 1
-            return False
+            return self._ignore(arbitration_id, is_extended_id)
         if len(data) != handler.length:
             self.counters.rejects["dlc"] += 1
             return False
@@ -192,6 +234,15 @@ class InputDecoder:
         ):
             self.counters.rejects["counter"] += 1
             return False
+        status = handler.settings.status
+        if status is not None:
+            state = decoded.get(status)
+            if state is not None:
+                if state not in handler.usable:
+                    return self._status_fault(handler)
+                if any(self.status_faulted[i] for i in handler.role_indices):
+                    for i in handler.role_indices:
+                        self.status_faulted[i] = False
         present = []
         for role in handler.roles:
             raw = decoded.get(role[1])
@@ -223,6 +274,14 @@ class InputDecoder:
         ):
             self.counters.rejects["counter"] += 1
             return False
+        status_field = handler.status_field
+        if status_field is not None:
+            if status_field.extract(word) not in handler.usable:
+                return self._status_fault(handler)
+            faulted = self.status_faulted
+            if faulted[handler.role_indices[0]] if handler.role_indices else False:
+                for i in handler.role_indices:
+                    faulted[i] = False
         present = []
         # BitField.extract inlined over plain tuples: this is the hottest loop
         for _, start, mask, sign, dbc_scale, dbc_offset, low, high, _, _, _, _ in handler.fast_roles:
@@ -330,7 +389,14 @@ _DEGREES = 180.0 / math.pi
 
 
 class OutputEncoder:
-    """Estimate -> SMO_Estimate and SMO_Parameters frames (counter, CRC, clamped, never NaN)."""
+    """Estimate -> SMO_Estimate and SMO_Parameters frames (counter, CRC, clamped, never NaN).
+
+    Every output is checked before encoding: a non-finite value, a value outside
+    its DBC range (clamped: ``OutputClamped``) or a non-positive stiffness never
+    goes out flagged valid. ``EstimateValid`` needs the estimate in range and
+    every parameter finite (a NaN stiffness means the observer state is lost);
+    ``ParametersValid`` needs ``EstimateValid`` and every parameter in range.
+    """
 
     def __init__(self, config: CanConfig) -> None:
         database = config.output_database
@@ -338,38 +404,83 @@ class OutputEncoder:
         parameters = config.output_messages["SMO_Parameters"]
         self.estimate_id = estimate.frame_id
         self.parameters_id = parameters.frame_id
+        self.estimate_extended = estimate.extended
+        self.parameters_extended = parameters.extended
         self.estimate_period = estimate.period
         self.parameters_period = parameters.period
         self._estimate = _FrameEncoder(database.get_message_by_name(estimate.name), estimate)
         self._parameters = _FrameEncoder(database.get_message_by_name(parameters.name), parameters)
+        ranges, degrees = self._estimate.ranges, 1.0 / _DEGREES
+        # the DBC ranges in SI, as (low, high) of lateral velocity, body and rear slip
+        self._estimate_limits = (
+            ranges["LateralVelocity"],
+            tuple(x * degrees for x in ranges["BodySlipAngle"]),
+            tuple(x * degrees for x in ranges["RearSlipAngle"]),
+        )
+        ranges = self._parameters.ranges
+        self._parameter_limits = (
+            (max(0.0, ranges["FrontCorneringStiffness"][0]), ranges["FrontCorneringStiffness"][1]),
+            (max(0.0, ranges["RearCorneringStiffness"][0]), ranges["RearCorneringStiffness"][1]),
+            ranges["LateralAccelerationBias"],
+            tuple(x * degrees for x in ranges["BankAngle"]),
+        )
+
+    def estimate_ok(self, estimate: Estimate) -> bool:
+        """True when the estimate's values fit their DBC ranges and the parameters are finite."""
+        (v_low, v_high), (b_low, b_high), (r_low, r_high) = self._estimate_limits
+        return (
+            v_low <= estimate.lateral_velocity <= v_high
+            and b_low <= estimate.body_slip_angle <= b_high
+            and r_low <= estimate.rear_slip_angle <= r_high
+            and math.isfinite(estimate.front_cornering_stiffness)
+            and math.isfinite(estimate.rear_cornering_stiffness)
+            and math.isfinite(estimate.lateral_acceleration_bias)
+            and math.isfinite(estimate.bank_angle)
+        )
+
+    def parameters_ok(self, estimate: Estimate) -> bool:
+        """True when every parameter fits its DBC range and the stiffnesses are positive."""
+        (f_low, f_high), (r_low, r_high), (a_low, a_high), (p_low, p_high) = self._parameter_limits
+        return (
+            f_low < estimate.front_cornering_stiffness <= f_high
+            and r_low < estimate.rear_cornering_stiffness <= r_high
+            and a_low <= estimate.lateral_acceleration_bias <= a_high
+            and p_low <= estimate.bank_angle <= p_high
+        )
 
     def estimate_frame(
-        self, estimate: Estimate, input_fault: bool, below_minimum_speed: bool
+        self, estimate: Estimate, input_fault: bool, below_minimum_speed: bool,
+        valid: bool | None = None,
     ) -> tuple[int, bytes]:
-        """The SMO_Estimate frame; EstimateValid only when the estimate is valid and inputs OK."""
+        """The SMO_Estimate frame; EstimateValid only when the estimate is valid, inputs OK and
+        :meth:`estimate_ok` (``valid``: that verdict, when the caller has it already)."""
+        if valid is None:
+            valid = estimate.valid and not input_fault and self.estimate_ok(estimate)
         values = {
             "LateralVelocity": estimate.lateral_velocity,
             "BodySlipAngle": estimate.body_slip_angle * _DEGREES,
             "RearSlipAngle": estimate.rear_slip_angle * _DEGREES,
         }
-        finite = all(math.isfinite(v) for v in values.values())
         clamped = self._estimate.clamp(values)
         values["InputFault"] = 1.0 if input_fault else 0.0
         values["BelowMinimumSpeed"] = 1.0 if below_minimum_speed else 0.0
         values["OutputClamped"] = 1.0 if clamped else 0.0
-        values["EstimateValid"] = 1.0 if estimate.valid and finite and not input_fault else 0.0
+        values["EstimateValid"] = 1.0 if valid and not clamped else 0.0
         data, _ = self._estimate.encode(values)
         return self.estimate_id, data
 
     def parameters_frame(self, estimate: Estimate, valid: bool) -> tuple[int, bytes]:
-        """The SMO_Parameters frame (stiffnesses, bias, bank angle)."""
+        """The SMO_Parameters frame (stiffnesses, bias, bank angle); ParametersValid when
+        ``valid`` (the EstimateValid verdict) and :meth:`parameters_ok`."""
         values = {
             "FrontCorneringStiffness": estimate.front_cornering_stiffness,
             "RearCorneringStiffness": estimate.rear_cornering_stiffness,
             "LateralAccelerationBias": estimate.lateral_acceleration_bias,
             "BankAngle": estimate.bank_angle * _DEGREES,
-            "ParametersValid": 1.0 if valid else 0.0,
         }
+        ok = valid and self.parameters_ok(estimate)
+        clamped = self._parameters.clamp(values)
+        values["ParametersValid"] = 1.0 if ok and not clamped else 0.0
         data, _ = self._parameters.encode(values)
         return self.parameters_id, data
 
@@ -455,6 +566,9 @@ class InputEncoder:
             signals = {name: value for name, value in signals.items()
                        if name in page_signals or name not in entry.paged}
             signals[entry.selector] = page
+        status = encoder.settings.status
+        if status is not None and status in signals:
+            signals[status] = float(min(encoder.settings.usable))
         for mapping in entry.mapped:
             if page_signals is not None and mapping.signal not in page_signals:
                 continue

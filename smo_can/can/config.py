@@ -11,6 +11,8 @@ A TOML file (see ``smo_can/data/can_default.toml``)::
     [messages.SAS_Steering]      # E2E of a message: counter / CRC signal names, data ID, period
     counter = "AliveCounter"
     crc = "Checksum"             # CRC-8 SAE J1850 over data ID + payload (smo_can.can.e2e)
+    status = "SAS_Status"        # the sender's own status signal (optional) ...
+    usable = [0]                 # ... and the raw values that mean usable (default [0])
 
     [signals.steering_wheel_angle]   # role -> message + signal, SI = raw * scale + offset
     message = "SAS_Steering"
@@ -68,7 +70,7 @@ OUTPUT_MESSAGES = ("SMO_Estimate", "SMO_Parameters")
 _SIGNAL_KEYS = {
     "message", "signal", "scale", "offset", "reverse_signal", "reverse_value", "forward_value",
 }
-_MESSAGE_KEYS = {"counter", "crc", "data_id", "period"}
+_MESSAGE_KEYS = {"counter", "crc", "data_id", "period", "status", "usable"}
 _CAN_KEYS = {"dbc", "output_dbc", "stale_periods", "max_counter_skips"}
 
 
@@ -99,6 +101,12 @@ class MessageSettings:
     counter: str | None = None
     crc: str | None = None
     data_id: int = 0
+    status: str | None = None
+    """The sender's status signal: a frame whose status is not in ``usable`` faults its roles."""
+    usable: frozenset[int] = frozenset()
+    """Raw values of ``status`` that mean the frame's values are usable."""
+    extended: bool = False
+    """True for a 29-bit (extended) frame ID: a frame's identity is (ID, extended flag)."""
 
 
 @dataclass(frozen=True)
@@ -152,10 +160,14 @@ def _resolve_dbc(name: str, base: Path) -> Path:
 def _load_dbc(path: Path) -> Database:
     try:
         database = cantools.database.load_file(str(path), strict=True)
-    except (OSError, CantoolsError, ValueError) as exc:
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: cannot load DBC: not UTF-8 text ({exc.reason} at byte "
+                          f"{exc.start})") from None
+    except (OSError, CantoolsError, ValueError, KeyError, IndexError, TypeError) as exc:
         raise ConfigError(f"{path}: cannot load DBC: {exc}") from None
     if not isinstance(database, Database):
         raise ConfigError(f"{path}: not a CAN database")
+    _check_database(database, path)
     return database
 
 
@@ -212,13 +224,46 @@ def _mapping(role: str, table: object, database: Database, dbc: Path, section: s
     )
 
 
+def _check_message(message: Message, where: str, dbc: Path) -> None:
+    """Refuse signals that cannot be decoded or encoded (factor 0, non-finite factor/offset)."""
+    for signal in message.signals:
+        scale, offset = float(signal.scale), float(signal.offset)
+        if scale == 0.0 or not math.isfinite(scale) or not math.isfinite(offset):
+            raise ConfigError(
+                f"{where}: {dbc.name}: signal {message.name}.{signal.name} has factor {scale:g} "
+                f"and offset {offset:g}; expected a finite non-zero factor and a finite offset"
+            )
+
+
+def _check_database(database: Database, path: Path) -> None:
+    """Refuse a DBC whose messages share a frame identity (ID and 11/29-bit format)."""
+    seen: dict[tuple[int, bool], str] = {}
+    for message in database.messages:
+        key = (message.frame_id, bool(message.is_extended_frame))
+        if key in seen:
+            raise ConfigError(
+                f"{path}: messages {seen[key]} and {message.name} share the "
+                f"{'29' if key[1] else '11'}-bit frame ID {key[0]:#x}; every frame ID must "
+                "belong to one message"
+            )
+        seen[key] = message.name
+
+
+def _table(value: object, where: str, what: str) -> Mapping[str, Any]:
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"{where} = {value!r}: expected a table ({what})")
+    return value
+
+
 def _settings(
-    message: Message, table: Mapping[str, Any], where: str
+    message: Message, table: Mapping[str, Any], where: str, dbc: Path
 ) -> MessageSettings:
+    table = _table(table, where, "counter, crc, data_id, period, status, usable")
     unknown = sorted(set(table) - _MESSAGE_KEYS)
     if unknown:
         raise ConfigError(f"{where}: unknown key(s) {', '.join(unknown)}; expected: "
                           f"{', '.join(sorted(_MESSAGE_KEYS))}")
+    _check_message(message, where, dbc)
     cycle = message.cycle_time
     if "period" in table:
         period = _number(table, "period", 0.0, where, "s")
@@ -226,8 +271,8 @@ def _settings(
         period = cycle / 1000.0
     else:
         raise ConfigError(f"{where}: {message.name} has no GenMsgCycleTime; give period [s]")
-    if period <= 0.0:
-        raise ConfigError(f"{where}: period = {period}: expected a positive number of seconds")
+    if not 1e-4 <= period <= 10.0:
+        raise ConfigError(f"{where}: period = {period}: expected 0.0001 to 10 s")
     counter = table.get("counter")
     if counter is not None:
         counter = _signal_name(message, counter, where)
@@ -241,7 +286,27 @@ def _settings(
     data_id = table.get("data_id", message.frame_id)
     if isinstance(data_id, bool) or not isinstance(data_id, int) or not 0 <= data_id <= 0xFFFF:
         raise ConfigError(f"{where}: data_id = {data_id!r}: expected an integer 0..65535")
-    return MessageSettings(message.name, message.frame_id, period, counter, crc, data_id)
+    status = table.get("status")
+    usable: frozenset[int] = frozenset()
+    if status is not None:
+        status = _signal_name(message, status, where)
+        signal = message.get_signal_by_name(status)
+        if signal.is_float or signal.scale != 1 or signal.offset != 0:
+            raise ConfigError(f"{where}: status signal {status} must be a plain integer "
+                              "(factor 1, offset 0)")
+        values = table.get("usable", [0])
+        low = -(1 << (signal.length - 1)) if signal.is_signed else 0
+        high = (1 << (signal.length - 1)) - 1 if signal.is_signed else (1 << signal.length) - 1
+        if (not isinstance(values, list) or not values or any(
+                isinstance(v, bool) or not isinstance(v, int) or not low <= v <= high
+                for v in values)):
+            raise ConfigError(f"{where}: usable = {values!r}: expected a non-empty list of the "
+                              f"integers {low}..{high} of {status} that mean usable")
+        usable = frozenset(values)
+    elif "usable" in table:
+        raise ConfigError(f"{where}: usable needs status (the status signal's name)")
+    return MessageSettings(message.name, message.frame_id, period, counter, crc, data_id,
+                           status, usable, bool(message.is_extended_frame))
 
 
 def parse_can_config(document: Mapping[str, Any], source: str, base: Path) -> CanConfig:
@@ -250,17 +315,22 @@ def parse_can_config(document: Mapping[str, Any], source: str, base: Path) -> Ca
     if unknown:
         raise ConfigError(f"{source}: unknown table(s) {', '.join(unknown)}; expected: "
                           "can, messages, signals, reference")
-    can_table = document.get("can", {})
+    can_table = _table(document.get("can", {}), f"{source}: can",
+                       "dbc, output_dbc, stale_periods, max_counter_skips")
     unknown = sorted(set(can_table) - _CAN_KEYS)
     if unknown:
         raise ConfigError(f"{source}: [can] unknown key(s) {', '.join(unknown)}; expected: "
                           f"{', '.join(sorted(_CAN_KEYS))}")
+    for key in ("dbc", "output_dbc"):
+        if not isinstance(can_table.get(key, ""), str):
+            raise ConfigError(f"{source}: [can] {key} = {can_table[key]!r}: expected a file name")
     dbc_path = _resolve_dbc(str(can_table.get("dbc", "smo_can.dbc")), base)
     output_dbc_path = _resolve_dbc(str(can_table.get("output_dbc", "smo_can.dbc")), base)
     database = _load_dbc(dbc_path)
     output_database = database if output_dbc_path == dbc_path else _load_dbc(output_dbc_path)
 
-    signals = document.get("signals", {})
+    signals = _table(document.get("signals", {}), f"{source}: signals",
+                     "one [signals.ROLE] table per input role")
     allowed = set(SENSOR_ROLES) | set(WHEEL_ROLES)
     unknown = sorted(set(signals) - allowed)
     if unknown:
@@ -276,7 +346,8 @@ def parse_can_config(document: Mapping[str, Any], source: str, base: Path) -> Ca
     if needed:
         raise ConfigError(f"{source}: role(s) not mapped in [signals]: {', '.join(needed)}")
 
-    reference_table = document.get("reference", {})
+    reference_table = _table(document.get("reference", {}), f"{source}: reference",
+                             "one [reference.ROLE] table per reference role")
     unknown = sorted(set(reference_table) - set(REFERENCE_ROLES))
     if unknown:
         raise ConfigError(f"{source}: unknown reference role(s) {', '.join(unknown)}; roles: "
@@ -284,7 +355,8 @@ def parse_can_config(document: Mapping[str, Any], source: str, base: Path) -> Ca
     references = {role: _mapping(role, table, database, dbc_path, "reference")
                   for role, table in reference_table.items()}
 
-    message_tables = document.get("messages", {})
+    message_tables = _table(document.get("messages", {}), f"{source}: messages",
+                            "one [messages.NAME] table per message")
     used = {m.message for m in inputs.values()} | {m.message for m in references.values()}
     for name in message_tables:
         if name not in used:
@@ -292,14 +364,22 @@ def parse_can_config(document: Mapping[str, Any], source: str, base: Path) -> Ca
             raise ConfigError(f"{source}: [messages.{name}] is not used by any mapped role")
     messages = {
         name: _settings(database.get_message_by_name(name), message_tables.get(name, {}),
-                        f"[messages.{name}]")
+                        f"[messages.{name}]", dbc_path)
         for name in sorted(used)
     }
+    numbers: dict[int, str] = {}
+    for settings in messages.values():
+        other = numbers.setdefault(settings.frame_id, settings.name)
+        if other != settings.name:
+            raise ConfigError(f"{source}: mapped messages {other} and {settings.name} share the "
+                              f"ID number {settings.frame_id:#x} (one 11-bit, one 29-bit); "
+                              "map messages with distinct ID numbers")
     output_messages = {}
     for name in OUTPUT_MESSAGES:
         message = _message(output_database, name, "[can] output_dbc", output_dbc_path)
         output_messages[name] = _settings(
-            message, {"counter": "AliveCounter", "crc": "Checksum"}, f"output {name}"
+            message, {"counter": "AliveCounter", "crc": "Checksum"}, f"output {name}",
+            output_dbc_path,
         )
     stale = _number(can_table, "stale_periods", 4.0, "[can]", "periods")
     skips = can_table.get("max_counter_skips", 2)

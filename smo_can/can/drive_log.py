@@ -18,16 +18,34 @@ from smo_can.estimate import SensorSample
 from smo_can.evaluate import EstimateTrace
 
 _RADIANS = math.pi / 180.0
+MAX_GAP = 10.0
+"""A step between two drive rows beyond this [s] is a gap: no frames are sent in it."""
 
 
-def frames_from_drive(drive: Drive, config: CanConfig, *, references: bool = True
-                      ) -> Iterator[tuple[float, int, bytes]]:
+def drive_gaps(drive: Drive, max_gap: float = MAX_GAP) -> list[tuple[int, float, float]]:
+    """(row index, time before, time after) of every step between rows beyond ``max_gap``."""
+    steps = np.diff(drive.time)
+    return [(int(i) + 1, float(drive.time[i]), float(drive.time[i + 1]))
+            for i in np.flatnonzero(steps > max_gap)]
+
+
+def extended_ids(config: CanConfig) -> set[int]:
+    """The ID numbers of the input, reference and output messages that are 29-bit."""
+    return {m.frame_id for m in [*config.messages.values(), *config.output_messages.values()]
+            if m.extended}
+
+
+def frames_from_drive(drive: Drive, config: CanConfig, *, references: bool = True,
+                      max_gap: float = MAX_GAP) -> Iterator[tuple[float, int, bytes]]:
     """(time [s], ID, data) of every input (and reference) frame, in time order.
 
     Each message is sent at its own cycle time from the drive's first row on,
     with the latest row at or before the send time (sample and hold), alive
     counters and checksums. Reference frames need every mapped reference role
-    among the drive's columns.
+    among the drive's columns. Across a gap between rows longer than
+    ``max_gap`` (see :func:`drive_gaps`) no frame is sent: the messages resume
+    at the row after it, so the frame count follows the rows, not the times.
+    The ID's format (11/29-bit) is the message's (:func:`extended_ids`).
     """
     encoder = InputEncoder(config)
     with_references = references and all(role in drive.reference for role in config.references)
@@ -42,6 +60,9 @@ def frames_from_drive(drive: Drive, config: CanConfig, *, references: bool = Tru
         if t > end:
             continue
         row = int(np.searchsorted(times, t, side="right")) - 1
+        if row + 1 < len(times) and times[row + 1] - times[row] > max_gap and t > times[row]:
+            heapq.heappush(heap, (float(times[row + 1]) + 0.0001 * k, k, frame_id))
+            continue
         sample = SensorSample(
             float(drive.steering_wheel_angle[row]), float(drive.yaw_rate[row]),
             float(drive.lateral_acceleration[row]), float(drive.longitudinal_acceleration[row]),
@@ -81,15 +102,18 @@ def estimates_from_frames(messages: Iterable[can.Message], config: CanConfig) ->
         return len(data) == length and frame_checksum(data_id, data, crc_byte) == data[crc_byte]
 
     for message in messages:
+        if message.is_error_frame or message.is_remote_frame:
+            continue
         data = bytes(message.data)
-        if message.arbitration_id == parameters.frame_id:
+        extended = message.is_extended_id
+        if message.arbitration_id == parameters.frame_id and extended == parameters.extended:
             if not intact(data, parameters_message.length, parameters.data_id, parameters_crc):
                 rejected += 1
                 continue
             p = parameters_message.decode_simple(data, decode_choices=False)
             latest = (float(p["FrontCorneringStiffness"]), float(p["RearCorneringStiffness"]),  # type: ignore[arg-type]
                       float(p["LateralAccelerationBias"]), float(p["BankAngle"]) * _RADIANS)  # type: ignore[arg-type]
-        elif message.arbitration_id == estimate.frame_id:
+        elif message.arbitration_id == estimate.frame_id and extended == estimate.extended:
             if not intact(data, estimate_message.length, estimate.data_id, estimate_crc):
                 rejected += 1
                 continue
@@ -126,21 +150,24 @@ def score_capture(messages: Iterable[can.Message], config: CanConfig
     from smo_can.can.codec import InputDecoder
 
     decoder = InputDecoder(config)
-    output_ids = {m.frame_id for m in config.output_messages.values()}
+    output_ids = {(m.frame_id, m.extended) for m in config.output_messages.values()}
+    estimate = config.output_messages["SMO_Estimate"]
     outputs: list[can.Message] = []
     rows: list[tuple[float, ...]] = []
     references = [role for role in ("lateral_velocity", "body_slip_angle", "rear_slip_angle",
                                     "bank_angle") if role in decoder.roles]
     for message in messages:
-        if message.arbitration_id in output_ids and not message.is_error_frame:
+        identity = (message.arbitration_id, message.is_extended_id)
+        if identity in output_ids and not message.is_error_frame:
             outputs.append(message)
-            if message.arbitration_id == config.output_messages["SMO_Estimate"].frame_id:
+            if identity == (estimate.frame_id, estimate.extended):
                 s = decoder.sample()
                 rows.append((s.steering_wheel_angle, s.yaw_rate, s.lateral_acceleration,
                              s.longitudinal_acceleration, s.vehicle_speed,
                              *(decoder.value(role) for role in references)))
         elif not message.is_error_frame and not message.is_remote_frame:
-            decoder.decode(message.arbitration_id, message.data, message.timestamp)
+            decoder.decode(message.arbitration_id, message.data, message.timestamp,
+                           message.is_extended_id)
     estimates = estimates_from_frames(outputs, config).trace
     table = np.asarray(rows, dtype=np.float64).reshape(len(rows), 5 + len(references))
     drive = Drive(

@@ -4,19 +4,53 @@ Ticks run at the loop rate on the log's own timestamps: before a frame is
 received, every tick whose time has come is run. What the decoder saw at
 each tick is kept as a drive (sensor and reference columns), so a replay is
 scored like any drive.
+
+A discontinuity of the log's clock (a frame more than ``max_gap`` after the
+previous one, or more than ``max_back`` before it: a frame stamped late, a
+clock reset, two logs concatenated) is reported and bridged: the frames after
+it continue from the time before it (the tick times stay monotonic and no
+frame is lost), the decoder forgets its inputs (every role must be received
+again) and the estimator holds its state, as after a silence. So the number
+of ticks, and the memory, follow the frames, never the timestamps. Frames
+with a non-finite timestamp or one beyond ``TIME_LIMIT`` are skipped and counted.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import can
 import numpy as np
 
 from smo_can.can.tick import TickProcessor
-from smo_can.drive import REFERENCE_COLUMNS, Drive
+from smo_can.drive import REFERENCE_COLUMNS, TIME_LIMIT, Drive
 from smo_can.evaluate import TRACE_COLUMNS, EstimateTrace
+
+MAX_GAP = 10.0
+"""A forward jump of the log's clock beyond this [s] is a discontinuity (a shorter one is a
+silence, replayed as input-fault ticks like the daemon would run them)."""
+MAX_BACK = 0.1
+"""A frame stamped more than this [s] before the previous one is a discontinuity (a shorter
+step back is taken as frames of several channels slightly out of order)."""
+
+
+@dataclass(frozen=True)
+class Discontinuity:
+    """Where a log's clock jumped."""
+
+    frame: int
+    """1-based position of the frame in the log."""
+    timestamp: float
+    """The frame's own timestamp [s]."""
+    jump: float
+    """Its timestamp minus the latest frame time before it [s] (negative: back)."""
+
+    def describe(self) -> str:
+        """One line for a summary."""
+        return (f"frame {self.frame} (timestamp {self.timestamp:.6f} s) jumps {self.jump:+.6g} s; "
+                "bridged: later frames continue from the time before it, inputs re-received, "
+                "estimator held")
 
 
 @dataclass
@@ -27,6 +61,11 @@ class ReplayResult:
     trace: EstimateTrace
     output_frames: list[tuple[float, int, bytes]]
     """(tick time [s], arbitration ID, data) of every frame the ticks produced."""
+    frames_read: int = 0
+    """Frames of the log (good or not)."""
+    discontinuities: list[Discontinuity] = field(default_factory=list)
+    bad_timestamps: int = 0
+    """Frames skipped for a non-finite timestamp or one beyond TIME_LIMIT."""
 
 
 def replay(
@@ -35,8 +74,12 @@ def replay(
     *,
     name: str = "replay",
     progress: Callable[[float], None] | None = None,
+    max_gap: float = MAX_GAP,
+    max_back: float = MAX_BACK,
 ) -> ReplayResult:
     """Run ``processor`` over ``messages`` (in timestamp order) and collect the results."""
+    if not max_gap > 0.0 or not max_back >= 0.0:
+        raise ValueError(f"max_gap {max_gap} must be > 0 and max_back {max_back} >= 0")
     period = processor.period
     decoder = processor.decoder
     times: list[float] = []
@@ -50,6 +93,12 @@ def replay(
     cache = decoder.values
     decode = decoder.decode
     next_tick: float | None = None
+    discontinuities: list[Discontinuity] = []
+    bad_timestamps = 0
+    count = 0
+    offset = 0.0
+    latest = 0.0
+    limit = TIME_LIMIT
 
     def run_tick(now: float) -> None:
         output = processor.tick(now)
@@ -67,9 +116,27 @@ def replay(
             frames.append((now, arbitration_id, data))
 
     for count, message in enumerate(messages, start=1):
-        t = message.timestamp
+        raw = message.timestamp
+        if not -limit <= raw <= limit:  # also NaN
+            bad_timestamps += 1
+            continue
+        t = raw + offset
         if next_tick is None:
             next_tick = t + period
+            latest = t
+        elif t > latest:
+            if t > latest + max_gap:
+                discontinuities.append(Discontinuity(count, raw, t - latest))
+                offset = latest - raw
+                t = latest
+                processor.bridge()
+            else:
+                latest = t
+        elif t < latest - max_back:
+            discontinuities.append(Discontinuity(count, raw, t - latest))
+            offset = latest - raw
+            t = latest
+            processor.bridge()
         while next_tick <= t:
             run_tick(next_tick)
             next_tick += period
@@ -78,7 +145,7 @@ def replay(
                               is_error_frame=message.is_error_frame,
                               is_remote_frame=message.is_remote_frame)
         else:  # what receive() does for a data frame, without the call
-            decode(message.arbitration_id, message.data, t)
+            decode(message.arbitration_id, message.data, t, message.is_extended_id)
         if progress is not None and count % 20000 == 0:
             progress(t)
     if next_tick is not None:
@@ -103,7 +170,7 @@ def replay(
         time, {column: row_array[:, i] for i, column in enumerate(TRACE_COLUMNS)},
         np.asarray(valid, dtype=np.float64),
     )
-    return ReplayResult(drive, trace, frames)
+    return ReplayResult(drive, trace, frames, count, discontinuities, bad_timestamps)
 
 
 def first_complete_row(drive: Drive) -> int:

@@ -3,7 +3,11 @@
 ``receive()`` feeds frames into the decoder's cache; ``tick(now)`` steps the
 estimator with the real elapsed time and returns the output frames that are
 due. A stale or failing input role keeps the output frames coming, flagged
-invalid with the last values held.
+invalid with the last values held. A role fails when its frames stop, fail a
+check (DLC, CRC, counter, range) or when the sender's status signal says the
+values are not usable: then ``inputs_fresh`` is False, the estimator is
+stepped with NaN (it holds its values, invalid) and the frames carry
+InputFault = 1, EstimateValid = 0, ParametersValid = 0.
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ class TickOutput:
     input_fault: bool
     """True when an input role was stale or never received."""
     valid: bool
-    """The EstimateValid bit sent (estimate valid and inputs OK)."""
+    """The EstimateValid bit (estimate valid, inputs OK, every output finite and in range)."""
     sample: SensorSample
     """The decoded inputs used (NaN where stale)."""
 
@@ -70,6 +74,7 @@ class TickProcessor:
     def receive(
         self, arbitration_id: int, data: bytes | bytearray, timestamp: float,
         *, is_error_frame: bool = False, is_remote_frame: bool = False,
+        is_extended_id: bool = False,
     ) -> bool:
         """One received frame; True when it updated the input cache."""
         if is_error_frame:
@@ -78,7 +83,14 @@ class TickProcessor:
         if is_remote_frame:
             self.counters.remote_frames += 1
             return False
-        return self.decoder.decode(arbitration_id, data, timestamp)
+        return self.decoder.decode(arbitration_id, data, timestamp, is_extended_id)
+
+    def bridge(self) -> None:
+        """After a discontinuity of the frames' clock: forget the inputs (every role must be
+        received again) and restart the step clock; the estimator holds its state, as after
+        a silence."""
+        self.decoder.reset()
+        self._last_step = None
 
     def _due(self, now: float, next_due: float, period: float) -> tuple[bool, float]:
         half_tick = 0.5 * self.period
@@ -110,9 +122,9 @@ class TickProcessor:
         frames: list[tuple[int, bytes]] = []
         encoder = self.encoder
         due, self._next_estimate = self._due(now, self._next_estimate, encoder.estimate_period)
-        valid = estimate.valid and not input_fault
+        valid = estimate.valid and not input_fault and encoder.estimate_ok(estimate)
         if due:
-            frames.append(encoder.estimate_frame(estimate, input_fault, below))
+            frames.append(encoder.estimate_frame(estimate, input_fault, below, valid))
         due, self._next_parameters = self._due(now, self._next_parameters,
                                                encoder.parameters_period)
         if due:

@@ -2,12 +2,23 @@
 
 from __future__ import annotations
 
+import argparse
 import math
-from collections.abc import Iterable, Sequence
+import os
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
 
-from smo_can.can.config import load_can
+from smo_can.can.config import CanConfig, load_can
+from smo_can.drive import TIME_LIMIT
+from smo_can.errors import ConfigError
 from smo_can.evaluate import DriveScore
 from smo_can.vehicle import load_vehicle
+
+MAX_RATE = 1000.0
+"""Highest loop / sampling rate [Hz] the CLI accepts (1 ms ticks)."""
+MIN_RATE = 1.0
+MAX_JOBS = 256
 
 
 def _cell(value: float) -> str:
@@ -44,4 +55,94 @@ def add_can_arguments(parser: object) -> None:
     )
 
 
-__all__ = ["add_can_arguments", "load_can", "load_vehicle", "score_table"]
+def _number_type(name: str, check: Callable[[float], bool], allowed: str
+                 ) -> Callable[[str], float]:
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if "_" in text or not math.isfinite(value) or not check(value):
+            raise argparse.ArgumentTypeError(f"{text!r}: expected {allowed}")
+        return value
+
+    parse.__name__ = name  # argparse names the type in its message
+    return parse
+
+
+rate_type = _number_type("rate", lambda v: MIN_RATE <= v <= MAX_RATE,
+                         f"a rate from {MIN_RATE:g} to {MAX_RATE:g} Hz")
+"""``--rate``: 1 to 1000 Hz."""
+start_type = _number_type("start", lambda v: abs(v) <= TIME_LIMIT,
+                          f"a finite time within +-{TIME_LIMIT:g} s")
+"""``--start``: a finite timestamp [s]."""
+gap_type = _number_type("gap", lambda v: 0.0 < v <= 1e6, "a positive time up to 1e6 s")
+"""``--max-gap``: seconds."""
+
+
+def jobs_type(text: str) -> int:
+    """``--jobs``: 1 to 256 processes."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if not 1 <= value <= MAX_JOBS:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a whole number of processes "
+                                         f"from 1 to {MAX_JOBS}")
+    return value
+
+
+def config_files(config: CanConfig) -> list[Path]:
+    """The files a CAN configuration was read from (never to be overwritten)."""
+    return [Path(config.source), config.dbc_path, config.output_dbc_path]
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.resolve() == b.resolve() or (a.exists() and b.exists() and a.samefile(b))
+    except OSError:
+        return False
+
+
+def check_outputs(outputs: Iterable[str | Path | None],
+                  inputs: Iterable[str | Path | None]) -> None:
+    """Before any work: refuse an output that is an input, that another output also names,
+    that is a directory, or whose directory does not exist."""
+    sources = [Path(p) for p in inputs if p is not None]
+    taken: list[Path] = []
+    for output in outputs:
+        if output is None:
+            continue
+        path = Path(output)
+        for source in sources:
+            if _same_file(path, source):
+                raise ConfigError(f"{path}: output file is also an input ({source}); "
+                                  "refusing to overwrite it, choose another output path")
+        for other in taken:
+            if _same_file(path, other):
+                raise ConfigError(f"{path}: two outputs would be written to this file")
+        taken.append(path)
+        if path.is_dir():
+            raise ConfigError(f"{path}: is a directory, expected an output file path")
+        directory = path.parent if str(path.parent) else Path(".")
+        if not directory.is_dir():
+            raise ConfigError(f"{path}: output directory {directory} does not exist")
+
+
+@contextmanager
+def atomic_output(path: str | Path) -> Iterator[Path]:
+    """A temporary path beside ``path`` (same name ending, so the same log format) that
+    replaces ``path`` when the block succeeds and is removed when it fails."""
+    path = Path(path)
+    temporary = path.with_name(f".{os.getpid()}.tmp.{path.name}")
+    try:
+        yield temporary
+        os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)
+
+
+__all__ = [
+    "add_can_arguments", "atomic_output", "check_outputs", "config_files", "gap_type",
+    "jobs_type", "load_can", "load_vehicle", "rate_type", "score_table", "start_type",
+]

@@ -23,7 +23,7 @@ from smo_can.errors import SmoCanError
 EXIT_OK = 0
 EXIT_USAGE = 2
 EXIT_CONFIG = 3
-"""A configuration or input file is missing or invalid."""
+"""A configuration or input file is missing or invalid (or an input has no usable frame)."""
 
 _SUBCOMMANDS = (run, demo, section4, simulate, estimate, maneuvers, csv2log, replay, log2csv)
 
@@ -44,9 +44,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the process exit code."""
+    """Entry point; returns the process exit code (2: usage, 3: a bad file or input)."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse: usage errors (2), --help and --version (0)
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
     try:
         result: int = args.func(args)
     except SmoCanError as exc:

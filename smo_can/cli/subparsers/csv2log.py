@@ -4,7 +4,9 @@ Every input message goes out at its own cycle time (GenMsgCycleTime) with the
 latest CSV row at or before that time; reference columns go into the
 reference frame. The output format follows the suffix: ``.log`` is candump
 ``-L`` (for canplayer and ``cantools decode``), ``.asc``, ``.blf`` ... any
-python-can writer.
+python-can writer. A step between rows longer than ``--max-gap`` is reported
+and left as a silence in the log (no frames are sent across it). The log is
+written to a temporary file and renamed when complete.
 """
 
 from __future__ import annotations
@@ -12,24 +14,47 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from smo_can.can.drive_log import frames_from_drive
+from smo_can.can.drive_log import MAX_GAP, drive_gaps, extended_ids, frames_from_drive
 from smo_can.can.logs import frame, open_log_writer
-from smo_can.cli.common import add_can_arguments, load_can
-from smo_can.drive import read_drive_csv
+from smo_can.cli.common import (
+    add_can_arguments,
+    atomic_output,
+    check_outputs,
+    config_files,
+    gap_type,
+    load_can,
+    start_type,
+)
+from smo_can.drive import TIME_LIMIT, read_drive_csv
+from smo_can.errors import ConfigError
 
 
 def _run(args: argparse.Namespace) -> int:
     config = load_can(args.config, args.dbc)
+    check_outputs([args.output], [args.drive, args.config, args.dbc, *config_files(config)])
     drive = read_drive_csv(args.drive)
-    writer = open_log_writer(args.output)
+    for t in (float(drive.time[0]), float(drive.time[-1])):
+        if abs(args.start + t) > TIME_LIMIT:
+            raise ConfigError(f"{args.drive}: --start {args.start:g} s + drive time {t:g} s is "
+                              f"beyond the timestamp limit +-{TIME_LIMIT:g} s")
+    for row, before, after in drive_gaps(drive, args.max_gap):
+        print(f"{args.drive}: rows {row + 1}-{row + 2}: time jumps {after - before:+.6g} s "
+              f"({before:.6f} -> {after:.6f} s, beyond --max-gap {args.max_gap:g} s); "
+              "no frames are sent across it")
+    extended = extended_ids(config)
     count = 0
-    try:
-        for t, arbitration_id, data in frames_from_drive(drive, config,
-                                                         references=not args.no_reference):
-            writer.on_message_received(frame(arbitration_id, data, args.start + t, args.channel))
-            count += 1
-    finally:
-        writer.stop()
+    with atomic_output(args.output) as temporary:
+        writer = open_log_writer(temporary)
+        try:
+            for t, arbitration_id, data in frames_from_drive(
+                drive, config, references=not args.no_reference, max_gap=args.max_gap
+            ):
+                writer.on_message_received(frame(arbitration_id, data, args.start + t,
+                                                 args.channel,
+                                                 is_extended_id=arbitration_id in extended))
+                count += 1
+        finally:
+            writer.stop()
     print(f"{args.drive}: wrote {count} frames ({drive.time[-1] - drive.time[0]:.2f} s) "
           f"to {args.output}")
     return 0
@@ -46,7 +71,10 @@ def add_subparser(subparsers: Any) -> None:
     add_can_arguments(parser)
     parser.add_argument("--dbc", help="DBC replacing the config's [can] dbc")
     parser.add_argument("--channel", default="can0", help="channel name in the log (can0)")
-    parser.add_argument("--start", type=float, default=0.0,
+    parser.add_argument("--start", type=start_type, default=0.0,
                         help="timestamp of the drive's time 0 [s] (default 0)")
+    parser.add_argument("--max-gap", type=gap_type, default=MAX_GAP,
+                        help=f"a longer step between rows [s] is a gap without frames "
+                             f"(default {MAX_GAP:g})")
     parser.add_argument("--no-reference", action="store_true", help="leave out reference frames")
     parser.set_defaults(func=_run)

@@ -2,7 +2,8 @@
 
 Writes the estimate CSV and, when the drive has reference columns, prints
 the RMS/peak error summary. The vehicle TOML defaults to the one beside the
-drive (same name, ``.toml``), else the embedded default vehicle.
+drive (same name, ``.toml``), else the embedded default vehicle. The CSV is
+written to a temporary file and renamed when complete; it must not be an input.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from smo_can.cli.common import load_vehicle, score_table
+from smo_can.cli.common import atomic_output, check_outputs, load_vehicle, score_table
 from smo_can.drive import read_drive_csv
 from smo_can.estimate_csv import write_estimate_csv
 from smo_can.estimators import ESTIMATORS, make_estimator
@@ -19,12 +20,13 @@ from smo_can.evaluate import run_estimator, score_trace
 
 
 def _run(args: argparse.Namespace) -> int:
-    drive = read_drive_csv(args.drive)
     vehicle_path = args.vehicle
     if vehicle_path is None:
         sibling = Path(args.drive).with_suffix(".toml")
         if sibling.exists():
             vehicle_path = str(sibling)
+    check_outputs([args.csv], [args.drive, vehicle_path])
+    drive = read_drive_csv(args.drive)
     config = load_vehicle(vehicle_path)
     print(f"{drive.name}: {len(drive)} rows, vehicle {vehicle_path or '<embedded default>'}")
     estimators = args.estimator or ["smo"]
@@ -32,7 +34,8 @@ def _run(args: argparse.Namespace) -> int:
     for name in estimators:
         trace = run_estimator(make_estimator(name, config), drive)
         if args.csv is not None and name == estimators[0]:
-            write_estimate_csv(trace, args.csv, all_columns=args.all_columns)
+            with atomic_output(args.csv) as temporary:
+                write_estimate_csv(trace, temporary, all_columns=args.all_columns)
             print(f"wrote {args.csv} ({name})")
         scores.append(score_trace(drive, trace, name))
     if "rear_slip_angle" in drive.reference or "body_slip_angle" in drive.reference:

@@ -5,6 +5,14 @@ CSV (``--csv``) and/or the output frames (``-o``, any python-can format);
 when the log carries reference frames, prints the RMS/peak error summary.
 Several logs are processed in parallel processes; then ``--csv`` and ``-o``
 name directories that get one file per log.
+
+A jump of a log's clock (a frame more than ``--max-gap`` after the previous
+one, or stamped back in time: a late frame, a clock reset) is reported with
+the frame and the jump, and bridged: the later frames continue from the time
+before it, the inputs are re-received and the estimator holds its state, as
+after a silence. A log without one usable frame is an error (exit 3). Outputs
+are written to temporary files and renamed when complete; an output that is
+an input is refused before any work.
 """
 
 from __future__ import annotations
@@ -17,10 +25,23 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
+from smo_can.can.drive_log import extended_ids
 from smo_can.can.logs import frame, open_log_writer, read_log
-from smo_can.can.replay import replay
+from smo_can.can.replay import MAX_GAP, replay
 from smo_can.can.tick import TickProcessor
-from smo_can.cli.common import add_can_arguments, load_can, load_vehicle, score_table
+from smo_can.cli.common import (
+    add_can_arguments,
+    atomic_output,
+    check_outputs,
+    config_files,
+    gap_type,
+    jobs_type,
+    load_can,
+    load_vehicle,
+    rate_type,
+    score_table,
+)
+from smo_can.errors import ConfigError
 from smo_can.estimate_csv import write_estimate_csv
 from smo_can.estimators import ESTIMATORS, make_estimator
 from smo_can.evaluate import DriveScore, score_trace
@@ -38,6 +59,18 @@ def _progress(path: str) -> Any:
     return show
 
 
+def no_usable_frame(log: str, frames_read: int, processor: TickProcessor) -> ConfigError:
+    """The error for a log of which no frame was accepted (garbage, or another car's bus)."""
+    d = processor.decoder.counters
+    rejects = ", ".join(f"{k} {v}" for k, v in d.rejects.items() if v) or "none"
+    return ConfigError(
+        f"{log}: no usable frame: {frames_read} frames read, 0 accepted (rejected: {rejects}; "
+        f"ignored {d.ignored}, of which {d.lookalikes} 11/29-bit look-alikes of input IDs); "
+        f"is it a log of this car's bus (input IDs "
+        f"{', '.join(f'{i:#x}' for i in processor.decoder.input_ids)})?"
+    )
+
+
 def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
                log_path: str | None) -> tuple[str, DriveScore | None, int, float]:
     """Replay one log; (summary line, score or None, ticks, seconds)."""
@@ -48,47 +81,69 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
                               minimum_speed=vehicle.observer.minimum_speed)
     progress = _progress(log) if args.jobs == 1 else None
     start = time.perf_counter()
-    result = replay(read_log(log), processor, name=Path(log).stem, progress=progress)
+    result = replay(read_log(log), processor, name=Path(log).stem, progress=progress,
+                    max_gap=args.max_gap)
     seconds = time.perf_counter() - start
     if progress is not None:
         print(file=sys.stderr)
-    if csv_path is not None:
-        write_estimate_csv(result.trace, csv_path)
-    if log_path is not None:
-        writer = open_log_writer(log_path)
-        try:
-            for t, arbitration_id, data in result.output_frames:
-                writer.on_message_received(frame(arbitration_id, data, t, args.channel))
-        finally:
-            writer.stop()
-    ticks = processor.counters.ticks
     d = processor.decoder.counters
-    line = (f"{log}: {ticks} ticks in {seconds:.2f} s ({ticks / max(seconds, 1e-9):,.0f} ticks/s), "
-            f"frames in {d.accepted + d.rejected + d.ignored} (accepted {d.accepted}, rejected "
-            f"{d.rejected}: " + ", ".join(f"{k} {v}" for k, v in d.rejects.items() if v)
-            + f"), out {processor.counters.frames_out}, input-fault ticks "
-            f"{processor.counters.input_fault_ticks}")
+    if d.accepted == 0:
+        raise no_usable_frame(log, result.frames_read, processor)
+    if csv_path is not None:
+        with atomic_output(csv_path) as temporary:
+            write_estimate_csv(result.trace, temporary)
+    if log_path is not None:
+        extended = extended_ids(config)
+        with atomic_output(log_path) as temporary:
+            writer = open_log_writer(temporary)
+            try:
+                for t, arbitration_id, data in result.output_frames:
+                    writer.on_message_received(frame(arbitration_id, data, t, args.channel,
+                                                     is_extended_id=arbitration_id in extended))
+            finally:
+                writer.stop()
+    ticks = processor.counters.ticks
+    lines = [f"{log}: {jump.describe()}" for jump in result.discontinuities]
+    if result.bad_timestamps:
+        lines.append(f"{log}: {result.bad_timestamps} frames skipped: timestamp not finite or "
+                     "beyond +-1e10 s")
+    line = "\n".join([*lines, (
+        f"{log}: {ticks} ticks in {seconds:.2f} s ({ticks / max(seconds, 1e-9):,.0f} ticks/s), "
+        f"frames in {result.frames_read} (accepted {d.accepted}, rejected "
+        f"{d.rejected}: " + ", ".join(f"{k} {v}" for k, v in d.rejects.items() if v)
+        + f"; ignored {d.ignored}, of which {d.lookalikes} 11/29-bit look-alikes), "
+        f"out {processor.counters.frames_out}, input-fault ticks "
+        f"{processor.counters.input_fault_ticks}")])
     score = None
     if "rear_slip_angle" in result.drive.reference:
         score = score_trace(result.drive, result.trace, args.estimator)
     return line, score, ticks, seconds
 
 
-def _outputs(logs: list[str], target: str | None, suffix: str) -> list[str | None]:
+def _outputs(logs: list[str], target: str | None, suffix: str, option: str) -> list[str | None]:
     if target is None:
         return [None] * len(logs)
     if len(logs) == 1:
         return [target]
-    os.makedirs(target, exist_ok=True)
-    return [str(Path(target) / (Path(log).stem + suffix)) for log in logs]
+    path = Path(target)
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"{option} {target}: with {len(logs)} logs {option} names a directory "
+                          "(one file per log), but this is an existing file")
+    if not path.parent.is_dir():
+        raise ConfigError(f"{option} {target}: directory {path.parent} does not exist")
+    return [str(path / (Path(log).stem + suffix)) for log in logs]
 
 
 def _run(args: argparse.Namespace) -> int:
     logs: list[str] = args.logs
-    load_can(args.config)  # fail fast on a bad config, before any process starts
+    config = load_can(args.config)  # fail fast on a bad config, before any process starts
     load_vehicle(args.vehicle)
-    csvs = _outputs(logs, args.csv, ".csv")
-    outs = _outputs(logs, args.output, ".log")
+    csvs = _outputs(logs, args.csv, ".csv", "--csv")
+    outs = _outputs(logs, args.output, ".log", "-o")
+    for target in (args.csv, args.output):
+        if target is not None and len(logs) > 1:
+            os.makedirs(target, exist_ok=True)  # its parent exists (checked above)
+    check_outputs([*csvs, *outs], [*logs, args.config, args.vehicle, *config_files(config)])
     if len(logs) == 1:
         results = [replay_one(logs[0], args, csvs[0], outs[0])]
     else:
@@ -112,10 +167,14 @@ def add_subparser(subparsers: Any) -> None:
     parser.add_argument("--vehicle", help="vehicle TOML (default: the embedded sedan)")
     add_can_arguments(parser)
     parser.add_argument("--estimator", default="smo", choices=list(ESTIMATORS))
-    parser.add_argument("--rate", type=float, default=100.0, help="loop rate [Hz] (100)")
+    parser.add_argument("--rate", type=rate_type, default=100.0,
+                        help="loop rate [Hz], 1 to 1000 (100)")
+    parser.add_argument("--max-gap", type=gap_type, default=MAX_GAP,
+                        help=f"a longer jump of a log's clock [s] is bridged (default "
+                             f"{MAX_GAP:g})")
     parser.add_argument("--csv", help="estimate CSV (a directory with several logs)")
     parser.add_argument("-o", "--output", help="output frames log (a directory with several logs)")
     parser.add_argument("--channel", default="can0", help="channel name of written frames")
-    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+    parser.add_argument("--jobs", type=jobs_type, default=min(os.cpu_count() or 1, 256),
                         help="parallel processes for several logs (default: all cores)")
     parser.set_defaults(func=_run)
