@@ -1,35 +1,47 @@
-"""The daemon on python-can's virtual bus: accuracy, faults, signals, reload, sd_notify."""
+"""The daemon on python-can's virtual bus: accuracy, faults, pacing, signals, reload, sd_notify.
 
+Every test but one runs the loop on a fake clock (``run_stepped``): the daemon's sleep
+advances the clock and plays the frames due by then, so what a test checks depends on
+its inputs only, not on the real time a thread gets on a busy machine. The timing
+figures (tick cost, jitter, latency) are in tools/bench_daemon.py.
+"""
+
+import itertools
 import math
 import os
+import re
 import signal
 import socket
 import threading
-import time
 from pathlib import Path
 
 import can
 import numpy as np
 import pytest
 
+import smo_can.daemon.loop as loop
 from conftest import drive as library_drive
-from smo_can.can.config import load_default_can_config
+from smo_can.can.config import default_can_config_path, load_default_can_config
 from smo_can.can.drive_log import frames_from_drive
 from smo_can.can.e2e import frame_checksum
 from smo_can.can.replay import replay
 from smo_can.can.tick import TickProcessor
 from smo_can.cli.main import main
 from smo_can.daemon.bus import classify_error_frame
-from smo_can.daemon.harness import VirtualRun, run_virtual, virtual_channel
-from smo_can.daemon.loop import EXIT_BUS, EXIT_CONFIG, Daemon, DaemonSettings
-from smo_can.daemon.notify import Notifier
+from smo_can.daemon.harness import FakeClock, VirtualRun, run_stepped, run_virtual, virtual_channel
+from smo_can.daemon.health import Health
+from smo_can.daemon.loop import Daemon, DaemonSettings
+from smo_can.daemon.notify import SystemdNotifier
 from smo_can.drive import Drive
 from smo_can.estimators import make_estimator
 from smo_can.evaluate import score_trace
+from smo_can.exit_codes import EXIT_BUS, EXIT_CONFIG
 from smo_can.sim.maneuvers import vehicle_config_for
 from smo_can.vehicle import vehicle_config_to_toml
 
 CAN = load_default_can_config()
+ESTIMATE = CAN.output_database.get_message_by_name("SMO_Estimate")
+PERIOD = 0.01
 
 
 def messages_of(drive: Drive, *, references: bool = True) -> list[can.Message]:
@@ -51,6 +63,11 @@ def vehicle_file(tmp_path_factory: pytest.TempPathFactory) -> str:
     return str(path)
 
 
+@pytest.fixture(scope="module")
+def sensor_offset_3s() -> list[can.Message]:
+    return messages_of(segment("sensor_offset", 2.0, 5.0), references=False)
+
+
 def settings(vehicle_file: str, **changes: object) -> DaemonSettings:
     values: dict[str, object] = dict(vehicle=vehicle_file, interface="virtual",
                                      channel=virtual_channel(), health_interval=1.0)
@@ -58,20 +75,55 @@ def settings(vehicle_file: str, **changes: object) -> DaemonSettings:
     return DaemonSettings(**values)  # type: ignore[arg-type]
 
 
+def outputs(run: VirtualRun) -> list[can.Message]:
+    return [m for m in run.captured if m.arbitration_id == ESTIMATE.frame_id]
+
+
 def status(run: VirtualRun) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(time since the first input [s], EstimateValid, InputFault) of each SMO_Estimate frame."""
-    message = CAN.output_database.get_message_by_name("SMO_Estimate")
-    first = min(m.timestamp for m in run.captured if m.arbitration_id != message.frame_id)
-    rows = [(m.timestamp - first, message.decode(bytes(m.data))) for m in run.captured
-            if m.arbitration_id == message.frame_id]
+    first = min(m.timestamp for m in run.captured if m.arbitration_id != ESTIMATE.frame_id)
+    rows = [(m.timestamp - first, ESTIMATE.decode(bytes(m.data))) for m in outputs(run)]
     return (np.array([t for t, _ in rows]), np.array([r["EstimateValid"] for _, r in rows]),
             np.array([r["InputFault"] for _, r in rows]))
 
 
+class RecordingNotifier(SystemdNotifier):
+    """sd_notify without a socket: every message kept with the (fake) time it was sent."""
+
+    def __init__(self, clock: FakeClock, watchdog_usec: int | None = None) -> None:
+        super().__init__({} if watchdog_usec is None else {"WATCHDOG_USEC": str(watchdog_usec)})
+        self.clock = clock
+        self.sent: list[tuple[float, str]] = []
+
+    def notify(self, *fields: str) -> bool:
+        self.sent.append((self.clock(), "\n".join(fields)))
+        return True
+
+
+class WrappedBus(can.BusABC):
+    """A virtual bus with hooks on send (subclasses fail or slow down sends)."""
+
+    def __init__(self, **kwargs: object) -> None:
+        self._inner = can.Bus(**kwargs)  # type: ignore[arg-type]
+        self.channel_info = "wrapped"
+        super().__init__(channel=kwargs.get("channel"))
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self._inner.send(msg, timeout)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        return self._inner.recv(timeout), False
+
+    def shutdown(self) -> None:
+        self._inner.shutdown()
+        super().shutdown()
+
+
+# accuracy -----------------------------------------------------------------------------------
 def test_live_accuracy_matches_the_offline_replay(vehicle_file: str) -> None:
     d = library_drive("wide_lane_change_low_mu")
     messages = messages_of(d)
-    run = run_virtual(messages, settings(vehicle_file))
+    run = run_stepped(messages, settings(vehicle_file))
     assert run.exit_code == 0
     assert run.player_frames == len(messages)
     vehicle = vehicle_config_for("wide_lane_change_low_mu")
@@ -79,19 +131,37 @@ def test_live_accuracy_matches_the_offline_replay(vehicle_file: str) -> None:
                                              minimum_speed=vehicle.observer.minimum_speed))
     expected = score_trace(offline.drive, offline.trace, "smo")
     assert run.score is not None
-    # measured: 0.21 / 0.98 deg live against 0.16 / 0.81 deg offline
-    assert abs(run.score.rear_slip_rms_deg - expected.rear_slip_rms_deg) < 0.15
+    # the same frames and ticks as the replay, on the live loop's path (0.163 deg both)
+    assert run.score.rear_slip_rms_deg == pytest.approx(expected.rear_slip_rms_deg, abs=0.02)
     assert run.score.rear_slip_rms_deg < 0.4
     assert run.daemon.bus.counters.send_dropped == 0
+    assert run.daemon.overruns == 0
     t, valid, _ = status(run)
-    assert len(t) > 0.9 * 100 * (d.time[-1] - d.time[0])  # one estimate frame per tick
-    assert valid[(t > 0.5) & (t < t[-1] - 0.5)].mean() > 0.99
+    duration = d.time[-1] - d.time[0]
+    assert len(t) == run.daemon.ticks + 1  # one estimate frame per tick, and the last one
+    assert run.daemon.ticks == pytest.approx(100 * (duration + 0.3), abs=2)
+    assert np.allclose(np.diff(t), PERIOD)
+    assert valid[(t > 0.5) & (t < t[-1] - 0.5)].all()
 
 
+def test_real_time_harness_runs_the_same_loop(vehicle_file: str,
+                                              sensor_offset_3s: list[can.Message]) -> None:
+    """run_virtual (the demo's harness) in real time: behaviour only, no rates."""
+    run = run_virtual(sensor_offset_3s, settings(vehicle_file), install_signals=False)
+    assert run.exit_code == 0
+    assert run.player_frames == len(sensor_offset_3s)
+    t, valid, _ = status(run)
+    assert len(t) > 10 and valid.any()
+    assert ESTIMATE.decode(bytes(outputs(run)[-1].data))["EstimateValid"] == 0  # the last one
+    assert not run.daemon.bus.is_open
+
+
+# faults ------------------------------------------------------------------------------------
 def test_faults_in_a_live_loop(vehicle_file: str) -> None:
     """Stale yaw rate for 1 s, counter jumps, CRC errors, a garbage burst: status and recovery."""
     d = segment("sensor_offset", 2.0, 8.0)
     messages = []
+    crc_errors = 0
     for m in messages_of(d, references=False):
         t = m.timestamp
         if m.arbitration_id == 0x130 and 1.5 <= t < 2.5:
@@ -102,6 +172,7 @@ def test_faults_in_a_live_loop(vehicle_file: str) -> None:
             data[7] = frame_checksum(0x130, data, 7)
         if m.arbitration_id == 0x0C5 and 4.0 <= t < 4.2:
             data[7] ^= 0x5A  # CRC error
+            crc_errors += 1
         messages.append(can.Message(timestamp=t, arbitration_id=m.arbitration_id, data=data,
                                     is_extended_id=False))
     garbage = np.random.default_rng(5)
@@ -113,120 +184,198 @@ def test_faults_in_a_live_loop(vehicle_file: str) -> None:
     messages.append(can.Message(timestamp=5.5, arbitration_id=0x04, is_error_frame=True,
                                 data=bytes([0, 0x20, 0, 0, 0, 0, 0, 0])))  # error-passive
     messages.sort(key=lambda m: m.timestamp)
-    run = run_virtual(messages, settings(vehicle_file))
+    run = run_stepped(messages, settings(vehicle_file))
     assert run.exit_code == 0
     t, valid, fault = status(run)
-    assert valid[(t > 0.5) & (t < 1.4)].all()
-    stale = (t > 1.6) & (t < 2.45)
+    assert valid[(t > 0.5) & (t < 1.5)].all()
+    # the last yaw frame at 1.49 s, stale after 4 periods: from the tick at 1.54 s; the
+    # first frame after the gap (2.50 s) fails the counter check, the second one is taken
+    stale = (t > 1.535) & (t < 2.515)
     assert fault[stale].all() and not valid[stale].any()
-    assert valid[(t > 2.7) & (t < 2.95)].all()  # recovered by itself
+    assert not fault[(t > 0.5) & (t < 1.535)].any()
+    assert valid[(t > 2.515) & (t < 2.95)].all()  # recovered by itself
     rejects = run.daemon.processor.decoder.counters.rejects
     assert rejects["counter"] >= 1
-    assert 15 <= rejects["crc"] <= 25  # 20 frames of 10 ms
+    assert rejects["crc"] == crc_errors == 20  # 20 frames of 10 ms
     # the garbage was ignored by the decoder (no kernel filters on the virtual bus)
-    assert valid[(t > 5.1) & (t < 5.9)].all()
+    assert valid[(t > 5.0) & (t < 5.9)].all()
     assert run.daemon.processor.decoder.counters.ignored >= 400
-    assert run.daemon.overruns <= 3
+    assert run.daemon.overruns == 0
     assert run.daemon.bus.counters.error_frames == {"error-passive": 1}
     assert run.daemon.bus.state == "error-passive"
+    assert run.daemon.bus.counters.frames_in == len(messages)
 
 
-class FlakyBus(can.BusABC):
-    """A virtual bus whose send fails with ENOBUFS for a while, then works again."""
+class SlowBus(WrappedBus):
+    """Sending the n-th SMO_Estimate frame takes ``costs[n]`` seconds of the fake clock."""
 
-    def __init__(self, fail_from: float, fail_until: float, **kwargs: object) -> None:
-        self._inner = can.Bus(**kwargs)  # type: ignore[arg-type]
-        self._fail = (fail_from, fail_until)
-        self.failures = 0
-        self.channel_info = "flaky"
-        super().__init__(channel=kwargs.get("channel"))
+    def __init__(self, clock: FakeClock, costs: dict[int, float], **kwargs: object) -> None:
+        super().__init__(**kwargs)
+        self.clock = clock
+        self.costs = costs
+        self.sends = 0
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        if self._fail[0] <= time.monotonic() < self._fail[1]:
-            self.failures += 1
+        if msg.arbitration_id == ESTIMATE.frame_id:
+            self.clock.advance(self.costs.get(self.sends, 0.0))
+            self.sends += 1
+        super().send(msg, timeout)
+
+
+def test_an_overrun_is_counted_and_never_caught_up_by_a_burst(
+    vehicle_file: str, sensor_offset_3s: list[can.Message]
+) -> None:
+    clock = FakeClock()
+    start = clock.now
+    # tick 100 takes 15 ms (late by 5 ms: the grid is kept), tick 200 25 ms (a whole
+    # period lost: the grid restarts at its end); ticks 250-279 take 12 ms each
+    costs = {100: 0.015, 200: 0.025, **dict.fromkeys(range(250, 280), 0.012)}
+    notifier = RecordingNotifier(clock, watchdog_usec=200_000)
+    run = run_stepped(sensor_offset_3s, settings(vehicle_file, record_ticks=400), clock=clock,
+                      notifier=notifier,
+                      bus_factory=lambda **kw: SlowBus(clock, costs, **kw))
+    assert run.exit_code == 0
+    ticks = run.daemon.ticks
+    assert ticks > 300
+    starts = np.array(run.daemon.tick_starts[:ticks]) - start
+    gaps = np.round(np.diff(starts) * 1e3, 6)  # ms
+    assert set(gaps[:100]) == {10.0}
+    assert list(gaps[100:102]) == [15.0, 5.0]  # the late tick, then back on the grid
+    assert set(gaps[102:200]) == {10.0}
+    assert list(gaps[200:202]) == [25.0, 10.0]  # no tick for the lost slots, then 10 ms again
+    assert starts[201] == pytest.approx(2.025, abs=1e-9)  # the restarted grid
+    assert starts[202] == pytest.approx(2.035, abs=1e-9)
+    slow = gaps[250:280]
+    assert min(slow) >= 10.0  # late ticks back to back at worst, never faster than the period
+    assert set(gaps[285:]) == {10.0}
+    # every slow tick is an overrun: 1 + 1 + 30
+    assert run.daemon.overruns == 32
+    assert run.daemon.health().overruns == 32
+    # WATCHDOG=1 every 0.1 s, but not from a late tick
+    pings = np.array([t for t, text in notifier.sent if text == "WATCHDOG=1"]) - start
+    assert not any((pings > starts[250] + 1e-9) & (pings < starts[280] - 1e-9))
+    gaps = np.diff(pings)
+    assert 0.36 < max(gaps) < 0.1 + 0.02 + 30 * 0.012  # the slow ticks' silence
+    assert sorted(gaps)[-2] < 0.1 + 0.02  # every 0.1 s otherwise
+
+
+class FlakyBus(WrappedBus):
+    """Sends fail with ENOBUFS between two times of the fake clock."""
+
+    def __init__(self, clock: FakeClock, fail_from: float, fail_until: float,
+                 **kwargs: object) -> None:
+        super().__init__(**kwargs)
+        self.clock = clock
+        self._fail = (fail_from, fail_until)
+        self.failures: list[float] = []
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        if self._fail[0] <= self.clock() < self._fail[1]:
+            self.failures.append(self.clock())
             raise can.CanOperationError("Failed to transmit: No buffer space available", 105)
-        self._inner.send(msg, timeout)
-
-    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        return self._inner.recv(timeout), False
-
-    def shutdown(self) -> None:
-        self._inner.shutdown()
-        super().shutdown()
+        super().send(msg, timeout)
 
 
-def test_send_buffer_full_drops_frames_without_blocking_the_loop(vehicle_file: str) -> None:
-    start = time.monotonic()
+def test_send_buffer_full_drops_frames_without_blocking_the_loop(
+    vehicle_file: str, sensor_offset_3s: list[can.Message]
+) -> None:
+    clock = FakeClock()
+    fail_from, fail_until = clock.now + 1.0, clock.now + 2.0
     buses: list[FlakyBus] = []
 
     def factory(**kwargs: object) -> can.BusABC:
-        bus = FlakyBus(start + 1.0, start + 2.0, **kwargs)
-        buses.append(bus)
-        return bus
+        buses.append(FlakyBus(clock, fail_from, fail_until, **kwargs))
+        return buses[-1]
 
-    run = run_virtual(messages_of(segment("sensor_offset", 2.0, 5.0), references=False),
-                      settings(vehicle_file), bus_factory=factory)
+    run = run_stepped(sensor_offset_3s, settings(vehicle_file), clock=clock, bus_factory=factory)
     assert run.exit_code == 0
+    failures = np.array(buses[0].failures)
+    tries = np.diff(failures)
+    # backed off: 10 ms doubling to 0.5 s (rounded up to the 10 ms ticks), far fewer tries
+    # than the 100 ticks of the window
+    assert tries[0] == pytest.approx(0.01, abs=1e-6)
+    assert all(b >= a - 1e-9 for a, b in itertools.pairwise(tries))
+    assert max(tries) <= 0.5 + PERIOD + 1e-6
+    assert 5 <= len(failures) <= 10
     counters = run.daemon.bus.counters
-    assert buses[0].failures >= 5  # backed off: far fewer tries than the 100 ticks
-    assert buses[0].failures < 60
-    assert counters.send_dropped >= 80
-    assert run.daemon.overruns <= 3
-    t, valid, _ = status(run)
-    after = (t > 2.3) & (t < 2.9)
-    assert valid[after].all() and after.sum() > 50  # sending again afterwards
+    produced = run.daemon.processor.counters.frames_out + 2  # + the two final frames
+    assert counters.frames_out + counters.send_dropped == produced  # each sent or counted
+    assert counters.send_dropped >= 100  # the whole window (and the backoff after it)
+    assert run.daemon.overruns == 0
+    assert run.daemon.ticks == pytest.approx(100 * 3.3, abs=2)  # the loop never waited
+    t = np.array([m.timestamp for m in outputs(run)]) - (fail_from - 1.0)
+    assert not any((t >= 1.0) & (t < 2.0))
+    after = t[t >= 2.0]
+    assert after[0] < 2.0 + 0.5 + PERIOD  # sending again within the last backoff
+    assert np.allclose(np.diff(after), PERIOD)  # then every tick
 
 
-def test_bus_lost_is_reopened_with_backoff(vehicle_file: str) -> None:
-    calls = []
+def test_bus_lost_is_reopened_with_backoff(vehicle_file: str,
+                                          sensor_offset_3s: list[can.Message]) -> None:
+    clock = FakeClock()
+    down_at = clock.now + 1.0
+    calls: list[float] = []
 
     def factory(**kwargs: object) -> can.BusABC:
-        calls.append(time.monotonic())
+        calls.append(clock())
         if 2 <= len(calls) <= 3:
             raise can.CanInterfaceNotImplementedError("No such device (ENODEV)")
         bus = can.Bus(**kwargs)  # type: ignore[arg-type]
         if len(calls) == 1:  # the first bus goes down after 1 s
             real_recv = bus.recv
-            deadline = time.monotonic() + 1.0
 
             def recv(timeout: float | None = None) -> can.Message | None:
-                if time.monotonic() > deadline:
+                if clock() >= down_at:
                     raise can.CanOperationError("Error receiving: Network is down", 100)
                 return real_recv(timeout)
 
             bus.recv = recv  # type: ignore[method-assign]
         return bus
 
-    run = run_virtual(messages_of(segment("sensor_offset", 2.0, 5.0), references=False),
-                      settings(vehicle_file), bus_factory=factory)
+    run = run_stepped(sensor_offset_3s, settings(vehicle_file), clock=clock, bus_factory=factory)
     assert run.exit_code == 0
-    assert len(calls) >= 4
-    assert calls[3] - calls[2] > 1.5 * (calls[2] - calls[1])  # the backoff grows (0.1, 0.2 s)
-    assert run.daemon.bus.counters.receive_errors >= 1
+    assert len(calls) == 4
+    gaps = np.diff(calls[1:])
+    assert calls[1] - down_at == pytest.approx(0.1, abs=PERIOD + 1e-6)
+    assert list(np.round(gaps, 6)) == pytest.approx([0.1, 0.2], abs=PERIOD + 1e-6)  # grows
+    assert run.daemon.bus.counters.receive_errors == 1
+    assert run.daemon.bus.counters.reopens == 3
     t, valid, _ = status(run)
-    assert valid[t > 2.5].any()
+    down = (t >= 1.0) & (t < 1.0 + 0.1 + 0.1 + 0.2)
+    assert not down.any()  # nothing sent while the bus was closed
+    assert valid[(t > 1.5) & (t < 3.0)].all()  # (the frames end at 3 s)
+    assert run.daemon.ticks == pytest.approx(100 * 3.3, abs=2)  # ticking all along
 
 
+# signals -----------------------------------------------------------------------------------
 def test_sigterm_stops_within_a_tick_and_sends_a_last_invalid_frame(vehicle_file: str) -> None:
+    seen: dict[str, float] = {}
+
     def terminate(daemon: Daemon) -> None:
-        daemon.terminated_at = time.time()  # type: ignore[attr-defined]  # frame clock
+        seen["at"] = daemon.clock()
+        seen["ticks"] = daemon.ticks
         os.kill(os.getpid(), signal.SIGTERM)
 
+    messages = messages_of(segment("sensor_offset", 2.0, 6.0), references=False)
     previous = signal.getsignal(signal.SIGTERM)
-    try:
-        run = run_virtual(messages_of(segment("sensor_offset", 2.0, 6.0), references=False),
-                          settings(vehicle_file), actions=[(1.5, terminate)])
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+    run = run_stepped(messages, settings(vehicle_file), actions=[(1.5, terminate)])
+    assert signal.getsignal(signal.SIGTERM) is previous  # the harness restored it
     assert run.exit_code == 0
-    message = CAN.output_database.get_message_by_name("SMO_Estimate")
-    outputs = [m for m in run.captured if m.arbitration_id == message.frame_id]
-    last = message.decode(bytes(outputs[-1].data))
-    assert last["EstimateValid"] == 0
-    assert outputs[-1].timestamp - run.daemon.terminated_at < 0.05  # type: ignore[attr-defined]
-    assert run.player_frames < 0.6 * len(messages_of(segment("sensor_offset", 2.0, 6.0),
-                                                    references=False))
+    frames = outputs(run)
+    assert ESTIMATE.decode(bytes(frames[-1].data))["EstimateValid"] == 0
+    assert ESTIMATE.decode(bytes(frames[-2].data))["EstimateValid"] == 1
+    assert run.daemon.ticks == seen["ticks"]  # no tick after the signal
+    assert frames[-1].timestamp - seen["at"] < PERIOD
+    assert run.player_frames < 0.6 * len(messages)
     assert not run.daemon.bus.is_open
+
+
+def _can_config_copy(directory: Path) -> Path:
+    path = directory / "can.toml"
+    dbc = default_can_config_path().parent / "smo_can.dbc"
+    path.write_text(default_can_config_path().read_text().replace(
+        'dbc = "smo_can.dbc"', f'dbc = "{dbc.as_posix()}"'))
+    return path
 
 
 def test_sighup_reloads_the_tuning_and_keeps_the_observer_state(
@@ -234,90 +383,229 @@ def test_sighup_reloads_the_tuning_and_keeps_the_observer_state(
 ) -> None:
     path = tmp_path / "v.toml"
     path.write_text(Path(vehicle_file).read_text())
-    seen = {}
+    seen: dict[str, object] = {}
 
     def retune(daemon: Daemon) -> None:
         seen["before"] = daemon.estimator
-        seen["stiffness"] = daemon.estimator.front_cornering_stiffness  # type: ignore[attr-defined]
         path.write_text(Path(vehicle_file).read_text() + "[observer]\nadaptation_rate = 2.0\n")
         os.kill(os.getpid(), signal.SIGHUP)
 
     def broken(daemon: Daemon) -> None:
         seen["after_retune"] = daemon.estimator
+        seen["stiffness"] = daemon.estimator.front_cornering_stiffness  # type: ignore[attr-defined]
         path.write_text("[vehicle]\nmass = -1\n")
         os.kill(os.getpid(), signal.SIGHUP)
 
-    previous = signal.getsignal(signal.SIGHUP)
-    try:
-        run = run_virtual(messages_of(segment("wide_lane_change_low_mu", 3.0, 7.0)),
-                          settings(str(path)), actions=[(2.0, retune), (3.0, broken)])
-    finally:
-        signal.signal(signal.SIGHUP, previous)
+    run = run_stepped(messages_of(segment("wide_lane_change_low_mu", 3.0, 7.0)),
+                      settings(str(path)), actions=[(2.0, retune), (3.0, broken)])
     assert run.exit_code == 0
     after = seen["after_retune"]
     assert after is not seen["before"]
     assert after.config.observer.adaptation_rate == 2.0  # type: ignore[attr-defined]
     assert run.daemon.estimator is after  # the broken file was refused, the old one kept
+    assert (run.daemon.reloads, run.daemon.reload_failures) == (1, 1)
+    assert "mass" in (run.daemon.last_reload_error or "")
     t, valid, _ = status(run)
     assert valid[(t > 1.9) & (t < 3.9)].all()  # no invalid gap across the reloads
+    assert np.allclose(np.diff(t), PERIOD)  # and no missing tick
+
+
+def _non_utf8_vehicle(vehicle: Path, config: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    vehicle.write_bytes(vehicle.read_bytes().replace(b'name = "', b'name = "\xff\xfe'))
+
+
+def _can_is_5(vehicle: Path, config: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    text = re.sub(r"^\[can\]\n(?:[^\[].*\n|\n)*", "", config.read_text(), flags=re.M)
+    config.write_text("can = 5\n" + text)
+
+
+def _loader_raises(vehicle: Path, config: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    def load_can(path: object) -> object:
+        raise TypeError("'int' object is not subscriptable")
+
+    monkeypatch.setattr(loop, "load_can", load_can)
+
+
+def _estimator_raises(vehicle: Path, config: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    def make_estimator(name: str, vehicle: object) -> object:
+        raise ZeroDivisionError("float division by zero")
+
+    monkeypatch.setattr(loop, "make_estimator", make_estimator)
+
+
+BREAKAGES = {"non-UTF-8 vehicle TOML": _non_utf8_vehicle, "can = 5": _can_is_5,
+             "a loader raising TypeError": _loader_raises,
+             "the estimator raising ZeroDivisionError": _estimator_raises}
+
+
+@pytest.mark.parametrize("breakage", list(BREAKAGES))
+def test_a_reload_that_fails_never_stops_the_daemon(
+    breakage: str, vehicle_file: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+    sensor_offset_3s: list[can.Message],
+) -> None:
+    vehicle = tmp_path / "v.toml"
+    vehicle.write_text(Path(vehicle_file).read_text())
+    config = _can_config_copy(tmp_path)
+    seen: dict[str, object] = {}
+
+    def hup(daemon: Daemon) -> None:
+        seen["estimator"], seen["processor"] = daemon.estimator, daemon.processor
+        BREAKAGES[breakage](vehicle, config, monkeypatch)
+        os.kill(os.getpid(), signal.SIGHUP)
+
+    run = run_stepped(sensor_offset_3s, settings(str(vehicle), config=str(config)),
+                      actions=[(1.0, hup)])
+    assert run.exit_code == 0
+    daemon = run.daemon
+    assert (daemon.reloads, daemon.reload_failures) == (0, 1)
+    assert daemon.estimator is seen["estimator"] and daemon.processor is seen["processor"]
+    assert daemon.last_reload_error
+    if breakage == "non-UTF-8 vehicle TOML":
+        assert "v.toml" in daemon.last_reload_error and "UTF-8" in daemon.last_reload_error
+    t, valid, _ = status(run)
+    assert valid[(t > 0.5) & (t < 3.0)].all() and np.allclose(np.diff(t), PERIOD)
+    assert daemon.health().fields()["reload_failures"] == "1"
+
+
+def test_a_slow_reload_keeps_every_tick_and_is_swapped_in_between_two_ticks(
+    vehicle_file: str, monkeypatch: pytest.MonkeyPatch, sensor_offset_3s: list[can.Message]
+) -> None:
+    """The files are loaded by a worker thread: a parse that takes 1 s stops no frame."""
+    gate = threading.Event()
+    real_load_can = loop.load_can
+    seen: dict[str, object] = {}
+
+    def slow_load_can(path: str | None) -> object:
+        assert gate.wait(60.0)
+        return real_load_can(path)
+
+    def hup(daemon: Daemon) -> None:
+        seen["processor"] = daemon.processor
+        monkeypatch.setattr(loop, "load_can", slow_load_can)
+        os.kill(os.getpid(), signal.SIGHUP)
+
+    def release(daemon: Daemon) -> None:
+        seen["in_progress"] = daemon.reload_in_progress
+        seen["swapped_before"] = daemon.processor is not seen["processor"]
+        gate.set()
+        assert daemon.wait_for_reload(60.0)
+        seen["ticks"] = daemon.ticks
+
+    run = run_stepped(sensor_offset_3s, settings(vehicle_file), settle_reloads=False,
+                      actions=[(1.0, hup), (2.0, release)])
+    assert run.exit_code == 0
+    assert seen["in_progress"] and not seen["swapped_before"]
+    daemon = run.daemon
+    assert daemon.reloads == 1 and daemon.processor is not seen["processor"]
+    t, valid, _ = status(run)
+    loading = (t > 1.0) & (t < 2.0)
+    assert loading.sum() == 100 and valid[loading].all()  # every tick while loading
+    assert valid[(t > 0.5) & (t < 3.0)].all() and np.allclose(np.diff(t), PERIOD)
+    assert daemon.overruns == 0
+
+
+@pytest.mark.parametrize("breakage", ["non-UTF-8 vehicle TOML", "can = 5", "mass = 1"])
+def test_config_errors_at_start_up_exit_3_without_a_traceback(
+    breakage: str, vehicle_file: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    vehicle = tmp_path / "v.toml"
+    vehicle.write_text(Path(vehicle_file).read_text())
+    config = _can_config_copy(tmp_path)
+    if breakage == "mass = 1":
+        vehicle.write_text("[vehicle]\nmass = 1\n")
+    else:
+        BREAKAGES[breakage](vehicle, config, monkeypatch)
+    code = main(["run", "--interface", "virtual", "--channel", virtual_channel(),
+                 "--vehicle", str(vehicle), "--config", str(config)])
+    assert code == EXIT_CONFIG
+    assert "Traceback" not in capsys.readouterr().err
 
 
 def test_config_errors_exit_with_distinct_codes(tmp_path: Path) -> None:
-    (tmp_path / "bad.toml").write_text("[vehicle]\nmass = 1\n")
-    assert main(["run", "--interface", "virtual", "--vehicle", str(tmp_path / "bad.toml")]) \
-        == EXIT_CONFIG
     assert main(["run", "--interface", "virtual", "--config", str(tmp_path / "none.toml")]) \
         == EXIT_CONFIG
     assert main(["run", "--interface", "virtual", "--rate", "0"]) == EXIT_CONFIG
     assert main(["run", "--interface", "no-such-interface", "--channel", "x"]) == EXIT_BUS
 
 
+# health and sd_notify ----------------------------------------------------------------------
+def test_health_is_kept_as_numbers_and_formatted_for_status_and_log(
+    vehicle_file: str, sensor_offset_3s: list[can.Message]
+) -> None:
+    clock = FakeClock()
+    notifier = RecordingNotifier(clock)
+    run = run_stepped(sensor_offset_3s, settings(vehicle_file), clock=clock, notifier=notifier)
+    health = run.daemon.health()
+    assert isinstance(health, Health)
+    assert health.ticks == run.daemon.ticks and isinstance(health.cost_p99, float)
+    assert health.frames_in == len(sensor_offset_3s) and health.rejects == {}
+    fields = health.fields()
+    assert fields["ticks"] == str(health.ticks) and fields["rejects"] == "0"
+    assert fields["bus"] == "closed/unknown"
+    assert fields["stale"] == "steering_wheel_angle,yaw_rate,lateral_acceleration," \
+        "longitudinal_acceleration,vehicle_speed"  # 0.3 s after the last frame
+    assert health.status_text().startswith(f"ticks={health.ticks} overruns=0 in=")
+    statuses = [(t, text) for t, text in notifier.sent
+                if text.startswith("STATUS=") and not text.startswith("READY")]
+    assert len(statuses) == 3  # one per health_interval (1 s) of the 3.3 s run
+    assert [text.split()[0] for _, text in statuses] == [
+        "STATUS=ticks=101", "STATUS=ticks=201", "STATUS=ticks=301"]
+
+
 def test_sd_notify_ready_watchdog_status_stopping_on_a_real_socket(
     vehicle_file: str, tmp_path: Path
 ) -> None:
-    received: list[tuple[float, str]] = []
+    messages = messages_of(segment("sensor_offset", 2.0, 4.5), references=False)
     for address in (str(tmp_path / "notify"), "@smo-can-test-" + str(os.getpid())):
         server = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
         server.bind(address if not address.startswith("@") else "\0" + address[1:])
         server.settimeout(0.2)
         stop = threading.Event()
-        got: list[tuple[float, str]] = []
+        texts: list[str] = []
 
-        def listen(server: socket.socket = server, got: list = got,  # type: ignore[type-arg]
+        def listen(server: socket.socket = server, texts: list[str] = texts,
                    stop: threading.Event = stop) -> None:
             while not stop.is_set():
                 try:
-                    got.append((time.monotonic(), server.recv(4096).decode()))
+                    texts.append(server.recv(4096).decode())
                 except TimeoutError:
                     continue
 
         thread = threading.Thread(target=listen, daemon=True)
         thread.start()
-        notifier = Notifier({"NOTIFY_SOCKET": address, "WATCHDOG_USEC": "400000"})
-        run = run_virtual(messages_of(segment("sensor_offset", 2.0, 4.5), references=False),
-                          settings(vehicle_file), notifier=notifier)
+        clock = FakeClock()
+        notifier = SystemdNotifier({"NOTIFY_SOCKET": address, "WATCHDOG_USEC": "400000"})
+        assert notifier.watchdog_interval == 0.4
+        run = run_stepped(messages, settings(vehicle_file), notifier=notifier, clock=clock)
         stop.set()
         thread.join()
+        server.setblocking(False)
+        while True:  # what the listener had not read yet
+            try:
+                texts.append(server.recv(4096).decode())
+            except BlockingIOError:
+                break
         server.close()
         assert run.exit_code == 0
-        received = got
-        texts = [text for _, text in received]
+        assert notifier.failures == 0
         assert texts[0].startswith("READY=1\nSTATUS=ticks=1 ")
         assert texts[-1] == "STOPPING=1"
-        pings = [t for t, text in received if text == "WATCHDOG=1"]
-        # every 0.2 s (half of WATCHDOG_USEC) while the loop keeps its deadlines: the
-        # listener thread's own receive times are too GIL-bound to check gaps, so count
-        duration = run.daemon.ticks / 100.0
-        assert 0.75 * duration / 0.2 <= len(pings) <= duration / 0.2 + 2
-        assert any(text.startswith("STATUS=ticks=") for text in texts[1:-1])
+        # every 0.2 s (half of WATCHDOG_USEC) of the loop's clock: the first tick, then
+        # every 20th (21st where the float sum of the 10 ms steps falls short of 0.2 s)
+        pings = texts.count("WATCHDOG=1")
+        duration = run.daemon.ticks * PERIOD
+        assert duration / 0.21 <= pings <= duration / 0.2 + 1
+        assert sum(text.startswith("STATUS=ticks=") for text in texts[1:-1]) == 2  # 1 s, 2 s
 
 
 def test_notifier_without_socket_is_a_no_op() -> None:
-    notifier = Notifier({})
+    notifier = SystemdNotifier({})
     assert not notifier.enabled
     assert not notifier.ready("x")
     assert notifier.watchdog_interval is None
-    assert Notifier({"WATCHDOG_USEC": "1000000", "WATCHDOG_PID": "1"}).watchdog_interval is None
+    assert SystemdNotifier({"WATCHDOG_USEC": "1000000", "WATCHDOG_PID": "1"}).watchdog_interval \
+        is None
 
 
 def test_error_frames_are_classified() -> None:

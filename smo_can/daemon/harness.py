@@ -1,17 +1,26 @@
 """Virtual-CAN harness: play a logged drive into a live daemon loop and capture its frames.
 
-The daemon runs in the calling thread (so real SIGTERM / SIGHUP reach it);
-a player thread sends the drive's frames over python-can's ``virtual``
-interface with their recorded timing (``can.MessageSync``), and a capture
-listener keeps everything on the channel, like ``candump -L``.
+Two ways, both with the daemon in the calling thread (so real SIGTERM / SIGHUP reach it):
+
+- :func:`run_virtual`, in real time (the demo, the benchmarks): a player thread sends the
+  drive's frames over python-can's ``virtual`` interface with their recorded timing
+  (``can.MessageSync``), a capture listener keeps everything on the channel, like
+  ``candump -L``.
+- :func:`run_stepped`, on a :class:`FakeClock` (the tests): the daemon's sleep advances
+  the clock and sends the frames and runs the actions due by then, tick by tick; the
+  result depends on nothing but the inputs, however busy the machine is.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
+import math
+import signal
 import threading
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import can
@@ -20,11 +29,12 @@ from smo_can.can.drive_log import score_capture
 from smo_can.daemon.bus import BusFactory
 from smo_can.daemon.events import EventLog
 from smo_can.daemon.loop import Daemon, DaemonSettings
-from smo_can.daemon.notify import Notifier
+from smo_can.daemon.notify import SystemdNotifier
 from smo_can.drive import Drive
 from smo_can.evaluate import DriveScore, EstimateTrace, score_trace
 
 _CHANNELS = itertools.count()
+_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
 
 
 def virtual_channel(prefix: str = "smo-can-virtual") -> str:
@@ -48,6 +58,20 @@ class VirtualRun:
     """(time since start [s], what the harness did)."""
 
 
+@contextmanager
+def _signal_handlers(daemon: Daemon, install: bool) -> Iterator[None]:
+    """The daemon's signal handlers while the run lasts, the previous ones restored after."""
+    previous = {s: signal.getsignal(s) for s in _SIGNALS}
+    if install:
+        daemon.install_signal_handlers()
+    try:
+        yield
+    finally:
+        if install:
+            for number, handler in previous.items():
+                signal.signal(number, handler)
+
+
 class _Capture(can.Listener):
     def __init__(self) -> None:
         self.messages: list[can.Message] = []
@@ -63,7 +87,7 @@ def run_virtual(
     settings: DaemonSettings,
     *,
     bus_factory: BusFactory = can.Bus,
-    notifier: Notifier | None = None,
+    notifier: SystemdNotifier | None = None,
     actions: Iterable[tuple[float, Callable[[Daemon], None]]] = (),
     tail: float = 0.3,
     install_signals: bool = True,
@@ -106,14 +130,13 @@ def run_virtual(
             action(daemon)
 
         timers.append(threading.Timer(at, fire))
-    if install_signals:
-        daemon.install_signal_handlers()
     player = threading.Thread(target=play, name="harness-player", daemon=True)
     player.start()
     for timer in timers:
         timer.start()
     try:
-        exit_code = daemon.run()
+        with _signal_handlers(daemon, install_signals):
+            exit_code = daemon.run()
     finally:
         daemon.stop_requested = True
         for timer in timers:
@@ -130,3 +153,106 @@ def run_virtual(
     score = (score_trace(drive, estimates, settings.estimator)
              if "rear_slip_angle" in drive.reference and len(drive) else None)
     return VirtualRun(exit_code, daemon, captured, drive, estimates, score, sent[0], log)
+
+
+class FakeClock:
+    """A monotonic clock [s] that moves only when told to (:meth:`advance`, or a run's sleep)."""
+
+    def __init__(self, start: float = 100.0) -> None:
+        self.now = start
+
+    def __call__(self) -> float:
+        return self.now
+
+    def advance(self, seconds: float) -> None:
+        """Move the clock forward (never back)."""
+        if seconds > 0.0:
+            self.now += seconds
+
+
+def run_stepped(
+    messages: Sequence[can.Message],
+    settings: DaemonSettings,
+    *,
+    bus_factory: BusFactory = can.Bus,
+    notifier: SystemdNotifier | None = None,
+    actions: Iterable[tuple[float, Callable[[Daemon], None]]] = (),
+    tail: float = 0.3,
+    clock: FakeClock | None = None,
+    install_signals: bool = True,
+    settle_reloads: bool = True,
+) -> VirtualRun:
+    """Play ``messages`` into a daemon on a fake clock: deterministic, as fast as the CPU runs.
+
+    The daemon's clock is ``clock`` and its sleep advances it; on the way the sleep sends,
+    in time order, the frames due by then over python-can's virtual bus and runs the
+    ``actions`` due ([s] after the first frame; in the loop's thread, so a signal an
+    action sends is handled before the next tick). Frames keep their fake times
+    (``preserve_timestamps``), also the daemon's: the capture is on one clock. The
+    daemon stops ``tail`` seconds after the last frame unless something stopped it before.
+    With ``settle_reloads`` each sleep first waits for a running reload worker, so a
+    reload is swapped in at the tick after the one that started it.
+    """
+    fake = clock or FakeClock()
+    if settings.interface == "virtual":
+        settings = dataclasses.replace(
+            settings, bus_options={"preserve_timestamps": True, **settings.bus_options})
+    channel = settings.channel
+    player_bus = can.Bus(interface="virtual", channel=channel, preserve_timestamps=True)
+    capture_bus = can.Bus(interface="virtual", channel=channel, preserve_timestamps=True)
+    origin = fake.now
+    first = messages[0].timestamp if messages else 0.0
+    schedule = [can.Message(timestamp=origin + m.timestamp - first, arbitration_id=m.arbitration_id,
+                            data=m.data, is_extended_id=m.is_extended_id,
+                            is_error_frame=m.is_error_frame, is_remote_frame=m.is_remote_frame,
+                            dlc=m.dlc)
+                for m in messages]
+    end = (schedule[-1].timestamp if schedule else origin) + tail
+    due = sorted(((origin + at, k, action) for k, (at, action) in enumerate(actions)),
+                 key=lambda item: (item[0], item[1]))
+    captured: list[can.Message] = []
+    log: list[tuple[float, str]] = []
+    position = [0, 0]  # next frame, next action
+
+    def collect() -> None:
+        while (message := capture_bus.recv(timeout=0.0)) is not None:
+            captured.append(message)
+
+    def sleep(seconds: float) -> None:
+        collect()
+        if settle_reloads:
+            daemon.wait_for_reload(timeout=60.0)
+        target = fake.now + max(0.0, seconds)
+        while not daemon.stop_requested:
+            frame_at = schedule[position[0]].timestamp if position[0] < len(schedule) else math.inf
+            action_at = due[position[1]][0] if position[1] < len(due) else math.inf
+            at = min(frame_at, action_at)
+            if at > target:
+                break
+            fake.now = max(fake.now, at)
+            if action_at <= frame_at:
+                _, _, action = due[position[1]]
+                position[1] += 1
+                log.append((fake.now - origin, f"action at {action_at - origin:.2f} s"))
+                action(daemon)
+            else:
+                player_bus.send(schedule[position[0]])
+                position[0] += 1
+        fake.now = max(fake.now, target)
+        if fake.now >= end and not daemon.stop_requested:
+            log.append((fake.now - origin, "player done"))
+            daemon.stop_requested = True
+
+    daemon = Daemon(settings, bus_factory=bus_factory, notifier=notifier, clock=fake,
+                    sleep=sleep, events=EventLog(clock=fake))
+    try:
+        with _signal_handlers(daemon, install_signals):
+            exit_code = daemon.run()
+        collect()
+    finally:
+        capture_bus.shutdown()
+        player_bus.shutdown()
+    drive, estimates = score_capture(captured, daemon.can_config)
+    score = (score_trace(drive, estimates, settings.estimator)
+             if "rear_slip_angle" in drive.reference and len(drive) else None)
+    return VirtualRun(exit_code, daemon, captured, drive, estimates, score, position[0], log)

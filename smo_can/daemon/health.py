@@ -43,3 +43,51 @@ class BusCounters:
     """Ticks that stopped draining at the per-tick frame limit (a flood)."""
     error_frames: dict[str, int] = field(default_factory=dict)
     """Error frames by class (bus-off, error-passive, warning, protocol, ...)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Health:
+    """One health reading of the loop, as numbers; formatted only by :meth:`fields`."""
+
+    ticks: int
+    overruns: int
+    frames_in: int
+    frames_out: int
+    dropped: int
+    rejects: dict[str, int]
+    """Rejected input frames by class (only classes that occurred)."""
+    stale: tuple[str, ...]
+    """Input roles stale at the time of the reading."""
+    valid_ticks: int
+    fault_ticks: int
+    bus_open: bool
+    bus_state: str
+    cost_p50: float
+    """Tick cost median [s] over the cost window."""
+    cost_p99: float
+    """Tick cost 99th percentile [s]."""
+    reloads: int = 0
+    reload_failures: int = 0
+
+    def fields(self) -> dict[str, str]:
+        """``key -> text`` for STATUS= and the health / stopped log lines (no spaces in a value)."""
+        return {
+            "ticks": str(self.ticks),
+            "overruns": str(self.overruns),
+            "in": str(self.frames_in),
+            "out": str(self.frames_out),
+            "dropped": str(self.dropped),
+            "rejects": ",".join(f"{k}:{v}" for k, v in self.rejects.items() if v) or "0",
+            "stale": ",".join(self.stale) or "-",
+            "valid_ticks": str(self.valid_ticks),
+            "fault_ticks": str(self.fault_ticks),
+            "bus": f"{'open' if self.bus_open else 'closed'}/{self.bus_state}",
+            "cost_p50_us": f"{self.cost_p50 * 1e6:.0f}",
+            "cost_p99_us": f"{self.cost_p99 * 1e6:.0f}",
+            "reloads": str(self.reloads),
+            "reload_failures": str(self.reload_failures),
+        }
+
+    def status_text(self) -> str:
+        """The STATUS= text: ``ticks=... overruns=... ...``."""
+        return " ".join(f"{k}={v}" for k, v in self.fields().items())

@@ -1,22 +1,31 @@
-"""``smo-can run``: the fixed-rate loop.
+"""``smo-can run``: the fixed-rate loop, in three steps per pass.
 
-Each tick, on absolute deadlines of the monotonic clock: drain the received
-frames (non-blocking) into the decoder, step the estimator with the real
-elapsed time, encode and send the due output frames. An overrun is counted
-and logged, never caught up by a burst. WATCHDOG=1 is sent from this loop
-only, and only while it keeps its deadlines.
+- **tick** (:meth:`Daemon.tick`): drain the received frames (non-blocking) into the
+  decoder, step the estimator with the elapsed time, encode and send the due output frames.
+- **pace** (:meth:`Daemon.pace`, :meth:`Daemon.wait`): absolute deadlines on the clock;
+  an overrun is counted and logged, never caught up by a burst.
+- **housekeeping** (:meth:`Daemon.housekeeping`): READY=1 after the first tick, WATCHDOG=1
+  only while the loop keeps its deadlines, the health line (numbers in :class:`Health`,
+  formatted only for STATUS= and the log), and reloads: SIGHUP starts a worker thread that
+  loads and validates the files off the tick path; the result is swapped in here, between
+  two ticks, or refused (logged, the old configuration kept).
+
+The clock and the sleep are injected (``time.monotonic`` / ``time.sleep`` by default): the
+tests run the loop on a fake clock (:func:`smo_can.daemon.harness.run_stepped`).
 """
 
 from __future__ import annotations
 
 import math
 import signal
+import sys
+import threading
 import time
 from array import array
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import FrameType
-from typing import Any
+from typing import Any, TypeVar
 
 import can
 
@@ -24,19 +33,22 @@ from smo_can.can.config import CanConfig, load_can
 from smo_can.can.tick import TickProcessor
 from smo_can.daemon.bus import BusFactory, BusManager
 from smo_can.daemon.events import EventLog
-from smo_can.daemon.health import CostWindow
-from smo_can.daemon.notify import Notifier
-from smo_can.errors import SmoCanError
+from smo_can.daemon.health import CostWindow, Health
+from smo_can.daemon.notify import SystemdNotifier
+from smo_can.errors import ConfigError, SmoCanError
 from smo_can.estimate import Estimator
 from smo_can.estimator_base import EstimatorBase
 from smo_can.estimators import make_estimator
+from smo_can.exit_codes import EXIT_BUS, EXIT_CONFIG, EXIT_OK
 from smo_can.vehicle import VehicleConfig, load_vehicle
 
-EXIT_OK = 0
-EXIT_CONFIG = 3
-"""A configuration file is missing or invalid (start-up only; a reload keeps the old one)."""
-EXIT_BUS = 4
-"""The bus could not be opened at start-up."""
+__all__ = ["EXIT_BUS", "EXIT_CONFIG", "EXIT_OK", "Daemon", "DaemonSettings", "load_configuration"]
+
+RELOAD_SWITCH_INTERVAL = 0.0005
+"""GIL switch interval [s] while a reload worker runs (default 5 ms): the loop thread waits
+at most this long for the GIL after each socket call or sleep, not 5 ms."""
+
+_T = TypeVar("_T")
 
 
 @dataclass
@@ -73,6 +85,64 @@ def _copy_state(old: Estimator, new: Estimator) -> None:
         new.bank.bias = old.bank.bias
 
 
+def _loaded(what: str, path: str | None, load: Callable[[str | None], _T]) -> _T:
+    """``load(path)``; whatever goes wrong is a ConfigError naming the file."""
+    name = path if path is not None else f"bundled {what}"
+    try:
+        return load(path)
+    except SmoCanError:
+        raise
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{name}: {what} is not UTF-8 text (byte {exc.object[exc.start]:#04x} "
+                          f"at offset {exc.start})") from exc
+    except Exception as exc:  # a loader's own bug must not crash the daemon or show a traceback
+        raise ConfigError(f"{name}: invalid {what} ({type(exc).__name__}: {exc})") from exc
+
+
+def load_configuration(settings: DaemonSettings) -> tuple[CanConfig, VehicleConfig]:
+    """The CAN config and the vehicle of ``settings``; any failure is a ConfigError."""
+    return (_loaded("CAN config file", settings.config, load_can),
+            _loaded("vehicle file", settings.vehicle, load_vehicle))
+
+
+@dataclass
+class _Configuration:
+    """A loaded and validated configuration, ready to be swapped in between two ticks."""
+
+    can_config: CanConfig
+    vehicle: VehicleConfig
+    estimator: Estimator
+    """A fresh estimator for ``vehicle`` (unused when the vehicle did not change)."""
+    processor: TickProcessor
+
+
+class _ReloadWorker:
+    """Runs ``prepare`` in a thread of its own; the loop polls :attr:`done`."""
+
+    def __init__(self, prepare: Callable[[], _Configuration]) -> None:
+        self.configuration: _Configuration | None = None
+        self.error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, args=(prepare,),
+                                        name="smo-can-reload", daemon=True)
+        self._thread.start()
+
+    def _run(self, prepare: Callable[[], _Configuration]) -> None:
+        try:
+            self.configuration = prepare()
+        except BaseException as exc:  # reported by the loop, never raised in the worker
+            self.error = exc
+
+    @property
+    def done(self) -> bool:
+        """True when the worker has finished (with a configuration or an error)."""
+        return not self._thread.is_alive()
+
+    def join(self, timeout: float | None = None) -> bool:
+        """Wait for the worker; True when it has finished."""
+        self._thread.join(timeout)
+        return self.done
+
+
 class Daemon:
     """The loop and everything it owns."""
 
@@ -81,17 +151,21 @@ class Daemon:
         settings: DaemonSettings,
         *,
         bus_factory: BusFactory = can.Bus,
-        notifier: Notifier | None = None,
+        notifier: SystemdNotifier | None = None,
         clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], object] = time.sleep,
         events: EventLog | None = None,
     ) -> None:
         self.settings = settings
         self.clock = clock
-        self.events = events or EventLog()
-        self.notifier = notifier or Notifier()
-        self.can_config, self.vehicle = self._load()  # SmoCanError: the caller exits EXIT_CONFIG
-        self.estimator = make_estimator(settings.estimator, self.vehicle)
-        self.processor = self._processor(self.can_config, self.estimator)
+        self.sleep = sleep
+        self.events = events or EventLog(clock=clock)
+        self.notifier = notifier or SystemdNotifier()
+        configuration = self._prepare()  # ConfigError: the caller exits EXIT_CONFIG
+        self.can_config = configuration.can_config
+        self.vehicle = configuration.vehicle
+        self.estimator = configuration.estimator
+        self.processor = configuration.processor
         self.bus = BusManager(settings.interface, settings.channel,
                               self.processor.decoder.input_ids, self.events,
                               factory=bus_factory, clock=clock, bus_options=settings.bus_options)
@@ -99,20 +173,123 @@ class Daemon:
         self.costs = CostWindow()
         self.ticks = 0
         self.overruns = 0
+        self.reloads = 0
+        """Reloads swapped in."""
+        self.reload_failures = 0
+        """Reloads refused (the old configuration kept)."""
+        self.last_reload_error: str | None = None
         self.stop_requested = False
         self.reload_requested = False
         self.channel = settings.channel
         self._now = 0.0
         self._outgoing: dict[int, can.Message] = {}
         self.tick_starts = array("d", bytes(8 * settings.record_ticks))
-        """Start times [s, monotonic] of the first ``record_ticks`` ticks (preallocated)."""
+        """Start times [s, the clock] of the first ``record_ticks`` ticks (preallocated)."""
+        watchdog = self.notifier.watchdog_interval
+        self._ping_every = None if watchdog is None else watchdog / 2.0
+        self._deadline = 0.0
+        self._last_ping = -math.inf
+        self._last_health = 0.0
+        self._ready = False
+        self._worker: _ReloadWorker | None = None
+        self._switch_interval = sys.getswitchinterval()
 
-    def _load(self) -> tuple[CanConfig, VehicleConfig]:
-        return load_can(self.settings.config), load_vehicle(self.settings.vehicle)
+    # configuration -----------------------------------------------------------------------
+    def _prepare(self) -> _Configuration:
+        """Load and validate the files, build estimator and tick (any thread; touches no state)."""
+        settings = self.settings
+        can_config, vehicle = load_configuration(settings)
+        try:
+            estimator = make_estimator(settings.estimator, vehicle)
+            processor = TickProcessor(can_config, estimator, rate=settings.rate,
+                                      minimum_speed=vehicle.observer.minimum_speed)
+        except SmoCanError:
+            raise
+        except Exception as exc:
+            raise ConfigError(f"{settings.vehicle or 'bundled vehicle'} with "
+                              f"{settings.config or 'the bundled CAN config'}: cannot build the "
+                              f"{settings.estimator} estimator ({type(exc).__name__}: {exc})"
+                              ) from exc
+        return _Configuration(can_config, vehicle, estimator, processor)
 
-    def _processor(self, config: CanConfig, estimator: Estimator) -> TickProcessor:
-        return TickProcessor(config, estimator, rate=self.settings.rate,
-                             minimum_speed=self.vehicle.observer.minimum_speed)
+    def _swap(self, new: _Configuration) -> None:
+        """Put a prepared configuration in place (between two ticks, in the loop's thread)."""
+        vehicle = new.vehicle
+        if vehicle == self.vehicle:
+            estimator: Estimator = self.estimator
+            kept = "all"
+        else:
+            estimator = new.estimator
+            if vehicle.vehicle == self.vehicle.vehicle:
+                _copy_state(self.estimator, estimator)
+                kept = "state, new tuning"
+            else:
+                kept = "none (vehicle changed)"
+        old = self.processor
+        processor = new.processor
+        processor.estimator = estimator
+        if processor.decoder.roles == old.decoder.roles:
+            processor.decoder.values[:] = old.decoder.values
+            processor.decoder.updated[:] = old.decoder.updated
+        processor.counters = old.counters
+        self.vehicle = vehicle
+        self.can_config = new.can_config
+        self.estimator = estimator
+        self.processor = processor
+        self.bus.set_receive_ids(processor.decoder.input_ids)
+        self.reloads += 1
+        self.events.info("reloaded", config=new.can_config.source, vehicle=vehicle.name,
+                         observer_state=kept)
+        self.notifier.ready(self.status_line())
+
+    def _refuse(self, exc: BaseException) -> None:
+        self.reload_failures += 1
+        text = str(exc) if isinstance(exc, SmoCanError) else f"{type(exc).__name__}: {exc}"
+        self.last_reload_error = text
+        self.events.error("reload_failed", error=text, keeping="previous configuration")
+        self.notifier.ready(self.status_line())
+
+    def reload(self) -> bool:
+        """Load and swap in the configuration now, in the calling thread; False when refused.
+
+        The loop does not call this: SIGHUP starts a worker (see :meth:`housekeeping`).
+        """
+        self.notifier.reloading()
+        try:
+            configuration = self._prepare()
+        except Exception as exc:
+            self._refuse(exc)
+            return False
+        self._swap(configuration)
+        return True
+
+    @property
+    def reload_in_progress(self) -> bool:
+        """True while a reload worker has not been swapped in or refused yet."""
+        return self._worker is not None
+
+    def wait_for_reload(self, timeout: float | None = None) -> bool:
+        """Wait until the running reload worker has finished (tests); True when none is left."""
+        worker = self._worker
+        return worker is None or worker.join(timeout)
+
+    def _reload_step(self) -> None:
+        """Swap in (or refuse) a finished reload; start one when SIGHUP asked for it."""
+        worker = self._worker
+        if worker is not None and worker.done:
+            self._worker = None
+            sys.setswitchinterval(self._switch_interval)
+            if worker.configuration is not None:
+                self._swap(worker.configuration)
+            else:
+                self._refuse(worker.error or RuntimeError("the reload worker ended"))
+            worker = None
+        if worker is None and self.reload_requested:
+            self.reload_requested = False  # a SIGHUP during the load starts another one after it
+            self.notifier.reloading()
+            self._switch_interval = sys.getswitchinterval()
+            sys.setswitchinterval(min(self._switch_interval, RELOAD_SWITCH_INTERVAL))
+            self._worker = _ReloadWorker(self._prepare)
 
     # signals -----------------------------------------------------------------------------
     def install_signal_handlers(self) -> None:
@@ -127,38 +304,26 @@ class Daemon:
         signal.signal(signal.SIGINT, stop)
         signal.signal(signal.SIGHUP, reload)
 
-    def reload(self) -> None:
-        """Re-read the CAN config and vehicle; keep the observer state if the vehicle is the same."""
-        self.notifier.reloading()
-        try:
-            can_config, vehicle = self._load()
-        except SmoCanError as exc:
-            self.events.error("reload_failed", error=str(exc), keeping="previous configuration")
-            self.notifier.ready(self.status_line())
-            return
-        if vehicle == self.vehicle:
-            estimator: Estimator = self.estimator
-            kept = "all"
-        else:
-            estimator = make_estimator(self.settings.estimator, vehicle)
-            if vehicle.vehicle == self.vehicle.vehicle:
-                _copy_state(self.estimator, estimator)
-                kept = "state, new tuning"
-            else:
-                kept = "none (vehicle changed)"
-        decoder_state = (self.processor.decoder.values, self.processor.decoder.updated)
-        self.vehicle = vehicle
-        self.can_config = can_config
-        self.estimator = estimator
-        processor = self._processor(can_config, estimator)
-        if processor.decoder.roles == self.processor.decoder.roles:
-            processor.decoder.values[:] = decoder_state[0]
-            processor.decoder.updated[:] = decoder_state[1]
-        self.processor = processor
-        self.bus.set_receive_ids(processor.decoder.input_ids)
-        self.events.info("reloaded", config=can_config.source, vehicle=vehicle.name,
-                         observer_state=kept)
-        self.notifier.ready(self.status_line())
+    # health ------------------------------------------------------------------------------
+    def health(self) -> Health:
+        """The loop's health now, as numbers."""
+        processor = self.processor
+        c = processor.counters
+        b = self.bus.counters
+        return Health(
+            ticks=self.ticks, overruns=self.overruns, frames_in=b.frames_in,
+            frames_out=b.frames_out, dropped=b.send_dropped,
+            rejects={k: v for k, v in processor.decoder.counters.rejects.items() if v},
+            stale=tuple(processor.decoder.stale_roles(self.clock())),
+            valid_ticks=c.estimator_steps, fault_ticks=c.input_fault_ticks,
+            bus_open=self.bus.is_open, bus_state=self.bus.state,
+            cost_p50=self.costs.percentile(0.5), cost_p99=self.costs.percentile(0.99),
+            reloads=self.reloads, reload_failures=self.reload_failures,
+        )
+
+    def status_line(self) -> str:
+        """The health summary as STATUS= text."""
+        return self.health().status_text()
 
     # the loop ----------------------------------------------------------------------------
     def _receive(
@@ -184,88 +349,97 @@ class Daemon:
             out.append(message)
         return out
 
-    def status_line(self) -> str:
-        """The health summary (STATUS= and the periodic health event)."""
-        c = self.processor.counters
-        d = self.processor.decoder.counters
-        b = self.bus.counters
-        stale = self.processor.decoder.stale_roles(self.clock())
-        rejects = ",".join(f"{k}:{v}" for k, v in d.rejects.items() if v) or "0"
-        return (f"ticks={self.ticks} overruns={self.overruns} in={b.frames_in} out={b.frames_out} "
-                f"dropped={b.send_dropped} rejects={rejects} stale={','.join(stale) or '-'} "
-                f"valid_ticks={c.estimator_steps} fault_ticks={c.input_fault_ticks} "
-                f"bus={'open' if self.bus.is_open else 'closed'}/{self.bus.state} "
-                f"cost_p50_us={self.costs.percentile(0.5) * 1e6:.0f} "
-                f"cost_p99_us={self.costs.percentile(0.99) * 1e6:.0f}")
+    def tick(self) -> float:
+        """One tick: bus upkeep, drain, estimate, send; returns its end time [s, the clock]."""
+        clock = self.clock
+        now = clock()
+        self._now = now
+        bus = self.bus
+        bus.maintain()
+        bus.drain(self._receive)
+        output = self.processor.tick(now)
+        if output.frames:
+            bus.send(self._messages(output.frames, now))
+        if self.ticks < self.settings.record_ticks:
+            self.tick_starts[self.ticks] = now
+        self.ticks += 1
+        end = clock()
+        self.costs.add(end - now)
+        return end
+
+    def pace(self, end: float) -> bool:
+        """Advance the deadline past a tick that ended at ``end``; False on an overrun.
+
+        A late tick is counted and logged; the grid is kept unless a whole period was
+        lost, then it restarts at ``end`` (the missed ticks are not caught up).
+        """
+        period = self.period
+        self._deadline += period
+        late = end - self._deadline
+        if late <= 0.0:
+            return True
+        self.overruns += 1
+        self.events.warning("overrun", tick=self.ticks, late_ms=late * 1e3,
+                            overruns=self.overruns)
+        if late > period:
+            self._deadline = end
+        return False
+
+    def wait(self) -> None:
+        """Sleep until the next deadline (not at all when it has passed)."""
+        delay = self._deadline - self.clock()
+        if delay > 0.0:
+            self.sleep(delay)
+
+    def housekeeping(self, now: float, on_time: bool) -> None:
+        """READY=1, reloads, WATCHDOG=1 while on time, the health line (between two ticks)."""
+        if not self._ready:
+            self.notifier.ready(self.status_line())
+            self._ready = True
+        if self.reload_requested or self._worker is not None:
+            self._reload_step()
+        ping_every = self._ping_every
+        if ping_every is not None and on_time and now - self._last_ping >= ping_every:
+            self.notifier.watchdog()
+            self._last_ping = now
+        if now - self._last_health >= self.settings.health_interval:
+            self._last_health = now
+            health = self.health()
+            self.events.info("health", **health.fields())
+            self.notifier.status(health.status_text())
 
     def run(self) -> int:
         """Open the bus and loop until asked to stop; returns the exit code."""
         if not self.bus.open():
             self.events.error("startup_failed", reason="bus did not open", channel=self.channel)
             return EXIT_BUS
-        clock = self.clock
-        period = self.period
-        watchdog = self.notifier.watchdog_interval
-        ping_every = None if watchdog is None else watchdog / 2.0
-        last_ping = -math.inf
-        last_health = clock()
-        deadline = clock()
-        ready = False
+        start = self.clock()
+        self._deadline = start
+        self._last_health = start
+        max_ticks = self.settings.max_ticks
         self.events.info("started", rate_hz=self.settings.rate, estimator=self.settings.estimator,
                          vehicle=self.vehicle.name, config=self.can_config.source)
         try:
             while not self.stop_requested:
-                now = clock()
-                self._now = now
-                start = now
-                self.bus.maintain()
-                self.bus.drain(self._receive)
-                output = self.processor.tick(now)
-                if output.frames:
-                    self.bus.send(self._messages(output.frames, now))
-                if self.ticks < self.settings.record_ticks:
-                    self.tick_starts[self.ticks] = start
-                self.ticks += 1
-                end = clock()
-                self.costs.add(end - start)
-                if not ready:
-                    self.notifier.ready(self.status_line())
-                    ready = True
-                if self.reload_requested:
-                    self.reload_requested = False
-                    self.reload()
-                deadline += period
-                on_time = end <= deadline
-                if not on_time:
-                    self.overruns += 1
-                    self.events.warning("overrun", tick=self.ticks,
-                                        late_ms=(end - deadline) * 1e3, overruns=self.overruns)
-                    if end - deadline > period:  # a whole period lost: restart the grid
-                        deadline = end
-                if ping_every is not None and on_time and end - last_ping >= ping_every:
-                    self.notifier.watchdog()
-                    last_ping = end
-                if end - last_health >= self.settings.health_interval:
-                    last_health = end
-                    line = self.status_line()
-                    self.events.info("health", **dict(kv.split("=", 1) for kv in line.split()))
-                    self.notifier.status(line)
-                if self.settings.max_ticks is not None and self.ticks >= self.settings.max_ticks:
+                end = self.tick()
+                on_time = self.pace(end)
+                self.housekeeping(end, on_time)
+                if max_ticks is not None and self.ticks >= max_ticks:
                     break
-                delay = deadline - clock()
-                if delay > 0.0:
-                    time.sleep(delay)
+                self.wait()
         finally:
             self.shutdown()
         return EXIT_OK
 
     def shutdown(self) -> None:
-        """STOPPING=1, a last invalid-status frame, the bus closed."""
+        """STOPPING=1, a last invalid-status frame, the bus closed (a reload in flight is dropped)."""
         self.notifier.stopping()
+        if self._worker is not None:
+            self._worker = None
+            sys.setswitchinterval(self._switch_interval)
         now = self.clock()
         if self.bus.is_open:
             self.bus.send(self._messages(self.processor.final_frames(), now))
-        self.events.info("stopped", **dict(kv.split("=", 1) for kv in self.status_line().split()))
+        self.events.info("stopped", **self.health().fields())
         self.bus.close()
         self.notifier.close()
-

@@ -11,7 +11,7 @@ import socket
 from collections.abc import Mapping
 
 
-class Notifier:
+class SystemdNotifier:
     """Sends sd_notify messages; knows the watchdog interval systemd asked for."""
 
     def __init__(self, environ: Mapping[str, str] | None = None) -> None:

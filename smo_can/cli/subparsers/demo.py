@@ -21,12 +21,13 @@ import can
 import numpy as np
 
 from smo_can.can.codec import InputDecoder
-from smo_can.can.config import CanConfig, load_can
+from smo_can.can.config import CanConfig
 from smo_can.can.logs import read_log
 from smo_can.cli.common import add_can_arguments, score_table
 from smo_can.daemon.events import setup_logging
 from smo_can.daemon.harness import run_virtual, virtual_channel
-from smo_can.daemon.loop import DaemonSettings
+from smo_can.daemon.loop import DaemonSettings, load_configuration
+from smo_can.exit_codes import EXIT_CONFIG
 
 BUNDLED_DRIVE = "slow_j_turn_snow"
 
@@ -71,16 +72,16 @@ def _run(args: argparse.Namespace) -> int:
     log = Path(args.log) if args.log else _bundled(f"{BUNDLED_DRIVE}.log")
     vehicle = args.vehicle or (str(log.with_suffix(".toml")) if log.with_suffix(".toml").exists()
                                else None)
-    config = load_can(args.config)
-    messages = list(read_log(log))
-    if not messages:
-        print(f"{log}: no frames", file=sys.stderr)
-        return 3
-    print(f"demo: playing {log.name} ({messages[-1].timestamp - messages[0].timestamp:.1f} s, "
-          f"{len(messages)} frames) into the daemon on a virtual bus, vehicle {vehicle}")
     settings = DaemonSettings(config=args.config, vehicle=vehicle, interface="virtual",
                               channel=virtual_channel("smo-can-demo"), rate=args.rate,
                               health_interval=5.0)
+    config, _ = load_configuration(settings)  # a ConfigError: exit 3 (cli.main)
+    messages = list(read_log(log))
+    if not messages:
+        print(f"{log}: no frames", file=sys.stderr)
+        return EXIT_CONFIG
+    print(f"demo: playing {log.name} ({messages[-1].timestamp - messages[0].timestamp:.1f} s, "
+          f"{len(messages)} frames) into the daemon on a virtual bus, vehicle {vehicle}")
     result = run_virtual(messages, settings, listeners=[LivePrinter(config)])
     if result.score is not None:
         print(score_table([result.score]))

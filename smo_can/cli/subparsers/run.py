@@ -1,8 +1,10 @@
 """``smo-can run``: the daemon (SocketCAN by default; any python-can interface by option).
 
 Exit codes: 0 stopped cleanly (SIGTERM/SIGINT), 3 configuration error at
-start-up, 4 the bus could not be opened at start-up. SIGHUP reloads the
-configuration (keeping the observer state when the vehicle is unchanged).
+start-up (any file that does not load: missing, not UTF-8, not TOML, invalid),
+4 the bus could not be opened at start-up. SIGHUP reloads the configuration in
+the background (keeping the observer state when the vehicle is unchanged); a
+file that does not load is refused and logged, the old configuration kept.
 """
 
 from __future__ import annotations
@@ -12,9 +14,10 @@ from typing import Any
 
 from smo_can.cli.common import add_can_arguments
 from smo_can.daemon.events import EventLog, setup_logging
-from smo_can.daemon.loop import EXIT_CONFIG, Daemon, DaemonSettings
+from smo_can.daemon.loop import Daemon, DaemonSettings
 from smo_can.errors import SmoCanError
 from smo_can.estimators import ESTIMATORS
+from smo_can.exit_codes import EXIT_CONFIG
 
 
 def settings_from_args(args: argparse.Namespace) -> DaemonSettings:
@@ -33,7 +36,7 @@ def _run(args: argparse.Namespace) -> int:
         return EXIT_CONFIG
     try:
         daemon = Daemon(settings_from_args(args), events=events)
-    except SmoCanError as exc:
+    except SmoCanError as exc:  # every loading failure is a ConfigError (daemon.loop)
         events.error("config_error", error=str(exc))
         return EXIT_CONFIG
     daemon.install_signal_handlers()
