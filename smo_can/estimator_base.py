@@ -12,6 +12,7 @@ import math
 from smo_can.bank import BankBiasEstimator
 from smo_can.bicycle import build_estimate
 from smo_can.estimate import Estimate, SensorSample
+from smo_can.plausibility import InputPlausibility
 from smo_can.vehicle import VehicleConfig
 
 MAXIMUM_STEP = 0.1
@@ -48,6 +49,8 @@ class EstimatorBase:
         self._previous_yaw_rate: float | None = None
         self._yaw_acceleration = 0.0
         self.bank = BankBiasEstimator(config.vehicle, config.bank_estimator, self.minimum_speed)
+        self.plausibility = InputPlausibility()
+        """Replaces physically impossible input values (spikes) by the last accepted ones."""
         self.lateral_velocity = 0.0
         """Estimated lateral velocity [m/s]."""
         self.yaw_rate = 0.0
@@ -76,6 +79,7 @@ class EstimatorBase:
         self._previous_yaw_rate = None
         self._yaw_acceleration = 0.0
         self.bank.reset()
+        self.plausibility.reset()
         self._reset_state()
 
     def _reset_state(self) -> None:
@@ -96,6 +100,10 @@ class EstimatorBase:
             return self._last  # no time has passed (a repeated timestamp): nothing to integrate
         if not (sample.is_finite() and math.isfinite(dt)) or dt <= 0.0:
             return self._hold_invalid()
+        # A spike (an impossible change) is replaced by the last accepted value: the
+        # estimate goes on from plausible inputs and is flagged invalid for this tick only.
+        sample = self.plausibility.check(sample, dt)
+        plausible = not self.plausibility.implausible
         if dt > MAXIMUM_STEP:
             dt = MAXIMUM_STEP
         if self._roll_pickup != 0.0 or self._accelerometer_x != 0.0:
@@ -126,7 +134,7 @@ class EstimatorBase:
                 for k in range(1, substeps + 1):
                     between = previous.towards(sample, k / substeps)
                     self._advance(between, between.steering_wheel_angle / ratio, bias, dt / substeps)
-            valid = True
+            valid = plausible
             if not (
                 math.isfinite(self.lateral_velocity)
                 and math.isfinite(self.yaw_rate)

@@ -1,22 +1,41 @@
 """Tseng's adaptive sliding-mode lateral velocity observer.
 
-State x = [v, r] (lateral velocity [m/s], yaw rate [rad/s]); unknown
-parameters theta = [c_f, c_r] (axle cornering stiffness [N/rad]). With the
-linear-tire bicycle model x_dot = W(x, delta, u) theta + [-u r, 0]:
+State x = [v, r] (lateral velocity [m/s], yaw rate [rad/s]). With the
+bicycle model x_dot = W(x, delta, u) theta + [-u r, 0]:
 
 - observer (eq. 1): x_hat_dot = W(x_hat) theta_hat + [-u r_hat, 0] + L (r_m - r_hat),
-  L = [-u, l2] (stable for every stiffness and speed, see
+  L = [-u, l2] (stable for every positive stiffness and speed, see
   :func:`smo_can.bicycle.observer_state_step`);
 - virtual measurement (eqs. 3-4): z_dot = -lambda z + (v_dot_m - v_hat_dot),
   v_dot_m = a_y - u r_m - bias_hat, z(0) = 0; x_tilde' = [z, r_m - r_hat];
-- adaptation (Sec. 3.3): theta_hat_dot = Gamma^-1 W^T P sign(x_tilde'),
-  projected onto the stiffness box.
+- adaptation (Sec. 3.3): theta_hat_dot = Gamma^-1 (dF/dtheta)^T P sat(x_tilde'),
+  projected onto a box.
 
-Normalization (so one tuning serves any vehicle): Gamma^-1 = gamma diag(c_f0^2, c_r0^2),
-P = diag(1/g, w_r I / (m l g)) where c_f0, c_r0 are the nominal stiffnesses,
-l the wheelbase, w_r the ``yaw_rate_weight`` and gamma the ``adaptation_rate``
-[1/s]. Then a nominal axle force of 0.1 g moves its stiffness by 0.1 gamma of
-nominal per second.
+Two parametrizations of the axle forces F_f, F_r (``ObserverTuning.saturating_tires``):
+
+- **free secant stiffnesses** (the paper, ``saturating_tires = false``): theta = [c_f, c_r],
+  F = c alpha, Gamma^-1 = gamma diag(c_f0^2, c_r0^2), projected onto
+  ``[min_fraction, max_fraction]`` of nominal. Fast and exact on an LTI model (Section 4),
+  but on a dry road nearly any (c_f, c_r) matches a_y and r in a long corner, so the sign
+  law walks them across the box on any offset (bank, noise, model error).
+- **saturating tires** (default): a brush (Fiala) curve per axle,
+  F = mu Fz (1 - (1 - x)^3) sign(alpha) with x = k C0 |alpha| / (3 mu Fz) (F = mu Fz beyond
+  x = 1), C0 the TOML's nominal stiffness and Fz the static axle load. The adapted
+  parameters are the axle friction mu (fast: it only matters near the limit, where
+  dF/dmu is large) and the linear-range stiffness factor k (slow: it only matters in the
+  linear range, where dF/dk is large). Both follow the same chain-rule sign law, so the
+  gradient itself gates each parameter to the region where it is observable; the model's
+  secant stiffness F / alpha is what the estimate reports. Constraints from physics:
+  mu never below ``friction_floor_margin`` x the measured axle force / Fz (a tire cannot
+  carry more than its friction; F_f = (m b a_y + I r_dot) / l, F_r = (m a a_y - I r_dot) / l),
+  k in ``[linear_min_fraction, max_fraction]``, k's adaptation fades out below 0.01 rad of
+  slip, and both adapt only with excitation (low-passed |v_dot_m| or |r_dot|): in a steady
+  corner the virtual measurement carries no news about v, only offsets.
+
+Normalization (so one tuning serves any vehicle): P = diag(1/g, w_r I / (m l g)) with l
+the wheelbase and w_r the ``yaw_rate_weight``; a nominal axle force of 0.1 g moves a free
+stiffness by 0.1 gamma of nominal per second, and a saturated axle's friction by 0.1 x
+``friction_adaptation_rate`` x (Fz / m g) per second.
 """
 
 from __future__ import annotations
@@ -25,6 +44,19 @@ from smo_can.bicycle import observer_state_step
 from smo_can.estimate import SensorSample
 from smo_can.estimator_base import EstimatorBase
 from smo_can.vehicle import GRAVITY, VehicleConfig
+
+SLIP_DEAD_ZONE_SATURATING = 0.01
+"""Slip angle [rad] below which the linear-range stiffness learning fades out."""
+REFERENCE_YAW_TIME = 0.15
+"""Lag [s] of the linear steady-state yaw rate that the measured one is compared with."""
+REFERENCE_YAW_TOLERANCE = 0.02
+"""Yaw rate deviation [rad/s] (plus REFERENCE_YAW_SHARE of the reference) still linear."""
+REFERENCE_YAW_SHARE = 0.1
+"""Share of the reference yaw rate [-] that a deviation may reach and still be linear."""
+REFERENCE_YAW_SPAN = 0.5
+"""Deviation beyond the tolerance, in tolerances, at which the evidence is complete [-]."""
+YAW_ACCELERATION_TIME = 0.05
+"""Low-pass time constant [s] of the measured yaw acceleration (axle forces, excitation)."""
 
 
 def _switch(error: float, boundary: float) -> float:
@@ -35,8 +67,31 @@ def _switch(error: float, boundary: float) -> float:
     return 1.0 if error > 0.0 else -1.0 if error < 0.0 else 0.0
 
 
+def brush_axle(
+    linear_stiffness: float, friction_force: float, slip_angle: float
+) -> tuple[float, float, float]:
+    """Brush (Fiala) axle curve: (secant stiffness [N/rad], dF/d(mu) / Fz [-], dF/dC [rad]).
+
+    ``linear_stiffness`` C [N/rad], ``friction_force`` mu Fz [N], ``slip_angle`` [rad].
+    The secant stiffness F / alpha is C at small slip and mu Fz / |alpha| beyond the
+    full-sliding slip 3 mu Fz / C; the derivatives have the sign of alpha.
+    """
+    magnitude = slip_angle if slip_angle >= 0.0 else -slip_angle
+    x = linear_stiffness * magnitude / (3.0 * friction_force)
+    sign = 1.0 if slip_angle >= 0.0 else -1.0
+    if x >= 1.0:
+        return friction_force / magnitude, sign, 0.0
+    w = 1.0 - x
+    ww = w * w
+    return (
+        linear_stiffness * (1.0 - x + x * x / 3.0),
+        sign * (1.0 - ww * w - 3.0 * x * ww),
+        ww * slip_angle,
+    )
+
+
 class SlidingModeObserver(EstimatorBase):
-    """Adaptive sliding-mode observer of lateral velocity and cornering stiffness."""
+    """Adaptive sliding-mode observer of lateral velocity, friction and cornering stiffness."""
 
     name = "smo"
 
@@ -46,45 +101,115 @@ class SlidingModeObserver(EstimatorBase):
         bounds = config.stiffness_bounds
         front = vehicle.front_cornering_stiffness
         rear = vehicle.rear_cornering_stiffness
+        self._saturating = tuning.saturating_tires
         self._front_min = bounds.min_fraction * front
         self._front_max = bounds.max_fraction * front
         self._rear_min = bounds.min_fraction * rear
         self._rear_max = bounds.max_fraction * rear
-        # Gamma^-1 W^T P, with the slip angle factored out of W (see module docstring).
+        self._factor_min = bounds.linear_min_fraction
+        self._factor_max = bounds.max_fraction
+        wheelbase = vehicle.wheelbase
+        weight = vehicle.mass * GRAVITY
+        self._front_load = weight * vehicle.cg_to_rear_axle / wheelbase
+        """Static front axle load Fz_f [N]."""
+        self._rear_load = weight * vehicle.cg_to_front_axle / wheelbase
+        """Static rear axle load Fz_r [N]."""
+        # W^T P per unit of dF/dtheta: the lateral and yaw rows of each axle's force.
         p_lateral = 1.0 / GRAVITY
-        p_yaw = tuning.yaw_rate_weight * vehicle.yaw_inertia / (
-            vehicle.mass * vehicle.wheelbase * GRAVITY
-        )
+        p_yaw = tuning.yaw_rate_weight * vehicle.yaw_inertia / (vehicle.mass * wheelbase * GRAVITY)
+        self._front_lateral = p_lateral / vehicle.mass
+        self._front_yaw = p_yaw * vehicle.cg_to_front_axle / vehicle.yaw_inertia
+        self._rear_lateral = p_lateral / vehicle.mass
+        self._rear_yaw = -p_yaw * vehicle.cg_to_rear_axle / vehicle.yaw_inertia
         rate = tuning.adaptation_rate
-        self._gain_front_lateral = rate * front * front * p_lateral / vehicle.mass
-        self._gain_front_yaw = rate * front * front * p_yaw * vehicle.cg_to_front_axle / (
-            vehicle.yaw_inertia
-        )
-        self._gain_rear_lateral = rate * rear * rear * p_lateral / vehicle.mass
-        self._gain_rear_yaw = -rate * rear * rear * p_yaw * vehicle.cg_to_rear_axle / (
-            vehicle.yaw_inertia
-        )
+        self._gain_front = rate * front * front
+        self._gain_rear = rate * rear * rear
+        self._friction_rate = tuning.friction_adaptation_rate
+        self._factor_rate_front = tuning.linear_stiffness_adaptation_rate * front
+        self._factor_rate_rear = tuning.linear_stiffness_adaptation_rate * rear
+        self._friction_min = tuning.minimum_friction
+        self._friction_max = tuning.maximum_friction
+        self._initial_friction = tuning.initial_friction
+        self._floor_margin = tuning.friction_floor_margin
+        self._force_time = tuning.axle_force_time
+        self._excitation_acceleration = tuning.excitation_acceleration
+        self._excitation_yaw = tuning.excitation_yaw_acceleration
+        self._excitation_time = tuning.excitation_time
+        self._quiet_share = tuning.linear_handling_rate_share
         self._yaw_rate_gain = tuning.yaw_rate_gain
         self._bank_share = tuning.bias_in_model
         self._slip_dead_zone = tuning.adaptation_slip_dead_zone
         self._bandwidth = tuning.virtual_measurement_bandwidth
         self._boundary_lateral = tuning.boundary_layer
         # The yaw-rate boundary layer matches the lateral one through the wheelbase.
-        self._boundary_yaw = tuning.boundary_layer / vehicle.wheelbase
+        self._boundary_yaw = tuning.boundary_layer / wheelbase
         self.virtual_error = 0.0
         """Virtual measurement error z = v' - v_hat [m/s]."""
+        self.front_friction = tuning.initial_friction
+        """Adapted front axle friction coefficient [-] (saturating tires)."""
+        self.rear_friction = tuning.initial_friction
+        """Adapted rear axle friction coefficient [-] (saturating tires)."""
+        self.front_stiffness_factor = 1.0
+        """Learned front linear-range stiffness / nominal [-] (saturating tires)."""
+        self.rear_stiffness_factor = 1.0
+        """Learned rear linear-range stiffness / nominal [-] (saturating tires)."""
+        self._front_force = 0.0
+        self._rear_force = 0.0
+        self._measured_yaw_acceleration = 0.0
+        self._excitation_derivative = 0.0
+        self._excitation_yaw_acceleration = 0.0
+        self._last_measured_yaw_rate: float | None = None
+        self._reference_yaw_rate = 0.0
+        self.saturation_evidence = 0.0
+        """How far [0..1] the measured yaw rate leaves the linear model's (lagged) steady-state
+        yaw rate: the paper's Fig. 5.1 sign of an axle beyond its linear range."""
         super().__init__(config)
 
     def _reset_state(self) -> None:
         self.virtual_error = 0.0
+        self.front_friction = self._initial_friction
+        self.rear_friction = self._initial_friction
+        self.front_stiffness_factor = 1.0
+        self.rear_stiffness_factor = 1.0
+        self._front_force = 0.0
+        self._rear_force = 0.0
+        self._measured_yaw_acceleration = 0.0
+        self._excitation_derivative = 0.0
+        self._excitation_yaw_acceleration = 0.0
+        self._last_measured_yaw_rate = None
+        self._reference_yaw_rate = 0.0
+        self.saturation_evidence = 0.0
 
     def _enter_operating_range(self, sample: SensorSample) -> None:
         self.virtual_error = 0.0  # z(0) = 0 on every (re)entry
         self.yaw_rate = sample.yaw_rate
+        self._last_measured_yaw_rate = sample.yaw_rate
+        self._reference_yaw_rate = sample.yaw_rate
 
     def _advance(
         self, sample: SensorSample, road_wheel_angle: float, bias: float, dt: float
     ) -> None:
+        if self._saturating:
+            self._advance_saturating(sample, road_wheel_angle, bias, dt)
+        else:
+            self._advance_free_secant(sample, road_wheel_angle, bias, dt)
+
+    def _virtual_error(
+        self, sample: SensorSample, bias: float, dt: float, v_old: float, v_new: float
+    ) -> tuple[float, float]:
+        """(z, v_dot_m): the virtual measurement error after the step, backward Euler."""
+        measured_derivative = (
+            sample.lateral_acceleration - sample.vehicle_speed * sample.yaw_rate - bias
+        )
+        z = (self.virtual_error + dt * measured_derivative - (v_new - v_old)) / (
+            1.0 + dt * self._bandwidth
+        )
+        return z, measured_derivative
+
+    def _advance_free_secant(
+        self, sample: SensorSample, road_wheel_angle: float, bias: float, dt: float
+    ) -> None:
+        """The paper's observer: theta = [c_f, c_r] adapted freely within the box."""
         vehicle = self.vehicle
         speed = sample.vehicle_speed
         measured_yaw_rate = sample.yaw_rate
@@ -95,12 +220,7 @@ class SlidingModeObserver(EstimatorBase):
             vehicle, v, self.yaw_rate, cf, cr, road_wheel_angle, speed,
             measured_yaw_rate, self._yaw_rate_gain, dt, self._bank_share * bias,
         )
-        # Virtual measurement: z_dot = -lambda z + (v_dot_m - v_hat_dot), backward Euler.
-        measured_derivative = sample.lateral_acceleration - speed * measured_yaw_rate - bias
-        z = (self.virtual_error + dt * measured_derivative - (v_new - v)) / (
-            1.0 + dt * self._bandwidth
-        )
-        # Adaptation: theta_dot = Gamma^-1 W(x_hat)^T P sign(x_tilde'), then projection.
+        z, _ = self._virtual_error(sample, bias, dt, v, v_new)
         inv_speed = 1.0 / speed
         front_slip = road_wheel_angle - (v_new + vehicle.cg_to_front_axle * r_new) * inv_speed
         rear_slip = (vehicle.cg_to_rear_axle * r_new - v_new) * inv_speed
@@ -112,12 +232,116 @@ class SlidingModeObserver(EstimatorBase):
             rear_slip *= min(1.0, abs(rear_slip) / dead_zone)
         s_lateral = _switch(z, self._boundary_lateral)
         s_yaw = _switch(measured_yaw_rate - r_new, self._boundary_yaw)
-        cf += dt * front_slip * (self._gain_front_lateral * s_lateral + self._gain_front_yaw * s_yaw)
-        cr += dt * rear_slip * (self._gain_rear_lateral * s_lateral + self._gain_rear_yaw * s_yaw)
+        cf += dt * self._gain_front * front_slip * (
+            self._front_lateral * s_lateral + self._front_yaw * s_yaw)
+        cr += dt * self._gain_rear * rear_slip * (
+            self._rear_lateral * s_lateral + self._rear_yaw * s_yaw)
         lo, hi = self._front_min, self._front_max
         self.front_cornering_stiffness = lo if cf < lo else hi if cf > hi else cf
         lo, hi = self._rear_min, self._rear_max
         self.rear_cornering_stiffness = lo if cr < lo else hi if cr > hi else cr
+        self.lateral_velocity = v_new
+        self.yaw_rate = r_new
+        self.virtual_error = z
+        self.virtual_lateral_velocity = v_new + z
+
+    def _advance_saturating(
+        self, sample: SensorSample, road_wheel_angle: float, bias: float, dt: float
+    ) -> None:
+        """Brush axles: friction and linear-range stiffness adapted by the sign law."""
+        vehicle = self.vehicle
+        a = vehicle.cg_to_front_axle
+        b = vehicle.cg_to_rear_axle
+        speed = sample.vehicle_speed
+        inv_speed = 1.0 / speed
+        measured_yaw_rate = sample.yaw_rate
+        v = self.lateral_velocity
+        r = self.yaw_rate
+        front_linear = self.front_stiffness_factor * vehicle.front_cornering_stiffness
+        rear_linear = self.rear_stiffness_factor * vehicle.rear_cornering_stiffness
+        front_capacity = self.front_friction * self._front_load
+        rear_capacity = self.rear_friction * self._rear_load
+        # The model's stiffness over this step: the secant at the current slip angles.
+        cf = brush_axle(front_linear, front_capacity, road_wheel_angle - (v + a * r) * inv_speed)[0]
+        cr = brush_axle(rear_linear, rear_capacity, (b * r - v) * inv_speed)[0]
+        v_new, r_new = observer_state_step(
+            vehicle, v, r, cf, cr, road_wheel_angle, speed,
+            measured_yaw_rate, self._yaw_rate_gain, dt, self._bank_share * bias,
+        )
+        z, measured_derivative = self._virtual_error(sample, bias, dt, v, v_new)
+        # Measured axle forces and excitation (low-passed).
+        previous = self._last_measured_yaw_rate
+        self._last_measured_yaw_rate = measured_yaw_rate
+        if previous is not None:
+            k = dt / (YAW_ACCELERATION_TIME + dt)
+            self._measured_yaw_acceleration += k * (
+                (measured_yaw_rate - previous) / dt - self._measured_yaw_acceleration)
+        yaw_acceleration = self._measured_yaw_acceleration
+        k = dt / (self._force_time + dt)
+        mass_ay = vehicle.mass * sample.lateral_acceleration
+        yaw_moment = vehicle.yaw_inertia * yaw_acceleration
+        wheelbase = a + b
+        self._front_force += k * ((mass_ay * b + yaw_moment) / wheelbase - self._front_force)
+        self._rear_force += k * ((mass_ay * a - yaw_moment) / wheelbase - self._rear_force)
+        k = dt / (self._excitation_time + dt)
+        self._excitation_derivative += k * (measured_derivative - self._excitation_derivative)
+        self._excitation_yaw_acceleration += k * (
+            yaw_acceleration - self._excitation_yaw_acceleration)
+        excitation = 1.0
+        if self._excitation_acceleration > 0.0:
+            excitation = abs(self._excitation_derivative) / self._excitation_acceleration
+            if self._excitation_yaw > 0.0:
+                excitation = max(
+                    excitation, abs(self._excitation_yaw_acceleration) / self._excitation_yaw)
+            excitation = min(1.0, excitation)
+        # Evidence of saturation: the yaw rate leaves the linear steady state (lagged like
+        # the car's yaw response). Without it the car handles linearly and the parameters
+        # adapt at a share of the rate (a bank or an offset cannot walk them).
+        steady = vehicle.steady_state_yaw_rate(road_wheel_angle, speed)
+        self._reference_yaw_rate += dt / (REFERENCE_YAW_TIME + dt) * (
+            steady - self._reference_yaw_rate)
+        tolerance = REFERENCE_YAW_TOLERANCE + REFERENCE_YAW_SHARE * abs(self._reference_yaw_rate)
+        evidence = (abs(measured_yaw_rate - self._reference_yaw_rate) - tolerance) / (
+            REFERENCE_YAW_SPAN * tolerance)
+        evidence = 0.0 if evidence < 0.0 else 1.0 if evidence > 1.0 else evidence
+        self.saturation_evidence = evidence
+        excitation *= self._quiet_share + (1.0 - self._quiet_share) * evidence
+        # Sign law through the chain rule: d theta = Gamma^-1 (dF/dtheta) W_row^T P sat(x').
+        front_slip = road_wheel_angle - (v_new + a * r_new) * inv_speed
+        rear_slip = (b * r_new - v_new) * inv_speed
+        _, front_dmu, front_dc = brush_axle(front_linear, front_capacity, front_slip)
+        _, rear_dmu, rear_dc = brush_axle(rear_linear, rear_capacity, rear_slip)
+        dead_zone = SLIP_DEAD_ZONE_SATURATING
+        front_dc *= min(1.0, abs(front_slip) / dead_zone)
+        rear_dc *= min(1.0, abs(rear_slip) / dead_zone)
+        s_lateral = excitation * _switch(z, self._boundary_lateral)
+        s_yaw = excitation * _switch(measured_yaw_rate - r_new, self._boundary_yaw)
+        front_push = dt * (self._front_lateral * s_lateral + self._front_yaw * s_yaw)
+        rear_push = dt * (self._rear_lateral * s_lateral + self._rear_yaw * s_yaw)
+        front_mu = self.front_friction + self._friction_rate * self._front_load * front_dmu * front_push
+        rear_mu = self.rear_friction + self._friction_rate * self._rear_load * rear_dmu * rear_push
+        front_floor = max(self._friction_min,
+                          self._floor_margin * abs(self._front_force) / self._front_load)
+        rear_floor = max(self._friction_min,
+                         self._floor_margin * abs(self._rear_force) / self._rear_load)
+        hi = self._friction_max
+        front_floor = min(front_floor, hi)
+        rear_floor = min(rear_floor, hi)
+        self.front_friction = front_floor if front_mu < front_floor else hi if front_mu > hi else (
+            front_mu)
+        self.rear_friction = rear_floor if rear_mu < rear_floor else hi if rear_mu > hi else rear_mu
+        lo, hi = self._factor_min, self._factor_max
+        front_k = self.front_stiffness_factor + self._factor_rate_front * front_dc * front_push
+        rear_k = self.rear_stiffness_factor + self._factor_rate_rear * rear_dc * rear_push
+        self.front_stiffness_factor = lo if front_k < lo else hi if front_k > hi else front_k
+        self.rear_stiffness_factor = lo if rear_k < lo else hi if rear_k > hi else rear_k
+        # Report the model's secant stiffness at the new state.
+        self.front_cornering_stiffness = brush_axle(
+            self.front_stiffness_factor * vehicle.front_cornering_stiffness,
+            self.front_friction * self._front_load, front_slip)[0]
+        self.rear_cornering_stiffness = brush_axle(
+            self.rear_stiffness_factor * vehicle.rear_cornering_stiffness,
+            self.rear_friction * self._rear_load, rear_slip)[0]
         self.lateral_velocity = v_new
         self.yaw_rate = r_new
         self.virtual_error = z

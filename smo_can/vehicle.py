@@ -93,17 +93,24 @@ class VehicleParameters:
 
 @dataclass(frozen=True, slots=True)
 class StiffnessBounds:
-    """Projection box of the adapted cornering stiffnesses, as fractions of nominal.
+    """Projection boxes of the adapted stiffnesses, as fractions of the nominal values.
 
-    ``min_fraction`` must admit the secant stiffness of a saturated axle on
-    snow or ice (around 0.1 of nominal); ``max_fraction`` sits above nominal.
+    With saturating tires (the default) the secant stiffness follows from the tire
+    curve and only the linear-range stiffness is adapted, within
+    ``[linear_min_fraction, max_fraction]``. With ``saturating_tires = false`` (the
+    paper's two free secant stiffnesses) the box is ``[min_fraction, max_fraction]``:
+    ``min_fraction`` must admit the secant stiffness of a saturated axle on snow or
+    ice (around 0.1 of nominal).
     """
 
     min_fraction: float = field(
-        default=0.03, metadata=_spec("-", "lower bound as a fraction of nominal stiffness")
+        default=0.03, metadata=_spec("-", "lower bound of a free secant stiffness (paper mode)")
     )
     max_fraction: float = field(
         default=1.5, metadata=_spec("-", "upper bound as a fraction of nominal stiffness")
+    )
+    linear_min_fraction: float = field(
+        default=0.6, metadata=_spec("-", "lower bound of the learned linear-range stiffness")
     )
 
 
@@ -118,8 +125,58 @@ class ObserverTuning:
     virtual_measurement_bandwidth: float = field(
         default=2.0, metadata=_spec("1/s", "lambda of the virtual measurement filter")
     )
+    saturating_tires: bool = field(
+        default=True,
+        metadata=_spec("-", "true: a brush tire per axle with an adapted friction coefficient and "
+                            "a slowly learned linear-range stiffness; false: the paper's two free "
+                            "secant stiffnesses"),
+    )
     adaptation_rate: float = field(
-        default=6.0, metadata=_spec("1/s", "normalized stiffness adaptation rate gamma")
+        default=6.0,
+        metadata=_spec("1/s", "normalized adaptation rate gamma of the free secant stiffnesses "
+                              "(saturating_tires = false)"),
+    )
+    friction_adaptation_rate: float = field(
+        default=60.0, metadata=_spec("1/s", "normalized adaptation rate of the axle friction")
+    )
+    linear_stiffness_adaptation_rate: float = field(
+        default=1.5,
+        metadata=_spec("1/s", "normalized adaptation rate of the linear-range stiffness factor"),
+    )
+    initial_friction: float = field(
+        default=1.0, metadata=_spec("-", "axle friction coefficient at start and after a reset")
+    )
+    minimum_friction: float = field(
+        default=0.05, metadata=_spec("-", "lower bound of the axle friction coefficient")
+    )
+    maximum_friction: float = field(
+        default=1.6, metadata=_spec("-", "upper bound of the axle friction coefficient")
+    )
+    friction_floor_margin: float = field(
+        default=0.9,
+        metadata=_spec("-", "the friction is kept above this share of the measured axle "
+                            "force / axle load (0: no floor)", positive=False),
+    )
+    axle_force_time: float = field(
+        default=0.1, metadata=_spec("s", "low-pass time constant of the measured axle forces")
+    )
+    excitation_acceleration: float = field(
+        default=0.5,
+        metadata=_spec("m/s^2", "|a_y - u r - bias| (low-passed) at which adaptation runs at "
+                                "full rate (0: always full rate)", positive=False),
+    )
+    excitation_yaw_acceleration: float = field(
+        default=0.1,
+        metadata=_spec("rad/s^2", "|d r_m / dt| (low-passed) at which adaptation runs at full "
+                                  "rate", positive=False),
+    )
+    linear_handling_rate_share: float = field(
+        default=0.4,
+        metadata=_spec("-", "share of the adaptation rates while the yaw rate follows the linear "
+                            "model (no evidence of saturation)", positive=False),
+    )
+    excitation_time: float = field(
+        default=0.2, metadata=_spec("s", "low-pass time constant of the excitation signals")
     )
     yaw_rate_weight: float = field(
         default=1.0,
@@ -214,7 +271,7 @@ def _parse_table(cls: type[_T], table: object, table_name: str, source: str) -> 
             f"{source}: [{table_name}] unknown key(s) {', '.join(map(repr, unknown))}; "
             f"expected: {', '.join(fields)}"
         )
-    values: dict[str, float] = {}
+    values: dict[str, float | bool] = {}
     for name, f in fields.items():
         unit = f.metadata["unit"]
         doc = f.metadata["doc"]
@@ -225,6 +282,13 @@ def _parse_table(cls: type[_T], table: object, table_name: str, source: str) -> 
                 )
             continue
         raw = table[name]
+        if isinstance(f.default, bool):
+            if not isinstance(raw, bool):
+                raise ConfigError(
+                    f"{source}: [{table_name}] {name} = {raw!r}: expected true or false ({doc})"
+                )
+            values[name] = raw
+            continue
         if isinstance(raw, bool) or not isinstance(raw, int | float):
             raise ConfigError(
                 f"{source}: [{table_name}] {name} = {raw!r}: expected a number in {unit} ({doc})"
@@ -280,12 +344,20 @@ def parse_vehicle_config(document: Mapping[str, Any], source: str = "<config>") 
                            "vehicle", source)
     bounds = _parse_table(StiffnessBounds, document.get("stiffness_bounds", {}),
                           "stiffness_bounds", source)
-    if not bounds.min_fraction < 1.0 < bounds.max_fraction:
+    if not (bounds.min_fraction < 1.0 < bounds.max_fraction
+            and bounds.linear_min_fraction < 1.0):
         raise ConfigError(
-            f"{source}: [stiffness_bounds] expected min_fraction < 1 < max_fraction, got "
-            f"{bounds.min_fraction} and {bounds.max_fraction}"
+            f"{source}: [stiffness_bounds] expected min_fraction < 1 < max_fraction and "
+            f"linear_min_fraction < 1, got {bounds.min_fraction}, {bounds.max_fraction} and "
+            f"{bounds.linear_min_fraction}"
         )
     observer = _parse_table(ObserverTuning, document.get("observer", {}), "observer", source)
+    if not observer.minimum_friction <= observer.initial_friction <= observer.maximum_friction:
+        raise ConfigError(
+            f"{source}: [observer] expected minimum_friction <= initial_friction <= "
+            f"maximum_friction, got {observer.minimum_friction}, {observer.initial_friction} "
+            f"and {observer.maximum_friction}"
+        )
     bank = _parse_table(
         BankEstimatorTuning, document.get("bank_estimator", {}), "bank_estimator", source
     )

@@ -87,17 +87,30 @@ def test_invalid_before_any_step_is_neutral_and_finite() -> None:
     assert_finite(estimate)
 
 
+def learned(observer: SlidingModeObserver) -> tuple[float, ...]:
+    """Everything the observer adapts: friction and linear-range stiffness per axle."""
+    return (observer.front_friction, observer.rear_friction, observer.front_stiffness_factor,
+            observer.rear_stiffness_factor, observer.front_cornering_stiffness,
+            observer.rear_cornering_stiffness)
+
+
 def test_low_speed_freezes_adaptation_and_decays_state() -> None:
     observer = SlidingModeObserver(CONFIG)
-    for _ in range(300):
-        observer.step(SensorSample(0.6, 0.3, 2.0, 0.0, 20.0), 0.01)  # inconsistent: adapts
-    stiffness = (observer.front_cornering_stiffness, observer.rear_cornering_stiffness)
+    for i in range(300):  # inconsistent and changing: adapts
+        observer.step(SensorSample(0.6 + 0.3 * math.sin(i / 20), 0.3, 4.0, 0.0, 20.0), 0.01)
+    assert learned(observer) != learned(SlidingModeObserver(CONFIG))
+    speed = 20.0
+    while speed >= CONFIG.observer.minimum_speed:
+        speed -= 0.08  # 8 m/s^2 of braking: plausible
+        observer.step(SensorSample(0.6, 0.3, 4.0, 0.0, speed), 0.01)
+    frozen = learned(observer)
     before = abs(observer.lateral_velocity)
     assert before > 0.05
     for _ in range(200):
-        estimate = observer.step(SensorSample(2.0, 0.5, 3.0, 0.0, 2.0), 0.01)
+        speed = max(2.0, speed - 0.08)
+        estimate = observer.step(SensorSample(0.6, 0.3, 4.0, 0.0, speed), 0.01)
         assert not estimate.valid
-    assert (observer.front_cornering_stiffness, observer.rear_cornering_stiffness) == stiffness
+    assert learned(observer) == frozen
     assert abs(observer.lateral_velocity) < 0.05 * before
 
 
@@ -155,9 +168,8 @@ def test_boundary_layer_option_reduces_chattering() -> None:
     drive = section4_drive(CONFIG.vehicle, "slalom_and_turn")
 
     def run(boundary_layer: float) -> tuple[float, float]:
-        config = dataclasses.replace(
-            CONFIG, observer=dataclasses.replace(CONFIG.observer, boundary_layer=boundary_layer)
-        )
+        config = dataclasses.replace(CONFIG, observer=dataclasses.replace(
+            CONFIG.observer, boundary_layer=boundary_layer, saturating_tires=False))
         trace = run_estimator(SlidingModeObserver(config), drive)
         rear = trace.columns["rear_cornering_stiffness"] / CONFIG.vehicle.rear_cornering_stiffness
         error = trace.columns["lateral_velocity"] - drive.reference["lateral_velocity"]

@@ -1,5 +1,6 @@
 """The paper's Section 4 on the LTI bicycle model (Figs. 4.2-4.4), with quantitative bounds."""
 
+import dataclasses
 
 import numpy as np
 import pytest
@@ -53,7 +54,9 @@ def test_stiffness_estimates_converge_toward_the_true_values_in_the_slalom() -> 
     late = drive.time > drive.time[-1] - 2.0
     # sign() as in the paper, and the default sat() boundary layer (0.03 m/s)
     paper = run_estimator(SlidingModeObserver(section4_config(CONFIG, SMALL_LAMBDA)), drive)
-    default = run_estimator(SlidingModeObserver(CONFIG), drive)
+    paper_sat = dataclasses.replace(CONFIG, observer=dataclasses.replace(
+        CONFIG.observer, saturating_tires=False))  # the LTI model's tires never saturate
+    default = run_estimator(SlidingModeObserver(paper_sat), drive)
     for axle in ("front", "rear"):
         true = drive.extra[f"true_{axle}_cornering_stiffness"][0]
         sign = paper.columns[f"{axle}_cornering_stiffness"] / true - 1.0

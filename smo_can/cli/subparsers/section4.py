@@ -41,9 +41,11 @@ class Section4Result:
 
 
 def section4_config(config: VehicleConfig, bandwidth: float) -> VehicleConfig:
-    """``config`` as the paper's Section 4 runs it: the given bandwidth [1/s] and sign()."""
+    """``config`` as the paper's Section 4 runs it: the given bandwidth [1/s], sign() and the
+    paper's two free secant stiffnesses (the LTI model's tires never saturate)."""
     return dataclasses.replace(config, observer=dataclasses.replace(
-        config.observer, virtual_measurement_bandwidth=bandwidth, boundary_layer=0.0))
+        config.observer, virtual_measurement_bandwidth=bandwidth, boundary_layer=0.0,
+        saturating_tires=False))
 
 
 def run_section4(config: VehicleConfig, bandwidth: float, event: str) -> Section4Result:
