@@ -14,10 +14,12 @@ refused) within the physical ranges of :data:`COLUMN_RANGES`.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import math
 import os
+import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from smo_can.errors import DriveFormatError
+from smo_can.errors import DriveFormatError, OutputError
 from smo_can.estimate import SensorSample
 
 FloatArray = npt.NDArray[np.float64]
@@ -258,13 +260,21 @@ def write_drive_csv(drive: Drive, path: str | Path, *, include_extra: bool = Tru
         names += list(drive.extra)
     data = np.column_stack([drive.column(name) for name in names])
     path = Path(path)
-    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        with temporary.open("w", newline="", encoding="utf-8") as handle:
+        descriptor, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp",
+                                            dir=path.parent if str(path.parent) else ".")
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
+    temporary = Path(name)
+    try:
+        with open(descriptor, "w", newline="", encoding="utf-8") as handle:
             writer = csv.writer(handle)
             writer.writerow(names)
             for row in data.tolist():
                 writer.writerow([repr(value) for value in row])
         os.replace(temporary, path)  # atomic: a crash leaves the old file or the new one
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
     finally:
-        temporary.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):
+            temporary.unlink(missing_ok=True)

@@ -11,3 +11,7 @@ class ConfigError(SmoCanError, ValueError):
 
 class DriveFormatError(SmoCanError, ValueError):
     """A logged-drive CSV file does not follow the exchange format."""
+
+
+class OutputError(SmoCanError, OSError):
+    """An output file cannot be written (no permission, disk full, ...)."""

@@ -688,6 +688,10 @@ TOML_VALUE = st.recursive(
        TOML_VALUE)
 @example("can", None, 5)
 @example("messages", "SAS_Steering", 5)
+@example("can", "dbc", "a\x00b")
+@example("can", "dbc", "")
+@example("can", "stale_periods", 1e300)
+@example("can", "max_counter_skips", 2**40)
 def test_fuzz_can_config_documents(table: str, key: str | None, value: object) -> None:
     import tomllib
 
@@ -750,3 +754,18 @@ def test_fuzz_log_suffixes_of_random_bytes(tmp_path: Path) -> None:
 def test_frame_helper_keeps_the_id_format() -> None:
     assert frame(0xC5, bytes(8), 0.0, "can0", is_extended_id=True).is_extended_id
     assert cantools.database.load_file(str(ROOT / "dbc" / "smo_can.dbc"))
+
+
+def test_an_output_that_cannot_be_written_is_exit_3(tmp_path: Path, capsys,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    drive, _ = drive_files(tmp_path)
+
+    def full(*_: object) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", full)
+    assert main(["estimate", str(drive), "--csv", str(tmp_path / "est.csv")]) == 3
+    assert "est.csv: cannot write: No space left on device" in capsys.readouterr().err
+    with pytest.raises(OSError, match=r"d2\.csv: cannot write"):
+        write_drive_csv(smooth_drive(1.0), tmp_path / "d2.csv")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.log", "d.csv"]  # no temporaries

@@ -316,6 +316,11 @@ class InputDecoder:
             if now - self.updated[self._index[role]] > self._periods[self._index[role]]
         ]
 
+    def faulted_roles(self) -> list[str]:
+        """Roles whose latest frame had a not-usable sender status (they are also stale)."""
+        return [role for role, faulted in zip(self.roles, self.status_faulted, strict=True)
+                if faulted]
+
     def inputs_fresh(self, now: float) -> bool:
         """True when every input role is fresh (the hot path of the tick)."""
         updated = self.updated

@@ -209,15 +209,19 @@ def _mapping(role: str, table: object, database: Database, dbc: Path, section: s
     signal = _signal_name(message, table.get("signal"), where)
     unit = ROLE_UNITS[role]
     scale = _number(table, "scale", 1.0, where, f"{unit} per DBC unit")
-    if scale == 0.0:
-        raise ConfigError(f"{where}: scale must not be 0")
+    if not 1e-9 <= abs(scale) <= 1e9:
+        raise ConfigError(f"{where}: scale = {scale!r}: expected a factor of magnitude 1e-9 to "
+                          f"1e9 ({unit} per DBC unit; negative flips the sign)")
+    offset = _number(table, "offset", 0.0, where, unit)
+    if abs(offset) > 1e6:
+        raise ConfigError(f"{where}: offset = {offset!r}: expected -1e6 to 1e6 {unit}")
     reverse_signal = table.get("reverse_signal")
     if reverse_signal is not None:
         reverse_signal = _signal_name(message, reverse_signal, where)
         if "reverse_value" not in table:
             raise ConfigError(f"{where}: reverse_signal needs reverse_value")
     return SignalMapping(
-        role, message.name, signal, scale, _number(table, "offset", 0.0, where, unit),
+        role, message.name, signal, scale, offset,
         reverse_signal,
         _number(table, "reverse_value", 0.0, where, "raw value") if reverse_signal else None,
         _number(table, "forward_value", 1.0, where, "raw value") if reverse_signal else None,
@@ -383,10 +387,18 @@ def parse_can_config(document: Mapping[str, Any], source: str, base: Path) -> Ca
         )
     stale = _number(can_table, "stale_periods", 4.0, "[can]", "periods")
     skips = can_table.get("max_counter_skips", 2)
-    if stale < 1.0:
-        raise ConfigError(f"{source}: [can] stale_periods = {stale}: expected >= 1")
-    if isinstance(skips, bool) or not isinstance(skips, int) or skips < 0:
-        raise ConfigError(f"{source}: [can] max_counter_skips = {skips!r}: expected an integer >= 0")
+    if not 1.0 <= stale <= 100.0:
+        raise ConfigError(f"{source}: [can] stale_periods = {stale}: expected 1 to 100 periods")
+    if isinstance(skips, bool) or not isinstance(skips, int) or not 0 <= skips <= 14:
+        raise ConfigError(f"{source}: [can] max_counter_skips = {skips!r}: expected an integer "
+                          "0 to 14")
+    for name, settings in messages.items():
+        if settings.counter is None:
+            continue
+        modulo = 1 << database.get_message_by_name(name).get_signal_by_name(settings.counter).length
+        if skips + 2 > modulo:
+            raise ConfigError(f"{source}: [can] max_counter_skips = {skips}: the {modulo}-value "
+                              f"counter {name}.{settings.counter} allows at most {modulo - 2}")
     return CanConfig(source, dbc_path, output_dbc_path, database, output_database, inputs,
                      references, messages, output_messages, stale, skips)
 

@@ -111,7 +111,7 @@ def open_log_writer(path: str | Path) -> can.Listener:
     """A python-can writer for ``path`` (``.log`` is candump -L, ``.asc``, ``.blf`` ...)."""
     try:
         return can.Logger(str(path))
-    except (ValueError, ImportError, OSError) as exc:
+    except (ValueError, ImportError, OSError, TypeError) as exc:
         raise ConfigError(f"{path}: cannot write log: {exc}") from None
 
 

@@ -3,15 +3,17 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
+import tempfile
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
 from smo_can.can.config import CanConfig, load_can
 from smo_can.drive import TIME_LIMIT
-from smo_can.errors import ConfigError
+from smo_can.errors import ConfigError, OutputError
 from smo_can.evaluate import DriveScore
 from smo_can.vehicle import load_vehicle
 
@@ -134,12 +136,23 @@ def atomic_output(path: str | Path) -> Iterator[Path]:
     """A temporary path beside ``path`` (same name ending, so the same log format) that
     replaces ``path`` when the block succeeds and is removed when it fails."""
     path = Path(path)
-    temporary = path.with_name(f".{os.getpid()}.tmp.{path.name}")
+    try:
+        handle, name = tempfile.mkstemp(prefix=".", suffix=f".tmp.{path.name}",
+                                        dir=path.parent if str(path.parent) else ".")
+        os.close(handle)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
+    temporary = Path(name)
     try:
         yield temporary
         os.replace(temporary, path)
+    except OutputError:
+        raise
+    except OSError as exc:  # the work is done before the block: this is the writing
+        raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
     finally:
-        temporary.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):
+            temporary.unlink(missing_ok=True)
 
 
 __all__ = [
