@@ -769,3 +769,9 @@ def test_an_output_that_cannot_be_written_is_exit_3(tmp_path: Path, capsys,
     with pytest.raises(OSError, match=r"d2\.csv: cannot write"):
         write_drive_csv(smooth_drive(1.0), tmp_path / "d2.csv")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.log", "d.csv"]  # no temporaries
+
+
+def test_simulate_into_a_file_is_refused(tmp_path: Path, capsys) -> None:
+    (tmp_path / "f").write_text("")
+    assert main(["simulate", "lti_step_steer", "-d", str(tmp_path / "f")]) == 3
+    assert "-d names an existing file" in capsys.readouterr().err

@@ -6,24 +6,31 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from smo_can.cli.common import atomic_output
 from smo_can.drive import write_drive_csv
-from smo_can.errors import ConfigError
+from smo_can.errors import ConfigError, OutputError
 from smo_can.sim.maneuvers import MANEUVERS, make_drive, vehicle_config_for
 from smo_can.vehicle import vehicle_config_to_toml
 
 
 def write_maneuver(name: str, directory: Path, seed: int) -> tuple[Path, Path]:
     """Simulate ``name`` and write ``<name>.csv`` and ``<name>.toml`` into ``directory``."""
-    directory.mkdir(parents=True, exist_ok=True)
+    if directory.exists() and not directory.is_dir():
+        raise ConfigError(f"{directory}: -d names an existing file, expected a directory")
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{directory}: cannot create the directory: {exc.strerror}") from None
     drive = make_drive(name, seed)
     csv_path = directory / f"{name}.csv"
     toml_path = directory / f"{name}.toml"
     write_drive_csv(drive, csv_path)
-    toml_path.write_text(
-        f"# Vehicle of the simulated drive {name} (seed {seed})\n"
-        + vehicle_config_to_toml(vehicle_config_for(name)),
-        encoding="utf-8",
-    )
+    with atomic_output(toml_path) as temporary:
+        temporary.write_text(
+            f"# Vehicle of the simulated drive {name} (seed {seed})\n"
+            + vehicle_config_to_toml(vehicle_config_for(name)),
+            encoding="utf-8",
+        )
     return csv_path, toml_path
 
 
