@@ -1,0 +1,77 @@
+"""Input plausibility and the brush axle curve: pure functions, exact expectations."""
+
+import math
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from smo_can.estimate import SensorSample
+from smo_can.observer import brush_axle
+from smo_can.plausibility import InputPlausibility, PlausibilityLimits
+
+STEADY = SensorSample(0.3, 0.2, 4.0, 0.1, 20.0)
+
+
+def test_a_speed_spike_is_replaced_counted_and_flagged() -> None:
+    check = InputPlausibility()
+    assert check.check(STEADY, 0.01) is STEADY and not check.implausible
+    spiked = check.check(SensorSample(0.3, 0.2, 4.0, 0.1, 110.0), 0.01)
+    assert check.implausible
+    assert spiked.vehicle_speed == 20.0 and spiked.yaw_rate == 0.2
+    assert check.counts["vehicle_speed"] == 1
+    back = check.check(STEADY, 0.01)
+    assert not check.implausible and back is STEADY
+
+
+def test_plausible_changes_pass() -> None:
+    check = InputPlausibility()
+    check.check(STEADY, 0.01)
+    braking = SensorSample(0.35, 0.22, 4.5, -9.0, 19.9)  # 10 m/s^2, 5 deg/0.01 s of steering
+    assert check.check(braking, 0.01) is braking and not check.implausible
+
+
+def test_out_of_range_values_are_refused_even_first() -> None:
+    check = InputPlausibility()
+    out = check.check(SensorSample(0.0, 5.0, 0.0, 0.0, 20.0), 0.01)
+    assert check.implausible and out.yaw_rate == PlausibilityLimits().yaw_rate.maximum
+
+
+def test_a_lasting_new_value_is_accepted_after_the_reanchor_time() -> None:
+    check = InputPlausibility()
+    check.check(STEADY, 0.01)
+    jumped = SensorSample(0.3, 0.2, 4.0, 0.1, 30.0)
+    flags = []
+    for _ in range(40):
+        check.check(jumped, 0.01)
+        flags.append(check.implausible)
+    assert flags[0] and not flags[-1]
+    assert sum(flags) == pytest.approx(30, abs=1)  # 0.3 s of 10 ms samples
+
+
+@given(st.floats(-0.3, 0.3), st.floats(1e3, 2e5), st.floats(100.0, 2e4))
+def test_brush_secant_is_between_the_friction_limit_and_the_linear_stiffness(
+    slip: float, stiffness: float, capacity: float,
+) -> None:
+    secant, d_friction, d_stiffness = brush_axle(stiffness, capacity, slip)
+    assert 0.0 < secant <= stiffness * (1 + 1e-12)
+    assert abs(secant * slip) <= capacity * (1 + 1e-9)  # never beyond the friction force
+    assert d_friction * slip >= -1e-12 and d_stiffness * slip >= -1e-12  # signs of alpha
+
+
+def test_brush_curve_values() -> None:
+    c, capacity = 100000.0, 3000.0
+    assert brush_axle(c, capacity, 0.0)[0] == c
+    sliding = 3.0 * capacity / c  # full sliding slip
+    secant, d_friction, d_stiffness = brush_axle(c, capacity, 2.0 * sliding)
+    assert secant * 2.0 * sliding == pytest.approx(capacity)
+    assert (d_friction, d_stiffness) == (1.0, 0.0)
+    # dF/dmu by finite differences (per unit of Fz: capacity = mu Fz, Fz = 3000)
+    slip, h = 0.5 * sliding, 1e-6
+    force = lambda mu: brush_axle(c, mu * 3000.0, slip)[0] * slip  # noqa: E731
+    assert 3000.0 * brush_axle(c, capacity, slip)[1] == pytest.approx(
+        (force(1 + h) - force(1 - h)) / (2 * h), rel=1e-5)
+    stiff = lambda k: brush_axle(k, capacity, slip)[0] * slip  # noqa: E731
+    assert brush_axle(c, capacity, slip)[2] == pytest.approx(
+        (stiff(c + 1.0) - stiff(c - 1.0)) / 2.0, rel=1e-5)
+    assert math.isfinite(brush_axle(c, capacity, -slip)[0])
