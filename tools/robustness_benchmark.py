@@ -6,27 +6,34 @@ stiffness scaled, front/rear mismatched, mass and inertia off, and at 50 Hz inst
 100 Hz, with another noise seed, and with 4 deg/g of body roll seen by the
 accelerometer and with the accelerometer 0.5 m ahead of the CG (the vehicle TOML
 without and with its ``roll_gradient`` / ``accelerometer_x``), and with sensor gain
-errors (speed 2% high, a_y 3% low).
+errors (speed 2% high, a_y 3% low), and with single impossible input samples (spikes at
+the top of the DBC's ranges, valid frames otherwise) and a 0.5 s gap of lost frames, all
+at 5 s (``smo_can.sim.faults``). Each row is printed as soon as all its drives are scored.
 
 Usage: python tools/robustness_benchmark.py [--estimator smo] [--jobs 2]
+           [--drives a,b] [--variants "nominal,dropout 0.5 s"]
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import math
+from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 
+from smo_can.drive import Drive
 from smo_can.estimators import ESTIMATORS, make_estimator
 from smo_can.evaluate import run_estimator, score_trace
-from smo_can.sim import maneuvers
+from smo_can.sim import faults, maneuvers
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
 from smo_can.sim.simulate import simulate
 from smo_can.vehicle import GRAVITY
 
 DRIVES = ("slow_j_turn_snow", "wide_lane_change_low_mu", "continuous_lane_changes_snow",
-          "slalom_bank_high_mu", "brake_in_turn", "circle_to_limit", "suv_slow_j_turn_snow")
+          "slalom_bank_high_mu", "brake_in_turn", "circle_to_limit", "suv_slow_j_turn_snow",
+          "track_laps_dry", "suv_track_laps_dry", "slalom_bank_ramp_dry")
 VARIANTS: dict[str, dict[str, float]] = {
     "nominal": {},
     "stiffness x0.7": {"front_cornering_stiffness": 0.7, "rear_cornering_stiffness": 0.7},
@@ -41,7 +48,23 @@ VARIANTS: dict[str, dict[str, float]] = {
     "0.5 m ahead in TOML": {},
     "speed x1.02": {},
     "a_y gain x0.97": {},
+    "speed spike 110 m/s 30 ms": {},
+    "yaw-rate spike 2.6 rad/s 20 ms": {},
+    "a_y spike 29 m/s^2 20 ms": {},
+    "steering spike 13 rad 20 ms": {},
+    "dropout 0.5 s": {},
 }
+FAULT_TIME = 5.0
+"""Start of the spikes and the dropout [s]."""
+SPIKES = {
+    "speed spike 110 m/s 30 ms": ("vehicle_speed", 0.03, 110.0),
+    "yaw-rate spike 2.6 rad/s 20 ms": ("yaw_rate", 0.02, 2.6),
+    "a_y spike 29 m/s^2 20 ms": ("lateral_acceleration", 0.02, 29.0),
+    "steering spike 13 rad 20 ms": ("steering_wheel_angle", 0.02, 13.0),
+}
+"""Spike variants: (column, duration [s], value [SI]), each inside its DBC signal's range."""
+DROPOUTS = {"dropout 0.5 s": 0.5}
+"""Dropout variants: rows lost for this long [s]."""
 SENSOR_GAINS = {"speed x1.02": ("vehicle_speed", 1.02), "a_y gain x0.97": ("lateral_acceleration", 0.97)}
 """Gain-error variants: a 2% tire rolling radius error, a 3% accelerometer sensitivity error."""
 ROLL_GRADIENT = math.radians(4.0) / GRAVITY
@@ -53,6 +76,12 @@ MOUNTING = {"roll 4 deg/g": "roll_gradient", "roll 4 deg/g in TOML": "roll_gradi
 """Variants simulated with a mounting effect, by the vehicle key that describes it."""
 
 
+@functools.cache
+def _drive(name: str, seed: int) -> Drive:
+    """A library drive, simulated once per worker process (never mutated)."""
+    return make_drive(name, seed=seed)
+
+
 def score(job: tuple[str, str, str]) -> str:
     name, variant, estimator = job
     mounting = MOUNTING.get(variant)
@@ -62,12 +91,17 @@ def score(job: tuple[str, str, str]) -> str:
         drive = simulate(dataclasses.replace(scenario, vehicle=dataclasses.replace(
             scenario.vehicle, **{mounting: value})))
     else:
-        drive = make_drive(name, seed=2 if variant == "noise seed 2" else 1)
+        drive = _drive(name, 2 if variant == "noise seed 2" else 1)
     if variant == "50 Hz rows":
         drive = drive.rows(slice(None, None, 2))
     if variant in SENSOR_GAINS:
         column, gain = SENSOR_GAINS[variant]
-        setattr(drive, column, gain * getattr(drive, column))
+        drive = dataclasses.replace(drive, **{column: gain * getattr(drive, column)})
+    if variant in SPIKES:
+        column, duration, spike = SPIKES[variant]
+        drive = faults.with_spike(drive, column, FAULT_TIME, duration, spike)
+    if variant in DROPOUTS:
+        drive = faults.with_dropout(drive, FAULT_TIME, DROPOUTS[variant])
     config = vehicle_config_for(name)
     factors = VARIANTS[variant]
     vehicle = dataclasses.replace(
@@ -79,21 +113,38 @@ def score(job: tuple[str, str, str]) -> str:
     return f"{s.rear_slip_rms_deg:.2f}/{s.rear_slip_peak_deg:.2f}"
 
 
+def _pick(given: str | None, known: Sequence[str], what: str) -> list[str]:
+    if given is None:
+        return list(known)
+    picked = [item.strip() for item in given.split(",") if item.strip()]
+    unknown = [item for item in picked if item not in known]
+    if unknown:
+        raise SystemExit(f"unknown {what}: {', '.join(unknown)}; expected: {', '.join(known)}")
+    return picked
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--estimator", default="smo", choices=list(ESTIMATORS))
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--drives", help="comma-separated subset of the drives")
+    parser.add_argument("--variants", help="comma-separated subset of the variants")
     args = parser.parse_args()
-    jobs = [(name, variant, args.estimator) for variant in VARIANTS for name in DRIVES]
+    drives = _pick(args.drives, DRIVES, "drive(s)")
+    variants = _pick(args.variants, list(VARIANTS), "variant(s)")
+    jobs = [(name, variant, args.estimator) for variant in variants for name in drives]
+    width = max(len(v) for v in variants)
+    columns = [max(len(name), 11) + 2 for name in drives]  # whole names (RMS/peak is 11 wide)
+    print(f"{args.estimator} rear slip RMS/peak [deg]", flush=True)
+    print(" " * width + "".join(f"{name:>{w}}" for name, w in zip(drives, columns, strict=True)),
+          flush=True)
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        results = list(pool.map(score, jobs))
-    width = max(len(v) for v in VARIANTS)
-    print(f"{args.estimator} rear slip RMS/peak [deg]")
-    print(" " * width + "".join(f"{name[:16]:>18}" for name in DRIVES))
-    for i, variant in enumerate(VARIANTS):
-        row = results[i * len(DRIVES):(i + 1) * len(DRIVES)]
-        print(f"{variant:<{width}}" + "".join(f"{cell:>18}" for cell in row))
+        results = pool.map(score, jobs)  # in order, each as soon as it is done
+        for variant in variants:
+            row = [next(results) for _ in drives]
+            print(f"{variant:<{width}}" + "".join(
+                f"{cell:>{w}}" for cell, w in zip(row, columns, strict=True)), flush=True)
 
 
 if __name__ == "__main__":

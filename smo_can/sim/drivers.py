@@ -6,6 +6,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from smo_can.sim.track import Track
 from smo_can.sim.vehicle_model import SimVehicleParameters, VehicleState
 from smo_can.vehicle import GRAVITY
 
@@ -187,3 +188,73 @@ class DriftDriver(Driver):
         # The powertrain follows the pedal with a lag (no chatter at the command rate).
         self._drive += dt / (self.powertrain_lag + dt) * (max(0.0, demand) - self._drive)
         return Command(swa, self._drive, 0.0)
+
+
+class TrackDriver(Driver):
+    """Laps a closed :class:`~smo_can.sim.track.Track` at its speed profile.
+
+    Steering: the track's curvature ``curvature_preview`` [s] ahead as feed-forward,
+    plus a correction that brings the car's lateral and course errors to the centre
+    line as a damped second-order system (``path_frequency`` [rad/s], ``path_damping``),
+    turned into a yaw rate target held by PI action on the steering: so that the car
+    holds the line near the friction limit, where a kinematic feed-forward understeers.
+    Pedals: PI on the speed profile ``speed_preview`` [s] ahead with its acceleration
+    as feed-forward (brakes before corners, accelerates out of them).
+    """
+
+    def __init__(
+        self,
+        vehicle: SimVehicleParameters,
+        track: Track,
+        *,
+        curvature_preview: float = 0.2,
+        path_frequency: float = 1.0,
+        path_damping: float = 0.9,
+        speed_preview: float = 0.3,
+        yaw_rate_gain: float = 0.4,
+        yaw_rate_integral_gain: float = 1.0,
+        max_drive_acceleration: float = 4.5,
+    ) -> None:
+        super().__init__(vehicle, lambda t: 0.0, max_drive_acceleration=max_drive_acceleration)
+        self.track = track
+        self.curvature_preview = curvature_preview
+        self.path_frequency = path_frequency
+        self.path_damping = path_damping
+        self.speed_preview = speed_preview
+        self.yaw_rate_gain = yaw_rate_gain
+        """[rad road wheel per rad/s]"""
+        self.yaw_rate_integral_gain = yaw_rate_integral_gain
+        """[rad road wheel per rad]"""
+        self.station = 0.0
+        """Where the car is along the track [m, counting on over laps]."""
+        self._steer = 0.0
+
+    def command(self, t: float, s: VehicleState, dt: float) -> Command:
+        p = self.vehicle
+        track = self.track
+        self.station = track.locate(s.x, s.y, self.station)
+        u = max(s.u, 1.0)
+        error = track.lateral_error(s.x, s.y, self.station)
+        course_error = track.heading_at(self.station) - (s.heading + math.atan2(s.v, u))
+        course_error = math.remainder(course_error, 2.0 * math.pi)
+        w, z = self.path_frequency, self.path_damping
+        correction = w * w * error + 2.0 * z * w * u * course_error  # [m/s^2] toward the line
+        kappa = track.curvature_at(self.station + self.curvature_preview * u)
+        kappa_command = kappa + correction / (u * u)
+        yaw_error = u * kappa_command - s.r
+        limit = math.radians(600.0) / p.steering_ratio
+        self._steer = max(-0.5 * limit, min(
+            0.5 * limit, self._steer + dt * self.yaw_rate_integral_gain * yaw_error))
+        delta = p.wheelbase * kappa_command + self._steer + self.yaw_rate_gain * yaw_error
+        delta = max(-limit, min(limit, delta))
+        # pedals: the speed profile a little ahead, its acceleration as feed-forward
+        target, feedforward = track.speed_at(self.station + self.speed_preview * u)
+        speed_error = target - s.u
+        self._integral = max(-2.0, min(2.0, self._integral + 0.3 * speed_error * dt))
+        acceleration = feedforward + self.speed_gain * speed_error + self._integral
+        resistance = p.drag_coefficient * s.u * abs(s.u) + p.rolling_resistance * p.mass * GRAVITY
+        force = p.mass * acceleration + resistance
+        swa = delta * p.steering_ratio
+        if force >= 0.0:
+            return Command(swa, min(force, p.mass * self.max_drive_acceleration), 0.0)
+        return Command(swa, 0.0, -force)

@@ -6,18 +6,20 @@ quasi-steady conditions, as a logged test drive does.
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Callable
-from dataclasses import dataclass, replace
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, fields, replace
 
 from smo_can.drive import Drive
 from smo_can.sim import lti
-from smo_can.sim.drivers import DriftDriver, OpenLoopDriver, PathDriver
-from smo_can.sim.sensors import SensorParameters
+from smo_can.sim.drivers import DriftDriver, OpenLoopDriver, PathDriver, TrackDriver
+from smo_can.sim.sensors import VIBRATING, SensorParameters
 from smo_can.sim.simulate import Scenario, simulate
 from smo_can.sim.tire import TireParameters
+from smo_can.sim.track import Corner, Straight, Track
 from smo_can.sim.vehicle_model import SimVehicleParameters
-from smo_can.vehicle import VehicleConfig
+from smo_can.vehicle import VehicleConfig, VehicleParameters
 
 DEG = math.pi / 180.0
 
@@ -35,6 +37,12 @@ def smooth_step(x: float) -> float:
     """0 for x <= 0, 1 for x >= 1, C1-smooth between."""
     x = min(1.0, max(0.0, x))
     return x * x * (3.0 - 2.0 * x)
+
+
+def smoother_step(x: float) -> float:
+    """0 for x <= 0, 1 for x >= 1, C2-smooth between."""
+    x = min(1.0, max(0.0, x))
+    return x * x * x * (x * (6.0 * x - 15.0) + 10.0)
 
 
 def constant(value: float) -> Callable[[float], float]:
@@ -84,12 +92,23 @@ class Maneuver:
 
     name: str
     group: str
-    """"section4", "section5" or "beyond"."""
+    """"section4", "section5", "beyond", "other_vehicle" or "dry_track"."""
     description: str
     make: Callable[[int], Drive]
     """Seed -> drive."""
     vehicle: SimVehicleParameters
     """The simulated car; its ``nominal_bicycle()`` is the drive's vehicle TOML."""
+    toml_errors: Mapping[str, float] = field(default_factory=dict)
+    """How the vehicle TOML an engineer wrote for this car is off: factors on fields of
+    :class:`~smo_can.vehicle.VehicleParameters` (e.g. ``{"yaw_inertia": 1.15}``: the TOML's
+    yaw inertia 15% above the simulated car's). Empty: the TOML is the car's nominal bicycle."""
+
+    def __post_init__(self) -> None:
+        known = {f.name for f in fields(VehicleParameters)}
+        unknown = sorted(set(self.toml_errors) - known)
+        if unknown:
+            raise ValueError(f"maneuver {self.name}: toml_errors names no vehicle field: "
+                             f"{', '.join(unknown)}")
 
 
 def step_steer(seed: int) -> Scenario:
@@ -192,6 +211,47 @@ def slalom_bank_high_mu(seed: int) -> Scenario:
     )
 
 
+def sine_path(
+    start: float, wavelength: float, amplitude: float, cycles: int, preview: float = 0.0
+) -> tuple[Callable[[float, float], float], Callable[[float, float], float]]:
+    """Slalom path along X: ``cycles`` sine periods of ``wavelength`` [m] and ``amplitude``
+    [m] from X = ``start`` [m], faded in and out over a period: (lateral error,
+    curvature ``preview`` [m] ahead)."""
+    k = 2.0 * math.pi / wavelength
+    end = start + cycles * wavelength
+
+    def target(x: float) -> float:
+        if x <= start or x >= end:
+            return 0.0
+        fade = smoother_step((x - start) / wavelength) * smoother_step((end - x) / wavelength)
+        return amplitude * fade * math.sin(k * (x - start))
+
+    def curvature(x: float, y: float) -> float:
+        h = 0.5
+        xp = x + preview
+        slope = (target(xp + h) - target(xp - h)) / (2.0 * h)
+        second = (target(xp + h) - 2.0 * target(xp) + target(xp - h)) / (h * h)
+        return second / math.pow(1.0 + slope * slope, 1.5)
+
+    return (lambda x, y: target(x) - y), curvature
+
+
+def slalom_bank_ramp_dry(seed: int) -> Scenario:
+    """Closed-loop slalom on dry asphalt (mu 1.0) at 20 m/s, 0.5 Hz, up to 0.75 g, while the
+    road bank ramps 0 -> 6 -> 0 deg during it (no quasi-steady driving on the bank)."""
+    error, curvature = sine_path(60.0, 40.0, 1.0, 7, preview=3.0)
+
+    def bank(t: float) -> float:
+        return 6.0 * DEG * (smooth_step((t - 5.0) / 4.0) - smooth_step((t - 11.0) / 4.0))
+
+    return Scenario(
+        "slalom_bank_ramp_dry", 20.0,
+        lambda p: PathDriver(p, constant(20.0), error, curvature, preview_time=0.3),
+        20.0, mu=constant(1.0), bank=bank, seed=seed,
+        description="slalom while the bank ramps 0 -> 6 -> 0 deg",
+    )
+
+
 def bank_straight(seed: int) -> Scenario:
     """Straight driving at 22 m/s over a bank changing 0 -> 7 deg -> 0 (driver holds the lane)."""
 
@@ -285,6 +345,38 @@ SUV = SimVehicleParameters(
 """A second, different car: heavier, taller, longer, other tires and steering."""
 
 
+SUV_TRACK = replace(
+    SUV, roll_stiffness_front_share=0.5,
+    front_tire=replace(SUV.front_tire, grip=1.6), rear_tire=replace(SUV.rear_tire, grip=1.6),
+)
+"""The SUV prepared for a track day: performance tires (same linear-range stiffness, so
+the same vehicle TOML) and a rear anti-roll bar that balances its load transfer."""
+
+
+@functools.cache
+def suv_track() -> Track:
+    """A 3.2 km circuit for the SUV: four corners of 70-160 m radius (three left, one
+    right) held 5-10 s at 0.82 g, straights up to 50 m/s; 86 s a lap."""
+    return Track(
+        [Straight(470.0), Corner(160 * DEG, 70.0), Straight(200.0), Corner(-100 * DEG, 160.0),
+         Straight(200.0), Corner(170 * DEG, 120.0), Straight(670.0), Corner(130 * DEG, 90.0),
+         Straight(200.0)],
+        closing=(0, 6), corner_acceleration=0.82 * 9.81, top_speed=50.0,
+    )
+
+
+def suv_track_laps_dry(seed: int) -> Scenario:
+    """110 s of lapping a dry 3.2 km track (mu 1.0) with the SUV on performance tires:
+    corners of 70-160 m radius both ways held 5-10 s at 0.82 g, 23-50 m/s, secant
+    cornering stiffness 0.65-0.67 of nominal, vibrating sensors, TOML yaw inertia x1.15."""
+    track = suv_track()
+    return Scenario(
+        "suv_track_laps_dry", 110.0, lambda p: TrackDriver(p, track), track.speed_at(0.0)[0],
+        sensors=VIBRATING, seed=seed, vehicle=SUV_TRACK,
+        description="the SUV lapping near the dry limit (secant stiffness ~0.7 nominal)",
+    )
+
+
 def suv_slow_j_turn_snow(seed: int) -> Scenario:
     """The slow J-turn on snow with the SUV."""
     return replace(slow_j_turn_snow(seed), name="suv_slow_j_turn_snow", vehicle=SUV)
@@ -305,6 +397,49 @@ def suv_continuous_lane_changes_snow(seed: int) -> Scenario:
         continuous_lane_changes_snow(seed), name="suv_continuous_lane_changes_snow", vehicle=SUV
     )
 
+
+@functools.cache
+def dry_track() -> Track:
+    """A 4.7 km circuit: long straights up to 60 m/s, six corners of 60-250 m radius (four
+    left, two right) held 5-10 s at 0.86 g, braking at 6 m/s^2 before each; 115 s a lap."""
+    return Track(
+        [Straight(300.0), Corner(130 * DEG, 100.0), Straight(300.0), Corner(-80 * DEG, 250.0),
+         Straight(200.0), Corner(180 * DEG, 60.0), Straight(700.0), Corner(-100 * DEG, 130.0),
+         Straight(250.0), Corner(140 * DEG, 180.0), Straight(400.0), Corner(90 * DEG, 150.0),
+         Straight(300.0)],
+        closing=(0, 6), corner_acceleration=TRACK_CORNER_ACCELERATION,
+    )
+
+
+PERFORMANCE_TIRE = TireParameters(grip=1.35)
+"""The sedan's tire with the grip of a performance tire on a dry track: the same
+linear-range stiffness (so the same vehicle TOML), a limit near 1.15 g (the measured
+track drive reached 13 m/s^2)."""
+TRACK_CAR = SimVehicleParameters(cg_height=0.50, front_tire=PERFORMANCE_TIRE,
+                                 rear_tire=PERFORMANCE_TIRE)
+"""The sedan as a track car: lower, on performance tires."""
+TRACK_CORNER_ACCELERATION = 0.86 * 9.81
+"""Lateral acceleration of the dry track's corners [m/s^2]."""
+TRACK_TOML_ERRORS = {"yaw_inertia": 1.15}
+"""The lapping drives' vehicle TOML: yaw inertia 15% above the car's (as measured data had)."""
+
+
+def track_laps_dry(seed: int) -> Scenario:
+    """Three minutes of lapping a dry 4.7 km track (mu 1.0) on performance tires: corners of
+    60-250 m radius both ways held 5-10 s at 0.86 g, 22-60 m/s, secant cornering stiffness
+    0.70-0.74 of nominal, vibrating sensors, TOML yaw inertia x1.15."""
+    track = dry_track()
+    return Scenario(
+        "track_laps_dry", 180.0, lambda p: TrackDriver(p, track), track.speed_at(0.0)[0],
+        sensors=VIBRATING, seed=seed, vehicle=TRACK_CAR,
+        description="continuous lapping near the dry limit (secant stiffness ~0.7 nominal)",
+    )
+
+
+TOML_ERRORS: dict[str, Mapping[str, float]] = {
+    "track_laps_dry": TRACK_TOML_ERRORS, "suv_track_laps_dry": TRACK_TOML_ERRORS,
+}
+"""Maneuvers whose vehicle TOML is off (see :attr:`Maneuver.toml_errors`)."""
 
 MANEUVERS: dict[str, Maneuver] = {}
 """The library, by name."""
@@ -332,14 +467,16 @@ for _group, _scenarios in (
     ("section5", (slow_j_turn_snow, wide_lane_change_low_mu, continuous_lane_changes_snow,
                   slalom_bank_high_mu)),
     ("beyond", (bank_straight, brake_in_turn, standstill_drive_off_stop, low_speed_maneuvering,
-                circle_to_limit, sensor_offset, lane_change_ice)),
+                circle_to_limit, sensor_offset, lane_change_ice, slalom_bank_ramp_dry)),
     ("other_vehicle", (suv_slow_j_turn_snow, suv_slalom_bank_high_mu,
                        suv_continuous_lane_changes_snow)),
+    ("dry_track", (track_laps_dry, suv_track_laps_dry)),
 ):
     for _scenario in _scenarios:
         MANEUVERS[_scenario.__name__] = Maneuver(
             _scenario.__name__, _group, " ".join((_scenario.__doc__ or "").split()),
             (lambda f: lambda seed: simulate(f(seed)))(_scenario), _scenario(1).vehicle,
+            TOML_ERRORS.get(_scenario.__name__, {}),
         )
 
 
@@ -353,5 +490,10 @@ def make_drive(name: str, seed: int = 1) -> Drive:
 
 
 def vehicle_config_for(name: str) -> VehicleConfig:
-    """The vehicle TOML an engineer would write for the maneuver's car (default tuning)."""
-    return VehicleConfig(MANEUVERS[name].vehicle.nominal_bicycle(), name=name)
+    """The vehicle TOML an engineer would write for the maneuver's car (default tuning),
+    with the maneuver's ``toml_errors`` in it."""
+    maneuver = MANEUVERS[name]
+    vehicle = maneuver.vehicle.nominal_bicycle()
+    vehicle = replace(vehicle, **{key: getattr(vehicle, key) * factor
+                                  for key, factor in maneuver.toml_errors.items()})
+    return VehicleConfig(vehicle, name=name)

@@ -10,7 +10,7 @@ import numpy as np
 
 from smo_can.drive import Drive
 from smo_can.sim.drivers import Driver
-from smo_can.sim.sensors import SensorParameters
+from smo_can.sim.sensors import SensorParameters, vibration
 from smo_can.sim.vehicle_model import Outputs, SimVehicleParameters, VehicleModel, VehicleState
 from smo_can.vehicle import GRAVITY
 
@@ -126,12 +126,17 @@ def _sample_sensors(
     )
     speed = rec["wheel_speed"] + sp.speed_noise * rng.standard_normal(n)
     speed = np.where(np.abs(rec["wheel_speed"]) < 0.05, 0.0, speed)  # wheel sensors see nothing
+    jitter = rng.uniform(-sp.timestamp_jitter, sp.timestamp_jitter, n)
+    # drawn last and only when asked for: the quiet drives' noise stays what it was
+    if sp.lateral_acceleration_vibration > 0.0:
+        ay += vibration(rec["u"], ROW_PERIOD, sp.lateral_acceleration_vibration, rng)
+    if sp.yaw_rate_vibration > 0.0:
+        yaw += vibration(rec["u"], ROW_PERIOD, sp.yaw_rate_vibration, rng)
     swa = _hold(swa, time, sp.steering_period, 0.0)
     yaw = _hold(yaw, time, sp.inertial_period, 0.0)
     ay = _hold(ay, time, sp.inertial_period, 0.0)
     ax = _hold(ax, time, sp.inertial_period, 0.0)
     speed = _hold(speed, time, sp.speed_period, 0.0)
-    jitter = rng.uniform(-sp.timestamp_jitter, sp.timestamp_jitter, n)
     stamped = time + jitter
     stamped[0] = 0.0
     u = rec["u"]

@@ -26,6 +26,10 @@ class TireParameters:
     """Lateral relaxation length [m]."""
     low_mu_stiffness_factor: float = 0.35
     """Fraction of cornering stiffness lost going from mu = 1 to mu = 0 [-]."""
+    grip: float = 1.0
+    """The tire's friction on a road of friction mu, relative to mu [-]: 1 for a road
+    tire, about 1.1-1.2 for a performance tire on dry asphalt (the same linear-range
+    stiffness, a higher limit)."""
 
     def cornering_stiffness(self, load: float, mu: float) -> float:
         """Linear-range cornering stiffness [N/rad] at a load [N] on a road of friction mu."""
@@ -35,7 +39,7 @@ class TireParameters:
     def peak_force(self, load: float, mu: float) -> float:
         """Friction limit mu_eff * Fz [N] with load sensitivity."""
         sensitivity = 1.0 - self.load_sensitivity * (load / self.nominal_load - 1.0)
-        return mu * load * max(0.5, sensitivity)
+        return self.grip * mu * load * max(0.5, sensitivity)
 
     def lateral_force(
         self, slip_angle: float, load: float, mu: float, longitudinal_force: float
