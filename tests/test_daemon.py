@@ -183,6 +183,12 @@ def test_faults_in_a_live_loop(vehicle_file: str) -> None:
             is_extended_id=False))
     messages.append(can.Message(timestamp=5.5, arbitration_id=0x04, is_error_frame=True,
                                 data=bytes([0, 0x20, 0, 0, 0, 0, 0, 0])))  # error-passive
+    # 29-bit look-alikes of the steering frame (ID 0x000000C5, 90 deg, valid E2E) at 5.6 s
+    lookalikes = [can.Message(timestamp=m.timestamp + 0.001, arbitration_id=0xC5, data=m.data,
+                              is_extended_id=True)
+                  for m in messages_of(_steering_90_deg(d), references=False)
+                  if m.arbitration_id == 0xC5 and 5.6 <= m.timestamp < 5.8]
+    messages.extend(lookalikes)
     messages.sort(key=lambda m: m.timestamp)
     run = run_stepped(messages, settings(vehicle_file))
     assert run.exit_code == 0
@@ -200,10 +206,19 @@ def test_faults_in_a_live_loop(vehicle_file: str) -> None:
     # the garbage was ignored by the decoder (no kernel filters on the virtual bus)
     assert valid[(t > 5.0) & (t < 5.9)].all()
     assert run.daemon.processor.decoder.counters.ignored >= 400
+    assert run.daemon.processor.decoder.counters.lookalikes == len(lookalikes) == 20
+    steering = run.drive.steering_wheel_angle[(t > 5.6) & (t < 5.8)]
+    assert np.abs(steering).max() < math.radians(45)  # the look-alikes never took over
     assert run.daemon.overruns == 0
     assert run.daemon.bus.counters.error_frames == {"error-passive": 1}
     assert run.daemon.bus.state == "error-passive"
     assert run.daemon.bus.counters.frames_in == len(messages)
+
+
+def _steering_90_deg(d: Drive) -> Drive:
+    out = d.rows(np.ones(len(d), dtype=bool))
+    out.steering_wheel_angle = np.full(len(d), math.radians(90.0))
+    return out
 
 
 class SlowBus(WrappedBus):

@@ -8,8 +8,14 @@
    the pessimistic in-process case).
 3. Latency from the last input frame before an output frame to that output frame [ms].
 4. RSS after start and after 1,000,000 ticks (the in-memory bus, no sleeping).
+5. SIGHUP with a 10,000-message DBC, 100 Hz on the virtual bus: how long the parse takes
+   (what a reload inside the tick would stop the frames for), how long the background
+   reload took, the longest gap between SMO_Estimate frames and the overruns meanwhile.
 
-Usage: python tools/bench_daemon.py [--million-ticks 1000000] [--skip-rss]
+The tests (tests/test_daemon.py) check the loop's behaviour on a fake clock; the figures
+of the real clock are here.
+
+Usage: python tools/bench_daemon.py [--million-ticks 1000000] [--skip-rss] [--skip-reload]
 """
 
 from __future__ import annotations
@@ -18,16 +24,18 @@ import argparse
 import statistics
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import can
 import numpy as np
 
-from smo_can.can.config import load_default_can_config
+from smo_can.can.config import default_can_config_path, load_can, load_default_can_config
 from smo_can.can.drive_log import frames_from_drive
 from smo_can.daemon.events import EventLog
 from smo_can.daemon.harness import run_virtual, virtual_channel
 from smo_can.daemon.loop import Daemon, DaemonSettings
+from smo_can.daemon.notify import SystemdNotifier
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
 from smo_can.vehicle import vehicle_config_to_toml
 
@@ -81,11 +89,72 @@ def percentiles(values: np.ndarray) -> str:
     return f"p50 {np.percentile(values, 50):8.1f}  p99 {np.percentile(values, 99):8.1f}"
 
 
+class _ReadyTimes(SystemdNotifier):
+    """No socket; remembers when READY=1 was sent (after start-up and after each reload)."""
+
+    def __init__(self) -> None:
+        super().__init__({})
+        self.ready_at: list[float] = []
+
+    def ready(self, status: str) -> bool:
+        self.ready_at.append(time.monotonic())
+        return False
+
+
+def _big_dbc(directory: Path, messages: int) -> tuple[Path, Path]:
+    """(the bundled DBC with ``messages`` extra 29-bit messages, a CAN config using it)."""
+    bundled = default_can_config_path()
+    text = (bundled.parent / "smo_can.dbc").read_text()
+    extra = "".join(f"BO_ {0x80000000 + 0x100000 + k} FILLER_{k}: 8 Vector__XXX\n"
+                    f" SG_ Filler{k} : 0|16@1+ (0.1,0) [0|6553.5] \"\" Vector__XXX\n\n"
+                    for k in range(messages))
+    cut = text.index("\nCM_")
+    dbc = directory / "big.dbc"
+    dbc.write_text(text[:cut] + "\n" + extra + text[cut:])
+    config = directory / "big.toml"
+    config.write_text(bundled.read_text().replace('dbc = "smo_can.dbc"',
+                                                  f'dbc = "{dbc.as_posix()}"'))
+    return dbc, config
+
+
+def bench_reload(vehicle: Path, messages: list[can.Message], directory: Path) -> None:
+    """5. A SIGHUP reload of a 10,000-message DBC while the loop runs."""
+    _, big = _big_dbc(directory, 10_000)
+    start = time.perf_counter()
+    load_can(big)
+    parse = time.perf_counter() - start
+    config = directory / "can.toml"  # the bundled mapping first, the big DBC at the reload
+    config.write_text(big.read_text().replace(str(directory / "big.dbc"),
+                                              str(default_can_config_path().parent
+                                                  / "smo_can.dbc")))
+    requested: list[float] = []
+
+    def hup(daemon: Daemon) -> None:
+        config.write_text(big.read_text())
+        requested.append(time.monotonic())
+        daemon.reload_requested = True  # what the SIGHUP handler does
+
+    actions: list[tuple[float, Callable[[Daemon], None]]] = [(2.0, hup)]
+    notifier = _ReadyTimes()
+    settings = DaemonSettings(config=str(config), vehicle=str(vehicle), interface="virtual",
+                              channel=virtual_channel(), health_interval=1e9)
+    run = run_virtual(messages, settings, notifier=notifier, actions=actions,
+                      install_signals=False)
+    times = np.array([m.timestamp for m in run.captured if m.arbitration_id == 0x300])
+    reloaded = notifier.ready_at[-1] - requested[0] if len(notifier.ready_at) > 1 else float("nan")
+    print(f"SIGHUP, 10,000-message DBC: parse {parse:.2f} s (a reload in the tick stops the "
+          f"frames that long); in the background: reloaded after {reloaded:.2f} s "
+          f"({run.daemon.reloads} reload, {run.daemon.reload_failures} refused), longest gap "
+          f"between SMO_Estimate frames {np.diff(times).max() * 1e3:.1f} ms, overruns "
+          f"{run.daemon.overruns}/{run.daemon.ticks}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--million-ticks", type=int, default=1_000_000)
     parser.add_argument("--skip-rss", action="store_true")
+    parser.add_argument("--skip-reload", action="store_true")
     args = parser.parse_args()
     config = load_default_can_config()
     drive = make_drive(MANEUVER)
@@ -133,6 +202,10 @@ def main() -> None:
                   f"tick cost [us] {percentiles(costs)}; overruns {run.daemon.overruns}/"
                   f"{run.daemon.ticks}; input->output latency [ms] "
                   f"{percentiles(np.array(latency))}")
+
+        # 5. a reload of a big DBC while running
+        if not args.skip_reload:
+            bench_reload(vehicle, messages, Path(directory))
 
         # 4. memory after start and after a million ticks
         if not args.skip_rss:

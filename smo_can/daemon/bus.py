@@ -150,8 +150,13 @@ class BusManager:
         self.close()
         self._retry_at = self._clock() + self._retry_delay
 
-    def drain(self, receive: Callable[[int, bytes | bytearray, bool, bool], object]) -> int:
-        """Read every pending frame without blocking; returns how many were read."""
+    def drain(self, receive: Callable[[int, bytes | bytearray, bool, bool, bool], object]) -> int:
+        """Read every pending frame without blocking; returns how many were read.
+
+        ``receive(arbitration_id, data, is_error_frame, is_remote_frame, is_extended_id)``
+        per frame: a frame's identity is its ID *and* format (a 29-bit frame with an
+        input's number is not that input; SocketCAN's kernel filters drop it already).
+        """
         bus = self.bus
         if bus is None:
             return 0
@@ -173,7 +178,7 @@ class BusManager:
                     self.events.warning("error_frame", channel=self.channel, kind=kind,
                                         id=f"{message.arbitration_id:#x}")
                 receive(message.arbitration_id, message.data, message.is_error_frame,
-                        message.is_remote_frame)
+                        message.is_remote_frame, message.is_extended_id)
             else:
                 counters.drain_limited += 1
                 self.events.warning("drain_limited", channel=self.channel,

@@ -16,6 +16,7 @@ tests run the loop on a fake clock (:func:`smo_can.daemon.harness.run_stepped`).
 
 from __future__ import annotations
 
+import gc
 import math
 import signal
 import sys
@@ -46,7 +47,10 @@ __all__ = ["EXIT_BUS", "EXIT_CONFIG", "EXIT_OK", "Daemon", "DaemonSettings", "lo
 
 RELOAD_SWITCH_INTERVAL = 0.0005
 """GIL switch interval [s] while a reload worker runs (default 5 ms): the loop thread waits
-at most this long for the GIL after each socket call or sleep, not 5 ms."""
+at most this long for the GIL after each socket call or sleep, not 5 ms. The cyclic garbage
+collector is off meanwhile (its full passes over a growing 10,000-message DBC held the GIL
+for up to 0.1 s), and what the parse left is frozen out of its scans afterwards (cantools'
+objects are freed by reference counting: no growth over reloads)."""
 
 _T = TypeVar("_T")
 
@@ -193,6 +197,7 @@ class Daemon:
         self._ready = False
         self._worker: _ReloadWorker | None = None
         self._switch_interval = sys.getswitchinterval()
+        self._gc_enabled = gc.isenabled()
 
     # configuration -----------------------------------------------------------------------
     def _prepare(self) -> _Configuration:
@@ -278,7 +283,7 @@ class Daemon:
         worker = self._worker
         if worker is not None and worker.done:
             self._worker = None
-            sys.setswitchinterval(self._switch_interval)
+            self._end_reload(freeze=True)
             if worker.configuration is not None:
                 self._swap(worker.configuration)
             else:
@@ -287,9 +292,21 @@ class Daemon:
         if worker is None and self.reload_requested:
             self.reload_requested = False  # a SIGHUP during the load starts another one after it
             self.notifier.reloading()
-            self._switch_interval = sys.getswitchinterval()
-            sys.setswitchinterval(min(self._switch_interval, RELOAD_SWITCH_INTERVAL))
+            self._begin_reload()
             self._worker = _ReloadWorker(self._prepare)
+
+    def _begin_reload(self) -> None:
+        self._switch_interval = sys.getswitchinterval()
+        sys.setswitchinterval(min(self._switch_interval, RELOAD_SWITCH_INTERVAL))
+        self._gc_enabled = gc.isenabled()
+        gc.disable()
+
+    def _end_reload(self, *, freeze: bool) -> None:
+        sys.setswitchinterval(self._switch_interval)
+        if freeze:
+            gc.freeze()  # O(1): the parse's objects are not scanned by the next collections
+        if self._gc_enabled:
+            gc.enable()
 
     # signals -----------------------------------------------------------------------------
     def install_signal_handlers(self) -> None:
@@ -327,10 +344,11 @@ class Daemon:
 
     # the loop ----------------------------------------------------------------------------
     def _receive(
-        self, arbitration_id: int, data: bytes | bytearray, is_error: bool, is_remote: bool
+        self, arbitration_id: int, data: bytes | bytearray, is_error: bool, is_remote: bool,
+        is_extended: bool,
     ) -> None:
         self.processor.receive(arbitration_id, data, self._now, is_error_frame=is_error,
-                               is_remote_frame=is_remote)
+                               is_remote_frame=is_remote, is_extended_id=is_extended)
 
     def _messages(self, frames: list[tuple[int, bytes]], now: float) -> list[can.Message]:
         """python-can messages for the frames, one reused object per ID (no per-tick growth)."""
@@ -436,7 +454,7 @@ class Daemon:
         self.notifier.stopping()
         if self._worker is not None:
             self._worker = None
-            sys.setswitchinterval(self._switch_interval)
+            self._end_reload(freeze=False)
         now = self.clock()
         if self.bus.is_open:
             self.bus.send(self._messages(self.processor.final_frames(), now))

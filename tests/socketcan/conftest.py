@@ -11,7 +11,12 @@ A  canplayer plays the bundled drive in real time, cangen adds noise on other ID
 B  a tbf qdisc on vcan0 (txqueuelen 1) and a flood make the daemon's sends fail
    with ENOBUFS (noqueue vcan never does by itself);
 C  vcan0 is deleted and re-created; the drive's start is played again;
-D  SIGTERM.
+D  SIGHUP (a reload of the unchanged files, in the background), then SIGTERM.
+
+The VM runs under software emulation on a busy 2-core host (CI shares it): the tests
+assert behaviour, and rates only where such a machine always meets them (a loaded CI run
+had 499 overruns in 1564 ticks and the player so late that only 429 ticks had fresh
+inputs), never the daemon's timing (that is tools/bench_daemon.py's job).
 """
 
 from __future__ import annotations
@@ -169,7 +174,15 @@ def scenario(tmp_path_factory: pytest.TempPathFactory) -> Scenario:
                 head = directory / "head.log"
                 head.write_text("".join(s.log.read_text().splitlines(keepends=True)[:1500]))
                 subprocess.run(["canplayer", "-I", str(head), f"{INTERFACE}=can0"], check=True)
-                # D: SIGTERM while running
+                # D: SIGHUP (same files: a reload keeps everything), then SIGTERM
+                s.marks["sighup"] = time.monotonic()
+                daemon.send_signal(signal.SIGHUP)
+                deadline = time.monotonic() + 60.0
+                while ("event=reloaded" not in s.stderr.read_text(errors="replace")
+                       and time.monotonic() < deadline and daemon.poll() is None):
+                    time.sleep(0.2)
+                s.marks["reloaded"] = time.monotonic()
+                time.sleep(1.5)  # a health line after the reload
                 s.marks["sigterm"] = time.monotonic()
                 daemon.send_signal(signal.SIGTERM)
                 s.exit_code = daemon.wait(timeout=10)
