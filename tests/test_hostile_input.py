@@ -495,9 +495,11 @@ def test_non_utf8_bytes_in_a_toml(tmp_path: Path, capsys, what: str) -> None:
         (b"(1.0) can0 0C5#0011223344556677\n(1.01) can0 0C5#00\xff1\n",
          r"line 2: byte 0xff is not UTF-8; expected candump -L"),
         (b"(1.0) can0 0C5#0011223344556677\n(1.01) can0\n",
-         r"line 2: '\(1.01\) can0': ValueError.*expected candump -L"),
-        (b"(1.0) can0 0C5#0011223344556677\n(abc) can0 0C5#00\n", r"line 2: .*ValueError"),
-        (b"(1.0) can0 XYZ#00\n", r"line 1: .*ValueError"),
+         r"line 2: '\(1.01\) can0' is not a candump -L line; expected candump -L"),
+        (b"(1.0) can0 0C5#0011223344556677\n(abc) can0 0C5#00\n", r"line 2: .*not a candump"),
+        (b"(1.0) can0 XYZ#00\n", r"line 1: .*not a candump -L line"),
+        (b"(1.0) can0 0C5#001\n", r"line 1: .*not a candump -L line"),
+        (b"(1.0) can0 123456789#00\n", r"line 1: .*not a candump -L line"),
     ],
 )
 def test_bad_candump_lines(tmp_path: Path, capsys, content: bytes, pattern: str) -> None:
@@ -775,3 +777,34 @@ def test_simulate_into_a_file_is_refused(tmp_path: Path, capsys) -> None:
     (tmp_path / "f").write_text("")
     assert main(["simulate", "lti_step_steer", "-d", str(tmp_path / "f")]) == 3
     assert "-d names an existing file" in capsys.readouterr().err
+
+
+VALID_LINE = st.builds(
+    lambda t, channel, ident, body, direction: f"({t:.6f}) {channel} {ident}#{body}{direction}\n",
+    st.floats(0, 2e9, allow_nan=False),
+    st.sampled_from(["can0", "vcan1", "0", "12"]),
+    st.one_of(st.integers(0, 0x7FF).map(lambda i: f"{i:03X}"),
+              st.integers(0, 0x1FFFFFFF).map(lambda i: f"{i:08X}"),
+              st.just("20000080")),
+    st.one_of(st.binary(max_size=8).map(lambda b: b.hex().upper()),
+              st.sampled_from(["R", "R0", "R8"]),
+              st.builds(lambda f, b: f"#{f}{b.hex()}", st.sampled_from("0123"),
+                        st.binary(max_size=64))),
+    st.sampled_from(["", " R", " T", " r"]),
+)
+
+
+@FUZZ
+@given(st.lists(VALID_LINE, min_size=1, max_size=10))
+def test_the_candump_reader_reads_what_python_can_reads(tmp_path: Path, lines: list[str]) -> None:
+    path = tmp_path / "v.log"
+    path.write_text("".join(lines) + "\n")
+    ours = list(read_log(path))
+    theirs = list(can.CanutilsLogReader(str(path)))
+    assert len(ours) == len(theirs) == len(lines)
+    for a, b in zip(ours, theirs, strict=True):
+        if b.is_error_frame:  # python-can drops an error frame's channel; we keep it
+            assert a.is_error_frame and a.timestamp == b.timestamp
+            continue
+        assert a.equals(b, timestamp_delta=None), (a, b)
+        assert a.timestamp == b.timestamp and a.is_rx == b.is_rx and a.is_fd == b.is_fd

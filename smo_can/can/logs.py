@@ -9,6 +9,7 @@ expected.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
@@ -29,11 +30,76 @@ _FORMATS = {
     ".db": "a python-can SQLite log",
 }
 _TEXT_READERS: dict[str, Any] = {
-    ".log": can.CanutilsLogReader,
     ".asc": can.ASCReader,
     ".csv": can.CSVReader,
     ".trc": can.TRCReader,
 }
+
+
+_CANDUMP = re.compile(
+    rb"\(([^()\s]+)\)[ \t]+(\S+)[ \t]+([0-9A-Fa-f]{1,8})#"
+    rb"(?:(#[0-9A-Fa-f])?((?:[0-9A-Fa-f]{2}){0,64})|[Rr]([0-9]?))"
+    rb"(?:[ \t]+([RrTt]))?\s*\Z"
+)
+"""One candump -L line: (timestamp) channel ID#DATA, ID##F DATA (CAN FD), ID#R[dlc], [R|T]."""
+_CAN_ERR_FLAG = 0x20000000
+_CAN_ERR_BUSERROR = 0x00000080
+
+
+def _candump(path: Path, handle: IO[bytes]) -> Iterator[can.Message]:
+    """The frames of a candump -L log (python-can's reader, stricter and faster)."""
+    message_type = can.Message
+    match = _CANDUMP.match
+    fromhex = bytes.fromhex
+    channels: dict[bytes, str | int] = {}
+    for number, raw in enumerate(handle, start=1):
+        found = match(raw)
+        if found is None:
+            if not raw.strip():
+                continue
+            raise _candump_error(path, number, raw)
+        stamp, channel_bytes, ident, fd, data, remote_dlc, direction = found.groups()
+        channel = channels.get(channel_bytes)
+        if channel is None:
+            try:
+                text = channel_bytes.decode("utf-8")
+            except UnicodeDecodeError:
+                raise _candump_error(path, number, raw) from None
+            channel = channels[channel_bytes] = int(text) if text.isdigit() else text
+        try:
+            timestamp = float(stamp)
+        except ValueError:
+            raise _candump_error(path, number, raw) from None
+        can_id = int(ident, 16)
+        is_rx = direction is None or direction in b"Rr"
+        if can_id & _CAN_ERR_FLAG and can_id & _CAN_ERR_BUSERROR:
+            yield message_type(timestamp=timestamp, is_error_frame=True, channel=channel)
+        elif data is None:  # a remote frame
+            yield message_type(timestamp=timestamp, arbitration_id=can_id & 0x1FFFFFFF,
+                               is_extended_id=len(ident) > 3, is_remote_frame=True,
+                               dlc=int(remote_dlc) if remote_dlc else 0, channel=channel,
+                               is_rx=is_rx)
+        elif fd is None:
+            yield message_type(timestamp=timestamp, arbitration_id=can_id & 0x1FFFFFFF,
+                               is_extended_id=len(ident) > 3, channel=channel,
+                               data=bytearray(fromhex(data.decode())), is_rx=is_rx)
+        else:
+            flags = int(fd[1:], 16)
+            yield message_type(timestamp=timestamp, arbitration_id=can_id & 0x1FFFFFFF,
+                               is_extended_id=len(ident) > 3, channel=channel,
+                               data=bytearray(fromhex(data.decode())), is_rx=is_rx, is_fd=True,
+                               bitrate_switch=bool(flags & 1), error_state_indicator=bool(flags & 2))
+
+
+def _candump_error(path: Path, number: int, raw: bytes) -> ConfigError:
+    try:
+        text = raw.decode("utf-8").rstrip("\r\n")
+    except UnicodeDecodeError as exc:
+        return ConfigError(f"{path}: line {number}: byte {raw[exc.start]:#04x} is not UTF-8; "
+                           f"expected {_FORMATS['.log']}")
+    shown = repr(text if len(text) <= 80 else text[:77] + "...")
+    return ConfigError(f"{path}: line {number}: {shown} is not a candump -L line; expected "
+                       f"{_FORMATS['.log']}, e.g. '(1.000000) can0 0C5#0011223344556677'")
 
 
 def _lines(handle: IO[bytes], line: list[int]) -> Iterator[str]:
@@ -64,10 +130,13 @@ def read_log(path: str | Path) -> Iterator[can.Message]:
                           f"{', '.join(READ_SUFFIXES)}")
     expected = _FORMATS[suffix]
     line = [0]
-    text = suffix in _TEXT_READERS
+    text = suffix in _TEXT_READERS or suffix == ".log"
     handle: IO[bytes] | None = None
     try:
-        if text:
+        if suffix == ".log":
+            handle = path.open("rb")
+            reader = _candump(path, handle)
+        elif text:
             handle = path.open("rb")
             reader = _TEXT_READERS[suffix](_lines(handle, line))
         else:
@@ -92,6 +161,8 @@ def read_log(path: str | Path) -> Iterator[can.Message]:
                           f"{expected}") from None
     try:
         yield from reader
+    except ConfigError:
+        raise
     except UnicodeDecodeError as exc:
         raise ConfigError(f"{path}: line {line[0]}: byte {exc.object[exc.start]:#04x} is not "
                           f"UTF-8; expected {expected}") from None
