@@ -132,6 +132,7 @@ def read_log(path: str | Path) -> Iterator[can.Message]:
     line = [0]
     text = suffix in _TEXT_READERS or suffix == ".log"
     handle: IO[bytes] | None = None
+    reader: Any
     try:
         if suffix == ".log":
             handle = path.open("rb")
