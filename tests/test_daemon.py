@@ -506,9 +506,19 @@ def test_a_slow_reload_keeps_every_tick_and_is_swapped_in_between_two_ticks(
         assert daemon.wait_for_reload(60.0)
         seen["ticks"] = daemon.ticks
 
+    clock = FakeClock()
+    notifier = RecordingNotifier(clock)
     run = run_stepped(sensor_offset_3s, settings(vehicle_file), settle_reloads=False,
-                      actions=[(1.0, hup), (2.0, release)])
+                      actions=[(1.0, hup), (2.0, release)], clock=clock, notifier=notifier)
     assert run.exit_code == 0
+    # RELOADING=1 at the first tick after the SIGHUP, READY=1 again at the first tick after
+    # the load finished
+    origin = min(m.timestamp for m in run.captured)
+    kinds = [(round(t - origin, 6), text.split("=")[0]) for t, text in notifier.sent
+             if text.startswith(("READY", "RELOADING"))]
+    assert kinds == [(0.0, "READY"), (1.0, "RELOADING"), (2.0, "READY")]
+    assert "\nMONOTONIC_USEC=" in next(text for _, text in notifier.sent
+                                         if text.startswith("RELOADING"))
     assert seen["in_progress"] and not seen["swapped_before"]
     daemon = run.daemon
     assert daemon.reloads == 1 and daemon.processor is not seen["processor"]

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import socket
+import time
 from collections.abc import Mapping
 
 
@@ -63,8 +64,9 @@ class SystemdNotifier:
         return self.notify(f"STATUS={text}")
 
     def reloading(self) -> bool:
-        """RELOADING=1 while SIGHUP is handled."""
-        return self.notify("RELOADING=1")
+        """RELOADING=1 (with MONOTONIC_USEC, as systemd asks) until the next READY=1."""
+        return self.notify("RELOADING=1",
+                           f"MONOTONIC_USEC={time.clock_gettime_ns(time.CLOCK_MONOTONIC) // 1000}")
 
     def stopping(self) -> bool:
         """STOPPING=1 on the way out."""

@@ -46,7 +46,8 @@ def test_ready_watchdog_and_stopping_over_the_notify_socket(scenario: Scenario) 
     assert max(gaps) < 2 * WATCHDOG_USEC / 1e6
     assert any(text.startswith("STATUS=ticks=") for text in texts)
     # RELOADING=1 for SIGHUP, then READY=1 again with the status
-    reloading = texts.index("RELOADING=1")
+    reloading = next(i for i, text in enumerate(texts) if text.startswith("RELOADING=1\n"))
+    assert texts[reloading].split("\n")[1].startswith("MONOTONIC_USEC=")
     assert any(text.startswith("READY=1\nSTATUS=ticks=") for text in texts[reloading + 1:])
 
 
