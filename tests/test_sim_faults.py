@@ -124,3 +124,16 @@ def test_a_track_refuses_a_lap_that_does_not_turn_360_deg() -> None:
     with pytest.raises(ValueError, match="360"):
         Track([Straight(100.0), Corner(180 * DEG, 50.0), Straight(100.0)], (0, 2),
               corner_acceleration=8.0)
+
+
+def test_the_speed_profile_keeps_within_the_friction_circle() -> None:
+    track = dry_track()
+    lateral = track.speed ** 2 * np.abs(track.curvature)
+    assert float(lateral.max()) <= track.corner_acceleration * (1.0 + 1e-9)
+    assert float(track.longitudinal_acceleration.min()) >= -6.0 * 1.01  # braking limit
+    assert float(track.longitudinal_acceleration.max()) <= 3.0 * 1.01
+    combined = np.hypot(lateral / track.corner_acceleration,
+                        np.minimum(track.longitudinal_acceleration, 0.0) / 6.0)
+    assert float(combined.max()) <= 1.02
+    assert 59.9 < float(track.speed.max()) <= 60.0  # the top speed on the long straight
+    assert float(track.speed.min()) == pytest.approx(math.sqrt(track.corner_acceleration * 60.0))

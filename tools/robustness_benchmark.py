@@ -113,8 +113,9 @@ def score(job: tuple[str, str, str]) -> str:
     return f"{s.rear_slip_rms_deg:.2f}/{s.rear_slip_peak_deg:.2f}"
 
 
-def _pick(given: str | None, known: Sequence[str], what: str) -> list[str]:
-    if given is None:
+def _pick(given: str, known: Sequence[str], what: str) -> list[str]:
+    """The items of a comma-separated option ("all": every known one), checked."""
+    if given == "all":
         return list(known)
     picked = [item.strip() for item in given.split(",") if item.strip()]
     unknown = [item for item in picked if item not in known]
@@ -123,13 +124,19 @@ def _pick(given: str | None, known: Sequence[str], what: str) -> list[str]:
     return picked
 
 
+class _Formatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """The module docstring as written, and every option's default."""
+
+
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--estimator", default="smo", choices=list(ESTIMATORS))
-    parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--drives", help="comma-separated subset of the drives")
-    parser.add_argument("--variants", help="comma-separated subset of the variants")
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=_Formatter)
+    parser.add_argument("--estimator", default="smo", choices=list(ESTIMATORS),
+                        help="the estimator to score")
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes")
+    parser.add_argument("--drives", default="all", help="comma-separated drives of: "
+                        f"{', '.join(DRIVES)}")
+    parser.add_argument("--variants", default="all",
+                        help="comma-separated variants (the rows; see above)")
     args = parser.parse_args()
     drives = _pick(args.drives, DRIVES, "drive(s)")
     variants = _pick(args.variants, list(VARIANTS), "variant(s)")

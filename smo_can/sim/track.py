@@ -158,19 +158,20 @@ class Track:
             lateral = v * v * k / corner
             return longitudinal * math.sqrt(max(0.0, 1.0 - lateral * lateral))
 
-        # forward (accelerating) and backward (braking) passes, twice around the lap
-        for _ in range(2):
-            for i in range(2 * n):
-                j, k = i % n, (i + 1) % n
-                v = float(speed[j])
-                a = min(acceleration, acceleration * power_speed / max(v, 1.0))
-                speed[k] = min(speed[k], math.sqrt(v * v + 2.0 * available(v, kappa[j], a)
-                                                   * STATION_STEP))
-            for i in range(2 * n, 0, -1):
-                j, k = i % n, (i - 1) % n
-                v = float(speed[j])
-                speed[k] = min(speed[k], math.sqrt(v * v + 2.0 * available(v, kappa[j], braking)
-                                                   * STATION_STEP))
+        # a forward (accelerating) and a backward (braking) pass, each twice around the lap
+        # so that it wraps; braking only lowers speeds where the next one is lower, which
+        # never breaks the acceleration limit, so one pair is the whole profile
+        for i in range(2 * n):
+            j, k = i % n, (i + 1) % n
+            v = float(speed[j])
+            a = min(acceleration, acceleration * power_speed / max(v, 1.0))
+            speed[k] = min(speed[k], math.sqrt(v * v + 2.0 * available(v, kappa[j], a)
+                                               * STATION_STEP))
+        for i in range(2 * n, 0, -1):
+            j, k = i % n, (i - 1) % n
+            v = float(speed[j])
+            speed[k] = min(speed[k], math.sqrt(v * v + 2.0 * available(v, kappa[j], braking)
+                                               * STATION_STEP))
         return speed
 
     def _index(self, station: float) -> int:
