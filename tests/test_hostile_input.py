@@ -808,3 +808,17 @@ def test_the_candump_reader_reads_what_python_can_reads(tmp_path: Path, lines: l
             continue
         assert a.equals(b, timestamp_delta=None), (a, b)
         assert a.timestamp == b.timestamp and a.is_rx == b.is_rx and a.is_fd == b.is_fd
+
+
+def test_a_log_of_jumps_everywhere_ends_and_says_so_briefly(tmp_path: Path, capsys) -> None:
+    items = drive_messages(3.0)
+    for k, message in enumerate(items):
+        message.timestamp += 1000.0 * (k % 2)  # every frame a jump of +-1000 s
+    log = write_log(tmp_path / "jumpy.log", items)
+    start = time.perf_counter()
+    assert main(["replay", str(log)]) in (0, 3)
+    assert time.perf_counter() - start < 20.0
+    out = capsys.readouterr()
+    text = out.out + out.err
+    assert text.count("bridged") <= 10
+    assert "more discontinuities of its clock" in text or "no usable frame" in text

@@ -68,6 +68,14 @@ class ReplayResult:
     """Frames skipped for a non-finite timestamp or one beyond TIME_LIMIT."""
 
 
+def describe_discontinuities(log: str, found: list[Discontinuity], limit: int = 10) -> list[str]:
+    """Summary lines for the first ``limit`` discontinuities of a log, then their count."""
+    lines = [f"{log}: {jump.describe()}" for jump in found[:limit]]
+    if len(found) > limit:
+        lines.append(f"{log}: ... {len(found) - limit} more discontinuities of its clock")
+    return lines
+
+
 def replay(
     messages: Iterable[can.Message],
     processor: TickProcessor,

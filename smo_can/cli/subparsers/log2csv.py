@@ -19,7 +19,7 @@ import numpy as np
 
 from smo_can.can.drive_log import estimates_from_frames
 from smo_can.can.logs import read_log
-from smo_can.can.replay import MAX_GAP, first_complete_row, replay
+from smo_can.can.replay import MAX_GAP, describe_discontinuities, first_complete_row, replay
 from smo_can.can.tick import TickProcessor
 from smo_can.cli.common import (
     add_can_arguments,
@@ -55,8 +55,8 @@ def _run(args: argparse.Namespace) -> int:
     processor = TickProcessor(config, make_estimator("linear", vehicle), rate=args.rate,
                               minimum_speed=vehicle.observer.minimum_speed)
     result = replay(read_log(args.log), processor, max_gap=args.max_gap)
-    for jump in result.discontinuities:
-        print(f"{args.log}: {jump.describe()}")
+    for line in describe_discontinuities(args.log, result.discontinuities):
+        print(line)
     d = processor.decoder.counters
     if d.accepted == 0:
         raise no_usable_frame(args.log, result.frames_read, processor)

@@ -27,7 +27,7 @@ from typing import Any
 
 from smo_can.can.drive_log import extended_ids
 from smo_can.can.logs import frame, open_log_writer, read_log
-from smo_can.can.replay import MAX_GAP, replay
+from smo_can.can.replay import MAX_GAP, describe_discontinuities, replay
 from smo_can.can.tick import TickProcessor
 from smo_can.cli.common import (
     add_can_arguments,
@@ -103,7 +103,7 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
             finally:
                 writer.stop()
     ticks = processor.counters.ticks
-    lines = [f"{log}: {jump.describe()}" for jump in result.discontinuities]
+    lines = describe_discontinuities(log, result.discontinuities)
     if result.bad_timestamps:
         lines.append(f"{log}: {result.bad_timestamps} frames skipped: timestamp not finite or "
                      "beyond +-1e10 s")
