@@ -822,3 +822,31 @@ def test_a_log_of_jumps_everywhere_ends_and_says_so_briefly(tmp_path: Path, caps
     text = out.out + out.err
     assert text.count("bridged") <= 10
     assert "more discontinuities of its clock" in text or "no usable frame" in text
+
+
+def test_status_on_a_big_endian_message_uses_the_general_decoder(tmp_path: Path) -> None:
+    examples = ROOT / "dbc" / "examples"
+    dbc = (examples / "other_layout.dbc").read_text().replace(
+        ' SG_ STEER_CRC : 63|8@0+', ' SG_ STEER_STATUS : 55|4@0+ (1,0) [0|15] "" SMO\n'
+        ' SG_ STEER_CRC : 63|8@0+')
+    toml = (examples / "other_layout.toml").read_text().replace(
+        'data_id = 0x1234\n', 'data_id = 0x1234\nstatus = "STEER_STATUS"\nusable = [0, 3]\n')
+    (tmp_path / "other_layout.dbc").write_text(dbc)
+    (tmp_path / "c.toml").write_text(toml)
+    config = load_can_config(tmp_path / "c.toml")
+    decoder, encoder = InputDecoder(config), InputEncoder(config)
+    values = role_values(SensorSample(0.1, 0.1, 1.0, 0.0, 15.0))
+    for _ in range(2):
+        for frame_id in encoder.message_ids(references=False):
+            assert decoder.decode(frame_id, encoder.encode(frame_id, values), 0.0)
+    message = config.database.get_message_by_name("STEER_ANGLE")
+    for status, accepted in ((3, True), (2, False), (0, True)):
+        data = encoder.encode(message.frame_id, values)
+        fields = message.decode(data, decode_choices=False)
+        fields["STEER_STATUS"] = status
+        data = bytearray(message.encode(fields))
+        data[7] = frame_checksum(0x1234, data, 7)
+        assert decoder.decode(message.frame_id, bytes(data), 0.01) == accepted
+        assert decoder.inputs_fresh(0.011) == accepted
+        assert decoder.faulted_roles() == ([] if accepted else ["steering_wheel_angle"])
+    assert decoder.counters.rejects["status"] == 1
