@@ -719,6 +719,10 @@ LINE = st.one_of(
 
 @FUZZ
 @given(st.lists(LINE, max_size=8))
+@example([b"(1.0) can0 0C5#0011223344556677\n", b"(1.01) can0 0C5#00\xff1\n"])
+@example([b"(1.0) can0 0C5#0011223344556677\n", b"(1000001.0) can0 0C5#0011223344556677\n"])
+@example([b"(5.0) can0 0C5#0011223344556677\n", b"(0.0) can0 0C5#0011223344556677\n"])
+@example([b"(nan) can0 000000C5#0011223344556677\n", b"(1.0) can0\n"])
 def test_fuzz_candump_logs(tmp_path: Path, lines: list[bytes]) -> None:
     path = tmp_path / "f.log"
     path.write_bytes(b"".join(lines))
@@ -732,6 +736,8 @@ def test_fuzz_candump_logs(tmp_path: Path, lines: list[bytes]) -> None:
 @FUZZ
 @given(st.sampled_from(sorted(ID.values())), st.binary(min_size=0, max_size=12),
        st.booleans())
+@example(0xC5, bytes(8), True)
+@example(0xC5, b"\xff" * 8, False)
 def test_fuzz_frames_never_raise_and_never_cache_non_finite_values(frame_id: int, data: bytes,
                                                                   extended: bool) -> None:
     decoder = InputDecoder(CONFIG)
