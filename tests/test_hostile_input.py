@@ -827,7 +827,7 @@ def test_a_log_of_jumps_everywhere_ends_and_says_so_briefly(tmp_path: Path, caps
     out = capsys.readouterr()
     text = out.out + out.err
     assert text.count("bridged") <= 10
-    assert "more discontinuities of its clock" in text or "no usable frame" in text
+    assert "more discontinuities of its clock" in text or "clock jumps 748 times (first at frame 2)" in text
 
 
 def test_status_on_a_big_endian_message_uses_the_general_decoder(tmp_path: Path) -> None:
@@ -856,3 +856,14 @@ def test_status_on_a_big_endian_message_uses_the_general_decoder(tmp_path: Path)
         assert decoder.inputs_fresh(0.011) == accepted
         assert decoder.faulted_roles() == ([] if accepted else ["steering_wheel_angle"])
     assert decoder.counters.rejects["status"] == 1
+
+
+def test_a_log_with_only_reference_frames_is_an_error(tmp_path: Path, capsys) -> None:
+    d = smooth_drive(2.0)
+    d.reference = {"lateral_velocity": np.zeros(len(d)), "body_slip_angle": np.zeros(len(d)),
+                   "rear_slip_angle": np.zeros(len(d)), "bank_angle": np.zeros(len(d))}
+    items = [m for m in messages(frames_from_drive(d, CONFIG)) if m.arbitration_id == 0x500]
+    log = write_log(tmp_path / "ref.log", items)
+    assert main(["replay", str(log)]) == 3
+    err = capsys.readouterr().err
+    assert "no tick had every input role" in err and "steering_wheel_angle" in err

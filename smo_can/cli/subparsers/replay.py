@@ -18,6 +18,7 @@ an input is refused before any work.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -89,6 +90,18 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
     d = processor.decoder.counters
     if d.accepted == 0:
         raise no_usable_frame(log, result.frames_read, processor)
+    if processor.counters.estimator_steps == 0:
+        decoder = processor.decoder
+        missing = [role for role in decoder.input_roles if math.isnan(decoder.value(role))]
+        raise ConfigError(
+            f"{log}: no tick had every input role ({d.accepted} frames accepted; never or not "
+            f"usably received: {', '.join(missing) or 'none, but never all fresh together'}; "
+            f"rejected: {', '.join(f'{k} {v}' for k, v in d.rejects.items() if v) or 'none'}); "
+            "nothing was estimated" + (
+                f"; the log's clock jumps {len(result.discontinuities)} times (first at frame "
+                f"{result.discontinuities[0].frame}), each making every input be received again"
+                if result.discontinuities else "")
+        )
     if csv_path is not None:
         with atomic_output(csv_path) as temporary:
             write_estimate_csv(result.trace, temporary)
