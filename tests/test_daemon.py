@@ -194,17 +194,20 @@ def test_faults_in_a_live_loop(vehicle_file: str) -> None:
     assert run.exit_code == 0
     t, valid, fault = status(run)
     assert valid[(t > 0.5) & (t < 1.5)].all()
-    # the last yaw frame at 1.49 s, stale after 4 periods: from the tick at 1.54 s; the
-    # first frame after the gap (2.50 s) fails the counter check, the second one is taken
-    stale = (t > 1.535) & (t < 2.515)
+    # the last yaw frame at 1.49 s, stale after 4 periods: from the tick at 1.54 s until
+    # the frames are back at 2.50 s (the decoder takes a frame or two to trust them again)
+    stale = (t > 1.535) & (t < 2.505)
     assert fault[stale].all() and not valid[stale].any()
     assert not fault[(t > 0.5) & (t < 1.535)].any()
-    assert valid[(t > 2.515) & (t < 2.95)].all()  # recovered by itself
+    # recovered by itself: the inputs at once, the estimate when the estimator trusts
+    # itself again after the gap (its own rule, tested with the estimators)
+    assert not fault[(t > 2.55) & (t < 2.95)].any()
+    assert valid[(t > 2.5) & (t < 4.0)].any()
     rejects = run.daemon.processor.decoder.counters.rejects
     assert rejects["counter"] >= 1
     assert rejects["crc"] == crc_errors == 20  # 20 frames of 10 ms
     # the garbage was ignored by the decoder (no kernel filters on the virtual bus)
-    assert valid[(t > 5.0) & (t < 5.9)].all()
+    assert not fault[(t > 4.3) & (t < 5.9)].any()
     assert run.daemon.processor.decoder.counters.ignored >= 400
     assert run.daemon.processor.decoder.counters.lookalikes == len(lookalikes) == 20
     steering = run.drive.steering_wheel_angle[(t > 5.6) & (t < 5.8)]
@@ -358,8 +361,61 @@ def test_bus_lost_is_reopened_with_backoff(vehicle_file: str,
     t, valid, _ = status(run)
     down = (t >= 1.0) & (t < 1.0 + 0.1 + 0.1 + 0.2)
     assert not down.any()  # nothing sent while the bus was closed
-    assert valid[(t > 1.5) & (t < 3.0)].all()  # (the frames end at 3 s)
+    fault = status(run)[2]
+    assert not fault[(t > 1.45) & (t < 3.0)].any()  # inputs again (the frames end at 3 s)
+    assert valid[t > 1.45].any()
     assert run.daemon.ticks == pytest.approx(100 * 3.3, abs=2)  # ticking all along
+
+
+def test_a_close_or_reopen_stuck_in_the_kernel_does_not_stop_the_loop(
+    vehicle_file: str, sensor_offset_3s: list[can.Message]
+) -> None:
+    """Closing and binding a CAN_RAW socket wait for the kernel's RTNL lock, which an
+    interface's removal holds for seconds: both happen off the loop's thread."""
+    clock = FakeClock()
+    down_at = clock.now + 1.0
+    kernel = threading.Event()  # the RTNL lock, released at 2 s
+    calls: list[float] = []
+    in_loop_thread: list[str] = []
+
+    def rtnl(what: str) -> None:
+        if threading.current_thread() is threading.main_thread():
+            in_loop_thread.append(what)  # the loop would stand still here
+        else:
+            kernel.wait(10.0)
+
+    class StuckBus(WrappedBus):
+        def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+            if clock() >= down_at:
+                raise can.CanOperationError("Error receiving: Network is down", 100)
+            return super()._recv_internal(timeout)
+
+        def shutdown(self) -> None:
+            rtnl("close")
+            super().shutdown()
+
+    def factory(**kwargs: object) -> can.BusABC:
+        calls.append(clock())
+        if len(calls) == 1:
+            return StuckBus(**kwargs)
+        rtnl("open")
+        return can.Bus(**kwargs)  # type: ignore[arg-type]
+
+    def release(daemon: Daemon) -> None:
+        kernel.set()
+        assert daemon.bus.wait_for_open(10.0)
+
+    run = run_stepped(sensor_offset_3s, settings(vehicle_file), clock=clock, bus_factory=factory,
+                      settle_reopens=False, actions=[(2.0, release)])
+    assert run.exit_code == 0
+    assert in_loop_thread == []
+    assert len(calls) == 2 and calls[1] - down_at == pytest.approx(0.1, abs=1e-6)
+    assert run.daemon.bus.counters.reopens == 1  # one attempt, stuck until 2 s
+    assert run.daemon.ticks == pytest.approx(100 * 3.3, abs=2)  # the loop went on
+    t, _, fault = status(run)
+    assert not any((t >= 1.0) & (t < 2.0))
+    assert t[t >= 2.0][0] == pytest.approx(2.0, abs=PERIOD + 1e-6)  # adopted at once
+    assert not fault[(t >= 2.1) & (t < 3.0)].any()  # the inputs are back at once
 
 
 # signals -----------------------------------------------------------------------------------

@@ -5,6 +5,11 @@ Every failure is handled here so the loop never blocks or crashes on it:
 backs off; ``ENETDOWN`` / ``ENODEV`` (interface down or gone) closes the bus
 and reopens it with exponential backoff. Error frames are read and classified
 (python-can reports no bus state for SocketCAN).
+
+After a loss the old bus is shut down and the new one opened in threads of their
+own: closing and binding a CAN_RAW socket take the kernel's RTNL lock, which the
+removal of an interface holds for seconds under emulation (the loop stood still for
+2 s in the VM suite; WatchdogSec=2s). Only the first open, at start-up, is inline.
 """
 
 from __future__ import annotations
@@ -12,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import logging
+import threading
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -57,6 +63,55 @@ def classify_error_frame(arbitration_id: int, data: bytes | bytearray) -> tuple[
     return "other", None
 
 
+def _shutdown_quietly(bus: can.BusABC) -> None:
+    with contextlib.suppress(Exception):
+        bus.shutdown()
+
+
+class _Opener:
+    """One attempt to open a bus, in a thread of its own."""
+
+    def __init__(self, factory: BusFactory, options: dict[str, Any]) -> None:
+        self.bus: can.BusABC | None = None
+        self.error: BaseException | None = None
+        self.filters = options.get("can_filters")
+        """The kernel filters it was opened with."""
+        self._lock = threading.Lock()
+        self._abandoned = False
+        self._thread = threading.Thread(target=self._run, args=(factory, options),
+                                        name="smo-can-bus-open", daemon=True)
+        self._thread.start()
+
+    def _run(self, factory: BusFactory, options: dict[str, Any]) -> None:
+        try:
+            bus = factory(**options)
+        except BaseException as exc:  # reported by the loop
+            with self._lock:
+                self.error = exc
+            return
+        with self._lock:
+            if not self._abandoned:
+                self.bus = bus
+                return
+        _shutdown_quietly(bus)
+
+    @property
+    def done(self) -> bool:
+        return not self._thread.is_alive()
+
+    def join(self, timeout: float | None) -> bool:
+        self._thread.join(timeout)
+        return self.done
+
+    def abandon(self) -> None:
+        """Nobody wants the bus any more: shut it down if it opens after all."""
+        with self._lock:
+            self._abandoned = True
+            bus, self.bus = self.bus, None
+        if bus is not None:
+            _shutdown_quietly(bus)
+
+
 def _errno_of(exc: BaseException) -> int | None:
     code = getattr(exc, "error_code", None)
     if isinstance(code, int):
@@ -81,6 +136,7 @@ class BusManager:
         factory: BusFactory = can.Bus,
         clock: Callable[[], float] = time.monotonic,
         bus_options: dict[str, Any] | None = None,
+        background_reopen: bool = True,
     ) -> None:
         self.interface = interface
         self.channel = channel
@@ -94,6 +150,9 @@ class BusManager:
         self._filters = [{"can_id": i, "can_mask": 0x7FF, "extended": False}
                          for i in sorted(set(receive_ids))]
         self.bus: can.BusABC | None = None
+        self._background = background_reopen
+        self._opener: _Opener | None = None
+        self._attempt_at = 0.0
         self._retry_at = 0.0
         self._retry_delay = 0.1
         self._send_resume_at = 0.0
@@ -118,36 +177,78 @@ class BusManager:
         # frame, which would end the drain early: there the decoder ignores unused IDs.
         return self.interface == "socketcan"
 
-    def open(self) -> bool:
-        """Try to open the bus once; on failure schedule the next try (backoff up to 5 s)."""
+    def _open_options(self) -> dict[str, Any]:
         filters = self._filters if self._kernel_filters else None
+        return dict(interface=self.interface, channel=self.channel, can_filters=filters,
+                    **self._options)
+
+    def open(self) -> bool:
+        """Try to open the bus once, now; on failure schedule the next try (backoff up to 5 s)."""
+        self._attempt_at = self._clock()
+        options = self._open_options()
         try:
-            self.bus = self._factory(interface=self.interface, channel=self.channel,
-                                     can_filters=filters, **self._options)
-        except (can.CanError, OSError, ValueError) as exc:
-            self.bus = None
-            self._retry_at = self._clock() + self._retry_delay
-            self.events.error("bus_open_failed", interface=self.interface, channel=self.channel,
-                              error=str(exc), retry_in_s=self._retry_delay)
-            self._retry_delay = min(5.0, self._retry_delay * 2.0)
+            bus = self._factory(**options)
+        except Exception as exc:
+            self._open_failed(exc)
             return False
-        self._retry_delay = 0.1
-        self.events.info("bus_open", interface=self.interface, channel=self.channel,
-                         filters=",".join(f"{f['can_id']:#x}" for f in self._filters))
+        self._adopt(bus, options["can_filters"])
         return True
 
+    def _open_failed(self, exc: BaseException) -> None:
+        self.bus = None
+        self._retry_at = self._attempt_at + self._retry_delay
+        self.events.error("bus_open_failed", interface=self.interface, channel=self.channel,
+                          error=str(exc), retry_in_s=self._retry_delay)
+        self._retry_delay = min(5.0, self._retry_delay * 2.0)
+
+    def _adopt(self, bus: can.BusABC, filters: object) -> None:
+        self.bus = bus
+        self._retry_delay = 0.1
+        if self._kernel_filters and filters != self._filters:  # a reload while it opened
+            bus.set_filters(self._filters)  # type: ignore[arg-type]
+        self.events.info("bus_open", interface=self.interface, channel=self.channel,
+                         filters=",".join(f"{f['can_id']:#x}" for f in self._filters))
+
     def maintain(self) -> None:
-        """Reopen a closed bus when its backoff has passed (called every tick)."""
-        if self.bus is None and self._clock() >= self._retry_at:
+        """Reopen a closed bus when its backoff has passed (called every tick, never blocks)."""
+        if self.bus is not None:
+            return
+        opener = self._opener
+        if opener is not None:
+            if opener.done:
+                self._opener = None
+                if opener.bus is not None:
+                    self._adopt(opener.bus, opener.filters)
+                else:
+                    self._open_failed(opener.error or RuntimeError("the bus did not open"))
+            return
+        if self._clock() >= self._retry_at:
             self.counters.reopens += 1
-            self.open()
+            if self._background:
+                self._attempt_at = self._clock()
+                self._opener = _Opener(self._factory, self._open_options())
+            else:
+                self.open()
+
+    @property
+    def reopening(self) -> bool:
+        """True while a reopen attempt runs in the background."""
+        return self._opener is not None and not self._opener.done
+
+    def wait_for_open(self, timeout: float | None = None) -> bool:
+        """Wait for a background reopen attempt to finish (tests); True when none runs."""
+        opener = self._opener
+        return opener is None or opener.join(timeout)
 
     def _lost(self, where: str, exc: BaseException) -> None:
         # not rate-limited: the reopen backoff bounds how often this can happen
         self.events.log(logging.ERROR, "bus_down", False, {
             "interface": self.interface, "channel": self.channel, "where": where,
             "error": str(exc)})
-        self.close()
+        bus, self.bus = self.bus, None
+        if bus is not None:  # may wait for the kernel's RTNL lock: not in the loop's thread
+            threading.Thread(target=_shutdown_quietly, args=(bus,), name="smo-can-bus-close",
+                             daemon=True).start()
         self._retry_at = self._clock() + self._retry_delay
 
     def drain(self, receive: Callable[[int, bytes | bytearray, bool, bool, bool], object]) -> int:
@@ -221,7 +322,10 @@ class BusManager:
         return sent
 
     def close(self) -> None:
-        """Shut the bus down (idempotent)."""
+        """Shut the bus down, inline (idempotent); a reopen still running is abandoned."""
+        if self._opener is not None:
+            self._opener.abandon()
+            self._opener = None
         if self.bus is not None:
             with contextlib.suppress(can.CanError, OSError):
                 self.bus.shutdown()

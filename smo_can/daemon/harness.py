@@ -181,6 +181,7 @@ def run_stepped(
     clock: FakeClock | None = None,
     install_signals: bool = True,
     settle_reloads: bool = True,
+    settle_reopens: bool = True,
 ) -> VirtualRun:
     """Play ``messages`` into a daemon on a fake clock: deterministic, as fast as the CPU runs.
 
@@ -191,7 +192,8 @@ def run_stepped(
     (``preserve_timestamps``), also the daemon's: the capture is on one clock. The
     daemon stops ``tail`` seconds after the last frame unless something stopped it before.
     With ``settle_reloads`` each sleep first waits for a running reload worker, so a
-    reload is swapped in at the tick after the one that started it.
+    reload is swapped in at the tick after the one that started it; with ``settle_reopens``
+    likewise for a background reopen of the bus.
     """
     fake = clock or FakeClock()
     if settings.interface == "virtual":
@@ -222,6 +224,8 @@ def run_stepped(
         collect()
         if settle_reloads:
             daemon.wait_for_reload(timeout=60.0)
+        if settle_reopens:
+            daemon.bus.wait_for_open(timeout=60.0)
         target = fake.now + max(0.0, seconds)
         while not daemon.stop_requested:
             frame_at = schedule[position[0]].timestamp if position[0] < len(schedule) else math.inf

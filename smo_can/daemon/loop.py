@@ -17,6 +17,7 @@ tests run the loop on a fake clock (:func:`smo_can.daemon.harness.run_stepped`).
 from __future__ import annotations
 
 import gc
+import logging
 import math
 import signal
 import sys
@@ -251,7 +252,9 @@ class Daemon:
         self.reload_failures += 1
         text = str(exc) if isinstance(exc, SmoCanError) else f"{type(exc).__name__}: {exc}"
         self.last_reload_error = text
-        self.events.error("reload_failed", error=text, keeping="previous configuration")
+        # not rate-limited: each refusal answers an operator's reload
+        self.events.log(logging.ERROR, "reload_failed", False,
+                        {"error": text, "keeping": "previous configuration"})
         self.notifier.ready(self.status_line())
 
     def reload(self) -> bool:
