@@ -16,7 +16,8 @@ from smo_can.plausibility import InputPlausibility
 from smo_can.vehicle import VehicleConfig
 
 MAXIMUM_STEP = 0.1
-"""Longest dt [s] integrated (a 10 Hz drive); a longer gap is integrated as this."""
+"""Longest dt [s] integrated (a 10 Hz drive); a longer gap is a dropout: the estimate goes on
+from the held state as on re-entering the operating range, that tick flagged invalid."""
 
 INTEGRATION_STEP = 0.0125
 """Longest step [s] of the estimator's own update. A longer dt (a 50, 20 or 10 Hz drive)
@@ -29,6 +30,10 @@ YAW_ACCELERATION_FILTER_TIME = 0.02
 """Low-pass time constant [s] of the yaw acceleration for the accelerometer's lever arm
 (short: the integrated correction is x (r - r0) whatever the noise, a lag is what costs;
 0.02 s beat 0.05 and 0.1 s on the J-turn and the lane changes with the sensor 0.5 m ahead)."""
+
+GAP_RECOVERY_TIME = 1.0
+"""After a dropout the estimate is invalid until it has run this long [s] in linear handling
+(where the model pins the lateral velocity again; see :meth:`EstimatorBase._handling_is_linear`)."""
 
 SPEED_HYSTERESIS = 0.5
 """Extra speed [m/s] above ``minimum_speed`` needed to become valid again."""
@@ -61,6 +66,9 @@ class EstimatorBase:
         """Rear axle cornering stiffness in use [N/rad]."""
         self.virtual_lateral_velocity = 0.0
         """Virtual measurement [m/s] (the lateral velocity where an estimator has none)."""
+        self.bias_correction = 0.0
+        """Residual bias [m/s^2] an estimator learns on top of the bank estimator's (0 here)."""
+        self._recovering = 0.0
         self._active = False
         self._last: Estimate | None = None
         self._previous_sample: SensorSample | None = None
@@ -73,6 +81,8 @@ class EstimatorBase:
         self.front_cornering_stiffness = self.vehicle.front_cornering_stiffness
         self.rear_cornering_stiffness = self.vehicle.rear_cornering_stiffness
         self.virtual_lateral_velocity = 0.0
+        self.bias_correction = 0.0
+        self._recovering = 0.0
         self._active = False
         self._last = None
         self._previous_sample = None
@@ -87,6 +97,10 @@ class EstimatorBase:
 
     def _enter_operating_range(self, sample: SensorSample) -> None:
         """Called on the first step at or above the operating speed."""
+
+    def _handling_is_linear(self) -> bool:
+        """True when the car handles in its tires' linear range (no sign of saturation)."""
+        return True
 
     def _advance(
         self, sample: SensorSample, road_wheel_angle: float, bias: float, dt: float
@@ -104,13 +118,22 @@ class EstimatorBase:
         # estimate goes on from plausible inputs and is flagged invalid for this tick only.
         sample = self.plausibility.check(sample, dt)
         plausible = not self.plausibility.implausible
-        if dt > MAXIMUM_STEP:
-            dt = MAXIMUM_STEP
+        gap = dt > MAXIMUM_STEP
+        if gap:
+            # Frames were lost (a logger dropout, a silent bus): nothing is known about the
+            # gap, so the estimate starts over from the held state as on re-entering the
+            # operating range (z = 0, measured yaw rate) and this tick is invalid. Integrating
+            # stale inputs across it would put the gap's whole v_dot error into the estimate.
+            dt = INTEGRATION_STEP
+            self._active = False
+            self._previous_sample = None
+            self._recovering = GAP_RECOVERY_TIME
+            plausible = False
         if self._roll_pickup != 0.0 or self._accelerometer_x != 0.0:
             sample = self._at_the_cg(sample, dt)
         speed = sample.vehicle_speed
         road_wheel_angle = sample.steering_wheel_angle / self.vehicle.steering_ratio
-        bias = self.bank.update(
+        bank_bias = self.bank.update(
             sample.steering_wheel_angle, sample.yaw_rate, sample.lateral_acceleration, speed, dt
         )
         threshold = self.minimum_speed + (0.0 if self._active else SPEED_HYSTERESIS)
@@ -126,15 +149,18 @@ class EstimatorBase:
                 self._active = True
                 self._enter_operating_range(sample)
             if dt <= INTEGRATION_STEP:
-                self._advance(sample, road_wheel_angle, bias, dt)
+                self._advance(sample, road_wheel_angle, bank_bias + self.bias_correction, dt)
             else:  # a long row (50, 20, 10 Hz drives): substeps along the inputs' ramp
                 substeps = math.ceil(dt / INTEGRATION_STEP)
                 previous = self._previous_sample or sample
                 ratio = self.vehicle.steering_ratio
                 for k in range(1, substeps + 1):
                     between = previous.towards(sample, k / substeps)
-                    self._advance(between, between.steering_wheel_angle / ratio, bias, dt / substeps)
-            valid = plausible
+                    self._advance(between, between.steering_wheel_angle / ratio,
+                                  bank_bias + self.bias_correction, dt / substeps)
+            if self._recovering > 0.0 and self._handling_is_linear():
+                self._recovering -= dt
+            valid = plausible and self._recovering <= 0.0
             if not (
                 math.isfinite(self.lateral_velocity)
                 and math.isfinite(self.yaw_rate)
@@ -146,7 +172,7 @@ class EstimatorBase:
         estimate = build_estimate(
             self.vehicle, self.lateral_velocity, self.yaw_rate, road_wheel_angle, speed,
             self.front_cornering_stiffness, self.rear_cornering_stiffness,
-            self.virtual_lateral_velocity, bias, valid,
+            self.virtual_lateral_velocity, bank_bias + self.bias_correction, valid,
         )
         self._last = estimate
         return estimate

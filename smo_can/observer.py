@@ -136,6 +136,8 @@ class SlidingModeObserver(EstimatorBase):
         self._excitation_yaw = tuning.excitation_yaw_acceleration
         self._excitation_time = tuning.excitation_time
         self._quiet_share = tuning.linear_handling_rate_share
+        self._bias_learning_time = tuning.residual_bias_time
+        self._bias_limit = config.bank_estimator.maximum_bias
         self._yaw_rate_gain = tuning.yaw_rate_gain
         self._bank_share = tuning.bias_in_model
         self._slip_dead_zone = tuning.adaptation_slip_dead_zone
@@ -185,6 +187,9 @@ class SlidingModeObserver(EstimatorBase):
         self.yaw_rate = sample.yaw_rate
         self._last_measured_yaw_rate = sample.yaw_rate
         self._reference_yaw_rate = sample.yaw_rate
+
+    def _handling_is_linear(self) -> bool:
+        return self.saturation_evidence == 0.0
 
     def _advance(
         self, sample: SensorSample, road_wheel_angle: float, bias: float, dt: float
@@ -306,6 +311,15 @@ class SlidingModeObserver(EstimatorBase):
         evidence = 0.0 if evidence < 0.0 else 1.0 if evidence > 1.0 else evidence
         self.saturation_evidence = evidence
         excitation *= self._quiet_share + (1.0 - self._quiet_share) * evidence
+        # Residual bias: while the car handles linearly the model is trusted, so what the
+        # virtual measurement keeps integrating (z settles at bias error / lambda) is a bias
+        # the bank estimator missed (a bank met in a maneuver, vibration-noisy learning).
+        if self._bias_learning_time > 0.0:
+            correction = self.bias_correction + dt * (1.0 - evidence) * self._bandwidth * z / (
+                self._bias_learning_time)
+            limit = self._bias_limit
+            self.bias_correction = limit if correction > limit else -limit if correction < -limit else (
+                correction)
         # Sign law through the chain rule: d theta = Gamma^-1 (dF/dtheta) W_row^T P sat(x').
         front_slip = road_wheel_angle - (v_new + a * r_new) * inv_speed
         rear_slip = (b * r_new - v_new) * inv_speed

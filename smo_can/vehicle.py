@@ -171,9 +171,14 @@ class ObserverTuning:
                                   "rate", positive=False),
     )
     linear_handling_rate_share: float = field(
-        default=0.4,
+        default=0.7,
         metadata=_spec("-", "share of the adaptation rates while the yaw rate follows the linear "
                             "model (no evidence of saturation)", positive=False),
+    )
+    residual_bias_time: float = field(
+        default=5.0,
+        metadata=_spec("s", "time constant of the residual bias learned from the virtual "
+                            "measurement while the car handles linearly (0: off)", positive=False),
     )
     excitation_time: float = field(
         default=0.2, metadata=_spec("s", "low-pass time constant of the excitation signals")
