@@ -203,10 +203,6 @@ def main() -> None:
                   f"{run.daemon.ticks}; input->output latency [ms] "
                   f"{percentiles(np.array(latency))}")
 
-        # 5. a reload of a big DBC while running
-        if not args.skip_reload:
-            bench_reload(vehicle, messages, Path(directory))
-
         # 4. memory after start and after a million ticks
         if not args.skip_rss:
             daemon = Daemon(DaemonSettings(**base, rate=1e6,  # type: ignore[arg-type]
@@ -222,6 +218,10 @@ def main() -> None:
             print(f"RSS after start {rss_start:.1f} MB, after {daemon.ticks:,} ticks "
                   f"{rss_mb():.1f} MB ({seconds:.0f} s, {daemon.ticks / seconds:,.0f} ticks/s "
                   f"back to back, p50 cost {statistics.median(daemon.costs._values) * 1e6:.1f} us)")
+
+        # 5. a reload of a big DBC while running (last: it leaves the big DBC's pages behind)
+        if not args.skip_reload:
+            bench_reload(vehicle, messages, Path(directory))
 
 
 if __name__ == "__main__":
