@@ -27,7 +27,8 @@ from smo_can.can.e2e import frame_checksum
 from smo_can.can.replay import replay
 from smo_can.can.tick import TickProcessor
 from smo_can.cli.main import main
-from smo_can.daemon.bus import classify_error_frame
+from smo_can.daemon.bus import BusManager, classify_error_frame
+from smo_can.daemon.events import EventLog
 from smo_can.daemon.harness import FakeClock, VirtualRun, run_stepped, run_virtual, virtual_channel
 from smo_can.daemon.health import Health
 from smo_can.daemon.loop import Daemon, DaemonSettings
@@ -416,6 +417,32 @@ def test_a_close_or_reopen_stuck_in_the_kernel_does_not_stop_the_loop(
     assert not any((t >= 1.0) & (t < 2.0))
     assert t[t >= 2.0][0] == pytest.approx(2.0, abs=PERIOD + 1e-6)  # adopted at once
     assert not fault[(t >= 2.1) & (t < 3.0)].any()  # the inputs are back at once
+
+
+def test_a_socketcan_reopen_waits_for_the_interface_to_exist() -> None:
+    """No socket (whose setsockopt would wait for the kernel's RTNL lock holding the GIL)
+    while the interface is gone: the attempt fails at once, with the backoff."""
+    clock = FakeClock()
+    calls: list[dict[str, object]] = []
+
+    def factory(**kwargs: object) -> can.BusABC:
+        calls.append(kwargs)
+        return can.Bus(interface="virtual", channel=virtual_channel())
+
+    manager = BusManager("socketcan", "smo-can-gone0", [0xC5], EventLog(clock=clock),
+                         factory=factory, clock=clock)
+    for _ in range(40):  # 0.4 s of ticks: attempts at 0, 0.1, 0.3 s (backoff 0.1, 0.2, 0.4)
+        manager.maintain()
+        clock.advance(PERIOD)
+    assert calls == [] and not manager.is_open and not manager.reopening
+    assert manager.counters.reopens == 3
+    present = BusManager("socketcan", "lo", [0xC5], EventLog(clock=clock), factory=factory,
+                         clock=clock)
+    present.maintain()  # an interface that exists: tried (in the background)
+    assert present.wait_for_open(10.0)
+    present.maintain()
+    assert len(calls) == 1 and calls[0]["channel"] == "lo" and present.is_open
+    present.close()
 
 
 # signals -----------------------------------------------------------------------------------

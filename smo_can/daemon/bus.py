@@ -10,6 +10,9 @@ After a loss the old bus is shut down and the new one opened in threads of their
 own: closing and binding a CAN_RAW socket take the kernel's RTNL lock, which the
 removal of an interface holds for seconds under emulation (the loop stood still for
 2 s in the VM suite; WatchdogSec=2s). Only the first open, at start-up, is inline.
+python-can also sets CAN_RAW_ERR_FILTER / CAN_RAW_FILTER with ``setsockopt``, which
+waits for that lock *holding the GIL*: a SocketCAN reopen is therefore only tried once
+the interface exists again (``if_nametoindex``, no lock), which is when it can succeed.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import logging
+import socket
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -66,6 +70,15 @@ def classify_error_frame(arbitration_id: int, data: bytes | bytearray) -> tuple[
 def _shutdown_quietly(bus: can.BusABC) -> None:
     with contextlib.suppress(Exception):
         bus.shutdown()
+
+
+def _interface_present(channel: str) -> bool:
+    """True when the network interface exists (an RCU lookup: no RTNL lock, no GIL held long)."""
+    try:
+        socket.if_nametoindex(channel)
+    except OSError:
+        return False
+    return True
 
 
 class _Opener:
@@ -224,7 +237,10 @@ class BusManager:
             return
         if self._clock() >= self._retry_at:
             self.counters.reopens += 1
-            if self._background:
+            if self.interface == "socketcan" and not _interface_present(self.channel):
+                self._attempt_at = self._clock()
+                self._open_failed(OSError(errno.ENODEV, f"no interface {self.channel}"))
+            elif self._background:
                 self._attempt_at = self._clock()
                 self._opener = _Opener(self._factory, self._open_options())
             else:
