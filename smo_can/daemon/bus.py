@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import logging
+import os
 import socket
 import threading
 import time
@@ -73,11 +74,15 @@ def _shutdown_quietly(bus: can.BusABC) -> None:
 
 
 def _interface_present(channel: str) -> bool:
-    """True when the network interface exists (an RCU lookup: no RTNL lock, no GIL held long)."""
+    """True unless the network interface is surely gone (RCU lookups: no RTNL lock).
+
+    ``if_nametoindex`` fails for a missing interface but also when a sandbox refuses its
+    socket; then sysfs decides, so that a policy never stops the reopen for good.
+    """
     try:
         socket.if_nametoindex(channel)
     except OSError:
-        return False
+        return os.path.exists(f"/sys/class/net/{channel}")
     return True
 
 
