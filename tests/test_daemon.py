@@ -612,6 +612,23 @@ def test_a_slow_reload_keeps_every_tick_and_is_swapped_in_between_two_ticks(
     assert daemon.overruns == 0
 
 
+def test_reload_in_the_calling_thread(vehicle_file: str, tmp_path: Path) -> None:
+    vehicle = tmp_path / "v.toml"
+    vehicle.write_text(Path(vehicle_file).read_text())
+    clock = FakeClock()
+    notifier = RecordingNotifier(clock)
+    daemon = Daemon(settings(str(vehicle)), clock=clock, notifier=notifier)
+    estimator = daemon.estimator
+    vehicle.write_bytes(b"[vehicle]\nname = \"\xff\"\n")
+    assert not daemon.reload()
+    assert daemon.estimator is estimator and daemon.reload_failures == 1
+    vehicle.write_text(Path(vehicle_file).read_text())
+    assert daemon.reload()
+    assert daemon.estimator is estimator and daemon.reloads == 1  # same vehicle: all kept
+    assert [text.split("\n")[0] for _, text in notifier.sent] == [
+        "RELOADING=1", "READY=1", "RELOADING=1", "READY=1"]
+
+
 @pytest.mark.parametrize("breakage", ["non-UTF-8 vehicle TOML", "can = 5", "mass = 1"])
 def test_config_errors_at_start_up_exit_3_without_a_traceback(
     breakage: str, vehicle_file: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
