@@ -55,6 +55,8 @@ REFERENCE_YAW_SHARE = 0.1
 """Share of the reference yaw rate [-] that a deviation may reach and still be linear."""
 REFERENCE_YAW_SPAN = 0.5
 """Deviation beyond the tolerance, in tolerances, at which the evidence is complete [-]."""
+GAIN_REFERENCE_ACCELERATION = 5.0
+"""Lateral acceleration [m/s^2] at which the gain learner moves as fast as the bias learner."""
 YAW_ACCELERATION_TIME = 0.05
 """Low-pass time constant [s] of the measured yaw acceleration (axle forces, excitation)."""
 
@@ -138,6 +140,8 @@ class SlidingModeObserver(EstimatorBase):
         self._quiet_share = tuning.linear_handling_rate_share
         self._bias_learning_time = tuning.residual_bias_time
         self._bias_limit = config.bank_estimator.maximum_bias
+        self._gain_learning_time = tuning.accelerometer_gain_time
+        self._gain_limit = tuning.accelerometer_gain_limit
         self._yaw_rate_gain = tuning.yaw_rate_gain
         self._bank_share = tuning.bias_in_model
         self._slip_dead_zone = tuning.adaptation_slip_dead_zone
@@ -161,6 +165,9 @@ class SlidingModeObserver(EstimatorBase):
         self._excitation_derivative = 0.0
         self._excitation_yaw_acceleration = 0.0
         self._last_measured_yaw_rate: float | None = None
+        self.accelerometer_gain_error = 0.0
+        """Learned relative gain error of the lateral accelerometer [-] (a_y is divided by
+        1 + it, to first order; saturating tires)."""
         self._reference_yaw_rate = 0.0
         self.saturation_evidence = 0.0
         """How far [0..1] the measured yaw rate leaves the linear model's (lagged) steady-state
@@ -179,6 +186,7 @@ class SlidingModeObserver(EstimatorBase):
         self._excitation_derivative = 0.0
         self._excitation_yaw_acceleration = 0.0
         self._last_measured_yaw_rate = None
+        self.accelerometer_gain_error = 0.0
         self._reference_yaw_rate = 0.0
         self.saturation_evidence = 0.0
 
@@ -200,11 +208,14 @@ class SlidingModeObserver(EstimatorBase):
             self._advance_free_secant(sample, road_wheel_angle, bias, dt)
 
     def _virtual_error(
-        self, sample: SensorSample, bias: float, dt: float, v_old: float, v_new: float
+        self, sample: SensorSample, bias: float, dt: float, v_old: float, v_new: float,
+        lateral_acceleration: float | None = None,
     ) -> tuple[float, float]:
         """(z, v_dot_m): the virtual measurement error after the step, backward Euler."""
+        if lateral_acceleration is None:
+            lateral_acceleration = sample.lateral_acceleration
         measured_derivative = (
-            sample.lateral_acceleration - sample.vehicle_speed * sample.yaw_rate - bias
+            lateral_acceleration - sample.vehicle_speed * sample.yaw_rate - bias
         )
         z = (self.virtual_error + dt * measured_derivative - (v_new - v_old)) / (
             1.0 + dt * self._bandwidth
@@ -273,7 +284,9 @@ class SlidingModeObserver(EstimatorBase):
             vehicle, v, r, cf, cr, road_wheel_angle, speed,
             measured_yaw_rate, self._yaw_rate_gain, dt, self._bank_share * bias,
         )
-        z, measured_derivative = self._virtual_error(sample, bias, dt, v, v_new)
+        lateral_acceleration = sample.lateral_acceleration * (1.0 - self.accelerometer_gain_error)
+        z, measured_derivative = self._virtual_error(sample, bias, dt, v, v_new,
+                                                     lateral_acceleration)
         # Measured axle forces and excitation (low-passed).
         previous = self._last_measured_yaw_rate
         self._last_measured_yaw_rate = measured_yaw_rate
@@ -320,6 +333,16 @@ class SlidingModeObserver(EstimatorBase):
             limit = self._bias_limit
             self.bias_correction = limit if correction > limit else -limit if correction < -limit else (
                 correction)
+        # Accelerometer gain error (uncompensated roll pick-up, sensitivity, camber): the part
+        # of the same residual that grows with a_y, left and right corners alike (an LMS step
+        # on residual = bias + gain a_y).
+        if self._gain_learning_time > 0.0:
+            gain = self.accelerometer_gain_error + dt * (1.0 - evidence) * self._bandwidth * z * (
+                lateral_acceleration / (GAIN_REFERENCE_ACCELERATION * GAIN_REFERENCE_ACCELERATION
+                                        * self._gain_learning_time))
+            limit = self._gain_limit
+            self.accelerometer_gain_error = limit if gain > limit else -limit if gain < -limit else (
+                gain)
         # Sign law through the chain rule: d theta = Gamma^-1 (dF/dtheta) W_row^T P sat(x').
         front_slip = road_wheel_angle - (v_new + a * r_new) * inv_speed
         rear_slip = (b * r_new - v_new) * inv_speed

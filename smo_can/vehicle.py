@@ -180,6 +180,14 @@ class ObserverTuning:
         metadata=_spec("s", "time constant of the residual bias learned from the virtual "
                             "measurement while the car handles linearly (0: off)", positive=False),
     )
+    accelerometer_gain_time: float = field(
+        default=20.0,
+        metadata=_spec("s", "time constant of the lateral accelerometer's gain error learned "
+                            "like the residual bias (at 5 m/s^2; 0: off)", positive=False),
+    )
+    accelerometer_gain_limit: float = field(
+        default=0.1, metadata=_spec("-", "largest learned accelerometer gain error magnitude")
+    )
     excitation_time: float = field(
         default=0.2, metadata=_spec("s", "low-pass time constant of the excitation signals")
     )

@@ -34,15 +34,15 @@ SMO_BOUNDS = {
     "bank_straight": (0.15, 0.30),  # measured 0.08 / 0.19
     "brake_in_turn": (0.65, 2.00),  # measured 0.45 / 1.50
     "standstill_drive_off_stop": (0.15, 0.30),  # measured 0.04 / 0.11
-    "circle_to_limit": (0.25, 0.60),  # measured 0.11 / 0.33
+    "circle_to_limit": (0.25, 0.60),  # measured 0.08 / 0.33
     "sensor_offset": (0.35, 0.60),  # measured 0.24 / 0.40
     "lane_change_ice": (0.40, 1.55),  # measured 0.26 / 1.16
     "slalom_bank_ramp_dry": (0.60, 1.80),  # measured 0.45 / 1.37
     "suv_slow_j_turn_snow": (0.30, 1.90),  # measured 0.15 / 1.40
     "suv_slalom_bank_high_mu": (0.45, 1.50),  # measured 0.31 / 1.11
     "suv_continuous_lane_changes_snow": (0.35, 1.10),  # measured 0.22 / 0.75
-    "track_laps_dry": (0.45, 1.40),  # measured 0.28 / 1.04
-    "suv_track_laps_dry": (0.75, 2.00),  # measured 0.54 / 1.49
+    "track_laps_dry": (0.35, 1.10),  # measured 0.20 / 0.77
+    "suv_track_laps_dry": (0.60, 1.90),  # measured 0.38 / 1.39
 }
 DRY_MARGIN_DEG = 0.1
 """How much worse [deg RMS] than the fixed-stiffness observer the SMO may be on a dry drive
@@ -251,3 +251,21 @@ def test_a_dropout_is_flagged_until_the_estimate_has_settled_again(name: str) ->
     assert lossy.time[first_after] - lossy.time[first_after - 1] > 0.4
     assert run.valid[first_after] == 0.0
     assert score_trace(lossy, run, "smo").rear_slip_rms_deg < score(name, "smo").rear_slip_rms_deg + 0.15
+
+
+def test_the_accelerometer_gain_error_is_learned_on_a_track() -> None:
+    """A 5% a_y gain error (roll pick-up, sensitivity) left and right: without the gain learner
+    the adaptation integrated it in every corner (measured 0.86 deg RMS, 0.74 with it)."""
+    clean = drive("track_laps_dry")
+    high = copy.deepcopy(clean)
+    high.lateral_acceleration = high.lateral_acceleration + 0.05 * clean.extra[
+        "true_lateral_acceleration"]
+    config = vehicle_config_for("track_laps_dry")
+    off = dataclasses.replace(config, observer=dataclasses.replace(
+        config.observer, accelerometer_gain_time=0.0))
+    observer = make_estimator("smo", config)
+    learned = score_trace(high, run_estimator(observer, high), "smo").rear_slip_rms_deg
+    unlearned = score_trace(high, run_estimator(make_estimator("smo", off), high),
+                            "smo").rear_slip_rms_deg
+    assert learned < unlearned - 0.08
+    assert 0.02 < observer.accelerometer_gain_error < 0.08  # type: ignore[attr-defined]
