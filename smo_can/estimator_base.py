@@ -31,9 +31,10 @@ YAW_ACCELERATION_FILTER_TIME = 0.02
 (short: the integrated correction is x (r - r0) whatever the noise, a lag is what costs;
 0.02 s beat 0.05 and 0.1 s on the J-turn and the lane changes with the sensor 0.5 m ahead)."""
 
-GAP_RECOVERY_TIME = 1.0
-"""After a dropout the estimate is invalid until it has run this long [s] in linear handling
-(where the model pins the lateral velocity again; see :meth:`EstimatorBase._handling_is_linear`)."""
+GAP_RECOVERY_TIME = 0.5
+"""After a dropout the estimate is invalid until it has run this long [s] in uninterrupted
+linear handling, where the model pins the lateral velocity again (about four time constants
+m u / (c_f + c_r) ~ 0.14 s at 20 m/s; see :meth:`EstimatorBase._handling_is_linear`)."""
 
 SPEED_HYSTERESIS = 0.5
 """Extra speed [m/s] above ``minimum_speed`` needed to become valid again."""
@@ -158,8 +159,9 @@ class EstimatorBase:
                     between = previous.towards(sample, k / substeps)
                     self._advance(between, between.steering_wheel_angle / ratio,
                                   bank_bias + self.bias_correction, dt / substeps)
-            if self._recovering > 0.0 and self._handling_is_linear():
-                self._recovering -= dt
+            if self._recovering > 0.0:  # counts down only through uninterrupted linear handling
+                self._recovering = (self._recovering - dt if self._handling_is_linear()
+                                    else GAP_RECOVERY_TIME)
             valid = plausible and self._recovering <= 0.0
             if not (
                 math.isfinite(self.lateral_velocity)

@@ -57,6 +57,8 @@ REFERENCE_YAW_SPAN = 0.5
 """Deviation beyond the tolerance, in tolerances, at which the evidence is complete [-]."""
 GAIN_REFERENCE_ACCELERATION = 5.0
 """Lateral acceleration [m/s^2] at which the gain learner moves as fast as the bias learner."""
+LINEAR_UTILIZATION = 0.5
+"""Share of an axle's friction force [-] below which its tire is taken as linear."""
 YAW_ACCELERATION_TIME = 0.05
 """Low-pass time constant [s] of the measured yaw acceleration (axle forces, excitation)."""
 
@@ -197,7 +199,15 @@ class SlidingModeObserver(EstimatorBase):
         self._reference_yaw_rate = sample.yaw_rate
 
     def _handling_is_linear(self) -> bool:
-        return self.saturation_evidence == 0.0
+        """No sign of saturation in the yaw rate, and both axles' measured forces well below
+        the learned friction (LINEAR_UTILIZATION)."""
+        if not self._saturating:
+            return True
+        return (
+            self.saturation_evidence == 0.0
+            and abs(self._front_force) < LINEAR_UTILIZATION * self.front_friction * self._front_load
+            and abs(self._rear_force) < LINEAR_UTILIZATION * self.rear_friction * self._rear_load
+        )
 
     def _advance(
         self, sample: SensorSample, road_wheel_angle: float, bias: float, dt: float

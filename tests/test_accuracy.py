@@ -16,8 +16,8 @@ from conftest import drive, score, trace
 from smo_can.estimators import ESTIMATORS, make_estimator
 from smo_can.evaluate import run_estimator, score_trace
 from smo_can.sim import maneuvers
-from smo_can.sim.maneuvers import MANEUVERS, vehicle_config_for
 from smo_can.sim.faults import with_dropout
+from smo_can.sim.maneuvers import MANEUVERS, vehicle_config_for
 from smo_can.sim.simulate import simulate
 from smo_can.vehicle import GRAVITY
 
@@ -243,7 +243,7 @@ def test_accelerometer_position_in_the_vehicle_toml_removes_its_lever_arm() -> N
 def test_a_dropout_is_flagged_until_the_estimate_has_settled_again(name: str) -> None:
     """0.5 s of lost frames in a drift: the held state is wrong by up to 16 deg; integrating
     across the gap left the whole drive at 3.6 deg RMS, valid. Now the estimate restarts
-    from the held state and stays invalid until it has run 1 s in linear handling."""
+    from the held state and stays invalid until it has run 0.5 s in uninterrupted linear handling."""
     clean = drive(name)
     lossy = with_dropout(clean, 5.0, 0.5)
     run = run_estimator(make_estimator("smo", vehicle_config_for(name)), lossy)

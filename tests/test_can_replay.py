@@ -128,7 +128,9 @@ def test_stale_input_flags_invalid_holds_values_and_recovers() -> None:
     fault = np.array([o.input_fault for o in outputs])
     assert valid[(t > 1.0) & (t < 2.0)].all()
     assert fault[(t > 2.05) & (t < 3.0)].all() and not valid[(t > 2.05) & (t < 3.0)].any()
-    assert valid[(t > 3.1)].all()
+    # back after the observer's dropout rule: 0.5 s of linear handling on the fresh inputs
+    assert not valid[(t > 3.0) & (t < 3.4)].any()
+    assert valid[(t > 3.6)].all()
     # the frames keep coming, invalid, with the last values held
     during = [o for o in outputs if 2.1 < o.time < 2.9]
     assert all(len(o.frames) >= 1 for o in during)
