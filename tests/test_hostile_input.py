@@ -112,7 +112,9 @@ def test_a_status_fault_invalidates_every_output_frame_of_its_window(message: st
     assert all(v["ParametersValid"] == 0 for v in parameters)
     t, valid = result.trace.time, result.trace.valid
     assert valid[(t > 2.0) & (t < 3.0)].all()  # valid before and again after
-    assert valid[(t > 7.2)].all()
+    # valid again after the observer's dropout rule: 0.5 s of uninterrupted linear handling
+    # on the fresh inputs (measured: from 8.75 s on this turning drive)
+    assert valid[(t > 9.0)].all()
     assert not valid[(t > 3.015) & (t < 7.0)].any()
 
 
