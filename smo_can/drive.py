@@ -104,8 +104,9 @@ class Drive:
         for t, swa, r, ay, ax, u in columns:
             yield t, SensorSample(swa, r, ay, ax, u)
 
-    def rows(self, selection: slice | npt.NDArray[np.bool_]) -> Drive:
-        """The drive's rows picked by a slice or boolean mask, every column alike."""
+    def rows(self, selection: slice | npt.NDArray[np.bool_] | npt.NDArray[np.intp]) -> Drive:
+        """The drive's rows picked by a slice, a boolean mask or row indices, every column
+        alike."""
         return Drive(
             self.time[selection], self.steering_wheel_angle[selection], self.yaw_rate[selection],
             self.lateral_acceleration[selection], self.longitudinal_acceleration[selection],
@@ -254,7 +255,8 @@ def read_drive_csv(path: str | Path) -> Drive:
 
 def write_drive_csv(drive: Drive, path: str | Path, *, include_extra: bool = True) -> None:
     """Write a drive as CSV (sensor columns, then reference, then extra columns), atomically
-    (a temporary file beside it, then renamed)."""
+    (a temporary file beside it, then renamed). A NaN reference or extra cell is written
+    empty (a gap: not scored, read back as NaN)."""
     names = list(SENSOR_COLUMNS) + list(drive.reference)
     if include_extra:
         names += list(drive.extra)
@@ -270,8 +272,10 @@ def write_drive_csv(drive: Drive, path: str | Path, *, include_extra: bool = Tru
         with open(descriptor, "w", newline="", encoding="utf-8") as handle:
             writer = csv.writer(handle)
             writer.writerow(names)
+            sensors = len(SENSOR_COLUMNS)
             for row in data.tolist():
-                writer.writerow([repr(value) for value in row])
+                writer.writerow([repr(value) for value in row[:sensors]]
+                                + ["" if value != value else repr(value) for value in row[sensors:]])
         os.replace(temporary, path)  # atomic: a crash leaves the old file or the new one
     except OSError as exc:
         raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None

@@ -1,13 +1,18 @@
-"""The estimate CSV: what ``smo-can estimate`` and ``smo-can replay`` write (SI units)."""
+"""The estimate CSV: what ``smo-can estimate``, ``replay`` and ``log2csv --estimates`` write
+(SI units), and what ``smo-can score`` reads back."""
 
 from __future__ import annotations
 
 import csv
+import io
+import math
 from pathlib import Path
 
 import numpy as np
 
-from smo_can.evaluate import EstimateTrace
+from smo_can.drive import REFERENCE_COLUMNS, FloatArray
+from smo_can.errors import DriveFormatError
+from smo_can.evaluate import TRACE_COLUMNS, EstimateTrace
 
 ESTIMATE_COLUMNS = (
     "time",
@@ -24,18 +29,88 @@ ESTIMATE_COLUMNS = (
 EXTRA_ESTIMATE_COLUMNS = ("front_slip_angle", "virtual_lateral_velocity", "bank_angle")
 """Further columns with ``all_columns``: rad, m/s, rad."""
 
+REFERENCE_PREFIX = "reference_"
+"""Reference columns in an estimate CSV (``log2csv --estimates``) are named
+``reference_<role>`` (``reference_rear_slip_angle`` ...): SI, empty where absent or stale."""
 
-def write_estimate_csv(trace: EstimateTrace, path: str | Path, *, all_columns: bool = False) -> None:
-    """Write a trace as the estimate CSV."""
+
+SPEED_COLUMN = "vehicle_speed"
+"""The measured speed [m/s] beside the reference columns (so that ``smo-can score`` leaves
+out the rows below the scoring speed, as estimate and replay do)."""
+
+
+def write_estimate_csv(trace: EstimateTrace, path: str | Path, *, all_columns: bool = False,
+                       reference: dict[str, FloatArray] | None = None,
+                       speed: FloatArray | None = None) -> None:
+    """Write a trace as the estimate CSV (with ``reference``: its columns after the estimates,
+    as ``reference_<role>``, empty cells where NaN; with ``speed``: ``vehicle_speed``)."""
     names = list(ESTIMATE_COLUMNS) + (list(EXTRA_ESTIMATE_COLUMNS) if all_columns else [])
+    reference = dict(reference or {})
     data = [trace.time] + [
         trace.valid if name == "valid" else trace.columns[name] for name in names[1:]
-    ]
+    ] + list(reference.values()) + ([] if speed is None else [speed])
     table = np.column_stack(data)
+    valid = ESTIMATE_COLUMNS.index("valid")
+    estimates = len(names)
     with Path(path).open("w", newline="", encoding="utf-8") as handle:
         writer = csv.writer(handle)
-        writer.writerow(names)
+        writer.writerow(names + [REFERENCE_PREFIX + role for role in reference]
+                        + ([] if speed is None else [SPEED_COLUMN]))
         for row in table.tolist():
-            cells = [repr(value) for value in row]
-            cells[ESTIMATE_COLUMNS.index("valid")] = str(int(row[ESTIMATE_COLUMNS.index("valid")]))
+            cells = [repr(value) for value in row[:estimates]]
+            cells[valid] = str(int(row[valid]))
+            cells += ["" if value != value else repr(value) for value in row[estimates:]]
             writer.writerow(cells)
+
+
+def read_estimate_csv(path: str | Path
+                      ) -> tuple[EstimateTrace, dict[str, FloatArray], FloatArray | None]:
+    """An estimate CSV as (trace, reference columns by role, vehicle_speed or None); estimate
+    columns it lacks are NaN.
+
+    Needs ``time``, ``rear_slip_angle`` or ``body_slip_angle``, and ``valid`` (1/0); an
+    error names row and column of a bad cell."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise DriveFormatError(f"{path}: estimate file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DriveFormatError(f"{path}: cannot read estimate CSV: {exc}") from None
+    rows = list(csv.reader(io.StringIO(text, newline="")))
+    if not rows:
+        raise DriveFormatError(f"{path}: empty file, expected a header row")
+    header = [name.strip() for name in rows[0]]
+    missing = [name for name in ("time", "valid") if name not in header]
+    if missing or not {"rear_slip_angle", "body_slip_angle"} & set(header):
+        raise DriveFormatError(
+            f"{path}: not an estimate CSV: needs time, valid and rear_slip_angle or "
+            f"body_slip_angle; header has: {', '.join(header)}")
+    values: list[list[float]] = []
+    for number, row in enumerate(rows[1:], start=2):
+        if not row or all(not cell.strip() for cell in row):
+            continue
+        if len(row) != len(header):
+            raise DriveFormatError(f"{path}: row {number}: {len(row)} cells, header has "
+                                   f"{len(header)}")
+        parsed = []
+        for name, cell in zip(header, row, strict=True):
+            try:
+                parsed.append(float(cell) if cell.strip() else math.nan)
+            except ValueError:
+                raise DriveFormatError(f"{path}: row {number}, column {name}: {cell!r} is not "
+                                       "a number") from None
+        values.append(parsed)
+    if not values:
+        raise DriveFormatError(f"{path}: no data rows after the header")
+    table = np.asarray(values, dtype=np.float64)
+    column = {name: table[:, i] for i, name in enumerate(header)}
+    time = column["time"]
+    if not np.all(np.isfinite(time)) or np.any(np.diff(time) < 0.0):
+        raise DriveFormatError(f"{path}: column time must be finite and never go back")
+    nan = np.full(len(time), np.nan)
+    trace = EstimateTrace(time, {name: column.get(name, nan) for name in TRACE_COLUMNS},
+                          np.nan_to_num(column["valid"], nan=0.0))
+    reference = {role: column[REFERENCE_PREFIX + role] for role in REFERENCE_COLUMNS
+                 if REFERENCE_PREFIX + role in column}
+    return trace, reference, column.get(SPEED_COLUMN)

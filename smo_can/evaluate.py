@@ -145,3 +145,30 @@ def score_trace(drive: Drive, trace: EstimateTrace, estimator: str) -> DriveScor
         drive.name, estimator, rear.rms, rear.peak, body.rms, body.peak, bias, bank,
         float(np.mean(mask)) if len(mask) else 0.0, finite,
     )
+
+
+def drive_at(drive: Drive, times: FloatArray, max_age: float | None = None) -> Drive:
+    """The drive's rows at ``times``: at each time the latest row at or before it (sample and
+    hold, as a tick sees its frames). Where that row is older than ``max_age`` [s] (default:
+    twice the drive's median row step), or there is none, the reference is a gap (NaN) and
+    the speed 0 (not scored)."""
+    steps = np.diff(drive.time)
+    positive = steps[steps > 0.0]
+    if max_age is None:
+        max_age = 2.0 * float(np.median(positive)) if positive.size else 0.0
+    index = np.searchsorted(drive.time, times, side="right") - 1
+    found = index >= 0
+    safe = np.clip(index, 0, max(len(drive) - 1, 0))
+    fresh = found & (times - drive.time[safe] <= max_age + 1e-9)
+    picked = drive.rows(safe)
+
+    def gap(column: FloatArray) -> FloatArray:
+        return np.where(fresh, column, np.nan)
+
+    return Drive(
+        np.asarray(times, dtype=np.float64), gap(picked.steering_wheel_angle),
+        gap(picked.yaw_rate), gap(picked.lateral_acceleration),
+        gap(picked.longitudinal_acceleration), np.where(fresh, picked.vehicle_speed, 0.0),
+        reference={k: gap(v) for k, v in picked.reference.items()},
+        extra={k: gap(v) for k, v in picked.extra.items()}, name=drive.name,
+    )

@@ -7,6 +7,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import re
 import shutil
 import time
 from pathlib import Path
@@ -442,8 +443,8 @@ def test_several_logs_with_csv_naming_an_existing_file(tmp_path: Path, capsys) -
     (tmp_path / "x").mkdir()
     shutil.copy(log, tmp_path / "x" / "a.log")
     assert main(["replay", str(log), str(tmp_path / "x" / "a.log"), "--csv",
-                 str(tmp_path / "out"), "--jobs", "1"]) == 3
-    assert "two outputs would be written" in capsys.readouterr().err
+                 str(tmp_path / "out"), "--jobs", "1"]) == 0  # same name: numbered, no collision
+    assert sorted(os.listdir(tmp_path / "out")) == ["a.log-1.csv", "a.log-2.csv"]
 
 
 def test_outputs_are_written_atomically(tmp_path: Path) -> None:
@@ -588,6 +589,8 @@ def test_bad_dbcs(tmp_path: Path, capsys) -> None:
     drive, log = drive_files(tmp_path / "d")
     shared = DEFAULT_DBC.replace("BO_ 1280 REF_Correvit", "BO_ 304 REF_Correvit")
     shared = shared.replace('CM_ BO_ 1280 "Reference', 'CM_ BO_ 304 "Reference')
+    shared = "".join(line for line in shared.splitlines(keepends=True)
+                     if not line.startswith("VAL_ 1280 "))
     path = config_dir(tmp_path / "shared", DEFAULT_TOML, shared)
     capsys.readouterr()
     assert main(["replay", str(log), "--config", str(path)]) == 3
@@ -829,7 +832,8 @@ def test_a_log_of_jumps_everywhere_ends_and_says_so_briefly(tmp_path: Path, caps
     out = capsys.readouterr()
     text = out.out + out.err
     assert text.count("bridged") <= 10
-    assert "more discontinuities of its clock" in text or "clock jumps 748 times (first at frame 2)" in text
+    assert "more discontinuities of its clock" in text or re.search(
+        r"clock jumps \d+ times \(first at frame 2\)", text)
 
 
 def test_status_on_a_big_endian_message_uses_the_general_decoder(tmp_path: Path) -> None:

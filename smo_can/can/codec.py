@@ -43,8 +43,25 @@ def _signal_range(message: Message, name: str) -> tuple[float, float]:
     return lowest - _RANGE_TOLERANCE, highest + _RANGE_TOLERANCE
 
 
-_Role = tuple[int, str, float, float, float, float, "str | None", "float | None"]
-"""(cache index, signal, scale, offset, low, high, reverse signal, reverse value)."""
+INVALID_VALUE_NAMES = frozenset({"sna", "notavailable", "not_available", "invalid", "novalue"})
+"""Value-table names (VAL_, compared lower-case) that mark a signal's raw value as "this
+value is absent" (signal not available): a frame may carry some signals and not others."""
+_NO_RAW = -(1 << 80)
+"""A raw value no signal has (the fast path's "no invalid value")."""
+
+
+def invalid_raw(message: Message, name: str) -> int | None:
+    """The raw value the DBC's value table names not available / invalid (None if none)."""
+    choices = message.get_signal_by_name(name).choices
+    for raw, label in (choices or {}).items():
+        if str(label).lower() in INVALID_VALUE_NAMES:
+            return int(raw)
+    return None
+
+
+_Role = tuple[int, str, float, float, float, float, "str | None", "float | None", "float | None"]
+"""(cache index, signal, scale, offset, low, high, reverse signal, reverse value,
+physical value that means absent)."""
 
 
 @dataclass
@@ -62,9 +79,9 @@ class _Handler:
     layout: LittleEndianLayout | None = None
     """The fast path, for plain little-endian messages."""
     fast_roles: list[tuple[int, int, int, int, float, float, float, float, float, float,
-                           BitField | None, float | None]] = field(default_factory=list)
+                           BitField | None, float | None, int]] = field(default_factory=list)
     """Per role: (index, start, mask, sign bit, DBC scale, DBC offset, low, high, scale, offset,
-    reverse field, reverse value)."""
+    reverse field, reverse value, raw value that means absent or _NO_RAW)."""
     counter_field: BitField | None = None
     status_field: BitField | None = None
     """The sender's status signal on the fast path (``settings.status`` on the slow one)."""
@@ -146,8 +163,12 @@ class InputDecoder:
                 table[message.frame_id] = handler
             handler.role_indices.append(index)
             low, high = _signal_range(message, mapping.signal)
+            absent = invalid_raw(message, mapping.signal)
+            signal = message.get_signal_by_name(mapping.signal)
             handler.roles.append((index, mapping.signal, mapping.scale, mapping.offset, low, high,
-                                  mapping.reverse_signal, mapping.reverse_value))
+                                  mapping.reverse_signal, mapping.reverse_value,
+                                  None if absent is None
+                                  else absent * float(signal.scale) + float(signal.offset)))
             if handler.layout is not None:
                 fields = handler.layout.fields
                 bits = fields[mapping.signal]
@@ -155,7 +176,7 @@ class InputDecoder:
                     index, bits.start, bits.mask, bits.sign_bit, bits.scale, bits.offset, low, high,
                     mapping.scale, mapping.offset,
                     None if mapping.reverse_signal is None else fields[mapping.reverse_signal],
-                    mapping.reverse_value,
+                    mapping.reverse_value, _NO_RAW if absent is None else absent,
                 ))
             self._periods[index] = settings.period * config.stale_periods
         self._index = {role: i for i, role in enumerate(self.roles)}
@@ -244,9 +265,13 @@ class InputDecoder:
                     for i in handler.role_indices:
                         self.status_faulted[i] = False
         present = []
+        absent = []
         for role in handler.roles:
             raw = decoded.get(role[1])
             if raw is None:  # another page of a multiplexed message
+                continue
+            if role[8] is not None and abs(raw - role[8]) < 1e-9:  # type: ignore[operator]
+                absent.append(role[0])  # the sender says: not available in this frame
                 continue
             if not role[4] <= raw <= role[5]:  # type: ignore[operator]
                 value = float(raw)  # type: ignore[arg-type]
@@ -256,12 +281,15 @@ class InputDecoder:
             present.append((role, raw))
         values = self.values
         updated = self.updated
-        for (index, _, scale, offset, _, _, reverse_signal, reverse_value), raw in present:
+        for (index, _, scale, offset, _, _, reverse_signal, reverse_value, _), raw in present:
             value = raw * scale + offset  # type: ignore[operator]
             if reverse_signal is not None and decoded[reverse_signal] == reverse_value:
                 value = -value
             values[index] = value
             updated[index] = timestamp
+        for index in absent:
+            values[index] = math.nan
+            updated[index] = -math.inf
         self.counters.accepted += 1
         return True
 
@@ -282,12 +310,17 @@ class InputDecoder:
             if faulted[handler.role_indices[0]] if handler.role_indices else False:
                 for i in handler.role_indices:
                     faulted[i] = False
-        present = []
+        present: list[float | None] = []
         # BitField.extract inlined over plain tuples: this is the hottest loop
-        for _, start, mask, sign, dbc_scale, dbc_offset, low, high, _, _, _, _ in handler.fast_roles:
+        for _, start, mask, sign, dbc_scale, dbc_offset, low, high, _, _, _, _, absent in (
+            handler.fast_roles
+        ):
             raw = (word >> start) & mask
             if sign and raw & sign:
                 raw -= sign << 1
+            if raw == absent:  # the sender says: not available in this frame
+                present.append(None)
+                continue
             physical = raw * dbc_scale + dbc_offset
             if not low <= physical <= high:
                 self.counters.rejects["range"] += 1
@@ -295,9 +328,13 @@ class InputDecoder:
             present.append(physical)
         values = self.values
         updated = self.updated
-        for role, physical in zip(handler.fast_roles, present, strict=True):
+        for role, found in zip(handler.fast_roles, present, strict=True):
             index, scale, offset, reverse, reverse_value = role[0], role[8], role[9], role[10], role[11]
-            value = physical * scale + offset
+            if found is None:
+                values[index] = math.nan
+                updated[index] = -math.inf
+                continue
+            value = found * scale + offset
             if reverse is not None and reverse.extract(word) == reverse_value:
                 value = -value
             values[index] = value
@@ -335,9 +372,22 @@ class InputDecoder:
             speed = 0.5 * (values[left] + values[right])
         return SensorSample(swa, yaw, ay, ax, speed)
 
-    def reference(self) -> dict[str, float]:
-        """Latest reference values by role (SI)."""
-        return {role: self.value(role) for role in REFERENCE_ROLES if role in self._index}
+    def reference(self, now: float | None = None) -> dict[str, float]:
+        """Latest reference values by role (SI); with ``now``, NaN where stale (no frame with
+        the value within stale_periods x its period: a reference dropout is a gap)."""
+        return {role: self.reference_value(role, now) for role in REFERENCE_ROLES
+                if role in self._index}
+
+    def stale_limit(self, role: str) -> float:
+        """How long [s] a role's value is fresh after its frame (stale_periods x period)."""
+        return self._periods[self._index[role]]
+
+    def reference_value(self, role: str, now: float | None = None) -> float:
+        """A role's latest value; with ``now``, NaN when it is stale at that time."""
+        index = self._index[role]
+        if now is not None and now - self.updated[index] > self._periods[index]:
+            return math.nan
+        return self.values[index]
 
 
 class _FrameEncoder:
@@ -372,9 +422,13 @@ class _FrameEncoder:
                 clamped = True
         return clamped
 
-    def encode(self, values: dict[str, float]) -> tuple[bytes, bool]:
-        """(frame data, clamped): values clamped into the DBC range, counter and CRC set."""
+    def encode(self, values: dict[str, float],
+               absent: dict[str, float] | None = None) -> tuple[bytes, bool]:
+        """(frame data, clamped): values clamped into the DBC range, counter and CRC set;
+        ``absent``: signals set to their not-available value (physical, unclamped)."""
         clamped = self.clamp(values)
+        if absent:
+            values.update(absent)
         settings = self.settings
         if settings.counter is not None:
             values[settings.counter] = self.counter_value
@@ -516,6 +570,8 @@ class _InputMessage:
     """Multiplexer value -> the signals of that page."""
     paged: set[str]
     """Signals that belong to some page (left out of the other pages' frames)."""
+    absent: dict[str, float] = field(default_factory=dict)
+    """Signal -> the physical value of its not-available raw value (see :func:`invalid_raw`)."""
 
 
 class InputEncoder:
@@ -534,9 +590,15 @@ class InputEncoder:
             used_pages = sorted(
                 value for value, names in pages.items() if any(m.signal in names for m in mapped)
             )
+            absent = {}
+            for mapping in mapped:
+                raw = invalid_raw(message, mapping.signal)
+                if raw is not None:
+                    signal = message.get_signal_by_name(mapping.signal)
+                    absent[mapping.signal] = raw * float(signal.scale) + float(signal.offset)
             self._messages[message.frame_id] = _InputMessage(
                 _FrameEncoder(message, config.messages[name]), mapped, selector, used_pages,
-                pages, set().union(*pages.values()) if pages else set(),
+                pages, set().union(*pages.values()) if pages else set(), absent,
             )
 
     def periods(self) -> dict[int, float]:
@@ -574,10 +636,14 @@ class InputEncoder:
         status = encoder.settings.status
         if status is not None and status in signals:
             signals[status] = float(min(encoder.settings.usable))
+        unavailable: dict[str, float] = {}
         for mapping in entry.mapped:
             if page_signals is not None and mapping.signal not in page_signals:
                 continue
             value = values.get(mapping.role, math.nan)
+            if value != value and mapping.signal in entry.absent:
+                unavailable[mapping.signal] = entry.absent[mapping.signal]
+                continue
             if mapping.reverse_signal is not None:
                 reversing = value < 0.0
                 signals[mapping.reverse_signal] = float(
@@ -585,8 +651,16 @@ class InputEncoder:
                 )
                 value = abs(value)
             signals[mapping.signal] = (value - mapping.offset) / mapping.scale
-        data, _ = encoder.encode(signals)
+        data, _ = encoder.encode(signals, unavailable)
         return data
+
+    def can_mark_absent(self, role: str) -> bool:
+        """True when the role's signal has a not-available value (it can be left out)."""
+        for entry in self._messages.values():
+            for mapping in entry.mapped:
+                if mapping.role == role:
+                    return mapping.signal in entry.absent
+        return False
 
 
 def role_values(sample: SensorSample, reference: dict[str, float] | None = None) -> dict[str, float]:

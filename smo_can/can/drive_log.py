@@ -13,7 +13,7 @@ import numpy as np
 from smo_can.can.codec import InputEncoder, role_values
 from smo_can.can.config import CanConfig
 from smo_can.can.e2e import frame_checksum
-from smo_can.drive import Drive
+from smo_can.drive import Drive, FloatArray
 from smo_can.estimate import SensorSample
 from smo_can.evaluate import EstimateTrace
 
@@ -35,45 +35,93 @@ def extended_ids(config: CanConfig) -> set[int]:
             if m.extended}
 
 
+def reference_roles_to_send(drive: Drive, config: CanConfig) -> list[str]:
+    """The mapped reference roles that csv2log can encode for ``drive``: every one when each is
+    a column or can be marked not available (:meth:`InputEncoder.can_mark_absent`) and at
+    least one is a column; else none."""
+    encoder = InputEncoder(config)
+    roles = list(config.references)
+    present = [role for role in roles if role in drive.reference]
+    if not present or not all(role in drive.reference or encoder.can_mark_absent(role)
+                              for role in roles):
+        return []
+    return roles
+
+
+def _send_rows(times: FloatArray, period: float, max_gap: float) -> Iterator[tuple[float, int]]:
+    """(send time, row) of one message: at the rows' own times, at most one per period (a row
+    within half a period of its due time is taken), and the latest row repeated at the period
+    where rows are further apart than that (never across a gap beyond ``max_gap``)."""
+    n = len(times)
+    steps = np.diff(times)
+    positive = steps[steps > 0.0]
+    row_step = float(np.median(positive)) if positive.size else period
+    tolerance = 0.5 * min(period, row_step)
+    due = float(times[0])
+    previous = -1
+    for i in range(n):
+        t = float(times[i])
+        if i + 1 < n and times[i + 1] == t:
+            continue  # rows of no duration: the last one of the same time is sent
+        if previous >= 0:
+            if t - float(times[previous]) > max_gap:
+                due = t  # a gap: nothing is sent across it
+            else:
+                while due < t - tolerance:
+                    yield due, previous
+                    due += period
+        if t >= due - tolerance:
+            yield t, i
+            due = t + period
+        previous = i
+
+
 def frames_from_drive(drive: Drive, config: CanConfig, *, references: bool = True,
                       max_gap: float = MAX_GAP) -> Iterator[tuple[float, int, bytes]]:
     """(time [s], ID, data) of every input (and reference) frame, in time order.
 
-    Each message is sent at its own cycle time from the drive's first row on,
-    with the latest row at or before the send time (sample and hold), alive
-    counters and checksums. Reference frames need every mapped reference role
-    among the drive's columns. Across a gap between rows longer than
-    ``max_gap`` (see :func:`drive_gaps`) no frame is sent: the messages resume
-    at the row after it, so the frame count follows the rows, not the times.
-    The ID's format (11/29-bit) is the message's (:func:`extended_ids`).
+    Each message is sent at the rows' own times (the time a row was sampled, jitter
+    included), at most once per cycle time (GenMsgCycleTime): a message slower than the
+    rows takes every n-th row, and where rows are sparser than a message's cycle the latest
+    row is repeated at the cycle time (sample and hold), with alive counters and checksums.
+    So a replay at the loop rate steps on the rows the CSV holds. Reference frames carry
+    the reference columns present; a mapped reference role that is not a column, or an
+    empty (NaN) cell, is sent as the signal's NotAvailable value (see
+    :func:`reference_roles_to_send`); a row without any reference value sends no reference
+    frame (a dropout). Across a gap between rows longer than ``max_gap`` (see
+    :func:`drive_gaps`) no frame is sent: the messages resume at the row after it, so the
+    frame count follows the rows, not the times. Frames of different messages at one row are
+    0.1 ms apart. The ID's format (11/29-bit) is the message's (:func:`extended_ids`).
     """
     encoder = InputEncoder(config)
-    with_references = references and all(role in drive.reference for role in config.references)
-    ids = encoder.message_ids(references=with_references)
+    roles = reference_roles_to_send(drive, config) if references else []
+    ids = encoder.message_ids(references=bool(roles))
+    sensor_ids = set(encoder.message_ids(references=False))
     periods = encoder.periods()
-    start, end = float(drive.time[0]), float(drive.time[-1])
-    heap = [(start + 0.0001 * k, k, frame_id) for k, frame_id in enumerate(ids)]
-    heapq.heapify(heap)
     times = drive.time
-    while heap:
-        t, k, frame_id = heapq.heappop(heap)
-        if t > end:
-            continue
-        row = int(np.searchsorted(times, t, side="right")) - 1
-        if row + 1 < len(times) and times[row + 1] - times[row] > max_gap and t > times[row]:
-            heapq.heappush(heap, (float(times[row + 1]) + 0.0001 * k, k, frame_id))
-            continue
-        sample = SensorSample(
-            float(drive.steering_wheel_angle[row]), float(drive.yaw_rate[row]),
-            float(drive.lateral_acceleration[row]), float(drive.longitudinal_acceleration[row]),
-            float(drive.vehicle_speed[row]),
-        )
-        reference = (
-            {role: float(drive.reference[role][row]) for role in config.references}
-            if with_references else None
-        )
+    nan = math.nan
+    columns = [drive.steering_wheel_angle.tolist(), drive.yaw_rate.tolist(),
+               drive.lateral_acceleration.tolist(), drive.longitudinal_acceleration.tolist(),
+               drive.vehicle_speed.tolist()]
+    reference_columns = {role: drive.reference[role].tolist() if role in drive.reference else None
+                         for role in roles}
+    def stream(k: int, frame_id: int) -> Iterator[tuple[float, int, int, int]]:
+        for t, row in _send_rows(times, periods[frame_id], max_gap):
+            yield t + 0.0001 * k, k, frame_id, row
+
+    streams = [stream(k, frame_id) for k, frame_id in enumerate(ids)]
+    for t, _, frame_id, row in heapq.merge(*streams):
+        sample = SensorSample(*(column[row] for column in columns))
+        reference = None
+        if frame_id not in sensor_ids:
+            reference = {role: nan if column is None else column[row]
+                         for role, column in reference_columns.items()}
+            if all(value != value for value in reference.values()):
+                continue  # no reference at this row: a dropout, no frame
+        elif roles:
+            reference = {role: nan if column is None else column[row]
+                         for role, column in reference_columns.items()}
         yield t, frame_id, encoder.encode(frame_id, role_values(sample, reference))
-        heapq.heappush(heap, (t + periods[frame_id], k, frame_id))
 
 
 @dataclass
@@ -144,8 +192,9 @@ def score_capture(messages: Iterable[can.Message], config: CanConfig
     """A capture of inputs, references and outputs (e.g. ``candump -L``) as drive + estimates.
 
     Every SMO_Estimate frame is one row; the sensor and reference columns hold
-    the latest accepted input and reference frames before it, so the result
-    scores like an offline replay (:func:`smo_can.evaluate.score_trace`).
+    the latest accepted input and reference frames before it (a reference older than
+    ``stale_periods`` x its period is a gap, NaN), so the result scores like an offline
+    replay (:func:`smo_can.evaluate.score_trace`).
     """
     from smo_can.can.codec import InputDecoder
 
@@ -164,7 +213,8 @@ def score_capture(messages: Iterable[can.Message], config: CanConfig
                 s = decoder.sample()
                 rows.append((s.steering_wheel_angle, s.yaw_rate, s.lateral_acceleration,
                              s.longitudinal_acceleration, s.vehicle_speed,
-                             *(decoder.value(role) for role in references)))
+                             *(decoder.reference_value(role, message.timestamp)
+                               for role in references)))
         elif not message.is_error_frame and not message.is_remote_frame:
             decoder.decode(message.arbitration_id, message.data, message.timestamp,
                            message.is_extended_id)

@@ -13,6 +13,10 @@ frame is lost), the decoder forgets its inputs (every role must be received
 again) and the estimator holds its state, as after a silence. So the number
 of ticks, and the memory, follow the frames, never the timestamps. Frames
 with a non-finite timestamp or one beyond ``TIME_LIMIT`` are skipped and counted.
+
+The reference roles go stale like the inputs (``stale_periods`` x their period
+without a frame carrying the value): a reference dropout is a gap (NaN) in the
+drive, never the last value held, so it is not scored.
 """
 
 from __future__ import annotations
@@ -27,6 +31,11 @@ from smo_can.can.tick import TickProcessor
 from smo_can.drive import REFERENCE_COLUMNS, TIME_LIMIT, Drive
 from smo_can.evaluate import TRACE_COLUMNS, EstimateTrace
 
+TICK_PHASE = 0.5
+"""The first tick is this many periods after the first frame: the tick grid sits midway
+between the frames of a message sent at the loop rate, so that their jitter never moves a
+frame across a tick (in phase, a frame stamped 0.1 ms late would be seen one tick late and
+the next one early: rows held and skipped at random)."""
 MAX_GAP = 10.0
 """A forward jump of the log's clock beyond this [s] is a discontinuity (a shorter one is a
 silence, replayed as input-fault ticks like the daemon would run them)."""
@@ -97,10 +106,15 @@ def replay(
     valid: list[float] = []
     frames: list[tuple[float, int, bytes]] = []
     reference_roles = [role for role in REFERENCE_COLUMNS if role in decoder.roles]
-    reference_indices = [decoder.roles.index(role) for role in reference_roles]
+    reference_freshness = [(decoder.roles.index(role), decoder.stale_limit(role))
+                           for role in reference_roles]
     cache = decoder.values
+    updated = decoder.updated
+    nan = np.nan
     decode = decoder.decode
     next_tick: float | None = None
+    first_tick = 0.0
+    tick_count = 0
     discontinuities: list[Discontinuity] = []
     bad_timestamps = 0
     count = 0
@@ -115,7 +129,8 @@ def replay(
         times.append(now)
         sensors.append((s.steering_wheel_angle, s.yaw_rate, s.lateral_acceleration,
                         s.longitudinal_acceleration, s.vehicle_speed))
-        references.append(tuple([cache[i] for i in reference_indices]))
+        references.append(tuple([cache[i] if now - updated[i] <= limit else nan
+                                 for i, limit in reference_freshness]))
         rows.append((e.lateral_velocity, e.body_slip_angle, e.rear_slip_angle,
                      e.front_slip_angle, e.front_cornering_stiffness, e.rear_cornering_stiffness,
                      e.virtual_lateral_velocity, e.lateral_acceleration_bias, e.bank_angle))
@@ -130,7 +145,7 @@ def replay(
             continue
         t = raw + offset
         if next_tick is None:
-            next_tick = t + period
+            first_tick = next_tick = t + TICK_PHASE * period
             latest = t
         elif t > latest:
             if t > latest + max_gap:
@@ -147,7 +162,8 @@ def replay(
             processor.bridge()
         while next_tick <= t:
             run_tick(next_tick)
-            next_tick += period
+            tick_count += 1
+            next_tick = first_tick + tick_count * period  # no rounding drift over long logs
         if message.is_error_frame or message.is_remote_frame:
             processor.receive(message.arbitration_id, message.data, t,
                               is_error_frame=message.is_error_frame,

@@ -6,6 +6,8 @@ import argparse
 import contextlib
 import math
 import os
+import shutil
+import sys
 import tempfile
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
@@ -21,6 +23,28 @@ MAX_RATE = 1000.0
 """Highest loop / sampling rate [Hz] the CLI accepts (1 ms ticks)."""
 MIN_RATE = 1.0
 MAX_JOBS = 256
+STDOUT = "-"
+"""An output path of '-' means standard output."""
+EXIT_CODES_EPILOG = (
+    "exit codes: 0 done, 2 usage (a bad command line), 3 a configuration or input file "
+    "missing or invalid (or an input without a usable frame), 4 the bus could not be opened "
+    "at start-up (run, demo)"
+)
+"""The epilog of every verb's --help (the values of :mod:`smo_can.exit_codes`)."""
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """The description as written, every option's default appended (taken from the parser, so
+    never typed twice; no default shown for flags and options without one)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        default = action.default
+        if ("%(default)" in text or default is None or default is False
+                or default is argparse.SUPPRESS or isinstance(default, list)
+                or not action.option_strings):
+            return text
+        return text + " (default: %(default)s)"
 
 
 def _cell(value: float) -> str:
@@ -53,7 +77,8 @@ def score_table(scores: Iterable[DriveScore], *, markdown: bool = False) -> str:
 def add_can_arguments(parser: object) -> None:
     """--config (the CAN mapping TOML) for the CAN verbs."""
     parser.add_argument(  # type: ignore[attr-defined]
-        "--config", help="CAN config TOML (default: dbc/smo_can.toml for dbc/smo_can.dbc)"
+        "--config", help="CAN config TOML (default: the bundled dbc/smo_can.toml for "
+        "dbc/smo_can.dbc)"
     )
 
 
@@ -113,7 +138,7 @@ def check_outputs(outputs: Iterable[str | Path | None],
     sources = [Path(p) for p in inputs if p is not None]
     taken: list[Path] = []
     for output in outputs:
-        if output is None:
+        if output is None or str(output) == STDOUT:
             continue
         path = Path(output)
         for source in sources:
@@ -155,7 +180,37 @@ def atomic_output(path: str | Path) -> Iterator[Path]:
             temporary.unlink(missing_ok=True)
 
 
+@contextmanager
+def output_file(path: str | Path) -> Iterator[Path]:
+    """Like :func:`atomic_output`, but ``-`` writes to standard output: a temporary file is
+    filled by the block and copied to stdout when it succeeds."""
+    if str(path) != STDOUT:
+        with atomic_output(path) as temporary:
+            yield temporary
+        return
+    with tempfile.TemporaryDirectory(prefix="smo-can-") as directory:
+        temporary = Path(directory) / "stdout.csv"
+        yield temporary
+        sys.stdout.flush()
+        with temporary.open("rb") as handle:
+            shutil.copyfileobj(handle, sys.stdout.buffer)
+        sys.stdout.buffer.flush()
+
+
 __all__ = [
-    "add_can_arguments", "atomic_output", "check_outputs", "config_files", "gap_type",
-    "jobs_type", "load_can", "load_vehicle", "rate_type", "score_table", "start_type",
+    "EXIT_CODES_EPILOG",
+    "STDOUT",
+    "HelpFormatter",
+    "add_can_arguments",
+    "atomic_output",
+    "check_outputs",
+    "config_files",
+    "gap_type",
+    "jobs_type",
+    "load_can",
+    "load_vehicle",
+    "output_file",
+    "rate_type",
+    "score_table",
+    "start_type",
 ]

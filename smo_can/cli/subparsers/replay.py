@@ -1,10 +1,15 @@
-"""``smo-can replay``: run the daemon's tick code over CAN logs as fast as the CPU allows.
+"""smo-can replay: run the daemon's tick code over CAN logs as fast as the CPU allows.
 
-Ticks run at the loop rate on each log's own timestamps. Writes the estimate
-CSV (``--csv``) and/or the output frames (``-o``, any python-can format);
-when the log carries reference frames, prints the RMS/peak error summary.
-Several logs are processed in parallel processes; then ``--csv`` and ``-o``
-name directories that get one file per log.
+Ticks run at the loop rate on each log's own timestamps (the first tick half a
+period after the first frame). Writes the estimate CSV (--csv, '-' for stdout
+with one log) and/or the output frames (-o, any format python-can writes); when
+the log carries reference frames, prints the RMS/peak error summary (a
+reference that is absent or stale is a gap, not scored). The vehicle is
+--vehicle for every log, else the TOML beside each log (LOG.toml: drive.log ->
+drive.toml), else the embedded sedan; the summary names the one used.
+Several logs are processed in parallel processes; then --csv and -o name
+directories that get one file per log, named after the log (its stem, or its
+whole name when two logs share a stem).
 
 A jump of a log's clock (a frame more than ``--max-gap`` after the previous
 one, or stamped back in time: a late frame, a clock reset) is reported with
@@ -31,6 +36,9 @@ from smo_can.can.logs import frame, open_log_writer, read_log
 from smo_can.can.replay import MAX_GAP, describe_discontinuities, replay
 from smo_can.can.tick import TickProcessor
 from smo_can.cli.common import (
+    EXIT_CODES_EPILOG,
+    STDOUT,
+    HelpFormatter,
     add_can_arguments,
     atomic_output,
     check_outputs,
@@ -39,9 +47,11 @@ from smo_can.cli.common import (
     jobs_type,
     load_can,
     load_vehicle,
+    output_file,
     rate_type,
     score_table,
 )
+from smo_can.daemon.loop import DaemonSettings
 from smo_can.errors import ConfigError
 from smo_can.estimate_csv import write_estimate_csv
 from smo_can.estimators import ESTIMATORS, make_estimator
@@ -49,15 +59,35 @@ from smo_can.evaluate import DriveScore, score_trace
 
 
 def _progress(path: str) -> Any:
+    """A progress bar over the log's bytes on a terminal's stderr (None elsewhere)."""
     if not sys.stderr.isatty():
         return None
-    start = time.monotonic()
+    from tqdm import tqdm
 
-    def show(log_time: float) -> None:
-        print(f"\r{path}: log time {log_time:10.1f} s, {time.monotonic() - start:6.1f} s elapsed",
-              end="", file=sys.stderr, flush=True)
+    return tqdm(desc=Path(path).name, unit=" s log", file=sys.stderr, leave=False,
+                bar_format="{desc}: {n:.1f}{unit} [{elapsed}, {rate_fmt}]")
 
-    return show
+
+def vehicle_for(log: str, vehicle: str | None) -> str | None:
+    """The vehicle TOML of a log: ``vehicle`` if given, else LOG.toml beside it if it exists."""
+    if vehicle is not None:
+        return vehicle
+    sibling = Path(log).with_suffix(".toml")
+    return str(sibling) if sibling.is_file() else None
+
+
+def log_labels(logs: list[str]) -> list[str]:
+    """A distinct name per log for output files and table rows: the stem, or the whole file
+    name where two logs share a stem (a.asc, a.blf), numbered where even that repeats."""
+    stems = [Path(log).stem for log in logs]
+    labels = [Path(log).name if stems.count(stem) > 1 else stem
+              for log, stem in zip(logs, stems, strict=True)]
+    seen: dict[str, int] = {}
+    unique = []
+    for label in labels:
+        seen[label] = seen.get(label, 0) + 1
+        unique.append(label if labels.count(label) == 1 else f"{label}-{seen[label]}")
+    return unique
 
 
 def no_usable_frame(log: str, frames_read: int, processor: TickProcessor) -> ConfigError:
@@ -73,20 +103,33 @@ def no_usable_frame(log: str, frames_read: int, processor: TickProcessor) -> Con
 
 
 def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
-               log_path: str | None) -> tuple[str, DriveScore | None, int, float]:
+               log_path: str | None, label: str | None = None
+               ) -> tuple[str, DriveScore | None, int, float]:
     """Replay one log; (summary line, score or None, ticks, seconds)."""
     config = load_can(args.config)
-    vehicle = load_vehicle(args.vehicle)
+    vehicle_path = vehicle_for(log, args.vehicle)
+    vehicle = load_vehicle(vehicle_path)
     estimator = make_estimator(args.estimator, vehicle)
     processor = TickProcessor(config, estimator, rate=args.rate,
                               minimum_speed=vehicle.observer.minimum_speed)
-    progress = _progress(log) if args.jobs == 1 else None
+    bar = _progress(log) if len(args.logs) == 1 else None
+    progress = None
+    if bar is not None:
+        first: list[float] = []
+
+        def progress(log_time: float) -> None:
+            if not first:
+                first.append(log_time)
+            bar.update(log_time - first[0] - bar.n)
+
     start = time.perf_counter()
-    result = replay(read_log(log), processor, name=Path(log).stem, progress=progress,
-                    max_gap=args.max_gap)
+    try:
+        result = replay(read_log(log), processor, name=label or Path(log).stem,
+                        progress=progress, max_gap=args.max_gap)
+    finally:
+        if bar is not None:
+            bar.close()
     seconds = time.perf_counter() - start
-    if progress is not None:
-        print(file=sys.stderr)
     d = processor.decoder.counters
     if d.accepted == 0:
         raise no_usable_frame(log, result.frames_read, processor)
@@ -103,7 +146,7 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
                 if result.discontinuities else "")
         )
     if csv_path is not None:
-        with atomic_output(csv_path) as temporary:
+        with output_file(csv_path) as temporary:
             write_estimate_csv(result.trace, temporary)
     if log_path is not None:
         extended = extended_ids(config)
@@ -120,10 +163,12 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
     if result.bad_timestamps:
         lines.append(f"{log}: {result.bad_timestamps} frames skipped: timestamp not finite or "
                      "beyond +-1e10 s")
+    classes = ", ".join(f"{k} {v}" for k, v in d.rejects.items() if v)
     line = "\n".join([*lines, (
-        f"{log}: {ticks} ticks in {seconds:.2f} s ({ticks / max(seconds, 1e-9):,.0f} ticks/s), "
-        f"frames in {result.frames_read} (accepted {d.accepted}, rejected "
-        f"{d.rejected}: " + ", ".join(f"{k} {v}" for k, v in d.rejects.items() if v)
+        f"{log}: vehicle {vehicle_path or '<embedded default>'} ({vehicle.name}); {ticks} ticks "
+        f"in {seconds:.2f} s ({ticks / max(seconds, 1e-9):,.0f} ticks/s), frames in "
+        f"{result.frames_read} (accepted {d.accepted}, rejected {d.rejected}"
+        + (f": {classes}" if classes else "")
         + f"; ignored {d.ignored}, of which {d.lookalikes} 11/29-bit look-alikes), "
         f"out {processor.counters.frames_out}, input-fault ticks "
         f"{processor.counters.input_fault_ticks}")])
@@ -138,35 +183,42 @@ def _outputs(logs: list[str], target: str | None, suffix: str, option: str) -> l
         return [None] * len(logs)
     if len(logs) == 1:
         return [target]
+    if target == STDOUT:
+        raise ConfigError(f"{option} -: standard output takes one log, not {len(logs)}; name a "
+                          "directory for one file per log")
     path = Path(target)
     if path.exists() and not path.is_dir():
         raise ConfigError(f"{option} {target}: with {len(logs)} logs {option} names a directory "
                           "(one file per log), but this is an existing file")
     if not path.parent.is_dir():
         raise ConfigError(f"{option} {target}: directory {path.parent} does not exist")
-    return [str(path / (Path(log).stem + suffix)) for log in logs]
+    return [str(path / (label + suffix)) for label in log_labels(logs)]
 
 
 def _run(args: argparse.Namespace) -> int:
     logs: list[str] = args.logs
     config = load_can(args.config)  # fail fast on a bad config, before any process starts
-    load_vehicle(args.vehicle)
+    vehicles = [vehicle_for(log, args.vehicle) for log in logs]
+    for path in dict.fromkeys(vehicles):
+        load_vehicle(path)
     csvs = _outputs(logs, args.csv, ".csv", "--csv")
     outs = _outputs(logs, args.output, ".log", "-o")
     for target in (args.csv, args.output):
         if target is not None and len(logs) > 1:
             os.makedirs(target, exist_ok=True)  # its parent exists (checked above)
-    check_outputs([*csvs, *outs], [*logs, args.config, args.vehicle, *config_files(config)])
+    check_outputs([*csvs, *outs], [*logs, args.config, *vehicles, *config_files(config)])
+    labels = log_labels(logs)
     if len(logs) == 1:
-        results = [replay_one(logs[0], args, csvs[0], outs[0])]
+        results = [replay_one(logs[0], args, csvs[0], outs[0], labels[0])]
     else:
         with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-            results = list(pool.map(replay_one, logs, [args] * len(logs), csvs, outs))
+            results = list(pool.map(replay_one, logs, [args] * len(logs), csvs, outs, labels))
+    report = sys.stderr if STDOUT in (args.csv, args.output) else sys.stdout
     for line, _, _, _ in results:
-        print(line)
+        print(line, file=report)
     scores = [score for _, score, _, _ in results if score is not None]
     if scores:
-        print(score_table(scores))
+        print(score_table(scores), file=report)
     return 0
 
 
@@ -174,20 +226,25 @@ def add_subparser(subparsers: Any) -> None:
     """Register ``replay``."""
     parser = subparsers.add_parser(
         "replay", help="replay CAN logs through the daemon's tick code", description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=HelpFormatter, epilog=EXIT_CODES_EPILOG,
     )
-    parser.add_argument("logs", nargs="+", metavar="LOG", help="CAN log(s), any python-can format")
-    parser.add_argument("--vehicle", help="vehicle TOML (default: the embedded sedan)")
+    defaults = DaemonSettings()
+    parser.add_argument("logs", nargs="+", metavar="LOG",
+                        help="CAN log(s), any format python-can reads")
+    parser.add_argument("--vehicle", help="vehicle TOML for every log (default: LOG.toml beside "
+                                          "each log, else the embedded sedan)")
     add_can_arguments(parser)
-    parser.add_argument("--estimator", default="smo", choices=list(ESTIMATORS))
-    parser.add_argument("--rate", type=rate_type, default=100.0,
-                        help="loop rate [Hz], 1 to 1000 (100)")
+    parser.add_argument("--estimator", default=defaults.estimator, choices=list(ESTIMATORS),
+                        help="estimator to run")
+    parser.add_argument("--rate", type=rate_type, default=defaults.rate,
+                        help="loop rate [Hz], 1 to 1000")
     parser.add_argument("--max-gap", type=gap_type, default=MAX_GAP,
-                        help=f"a longer jump of a log's clock [s] is bridged (default "
-                             f"{MAX_GAP:g})")
-    parser.add_argument("--csv", help="estimate CSV (a directory with several logs)")
-    parser.add_argument("-o", "--output", help="output frames log (a directory with several logs)")
-    parser.add_argument("--channel", default="can0", help="channel name of written frames")
+                        help="a longer jump of a log's clock [s] is bridged")
+    parser.add_argument("--csv", help="estimate CSV ('-': stdout; a directory with several logs)")
+    parser.add_argument("-o", "--output",
+                        help="output frames log (a directory with several logs)")
+    parser.add_argument("--channel", default=defaults.channel,
+                        help="channel name of written frames")
     parser.add_argument("--jobs", type=jobs_type, default=min(os.cpu_count() or 1, 256),
                         help="parallel processes for several logs (default: all cores)")
     parser.set_defaults(func=_run)
