@@ -17,6 +17,7 @@ from smo_can.cli.subparsers import (
     run,
     section4,
     simulate,
+    tune,
 )
 from smo_can.errors import SmoCanError
 
@@ -25,7 +26,8 @@ EXIT_USAGE = 2
 EXIT_CONFIG = 3
 """A configuration or input file is missing or invalid (or an input has no usable frame)."""
 
-_SUBCOMMANDS = (run, demo, section4, simulate, estimate, maneuvers, csv2log, replay, log2csv)
+_SUBCOMMANDS = (run, demo, section4, simulate, estimate, maneuvers, csv2log, replay, log2csv,
+                tune)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,90 @@
+"""Fleet replay on Dask: ``smo-can replay LOG... --scheduler tcp://HOST:PORT``.
+
+The client reads every log (so workers need the package, not the files), each log is one
+task running :func:`smo_can.can.replay.replay` with a :class:`~smo_can.can.tick.TickProcessor`
+exactly as ``smo-can replay`` builds it, and the replay result comes back with the
+processor (its counters) for the client to check, write and score as a local replay.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from smo_can.can.config import CanConfig
+from smo_can.can.replay import MAX_GAP, ReplayResult
+from smo_can.can.tick import TickProcessor
+from smo_can.errors import SmoCanError
+from smo_can.tuning.engine import Engine, Failure, Progress, describe, open_engine, terminal_progress
+from smo_can.tuning.tasks import LOG_RATE, LogDrive, Payload, read_payload, replay_payload
+from smo_can.vehicle import VehicleConfig
+
+
+@dataclass(frozen=True)
+class ReplayedLog:
+    """One log replayed on a worker, or why not (``error``)."""
+
+    log: str
+    result: ReplayResult | None
+    processor: TickProcessor | None
+    """The processor after the replay: decoder and tick counters."""
+    seconds: float = 0.0
+    """The replay's own time on its worker [s]."""
+    error: str = ""
+
+
+def replay_task(log: LogDrive, vehicle: VehicleConfig, estimator: str
+                ) -> tuple[ReplayResult, TickProcessor, float]:
+    """On a worker: one log through the tick code; (result, processor, seconds)."""
+    start = time.perf_counter()
+    result, processor = replay_payload(log, vehicle, estimator)
+    return result, processor, time.perf_counter() - start
+
+
+def replay_logs(logs: Sequence[str], *, vehicle: VehicleConfig, can_config: CanConfig,
+                estimator: str = "smo", rate: float = LOG_RATE, max_gap: float = MAX_GAP,
+                scheduler: str | None = None, workers: int | None = None,
+                engine: Engine | None = None, progress: Progress | None = None
+                ) -> list[ReplayedLog]:
+    """Replay every log, one task each, on ``engine`` (default: the cluster at ``scheduler``,
+    else a local one of ``workers`` processes); the outcomes in log order. A log that cannot
+    be read or replayed has its ``error``; the others are unaffected."""
+    payloads: list[LogDrive | None] = []
+    errors: list[str] = []
+    for log in logs:
+        try:
+            payload: Payload = read_payload(Path(log), can_config, rate=rate, max_gap=max_gap)
+        except (SmoCanError, OSError) as exc:
+            payloads.append(None)
+            errors.append(describe(exc))
+            continue
+        if not isinstance(payload, LogDrive):
+            payloads.append(None)
+            errors.append(f"{log}: not a CAN log")
+            continue
+        payloads.append(payload)
+        errors.append("")
+    calls = [(k, (vehicle, estimator)) for k, p in enumerate(payloads) if p is not None]
+    if progress is None:
+        progress = terminal_progress("replay")
+    owned = engine is None
+    active = open_engine(workers=workers, scheduler=scheduler) if engine is None else engine
+    try:
+        outcomes = iter(active.map(replay_task, payloads, calls, progress))
+    finally:
+        if owned:
+            active.__exit__(None, None, None)
+    replayed = []
+    for log, shipped, error in zip(logs, payloads, errors, strict=True):
+        if shipped is None:
+            replayed.append(ReplayedLog(log, None, None, error=error))
+            continue
+        outcome = next(outcomes)
+        if isinstance(outcome, Failure):
+            replayed.append(ReplayedLog(log, None, None, error=outcome.reason))
+        else:
+            result, processor, seconds = outcome
+            replayed.append(ReplayedLog(log, result, processor, seconds))
+    return replayed
