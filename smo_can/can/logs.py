@@ -1,7 +1,16 @@
 """CAN log files through python-can's readers and writers (format by file suffix).
 
-Reading never raises anything but :class:`ConfigError` for a bad file: text
-formats are read as UTF-8 line by line (an error names the line), and any
+Every format python-can reads (``can.LogReader``) and writes (``can.Logger``) is
+accepted, with the set of suffixes taken from python-can itself (plugins
+included), each also gzip-compressed (``drive.asc.gz``): candump -L ``.log``,
+Vector ``.asc`` / ``.blf``, python-can ``.csv``, PCAN ``.trc``, SQLite ``.db``
+and ASAM ``.mf4`` (python-can needs asammdf for it: ``pip install
+'smo-can[mf4]'``). candump ``.log`` is parsed here (stricter than python-can's
+reader, about twice as fast, and an error names the line); the other text
+formats go through python-can's readers fed line by line, so that an error
+names the line too; the binary formats through ``can.LogReader``.
+
+Reading never raises anything but :class:`ConfigError` for a bad file: any
 parse error of python-can's readers (a malformed candump line, a bad ASC, a
 random or truncated BLF) names the file, the line where known, and the format
 expected.
@@ -9,6 +18,7 @@ expected.
 
 from __future__ import annotations
 
+import gzip
 import re
 from collections.abc import Iterator
 from pathlib import Path
@@ -18,8 +28,26 @@ import can
 
 from smo_can.errors import ConfigError
 
-READ_SUFFIXES = (".log", ".asc", ".blf", ".csv", ".trc", ".mf4", ".db")
-"""Formats python-can reads (candump -L, Vector ASC/BLF, CSV, PCAN TRC, ASAM MDF, SQLite)."""
+COMPRESSED = ".gz"
+"""A log's suffix after its format's for a gzip-compressed log (``drive.blf.gz``)."""
+
+
+def _python_can_suffixes(kind: str) -> tuple[str, ...]:
+    """The suffixes python-can's LogReader (``"reader"``) or Logger (``"writer"``) knows."""
+    from can.io import logger, player
+
+    if kind == "reader":
+        player._update_reader_plugins()
+        return tuple(sorted(player.MESSAGE_READERS))
+    logger._update_writer_plugins()
+    return tuple(sorted(s for s in logger.MESSAGE_WRITERS if s != ".txt"))  # .txt: a printout
+
+
+READ_SUFFIXES = _python_can_suffixes("reader")
+"""Formats python-can reads (candump -L, Vector ASC/BLF, CSV, PCAN TRC, ASAM MDF, SQLite
+and any plugin's), each also as ``SUFFIX.gz``."""
+WRITE_SUFFIXES = _python_can_suffixes("writer")
+"""Formats python-can writes, each also as ``SUFFIX.gz``."""
 _FORMATS = {
     ".log": "candump -L lines '(timestamp) channel ID#DATA' (hex ID, hex data)",
     ".asc": "a Vector ASC log",
@@ -108,13 +136,26 @@ def _lines(handle: IO[bytes], line: list[int]) -> Iterator[str]:
         yield raw.decode("utf-8")
 
 
-def _line_text(path: Path, number: int) -> str:
-    with path.open("rb") as handle:
+def _line_text(path: Path, number: int, compressed: bool = False) -> str:
+    with _open(path, compressed) as handle:
         for k, raw in enumerate(handle, start=1):
             if k == number:
                 text = raw.decode("utf-8", errors="backslashreplace").rstrip("\r\n")
                 return repr(text if len(text) <= 80 else text[:77] + "...")
     return "''"
+
+
+def log_format(path: str | Path) -> tuple[str, bool]:
+    """(format suffix, gzip-compressed) of a log path: ``a.asc.gz`` -> (".asc", True)."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == COMPRESSED:
+        return Path(path.stem).suffix.lower(), True
+    return suffix, False
+
+
+def _open(path: Path, compressed: bool) -> IO[bytes]:
+    return gzip.open(path, "rb") if compressed else path.open("rb")
 
 
 def read_log(path: str | Path) -> Iterator[can.Message]:
@@ -124,26 +165,31 @@ def read_log(path: str | Path) -> Iterator[can.Message]:
         raise ConfigError(f"{path}: log file not found")
     if path.is_dir():
         raise ConfigError(f"{path}: is a directory, expected a log file")
-    suffix = path.suffix.lower()
+    suffix, compressed = log_format(path)
     if suffix not in READ_SUFFIXES:
-        raise ConfigError(f"{path}: unknown log format {suffix!r}; expected one of "
-                          f"{', '.join(READ_SUFFIXES)}")
-    expected = _FORMATS[suffix]
+        shown = suffix + COMPRESSED if compressed else suffix
+        raise ConfigError(f"{path}: unknown log format {shown or path.name!r}; expected one of "
+                          f"{', '.join(READ_SUFFIXES)} (python-can's readers), each also "
+                          f"gzip-compressed as SUFFIX{COMPRESSED}")
+    expected = _FORMATS.get(suffix, f"a {suffix} log python-can reads")
+    if compressed:
+        expected = f"gzip-compressed {expected}"
     line = [0]
     text = suffix in _TEXT_READERS or suffix == ".log"
     handle: IO[bytes] | None = None
     reader: Any
     try:
         if suffix == ".log":
-            handle = path.open("rb")
+            handle = _open(path, compressed)
             reader = _candump(path, handle)
         elif text:
-            handle = path.open("rb")
+            handle = _open(path, compressed)
             reader = _TEXT_READERS[suffix](_lines(handle, line))
         else:
             reader = can.LogReader(str(path))
             expected_size = getattr(reader, "file_size", 0)  # BLF: the header's file size
-            if isinstance(expected_size, int) and 0 < path.stat().st_size < expected_size:
+            if (not compressed and isinstance(expected_size, int)
+                    and 0 < path.stat().st_size < expected_size):
                 reader.stop()
                 raise ConfigError(f"{path}: truncated: {path.stat().st_size} of the "
                                   f"{expected_size} bytes its header announces; expected "
@@ -155,6 +201,9 @@ def read_log(path: str | Path) -> Iterator[can.Message]:
             handle.close()
         raise ConfigError(f"{path}: line {line[0]}: not UTF-8 ({exc.reason}); expected "
                           f"{expected}") from None
+    except ImportError as exc:  # MF4 without asammdf
+        raise ConfigError(f"{path}: cannot read {suffix} logs: {exc}; install python-can's "
+                          "optional dependency (for .mf4: pip install 'smo-can[mf4]')") from None
     except Exception as exc:  # python-can raises anything at all on a bad header
         if handle is not None:
             handle.close()
@@ -168,7 +217,8 @@ def read_log(path: str | Path) -> Iterator[can.Message]:
         raise ConfigError(f"{path}: line {line[0]}: byte {exc.object[exc.start]:#04x} is not "
                           f"UTF-8; expected {expected}") from None
     except Exception as exc:  # python-can's parsers: ValueError, IndexError, struct.error ...
-        where = f"line {line[0]}: {_line_text(path, line[0])}" if text else "cannot read"
+        where = (f"line {line[0]}: {_line_text(path, line[0], compressed)}" if text
+                 else "cannot read")
         raise ConfigError(f"{path}: {where}: {type(exc).__name__}: {exc}; expected "
                           f"{expected}") from None
     finally:
@@ -180,10 +230,20 @@ def read_log(path: str | Path) -> Iterator[can.Message]:
 
 
 def open_log_writer(path: str | Path) -> can.Listener:
-    """A python-can writer for ``path`` (``.log`` is candump -L, ``.asc``, ``.blf`` ...)."""
+    """A python-can writer for ``path`` (can.Logger: ``.log`` is candump -L, ``.asc``,
+    ``.blf``, ``.csv``, ``.trc``, ``.db``, ``.mf4``, each also ``SUFFIX.gz``)."""
+    suffix, compressed = log_format(path)
+    if suffix not in WRITE_SUFFIXES:
+        shown = suffix + COMPRESSED if compressed else suffix
+        raise ConfigError(f"{path}: unknown log format {shown or Path(path).name!r}; expected "
+                          f"one of {', '.join(WRITE_SUFFIXES)} (python-can's writers), each also "
+                          f"gzip-compressed as SUFFIX{COMPRESSED}")
     try:
         return can.Logger(str(path))
-    except (ValueError, ImportError, OSError, TypeError) as exc:
+    except ImportError as exc:
+        raise ConfigError(f"{path}: cannot write {suffix} logs: {exc}; install python-can's "
+                          "optional dependency (for .mf4: pip install 'smo-can[mf4]')") from None
+    except (ValueError, OSError, TypeError) as exc:
         raise ConfigError(f"{path}: cannot write log: {exc}") from None
 
 

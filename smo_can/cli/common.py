@@ -161,8 +161,13 @@ def atomic_output(path: str | Path) -> Iterator[Path]:
     """A temporary path beside ``path`` (same name ending, so the same log format) that
     replaces ``path`` when the block succeeds and is removed when it fails."""
     path = Path(path)
+    # python-can takes the format from the last suffixes: keep exactly the file's own ones
+    # (".log.gz": two), and no dot in the rest of the name
+    suffixes = path.suffixes[-2:] if path.suffix.lower() == ".gz" else path.suffixes[-1:]
+    ending = "".join(suffixes)
+    base = path.name[:len(path.name) - len(ending)].replace(".", "_")
     try:
-        handle, name = tempfile.mkstemp(prefix=".", suffix=f".tmp.{path.name}",
+        handle, name = tempfile.mkstemp(prefix=f".{base}-tmp-", suffix=ending,
                                         dir=path.parent if str(path.parent) else ".")
         os.close(handle)
     except OSError as exc:

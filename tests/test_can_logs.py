@@ -1,0 +1,105 @@
+"""Every log format python-can reads and writes, plain and gzip-compressed: written by
+open_log_writer (can.Logger), read back by read_log, frame for frame."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from smo_can.can.config import load_default_can_config
+from smo_can.can.drive_log import frames_from_drive
+from smo_can.can.logs import READ_SUFFIXES, WRITE_SUFFIXES, frame, open_log_writer, read_log
+from smo_can.cli.main import main
+from smo_can.drive import Drive
+from smo_can.errors import ConfigError
+
+CONFIG = load_default_can_config()
+HAVE_ASAMMDF = importlib.util.find_spec("asammdf") is not None
+FORMATS = [".log", ".asc", ".blf", ".csv", ".trc", ".db", ".mf4"]
+RESOLUTION = {".trc": 2e-6, ".blf": 2e-6}
+"""Timestamp tolerance [s] of formats stored at about a microsecond."""
+
+
+def _suffixes() -> list[object]:
+    out: list[object] = []
+    for suffix in FORMATS:
+        for name in (suffix, suffix + ".gz"):
+            marks = []
+            if suffix == ".mf4":
+                marks.append(pytest.mark.skipif(not HAVE_ASAMMDF,
+                                                reason="asammdf not installed (extra mf4)"))
+            if name in (".blf.gz", ".db.gz", ".mf4.gz"):
+                continue  # python-can's Logger: "currently incompatible with gzip"
+            out.append(pytest.param(name, marks=marks, id=name))
+    return out
+
+
+def _drive() -> Drive:
+    t = np.arange(0.0, 1.0, 0.01)
+    return Drive(t, 0.1 * np.sin(t), 0.05 * np.sin(t), 2.0 * np.sin(t), -0.5 + 0 * t,
+                 12.0 + t, reference={"rear_slip_angle": 0.01 * np.sin(t)}, name="d")
+
+
+def test_formats_come_from_python_can() -> None:
+    assert set(FORMATS) <= set(READ_SUFFIXES)
+    assert set(FORMATS) <= set(WRITE_SUFFIXES)
+
+
+@pytest.mark.parametrize("name", _suffixes())
+def test_round_trip_every_format(tmp_path: Path, name: str) -> None:
+    frames = list(frames_from_drive(_drive(), CONFIG))
+    start = 1_700_000_000.0  # a Unix time, as a capture has
+    path = tmp_path / f"drive{name}"
+    writer = open_log_writer(path)
+    try:
+        for t, arbitration_id, data in frames:
+            writer.on_message_received(frame(arbitration_id, data, start + t, "can0"))
+    finally:
+        writer.stop()
+    back = [m for m in read_log(path) if not m.is_error_frame]
+    assert len(back) == len(frames)
+    tolerance = RESOLUTION.get(name.removesuffix(".gz"), 1.5e-6)
+    # ASC (python-can's reader) gives times relative to the log's start: compare those
+    first = back[0].timestamp - frames[0][0]
+    for (t, arbitration_id, data), message in zip(frames, back, strict=True):
+        assert message.arbitration_id == arbitration_id
+        assert bytes(message.data) == data
+        assert not message.is_extended_id
+        assert message.timestamp - first == pytest.approx(t, abs=tolerance)
+    if not name.startswith(".asc"):
+        assert first == pytest.approx(start, abs=tolerance)
+
+
+@pytest.mark.parametrize("name", [".trc.gz", ".csv.gz", ".log.gz", ".db"])
+def test_replay_and_log2csv_read_compressed_logs(tmp_path: Path, name: str,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    writer = open_log_writer(tmp_path / f"d{name}")
+    for t, arbitration_id, data in frames_from_drive(_drive(), CONFIG):
+        writer.on_message_received(frame(arbitration_id, data, t, "can0"))
+    writer.stop()
+    frames = len(list(frames_from_drive(_drive(), CONFIG)))
+    assert main(["replay", str(tmp_path / f"d{name}"), "-o", str(tmp_path / f"out{name}")]) == 0
+    assert f"(accepted {frames}, rejected 0;" in capsys.readouterr().out
+    assert len(list(read_log(tmp_path / f"out{name}"))) > 50
+    assert main(["log2csv", str(tmp_path / f"d{name}"), "-o", str(tmp_path / "d.csv")]) == 0
+
+
+def test_a_malformed_compressed_candump_line_is_named(tmp_path: Path) -> None:
+    import gzip
+
+    path = tmp_path / "bad.log.gz"
+    with gzip.open(path, "wt") as handle:
+        handle.write("(1.000000) can0 0C5#0011223344556677\nnot a frame\n")
+    with pytest.raises(ConfigError, match=r"line 2: 'not a frame' is not a candump -L line"):
+        list(read_log(path))
+
+
+def test_unknown_formats_list_python_cans(tmp_path: Path) -> None:
+    (tmp_path / "x.xyz").write_text("")
+    with pytest.raises(ConfigError, match=r"unknown log format '\.xyz'.*\.trc.*SUFFIX\.gz"):
+        list(read_log(tmp_path / "x.xyz"))
+    with pytest.raises(ConfigError, match=r"unknown log format '\.xyz\.gz'"):
+        open_log_writer(tmp_path / "y.xyz.gz")
