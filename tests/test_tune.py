@@ -19,7 +19,7 @@ from smo_can.can.logs import read_log
 from smo_can.can.replay import replay
 from smo_can.can.tick import TickProcessor
 from smo_can.cli.main import main
-from smo_can.drive import read_drive_csv, write_drive_csv
+from smo_can.drive import SENSOR_COLUMNS, read_drive_csv, write_drive_csv
 from smo_can.errors import ConfigError
 from smo_can.estimators import make_estimator
 from smo_can.evaluate import run_estimator, score_trace
@@ -42,7 +42,8 @@ STOP_TIMEOUT = 10.0
 @pytest.fixture(scope="module")
 def drives(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A directory of drives: two simulated CSVs (with their TOMLs), the first 6 s of the
-    bundled CAN log with reference frames, and a CAN log of another bus (fails on a worker)."""
+    bundled CAN log with reference frames, a CAN log of another bus (fails on a worker), a
+    drive CSV with a bad cell (fails on the client) and a file that is no drive."""
     root = tmp_path_factory.mktemp("drives")
     for name in ("lti_step_steer", "lti_slalom_and_turn"):
         write_drive_csv(make_drive(name), root / f"{name}.csv")
@@ -51,6 +52,8 @@ def drives(tmp_path_factory: pytest.TempPathFactory) -> Path:
     (root / "j_turn.log").write_text("".join(lines[: 350 * 6]))
     (root / "j_turn.toml").write_text((BUNDLED / "slow_j_turn_snow.toml").read_text())
     (root / "other_bus.log").write_text("(1.000000) can0 7FF#00\n(1.010000) can0 7FF#00\n")
+    (root / "broken.csv").write_text(",".join(SENSOR_COLUMNS) + "\n0,0,0,0,0,10\n0.01,0,x,0,0,10\n")
+    (root / "notes.txt").write_text("not a drive\n")
     return root
 
 
@@ -95,20 +98,23 @@ def test_serial_sweep_scores_like_estimate_and_replay(
     vehicle = drives / "lti_step_steer.toml"
     status = main(["tune", str(drives), *GRID, "--workers", "0", "-o", str(results)])
     out, err = capsys.readouterr()
-    assert status == 3  # other_bus.log failed its own rows; the sweep ran
-    assert "4 drives x 4 combinations: 16 tasks in this process" in out
-    assert "ranked by the mean rear_slip_angle_rms over 4 drives" in out
-    assert "3/4 (1 failed)" in out and "4 of 16 rows failed" in err
+    assert status == 3  # broken.csv and other_bus.log failed their own rows; the sweep ran
+    assert "5 drives x 4 combinations: 16 tasks in this process" in out
+    assert "ranked by the mean rear_slip_angle_rms over 5 drives" in out
+    assert "3/5 (2 failed)" in out and "8 of 20 rows failed" in err
+    assert "broken.csv: row 3, column yaw_rate: 'x' is not a number" in err
+    assert "skipping" in err and "notes.txt" in err
     rows = _rows(results)
     assert list(rows[0]) == ["drive", "observer.friction_adaptation_rate",
                              "observer.linear_handling_rate_share", *SCORE_COLUMNS, "error"]
-    assert len(rows) == 16
+    assert len(rows) == 20
     by_drive = {Path(r["drive"]).name: r for r in rows
                 if (r["observer.friction_adaptation_rate"], r["observer.linear_handling_rate_share"])
                 == ("40", "0.7")}
     failed = by_drive["other_bus.log"]
-    assert "no usable frame: 2 frames read, 0 accepted" in failed["error"]
+    assert "other_bus.log: no usable frame: 2 frames read, 0 accepted" in failed["error"]
     assert all(failed[c] == "" for c in SCORE_COLUMNS)
+    assert "'x' is not a number" in by_drive["broken.csv"]["error"]
     # the default combination scores exactly what smo-can estimate scores ...
     for name in ("lti_step_steer", "lti_slalom_and_turn"):
         drive = read_drive_csv(drives / f"{name}.csv")
@@ -224,20 +230,20 @@ def test_cluster_sweep_equals_the_serial_run(drives: Path, tmp_path: Path, sched
     assert main(["tune", str(drives), *GRID, "--scheduler", scheduler, "-o", str(cluster)]) == 3
     out, err = capsys.readouterr()
     assert f"16 tasks on the cluster at {scheduler}" in out
-    assert "4 of 16 rows failed" in err and "Traceback" not in err
+    assert "8 of 20 rows failed" in err and "Traceback" not in err
     assert cluster.read_bytes() == serial.read_bytes()  # bit for bit, the failures' reasons too
     rows = _rows(cluster)
-    assert sum(bool(r["error"]) for r in rows) == 4
+    assert sum(bool(r["error"]) for r in rows) == 8
     assert all(r["error"] == "" and r["rear_slip_angle_rms"] for r in rows
-               if not r["drive"].endswith("other_bus.log"))
+               if not r["drive"].endswith(("other_bus.log", "broken.csv")))
 
 
 def test_cluster_replay_equals_a_local_replay(drives: Path, scheduler: str) -> None:
     config = load_vehicle_config(drives / "j_turn.toml")
     can_config = load_can(None)
     logs = [str(drives / "j_turn.log"), str(drives / "other_bus.log"), str(drives / "none.log")]
-    remote = replay_logs(logs, vehicle=config, can_config=can_config, scheduler=scheduler)
-    local = replay_logs(logs, vehicle=config, can_config=can_config, engine=SerialEngine())
+    remote = replay_logs(logs, vehicles=config, can_config=can_config, scheduler=scheduler)
+    local = replay_logs(logs, vehicles=[config] * 3, can_config=can_config, engine=SerialEngine())
     assert [r.log for r in remote] == logs
     first = remote[0]
     assert first.result is not None and first.processor is not None and not first.error
@@ -249,3 +255,7 @@ def test_cluster_replay_equals_a_local_replay(drives: Path, scheduler: str) -> N
     assert remote[1].result is not None and remote[1].processor is not None
     assert remote[1].processor.decoder.counters.accepted == 0  # replay.py reports it
     assert remote[2].result is None and "log file not found" in remote[2].error
+    with pytest.raises(ConfigError, match="log file not found"):
+        remote[2].unpack()
+    result, _, seconds = first.unpack()
+    assert seconds > 0.0 and result.drive.name == "j_turn"

@@ -91,6 +91,8 @@ class SerialEngine(AbstractContextManager["SerialEngine"]):
         """The results (or :class:`Failure`) of ``function(shared[i], *args)``, in call order."""
         results: list[Any] = []
         failed = 0
+        if progress is not None:
+            progress(0, len(calls), 0)
         for index, args in calls:
             results.append(guarded(function, shared[index], *args))
             failed += isinstance(results[-1], Failure)
@@ -169,6 +171,8 @@ class DaskEngine(AbstractContextManager["DaskEngine"]):
         position = {future.key: k for k, future in enumerate(futures)}
         results: list[Any] = [None] * len(futures)
         done = failed = 0
+        if progress is not None:
+            progress(0, len(futures), 0)
         try:
             for future in self._distributed.as_completed(list(futures)):
                 k = position[future.key]

@@ -8,6 +8,7 @@ processor (its counters) for the client to check, write and score as a local rep
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -16,7 +17,7 @@ from pathlib import Path
 from smo_can.can.config import CanConfig
 from smo_can.can.replay import MAX_GAP, ReplayResult
 from smo_can.can.tick import TickProcessor
-from smo_can.errors import SmoCanError
+from smo_can.errors import ConfigError, SmoCanError
 from smo_can.tuning.engine import Engine, Failure, Progress, describe, open_engine, terminal_progress
 from smo_can.tuning.tasks import LOG_RATE, LogDrive, Payload, read_payload, replay_payload
 from smo_can.vehicle import VehicleConfig
@@ -34,6 +35,13 @@ class ReplayedLog:
     """The replay's own time on its worker [s]."""
     error: str = ""
 
+    def unpack(self) -> tuple[ReplayResult, TickProcessor, float]:
+        """(result, processor, seconds), as a local replay has them; raises
+        :class:`~smo_can.errors.ConfigError` with the reason for a log that failed."""
+        if self.result is None or self.processor is None:
+            raise ConfigError(self.error)
+        return self.result, self.processor, self.seconds
+
 
 def replay_task(log: LogDrive, vehicle: VehicleConfig, estimator: str
                 ) -> tuple[ReplayResult, TickProcessor, float]:
@@ -43,17 +51,23 @@ def replay_task(log: LogDrive, vehicle: VehicleConfig, estimator: str
     return result, processor, time.perf_counter() - start
 
 
-def replay_logs(logs: Sequence[str], *, vehicle: VehicleConfig, can_config: CanConfig,
+def replay_logs(logs: Sequence[str], *, vehicles: VehicleConfig | Sequence[VehicleConfig],
+                can_config: CanConfig, names: Sequence[str] | None = None,
                 estimator: str = "smo", rate: float = LOG_RATE, max_gap: float = MAX_GAP,
                 scheduler: str | None = None, workers: int | None = None,
                 engine: Engine | None = None, progress: Progress | None = None
                 ) -> list[ReplayedLog]:
     """Replay every log, one task each, on ``engine`` (default: the cluster at ``scheduler``,
-    else a local one of ``workers`` processes); the outcomes in log order. A log that cannot
-    be read or replayed has its ``error``; the others are unaffected."""
+    else a local one of ``workers`` processes); the outcomes in log order. ``vehicles``: one
+    for all logs or one per log; ``names``: the replays' drive names (default: the stems).
+    A log that cannot be read or replayed has its ``error``; the others are unaffected."""
+    per_log = [vehicles] * len(logs) if isinstance(vehicles, VehicleConfig) else list(vehicles)
+    labels = [Path(log).stem for log in logs] if names is None else list(names)
+    if len(per_log) != len(logs) or len(labels) != len(logs):
+        raise ValueError(f"{len(logs)} logs, {len(per_log)} vehicles, {len(labels)} names")
     payloads: list[LogDrive | None] = []
     errors: list[str] = []
-    for log in logs:
+    for log, label in zip(logs, labels, strict=True):
         try:
             payload: Payload = read_payload(Path(log), can_config, rate=rate, max_gap=max_gap)
         except (SmoCanError, OSError) as exc:
@@ -64,9 +78,9 @@ def replay_logs(logs: Sequence[str], *, vehicle: VehicleConfig, can_config: CanC
             payloads.append(None)
             errors.append(f"{log}: not a CAN log")
             continue
-        payloads.append(payload)
+        payloads.append(dataclasses.replace(payload, name=label))
         errors.append("")
-    calls = [(k, (vehicle, estimator)) for k, p in enumerate(payloads) if p is not None]
+    calls = [(k, (per_log[k], estimator)) for k, p in enumerate(payloads) if p is not None]
     if progress is None:
         progress = terminal_progress("replay")
     owned = engine is None

@@ -83,8 +83,11 @@ def _run(args: argparse.Namespace) -> int:
     for drive in sweep.drives:
         if drive.payload is None:
             print(f"smo-can tune: {drive.error}", file=sys.stderr)
-    workers = 0 if sweep.tasks == 0 else args.workers
-    with open_engine(workers=workers, scheduler=args.scheduler) as engine:
+    if sweep.tasks:
+        engine = open_engine(workers=args.workers, scheduler=args.scheduler)
+    else:  # every drive failed: nothing to ship
+        engine = open_engine(workers=0)
+    with engine:
         print(f"{len(sweep.drives)} drives x {len(sweep.combinations)} combinations: "
               f"{sweep.tasks} tasks {engine.description}")
         rows = run_sweep(sweep, engine, estimator=args.estimator,
