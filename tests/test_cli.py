@@ -49,3 +49,40 @@ def test_demo_on_a_short_log(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert "rear slip RMS [deg]" in out
     assert figure.stat().st_size > 10000
     assert main(["demo", "--log", str(tmp_path / "none.log")]) == 3
+
+
+VERBS = ["csv2log", "demo", "estimate", "maneuvers", "section4", "simulate", "log2csv", "replay",
+         "score"]
+
+
+@pytest.mark.parametrize("verb", VERBS)
+def test_help_is_plain_with_defaults_every_option_and_exit_codes(
+    verb: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import argparse
+
+    from smo_can.cli.main import build_parser
+
+    assert main([verb, "--help"]) == 0
+    text = capsys.readouterr().out
+    assert "`" not in text  # no reStructuredText markup
+    assert "exit codes:" in text and "  2  usage" in text and "  3  " in text
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for action in sub.choices[verb]._actions:
+        assert action.help, f"{verb} {action.option_strings or action.dest} has no help line"
+        if (action.option_strings and action.default not in (None, False, argparse.SUPPRESS)
+                and not isinstance(action.default, list)):
+            assert f"(default: {action.default})" in " ".join(text.split()), action.dest
+
+
+def test_defaults_come_from_the_settings_dataclasses(capsys: pytest.CaptureFixture[str]) -> None:
+    from smo_can.cli.main import build_parser
+    from smo_can.daemon.loop import DaemonSettings
+
+    args = build_parser().parse_args(["replay", "x.log"])
+    assert (args.rate, args.estimator, args.channel) == (
+        DaemonSettings().rate, DaemonSettings().estimator, DaemonSettings().channel)
+    assert main(["--help"]) == 0
+    assert "exit codes:" in capsys.readouterr().out
+    assert main(["replay"]) == 2  # usage

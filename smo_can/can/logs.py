@@ -22,7 +22,7 @@ import gzip
 import re
 from collections.abc import Iterator
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, cast
 
 import can
 
@@ -155,7 +155,7 @@ def log_format(path: str | Path) -> tuple[str, bool]:
 
 
 def _open(path: Path, compressed: bool) -> IO[bytes]:
-    return gzip.open(path, "rb") if compressed else path.open("rb")
+    return cast(IO[bytes], gzip.open(path, "rb")) if compressed else path.open("rb")
 
 
 def read_log(path: str | Path) -> Iterator[can.Message]:

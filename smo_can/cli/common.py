@@ -6,17 +6,20 @@ import argparse
 import contextlib
 import math
 import os
+import re
 import shutil
 import sys
 import tempfile
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from smo_can.can.config import CanConfig, load_can
 from smo_can.drive import TIME_LIMIT
 from smo_can.errors import ConfigError, OutputError
 from smo_can.evaluate import DriveScore
+from smo_can.exit_codes import EXIT_BUS, EXIT_CONFIG, EXIT_OK, EXIT_USAGE
 from smo_can.vehicle import load_vehicle
 
 MAX_RATE = 1000.0
@@ -26,9 +29,12 @@ MAX_JOBS = 256
 STDOUT = "-"
 """An output path of '-' means standard output."""
 EXIT_CODES_EPILOG = (
-    "exit codes: 0 done, 2 usage (a bad command line), 3 a configuration or input file "
-    "missing or invalid (or an input without a usable frame), 4 the bus could not be opened "
-    "at start-up (run, demo)"
+    "exit codes:\n"
+    f"  {EXIT_OK}  done (the daemon: stopped cleanly by SIGTERM/SIGINT)\n"
+    f"  {EXIT_USAGE}  usage: a bad command line\n"
+    f"  {EXIT_CONFIG}  a configuration or input file missing or invalid, or an input without a "
+    "usable frame\n"
+    f"  {EXIT_BUS}  the bus could not be opened at start-up (run, demo)"
 )
 """The epilog of every verb's --help (the values of :mod:`smo_can.exit_codes`)."""
 
@@ -185,6 +191,22 @@ def atomic_output(path: str | Path) -> Iterator[Path]:
             temporary.unlink(missing_ok=True)
 
 
+def plain(text: str | None) -> str:
+    """A module docstring as --help text: no reStructuredText markup (``x``, :func:`x`)."""
+    text = re.sub(r":[a-z]+:`~?([^`]+)`", r"\1", text or "")
+    return text.replace("``", "")
+
+
+def add_verb(subparsers: Any, name: str, summary: str, doc: str | None) -> argparse.ArgumentParser:
+    """A sub-command's parser: the module docstring as its description (plain text), every
+    option's default shown (:class:`HelpFormatter`), the exit codes in the epilog."""
+    parser: argparse.ArgumentParser = subparsers.add_parser(
+        name, help=summary, description=plain(doc), formatter_class=HelpFormatter,
+        epilog=EXIT_CODES_EPILOG,
+    )
+    return parser
+
+
 @contextmanager
 def output_file(path: str | Path) -> Iterator[Path]:
     """Like :func:`atomic_output`, but ``-`` writes to standard output: a temporary file is
@@ -207,6 +229,7 @@ __all__ = [
     "STDOUT",
     "HelpFormatter",
     "add_can_arguments",
+    "add_verb",
     "atomic_output",
     "check_outputs",
     "config_files",
@@ -215,6 +238,7 @@ __all__ = [
     "load_can",
     "load_vehicle",
     "output_file",
+    "plain",
     "rate_type",
     "score_table",
     "start_type",

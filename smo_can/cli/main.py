@@ -7,6 +7,7 @@ import sys
 from collections.abc import Sequence
 
 from smo_can import __version__
+from smo_can.cli.common import EXIT_CODES_EPILOG, HelpFormatter
 from smo_can.cli.subparsers import (
     csv2log,
     demo,
@@ -15,19 +16,16 @@ from smo_can.cli.subparsers import (
     maneuvers,
     replay,
     run,
+    score,
     section4,
     simulate,
     tune,
 )
 from smo_can.errors import SmoCanError
-
-EXIT_OK = 0
-EXIT_USAGE = 2
-EXIT_CONFIG = 3
-"""A configuration or input file is missing or invalid (or an input has no usable frame)."""
+from smo_can.exit_codes import EXIT_CONFIG, EXIT_OK, EXIT_USAGE
 
 _SUBCOMMANDS = (run, demo, section4, simulate, estimate, maneuvers, csv2log, replay, log2csv,
-                tune)
+                score, tune)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -36,8 +34,10 @@ def build_parser() -> argparse.ArgumentParser:
         prog="smo-can",
         description="Lateral velocity and side slip estimation from ESC sensors "
         "(Tseng's adaptive sliding-mode observer).",
+        epilog=EXIT_CODES_EPILOG, formatter_class=HelpFormatter,
     )
-    parser.add_argument("--version", action="version", version=f"smo-can {__version__}")
+    parser.add_argument("--version", action="version", version=f"smo-can {__version__}",
+                        help="print the version and exit")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     subparsers.required = True
     for module in _SUBCOMMANDS:

@@ -1,10 +1,14 @@
 """``smo-can csv2log``: encode a logged-drive CSV into CAN frames (counters, CRCs, timing).
 
-Every input message goes out at its own cycle time (GenMsgCycleTime) with the
-latest CSV row at or before that time; reference columns go into the
-reference frame. The output format follows the suffix: ``.log`` is candump
-``-L`` (for canplayer and ``cantools decode``), ``.asc``, ``.blf`` ... any
-python-can writer. A step between rows longer than ``--max-gap`` is reported
+Every input message goes out at the rows' own times, at most once per cycle
+time (GenMsgCycleTime); where rows are sparser than a message's cycle the latest
+row is repeated at the cycle time. Reference columns go into the reference
+frame; a reference column that is missing (no bank_angle) or an empty cell is
+sent as the signal's NotAvailable value, and a row without any reference sends
+no reference frame. The output format follows the suffix: ``.log`` is candump
+``-L`` (for canplayer and ``cantools decode``), ``.asc``, ``.blf``, ``.csv``,
+``.trc``, ``.db``, ``.mf4`` (extra mf4), ``.log.gz`` ...: any python-can writer.
+A step between rows longer than ``--max-gap`` is reported
 and left as a silence in the log (no frames are sent across it). The log is
 written to a temporary file and renamed when complete.
 """
@@ -18,6 +22,7 @@ from smo_can.can.drive_log import MAX_GAP, drive_gaps, extended_ids, frames_from
 from smo_can.can.logs import frame, open_log_writer
 from smo_can.cli.common import (
     add_can_arguments,
+    add_verb,
     atomic_output,
     check_outputs,
     config_files,
@@ -25,6 +30,7 @@ from smo_can.cli.common import (
     load_can,
     start_type,
 )
+from smo_can.daemon.loop import DaemonSettings
 from smo_can.drive import TIME_LIMIT, read_drive_csv
 from smo_can.errors import ConfigError
 
@@ -62,19 +68,18 @@ def _run(args: argparse.Namespace) -> int:
 
 def add_subparser(subparsers: Any) -> None:
     """Register ``csv2log``."""
-    parser = subparsers.add_parser(
-        "csv2log", help="encode a logged-drive CSV into a CAN log", description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    parser = add_verb(subparsers, "csv2log", "encode a logged-drive CSV into a CAN log", __doc__)
     parser.add_argument("drive", help="logged-drive CSV")
-    parser.add_argument("-o", "--output", required=True, help="log file (.log, .asc, .blf, ...)")
+    parser.add_argument("-o", "--output", required=True,
+                        help="log file, any format python-can writes (.log candump -L, .asc, "
+                             ".blf, .csv, .trc, .db, .mf4; .gz compressed)")
     add_can_arguments(parser)
     parser.add_argument("--dbc", help="DBC replacing the config's [can] dbc")
-    parser.add_argument("--channel", default="can0", help="channel name in the log (can0)")
+    parser.add_argument("--channel", default=DaemonSettings().channel,
+                        help="channel name in the log")
     parser.add_argument("--start", type=start_type, default=0.0,
-                        help="timestamp of the drive's time 0 [s] (default 0)")
+                        help="timestamp of the drive's time 0 [s]")
     parser.add_argument("--max-gap", type=gap_type, default=MAX_GAP,
-                        help=f"a longer step between rows [s] is a gap without frames "
-                             f"(default {MAX_GAP:g})")
+                        help="a longer step between rows [s] is a gap without frames")
     parser.add_argument("--no-reference", action="store_true", help="leave out reference frames")
     parser.set_defaults(func=_run)

@@ -23,7 +23,7 @@ import numpy as np
 from smo_can.can.codec import InputDecoder
 from smo_can.can.config import CanConfig
 from smo_can.can.logs import read_log
-from smo_can.cli.common import add_can_arguments, score_table
+from smo_can.cli.common import add_can_arguments, add_verb, rate_type, score_table
 from smo_can.daemon.events import setup_logging
 from smo_can.daemon.harness import run_virtual, virtual_channel
 from smo_can.daemon.loop import DaemonSettings, load_configuration
@@ -121,13 +121,14 @@ def _figure(time_s: np.ndarray, reference: np.ndarray | None, estimate: np.ndarr
 
 def add_subparser(subparsers: Any) -> None:
     """Register ``demo``."""
-    parser = subparsers.add_parser("demo", help="run the daemon on a virtual bus with a drive",
-                                   description=__doc__,
-                                   formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = add_verb(subparsers, "demo", "run the daemon on a virtual bus with a drive", __doc__)
     parser.add_argument("--log", help="CAN log to play (default: the bundled slow J-turn)")
     parser.add_argument("--vehicle", help="vehicle TOML (default: the one beside the log)")
     add_can_arguments(parser)
-    parser.add_argument("--rate", type=float, default=100.0, help="loop rate [Hz] (100)")
-    parser.add_argument("--figure", default="out/demo_rear_slip.png", help="figure path")
-    parser.add_argument("--no-figure", action="store_true")
+    parser.add_argument("--rate", type=rate_type, default=DaemonSettings().rate,
+                        help="loop rate [Hz], 1 to 1000")
+    parser.add_argument("--figure", default="out/demo_rear_slip.png",
+                        help="where to write the figure of measured vs estimated rear slip")
+    parser.add_argument("--no-figure", action="store_true",
+                        help="do not write the figure (no matplotlib needed)")
     parser.set_defaults(func=_run)

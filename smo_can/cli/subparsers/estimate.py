@@ -9,10 +9,11 @@ written to a temporary file and renamed when complete; it must not be an input.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
-from smo_can.cli.common import atomic_output, check_outputs, load_vehicle, score_table
+from smo_can.cli.common import STDOUT, add_verb, check_outputs, load_vehicle, output_file, score_table
 from smo_can.drive import read_drive_csv
 from smo_can.estimate_csv import write_estimate_csv
 from smo_can.estimators import ESTIMATORS, make_estimator
@@ -28,34 +29,34 @@ def _run(args: argparse.Namespace) -> int:
     check_outputs([args.csv], [args.drive, vehicle_path])
     drive = read_drive_csv(args.drive)
     config = load_vehicle(vehicle_path)
-    print(f"{drive.name}: {len(drive)} rows, vehicle {vehicle_path or '<embedded default>'}")
+    report = sys.stderr if args.csv == STDOUT else sys.stdout
+    print(f"{drive.name}: {len(drive)} rows, vehicle {vehicle_path or '<embedded default>'}",
+          file=report)
     estimators = args.estimator or ["smo"]
     scores = []
     for name in estimators:
         trace = run_estimator(make_estimator(name, config), drive)
         if args.csv is not None and name == estimators[0]:
-            with atomic_output(args.csv) as temporary:
+            with output_file(args.csv) as temporary:
                 write_estimate_csv(trace, temporary, all_columns=args.all_columns)
-            print(f"wrote {args.csv} ({name})")
+            print(f"wrote {args.csv} ({name})", file=report)
         scores.append(score_trace(drive, trace, name))
     if "rear_slip_angle" in drive.reference or "body_slip_angle" in drive.reference:
-        print(score_table(scores))
+        print(score_table(scores), file=report)
     return 0
 
 
 def add_subparser(subparsers: Any) -> None:
     """Register ``estimate``."""
-    parser = subparsers.add_parser(
-        "estimate", help="run estimators over a logged-drive CSV", description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    parser = add_verb(subparsers, "estimate", "run estimators over a logged-drive CSV", __doc__)
     parser.add_argument("drive", help="logged-drive CSV")
-    parser.add_argument("--vehicle", help="vehicle TOML")
+    parser.add_argument("--vehicle", help="vehicle TOML (default: DRIVE.toml beside the drive, "
+                                          "else the embedded sedan)")
     parser.add_argument(
         "--estimator", action="append", choices=list(ESTIMATORS),
         help="estimator (repeat to compare several; the first one is written; default smo)",
     )
-    parser.add_argument("--csv", help="write the estimate CSV here")
+    parser.add_argument("--csv", help="write the estimate CSV here ('-': stdout)")
     parser.add_argument("--all-columns", action="store_true",
                         help="add front_slip_angle, virtual_lateral_velocity, bank_angle")
     parser.set_defaults(func=_run)

@@ -32,10 +32,9 @@ from smo_can.can.logs import read_log
 from smo_can.can.replay import MAX_GAP, describe_discontinuities, first_complete_row, replay
 from smo_can.can.tick import TickProcessor
 from smo_can.cli.common import (
-    EXIT_CODES_EPILOG,
     STDOUT,
-    HelpFormatter,
     add_can_arguments,
+    add_verb,
     check_outputs,
     config_files,
     gap_type,
@@ -105,10 +104,8 @@ def _run(args: argparse.Namespace) -> int:
 
 def add_subparser(subparsers: Any) -> None:
     """Register log2csv."""
-    parser = subparsers.add_parser(
-        "log2csv", help="decode a CAN log into a logged-drive (or estimate) CSV",
-        description=__doc__, formatter_class=HelpFormatter, epilog=EXIT_CODES_EPILOG,
-    )
+    parser = add_verb(subparsers, "log2csv",
+                      "decode a CAN log into a logged-drive (or estimate) CSV", __doc__)
     parser.add_argument("log", help="CAN log, any format python-can reads")
     parser.add_argument("-o", "--output", required=True, help="CSV to write ('-': stdout)")
     add_can_arguments(parser)

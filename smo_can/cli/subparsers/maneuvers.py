@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from smo_can.cli.common import add_verb
 from smo_can.sim.maneuvers import MANEUVERS
 
 
@@ -17,6 +18,5 @@ def _run(args: argparse.Namespace) -> int:
 
 def add_subparser(subparsers: Any) -> None:
     """Register ``maneuvers``."""
-    parser = subparsers.add_parser("maneuvers", help="list the simulated maneuvers",
-                                   description=__doc__)
+    parser = add_verb(subparsers, "maneuvers", "list the simulated maneuvers", __doc__)
     parser.set_defaults(func=_run)

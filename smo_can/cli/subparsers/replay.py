@@ -36,10 +36,9 @@ from smo_can.can.logs import frame, open_log_writer, read_log
 from smo_can.can.replay import MAX_GAP, describe_discontinuities, replay
 from smo_can.can.tick import TickProcessor
 from smo_can.cli.common import (
-    EXIT_CODES_EPILOG,
     STDOUT,
-    HelpFormatter,
     add_can_arguments,
+    add_verb,
     atomic_output,
     check_outputs,
     config_files,
@@ -224,10 +223,8 @@ def _run(args: argparse.Namespace) -> int:
 
 def add_subparser(subparsers: Any) -> None:
     """Register ``replay``."""
-    parser = subparsers.add_parser(
-        "replay", help="replay CAN logs through the daemon's tick code", description=__doc__,
-        formatter_class=HelpFormatter, epilog=EXIT_CODES_EPILOG,
-    )
+    parser = add_verb(subparsers, "replay", "replay CAN logs through the daemon's tick code",
+                      __doc__)
     defaults = DaemonSettings()
     parser.add_argument("logs", nargs="+", metavar="LOG",
                         help="CAN log(s), any format python-can reads")

@@ -22,7 +22,7 @@ import numpy as np
 from smo_can.can.logs import read_log
 from smo_can.can.replay import MAX_GAP, first_complete_row, replay
 from smo_can.can.tick import TickProcessor
-from smo_can.cli.common import EXIT_CODES_EPILOG, HelpFormatter, add_can_arguments, load_can, score_table
+from smo_can.cli.common import add_can_arguments, add_verb, load_can, score_table
 from smo_can.drive import Drive, read_drive_csv
 from smo_can.errors import ConfigError
 from smo_can.estimate_csv import read_estimate_csv
@@ -88,10 +88,8 @@ def _run(args: argparse.Namespace) -> int:
 
 def add_subparser(subparsers: Any) -> None:
     """Register score."""
-    parser = subparsers.add_parser(
-        "score", help="score an estimate CSV against a drive CSV or a CAN log",
-        description=__doc__, formatter_class=HelpFormatter, epilog=EXIT_CODES_EPILOG,
-    )
+    parser = add_verb(subparsers, "score", "score an estimate CSV against a drive CSV or a CAN log",
+                      __doc__)
     parser.add_argument("estimates", help="estimate CSV")
     parser.add_argument("drive", nargs="?",
                         help="drive CSV or CAN log with the reference (default: the estimate "

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from smo_can.cli.common import load_vehicle
+from smo_can.cli.common import add_verb, load_vehicle
 from smo_can.evaluate import error_stats, run_estimator
 from smo_can.observer import SlidingModeObserver
 from smo_can.sim.lti import SECTION4_EVENTS, TRUE_STIFFNESS_FACTORS, section4_drive
@@ -87,13 +87,11 @@ def _run(args: argparse.Namespace) -> int:
 
 def add_subparser(subparsers: Any) -> None:
     """Register ``section4``."""
-    parser = subparsers.add_parser(
-        "section4", help="run the paper's Section 4 simulation and print its error table",
-        description=__doc__,
-    )
+    parser = add_verb(subparsers, "section4",
+                      "run the paper's Section 4 simulation and print its error table", __doc__)
     parser.add_argument("--vehicle", help="vehicle TOML (default: the embedded sedan)")
     parser.add_argument("--small-lambda", type=float, default=SMALL_LAMBDA,
-                        help="small virtual-measurement bandwidth [1/s] (default %(default)s)")
+                        help="small virtual-measurement bandwidth [1/s]")
     parser.add_argument("--large-lambda", type=float, default=LARGE_LAMBDA,
-                        help="large virtual-measurement bandwidth [1/s] (default %(default)s)")
+                        help="large virtual-measurement bandwidth [1/s]")
     parser.set_defaults(func=_run)

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from smo_can.cli.common import atomic_output
+from smo_can.cli.common import add_verb, atomic_output
 from smo_can.drive import write_drive_csv
 from smo_can.errors import ConfigError, OutputError
 from smo_can.sim.maneuvers import MANEUVERS, make_drive, vehicle_config_for
@@ -46,11 +46,9 @@ def _run(args: argparse.Namespace) -> int:
 
 def add_subparser(subparsers: Any) -> None:
     """Register ``simulate``."""
-    parser = subparsers.add_parser(
-        "simulate", help="simulate a maneuver into a logged-drive CSV and vehicle TOML",
-        description=__doc__,
-    )
+    parser = add_verb(subparsers, "simulate",
+                      "simulate a maneuver into a logged-drive CSV and vehicle TOML", __doc__)
     parser.add_argument("maneuver", help="maneuver name (see 'smo-can maneuvers') or 'all'")
-    parser.add_argument("-d", "--directory", default=".", help="output directory (default: .)")
-    parser.add_argument("--seed", type=int, default=1, help="noise seed (default 1)")
+    parser.add_argument("-d", "--directory", default=".", help="output directory")
+    parser.add_argument("--seed", type=int, default=1, help="noise seed")
     parser.set_defaults(func=_run)
