@@ -14,6 +14,7 @@ import math
 from collections import deque
 
 from smo_can.bicycle import bank_angle_from_bias
+from smo_can.estimator_state import BankState
 from smo_can.vehicle import BankEstimatorTuning, VehicleParameters
 
 _SIGNAL_FILTER_TIME = 0.1
@@ -70,6 +71,41 @@ class BankBiasEstimator:
         self._fast_bias = 0.0
         self._noise_variance = 0.0
         self._pending.clear()
+
+    def snapshot(self) -> BankState:
+        """The whole state (filters, delay line, means) as a frozen record."""
+        return BankState(
+            self.bias, self.learning, self._initialized, self._filtered_yaw_rate,
+            self._filtered_steering, self._yaw_acceleration, self._steering_rate,
+            self._quasi_steady_time, self._learned_time, self._fast_bias, self._noise_variance,
+            tuple(self._pending),
+        )
+
+    def restore(self, state: BankState) -> None:
+        """Continue from ``state`` (the biases clamped to this tuning's ``maximum_bias``)."""
+        limit = self._tuning.maximum_bias
+        self.bias = min(max(state.bias, -limit), limit)
+        self.learning = state.learning
+        self._initialized = state.initialized
+        self._filtered_yaw_rate = state.filtered_yaw_rate
+        self._filtered_steering = state.filtered_steering
+        self._yaw_acceleration = state.yaw_acceleration
+        self._steering_rate = state.steering_rate
+        self._quasi_steady_time = state.quasi_steady_time
+        self._learned_time = state.learned_time
+        self._fast_bias = min(max(state.fast_bias, -limit), limit)
+        self._noise_variance = state.noise_variance
+        self._pending.clear()
+        self._pending.extend(state.pending)
+
+    def restore_bias(self, bias: float) -> None:
+        """Start from a learned ``bias`` [m/s^2] (a restart): the output and the fast mean.
+
+        The means' sample time is not restored: the first quasi-steady samples are again
+        learned with the fast start, so the current road's bank soon replaces the prior.
+        """
+        self.bias = bias
+        self._fast_bias = bias
 
     @property
     def bank_angle(self) -> float:

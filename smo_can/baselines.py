@@ -14,6 +14,7 @@ import math
 from smo_can.bicycle import observer_state_step
 from smo_can.estimate import SensorSample
 from smo_can.estimator_base import EstimatorBase
+from smo_can.estimator_state import KinematicState, SlidingModeState, StateRejected
 from smo_can.vehicle import VehicleConfig
 
 
@@ -74,6 +75,18 @@ class KinematicObserver(EstimatorBase):
         self.longitudinal_velocity = 0.0
         self._filtered_speed = 0.0
         self._speed_derivative = 0.0
+
+    def _own_state(self) -> KinematicState:
+        return KinematicState(self.longitudinal_velocity, self._filtered_speed,
+                              self._speed_derivative, self._model.snapshot())
+
+    def _restore_own(self, own: SlidingModeState | KinematicState | None) -> None:
+        if not isinstance(own, KinematicState):
+            raise StateRejected(f"the fw estimator's state, got {type(own).__name__}")
+        self.longitudinal_velocity = own.longitudinal_velocity
+        self._filtered_speed = own.filtered_speed
+        self._speed_derivative = own.speed_derivative
+        self._model.restore(own.model)
 
     def _enter_operating_range(self, sample: SensorSample) -> None:
         self.longitudinal_velocity = sample.vehicle_speed

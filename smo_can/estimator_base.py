@@ -1,17 +1,34 @@
 """What every estimator shares: input checks, bias removal, low speed, validity.
 
 Subclasses implement :meth:`EstimatorBase._advance` (one step in the
-operating range) and :meth:`EstimatorBase._reset_state`.
+operating range) and :meth:`EstimatorBase._reset_state`; one that keeps state of its own
+also :meth:`EstimatorBase._own_state` / :meth:`EstimatorBase._restore_own` (for
+:meth:`EstimatorBase.snapshot` / :meth:`EstimatorBase.restore`), and one that learns more
+than the bank estimator's bias ``_learned_values`` / ``learned_bounds`` / ``_set_learned``
+(for :meth:`EstimatorBase.learned` / :meth:`EstimatorBase.restore_learned`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 
 from smo_can.bank import BankBiasEstimator
 from smo_can.bicycle import build_estimate
 from smo_can.estimate import Estimate, SensorSample
+from smo_can.estimator_state import (
+    STATE_VERSION,
+    EstimatorState,
+    KinematicState,
+    LearnedState,
+    SlidingModeState,
+    StateRejected,
+    check_identity,
+    check_values,
+    tuning_fingerprint,
+    vehicle_fingerprint,
+)
 from smo_can.plausibility import InputPlausibility
 from smo_can.vehicle import VehicleConfig
 
@@ -73,6 +90,7 @@ class EstimatorBase:
         self._active = False
         self._last: Estimate | None = None
         self._previous_sample: SensorSample | None = None
+        self._fingerprints: tuple[str, str] | None = None
         self.reset()
 
     def reset(self) -> None:
@@ -95,6 +113,101 @@ class EstimatorBase:
 
     def _reset_state(self) -> None:
         """Reset the subclass's own state."""
+
+    # state ----------------------------------------------------------------------------------
+    def _vehicle_and_tuning(self) -> tuple[str, str]:
+        fingerprints = self._fingerprints
+        if fingerprints is None:
+            fingerprints = (vehicle_fingerprint(self.vehicle), tuning_fingerprint(self.config))
+            self._fingerprints = fingerprints
+        return fingerprints
+
+    def snapshot(self) -> EstimatorState:
+        """The whole state as a frozen record: :meth:`restore` continues from it bit for bit."""
+        vehicle, tuning = self._vehicle_and_tuning()
+        previous = self._previous_sample
+        return EstimatorState(
+            STATE_VERSION, self.name, vehicle, self.config.name, tuning,
+            self.lateral_velocity, self.yaw_rate, self.front_cornering_stiffness,
+            self.rear_cornering_stiffness, self.virtual_lateral_velocity, self.bias_correction,
+            self._recovering, self._active, self._last,
+            None if previous is None else (
+                previous.steering_wheel_angle, previous.yaw_rate, previous.lateral_acceleration,
+                previous.longitudinal_acceleration, previous.vehicle_speed),
+            self._previous_yaw_rate, self._yaw_acceleration,
+            self.bank.snapshot(), self.plausibility.snapshot(), self._own_state(),
+        )
+
+    def restore(self, state: EstimatorState) -> None:
+        """Continue from ``state`` (a :meth:`snapshot` of an estimator of this vehicle).
+
+        Raises :class:`StateRejected` for another version, estimator or vehicle. Another
+        tuning of the same vehicle is taken: the whole state is restored and the learned
+        parameters are clamped into this tuning's bounds (:meth:`learned_bounds`).
+        """
+        check_identity(state.version, state.estimator, state.vehicle, self.learned())
+        self.lateral_velocity = state.lateral_velocity
+        self.yaw_rate = state.yaw_rate
+        self.front_cornering_stiffness = state.front_cornering_stiffness
+        self.rear_cornering_stiffness = state.rear_cornering_stiffness
+        self.virtual_lateral_velocity = state.virtual_lateral_velocity
+        self.bias_correction = state.bias_correction
+        self._recovering = state.recovering
+        self._active = state.active
+        self._last = state.last
+        previous = state.previous_sample
+        self._previous_sample = None if previous is None else SensorSample(*previous)
+        self._previous_yaw_rate = state.previous_yaw_rate
+        self._yaw_acceleration = state.yaw_acceleration
+        self.bank.restore(state.bank)
+        self.plausibility.restore(state.plausibility)
+        self._restore_own(state.own)
+        bounds = self.learned_bounds()
+        outside = {name: min(max(value, bounds[name][0]), bounds[name][1])
+                   for name, value in self._learned_values().items()
+                   if not bounds[name][0] <= value <= bounds[name][1]}
+        if outside:
+            self._set_learned(outside)
+
+    def _own_state(self) -> SlidingModeState | KinematicState | None:
+        """The subclass's own state (None: it has none)."""
+        return None
+
+    def _restore_own(self, own: SlidingModeState | KinematicState | None) -> None:
+        """Continue from the subclass's own state."""
+        if own is not None:
+            raise StateRejected(f"the {self.name} estimator keeps no {type(own).__name__}")
+
+    def learned(self) -> LearnedState:
+        """What the estimator has learned about the car and the road (what a restart keeps)."""
+        vehicle, tuning = self._vehicle_and_tuning()
+        return LearnedState(STATE_VERSION, self.name, vehicle, self.config.name, tuning,
+                            tuple(self._learned_values().items()))
+
+    def learned_bounds(self) -> dict[str, tuple[float, float]]:
+        """The range of each learned value under this tuning (what it is clamped to)."""
+        limit = self.config.bank_estimator.maximum_bias
+        return {"bank_bias": (-limit, limit)}
+
+    def _learned_values(self) -> dict[str, float]:
+        """The learned values by name, SI, in :meth:`learned_bounds` order."""
+        return {"bank_bias": self.bank.bias}
+
+    def _set_learned(self, values: Mapping[str, float]) -> None:
+        """Set learned values (any of :meth:`learned_bounds`' names)."""
+        if "bank_bias" in values:
+            self.bank.restore_bias(values["bank_bias"])
+
+    def restore_learned(self, state: LearnedState) -> None:
+        """Start from learned parameters (a restart; everything else as after :meth:`reset`).
+
+        Raises :class:`StateRejected` for another version, estimator or vehicle, or unless
+        the values are exactly this estimator's, finite and within :meth:`learned_bounds`.
+        """
+        check_identity(state.version, state.estimator, state.vehicle, self.learned())
+        values = state.as_dict()
+        check_values(values, self.learned_bounds())
+        self._set_learned(values)
 
     def _enter_operating_range(self, sample: SensorSample) -> None:
         """Called on the first step at or above the operating speed."""

@@ -40,9 +40,12 @@ stiffness by 0.1 gamma of nominal per second, and a saturated axle's friction by
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 from smo_can.bicycle import observer_state_step
 from smo_can.estimate import SensorSample
 from smo_can.estimator_base import EstimatorBase
+from smo_can.estimator_state import KinematicState, LearnedState, SlidingModeState, StateRejected
 from smo_can.vehicle import GRAVITY, VehicleConfig
 
 SLIP_DEAD_ZONE_SATURATING = 0.01
@@ -191,6 +194,83 @@ class SlidingModeObserver(EstimatorBase):
         self.accelerometer_gain_error = 0.0
         self._reference_yaw_rate = 0.0
         self.saturation_evidence = 0.0
+
+    # state ----------------------------------------------------------------------------------
+    def _own_state(self) -> SlidingModeState:
+        return SlidingModeState(
+            self.virtual_error, self.front_friction, self.rear_friction,
+            self.front_stiffness_factor, self.rear_stiffness_factor,
+            self.accelerometer_gain_error, self._front_force, self._rear_force,
+            self._measured_yaw_acceleration, self._excitation_derivative,
+            self._excitation_yaw_acceleration, self._last_measured_yaw_rate,
+            self._reference_yaw_rate, self.saturation_evidence,
+        )
+
+    def _restore_own(self, own: SlidingModeState | KinematicState | None) -> None:
+        if not isinstance(own, SlidingModeState):
+            raise StateRejected(f"the smo estimator's state, got {type(own).__name__}")
+        self.virtual_error = own.virtual_error
+        self.front_friction = own.front_friction
+        self.rear_friction = own.rear_friction
+        self.front_stiffness_factor = own.front_stiffness_factor
+        self.rear_stiffness_factor = own.rear_stiffness_factor
+        self.accelerometer_gain_error = own.accelerometer_gain_error
+        self._front_force = own.front_force
+        self._rear_force = own.rear_force
+        self._measured_yaw_acceleration = own.measured_yaw_acceleration
+        self._excitation_derivative = own.excitation_derivative
+        self._excitation_yaw_acceleration = own.excitation_yaw_acceleration
+        self._last_measured_yaw_rate = own.last_measured_yaw_rate
+        self._reference_yaw_rate = own.reference_yaw_rate
+        self.saturation_evidence = own.saturation_evidence
+
+    def learned_bounds(self) -> dict[str, tuple[float, float]]:
+        """Saturating tires: the bank and residual biases [m/s^2], the accelerometer gain
+        error [-], the axle frictions [-] and linear-range stiffness factors [-]; the
+        paper's free secant stiffnesses: the bank bias and the two stiffnesses [N/rad]."""
+        bounds = super().learned_bounds()
+        if not self._saturating:
+            bounds["front_cornering_stiffness"] = (self._front_min, self._front_max)
+            bounds["rear_cornering_stiffness"] = (self._rear_min, self._rear_max)
+            return bounds
+        bias, gain = self._bias_limit, self._gain_limit
+        friction = (self._friction_min, self._friction_max)
+        factor = (self._factor_min, self._factor_max)
+        bounds.update(residual_bias=(-bias, bias), accelerometer_gain_error=(-gain, gain),
+                      front_friction=friction, rear_friction=friction,
+                      front_stiffness_factor=factor, rear_stiffness_factor=factor)
+        return bounds
+
+    def _learned_values(self) -> dict[str, float]:
+        values = super()._learned_values()
+        if not self._saturating:
+            values["front_cornering_stiffness"] = self.front_cornering_stiffness
+            values["rear_cornering_stiffness"] = self.rear_cornering_stiffness
+            return values
+        values.update(residual_bias=self.bias_correction,
+                      accelerometer_gain_error=self.accelerometer_gain_error,
+                      front_friction=self.front_friction, rear_friction=self.rear_friction,
+                      front_stiffness_factor=self.front_stiffness_factor,
+                      rear_stiffness_factor=self.rear_stiffness_factor)
+        return values
+
+    def _set_learned(self, values: Mapping[str, float]) -> None:
+        super()._set_learned(values)
+        for name in ("front_cornering_stiffness", "rear_cornering_stiffness",
+                     "accelerometer_gain_error", "front_friction", "rear_friction",
+                     "front_stiffness_factor", "rear_stiffness_factor"):
+            if name in values:
+                setattr(self, name, values[name])
+        if "residual_bias" in values:
+            self.bias_correction = values["residual_bias"]
+
+    def restore_learned(self, state: LearnedState) -> None:
+        super().restore_learned(state)
+        if self._saturating:  # the model's secant stiffness at zero slip, until the first step
+            self.front_cornering_stiffness = (
+                self.front_stiffness_factor * self.vehicle.front_cornering_stiffness)
+            self.rear_cornering_stiffness = (
+                self.rear_stiffness_factor * self.vehicle.rear_cornering_stiffness)
 
     def _enter_operating_range(self, sample: SensorSample) -> None:
         self.virtual_error = 0.0  # z(0) = 0 on every (re)entry

@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from smo_can.estimate import SensorSample
+from smo_can.estimator_state import PlausibilityState
 
 INPUTS = ("steering_wheel_angle", "yaw_rate", "lateral_acceleration",
           "longitudinal_acceleration", "vehicle_speed")
@@ -72,6 +73,20 @@ class InputPlausibility:
         self._held = None
         self._away = [0.0] * len(INPUTS)
         self.implausible = False
+
+    def snapshot(self) -> PlausibilityState:
+        """The held values, the time away from them and the counts as a frozen record."""
+        return PlausibilityState(
+            None if self._held is None else tuple(self._held), tuple(self._away),
+            self.implausible, tuple(self.counts[name] for name in INPUTS),
+        )
+
+    def restore(self, state: PlausibilityState) -> None:
+        """Continue from ``state``."""
+        self._held = None if state.held is None else list(state.held)
+        self._away = list(state.away)
+        self.implausible = state.implausible
+        self.counts.update(zip(INPUTS, state.counts, strict=True))
 
     def check(self, sample: SensorSample, dt: float) -> SensorSample:
         """The sample with implausible values replaced; sets :attr:`implausible`.

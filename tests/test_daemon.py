@@ -6,13 +6,18 @@ its inputs only, not on the real time a thread gets on a busy machine. The timin
 figures (tick cost, jitter, latency) are in tools/bench_daemon.py.
 """
 
+import dataclasses
 import itertools
+import json
+import logging
 import math
 import os
 import re
 import signal
 import socket
 import threading
+import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import can
@@ -34,11 +39,19 @@ from smo_can.daemon.health import Health
 from smo_can.daemon.loop import Daemon, DaemonSettings
 from smo_can.daemon.notify import SystemdNotifier
 from smo_can.drive import Drive
+from smo_can.estimator_base import EstimatorBase
+from smo_can.estimator_state import (
+    LearnedState,
+    SlidingModeState,
+    load_state_file,
+    state_file_text,
+    write_state_file,
+)
 from smo_can.estimators import make_estimator
 from smo_can.evaluate import score_trace
 from smo_can.exit_codes import EXIT_BUS, EXIT_CONFIG
 from smo_can.sim.maneuvers import vehicle_config_for
-from smo_can.vehicle import vehicle_config_to_toml
+from smo_can.vehicle import load_vehicle, vehicle_config_to_toml
 
 CAN = load_default_can_config()
 ESTIMATE = CAN.output_database.get_message_by_name("SMO_Estimate")
@@ -742,3 +755,294 @@ def test_error_frames_are_classified() -> None:
     assert classify_error_frame(0x100, b"\0" * 8) == ("restarted", "error-active")
     assert classify_error_frame(0x08, b"\0" * 8)[0] == "protocol"
     assert math.isfinite(1.0)
+
+
+# estimator state: reload and restart -------------------------------------------------------
+LANE_CHANGE = "wide_lane_change_low_mu"
+DAY = 86400.0
+
+
+@pytest.fixture
+def events_logged() -> Iterator[list[str]]:
+    """Every event line the daemon logs while the test runs."""
+    logger = logging.getLogger("smo_can")
+    lines: list[str] = []
+
+    class Keep(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            lines.append(record.getMessage())
+
+    handler = Keep(logging.INFO)
+    level = logger.level
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    yield lines
+    logger.removeHandler(handler)
+    logger.setLevel(level)
+
+
+def named(lines: list[str], event: str) -> list[str]:
+    return [line for line in lines if line.startswith(f"event={event} ")]
+
+
+def smo(daemon: Daemon) -> EstimatorBase:
+    estimator = daemon.estimator
+    assert isinstance(estimator, EstimatorBase) and estimator.name == "smo"
+    return estimator
+
+
+def fresh_learned(vehicle_file: str) -> LearnedState:
+    estimator = make_estimator("smo", load_vehicle(vehicle_file))
+    assert isinstance(estimator, EstimatorBase)
+    return estimator.learned()
+
+
+def load(path: Path, vehicle_file: str) -> LearnedState:
+    estimator = make_estimator("smo", load_vehicle(vehicle_file))
+    assert isinstance(estimator, EstimatorBase)
+    return load_state_file(path, estimator.learned(), estimator.learned_bounds(),
+                           now=time.time())[0]
+
+
+def heavier(text: str) -> str:
+    """The vehicle TOML of another car: 10% more mass."""
+    return re.sub(r"^mass = ([0-9.e+]+)", lambda m: f"mass = {float(m.group(1)) * 1.1!r}",
+                  text, count=1, flags=re.M)
+
+
+def test_reload_keeps_carries_or_resets_the_estimator_state(
+    vehicle_file: str, tmp_path: Path, events_logged: list[str]
+) -> None:
+    vehicle = tmp_path / "v.toml"
+    base = Path(vehicle_file).read_text()
+    vehicle.write_text(base)
+    daemon = Daemon(settings(str(vehicle)), clock=FakeClock())
+    old = smo(daemon)
+    for _, sample in itertools.islice(segment(LANE_CHANGE, 3.0, 7.0).samples(), 250):
+        old.step(sample, PERIOD)
+    before = old.snapshot()
+    assert isinstance(before.own, SlidingModeState) and before.own.rear_friction < 0.5
+    # the same vehicle file: the estimator itself, its whole state
+    assert daemon.reload() and daemon.estimator is old
+    # only the tuning: the whole state carried into the new tuning, learned values clamped
+    vehicle.write_text(base + "[observer]\nminimum_friction = 0.5\n")
+    assert daemon.reload()
+    tuned = smo(daemon)
+    after = tuned.snapshot()
+    assert tuned is not old and tuned.config.observer.minimum_friction == 0.5
+    assert isinstance(after.own, SlidingModeState) and after.own.rear_friction == 0.5
+    assert after.tuning != before.tuning
+    assert dataclasses.replace(after, tuning=before.tuning, own=dataclasses.replace(
+        after.own, front_friction=before.own.front_friction,
+        rear_friction=before.own.rear_friction)) == before
+    assert after.own.front_friction == max(0.5, before.own.front_friction)
+    # another car: a fresh estimator
+    vehicle.write_text(heavier(base))
+    assert daemon.reload()
+    other = smo(daemon)
+    assert other.snapshot() == make_estimator(  # type: ignore[attr-defined]
+        "smo", load_vehicle(str(vehicle))).snapshot()
+    kept = [re.search(r'observer_state=("[^"]*"|\S+)', line).group(1)  # type: ignore[union-attr]
+            for line in named(events_logged, "reloaded")]
+    assert kept == ["all", '"all, new tuning"', '"none (vehicle changed)"']
+    assert not hasattr(loop, "_copy_state")
+
+
+def _decoded(run: VirtualRun) -> dict[float, dict[str, float]]:
+    """The SMO_Estimate signals by frame time, without alive counter and checksum."""
+    out = {}
+    for m in outputs(run):
+        signals = ESTIMATE.decode(bytes(m.data))
+        out[round(m.timestamp, 6)] = {k: v for k, v in signals.items()
+                                      if k not in ("AliveCounter", "Checksum")}
+    return out
+
+
+def test_a_tuning_reload_on_the_loop_continues_the_estimate_exactly(
+    vehicle_file: str, tmp_path: Path
+) -> None:
+    """SIGHUP mid-maneuver with a tuning the saturating observer does not use: the estimate
+    goes on as if nothing happened (the whole state is carried)."""
+    path = tmp_path / "v.toml"
+    path.write_text(Path(vehicle_file).read_text())
+
+    def retune(daemon: Daemon) -> None:
+        path.write_text(Path(vehicle_file).read_text() + "[observer]\nadaptation_rate = 2.0\n")
+        os.kill(os.getpid(), signal.SIGHUP)
+
+    messages = messages_of(segment(LANE_CHANGE, 3.0, 6.0))
+    plain = run_stepped(messages, settings(str(path)), clock=FakeClock())
+    path.write_text(Path(vehicle_file).read_text())
+    reloaded = run_stepped(messages, settings(str(path)), clock=FakeClock(),
+                           actions=[(1.5, retune)])
+    assert reloaded.daemon.reloads == 1 and plain.daemon.reloads == 0
+    assert smo(reloaded.daemon).config.observer.adaptation_rate == 2.0
+    a, b = _decoded(plain), _decoded(reloaded)
+    assert len(a) > 250 and a == b
+
+
+def test_the_learned_state_survives_a_restart(
+    vehicle_file: str, tmp_path: Path, events_logged: list[str]
+) -> None:
+    path = tmp_path / "vcan0.json"
+    messages = messages_of(segment(LANE_CHANGE, 3.0, 7.0))
+    first = run_stepped(messages, settings(vehicle_file, state=str(path), state_interval=1.0))
+    assert first.exit_code == 0
+    ignored = named(events_logged, "state_ignored")
+    assert len(ignored) == 1 and 'reason="no state file yet"' in ignored[0]
+    learned = smo(first.daemon).learned()
+    values = learned.as_dict()
+    assert values["front_friction"] < 0.5 and values["rear_friction"] < 0.5  # low mu learned
+    assert load(path, vehicle_file).values == learned.values  # written at stop, exactly
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["vcan0.json"]  # no temporary left
+    document = json.loads(path.read_text())
+    assert document["vehicle"] == LANE_CHANGE and document["version"] == 1
+    assert abs(document["saved_at"] - time.time()) < 600.0
+
+    events_logged.clear()
+    seen: dict[str, LearnedState] = {}
+    second = run_stepped(messages, settings(vehicle_file, state=str(path)),
+                         actions=[(0.0, lambda d: seen.update(start=smo(d).learned()))])
+    assert second.exit_code == 0
+    assert seen["start"].values == learned.values  # resumed, bit for bit
+    restored = named(events_logged, "state_restored")
+    assert len(restored) == 1 and not named(events_logged, "state_ignored")
+    assert f"front_friction={values['front_friction']:.4g}" in restored[0]
+
+
+def _another_vehicle(path: Path, vehicle_file: str, good: dict[str, object]) -> None:
+    other = tmp = path.parent / "other.toml"
+    tmp.write_text(heavier(Path(vehicle_file).read_text()))
+    estimator = make_estimator("smo", load_vehicle(str(other)))
+    assert isinstance(estimator, EstimatorBase)
+    write_state_file(path, estimator.learned(), time.time())
+
+
+def _edited(**changes: object) -> object:
+    def edit(path: Path, vehicle_file: str, good: dict[str, object]) -> None:
+        document = dict(good)
+        learned = dict(document["learned"])  # type: ignore[call-overload]
+        for key, value in changes.items():
+            if key in learned:
+                learned[key] = value
+            else:
+                document[key] = value
+        document["learned"] = learned
+        path.write_text(json.dumps(document))
+    return edit
+
+
+def _truncated(path: Path, vehicle_file: str, good: dict[str, object]) -> None:
+    path.write_text(json.dumps(good)[:40])
+
+
+STATE_CASES = {
+    "another vehicle": (_another_vehicle, {}, "another vehicle"),
+    "another version": (_edited(version=2), {}, "version 2, expected 1"),
+    "another estimator": (_edited(estimator="fw"), {}, "'fw' estimator"),
+    "stale": (_edited(saved_at=time.time() - 8 * DAY), {}, "stale: saved 8.0 days ago"),
+    "older than --state-max-age": (_edited(saved_at=time.time() - 2 * DAY),
+                                   {"state_max_age": DAY}, "stale: saved 2.0 days ago"),
+    "out of bounds": (_edited(rear_friction=2.0), {}, "rear_friction = 2.0 outside"),
+    "non-finite": (_edited(front_stiffness_factor=math.nan), {}, "is not finite"),
+    "unreadable JSON": (_truncated, {}, "not JSON"),
+}
+
+
+@pytest.mark.parametrize("case", list(STATE_CASES))
+def test_a_state_file_that_fails_a_check_is_ignored_with_one_event(
+    case: str, vehicle_file: str, tmp_path: Path, events_logged: list[str]
+) -> None:
+    path = tmp_path / "state.json"
+    good_values = dict(fresh_learned(vehicle_file).values)
+    good_values.update(front_friction=0.3, rear_friction=0.3)
+    good = json.loads(state_file_text(dataclasses.replace(
+        fresh_learned(vehicle_file), values=tuple(good_values.items())), time.time()))
+    breakage, changes, reason = STATE_CASES[case]
+    breakage(path, vehicle_file, good)  # type: ignore[operator]
+    seen: dict[str, LearnedState] = {}
+    run = run_stepped(messages_of(segment(LANE_CHANGE, 3.0, 4.0)),
+                      settings(vehicle_file, state=str(path), **changes),
+                      actions=[(0.0, lambda d: seen.update(start=smo(d).learned()))])
+    assert run.exit_code == 0
+    assert seen["start"] == fresh_learned(vehicle_file)  # started from nominal
+    ignored = named(events_logged, "state_ignored")
+    assert len(ignored) == 1 and reason in ignored[0], ignored
+    assert not named(events_logged, "state_restored")
+    t, valid, _ = status(run)
+    assert valid[(t > 0.5) & (t < 0.95)].all()  # the estimate runs as on a first start
+    assert load(path, vehicle_file).values == smo(run.daemon).learned().values  # overwritten
+
+
+def test_the_state_file_is_written_every_interval_while_learning_and_at_stop(
+    vehicle_file: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = tmp_path / "state.json"
+    writes: list[tuple[float, bool, str]] = []
+    real_write = loop.write_state_file
+    clock = FakeClock()
+
+    def write(target: str, state: LearnedState, saved_at: float, *, durable: bool = False) -> None:
+        real_write(target, state, saved_at, durable=durable)
+        writes.append((clock(), durable, Path(target).read_text()))
+
+    monkeypatch.setattr(loop, "write_state_file", write)
+    run = run_stepped(messages_of(segment(LANE_CHANGE, 3.0, 6.0)),
+                      settings(vehicle_file, state=str(path), state_interval=0.5), clock=clock)
+    periodic = [t for t, durable, _ in writes if not durable]
+    assert len(periodic) == 6 and run.daemon.state_writes == len(writes)
+    assert all(0.5 <= b - a < 0.5 + 1.5 * PERIOD for a, b in itertools.pairwise(periodic))
+    assert all(json.loads(text)["learned"] for _, _, text in writes)  # always a whole file
+    assert writes[-1][1]  # the last one at stop, fsynced
+    assert load(path, vehicle_file).values == smo(run.daemon).learned().values
+
+
+def test_an_unchanged_state_is_not_rewritten(vehicle_file: str, tmp_path: Path) -> None:
+    """Standing still nothing is learned: the file is not written again (no flash wear)."""
+    path = tmp_path / "state.json"
+    standing = messages_of(segment("standstill_drive_off_stop", 0.0, 2.0), references=False)
+    first = run_stepped(standing, settings(vehicle_file, state=str(path), state_interval=0.2))
+    assert first.daemon.state_writes == 1  # the nominal state, once
+    inode = path.stat().st_ino
+    second = run_stepped(standing, settings(vehicle_file, state=str(path), state_interval=0.2))
+    assert second.daemon.state_writes == 0 and path.stat().st_ino == inode
+
+
+def test_a_state_file_that_cannot_be_written_never_stops_the_daemon(
+    vehicle_file: str, tmp_path: Path, events_logged: list[str],
+    sensor_offset_3s: list[can.Message],
+) -> None:
+    path = tmp_path / "missing-directory" / "state.json"
+    run = run_stepped(sensor_offset_3s,
+                      settings(vehicle_file, state=str(path), state_interval=0.5))
+    assert run.exit_code == 0 and run.daemon.state_write_failures >= 5
+    failed = named(events_logged, "state_write_failed")
+    assert 1 <= len(failed) <= 2 and "No such file or directory" in failed[0]  # rate-limited
+    t, valid, _ = status(run)
+    assert valid[(t > 0.5) & (t < 3.0)].all() and np.allclose(np.diff(t), PERIOD)
+
+
+def test_run_takes_the_state_options(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import smo_can.cli.subparsers.run as run_verb
+
+    seen: list[DaemonSettings] = []
+
+    class Recorded:
+        def __init__(self, settings: DaemonSettings, **kwargs: object) -> None:
+            seen.append(settings)
+
+        def install_signal_handlers(self) -> None:
+            pass
+
+        def run(self) -> int:
+            return 0
+
+    monkeypatch.setattr(run_verb, "Daemon", Recorded)
+    state = str(tmp_path / "s.json")
+    assert main(["run", "--interface", "virtual", "--state", state, "--state-max-age", "2",
+                 "--state-interval", "3"]) == 0
+    assert (seen[0].state, seen[0].state_max_age, seen[0].state_interval) == (state, 2 * DAY, 3.0)
+    assert main(["run", "--interface", "virtual"]) == 0
+    assert (seen[1].state, seen[1].state_max_age, seen[1].state_interval) == (None, 7 * DAY, 5.0)
+    assert main(["run", "--interface", "virtual", "--state-interval", "0"]) == EXIT_CONFIG
+    assert main(["run", "--interface", "virtual", "--state-max-age", "nan"]) == EXIT_CONFIG

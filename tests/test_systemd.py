@@ -42,7 +42,7 @@ def test_unit_security_exposure_is_low(tmp_path: Path) -> None:
                             capture_output=True, text=True, timeout=60)
     match = re.search(r"Overall exposure level for \S+: (\d+\.\d+)", result.stdout)
     assert match, result.stdout + result.stderr
-    assert float(match.group(1)) <= 2.0  # measured 1.2 "OK"
+    assert float(match.group(1)) <= 1.2  # measured 1.2 "OK": the state directory costs nothing
 
 
 def test_unit_has_the_contract() -> None:
@@ -50,5 +50,8 @@ def test_unit_has_the_contract() -> None:
     for line in ("Type=notify", "WatchdogSec=", "Restart=on-failure", "BindsTo=sys-subsystem-net-",
                  "DynamicUser=yes", "NoNewPrivileges=yes", "ProtectSystem=strict",
                  "RestrictAddressFamilies=AF_CAN AF_UNIX AF_NETLINK", "CapabilityBoundingSet=\n",
-                 "MemoryDenyWriteExecute=yes", "RestartPreventExitStatus=3", "ExecReload="):
+                 "MemoryDenyWriteExecute=yes", "RestartPreventExitStatus=3", "ExecReload=",
+                 "StateDirectory=smo-can\n", " --state /var/lib/smo-can/%i.json"):
         assert line in text, line
+    # the state directory is the only writable path: no ReadWritePaths= beside it
+    assert "ReadWritePaths=" not in text

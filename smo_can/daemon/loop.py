@@ -6,9 +6,18 @@
   an overrun is counted and logged, never caught up by a burst.
 - **housekeeping** (:meth:`Daemon.housekeeping`): READY=1 after the first tick, WATCHDOG=1
   only while the loop keeps its deadlines, the health line (numbers in :class:`Health`,
-  formatted only for STATUS= and the log), and reloads: SIGHUP starts a worker thread that
+  formatted only for STATUS= and the log), reloads: SIGHUP starts a worker thread that
   loads and validates the files off the tick path; the result is swapped in here, between
-  two ticks, or refused (logged, the old configuration kept).
+  two ticks, or refused (logged, the old configuration kept); and the state file.
+
+Estimator state (:mod:`smo_can.estimator_state`): a reload with the same vehicle file keeps
+the estimator itself; one that changes only the tuning (``[vehicle]`` parameters equal)
+restores the old estimator's whole :meth:`~smo_can.estimator_base.EstimatorBase.snapshot`
+into the newly tuned one, its learned parameters clamped into the new bounds; another
+vehicle starts fresh. With ``--state FILE`` the learned part is restored at start (after
+the checks of :func:`smo_can.estimator_state.load_state_file`; a state that fails one is
+ignored with one ``event=state_ignored`` naming the reason) and written atomically from
+the housekeeping every ``state_interval`` seconds when it changed, and at stop.
 
 The clock and the sleep are injected (``time.monotonic`` / ``time.sleep`` by default): the
 tests run the loop on a fake clock (:func:`smo_can.daemon.harness.run_stepped`).
@@ -19,6 +28,7 @@ from __future__ import annotations
 import gc
 import logging
 import math
+import os
 import signal
 import sys
 import threading
@@ -40,6 +50,14 @@ from smo_can.daemon.notify import SystemdNotifier
 from smo_can.errors import ConfigError, SmoCanError
 from smo_can.estimate import Estimator
 from smo_can.estimator_base import EstimatorBase
+from smo_can.estimator_state import (
+    DEFAULT_MAX_AGE,
+    LearnedState,
+    StateFileMissing,
+    StateRejected,
+    load_state_file,
+    write_state_file,
+)
 from smo_can.estimators import make_estimator
 from smo_can.exit_codes import EXIT_BUS, EXIT_CONFIG, EXIT_OK
 from smo_can.vehicle import VehicleConfig, load_vehicle
@@ -77,17 +95,12 @@ class DaemonSettings:
     """Stop after this many ticks (benchmarks and tests)."""
     record_ticks: int = 0
     """Keep the start time of the first N ticks in ``Daemon.tick_starts`` (benchmarks)."""
-
-
-def _copy_state(old: Estimator, new: Estimator) -> None:
-    """Carry the observer state across a tuning reload (same vehicle)."""
-    if isinstance(old, EstimatorBase) and isinstance(new, EstimatorBase) and type(old) is type(new):
-        for name in ("lateral_velocity", "yaw_rate", "front_cornering_stiffness",
-                     "rear_cornering_stiffness", "virtual_lateral_velocity", "virtual_error",
-                     "_active", "_last"):
-            if hasattr(old, name):
-                setattr(new, name, getattr(old, name))
-        new.bank.bias = old.bank.bias
+    state: str | None = None
+    """State file of the learned parameters (None: none kept across restarts)."""
+    state_interval: float = 5.0
+    """Seconds between writes of the state file (only when the learned values changed)."""
+    state_max_age: float = DEFAULT_MAX_AGE
+    """A state file older than this [s] is ignored at start."""
 
 
 def _loaded(what: str, path: str | None, load: Callable[[str | None], _T]) -> _T:
@@ -160,10 +173,13 @@ class Daemon:
         clock: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], object] = time.sleep,
         events: EventLog | None = None,
+        wall_clock: Callable[[], float] = time.time,
     ) -> None:
         self.settings = settings
         self.clock = clock
         self.sleep = sleep
+        self.wall_clock = wall_clock
+        """Unix time [s]: the state file's age."""
         self.events = events or EventLog(clock=clock)
         self.notifier = notifier or SystemdNotifier()
         configuration = self._prepare()  # ConfigError: the caller exits EXIT_CONFIG
@@ -199,6 +215,13 @@ class Daemon:
         self._worker: _ReloadWorker | None = None
         self._switch_interval = sys.getswitchinterval()
         self._gc_enabled = gc.isenabled()
+        self.state_writes = 0
+        """State files written."""
+        self.state_write_failures = 0
+        self._state_written: LearnedState | None = None
+        self._last_state_save = 0.0
+        if settings.state is not None:
+            self._restore_state(settings.state)
 
     # configuration -----------------------------------------------------------------------
     def _prepare(self) -> _Configuration:
@@ -218,19 +241,26 @@ class Daemon:
                               ) from exc
         return _Configuration(can_config, vehicle, estimator, processor)
 
+    def _carried(self, new: _Configuration) -> tuple[Estimator, str]:
+        """The estimator to go on with after a reload, and what it kept of the old one."""
+        old = self.estimator
+        if new.vehicle == self.vehicle:
+            return old, "all"
+        estimator = new.estimator
+        if new.vehicle.vehicle != self.vehicle.vehicle:
+            return estimator, "none (vehicle changed)"
+        if not (isinstance(old, EstimatorBase) and isinstance(estimator, EstimatorBase)):
+            return estimator, "none (the estimator keeps no state)"
+        try:  # the same car, another tuning: the whole state, learned values clamped
+            estimator.restore(old.snapshot())
+        except StateRejected as exc:  # cannot happen: same estimator, same vehicle
+            return estimator, f"none ({exc.reason})"
+        return estimator, "all, new tuning"
+
     def _swap(self, new: _Configuration) -> None:
         """Put a prepared configuration in place (between two ticks, in the loop's thread)."""
         vehicle = new.vehicle
-        if vehicle == self.vehicle:
-            estimator: Estimator = self.estimator
-            kept = "all"
-        else:
-            estimator = new.estimator
-            if vehicle.vehicle == self.vehicle.vehicle:
-                _copy_state(self.estimator, estimator)
-                kept = "state, new tuning"
-            else:
-                kept = "none (vehicle changed)"
+        estimator, kept = self._carried(new)
         old = self.processor
         processor = new.processor
         processor.estimator = estimator
@@ -310,6 +340,52 @@ class Daemon:
             gc.freeze()  # O(1): the parse's objects are not scanned by the next collections
         if self._gc_enabled:
             gc.enable()
+
+    # the state file ------------------------------------------------------------------------
+    def _restore_state(self, path: str) -> None:
+        """Start from the learned state in ``path`` if it passes the checks; else log why not."""
+        estimator = self.estimator
+        if not isinstance(estimator, EstimatorBase):
+            self.events.info("state_ignored", path=path, reason="the estimator keeps no state")
+            return
+        try:
+            state, age = load_state_file(path, estimator.learned(), estimator.learned_bounds(),
+                                         now=self.wall_clock(),
+                                         max_age=self.settings.state_max_age)
+            estimator.restore_learned(state)
+        except StateFileMissing as exc:
+            self.events.info("state_ignored", path=path, reason=exc.reason)
+        except StateRejected as exc:
+            self.events.warning("state_ignored", path=path, reason=exc.reason)
+        except Exception as exc:  # never a crash over a state file
+            self.events.warning("state_ignored", path=path,
+                                reason=f"{type(exc).__name__}: {exc}")
+        else:
+            self._state_written = estimator.learned()
+            self.events.info("state_restored", path=path, age_h=age / 3600.0,
+                             **state.as_dict())
+
+    def save_state(self, *, durable: bool = False) -> bool:
+        """Write the learned state to the state file if it changed; False when that failed."""
+        path = self.settings.state
+        estimator = self.estimator
+        if path is None or not isinstance(estimator, EstimatorBase):
+            return True
+        state = estimator.learned()
+        if state == self._state_written:
+            return True
+        try:
+            write_state_file(path, state, self.wall_clock(), durable=durable)
+        except (OSError, ValueError) as exc:
+            self.state_write_failures += 1
+            error = (f"{exc.strerror} ({os.fspath(exc.filename)})"
+                     if isinstance(exc, OSError) and exc.strerror and exc.filename else str(exc))
+            self.events.warning("state_write_failed", path=path, error=error,
+                                failures=self.state_write_failures)
+            return False
+        self._state_written = state
+        self.state_writes += 1
+        return True
 
     # signals -----------------------------------------------------------------------------
     def install_signal_handlers(self) -> None:
@@ -413,7 +489,8 @@ class Daemon:
             self.sleep(delay)
 
     def housekeeping(self, now: float, on_time: bool) -> None:
-        """READY=1, reloads, WATCHDOG=1 while on time, the health line (between two ticks)."""
+        """READY=1, reloads, WATCHDOG=1 while on time, the state file, the health line
+        (between two ticks)."""
         if not self._ready:
             self.notifier.ready(self.status_line())
             self._ready = True
@@ -423,6 +500,10 @@ class Daemon:
         if ping_every is not None and on_time and now - self._last_ping >= ping_every:
             self.notifier.watchdog()
             self._last_ping = now
+        if self.settings.state is not None and (
+                now - self._last_state_save >= self.settings.state_interval):
+            self._last_state_save = now
+            self.save_state()
         if now - self._last_health >= self.settings.health_interval:
             self._last_health = now
             health = self.health()
@@ -437,6 +518,7 @@ class Daemon:
         start = self.clock()
         self._deadline = start
         self._last_health = start
+        self._last_state_save = start
         max_ticks = self.settings.max_ticks
         self.events.info("started", rate_hz=self.settings.rate, estimator=self.settings.estimator,
                          vehicle=self.vehicle.name, config=self.can_config.source)
@@ -461,6 +543,7 @@ class Daemon:
         now = self.clock()
         if self.bus.is_open:
             self.bus.send(self._messages(self.processor.final_frames(), now))
+        self.save_state(durable=True)
         self.events.info("stopped", **self.health().fields())
         self.bus.close()
         self.notifier.close()

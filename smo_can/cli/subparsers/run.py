@@ -3,8 +3,19 @@
 Exit codes: 0 stopped cleanly (SIGTERM/SIGINT), 3 configuration error at
 start-up (any file that does not load: missing, not UTF-8, not TOML, invalid),
 4 the bus could not be opened at start-up. SIGHUP reloads the configuration in
-the background (keeping the observer state when the vehicle is unchanged); a
-file that does not load is refused and logged, the old configuration kept.
+the background (the same vehicle file: the whole observer state kept; only the
+tuning changed: the whole state carried into the new tuning, the learned
+parameters clamped into its bounds; another vehicle: fresh); a file that does
+not load is refused and logged, the old configuration kept.
+
+--state FILE keeps what the estimator learned (for the SMO: friction per axle,
+linear-range stiffness factors, residual bias, accelerometer gain error, the bank
+estimator's bias) across restarts: restored at start, written atomically every
+--state-interval seconds when it changed and at stop. A state file of another
+vehicle (a fingerprint of the [vehicle] parameters), estimator or version, older
+than --state-max-age, with a value that is not finite or outside its tuning
+bounds, or that does not parse is ignored with one event=state_ignored line
+naming the reason; the daemon starts fresh and overwrites it.
 """
 
 from __future__ import annotations
@@ -16,6 +27,7 @@ from smo_can.cli.common import add_can_arguments
 from smo_can.daemon.events import EventLog, setup_logging
 from smo_can.daemon.loop import Daemon, DaemonSettings
 from smo_can.errors import SmoCanError
+from smo_can.estimator_state import DEFAULT_MAX_AGE
 from smo_can.estimators import ESTIMATORS
 from smo_can.exit_codes import EXIT_CONFIG
 
@@ -25,6 +37,8 @@ def settings_from_args(args: argparse.Namespace) -> DaemonSettings:
     return DaemonSettings(
         config=args.config, vehicle=args.vehicle, interface=args.interface, channel=args.channel,
         rate=args.rate, estimator=args.estimator, health_interval=args.health_interval,
+        state=args.state, state_interval=args.state_interval,
+        state_max_age=args.state_max_age * 86400.0,
     )
 
 
@@ -33,6 +47,10 @@ def _run(args: argparse.Namespace) -> int:
     events = EventLog()
     if not 1.0 <= args.rate <= 2000.0:
         events.error("config_error", error=f"--rate {args.rate}: expected 1..2000 Hz")
+        return EXIT_CONFIG
+    if not (args.state_interval > 0.0 and args.state_max_age > 0.0):  # NaN too
+        events.error("config_error", error=f"--state-interval {args.state_interval} and "
+                     f"--state-max-age {args.state_max_age}: expected positive numbers")
         return EXIT_CONFIG
     try:
         daemon = Daemon(settings_from_args(args), events=events)
@@ -57,4 +75,13 @@ def add_subparser(subparsers: Any) -> None:
     parser.add_argument("--estimator", default="smo", choices=list(ESTIMATORS))
     parser.add_argument("--health-interval", type=float, default=10.0,
                         help="seconds between health lines (10)")
+    parser.add_argument("--state", metavar="FILE",
+                        help="state file of the learned parameters (JSON), kept across restarts "
+                             "(default: none)")
+    parser.add_argument("--state-interval", type=float, default=5.0, metavar="SECONDS",
+                        help="seconds between state file writes (5)")
+    parser.add_argument("--state-max-age", type=float, default=DEFAULT_MAX_AGE / 86400.0,
+                        metavar="DAYS",
+                        help=f"ignore a state file older than this (days, "
+                             f"{DEFAULT_MAX_AGE / 86400.0:g})")
     parser.set_defaults(func=_run)

@@ -1,0 +1,352 @@
+"""An estimator's state as a frozen, versioned record, and its learned part as a state file.
+
+- :class:`EstimatorState` is everything an estimator keeps between two steps (the observer
+  state, its learned parameters, its filters, the bank estimator's delay line and means,
+  the plausibility filter's held values): ``estimator.restore(estimator.snapshot())`` into a
+  fresh estimator of the same vehicle continues bit for bit as the original would. It is
+  what a SIGHUP reload carries over (:mod:`smo_can.daemon.loop`).
+- :class:`LearnedState` is the part that outlives a restart: what the estimator has learned
+  about the car and the road, not where the car is now (for the SMO: friction per axle,
+  linear-range stiffness factors, residual bias, accelerometer gain error, and the bank
+  estimator's bias). ``smo-can run --state FILE`` keeps it in a small JSON file (see
+  :func:`write_state_file`, :func:`load_state_file`).
+
+Both name the estimator and carry a fingerprint of the vehicle they belong to (the
+``[vehicle]`` parameters, not its name or tuning), so a state is never restored into
+another car. Pure data and file I/O: no CAN, no loop.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from smo_can.estimate import Estimate
+from smo_can.vehicle import VehicleConfig, VehicleParameters
+
+STATE_VERSION = 1
+"""Version of :class:`EstimatorState`, :class:`LearnedState` and the state file's layout."""
+
+STATE_FORMAT = "smo-can estimator state"
+"""The state file's ``format`` value."""
+
+DEFAULT_MAX_AGE = 7 * 86400.0
+"""A state file saved longer ago than this [s] is stale (tires, load, season change)."""
+
+CLOCK_TOLERANCE = 3600.0
+"""A state file saved up to this long [s] in the future (a clock set back) is still taken."""
+
+MAXIMUM_FILE_SIZE = 65536
+"""A state file is a few hundred bytes; anything above this [bytes] is not one."""
+
+
+def _fingerprint(data: object) -> str:
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+
+
+def vehicle_fingerprint(vehicle: VehicleParameters) -> str:
+    """A short hash of the ``[vehicle]`` parameters (the name is not part of it)."""
+    return _fingerprint(dataclasses.asdict(vehicle))
+
+
+def tuning_fingerprint(config: VehicleConfig) -> str:
+    """A short hash of the tuning tables (``[stiffness_bounds]``, ``[observer]``,
+    ``[bank_estimator]``)."""
+    return _fingerprint([dataclasses.asdict(config.stiffness_bounds),
+                         dataclasses.asdict(config.observer),
+                         dataclasses.asdict(config.bank_estimator)])
+
+
+class StateRejected(ValueError):
+    """A state does not fit this estimator (another vehicle, version, estimator, bad values)."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+class StateFileMissing(StateRejected):
+    """There is no state file (yet): the first start."""
+
+
+@dataclass(frozen=True, slots=True)
+class BankState:
+    """:class:`smo_can.bank.BankBiasEstimator` between two updates."""
+
+    bias: float
+    """Output bias [m/s^2] (learned)."""
+    learning: bool
+    initialized: bool
+    filtered_yaw_rate: float
+    filtered_steering: float
+    yaw_acceleration: float
+    steering_rate: float
+    quasi_steady_time: float
+    learned_time: float
+    fast_bias: float
+    noise_variance: float
+    pending: tuple[tuple[float, float, float, float], ...]
+    """The delay line: (arrival time [s], a_y - u r_m [m/s^2], |u r_m| [m/s^2], dt [s])."""
+
+
+@dataclass(frozen=True, slots=True)
+class PlausibilityState:
+    """:class:`smo_can.plausibility.InputPlausibility` between two checks."""
+
+    held: tuple[float, ...] | None
+    """The last accepted value of each input (``INPUTS`` order), None before the first."""
+    away: tuple[float, ...]
+    """How long [s] each input has stayed away from its held value."""
+    implausible: bool
+    counts: tuple[int, ...]
+    """Rejected values per input (``INPUTS`` order)."""
+
+
+@dataclass(frozen=True, slots=True)
+class SlidingModeState:
+    """What :class:`smo_can.observer.SlidingModeObserver` keeps beside the common state."""
+
+    virtual_error: float
+    """z [m/s]."""
+    front_friction: float
+    """Learned front axle friction coefficient [-]."""
+    rear_friction: float
+    """Learned rear axle friction coefficient [-]."""
+    front_stiffness_factor: float
+    """Learned front linear-range stiffness / nominal [-]."""
+    rear_stiffness_factor: float
+    """Learned rear linear-range stiffness / nominal [-]."""
+    accelerometer_gain_error: float
+    """Learned relative gain error of the lateral accelerometer [-]."""
+    front_force: float
+    rear_force: float
+    measured_yaw_acceleration: float
+    excitation_derivative: float
+    excitation_yaw_acceleration: float
+    last_measured_yaw_rate: float | None
+    reference_yaw_rate: float
+    saturation_evidence: float
+
+
+@dataclass(frozen=True, slots=True)
+class KinematicState:
+    """What :class:`smo_can.baselines.KinematicObserver` keeps beside the common state."""
+
+    longitudinal_velocity: float
+    filtered_speed: float
+    speed_derivative: float
+    model: EstimatorState
+    """The fixed-stiffness model observer it blends with near zero yaw rate."""
+
+
+@dataclass(frozen=True, slots=True)
+class EstimatorState:
+    """Everything an :class:`smo_can.estimator_base.EstimatorBase` keeps between two steps."""
+
+    version: int
+    """:data:`STATE_VERSION` of the code that took it."""
+    estimator: str
+    """The estimator's name (``smo``, ``fw``, ...)."""
+    vehicle: str
+    """:func:`vehicle_fingerprint` of the vehicle it belongs to."""
+    vehicle_name: str
+    tuning: str
+    """:func:`tuning_fingerprint` of the tuning it ran with."""
+    lateral_velocity: float
+    yaw_rate: float
+    front_cornering_stiffness: float
+    """[N/rad]: the model's secant stiffness (saturating tires) or the adapted one."""
+    rear_cornering_stiffness: float
+    virtual_lateral_velocity: float
+    bias_correction: float
+    """Residual bias [m/s^2] learned on top of the bank estimator's."""
+    recovering: float
+    active: bool
+    last: Estimate | None
+    previous_sample: tuple[float, float, float, float, float] | None
+    """The previous sensor sample (``SensorSample`` field order)."""
+    previous_yaw_rate: float | None
+    yaw_acceleration: float
+    bank: BankState
+    plausibility: PlausibilityState
+    own: SlidingModeState | KinematicState | None = None
+    """The estimator's own part (None: it has none)."""
+
+
+@dataclass(frozen=True, slots=True)
+class LearnedState:
+    """The learned part of an estimator's state: what a restart resumes from."""
+
+    version: int
+    estimator: str
+    vehicle: str
+    """:func:`vehicle_fingerprint` of the vehicle it belongs to."""
+    vehicle_name: str
+    tuning: str
+    """:func:`tuning_fingerprint` of the tuning it was learned with (informative)."""
+    values: tuple[tuple[str, float], ...]
+    """(name, value) of each learned parameter, SI (see the estimator's ``learned()``)."""
+
+    def as_dict(self) -> dict[str, float]:
+        """The learned values by name."""
+        return dict(self.values)
+
+
+def check_identity(version: object, estimator: object, vehicle: object,
+                   expected: LearnedState | EstimatorState) -> None:
+    """Raise :class:`StateRejected` unless version, estimator and vehicle are ``expected``'s."""
+    if version != STATE_VERSION:
+        raise StateRejected(f"version {version!r}, expected {STATE_VERSION}")
+    if estimator != expected.estimator:
+        raise StateRejected(f"state of the {estimator!r} estimator, this one is "
+                            f"{expected.estimator!r}")
+    if vehicle != expected.vehicle:
+        raise StateRejected(f"another vehicle (fingerprint {vehicle!r}, this one is "
+                            f"{expected.vehicle!r} of {expected.vehicle_name!r})")
+
+
+def check_values(values: Mapping[str, object], bounds: Mapping[str, tuple[float, float]]) -> None:
+    """Raise :class:`StateRejected` unless ``values`` are the finite, in-bounds numbers of
+    exactly the names of ``bounds``."""
+    missing = [name for name in bounds if name not in values]
+    unknown = sorted(name for name in values if name not in bounds)
+    if missing or unknown:
+        raise StateRejected(
+            "learned values of another kind"
+            + (f", missing {', '.join(missing)}" if missing else "")
+            + (f", unexpected {', '.join(unknown)}" if unknown else ""))
+    for name, (low, high) in bounds.items():
+        value = values[name]
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise StateRejected(f"{name} = {value!r} is not a number")
+        if not math.isfinite(value):
+            raise StateRejected(f"{name} = {value!r} is not finite")
+        if not low <= value <= high:
+            raise StateRejected(f"{name} = {value!r} outside its tuning bounds [{low!r}, {high!r}]")
+
+
+# the state file ------------------------------------------------------------------------------
+def state_file_text(state: LearnedState, saved_at: float) -> str:
+    """The state file's JSON text: ``saved_at`` is the Unix time [s] of writing."""
+    stamp = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(saved_at))
+    document = {
+        "format": STATE_FORMAT,
+        "version": state.version,
+        "estimator": state.estimator,
+        "vehicle": state.vehicle_name,
+        "vehicle_fingerprint": state.vehicle,
+        "tuning_fingerprint": state.tuning,
+        "saved_at": saved_at,
+        "saved_at_utc": stamp,
+        "learned": state.as_dict(),
+    }
+    return json.dumps(document, indent=2, allow_nan=False) + "\n"
+
+
+def write_state_file(path: str | Path, state: LearnedState, saved_at: float, *,
+                     durable: bool = False) -> None:
+    """Write the state atomically: a temporary file beside ``path``, then ``os.replace``.
+
+    A reader sees the old file or the new one, never a part. ``durable`` also fsyncs the
+    file and its directory (at stop); without it a power cut may lose the last write or
+    two, which the next start takes as an older or unreadable state, never as a wrong one.
+    Raises OSError (or ValueError on a non-finite value) and leaves the old file in place.
+    """
+    text = state_file_text(state, saved_at).encode("utf-8")
+    target = os.fspath(path)
+    temporary = f"{target}.tmp"
+    descriptor = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, 0o600)
+    try:
+        try:
+            view = memoryview(text)
+            while view:
+                view = view[os.write(descriptor, view):]
+            if durable:
+                os.fsync(descriptor)
+        finally:
+            os.close(descriptor)
+        os.replace(temporary, target)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(temporary)
+        raise
+    if durable:
+        directory = os.open(os.path.dirname(os.path.abspath(target)), os.O_RDONLY)
+        try:
+            os.fsync(directory)
+        except OSError:  # some filesystems do not sync directories
+            pass
+        finally:
+            os.close(directory)
+
+
+def _document(path: str | Path) -> dict[str, Any]:
+    try:
+        with open(path, "rb") as file:
+            raw = file.read(MAXIMUM_FILE_SIZE + 1)
+    except FileNotFoundError:
+        raise StateFileMissing("no state file yet") from None
+    except OSError as exc:
+        raise StateRejected(f"unreadable ({exc.strerror or exc})") from None
+    if len(raw) > MAXIMUM_FILE_SIZE:
+        raise StateRejected(f"larger than {MAXIMUM_FILE_SIZE} bytes")
+    try:
+        document = json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise StateRejected("not UTF-8 text") from None
+    except ValueError as exc:
+        raise StateRejected(f"not JSON ({exc})") from None
+    except RecursionError:
+        raise StateRejected("not JSON (nested too deeply)") from None
+    if not isinstance(document, dict) or document.get("format") != STATE_FORMAT:
+        raise StateRejected(f"not a {STATE_FORMAT} file")
+    return document
+
+
+def load_state_file(
+    path: str | Path, expected: LearnedState, bounds: Mapping[str, tuple[float, float]], *,
+    now: float, max_age: float = DEFAULT_MAX_AGE,
+) -> tuple[LearnedState, float]:
+    """The learned state in ``path`` and its age [s], checked against the running estimator.
+
+    ``expected`` is the running estimator's own :class:`LearnedState` (its name, vehicle
+    and the names of its values), ``bounds`` its tuning's bounds of each value, ``now``
+    the Unix time [s]. The checks, in order: readable JSON of the state format, the same
+    version, estimator and vehicle fingerprint, saved at most ``max_age`` seconds ago (and
+    at most :data:`CLOCK_TOLERANCE` in the future), exactly the expected values, each a
+    finite number within its bounds. Any failure raises :class:`StateRejected` naming the
+    reason (:class:`StateFileMissing` when there is no file).
+    """
+    document = _document(path)
+    check_identity(document.get("version"), document.get("estimator"),
+                   document.get("vehicle_fingerprint"), expected)
+    saved_at = document.get("saved_at")
+    if isinstance(saved_at, bool) or not isinstance(saved_at, int | float) or not math.isfinite(
+            saved_at):
+        raise StateRejected(f"saved_at = {saved_at!r} is not a time")
+    age = now - float(saved_at)
+    if age > max_age:
+        raise StateRejected(f"stale: saved {age / 86400.0:.1f} days ago "
+                            f"(limit {max_age / 86400.0:g} days)")
+    if age < -CLOCK_TOLERANCE:
+        raise StateRejected(f"saved {-age / 3600.0:.1f} h in the future (the clock went back?)")
+    learned = document.get("learned")
+    if not isinstance(learned, dict):
+        raise StateRejected("no learned values")
+    check_values(learned, bounds)
+    values = tuple((name, float(learned[name])) for name in bounds)
+    vehicle_name = document.get("vehicle")
+    tuning = document.get("tuning_fingerprint")
+    return LearnedState(STATE_VERSION, expected.estimator, expected.vehicle,
+                        vehicle_name if isinstance(vehicle_name, str) else expected.vehicle_name,
+                        tuning if isinstance(tuning, str) else "", values), age
