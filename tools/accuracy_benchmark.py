@@ -15,7 +15,7 @@ import argparse
 import dataclasses
 import json
 import sys
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import matplotlib
@@ -25,6 +25,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from smo_can.cli.common import load_vehicle, score_table
+from smo_can.cli.progress import progress_bar
 from smo_can.drive import Drive, read_drive_csv
 from smo_can.estimators import ESTIMATORS, make_estimator
 from smo_can.evaluate import DriveScore, EstimateTrace, run_estimator, score_trace
@@ -94,8 +95,14 @@ def main(argv: list[str] | None = None) -> int:
     if figures is not None:
         figures.mkdir(parents=True, exist_ok=True)
     out.mkdir(parents=True, exist_ok=True)
-    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        results = list(pool.map(evaluate, sources, [figures] * len(sources)))
+    # a progress bar on a terminal's stderr (drives done / all), quiet in a pipe or a CI log
+    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool, \
+            progress_bar(total=len(sources), desc="drives", unit=" drive") as bar:
+        futures = [pool.submit(evaluate, source, figures) for source in sources]
+        for future in as_completed(futures):
+            future.result()
+            bar.update(1)
+        results = [future.result() for future in futures]
     scores = [s for per_drive in results for s in per_drive]
     print(score_table(scores))
     (out / "accuracy.md").write_text(score_table(scores, markdown=True) + "\n", encoding="utf-8")

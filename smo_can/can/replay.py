@@ -93,8 +93,10 @@ def replay(
     progress: Callable[[float], None] | None = None,
     max_gap: float = MAX_GAP,
     max_back: float = MAX_BACK,
+    progress_every: int = 20000,
 ) -> ReplayResult:
-    """Run ``processor`` over ``messages`` (in timestamp order) and collect the results."""
+    """Run ``processor`` over ``messages`` (in timestamp order) and collect the results;
+    ``progress(log time)`` is called every ``progress_every`` frames."""
     if not max_gap > 0.0 or not max_back >= 0.0:
         raise ValueError(f"max_gap {max_gap} must be > 0 and max_back {max_back} >= 0")
     period = processor.period
@@ -170,7 +172,7 @@ def replay(
                               is_remote_frame=message.is_remote_frame)
         else:  # what receive() does for a data frame, without the call
             decode(message.arbitration_id, message.data, t, message.is_extended_id)
-        if progress is not None and count % 20000 == 0:
+        if progress is not None and count % progress_every == 0:
             progress(t)
     if next_tick is not None:
         run_tick(next_tick)

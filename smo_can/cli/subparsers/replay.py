@@ -50,6 +50,7 @@ from smo_can.cli.common import (
     rate_type,
     score_table,
 )
+from smo_can.cli.progress import progress_bar
 from smo_can.daemon.loop import DaemonSettings
 from smo_can.errors import ConfigError
 from smo_can.estimate_csv import write_estimate_csv
@@ -58,13 +59,9 @@ from smo_can.evaluate import DriveScore, score_trace
 
 
 def _progress(path: str) -> Any:
-    """A progress bar over the log's bytes on a terminal's stderr (None elsewhere)."""
-    if not sys.stderr.isatty():
-        return None
-    from tqdm import tqdm
-
-    return tqdm(desc=Path(path).name, unit=" s log", file=sys.stderr, leave=False,
-                bar_format="{desc}: {n:.1f}{unit} [{elapsed}, {rate_fmt}]")
+    """A progress bar over the log's time on a terminal's stderr (a silent one elsewhere)."""
+    return progress_bar(desc=Path(path).name, unit=" s of log",
+                        bar_format="{desc}: {n:.1f}{unit} [{elapsed}, {rate_fmt}]")
 
 
 def vehicle_for(log: str, vehicle: str | None) -> str | None:
@@ -111,7 +108,7 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
     estimator = make_estimator(args.estimator, vehicle)
     processor = TickProcessor(config, estimator, rate=args.rate,
                               minimum_speed=vehicle.observer.minimum_speed)
-    bar = _progress(log) if len(args.logs) == 1 else None
+    bar = _progress(log) if len(args.logs) == 1 and sys.stderr.isatty() else None
     progress = None
     if bar is not None:
         first: list[float] = []
