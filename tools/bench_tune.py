@@ -22,10 +22,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from smo_can.drive import write_drive_csv
 from smo_can.sim.maneuvers import make_drive
-from smo_can.tuning.engine import DaskEngine, Engine, SerialEngine
+from smo_can.tuning.engine import Call, DaskEngine, Engine, SerialEngine
 from smo_can.tuning.grid import parse_axis
 from smo_can.tuning.results import ResultRow
 from smo_can.tuning.sweep import Sweep, prepare_sweep, run_sweep
+from smo_can.tuning.tasks import Payload, run_task
+from smo_can.vehicle import VehicleConfig
 
 DRIVES = ("lti_step_steer", "lti_slalom_and_turn", "lane_change_ice", "step_steer")
 
@@ -33,6 +35,27 @@ DRIVES = ("lti_step_steer", "lti_slalom_and_turn", "lane_change_ice", "step_stee
 def nothing(shared: object) -> None:
     """A task that does nothing (its cost is the scheduling)."""
     return None
+
+
+def timed_task(payload: Payload, config: VehicleConfig, estimator: str) -> float:
+    """One sweep task, timed where it runs [s]."""
+    start = time.perf_counter()
+    run_task(payload, config, estimator)
+    return time.perf_counter() - start
+
+
+def timed_work(sweep: Sweep, engine: Engine, repeat: int) -> tuple[float, float]:
+    """The sweep's tasks, each timed where it runs: (best wall time [s], mean time a task took
+    inside its worker in that run [s]: the work, without the scheduling)."""
+    calls: list[Call] = [(k, (sweep.configs[(d.vehicle, c.index)], "smo"))
+                         for k, d in enumerate(sweep.drives) for c in sweep.combinations]
+    best = (float("inf"), 0.0)
+    for _ in range(repeat):
+        start = time.perf_counter()
+        seconds = engine.map(timed_task, [d.payload for d in sweep.drives], calls)
+        wall = time.perf_counter() - start
+        best = min(best, (wall, float(sum(seconds)) / len(seconds)))
+    return best
 
 
 def canonical(rows: list[ResultRow]) -> list[str]:
@@ -90,23 +113,25 @@ def main() -> int:
         start = time.perf_counter()
         with DaskEngine(workers=workers) as engine:
             startup = time.perf_counter() - start
-            elapsed, rows = timed_sweep(sweep, engine, args.repeat)
+            rows = run_sweep(sweep, engine)
             if canonical(rows) != canonical(serial_rows):
                 print(f"MISMATCH: {workers} workers differ from the serial run", file=sys.stderr)
                 return 1
+            elapsed, inside = timed_work(sweep, engine, args.repeat)
             empty = timed_empty(engine, tasks, args.repeat)
-        figures[workers] = (elapsed, startup, empty)
+        figures[workers] = (elapsed, startup, empty, inside)
     # the serial run again: the machine is shared, its best time is the work
     serial_time = min(serial_time, timed_sweep(sweep, SerialEngine(), args.repeat)[0])
     work = serial_time / tasks
     print(f"in this process: {serial_time:.2f} s, {tasks / serial_time:.1f} tasks/s, "
           f"work {1e3 * work:.1f} ms per task")
-    for workers, (elapsed, startup, empty) in figures.items():
-        overhead = elapsed * workers / tasks - work  # worker-seconds per task beyond the work
+    for workers, (elapsed, startup, empty, inside) in figures.items():
+        overhead = elapsed * workers / tasks - inside  # worker-seconds per task beyond its work
         print(f"{workers} worker{'s' if workers > 1 else ' '}: {elapsed:.2f} s, "
-              f"{tasks / elapsed:.1f} tasks/s (cluster start {startup:.1f} s); overhead "
-              f"{1e3 * overhead:+.1f} ms per task ({100 * overhead / work:+.0f}% of its work); "
-              f"an empty task {1e3 * empty / tasks:.2f} ms; results equal to the serial run")
+              f"{tasks / elapsed:.1f} tasks/s (cluster start {startup:.1f} s); work on the "
+              f"worker {1e3 * inside:.1f} ms per task, overhead {1e3 * overhead:+.1f} ms "
+              f"({100 * overhead / inside:+.0f}% of the work); an empty task "
+              f"{1e3 * empty / tasks:.2f} ms; results equal to the serial run")
     print(f"speed-up 1 -> 2 workers: {figures[1][0] / figures[2][0]:.2f}x")
     return 0
 
