@@ -30,6 +30,19 @@ from smo_can.drive import Drive
 from smo_can.estimators import make_estimator
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
 
+GOAL_TICKS_PER_SECOND = 20_000.0
+"""Replay goal: ticks per second on one core."""
+GOAL_RATIO = 0.3
+"""Replay goal: at least this fraction of the bare cantools decode rate."""
+
+
+def goal_line(tick_rate: float, ratio: float) -> str:
+    """The goal and whether this run met it."""
+    met = tick_rate >= GOAL_TICKS_PER_SECOND and ratio >= GOAL_RATIO
+    return (f"goal: replay >= {GOAL_TICKS_PER_SECOND:,.0f} ticks/s on one core and >= "
+            f"{GOAL_RATIO:g}x the bare-decode rate: {'met' if met else 'NOT met'} "
+            f"({tick_rate:,.0f} ticks/s, {ratio:.2f}x)")
+
 
 def repeat_drive(drive: Drive, minutes: float) -> Drive:
     """The drive repeated back to back until it lasts ``minutes``."""
@@ -85,6 +98,7 @@ def main() -> None:
     print(f"replay (tick code) : {frames / full_s:10,.0f} frames/s  {ticks / full_s:10,.0f} ticks/s"
           f"  = {log_seconds / full_s:,.0f}x real time")
     print(f"replay / bare      : {bare_s / full_s:.2f}")
+    print(goal_line(ticks / full_s, bare_s / full_s))
 
 
 if __name__ == "__main__":

@@ -4,7 +4,9 @@ For each boundary layer (0 = sign) prints, per drive: the rear slip RMS error
 [deg] and two chattering measures: the RMS step-to-step change of the rear
 stiffness estimate [% of nominal per step] and the RMS of the lateral
 velocity estimate's high-frequency part (minus its 0.1 s moving average)
-[mm/s]. Usage: python tools/chattering.py [--layers 0,0.02,0.05,0.1,0.3]
+[mm/s]. The default layers include the observer's default boundary layer
+(ObserverTuning.boundary_layer), marked "(default)".
+Usage: python tools/chattering.py [--layers 0,0.02,0.05,0.1,0.3]
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import numpy as np
 from smo_can.evaluate import run_estimator, score_trace
 from smo_can.observer import SlidingModeObserver
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
+from smo_can.vehicle import ObserverTuning
 
 DRIVES = (
     "lti_slalom_and_turn",
@@ -44,18 +47,30 @@ def chattering(name: str, boundary_layer: float) -> tuple[float, float, float]:
     return score.rear_slip_rms_deg, stiffness_chatter, velocity_chatter
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--layers", default="0,0.02,0.05,0.1,0.3",
-                        help="boundary layers [m/s], comma separated (0 = sign)")
-    args = parser.parse_args()
+DEFAULT_LAYER = ObserverTuning().boundary_layer
+"""The observer's default boundary layer [m/s]."""
+
+
+def default_layers() -> list[float]:
+    """0 (sign), a spread of layers, and the default one, sorted."""
+    return sorted({0.0, 0.02, DEFAULT_LAYER, 0.05, 0.1, 0.3})
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--layers", default=",".join(f"{x:g}" for x in default_layers()),
+                        help="boundary layers [m/s], comma separated (0 = sign) "
+                             "(default: %(default)s)")
+    args = parser.parse_args(argv)
     layers = [float(x) for x in args.layers.split(",")]
     print(f"{'drive':<30}{'layer [m/s]':>12}{'rear RMS [deg]':>16}{'dc_r [%/step]':>15}"
           f"{'v chatter [mm/s]':>18}")
     for name in DRIVES:
         for layer in layers:
             rms, stiffness, velocity = chattering(name, layer)
-            print(f"{name:<30}{layer:>12.2f}{rms:>16.3f}{stiffness:>15.3f}{velocity:>18.2f}")
+            mark = "  (default)" if layer == DEFAULT_LAYER else ""
+            print(f"{name:<30}{layer:>12.2f}{rms:>16.3f}{stiffness:>15.3f}{velocity:>18.2f}{mark}")
 
 
 if __name__ == "__main__":
