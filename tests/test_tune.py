@@ -154,6 +154,14 @@ def test_serial_sweep_scores_like_estimate_and_replay(
                  "-o", str(vehicle)]) == 3  # an input is never an output
 
 
+def test_help_is_plain_with_every_option(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["tune", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "`" not in text and "exit codes:" in text
+    assert "(default: rear_slip_angle:rms)" in text and "(default: 20)" in text
+    assert "--scheduler tcp://HOST:PORT" in text
+
+
 def test_tuned_toml_keeps_the_keys_the_vehicle_file_set() -> None:
     config = vehicle_config_for("lti_step_steer")
     tuned = apply_combination(config, {"observer.adaptation_rate": 4.0}, "c")

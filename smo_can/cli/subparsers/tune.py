@@ -27,7 +27,8 @@ import sys
 from typing import Any
 
 from smo_can.can.replay import MAX_GAP
-from smo_can.cli.common import atomic_output, check_outputs, gap_type, rate_type
+from smo_can.cli.common import add_verb, atomic_output, check_outputs, gap_type, rate_type
+from smo_can.daemon.loop import DaemonSettings
 from smo_can.errors import ConfigError
 from smo_can.estimators import ESTIMATORS
 from smo_can.toml_files import read_toml
@@ -125,40 +126,41 @@ def _run(args: argparse.Namespace) -> int:
 
 def add_subparser(subparsers: Any) -> None:
     """Register ``tune``."""
-    parser = subparsers.add_parser(
-        "tune", help="sweep a tuning grid over drives (Dask: local or a cluster)",
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    defaults = DaemonSettings()
+    parser = add_verb(subparsers, "tune", "sweep a tuning grid over drives (Dask: local or a "
+                                          "cluster)", __doc__)
     parser.add_argument("drives", nargs="+", metavar="DRIVE",
                         help="logged-drive CSV or CAN log; a directory: every drive in it")
-    parser.add_argument("--vehicle", help="vehicle TOML (default: DRIVE.toml beside each drive, "
-                                          "else the embedded sedan)")
+    parser.add_argument("--vehicle", help="vehicle TOML (if not given: DRIVE.toml beside each "
+                                          "drive, else the embedded sedan)")
     parser.add_argument("--grid", action="append", type=grid_type, required=True,
                         metavar="TABLE.KEY=V1,V2,...",
                         help="a tuning key and its values, e.g. observer.adaptation_rate=4,6,8 "
                              "(repeat for more keys: every combination is run)")
     parser.add_argument("--metric", type=metric_type, default=Metric(),
                         metavar="QUANTITY:rms|peak",
-                        help="rank by the mean of this over the drives (default "
-                             "rear_slip_angle:rms; or body_slip_angle, peak)")
+                        help="rank by the mean of this over the drives (QUANTITY: "
+                             "rear_slip_angle or body_slip_angle)")
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--workers", type=workers_type, default=None,
-                       help="local Dask worker processes (default: one per core; 0: in this "
-                            "process, without Dask)")
+                       help="local Dask worker processes (if not given: one per core; 0: in "
+                            "this process, without Dask)")
     where.add_argument("--scheduler", metavar="tcp://HOST:PORT",
                        help="run on the Dask cluster of this scheduler")
     parser.add_argument("-o", "--output", required=True, metavar="RESULTS.csv",
                         help="results CSV: one row per drive and combination")
     parser.add_argument("--best-toml", metavar="BEST.toml",
                         help="write --vehicle with the best combination")
-    parser.add_argument("--estimator", default="smo", choices=list(ESTIMATORS))
+    parser.add_argument("--estimator", default=defaults.estimator, choices=list(ESTIMATORS),
+                        help="the estimator the tuning is for")
     parser.add_argument("--top", type=int, default=20,
-                        help="print the best N combinations (0: all; default 20)")
-    parser.add_argument("--config", help="CAN config TOML for CAN logs (default: dbc/smo_can.toml)")
-    parser.add_argument("--rate", type=rate_type, default=100.0,
-                        help="loop rate [Hz] of a CAN log's replay (100)")
+                        help="print the best N combinations (0: all)")
+    parser.add_argument("--config", help="CAN config TOML for CAN logs (if not given: "
+                                         "dbc/smo_can.toml)")
+    parser.add_argument("--rate", type=rate_type, default=defaults.rate,
+                        help="loop rate [Hz] of a CAN log's replay, 1 to 1000")
     parser.add_argument("--max-gap", type=gap_type, default=MAX_GAP,
-                        help=f"a longer jump of a log's clock [s] is bridged (default {MAX_GAP:g})")
+                        help="a longer jump of a log's clock [s] is bridged")
     parser.set_defaults(func=_run)
 
 
