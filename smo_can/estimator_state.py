@@ -290,6 +290,15 @@ def write_state_file(path: str | Path, state: LearnedState, saved_at: float, *,
             os.close(directory)
 
 
+def sync_state_file(path: str | Path) -> None:
+    """fsync a state file written without ``durable`` (at stop, when nothing changed since)."""
+    descriptor = os.open(os.fspath(path), os.O_RDONLY | os.O_CLOEXEC)
+    try:
+        os.fsync(descriptor)
+    finally:
+        os.close(descriptor)
+
+
 def _document(path: str | Path) -> dict[str, Any]:
     try:
         with open(path, "rb") as file:

@@ -848,11 +848,12 @@ def test_reload_keeps_carries_or_resets_the_estimator_state(
     assert not hasattr(loop, "_copy_state")
 
 
-def _decoded(run: VirtualRun) -> dict[float, dict[str, float]]:
+def _decoded(run: VirtualRun) -> dict[float, dict[str, object]]:
     """The SMO_Estimate signals by frame time, without alive counter and checksum."""
-    out = {}
+    out: dict[float, dict[str, object]] = {}
     for m in outputs(run):
         signals = ESTIMATE.decode(bytes(m.data))
+        assert isinstance(signals, dict)
         out[round(m.timestamp, 6)] = {k: v for k, v in signals.items()
                                       if k not in ("AliveCounter", "Checksum")}
     return out
@@ -979,11 +980,10 @@ def test_the_state_file_is_written_every_interval_while_learning_and_at_stop(
 ) -> None:
     path = tmp_path / "state.json"
     writes: list[tuple[float, bool, str]] = []
-    real_write = loop.write_state_file
     clock = FakeClock()
 
     def write(target: str, state: LearnedState, saved_at: float, *, durable: bool = False) -> None:
-        real_write(target, state, saved_at, durable=durable)
+        write_state_file(target, state, saved_at, durable=durable)
         writes.append((clock(), durable, Path(target).read_text()))
 
     monkeypatch.setattr(loop, "write_state_file", write)
@@ -997,15 +997,22 @@ def test_the_state_file_is_written_every_interval_while_learning_and_at_stop(
     assert load(path, vehicle_file).values == smo(run.daemon).learned().values
 
 
-def test_an_unchanged_state_is_not_rewritten(vehicle_file: str, tmp_path: Path) -> None:
+def test_an_unchanged_state_is_not_rewritten(
+    vehicle_file: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """Standing still nothing is learned: the file is not written again (no flash wear)."""
     path = tmp_path / "state.json"
+    synced: list[str] = []
+    real_sync = loop.sync_state_file  # type: ignore[attr-defined]
+    monkeypatch.setattr(loop, "sync_state_file", lambda p: (synced.append(p), real_sync(p)))
     standing = messages_of(segment("standstill_drive_off_stop", 0.0, 2.0), references=False)
     first = run_stepped(standing, settings(vehicle_file, state=str(path), state_interval=0.2))
     assert first.daemon.state_writes == 1  # the nominal state, once
+    assert synced == [str(path)]  # and fsynced at stop, though unchanged since
     inode = path.stat().st_ino
     second = run_stepped(standing, settings(vehicle_file, state=str(path), state_interval=0.2))
     assert second.daemon.state_writes == 0 and path.stat().st_ino == inode
+    assert synced == [str(path)]  # restored from the disk: nothing to sync
 
 
 def test_a_state_file_that_cannot_be_written_never_stops_the_daemon(

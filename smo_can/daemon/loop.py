@@ -56,6 +56,7 @@ from smo_can.estimator_state import (
     StateFileMissing,
     StateRejected,
     load_state_file,
+    sync_state_file,
     write_state_file,
 )
 from smo_can.estimators import make_estimator
@@ -219,6 +220,7 @@ class Daemon:
         """State files written."""
         self.state_write_failures = 0
         self._state_written: LearnedState | None = None
+        self._state_synced = True
         self._last_state_save = 0.0
         if settings.state is not None:
             self._restore_state(settings.state)
@@ -366,15 +368,21 @@ class Daemon:
                              **state.as_dict())
 
     def save_state(self, *, durable: bool = False) -> bool:
-        """Write the learned state to the state file if it changed; False when that failed."""
+        """Write the learned state to the state file if it changed; False when that failed.
+
+        ``durable`` (at stop): fsynced, also a file written earlier and unchanged since.
+        """
         path = self.settings.state
         estimator = self.estimator
         if path is None or not isinstance(estimator, EstimatorBase):
             return True
         state = estimator.learned()
-        if state == self._state_written:
-            return True
         try:
+            if state == self._state_written:
+                if durable and not self._state_synced:
+                    sync_state_file(path)
+                    self._state_synced = True
+                return True
             write_state_file(path, state, self.wall_clock(), durable=durable)
         except (OSError, ValueError) as exc:
             self.state_write_failures += 1
@@ -384,6 +392,7 @@ class Daemon:
                                 failures=self.state_write_failures)
             return False
         self._state_written = state
+        self._state_synced = durable
         self.state_writes += 1
         return True
 
