@@ -256,6 +256,7 @@ class Daemon:
         try:  # the same car, another tuning: the whole state, learned values clamped
             estimator.restore(old.snapshot())
         except StateRejected as exc:  # cannot happen: same estimator, same vehicle
+            estimator.reset()
             return estimator, f"none ({exc.reason})"
         return estimator, "all, new tuning"
 
