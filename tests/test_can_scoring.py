@@ -228,3 +228,7 @@ def test_stdout_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> No
     assert "ticks" in captured.err and not (tmp_path / "-").exists()
     assert main(["log2csv", str(log), "-o", "-"]) == 0
     assert capsys.readouterr().out.startswith("time,steering_wheel_angle,")
+    assert main(["estimate", str(csv_path), "--csv", "-"]) == 0
+    captured = capsys.readouterr()
+    assert captured.out.startswith("time,lateral_velocity,") and "rear slip RMS" in captured.err
+    assert main(["replay", str(log), str(log), "--csv", "-"]) == 3  # one stdout, two logs
