@@ -232,3 +232,11 @@ def test_stdout_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> No
     captured = capsys.readouterr()
     assert captured.out.startswith("time,lateral_velocity,") and "rear slip RMS" in captured.err
     assert main(["replay", str(log), str(log), "--csv", "-"]) == 3  # one stdout, two logs
+    assert main(["replay", str(log), "--csv", "-", "-o", "-"]) == 3
+    capsys.readouterr()
+    assert main(["csv2log", str(csv_path), "-o", "-"]) == 0
+    captured = capsys.readouterr()
+    assert captured.out.startswith("(0.000") and " can0 0C5#" in captured.out
+    assert "wrote" in captured.err
+    assert main(["replay", str(log), "-o", "-"]) == 0
+    assert " can0 300#" in capsys.readouterr().out

@@ -208,15 +208,16 @@ def add_verb(subparsers: Any, name: str, summary: str, doc: str | None) -> argpa
 
 
 @contextmanager
-def output_file(path: str | Path) -> Iterator[Path]:
-    """Like :func:`atomic_output`, but ``-`` writes to standard output: a temporary file is
-    filled by the block and copied to stdout when it succeeds."""
+def output_file(path: str | Path, stdout_suffix: str = ".csv") -> Iterator[Path]:
+    """Like :func:`atomic_output`, but ``-`` writes to standard output: a temporary file
+    (named ``*stdout_suffix``: ``.log`` gives a candump -L log) is filled by the block and
+    copied to stdout when it succeeds."""
     if str(path) != STDOUT:
         with atomic_output(path) as temporary:
             yield temporary
         return
     with tempfile.TemporaryDirectory(prefix="smo-can-") as directory:
-        temporary = Path(directory) / "stdout.csv"
+        temporary = Path(directory) / f"stdout{stdout_suffix}"
         yield temporary
         sys.stdout.flush()
         with temporary.open("rb") as handle:

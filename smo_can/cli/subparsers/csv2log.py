@@ -16,18 +16,20 @@ written to a temporary file and renamed when complete.
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Any
 
 from smo_can.can.drive_log import MAX_GAP, drive_gaps, extended_ids, frames_from_drive
 from smo_can.can.logs import frame, open_log_writer
 from smo_can.cli.common import (
+    STDOUT,
     add_can_arguments,
     add_verb,
-    atomic_output,
     check_outputs,
     config_files,
     gap_type,
     load_can,
+    output_file,
     start_type,
 )
 from smo_can.daemon.loop import DaemonSettings
@@ -43,13 +45,14 @@ def _run(args: argparse.Namespace) -> int:
         if abs(args.start + t) > TIME_LIMIT:
             raise ConfigError(f"{args.drive}: --start {args.start:g} s + drive time {t:g} s is "
                               f"beyond the timestamp limit +-{TIME_LIMIT:g} s")
+    report = sys.stderr if args.output == STDOUT else sys.stdout
     for row, before, after in drive_gaps(drive, args.max_gap):
         print(f"{args.drive}: rows {row + 1}-{row + 2}: time jumps {after - before:+.6g} s "
               f"({before:.6f} -> {after:.6f} s, beyond --max-gap {args.max_gap:g} s); "
-              "no frames are sent across it")
+              "no frames are sent across it", file=report)
     extended = extended_ids(config)
     count = 0
-    with atomic_output(args.output) as temporary:
+    with output_file(args.output, ".log") as temporary:
         writer = open_log_writer(temporary)
         try:
             for t, arbitration_id, data in frames_from_drive(
@@ -62,7 +65,7 @@ def _run(args: argparse.Namespace) -> int:
         finally:
             writer.stop()
     print(f"{args.drive}: wrote {count} frames ({drive.time[-1] - drive.time[0]:.2f} s) "
-          f"to {args.output}")
+          f"to {args.output}", file=report)
     return 0
 
 
@@ -72,7 +75,8 @@ def add_subparser(subparsers: Any) -> None:
     parser.add_argument("drive", help="logged-drive CSV")
     parser.add_argument("-o", "--output", required=True,
                         help="log file, any format python-can writes (.log candump -L, .asc, "
-                             ".blf, .csv, .trc, .db, .mf4; .gz compressed)")
+                             ".blf, .csv, .trc, .db, .mf4; .gz compressed; '-': candump -L "
+                             "on stdout)")
     add_can_arguments(parser)
     parser.add_argument("--dbc", help="DBC replacing the config's [can] dbc")
     parser.add_argument("--channel", default=DaemonSettings().channel,

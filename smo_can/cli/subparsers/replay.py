@@ -39,7 +39,6 @@ from smo_can.cli.common import (
     STDOUT,
     add_can_arguments,
     add_verb,
-    atomic_output,
     check_outputs,
     config_files,
     gap_type,
@@ -146,7 +145,7 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
             write_estimate_csv(result.trace, temporary)
     if log_path is not None:
         extended = extended_ids(config)
-        with atomic_output(log_path) as temporary:
+        with output_file(log_path, ".log") as temporary:
             writer = open_log_writer(temporary)
             try:
                 for t, arbitration_id, data in result.output_frames:
@@ -197,6 +196,8 @@ def _run(args: argparse.Namespace) -> int:
     vehicles = [vehicle_for(log, args.vehicle) for log in logs]
     for path in dict.fromkeys(vehicles):
         load_vehicle(path)
+    if args.csv == STDOUT and args.output == STDOUT:
+        raise ConfigError("--csv - and -o -: only one output can go to standard output")
     csvs = _outputs(logs, args.csv, ".csv", "--csv")
     outs = _outputs(logs, args.output, ".log", "-o")
     for target in (args.csv, args.output):
@@ -236,7 +237,8 @@ def add_subparser(subparsers: Any) -> None:
                         help="a longer jump of a log's clock [s] is bridged")
     parser.add_argument("--csv", help="estimate CSV ('-': stdout; a directory with several logs)")
     parser.add_argument("-o", "--output",
-                        help="output frames log (a directory with several logs)")
+                        help="output frames log, any format python-can writes ('-': candump -L "
+                             "on stdout; a directory with several logs)")
     parser.add_argument("--channel", default=defaults.channel,
                         help="channel name of written frames")
     parser.add_argument("--jobs", type=jobs_type, default=min(os.cpu_count() or 1, 256),
