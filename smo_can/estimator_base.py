@@ -32,9 +32,10 @@ from smo_can.estimator_state import (
 from smo_can.plausibility import InputPlausibility
 from smo_can.vehicle import VehicleConfig
 
-MAXIMUM_STEP = 0.1
-"""Longest dt [s] integrated (a 10 Hz drive); a longer gap is a dropout: the estimate goes on
-from the held state as on re-entering the operating range, that tick flagged invalid."""
+MAXIMUM_STEP = 0.25
+"""Longest dt [s] integrated, in substeps (a 10 Hz drive with its timestamp jitter, down to
+4 Hz); a longer gap is a dropout: the estimate goes on from the held state as on re-entering
+the operating range, invalid until it has settled (GAP_RECOVERY_TIME)."""
 
 INTEGRATION_STEP = 0.0125
 """Longest step [s] of the estimator's own update. A longer dt (a 50, 20 or 10 Hz drive)

@@ -210,13 +210,16 @@ def test_roll_gradient_in_the_vehicle_toml_removes_the_accelerometers_roll_pick_
 
 
 @pytest.mark.parametrize(("name", "every", "rms_bound"), [
-    ("slow_j_turn_snow", 5, 0.85),  # 20 Hz, measured 0.55 (2.17 in one step per row)
-    ("continuous_lane_changes_snow", 10, 0.45),  # 10 Hz, measured 0.26 (2.48)
+    ("slow_j_turn_snow", 5, 0.90),  # 20 Hz, measured 0.71
+    ("continuous_lane_changes_snow", 10, 0.40),  # 10 Hz, measured 0.23
 ])
 def test_low_rate_drives_are_integrated_in_substeps(name: str, every: int, rms_bound: float) -> None:
     sparse = drive(name).rows(slice(None, None, every))
     run = run_estimator(make_estimator("smo", vehicle_config_for(name)), sparse)
-    assert score_trace(sparse, run, "smo").rear_slip_rms_deg < rms_bound
+    scored = score_trace(sparse, run, "smo")
+    assert scored.rear_slip_rms_deg < rms_bound
+    # a 10 Hz row stamped 0.1 s + jitter apart is a long row, not a dropout
+    assert scored.scored_fraction == pytest.approx(score(name, "smo").scored_fraction, abs=0.02)
 
 
 def test_accelerometer_position_in_the_vehicle_toml_removes_its_lever_arm() -> None:
