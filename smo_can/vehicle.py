@@ -272,6 +272,58 @@ class VehicleConfig:
 
 _T = TypeVar("_T")
 
+PHYSICAL_RANGES: dict[str, tuple[float, float]] = {
+    # [vehicle]: any road vehicle from a small car to a heavy truck, with margin
+    "vehicle.mass": (100.0, 1e5),
+    "vehicle.yaw_inertia": (10.0, 1e7),
+    "vehicle.cg_to_front_axle": (0.1, 10.0),
+    "vehicle.cg_to_rear_axle": (0.1, 10.0),
+    "vehicle.steering_ratio": (1.0, 50.0),
+    "vehicle.front_cornering_stiffness": (1e3, 5e6),
+    "vehicle.rear_cornering_stiffness": (1e3, 5e6),
+    "vehicle.roll_gradient": (0.0, 0.02),
+    "vehicle.accelerometer_x": (-5.0, 5.0),
+    "stiffness_bounds.min_fraction": (1e-3, 10.0),
+    "stiffness_bounds.max_fraction": (1e-3, 10.0),
+    "stiffness_bounds.linear_min_fraction": (0.01, 10.0),
+    "observer.virtual_measurement_bandwidth": (0.01, 100.0),
+    "observer.adaptation_rate": (1e-4, 1e3),
+    "observer.friction_adaptation_rate": (1e-6, 1e4),
+    "observer.linear_stiffness_adaptation_rate": (1e-6, 1e3),
+    "observer.initial_friction": (0.01, 3.0),
+    "observer.minimum_friction": (0.01, 3.0),
+    "observer.maximum_friction": (0.01, 3.0),
+    "observer.friction_floor_margin": (0.0, 1.0),
+    "observer.axle_force_time": (1e-3, 10.0),
+    "observer.excitation_acceleration": (0.0, 50.0),
+    "observer.excitation_yaw_acceleration": (0.0, 20.0),
+    "observer.linear_handling_rate_share": (0.0, 1.0),
+    "observer.residual_bias_time": (0.0, 1e4),
+    "observer.accelerometer_gain_time": (0.0, 1e4),
+    "observer.accelerometer_gain_limit": (1e-4, 0.5),
+    "observer.excitation_time": (1e-3, 10.0),
+    "observer.yaw_rate_weight": (0.0, 100.0),
+    "observer.yaw_rate_gain": (0.1, 1e4),
+    "observer.adaptation_slip_dead_zone": (0.0, 0.5),
+    "observer.bias_in_model": (0.0, 1.0),
+    "observer.boundary_layer": (0.0, 10.0),
+    "observer.minimum_speed": (0.5, 50.0),
+    "observer.low_speed_decay_time": (0.01, 100.0),
+    "bank_estimator.time_constant": (0.01, 100.0),
+    "bank_estimator.averaging_time": (0.01, 1e3),
+    "bank_estimator.change_threshold": (1e-4, 5.0),
+    "bank_estimator.cornering_acceleration": (0.01, 50.0),
+    "bank_estimator.yaw_rate_tolerance": (1e-4, 1.0),
+    "bank_estimator.yaw_acceleration_limit": (1e-4, 10.0),
+    "bank_estimator.steering_rate_limit": (1e-4, 20.0),
+    "bank_estimator.lateral_acceleration_limit": (0.1, 20.0),
+    "bank_estimator.maximum_bias": (0.01, 10.0),
+    "bank_estimator.settle_time": (1e-3, 10.0),
+}
+"""Physical range of every numeric vehicle and tuning key ("table.key": (min, max), in the
+key's unit): a value outside it is refused at load, naming the range (a mass of 1e300 kg or
+a steering ratio of 1e-300 is a typo or an attack, never a car)."""
+
 
 def _parse_table(cls: type[_T], table: object, table_name: str, source: str) -> _T:
     """Build dataclass ``cls`` from a TOML table, naming any bad key and its unit."""
@@ -316,6 +368,12 @@ def _parse_table(cls: type[_T], table: object, table_name: str, source: str) -> 
         if value < 0.0 and not f.metadata["signed"]:
             raise ConfigError(
                 f"{source}: [{table_name}] {name} = {raw!r}: expected a non-negative number in {unit}"
+            )
+        limits = PHYSICAL_RANGES.get(f"{table_name}.{name}")
+        if limits is not None and not limits[0] <= value <= limits[1]:
+            raise ConfigError(
+                f"{source}: [{table_name}] {name} = {raw!r}: outside its physical range "
+                f"{limits[0]:g} to {limits[1]:g} {unit} ({doc})"
             )
         values[name] = value
     return cls(**values)

@@ -1,4 +1,5 @@
 import math
+import re
 from pathlib import Path
 
 import pytest
@@ -119,3 +120,47 @@ def test_steady_state_yaw_rate_matches_the_linear_model() -> None:
         speed * delta / (vehicle.wheelbase + k * speed**2)
     )
     assert math.isfinite(vehicle.steady_state_yaw_rate(delta, 0.0))
+
+
+@pytest.mark.parametrize(("table", "line", "allowed"), [
+    ("vehicle", "mass = 1e300", "100 to 100000 kg"),
+    ("vehicle", "mass = 1e-300", "100 to 100000 kg"),
+    ("vehicle", "front_cornering_stiffness = 1e12", "1000 to 5e+06 N/rad"),
+    ("vehicle", "steering_ratio = 1e-300", "1 to 50 -"),
+    ("observer", "adaptation_rate = 1e300", "0.0001 to 1000 1/s"),
+    ("observer", "linear_handling_rate_share = 2.0", "0 to 1 -"),
+    ("bank_estimator", "settle_time = 1e-300", "0.001 to 10 s"),
+])
+def test_values_outside_their_physical_range_are_refused_naming_the_range(
+    tmp_path: Path, table: str, line: str, allowed: str,
+) -> None:
+    key = line.split(" = ")[0]
+    if table == "vehicle":
+        text = "\n".join(row for row in GOOD.splitlines() if not row.startswith(f"{key} ="))
+        text = text.replace("[vehicle]", f"[vehicle]\n{line}")
+    else:
+        text = GOOD + f"[{table}]\n{line}\n"
+    with pytest.raises(ConfigError, match=rf"\[{table}\] {key} = .*outside its physical range "
+                                          rf"{re.escape(allowed)}"):
+        load_vehicle_config(write(tmp_path, text))
+
+
+def test_every_numeric_key_has_a_physical_range() -> None:
+    import dataclasses
+
+    from smo_can.vehicle import (
+        PHYSICAL_RANGES,
+        BankEstimatorTuning,
+        ObserverTuning,
+        StiffnessBounds,
+        VehicleParameters,
+    )
+    for table, cls in (("vehicle", VehicleParameters), ("stiffness_bounds", StiffnessBounds),
+                       ("observer", ObserverTuning), ("bank_estimator", BankEstimatorTuning)):
+        for f in dataclasses.fields(cls):
+            if f.type in ("float", float):
+                assert f"{table}.{f.name}" in PHYSICAL_RANGES, f.name
+                low, high = PHYSICAL_RANGES[f"{table}.{f.name}"]
+                default = f.default
+                if isinstance(default, float):
+                    assert low <= default <= high, f.name
