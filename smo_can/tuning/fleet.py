@@ -8,18 +8,18 @@ processor (its counters) for the client to check, write and score as a local rep
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from smo_can.can.config import CanConfig
+from smo_can.can.logs import read_log
 from smo_can.can.replay import MAX_GAP, ReplayResult
 from smo_can.can.tick import TickProcessor
 from smo_can.errors import ConfigError, SmoCanError
 from smo_can.tuning.engine import Engine, Failure, Progress, describe, open_engine, terminal_progress
-from smo_can.tuning.tasks import LOG_RATE, LogDrive, Payload, read_payload, replay_payload
+from smo_can.tuning.tasks import LOG_RATE, LogDrive, replay_payload
 from smo_can.vehicle import VehicleConfig
 
 
@@ -65,27 +65,23 @@ def replay_logs(logs: Sequence[str], *, vehicles: VehicleConfig | Sequence[Vehic
     labels = [Path(log).stem for log in logs] if names is None else list(names)
     if len(per_log) != len(logs) or len(labels) != len(logs):
         raise ValueError(f"{len(logs)} logs, {len(per_log)} vehicles, {len(labels)} names")
-    payloads: list[LogDrive | None] = []
-    errors: list[str] = []
-    for log, label in zip(logs, labels, strict=True):
-        try:
-            payload: Payload = read_payload(Path(log), can_config, rate=rate, max_gap=max_gap)
-        except (SmoCanError, OSError) as exc:
-            payloads.append(None)
-            errors.append(describe(exc))
-            continue
-        if not isinstance(payload, LogDrive):
-            payloads.append(None)
-            errors.append(f"{log}: not a CAN log")
-            continue
-        payloads.append(dataclasses.replace(payload, name=label))
-        errors.append("")
-    calls = [(k, (per_log[k], estimator)) for k, p in enumerate(payloads) if p is not None]
-    if progress is None:
-        progress = terminal_progress("replay")
-    owned = engine is None
+    owned = engine is None  # connect first: an unreachable scheduler fails before any read
     active = open_engine(workers=workers, scheduler=scheduler) if engine is None else engine
     try:
+        payloads: list[LogDrive | None] = []
+        errors: list[str] = []
+        for log, label in zip(logs, labels, strict=True):
+            try:  # read as smo-can replay reads it (any format read_log takes, also SUFFIX.gz)
+                messages = tuple(read_log(log))
+            except (SmoCanError, OSError) as exc:
+                payloads.append(None)
+                errors.append(describe(exc))
+                continue
+            payloads.append(LogDrive(label, messages, can_config, rate, max_gap, str(log)))
+            errors.append("")
+        calls = [(k, (per_log[k], estimator)) for k, p in enumerate(payloads) if p is not None]
+        if progress is None:
+            progress = terminal_progress("replay")
         outcomes = iter(active.map(replay_task, payloads, calls, progress))
     finally:
         if owned:

@@ -9,7 +9,9 @@ reference that is absent or stale is a gap, not scored). The vehicle is
 drive.toml), else the embedded sedan; the summary names the one used.
 Several logs are processed in parallel processes; then --csv and -o name
 directories that get one file per log, named after the log (its stem, or its
-whole name when two logs share a stem).
+whole name when two logs share a stem). With --scheduler the replays run on that
+Dask cluster (smo-can[cluster]), one task per log: the logs are read here and
+shipped, the outputs are written here, identical to a local replay.
 
 A jump of a log's clock (a frame more than ``--max-gap`` after the previous
 one, or stamped back in time: a late frame, a clock reset) is reported with
@@ -29,11 +31,11 @@ import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from smo_can.can.drive_log import extended_ids
 from smo_can.can.logs import frame, open_log_writer, read_log
-from smo_can.can.replay import MAX_GAP, describe_discontinuities, replay
+from smo_can.can.replay import MAX_GAP, ReplayResult, describe_discontinuities, replay
 from smo_can.can.tick import TickProcessor
 from smo_can.cli.common import (
     STDOUT,
@@ -55,6 +57,9 @@ from smo_can.errors import ConfigError
 from smo_can.estimate_csv import write_estimate_csv
 from smo_can.estimators import ESTIMATORS, make_estimator
 from smo_can.evaluate import DriveScore, score_trace
+
+if TYPE_CHECKING:
+    from smo_can.tuning.fleet import ReplayedLog
 
 
 def _progress(path: str) -> Any:
@@ -97,16 +102,9 @@ def no_usable_frame(log: str, frames_read: int, processor: TickProcessor) -> Con
     )
 
 
-def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
-               log_path: str | None, label: str | None = None
-               ) -> tuple[str, DriveScore | None, int, float]:
-    """Replay one log; (summary line, score or None, ticks, seconds)."""
-    config = load_can(args.config)
-    vehicle_path = vehicle_for(log, args.vehicle)
-    vehicle = load_vehicle(vehicle_path)
-    estimator = make_estimator(args.estimator, vehicle)
-    processor = TickProcessor(config, estimator, rate=args.rate,
-                              minimum_speed=vehicle.observer.minimum_speed)
+def _replay_here(log: str, args: argparse.Namespace, processor: TickProcessor,
+                 label: str | None) -> tuple[ReplayResult, float]:
+    """Replay one log in this process; (result, seconds)."""
     bar = _progress(log) if len(args.logs) == 1 and sys.stderr.isatty() else None
     progress = None
     if bar is not None:
@@ -124,7 +122,25 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
     finally:
         if bar is not None:
             bar.close()
-    seconds = time.perf_counter() - start
+    return result, time.perf_counter() - start
+
+
+def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
+               log_path: str | None, label: str | None = None,
+               remote: ReplayedLog | None = None) -> tuple[str, DriveScore | None, int, float]:
+    """Replay one log; (summary line, score or None, ticks, seconds). ``remote``: the log
+    already replayed on a Dask worker (:func:`smo_can.tuning.fleet.replay_logs`), checked,
+    written and scored here exactly as a local replay."""
+    config = load_can(args.config)
+    vehicle_path = vehicle_for(log, args.vehicle)
+    vehicle = load_vehicle(vehicle_path)
+    if remote is None:
+        estimator = make_estimator(args.estimator, vehicle)
+        processor = TickProcessor(config, estimator, rate=args.rate,
+                                  minimum_speed=vehicle.observer.minimum_speed)
+        result, seconds = _replay_here(log, args, processor, label)
+    else:
+        result, processor, seconds = remote.unpack()
     d = processor.decoder.counters
     if d.accepted == 0:
         raise no_usable_frame(log, result.frames_read, processor)
@@ -205,7 +221,16 @@ def _run(args: argparse.Namespace) -> int:
             os.makedirs(target, exist_ok=True)  # its parent exists (checked above)
     check_outputs([*csvs, *outs], [*logs, args.config, *vehicles, *config_files(config)])
     labels = log_labels(logs)
-    if len(logs) == 1:
+    if args.scheduler is not None:
+        from smo_can.tuning.fleet import replay_logs
+
+        loaded = {path: load_vehicle(path) for path in dict.fromkeys(vehicles)}
+        remote = replay_logs(logs, vehicles=[loaded[path] for path in vehicles], names=labels,
+                             can_config=config, estimator=args.estimator, rate=args.rate,
+                             max_gap=args.max_gap, scheduler=args.scheduler)
+        results = [replay_one(log, args, c, o, label, r)
+                   for log, c, o, label, r in zip(logs, csvs, outs, labels, remote, strict=True)]
+    elif len(logs) == 1:
         results = [replay_one(logs[0], args, csvs[0], outs[0], labels[0])]
     else:
         with ProcessPoolExecutor(max_workers=args.jobs) as pool:
@@ -243,4 +268,7 @@ def add_subparser(subparsers: Any) -> None:
                         help="channel name of written frames")
     parser.add_argument("--jobs", type=jobs_type, default=min(os.cpu_count() or 1, 256),
                         help="parallel processes for several logs (default: all cores)")
+    parser.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                        help="replay on the Dask cluster of this scheduler (smo-can[cluster]), "
+                             "one task per log; the logs are read and the outputs written here")
     parser.set_defaults(func=_run)

@@ -1,0 +1,160 @@
+"""``smo-can replay LOG... --scheduler``: on a real Dask cluster on loopback (a ``dask
+scheduler`` and two ``dask worker`` processes started and stopped here) the estimate CSVs,
+output logs and summary equal a local replay's (but for timings); an unreachable scheduler
+or a missing cluster extra is a clear exit 3."""
+
+from __future__ import annotations
+
+import gzip
+import json
+import os
+import re
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from smo_can.cli.main import main
+
+BUNDLED = Path(__file__).resolve().parents[1] / "smo_can" / "data" / "drives"
+START_TIMEOUT = 60.0
+STOP_TIMEOUT = 10.0
+LINES_PER_SECOND = 350
+"""Frames per second of the bundled log (6 s: 2100 lines)."""
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Two CAN logs with reference frames: seconds 0-6 of the bundled log with its vehicle
+    TOML beside it, and seconds 6-12 gzip-compressed (no TOML: the embedded sedan); and a log
+    of another bus."""
+    root = tmp_path_factory.mktemp("logs")
+    lines = (BUNDLED / "slow_j_turn_snow.log").read_text().splitlines(keepends=True)
+    n = LINES_PER_SECOND * 6
+    (root / "first.log").write_text("".join(lines[:n]))
+    (root / "first.toml").write_text((BUNDLED / "slow_j_turn_snow.toml").read_text())
+    with gzip.open(root / "second.log.gz", "wt") as handle:
+        handle.write("".join(lines[n:2 * n]))
+    (root / "other_bus.log").write_text("(1.000000) can0 7FF#00\n(1.010000) can0 7FF#00\n")
+    return root
+
+
+def _stop(processes: list[subprocess.Popen[bytes]]) -> None:
+    for process in processes:
+        if process.poll() is None:
+            process.terminate()
+    for process in processes:
+        try:
+            process.wait(timeout=STOP_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait(timeout=STOP_TIMEOUT)
+
+
+@pytest.fixture(scope="module")
+def scheduler(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    """``tcp://127.0.0.1:PORT`` of a ``dask scheduler`` with two ``dask worker`` processes
+    (ports picked by the scheduler); all three stopped afterwards."""
+    distributed = pytest.importorskip("distributed")
+    root = tmp_path_factory.mktemp("cluster")
+    scheduler_file = root / "scheduler.json"
+    dask = [sys.executable, "-m", "dask"]
+    processes: list[subprocess.Popen[bytes]] = []
+    outputs = []
+    try:
+        output = (root / "scheduler.log").open("wb")
+        outputs.append(output)
+        processes.append(subprocess.Popen(
+            [*dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+             "--scheduler-file", str(scheduler_file), "--idle-timeout", "600"],
+            stdout=output, stderr=subprocess.STDOUT, env=dict(os.environ)))
+        deadline = time.monotonic() + START_TIMEOUT
+        while not scheduler_file.exists() or not scheduler_file.read_text().strip():
+            if processes[0].poll() is not None or time.monotonic() > deadline:
+                pytest.fail(f"dask scheduler did not start: {(root / 'scheduler.log').read_text()}")
+            time.sleep(0.1)
+        address = json.loads(scheduler_file.read_text())["address"]
+        assert address.startswith("tcp://127.0.0.1:")
+        for k in range(2):
+            output = (root / f"worker{k}.log").open("wb")
+            outputs.append(output)
+            processes.append(subprocess.Popen(
+                [*dask, "worker", address, "--no-nanny", "--nthreads", "1", "--host", "127.0.0.1",
+                 "--no-dashboard", "--death-timeout", "60", "--name", f"replay-worker-{k}"],
+                stdout=output, stderr=subprocess.STDOUT, env=dict(os.environ)))
+        with distributed.Client(address, timeout="20s") as client:
+            client.wait_for_workers(2, timeout=START_TIMEOUT)
+        yield address
+    finally:
+        _stop(processes[1:])
+        _stop(processes[:1])
+        for output in outputs:
+            output.close()
+
+
+def _untimed(text: str) -> str:
+    """A replay's report without its timings."""
+    return re.sub(r"in [0-9.]+ s \([0-9,]+ ticks/s\)", "in T s (N ticks/s)", text)
+
+
+def test_cluster_replay_writes_and_reports_what_a_local_replay_does(
+        logs: Path, scheduler: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    inputs = [str(logs / "first.log"), str(logs / "second.log.gz")]
+    reports = {}
+    for where, extra in (("local", ["--jobs", "2"]), ("cluster", ["--scheduler", scheduler])):
+        (tmp_path / where).mkdir()
+        assert main(["replay", *inputs, "--csv", str(tmp_path / where / "csv"),
+                     "-o", str(tmp_path / where / "out"), *extra]) == 0, where
+        out, err = capsys.readouterr()
+        assert "Traceback" not in err
+        reports[where] = out
+    names = {"first.csv", "second.log.csv"}
+    for kind, suffix in (("csv", ".csv"), ("out", ".log")):
+        files = sorted(p.name for p in (tmp_path / "local" / kind).iterdir())
+        assert files == sorted(n.removesuffix(".csv") + suffix for n in names)
+        for name in files:
+            local = (tmp_path / "local" / kind / name).read_bytes()
+            assert local and (tmp_path / "cluster" / kind / name).read_bytes() == local, name
+    assert _untimed(reports["cluster"]) == _untimed(reports["local"])
+    assert "vehicle " + str(logs / "first.toml") in reports["cluster"]
+    assert "vehicle <embedded default>" in reports["cluster"]  # each log's own vehicle
+    table = reports["cluster"].splitlines()[-3:]  # the scores, one row per log
+    assert table[0].startswith("drive ") and "rear slip RMS [deg]" in table[0]
+    assert table[1].startswith("first ") and table[2].startswith("second.log ")
+
+def test_cluster_replay_fails_a_log_as_a_local_replay(
+        logs: Path, scheduler: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    inputs = [str(logs / "first.log"), str(logs / "other_bus.log")]
+    errors = []
+    for where, extra in (("local", ["--jobs", "2"]), ("cluster", ["--scheduler", scheduler])):
+        assert main(["replay", *inputs, "--csv", str(tmp_path / where), *extra]) == 3, where
+        errors.append(capsys.readouterr().err)
+    assert f"{logs / 'other_bus.log'}: no usable frame: 2 frames read, 0 accepted" in errors[1]
+    assert errors[1] == errors[0]
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
+def test_unreachable_scheduler_is_exit_3(logs: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("distributed")
+    address = f"tcp://127.0.0.1:{_free_port()}"  # nothing listens there
+    start = time.monotonic()
+    assert main(["replay", str(logs / "first.log"), "--scheduler", address]) == 3
+    err = capsys.readouterr().err
+    assert f"smo-can replay: error: cannot reach the Dask scheduler {address}" in err
+    assert "Traceback" not in err and time.monotonic() - start < 60.0
+
+
+def test_without_the_cluster_extra_scheduler_is_exit_3(
+        logs: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed: ImportError
+    assert main(["replay", str(logs / "first.log"), "--scheduler", "tcp://127.0.0.1:1"]) == 3
+    assert "pip install 'smo-can[cluster]'" in capsys.readouterr().err
