@@ -208,11 +208,12 @@ def test_faults_in_a_live_loop(vehicle_file: str) -> None:
     assert run.exit_code == 0
     t, valid, fault = status(run)
     assert valid[(t > 0.5) & (t < 1.5)].all()
-    # the last yaw frame at 1.49 s, stale after 4 periods: from the tick at 1.54 s until
-    # the frames are back at 2.50 s (the decoder takes a frame or two to trust them again)
-    stale = (t > 1.535) & (t < 2.505)
+    # the last yaw frame at 1.49 s (+-0.5 ms of the drive's timestamp jitter: frames go out at
+    # the rows' own times), stale after 4 periods: from the tick at 1.53 or 1.54 s until the
+    # frames are back at 2.50 s (the decoder takes a frame or two to trust them again)
+    stale = (t > 1.545) & (t < 2.505)
     assert fault[stale].all() and not valid[stale].any()
-    assert not fault[(t > 0.5) & (t < 1.535)].any()
+    assert not fault[(t > 0.5) & (t < 1.525)].any()
     # recovered by itself: the inputs at once, the estimate when the estimator trusts
     # itself again after the gap (its own rule, tested with the estimators)
     assert not fault[(t > 2.55) & (t < 2.95)].any()
@@ -223,7 +224,8 @@ def test_faults_in_a_live_loop(vehicle_file: str) -> None:
     # the garbage was ignored by the decoder (no kernel filters on the virtual bus)
     assert not fault[(t > 4.3) & (t < 5.9)].any()
     assert run.daemon.processor.decoder.counters.ignored >= 400
-    assert run.daemon.processor.decoder.counters.lookalikes == len(lookalikes) == 20
+    assert run.daemon.processor.decoder.counters.lookalikes == len(lookalikes)
+    assert 19 <= len(lookalikes) <= 21  # 0.2 s of 10 ms frames at the rows' jittered times
     steering = run.drive.steering_wheel_angle[(t > 5.6) & (t < 5.8)]
     assert np.abs(steering).max() < math.radians(45)  # the look-alikes never took over
     assert run.daemon.overruns == 0
