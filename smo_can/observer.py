@@ -102,6 +102,30 @@ class SlidingModeObserver(EstimatorBase):
 
     name = "smo"
 
+    virtual_error: float
+    """Virtual measurement error z = v' - v_hat [m/s]."""
+    front_friction: float
+    """Adapted front axle friction coefficient [-] (saturating tires)."""
+    rear_friction: float
+    """Adapted rear axle friction coefficient [-] (saturating tires)."""
+    front_stiffness_factor: float
+    """Learned front linear-range stiffness / nominal [-] (saturating tires)."""
+    rear_stiffness_factor: float
+    """Learned rear linear-range stiffness / nominal [-] (saturating tires)."""
+    accelerometer_gain_error: float
+    """Learned relative gain error of the lateral accelerometer [-] (a_y is divided by 1 + it,
+    to first order; saturating tires)."""
+    saturation_evidence: float
+    """How far [0..1] the measured yaw rate leaves the linear model's (lagged) steady-state yaw
+    rate: the paper's Fig. 5.1 sign of an axle beyond its linear range."""
+    _front_force: float
+    _rear_force: float
+    _measured_yaw_acceleration: float
+    _excitation_derivative: float
+    _excitation_yaw_acceleration: float
+    _last_measured_yaw_rate: float | None
+    _reference_yaw_rate: float
+
     def __init__(self, config: VehicleConfig) -> None:
         vehicle = config.vehicle
         tuning = config.observer
@@ -154,30 +178,7 @@ class SlidingModeObserver(EstimatorBase):
         self._boundary_lateral = tuning.boundary_layer
         # The yaw-rate boundary layer matches the lateral one through the wheelbase.
         self._boundary_yaw = tuning.boundary_layer / wheelbase
-        self.virtual_error = 0.0
-        """Virtual measurement error z = v' - v_hat [m/s]."""
-        self.front_friction = tuning.initial_friction
-        """Adapted front axle friction coefficient [-] (saturating tires)."""
-        self.rear_friction = tuning.initial_friction
-        """Adapted rear axle friction coefficient [-] (saturating tires)."""
-        self.front_stiffness_factor = 1.0
-        """Learned front linear-range stiffness / nominal [-] (saturating tires)."""
-        self.rear_stiffness_factor = 1.0
-        """Learned rear linear-range stiffness / nominal [-] (saturating tires)."""
-        self._front_force = 0.0
-        self._rear_force = 0.0
-        self._measured_yaw_acceleration = 0.0
-        self._excitation_derivative = 0.0
-        self._excitation_yaw_acceleration = 0.0
-        self._last_measured_yaw_rate: float | None = None
-        self.accelerometer_gain_error = 0.0
-        """Learned relative gain error of the lateral accelerometer [-] (a_y is divided by
-        1 + it, to first order; saturating tires)."""
-        self._reference_yaw_rate = 0.0
-        self.saturation_evidence = 0.0
-        """How far [0..1] the measured yaw rate leaves the linear model's (lagged) steady-state
-        yaw rate: the paper's Fig. 5.1 sign of an axle beyond its linear range."""
-        super().__init__(config)
+        super().__init__(config)  # reset() sets the state below (_reset_state)
 
     def _reset_state(self) -> None:
         self.virtual_error = 0.0
