@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import functools
 
-from smo_can.drive import Drive
-from smo_can.estimators import make_estimator
-from smo_can.evaluate import DriveScore, EstimateTrace, run_estimator, score_trace
+from smo_can.estimation.registry import make_estimator
+from smo_can.io.drive_csv import Drive
+from smo_can.io.estimate_csv import EstimateTrace
+from smo_can.scoring.evaluate import DriveScore, run_estimator, score_trace
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
 
 

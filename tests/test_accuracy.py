@@ -13,13 +13,13 @@ import numpy as np
 import pytest
 
 from conftest import drive, score, trace
-from smo_can.estimators import ESTIMATORS, make_estimator
-from smo_can.evaluate import run_estimator, score_trace
+from smo_can.estimation.registry import ESTIMATORS, make_estimator
+from smo_can.estimation.vehicle import GRAVITY
+from smo_can.scoring.evaluate import run_estimator, score_trace
 from smo_can.sim import maneuvers
 from smo_can.sim.faults import with_dropout
 from smo_can.sim.maneuvers import MANEUVERS, vehicle_config_for
 from smo_can.sim.simulate import simulate
-from smo_can.vehicle import GRAVITY
 
 # drive: (rear slip RMS bound, rear slip peak bound) [deg]
 SMO_BOUNDS = {

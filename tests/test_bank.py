@@ -2,8 +2,9 @@
 
 import math
 
-from smo_can.bank import BankBiasEstimator
-from smo_can.vehicle import GRAVITY, load_default_vehicle_config
+from smo_can.estimation.bank import BankBiasEstimator
+from smo_can.estimation.vehicle import GRAVITY
+from smo_can.io.vehicle_toml import load_default_vehicle_config
 
 CONFIG = load_default_vehicle_config()
 

@@ -14,7 +14,7 @@ from smo_can.can.codec import REJECT_CLASSES, InputDecoder, InputEncoder, Output
 from smo_can.can.config import load_can_config, load_default_can_config
 from smo_can.can.e2e import frame_checksum
 from smo_can.can.layout import LittleEndianLayout
-from smo_can.estimate import Estimate, SensorSample
+from smo_can.estimation.records import Estimate, SensorSample
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = load_default_can_config()

@@ -11,10 +11,10 @@ import pytest
 
 from smo_can.can.config import load_default_can_config
 from smo_can.can.drive_log import frames_from_drive
-from smo_can.can.logs import READ_SUFFIXES, WRITE_SUFFIXES, frame, open_log_writer, read_log
 from smo_can.cli.main import main
-from smo_can.drive import Drive
 from smo_can.errors import ConfigError
+from smo_can.io.drive_csv import Drive
+from smo_can.io.logs import READ_SUFFIXES, WRITE_SUFFIXES, frame, open_log_writer, read_log
 
 CONFIG = load_default_can_config()
 HAVE_ASAMMDF = importlib.util.find_spec("asammdf") is not None

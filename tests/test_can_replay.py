@@ -10,16 +10,16 @@ import pytest
 from conftest import drive as library_drive
 from smo_can.can.config import load_default_can_config
 from smo_can.can.drive_log import frames_from_drive
-from smo_can.can.logs import read_log
 from smo_can.can.replay import replay
 from smo_can.can.tick import TickProcessor
 from smo_can.cli.main import main
-from smo_can.drive import Drive, read_drive_csv, write_drive_csv
-from smo_can.estimate_csv import ESTIMATE_COLUMNS
-from smo_can.estimators import make_estimator
-from smo_can.evaluate import run_estimator, score_trace
+from smo_can.estimation.registry import make_estimator
+from smo_can.io.drive_csv import Drive, read_drive_csv, write_drive_csv
+from smo_can.io.estimate_csv import ESTIMATE_COLUMNS
+from smo_can.io.logs import read_log
+from smo_can.io.vehicle_toml import vehicle_config_to_toml
+from smo_can.scoring.evaluate import run_estimator, score_trace
 from smo_can.sim.maneuvers import vehicle_config_for
-from smo_can.vehicle import vehicle_config_to_toml
 
 CONFIG = load_default_can_config()
 

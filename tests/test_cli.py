@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from smo_can.cli.main import main
-from smo_can.estimate_csv import ESTIMATE_COLUMNS
+from smo_can.io.estimate_csv import ESTIMATE_COLUMNS
 from smo_can.sim.maneuvers import MANEUVERS
 
 

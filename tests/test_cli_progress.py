@@ -10,14 +10,14 @@ import pytest
 from conftest import drive as library_drive
 from smo_can.can.config import load_default_can_config
 from smo_can.can.drive_log import frames_from_drive
-from smo_can.can.logs import frame
 from smo_can.can.replay import replay
 from smo_can.can.tick import TickProcessor
 from smo_can.cli.main import main
 from smo_can.cli.progress import progress_bar
-from smo_can.drive import write_drive_csv
-from smo_can.estimators import make_estimator
-from smo_can.vehicle import load_default_vehicle_config
+from smo_can.estimation.registry import make_estimator
+from smo_can.io.drive_csv import write_drive_csv
+from smo_can.io.logs import frame
+from smo_can.io.vehicle_toml import load_default_vehicle_config
 
 CONFIG = load_default_can_config()
 

@@ -34,24 +34,19 @@ from smo_can.can.tick import TickProcessor
 from smo_can.cli.main import main
 from smo_can.daemon.bus import BusManager, classify_error_frame
 from smo_can.daemon.events import EventLog
-from smo_can.daemon.harness import FakeClock, VirtualRun, run_stepped, run_virtual, virtual_channel
 from smo_can.daemon.health import Health
 from smo_can.daemon.loop import Daemon, DaemonSettings
 from smo_can.daemon.notify import SystemdNotifier
-from smo_can.drive import Drive
-from smo_can.estimator_base import EstimatorBase
-from smo_can.estimator_state import (
-    LearnedState,
-    SlidingModeState,
-    load_state_file,
-    state_file_text,
-    write_state_file,
-)
-from smo_can.estimators import make_estimator
-from smo_can.evaluate import score_trace
+from smo_can.estimation.base import EstimatorBase
+from smo_can.estimation.registry import make_estimator
+from smo_can.estimation.state import LearnedState, SlidingModeState
 from smo_can.exit_codes import EXIT_BUS, EXIT_CONFIG
+from smo_can.io.drive_csv import Drive
+from smo_can.io.state_file import load_state_file, state_file_text, write_state_file
+from smo_can.io.vehicle_toml import load_vehicle, vehicle_config_to_toml
+from smo_can.scoring.evaluate import score_trace
 from smo_can.sim.maneuvers import vehicle_config_for
-from smo_can.vehicle import load_vehicle, vehicle_config_to_toml
+from smo_can.testing.harness import FakeClock, VirtualRun, run_stepped, run_virtual, virtual_channel
 
 CAN = load_default_can_config()
 ESTIMATE = CAN.output_database.get_message_by_name("SMO_Estimate")

@@ -5,9 +5,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from smo_can.drive import SENSOR_COLUMNS, Drive, read_drive_csv, write_drive_csv
 from smo_can.errors import DriveFormatError
-from smo_can.evaluate import error_stats
+from smo_can.io.drive_csv import SENSOR_COLUMNS, Drive, read_drive_csv, write_drive_csv
+from smo_can.scoring.evaluate import error_stats
 
 HEADER = ",".join(SENSOR_COLUMNS)
 

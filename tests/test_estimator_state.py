@@ -11,28 +11,26 @@ from pathlib import Path
 import pytest
 
 from conftest import drive as library_drive
-from smo_can.bank import BankBiasEstimator
-from smo_can.drive import Drive
-from smo_can.estimate import Estimate
-from smo_can.estimator_base import EstimatorBase
-from smo_can.estimator_state import (
-    MAXIMUM_FILE_SIZE,
+from smo_can.estimation.bank import BankBiasEstimator
+from smo_can.estimation.base import EstimatorBase
+from smo_can.estimation.plausibility import InputPlausibility
+from smo_can.estimation.records import Estimate
+from smo_can.estimation.registry import ESTIMATORS
+from smo_can.estimation.state import (
     STATE_VERSION,
     EstimatorState,
     LearnedState,
     SlidingModeState,
     StateFileMissing,
     StateRejected,
-    load_state_file,
     tuning_fingerprint,
     vehicle_fingerprint,
-    write_state_file,
 )
-from smo_can.estimators import ESTIMATORS
-from smo_can.plausibility import InputPlausibility
+from smo_can.estimation.vehicle import VehicleConfig
+from smo_can.io.drive_csv import Drive
+from smo_can.io.state_file import MAXIMUM_FILE_SIZE, load_state_file, write_state_file
 from smo_can.sim.faults import with_dropout, with_spike
 from smo_can.sim.maneuvers import vehicle_config_for
-from smo_can.vehicle import VehicleConfig
 
 LANE_CHANGE = "wide_lane_change_low_mu"
 
@@ -387,7 +385,7 @@ def test_the_write_is_atomic_and_leaves_the_old_file_on_failure(
     def fail(src: object, dst: object) -> None:
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr("smo_can.estimator_state.os.replace", fail)
+    monkeypatch.setattr("smo_can.io.state_file.os.replace", fail)
     with pytest.raises(OSError):
         write_state_file(path, fresh.learned(), time.time() + 2.0)
     assert path.read_text() == old and sorted(p.name for p in tmp_path.iterdir()) == [

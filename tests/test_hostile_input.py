@@ -23,17 +23,17 @@ from smo_can.can.codec import InputDecoder, InputEncoder, OutputEncoder, role_va
 from smo_can.can.config import load_can_config, load_default_can_config, parse_can_config
 from smo_can.can.drive_log import frames_from_drive
 from smo_can.can.e2e import frame_checksum
-from smo_can.can.logs import frame, open_log_writer, read_log
 from smo_can.can.replay import replay
 from smo_can.can.tick import TickProcessor
 from smo_can.cli.common import atomic_output
 from smo_can.cli.main import main
-from smo_can.drive import Drive, read_drive_csv, write_drive_csv
 from smo_can.errors import ConfigError, DriveFormatError
-from smo_can.estimate import Estimate, SensorSample
-from smo_can.estimators import make_estimator
-from smo_can.toml_files import read_toml
-from smo_can.vehicle import load_default_vehicle_config
+from smo_can.estimation.records import Estimate, SensorSample
+from smo_can.estimation.registry import make_estimator
+from smo_can.io.drive_csv import Drive, read_drive_csv, write_drive_csv
+from smo_can.io.logs import frame, open_log_writer, read_log
+from smo_can.io.toml_files import read_toml
+from smo_can.io.vehicle_toml import load_default_vehicle_config
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = load_default_can_config()

@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 from smo_can.errors import ConfigError
-from smo_can.estimate import Estimate, SensorSample
-from smo_can.estimators import ESTIMATORS, make_estimator
-from smo_can.evaluate import run_estimator
-from smo_can.observer import SlidingModeObserver
+from smo_can.estimation.observer import SlidingModeObserver
+from smo_can.estimation.records import Estimate, SensorSample
+from smo_can.estimation.registry import ESTIMATORS, make_estimator
+from smo_can.io.vehicle_toml import load_default_vehicle_config
+from smo_can.scoring.evaluate import run_estimator
 from smo_can.sim.lti import section4_drive
-from smo_can.vehicle import load_default_vehicle_config
 
 CONFIG = load_default_vehicle_config()
 

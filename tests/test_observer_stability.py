@@ -5,8 +5,8 @@ import itertools
 import numpy as np
 import pytest
 
-from smo_can.bicycle import observer_state_step
-from smo_can.vehicle import load_default_vehicle_config
+from smo_can.estimation.bicycle import observer_state_step
+from smo_can.io.vehicle_toml import load_default_vehicle_config
 
 CONFIG = load_default_vehicle_config()
 VEHICLE = CONFIG.vehicle

@@ -6,9 +6,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from smo_can.estimate import SensorSample
-from smo_can.observer import brush_axle
-from smo_can.plausibility import InputPlausibility, PlausibilityLimits
+from smo_can.estimation.observer import brush_axle
+from smo_can.estimation.plausibility import InputPlausibility, PlausibilityLimits
+from smo_can.estimation.records import SensorSample
 
 STEADY = SensorSample(0.3, 0.2, 4.0, 0.1, 20.0)
 

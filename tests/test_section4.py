@@ -11,10 +11,10 @@ from smo_can.cli.subparsers.section4 import (
     run_section4,
     section4_config,
 )
-from smo_can.evaluate import run_estimator
-from smo_can.observer import SlidingModeObserver
+from smo_can.estimation.observer import SlidingModeObserver
+from smo_can.io.vehicle_toml import load_default_vehicle_config
+from smo_can.scoring.evaluate import run_estimator
 from smo_can.sim.lti import section4_drive
-from smo_can.vehicle import load_default_vehicle_config
 
 CONFIG = load_default_vehicle_config()
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import drive
-from smo_can.drive import Drive
+from smo_can.io.drive_csv import Drive
 from smo_can.sim.faults import with_dropout, with_frozen, with_spike
 from smo_can.sim.maneuvers import DEG, dry_track, suv_track
 from smo_can.sim.sensors import vibration

@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from conftest import drive
+from smo_can.estimation.vehicle import GRAVITY
 from smo_can.sim import maneuvers
 from smo_can.sim.maneuvers import MANEUVERS, make_drive, vehicle_config_for
 from smo_can.sim.sensors import VIBRATING, SensorParameters
 from smo_can.sim.simulate import simulate
 from smo_can.sim.tire import TireParameters
 from smo_can.sim.vehicle_model import SimVehicleParameters, VehicleModel, VehicleState
-from smo_can.vehicle import GRAVITY
 
 
 def test_seeded_drives_are_reproducible_and_seeds_differ() -> None:

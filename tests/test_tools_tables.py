@@ -9,7 +9,7 @@ from types import ModuleType
 
 import pytest
 
-from smo_can.vehicle import ObserverTuning
+from smo_can.estimation.vehicle import ObserverTuning
 
 TOOLS = Path(__file__).resolve().parents[1] / "tools"
 

@@ -15,21 +15,21 @@ from pathlib import Path
 import pytest
 
 from smo_can.can.config import load_can
-from smo_can.can.logs import read_log
 from smo_can.can.replay import replay
 from smo_can.can.tick import TickProcessor
 from smo_can.cli.main import main
-from smo_can.drive import SENSOR_COLUMNS, read_drive_csv, write_drive_csv
 from smo_can.errors import ConfigError
-from smo_can.estimators import make_estimator
-from smo_can.evaluate import run_estimator, score_trace
+from smo_can.estimation.registry import make_estimator
+from smo_can.io.drive_csv import SENSOR_COLUMNS, read_drive_csv, write_drive_csv
+from smo_can.io.logs import read_log
+from smo_can.io.vehicle_toml import load_vehicle_config, vehicle_config_to_toml
+from smo_can.scoring.evaluate import run_estimator, score_trace
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
 from smo_can.tuning.engine import SerialEngine
 from smo_can.tuning.fleet import replay_logs
 from smo_can.tuning.grid import apply_combination, combinations, parse_axis, tuned_vehicle_toml
 from smo_can.tuning.results import parse_metric
 from smo_can.tuning.tasks import SCORE_COLUMNS, score_values
-from smo_can.vehicle import load_vehicle_config, vehicle_config_to_toml
 
 BUNDLED = Path(__file__).resolve().parents[1] / "smo_can" / "data" / "drives"
 GRID = ["--grid", "observer.friction_adaptation_rate=40,60",

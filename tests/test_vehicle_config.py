@@ -5,12 +5,8 @@ from pathlib import Path
 import pytest
 
 from smo_can.errors import ConfigError
-from smo_can.vehicle import (
-    load_default_vehicle_config,
-    load_vehicle_config,
-    parse_vehicle_config,
-    vehicle_config_to_toml,
-)
+from smo_can.estimation.vehicle import parse_vehicle_config
+from smo_can.io.vehicle_toml import load_default_vehicle_config, load_vehicle_config, vehicle_config_to_toml
 
 GOOD = """
 [vehicle]
@@ -81,7 +77,7 @@ def test_other_tools_keys_and_tables_are_ignored_with_a_warning(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
     text = GOOD.replace("mass = 1500.0", "mass = 1500.0\ntrack_front = 1.55\ncg_height = 0.55")
-    with caplog.at_level("WARNING", logger="smo_can.vehicle"):
+    with caplog.at_level("WARNING", logger="smo_can.estimation.vehicle"):
         config = load_vehicle_config(write(tmp_path, text + "[tires]\nmodel = 'MF 5.2'\n"))
     assert config.vehicle.mass == 1500.0
     assert "'cg_height', 'track_front'" in caplog.text
@@ -148,7 +144,7 @@ def test_values_outside_their_physical_range_are_refused_naming_the_range(
 def test_every_numeric_key_has_a_physical_range() -> None:
     import dataclasses
 
-    from smo_can.vehicle import (
+    from smo_can.estimation.vehicle import (
         PHYSICAL_RANGES,
         BankEstimatorTuning,
         ObserverTuning,

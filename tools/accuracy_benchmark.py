@@ -26,11 +26,12 @@ import numpy as np
 
 from smo_can.cli.common import load_vehicle, score_table
 from smo_can.cli.progress import progress_bar
-from smo_can.drive import Drive, read_drive_csv
-from smo_can.estimators import ESTIMATORS, make_estimator
-from smo_can.evaluate import DriveScore, EstimateTrace, run_estimator, score_trace
+from smo_can.estimation.registry import ESTIMATORS, make_estimator
+from smo_can.estimation.vehicle import VehicleConfig
+from smo_can.io.drive_csv import Drive, read_drive_csv
+from smo_can.io.estimate_csv import EstimateTrace
+from smo_can.scoring.evaluate import DriveScore, run_estimator, score_trace
 from smo_can.sim.maneuvers import MANEUVERS, make_drive, vehicle_config_for
-from smo_can.vehicle import VehicleConfig
 
 FIGURE_ESTIMATORS = ("smo", "fw")
 

@@ -33,11 +33,11 @@ import numpy as np
 from smo_can.can.config import default_can_config_path, load_can, load_default_can_config
 from smo_can.can.drive_log import frames_from_drive
 from smo_can.daemon.events import EventLog
-from smo_can.daemon.harness import run_virtual, virtual_channel
 from smo_can.daemon.loop import Daemon, DaemonSettings
 from smo_can.daemon.notify import SystemdNotifier
+from smo_can.io.vehicle_toml import vehicle_config_to_toml
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
-from smo_can.vehicle import vehicle_config_to_toml
+from smo_can.testing.harness import run_virtual, virtual_channel
 
 MANEUVER = "continuous_lane_changes_snow"
 

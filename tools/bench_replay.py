@@ -23,11 +23,11 @@ import numpy as np
 
 from smo_can.can.config import load_default_can_config
 from smo_can.can.drive_log import frames_from_drive
-from smo_can.can.logs import frame, open_log_writer, read_log
 from smo_can.can.replay import replay
 from smo_can.can.tick import TickProcessor
-from smo_can.drive import Drive
-from smo_can.estimators import make_estimator
+from smo_can.estimation.registry import make_estimator
+from smo_can.io.drive_csv import Drive
+from smo_can.io.logs import frame, open_log_writer, read_log
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
 
 GOAL_TICKS_PER_SECOND = 20_000.0

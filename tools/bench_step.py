@@ -15,9 +15,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from smo_can.bicycle import observer_state_step
-from smo_can.estimate import SensorSample
-from smo_can.estimators import ESTIMATORS, make_estimator
+from smo_can.estimation.bicycle import observer_state_step
+from smo_can.estimation.records import SensorSample
+from smo_can.estimation.registry import ESTIMATORS, make_estimator
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
 
 DRIVE = "continuous_lane_changes_snow"

@@ -20,14 +20,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from smo_can.drive import write_drive_csv
+from smo_can.estimation.vehicle import VehicleConfig
+from smo_can.io.drive_csv import write_drive_csv
 from smo_can.sim.maneuvers import make_drive
 from smo_can.tuning.engine import Call, DaskEngine, Engine, SerialEngine
 from smo_can.tuning.grid import parse_axis
 from smo_can.tuning.results import ResultRow
 from smo_can.tuning.sweep import Sweep, prepare_sweep, run_sweep
 from smo_can.tuning.tasks import Payload, run_task
-from smo_can.vehicle import VehicleConfig
 
 DRIVES = ("lti_step_steer", "lti_slalom_and_turn", "lane_change_ice", "step_steer")
 

@@ -16,10 +16,10 @@ import dataclasses
 
 import numpy as np
 
-from smo_can.evaluate import run_estimator, score_trace
-from smo_can.observer import SlidingModeObserver
+from smo_can.estimation.observer import SlidingModeObserver
+from smo_can.estimation.vehicle import ObserverTuning
+from smo_can.scoring.evaluate import run_estimator, score_trace
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
-from smo_can.vehicle import ObserverTuning
 
 DRIVES = (
     "lti_slalom_and_turn",

@@ -9,9 +9,9 @@ from pathlib import Path
 
 from smo_can.can.config import load_default_can_config
 from smo_can.can.drive_log import frames_from_drive
-from smo_can.can.logs import frame, open_log_writer
+from smo_can.io.logs import frame, open_log_writer
+from smo_can.io.vehicle_toml import vehicle_config_to_toml
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
-from smo_can.vehicle import vehicle_config_to_toml
 
 NAME = "slow_j_turn_snow"
 

@@ -23,13 +23,13 @@ import math
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 
-from smo_can.drive import Drive
-from smo_can.estimators import ESTIMATORS, make_estimator
-from smo_can.evaluate import run_estimator, score_trace
+from smo_can.estimation.registry import ESTIMATORS, make_estimator
+from smo_can.estimation.vehicle import GRAVITY
+from smo_can.io.drive_csv import Drive
+from smo_can.scoring.evaluate import run_estimator, score_trace
 from smo_can.sim import faults, maneuvers
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
 from smo_can.sim.simulate import simulate
-from smo_can.vehicle import GRAVITY
 
 DRIVES = ("slow_j_turn_snow", "wide_lane_change_low_mu", "continuous_lane_changes_snow",
           "slalom_bank_high_mu", "brake_in_turn", "circle_to_limit", "suv_slow_j_turn_snow",

@@ -16,10 +16,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from smo_can.cli.subparsers.section4 import LARGE_LAMBDA, SMALL_LAMBDA, section4_config
-from smo_can.evaluate import EstimateTrace, run_estimator
-from smo_can.observer import SlidingModeObserver
+from smo_can.estimation.observer import SlidingModeObserver
+from smo_can.estimation.vehicle import VehicleConfig
+from smo_can.io.estimate_csv import EstimateTrace
+from smo_can.io.vehicle_toml import load_default_vehicle_config
+from smo_can.scoring.evaluate import run_estimator
 from smo_can.sim.lti import section4_drive
-from smo_can.vehicle import VehicleConfig, load_default_vehicle_config
 
 
 def run(config: VehicleConfig, event: str, bandwidth: float) -> EstimateTrace:

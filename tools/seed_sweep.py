@@ -21,9 +21,9 @@ from typing import Any
 
 import numpy as np
 
-from smo_can.drive import Drive
-from smo_can.estimators import make_estimator
-from smo_can.evaluate import run_estimator, score_trace
+from smo_can.estimation.registry import make_estimator
+from smo_can.io.drive_csv import Drive
+from smo_can.scoring.evaluate import run_estimator, score_trace
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
 
 DRIVES = (

@@ -24,10 +24,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from smo_can.estimators import make_estimator
-from smo_can.evaluate import EstimateTrace, run_estimator
+from smo_can.estimation.registry import make_estimator
+from smo_can.estimation.vehicle import VehicleConfig
+from smo_can.io.estimate_csv import EstimateTrace
+from smo_can.scoring.evaluate import run_estimator
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
-from smo_can.vehicle import VehicleConfig
 
 DRIVES = ("track_laps_dry", "slow_j_turn_snow")
 

@@ -12,17 +12,11 @@ from dataclasses import dataclass, field
 from cantools.database.can import Message
 from cantools.database.errors import DecodeError
 
-from smo_can.can.config import (
-    REFERENCE_ROLES,
-    SENSOR_ROLES,
-    WHEEL_ROLES,
-    CanConfig,
-    MessageSettings,
-    SignalMapping,
-)
+from smo_can.can.config import CanConfig, MessageSettings, SignalMapping
 from smo_can.can.e2e import CounterCheck, checksum_seed, checksum_with_seed
 from smo_can.can.layout import BitField, LittleEndianLayout
-from smo_can.estimate import Estimate, SensorSample
+from smo_can.estimation.records import Estimate, SensorSample
+from smo_can.estimation.roles import REFERENCE_ROLES, SENSOR_ROLES, WHEEL_ROLES
 
 REJECT_CLASSES = ("dlc", "crc", "counter", "status", "range", "nan", "decode")
 """Why an input frame was rejected (each counted in :attr:`InputDecoder.rejects`)."""

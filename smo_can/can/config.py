@@ -39,32 +39,10 @@ import cantools
 from cantools.database.can import Database, Message
 from cantools.database.errors import Error as CantoolsError
 
-from smo_can.drive import COLUMN_UNITS, REFERENCE_COLUMNS
 from smo_can.errors import ConfigError
-from smo_can.toml_files import read_toml
+from smo_can.estimation.roles import REFERENCE_ROLES, ROLE_UNITS, SENSOR_ROLES, WHEEL_ROLES
+from smo_can.io.toml_files import read_toml
 
-SENSOR_ROLES = (
-    "steering_wheel_angle",
-    "yaw_rate",
-    "lateral_acceleration",
-    "longitudinal_acceleration",
-    "vehicle_speed",
-)
-"""Roles the estimator needs, in SensorSample order."""
-WHEEL_ROLES = (
-    "wheel_speed_front_left",
-    "wheel_speed_front_right",
-    "wheel_speed_rear_left",
-    "wheel_speed_rear_right",
-)
-"""Alternative to vehicle_speed: the rear two are required, the fronts are optional."""
-REFERENCE_ROLES = REFERENCE_COLUMNS
-"""The reference sensor's roles: the logged-drive CSV's reference columns."""
-ROLE_UNITS = {
-    **{name: unit for name, unit in COLUMN_UNITS.items() if name != "time"},
-    **{role: "m/s" for role in WHEEL_ROLES},
-}
-"""SI unit of each role (as in the logged-drive CSV)."""
 OUTPUT_MESSAGES = ("SMO_Estimate", "SMO_Parameters")
 
 _SIGNAL_KEYS = {

@@ -13,9 +13,9 @@ import numpy as np
 from smo_can.can.codec import InputEncoder, role_values
 from smo_can.can.config import CanConfig
 from smo_can.can.e2e import frame_checksum
-from smo_can.drive import Drive, FloatArray
-from smo_can.estimate import SensorSample
-from smo_can.evaluate import EstimateTrace
+from smo_can.estimation.records import SensorSample
+from smo_can.io.drive_csv import Drive, FloatArray
+from smo_can.io.estimate_csv import EstimateTrace
 
 _RADIANS = math.pi / 180.0
 MAX_GAP = 10.0
@@ -194,7 +194,7 @@ def score_capture(messages: Iterable[can.Message], config: CanConfig
     Every SMO_Estimate frame is one row; the sensor and reference columns hold
     the latest accepted input and reference frames before it (a reference older than
     ``stale_periods`` x its period is a gap, NaN), so the result scores like an offline
-    replay (:func:`smo_can.evaluate.score_trace`).
+    replay (:func:`smo_can.scoring.evaluate.score_trace`).
     """
     from smo_can.can.codec import InputDecoder
 

@@ -28,8 +28,8 @@ import can
 import numpy as np
 
 from smo_can.can.tick import TickProcessor
-from smo_can.drive import REFERENCE_COLUMNS, TIME_LIMIT, Drive
-from smo_can.evaluate import TRACE_COLUMNS, EstimateTrace
+from smo_can.io.drive_csv import REFERENCE_COLUMNS, TIME_LIMIT, Drive
+from smo_can.io.estimate_csv import TRACE_COLUMNS, EstimateTrace
 
 TICK_PHASE = 0.5
 """The first tick is this many periods after the first frame: the tick grid sits midway

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 from smo_can.can.codec import InputDecoder, OutputEncoder
 from smo_can.can.config import CanConfig
-from smo_can.estimate import Estimate, Estimator, SensorSample
+from smo_can.estimation.records import Estimate, Estimator, SensorSample
 
 _NAN_SAMPLE = SensorSample(math.nan, math.nan, math.nan, math.nan, math.nan)
 

@@ -16,11 +16,11 @@ from pathlib import Path
 from typing import Any
 
 from smo_can.can.config import CanConfig, load_can
-from smo_can.drive import TIME_LIMIT
 from smo_can.errors import ConfigError, OutputError
-from smo_can.evaluate import DriveScore
 from smo_can.exit_codes import EXIT_BUS, EXIT_CONFIG, EXIT_OK, EXIT_USAGE
-from smo_can.vehicle import load_vehicle
+from smo_can.io.drive_csv import TIME_LIMIT
+from smo_can.io.vehicle_toml import load_vehicle
+from smo_can.scoring.evaluate import DriveScore
 
 MAX_RATE = 1000.0
 """Highest loop / sampling rate [Hz] the CLI accepts (1 ms ticks)."""

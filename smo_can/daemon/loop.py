@@ -10,17 +10,17 @@
   loads and validates the files off the tick path; the result is swapped in here, between
   two ticks, or refused (logged, the old configuration kept); and the state file.
 
-Estimator state (:mod:`smo_can.estimator_state`): a reload with the same vehicle file keeps
+Estimator state (:mod:`smo_can.estimation.state`): a reload with the same vehicle file keeps
 the estimator itself; one that changes only the tuning (``[vehicle]`` parameters equal)
-restores the old estimator's whole :meth:`~smo_can.estimator_base.EstimatorBase.snapshot`
+restores the old estimator's whole :meth:`~smo_can.estimation.base.EstimatorBase.snapshot`
 into the newly tuned one, its learned parameters clamped into the new bounds; another
 vehicle starts fresh. With ``--state FILE`` the learned part is restored at start (after
-the checks of :func:`smo_can.estimator_state.load_state_file`; a state that fails one is
+the checks of :func:`smo_can.io.state_file.load_state_file`; a state that fails one is
 ignored with one ``event=state_ignored`` naming the reason) and written atomically from
 the housekeeping every ``state_interval`` seconds when it changed, and at stop.
 
 The clock and the sleep are injected (``time.monotonic`` / ``time.sleep`` by default): the
-tests run the loop on a fake clock (:func:`smo_can.daemon.harness.run_stepped`).
+tests run the loop on a fake clock (:func:`smo_can.testing.harness.run_stepped`).
 """
 
 from __future__ import annotations
@@ -48,20 +48,14 @@ from smo_can.daemon.events import EventLog
 from smo_can.daemon.health import CostWindow, Health
 from smo_can.daemon.notify import SystemdNotifier
 from smo_can.errors import ConfigError, SmoCanError
-from smo_can.estimate import Estimator
-from smo_can.estimator_base import EstimatorBase
-from smo_can.estimator_state import (
-    DEFAULT_MAX_AGE,
-    LearnedState,
-    StateFileMissing,
-    StateRejected,
-    load_state_file,
-    sync_state_file,
-    write_state_file,
-)
-from smo_can.estimators import make_estimator
+from smo_can.estimation.base import EstimatorBase
+from smo_can.estimation.records import Estimator
+from smo_can.estimation.registry import make_estimator
+from smo_can.estimation.state import LearnedState, StateFileMissing, StateRejected
+from smo_can.estimation.vehicle import VehicleConfig
 from smo_can.exit_codes import EXIT_BUS, EXIT_CONFIG, EXIT_OK
-from smo_can.vehicle import VehicleConfig, load_vehicle
+from smo_can.io.state_file import DEFAULT_MAX_AGE, load_state_file, sync_state_file, write_state_file
+from smo_can.io.vehicle_toml import load_vehicle
 
 __all__ = ["EXIT_BUS", "EXIT_CONFIG", "EXIT_OK", "Daemon", "DaemonSettings", "load_configuration"]
 

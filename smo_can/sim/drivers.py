@@ -6,9 +6,9 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from smo_can.estimation.vehicle import GRAVITY
 from smo_can.sim.track import Track
 from smo_can.sim.vehicle_model import SimVehicleParameters, VehicleState
-from smo_can.vehicle import GRAVITY
 
 Profile = Callable[[float], float]
 

@@ -1,8 +1,8 @@
 """Input faults injected into a drive: spikes, frozen sensors and dropped frames.
 
-Pure functions: each returns a new :class:`~smo_can.drive.Drive` (every column copied)
+Pure functions: each returns a new :class:`~smo_can.io.drive_csv.Drive` (every column copied)
 and never changes its input. Units are SI like the drive's: times and durations in s,
-values in the column's unit (rad, rad/s, m/s^2, m/s; see ``smo_can.drive.COLUMN_UNITS``).
+values in the column's unit (rad, rad/s, m/s^2, m/s; see ``smo_can.io.drive_csv.COLUMN_UNITS``).
 A fault covers the rows from the one nearest ``start`` on, as many as ``duration`` spans
 at the drive's row period (see :func:`fault_window`); a start outside the drive is an
 error (a fault that does nothing is a mistake in the test).
@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from smo_can.drive import SENSOR_COLUMNS, Drive
+from smo_can.io.drive_csv import SENSOR_COLUMNS, Drive
 
 SPIKE_COLUMNS = tuple(name for name in SENSOR_COLUMNS if name != "time")
 """Sensor columns a spike or a frozen value can hit."""

@@ -11,8 +11,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from smo_can.drive import Drive
-from smo_can.vehicle import VehicleParameters
+from smo_can.estimation.vehicle import VehicleParameters
+from smo_can.io.drive_csv import Drive
 
 TRUE_STIFFNESS_FACTORS = (0.7, 0.85)
 """True front and rear stiffness as fractions of the vehicle's nominal values."""

@@ -11,7 +11,8 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields, replace
 
-from smo_can.drive import Drive
+from smo_can.estimation.vehicle import VehicleConfig, VehicleParameters
+from smo_can.io.drive_csv import Drive
 from smo_can.sim import lti
 from smo_can.sim.drivers import DriftDriver, OpenLoopDriver, PathDriver, TrackDriver
 from smo_can.sim.sensors import VIBRATING, SensorParameters
@@ -19,7 +20,6 @@ from smo_can.sim.simulate import Scenario, simulate
 from smo_can.sim.tire import TireParameters
 from smo_can.sim.track import Corner, Straight, Track
 from smo_can.sim.vehicle_model import SimVehicleParameters
-from smo_can.vehicle import VehicleConfig, VehicleParameters
 
 DEG = math.pi / 180.0
 
@@ -100,7 +100,7 @@ class Maneuver:
     """The simulated car; its ``nominal_bicycle()`` is the drive's vehicle TOML."""
     toml_errors: Mapping[str, float] = field(default_factory=dict)
     """How the vehicle TOML an engineer wrote for this car is off: factors on fields of
-    :class:`~smo_can.vehicle.VehicleParameters` (e.g. ``{"yaw_inertia": 1.15}``: the TOML's
+    :class:`~smo_can.estimation.vehicle.VehicleParameters` (e.g. ``{"yaw_inertia": 1.15}``: the TOML's
     yaw inertia 15% above the simulated car's). Empty: the TOML is the car's nominal bicycle."""
 
     def __post_init__(self) -> None:

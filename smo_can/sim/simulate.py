@@ -8,11 +8,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from smo_can.drive import Drive
+from smo_can.estimation.vehicle import GRAVITY
+from smo_can.io.drive_csv import Drive
 from smo_can.sim.drivers import Driver
 from smo_can.sim.sensors import SensorParameters, vibration
 from smo_can.sim.vehicle_model import Outputs, SimVehicleParameters, VehicleModel, VehicleState
-from smo_can.vehicle import GRAVITY
 
 INTEGRATION_STEP = 0.001
 """RK4 step of the vehicle model [s]."""

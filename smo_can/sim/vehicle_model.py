@@ -11,8 +11,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from smo_can.estimation.vehicle import GRAVITY, VehicleParameters
 from smo_can.sim.tire import TireParameters
-from smo_can.vehicle import GRAVITY, VehicleParameters
 
 WHEELS = ("front_left", "front_right", "rear_left", "rear_right")
 

@@ -14,13 +14,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from smo_can.can.config import CanConfig
-from smo_can.can.logs import read_log
 from smo_can.can.replay import MAX_GAP, ReplayResult
 from smo_can.can.tick import TickProcessor
 from smo_can.errors import ConfigError, SmoCanError
+from smo_can.estimation.vehicle import VehicleConfig
+from smo_can.io.logs import read_log
 from smo_can.tuning.engine import Engine, Failure, Progress, describe, open_engine, terminal_progress
 from smo_can.tuning.tasks import LOG_RATE, LogDrive, replay_payload
-from smo_can.vehicle import VehicleConfig
 
 
 @dataclass(frozen=True)

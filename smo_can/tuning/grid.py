@@ -2,7 +2,7 @@
 
 Keys are those of the vehicle TOML's tuning tables (``[observer]``,
 ``[stiffness_bounds]``, ``[bank_estimator]``), validated against the tuning
-dataclasses of :mod:`smo_can.vehicle`. A combination is applied by writing its
+dataclasses of :mod:`smo_can.estimation.vehicle`. A combination is applied by writing its
 values into the vehicle's document and parsing it again, so a tuned vehicle is
 checked exactly like a vehicle TOML (positive gains, bounds in order, ...).
 """
@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from smo_can.errors import ConfigError
-from smo_can.vehicle import (
+from smo_can.estimation.vehicle import (
     BankEstimatorTuning,
     ObserverTuning,
     StiffnessBounds,

@@ -16,11 +16,12 @@ from pathlib import Path
 from smo_can.can.config import CanConfig, load_can
 from smo_can.can.replay import MAX_GAP
 from smo_can.errors import SmoCanError
+from smo_can.estimation.vehicle import VehicleConfig
+from smo_can.io.vehicle_toml import load_vehicle
 from smo_can.tuning.engine import Engine, Failure, Progress, describe
 from smo_can.tuning.grid import Combination, GridAxis, apply_combination, check_axes, combinations
 from smo_can.tuning.results import ResultRow
 from smo_can.tuning.tasks import LOG_RATE, Payload, expand_drives, is_log, read_payload, run_task
-from smo_can.vehicle import VehicleConfig, load_vehicle
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """Drives as shipped to a worker, and the task that scores one drive with one tuning.
 
-The client reads every drive (a logged-drive CSV into a :class:`~smo_can.drive.Drive`, a
+The client reads every drive (a logged-drive CSV into a :class:`~smo_can.io.drive_csv.Drive`, a
 CAN log into its frames with the CAN configuration that decodes them), so a worker
 needs the package and nothing else. The task is pure: the same drive and tuning give
 the same floats in any process, so a cluster's results equal a serial run's bit for bit.
@@ -17,14 +17,14 @@ from pathlib import Path
 import can
 
 from smo_can.can.config import CanConfig
-from smo_can.can.logs import READ_SUFFIXES, read_log
 from smo_can.can.replay import MAX_GAP, ReplayResult, replay
 from smo_can.can.tick import TickProcessor
-from smo_can.drive import SENSOR_COLUMNS, Drive, read_drive_csv
 from smo_can.errors import ConfigError
-from smo_can.estimators import make_estimator
-from smo_can.evaluate import DriveScore, run_estimator, score_trace
-from smo_can.vehicle import VehicleConfig
+from smo_can.estimation.registry import make_estimator
+from smo_can.estimation.vehicle import VehicleConfig
+from smo_can.io.drive_csv import SENSOR_COLUMNS, Drive, read_drive_csv
+from smo_can.io.logs import READ_SUFFIXES, read_log
+from smo_can.scoring.evaluate import DriveScore, run_estimator, score_trace
 
 SCORED_QUANTITIES = ("rear_slip_angle", "body_slip_angle")
 """The quantities a drive is scored on (RMS and peak error in degrees)."""

@@ -12,12 +12,12 @@ import numpy as np
 from smo_can.can.config import load_default_can_config
 from smo_can.can.drive_log import score_capture
 from smo_can.can.e2e import frame_checksum
-from smo_can.can.logs import read_log
 from smo_can.can.replay import replay
 from smo_can.can.tick import TickProcessor
-from smo_can.estimators import make_estimator
-from smo_can.evaluate import DriveScore, score_trace
-from smo_can.vehicle import load_vehicle_config
+from smo_can.estimation.registry import make_estimator
+from smo_can.io.logs import read_log
+from smo_can.io.vehicle_toml import load_vehicle_config
+from smo_can.scoring.evaluate import DriveScore, score_trace
 
 from .conftest import ROOT, WATCHDOG_USEC, Scenario
 

@@ -20,7 +20,6 @@ import sys
 from typing import Any
 
 from smo_can.can.drive_log import MAX_GAP, drive_gaps, extended_ids, frames_from_drive
-from smo_can.can.logs import frame, open_log_writer
 from smo_can.cli.common import (
     STDOUT,
     add_can_arguments,
@@ -33,8 +32,9 @@ from smo_can.cli.common import (
     start_type,
 )
 from smo_can.daemon.loop import DaemonSettings
-from smo_can.drive import TIME_LIMIT, read_drive_csv
 from smo_can.errors import ConfigError
+from smo_can.io.drive_csv import TIME_LIMIT, read_drive_csv
+from smo_can.io.logs import frame, open_log_writer
 
 
 def _run(args: argparse.Namespace) -> int:

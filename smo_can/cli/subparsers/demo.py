@@ -22,12 +22,12 @@ import numpy as np
 
 from smo_can.can.codec import InputDecoder
 from smo_can.can.config import CanConfig
-from smo_can.can.logs import read_log
 from smo_can.cli.common import add_can_arguments, add_verb, rate_type, score_table
 from smo_can.daemon.events import setup_logging
-from smo_can.daemon.harness import run_virtual, virtual_channel
 from smo_can.daemon.loop import DaemonSettings, load_configuration
 from smo_can.exit_codes import EXIT_CONFIG
+from smo_can.io.logs import read_log
+from smo_can.testing.harness import run_virtual, virtual_channel
 
 BUNDLED_DRIVE = "slow_j_turn_snow"
 

@@ -14,10 +14,10 @@ from pathlib import Path
 from typing import Any
 
 from smo_can.cli.common import STDOUT, add_verb, check_outputs, load_vehicle, output_file, score_table
-from smo_can.drive import read_drive_csv
-from smo_can.estimate_csv import write_estimate_csv
-from smo_can.estimators import ESTIMATORS, make_estimator
-from smo_can.evaluate import run_estimator, score_trace
+from smo_can.estimation.registry import ESTIMATORS, make_estimator
+from smo_can.io.drive_csv import read_drive_csv
+from smo_can.io.estimate_csv import write_estimate_csv
+from smo_can.scoring.evaluate import run_estimator, score_trace
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -28,7 +28,6 @@ from typing import Any
 import numpy as np
 
 from smo_can.can.drive_log import score_capture
-from smo_can.can.logs import read_log
 from smo_can.can.replay import MAX_GAP, describe_discontinuities, first_complete_row, replay
 from smo_can.can.tick import TickProcessor
 from smo_can.cli.common import (
@@ -44,12 +43,13 @@ from smo_can.cli.common import (
     score_table,
 )
 from smo_can.cli.subparsers.replay import no_usable_frame
-from smo_can.drive import write_drive_csv
 from smo_can.errors import ConfigError
-from smo_can.estimate_csv import write_estimate_csv
-from smo_can.estimators import make_estimator
-from smo_can.evaluate import score_trace
-from smo_can.vehicle import load_default_vehicle_config
+from smo_can.estimation.registry import make_estimator
+from smo_can.io.drive_csv import write_drive_csv
+from smo_can.io.estimate_csv import write_estimate_csv
+from smo_can.io.logs import read_log
+from smo_can.io.vehicle_toml import load_default_vehicle_config
+from smo_can.scoring.evaluate import score_trace
 
 TIME_DECIMALS = 6
 """log2csv's times are rounded to this many decimals [s] (a log's microseconds)."""

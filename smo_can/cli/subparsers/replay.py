@@ -34,7 +34,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from smo_can.can.drive_log import extended_ids
-from smo_can.can.logs import frame, open_log_writer, read_log
 from smo_can.can.replay import MAX_GAP, ReplayResult, describe_discontinuities, replay
 from smo_can.can.tick import TickProcessor
 from smo_can.cli.common import (
@@ -54,9 +53,10 @@ from smo_can.cli.common import (
 from smo_can.cli.progress import progress_bar
 from smo_can.daemon.loop import DaemonSettings
 from smo_can.errors import ConfigError
-from smo_can.estimate_csv import write_estimate_csv
-from smo_can.estimators import ESTIMATORS, make_estimator
-from smo_can.evaluate import DriveScore, score_trace
+from smo_can.estimation.registry import ESTIMATORS, make_estimator
+from smo_can.io.estimate_csv import write_estimate_csv
+from smo_can.io.logs import frame, open_log_writer, read_log
+from smo_can.scoring.evaluate import DriveScore, score_trace
 
 if TYPE_CHECKING:
     from smo_can.tuning.fleet import ReplayedLog

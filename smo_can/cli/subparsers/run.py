@@ -27,9 +27,9 @@ from smo_can.cli.common import add_can_arguments
 from smo_can.daemon.events import EventLog, setup_logging
 from smo_can.daemon.loop import Daemon, DaemonSettings
 from smo_can.errors import SmoCanError
-from smo_can.estimator_state import DEFAULT_MAX_AGE
-from smo_can.estimators import ESTIMATORS
+from smo_can.estimation.registry import ESTIMATORS
 from smo_can.exit_codes import EXIT_CONFIG
+from smo_can.io.state_file import DEFAULT_MAX_AGE
 
 
 def settings_from_args(args: argparse.Namespace) -> DaemonSettings:

@@ -19,16 +19,16 @@ from typing import Any
 
 import numpy as np
 
-from smo_can.can.logs import read_log
 from smo_can.can.replay import MAX_GAP, first_complete_row, replay
 from smo_can.can.tick import TickProcessor
 from smo_can.cli.common import add_can_arguments, add_verb, load_can, score_table
-from smo_can.drive import Drive, read_drive_csv
 from smo_can.errors import ConfigError
-from smo_can.estimate_csv import read_estimate_csv
-from smo_can.estimators import make_estimator
-from smo_can.evaluate import drive_at, score_trace
-from smo_can.vehicle import load_default_vehicle_config
+from smo_can.estimation.registry import make_estimator
+from smo_can.io.drive_csv import Drive, read_drive_csv
+from smo_can.io.estimate_csv import read_estimate_csv
+from smo_can.io.logs import read_log
+from smo_can.io.vehicle_toml import load_default_vehicle_config
+from smo_can.scoring.evaluate import drive_at, score_trace
 
 
 def _max_age(text: str) -> float:

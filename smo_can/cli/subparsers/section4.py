@@ -9,10 +9,10 @@ from typing import Any
 import numpy as np
 
 from smo_can.cli.common import add_verb, load_vehicle
-from smo_can.evaluate import error_stats, run_estimator
-from smo_can.observer import SlidingModeObserver
+from smo_can.estimation.observer import SlidingModeObserver
+from smo_can.estimation.vehicle import VehicleConfig
+from smo_can.scoring.evaluate import error_stats, run_estimator
 from smo_can.sim.lti import SECTION4_EVENTS, TRUE_STIFFNESS_FACTORS, section4_drive
-from smo_can.vehicle import VehicleConfig
 
 SMALL_LAMBDA = 0.5
 """A small virtual-measurement bandwidth [1/s], as the paper's Section 4 uses it.

@@ -7,10 +7,10 @@ from pathlib import Path
 from typing import Any
 
 from smo_can.cli.common import add_verb, atomic_output
-from smo_can.drive import write_drive_csv
 from smo_can.errors import ConfigError, OutputError
+from smo_can.io.drive_csv import write_drive_csv
+from smo_can.io.vehicle_toml import vehicle_config_to_toml
 from smo_can.sim.maneuvers import MANEUVERS, make_drive, vehicle_config_for
-from smo_can.vehicle import vehicle_config_to_toml
 
 
 def write_maneuver(name: str, directory: Path, seed: int) -> tuple[Path, Path]:

@@ -30,13 +30,13 @@ from smo_can.can.replay import MAX_GAP
 from smo_can.cli.common import add_verb, atomic_output, check_outputs, gap_type, rate_type
 from smo_can.daemon.loop import DaemonSettings
 from smo_can.errors import ConfigError
-from smo_can.estimators import ESTIMATORS
-from smo_can.toml_files import read_toml
+from smo_can.estimation.registry import ESTIMATORS
+from smo_can.io.toml_files import read_toml
+from smo_can.io.vehicle_toml import load_vehicle_config
 from smo_can.tuning.engine import MAX_WORKERS, open_engine, terminal_progress
 from smo_can.tuning.grid import GridAxis, parse_axis, tuned_vehicle_toml
 from smo_can.tuning.results import Metric, parse_metric, rank, ranking_table, write_results_csv
 from smo_can.tuning.sweep import prepare_sweep, run_sweep
-from smo_can.vehicle import load_vehicle_config
 
 
 def grid_type(text: str) -> GridAxis:

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import math
 
-from smo_can.estimate import Estimate
-from smo_can.vehicle import GRAVITY, VehicleParameters
+from smo_can.estimation.records import Estimate
+from smo_can.estimation.vehicle import GRAVITY, VehicleParameters
 
 
 def observer_state_step(

@@ -1,7 +1,7 @@
-"""Vehicle parameters and estimator tuning, loaded from a TOML file.
+"""Vehicle parameters and estimator tuning, validated from a parsed TOML document.
 
 A vehicle needs only its ``[vehicle]`` table; every tuning default is
-derived from it (see :mod:`smo_can.observer`). Optional tables:
+derived from it (see :mod:`smo_can.estimation.observer`). Optional tables:
 ``[stiffness_bounds]``, ``[observer]`` and ``[bank_estimator]``.
 All values are SI: kg, m, kg m^2, N/rad, s, rad.
 """
@@ -11,15 +11,11 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from importlib import resources
-from pathlib import Path
 from typing import Any, TypeVar
 
 from smo_can.errors import ConfigError
-from smo_can.toml_files import read_toml
 
 LOGGER = logging.getLogger(__name__)
 
@@ -433,30 +429,3 @@ def parse_vehicle_config(document: Mapping[str, Any], source: str = "<config>") 
         BankEstimatorTuning, document.get("bank_estimator", {}), "bank_estimator", source
     )
     return VehicleConfig(vehicle, name, bounds, observer, bank)
-
-
-def load_vehicle_config(path: str | Path) -> VehicleConfig:
-    """Read and validate a vehicle TOML file."""
-    return parse_vehicle_config(read_toml(path, "vehicle file"), str(path))
-
-
-DEFAULT_VEHICLE_RESOURCE = "sedan.toml"
-
-
-def load_default_vehicle_config() -> VehicleConfig:
-    """The embedded default vehicle (a mid-size sedan)."""
-    text = resources.files("smo_can.data").joinpath(DEFAULT_VEHICLE_RESOURCE).read_text("utf-8")
-    return parse_vehicle_config(tomllib.loads(text), f"<embedded {DEFAULT_VEHICLE_RESOURCE}>")
-
-
-def vehicle_config_to_toml(config: VehicleConfig) -> str:
-    """Serialize the ``[vehicle]`` table (and name) of a config as TOML text."""
-    lines = ["[vehicle]", f'name = "{config.name}"']
-    for f in dataclasses.fields(config.vehicle):
-        lines.append(f"{f.name} = {getattr(config.vehicle, f.name)!r}  # {f.metadata['unit']}")
-    return "\n".join(lines) + "\n"
-
-
-def load_vehicle(path: str | Path | None) -> VehicleConfig:
-    """The vehicle TOML at ``path``, or the embedded default vehicle when None."""
-    return load_default_vehicle_config() if path is None else load_vehicle_config(path)

@@ -14,10 +14,11 @@ import dataclasses
 import math
 from collections.abc import Mapping
 
-from smo_can.bank import BankBiasEstimator
-from smo_can.bicycle import build_estimate
-from smo_can.estimate import Estimate, SensorSample
-from smo_can.estimator_state import (
+from smo_can.estimation.bank import BankBiasEstimator
+from smo_can.estimation.bicycle import build_estimate
+from smo_can.estimation.plausibility import InputPlausibility
+from smo_can.estimation.records import Estimate, SensorSample
+from smo_can.estimation.state import (
     STATE_VERSION,
     EstimatorState,
     KinematicState,
@@ -29,8 +30,7 @@ from smo_can.estimator_state import (
     tuning_fingerprint,
     vehicle_fingerprint,
 )
-from smo_can.plausibility import InputPlausibility
-from smo_can.vehicle import VehicleConfig
+from smo_can.estimation.vehicle import VehicleConfig
 
 MAXIMUM_STEP = 0.25
 """Longest dt [s] integrated, in substeps (a 10 Hz drive with its timestamp jitter, down to

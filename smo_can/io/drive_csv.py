@@ -28,31 +28,14 @@ import numpy as np
 import numpy.typing as npt
 
 from smo_can.errors import DriveFormatError, OutputError
-from smo_can.estimate import SensorSample
+from smo_can.estimation.records import SensorSample
+from smo_can.estimation.roles import REFERENCE_ROLES, ROLE_UNITS, SENSOR_ROLES
 
 FloatArray = npt.NDArray[np.float64]
 
-SENSOR_COLUMNS = (
-    "time",
-    "steering_wheel_angle",
-    "yaw_rate",
-    "lateral_acceleration",
-    "longitudinal_acceleration",
-    "vehicle_speed",
-)
-REFERENCE_COLUMNS = ("lateral_velocity", "body_slip_angle", "rear_slip_angle", "bank_angle")
-COLUMN_UNITS = {
-    "time": "s",
-    "steering_wheel_angle": "rad",
-    "yaw_rate": "rad/s",
-    "lateral_acceleration": "m/s^2",
-    "longitudinal_acceleration": "m/s^2",
-    "vehicle_speed": "m/s",
-    "lateral_velocity": "m/s",
-    "body_slip_angle": "rad",
-    "rear_slip_angle": "rad",
-    "bank_angle": "rad",
-}
+SENSOR_COLUMNS = ("time", *SENSOR_ROLES)
+REFERENCE_COLUMNS = REFERENCE_ROLES
+COLUMN_UNITS = {"time": "s", **{name: ROLE_UNITS[name] for name in SENSOR_ROLES + REFERENCE_ROLES}}
 TIME_LIMIT = 1e10
 """Largest |time| [s] of a drive row or a log frame (Unix time is about 1.7e9 s)."""
 COLUMN_RANGES = {

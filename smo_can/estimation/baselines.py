@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import math
 
-from smo_can.bicycle import observer_state_step
-from smo_can.estimate import SensorSample
-from smo_can.estimator_base import EstimatorBase
-from smo_can.estimator_state import KinematicState, SlidingModeState, StateRejected
-from smo_can.vehicle import VehicleConfig
+from smo_can.estimation.base import EstimatorBase
+from smo_can.estimation.bicycle import observer_state_step
+from smo_can.estimation.records import SensorSample
+from smo_can.estimation.state import KinematicState, SlidingModeState, StateRejected
+from smo_can.estimation.vehicle import VehicleConfig
 
 
 class LinearObserver(EstimatorBase):

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from smo_can.baselines import IntegrationEstimator, KinematicObserver, LinearObserver
 from smo_can.errors import ConfigError
-from smo_can.estimate import Estimator
-from smo_can.observer import SlidingModeObserver
-from smo_can.vehicle import VehicleConfig
+from smo_can.estimation.baselines import IntegrationEstimator, KinematicObserver, LinearObserver
+from smo_can.estimation.observer import SlidingModeObserver
+from smo_can.estimation.records import Estimator
+from smo_can.estimation.vehicle import VehicleConfig
 
 ESTIMATORS: dict[str, Callable[[VehicleConfig], Estimator]] = {
     "smo": SlidingModeObserver,

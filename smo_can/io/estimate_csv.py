@@ -6,13 +6,27 @@ from __future__ import annotations
 import csv
 import io
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from smo_can.drive import REFERENCE_COLUMNS, FloatArray
 from smo_can.errors import DriveFormatError
-from smo_can.evaluate import TRACE_COLUMNS, EstimateTrace
+from smo_can.estimation.roles import ESTIMATE_ROLES
+from smo_can.io.drive_csv import REFERENCE_COLUMNS, FloatArray
+
+TRACE_COLUMNS = ESTIMATE_ROLES
+"""The trace's columns: every estimated quantity (:data:`~smo_can.estimation.roles.ESTIMATE_ROLES`)."""
+
+
+@dataclass
+class EstimateTrace:
+    """Estimator outputs per drive row: columns as in :data:`TRACE_COLUMNS`, plus validity."""
+
+    time: FloatArray
+    columns: dict[str, FloatArray]
+    valid: FloatArray
+
 
 ESTIMATE_COLUMNS = (
     "time",

@@ -13,9 +13,9 @@ from __future__ import annotations
 import math
 from collections import deque
 
-from smo_can.bicycle import bank_angle_from_bias
-from smo_can.estimator_state import BankState
-from smo_can.vehicle import BankEstimatorTuning, VehicleParameters
+from smo_can.estimation.bicycle import bank_angle_from_bias
+from smo_can.estimation.state import BankState
+from smo_can.estimation.vehicle import BankEstimatorTuning, VehicleParameters
 
 _SIGNAL_FILTER_TIME = 0.1
 """Time constant of the low-pass on yaw rate and steering before differentiating [s]."""

@@ -8,29 +8,9 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from smo_can.drive import Drive, FloatArray
-from smo_can.estimate import Estimator
-
-TRACE_COLUMNS = (
-    "lateral_velocity",
-    "body_slip_angle",
-    "rear_slip_angle",
-    "front_slip_angle",
-    "front_cornering_stiffness",
-    "rear_cornering_stiffness",
-    "virtual_lateral_velocity",
-    "lateral_acceleration_bias",
-    "bank_angle",
-)
-
-
-@dataclass
-class EstimateTrace:
-    """Estimator outputs per drive row: columns as in :data:`TRACE_COLUMNS`, plus validity."""
-
-    time: FloatArray
-    columns: dict[str, FloatArray]
-    valid: FloatArray
+from smo_can.estimation.records import Estimator
+from smo_can.io.drive_csv import Drive, FloatArray
+from smo_can.io.estimate_csv import TRACE_COLUMNS, EstimateTrace
 
 
 def run_estimator(estimator: Estimator, drive: Drive) -> EstimateTrace:

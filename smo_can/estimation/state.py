@@ -8,45 +8,28 @@
 - :class:`LearnedState` is the part that outlives a restart: what the estimator has learned
   about the car and the road, not where the car is now (for the SMO: friction per axle,
   linear-range stiffness factors, residual bias, accelerometer gain error, and the bank
-  estimator's bias). ``smo-can run --state FILE`` keeps it in a small JSON file (see
-  :func:`write_state_file`, :func:`load_state_file`).
+  estimator's bias). ``smo-can run --state FILE`` keeps it in a small JSON file
+  (:mod:`smo_can.io.state_file`).
 
 Both name the estimator and carry a fingerprint of the vehicle they belong to (the
 ``[vehicle]`` parameters, not its name or tuning), so a state is never restored into
-another car. Pure data and file I/O: no CAN, no loop.
+another car. Pure data: no file, no CAN, no loop.
 """
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import hashlib
 import json
 import math
-import os
-import time
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
 
-from smo_can.estimate import Estimate
-from smo_can.vehicle import VehicleConfig, VehicleParameters
+from smo_can.estimation.records import Estimate
+from smo_can.estimation.vehicle import VehicleConfig, VehicleParameters
 
 STATE_VERSION = 1
 """Version of :class:`EstimatorState`, :class:`LearnedState` and the state file's layout."""
-
-STATE_FORMAT = "smo-can estimator state"
-"""The state file's ``format`` value."""
-
-DEFAULT_MAX_AGE = 7 * 86400.0
-"""A state file saved longer ago than this [s] is stale (tires, load, season change)."""
-
-CLOCK_TOLERANCE = 3600.0
-"""A state file saved up to this long [s] in the future (a clock set back) is still taken."""
-
-MAXIMUM_FILE_SIZE = 65536
-"""A state file is a few hundred bytes; anything above this [bytes] is not one."""
 
 
 def _fingerprint(data: object) -> str:
@@ -81,7 +64,7 @@ class StateFileMissing(StateRejected):
 
 @dataclass(frozen=True, slots=True)
 class BankState:
-    """:class:`smo_can.bank.BankBiasEstimator` between two updates."""
+    """:class:`smo_can.estimation.bank.BankBiasEstimator` between two updates."""
 
     bias: float
     """Output bias [m/s^2] (learned)."""
@@ -101,7 +84,7 @@ class BankState:
 
 @dataclass(frozen=True, slots=True)
 class PlausibilityState:
-    """:class:`smo_can.plausibility.InputPlausibility` between two checks."""
+    """:class:`smo_can.estimation.plausibility.InputPlausibility` between two checks."""
 
     held: tuple[float, ...] | None
     """The last accepted value of each input (``INPUTS`` order), None before the first."""
@@ -114,7 +97,7 @@ class PlausibilityState:
 
 @dataclass(frozen=True, slots=True)
 class SlidingModeState:
-    """What :class:`smo_can.observer.SlidingModeObserver` keeps beside the common state."""
+    """What :class:`smo_can.estimation.observer.SlidingModeObserver` keeps beside the common state."""
 
     virtual_error: float
     """z [m/s]."""
@@ -140,7 +123,7 @@ class SlidingModeState:
 
 @dataclass(frozen=True, slots=True)
 class KinematicState:
-    """What :class:`smo_can.baselines.KinematicObserver` keeps beside the common state."""
+    """What :class:`smo_can.estimation.baselines.KinematicObserver` keeps beside the common state."""
 
     longitudinal_velocity: float
     filtered_speed: float
@@ -151,7 +134,7 @@ class KinematicState:
 
 @dataclass(frozen=True, slots=True)
 class EstimatorState:
-    """Everything an :class:`smo_can.estimator_base.EstimatorBase` keeps between two steps."""
+    """Everything an :class:`smo_can.estimation.base.EstimatorBase` keeps between two steps."""
 
     version: int
     """:data:`STATE_VERSION` of the code that took it."""
@@ -233,129 +216,3 @@ def check_values(values: Mapping[str, object], bounds: Mapping[str, tuple[float,
             raise StateRejected(f"{name} = {value!r} is not finite")
         if not low <= value <= high:
             raise StateRejected(f"{name} = {value!r} outside its tuning bounds [{low!r}, {high!r}]")
-
-
-# the state file ------------------------------------------------------------------------------
-def state_file_text(state: LearnedState, saved_at: float) -> str:
-    """The state file's JSON text: ``saved_at`` is the Unix time [s] of writing."""
-    stamp = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(saved_at))
-    document = {
-        "format": STATE_FORMAT,
-        "version": state.version,
-        "estimator": state.estimator,
-        "vehicle": state.vehicle_name,
-        "vehicle_fingerprint": state.vehicle,
-        "tuning_fingerprint": state.tuning,
-        "saved_at": saved_at,
-        "saved_at_utc": stamp,
-        "learned": state.as_dict(),
-    }
-    return json.dumps(document, indent=2, allow_nan=False) + "\n"
-
-
-def write_state_file(path: str | Path, state: LearnedState, saved_at: float, *,
-                     durable: bool = False) -> None:
-    """Write the state atomically: a temporary file beside ``path``, then ``os.replace``.
-
-    A reader sees the old file or the new one, never a part. ``durable`` also fsyncs the
-    file and its directory (at stop); without it a power cut may lose the last write or
-    two, which the next start takes as an older or unreadable state, never as a wrong one.
-    Raises OSError (or ValueError on a non-finite value) and leaves the old file in place.
-    """
-    text = state_file_text(state, saved_at).encode("utf-8")
-    target = os.fspath(path)
-    temporary = f"{target}.tmp"
-    descriptor = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, 0o600)
-    try:
-        try:
-            view = memoryview(text)
-            while view:
-                view = view[os.write(descriptor, view):]
-            if durable:
-                os.fsync(descriptor)
-        finally:
-            os.close(descriptor)
-        os.replace(temporary, target)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(temporary)
-        raise
-    if durable:
-        directory = os.open(os.path.dirname(os.path.abspath(target)), os.O_RDONLY)
-        try:
-            os.fsync(directory)
-        except OSError:  # some filesystems do not sync directories
-            pass
-        finally:
-            os.close(directory)
-
-
-def sync_state_file(path: str | Path) -> None:
-    """fsync a state file written without ``durable`` (at stop, when nothing changed since)."""
-    descriptor = os.open(os.fspath(path), os.O_RDONLY | os.O_CLOEXEC)
-    try:
-        os.fsync(descriptor)
-    finally:
-        os.close(descriptor)
-
-
-def _document(path: str | Path) -> dict[str, Any]:
-    try:
-        with open(path, "rb") as file:
-            raw = file.read(MAXIMUM_FILE_SIZE + 1)
-    except FileNotFoundError:
-        raise StateFileMissing("no state file yet") from None
-    except OSError as exc:
-        raise StateRejected(f"unreadable ({exc.strerror or exc})") from None
-    if len(raw) > MAXIMUM_FILE_SIZE:
-        raise StateRejected(f"larger than {MAXIMUM_FILE_SIZE} bytes")
-    try:
-        document = json.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise StateRejected("not UTF-8 text") from None
-    except ValueError as exc:
-        raise StateRejected(f"not JSON ({exc})") from None
-    except RecursionError:
-        raise StateRejected("not JSON (nested too deeply)") from None
-    if not isinstance(document, dict) or document.get("format") != STATE_FORMAT:
-        raise StateRejected(f"not a {STATE_FORMAT} file")
-    return document
-
-
-def load_state_file(
-    path: str | Path, expected: LearnedState, bounds: Mapping[str, tuple[float, float]], *,
-    now: float, max_age: float = DEFAULT_MAX_AGE,
-) -> tuple[LearnedState, float]:
-    """The learned state in ``path`` and its age [s], checked against the running estimator.
-
-    ``expected`` is the running estimator's own :class:`LearnedState` (its name, vehicle
-    and the names of its values), ``bounds`` its tuning's bounds of each value, ``now``
-    the Unix time [s]. The checks, in order: readable JSON of the state format, the same
-    version, estimator and vehicle fingerprint, saved at most ``max_age`` seconds ago (and
-    at most :data:`CLOCK_TOLERANCE` in the future), exactly the expected values, each a
-    finite number within its bounds. Any failure raises :class:`StateRejected` naming the
-    reason (:class:`StateFileMissing` when there is no file).
-    """
-    document = _document(path)
-    check_identity(document.get("version"), document.get("estimator"),
-                   document.get("vehicle_fingerprint"), expected)
-    saved_at = document.get("saved_at")
-    if isinstance(saved_at, bool) or not isinstance(saved_at, int | float) or not math.isfinite(
-            saved_at):
-        raise StateRejected(f"saved_at = {saved_at!r} is not a time")
-    age = now - float(saved_at)
-    if age > max_age:
-        raise StateRejected(f"stale: saved {age / 86400.0:.1f} days ago "
-                            f"(limit {max_age / 86400.0:g} days)")
-    if age < -CLOCK_TOLERANCE:
-        raise StateRejected(f"saved {-age / 3600.0:.1f} h in the future (the clock went back?)")
-    learned = document.get("learned")
-    if not isinstance(learned, dict):
-        raise StateRejected("no learned values")
-    check_values(learned, bounds)
-    values = tuple((name, float(learned[name])) for name in bounds)
-    vehicle_name = document.get("vehicle")
-    tuning = document.get("tuning_fingerprint")
-    return LearnedState(STATE_VERSION, expected.estimator, expected.vehicle,
-                        vehicle_name if isinstance(vehicle_name, str) else expected.vehicle_name,
-                        tuning if isinstance(tuning, str) else "", values), age

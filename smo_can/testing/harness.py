@@ -30,8 +30,9 @@ from smo_can.daemon.bus import BusFactory
 from smo_can.daemon.events import EventLog
 from smo_can.daemon.loop import Daemon, DaemonSettings
 from smo_can.daemon.notify import SystemdNotifier
-from smo_can.drive import Drive
-from smo_can.evaluate import DriveScore, EstimateTrace, score_trace
+from smo_can.io.drive_csv import Drive
+from smo_can.io.estimate_csv import EstimateTrace
+from smo_can.scoring.evaluate import DriveScore, score_trace
 
 _CHANNELS = itertools.count()
 _SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)

@@ -15,8 +15,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from smo_can.estimate import SensorSample
-from smo_can.estimator_state import PlausibilityState
+from smo_can.estimation.records import SensorSample
+from smo_can.estimation.state import PlausibilityState
 
 INPUTS = ("steering_wheel_angle", "yaw_rate", "lateral_acceleration",
           "longitudinal_acceleration", "vehicle_speed")

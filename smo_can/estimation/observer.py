@@ -5,7 +5,7 @@ bicycle model x_dot = W(x, delta, u) theta + [-u r, 0]:
 
 - observer (eq. 1): x_hat_dot = W(x_hat) theta_hat + [-u r_hat, 0] + L (r_m - r_hat),
   L = [-u, l2] (stable for every positive stiffness and speed, see
-  :func:`smo_can.bicycle.observer_state_step`);
+  :func:`smo_can.estimation.bicycle.observer_state_step`);
 - virtual measurement (eqs. 3-4): z_dot = -lambda z + (v_dot_m - v_hat_dot),
   v_dot_m = a_y - u r_m - bias_hat, z(0) = 0; x_tilde' = [z, r_m - r_hat];
 - adaptation (Sec. 3.3): theta_hat_dot = Gamma^-1 (dF/dtheta)^T P sat(x_tilde'),
@@ -42,11 +42,11 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from smo_can.bicycle import observer_state_step
-from smo_can.estimate import SensorSample
-from smo_can.estimator_base import EstimatorBase
-from smo_can.estimator_state import KinematicState, LearnedState, SlidingModeState, StateRejected
-from smo_can.vehicle import GRAVITY, VehicleConfig
+from smo_can.estimation.base import EstimatorBase
+from smo_can.estimation.bicycle import observer_state_step
+from smo_can.estimation.records import SensorSample
+from smo_can.estimation.state import KinematicState, LearnedState, SlidingModeState, StateRejected
+from smo_can.estimation.vehicle import GRAVITY, VehicleConfig
 
 SLIP_DEAD_ZONE_SATURATING = 0.01
 """Slip angle [rad] below which the linear-range stiffness learning fades out."""

@@ -1,0 +1,1 @@
+"""Scoring: run an estimator over a drive and score its trace against the reference."""
