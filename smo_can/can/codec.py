@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from cantools.database.can import Message
 from cantools.database.errors import DecodeError
@@ -15,6 +16,19 @@ from cantools.database.errors import DecodeError
 from smo_can.can.config import CanConfig, MessageSettings, SignalMapping
 from smo_can.can.e2e import CounterCheck, checksum_seed, checksum_with_seed
 from smo_can.can.layout import BitField, LittleEndianLayout
+from smo_can.can.schema import (
+    BELOW_MINIMUM_SPEED,
+    DEGREES,
+    ESTIMATE_MESSAGE,
+    ESTIMATE_SIGNALS,
+    ESTIMATE_VALID,
+    INPUT_FAULT,
+    OUTPUT_CLAMPED,
+    PARAMETER_SIGNALS,
+    PARAMETERS_MESSAGE,
+    PARAMETERS_VALID,
+    OutputSignal,
+)
 from smo_can.estimation.records import Estimate, SensorSample
 from smo_can.estimation.roles import REFERENCE_ROLES, SENSOR_ROLES, WHEEL_ROLES
 
@@ -53,9 +67,45 @@ def invalid_raw(message: Message, name: str) -> int | None:
     return None
 
 
-_Role = tuple[int, str, float, float, float, float, "str | None", "float | None", "float | None"]
-"""(cache index, signal, scale, offset, low, high, reverse signal, reverse value,
-physical value that means absent)."""
+class _Role(NamedTuple):
+    """One role of an input message on the general (cantools) path."""
+
+    slot: int
+    """Index in the decoder's value cache."""
+    signal: str
+    scale: float
+    offset: float
+    low: float
+    high: float
+    """DBC range (physical, with tolerance)."""
+    reverse_signal: str | None
+    reverse_value: float | None
+    absent: float | None
+    """Physical value that means absent (None if the DBC names none)."""
+
+
+class _FastRole(NamedTuple):
+    """One role of a plain little-endian input message: the bit field inlined (the hot loop
+    unpacks it like a plain tuple)."""
+
+    slot: int
+    """Index in the decoder's value cache."""
+    start: int
+    mask: int
+    sign: int
+    """Sign bit (0 for an unsigned signal)."""
+    dbc_scale: float
+    dbc_offset: float
+    low: float
+    high: float
+    """DBC range (physical, with tolerance)."""
+    scale: float
+    offset: float
+    """SI = physical x scale + offset (the CAN config's mapping)."""
+    reverse: BitField | None
+    reverse_value: float | None
+    absent: int
+    """Raw value that means absent, or _NO_RAW."""
 
 
 @dataclass
@@ -72,10 +122,7 @@ class _Handler:
     roles: list[_Role] = field(default_factory=list)
     layout: LittleEndianLayout | None = None
     """The fast path, for plain little-endian messages."""
-    fast_roles: list[tuple[int, int, int, int, float, float, float, float, float, float,
-                           BitField | None, float | None, int]] = field(default_factory=list)
-    """Per role: (index, start, mask, sign bit, DBC scale, DBC offset, low, high, scale, offset,
-    reverse field, reverse value, raw value that means absent or _NO_RAW)."""
+    fast_roles: list[_FastRole] = field(default_factory=list)
     counter_field: BitField | None = None
     status_field: BitField | None = None
     """The sender's status signal on the fast path (``settings.status`` on the slow one)."""
@@ -159,14 +206,14 @@ class InputDecoder:
             low, high = _signal_range(message, mapping.signal)
             absent = invalid_raw(message, mapping.signal)
             signal = message.get_signal_by_name(mapping.signal)
-            handler.roles.append((index, mapping.signal, mapping.scale, mapping.offset, low, high,
-                                  mapping.reverse_signal, mapping.reverse_value,
-                                  None if absent is None
-                                  else absent * float(signal.scale) + float(signal.offset)))
+            handler.roles.append(_Role(index, mapping.signal, mapping.scale, mapping.offset, low, high,
+                                       mapping.reverse_signal, mapping.reverse_value,
+                                       None if absent is None
+                                       else absent * float(signal.scale) + float(signal.offset)))
             if handler.layout is not None:
                 fields = handler.layout.fields
                 bits = fields[mapping.signal]
-                handler.fast_roles.append((
+                handler.fast_roles.append(_FastRole(
                     index, bits.start, bits.mask, bits.sign_bit, bits.scale, bits.offset, low, high,
                     mapping.scale, mapping.offset,
                     None if mapping.reverse_signal is None else fields[mapping.reverse_signal],
@@ -261,13 +308,13 @@ class InputDecoder:
         present = []
         absent = []
         for role in handler.roles:
-            raw = decoded.get(role[1])
+            raw = decoded.get(role.signal)
             if raw is None:  # another page of a multiplexed message
                 continue
-            if role[8] is not None and abs(raw - role[8]) < 1e-9:  # type: ignore[operator]
-                absent.append(role[0])  # the sender says: not available in this frame
+            if role.absent is not None and abs(raw - role.absent) < 1e-9:  # type: ignore[operator]
+                absent.append(role.slot)  # the sender says: not available in this frame
                 continue
-            if not role[4] <= raw <= role[5]:  # type: ignore[operator]
+            if not role.low <= raw <= role.high:  # type: ignore[operator]
                 value = float(raw)  # type: ignore[arg-type]
                 reason = "nan" if value != value or value in (math.inf, -math.inf) else "range"
                 self.counters.rejects[reason] += 1
@@ -322,8 +369,9 @@ class InputDecoder:
             present.append(physical)
         values = self.values
         updated = self.updated
-        for role, found in zip(handler.fast_roles, present, strict=True):
-            index, scale, offset, reverse, reverse_value = role[0], role[8], role[9], role[10], role[11]
+        for (index, _, _, _, _, _, _, _, scale, offset, reverse, reverse_value, _), found in zip(
+            handler.fast_roles, present, strict=True
+        ):
             if found is None:
                 values[index] = math.nan
                 updated[index] = -math.inf
@@ -423,6 +471,11 @@ class _FrameEncoder:
         clamped = self.clamp(values)
         if absent:
             values.update(absent)
+        return self.pack(values), clamped
+
+    def pack(self, values: dict[str, float]) -> bytes:
+        """Frame data of ``values`` as they are (in range: see :meth:`clamp`), with the
+        alive counter and the checksum set."""
         settings = self.settings
         if settings.counter is not None:
             values[settings.counter] = self.counter_value
@@ -435,10 +488,12 @@ class _FrameEncoder:
             data = bytearray(self.message.encode(values, scaling=True, padding=False, strict=False))
         if self.checksum_byte >= 0:
             data[self.checksum_byte] = checksum_with_seed(self._seed, data, self.checksum_byte)
-        return bytes(data), clamped
+        return bytes(data)
 
 
-_DEGREES = 180.0 / math.pi
+_LATERAL_VELOCITY, _BODY_SLIP_ANGLE, _REAR_SLIP_ANGLE = (s.name for s in ESTIMATE_SIGNALS)
+(_FRONT_CORNERING_STIFFNESS, _REAR_CORNERING_STIFFNESS, _LATERAL_ACCELERATION_BIAS,
+ _BANK_ANGLE) = (s.name for s in PARAMETER_SIGNALS)
 
 
 class OutputEncoder:
@@ -453,8 +508,8 @@ class OutputEncoder:
 
     def __init__(self, config: CanConfig) -> None:
         database = config.output_database
-        estimate = config.output_messages["SMO_Estimate"]
-        parameters = config.output_messages["SMO_Parameters"]
+        estimate = config.output_messages[ESTIMATE_MESSAGE]
+        parameters = config.output_messages[PARAMETERS_MESSAGE]
         self.estimate_id = estimate.frame_id
         self.parameters_id = parameters.frame_id
         self.estimate_extended = estimate.extended
@@ -463,20 +518,17 @@ class OutputEncoder:
         self.parameters_period = parameters.period
         self._estimate = _FrameEncoder(database.get_message_by_name(estimate.name), estimate)
         self._parameters = _FrameEncoder(database.get_message_by_name(parameters.name), parameters)
-        ranges, degrees = self._estimate.ranges, 1.0 / _DEGREES
+        def si_range(ranges: dict[str, tuple[float, float]], signal: OutputSignal
+                     ) -> tuple[float, float]:
+            low, high = ranges[signal.name]
+            to_si = 1.0 / signal.factor
+            return low * to_si, high * to_si
+
         # the DBC ranges in SI, as (low, high) of lateral velocity, body and rear slip
-        self._estimate_limits = (
-            ranges["LateralVelocity"],
-            tuple(x * degrees for x in ranges["BodySlipAngle"]),
-            tuple(x * degrees for x in ranges["RearSlipAngle"]),
-        )
-        ranges = self._parameters.ranges
-        self._parameter_limits = (
-            (max(0.0, ranges["FrontCorneringStiffness"][0]), ranges["FrontCorneringStiffness"][1]),
-            (max(0.0, ranges["RearCorneringStiffness"][0]), ranges["RearCorneringStiffness"][1]),
-            ranges["LateralAccelerationBias"],
-            tuple(x * degrees for x in ranges["BankAngle"]),
-        )
+        self._estimate_limits = tuple(si_range(self._estimate.ranges, s) for s in ESTIMATE_SIGNALS)
+        front, rear, bias, bank = (si_range(self._parameters.ranges, s) for s in PARAMETER_SIGNALS)
+        self._parameter_limits = ((max(0.0, front[0]), front[1]), (max(0.0, rear[0]), rear[1]),
+                                  bias, bank)
 
     def estimate_ok(self, estimate: Estimate) -> bool:
         """True when the estimate's values fit their DBC ranges and the parameters are finite."""
@@ -510,32 +562,30 @@ class OutputEncoder:
         if valid is None:
             valid = estimate.valid and not input_fault and self.estimate_ok(estimate)
         values = {
-            "LateralVelocity": estimate.lateral_velocity,
-            "BodySlipAngle": estimate.body_slip_angle * _DEGREES,
-            "RearSlipAngle": estimate.rear_slip_angle * _DEGREES,
+            _LATERAL_VELOCITY: estimate.lateral_velocity,
+            _BODY_SLIP_ANGLE: estimate.body_slip_angle * DEGREES,
+            _REAR_SLIP_ANGLE: estimate.rear_slip_angle * DEGREES,
         }
-        clamped = self._estimate.clamp(values)
-        values["InputFault"] = 1.0 if input_fault else 0.0
-        values["BelowMinimumSpeed"] = 1.0 if below_minimum_speed else 0.0
-        values["OutputClamped"] = 1.0 if clamped else 0.0
-        values["EstimateValid"] = 1.0 if valid and not clamped else 0.0
-        data, _ = self._estimate.encode(values)
-        return self.estimate_id, data
+        clamped = self._estimate.clamp(values)  # the values only, once; the flags are 0/1
+        values[INPUT_FAULT] = 1.0 if input_fault else 0.0
+        values[BELOW_MINIMUM_SPEED] = 1.0 if below_minimum_speed else 0.0
+        values[OUTPUT_CLAMPED] = 1.0 if clamped else 0.0
+        values[ESTIMATE_VALID] = 1.0 if valid and not clamped else 0.0
+        return self.estimate_id, self._estimate.pack(values)
 
     def parameters_frame(self, estimate: Estimate, valid: bool) -> tuple[int, bytes]:
         """The SMO_Parameters frame (stiffnesses, bias, bank angle); ParametersValid when
         ``valid`` (the EstimateValid verdict) and :meth:`parameters_ok`."""
         values = {
-            "FrontCorneringStiffness": estimate.front_cornering_stiffness,
-            "RearCorneringStiffness": estimate.rear_cornering_stiffness,
-            "LateralAccelerationBias": estimate.lateral_acceleration_bias,
-            "BankAngle": estimate.bank_angle * _DEGREES,
+            _FRONT_CORNERING_STIFFNESS: estimate.front_cornering_stiffness,
+            _REAR_CORNERING_STIFFNESS: estimate.rear_cornering_stiffness,
+            _LATERAL_ACCELERATION_BIAS: estimate.lateral_acceleration_bias,
+            _BANK_ANGLE: estimate.bank_angle * DEGREES,
         }
         ok = valid and self.parameters_ok(estimate)
-        clamped = self._parameters.clamp(values)
-        values["ParametersValid"] = 1.0 if ok and not clamped else 0.0
-        data, _ = self._parameters.encode(values)
-        return self.parameters_id, data
+        clamped = self._parameters.clamp(values)  # the values only, once
+        values[PARAMETERS_VALID] = 1.0 if ok and not clamped else 0.0
+        return self.parameters_id, self._parameters.pack(values)
 
 
 def _mux_pages(message: Message) -> tuple[str | None, dict[float, set[str]]]:

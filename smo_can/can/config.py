@@ -39,11 +39,10 @@ import cantools
 from cantools.database.can import Database, Message
 from cantools.database.errors import Error as CantoolsError
 
+from smo_can.can.schema import COUNTER_SIGNAL, CRC_SIGNAL, OUTPUT_MESSAGES
 from smo_can.errors import ConfigError
 from smo_can.estimation.roles import REFERENCE_ROLES, ROLE_UNITS, SENSOR_ROLES, WHEEL_ROLES
 from smo_can.io.toml_files import read_toml
-
-OUTPUT_MESSAGES = ("SMO_Estimate", "SMO_Parameters")
 
 _SIGNAL_KEYS = {
     "message", "signal", "scale", "offset", "reverse_signal", "reverse_value", "forward_value",
@@ -360,7 +359,7 @@ def parse_can_config(document: Mapping[str, Any], source: str, base: Path) -> Ca
     for name in OUTPUT_MESSAGES:
         message = _message(output_database, name, "[can] output_dbc", output_dbc_path)
         output_messages[name] = _settings(
-            message, {"counter": "AliveCounter", "crc": "Checksum"}, f"output {name}",
+            message, {"counter": COUNTER_SIGNAL, "crc": CRC_SIGNAL}, f"output {name}",
             output_dbc_path,
         )
     stale = _number(can_table, "stale_periods", 4.0, "[can]", "periods")

@@ -13,11 +13,19 @@ import numpy as np
 from smo_can.can.codec import InputEncoder, role_values
 from smo_can.can.config import CanConfig
 from smo_can.can.e2e import frame_checksum
+from smo_can.can.schema import (
+    CRC_SIGNAL,
+    ESTIMATE_MESSAGE,
+    ESTIMATE_SIGNALS,
+    ESTIMATE_VALID,
+    PARAMETER_SIGNALS,
+    PARAMETERS_MESSAGE,
+)
 from smo_can.estimation.records import SensorSample
+from smo_can.estimation.roles import REFERENCE_ROLES
 from smo_can.io.drive_csv import Drive, FloatArray
-from smo_can.io.estimate_csv import EstimateTrace
+from smo_can.io.estimate_csv import TRACE_COLUMNS, EstimateTrace
 
-_RADIANS = math.pi / 180.0
 MAX_GAP = 10.0
 """A step between two drive rows beyond this [s] is a gap: no frames are sent in it."""
 
@@ -136,14 +144,14 @@ class DecodedEstimates:
 def estimates_from_frames(messages: Iterable[can.Message], config: CanConfig) -> DecodedEstimates:
     """Decode the observer's output frames of a capture into estimate rows (SI)."""
     database = config.output_database
-    estimate = config.output_messages["SMO_Estimate"]
-    parameters = config.output_messages["SMO_Parameters"]
+    estimate = config.output_messages[ESTIMATE_MESSAGE]
+    parameters = config.output_messages[PARAMETERS_MESSAGE]
     estimate_message = database.get_message_by_name(estimate.name)
     parameters_message = database.get_message_by_name(parameters.name)
-    estimate_crc = estimate_message.get_signal_by_name("Checksum").start // 8
-    parameters_crc = parameters_message.get_signal_by_name("Checksum").start // 8
+    estimate_crc = estimate_message.get_signal_by_name(CRC_SIGNAL).start // 8
+    parameters_crc = parameters_message.get_signal_by_name(CRC_SIGNAL).start // 8
     rows: list[tuple[float, ...]] = []
-    latest = (math.nan, math.nan, math.nan, math.nan)
+    latest: tuple[float, ...] = (math.nan,) * len(PARAMETER_SIGNALS)
     rejected = 0
 
     def intact(data: bytes, length: int, data_id: int, crc_byte: int) -> bool:
@@ -159,32 +167,22 @@ def estimates_from_frames(messages: Iterable[can.Message], config: CanConfig) ->
                 rejected += 1
                 continue
             p = parameters_message.decode_simple(data, decode_choices=False)
-            latest = (float(p["FrontCorneringStiffness"]), float(p["RearCorneringStiffness"]),  # type: ignore[arg-type]
-                      float(p["LateralAccelerationBias"]), float(p["BankAngle"]) * _RADIANS)  # type: ignore[arg-type]
+            latest = tuple(float(p[s.name]) * s.to_si  # type: ignore[arg-type]
+                           for s in PARAMETER_SIGNALS)
         elif message.arbitration_id == estimate.frame_id and extended == estimate.extended:
             if not intact(data, estimate_message.length, estimate.data_id, estimate_crc):
                 rejected += 1
                 continue
             e = estimate_message.decode_simple(data, decode_choices=False)
-            rows.append((message.timestamp, float(e["LateralVelocity"]),  # type: ignore[arg-type]
-                         float(e["BodySlipAngle"]) * _RADIANS,  # type: ignore[arg-type]
-                         float(e["RearSlipAngle"]) * _RADIANS, *latest,  # type: ignore[arg-type]
-                         float(e["EstimateValid"])))  # type: ignore[arg-type]
-    table = np.asarray(rows, dtype=np.float64).reshape(len(rows), 9)
+            rows.append((message.timestamp,
+                         *(float(e[s.name]) * s.to_si for s in ESTIMATE_SIGNALS),  # type: ignore[arg-type]
+                         *latest, float(e[ESTIMATE_VALID])))  # type: ignore[arg-type]
+    carried = (*ESTIMATE_SIGNALS, *PARAMETER_SIGNALS)
+    table = np.asarray(rows, dtype=np.float64).reshape(len(rows), len(carried) + 2)
     nan = np.full(len(rows), np.nan)
-    columns = {
-        "lateral_velocity": table[:, 1],
-        "body_slip_angle": table[:, 2],
-        "rear_slip_angle": table[:, 3],
-        "front_slip_angle": nan,
-        "front_cornering_stiffness": table[:, 4],
-        "rear_cornering_stiffness": table[:, 5],
-        "virtual_lateral_velocity": nan,
-        "lateral_acceleration_bias": table[:, 6],
-        "bank_angle": table[:, 7],
-    }
-    return DecodedEstimates(EstimateTrace(table[:, 0], columns, table[:, 8]), rejected)
-
+    on_the_bus = {s.quantity: table[:, 1 + i] for i, s in enumerate(carried)}
+    columns = {name: on_the_bus.get(name, nan) for name in TRACE_COLUMNS}
+    return DecodedEstimates(EstimateTrace(table[:, 0], columns, table[:, -1]), rejected)
 
 
 def score_capture(messages: Iterable[can.Message], config: CanConfig
@@ -200,11 +198,10 @@ def score_capture(messages: Iterable[can.Message], config: CanConfig
 
     decoder = InputDecoder(config)
     output_ids = {(m.frame_id, m.extended) for m in config.output_messages.values()}
-    estimate = config.output_messages["SMO_Estimate"]
+    estimate = config.output_messages[ESTIMATE_MESSAGE]
     outputs: list[can.Message] = []
     rows: list[tuple[float, ...]] = []
-    references = [role for role in ("lateral_velocity", "body_slip_angle", "rear_slip_angle",
-                                    "bank_angle") if role in decoder.roles]
+    references = [role for role in REFERENCE_ROLES if role in decoder.roles]
     for message in messages:
         identity = (message.arbitration_id, message.is_extended_id)
         if identity in output_ids and not message.is_error_frame:

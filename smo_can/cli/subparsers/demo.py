@@ -22,6 +22,13 @@ import numpy as np
 
 from smo_can.can.codec import InputDecoder
 from smo_can.can.config import CanConfig
+from smo_can.can.schema import (
+    BODY_SLIP_ANGLE,
+    ESTIMATE_MESSAGE,
+    ESTIMATE_VALID,
+    LATERAL_VELOCITY,
+    REAR_SLIP_ANGLE,
+)
 from smo_can.cli.common import add_can_arguments, add_verb, rate_type, score_table
 from smo_can.daemon.events import setup_logging
 from smo_can.daemon.loop import DaemonSettings, load_configuration
@@ -37,7 +44,7 @@ class LivePrinter(can.Listener):
 
     def __init__(self, config: CanConfig, interval: float = 0.5) -> None:
         self.decoder = InputDecoder(config)
-        self.estimate = config.output_database.get_message_by_name("SMO_Estimate")
+        self.estimate = config.output_database.get_message_by_name(ESTIMATE_MESSAGE)
         self.interval = interval
         self._last = 0.0
         self._lock = threading.Lock()
@@ -56,10 +63,11 @@ class LivePrinter(can.Listener):
              self.estimate.decode_simple(bytes(msg.data), decode_choices=False).items()}
         reference = self.decoder.reference().get("rear_slip_angle", math.nan)
         speed = self.decoder.sample().vehicle_speed
-        print(f"t={now - self._start:6.2f} s  u={speed:5.1f} m/s  v={e['LateralVelocity']:+6.2f} m/s"
-              f"  beta={e['BodySlipAngle']:+6.2f} deg  rear={e['RearSlipAngle']:+6.2f} deg"
+        rear = e[REAR_SLIP_ANGLE.name]
+        print(f"t={now - self._start:6.2f} s  u={speed:5.1f} m/s  v={e[LATERAL_VELOCITY.name]:+6.2f} m/s"
+              f"  beta={e[BODY_SLIP_ANGLE.name]:+6.2f} deg  rear={rear:+6.2f} deg"
               f" (ref {math.degrees(reference):+6.2f}, err "
-              f"{e['RearSlipAngle'] - math.degrees(reference):+5.2f})  valid={e['EstimateValid']:.0f}",
+              f"{rear - math.degrees(reference):+5.2f})  valid={e[ESTIMATE_VALID]:.0f}",
               flush=True)
 
 

@@ -29,6 +29,7 @@ import numpy as np
 
 from smo_can.can.drive_log import score_capture
 from smo_can.can.replay import MAX_GAP, describe_discontinuities, first_complete_row, replay
+from smo_can.can.schema import ESTIMATE_MESSAGE
 from smo_can.can.tick import TickProcessor
 from smo_can.cli.common import (
     STDOUT,
@@ -62,7 +63,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.estimates:
         drive, trace = score_capture(read_log(args.log), config)
         if len(trace.time) == 0:
-            raise ConfigError(f"{args.log}: no intact SMO_Estimate frame; nothing to write")
+            raise ConfigError(f"{args.log}: no intact {ESTIMATE_MESSAGE} frame; nothing to write")
         with output_file(args.output) as target:
             write_estimate_csv(trace, target, reference=drive.reference,
                                speed=drive.vehicle_speed if drive.reference else None)
