@@ -6,14 +6,10 @@ or a missing cluster extra is a clear exit 3."""
 from __future__ import annotations
 
 import gzip
-import json
-import os
 import re
 import socket
-import subprocess
 import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -21,8 +17,6 @@ import pytest
 from smo_can.cli.main import main
 
 BUNDLED = Path(__file__).resolve().parents[1] / "smo_can" / "data" / "drives"
-START_TIMEOUT = 60.0
-STOP_TIMEOUT = 10.0
 LINES_PER_SECOND = 350
 """Frames per second of the bundled log (6 s: 2100 lines)."""
 
@@ -41,59 +35,6 @@ def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
         handle.write("".join(lines[n:2 * n]))
     (root / "other_bus.log").write_text("(1.000000) can0 7FF#00\n(1.010000) can0 7FF#00\n")
     return root
-
-
-def _stop(processes: list[subprocess.Popen[bytes]]) -> None:
-    for process in processes:
-        if process.poll() is None:
-            process.terminate()
-    for process in processes:
-        try:
-            process.wait(timeout=STOP_TIMEOUT)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait(timeout=STOP_TIMEOUT)
-
-
-@pytest.fixture(scope="module")
-def scheduler(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
-    """``tcp://127.0.0.1:PORT`` of a ``dask scheduler`` with two ``dask worker`` processes
-    (ports picked by the scheduler); all three stopped afterwards."""
-    distributed = pytest.importorskip("distributed")
-    root = tmp_path_factory.mktemp("cluster")
-    scheduler_file = root / "scheduler.json"
-    dask = [sys.executable, "-m", "dask"]
-    processes: list[subprocess.Popen[bytes]] = []
-    outputs = []
-    try:
-        output = (root / "scheduler.log").open("wb")
-        outputs.append(output)
-        processes.append(subprocess.Popen(
-            [*dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-             "--scheduler-file", str(scheduler_file), "--idle-timeout", "600"],
-            stdout=output, stderr=subprocess.STDOUT, env=dict(os.environ)))
-        deadline = time.monotonic() + START_TIMEOUT
-        while not scheduler_file.exists() or not scheduler_file.read_text().strip():
-            if processes[0].poll() is not None or time.monotonic() > deadline:
-                pytest.fail(f"dask scheduler did not start: {(root / 'scheduler.log').read_text()}")
-            time.sleep(0.1)
-        address = json.loads(scheduler_file.read_text())["address"]
-        assert address.startswith("tcp://127.0.0.1:")
-        for k in range(2):
-            output = (root / f"worker{k}.log").open("wb")
-            outputs.append(output)
-            processes.append(subprocess.Popen(
-                [*dask, "worker", address, "--no-nanny", "--nthreads", "1", "--host", "127.0.0.1",
-                 "--no-dashboard", "--death-timeout", "60", "--name", f"replay-worker-{k}"],
-                stdout=output, stderr=subprocess.STDOUT, env=dict(os.environ)))
-        with distributed.Client(address, timeout="20s") as client:
-            client.wait_for_workers(2, timeout=START_TIMEOUT)
-        yield address
-    finally:
-        _stop(processes[1:])
-        _stop(processes[:1])
-        for output in outputs:
-            output.close()
 
 
 def _untimed(text: str) -> str:

@@ -4,12 +4,6 @@
 from __future__ import annotations
 
 import csv
-import json
-import os
-import subprocess
-import sys
-import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -35,8 +29,6 @@ BUNDLED = Path(__file__).resolve().parents[1] / "smo_can" / "data" / "drives"
 GRID = ["--grid", "observer.friction_adaptation_rate=40,60",
         "--grid", "observer.linear_handling_rate_share=0.7,0.5"]
 """Four combinations; the first is the default tuning."""
-START_TIMEOUT = 60.0
-STOP_TIMEOUT = 10.0
 
 
 @pytest.fixture(scope="module")
@@ -173,60 +165,6 @@ def test_tuned_toml_keeps_the_keys_the_vehicle_file_set() -> None:
 
 
 # --- a real cluster on loopback ----------------------------------------------------------------
-
-
-def _stop(processes: list[subprocess.Popen[bytes]]) -> None:
-    for process in processes:
-        if process.poll() is None:
-            process.terminate()
-    for process in processes:
-        try:
-            process.wait(timeout=STOP_TIMEOUT)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait(timeout=STOP_TIMEOUT)
-
-
-@pytest.fixture(scope="module")
-def scheduler(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
-    """``tcp://127.0.0.1:PORT`` of a ``dask scheduler`` with two ``dask worker`` processes, on
-    free ports the scheduler picked; all three stopped afterwards."""
-    distributed = pytest.importorskip("distributed")
-    root = tmp_path_factory.mktemp("cluster")
-    scheduler_file = root / "scheduler.json"
-    dask = [sys.executable, "-m", "dask"]
-    env = dict(os.environ)
-    processes: list[subprocess.Popen[bytes]] = []
-    logs = []
-    try:
-        log = (root / "scheduler.log").open("wb")
-        logs.append(log)
-        processes.append(subprocess.Popen(
-            [*dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-             "--scheduler-file", str(scheduler_file), "--idle-timeout", "600"],
-            stdout=log, stderr=subprocess.STDOUT, env=env))
-        deadline = time.monotonic() + START_TIMEOUT
-        while not scheduler_file.exists() or not scheduler_file.read_text().strip():
-            if processes[0].poll() is not None or time.monotonic() > deadline:
-                pytest.fail(f"dask scheduler did not start: {(root / 'scheduler.log').read_text()}")
-            time.sleep(0.1)
-        address = json.loads(scheduler_file.read_text())["address"]
-        assert address.startswith("tcp://127.0.0.1:")
-        for k in range(2):
-            log = (root / f"worker{k}.log").open("wb")
-            logs.append(log)
-            processes.append(subprocess.Popen(
-                [*dask, "worker", address, "--no-nanny", "--nthreads", "1", "--host", "127.0.0.1",
-                 "--no-dashboard", "--death-timeout", "60", "--name", f"test-worker-{k}"],
-                stdout=log, stderr=subprocess.STDOUT, env=env))
-        with distributed.Client(address, timeout="20s") as client:
-            client.wait_for_workers(2, timeout=START_TIMEOUT)
-        yield address
-    finally:
-        _stop(processes[1:])
-        _stop(processes[:1])
-        for log in logs:
-            log.close()
 
 
 def test_cluster_sweep_equals_the_serial_run(drives: Path, tmp_path: Path, scheduler: str,
