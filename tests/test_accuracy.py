@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from conftest import drive, score, trace
+from smo_can.estimation.plausibility import PlausibilityLimits
 from smo_can.estimation.registry import ESTIMATORS, make_estimator
 from smo_can.estimation.vehicle import GRAVITY
 from smo_can.scoring.evaluate import run_estimator, score_trace
@@ -132,7 +133,13 @@ def test_a_single_impossible_sample_changes_the_estimate_only_for_its_own_ticks(
     run = run_estimator(make_estimator("smo", vehicle_config_for(name)), spiked)
     reference = trace(name, "smo")
     newly_invalid = (run.valid < 0.5) & (reference.valid > 0.5)
-    assert np.array_equal(newly_invalid, window & (reference.valid > 0.5))
+    # invalid on the spike's own ticks and the few after it that confirm the input is back
+    confirm = PlausibilityLimits().confirm_samples
+    last = int(np.flatnonzero(window)[-1])
+    confirming = np.zeros_like(window)
+    confirming[last + 1:last + 1 + confirm] = True
+    assert np.all(newly_invalid[window & (reference.valid > 0.5)])
+    assert not np.any(newly_invalid & ~window & ~confirming)
     after = spiked.time >= 5.0 + duration
     difference = np.degrees(run.columns["rear_slip_angle"] - reference.columns["rear_slip_angle"])
     assert np.max(np.abs(difference[after])) < 0.15  # measured <= 0.05

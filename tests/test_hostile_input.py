@@ -873,3 +873,33 @@ def test_a_log_with_only_reference_frames_is_an_error(tmp_path: Path, capsys) ->
     assert main(["replay", str(log)]) == 3
     err = capsys.readouterr().err
     assert "no tick had every input role" in err and "steering_wheel_angle" in err
+
+
+def test_random_values_that_pass_e2e_are_rejected_and_leave_no_trace() -> None:
+    """A 4 s flood of yaw-rate frames with random values inside the DBC range, CRC and
+    counter valid (as about one random frame in 1,400 is): each value fails the physical
+    plausibility, the estimate of those ticks is invalid, and after the flood the estimate
+    is the clean run's again (it read -5.5 deg against -1.8, valid, and stayed wrong)."""
+    drive = smooth_drive(10.0)
+    rng = np.random.default_rng(11)
+    yrs = CONFIG.database.get_message_by_frame_id(ID["YRS_Inertial"])
+    yaw = next(s for s in yrs.signals if "Yaw" in s.name)
+    low, high = float(yaw.minimum), float(yaw.maximum)
+    clean_frames = list(frames_from_drive(drive, CONFIG, references=False))
+    flooded = [(t, i, with_signal(i, d, **{yaw.name: float(rng.uniform(low, high))})
+                if i == ID["YRS_Inertial"] and 3.0 <= t < 7.0 else d)
+               for t, i, d in clean_frames]
+    clean = replay(messages(clean_frames), processor())
+    p = processor()
+    result = replay(messages(flooded), p)
+    t, valid = result.trace.time, result.trace.valid
+    flood = (t > 3.02) & (t < 7.0)
+    assert not valid[flood].any()  # a random value lands in the band rarely, twice never
+    assert p.estimator.plausibility.counts["yaw_rate"] > 350  # type: ignore[attr-defined]
+    # the yaw rate faulted: the estimator held, and restarts once the real frames are back
+    # and it has settled (0.5 s of linear handling; measured: valid again from 8.76 s)
+    assert valid[t > 9.0].all()
+    settled = (t > 7.0) & (valid > 0.5)
+    difference = np.degrees(result.trace.columns["rear_slip_angle"][settled]
+                            - clean.trace.columns["rear_slip_angle"][settled])
+    assert np.max(np.abs(difference)) < 0.1  # measured 0.02

@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -9,8 +10,11 @@ from hypothesis import strategies as st
 from smo_can.estimation.observer import brush_axle
 from smo_can.estimation.plausibility import InputPlausibility, PlausibilityLimits
 from smo_can.estimation.records import SensorSample
+from smo_can.estimation.registry import make_estimator
+from smo_can.io.vehicle_toml import load_default_vehicle_config
 
 STEADY = SensorSample(0.3, 0.2, 4.0, 0.1, 20.0)
+CONFIG = load_default_vehicle_config()
 
 
 def test_a_speed_spike_is_replaced_counted_and_flagged() -> None:
@@ -20,6 +24,8 @@ def test_a_speed_spike_is_replaced_counted_and_flagged() -> None:
     assert check.implausible
     assert spiked.vehicle_speed == 20.0 and spiked.yaw_rate == 0.2
     assert check.counts["vehicle_speed"] == 1
+    for _ in range(PlausibilityLimits().confirm_samples):  # plausible again, being confirmed
+        assert check.check(STEADY, 0.01).vehicle_speed == 20.0 and check.implausible
     back = check.check(STEADY, 0.01)
     assert not check.implausible and back is STEADY
 
@@ -75,3 +81,25 @@ def test_brush_curve_values() -> None:
     assert brush_axle(c, capacity, slip)[2] == pytest.approx(
         (stiff(c + 1.0) - stiff(c - 1.0)) / 2.0, rel=1e-5)
     assert math.isfinite(brush_axle(c, capacity, -slip)[0])
+
+
+def test_random_values_never_become_the_new_level() -> None:
+    """Random frames that pass E2E: each value is rejected, none is ever taken as a step."""
+    check = InputPlausibility()
+    check.check(STEADY, 0.01)
+    rng = np.random.default_rng(3)
+    for _ in range(400):  # 4 s of random yaw rates inside the DBC range
+        out = check.check(SensorSample(0.3, float(rng.uniform(-3.0, 3.0)), 4.0, 0.1, 20.0), 0.01)
+        assert check.implausible and out.yaw_rate == STEADY.yaw_rate
+    assert check.counts["yaw_rate"] > 350  # the rest landed in the band, unconfirmed
+
+
+def test_a_yaw_rate_that_contradicts_a_y_and_speed_holds_the_estimate() -> None:
+    check = InputPlausibility()
+    assert check.consistent(SensorSample(0.0, 0.2, 4.0, 0.0, 20.0))
+    assert not check.consistent(SensorSample(0.0, 1.0, 4.0, 0.0, 20.0))  # a_y - u r = -16
+    assert check.inconsistent == 1 and check.implausible
+    estimator = make_estimator("smo", CONFIG)
+    first = estimator.step(SensorSample(0.0, 1.0, 4.0, 0.0, 20.0), 0.01)  # nothing to hold yet
+    assert not first.valid and first.lateral_velocity == 0.0
+    assert estimator.plausibility.inconsistent == 1  # type: ignore[attr-defined]

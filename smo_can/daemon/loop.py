@@ -410,10 +410,16 @@ class Daemon:
         processor = self.processor
         c = processor.counters
         b = self.bus.counters
+        rejects = {k: v for k, v in processor.decoder.counters.rejects.items() if v}
+        plausibility = getattr(processor.estimator, "plausibility", None)
+        if plausibility is not None:  # values that passed E2E and the DBC but no car makes
+            rejects.update({f"implausible_{k}": v for k, v in plausibility.counts.items() if v})
+            if plausibility.inconsistent:
+                rejects["inconsistent_ay_ur"] = plausibility.inconsistent
         return Health(
             ticks=self.ticks, overruns=self.overruns, frames_in=b.frames_in,
             frames_out=b.frames_out, dropped=b.send_dropped,
-            rejects={k: v for k, v in processor.decoder.counters.rejects.items() if v},
+            rejects=rejects,
             stale=tuple(processor.decoder.stale_roles(self.clock())),
             valid_ticks=c.estimator_steps, fault_ticks=c.input_fault_ticks,
             bus_open=self.bus.is_open, bus_state=self.bus.state,

@@ -88,6 +88,7 @@ class EstimatorBase:
         self.bias_correction = 0.0
         """Residual bias [m/s^2] an estimator learns on top of the bank estimator's (0 here)."""
         self._recovering = 0.0
+        self._interrupted = False
         self._active = False
         self._last: Estimate | None = None
         self._previous_sample: SensorSample | None = None
@@ -103,6 +104,7 @@ class EstimatorBase:
         self.virtual_lateral_velocity = 0.0
         self.bias_correction = 0.0
         self._recovering = 0.0
+        self._interrupted = False
         self._active = False
         self._last = None
         self._previous_sample = None
@@ -137,6 +139,7 @@ class EstimatorBase:
                 previous.longitudinal_acceleration, previous.vehicle_speed),
             self._previous_yaw_rate, self._yaw_acceleration,
             self.bank.snapshot(), self.plausibility.snapshot(), self._own_state(),
+            self._interrupted,
         )
 
     def restore(self, state: EstimatorState) -> None:
@@ -154,6 +157,7 @@ class EstimatorBase:
         self.virtual_lateral_velocity = state.virtual_lateral_velocity
         self.bias_correction = state.bias_correction
         self._recovering = state.recovering
+        self._interrupted = state.interrupted
         self._active = state.active
         self._last = state.last
         previous = state.previous_sample
@@ -233,16 +237,24 @@ class EstimatorBase:
         # estimate goes on from plausible inputs and is flagged invalid for this tick only.
         sample = self.plausibility.check(sample, dt)
         plausible = not self.plausibility.implausible
-        gap = dt > MAXIMUM_STEP
+        if self.plausibility.faulted or not self.plausibility.consistent(sample):
+            # An input implausible for longer than a spike, or a_y and u r disagreeing beyond
+            # a spin (one of them is wrong, which one is unknown): like a stale sensor, hold
+            # the estimate (invalid) rather than integrate it, and restart after it.
+            self._interrupted = True
+            return self._hold_invalid()
+        gap = dt > MAXIMUM_STEP or self._interrupted
+        self._interrupted = False
         if gap:
             # Frames were lost (a logger dropout, a silent bus): nothing is known about the
             # gap, so the estimate starts over from the held state as on re-entering the
             # operating range (z = 0, measured yaw rate) and this tick is invalid. Integrating
             # stale inputs across it would put the gap's whole v_dot error into the estimate.
             dt = INTEGRATION_STEP
+            if self._active:  # a state that may be stale: valid again once it has settled
+                self._recovering = GAP_RECOVERY_TIME
             self._active = False
             self._previous_sample = None
-            self._recovering = GAP_RECOVERY_TIME
             plausible = False
         if self._roll_pickup != 0.0 or self._accelerometer_x != 0.0:
             sample = self._at_the_cg(sample, dt)

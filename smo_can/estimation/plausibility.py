@@ -13,6 +13,7 @@ Pure numerics: no I/O, no CAN.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from smo_can.estimation.records import SensorSample
@@ -51,27 +52,52 @@ class PlausibilityLimits:
     vehicle_speed: InputLimit = field(default_factory=lambda: InputLimit(100.0, 15.0, 0.5))
     """[m/s]: 360 km/h, 1.5 g of braking or traction."""
     reanchor_time: float = 0.3
-    """How long [s] a value must stay away from the held one to be taken as a real change."""
+    """How long [s] a value must stay away from the held one, its successive values agreeing
+    with each other (the same rate limits), to be taken as a real change: a sensor back from
+    a fault is, random frames never are."""
+    confirm_samples: int = 2
+    """After a rejected value, how many successive plausible values an input needs before
+    they are used again (random frames that pass E2E rarely land twice in a row inside the
+    band: without this they walked the held value by single lucky frames)."""
+    hold_time: float = 0.1
+    """Longest time [s] an implausible input is bridged by its held value; beyond it the input
+    is faulted (:attr:`InputPlausibility.faulted`) and the estimator stops integrating, as
+    for a stale sensor (a held yaw rate over a 4 s flood put 12 deg into the estimate)."""
+    lateral_consistency: float = 15.0
+    """Largest |a_y - u r| [m/s^2], the lateral velocity's rate of change (1.5 g: a spin)."""
 
 
 class InputPlausibility:
     """Replaces physically impossible input values by the last accepted ones."""
 
-    __slots__ = ("_away", "_held", "_limits", "counts", "implausible")
+    __slots__ = ("_away", "_candidate", "_confirm", "_held", "_limits", "_since_accepted",
+                 "counts", "faulted", "implausible", "inconsistent")
 
     def __init__(self, limits: PlausibilityLimits | None = None) -> None:
         self._limits = limits or PlausibilityLimits()
         self._held: list[float] | None = None
         self._away = [0.0] * len(INPUTS)
+        self._candidate = [math.nan] * len(INPUTS)
+        self._confirm = [0] * len(INPUTS)
+        self._since_accepted = [0.0] * len(INPUTS)
+        self.faulted = False
+        """True while an input has been implausible for longer than ``hold_time``."""
         self.counts = dict.fromkeys(INPUTS, 0)
         """Rejected values per input since construction."""
+        self.inconsistent = 0
+        """Samples whose a_y and u r disagreed beyond ``lateral_consistency`` (not replaced:
+        which input is wrong is unknown; the estimator holds its state instead)."""
         self.implausible = False
-        """True when the last sample had an implausible value."""
+        """True when the last sample had an implausible value or an inconsistent pair."""
 
     def reset(self) -> None:
         """Forget the accepted values (the counts stay)."""
         self._held = None
         self._away = [0.0] * len(INPUTS)
+        self._candidate = [math.nan] * len(INPUTS)
+        self._confirm = [0] * len(INPUTS)
+        self._since_accepted = [0.0] * len(INPUTS)
+        self.faulted = False
         self.implausible = False
 
     def snapshot(self) -> PlausibilityState:
@@ -79,6 +105,8 @@ class InputPlausibility:
         return PlausibilityState(
             None if self._held is None else tuple(self._held), tuple(self._away),
             self.implausible, tuple(self.counts[name] for name in INPUTS),
+            tuple(self._candidate), self.inconsistent, tuple(self._confirm),
+            tuple(self._since_accepted), self.faulted,
         )
 
     def restore(self, state: PlausibilityState) -> None:
@@ -87,6 +115,11 @@ class InputPlausibility:
         self._away = list(state.away)
         self.implausible = state.implausible
         self.counts.update(zip(INPUTS, state.counts, strict=True))
+        self._candidate = list(state.candidate)
+        self.inconsistent = state.inconsistent
+        self._confirm = list(state.confirm) or [0] * len(INPUTS)
+        self._since_accepted = list(state.since_accepted) or [0.0] * len(INPUTS)
+        self.faulted = state.faulted
 
     def check(self, sample: SensorSample, dt: float) -> SensorSample:
         """The sample with implausible values replaced; sets :attr:`implausible`.
@@ -106,20 +139,50 @@ class InputPlausibility:
             elif held is None:
                 ok = True
             else:
-                ok = abs(value - held[i]) <= limit.rate * dt + limit.step
+                allowed = limit.rate * dt + limit.step
+                ok = abs(value - held[i]) <= allowed
                 if not ok:
-                    self._away[i] += dt
+                    candidate = self._candidate[i]
+                    # away only while the rejected values agree with each other: a new level
+                    self._away[i] = (self._away[i] + dt if abs(value - candidate) <= allowed
+                                     else 0.0)  # (a NaN candidate compares False)
+                    self._candidate[i] = value
                     if self._away[i] > limits.reanchor_time:
                         ok = True  # it stayed there: a real change, not a spike
-            if ok:
+            if ok and self._away[i] > limits.reanchor_time:
+                self._away[i] = 0.0  # a new level: taken at once
+                self._candidate[i] = math.nan
+                self._confirm[i] = 0
+            elif ok:
                 self._away[i] = 0.0
+                self._candidate[i] = math.nan
+                if self._confirm[i] > 0 and held is not None:
+                    # plausible again, but not yet confirmed: still the held value, flagged
+                    self._confirm[i] -= 1
+                    implausible = True
+                    values[i] = held[i]
+                    ok = False
             else:
                 implausible = True
                 self.counts[name] += 1
+                self._confirm[i] = limits.confirm_samples
                 values[i] = held[i] if held is not None else max(
                     -limit.maximum, min(limit.maximum, value))
+            # how long this input's own values have not been used
+            self._since_accepted[i] = 0.0 if ok else self._since_accepted[i] + dt
         self._held = values
         self.implausible = implausible
+        self.faulted = max(self._since_accepted) > limits.hold_time
         if not implausible:
             return sample
         return SensorSample(*values)
+
+    def consistent(self, sample: SensorSample) -> bool:
+        """False (counted) when |a_y - u r| exceeds what a car can do: one of the three is
+        wrong, which one is unknown."""
+        if abs(sample.lateral_acceleration - sample.vehicle_speed * sample.yaw_rate) <= (
+                self._limits.lateral_consistency):
+            return True
+        self.inconsistent += 1
+        self.implausible = True
+        return False

@@ -93,6 +93,17 @@ class PlausibilityState:
     implausible: bool
     counts: tuple[int, ...]
     """Rejected values per input (``INPUTS`` order)."""
+    candidate: tuple[float, ...]
+    """The last rejected value of each input (NaN when none): a new level is taken only
+    when the rejected values agree with each other for ``reanchor_time``."""
+    inconsistent: int = 0
+    """Samples whose a_y and u r disagreed beyond what a car can do."""
+    confirm: tuple[int, ...] = ()
+    """Plausible values each input still needs after a rejection before it is used again."""
+    since_accepted: tuple[float, ...] = ()
+    """How long [s] each input has been replaced by its held value."""
+    faulted: bool = False
+    """An input has been replaced for longer than ``hold_time``."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -164,6 +175,8 @@ class EstimatorState:
     plausibility: PlausibilityState
     own: SlidingModeState | KinematicState | None = None
     """The estimator's own part (None: it has none)."""
+    interrupted: bool = False
+    """An input was faulted (implausible too long) or inconsistent: restart on the next step."""
 
 
 @dataclass(frozen=True, slots=True)
