@@ -63,6 +63,26 @@ class EstimatorBase:
 
     name = "base"
 
+    lateral_velocity: float
+    """Estimated lateral velocity [m/s]."""
+    yaw_rate: float
+    """Estimated yaw rate [rad/s]."""
+    front_cornering_stiffness: float
+    """Front axle cornering stiffness in use [N/rad]."""
+    rear_cornering_stiffness: float
+    """Rear axle cornering stiffness in use [N/rad]."""
+    virtual_lateral_velocity: float
+    """Virtual measurement [m/s] (the lateral velocity where an estimator has none)."""
+    bias_correction: float
+    """Residual bias [m/s^2] an estimator learns on top of the bank estimator's (0 here)."""
+    _recovering: float
+    _interrupted: bool
+    _active: bool
+    _last: Estimate | None
+    _previous_sample: SensorSample | None
+    _previous_yaw_rate: float | None
+    _yaw_acceleration: float
+
     def __init__(self, config: VehicleConfig) -> None:
         self.config = config
         self.vehicle = config.vehicle
@@ -70,30 +90,11 @@ class EstimatorBase:
         self._decay_time = config.observer.low_speed_decay_time
         self._roll_pickup = config.vehicle.roll_pickup
         self._accelerometer_x = config.vehicle.accelerometer_x
-        self._previous_yaw_rate: float | None = None
-        self._yaw_acceleration = 0.0
         self.bank = BankBiasEstimator(config.vehicle, config.bank_estimator, self.minimum_speed)
         self.plausibility = InputPlausibility()
         """Replaces physically impossible input values (spikes) by the last accepted ones."""
-        self.lateral_velocity = 0.0
-        """Estimated lateral velocity [m/s]."""
-        self.yaw_rate = 0.0
-        """Estimated yaw rate [rad/s]."""
-        self.front_cornering_stiffness = config.vehicle.front_cornering_stiffness
-        """Front axle cornering stiffness in use [N/rad]."""
-        self.rear_cornering_stiffness = config.vehicle.rear_cornering_stiffness
-        """Rear axle cornering stiffness in use [N/rad]."""
-        self.virtual_lateral_velocity = 0.0
-        """Virtual measurement [m/s] (the lateral velocity where an estimator has none)."""
-        self.bias_correction = 0.0
-        """Residual bias [m/s^2] an estimator learns on top of the bank estimator's (0 here)."""
-        self._recovering = 0.0
-        self._interrupted = False
-        self._active = False
-        self._last: Estimate | None = None
-        self._previous_sample: SensorSample | None = None
         self._fingerprints: tuple[str, str] | None = None
-        self.reset()
+        self.reset()  # sets the state declared on the class
 
     def reset(self) -> None:
         """Straight driving, nominal stiffness, no bias."""
