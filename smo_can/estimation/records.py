@@ -74,6 +74,17 @@ class Estimate:
     """Bank angle equivalent to the bias [rad], positive when the left side is higher."""
     valid: bool
     """False below the operating speed, on non-finite input, or before the first step."""
+    rear_slip_angle_bound: float = math.nan
+    """Half-width [rad] of the band around rear_slip_angle that holds the true value 95% of
+    the time (calibrated on the simulator's drives); NaN from an estimator that has none."""
+    body_slip_angle_bound: float = math.nan
+    """Half-width [rad] of the 95% band around body_slip_angle; NaN when not computed."""
+    road_friction: float = math.nan
+    """Peak tire-road friction coefficient [-], given only while it is identifiable (an axle
+    near saturation); NaN otherwise."""
+    friction_utilization: float = math.nan
+    """Share [-] of the available friction the car uses now (the more used axle's force
+    against its friction capacity); NaN from an estimator that has no friction model."""
 
 
 class Estimator(Protocol):

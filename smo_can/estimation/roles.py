@@ -38,6 +38,10 @@ ESTIMATE_ROLES = (
     "virtual_lateral_velocity",
     "lateral_acceleration_bias",
     "bank_angle",
+    "rear_slip_angle_bound",
+    "body_slip_angle_bound",
+    "road_friction",
+    "friction_utilization",
 )
 """The estimator's outputs, as fields of :class:`~smo_can.estimation.records.Estimate`."""
 
@@ -65,5 +69,9 @@ ESTIMATE_UNITS = {
     "virtual_lateral_velocity": "m/s",
     "lateral_acceleration_bias": "m/s^2",
     "bank_angle": "rad",
+    "rear_slip_angle_bound": "rad",
+    "body_slip_angle_bound": "rad",
+    "road_friction": "-",
+    "friction_utilization": "-",
 }
 """SI unit of each estimated quantity."""
