@@ -56,7 +56,13 @@ def _hold(samples: np.ndarray, times: np.ndarray, period: float, phase: float) -
 
 
 def simulate(scenario: Scenario) -> Drive:
-    """Integrate the scenario and return its drive with ground truth columns."""
+    """Integrate the scenario and return its drive with ground truth columns.
+
+    Besides the references, ``extra`` holds the truth: among others ``true_road_friction``
+    (scenario mu x the rear tire's grip [-], the peak friction at the tire's nominal load) and
+    ``true_friction_utilization`` (the larger over the axles of |lateral force| / the sum of
+    the axle's tire friction limits at their loads [-]; lateral force only, the share of the
+    friction circle a brake or drive force takes is not counted)."""
     p = scenario.vehicle
     model = VehicleModel(p)
     driver = scenario.make_driver(p)
@@ -66,7 +72,8 @@ def simulate(scenario: Scenario) -> Drive:
     n = round(scenario.duration / ROW_PERIOD) + 1
     names = (
         "time", "swa", "r", "ay", "ax", "wheel_speed", "u", "v", "bank", "mu",
-        "front_force", "rear_force", "front_slip", "rear_slip", "x", "y",
+        "front_force", "rear_force", "front_slip", "rear_slip", "x", "y", "front_peak",
+        "rear_peak",
     )
     rec = {name: np.zeros(n) for name in names}
     out = Outputs()
@@ -80,7 +87,8 @@ def simulate(scenario: Scenario) -> Drive:
         row = (
             t, command.steering_wheel_angle, s.r, out.specific_force_y, out.specific_force_x,
             out.wheel_speed_mean, s.u, s.v, bank, mu, out.front_axle_force, out.rear_axle_force,
-            out.front_axle_slip, out.rear_axle_slip, s.x, s.y,
+            out.front_axle_slip, out.rear_axle_slip, s.x, s.y, out.front_axle_peak_force,
+            out.rear_axle_peak_force,
         )
         for name, value in zip(names, row, strict=True):
             rec[name][i] = value
@@ -176,6 +184,12 @@ def _sample_sensors(
             - rec["wheel_speed"] * sp.yaw_rate_offset,
             "position_x": rec["x"],
             "position_y": rec["y"],
+            # the rear tire's grip: the library's cars have the same tire front and rear
+            "true_road_friction": rec["mu"] * p.rear_tire.grip,
+            "true_friction_utilization": np.maximum(
+                np.abs(rec["front_force"]) / rec["front_peak"],
+                np.abs(rec["rear_force"]) / rec["rear_peak"],
+            ),
         },
         name=scenario.name,
     )

@@ -128,6 +128,10 @@ class Outputs:
     """Bicycle-equivalent front slip angle delta - (v + a r)/u [rad]."""
     rear_axle_slip: float = 0.0
     """Bicycle-equivalent rear slip angle -(v - b r)/u [rad]."""
+    front_axle_peak_force: float = 0.0
+    """Sum of the front tires' friction limits mu_eff Fz at their loads [N]."""
+    rear_axle_peak_force: float = 0.0
+    """Sum of the rear tires' friction limits mu_eff Fz at their loads [N]."""
 
 
 def _ackermann(delta: float, wheelbase: float, track: float) -> tuple[float, float]:
@@ -198,6 +202,7 @@ class VehicleModel:
         brake_share = (0.5 * bf, 0.5 * bf, 0.5 * (1 - bf), 0.5 * (1 - bf))
         sum_fx = sum_fy = yaw_moment = 0.0
         front_lateral = rear_lateral = 0.0
+        front_peak = rear_peak = 0.0
         wheel_speed = 0.0
         d_slip = [0.0, 0.0, 0.0, 0.0]
         for i in range(4):
@@ -225,6 +230,11 @@ class VehicleModel:
                 front_lateral += fy_w
             else:
                 rear_lateral += fy_w
+            if out is not None:
+                if i < 2:
+                    front_peak += tire.peak_force(loads[i], mu)
+                else:
+                    rear_peak += tire.peak_force(loads[i], mu)
         resistance = p.drag_coefficient * u * abs(u) + p.rolling_resistance * p.mass * GRAVITY * (
             math.tanh(u / 0.3)
         )
@@ -240,6 +250,8 @@ class VehicleModel:
             out.wheel_speed_mean = 0.5 * wheel_speed
             out.front_axle_force = front_lateral
             out.rear_axle_force = rear_lateral
+            out.front_axle_peak_force = front_peak
+            out.rear_axle_peak_force = rear_peak
             speed = max(abs(u), 0.5)
             out.front_axle_slip = road_wheel_angle - (v + p.cg_to_front_axle * r) / speed
             out.rear_axle_slip = -(v - p.cg_to_rear_axle * r) / speed
