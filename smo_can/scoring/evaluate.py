@@ -12,6 +12,12 @@ from smo_can.estimation.records import Estimator
 from smo_can.io.drive_csv import Drive, FloatArray
 from smo_can.io.estimate_csv import TRACE_COLUMNS, EstimateTrace
 
+OPTIONAL_COLUMNS = (
+    "rear_slip_angle_bound", "body_slip_angle_bound", "road_friction", "friction_utilization",
+)
+"""Trace columns an estimator may leave NaN (no bound, friction not identifiable): not part
+of :attr:`DriveScore.finite`."""
+
 
 def run_estimator(estimator: Estimator, drive: Drive) -> EstimateTrace:
     """Step ``estimator`` once per row of ``drive`` with the row's own dt."""
@@ -32,6 +38,10 @@ def run_estimator(estimator: Estimator, drive: Drive) -> EstimateTrace:
         out[6, i] = e.virtual_lateral_velocity
         out[7, i] = e.lateral_acceleration_bias
         out[8, i] = e.bank_angle
+        out[9, i] = e.rear_slip_angle_bound
+        out[10, i] = e.body_slip_angle_bound
+        out[11, i] = e.road_friction
+        out[12, i] = e.friction_utilization
         valid[i] = 1.0 if e.valid else 0.0
     return EstimateTrace(drive.time, dict(zip(TRACE_COLUMNS, out, strict=True)), valid)
 
@@ -87,7 +97,7 @@ class DriveScore:
     scored_fraction: float
     """Fraction of rows scored (valid estimate at speed)."""
     finite: bool
-    """True when every output of every row was finite."""
+    """True when every output of every row was finite (but the :data:`OPTIONAL_COLUMNS`)."""
 
 
 def score_trace(drive: Drive, trace: EstimateTrace, estimator: str) -> DriveScore:
@@ -120,7 +130,8 @@ def score_trace(drive: Drive, trace: EstimateTrace, estimator: str) -> DriveScor
         if "bank_angle" in drive.reference
         else nan
     )
-    finite = all(bool(np.all(np.isfinite(column))) for column in trace.columns.values())
+    finite = all(bool(np.all(np.isfinite(column))) for name, column in trace.columns.items()
+                 if name not in OPTIONAL_COLUMNS)
     return DriveScore(
         drive.name, estimator, rear.rms, rear.peak, body.rms, body.peak, bias, bank,
         float(np.mean(mask)) if len(mask) else 0.0, finite,
