@@ -3,7 +3,12 @@ known answers, and the simulator's friction truth."""
 
 from __future__ import annotations
 
+import dataclasses
+import importlib.util
 import math
+import sys
+from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 import pytest
@@ -252,3 +257,27 @@ def test_friction_utilization_nears_one_in_the_slide_on_snow() -> None:
     assert float(np.mean(utilization[slide])) > 0.85
     # straight driving before the turn uses almost none of it
     assert float(np.max(utilization[d.time < 2.5])) < 0.05
+
+
+TOOLS = Path(__file__).resolve().parents[1] / "tools"
+
+
+def _tool(name: str) -> ModuleType:
+    spec = importlib.util.spec_from_file_location(name, TOOLS / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_benchmark_prints_a_line_per_drive_and_marks_the_goals() -> None:
+    bench = _tool("trust_benchmark")
+    scores = [_score("dry", 1000, 950),
+              _score("snow", 1000, 960, mu=0.35, sliding=300, given=0.4, error=0.05)]
+    text = bench.table(scores)
+    assert "\ndry " in text and "\nsnow " in text
+    lines = bench.goal_lines(check_goals(scores))
+    assert lines[0].strip().startswith("PASS") and lines[2].strip().startswith("FAIL")
+    safe = bench._json_safe(dataclasses.asdict(scores[0]))
+    assert safe["friction"]["median_error"] is None
