@@ -226,8 +226,8 @@ def test_true_road_friction_is_mu_times_the_tire_grip() -> None:
                           20.0, mu=mu, vehicle=vehicle))
     np.testing.assert_allclose(d.extra["true_road_friction"], d.extra["mu"] * 1.35)
     assert set(np.round(d.extra["true_road_friction"], 9)) == {0.675, 1.08}
-    utilization = d.extra["true_friction_utilization"]
-    assert np.all((utilization >= 0.0) & (utilization <= 1.0))
+    for name in ("true_friction_utilization", "true_lateral_friction_utilization"):
+        assert np.all((d.extra[name] >= 0.0) & (d.extra[name] <= 1.0))
 
 
 def test_the_outputs_carry_each_axles_tire_friction_limits() -> None:
@@ -235,8 +235,11 @@ def test_the_outputs_carry_each_axles_tire_friction_limits() -> None:
     model = VehicleModel(p)
     state = VehicleState(u=20.0, r=0.2, ay=4.0).as_list()
     out = Outputs()
-    model.derivative(state, 0.03, 0.0, 0.0, 0.6, 0.0, out)
+    model.derivative(state, 0.03, 0.0, 1500.0, 0.6, 0.0, out)
     loads = model._loads(0.0, 4.0, 0.0)
+    # braking: the tires' force in the road plane exceeds their lateral force
+    assert out.front_axle_total_force > abs(out.front_axle_force) + 100.0
+    assert out.rear_axle_total_force > abs(out.rear_axle_force) + 100.0
     assert out.front_axle_peak_force == pytest.approx(
         p.front_tire.peak_force(loads[0], 0.6) + p.front_tire.peak_force(loads[1], 0.6))
     assert out.rear_axle_peak_force == pytest.approx(
@@ -249,14 +252,29 @@ def test_the_outputs_carry_each_axles_tire_friction_limits() -> None:
 
 def test_friction_utilization_nears_one_in_the_slide_on_snow() -> None:
     d = drive("slow_j_turn_snow")
-    utilization = d.extra["true_friction_utilization"]
     np.testing.assert_array_equal(d.extra["true_road_friction"], np.full(len(d), 0.35))
-    assert float(np.min(utilization)) >= 0.0 and float(np.max(utilization)) <= 1.05
-    slide = (d.time > 11.0) & (d.time < 13.0)
-    assert float(np.max(utilization[slide])) > 0.9
-    assert float(np.mean(utilization[slide])) > 0.85
-    # straight driving before the turn uses almost none of it
-    assert float(np.max(utilization[d.time < 2.5])) < 0.05
+    utilization = d.extra["true_friction_utilization"]
+    lateral = d.extra["true_lateral_friction_utilization"]
+    for share in (utilization, lateral):
+        assert float(np.min(share)) >= 0.0 and float(np.max(share)) <= 1.05
+        slide = (d.time > 11.0) & (d.time < 13.0)
+        assert float(np.max(share[slide])) > 0.9
+        assert float(np.mean(share[slide])) > 0.85
+    # straight driving before the turn: no lateral force, the drive force that holds the
+    # speed against drag and rolling resistance uses ~0.1 of the rear tires' friction
+    straight = d.time < 2.5
+    assert float(np.max(lateral[straight])) < 0.01
+    p = SimVehicleParameters()
+    u = 10.5
+    resistance = p.drag_coefficient * u * u + p.rolling_resistance * p.mass * 9.81
+    rear_limit = 2.0 * p.rear_tire.peak_force(0.5 * p.static_axle_loads()[1], 0.35)
+    np.testing.assert_allclose(utilization[straight], resistance / rear_limit, rtol=0.02)
+    # the friction circle counts the brake force too: braking in the slide (from 13 s) uses
+    # nearly all of it while the lateral share falls
+    assert np.all(utilization >= lateral - 1e-12)
+    braking = (d.time > 13.5) & (d.time < 15.0)
+    assert float(np.mean(utilization[braking])) > 0.9
+    assert float(np.mean(lateral[braking])) < float(np.mean(utilization[braking])) - 0.1
 
 
 TOOLS = Path(__file__).resolve().parents[1] / "tools"

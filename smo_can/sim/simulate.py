@@ -59,10 +59,11 @@ def simulate(scenario: Scenario) -> Drive:
     """Integrate the scenario and return its drive with ground truth columns.
 
     Besides the references, ``extra`` holds the truth: among others ``true_road_friction``
-    (scenario mu x the rear tire's grip [-], the peak friction at the tire's nominal load) and
-    ``true_friction_utilization`` (the larger over the axles of |lateral force| / the sum of
-    the axle's tire friction limits at their loads [-]; lateral force only, the share of the
-    friction circle a brake or drive force takes is not counted)."""
+    (scenario mu x the rear tire's grip [-], the peak friction at the tire's nominal load),
+    ``true_friction_utilization`` (the larger over the axles of the tires' summed |force| in
+    the road plane, lateral and longitudinal, over the sum of their friction limits at their
+    loads [-]: the share of the friction circle in use) and
+    ``true_lateral_friction_utilization`` (the same with the lateral force only [-])."""
     p = scenario.vehicle
     model = VehicleModel(p)
     driver = scenario.make_driver(p)
@@ -73,7 +74,7 @@ def simulate(scenario: Scenario) -> Drive:
     names = (
         "time", "swa", "r", "ay", "ax", "wheel_speed", "u", "v", "bank", "mu",
         "front_force", "rear_force", "front_slip", "rear_slip", "x", "y", "front_peak",
-        "rear_peak",
+        "rear_peak", "front_total", "rear_total",
     )
     rec = {name: np.zeros(n) for name in names}
     out = Outputs()
@@ -88,7 +89,7 @@ def simulate(scenario: Scenario) -> Drive:
             t, command.steering_wheel_angle, s.r, out.specific_force_y, out.specific_force_x,
             out.wheel_speed_mean, s.u, s.v, bank, mu, out.front_axle_force, out.rear_axle_force,
             out.front_axle_slip, out.rear_axle_slip, s.x, s.y, out.front_axle_peak_force,
-            out.rear_axle_peak_force,
+            out.rear_axle_peak_force, out.front_axle_total_force, out.rear_axle_total_force,
         )
         for name, value in zip(names, row, strict=True):
             rec[name][i] = value
@@ -187,6 +188,9 @@ def _sample_sensors(
             # the rear tire's grip: the library's cars have the same tire front and rear
             "true_road_friction": rec["mu"] * p.rear_tire.grip,
             "true_friction_utilization": np.maximum(
+                rec["front_total"] / rec["front_peak"], rec["rear_total"] / rec["rear_peak"]
+            ),
+            "true_lateral_friction_utilization": np.maximum(
                 np.abs(rec["front_force"]) / rec["front_peak"],
                 np.abs(rec["rear_force"]) / rec["rear_peak"],
             ),

@@ -132,6 +132,10 @@ class Outputs:
     """Sum of the front tires' friction limits mu_eff Fz at their loads [N]."""
     rear_axle_peak_force: float = 0.0
     """Sum of the rear tires' friction limits mu_eff Fz at their loads [N]."""
+    front_axle_total_force: float = 0.0
+    """Sum of the front tires' |force| in the road plane, lateral and longitudinal [N]."""
+    rear_axle_total_force: float = 0.0
+    """Sum of the rear tires' |force| in the road plane [N]."""
 
 
 def _ackermann(delta: float, wheelbase: float, track: float) -> tuple[float, float]:
@@ -202,7 +206,7 @@ class VehicleModel:
         brake_share = (0.5 * bf, 0.5 * bf, 0.5 * (1 - bf), 0.5 * (1 - bf))
         sum_fx = sum_fy = yaw_moment = 0.0
         front_lateral = rear_lateral = 0.0
-        front_peak = rear_peak = 0.0
+        front_peak = rear_peak = front_total = rear_total = 0.0
         wheel_speed = 0.0
         d_slip = [0.0, 0.0, 0.0, 0.0]
         for i in range(4):
@@ -233,8 +237,10 @@ class VehicleModel:
             if out is not None:
                 if i < 2:
                     front_peak += tire.peak_force(loads[i], mu)
+                    front_total += math.hypot(fx_w, fy_w)
                 else:
                     rear_peak += tire.peak_force(loads[i], mu)
+                    rear_total += math.hypot(fx_w, fy_w)
         resistance = p.drag_coefficient * u * abs(u) + p.rolling_resistance * p.mass * GRAVITY * (
             math.tanh(u / 0.3)
         )
@@ -252,6 +258,8 @@ class VehicleModel:
             out.rear_axle_force = rear_lateral
             out.front_axle_peak_force = front_peak
             out.rear_axle_peak_force = rear_peak
+            out.front_axle_total_force = front_total
+            out.rear_axle_total_force = rear_total
             speed = max(abs(u), 0.5)
             out.front_axle_slip = road_wheel_angle - (v + p.cg_to_front_axle * r) / speed
             out.rear_axle_slip = -(v - p.cg_to_rear_axle * r) / speed
