@@ -92,14 +92,17 @@ def draw(drive: Drive, trace: EstimateTrace, path: Path) -> None:
                         color="0.9", lw=0, label="|true slip| > 4 deg")
         if truth in drive.extra:
             ax.plot(time, drive.extra[truth], "k", lw=1.5, label="truth")
+        if name == "friction_utilization" and "true_lateral_friction_utilization" in drive.extra:
+            ax.plot(time, drive.extra["true_lateral_friction_utilization"], color="0.5", lw=1.0,
+                    ls="--", label="truth, lateral force only")
         values = shown(name)
         ax.plot(time, values, "C0", lw=1.0, label="SMO estimate")
-        top = max(1.1, 1.15 * float(np.nanmax(np.append(values, drive.extra.get(truth, 0.0)))))
+        top = max(1.1, 1.3 * float(np.nanmax(np.append(values, drive.extra.get(truth, 0.0)))))
         ax.set(ylabel=label, ylim=(0.0, top))
     axes[2].set_xlabel("time [s]")
-    for ax, where in zip(axes, ("best", "upper left", "upper left"), strict=True):
+    for ax, columns in zip(axes, (1, 3, 4), strict=True):
         ax.grid(True)
-        ax.legend(loc=where, fontsize=7)
+        ax.legend(loc="upper left" if columns > 1 else "best", fontsize=7, ncol=columns)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
