@@ -16,7 +16,7 @@ from conftest import drive, score, trace
 from smo_can.estimation.plausibility import PlausibilityLimits
 from smo_can.estimation.registry import ESTIMATORS, make_estimator
 from smo_can.estimation.vehicle import GRAVITY
-from smo_can.scoring.evaluate import run_estimator, score_trace
+from smo_can.scoring.evaluate import OPTIONAL_COLUMNS, run_estimator, score_trace
 from smo_can.sim import maneuvers
 from smo_can.sim.faults import with_dropout
 from smo_can.sim.maneuvers import MANEUVERS, vehicle_config_for
@@ -152,7 +152,20 @@ def test_a_single_impossible_sample_changes_the_estimate_only_for_its_own_ticks(
 def test_no_estimator_emits_nan_on_any_drive(name: str, estimator: str) -> None:
     t = trace(name, estimator)
     for column, values in t.columns.items():
-        assert np.all(np.isfinite(values)), (estimator, name, column)
+        if column not in OPTIONAL_COLUMNS:
+            assert np.all(np.isfinite(values)), (estimator, name, column)
+    if estimator == "smo" and np.any(t.valid > 0.5):
+        # every valid SMO estimate carries its bounds and utilization; road friction only
+        # while identifiable, and then a physical value
+        valid = t.valid > 0.5
+        for column in ("rear_slip_angle_bound", "body_slip_angle_bound", "friction_utilization"):
+            assert np.all(np.isfinite(t.columns[column][valid])), (name, column)
+        assert np.all(t.columns["rear_slip_angle_bound"][valid] > 0.0)
+        utilization = t.columns["friction_utilization"][valid]
+        assert np.all((utilization >= 0.0) & (utilization <= 1.0))
+        friction = t.columns["road_friction"]
+        given = friction[np.isfinite(friction)]
+        assert np.all((given > 0.0) & (given < 3.0)), name
 
 
 def test_below_the_operating_speed_nothing_is_valid() -> None:

@@ -26,6 +26,7 @@ from smo_can.estimation.state import (
     tuning_fingerprint,
     vehicle_fingerprint,
 )
+from smo_can.estimation.trust import TrustEstimator
 from smo_can.estimation.vehicle import VehicleConfig
 from smo_can.io.drive_csv import Drive
 from smo_can.io.state_file import MAXIMUM_FILE_SIZE, load_state_file, write_state_file
@@ -52,7 +53,7 @@ def contents(value: object) -> object:
         return value.hex()
     if isinstance(value, EstimatorBase):
         return tuple((k, contents(v)) for k, v in sorted(vars(value).items()))
-    if isinstance(value, BankBiasEstimator | InputPlausibility):
+    if isinstance(value, BankBiasEstimator | InputPlausibility | TrustEstimator):
         return tuple((k, contents(getattr(value, k))) for k in sorted(type(value).__slots__))
     if isinstance(value, list | tuple | deque):
         return tuple(contents(v) for v in value)

@@ -11,7 +11,7 @@ from smo_can.estimation.observer import SlidingModeObserver
 from smo_can.estimation.records import Estimate, SensorSample
 from smo_can.estimation.registry import ESTIMATORS, make_estimator
 from smo_can.io.vehicle_toml import load_default_vehicle_config
-from smo_can.scoring.evaluate import run_estimator
+from smo_can.scoring.evaluate import OPTIONAL_COLUMNS, run_estimator
 from smo_can.sim.lti import section4_drive
 
 CONFIG = load_default_vehicle_config()
@@ -26,7 +26,7 @@ def turning(speed: float = 20.0, swa: float = 0.6) -> SensorSample:
 def assert_finite(estimate: Estimate) -> None:
     for f in dataclasses.fields(estimate):
         value = getattr(estimate, f.name)
-        if isinstance(value, float):
+        if isinstance(value, float) and f.name not in OPTIONAL_COLUMNS:
             assert math.isfinite(value), f.name
 
 

@@ -218,6 +218,11 @@ class EstimatorBase:
     def _enter_operating_range(self, sample: SensorSample) -> None:
         """Called on the first step at or above the operating speed."""
 
+    def _trust(self) -> tuple[float, float, float, float]:
+        """(rear_slip_angle_bound [rad], body_slip_angle_bound [rad], road_friction [-],
+        friction_utilization [-]); NaN for an estimator that computes none of them."""
+        return (math.nan, math.nan, math.nan, math.nan)
+
     def _handling_is_linear(self) -> bool:
         """True when the car handles in its tires' linear range (no sign of saturation)."""
         return True
@@ -302,6 +307,7 @@ class EstimatorBase:
             self.vehicle, self.lateral_velocity, self.yaw_rate, road_wheel_angle, speed,
             self.front_cornering_stiffness, self.rear_cornering_stiffness,
             self.virtual_lateral_velocity, bank_bias + self.bias_correction, valid,
+            self._trust(),
         )
         self._last = estimate
         return estimate

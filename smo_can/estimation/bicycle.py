@@ -80,11 +80,13 @@ def build_estimate(
     virtual_lateral_velocity: float,
     lateral_acceleration_bias: float,
     valid: bool,
+    trust: tuple[float, float, float, float] = (math.nan, math.nan, math.nan, math.nan),
 ) -> Estimate:
     """Derive the slip angles from a state and package an :class:`Estimate`.
 
     atan2 keeps every angle finite at standstill and when reversing; those
-    cases are flagged invalid by the caller.
+    cases are flagged invalid by the caller. ``trust`` is (rear_slip_angle_bound,
+    body_slip_angle_bound, road_friction, friction_utilization), NaN where not computed.
     """
     return Estimate(
         lateral_velocity=lateral_velocity,
@@ -99,4 +101,8 @@ def build_estimate(
         lateral_acceleration_bias=lateral_acceleration_bias,
         bank_angle=bank_angle_from_bias(lateral_acceleration_bias),
         valid=valid,
+        rear_slip_angle_bound=trust[0],
+        body_slip_angle_bound=trust[1],
+        road_friction=trust[2],
+        friction_utilization=trust[3],
     )

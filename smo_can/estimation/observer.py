@@ -46,6 +46,7 @@ from smo_can.estimation.base import EstimatorBase
 from smo_can.estimation.bicycle import observer_state_step
 from smo_can.estimation.records import SensorSample
 from smo_can.estimation.state import KinematicState, LearnedState, SlidingModeState, StateRejected
+from smo_can.estimation.trust import TrustEstimator
 from smo_can.estimation.vehicle import GRAVITY, VehicleConfig
 
 SLIP_DEAD_ZONE_SATURATING = 0.01
@@ -178,6 +179,8 @@ class SlidingModeObserver(EstimatorBase):
         self._boundary_lateral = tuning.boundary_layer
         # The yaw-rate boundary layer matches the lateral one through the wheelbase.
         self._boundary_yaw = tuning.boundary_layer / wheelbase
+        self.trust = TrustEstimator()
+        """Bounds on the slip angles, road friction and utilization (saturating tires)."""
         super().__init__(config)  # reset() sets the state below (_reset_state)
 
     def _reset_state(self) -> None:
@@ -195,6 +198,7 @@ class SlidingModeObserver(EstimatorBase):
         self.accelerometer_gain_error = 0.0
         self._reference_yaw_rate = 0.0
         self.saturation_evidence = 0.0
+        self.trust.reset()
 
     # state ----------------------------------------------------------------------------------
     def _own_state(self) -> SlidingModeState:
@@ -205,6 +209,7 @@ class SlidingModeObserver(EstimatorBase):
             self._measured_yaw_acceleration, self._excitation_derivative,
             self._excitation_yaw_acceleration, self._last_measured_yaw_rate,
             self._reference_yaw_rate, self.saturation_evidence,
+            self.trust.snapshot() if self._saturating else None,
         )
 
     def _restore_own(self, own: SlidingModeState | KinematicState | None) -> None:
@@ -223,6 +228,10 @@ class SlidingModeObserver(EstimatorBase):
         self._excitation_yaw_acceleration = own.excitation_yaw_acceleration
         self._last_measured_yaw_rate = own.last_measured_yaw_rate
         self._reference_yaw_rate = own.reference_yaw_rate
+        if own.trust is not None:
+            self.trust.restore(own.trust)
+        else:
+            self.trust.reset()
         self.saturation_evidence = own.saturation_evidence
 
     def learned_bounds(self) -> dict[str, tuple[float, float]]:
@@ -273,7 +282,13 @@ class SlidingModeObserver(EstimatorBase):
             self.rear_cornering_stiffness = (
                 self.rear_stiffness_factor * self.vehicle.rear_cornering_stiffness)
 
+    def _trust(self) -> tuple[float, float, float, float]:
+        if not self._saturating:
+            return super()._trust()
+        return self.trust.outputs()
+
     def _enter_operating_range(self, sample: SensorSample) -> None:
+        self.trust.restart()
         self.virtual_error = 0.0  # z(0) = 0 on every (re)entry
         self.yaw_rate = sample.yaw_rate
         self._last_measured_yaw_rate = sample.yaw_rate
@@ -351,6 +366,27 @@ class SlidingModeObserver(EstimatorBase):
         self.yaw_rate = r_new
         self.virtual_error = z
         self.virtual_lateral_velocity = v_new + z
+        if self._saturating:
+            self._update_trust(sample, front_slip, rear_slip, dt)
+
+    def _update_trust(
+        self, sample: SensorSample, front_slip: float, rear_slip: float, dt: float
+    ) -> None:
+        """Advance the trust bounds and the friction estimate (:mod:`smo_can.estimation.trust`)."""
+        vehicle = self.vehicle
+        excitation = 1.0
+        if self._excitation_acceleration > 0.0:
+            excitation = min(1.0, abs(self._excitation_derivative) / self._excitation_acceleration)
+        self.trust.update(
+            dt, sample.vehicle_speed, vehicle.mass,
+            self.front_stiffness_factor * vehicle.front_cornering_stiffness,
+            self.rear_stiffness_factor * vehicle.rear_cornering_stiffness,
+            front_slip, rear_slip,
+            self.front_friction * self._front_load, self.rear_friction * self._rear_load,
+            self._front_load, self._rear_load, self._front_force, self._rear_force,
+            sample.longitudinal_acceleration, sample.lateral_acceleration,
+            self.virtual_error, self._bandwidth, excitation,
+        )
 
     def _advance_saturating(
         self, sample: SensorSample, road_wheel_angle: float, bias: float, dt: float
@@ -474,3 +510,5 @@ class SlidingModeObserver(EstimatorBase):
         self.yaw_rate = r_new
         self.virtual_error = z
         self.virtual_lateral_velocity = v_new + z
+        if self._saturating:
+            self._update_trust(sample, front_slip, rear_slip, dt)

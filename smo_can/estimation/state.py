@@ -26,6 +26,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from smo_can.estimation.records import Estimate
+from smo_can.estimation.trust import TrustState
 from smo_can.estimation.vehicle import VehicleConfig, VehicleParameters
 
 STATE_VERSION = 1
@@ -130,6 +131,8 @@ class SlidingModeState:
     last_measured_yaw_rate: float | None
     reference_yaw_rate: float
     saturation_evidence: float
+    trust: TrustState | None = None
+    """The trust bounds' and friction's state (None: not kept, as in a free-secant observer)."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,0 +1,200 @@
+"""Trust bounds on the slip angle estimates and the road friction (beyond the paper).
+
+Pure numerics, updated once per observer step from what the observer knows; no I/O.
+
+**Bound.** The lateral velocity error e_v of the observer behaves like
+``e_v' = -kappa e_v + d`` with d the unmodelled part of v_dot_m (bias, model and sensor
+error) and kappa how hard the tire model pins v: ``(C_f + C_r) (1 - x)^2 / (m u)`` with
+x the brush model's slip over the sliding slip on the more saturated axle (its tangent
+stiffness falls as (1 - x)^2 and is 0 in a slide), plus a share for excitation (a
+transient makes the parameters observable) and a floor. The bound on e_v follows the same
+equation with ``d`` replaced by its envelope ``beta = VELOCITY_GROWTH + ACCELERATION_GROWTH
+|a_y| + RESIDUAL_GROWTH lambda |z|`` (|z| low-passed: the virtual measurement's residual,
+z settles at the bias error / lambda, is direct evidence of an error), integrated by backward
+Euler. The angle bounds are ``COVERAGE_FACTOR e_v_bound / u + ANGLE_FLOOR`` (the yaw rate is
+measured, so rear and body slip share the lateral velocity's error).
+
+The constants were calibrated on the simulator's sedan drives with noise seed 2 (aiming at
+95% of the valid samples inside the bound, pooled, with every drive's mean bound below
+2.5 x its RMS error + 0.15 deg) and checked on seeds 1 and 3 and on the SUV drives
+(``python tools/trust_benchmark.py``; README "Trust bounds and road friction").
+
+**Road friction.** Identifiable only while an axle is demonstrably beyond its linear range:
+its measured force F (from a_y and r_dot) is at most ``SECANT_DROP`` of what the learned
+linear stiffness would give at the estimated slip angle, with the slip at least
+``IDENTIFIABLE_SLIP``. Then the road's peak friction is the largest force coefficient
+sqrt((F / Fz)^2 + (a_x / g)^2) either axle has shown over the last ``FRICTION_MEMORY`` seconds (a sliding tire
+carries less than its peak, so the current value alone reads low). Otherwise NaN.
+**Utilization** is always given: the more used axle's force coefficient over its adapted
+friction coefficient (or the remembered peak, or the coefficient itself, if larger): 0..1.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from smo_can.estimation.vehicle import GRAVITY
+
+VELOCITY_GROWTH = 0.05
+"""Constant part of the lateral velocity error's drive [m/s^2]."""
+ACCELERATION_GROWTH = 0.06
+"""Part of the error's drive per unit of |a_y| [-] (model error grows with the load)."""
+RESIDUAL_GROWTH = 3.0
+"""Weight [-] of the virtual measurement's residual lambda |z| [m/s^2] in the drive."""
+RESIDUAL_TIME = 0.5
+"""Low-pass time constant [s] of |z|."""
+PINNING_FLOOR = 1.0
+"""Smallest decay rate [1/s] of the bound (a slide does not last forever)."""
+EXCITATION_PINNING = 3.0
+"""Extra decay rate [1/s] of the bound at full excitation (|low-passed v_dot_m| at the
+observer's ``excitation_acceleration``)."""
+COVERAGE_FACTOR = 2.5
+"""Lateral velocity bound to angle bound factor [-] (the calibrated 95% multiplier)."""
+ANGLE_FLOOR = math.radians(0.05)
+"""Smallest angle bound [rad] (quantization, noise, the yaw rate's own error)."""
+RESTART_VELOCITY_BOUND = 0.3
+"""Lateral velocity bound [m/s] after a (re)start: the held state may be stale."""
+
+SECANT_DROP = 0.5
+"""An axle whose measured force is at most this share of its linear force at the estimated
+slip is beyond its linear range: the friction is identifiable [-]."""
+IDENTIFIABLE_SLIP = 0.02
+"""Smallest slip angle [rad] at which an axle's friction is identifiable (below, the force
+and slip estimates are too noisy to tell a secant drop)."""
+FRICTION_MEMORY = 3.0
+"""Time constant [s] over which the largest force coefficient seen is forgotten."""
+
+
+@dataclass(frozen=True, slots=True)
+class TrustState:
+    """What :class:`TrustEstimator` keeps between steps."""
+
+    velocity_bound: float
+    """Current bound on the lateral velocity error [m/s]."""
+    residual: float
+    """Low-passed |z| [m/s]."""
+    peak_force_coefficient: float
+    """Largest |F| / Fz seen while identifiable, fading over FRICTION_MEMORY [-]."""
+    outputs: tuple[float, float, float, float]
+    """The last (rear bound [rad], body bound [rad], road friction [-], utilization [-])."""
+
+
+class TrustEstimator:
+    """Bounds on rear / body slip and the road friction, from the observer's quantities."""
+
+    __slots__ = (
+        "body_slip_angle_bound",
+        "friction_utilization",
+        "peak_force_coefficient",
+        "rear_slip_angle_bound",
+        "residual",
+        "road_friction",
+        "velocity_bound",
+    )
+
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        """Start as after a (re)start: a stale state, nothing identified."""
+        self.velocity_bound = RESTART_VELOCITY_BOUND
+        self.residual = 0.0
+        self.peak_force_coefficient = 0.0
+        self.rear_slip_angle_bound = math.nan
+        """Half-width [rad] of the 95% band around the rear slip angle."""
+        self.body_slip_angle_bound = math.nan
+        """Half-width [rad] of the 95% band around the body slip angle."""
+        self.road_friction = math.nan
+        """Peak road friction coefficient [-] while identifiable, else NaN."""
+        self.friction_utilization = math.nan
+        """Share of the available friction in use [-]."""
+
+    def restart(self) -> None:
+        """The observer restarts from a held state: its error is not known."""
+        if self.velocity_bound < RESTART_VELOCITY_BOUND:
+            self.velocity_bound = RESTART_VELOCITY_BOUND
+
+    def snapshot(self) -> TrustState:
+        """The state as a frozen record."""
+        return TrustState(self.velocity_bound, self.residual, self.peak_force_coefficient,
+                          self.outputs())
+
+    def outputs(self) -> tuple[float, float, float, float]:
+        """(rear_slip_angle_bound [rad], body_slip_angle_bound [rad], road_friction [-],
+        friction_utilization [-]) after the last update."""
+        return (self.rear_slip_angle_bound, self.body_slip_angle_bound, self.road_friction,
+                self.friction_utilization)
+
+    def restore(self, state: TrustState) -> None:
+        """Continue from ``state``."""
+        self.velocity_bound = state.velocity_bound
+        self.residual = state.residual
+        self.peak_force_coefficient = state.peak_force_coefficient
+        (self.rear_slip_angle_bound, self.body_slip_angle_bound, self.road_friction,
+         self.friction_utilization) = state.outputs
+
+    def update(
+        self, dt: float, speed: float, mass: float,
+        front_linear_stiffness: float, rear_linear_stiffness: float,
+        front_slip_angle: float, rear_slip_angle: float,
+        front_capacity: float, rear_capacity: float,
+        front_load: float, rear_load: float,
+        front_force: float, rear_force: float,
+        longitudinal_acceleration: float, lateral_acceleration: float,
+        virtual_error: float, bandwidth: float, excitation: float,
+    ) -> None:
+        """Advance by ``dt`` [s].
+
+        Stiffnesses [N/rad], slip angles [rad], capacities mu Fz and loads Fz [N], measured
+        axle forces [N], accelerations [m/s^2], z [m/s], lambda [1/s], excitation [0..1].
+        """
+        # How hard the tire model pins v: the more saturated axle's tangent stiffness.
+        front_ratio = abs(front_slip_angle) * front_linear_stiffness / (3.0 * front_capacity)
+        rear_ratio = abs(rear_slip_angle) * rear_linear_stiffness / (3.0 * rear_capacity)
+        ratio = front_ratio if front_ratio > rear_ratio else rear_ratio
+        tangent = 0.0 if ratio >= 1.0 else (1.0 - ratio) * (1.0 - ratio)
+        pinning = ((front_linear_stiffness + rear_linear_stiffness) * tangent / (mass * speed)
+                   + PINNING_FLOOR + EXCITATION_PINNING * excitation)
+        self.residual += dt / (RESIDUAL_TIME + dt) * (abs(virtual_error) - self.residual)
+        drive = (VELOCITY_GROWTH + ACCELERATION_GROWTH * abs(lateral_acceleration)
+                 + RESIDUAL_GROWTH * bandwidth * self.residual)
+        bound = (self.velocity_bound + dt * drive) / (1.0 + dt * pinning)
+        self.velocity_bound = bound
+        angle = COVERAGE_FACTOR * bound / speed + ANGLE_FLOOR
+        self.rear_slip_angle_bound = angle
+        self.body_slip_angle_bound = angle
+        # Friction: identifiable where an axle's secant has dropped well below its linear
+        # value; the coefficient combines the lateral force with a_x / g (a braking or driven
+        # tire carries less laterally: the friction ellipse).
+        along = longitudinal_acceleration * longitudinal_acceleration / (GRAVITY * GRAVITY)
+        front_coefficient = math.sqrt(front_force * front_force / (front_load * front_load) + along)
+        rear_coefficient = math.sqrt(rear_force * rear_force / (rear_load * rear_load) + along)
+        identifiable = (
+            abs(front_slip_angle) >= IDENTIFIABLE_SLIP
+            and abs(front_force) <= SECANT_DROP * front_linear_stiffness * abs(front_slip_angle)
+        ) or (
+            abs(rear_slip_angle) >= IDENTIFIABLE_SLIP
+            and abs(rear_force) <= SECANT_DROP * rear_linear_stiffness * abs(rear_slip_angle)
+        )
+        peak = self.peak_force_coefficient * (1.0 - dt / (FRICTION_MEMORY + dt))
+        if identifiable:
+            coefficient = front_coefficient if front_coefficient > rear_coefficient else (
+                rear_coefficient)
+            if coefficient > peak:
+                peak = coefficient
+            self.road_friction = peak
+        else:
+            self.road_friction = math.nan
+        self.peak_force_coefficient = peak
+        # Against the adapted axle friction, or the friction the road has shown if more, or
+        # the force in use if more still (the road offers at least what it carries): 0..1.
+        front_friction = front_capacity / front_load
+        rear_friction = rear_capacity / rear_load
+        if peak > front_friction:
+            front_friction = peak
+        if peak > rear_friction:
+            rear_friction = peak
+        front_use = front_coefficient / front_friction if front_coefficient < front_friction else 1.0
+        rear_use = rear_coefficient / rear_friction if rear_coefficient < rear_friction else 1.0
+        self.friction_utilization = front_use if front_use > rear_use else rear_use
