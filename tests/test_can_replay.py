@@ -145,16 +145,18 @@ def test_error_frames_are_counted_and_outputs_keep_their_rates() -> None:
     assert p.counters.error_frames == 1
     ids = [frame_id for o in outputs for frame_id, _ in o.frames]
     assert ids.count(0x300) == len(outputs)
+    assert ids.count(0x302) == len(outputs)  # SMO_Trust at SMO_Estimate's period
     assert abs(ids.count(0x301) - len(outputs) / 10) <= 1
 
 
 def test_no_burst_after_a_gap_in_ticks() -> None:
     p = processor()
-    assert [i for i, _ in p.tick(0.01).frames] == [0x300, 0x301]
-    assert [i for i, _ in p.tick(0.02).frames] == [0x300]
+    # SMO_Trust (0x302) right after SMO_Estimate, every tick like it
+    assert [i for i, _ in p.tick(0.01).frames] == [0x300, 0x302, 0x301]
+    assert [i for i, _ in p.tick(0.02).frames] == [0x300, 0x302]
     after_gap = p.tick(1.0)  # 98 ticks missed: one frame each, not a catch-up burst
-    assert [i for i, _ in after_gap.frames] == [0x300, 0x301]
-    assert [i for i, _ in p.tick(1.01).frames] == [0x300]
+    assert [i for i, _ in after_gap.frames] == [0x300, 0x302, 0x301]
+    assert [i for i, _ in p.tick(1.01).frames] == [0x300, 0x302]
 
 
 def test_replay_cli_contract(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

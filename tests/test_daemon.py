@@ -327,7 +327,7 @@ def test_send_buffer_full_drops_frames_without_blocking_the_loop(
     assert max(tries) <= 0.5 + PERIOD + 1e-6
     assert 5 <= len(failures) <= 10
     counters = run.daemon.bus.counters
-    produced = run.daemon.processor.counters.frames_out + 2  # + the two final frames
+    produced = run.daemon.processor.counters.frames_out + 3  # + the three final frames
     assert counters.frames_out + counters.send_dropped == produced  # each sent or counted
     assert counters.send_dropped >= 100  # the whole window (and the backoff after it)
     assert run.daemon.overruns == 0

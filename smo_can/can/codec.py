@@ -13,7 +13,7 @@ from typing import NamedTuple
 from cantools.database.can import Message
 from cantools.database.errors import DecodeError
 
-from smo_can.can.config import CanConfig, MessageSettings, SignalMapping
+from smo_can.can.config import CanConfig, MessageSettings, SignalMapping, invalid_raw
 from smo_can.can.e2e import CounterCheck, checksum_seed, checksum_with_seed
 from smo_can.can.layout import BitField, LittleEndianLayout
 from smo_can.can.schema import (
@@ -27,6 +27,9 @@ from smo_can.can.schema import (
     PARAMETER_SIGNALS,
     PARAMETERS_MESSAGE,
     PARAMETERS_VALID,
+    TRUST_BOUNDS,
+    TRUST_MESSAGE,
+    TRUST_SIGNALS,
     OutputSignal,
 )
 from smo_can.estimation.records import Estimate, SensorSample
@@ -51,20 +54,8 @@ def _signal_range(message: Message, name: str) -> tuple[float, float]:
     return lowest - _RANGE_TOLERANCE, highest + _RANGE_TOLERANCE
 
 
-INVALID_VALUE_NAMES = frozenset({"sna", "notavailable", "not_available", "invalid", "novalue"})
-"""Value-table names (VAL_, compared lower-case) that mark a signal's raw value as "this
-value is absent" (signal not available): a frame may carry some signals and not others."""
 _NO_RAW = -(1 << 80)
 """A raw value no signal has (the fast path's "no invalid value")."""
-
-
-def invalid_raw(message: Message, name: str) -> int | None:
-    """The raw value the DBC's value table names not available / invalid (None if none)."""
-    choices = message.get_signal_by_name(name).choices
-    for raw, label in (choices or {}).items():
-        if str(label).lower() in INVALID_VALUE_NAMES:
-            return int(raw)
-    return None
 
 
 class _Role(NamedTuple):
@@ -491,19 +482,125 @@ class _FrameEncoder:
         return bytes(data)
 
 
+class _TrustField(NamedTuple):
+    """How one SMO_Trust value goes out: its bus range as raw values and its NotAvailable."""
+
+    factor: float
+    """bus value = SI value x factor."""
+    scale: float
+    offset: float
+    """The DBC's: bus value = raw x scale + offset (scale > 0, see the config's check)."""
+    low: int
+    high: int
+    """The raw values of the DBC range (NotAvailable not among them)."""
+    not_available: int
+    """The NotAvailable raw value."""
+    bound: bool
+    """A bound: rounded up, and an infinite one sent at the top; else rounded to nearest,
+    and a non-finite one not available."""
+
+
+def _trust_raw(field: _TrustField, si: float) -> int:
+    """The raw value of an SI value: NotAvailable for NaN or a value below the range, the
+    range's top above it, a bound rounded up to the resolution (never smaller than it is)."""
+    factor, scale, offset, low, high, not_available, bound = field
+    value = si * factor
+    if value != value:
+        return not_available
+    raw = (value - offset) / scale
+    if raw < low - 0.5:  # a negative bound, friction or share: not a value
+        return not_available
+    if raw > high:
+        return not_available if raw == math.inf and not bound else high
+    # a bound up, but not a whole step for the last bits of a value on the grid
+    whole = math.ceil(raw - 1e-9) if bound else round(raw)
+    return whole if whole >= low else low
+
+
+def _trust_field(message: Message, signal: OutputSignal) -> _TrustField:
+    dbc = message.get_signal_by_name(signal.name)
+    scale, offset = float(dbc.scale), float(dbc.offset)
+    bits_low = -(1 << (dbc.length - 1)) if dbc.is_signed else 0
+    bits_high = (1 << (dbc.length - 1)) - 1 if dbc.is_signed else (1 << dbc.length) - 1
+    low = bits_low if dbc.minimum is None else max(bits_low, math.ceil(
+        (float(dbc.minimum) - offset) / scale - 1e-9))
+    high = bits_high if dbc.maximum is None else min(bits_high, math.floor(
+        (float(dbc.maximum) - offset) / scale + 1e-9))
+    not_available = invalid_raw(message, signal.name)
+    if not_available is None:  # refused by the config
+        raise ValueError(f"{message.name}.{signal.name} has no NotAvailable value")
+    if not_available == low:
+        low += 1
+    if not_available == high:
+        high -= 1
+    return _TrustField(signal.factor, scale, offset, low, high, not_available,
+                       signal in TRUST_BOUNDS)
+
+
+class _TrustEncoder:
+    """SMO_Trust's values (SI, TRUST_SIGNALS order) -> frame data, with counter and CRC; a
+    plain little-endian message is packed from the raw values in one integer."""
+
+    def __init__(self, message: Message, settings: MessageSettings) -> None:
+        self.frame = _FrameEncoder(message, settings)
+        """The general path, and the alive counter of both paths."""
+        self.fields = tuple(_trust_field(message, s) for s in TRUST_SIGNALS)
+        self.names = tuple(s.name for s in TRUST_SIGNALS)
+        self._unavailable = tuple(f.not_available for f in self.fields)
+        layout = self.frame.layout
+        self._shifts: tuple[tuple[int, int], ...] | None = None
+        """(start, mask) of each value on the fast path, else None."""
+        if layout is not None and settings.counter is not None and settings.crc is not None:
+            fields = layout.fields
+            self._shifts = tuple((fields[name].start, fields[name].mask) for name in self.names)
+            self._counter_start = fields[settings.counter].start
+            self._length = message.length
+            self._checksum_byte = self.frame.checksum_byte
+            self._seed = checksum_seed(settings.data_id)
+
+    def encode(self, values: tuple[float, float, float, float] | None) -> bytes:
+        """The frame of ``values`` (None: every value NotAvailable)."""
+        f0, f1, f2, f3 = fields = self.fields
+        if values is None:
+            raws = self._unavailable
+        else:
+            v0, v1, v2, v3 = values
+            raws = (_trust_raw(f0, v0), _trust_raw(f1, v1), _trust_raw(f2, v2),
+                    _trust_raw(f3, v3))
+        frame = self.frame
+        shifts = self._shifts
+        if shifts is None:  # another layout: through cantools, physical values
+            return frame.pack({name: raw * f.scale + f.offset
+                               for name, f, raw in zip(self.names, fields, raws, strict=True)})
+        counter = frame.counter_value
+        frame.counter_value = (counter + 1) % frame.counter_modulo
+        (s0, m0), (s1, m1), (s2, m2), (s3, m3) = shifts
+        r0, r1, r2, r3 = raws  # a signed raw value in its two's complement (the mask)
+        data = bytearray(((counter << self._counter_start) | ((r0 & m0) << s0) | ((r1 & m1) << s1)
+                          | ((r2 & m2) << s2) | ((r3 & m3) << s3)).to_bytes(self._length, "little"))
+        checksum_byte = self._checksum_byte
+        data[checksum_byte] = checksum_with_seed(self._seed, data, checksum_byte)
+        return bytes(data)
+
+
 _LATERAL_VELOCITY, _BODY_SLIP_ANGLE, _REAR_SLIP_ANGLE = (s.name for s in ESTIMATE_SIGNALS)
 (_FRONT_CORNERING_STIFFNESS, _REAR_CORNERING_STIFFNESS, _LATERAL_ACCELERATION_BIAS,
  _BANK_ANGLE) = (s.name for s in PARAMETER_SIGNALS)
 
 
 class OutputEncoder:
-    """Estimate -> SMO_Estimate and SMO_Parameters frames (counter, CRC, clamped, never NaN).
+    """Estimate -> SMO_Estimate, SMO_Parameters and SMO_Trust frames (counter, CRC, clamped,
+    never NaN).
 
     Every output is checked before encoding: a non-finite value, a value outside
     its DBC range (clamped: ``OutputClamped``) or a non-positive stiffness never
     goes out flagged valid. ``EstimateValid`` needs the estimate in range and
     every parameter finite (a NaN stiffness means the observer state is lost);
     ``ParametersValid`` needs ``EstimateValid`` and every parameter in range.
+    SMO_Trust (when the output DBC has it: ``has_trust``) carries its values only
+    with ``EstimateValid``; NaN, a value below its range or an estimate that is
+    not valid go out as NotAvailable, a value above the range at the top, a
+    bound rounded up (:class:`_TrustField`).
     """
 
     def __init__(self, config: CanConfig) -> None:
@@ -529,6 +626,14 @@ class OutputEncoder:
         front, rear, bias, bank = (si_range(self._parameters.ranges, s) for s in PARAMETER_SIGNALS)
         self._parameter_limits = ((max(0.0, front[0]), front[1]), (max(0.0, rear[0]), rear[1]),
                                   bias, bank)
+        trust = config.output_messages.get(TRUST_MESSAGE)
+        self.has_trust = trust is not None
+        """True when the output DBC has SMO_Trust (it is then sent)."""
+        self.trust_id = -1 if trust is None else trust.frame_id
+        self.trust_extended = False if trust is None else trust.extended
+        self.trust_period = math.inf if trust is None else trust.period
+        self._trust = (None if trust is None else _TrustEncoder(
+            database.get_message_by_name(trust.name), trust))
 
     def estimate_ok(self, estimate: Estimate) -> bool:
         """True when the estimate's values fit their DBC ranges and the parameters are finite."""
@@ -586,6 +691,17 @@ class OutputEncoder:
         clamped = self._parameters.clamp(values)  # the values only, once
         values[PARAMETERS_VALID] = 1.0 if ok and not clamped else 0.0
         return self.parameters_id, self._parameters.pack(values)
+
+
+    def trust_frame(self, estimate: Estimate, valid: bool) -> tuple[int, bytes]:
+        """The SMO_Trust frame (bounds, road friction, friction utilization), its values
+        NotAvailable unless ``valid`` (the EstimateValid verdict); only when ``has_trust``."""
+        encoder = self._trust
+        if encoder is None:
+            raise ValueError(f"the output DBC has no {TRUST_MESSAGE}")
+        return self.trust_id, encoder.encode((
+            estimate.rear_slip_angle_bound, estimate.body_slip_angle_bound,
+            estimate.road_friction, estimate.friction_utilization) if valid else None)
 
 
 def _mux_pages(message: Message) -> tuple[str | None, dict[float, set[str]]]:

@@ -5,6 +5,8 @@ A TOML file (see ``smo_can/data/can_default.toml``)::
     [can]
     dbc = "smo_can.dbc"          # the car's DBC (relative to this file, or a bundled name)
     output_dbc = "smo_can.dbc"   # the DBC with SMO_Estimate / SMO_Parameters (default: ours)
+                                 # and optionally SMO_Trust (an output DBC without it loads:
+                                 # then SMO_Trust is not sent)
     stale_periods = 4            # a role is stale after this many expected periods
     max_counter_skips = 2        # alive-counter jumps tolerated (missed frames)
 
@@ -39,7 +41,15 @@ import cantools
 from cantools.database.can import Database, Message
 from cantools.database.errors import Error as CantoolsError
 
-from smo_can.can.schema import COUNTER_SIGNAL, CRC_SIGNAL, OUTPUT_MESSAGES
+from smo_can.can.schema import (
+    COUNTER_SIGNAL,
+    CRC_SIGNAL,
+    OPTIONAL_OUTPUT_MESSAGES,
+    OUTPUT_SIGNAL_NAMES,
+    REQUIRED_OUTPUT_MESSAGES,
+    TRUST_MESSAGE,
+    TRUST_SIGNALS,
+)
 from smo_can.errors import ConfigError
 from smo_can.estimation.roles import REFERENCE_ROLES, ROLE_UNITS, SENSOR_ROLES, WHEEL_ROLES
 from smo_can.io.toml_files import read_toml
@@ -100,6 +110,8 @@ class CanConfig:
     messages: dict[str, MessageSettings]
     """Settings of every input and reference message, by name."""
     output_messages: dict[str, MessageSettings]
+    """Settings of the output messages the output DBC has, by name: SMO_Estimate and
+    SMO_Parameters always, SMO_Trust when the output DBC has it (else it is not sent)."""
     stale_periods: float
     max_counter_skips: int
 
@@ -214,6 +226,47 @@ def _check_message(message: Message, where: str, dbc: Path) -> None:
                 f"{where}: {dbc.name}: signal {message.name}.{signal.name} has factor {scale:g} "
                 f"and offset {offset:g}; expected a finite non-zero factor and a finite offset"
             )
+
+
+INVALID_VALUE_NAMES = frozenset({"sna", "notavailable", "not_available", "invalid", "novalue"})
+"""Value-table names (VAL_, compared lower-case) that mark a signal's raw value as "this
+value is absent" (signal not available): a frame may carry some signals and not others."""
+
+
+def invalid_raw(message: Message, name: str) -> int | None:
+    """The raw value the DBC's value table names not available / invalid (None if none)."""
+    choices = message.get_signal_by_name(name).choices
+    for raw, label in (choices or {}).items():
+        if str(label).lower() in INVALID_VALUE_NAMES:
+            return int(raw)
+    return None
+
+
+def _check_output_message(message: Message, where: str) -> None:
+    """Refuse an output message that lacks a signal of the schema, or an SMO_Trust value
+    signal that cannot say NotAvailable (NaN must never go out as a number)."""
+    names = {s.name for s in message.signals}
+    missing = [name for name in OUTPUT_SIGNAL_NAMES[message.name] if name not in names]
+    if missing:
+        raise ConfigError(f"{where}: message {message.name} has no signal(s) "
+                          f"{', '.join(missing)}; it has: {', '.join(s.name for s in message.signals)}")
+    if message.name != TRUST_MESSAGE:
+        return
+    for output in TRUST_SIGNALS:
+        signal = message.get_signal_by_name(output.name)
+        label = f"{where}: {message.name}.{signal.name}"
+        if signal.is_float or not float(signal.scale) > 0.0:
+            raise ConfigError(f"{label}: expected an integer signal with a positive factor")
+        raw = invalid_raw(message, signal.name)
+        if raw is None:
+            raise ConfigError(f"{label}: needs a NotAvailable raw value (VAL_ ... \"NotAvailable\"):"
+                              " a value that is not given goes out as it")
+        physical = raw * float(signal.scale) + float(signal.offset)
+        low = -math.inf if signal.minimum is None else float(signal.minimum)
+        high = math.inf if signal.maximum is None else float(signal.maximum)
+        if low <= physical <= high:
+            raise ConfigError(f"{label}: its NotAvailable raw value {raw} ({physical:g}) lies in "
+                              f"its range {low:g}..{high:g}; expected it outside the range")
 
 
 def _check_database(database: Database, path: Path) -> None:
@@ -356,8 +409,11 @@ def parse_can_config(document: Mapping[str, Any], source: str, base: Path) -> Ca
                               f"ID number {settings.frame_id:#x} (one 11-bit, one 29-bit); "
                               "map messages with distinct ID numbers")
     output_messages = {}
-    for name in OUTPUT_MESSAGES:
+    present = {m.name for m in output_database.messages}
+    for name in (*REQUIRED_OUTPUT_MESSAGES,
+                 *(n for n in OPTIONAL_OUTPUT_MESSAGES if n in present)):
         message = _message(output_database, name, "[can] output_dbc", output_dbc_path)
+        _check_output_message(message, f"[can] output_dbc {output_dbc_path.name}")
         output_messages[name] = _settings(
             message, {"counter": COUNTER_SIGNAL, "crc": CRC_SIGNAL}, f"output {name}",
             output_dbc_path,

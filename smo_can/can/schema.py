@@ -1,4 +1,4 @@
-"""The output frames' schema: SMO_Estimate and SMO_Parameters, their signals and units.
+"""The output frames' schema: SMO_Estimate, SMO_Parameters and SMO_Trust, their signals and units.
 
 One place for the names the encoder (:class:`smo_can.can.codec.OutputEncoder`), the
 configuration (:mod:`smo_can.can.config`), the capture decoder (log2csv --estimates,
@@ -14,12 +14,18 @@ from typing import NamedTuple
 
 ESTIMATE_MESSAGE = "SMO_Estimate"
 PARAMETERS_MESSAGE = "SMO_Parameters"
-OUTPUT_MESSAGES = (ESTIMATE_MESSAGE, PARAMETERS_MESSAGE)
+TRUST_MESSAGE = "SMO_Trust"
+REQUIRED_OUTPUT_MESSAGES = (ESTIMATE_MESSAGE, PARAMETERS_MESSAGE)
+"""Output messages every output DBC must have."""
+OPTIONAL_OUTPUT_MESSAGES = (TRUST_MESSAGE,)
+"""Output messages sent only when the output DBC has them (an output DBC written before
+SMO_Trust existed still loads; the frame is then not sent)."""
+OUTPUT_MESSAGES = (*REQUIRED_OUTPUT_MESSAGES, *OPTIONAL_OUTPUT_MESSAGES)
 
 COUNTER_SIGNAL = "AliveCounter"
-"""The alive counter of both output frames (4 bits, +1 per frame)."""
+"""The alive counter of every output frame (4 bits, +1 per frame)."""
 CRC_SIGNAL = "Checksum"
-"""CRC-8 SAE J1850 over data ID + payload of both output frames (:mod:`smo_can.can.e2e`)."""
+"""CRC-8 SAE J1850 over data ID + payload of every output frame (:mod:`smo_can.can.e2e`)."""
 
 DEGREES = 180.0 / math.pi
 """Radians -> degrees: the angles go out in degrees."""
@@ -69,3 +75,24 @@ PARAMETER_SIGNALS = (FRONT_CORNERING_STIFFNESS, REAR_CORNERING_STIFFNESS,
 PARAMETERS_VALID = "ParametersValid"
 PARAMETER_FLAGS = (PARAMETERS_VALID,)
 """SMO_Parameters' flags (0/1)."""
+
+REAR_SLIP_ANGLE_BOUND = OutputSignal(
+    "RearSlipAngleBound", "rear_slip_angle_bound", "deg", DEGREES, RADIANS)
+BODY_SLIP_ANGLE_BOUND = OutputSignal(
+    "BodySlipAngleBound", "body_slip_angle_bound", "deg", DEGREES, RADIANS)
+ROAD_FRICTION = OutputSignal("RoadFriction", "road_friction", "", 1.0, 1.0)
+FRICTION_UTILIZATION = OutputSignal("FrictionUtilization", "friction_utilization", "", 1.0, 1.0)
+TRUST_SIGNALS = (REAR_SLIP_ANGLE_BOUND, BODY_SLIP_ANGLE_BOUND, ROAD_FRICTION,
+                 FRICTION_UTILIZATION)
+"""SMO_Trust's values, in this order; each has a NotAvailable raw value (a VAL_ entry) that
+stands for NaN (not computed, not identifiable, or the estimate not valid)."""
+TRUST_BOUNDS = (REAR_SLIP_ANGLE_BOUND, BODY_SLIP_ANGLE_BOUND)
+"""Of SMO_Trust's values, the bounds: rounded up to the signal's resolution, a bound beyond
+the range sent at the range's top (never reported smaller than it is)."""
+
+OUTPUT_SIGNAL_NAMES = {
+    ESTIMATE_MESSAGE: (*(s.name for s in ESTIMATE_SIGNALS), *ESTIMATE_FLAGS),
+    PARAMETERS_MESSAGE: (*(s.name for s in PARAMETER_SIGNALS), *PARAMETER_FLAGS),
+    TRUST_MESSAGE: tuple(s.name for s in TRUST_SIGNALS),
+}
+"""The signals each output message must have besides its counter and CRC."""

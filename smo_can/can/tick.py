@@ -7,7 +7,7 @@ invalid with the last values held. A role fails when its frames stop, fail a
 check (DLC, CRC, counter, range) or when the sender's status signal says the
 values are not usable: then ``inputs_fresh`` is False, the estimator is
 stepped with NaN (it holds its values, invalid) and the frames carry
-InputFault = 1, EstimateValid = 0, ParametersValid = 0.
+InputFault = 1, EstimateValid = 0, ParametersValid = 0, SMO_Trust's values NotAvailable.
 """
 
 from __future__ import annotations
@@ -30,7 +30,8 @@ class TickOutput:
     """Tick time [s] on the frames' clock."""
     estimate: Estimate
     frames: list[tuple[int, bytes]]
-    """Output frames due at this tick: (arbitration ID, data)."""
+    """Output frames due at this tick: (arbitration ID, data); SMO_Trust right after
+    SMO_Estimate (a capture's decoder pairs them that way)."""
     input_fault: bool
     """True when an input role was stale or never received."""
     valid: bool
@@ -70,6 +71,7 @@ class TickProcessor:
         self._last_step: float | None = None
         self._next_estimate = -math.inf
         self._next_parameters = -math.inf
+        self._next_trust = -math.inf
 
     def receive(
         self, arbitration_id: int, data: bytes | bytearray, timestamp: float,
@@ -125,6 +127,10 @@ class TickProcessor:
         valid = estimate.valid and not input_fault and encoder.estimate_ok(estimate)
         if due:
             frames.append(encoder.estimate_frame(estimate, input_fault, below, valid))
+        if encoder.has_trust:
+            due, self._next_trust = self._due(now, self._next_trust, encoder.trust_period)
+            if due:
+                frames.append(encoder.trust_frame(estimate, valid))  # right after SMO_Estimate
         due, self._next_parameters = self._due(now, self._next_parameters,
                                                encoder.parameters_period)
         if due:
@@ -135,7 +141,9 @@ class TickProcessor:
     def final_frames(self) -> list[tuple[int, bytes]]:
         """The frames to send when stopping: the last values flagged invalid."""
         estimate = self.estimator.step(_NAN_SAMPLE, self.period)
+        encoder = self.encoder
         return [
-            self.encoder.estimate_frame(estimate, True, False),
-            self.encoder.parameters_frame(estimate, False),
+            encoder.estimate_frame(estimate, True, False),
+            *([encoder.trust_frame(estimate, False)] if encoder.has_trust else []),
+            encoder.parameters_frame(estimate, False),
         ]
