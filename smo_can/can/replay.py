@@ -135,7 +135,9 @@ def replay(
                                  for i, limit in reference_freshness]))
         rows.append((e.lateral_velocity, e.body_slip_angle, e.rear_slip_angle,
                      e.front_slip_angle, e.front_cornering_stiffness, e.rear_cornering_stiffness,
-                     e.virtual_lateral_velocity, e.lateral_acceleration_bias, e.bank_angle))
+                     e.virtual_lateral_velocity, e.lateral_acceleration_bias, e.bank_angle,
+                     e.rear_slip_angle_bound, e.body_slip_angle_bound, e.road_friction,
+                     e.friction_utilization))  # in TRACE_COLUMNS order
         valid.append(1.0 if output.valid else 0.0)
         for arbitration_id, data in output.frames:
             frames.append((now, arbitration_id, data))

@@ -37,8 +37,16 @@ ESTIMATE_COLUMNS = (
     "rear_cornering_stiffness",
     "lateral_acceleration_bias",
     "valid",
+    "rear_slip_angle_bound",
+    "body_slip_angle_bound",
+    "road_friction",
+    "friction_utilization",
 )
-"""Columns in order: s, m/s, rad, rad, N/rad, N/rad, m/s^2, 0/1."""
+"""Columns in order: s, m/s, rad, rad, N/rad, N/rad, m/s^2, 0/1, then rad, rad, -, - (the
+95% bounds of rear and body slip, road friction, friction utilization; after ``valid`` so
+that the earlier columns keep their places). A NaN estimate is written ``nan`` (as every
+estimate column; empty cells are the reference's gaps), e.g. road_friction whenever it is not
+identifiable; both read back as NaN."""
 
 EXTRA_ESTIMATE_COLUMNS = ("front_slip_angle", "virtual_lateral_velocity", "bank_angle")
 """Further columns with ``all_columns``: rad, m/s, rad."""
