@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import heapq
 import math
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
 import can
 import numpy as np
+from cantools.database.can import Message
 
 from smo_can.can.codec import InputEncoder, role_values
-from smo_can.can.config import CanConfig
+from smo_can.can.config import CanConfig, invalid_raw
 from smo_can.can.e2e import frame_checksum
 from smo_can.can.schema import (
     CRC_SIGNAL,
@@ -20,6 +21,8 @@ from smo_can.can.schema import (
     ESTIMATE_VALID,
     PARAMETER_SIGNALS,
     PARAMETERS_MESSAGE,
+    TRUST_MESSAGE,
+    TRUST_SIGNALS,
 )
 from smo_can.estimation.records import SensorSample
 from smo_can.estimation.roles import REFERENCE_ROLES
@@ -134,24 +137,61 @@ def frames_from_drive(drive: Drive, config: CanConfig, *, references: bool = Tru
 
 @dataclass
 class DecodedEstimates:
-    """Estimates decoded from SMO_Estimate frames (parameters from the latest SMO_Parameters)."""
+    """Estimates decoded from SMO_Estimate frames (parameters from the latest SMO_Parameters,
+    bounds and friction from SMO_Trust)."""
 
     trace: EstimateTrace
     rejected: int
     """Output frames whose checksum or length was wrong."""
 
 
+def _trust_decoder(message: Message) -> Callable[[bytes], tuple[float, ...]]:
+    """SMO_Trust data -> its values in SI (TRUST_SIGNALS order), NaN where NotAvailable."""
+    fields = []
+    for output in TRUST_SIGNALS:
+        signal = message.get_signal_by_name(output.name)
+        fields.append((output.name, invalid_raw(message, output.name), float(signal.scale),
+                       float(signal.offset), output.to_si))
+
+    def decode(data: bytes) -> tuple[float, ...]:
+        raw = message.decode_simple(data, decode_choices=False, scaling=False)
+        return tuple(
+            math.nan if raw[name] == absent else (float(raw[name]) * scale + offset) * to_si  # type: ignore[arg-type]
+            for name, absent, scale, offset, to_si in fields
+        )
+
+    return decode
+
+
 def estimates_from_frames(messages: Iterable[can.Message], config: CanConfig) -> DecodedEstimates:
-    """Decode the observer's output frames of a capture into estimate rows (SI)."""
+    """Decode the observer's output frames of a capture into estimate rows (SI).
+
+    Each SMO_Estimate frame is a row, with the latest SMO_Parameters values (NaN before the
+    first). An SMO_Trust frame belongs to the SMO_Estimate frame before it (the tick sends it
+    right after); a row without its own takes the latest one's values while it is fresh
+    (``stale_periods`` x its period), else NaN. No SMO_Trust (a log recorded before it
+    existed, an output DBC without it): those columns are NaN; NotAvailable is NaN.
+    """
     database = config.output_database
     estimate = config.output_messages[ESTIMATE_MESSAGE]
     parameters = config.output_messages[PARAMETERS_MESSAGE]
+    trust = config.output_messages.get(TRUST_MESSAGE)
     estimate_message = database.get_message_by_name(estimate.name)
     parameters_message = database.get_message_by_name(parameters.name)
     estimate_crc = estimate_message.get_signal_by_name(CRC_SIGNAL).start // 8
     parameters_crc = parameters_message.get_signal_by_name(CRC_SIGNAL).start // 8
     rows: list[tuple[float, ...]] = []
     latest: tuple[float, ...] = (math.nan,) * len(PARAMETER_SIGNALS)
+    unavailable: tuple[float, ...] = (math.nan,) * len(TRUST_SIGNALS)
+    trust_latest = unavailable
+    trust_time = -math.inf
+    trust_paired = True  # the latest row has its own SMO_Trust values (or there is no row)
+    trust_fresh = 0.0
+    if trust is not None:
+        trust_message = database.get_message_by_name(trust.name)
+        trust_crc = trust_message.get_signal_by_name(CRC_SIGNAL).start // 8
+        decode_trust = _trust_decoder(trust_message)
+        trust_fresh = trust.period * config.stale_periods
     rejected = 0
 
     def intact(data: bytes, length: int, data_id: int, crc_byte: int) -> bool:
@@ -174,10 +214,23 @@ def estimates_from_frames(messages: Iterable[can.Message], config: CanConfig) ->
                 rejected += 1
                 continue
             e = estimate_message.decode_simple(data, decode_choices=False)
+            held = trust_latest if message.timestamp - trust_time <= trust_fresh else unavailable
             rows.append((message.timestamp,
                          *(float(e[s.name]) * s.to_si for s in ESTIMATE_SIGNALS),  # type: ignore[arg-type]
-                         *latest, float(e[ESTIMATE_VALID])))  # type: ignore[arg-type]
-    carried = (*ESTIMATE_SIGNALS, *PARAMETER_SIGNALS)
+                         *latest, *held, float(e[ESTIMATE_VALID])))  # type: ignore[arg-type]
+            trust_paired = False
+        elif (trust is not None and message.arbitration_id == trust.frame_id
+              and extended == trust.extended):
+            if not intact(data, trust_message.length, trust.data_id, trust_crc):
+                rejected += 1
+                continue
+            trust_latest = decode_trust(data)
+            trust_time = message.timestamp
+            if not trust_paired:  # the values of the estimate frame just before it
+                row = rows[-1]
+                rows[-1] = (*row[:-1 - len(TRUST_SIGNALS)], *trust_latest, row[-1])
+                trust_paired = True
+    carried = (*ESTIMATE_SIGNALS, *PARAMETER_SIGNALS, *TRUST_SIGNALS)
     table = np.asarray(rows, dtype=np.float64).reshape(len(rows), len(carried) + 2)
     nan = np.full(len(rows), np.nan)
     on_the_bus = {s.quantity: table[:, 1 + i] for i, s in enumerate(carried)}

@@ -8,11 +8,12 @@ microsecond (a log's resolution), and a reference that is absent or stale
 (no frame with it for stale_periods of its period) is an empty cell (a gap,
 not scored).
 
-With --estimates: the observer's SMO_Estimate / SMO_Parameters frames, one
-row per estimate frame, with the reference at that time as reference_<role>
-columns and the measured vehicle_speed (when the capture has reference
-frames), and the error summary: a candump -L capture of the live daemon is
-scored like a replay.
+With --estimates: the observer's SMO_Estimate / SMO_Parameters / SMO_Trust
+frames, one row per estimate frame (the bounds, road friction and friction
+utilization nan where NotAvailable, or in a log without SMO_Trust frames),
+with the reference at that time as reference_<role> columns and the measured
+vehicle_speed (when the capture has reference frames), and the error summary:
+a candump -L capture of the live daemon is scored like a replay.
 
 A jump of the log's clock is reported and bridged as in smo-can replay. A log
 without a single usable frame is an error (exit 3). The CSV is written to a
