@@ -21,13 +21,17 @@ import can
 import numpy as np
 
 from smo_can.can.codec import InputDecoder
-from smo_can.can.config import CanConfig
+from smo_can.can.config import CanConfig, invalid_raw
 from smo_can.can.schema import (
     BODY_SLIP_ANGLE,
     ESTIMATE_MESSAGE,
     ESTIMATE_VALID,
+    FRICTION_UTILIZATION,
     LATERAL_VELOCITY,
     REAR_SLIP_ANGLE,
+    REAR_SLIP_ANGLE_BOUND,
+    ROAD_FRICTION,
+    TRUST_MESSAGE,
 )
 from smo_can.cli.common import add_can_arguments, add_verb, rate_type, score_table
 from smo_can.daemon.events import setup_logging
@@ -39,18 +43,54 @@ from smo_can.testing.harness import run_virtual, virtual_channel
 BUNDLED_DRIVE = "slow_j_turn_snow"
 
 
+def _number(value: float, form: str, unit: str = "") -> str:
+    """``value`` in ``form`` with ``unit``, or ``--`` when not given (NaN)."""
+    return "--" if value != value else format(value, form) + unit
+
+
+def live_line(elapsed: float, speed: float, estimate: dict[str, float],
+              trust: dict[str, float], reference: float) -> str:
+    """The demo's live line: bus values (deg, m/s, -; NaN where not available), the reference
+    rear slip [rad]."""
+    rear = estimate[REAR_SLIP_ANGLE.name]
+    bound = trust.get(REAR_SLIP_ANGLE_BOUND.name, math.nan)
+    friction = trust.get(ROAD_FRICTION.name, math.nan)
+    use = trust.get(FRICTION_UTILIZATION.name, math.nan)
+    return (f"t={elapsed:6.2f} s  u={speed:5.1f} m/s  v={estimate[LATERAL_VELOCITY.name]:+6.2f} m/s"
+            f"  beta={estimate[BODY_SLIP_ANGLE.name]:+6.2f} deg"
+            f"  rear slip {rear:+6.2f} +- {_number(bound, '.2f')} deg"
+            f" (ref {math.degrees(reference):+6.2f}, err {rear - math.degrees(reference):+5.2f})"
+            f"  mu {_number(friction, '.2f')}  use {_number(100.0 * use, '.0f', '%')}"
+            f"  valid={estimate[ESTIMATE_VALID]:.0f}")
+
+
 class LivePrinter(can.Listener):
     """Prints the latest estimate and reference at most every ``interval`` seconds."""
 
     def __init__(self, config: CanConfig, interval: float = 0.5) -> None:
         self.decoder = InputDecoder(config)
         self.estimate = config.output_database.get_message_by_name(ESTIMATE_MESSAGE)
+        trust = config.output_messages.get(TRUST_MESSAGE)
+        self.trust = (None if trust is None
+                      else config.output_database.get_message_by_name(trust.name))
+        self._absent = {} if self.trust is None else {
+            s.name: invalid_raw(self.trust, s.name) for s in self.trust.signals}
+        self.trust_values: dict[str, float] = {}
+        """The latest SMO_Trust values (bus units, NaN where NotAvailable)."""
         self.interval = interval
         self._last = 0.0
         self._lock = threading.Lock()
         self._start = time.monotonic()
 
     def on_message_received(self, msg: can.Message) -> None:
+        trust = self.trust
+        if trust is not None and msg.arbitration_id == trust.frame_id:
+            raw = trust.decode_simple(bytes(msg.data), decode_choices=False, scaling=False)
+            self.trust_values = {
+                s.name: math.nan if raw[s.name] == self._absent[s.name]
+                else float(raw[s.name]) * float(s.scale) + float(s.offset)  # type: ignore[arg-type]
+                for s in trust.signals}
+            return
         if msg.arbitration_id != self.estimate.frame_id:
             self.decoder.decode(msg.arbitration_id, msg.data, msg.timestamp)
             return
@@ -62,13 +102,8 @@ class LivePrinter(can.Listener):
         e = {k: float(v) for k, v in  # type: ignore[arg-type]
              self.estimate.decode_simple(bytes(msg.data), decode_choices=False).items()}
         reference = self.decoder.reference().get("rear_slip_angle", math.nan)
-        speed = self.decoder.sample().vehicle_speed
-        rear = e[REAR_SLIP_ANGLE.name]
-        print(f"t={now - self._start:6.2f} s  u={speed:5.1f} m/s  v={e[LATERAL_VELOCITY.name]:+6.2f} m/s"
-              f"  beta={e[BODY_SLIP_ANGLE.name]:+6.2f} deg  rear={rear:+6.2f} deg"
-              f" (ref {math.degrees(reference):+6.2f}, err "
-              f"{rear - math.degrees(reference):+5.2f})  valid={e[ESTIMATE_VALID]:.0f}",
-              flush=True)
+        print(live_line(now - self._start, self.decoder.sample().vehicle_speed, e,
+                        self.trust_values, reference), flush=True)
 
 
 def _bundled(name: str) -> Path:
