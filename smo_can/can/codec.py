@@ -692,7 +692,6 @@ class OutputEncoder:
         values[PARAMETERS_VALID] = 1.0 if ok and not clamped else 0.0
         return self.parameters_id, self._parameters.pack(values)
 
-
     def trust_frame(self, estimate: Estimate, valid: bool) -> tuple[int, bytes]:
         """The SMO_Trust frame (bounds, road friction, friction utilization), its values
         NotAvailable unless ``valid`` (the EstimateValid verdict); only when ``has_trust``."""
