@@ -27,7 +27,9 @@ Two parametrizations of the axle forces F_f, F_r (``ObserverTuning.saturating_ti
   gradient itself gates each parameter to the region where it is observable; the model's
   secant stiffness F / alpha is what the estimate reports. Constraints from physics:
   mu never below ``friction_floor_margin`` x the measured axle force / Fz (a tire cannot
-  carry more than its friction; F_f = (m b a_y + I r_dot) / l, F_r = (m a a_y - I r_dot) / l),
+  carry more than its friction; up to ``linear_friction_margin`` x it for a dry axle whose
+  yaw rate shows no sign of saturation, see :meth:`SlidingModeObserver._friction_margin`;
+  F_f = (m b a_y + I r_dot) / l, F_r = (m a a_y - I r_dot) / l),
   k in ``[linear_min_fraction, max_fraction]``, k's adaptation fades out below 0.01 rad of
   slip, and both adapt only with excitation (low-passed |v_dot_m| or |r_dot|): in a steady
   corner the virtual measurement carries no news about v, only offsets.
@@ -163,6 +165,10 @@ class SlidingModeObserver(EstimatorBase):
         self._friction_max = tuning.maximum_friction
         self._initial_friction = tuning.initial_friction
         self._floor_margin = tuning.friction_floor_margin
+        self._linear_margin = tuning.linear_friction_margin
+        self._margin_onset = tuning.linear_margin_onset_force
+        self._margin_span = max(1e-6, tuning.linear_margin_full_force
+                                - tuning.linear_margin_onset_force)
         self._force_time = tuning.axle_force_time
         self._excitation_acceleration = tuning.excitation_acceleration
         self._excitation_yaw = tuning.excitation_yaw_acceleration
@@ -369,6 +375,26 @@ class SlidingModeObserver(EstimatorBase):
         if self._saturating:
             self._update_trust(sample, front_slip, rear_slip, dt)
 
+    def _friction_margin(self, coefficient: float, evidence: float) -> float:
+        """The friction floor's multiple of an axle's measured force coefficient |F| / Fz.
+
+        A tire cannot carry more than its friction: ``friction_floor_margin`` (0.9). A dry
+        tire that carries a large coefficient while the yaw rate shows no sign of saturation
+        is far from its limit: up to ``linear_friction_margin`` (1.6), ramped in between
+        ``linear_margin_onset_force`` and ``linear_margin_full_force`` (0.4 -> 0.6, above
+        any low-mu road's) and faded out by the saturation evidence. Without it the sign law
+        pushes a dry axle's friction down to the floor on any offset (a bank met in a
+        slalom, an accelerometer gain error), where the model saturates, stops pinning v and
+        lets it follow the integrated error.
+        """
+        base = self._floor_margin
+        if self._linear_margin <= base or coefficient <= self._margin_onset:
+            return base
+        ramp = (coefficient - self._margin_onset) / self._margin_span
+        if ramp > 1.0:
+            ramp = 1.0
+        return base + (self._linear_margin - base) * ramp * (1.0 - evidence)
+
     def _update_trust(
         self, sample: SensorSample, front_slip: float, rear_slip: float, dt: float
     ) -> None:
@@ -484,10 +510,12 @@ class SlidingModeObserver(EstimatorBase):
         rear_push = dt * (self._rear_lateral * s_lateral + self._rear_yaw * s_yaw)
         front_mu = self.front_friction + self._friction_rate * self._front_load * front_dmu * front_push
         rear_mu = self.rear_friction + self._friction_rate * self._rear_load * rear_dmu * rear_push
+        front_coefficient = abs(self._front_force) / self._front_load
+        rear_coefficient = abs(self._rear_force) / self._rear_load
         front_floor = max(self._friction_min,
-                          self._floor_margin * abs(self._front_force) / self._front_load)
+                          self._friction_margin(front_coefficient, evidence) * front_coefficient)
         rear_floor = max(self._friction_min,
-                         self._floor_margin * abs(self._rear_force) / self._rear_load)
+                         self._friction_margin(rear_coefficient, evidence) * rear_coefficient)
         hi = self._friction_max
         front_floor = min(front_floor, hi)
         rear_floor = min(rear_floor, hi)

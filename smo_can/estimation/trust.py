@@ -14,10 +14,10 @@ z settles at the bias error / lambda, is direct evidence of an error), integrate
 Euler. The angle bounds are ``COVERAGE_FACTOR e_v_bound / u + ANGLE_FLOOR`` (the yaw rate is
 measured, so rear and body slip share the lateral velocity's error).
 
-The constants were calibrated on the simulator's sedan drives with noise seed 2 (aiming at
-95% of the valid samples inside the bound, pooled, with every drive's mean bound below
-2.5 x its RMS error + 0.15 deg) and checked on seeds 1 and 3 and on the SUV drives
-(``python tools/trust_benchmark.py``; README "Trust bounds and road friction").
+The constants were calibrated on the simulator's sedan drives with noise seed 2 (a grid over
+them, keeping pooled coverage >= 93% and the fewest drives whose mean bound exceeds 2.5 x
+their RMS error + 0.15 deg) and checked on seeds 1 and 3 and on the SUV drives
+(``python tools/trust_benchmark.py --seed N``; README "Trust bounds and road friction").
 
 **Road friction.** Identifiable only while an axle is demonstrably beyond its linear range:
 its measured force F (from a_y and r_dot) is at most ``SECANT_DROP`` of what the learned
@@ -40,7 +40,7 @@ VELOCITY_GROWTH = 0.05
 """Constant part of the lateral velocity error's drive [m/s^2]."""
 ACCELERATION_GROWTH = 0.06
 """Part of the error's drive per unit of |a_y| [-] (model error grows with the load)."""
-RESIDUAL_GROWTH = 3.0
+RESIDUAL_GROWTH = 2.0
 """Weight [-] of the virtual measurement's residual lambda |z| [m/s^2] in the drive."""
 RESIDUAL_TIME = 0.5
 """Low-pass time constant [s] of |z|."""
@@ -49,7 +49,7 @@ PINNING_FLOOR = 1.0
 EXCITATION_PINNING = 3.0
 """Extra decay rate [1/s] of the bound at full excitation (|low-passed v_dot_m| at the
 observer's ``excitation_acceleration``)."""
-COVERAGE_FACTOR = 2.5
+COVERAGE_FACTOR = 3.0
 """Lateral velocity bound to angle bound factor [-] (the calibrated 95% multiplier)."""
 ANGLE_FLOOR = math.radians(0.05)
 """Smallest angle bound [rad] (quantization, noise, the yaw rate's own error)."""

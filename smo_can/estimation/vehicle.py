@@ -153,6 +153,24 @@ class ObserverTuning:
         metadata=_spec("-", "the friction is kept above this share of the measured axle "
                             "force / axle load (0: no floor)", positive=False),
     )
+    linear_friction_margin: float = field(
+        default=1.6,
+        metadata=_spec("-", "without yaw-rate evidence of saturation, an axle carrying a "
+                            "force coefficient of linear_margin_full_force or more keeps its "
+                            "friction above this multiple of it (a dry tire in linear "
+                            "handling is far from its limit); 0: only friction_floor_margin",
+                       positive=False),
+    )
+    linear_margin_onset_force: float = field(
+        default=0.4,
+        metadata=_spec("-", "measured axle force / axle load below which "
+                            "linear_friction_margin does not apply (low-mu roads)"),
+    )
+    linear_margin_full_force: float = field(
+        default=0.6,
+        metadata=_spec("-", "measured axle force / axle load from which "
+                            "linear_friction_margin applies in full"),
+    )
     axle_force_time: float = field(
         default=0.1, metadata=_spec("s", "low-pass time constant of the measured axle forces")
     )
@@ -290,6 +308,9 @@ PHYSICAL_RANGES: dict[str, tuple[float, float]] = {
     "observer.minimum_friction": (0.01, 3.0),
     "observer.maximum_friction": (0.01, 3.0),
     "observer.friction_floor_margin": (0.0, 1.0),
+    "observer.linear_friction_margin": (0.0, 5.0),
+    "observer.linear_margin_onset_force": (0.01, 3.0),
+    "observer.linear_margin_full_force": (0.01, 3.0),
     "observer.axle_force_time": (1e-3, 10.0),
     "observer.excitation_acceleration": (0.0, 50.0),
     "observer.excitation_yaw_acceleration": (0.0, 20.0),
