@@ -31,24 +31,27 @@ SMO_BOUNDS = {
     "slow_j_turn_snow": (0.30, 1.00),  # measured 0.13 / 0.63
     "wide_lane_change_low_mu": (0.30, 1.10),  # measured 0.16 / 0.78
     "continuous_lane_changes_snow": (0.35, 1.10),  # measured 0.21 / 0.77
-    "slalom_bank_high_mu": (0.55, 1.70),  # measured 0.37 / 1.22
+    "slalom_bank_high_mu": (0.40, 1.30),  # measured 0.27 / 0.93
     "bank_straight": (0.15, 0.30),  # measured 0.08 / 0.19
-    "brake_in_turn": (0.65, 2.00),  # measured 0.45 / 1.50
+    "brake_in_turn": (0.65, 2.00),  # measured 0.44 / 1.39
     "standstill_drive_off_stop": (0.15, 0.30),  # measured 0.04 / 0.11
     "circle_to_limit": (0.25, 0.60),  # measured 0.08 / 0.33
     "sensor_offset": (0.35, 0.60),  # measured 0.24 / 0.40
     "lane_change_ice": (0.40, 1.55),  # measured 0.26 / 1.16
-    "slalom_bank_ramp_dry": (0.60, 1.80),  # measured 0.45 / 1.37
+    "slalom_bank_ramp_dry": (0.45, 1.40),  # measured 0.33 / 0.99
     "suv_slow_j_turn_snow": (0.30, 1.90),  # measured 0.15 / 1.40
-    "suv_slalom_bank_high_mu": (0.45, 1.50),  # measured 0.31 / 1.11
+    "suv_slalom_bank_high_mu": (0.35, 1.10),  # measured 0.23 / 0.78
     "suv_continuous_lane_changes_snow": (0.35, 1.10),  # measured 0.22 / 0.75
-    "track_laps_dry": (0.35, 1.10),  # measured 0.20 / 0.77
-    "suv_track_laps_dry": (0.60, 1.90),  # measured 0.38 / 1.39
+    "track_laps_dry": (0.35, 1.20),  # measured 0.23 / 0.88
+    "suv_track_laps_dry": (0.60, 1.90),  # measured 0.39 / 1.39
 }
-DRY_MARGIN_DEG = 0.1
-"""How much worse [deg RMS] than the fixed-stiffness observer the SMO may be on a dry drive
-(measured: sensor_offset 0.24 against 0.17 with its 0.5 m/s^2 and 1 deg/s sensor offsets,
-slalom_bank_ramp_dry 0.45 against 0.41; on every other dry drive the SMO is better)."""
+DRY_MARGIN_DEG = 0.01
+"""How much worse [deg RMS] than the fixed-stiffness observer the SMO may be on a dry drive:
+the rounding of equal figures (standstill_drive_off_stop: 0.04 both); on every other dry
+drive but one the SMO is better (measured 0.08-0.44 against 0.22-1.53)."""
+DRY_EXCEPTIONS = {"sensor_offset": 0.1}
+"""Dry drives where the SMO is known to be worse, with the allowed margin [deg RMS]
+(sensor_offset: 0.24 against 0.17, its 1 deg/s yaw-rate offset walks the adaptation)."""
 SECTION5 = [name for name, m in MANEUVERS.items() if m.group == "section5"]
 
 
@@ -93,8 +96,9 @@ def test_smo_is_never_meaningfully_worse_than_the_fixed_stiffness_observer_on_a_
     name: str,
 ) -> None:
     smo, fixed = score(name, "smo"), score(name, "linear")
-    assert smo.rear_slip_rms_deg <= fixed.rear_slip_rms_deg + DRY_MARGIN_DEG, (smo, fixed)
-    assert smo.body_slip_rms_deg <= fixed.body_slip_rms_deg + DRY_MARGIN_DEG, (smo, fixed)
+    margin = DRY_EXCEPTIONS.get(name, DRY_MARGIN_DEG)
+    assert smo.rear_slip_rms_deg <= fixed.rear_slip_rms_deg + margin, (smo, fixed)
+    assert smo.body_slip_rms_deg <= fixed.body_slip_rms_deg + margin, (smo, fixed)
 
 
 @pytest.mark.parametrize("name", ["slalom_bank_high_mu", "slalom_bank_ramp_dry", "track_laps_dry"])
