@@ -23,6 +23,7 @@ from .conftest import ROOT, WATCHDOG_USEC, Scenario
 
 CAN = load_default_can_config()
 ESTIMATE = CAN.output_database.get_message_by_name("SMO_Estimate")
+TRUST = CAN.output_database.get_message_by_name("SMO_Trust")
 INPUT_IDS = {0x0C5, 0x130, 0x1B0, 0x500}
 
 
@@ -63,6 +64,8 @@ def test_captured_frames_decode_with_cantools(scenario: Scenario) -> None:
     assert "LateralVelocity:" in decoded[-1] and " m/s" in decoded[-1]
     assert "RearSlipAngle:" in decoded[-1] and " deg" in decoded[-1]
     assert any("YRS_Inertial(" in line and "deg/s" in line for line in result.stdout.splitlines())
+    trust = [line for line in result.stdout.splitlines() if "SMO_Trust(" in line]
+    assert len(trust) > 100 and "RearSlipAngleBound:" in trust[-1]
 
 
 def _offline(messages: list[can.Message], scenario: Scenario) -> DriveScore:
@@ -102,6 +105,27 @@ def test_output_rate_counters_and_checksums(scenario: Scenario) -> None:
     counters = np.array([m.data[6] >> 4 for m in frames])
     steps = np.diff(counters) % 16
     assert np.mean(steps == 1) > 0.99  # one per frame, none lost on the bus
+    # SMO_Trust: one per SMO_Estimate (the same ticks), its own counter and checksum
+    trust = [m for m in read_log(scenario.capture_a) if m.arbitration_id == TRUST.frame_id]
+    print(f"SMO_Trust: {len(trust)} frames, SMO_Estimate {len(frames)}")
+    assert abs(len(trust) - len(frames)) <= 0.01 * len(frames) + 2
+    assert all(m.data[7] == frame_checksum(TRUST.frame_id, m.data, 7) for m in trust)
+    steps = np.diff(np.array([m.data[6] >> 4 for m in trust])) % 16
+    assert np.mean(steps == 1) > 0.99
+    # right after an SMO_Estimate with EstimateValid = 0 (the same tick), nothing is available
+    valid = None
+    invalid = 0
+    for m in read_log(scenario.capture_a):
+        if m.arbitration_id == ESTIMATE.frame_id:
+            valid = ESTIMATE.decode(bytes(m.data))["EstimateValid"]
+        elif m.arbitration_id == TRUST.frame_id:
+            if valid == 0:
+                raw = TRUST.decode(bytes(m.data), decode_choices=False, scaling=False)
+                assert (raw["RearSlipAngleBound"], raw["BodySlipAngleBound"], raw["RoadFriction"],
+                        raw["FrictionUtilization"]) == (4095, 4095, 255, 255)
+                invalid += 1
+            valid = None  # a lost SMO_Estimate frame: the next SMO_Trust is not paired
+    assert invalid > 0
 
 
 def test_kernel_filters_pass_only_the_input_ids(scenario: Scenario) -> None:
