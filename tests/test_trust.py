@@ -12,10 +12,13 @@ import numpy as np
 import pytest
 
 from conftest import drive, trace
+from smo_can.errors import ConfigError
 from smo_can.estimation.records import SensorSample
 from smo_can.estimation.registry import make_estimator
 from smo_can.estimation.trust import ANGLE_FLOOR, RESTART_VELOCITY_BOUND, TrustEstimator
-from smo_can.scoring.evaluate import score_mask
+from smo_can.estimation.vehicle import parse_vehicle_config
+from smo_can.scoring.evaluate import run_estimator, score_mask
+from smo_can.sim.faults import with_spike
 from smo_can.sim.maneuvers import vehicle_config_for
 
 LOW_MU = ("wide_lane_change_low_mu", "continuous_lane_changes_snow", "lane_change_ice",
@@ -100,10 +103,10 @@ def test_a_restart_makes_the_bound_wide_again() -> None:
     trust = TrustEstimator()
     for _ in range(500):  # 5 s of straight driving at 20 m/s: the bound settles low
         trust.update(0.01, 20.0, 1650.0, 155000.0, 137000.0, 0.0, 0.0, 9000.0, 7000.0,
-                     9000.0, 7000.0, 0.0, 0.0, 0.0, 0.0, 0.0, 2.0, 0.0)
+                     9000.0, 7000.0, 0.0, 0.0, 0.0, 0.0, 0.0, 2.0, 0.0, (0.05, 1.6), 1.0)
     settled = trust.velocity_bound
     assert settled < 0.02
-    trust.restart()
+    trust.restart(0.0)
     assert trust.velocity_bound == RESTART_VELOCITY_BOUND
     assert math.isnan(trust.road_friction) and trust.friction_utilization == 0.0
 
@@ -118,3 +121,56 @@ def test_the_estimator_reports_no_bound_in_paper_mode() -> None:
     estimate = estimator.step(SensorSample(0.0, 0.0, 0.0, 0.0, 20.0), 0.01)
     estimate = estimator.step(SensorSample(0.0, 0.0, 0.0, 0.0, 20.0), 0.01)
     assert math.isnan(estimate.rear_slip_angle_bound) and math.isnan(estimate.road_friction)
+
+
+def test_a_longitudinal_acceleration_bump_does_not_read_as_friction() -> None:
+    """A 30 ms a_x bump of 7 m/s^2 (plausible) in the lane changes on snow (mu 0.4): with the
+    raw a_x in the force coefficient the peak read 0.82 and held it for seconds."""
+    name = "continuous_lane_changes_snow"
+    bumped = with_spike(drive(name), "longitudinal_acceleration", 8.0, 0.03, 7.0)
+    t = run_estimator(make_estimator("smo", vehicle_config_for(name)), bumped)
+    assert np.nanmax(t.columns["road_friction"]) < 0.5  # measured 0.42 (clean 0.42)
+
+
+def test_road_friction_and_the_bounds_stay_physical_on_absurd_forces() -> None:
+    trust = TrustEstimator()
+    for _ in range(200):  # a 5 g "slide" at 5 m/s: nothing a car does, values still bounded
+        trust.update(0.01, 5.0, 1650.0, 155000.0, 137000.0, 0.6, -0.6, 900.0, 700.0,
+                     9000.0, 7000.0, 45000.0, 35000.0, 20.0, 49.0, 5.0, 2.0, 0.0,
+                     (0.05, 1.6), 1.0)
+    assert trust.road_friction == 1.6
+    assert trust.rear_slip_angle_bound <= math.pi / 2
+    assert 0.0 <= trust.friction_utilization <= 1.0
+
+
+def test_a_stop_forgets_the_road_friction() -> None:
+    """After a standstill the road may be another: what the slide showed is forgotten."""
+    name = "continuous_lane_changes_snow"
+    estimator = make_estimator("smo", vehicle_config_for(name))
+    previous = None
+    for time, sample in drive(name).samples():  # up to the end of the first slide
+        if time > 5.0:
+            break
+        estimator.step(sample, 0.01 if previous is None else time - previous)
+        previous = time
+    trust = estimator.trust  # type: ignore[attr-defined]
+    assert trust.peak_force_coefficient > 0.3
+    speed = sample.vehicle_speed
+    for _ in range(400):  # brake straight to a stop at 5 m/s^2, stand
+        speed = max(0.0, speed - 0.05)
+        stopped = estimator.step(SensorSample(0.0, 0.0, 0.0, -5.0 if speed else 0.0, speed), 0.01)
+    assert not stopped.valid and math.isnan(stopped.rear_slip_angle_bound)
+    assert math.isnan(stopped.road_friction) and math.isnan(stopped.friction_utilization)
+    while speed < 6.0:  # drive off
+        speed += 0.03
+        moving = estimator.step(SensorSample(0.0, 0.0, 0.0, 3.0, speed), 0.01)
+    assert trust.peak_force_coefficient == 0.0 and math.isnan(moving.road_friction)
+
+
+def test_the_friction_margin_keys_must_ramp_up() -> None:
+    vehicle = {"name": "test", "mass": 1500.0, "yaw_inertia": 2500.0, "cg_to_front_axle": 1.1,
+               "cg_to_rear_axle": 1.6, "steering_ratio": 15.0,
+               "front_cornering_stiffness": 90000.0, "rear_cornering_stiffness": 100000.0}
+    with pytest.raises(ConfigError, match="linear_margin_onset_force < linear_margin_full_force"):
+        parse_vehicle_config({"vehicle": vehicle, "observer": {
+            "linear_margin_onset_force": 0.7, "linear_margin_full_force": 0.5}}, "test.toml")

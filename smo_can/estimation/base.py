@@ -278,14 +278,17 @@ class EstimatorBase:
             self.virtual_lateral_velocity = self.lateral_velocity
             valid = False
         else:
-            if not self._active:
+            entering = not self._active
+            if entering:
                 self._active = True
                 self._enter_operating_range(sample)
             if dt <= INTEGRATION_STEP:
                 self._advance(sample, road_wheel_angle, bank_bias + self.bias_correction, dt)
             else:  # a long row (50, 20, 10 Hz drives): substeps along the inputs' ramp
                 substeps = math.ceil(dt / INTEGRATION_STEP)
-                previous = self._previous_sample or sample
+                # not from a sample below the operating speed (or of before a gap): its speed
+                # may be ~0 or negative
+                previous = sample if entering else (self._previous_sample or sample)
                 ratio = self.vehicle.steering_ratio
                 for k in range(1, substeps + 1):
                     between = previous.towards(sample, k / substeps)

@@ -289,12 +289,13 @@ class SlidingModeObserver(EstimatorBase):
                 self.rear_stiffness_factor * self.vehicle.rear_cornering_stiffness)
 
     def _trust(self) -> tuple[float, float, float, float]:
-        if not self._saturating:
+        if not (self._saturating and self._active):  # none below the operating speed
             return super()._trust()
         return self.trust.outputs()
 
     def _enter_operating_range(self, sample: SensorSample) -> None:
-        self.trust.restart()
+        if self._saturating:
+            self.trust.restart(sample.longitudinal_acceleration)
         self.virtual_error = 0.0  # z(0) = 0 on every (re)entry
         self.yaw_rate = sample.yaw_rate
         self._last_measured_yaw_rate = sample.yaw_rate
@@ -412,6 +413,7 @@ class SlidingModeObserver(EstimatorBase):
             self._front_load, self._rear_load, self._front_force, self._rear_force,
             sample.longitudinal_acceleration, sample.lateral_acceleration,
             self.virtual_error, self._bandwidth, excitation,
+            (self._friction_min, self._friction_max), self._initial_friction,
         )
 
     def _advance_saturating(

@@ -25,8 +25,10 @@ linear stiffness would give at the estimated slip angle, with the slip at least
 ``IDENTIFIABLE_SLIP``. Then the road's peak friction is the largest force coefficient
 sqrt((F / Fz)^2 + (a_x / g)^2) either axle has shown over the last ``FRICTION_MEMORY`` seconds (a sliding tire
 carries less than its peak, so the current value alone reads low). Otherwise NaN.
-**Utilization** is always given: the more used axle's force coefficient over its adapted
-friction coefficient (or the remembered peak, or the coefficient itself, if larger): 0..1.
+**Utilization** is given in the operating range: the more used axle's force coefficient
+over the friction the road has shown while it is remembered, else over the adapted axle
+friction capped at the TOML's ``initial_friction`` (the prior), or over the coefficient
+itself if larger: 0..1.
 """
 
 from __future__ import annotations
@@ -63,7 +65,13 @@ IDENTIFIABLE_SLIP = 0.02
 """Smallest slip angle [rad] at which an axle's friction is identifiable (below, the force
 and slip estimates are too noisy to tell a secant drop)."""
 FRICTION_MEMORY = 3.0
-"""Time constant [s] over which the largest force coefficient seen is forgotten."""
+"""Time constant [s] over which the largest force coefficient seen is forgotten (and all of
+it on a restart: after a stop or a dropout the road may be another)."""
+LONGITUDINAL_TIME = 0.1
+"""Low-pass time constant [s] of a_x in the force coefficient (as the measured axle forces':
+a bump must not read as friction)."""
+MAXIMUM_ANGLE_BOUND = math.pi / 2.0
+"""Largest angle bound [rad]: beyond it the estimate says nothing."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,6 +84,8 @@ class TrustState:
     """Low-passed |z| [m/s]."""
     peak_force_coefficient: float
     """Largest |F| / Fz seen while identifiable, fading over FRICTION_MEMORY [-]."""
+    longitudinal_acceleration: float
+    """Low-passed a_x [m/s^2]."""
     outputs: tuple[float, float, float, float]
     """The last (rear bound [rad], body bound [rad], road friction [-], utilization [-])."""
 
@@ -86,6 +96,7 @@ class TrustEstimator:
     __slots__ = (
         "body_slip_angle_bound",
         "friction_utilization",
+        "longitudinal_acceleration",
         "peak_force_coefficient",
         "rear_slip_angle_bound",
         "residual",
@@ -101,6 +112,7 @@ class TrustEstimator:
         self.velocity_bound = RESTART_VELOCITY_BOUND
         self.residual = 0.0
         self.peak_force_coefficient = 0.0
+        self.longitudinal_acceleration = 0.0
         self.rear_slip_angle_bound = math.nan
         """Half-width [rad] of the 95% band around the rear slip angle."""
         self.body_slip_angle_bound = math.nan
@@ -110,15 +122,18 @@ class TrustEstimator:
         self.friction_utilization = math.nan
         """Share of the available friction in use [-]."""
 
-    def restart(self) -> None:
-        """The observer restarts from a held state: its error is not known."""
+    def restart(self, longitudinal_acceleration: float) -> None:
+        """The observer (re)enters its operating range from a held state (a start, a stop, a
+        dropout, a fault): its error is not known, the road may be another."""
         if self.velocity_bound < RESTART_VELOCITY_BOUND:
             self.velocity_bound = RESTART_VELOCITY_BOUND
+        self.peak_force_coefficient = 0.0
+        self.longitudinal_acceleration = longitudinal_acceleration
 
     def snapshot(self) -> TrustState:
         """The state as a frozen record."""
         return TrustState(self.velocity_bound, self.residual, self.peak_force_coefficient,
-                          self.outputs())
+                          self.longitudinal_acceleration, self.outputs())
 
     def outputs(self) -> tuple[float, float, float, float]:
         """(rear_slip_angle_bound [rad], body_slip_angle_bound [rad], road_friction [-],
@@ -131,6 +146,7 @@ class TrustEstimator:
         self.velocity_bound = state.velocity_bound
         self.residual = state.residual
         self.peak_force_coefficient = state.peak_force_coefficient
+        self.longitudinal_acceleration = state.longitudinal_acceleration
         (self.rear_slip_angle_bound, self.body_slip_angle_bound, self.road_friction,
          self.friction_utilization) = state.outputs
 
@@ -143,12 +159,18 @@ class TrustEstimator:
         front_force: float, rear_force: float,
         longitudinal_acceleration: float, lateral_acceleration: float,
         virtual_error: float, bandwidth: float, excitation: float,
+        friction_limits: tuple[float, float], friction_prior: float,
     ) -> None:
         """Advance by ``dt`` [s].
 
         Stiffnesses [N/rad], slip angles [rad], capacities mu Fz and loads Fz [N], measured
-        axle forces [N], accelerations [m/s^2], z [m/s], lambda [1/s], excitation [0..1].
+        axle forces [N], accelerations [m/s^2], z [m/s], lambda [1/s], excitation [0..1];
+        the friction coefficients [-] a road may have (min, max) and the one assumed before
+        any is identified. A speed below 1 m/s counts as 1 m/s (the observer runs above
+        its minimum speed; a long row's interpolation may start lower).
         """
+        if speed < 1.0:
+            speed = 1.0
         # How hard the tire model pins v: the more saturated axle's tangent stiffness.
         front_ratio = abs(front_slip_angle) * front_linear_stiffness / (3.0 * front_capacity)
         rear_ratio = abs(rear_slip_angle) * rear_linear_stiffness / (3.0 * rear_capacity)
@@ -162,12 +184,17 @@ class TrustEstimator:
         bound = (self.velocity_bound + dt * drive) / (1.0 + dt * pinning)
         self.velocity_bound = bound
         angle = COVERAGE_FACTOR * bound / speed + ANGLE_FLOOR
+        if angle > MAXIMUM_ANGLE_BOUND:
+            angle = MAXIMUM_ANGLE_BOUND
         self.rear_slip_angle_bound = angle
         self.body_slip_angle_bound = angle
         # Friction: identifiable where an axle's secant has dropped well below its linear
         # value; the coefficient combines the lateral force with a_x / g (a braking or driven
         # tire carries less laterally: the friction ellipse).
-        along = longitudinal_acceleration * longitudinal_acceleration / (GRAVITY * GRAVITY)
+        self.longitudinal_acceleration += dt / (LONGITUDINAL_TIME + dt) * (
+            longitudinal_acceleration - self.longitudinal_acceleration)
+        along = self.longitudinal_acceleration * self.longitudinal_acceleration / (
+            GRAVITY * GRAVITY)
         front_coefficient = math.sqrt(front_force * front_force / (front_load * front_load) + along)
         rear_coefficient = math.sqrt(rear_force * rear_force / (rear_load * rear_load) + along)
         identifiable = (
@@ -183,18 +210,24 @@ class TrustEstimator:
                 rear_coefficient)
             if coefficient > peak:
                 peak = coefficient
-            self.road_friction = peak
+            lowest, highest = friction_limits
+            self.road_friction = lowest if peak < lowest else highest if peak > highest else peak
         else:
             self.road_friction = math.nan
         self.peak_force_coefficient = peak
-        # Against the adapted axle friction, or the friction the road has shown if more, or
-        # the force in use if more still (the road offers at least what it carries): 0..1.
-        front_friction = front_capacity / front_load
-        rear_friction = rear_capacity / rear_load
-        if peak > front_friction:
-            front_friction = peak
-        if peak > rear_friction:
-            rear_friction = peak
+        # Against the friction the road has shown (while remembered), else the adapted axle
+        # friction up to the prior (the adapted one is lifted far above the force in linear
+        # dry handling), or the force in use if more (the road offers at least what it
+        # carries): 0..1.
+        if peak > 0.0:
+            front_friction = rear_friction = peak
+        else:
+            front_friction = front_capacity / front_load
+            rear_friction = rear_capacity / rear_load
+            if front_friction > friction_prior:
+                front_friction = friction_prior
+            if rear_friction > friction_prior:
+                rear_friction = friction_prior
         front_use = front_coefficient / front_friction if front_coefficient < front_friction else 1.0
         rear_use = rear_coefficient / rear_friction if rear_coefficient < rear_friction else 1.0
         self.friction_utilization = front_use if front_use > rear_use else rear_use

@@ -158,7 +158,8 @@ class ObserverTuning:
         metadata=_spec("-", "without yaw-rate evidence of saturation, an axle carrying a "
                             "force coefficient of linear_margin_full_force or more keeps its "
                             "friction above this multiple of it (a dry tire in linear "
-                            "handling is far from its limit); 0: only friction_floor_margin",
+                            "handling is far from its limit); at most friction_floor_margin: "
+                            "only that",
                        positive=False),
     )
     linear_margin_onset_force: float = field(
@@ -445,6 +446,12 @@ def parse_vehicle_config(document: Mapping[str, Any], source: str = "<config>") 
             f"{source}: [observer] expected minimum_friction <= initial_friction <= "
             f"maximum_friction, got {observer.minimum_friction}, {observer.initial_friction} "
             f"and {observer.maximum_friction}"
+        )
+    if not observer.linear_margin_onset_force < observer.linear_margin_full_force:
+        raise ConfigError(
+            f"{source}: [observer] expected linear_margin_onset_force < "
+            f"linear_margin_full_force, got {observer.linear_margin_onset_force} and "
+            f"{observer.linear_margin_full_force}"
         )
     bank = _parse_table(
         BankEstimatorTuning, document.get("bank_estimator", {}), "bank_estimator", source
