@@ -1,15 +1,18 @@
 """Shared fixtures: simulated drives are made once per test session; a real Dask cluster on
-loopback for the tuning and fleet-replay tests."""
+loopback for the tuning and fleet-replay tests; the tools' scripts as modules."""
 
 from __future__ import annotations
 
 import functools
+import importlib.util
 import json
 import os
 import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from pathlib import Path
+from types import ModuleType
 
 import pytest
 
@@ -18,6 +21,19 @@ from smo_can.io.drive_csv import Drive
 from smo_can.io.estimate_csv import EstimateTrace
 from smo_can.scoring.evaluate import DriveScore, run_estimator, score_trace
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
+
+TOOLS = Path(__file__).resolve().parents[1] / "tools"
+"""The repository's tools/ folder (scripts, not a package)."""
+
+
+def load_tool(name: str) -> ModuleType:
+    """Import ``tools/<name>.py`` as a module (registered in ``sys.modules``)."""
+    spec = importlib.util.spec_from_file_location(name, TOOLS / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
 
 
 @functools.cache

@@ -2,36 +2,21 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-from types import ModuleType
-
 import pytest
 
+from conftest import load_tool
 from smo_can.estimation.vehicle import ObserverTuning
-
-TOOLS = Path(__file__).resolve().parents[1] / "tools"
-
-
-def _tool(name: str) -> ModuleType:
-    spec = importlib.util.spec_from_file_location(name, TOOLS / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_chattering_default_layers_include_the_default_boundary_layer() -> None:
-    chattering = _tool("chattering")
+    chattering = load_tool("chattering")
     layers = chattering.default_layers()
     assert ObserverTuning().boundary_layer in layers and 0.0 in layers
     assert layers == sorted(layers)
 
 
 def test_bench_replay_prints_its_goal_and_verdict() -> None:
-    bench = _tool("bench_replay")
+    bench = load_tool("bench_replay")
     assert bench.goal_line(25_000.0, 0.4).endswith("met (25,000 ticks/s, 0.40x)")
     assert "NOT met" in bench.goal_line(19_000.0, 0.4)
     assert "NOT met" in bench.goal_line(25_000.0, 0.2)
@@ -41,7 +26,7 @@ def test_bench_replay_prints_its_goal_and_verdict() -> None:
 @pytest.mark.parametrize("layers", ["0,0.03"])
 def test_chattering_runs_on_given_layers(layers: str, capsys: pytest.CaptureFixture[str],
                                          monkeypatch: pytest.MonkeyPatch) -> None:
-    chattering = _tool("chattering")
+    chattering = load_tool("chattering")
     monkeypatch.setattr(chattering, "DRIVES", ("lti_slalom_and_turn",))
     chattering.main(["--layers", layers])
     out = capsys.readouterr().out

@@ -4,16 +4,12 @@ known answers, and the simulator's friction truth."""
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import math
-import sys
-from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 import pytest
 
-from conftest import drive
+from conftest import drive, load_tool
 from smo_can.estimation.records import Estimate, SensorSample
 from smo_can.io.drive_csv import Drive
 from smo_can.io.estimate_csv import TRACE_COLUMNS, EstimateTrace
@@ -277,20 +273,10 @@ def test_friction_utilization_nears_one_in_the_slide_on_snow() -> None:
     assert float(np.mean(lateral[braking])) < float(np.mean(utilization[braking])) - 0.1
 
 
-TOOLS = Path(__file__).resolve().parents[1] / "tools"
-
-
-def _tool(name: str) -> ModuleType:
-    spec = importlib.util.spec_from_file_location(name, TOOLS / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_the_benchmark_prints_a_line_per_drive_and_marks_the_goals() -> None:
-    bench = _tool("trust_benchmark")
+    bench = load_tool("trust_benchmark")
     scores = [_score("dry", 1000, 950),
               _score("snow", 1000, 960, mu=0.35, sliding=300, given=0.4, error=0.05)]
     text = bench.table(scores)
