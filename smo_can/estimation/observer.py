@@ -48,7 +48,7 @@ from smo_can.estimation.base import EstimatorBase
 from smo_can.estimation.bicycle import observer_state_step
 from smo_can.estimation.records import SensorSample
 from smo_can.estimation.state import KinematicState, LearnedState, SlidingModeState, StateRejected
-from smo_can.estimation.trust import TrustEstimator
+from smo_can.estimation.trust import TrustEstimator, TrustVehicle
 from smo_can.estimation.vehicle import GRAVITY, VehicleConfig
 
 SLIP_DEAD_ZONE_SATURATING = 0.01
@@ -185,7 +185,11 @@ class SlidingModeObserver(EstimatorBase):
         self._boundary_lateral = tuning.boundary_layer
         # The yaw-rate boundary layer matches the lateral one through the wheelbase.
         self._boundary_yaw = tuning.boundary_layer / wheelbase
-        self.trust = TrustEstimator()
+        self.trust = TrustEstimator(TrustVehicle(
+            vehicle.mass, vehicle.front_cornering_stiffness, vehicle.rear_cornering_stiffness,
+            self._front_load, self._rear_load, tuning.minimum_friction, tuning.maximum_friction,
+            tuning.initial_friction, tuning.virtual_measurement_bandwidth,
+            tuning.excitation_acceleration))
         """Bounds on the slip angles, road friction and utilization (saturating tires)."""
         super().__init__(config)  # reset() sets the state below (_reset_state)
 
@@ -374,7 +378,11 @@ class SlidingModeObserver(EstimatorBase):
         self.virtual_error = z
         self.virtual_lateral_velocity = v_new + z
         if self._saturating:
-            self._update_trust(sample, front_slip, rear_slip, dt)
+            self.trust.update(
+                dt, sample.vehicle_speed, self.front_stiffness_factor, self.rear_stiffness_factor,
+                front_slip, rear_slip, self.front_friction, self.rear_friction,
+                self._front_force, self._rear_force, sample.longitudinal_acceleration,
+                sample.lateral_acceleration, z, self._excitation_derivative)
 
     def _friction_margin(self, coefficient: float, evidence: float) -> float:
         """The friction floor's multiple of an axle's measured force coefficient |F| / Fz.
@@ -395,26 +403,6 @@ class SlidingModeObserver(EstimatorBase):
         if ramp > 1.0:
             ramp = 1.0
         return base + (self._linear_margin - base) * ramp * (1.0 - evidence)
-
-    def _update_trust(
-        self, sample: SensorSample, front_slip: float, rear_slip: float, dt: float
-    ) -> None:
-        """Advance the trust bounds and the friction estimate (:mod:`smo_can.estimation.trust`)."""
-        vehicle = self.vehicle
-        excitation = 1.0
-        if self._excitation_acceleration > 0.0:
-            excitation = min(1.0, abs(self._excitation_derivative) / self._excitation_acceleration)
-        self.trust.update(
-            dt, sample.vehicle_speed, vehicle.mass,
-            self.front_stiffness_factor * vehicle.front_cornering_stiffness,
-            self.rear_stiffness_factor * vehicle.rear_cornering_stiffness,
-            front_slip, rear_slip,
-            self.front_friction * self._front_load, self.rear_friction * self._rear_load,
-            self._front_load, self._rear_load, self._front_force, self._rear_force,
-            sample.longitudinal_acceleration, sample.lateral_acceleration,
-            self.virtual_error, self._bandwidth, excitation,
-            (self._friction_min, self._friction_max), self._initial_friction,
-        )
 
     def _advance_saturating(
         self, sample: SensorSample, road_wheel_angle: float, bias: float, dt: float
@@ -514,10 +502,15 @@ class SlidingModeObserver(EstimatorBase):
         rear_mu = self.rear_friction + self._friction_rate * self._rear_load * rear_dmu * rear_push
         front_coefficient = abs(self._front_force) / self._front_load
         rear_coefficient = abs(self._rear_force) / self._rear_load
-        front_floor = max(self._friction_min,
-                          self._friction_margin(front_coefficient, evidence) * front_coefficient)
-        rear_floor = max(self._friction_min,
-                         self._friction_margin(rear_coefficient, evidence) * rear_coefficient)
+        onset = self._margin_onset  # the margin's method only where it applies (hot path)
+        front_floor = front_coefficient * (self._floor_margin if front_coefficient <= onset else (
+            self._friction_margin(front_coefficient, evidence)))
+        rear_floor = rear_coefficient * (self._floor_margin if rear_coefficient <= onset else (
+            self._friction_margin(rear_coefficient, evidence)))
+        if front_floor < self._friction_min:
+            front_floor = self._friction_min
+        if rear_floor < self._friction_min:
+            rear_floor = self._friction_min
         hi = self._friction_max
         front_floor = min(front_floor, hi)
         rear_floor = min(rear_floor, hi)
@@ -541,4 +534,8 @@ class SlidingModeObserver(EstimatorBase):
         self.virtual_error = z
         self.virtual_lateral_velocity = v_new + z
         if self._saturating:
-            self._update_trust(sample, front_slip, rear_slip, dt)
+            self.trust.update(
+                dt, sample.vehicle_speed, self.front_stiffness_factor, self.rear_stiffness_factor,
+                front_slip, rear_slip, self.front_friction, self.rear_friction,
+                self._front_force, self._rear_force, sample.longitudinal_acceleration,
+                sample.lateral_acceleration, z, self._excitation_derivative)

@@ -38,6 +38,8 @@ from dataclasses import dataclass
 
 from smo_can.estimation.vehicle import GRAVITY
 
+_sqrt = math.sqrt
+
 VELOCITY_GROWTH = 0.05
 """Constant part of the lateral velocity error's drive [m/s^2]."""
 ACCELERATION_GROWTH = 0.06
@@ -90,10 +92,45 @@ class TrustState:
     """The last (rear bound [rad], body bound [rad], road friction [-], utilization [-])."""
 
 
+@dataclass(frozen=True, slots=True)
+class TrustVehicle:
+    """What the trust estimator needs to know of the car and the observer's tuning."""
+
+    mass: float
+    """Vehicle mass [kg]."""
+    front_cornering_stiffness: float
+    """Nominal front axle cornering stiffness C0 [N/rad] (times the learned factor k)."""
+    rear_cornering_stiffness: float
+    """Nominal rear axle cornering stiffness C0 [N/rad]."""
+    front_load: float
+    """Static front axle load Fz [N]."""
+    rear_load: float
+    """Static rear axle load Fz [N]."""
+    minimum_friction: float
+    """Smallest road friction coefficient reported [-]."""
+    maximum_friction: float
+    """Largest road friction coefficient reported [-]."""
+    friction_prior: float
+    """Friction coefficient [-] assumed before any is identified (``initial_friction``)."""
+    bandwidth: float
+    """The virtual measurement's lambda [1/s]."""
+    excitation_acceleration: float
+    """|low-passed v_dot_m| [m/s^2] of full excitation (0: always full)."""
+
+
 class TrustEstimator:
     """Bounds on rear / body slip and the road friction, from the observer's quantities."""
 
     __slots__ = (
+        "_bandwidth",
+        "_excitation_scale",
+        "_friction_range",
+        "_front_load",
+        "_front_stiffness",
+        "_mass",
+        "_prior",
+        "_rear_load",
+        "_rear_stiffness",
         "body_slip_angle_bound",
         "friction_utilization",
         "longitudinal_acceleration",
@@ -101,10 +138,23 @@ class TrustEstimator:
         "rear_slip_angle_bound",
         "residual",
         "road_friction",
+        "vehicle",
         "velocity_bound",
     )
 
-    def __init__(self) -> None:
+    def __init__(self, vehicle: TrustVehicle) -> None:
+        self.vehicle = vehicle
+        # the hot path reads plain attributes
+        self._mass = vehicle.mass
+        self._front_stiffness = vehicle.front_cornering_stiffness
+        self._rear_stiffness = vehicle.rear_cornering_stiffness
+        self._front_load = vehicle.front_load
+        self._rear_load = vehicle.rear_load
+        self._friction_range = (vehicle.minimum_friction, vehicle.maximum_friction)
+        self._prior = vehicle.friction_prior
+        self._bandwidth = vehicle.bandwidth
+        self._excitation_scale = (1.0 / vehicle.excitation_acceleration
+                                  if vehicle.excitation_acceleration > 0.0 else 0.0)
         self.reset()
 
     def reset(self) -> None:
@@ -151,36 +201,44 @@ class TrustEstimator:
          self.friction_utilization) = state.outputs
 
     def update(
-        self, dt: float, speed: float, mass: float,
-        front_linear_stiffness: float, rear_linear_stiffness: float,
+        self, dt: float, speed: float,
+        front_stiffness_factor: float, rear_stiffness_factor: float,
         front_slip_angle: float, rear_slip_angle: float,
-        front_capacity: float, rear_capacity: float,
-        front_load: float, rear_load: float,
+        front_friction: float, rear_friction: float,
         front_force: float, rear_force: float,
         longitudinal_acceleration: float, lateral_acceleration: float,
-        virtual_error: float, bandwidth: float, excitation: float,
-        friction_limits: tuple[float, float], friction_prior: float,
+        virtual_error: float, excitation_derivative: float,
     ) -> None:
         """Advance by ``dt`` [s].
 
-        Stiffnesses [N/rad], slip angles [rad], capacities mu Fz and loads Fz [N], measured
-        axle forces [N], accelerations [m/s^2], z [m/s], lambda [1/s], excitation [0..1];
-        the friction coefficients [-] a road may have (min, max) and the one assumed before
-        any is identified. A speed below 1 m/s counts as 1 m/s (the observer runs above
-        its minimum speed; a long row's interpolation may start lower).
+        Speed [m/s], learned linear-stiffness factors [-], slip angles [rad], adapted axle
+        friction coefficients [-], measured axle forces [N], accelerations [m/s^2], z [m/s],
+        low-passed v_dot_m [m/s^2]. A speed below 1 m/s counts as 1 m/s (the observer runs
+        above its minimum speed; a long row's interpolation may start lower).
         """
         if speed < 1.0:
             speed = 1.0
+        front_load = self._front_load
+        rear_load = self._rear_load
+        front_linear_stiffness = front_stiffness_factor * self._front_stiffness
+        rear_linear_stiffness = rear_stiffness_factor * self._rear_stiffness
         # How hard the tire model pins v: the more saturated axle's tangent stiffness.
-        front_ratio = abs(front_slip_angle) * front_linear_stiffness / (3.0 * front_capacity)
-        rear_ratio = abs(rear_slip_angle) * rear_linear_stiffness / (3.0 * rear_capacity)
+        front_ratio = abs(front_slip_angle) * front_linear_stiffness / (
+            3.0 * front_friction * front_load)
+        rear_ratio = abs(rear_slip_angle) * rear_linear_stiffness / (
+            3.0 * rear_friction * rear_load)
         ratio = front_ratio if front_ratio > rear_ratio else rear_ratio
         tangent = 0.0 if ratio >= 1.0 else (1.0 - ratio) * (1.0 - ratio)
-        pinning = ((front_linear_stiffness + rear_linear_stiffness) * tangent / (mass * speed)
+        excitation = 1.0
+        if self._excitation_scale > 0.0:
+            excitation = abs(excitation_derivative) * self._excitation_scale
+            if excitation > 1.0:
+                excitation = 1.0
+        pinning = ((front_linear_stiffness + rear_linear_stiffness) * tangent / (self._mass * speed)
                    + PINNING_FLOOR + EXCITATION_PINNING * excitation)
         self.residual += dt / (RESIDUAL_TIME + dt) * (abs(virtual_error) - self.residual)
         drive = (VELOCITY_GROWTH + ACCELERATION_GROWTH * abs(lateral_acceleration)
-                 + RESIDUAL_GROWTH * bandwidth * self.residual)
+                 + RESIDUAL_GROWTH * self._bandwidth * self.residual)
         bound = (self.velocity_bound + dt * drive) / (1.0 + dt * pinning)
         self.velocity_bound = bound
         angle = COVERAGE_FACTOR * bound / speed + ANGLE_FLOOR
@@ -195,8 +253,10 @@ class TrustEstimator:
             longitudinal_acceleration - self.longitudinal_acceleration)
         along = self.longitudinal_acceleration * self.longitudinal_acceleration / (
             GRAVITY * GRAVITY)
-        front_coefficient = math.sqrt(front_force * front_force / (front_load * front_load) + along)
-        rear_coefficient = math.sqrt(rear_force * rear_force / (rear_load * rear_load) + along)
+        front_coefficient = front_force / front_load
+        rear_coefficient = rear_force / rear_load
+        front_coefficient = _sqrt(front_coefficient * front_coefficient + along)
+        rear_coefficient = _sqrt(rear_coefficient * rear_coefficient + along)
         identifiable = (
             abs(front_slip_angle) >= IDENTIFIABLE_SLIP
             and abs(front_force) <= SECANT_DROP * front_linear_stiffness * abs(front_slip_angle)
@@ -210,7 +270,7 @@ class TrustEstimator:
                 rear_coefficient)
             if coefficient > peak:
                 peak = coefficient
-            lowest, highest = friction_limits
+            lowest, highest = self._friction_range
             self.road_friction = lowest if peak < lowest else highest if peak > highest else peak
         else:
             self.road_friction = math.nan
@@ -222,12 +282,11 @@ class TrustEstimator:
         if peak > 0.0:
             front_friction = rear_friction = peak
         else:
-            front_friction = front_capacity / front_load
-            rear_friction = rear_capacity / rear_load
-            if front_friction > friction_prior:
-                front_friction = friction_prior
-            if rear_friction > friction_prior:
-                rear_friction = friction_prior
+            prior = self._prior
+            if front_friction > prior:
+                front_friction = prior
+            if rear_friction > prior:
+                rear_friction = prior
         front_use = front_coefficient / front_friction if front_coefficient < front_friction else 1.0
         rear_use = rear_coefficient / rear_friction if rear_coefficient < rear_friction else 1.0
         self.friction_utilization = front_use if front_use > rear_use else rear_use
