@@ -6,7 +6,8 @@ stiffness scaled, front/rear mismatched, mass and inertia off, and at 50 Hz inst
 100 Hz, with another noise seed, and with 4 deg/g of body roll seen by the
 accelerometer and with the accelerometer 0.5 m ahead of the CG (the vehicle TOML
 without and with its ``roll_gradient`` / ``accelerometer_x``), and with sensor gain
-errors (speed 2% high, a_y 3% low), and with single impossible input samples (spikes at
+errors (speed 2% high, a_y 3% low or 5% high, a_y 0.3 m/s^2 high in left turns only),
+and with single impossible input samples (spikes at
 the top of the DBC's ranges, valid frames otherwise) and a 0.5 s gap of lost frames, all
 at 5 s (``smo_can.sim.faults``). Each row is printed as soon as all its drives are scored.
 
@@ -22,6 +23,8 @@ import functools
 import math
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
 
 from smo_can.estimation.registry import ESTIMATORS, make_estimator
 from smo_can.estimation.vehicle import GRAVITY
@@ -48,6 +51,8 @@ VARIANTS: dict[str, dict[str, float]] = {
     "0.5 m ahead in TOML": {},
     "speed x1.02": {},
     "a_y gain x0.97": {},
+    "a_y gain x1.05": {},
+    "a_y +0.3 m/s^2 in left turns": {},
     "speed spike 110 m/s 30 ms": {},
     "yaw-rate spike 2.6 rad/s 20 ms": {},
     "a_y spike 29 m/s^2 20 ms": {},
@@ -65,8 +70,13 @@ SPIKES = {
 """Spike variants: (column, duration [s], value [SI]), each inside its DBC signal's range."""
 DROPOUTS = {"dropout 0.5 s": 0.5}
 """Dropout variants: rows lost for this long [s]."""
-SENSOR_GAINS = {"speed x1.02": ("vehicle_speed", 1.02), "a_y gain x0.97": ("lateral_acceleration", 0.97)}
-"""Gain-error variants: a 2% tire rolling radius error, a 3% accelerometer sensitivity error."""
+SENSOR_GAINS = {"speed x1.02": ("vehicle_speed", 1.02), "a_y gain x0.97": ("lateral_acceleration", 0.97),
+                "a_y gain x1.05": ("lateral_acceleration", 1.05)}
+"""Gain-error variants: a 2% tire rolling radius error, a 3% accelerometer sensitivity error,
+a 5% high one (uncompensated roll pick-up)."""
+LEFT_TURN_OFFSET = {"a_y +0.3 m/s^2 in left turns": 0.3}
+"""a_y reading this much [m/s^2] high in left-hand turns only (from 8 m/s^2 on, ramped in from
+0), as a measured track drive showed against its reference."""
 ROLL_GRADIENT = math.radians(4.0) / GRAVITY
 """Body roll of the rolled variants [rad/(m/s^2)]: 4 deg/g, a typical sedan."""
 ACCELEROMETER_X = 0.5
@@ -97,6 +107,10 @@ def score(job: tuple[str, str, str]) -> str:
     if variant in SENSOR_GAINS:
         column, gain = SENSOR_GAINS[variant]
         drive = dataclasses.replace(drive, **{column: gain * getattr(drive, column)})
+    if variant in LEFT_TURN_OFFSET:
+        share = np.clip(drive.extra["true_lateral_acceleration"] / 8.0, 0.0, 1.0)
+        drive = dataclasses.replace(drive, lateral_acceleration=drive.lateral_acceleration
+                                    + LEFT_TURN_OFFSET[variant] * share)
     if variant in SPIKES:
         column, duration, spike = SPIKES[variant]
         drive = faults.with_spike(drive, column, FAULT_TIME, duration, spike)
