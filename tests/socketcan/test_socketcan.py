@@ -142,7 +142,16 @@ def test_kernel_filters_pass_only_the_input_ids(scenario: Scenario) -> None:
     # (a leak of the noise would add > 1000 frames)
     frames_in = int(before_flood[-1]["in"])
     assert played_inputs - 50 <= frames_in <= played_inputs
-    assert all(e["rejects"] == "0" for e in before_flood)
+    # no frame rejected by the decoder (a leaked noise ID, a bad DLC, CRC or counter). The
+    # estimator's own plausibility rejects are another matter: when the emulated VM stalls
+    # (~0.3 s, all inputs stale), canplayer then sends what it owes in a burst and the
+    # steering and speed race through the log faster than a car can: rejecting those is
+    # right (seen once in CI: implausible_steering_wheel_angle:49, implausible_vehicle_speed:22)
+    for e in before_flood:
+        classes = [] if e["rejects"] == "0" else e["rejects"].split(",")
+        decoder_rejects = [c for c in classes
+                           if not c.startswith(("implausible_", "inconsistent_"))]
+        assert not decoder_rejects, e["rejects"]
 
 
 def test_enobufs_drops_frames_without_stalling_the_loop(scenario: Scenario) -> None:
