@@ -377,12 +377,6 @@ class SlidingModeObserver(EstimatorBase):
         self.yaw_rate = r_new
         self.virtual_error = z
         self.virtual_lateral_velocity = v_new + z
-        if self._saturating:
-            self.trust.update(
-                dt, sample.vehicle_speed, self.front_stiffness_factor, self.rear_stiffness_factor,
-                front_slip, rear_slip, self.front_friction, self.rear_friction,
-                self._front_force, self._rear_force, sample.longitudinal_acceleration,
-                sample.lateral_acceleration, z, self._excitation_derivative)
 
     def _friction_margin(self, coefficient: float, evidence: float) -> float:
         """The friction floor's multiple of an axle's measured force coefficient |F| / Fz.
@@ -533,9 +527,8 @@ class SlidingModeObserver(EstimatorBase):
         self.yaw_rate = r_new
         self.virtual_error = z
         self.virtual_lateral_velocity = v_new + z
-        if self._saturating:
-            self.trust.update(
-                dt, sample.vehicle_speed, self.front_stiffness_factor, self.rear_stiffness_factor,
-                front_slip, rear_slip, self.front_friction, self.rear_friction,
-                self._front_force, self._rear_force, sample.longitudinal_acceleration,
-                sample.lateral_acceleration, z, self._excitation_derivative)
+        self.trust.update(
+            dt, sample.vehicle_speed, self.front_stiffness_factor, self.rear_stiffness_factor,
+            front_slip, rear_slip, self.front_friction, self.rear_friction,
+            self._front_force, self._rear_force, sample.longitudinal_acceleration,
+            sample.lateral_acceleration, z, self._excitation_derivative)
