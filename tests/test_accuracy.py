@@ -15,7 +15,7 @@ import pytest
 from conftest import drive, score, trace
 from smo_can.estimation.plausibility import PlausibilityLimits
 from smo_can.estimation.registry import ESTIMATORS, make_estimator
-from smo_can.estimation.vehicle import GRAVITY
+from smo_can.estimation.vehicle import GRAVITY, VehicleConfig
 from smo_can.scoring.evaluate import OPTIONAL_COLUMNS, run_estimator, score_trace
 from smo_can.sim import maneuvers
 from smo_can.sim.faults import with_dropout
@@ -26,29 +26,29 @@ from smo_can.sim.simulate import simulate
 SMO_BOUNDS = {
     "lti_step_steer": (0.15, 0.25),  # measured 0.02 / 0.08
     "lti_slalom_and_turn": (0.15, 0.25),  # measured 0.03 / 0.11
-    "step_steer": (0.25, 0.35),  # measured 0.13 / 0.20
-    "slalom_and_turn": (0.20, 0.35),  # measured 0.08 / 0.20
+    "step_steer": (0.25, 0.35),  # measured 0.12 / 0.20
+    "slalom_and_turn": (0.20, 0.35),  # measured 0.09 / 0.22
     "slow_j_turn_snow": (0.30, 1.00),  # measured 0.13 / 0.63
     "wide_lane_change_low_mu": (0.30, 1.10),  # measured 0.16 / 0.78
     "continuous_lane_changes_snow": (0.35, 1.10),  # measured 0.21 / 0.77
-    "slalom_bank_high_mu": (0.40, 1.30),  # measured 0.27 / 0.93
+    "slalom_bank_high_mu": (0.40, 1.30),  # measured 0.28 / 0.94
     "bank_straight": (0.15, 0.30),  # measured 0.08 / 0.19
-    "brake_in_turn": (0.65, 2.00),  # measured 0.44 / 1.39
+    "brake_in_turn": (0.65, 2.00),  # measured 0.50 / 1.54
     "standstill_drive_off_stop": (0.15, 0.30),  # measured 0.04 / 0.11
-    "circle_to_limit": (0.25, 0.60),  # measured 0.08 / 0.33
+    "circle_to_limit": (0.25, 0.60),  # measured 0.13 / 0.33
     "sensor_offset": (0.35, 0.60),  # measured 0.24 / 0.40
     "lane_change_ice": (0.40, 1.55),  # measured 0.26 / 1.16
-    "slalom_bank_ramp_dry": (0.45, 1.40),  # measured 0.33 / 0.99
+    "slalom_bank_ramp_dry": (0.45, 1.40),  # measured 0.31 / 0.95
     "suv_slow_j_turn_snow": (0.30, 1.90),  # measured 0.15 / 1.40
-    "suv_slalom_bank_high_mu": (0.35, 1.10),  # measured 0.23 / 0.78
+    "suv_slalom_bank_high_mu": (0.35, 1.10),  # measured 0.24 / 0.86
     "suv_continuous_lane_changes_snow": (0.35, 1.10),  # measured 0.22 / 0.75
-    "track_laps_dry": (0.35, 1.20),  # measured 0.23 / 0.88
-    "suv_track_laps_dry": (0.60, 1.90),  # measured 0.39 / 1.39
+    "track_laps_dry": (0.25, 0.80),  # measured 0.13 / 0.50
+    "suv_track_laps_dry": (0.50, 1.40),  # measured 0.33 / 0.92
 }
 DRY_MARGIN_DEG = 0.01
 """How much worse [deg RMS] than the fixed-stiffness observer the SMO may be on a dry drive:
 the rounding of equal figures (standstill_drive_off_stop: 0.04 both); on every other dry
-drive but one the SMO is better (measured 0.08-0.44 against 0.22-1.53)."""
+drive but one the SMO is better (measured 0.08-0.50 against 0.22-1.53)."""
 DRY_EXCEPTIONS = {"sensor_offset": 0.1}
 """Dry drives where the SMO is known to be worse, with the allowed margin [deg RMS]
 (sensor_offset: 0.24 against 0.17, its 1 deg/s yaw-rate offset walks the adaptation)."""
@@ -296,3 +296,59 @@ def test_the_accelerometer_gain_error_is_learned_on_a_track() -> None:
                             "smo").rear_slip_rms_deg
     assert learned < unlearned - 0.05
     assert 0.02 < observer.accelerometer_gain_error < 0.08  # type: ignore[attr-defined]
+
+
+def _with_dead_zone(config: VehicleConfig, dead_zone: float) -> VehicleConfig:
+    return dataclasses.replace(config, observer=dataclasses.replace(
+        config.observer, linear_stiffness_dead_zone=dead_zone))
+
+
+def test_a_steady_accelerometer_error_does_not_walk_the_linear_stiffness_on_a_dry_track() -> None:
+    """a_y 3% low in every corner: z settles at the offset / lambda, which walked k to its floor
+    in each long corner (measured 1.15 deg RMS without the dead zone, 0.27 with it; the
+    fixed-stiffness observer, which does not use a_y, 0.64)."""
+    clean = drive("track_laps_dry")
+    low = copy.deepcopy(clean)
+    low.lateral_acceleration = 0.97 * clean.lateral_acceleration
+    config = vehicle_config_for("track_laps_dry")
+    with_zone = score_trace(low, run_estimator(make_estimator("smo", config), low), "smo")
+    without = score_trace(low, run_estimator(
+        make_estimator("smo", _with_dead_zone(config, 0.0)), low), "smo")
+    assert with_zone.rear_slip_rms_deg < 0.45
+    assert without.rear_slip_rms_deg > with_zone.rear_slip_rms_deg + 0.4
+
+
+def test_a_vehicle_toml_too_stiff_by_40_percent_is_learned_on_a_dry_track() -> None:
+    """True stiffness 0.71 of the TOML's (the measured drive's secant 0.65-0.75): k learns it (0.76)
+    from the corners' entries and exits instead of being walked up by the steady residual in
+    between (measured 0.29 deg RMS, 0.96 without the dead zone; fixed stiffness 1.11)."""
+    track = drive("track_laps_dry")
+    config = vehicle_config_for("track_laps_dry")
+    stiff = dataclasses.replace(config, vehicle=dataclasses.replace(
+        config.vehicle, front_cornering_stiffness=1.4 * config.vehicle.front_cornering_stiffness,
+        rear_cornering_stiffness=1.4 * config.vehicle.rear_cornering_stiffness))
+    observer = make_estimator("smo", stiff)
+    smo = score_trace(track, run_estimator(observer, track), "smo").rear_slip_rms_deg
+    fixed = score_trace(track, run_estimator(make_estimator("linear", stiff), track),
+                        "linear").rear_slip_rms_deg
+    assert smo < 0.45
+    assert smo < 0.5 * fixed
+    assert 0.62 < observer.front_stiffness_factor < 0.85  # type: ignore[attr-defined]  # 0.71 true
+
+
+@pytest.mark.parametrize(("name", "p90_bound"), [("track_laps_dry", 0.17), ("suv_track_laps_dry", 0.30)])
+def test_adapted_stiffness_follows_the_true_secant_in_a_dry_track_s_corners(
+    name: str, p90_bound: float
+) -> None:
+    """|adapted / true secant - 1| where |rear slip| > 1 deg (tools/stiffness_figure.py):
+    measured p90 0.11 / 0.13 (front / rear) on the sedan's track (0.20 / 0.24 before the linear
+    stiffness's dead zone), 0.21 / 0.24 on the SUV's."""
+    t = trace(name, "smo")
+    cornering = np.abs(drive(name).reference["rear_slip_angle"]) > math.radians(1.0)
+    for axle in ("front", "rear"):
+        true = drive(name).extra[f"{axle}_secant_cornering_stiffness"][cornering]
+        adapted = t.columns[f"{axle}_cornering_stiffness"][cornering]
+        known = np.isfinite(true)
+        error = np.abs(adapted[known] / true[known] - 1.0)
+        assert np.percentile(error, 90) < p90_bound, axle
+        assert np.median(error) < p90_bound / 1.5, axle

@@ -169,6 +169,7 @@ class SlidingModeObserver(EstimatorBase):
         self._margin_onset = tuning.linear_margin_onset_force
         self._margin_span = max(1e-6, tuning.linear_margin_full_force
                                 - tuning.linear_margin_onset_force)
+        self._stiffness_dead_zone = tuning.linear_stiffness_dead_zone
         self._force_time = tuning.axle_force_time
         self._excitation_acceleration = tuning.excitation_acceleration
         self._excitation_yaw = tuning.excitation_yaw_acceleration
@@ -511,6 +512,20 @@ class SlidingModeObserver(EstimatorBase):
         self.front_friction = front_floor if front_mu < front_floor else hi if front_mu > hi else (
             front_mu)
         self.rear_friction = rear_floor if rear_mu < rear_floor else hi if rear_mu > hi else rear_mu
+        # On a dry road's forces the linear-range stiffness learns from the virtual measurement
+        # only beyond a dead zone: a steady offset (accelerometer gain or bias error) settles z
+        # at error / lambda and would otherwise walk k in every long corner; a wrong stiffness
+        # shows as a larger transient at each corner's entry and exit.
+        dead_zone = self._stiffness_dead_zone
+        coefficient = front_coefficient if front_coefficient > rear_coefficient else (
+            rear_coefficient)
+        if dead_zone > 0.0 and coefficient > onset:
+            ramp = (coefficient - onset) / self._margin_span
+            dead_zone *= 1.0 if ramp > 1.0 else ramp
+            outside = z - dead_zone if z > dead_zone else z + dead_zone if z < -dead_zone else 0.0
+            s_lateral = excitation * _switch(outside, self._boundary_lateral)
+            front_push = dt * (self._front_lateral * s_lateral + self._front_yaw * s_yaw)
+            rear_push = dt * (self._rear_lateral * s_lateral + self._rear_yaw * s_yaw)
         lo, hi = self._factor_min, self._factor_max
         front_k = self.front_stiffness_factor + self._factor_rate_front * front_dc * front_push
         rear_k = self.rear_stiffness_factor + self._factor_rate_rear * rear_dc * rear_push

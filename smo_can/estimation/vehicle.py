@@ -172,6 +172,15 @@ class ObserverTuning:
         metadata=_spec("-", "measured axle force / axle load from which "
                             "linear_friction_margin applies in full"),
     )
+    linear_stiffness_dead_zone: float = field(
+        default=0.1,
+        metadata=_spec("m/s", "virtual measurement error |z| below which the linear-range "
+                            "stiffness does not adapt while an axle carries a dry road's force "
+                            "(ramped in like linear_friction_margin); a steady offset (an "
+                            "accelerometer gain or bias error) settles z at error / lambda, a "
+                            "wrong stiffness shows as a larger transient (0: off)",
+                       positive=False),
+    )
     axle_force_time: float = field(
         default=0.1, metadata=_spec("s", "low-pass time constant of the measured axle forces")
     )
@@ -312,6 +321,7 @@ PHYSICAL_RANGES: dict[str, tuple[float, float]] = {
     "observer.linear_friction_margin": (0.0, 5.0),
     "observer.linear_margin_onset_force": (0.01, 3.0),
     "observer.linear_margin_full_force": (0.01, 3.0),
+    "observer.linear_stiffness_dead_zone": (0.0, 5.0),
     "observer.axle_force_time": (1e-3, 10.0),
     "observer.excitation_acceleration": (0.0, 50.0),
     "observer.excitation_yaw_acceleration": (0.0, 20.0),
