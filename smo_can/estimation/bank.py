@@ -15,7 +15,7 @@ from collections import deque
 
 from smo_can.estimation.bicycle import bank_angle_from_bias
 from smo_can.estimation.state import BankState
-from smo_can.estimation.vehicle import BankEstimatorTuning, VehicleParameters
+from smo_can.estimation.vehicle import BankEstimatorTuning, VehicleParameters, steady_state_yaw_rate
 
 _SIGNAL_FILTER_TIME = 0.1
 """Time constant of the low-pass on yaw rate and steering before differentiating [s]."""
@@ -37,8 +37,11 @@ class BankBiasEstimator:
         "_pending",
         "_quasi_steady_time",
         "_steering_rate",
+        "_steering_ratio",
         "_tuning",
+        "_understeer_gradient",
         "_vehicle",
+        "_wheelbase",
         "_yaw_acceleration",
         "bias",
         "learning",
@@ -48,6 +51,9 @@ class BankBiasEstimator:
         self, vehicle: VehicleParameters, tuning: BankEstimatorTuning, minimum_speed: float
     ) -> None:
         self._vehicle = vehicle
+        self._wheelbase = vehicle.wheelbase
+        self._understeer_gradient = vehicle.understeer_gradient
+        self._steering_ratio = vehicle.steering_ratio
         self._tuning = tuning
         self._minimum_speed = minimum_speed
         self._pending: deque[tuple[float, float, float, float]] = deque()
@@ -146,9 +152,9 @@ class BankBiasEstimator:
 
         quasi_steady = False
         if speed >= self._minimum_speed:
-            reference = self._vehicle.steady_state_yaw_rate(
-                steering_wheel_angle / self._vehicle.steering_ratio, speed
-            )
+            reference = steady_state_yaw_rate(
+                self._wheelbase, self._understeer_gradient,
+                steering_wheel_angle / self._steering_ratio, speed)
             quasi_steady = (
                 abs(yaw_rate - reference) <= tuning.yaw_rate_tolerance + 0.1 * abs(reference)
                 and abs(self._yaw_acceleration) <= tuning.yaw_acceleration_limit

@@ -49,7 +49,7 @@ from smo_can.estimation.bicycle import observer_state_step
 from smo_can.estimation.records import SensorSample
 from smo_can.estimation.state import KinematicState, LearnedState, SlidingModeState, StateRejected
 from smo_can.estimation.trust import TrustEstimator, TrustVehicle
-from smo_can.estimation.vehicle import GRAVITY, VehicleConfig
+from smo_can.estimation.vehicle import GRAVITY, VehicleConfig, steady_state_yaw_rate
 
 SLIP_DEAD_ZONE_SATURATING = 0.01
 """Slip angle [rad] below which the linear-range stiffness learning fades out."""
@@ -143,6 +143,8 @@ class SlidingModeObserver(EstimatorBase):
         self._factor_min = bounds.linear_min_fraction
         self._factor_max = bounds.max_fraction
         wheelbase = vehicle.wheelbase
+        self._wheelbase = wheelbase
+        self._understeer_gradient = vehicle.understeer_gradient
         weight = vehicle.mass * GRAVITY
         self._front_load = weight * vehicle.cg_to_rear_axle / wheelbase
         """Static front axle load Fz_f [N]."""
@@ -453,7 +455,8 @@ class SlidingModeObserver(EstimatorBase):
         # Evidence of saturation: the yaw rate leaves the linear steady state (lagged like
         # the car's yaw response). Without it the car handles linearly and the parameters
         # adapt at a share of the rate (a bank or an offset cannot walk them).
-        steady = vehicle.steady_state_yaw_rate(road_wheel_angle, speed)
+        steady = steady_state_yaw_rate(self._wheelbase, self._understeer_gradient,
+                                       road_wheel_angle, speed)
         self._reference_yaw_rate += dt / (REFERENCE_YAW_TIME + dt) * (
             steady - self._reference_yaw_rate)
         tolerance = REFERENCE_YAW_TOLERANCE + REFERENCE_YAW_SHARE * abs(self._reference_yaw_rate)

@@ -70,11 +70,18 @@ class PlausibilityLimits:
 class InputPlausibility:
     """Replaces physically impossible input values by the last accepted ones."""
 
-    __slots__ = ("_away", "_candidate", "_confirm", "_held", "_limits", "_since_accepted",
-                 "counts", "faulted", "implausible", "inconsistent")
+    __slots__ = ("_away", "_bounds", "_candidate", "_confirm", "_held", "_limits", "_quiet",
+                 "_since_accepted", "counts", "faulted", "implausible", "inconsistent")
 
     def __init__(self, limits: PlausibilityLimits | None = None) -> None:
         self._limits = limits or PlausibilityLimits()
+        self._bounds = tuple(
+            (limit.maximum, limit.rate, limit.step)
+            for limit in (getattr(self._limits, name) for name in INPUTS))
+        """(maximum, rate, step) per input, in INPUTS order (the hot path's copy)."""
+        self._quiet = False
+        """True while no input is away, unconfirmed or bridged: the next sample may take the
+        fast path of :meth:`check` (every value within its limits leaves this state as is)."""
         self._held: list[float] | None = None
         self._away = [0.0] * len(INPUTS)
         self._candidate = [math.nan] * len(INPUTS)
@@ -93,6 +100,7 @@ class InputPlausibility:
     def reset(self) -> None:
         """Forget the accepted values (the counts stay)."""
         self._held = None
+        self._quiet = False
         self._away = [0.0] * len(INPUTS)
         self._candidate = [math.nan] * len(INPUTS)
         self._confirm = [0] * len(INPUTS)
@@ -120,6 +128,7 @@ class InputPlausibility:
         self._confirm = list(state.confirm) or [0] * len(INPUTS)
         self._since_accepted = list(state.since_accepted) or [0.0] * len(INPUTS)
         self.faulted = state.faulted
+        self._quiet = False  # the next check takes the full path and sets it
 
     def check(self, sample: SensorSample, dt: float) -> SensorSample:
         """The sample with implausible values replaced; sets :attr:`implausible`.
@@ -128,8 +137,16 @@ class InputPlausibility:
         """
         values = [sample.steering_wheel_angle, sample.yaw_rate, sample.lateral_acceleration,
                   sample.longitudinal_acceleration, sample.vehicle_speed]
-        limits = self._limits
         held = self._held
+        if self._quiet and held is not None:  # the common case: every value plausible
+            for value, previous, (maximum, rate, step) in zip(values, held, self._bounds):
+                if abs(value) > maximum or abs(value - previous) > rate * dt + step:
+                    break
+            else:
+                self._held = values
+                self.implausible = False
+                return sample
+        limits = self._limits
         implausible = False
         for i, name in enumerate(INPUTS):
             limit: InputLimit = getattr(limits, name)
@@ -173,6 +190,9 @@ class InputPlausibility:
         self._held = values
         self.implausible = implausible
         self.faulted = max(self._since_accepted) > limits.hold_time
+        self._quiet = not (implausible or any(self._away) or any(self._confirm)
+                           or any(self._since_accepted)
+                           or not all(math.isnan(c) for c in self._candidate))
         if not implausible:
             return sample
         return SensorSample(*values)

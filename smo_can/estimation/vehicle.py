@@ -81,10 +81,20 @@ class VehicleParameters:
 
     def steady_state_yaw_rate(self, road_wheel_angle: float, speed: float) -> float:
         """Linear steady-state yaw rate [rad/s] for a road wheel angle [rad] at speed [m/s]."""
-        denominator = self.wheelbase + self.understeer_gradient * speed * speed
-        if denominator < 0.2 * self.wheelbase:  # beyond the critical speed of an oversteerer
-            denominator = 0.2 * self.wheelbase
-        return speed * road_wheel_angle / denominator
+        return steady_state_yaw_rate(self.wheelbase, self.understeer_gradient, road_wheel_angle,
+                                     speed)
+
+
+def steady_state_yaw_rate(
+    wheelbase: float, understeer_gradient: float, road_wheel_angle: float, speed: float
+) -> float:
+    """Linear steady-state yaw rate [rad/s] of a car with ``wheelbase`` [m] and
+    ``understeer_gradient`` [rad/(m/s^2)] for a road wheel angle [rad] at speed [m/s] (the
+    hot paths keep the two constants instead of recomputing them from the parameters)."""
+    denominator = wheelbase + understeer_gradient * speed * speed
+    if denominator < 0.2 * wheelbase:  # beyond the critical speed of an oversteerer
+        denominator = 0.2 * wheelbase
+    return speed * road_wheel_angle / denominator
 
 
 @dataclass(frozen=True, slots=True)
