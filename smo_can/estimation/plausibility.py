@@ -128,7 +128,7 @@ class InputPlausibility:
         self._confirm = list(state.confirm) or [0] * len(INPUTS)
         self._since_accepted = list(state.since_accepted) or [0.0] * len(INPUTS)
         self.faulted = state.faulted
-        self._quiet = False  # the next check takes the full path and sets it
+        self._quiet = self._settled()
 
     def check(self, sample: SensorSample, dt: float) -> SensorSample:
         """The sample with implausible values replaced; sets :attr:`implausible`.
@@ -139,7 +139,8 @@ class InputPlausibility:
                   sample.longitudinal_acceleration, sample.vehicle_speed]
         held = self._held
         if self._quiet and held is not None:  # the common case: every value plausible
-            for value, previous, (maximum, rate, step) in zip(values, held, self._bounds):
+            for value, previous, (maximum, rate, step) in zip(values, held, self._bounds,
+                                                              strict=True):
                 if abs(value) > maximum or abs(value - previous) > rate * dt + step:
                     break
             else:
@@ -190,12 +191,18 @@ class InputPlausibility:
         self._held = values
         self.implausible = implausible
         self.faulted = max(self._since_accepted) > limits.hold_time
-        self._quiet = not (implausible or any(self._away) or any(self._confirm)
-                           or any(self._since_accepted)
-                           or not all(math.isnan(c) for c in self._candidate))
+        self._quiet = self._settled()
         if not implausible:
             return sample
         return SensorSample(*values)
+
+    def _settled(self) -> bool:
+        """No input away, unconfirmed, bridged or with a rejected candidate (a derived state:
+        what :meth:`check`'s fast path needs; a value used in place of a sample's, dt > 0,
+        leaves its input's time since accepted above 0)."""
+        return not (any(self._away) or any(self._confirm)
+                    or any(self._since_accepted)
+                    or not all(math.isnan(c) for c in self._candidate))
 
     def consistent(self, sample: SensorSample) -> bool:
         """False (counted) when |a_y - u r| exceeds what a car can do: one of the three is
