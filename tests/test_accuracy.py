@@ -44,6 +44,7 @@ SMO_BOUNDS = {
     "suv_continuous_lane_changes_snow": (0.35, 1.10),  # measured 0.22 / 0.75
     "track_laps_dry": (0.25, 0.80),  # measured 0.13 / 0.50
     "suv_track_laps_dry": (0.50, 1.40),  # measured 0.33 / 0.92
+    "race_laps_dry": (0.35, 1.60),  # measured 0.20 / 1.03
 }
 DRY_MARGIN_DEG = 0.01
 """How much worse [deg RMS] than the fixed-stiffness observer the SMO may be on a dry drive:
@@ -87,7 +88,8 @@ DRY = [name for name in SMO_BOUNDS if not name.startswith("lti_") and dry(name)]
 
 
 def test_the_library_has_long_dry_drives() -> None:
-    assert {"track_laps_dry", "suv_track_laps_dry", "slalom_bank_ramp_dry"} <= set(DRY)
+    assert {"track_laps_dry", "suv_track_laps_dry", "race_laps_dry",
+            "slalom_bank_ramp_dry"} <= set(DRY)
     assert len(DRY) >= 10
 
 

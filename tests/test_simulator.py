@@ -115,16 +115,20 @@ def _secant_ratios(name: str) -> tuple[np.ndarray, np.ndarray]:
             d.extra["rear_secant_cornering_stiffness"] / nominal.rear_cornering_stiffness)
 
 
-# drive: (corner a_y threshold [g], corners at least, hold [s], speed range [m/s], secant range)
+# drive: (corner a_y threshold [g], corners at least, hold [s], speed range [m/s], secant range,
+# mean corner a_y range [g])
 TRACK_DRIVES = {
-    "track_laps_dry": (0.8, 9, (5.0, 15.0), (20.0, 25.0, 57.0, 61.0), (0.67, 0.76)),
-    "suv_track_laps_dry": (0.78, 5, (4.5, 15.0), (20.0, 26.0, 47.0, 51.0), (0.63, 0.70)),
+    "track_laps_dry": (0.8, 9, (5.0, 15.0), (20.0, 25.0, 57.0, 61.0), (0.67, 0.76), (0.8, 1.0)),
+    "suv_track_laps_dry": (0.78, 5, (4.5, 15.0), (20.0, 26.0, 47.0, 51.0), (0.63, 0.70),
+                           (0.8, 1.0)),
+    "race_laps_dry": (1.1, 9, (3.5, 9.0), (25.0, 28.0, 59.0, 62.0), (0.47, 0.66), (1.15, 1.35)),
 }
 
 
 @pytest.mark.parametrize("name", list(TRACK_DRIVES))
 def test_the_lapping_drives_hold_long_corners_near_the_limit_both_ways(name: str) -> None:
-    threshold, count, (shortest, longest), speeds, (low, high) = TRACK_DRIVES[name]
+    threshold, count, (shortest, longest), speeds, (low, high), (weakest, strongest) = (
+        TRACK_DRIVES[name])
     d = drive(name)
     assert d.time[-1] >= 105.0
     assert np.all(d.extra["mu"] == 1.0)
@@ -140,8 +144,8 @@ def test_the_lapping_drives_hold_long_corners_near_the_limit_both_ways(name: str
         if b < len(d):  # a corner cut off by the drive's end is shorter
             assert shortest <= held <= longest, (name, float(d.time[a]), held)
         mean = float(np.mean(np.abs(ay[a:b])))
-        assert 0.8 * G <= mean <= 1.0 * G, (name, float(d.time[a]), mean / G)
-        # the true secant stiffness of both axles near 0.7 of the TOML's nominal
+        assert weakest * G <= mean <= strongest * G, (name, float(d.time[a]), mean / G)
+        # the true secant stiffness of both axles near 0.7 of the TOML's nominal (0.6 at 1.25 g)
         for ratio in (front, rear):
             assert low <= float(np.nanmedian(ratio[a:b])) <= high, (name, float(d.time[a]))
         sides.add(bool(ay[a] > 0.0))

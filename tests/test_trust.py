@@ -29,7 +29,8 @@ from smo_can.sim.maneuvers import vehicle_config_for
 LOW_MU = ("wide_lane_change_low_mu", "continuous_lane_changes_snow", "lane_change_ice",
           "slow_j_turn_snow")
 """Library drives on low-mu roads (seed 1)."""
-BOUNDED = (*LOW_MU, "slalom_bank_ramp_dry", "slalom_bank_high_mu", "track_laps_dry", "brake_in_turn")
+BOUNDED = (*LOW_MU, "slalom_bank_ramp_dry", "slalom_bank_high_mu", "track_laps_dry", "brake_in_turn",
+           "race_laps_dry")
 
 
 def _errors(name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

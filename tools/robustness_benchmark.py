@@ -36,7 +36,7 @@ from smo_can.sim.simulate import simulate
 
 DRIVES = ("slow_j_turn_snow", "wide_lane_change_low_mu", "continuous_lane_changes_snow",
           "slalom_bank_high_mu", "brake_in_turn", "circle_to_limit", "suv_slow_j_turn_snow",
-          "track_laps_dry", "suv_track_laps_dry", "slalom_bank_ramp_dry")
+          "track_laps_dry", "suv_track_laps_dry", "race_laps_dry", "slalom_bank_ramp_dry")
 VARIANTS: dict[str, dict[str, float]] = {
     "nominal": {},
     "stiffness x0.7": {"front_cornering_stiffness": 0.7, "rear_cornering_stiffness": 0.7},

@@ -30,7 +30,8 @@ DRIVES = (
     "slow_j_turn_snow", "wide_lane_change_low_mu", "continuous_lane_changes_snow",
     "lane_change_ice", "suv_continuous_lane_changes_snow", "suv_slow_j_turn_snow",
     "slalom_bank_high_mu", "suv_slalom_bank_high_mu", "brake_in_turn", "circle_to_limit",
-    "sensor_offset", "step_steer", "track_laps_dry", "suv_track_laps_dry", "slalom_bank_ramp_dry",
+    "sensor_offset", "step_steer", "track_laps_dry", "suv_track_laps_dry", "race_laps_dry",
+    "slalom_bank_ramp_dry",
 )
 LOW_MU = ("snow", "low_mu", "ice")
 """A drive whose name holds one of these is a low-mu drive; the others are dry."""

@@ -399,15 +399,20 @@ def suv_continuous_lane_changes_snow(seed: int) -> Scenario:
 
 
 @functools.cache
-def dry_track() -> Track:
+def dry_track(
+    corner_acceleration: float | None = None, braking: float = 6.0
+) -> Track:
     """A 4.7 km circuit: long straights up to 60 m/s, six corners of 60-250 m radius (four
-    left, two right) held 5-10 s at 0.86 g, braking at 6 m/s^2 before each; 115 s a lap."""
+    left, two right) held 5-10 s at 0.86 g (``corner_acceleration`` [m/s^2]), braking at
+    6 m/s^2 (``braking``) before each; 115 s a lap."""
     return Track(
         [Straight(300.0), Corner(130 * DEG, 100.0), Straight(300.0), Corner(-80 * DEG, 250.0),
          Straight(200.0), Corner(180 * DEG, 60.0), Straight(700.0), Corner(-100 * DEG, 130.0),
          Straight(250.0), Corner(140 * DEG, 180.0), Straight(400.0), Corner(90 * DEG, 150.0),
          Straight(300.0)],
-        closing=(0, 6), corner_acceleration=TRACK_CORNER_ACCELERATION,
+        closing=(0, 6), braking=braking,
+        corner_acceleration=TRACK_CORNER_ACCELERATION if corner_acceleration is None else (
+            corner_acceleration),
     )
 
 
@@ -420,6 +425,14 @@ TRACK_CAR = SimVehicleParameters(cg_height=0.50, front_tire=PERFORMANCE_TIRE,
 """The sedan as a track car: lower, on performance tires."""
 TRACK_CORNER_ACCELERATION = 0.86 * 9.81
 """Lateral acceleration of the dry track's corners [m/s^2]."""
+RACE_TIRE = TireParameters(grip=1.9)
+"""Slicks on a dry road: ~1.4 g before the car slides, a secant stiffness down to ~0.5 of the
+linear one at the 1.25 g the race drive corners at."""
+RACE_CAR = SimVehicleParameters(cg_height=0.45, front_tire=RACE_TIRE, rear_tire=RACE_TIRE)
+"""The sedan as a race car: lower still, on slicks."""
+RACE_CORNER_ACCELERATION = 1.25 * 9.81
+"""Lateral acceleration of the race drive's corners [m/s^2] (the measured drive's |a_y|
+reached 13 m/s^2)."""
 TRACK_TOML_ERRORS = {"yaw_inertia": 1.15}
 """The lapping drives' vehicle TOML: yaw inertia 15% above the car's (as measured data had)."""
 
@@ -436,8 +449,22 @@ def track_laps_dry(seed: int) -> Scenario:
     )
 
 
+def race_laps_dry(seed: int) -> Scenario:
+    """Three minutes of lapping the dry 4.7 km track in a race car on slicks: corners held
+    4-8 s at 1.25 g (|a_y| up to 13.7 m/s^2, as the measured drive reached), braking at
+    9 m/s^2, 26-60 m/s, secant cornering stiffness 0.5-0.7 of nominal in the corners,
+    vibrating sensors, TOML yaw inertia x1.15."""
+    track = dry_track(RACE_CORNER_ACCELERATION, braking=9.0)
+    return Scenario(
+        "race_laps_dry", 180.0, lambda p: TrackDriver(p, track), track.speed_at(0.0)[0],
+        sensors=VIBRATING, seed=seed, vehicle=RACE_CAR,
+        description="continuous lapping at 1.25 g on slicks (secant stiffness ~0.6 nominal)",
+    )
+
+
 TOML_ERRORS: dict[str, Mapping[str, float]] = {
     "track_laps_dry": TRACK_TOML_ERRORS, "suv_track_laps_dry": TRACK_TOML_ERRORS,
+    "race_laps_dry": TRACK_TOML_ERRORS,
 }
 """Maneuvers whose vehicle TOML is off (see :attr:`Maneuver.toml_errors`)."""
 
@@ -470,7 +497,7 @@ for _group, _scenarios in (
                 circle_to_limit, sensor_offset, lane_change_ice, slalom_bank_ramp_dry)),
     ("other_vehicle", (suv_slow_j_turn_snow, suv_slalom_bank_high_mu,
                        suv_continuous_lane_changes_snow)),
-    ("dry_track", (track_laps_dry, suv_track_laps_dry)),
+    ("dry_track", (track_laps_dry, suv_track_laps_dry, race_laps_dry)),
 ):
     for _scenario in _scenarios:
         MANEUVERS[_scenario.__name__] = Maneuver(
