@@ -182,3 +182,18 @@ def test_the_friction_margin_keys_must_ramp_up() -> None:
     with pytest.raises(ConfigError, match="linear_margin_onset_force < linear_margin_full_force"):
         parse_vehicle_config({"vehicle": vehicle, "observer": {
             "linear_margin_onset_force": 0.7, "linear_margin_full_force": 0.5}}, "test.toml")
+
+
+@pytest.mark.parametrize("name", ["step_steer", "circle_to_limit", "brake_in_turn",
+                                  "slalom_bank_ramp_dry", "race_laps_dry"])
+def test_utilization_after_a_slide_is_against_the_adapted_friction_again(name: str) -> None:
+    """The remembered peak decays toward 0 once the slide is over; against it the utilization
+    of the driving that followed read 1.0 (median error 0.33-0.45 on these drives, now
+    0.02-0.20: the dry prior of 1.0 is what is left, e.g. on the race car's slicks)."""
+    d, t = drive(name), trace(name, "smo")
+    mask = score_mask(d, t)
+    utilization = t.columns["friction_utilization"][mask]
+    truth = d.extra["true_friction_utilization"][mask]
+    known = np.isfinite(utilization) & np.isfinite(truth)
+    assert np.median(np.abs(utilization[known] - truth[known])) < 0.25, name
+    assert np.mean(utilization[known] > 0.99) < 0.5, name

@@ -275,11 +275,12 @@ class TrustEstimator:
         else:
             self.road_friction = math.nan
         self.peak_force_coefficient = peak
-        # Against the friction the road has shown (while remembered), else the adapted axle
-        # friction up to the prior (the adapted one is lifted far above the force in linear
-        # dry handling), or the force in use if more (the road offers at least what it
-        # carries): 0..1.
-        if peak > 0.0:
+        # Against the friction the road shows while an axle is beyond its linear range, else
+        # the adapted axle friction up to the prior (the adapted one is lifted far above the
+        # force in linear dry handling), or the force in use if more (the road offers at least
+        # what it carries): 0..1. Not against the remembered peak once the slide is over: it
+        # decays toward 0, and the utilization of a straight after a slide read 1.0.
+        if identifiable:
             front_friction = rear_friction = peak
         else:
             prior = self._prior
