@@ -40,7 +40,6 @@ class BankBiasEstimator:
         "_steering_ratio",
         "_tuning",
         "_understeer_gradient",
-        "_vehicle",
         "_wheelbase",
         "_yaw_acceleration",
         "bias",
@@ -50,7 +49,6 @@ class BankBiasEstimator:
     def __init__(
         self, vehicle: VehicleParameters, tuning: BankEstimatorTuning, minimum_speed: float
     ) -> None:
-        self._vehicle = vehicle
         self._wheelbase = vehicle.wheelbase
         self._understeer_gradient = vehicle.understeer_gradient
         self._steering_ratio = vehicle.steering_ratio

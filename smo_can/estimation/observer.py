@@ -381,6 +381,15 @@ class SlidingModeObserver(EstimatorBase):
         self.virtual_error = z
         self.virtual_lateral_velocity = v_new + z
 
+    def _dry_share(self, coefficient: float) -> float:
+        """How far [0..1] an axle force coefficient |F| / Fz is into a dry road's range: 0 up
+        to ``linear_margin_onset_force``, 1 from ``linear_margin_full_force`` (the ramp of
+        the friction margin and of the linear stiffness's dead zone)."""
+        if coefficient <= self._margin_onset:
+            return 0.0
+        ramp = (coefficient - self._margin_onset) / self._margin_span
+        return 1.0 if ramp > 1.0 else ramp
+
     def _friction_margin(self, coefficient: float, evidence: float) -> float:
         """The friction floor's multiple of an axle's measured force coefficient |F| / Fz.
 
@@ -394,12 +403,10 @@ class SlidingModeObserver(EstimatorBase):
         lets it follow the integrated error.
         """
         base = self._floor_margin
-        if self._linear_margin <= base or coefficient <= self._margin_onset:
+        if self._linear_margin <= base:
             return base
-        ramp = (coefficient - self._margin_onset) / self._margin_span
-        if ramp > 1.0:
-            ramp = 1.0
-        return base + (self._linear_margin - base) * ramp * (1.0 - evidence)
+        return base + (self._linear_margin - base) * self._dry_share(coefficient) * (
+            1.0 - evidence)
 
     def _advance_saturating(
         self, sample: SensorSample, road_wheel_angle: float, bias: float, dt: float
@@ -523,8 +530,7 @@ class SlidingModeObserver(EstimatorBase):
         coefficient = front_coefficient if front_coefficient > rear_coefficient else (
             rear_coefficient)
         if dead_zone > 0.0 and coefficient > onset:
-            ramp = (coefficient - onset) / self._margin_span
-            dead_zone *= 1.0 if ramp > 1.0 else ramp
+            dead_zone *= self._dry_share(coefficient)
             outside = z - dead_zone if z > dead_zone else z + dead_zone if z < -dead_zone else 0.0
             s_lateral = excitation * _switch(outside, self._boundary_lateral)
             front_push = dt * (self._front_lateral * s_lateral + self._front_yaw * s_yaw)

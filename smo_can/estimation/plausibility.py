@@ -78,7 +78,7 @@ class InputPlausibility:
         self._bounds = tuple(
             (limit.maximum, limit.rate, limit.step)
             for limit in (getattr(self._limits, name) for name in INPUTS))
-        """(maximum, rate, step) per input, in INPUTS order (the hot path's copy)."""
+        """(maximum, rate, step) per input, in INPUTS order, read once from the limits."""
         self._quiet = False
         """True while no input is away, unconfirmed or bridged: the next sample may take the
         fast path of :meth:`check` (every value within its limits leaves this state as is)."""
@@ -150,14 +150,14 @@ class InputPlausibility:
         limits = self._limits
         implausible = False
         for i, name in enumerate(INPUTS):
-            limit: InputLimit = getattr(limits, name)
+            maximum, rate, step = self._bounds[i]
             value = values[i]
-            if abs(value) > limit.maximum:
+            if abs(value) > maximum:
                 ok = False
             elif held is None:
                 ok = True
             else:
-                allowed = limit.rate * dt + limit.step
+                allowed = rate * dt + step
                 ok = abs(value - held[i]) <= allowed
                 if not ok:
                     candidate = self._candidate[i]
@@ -185,7 +185,7 @@ class InputPlausibility:
                 self.counts[name] += 1
                 self._confirm[i] = limits.confirm_samples
                 values[i] = held[i] if held is not None else max(
-                    -limit.maximum, min(limit.maximum, value))
+                    -maximum, min(maximum, value))
             # how long this input's own values have not been used
             self._since_accepted[i] = 0.0 if ok else self._since_accepted[i] + dt
         self._held = values
