@@ -7,6 +7,7 @@ at construction; decoding uses cantools' compiled codecs.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -498,6 +499,28 @@ class _TrustField(NamedTuple):
     bound: bool
     """A bound: rounded up, and an infinite one sent at the top; else rounded to nearest,
     and a non-finite one not available."""
+
+
+def available_values_decoder(
+    message: Message, names: tuple[str, ...]
+) -> Callable[[bytes], tuple[float, ...]]:
+    """Frame data -> the named signals' values in the DBC's units, in ``names`` order, NaN
+    where a signal carries its NotAvailable raw value (:func:`invalid_raw`): how SMO_Trust
+    is read back (a capture's decoder, the demo's live line)."""
+    fields = []
+    for name in names:
+        signal = message.get_signal_by_name(name)
+        fields.append((name, invalid_raw(message, name), float(signal.scale),
+                       float(signal.offset)))
+
+    def decode(data: bytes) -> tuple[float, ...]:
+        raw = message.decode_simple(data, decode_choices=False, scaling=False)
+        return tuple(
+            math.nan if raw[name] == absent else float(raw[name]) * scale + offset  # type: ignore[arg-type]
+            for name, absent, scale, offset in fields
+        )
+
+    return decode
 
 
 def _trust_raw(field: _TrustField, si: float) -> int:

@@ -11,8 +11,8 @@ import can
 import numpy as np
 from cantools.database.can import Message
 
-from smo_can.can.codec import InputEncoder, role_values
-from smo_can.can.config import CanConfig, invalid_raw
+from smo_can.can.codec import InputEncoder, available_values_decoder, role_values
+from smo_can.can.config import CanConfig
 from smo_can.can.e2e import frame_checksum
 from smo_can.can.schema import (
     CRC_SIGNAL,
@@ -147,18 +147,12 @@ class DecodedEstimates:
 
 def _trust_decoder(message: Message) -> Callable[[bytes], tuple[float, ...]]:
     """SMO_Trust data -> its values in SI (TRUST_SIGNALS order), NaN where NotAvailable."""
-    fields = []
-    for output in TRUST_SIGNALS:
-        signal = message.get_signal_by_name(output.name)
-        fields.append((output.name, invalid_raw(message, output.name), float(signal.scale),
-                       float(signal.offset), output.to_si))
+    bus_values = available_values_decoder(message, tuple(s.name for s in TRUST_SIGNALS))
+    to_si = tuple(s.to_si for s in TRUST_SIGNALS)
 
     def decode(data: bytes) -> tuple[float, ...]:
-        raw = message.decode_simple(data, decode_choices=False, scaling=False)
-        return tuple(
-            math.nan if raw[name] == absent else (float(raw[name]) * scale + offset) * to_si  # type: ignore[arg-type]
-            for name, absent, scale, offset, to_si in fields
-        )
+        return tuple(value * factor
+                     for value, factor in zip(bus_values(data), to_si, strict=True))
 
     return decode
 

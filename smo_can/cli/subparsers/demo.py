@@ -20,8 +20,8 @@ from typing import Any
 import can
 import numpy as np
 
-from smo_can.can.codec import InputDecoder
-from smo_can.can.config import CanConfig, invalid_raw
+from smo_can.can.codec import InputDecoder, available_values_decoder
+from smo_can.can.config import CanConfig
 from smo_can.can.schema import (
     BODY_SLIP_ANGLE,
     ESTIMATE_MESSAGE,
@@ -32,6 +32,7 @@ from smo_can.can.schema import (
     REAR_SLIP_ANGLE_BOUND,
     ROAD_FRICTION,
     TRUST_MESSAGE,
+    TRUST_SIGNALS,
 )
 from smo_can.cli.common import add_can_arguments, add_verb, rate_type, score_table
 from smo_can.daemon.events import setup_logging
@@ -73,8 +74,9 @@ class LivePrinter(can.Listener):
         trust = config.output_messages.get(TRUST_MESSAGE)
         self.trust = (None if trust is None
                       else config.output_database.get_message_by_name(trust.name))
-        self._absent = {} if self.trust is None else {
-            s.name: invalid_raw(self.trust, s.name) for s in self.trust.signals}
+        self._trust_names = tuple(s.name for s in TRUST_SIGNALS)
+        self._decode_trust = (None if self.trust is None
+                              else available_values_decoder(self.trust, self._trust_names))
         self.trust_values: dict[str, float] = {}
         """The latest SMO_Trust values (bus units, NaN where NotAvailable)."""
         self.interval = interval
@@ -83,13 +85,10 @@ class LivePrinter(can.Listener):
         self._start = time.monotonic()
 
     def on_message_received(self, msg: can.Message) -> None:
-        trust = self.trust
-        if trust is not None and msg.arbitration_id == trust.frame_id:
-            raw = trust.decode_simple(bytes(msg.data), decode_choices=False, scaling=False)
-            self.trust_values = {
-                s.name: math.nan if raw[s.name] == self._absent[s.name]
-                else float(raw[s.name]) * float(s.scale) + float(s.offset)  # type: ignore[arg-type]
-                for s in trust.signals}
+        trust, decode_trust = self.trust, self._decode_trust
+        if trust is not None and decode_trust is not None and msg.arbitration_id == trust.frame_id:
+            self.trust_values = dict(zip(self._trust_names, decode_trust(bytes(msg.data)),
+                                         strict=True))
             return
         if msg.arbitration_id != self.estimate.frame_id:
             self.decoder.decode(msg.arbitration_id, msg.data, msg.timestamp)
