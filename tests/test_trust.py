@@ -23,6 +23,7 @@ from smo_can.estimation.trust import (
 )
 from smo_can.estimation.vehicle import parse_vehicle_config
 from smo_can.scoring.evaluate import run_estimator, score_mask
+from smo_can.scoring.trust import score_trust
 from smo_can.sim.faults import with_spike
 from smo_can.sim.maneuvers import vehicle_config_for
 
@@ -191,9 +192,8 @@ def test_utilization_after_a_slide_is_against_the_adapted_friction_again(name: s
     of the driving that followed read 1.0 (median error 0.33-0.45 on these drives, now
     0.02-0.20: the dry prior of 1.0 is what is left, e.g. on the race car's slicks)."""
     d, t = drive(name), trace(name, "smo")
+    assert score_trust(d, t).friction.utilization_median_error < 0.25, name
     mask = score_mask(d, t)
     utilization = t.columns["friction_utilization"][mask]
-    truth = d.extra["true_friction_utilization"][mask]
-    known = np.isfinite(utilization) & np.isfinite(truth)
-    assert np.median(np.abs(utilization[known] - truth[known])) < 0.25, name
+    known = np.isfinite(utilization) & np.isfinite(d.extra["true_friction_utilization"][mask])
     assert np.mean(utilization[known] > 0.99) < 0.5, name
