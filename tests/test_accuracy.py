@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import drive, score, trace
+from conftest import drive, load_tool, score, trace
 from smo_can.estimation.plausibility import PlausibilityLimits
 from smo_can.estimation.registry import ESTIMATORS, make_estimator
 from smo_can.estimation.vehicle import GRAVITY, VehicleConfig
@@ -345,12 +345,9 @@ def test_adapted_stiffness_follows_the_true_secant_in_a_dry_track_s_corners(
     """|adapted / true secant - 1| where |rear slip| > 1 deg (tools/stiffness_figure.py):
     measured p90 0.11 / 0.13 (front / rear) on the sedan's track (0.20 / 0.24 before the linear
     stiffness's dead zone), 0.21 / 0.24 on the SUV's."""
-    t = trace(name, "smo")
+    stiffness_errors = load_tool("stiffness_figure").stiffness_errors
     cornering = np.abs(drive(name).reference["rear_slip_angle"]) > math.radians(1.0)
     for axle in ("front", "rear"):
-        true = drive(name).extra[f"{axle}_secant_cornering_stiffness"][cornering]
-        adapted = t.columns[f"{axle}_cornering_stiffness"][cornering]
-        known = np.isfinite(true)
-        error = np.abs(adapted[known] / true[known] - 1.0)
-        assert np.percentile(error, 90) < p90_bound, axle
-        assert np.median(error) < p90_bound / 1.5, axle
+        median, p90 = stiffness_errors(drive(name).extra, trace(name, "smo"), cornering, axle)
+        assert p90 < p90_bound, axle
+        assert median < p90_bound / 1.5, axle
