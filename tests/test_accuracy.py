@@ -19,37 +19,37 @@ from smo_can.estimation.vehicle import GRAVITY, VehicleConfig
 from smo_can.scoring.evaluate import OPTIONAL_COLUMNS, run_estimator, score_trace
 from smo_can.sim import maneuvers
 from smo_can.sim.faults import with_dropout
-from smo_can.sim.maneuvers import MANEUVERS, vehicle_config_for
+from smo_can.sim.maneuvers import MANEUVERS, make_drive, vehicle_config_for
 from smo_can.sim.simulate import simulate
 
 # drive: (rear slip RMS bound, rear slip peak bound) [deg]
 SMO_BOUNDS = {
-    "lti_step_steer": (0.15, 0.25),  # measured 0.02 / 0.08
+    "lti_step_steer": (0.15, 0.25),  # measured 0.02 / 0.09
     "lti_slalom_and_turn": (0.15, 0.25),  # measured 0.03 / 0.11
-    "step_steer": (0.25, 0.35),  # measured 0.12 / 0.20
-    "slalom_and_turn": (0.20, 0.35),  # measured 0.09 / 0.22
-    "slow_j_turn_snow": (0.30, 1.00),  # measured 0.13 / 0.63
-    "wide_lane_change_low_mu": (0.30, 1.10),  # measured 0.16 / 0.78
-    "continuous_lane_changes_snow": (0.35, 1.10),  # measured 0.21 / 0.77
-    "slalom_bank_high_mu": (0.40, 1.30),  # measured 0.28 / 0.94
-    "bank_straight": (0.15, 0.30),  # measured 0.08 / 0.19
-    "brake_in_turn": (0.65, 2.00),  # measured 0.50 / 1.54
+    "step_steer": (0.25, 0.35),  # measured 0.13 / 0.20
+    "slalom_and_turn": (0.20, 0.35),  # measured 0.09 / 0.23
+    "slow_j_turn_snow": (0.30, 1.00),  # measured 0.15 / 0.76
+    "wide_lane_change_low_mu": (0.30, 1.10),  # measured 0.17 / 0.79
+    "continuous_lane_changes_snow": (0.35, 1.10),  # measured 0.21 / 0.78
+    "slalom_bank_high_mu": (0.40, 1.30),  # measured 0.27 / 0.93
+    "bank_straight": (0.15, 0.30),  # measured 0.08 / 0.18
+    "brake_in_turn": (0.65, 2.00),  # measured 0.57 / 1.75
     "standstill_drive_off_stop": (0.15, 0.30),  # measured 0.04 / 0.11
-    "circle_to_limit": (0.25, 0.60),  # measured 0.13 / 0.33
-    "sensor_offset": (0.35, 0.60),  # measured 0.24 / 0.40
+    "circle_to_limit": (0.25, 0.60),  # measured 0.09 / 0.34
+    "sensor_offset": (0.35, 0.60),  # measured 0.24 / 0.39
     "lane_change_ice": (0.40, 1.55),  # measured 0.26 / 1.16
-    "slalom_bank_ramp_dry": (0.45, 1.40),  # measured 0.31 / 0.95
-    "suv_slow_j_turn_snow": (0.30, 1.90),  # measured 0.15 / 1.40
-    "suv_slalom_bank_high_mu": (0.35, 1.10),  # measured 0.24 / 0.86
-    "suv_continuous_lane_changes_snow": (0.35, 1.10),  # measured 0.22 / 0.75
-    "track_laps_dry": (0.25, 0.80),  # measured 0.13 / 0.50
-    "suv_track_laps_dry": (0.50, 1.40),  # measured 0.33 / 0.92
-    "race_laps_dry": (0.35, 1.60),  # measured 0.20 / 1.03
+    "slalom_bank_ramp_dry": (0.45, 1.40),  # measured 0.31 / 0.93
+    "suv_slow_j_turn_snow": (0.30, 1.90),  # measured 0.17 / 1.31
+    "suv_slalom_bank_high_mu": (0.35, 1.10),  # measured 0.22 / 0.82
+    "suv_continuous_lane_changes_snow": (0.35, 1.10),  # measured 0.21 / 0.76
+    "track_laps_dry": (0.20, 0.70),  # measured 0.11 / 0.46
+    "suv_track_laps_dry": (0.50, 1.40),  # measured 0.37 / 1.00
+    "race_laps_dry": (0.35, 1.40),  # measured 0.23 / 0.95
 }
 DRY_MARGIN_DEG = 0.01
 """How much worse [deg RMS] than the fixed-stiffness observer the SMO may be on a dry drive:
 the rounding of equal figures (standstill_drive_off_stop: 0.04 both); on every other dry
-drive but one the SMO is better (measured 0.08-0.50 against 0.22-1.53)."""
+drive but one the SMO is better (measured 0.08-0.57 against 0.22-1.71)."""
 DRY_EXCEPTIONS = {"sensor_offset": 0.1}
 """Dry drives where the SMO is known to be worse, with the allowed margin [deg RMS]
 (sensor_offset: 0.24 against 0.17, its 1 deg/s yaw-rate offset walks the adaptation)."""
@@ -305,19 +305,68 @@ def _with_dead_zone(config: VehicleConfig, dead_zone: float) -> VehicleConfig:
         config.observer, linear_stiffness_dead_zone=dead_zone))
 
 
+def _unguarded(config: VehicleConfig) -> VehicleConfig:
+    """The linear-range stiffness learned by the plain sign law: no dead zone, no grip scaling."""
+    return dataclasses.replace(config, observer=dataclasses.replace(
+        config.observer, linear_stiffness_dead_zone=0.0, linear_stiffness_grip_exponent=0.0))
+
+
 def test_a_steady_accelerometer_error_does_not_walk_the_linear_stiffness_on_a_dry_track() -> None:
     """a_y 3% low in every corner: z settles at the offset / lambda, which walked k to its floor
-    in each long corner (measured 1.15 deg RMS without the dead zone, 0.27 with it; the
-    fixed-stiffness observer, which does not use a_y, 0.64)."""
+    in each long corner (measured 1.15 deg RMS with neither the dead zone nor the grip scaling,
+    0.27 with the dead zone, 0.11 with both; the fixed-stiffness observer, which does not use
+    a_y, 0.64)."""
     clean = drive("track_laps_dry")
     low = copy.deepcopy(clean)
     low.lateral_acceleration = 0.97 * clean.lateral_acceleration
     config = vehicle_config_for("track_laps_dry")
     with_zone = score_trace(low, run_estimator(make_estimator("smo", config), low), "smo")
     without = score_trace(low, run_estimator(
-        make_estimator("smo", _with_dead_zone(config, 0.0)), low), "smo")
-    assert with_zone.rear_slip_rms_deg < 0.45
-    assert without.rear_slip_rms_deg > with_zone.rear_slip_rms_deg + 0.4
+        make_estimator("smo", _unguarded(config)), low), "smo")
+    assert with_zone.rear_slip_rms_deg < 0.25
+    assert without.rear_slip_rms_deg > with_zone.rear_slip_rms_deg + 0.6
+
+
+@pytest.mark.parametrize(("variant", "bound"), [("left-turn offset", 0.45), ("a_y x1.05", 0.55)])
+def test_the_race_car_s_linear_stiffness_is_not_walked_near_the_limit(
+    variant: str, bound: float
+) -> None:
+    """The race car at 1.25 g with a_y 0.3 m/s^2 high in left-hand corners (as the measured
+    drive showed) or 5% high: near the limit the force is set by mu, and k, learned at the full
+    rate there, walked to its top (measured 1.09 / 1.39 deg RMS without the grip scaling, 0.27 /
+    0.35 with it; fixed stiffness 1.71)."""
+    clean = drive("race_laps_dry")
+    wrong = copy.deepcopy(clean)
+    true_ay = clean.extra["true_lateral_acceleration"]
+    if variant == "left-turn offset":
+        wrong.lateral_acceleration = clean.lateral_acceleration + 0.3 * np.clip(
+            true_ay / 8.0, 0.0, 1.0)
+    else:
+        wrong.lateral_acceleration = 1.05 * clean.lateral_acceleration
+    config = vehicle_config_for("race_laps_dry")
+    no_scaling = dataclasses.replace(config, observer=dataclasses.replace(
+        config.observer, linear_stiffness_grip_exponent=0.0))
+    observer = make_estimator("smo", config)
+    scaled = score_trace(wrong, run_estimator(observer, wrong), "smo").rear_slip_rms_deg
+    unscaled = score_trace(wrong, run_estimator(make_estimator("smo", no_scaling), wrong),
+                           "smo").rear_slip_rms_deg
+    assert scaled < bound
+    assert unscaled > scaled + 0.5
+    for factor in (observer.front_stiffness_factor, observer.rear_stiffness_factor):  # type: ignore[attr-defined]
+        assert 0.8 < factor < 1.3  # the true linear-range stiffness is the TOML's
+
+
+def test_the_race_car_s_linear_stiffness_holds_with_another_noise_seed() -> None:
+    """Noise seed 2 of the race car: k walked to its top in the second lap's 1.25 g corners
+    without the grip scaling (measured 0.69 deg RMS; 0.27 with it, 0.23 on seed 1)."""
+    race = make_drive("race_laps_dry", seed=2)
+    config = vehicle_config_for("race_laps_dry")
+    no_scaling = dataclasses.replace(config, observer=dataclasses.replace(
+        config.observer, linear_stiffness_grip_exponent=0.0))
+    scaled = score_trace(race, run_estimator(make_estimator("smo", config), race), "smo")
+    unscaled = score_trace(race, run_estimator(make_estimator("smo", no_scaling), race), "smo")
+    assert scaled.rear_slip_rms_deg < 0.40
+    assert unscaled.rear_slip_rms_deg > scaled.rear_slip_rms_deg + 0.25
 
 
 def test_a_vehicle_toml_too_stiff_by_40_percent_is_learned_on_a_dry_track() -> None:

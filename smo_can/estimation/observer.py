@@ -172,6 +172,7 @@ class SlidingModeObserver(EstimatorBase):
         self._margin_span = max(1e-6, tuning.linear_margin_full_force
                                 - tuning.linear_margin_onset_force)
         self._stiffness_dead_zone = tuning.linear_stiffness_dead_zone
+        self._grip_exponent = tuning.linear_stiffness_grip_exponent
         self._force_time = tuning.axle_force_time
         self._excitation_acceleration = tuning.excitation_acceleration
         self._excitation_yaw = tuning.excitation_yaw_acceleration
@@ -535,6 +536,16 @@ class SlidingModeObserver(EstimatorBase):
             s_lateral = excitation * _switch(outside, self._boundary_lateral)
             front_push = dt * (self._front_lateral * s_lateral + self._front_yaw * s_yaw)
             rear_push = dt * (self._rear_lateral * s_lateral + self._rear_yaw * s_yaw)
+        # The linear-range stiffness is observable where the tire is linear: near its limit
+        # the force is set by mu and k, confounded with it, walked on any offset (a race
+        # car's 1.25 g corners). Its rate is scaled by the measured unused share of the grip,
+        # (1 - |F| / (mu Fz))^exponent (inline: the hot path).
+        exponent = self._grip_exponent
+        if exponent > 0.0:
+            unused = 1.0 - front_coefficient / self.front_friction
+            front_dc = front_dc * unused ** exponent if unused > 0.0 else 0.0
+            unused = 1.0 - rear_coefficient / self.rear_friction
+            rear_dc = rear_dc * unused ** exponent if unused > 0.0 else 0.0
         lo, hi = self._factor_min, self._factor_max
         front_k = self.front_stiffness_factor + self._factor_rate_front * front_dc * front_push
         rear_k = self.rear_stiffness_factor + self._factor_rate_rear * rear_dc * rear_push

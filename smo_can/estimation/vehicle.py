@@ -191,6 +191,13 @@ class ObserverTuning:
                             "wrong stiffness shows as a larger transient (0: off)",
                        positive=False),
     )
+    linear_stiffness_grip_exponent: float = field(
+        default=3.0,
+        metadata=_spec("-", "the linear-range stiffness adapts at (1 - |F| / (mu Fz))^this of "
+                            "its rate, with |F| the measured axle force and mu the adapted "
+                            "friction: near the limit the force is set by mu, and k, confounded "
+                            "with it, walks on any offset (0: off)", positive=False),
+    )
     axle_force_time: float = field(
         default=0.1, metadata=_spec("s", "low-pass time constant of the measured axle forces")
     )
@@ -332,6 +339,7 @@ PHYSICAL_RANGES: dict[str, tuple[float, float]] = {
     "observer.linear_margin_onset_force": (0.01, 3.0),
     "observer.linear_margin_full_force": (0.01, 3.0),
     "observer.linear_stiffness_dead_zone": (0.0, 5.0),
+    "observer.linear_stiffness_grip_exponent": (0.0, 10.0),
     "observer.axle_force_time": (1e-3, 10.0),
     "observer.excitation_acceleration": (0.0, 50.0),
     "observer.excitation_yaw_acceleration": (0.0, 20.0),
