@@ -14,8 +14,10 @@ import pytest
 
 from conftest import drive, load_tool, score, trace
 from smo_can.estimation.plausibility import PlausibilityLimits
+from smo_can.estimation.records import Estimator
 from smo_can.estimation.registry import ESTIMATORS, make_estimator
 from smo_can.estimation.vehicle import GRAVITY, VehicleConfig
+from smo_can.io.drive_csv import Drive
 from smo_can.scoring.evaluate import OPTIONAL_COLUMNS, run_estimator, score_trace
 from smo_can.sim import maneuvers
 from smo_can.sim.faults import with_dropout
@@ -289,15 +291,24 @@ def test_the_accelerometer_gain_error_is_learned_on_a_track() -> None:
     high = copy.deepcopy(clean)
     high.lateral_acceleration = high.lateral_acceleration + 0.05 * clean.extra[
         "true_lateral_acceleration"]
-    config = vehicle_config_for("track_laps_dry")
-    off = dataclasses.replace(config, observer=dataclasses.replace(
-        config.observer, accelerometer_gain_time=0.0))
-    observer = make_estimator("smo", config)
-    learned = score_trace(high, run_estimator(observer, high), "smo").rear_slip_rms_deg
-    unlearned = score_trace(high, run_estimator(make_estimator("smo", off), high),
-                            "smo").rear_slip_rms_deg
+    learned, unlearned, observer = _smo_with_and_without(
+        high, vehicle_config_for("track_laps_dry"), accelerometer_gain_time=0.0)
     assert learned < unlearned - 0.05
     assert 0.02 < observer.accelerometer_gain_error < 0.08  # type: ignore[attr-defined]
+
+
+def _smo_with_and_without(
+    drive_: Drive, config: VehicleConfig, **observer_keys: float
+) -> tuple[float, float, Estimator]:
+    """Rear slip RMS [deg] of the SMO on ``drive_`` with ``config`` and with these [observer]
+    keys replaced, and the first run's observer (its learned values)."""
+    observer = make_estimator("smo", config)
+    changed = dataclasses.replace(config, observer=dataclasses.replace(
+        config.observer, **observer_keys))
+    with_config = score_trace(drive_, run_estimator(observer, drive_), "smo").rear_slip_rms_deg
+    without = score_trace(drive_, run_estimator(make_estimator("smo", changed), drive_),
+                          "smo").rear_slip_rms_deg
+    return with_config, without, observer
 
 
 def _with_dead_zone(config: VehicleConfig, dead_zone: float) -> VehicleConfig:
@@ -343,13 +354,8 @@ def test_the_race_car_s_linear_stiffness_is_not_walked_near_the_limit(
             true_ay / 8.0, 0.0, 1.0)
     else:
         wrong.lateral_acceleration = 1.05 * clean.lateral_acceleration
-    config = vehicle_config_for("race_laps_dry")
-    no_scaling = dataclasses.replace(config, observer=dataclasses.replace(
-        config.observer, linear_stiffness_grip_exponent=0.0))
-    observer = make_estimator("smo", config)
-    scaled = score_trace(wrong, run_estimator(observer, wrong), "smo").rear_slip_rms_deg
-    unscaled = score_trace(wrong, run_estimator(make_estimator("smo", no_scaling), wrong),
-                           "smo").rear_slip_rms_deg
+    scaled, unscaled, observer = _smo_with_and_without(
+        wrong, vehicle_config_for("race_laps_dry"), linear_stiffness_grip_exponent=0.0)
     assert scaled < bound
     assert unscaled > scaled + 0.5
     for factor in (observer.front_stiffness_factor, observer.rear_stiffness_factor):  # type: ignore[attr-defined]
@@ -359,14 +365,11 @@ def test_the_race_car_s_linear_stiffness_is_not_walked_near_the_limit(
 def test_the_race_car_s_linear_stiffness_holds_with_another_noise_seed() -> None:
     """Noise seed 2 of the race car: k walked to its top in the second lap's 1.25 g corners
     without the grip scaling (measured 0.69 deg RMS; 0.27 with it, 0.23 on seed 1)."""
-    race = make_drive("race_laps_dry", seed=2)
-    config = vehicle_config_for("race_laps_dry")
-    no_scaling = dataclasses.replace(config, observer=dataclasses.replace(
-        config.observer, linear_stiffness_grip_exponent=0.0))
-    scaled = score_trace(race, run_estimator(make_estimator("smo", config), race), "smo")
-    unscaled = score_trace(race, run_estimator(make_estimator("smo", no_scaling), race), "smo")
-    assert scaled.rear_slip_rms_deg < 0.40
-    assert unscaled.rear_slip_rms_deg > scaled.rear_slip_rms_deg + 0.25
+    scaled, unscaled, _ = _smo_with_and_without(
+        make_drive("race_laps_dry", seed=2), vehicle_config_for("race_laps_dry"),
+        linear_stiffness_grip_exponent=0.0)
+    assert scaled < 0.40
+    assert unscaled > scaled + 0.25
 
 
 def test_a_vehicle_toml_too_stiff_by_40_percent_is_learned_on_a_dry_track() -> None:
