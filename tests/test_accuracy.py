@@ -311,17 +311,6 @@ def _smo_with_and_without(
     return with_config, without, observer
 
 
-def _with_dead_zone(config: VehicleConfig, dead_zone: float) -> VehicleConfig:
-    return dataclasses.replace(config, observer=dataclasses.replace(
-        config.observer, linear_stiffness_dead_zone=dead_zone))
-
-
-def _unguarded(config: VehicleConfig) -> VehicleConfig:
-    """The linear-range stiffness learned by the plain sign law: no dead zone, no grip scaling."""
-    return dataclasses.replace(config, observer=dataclasses.replace(
-        config.observer, linear_stiffness_dead_zone=0.0, linear_stiffness_grip_exponent=0.0))
-
-
 def test_a_steady_accelerometer_error_does_not_walk_the_linear_stiffness_on_a_dry_track() -> None:
     """a_y 3% low in every corner: z settles at the offset / lambda, which walked k to its floor
     in each long corner (measured 1.15 deg RMS with neither the dead zone nor the grip scaling,
@@ -330,12 +319,12 @@ def test_a_steady_accelerometer_error_does_not_walk_the_linear_stiffness_on_a_dr
     clean = drive("track_laps_dry")
     low = copy.deepcopy(clean)
     low.lateral_acceleration = 0.97 * clean.lateral_acceleration
-    config = vehicle_config_for("track_laps_dry")
-    with_zone = score_trace(low, run_estimator(make_estimator("smo", config), low), "smo")
-    without = score_trace(low, run_estimator(
-        make_estimator("smo", _unguarded(config)), low), "smo")
-    assert with_zone.rear_slip_rms_deg < 0.25
-    assert without.rear_slip_rms_deg > with_zone.rear_slip_rms_deg + 0.6
+    # without: the plain sign law, neither the dead zone nor the grip scaling
+    guarded, unguarded, _ = _smo_with_and_without(
+        low, vehicle_config_for("track_laps_dry"), linear_stiffness_dead_zone=0.0,
+        linear_stiffness_grip_exponent=0.0)
+    assert guarded < 0.25
+    assert unguarded > guarded + 0.6
 
 
 @pytest.mark.parametrize(("variant", "bound"), [("left-turn offset", 0.45), ("a_y x1.05", 0.55)])
