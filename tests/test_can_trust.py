@@ -4,7 +4,6 @@ trace, the estimate CSV, log2csv --estimates and the demo's line; an output DBC 
 from __future__ import annotations
 
 import csv
-import dataclasses
 import math
 import re
 from collections.abc import Callable
@@ -289,8 +288,8 @@ class WithTrust:
     def step(self, sample: SensorSample, dt: float) -> Estimate:
         k = self.steps
         self.steps += 1
-        return dataclasses.replace(
-            self.inner.step(sample, dt), rear_slip_angle_bound=0.002 + 0.0005 * (k % 20),
+        return self.inner.step(sample, dt)._replace(
+            rear_slip_angle_bound=0.002 + 0.0005 * (k % 20),
             body_slip_angle_bound=0.001 * (k % 7),
             road_friction=math.nan if k % 3 else 0.2 + 0.01 * (k % 11),
             friction_utilization=0.05 * (k % 13))

@@ -44,7 +44,7 @@ def make(name: str, config: VehicleConfig) -> EstimatorBase:
 
 def bits(estimate: Estimate) -> tuple[object, ...]:
     """The estimate bit for bit (float.hex tells -0.0 from 0.0 and keeps NaN)."""
-    return tuple(v.hex() if isinstance(v, float) else v for v in dataclasses.astuple(estimate))
+    return tuple(v.hex() if isinstance(v, float) else v for v in estimate)
 
 
 def contents(value: object) -> object:

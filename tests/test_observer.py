@@ -24,10 +24,9 @@ def turning(speed: float = 20.0, swa: float = 0.6) -> SensorSample:
 
 
 def assert_finite(estimate: Estimate) -> None:
-    for f in dataclasses.fields(estimate):
-        value = getattr(estimate, f.name)
-        if isinstance(value, float) and f.name not in OPTIONAL_COLUMNS:
-            assert math.isfinite(value), f.name
+    for name, value in estimate._asdict().items():
+        if isinstance(value, float) and name not in OPTIONAL_COLUMNS:
+            assert math.isfinite(value), name
 
 
 @pytest.mark.parametrize("name", list(ESTIMATORS))

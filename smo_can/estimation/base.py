@@ -10,7 +10,6 @@ than the bank estimator's bias ``_learned_values`` / ``learned_bounds`` / ``_set
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Mapping
 
@@ -340,4 +339,4 @@ class EstimatorBase:
                 self.vehicle, 0.0, 0.0, 0.0, 1.0, self.front_cornering_stiffness,
                 self.rear_cornering_stiffness, 0.0, 0.0, False,
             )
-        return dataclasses.replace(self._last, valid=False)
+        return self._last._replace(valid=False)

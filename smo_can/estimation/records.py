@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 
 @dataclass(slots=True)
@@ -48,9 +48,9 @@ class SensorSample:
         )
 
 
-@dataclass(slots=True, frozen=True)
-class Estimate:
-    """What an estimator reports after one step."""
+class Estimate(NamedTuple):
+    """What an estimator reports after one step (immutable: a named tuple, built in a
+    fraction of a frozen dataclass's time on the per-tick path; ``_replace`` copies it)."""
 
     lateral_velocity: float
     """Lateral velocity at the CG [m/s]."""
