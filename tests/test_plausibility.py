@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from smo_can.estimation.observer import brush_axle
+from smo_can.estimation.observer import brush_gradients, brush_secant
 from smo_can.estimation.plausibility import InputPlausibility, PlausibilityLimits
 from smo_can.estimation.records import SensorSample
 from smo_can.estimation.registry import make_estimator
@@ -59,7 +59,8 @@ def test_a_lasting_new_value_is_accepted_after_the_reanchor_time() -> None:
 def test_brush_secant_is_between_the_friction_limit_and_the_linear_stiffness(
     slip: float, stiffness: float, capacity: float,
 ) -> None:
-    secant, d_friction, d_stiffness = brush_axle(stiffness, capacity, slip)
+    secant = brush_secant(stiffness, capacity, slip)
+    d_friction, d_stiffness = brush_gradients(stiffness, capacity, slip)
     assert 0.0 < secant <= stiffness * (1 + 1e-12)
     assert abs(secant * slip) <= capacity * (1 + 1e-9)  # never beyond the friction force
     assert d_friction * slip >= -1e-12 and d_stiffness * slip >= -1e-12  # signs of alpha
@@ -67,20 +68,20 @@ def test_brush_secant_is_between_the_friction_limit_and_the_linear_stiffness(
 
 def test_brush_curve_values() -> None:
     c, capacity = 100000.0, 3000.0
-    assert brush_axle(c, capacity, 0.0)[0] == c
+    assert brush_secant(c, capacity, 0.0) == c
     sliding = 3.0 * capacity / c  # full sliding slip
-    secant, d_friction, d_stiffness = brush_axle(c, capacity, 2.0 * sliding)
-    assert secant * 2.0 * sliding == pytest.approx(capacity)
-    assert (d_friction, d_stiffness) == (1.0, 0.0)
+    assert brush_secant(c, capacity, 2.0 * sliding) * 2.0 * sliding == pytest.approx(capacity)
+    assert brush_gradients(c, capacity, 2.0 * sliding) == (1.0, 0.0)
+    assert brush_gradients(c, capacity, -2.0 * sliding) == (-1.0, 0.0)
     # dF/dmu by finite differences (per unit of Fz: capacity = mu Fz, Fz = 3000)
     slip, h = 0.5 * sliding, 1e-6
-    force = lambda mu: brush_axle(c, mu * 3000.0, slip)[0] * slip  # noqa: E731
-    assert 3000.0 * brush_axle(c, capacity, slip)[1] == pytest.approx(
+    force = lambda mu: brush_secant(c, mu * 3000.0, slip) * slip  # noqa: E731
+    assert 3000.0 * brush_gradients(c, capacity, slip)[0] == pytest.approx(
         (force(1 + h) - force(1 - h)) / (2 * h), rel=1e-5)
-    stiff = lambda k: brush_axle(k, capacity, slip)[0] * slip  # noqa: E731
-    assert brush_axle(c, capacity, slip)[2] == pytest.approx(
+    stiff = lambda k: brush_secant(k, capacity, slip) * slip  # noqa: E731
+    assert brush_gradients(c, capacity, slip)[1] == pytest.approx(
         (stiff(c + 1.0) - stiff(c - 1.0)) / 2.0, rel=1e-5)
-    assert math.isfinite(brush_axle(c, capacity, -slip)[0])
+    assert math.isfinite(brush_secant(c, capacity, -slip))
 
 
 def test_random_values_never_become_the_new_level() -> None:

@@ -77,27 +77,34 @@ def _switch(error: float, boundary: float) -> float:
     return 1.0 if error > 0.0 else -1.0 if error < 0.0 else 0.0
 
 
-def brush_axle(
-    linear_stiffness: float, friction_force: float, slip_angle: float
-) -> tuple[float, float, float]:
-    """Brush (Fiala) axle curve: (secant stiffness [N/rad], dF/d(mu) / Fz [-], dF/dC [rad]).
+def brush_secant(linear_stiffness: float, friction_force: float, slip_angle: float) -> float:
+    """Brush (Fiala) axle curve's secant stiffness F / alpha [N/rad].
 
-    ``linear_stiffness`` C [N/rad], ``friction_force`` mu Fz [N], ``slip_angle`` [rad].
-    The secant stiffness F / alpha is C at small slip and mu Fz / |alpha| beyond the
-    full-sliding slip 3 mu Fz / C; the derivatives have the sign of alpha.
+    ``linear_stiffness`` C [N/rad], ``friction_force`` mu Fz [N], ``slip_angle`` [rad]: C at
+    small slip, mu Fz / |alpha| beyond the full-sliding slip 3 mu Fz / C.
+    """
+    magnitude = slip_angle if slip_angle >= 0.0 else -slip_angle
+    x = linear_stiffness * magnitude / (3.0 * friction_force)
+    if x >= 1.0:
+        return friction_force / magnitude
+    return linear_stiffness * (1.0 - x + x * x / 3.0)
+
+
+def brush_gradients(
+    linear_stiffness: float, friction_force: float, slip_angle: float
+) -> tuple[float, float]:
+    """The brush curve's (dF/d(mu) / Fz [-], dF/dC [rad]), with the sign of alpha.
+
+    Arguments as :func:`brush_secant`'s; beyond full sliding (0 over C, +-1 over mu).
     """
     magnitude = slip_angle if slip_angle >= 0.0 else -slip_angle
     x = linear_stiffness * magnitude / (3.0 * friction_force)
     sign = 1.0 if slip_angle >= 0.0 else -1.0
     if x >= 1.0:
-        return friction_force / magnitude, sign, 0.0
+        return sign, 0.0
     w = 1.0 - x
     ww = w * w
-    return (
-        linear_stiffness * (1.0 - x + x * x / 3.0),
-        sign * (1.0 - ww * w - 3.0 * x * ww),
-        ww * slip_angle,
-    )
+    return sign * (1.0 - ww * w - 3.0 * x * ww), ww * slip_angle
 
 
 class SlidingModeObserver(EstimatorBase):
@@ -426,8 +433,8 @@ class SlidingModeObserver(EstimatorBase):
         front_capacity = self.front_friction * self._front_load
         rear_capacity = self.rear_friction * self._rear_load
         # The model's stiffness over this step: the secant at the current slip angles.
-        cf = brush_axle(front_linear, front_capacity, road_wheel_angle - (v + a * r) * inv_speed)[0]
-        cr = brush_axle(rear_linear, rear_capacity, (b * r - v) * inv_speed)[0]
+        cf = brush_secant(front_linear, front_capacity, road_wheel_angle - (v + a * r) * inv_speed)
+        cr = brush_secant(rear_linear, rear_capacity, (b * r - v) * inv_speed)
         v_new, r_new = observer_state_step(
             vehicle, v, r, cf, cr, road_wheel_angle, speed,
             measured_yaw_rate, self._yaw_rate_gain, dt, self._bank_share * bias,
@@ -495,8 +502,8 @@ class SlidingModeObserver(EstimatorBase):
         # Sign law through the chain rule: d theta = Gamma^-1 (dF/dtheta) W_row^T P sat(x').
         front_slip = road_wheel_angle - (v_new + a * r_new) * inv_speed
         rear_slip = (b * r_new - v_new) * inv_speed
-        _, front_dmu, front_dc = brush_axle(front_linear, front_capacity, front_slip)
-        _, rear_dmu, rear_dc = brush_axle(rear_linear, rear_capacity, rear_slip)
+        front_dmu, front_dc = brush_gradients(front_linear, front_capacity, front_slip)
+        rear_dmu, rear_dc = brush_gradients(rear_linear, rear_capacity, rear_slip)
         dead_zone = SLIP_DEAD_ZONE_SATURATING
         front_dc *= min(1.0, abs(front_slip) / dead_zone)
         rear_dc *= min(1.0, abs(rear_slip) / dead_zone)
@@ -552,12 +559,12 @@ class SlidingModeObserver(EstimatorBase):
         self.front_stiffness_factor = lo if front_k < lo else hi if front_k > hi else front_k
         self.rear_stiffness_factor = lo if rear_k < lo else hi if rear_k > hi else rear_k
         # Report the model's secant stiffness at the new state.
-        self.front_cornering_stiffness = brush_axle(
+        self.front_cornering_stiffness = brush_secant(
             self.front_stiffness_factor * vehicle.front_cornering_stiffness,
-            self.front_friction * self._front_load, front_slip)[0]
-        self.rear_cornering_stiffness = brush_axle(
+            self.front_friction * self._front_load, front_slip)
+        self.rear_cornering_stiffness = brush_secant(
             self.rear_stiffness_factor * vehicle.rear_cornering_stiffness,
-            self.rear_friction * self._rear_load, rear_slip)[0]
+            self.rear_friction * self._rear_load, rear_slip)
         self.lateral_velocity = v_new
         self.yaw_rate = r_new
         self.virtual_error = z
