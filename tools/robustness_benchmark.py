@@ -7,6 +7,7 @@ stiffness scaled, front/rear mismatched, mass and inertia off, and at 50 Hz inst
 accelerometer and with the accelerometer 0.5 m ahead of the CG (the vehicle TOML
 without and with its ``roll_gradient`` / ``accelerometer_x``), and with sensor gain
 errors (speed 2% high, a_y 3% low or 5% high, a_y 0.3 m/s^2 high in left turns only),
+with a_y or the yaw rate 20 ms behind the other (two clusters, or frames of other phases),
 and with single impossible input samples (spikes at
 the top of the DBC's ranges, valid frames otherwise) and a 0.5 s gap of lost frames, all
 at 5 s (``smo_can.sim.faults``). Each row is printed as soon as all its drives are scored.
@@ -53,6 +54,8 @@ VARIANTS: dict[str, dict[str, float]] = {
     "a_y gain x0.97": {},
     "a_y gain x1.05": {},
     "a_y +0.3 m/s^2 in left turns": {},
+    "a_y 20 ms late": {},
+    "yaw rate 20 ms late": {},
     "speed spike 110 m/s 30 ms": {},
     "yaw-rate spike 2.6 rad/s 20 ms": {},
     "a_y spike 29 m/s^2 20 ms": {},
@@ -74,6 +77,10 @@ SENSOR_GAINS = {"speed x1.02": ("vehicle_speed", 1.02), "a_y gain x0.97": ("late
                 "a_y gain x1.05": ("lateral_acceleration", 1.05)}
 """Gain-error variants: a 2% tire rolling radius error, a 3% accelerometer sensitivity error,
 a 5% high one (uncompensated roll pick-up)."""
+SENSOR_DELAYS = {"a_y 20 ms late": ("lateral_acceleration", 0.02),
+                 "yaw rate 20 ms late": ("yaw_rate", 0.02)}
+"""Delay variants: (column, delay [s]); v_dot_m = a_y - u r takes the misalignment's
+d(u r)/dt x delay at every corner's entry and exit."""
 LEFT_TURN_OFFSET = {"a_y +0.3 m/s^2 in left turns": 0.3}
 """a_y reading this much [m/s^2] high in left-hand turns only (from 8 m/s^2 on, ramped in from
 0), as a measured track drive showed against its reference."""
@@ -107,6 +114,10 @@ def score(job: tuple[str, str, str]) -> str:
     if variant in SENSOR_GAINS:
         column, gain = SENSOR_GAINS[variant]
         drive = dataclasses.replace(drive, **{column: gain * getattr(drive, column)})
+    if variant in SENSOR_DELAYS:
+        column, delay = SENSOR_DELAYS[variant]
+        drive = dataclasses.replace(drive, **{column: np.interp(
+            drive.time - delay, drive.time, getattr(drive, column))})
     if variant in LEFT_TURN_OFFSET:
         share = np.clip(drive.extra["true_lateral_acceleration"] / 8.0, 0.0, 1.0)
         drive = dataclasses.replace(drive, lateral_acceleration=drive.lateral_acceleration
