@@ -7,7 +7,7 @@ import pytest
 
 from conftest import drive
 from smo_can.io.drive_csv import Drive
-from smo_can.sim.faults import with_dropout, with_frozen, with_spike
+from smo_can.sim.faults import with_delay, with_dropout, with_frozen, with_spike
 from smo_can.sim.maneuvers import DEG, dry_track, suv_track
 from smo_can.sim.sensors import vibration
 from smo_can.sim.track import Corner, Straight, Track
@@ -69,6 +69,25 @@ def test_a_dropout_removes_rows_and_leaves_a_gap_in_time() -> None:
         np.testing.assert_array_equal(d.column(name), values)
 
 
+def test_a_late_sensor_reads_the_values_of_delay_before() -> None:
+    d = drive(NAME)
+    before = _snapshot(d)
+    late = with_delay(d, "lateral_acceleration", 0.02)
+    period = float(np.median(np.diff(d.time)))
+    expected = np.interp(d.time - 0.02, d.time, d.lateral_acceleration)
+    np.testing.assert_array_equal(late.lateral_acceleration, expected)
+    rows = round(0.02 / period)  # 2 rows at 100 Hz: on the rows, the value 2 rows earlier
+    assert np.max(np.abs(late.lateral_acceleration[rows:] - d.lateral_acceleration[:-rows])) < (
+        0.2 * np.max(np.abs(np.diff(d.lateral_acceleration))))
+    assert late.lateral_acceleration[0] == d.lateral_acceleration[0]
+    np.testing.assert_array_equal(late.yaw_rate, d.yaw_rate)
+    np.testing.assert_array_equal(late.time, d.time)
+    np.testing.assert_array_equal(late.reference["rear_slip_angle"], d.reference["rear_slip_angle"])
+    for name, values in before.items():  # the input is untouched
+        np.testing.assert_array_equal(d.column(name), values)
+    assert not np.shares_memory(late.lateral_acceleration, d.lateral_acceleration)
+
+
 def test_faults_refuse_windows_without_rows_and_unknown_columns() -> None:
     d = drive(NAME)
     with pytest.raises(ValueError, match="no row"):
@@ -81,6 +100,11 @@ def test_faults_refuse_windows_without_rows_and_unknown_columns() -> None:
         with_spike(d, "time", 5.0, 0.1, 1.0)
     with pytest.raises(ValueError, match="unknown sensor column"):
         with_frozen(d, "rear_slip_angle", 5.0, 0.1)
+    with pytest.raises(ValueError, match="unknown sensor column"):
+        with_delay(d, "bank_angle", 0.02)
+    for delay in (0.0, -0.02, 1e3, math.nan):
+        with pytest.raises(ValueError, match="sensor delay"):
+            with_delay(d, "yaw_rate", delay)
 
 
 def test_vibration_is_band_limited_scaled_and_seeded() -> None:

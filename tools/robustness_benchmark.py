@@ -116,8 +116,7 @@ def score(job: tuple[str, str, str]) -> str:
         drive = dataclasses.replace(drive, **{column: gain * getattr(drive, column)})
     if variant in SENSOR_DELAYS:
         column, delay = SENSOR_DELAYS[variant]
-        drive = dataclasses.replace(drive, **{column: np.interp(
-            drive.time - delay, drive.time, getattr(drive, column))})
+        drive = faults.with_delay(drive, column, delay)
     if variant in LEFT_TURN_OFFSET:
         share = np.clip(drive.extra["true_lateral_acceleration"] / 8.0, 0.0, 1.0)
         drive = dataclasses.replace(drive, lateral_acceleration=drive.lateral_acceleration

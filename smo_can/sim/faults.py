@@ -1,4 +1,4 @@
-"""Input faults injected into a drive: spikes, frozen sensors and dropped frames.
+"""Input faults injected into a drive: spikes, frozen sensors, late sensors and dropped frames.
 
 Pure functions: each returns a new :class:`~smo_can.io.drive_csv.Drive` (every column copied)
 and never changes its input. Units are SI like the drive's: times and durations in s,
@@ -79,6 +79,21 @@ def with_frozen(drive: Drive, column: str, start: float, duration: float) -> Dri
     values = getattr(out, column)
     first = int(np.argmax(window))
     values[window] = values[max(0, first - 1)]
+    return out
+
+
+def with_delay(drive: Drive, column: str, delay: float) -> Drive:
+    """The drive with sensor ``column`` reading ``delay`` [s] late, linearly interpolated
+    between rows (its first value before the drive's start + delay): a sensor behind the
+    others, as a second cluster or frames of another phase deliver. ValueError unless
+    0 < delay < the drive's length."""
+    _check_column(column)
+    time = drive.time
+    if not 0.0 < delay < float(time[-1] - time[0]):
+        raise ValueError(f"sensor delay must be > 0 s and shorter than drive {drive.name!r}, "
+                         f"got {delay!r}")
+    out = copy_drive(drive)
+    setattr(out, column, np.interp(time - delay, time, getattr(drive, column)))
     return out
 
 
