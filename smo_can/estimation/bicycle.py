@@ -66,7 +66,9 @@ def observer_state_step(
 def bank_angle_from_bias(lateral_acceleration_bias: float) -> float:
     """Bank angle [rad] whose gravity component equals the bias [m/s^2]."""
     ratio = lateral_acceleration_bias / GRAVITY
-    return math.asin(max(-1.0, min(1.0, ratio)))
+    # max(-1, min(1, ratio)) without the builtins (a tenth of their cost; NaN gives 1 alike)
+    ratio = ratio if ratio < 1.0 else 1.0
+    return math.asin(ratio if ratio > -1.0 else -1.0)
 
 
 def build_estimate(
@@ -88,21 +90,22 @@ def build_estimate(
     cases are flagged invalid by the caller. ``trust`` is (rear_slip_angle_bound,
     body_slip_angle_bound, road_friction, friction_utilization), NaN where not computed.
     """
+    # positional, in field order: keywords cost the named tuple's __new__ 0.7 us (hot path)
     return Estimate(
-        lateral_velocity=lateral_velocity,
-        yaw_rate=yaw_rate,
-        body_slip_angle=math.atan2(lateral_velocity, speed),
-        rear_slip_angle=math.atan2(lateral_velocity - vehicle.cg_to_rear_axle * yaw_rate, speed),
-        front_slip_angle=road_wheel_angle
-        - math.atan2(lateral_velocity + vehicle.cg_to_front_axle * yaw_rate, speed),
-        front_cornering_stiffness=front_cornering_stiffness,
-        rear_cornering_stiffness=rear_cornering_stiffness,
-        virtual_lateral_velocity=virtual_lateral_velocity,
-        lateral_acceleration_bias=lateral_acceleration_bias,
-        bank_angle=bank_angle_from_bias(lateral_acceleration_bias),
-        valid=valid,
-        rear_slip_angle_bound=trust[0],
-        body_slip_angle_bound=trust[1],
-        road_friction=trust[2],
-        friction_utilization=trust[3],
+        lateral_velocity,
+        yaw_rate,
+        math.atan2(lateral_velocity, speed),  # body_slip_angle
+        math.atan2(lateral_velocity - vehicle.cg_to_rear_axle * yaw_rate, speed),  # rear_slip_angle
+        road_wheel_angle
+        - math.atan2(lateral_velocity + vehicle.cg_to_front_axle * yaw_rate, speed),  # front_slip_angle
+        front_cornering_stiffness,
+        rear_cornering_stiffness,
+        virtual_lateral_velocity,
+        lateral_acceleration_bias,
+        bank_angle_from_bias(lateral_acceleration_bias),
+        valid,
+        trust[0],  # rear_slip_angle_bound
+        trust[1],  # body_slip_angle_bound
+        trust[2],  # road_friction
+        trust[3],  # friction_utilization
     )
