@@ -167,7 +167,9 @@ class SlidingModeObserver(EstimatorBase):
         rate = tuning.adaptation_rate
         self._gain_front = rate * front * front
         self._gain_rear = rate * rear * rear
-        self._friction_rate = tuning.friction_adaptation_rate
+        # mu's rate per unit of dF/dmu / Fz times the push: friction rate x Fz
+        self._front_friction_rate = tuning.friction_adaptation_rate * self._front_load
+        self._rear_friction_rate = tuning.friction_adaptation_rate * self._rear_load
         self._factor_rate_front = tuning.linear_stiffness_adaptation_rate * front
         self._factor_rate_rear = tuning.linear_stiffness_adaptation_rate * rear
         self._friction_min = tuning.minimum_friction
@@ -327,28 +329,16 @@ class SlidingModeObserver(EstimatorBase):
             and abs(self._rear_force) < LINEAR_UTILIZATION * self.rear_friction * self._rear_load
         )
 
-    def _advance(
-        self, sample: SensorSample, road_wheel_angle: float, bias: float, dt: float
-    ) -> None:
-        if self._saturating:
-            self._advance_saturating(sample, road_wheel_angle, bias, dt)
-        else:
-            self._advance_free_secant(sample, road_wheel_angle, bias, dt)
-
     def _virtual_error(
         self, sample: SensorSample, bias: float, dt: float, v_old: float, v_new: float,
-        lateral_acceleration: float | None = None,
-    ) -> tuple[float, float]:
-        """(z, v_dot_m): the virtual measurement error after the step, backward Euler."""
-        if lateral_acceleration is None:
-            lateral_acceleration = sample.lateral_acceleration
+    ) -> float:
+        """z: the virtual measurement error after the step, backward Euler."""
         measured_derivative = (
-            lateral_acceleration - sample.vehicle_speed * sample.yaw_rate - bias
+            sample.lateral_acceleration - sample.vehicle_speed * sample.yaw_rate - bias
         )
-        z = (self.virtual_error + dt * measured_derivative - (v_new - v_old)) / (
+        return (self.virtual_error + dt * measured_derivative - (v_new - v_old)) / (
             1.0 + dt * self._bandwidth
         )
-        return z, measured_derivative
 
     def _advance_free_secant(
         self, sample: SensorSample, road_wheel_angle: float, bias: float, dt: float
@@ -364,7 +354,7 @@ class SlidingModeObserver(EstimatorBase):
             vehicle, v, self.yaw_rate, cf, cr, road_wheel_angle, speed,
             measured_yaw_rate, self._yaw_rate_gain, dt, self._bank_share * bias,
         )
-        z, _ = self._virtual_error(sample, bias, dt, v, v_new)
+        z = self._virtual_error(sample, bias, dt, v, v_new)
         inv_speed = 1.0 / speed
         front_slip = road_wheel_angle - (v_new + vehicle.cg_to_front_axle * r_new) * inv_speed
         rear_slip = (vehicle.cg_to_rear_axle * r_new - v_new) * inv_speed
@@ -416,22 +406,30 @@ class SlidingModeObserver(EstimatorBase):
         return base + (self._linear_margin - base) * self._dry_share(coefficient) * (
             1.0 - evidence)
 
-    def _advance_saturating(
+    def _advance(
         self, sample: SensorSample, road_wheel_angle: float, bias: float, dt: float
     ) -> None:
-        """Brush axles: friction and linear-range stiffness adapted by the sign law."""
+        """Brush axles: friction and linear-range stiffness adapted by the sign law (the
+        paper's free secant stiffnesses in :meth:`_advance_free_secant`; one call less on the
+        default's hot path)."""
+        if not self._saturating:
+            self._advance_free_secant(sample, road_wheel_angle, bias, dt)
+            return
         vehicle = self.vehicle
         a = vehicle.cg_to_front_axle
         b = vehicle.cg_to_rear_axle
         speed = sample.vehicle_speed
         inv_speed = 1.0 / speed
         measured_yaw_rate = sample.yaw_rate
+        measured_acceleration = sample.lateral_acceleration
         v = self.lateral_velocity
         r = self.yaw_rate
+        front_load = self._front_load
+        rear_load = self._rear_load
         front_linear = self.front_stiffness_factor * vehicle.front_cornering_stiffness
         rear_linear = self.rear_stiffness_factor * vehicle.rear_cornering_stiffness
-        front_capacity = self.front_friction * self._front_load
-        rear_capacity = self.rear_friction * self._rear_load
+        front_capacity = self.front_friction * front_load
+        rear_capacity = self.rear_friction * rear_load
         # The model's stiffness over this step: the secant at the current slip angles.
         cf = brush_secant(front_linear, front_capacity, road_wheel_angle - (v + a * r) * inv_speed)
         cr = brush_secant(rear_linear, rear_capacity, (b * r - v) * inv_speed)
@@ -439,9 +437,12 @@ class SlidingModeObserver(EstimatorBase):
             vehicle, v, r, cf, cr, road_wheel_angle, speed,
             measured_yaw_rate, self._yaw_rate_gain, dt, self._bank_share * bias,
         )
-        lateral_acceleration = sample.lateral_acceleration * (1.0 - self.accelerometer_gain_error)
-        z, measured_derivative = self._virtual_error(sample, bias, dt, v, v_new,
-                                                     lateral_acceleration)
+        lateral_acceleration = measured_acceleration * (1.0 - self.accelerometer_gain_error)
+        # The virtual measurement error z after the step, backward Euler (as _virtual_error,
+        # with the gain-corrected a_y; inline: the hot path).
+        measured_derivative = lateral_acceleration - speed * measured_yaw_rate - bias
+        z = (self.virtual_error + dt * measured_derivative - (v_new - v)) / (
+            1.0 + dt * self._bandwidth)
         # Measured axle forces and excitation (low-passed).
         previous = self._last_measured_yaw_rate
         self._last_measured_yaw_rate = measured_yaw_rate
@@ -451,31 +452,42 @@ class SlidingModeObserver(EstimatorBase):
                 (measured_yaw_rate - previous) / dt - self._measured_yaw_acceleration)
         yaw_acceleration = self._measured_yaw_acceleration
         k = dt / (self._force_time + dt)
-        mass_ay = vehicle.mass * sample.lateral_acceleration
+        mass_ay = vehicle.mass * measured_acceleration
         yaw_moment = vehicle.yaw_inertia * yaw_acceleration
         wheelbase = a + b
-        self._front_force += k * ((mass_ay * b + yaw_moment) / wheelbase - self._front_force)
-        self._rear_force += k * ((mass_ay * a - yaw_moment) / wheelbase - self._rear_force)
+        front_force = self._front_force
+        front_force += k * ((mass_ay * b + yaw_moment) / wheelbase - front_force)
+        self._front_force = front_force
+        rear_force = self._rear_force
+        rear_force += k * ((mass_ay * a - yaw_moment) / wheelbase - rear_force)
+        self._rear_force = rear_force
         k = dt / (self._excitation_time + dt)
-        self._excitation_derivative += k * (measured_derivative - self._excitation_derivative)
+        excitation_derivative = self._excitation_derivative
+        excitation_derivative += k * (measured_derivative - excitation_derivative)
+        self._excitation_derivative = excitation_derivative
         self._excitation_yaw_acceleration += k * (
             yaw_acceleration - self._excitation_yaw_acceleration)
+        # Conditionals in place of min() and max() here and below: the same results, NaN
+        # included, at a tenth of the builtins' cost (the hot path).
         excitation = 1.0
         if self._excitation_acceleration > 0.0:
-            excitation = abs(self._excitation_derivative) / self._excitation_acceleration
+            excitation = abs(excitation_derivative) / self._excitation_acceleration
             if self._excitation_yaw > 0.0:
-                excitation = max(
-                    excitation, abs(self._excitation_yaw_acceleration) / self._excitation_yaw)
-            excitation = min(1.0, excitation)
+                yaw_excitation = abs(self._excitation_yaw_acceleration) / self._excitation_yaw
+                if yaw_excitation > excitation:
+                    excitation = yaw_excitation
+            if not excitation < 1.0:
+                excitation = 1.0
         # Evidence of saturation: the yaw rate leaves the linear steady state (lagged like
         # the car's yaw response). Without it the car handles linearly and the parameters
         # adapt at a share of the rate (a bank or an offset cannot walk them).
         steady = steady_state_yaw_rate(self._wheelbase, self._understeer_gradient,
                                        road_wheel_angle, speed)
-        self._reference_yaw_rate += dt / (REFERENCE_YAW_TIME + dt) * (
-            steady - self._reference_yaw_rate)
-        tolerance = REFERENCE_YAW_TOLERANCE + REFERENCE_YAW_SHARE * abs(self._reference_yaw_rate)
-        evidence = (abs(measured_yaw_rate - self._reference_yaw_rate) - tolerance) / (
+        reference = self._reference_yaw_rate
+        reference += dt / (REFERENCE_YAW_TIME + dt) * (steady - reference)
+        self._reference_yaw_rate = reference
+        tolerance = REFERENCE_YAW_TOLERANCE + REFERENCE_YAW_SHARE * abs(reference)
+        evidence = (abs(measured_yaw_rate - reference) - tolerance) / (
             REFERENCE_YAW_SPAN * tolerance)
         evidence = 0.0 if evidence < 0.0 else 1.0 if evidence > 1.0 else evidence
         self.saturation_evidence = evidence
@@ -504,32 +516,40 @@ class SlidingModeObserver(EstimatorBase):
         rear_slip = (b * r_new - v_new) * inv_speed
         front_dmu, front_dc = brush_gradients(front_linear, front_capacity, front_slip)
         rear_dmu, rear_dc = brush_gradients(rear_linear, rear_capacity, rear_slip)
-        dead_zone = SLIP_DEAD_ZONE_SATURATING
-        front_dc *= min(1.0, abs(front_slip) / dead_zone)
-        rear_dc *= min(1.0, abs(rear_slip) / dead_zone)
+        # dF/dC scaled by min(1, |alpha| / SLIP_DEAD_ZONE_SATURATING): a smooth dead zone
+        share = abs(front_slip) / SLIP_DEAD_ZONE_SATURATING
+        if share < 1.0:
+            front_dc *= share
+        share = abs(rear_slip) / SLIP_DEAD_ZONE_SATURATING
+        if share < 1.0:
+            rear_dc *= share
         s_lateral = excitation * _switch(z, self._boundary_lateral)
         s_yaw = excitation * _switch(measured_yaw_rate - r_new, self._boundary_yaw)
         front_push = dt * (self._front_lateral * s_lateral + self._front_yaw * s_yaw)
         rear_push = dt * (self._rear_lateral * s_lateral + self._rear_yaw * s_yaw)
-        front_mu = self.front_friction + self._friction_rate * self._front_load * front_dmu * front_push
-        rear_mu = self.rear_friction + self._friction_rate * self._rear_load * rear_dmu * rear_push
-        front_coefficient = abs(self._front_force) / self._front_load
-        rear_coefficient = abs(self._rear_force) / self._rear_load
+        front_mu = self.front_friction + self._front_friction_rate * front_dmu * front_push
+        rear_mu = self.rear_friction + self._rear_friction_rate * rear_dmu * rear_push
+        front_coefficient = abs(front_force) / front_load
+        rear_coefficient = abs(rear_force) / rear_load
         onset = self._margin_onset  # the margin's method only where it applies (hot path)
         front_floor = front_coefficient * (self._floor_margin if front_coefficient <= onset else (
             self._friction_margin(front_coefficient, evidence)))
         rear_floor = rear_coefficient * (self._floor_margin if rear_coefficient <= onset else (
             self._friction_margin(rear_coefficient, evidence)))
-        if front_floor < self._friction_min:
-            front_floor = self._friction_min
-        if rear_floor < self._friction_min:
-            rear_floor = self._friction_min
-        hi = self._friction_max
-        front_floor = min(front_floor, hi)
-        rear_floor = min(rear_floor, hi)
-        self.front_friction = front_floor if front_mu < front_floor else hi if front_mu > hi else (
+        lo, hi = self._friction_min, self._friction_max
+        if front_floor < lo:
+            front_floor = lo
+        if rear_floor < lo:
+            rear_floor = lo
+        if hi < front_floor:
+            front_floor = hi
+        if hi < rear_floor:
+            rear_floor = hi
+        front_friction = front_floor if front_mu < front_floor else hi if front_mu > hi else (
             front_mu)
-        self.rear_friction = rear_floor if rear_mu < rear_floor else hi if rear_mu > hi else rear_mu
+        rear_friction = rear_floor if rear_mu < rear_floor else hi if rear_mu > hi else rear_mu
+        self.front_friction = front_friction
+        self.rear_friction = rear_friction
         # On a dry road's forces the linear-range stiffness learns from the virtual measurement
         # only beyond a dead zone: a steady offset (accelerometer gain or bias error) settles z
         # at error / lambda and would otherwise walk k in every long corner; a wrong stiffness
@@ -549,28 +569,27 @@ class SlidingModeObserver(EstimatorBase):
         # (1 - |F| / (mu Fz))^exponent (inline: the hot path).
         exponent = self._grip_exponent
         if exponent > 0.0:
-            unused = 1.0 - front_coefficient / self.front_friction
+            unused = 1.0 - front_coefficient / front_friction
             front_dc = front_dc * unused ** exponent if unused > 0.0 else 0.0
-            unused = 1.0 - rear_coefficient / self.rear_friction
+            unused = 1.0 - rear_coefficient / rear_friction
             rear_dc = rear_dc * unused ** exponent if unused > 0.0 else 0.0
         lo, hi = self._factor_min, self._factor_max
         front_k = self.front_stiffness_factor + self._factor_rate_front * front_dc * front_push
         rear_k = self.rear_stiffness_factor + self._factor_rate_rear * rear_dc * rear_push
-        self.front_stiffness_factor = lo if front_k < lo else hi if front_k > hi else front_k
-        self.rear_stiffness_factor = lo if rear_k < lo else hi if rear_k > hi else rear_k
+        front_k = lo if front_k < lo else hi if front_k > hi else front_k
+        rear_k = lo if rear_k < lo else hi if rear_k > hi else rear_k
+        self.front_stiffness_factor = front_k
+        self.rear_stiffness_factor = rear_k
         # Report the model's secant stiffness at the new state.
         self.front_cornering_stiffness = brush_secant(
-            self.front_stiffness_factor * vehicle.front_cornering_stiffness,
-            self.front_friction * self._front_load, front_slip)
+            front_k * vehicle.front_cornering_stiffness, front_friction * front_load, front_slip)
         self.rear_cornering_stiffness = brush_secant(
-            self.rear_stiffness_factor * vehicle.rear_cornering_stiffness,
-            self.rear_friction * self._rear_load, rear_slip)
+            rear_k * vehicle.rear_cornering_stiffness, rear_friction * rear_load, rear_slip)
         self.lateral_velocity = v_new
         self.yaw_rate = r_new
         self.virtual_error = z
         self.virtual_lateral_velocity = v_new + z
         self.trust.update(
-            dt, sample.vehicle_speed, self.front_stiffness_factor, self.rear_stiffness_factor,
-            front_slip, rear_slip, self.front_friction, self.rear_friction,
-            self._front_force, self._rear_force, sample.longitudinal_acceleration,
-            sample.lateral_acceleration, z, self._excitation_derivative)
+            dt, speed, front_k, rear_k, front_slip, rear_slip, front_friction, rear_friction,
+            front_force, rear_force, sample.longitudinal_acceleration, measured_acceleration, z,
+            excitation_derivative)
