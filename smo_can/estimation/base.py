@@ -31,6 +31,8 @@ from smo_can.estimation.state import (
 )
 from smo_can.estimation.vehicle import VehicleConfig
 
+_isfinite = math.isfinite  # one global load instead of two (the per-tick checks)
+
 MAXIMUM_STEP = 0.25
 """Longest dt [s] integrated, in substeps (a 10 Hz drive with its timestamp jitter, down to
 4 Hz); a longer gap is a dropout: the estimate goes on from the held state as on re-entering
@@ -89,6 +91,8 @@ class EstimatorBase:
         self._decay_time = config.observer.low_speed_decay_time
         self._roll_pickup = config.vehicle.roll_pickup
         self._accelerometer_x = config.vehicle.accelerometer_x
+        self._corrects_mounting = self._roll_pickup != 0.0 or self._accelerometer_x != 0.0
+        """a_y is corrected for the accelerometer's roll pick-up or position (_at_the_cg)."""
         self.bank = BankBiasEstimator(config.vehicle, config.bank_estimator, self.minimum_speed)
         self.plausibility = InputPlausibility()
         """Replaces physically impossible input values (spikes) by the last accepted ones."""
@@ -236,13 +240,14 @@ class EstimatorBase:
         """Advance by ``dt`` [s] with one sensor sample; return the estimate."""
         if dt == 0.0 and self._last is not None and sample.is_finite():
             return self._last  # no time has passed (a repeated timestamp): nothing to integrate
-        if not (sample.is_finite() and math.isfinite(dt)) or dt <= 0.0:
+        if not (sample.is_finite() and _isfinite(dt)) or dt <= 0.0:
             return self._hold_invalid()
         # A spike (an impossible change) is replaced by the last accepted value: the
         # estimate goes on from plausible inputs and is flagged invalid for this tick only.
-        sample = self.plausibility.check(sample, dt)
-        plausible = not self.plausibility.implausible
-        if self.plausibility.faulted or not self.plausibility.consistent(sample):
+        plausibility = self.plausibility
+        sample = plausibility.check(sample, dt)
+        plausible = not plausibility.implausible
+        if plausibility.faulted or not plausibility.consistent(sample):
             # An input implausible for longer than a spike, or a_y and u r disagreeing beyond
             # a spin (one of them is wrong, which one is unknown): like a stale sensor, hold
             # the estimate (invalid) rather than integrate it, and restart after it.
@@ -261,7 +266,7 @@ class EstimatorBase:
             self._active = False
             self._previous_sample = None
             plausible = False
-        if self._roll_pickup != 0.0 or self._accelerometer_x != 0.0:
+        if self._corrects_mounting:
             sample = self._at_the_cg(sample, dt)
         speed = sample.vehicle_speed
         road_wheel_angle = sample.steering_wheel_angle / self.vehicle.steering_ratio
@@ -298,9 +303,9 @@ class EstimatorBase:
                                     else GAP_RECOVERY_TIME)
             valid = plausible and self._recovering <= 0.0
             if not (
-                math.isfinite(self.lateral_velocity)
-                and math.isfinite(self.yaw_rate)
-                and math.isfinite(self.virtual_lateral_velocity)
+                _isfinite(self.lateral_velocity)
+                and _isfinite(self.yaw_rate)
+                and _isfinite(self.virtual_lateral_velocity)
             ):  # cannot happen with finite input; never let it reach the bus
                 self.reset()
                 return self._hold_invalid()

@@ -90,8 +90,9 @@ def build_estimate(
     cases are flagged invalid by the caller. ``trust`` is (rear_slip_angle_bound,
     body_slip_angle_bound, road_friction, friction_utilization), NaN where not computed.
     """
-    # positional, in field order: keywords cost the named tuple's __new__ 0.7 us (hot path)
-    return Estimate(
+    # _make of the fields in order: keywords cost the named tuple's __new__ 0.7 us more, its
+    # positional arguments 0.2 us more (the hot path)
+    return Estimate._make((
         lateral_velocity,
         yaw_rate,
         math.atan2(lateral_velocity, speed),  # body_slip_angle
@@ -108,4 +109,4 @@ def build_estimate(
         trust[1],  # body_slip_angle_bound
         trust[2],  # road_friction
         trust[3],  # friction_utilization
-    )
+    ))

@@ -10,6 +10,8 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple, Protocol
 
+_isfinite = math.isfinite  # one global load instead of two (the per-tick checks)
+
 
 @dataclass(slots=True)
 class SensorSample:
@@ -40,11 +42,11 @@ class SensorSample:
     def is_finite(self) -> bool:
         """True when every value is a finite number."""
         return (
-            math.isfinite(self.steering_wheel_angle)
-            and math.isfinite(self.yaw_rate)
-            and math.isfinite(self.lateral_acceleration)
-            and math.isfinite(self.longitudinal_acceleration)
-            and math.isfinite(self.vehicle_speed)
+            _isfinite(self.steering_wheel_angle)
+            and _isfinite(self.yaw_rate)
+            and _isfinite(self.lateral_acceleration)
+            and _isfinite(self.longitudinal_acceleration)
+            and _isfinite(self.vehicle_speed)
         )
 
 
