@@ -39,6 +39,7 @@ from dataclasses import dataclass
 from smo_can.estimation.vehicle import GRAVITY
 
 _sqrt = math.sqrt
+_GRAVITY_SQUARED = GRAVITY * GRAVITY
 
 VELOCITY_GROWTH = 0.05
 """Constant part of the lateral velocity error's drive [m/s^2]."""
@@ -223,10 +224,10 @@ class TrustEstimator:
         front_linear_stiffness = front_stiffness_factor * self._front_stiffness
         rear_linear_stiffness = rear_stiffness_factor * self._rear_stiffness
         # How hard the tire model pins v: the more saturated axle's tangent stiffness.
-        front_ratio = abs(front_slip_angle) * front_linear_stiffness / (
-            3.0 * front_friction * front_load)
-        rear_ratio = abs(rear_slip_angle) * rear_linear_stiffness / (
-            3.0 * rear_friction * rear_load)
+        front_abs_slip = abs(front_slip_angle)
+        rear_abs_slip = abs(rear_slip_angle)
+        front_ratio = front_abs_slip * front_linear_stiffness / (3.0 * front_friction * front_load)
+        rear_ratio = rear_abs_slip * rear_linear_stiffness / (3.0 * rear_friction * rear_load)
         ratio = front_ratio if front_ratio > rear_ratio else rear_ratio
         tangent = 0.0 if ratio >= 1.0 else (1.0 - ratio) * (1.0 - ratio)
         excitation = 1.0
@@ -236,9 +237,11 @@ class TrustEstimator:
                 excitation = 1.0
         pinning = ((front_linear_stiffness + rear_linear_stiffness) * tangent / (self._mass * speed)
                    + PINNING_FLOOR + EXCITATION_PINNING * excitation)
-        self.residual += dt / (RESIDUAL_TIME + dt) * (abs(virtual_error) - self.residual)
+        residual = self.residual
+        residual += dt / (RESIDUAL_TIME + dt) * (abs(virtual_error) - residual)
+        self.residual = residual
         drive = (VELOCITY_GROWTH + ACCELERATION_GROWTH * abs(lateral_acceleration)
-                 + RESIDUAL_GROWTH * self._bandwidth * self.residual)
+                 + RESIDUAL_GROWTH * self._bandwidth * residual)
         bound = (self.velocity_bound + dt * drive) / (1.0 + dt * pinning)
         self.velocity_bound = bound
         angle = COVERAGE_FACTOR * bound / speed + ANGLE_FLOOR
@@ -249,20 +252,20 @@ class TrustEstimator:
         # Friction: identifiable where an axle's secant has dropped well below its linear
         # value; the coefficient combines the lateral force with a_x / g (a braking or driven
         # tire carries less laterally: the friction ellipse).
-        self.longitudinal_acceleration += dt / (LONGITUDINAL_TIME + dt) * (
-            longitudinal_acceleration - self.longitudinal_acceleration)
-        along = self.longitudinal_acceleration * self.longitudinal_acceleration / (
-            GRAVITY * GRAVITY)
+        filtered = self.longitudinal_acceleration
+        filtered += dt / (LONGITUDINAL_TIME + dt) * (longitudinal_acceleration - filtered)
+        self.longitudinal_acceleration = filtered
+        along = filtered * filtered / _GRAVITY_SQUARED
         front_coefficient = front_force / front_load
         rear_coefficient = rear_force / rear_load
         front_coefficient = _sqrt(front_coefficient * front_coefficient + along)
         rear_coefficient = _sqrt(rear_coefficient * rear_coefficient + along)
         identifiable = (
-            abs(front_slip_angle) >= IDENTIFIABLE_SLIP
-            and abs(front_force) <= SECANT_DROP * front_linear_stiffness * abs(front_slip_angle)
+            front_abs_slip >= IDENTIFIABLE_SLIP
+            and abs(front_force) <= SECANT_DROP * front_linear_stiffness * front_abs_slip
         ) or (
-            abs(rear_slip_angle) >= IDENTIFIABLE_SLIP
-            and abs(rear_force) <= SECANT_DROP * rear_linear_stiffness * abs(rear_slip_angle)
+            rear_abs_slip >= IDENTIFIABLE_SLIP
+            and abs(rear_force) <= SECANT_DROP * rear_linear_stiffness * rear_abs_slip
         )
         peak = self.peak_force_coefficient * (1.0 - dt / (FRICTION_MEMORY + dt))
         if identifiable:
