@@ -187,9 +187,14 @@ class SlidingModeObserver(EstimatorBase):
         self._excitation_yaw = tuning.excitation_yaw_acceleration
         self._excitation_time = tuning.excitation_time
         self._quiet_share = tuning.linear_handling_rate_share
+        self._saturated_share = 1.0 - self._quiet_share
+        """The rest of the adaptation rate [-], given with the saturation evidence."""
         self._bias_learning_time = tuning.residual_bias_time
         self._bias_limit = config.bank_estimator.maximum_bias
         self._gain_learning_time = tuning.accelerometer_gain_time
+        self._gain_learning_scale = (GAIN_REFERENCE_ACCELERATION * GAIN_REFERENCE_ACCELERATION
+                                     * self._gain_learning_time)
+        """a_y^2 x time [m^2/s^3] the gain learner's step is divided by (precomputed)."""
         self._gain_limit = tuning.accelerometer_gain_limit
         self._yaw_rate_gain = tuning.yaw_rate_gain
         self._bank_share = tuning.bias_in_model
@@ -491,13 +496,13 @@ class SlidingModeObserver(EstimatorBase):
             REFERENCE_YAW_SPAN * tolerance)
         evidence = 0.0 if evidence < 0.0 else 1.0 if evidence > 1.0 else evidence
         self.saturation_evidence = evidence
-        excitation *= self._quiet_share + (1.0 - self._quiet_share) * evidence
+        excitation *= self._quiet_share + self._saturated_share * evidence
         # Residual bias: while the car handles linearly the model is trusted, so what the
         # virtual measurement keeps integrating (z settles at bias error / lambda) is a bias
         # the bank estimator missed (a bank met in a maneuver, vibration-noisy learning).
+        residual_step = dt * (1.0 - evidence) * self._bandwidth * z  # both learners' [m/s]
         if self._bias_learning_time > 0.0:
-            correction = self.bias_correction + dt * (1.0 - evidence) * self._bandwidth * z / (
-                self._bias_learning_time)
+            correction = self.bias_correction + residual_step / self._bias_learning_time
             limit = self._bias_limit
             self.bias_correction = limit if correction > limit else -limit if correction < -limit else (
                 correction)
@@ -505,9 +510,8 @@ class SlidingModeObserver(EstimatorBase):
         # of the same residual that grows with a_y, left and right corners alike (an LMS step
         # on residual = bias + gain a_y).
         if self._gain_learning_time > 0.0:
-            gain = self.accelerometer_gain_error + dt * (1.0 - evidence) * self._bandwidth * z * (
-                lateral_acceleration / (GAIN_REFERENCE_ACCELERATION * GAIN_REFERENCE_ACCELERATION
-                                        * self._gain_learning_time))
+            gain = self.accelerometer_gain_error + residual_step * (
+                lateral_acceleration / self._gain_learning_scale)
             limit = self._gain_limit
             self.accelerometer_gain_error = limit if gain > limit else -limit if gain < -limit else (
                 gain)
