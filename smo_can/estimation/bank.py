@@ -149,16 +149,18 @@ class BankBiasEstimator:
         self._filtered_steering = new_steer
 
         quasi_steady = False
-        if speed >= self._minimum_speed:
+        # the steady-state yaw rate only where the cheaper conditions hold (the hot path)
+        if (
+            speed >= self._minimum_speed
+            and abs(self._steering_rate) <= tuning.steering_rate_limit
+            and abs(self._yaw_acceleration) <= tuning.yaw_acceleration_limit
+            and abs(lateral_acceleration) <= tuning.lateral_acceleration_limit
+        ):
             reference = steady_state_yaw_rate(
                 self._wheelbase, self._understeer_gradient,
                 steering_wheel_angle / self._steering_ratio, speed)
             quasi_steady = (
-                abs(yaw_rate - reference) <= tuning.yaw_rate_tolerance + 0.1 * abs(reference)
-                and abs(self._yaw_acceleration) <= tuning.yaw_acceleration_limit
-                and abs(self._steering_rate) <= tuning.steering_rate_limit
-                and abs(lateral_acceleration) <= tuning.lateral_acceleration_limit
-            )
+                abs(yaw_rate - reference) <= tuning.yaw_rate_tolerance + 0.1 * abs(reference))
         pending = self._pending
         if not quasi_steady:
             # The filtered derivatives lag: samples just before the break are suspect too.
