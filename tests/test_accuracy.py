@@ -29,32 +29,35 @@ SMO_BOUNDS = {
     "lti_step_steer": (0.15, 0.25),  # measured 0.02 / 0.09
     "lti_slalom_and_turn": (0.15, 0.25),  # measured 0.03 / 0.11
     "step_steer": (0.25, 0.35),  # measured 0.13 / 0.20
-    "slalom_and_turn": (0.20, 0.35),  # measured 0.09 / 0.23
+    "slalom_and_turn": (0.20, 0.35),  # measured 0.09 / 0.22
     "slow_j_turn_snow": (0.30, 1.00),  # measured 0.15 / 0.76
     "wide_lane_change_low_mu": (0.30, 1.10),  # measured 0.17 / 0.79
     "continuous_lane_changes_snow": (0.35, 1.10),  # measured 0.21 / 0.78
-    "slalom_bank_high_mu": (0.40, 1.30),  # measured 0.27 / 0.93
+    "slalom_bank_high_mu": (0.40, 1.30),  # measured 0.26 / 0.91
     "bank_straight": (0.15, 0.30),  # measured 0.08 / 0.18
-    "brake_in_turn": (0.65, 2.00),  # measured 0.57 / 1.75
+    "brake_in_turn": (0.40, 1.40),  # measured 0.28 / 1.00 (0.57 / 1.75 before the dry-road bias rate)
     "standstill_drive_off_stop": (0.15, 0.30),  # measured 0.04 / 0.11
-    "circle_to_limit": (0.25, 0.60),  # measured 0.09 / 0.34
+    "circle_to_limit": (0.25, 0.60),  # measured 0.10 / 0.34
     "sensor_offset": (0.35, 0.60),  # measured 0.24 / 0.39
     "lane_change_ice": (0.40, 1.55),  # measured 0.26 / 1.16
-    "slalom_bank_ramp_dry": (0.45, 1.40),  # measured 0.31 / 0.93
+    "slalom_bank_ramp_dry": (0.35, 1.10),  # measured 0.25 / 0.77 (0.31 / 0.93 before)
     "suv_slow_j_turn_snow": (0.30, 1.90),  # measured 0.17 / 1.31
-    "suv_slalom_bank_high_mu": (0.35, 1.10),  # measured 0.22 / 0.82
+    "suv_slalom_bank_high_mu": (0.35, 1.10),  # measured 0.22 / 0.80
     "suv_continuous_lane_changes_snow": (0.35, 1.10),  # measured 0.21 / 0.76
-    "track_laps_dry": (0.20, 0.70),  # measured 0.11 / 0.46
-    "suv_track_laps_dry": (0.50, 1.40),  # measured 0.37 / 1.00
+    "track_laps_dry": (0.20, 0.70),  # measured 0.11 / 0.45
+    "suv_track_laps_dry": (0.50, 1.40),  # measured 0.37 / 0.94
     "race_laps_dry": (0.35, 1.40),  # measured 0.23 / 0.95
 }
 DRY_MARGIN_DEG = 0.01
 """How much worse [deg RMS] than the fixed-stiffness observer the SMO may be on a dry drive:
 the rounding of equal figures (standstill_drive_off_stop: 0.04 both); on every other dry
-drive but one the SMO is better (measured 0.08-0.57 against 0.22-1.71)."""
+drive but one the SMO is better (measured 0.08-0.37 against 0.22-4.44)."""
 DRY_EXCEPTIONS = {"sensor_offset": 0.1}
 """Dry drives where the SMO is known to be worse, with the allowed margin [deg RMS]
-(sensor_offset: 0.24 against 0.17, its 1 deg/s yaw-rate offset walks the adaptation)."""
+(sensor_offset: 0.24 against 0.17. Its 0.5 m/s^2 a_y offset alone costs 0.17, the 1 deg/s
+yaw-rate offset alone 0.08: a_y - u r cannot tell an offset from a road bank, and the model
+takes the bias as a bank, which the tires carry, 0.2 deg of rear slip at 0.5 m/s^2; the
+fixed-stiffness observer ignores a_y)."""
 SECTION5 = [name for name, m in MANEUVERS.items() if m.group == "section5"]
 
 
@@ -103,6 +106,38 @@ def test_smo_is_never_meaningfully_worse_than_the_fixed_stiffness_observer_on_a_
     margin = DRY_EXCEPTIONS.get(name, DRY_MARGIN_DEG)
     assert smo.rear_slip_rms_deg <= fixed.rear_slip_rms_deg + margin, (smo, fixed)
     assert smo.body_slip_rms_deg <= fixed.body_slip_rms_deg + margin, (smo, fixed)
+
+
+def _without_the_dry_road_bias_rate(name: str) -> VehicleConfig:
+    config = vehicle_config_for(name)
+    return dataclasses.replace(config, observer=dataclasses.replace(
+        config.observer, dry_residual_bias_time=0.0))
+
+
+@pytest.mark.parametrize("name", ["slow_j_turn_snow", "continuous_lane_changes_snow",
+                                  "wide_lane_change_low_mu", "lane_change_ice"])
+def test_the_dry_road_bias_rate_leaves_a_low_mu_drive_alone(name: str) -> None:
+    """A low-mu road (nearly) never shows a dry road's force: the residual bias learns at its
+    slow rate there (faster, the first saturation's transient would be learned as a bias: a
+    2 s time constant everywhere took the slow J-turn from 0.15 to 0.55 deg RMS). The lane
+    changes on snow (mu 0.4) touch the onset, 0.4, for a moment: 1e-5 rad, 0.002 m/s^2."""
+    off = run_estimator(make_estimator("smo", _without_the_dry_road_bias_rate(name)), drive(name))
+    on = trace(name, "smo")
+    difference = np.abs(on.columns["rear_slip_angle"] - off.columns["rear_slip_angle"])
+    assert np.max(difference) < math.radians(0.01)
+    difference = np.abs(on.columns["lateral_acceleration_bias"]
+                        - off.columns["lateral_acceleration_bias"])
+    assert np.max(difference) < 0.005  # m/s^2 (measured 0.0017)
+
+
+@pytest.mark.parametrize(("name", "gain"), [("slalom_bank_ramp_dry", 0.04),
+                                            ("brake_in_turn", 0.2)])
+def test_the_dry_road_bias_rate_learns_what_a_dry_maneuver_hides(name: str, gain: float) -> None:
+    """A bank met in a slalom (0.31 -> 0.25 deg) and braking in a turn (0.57 -> 0.28): on a
+    dry road at a low use of the grip the residual bias learns in 1 s, not 5 s."""
+    off = run_estimator(make_estimator("smo", _without_the_dry_road_bias_rate(name)), drive(name))
+    slow = score_trace(drive(name), off, "smo").rear_slip_rms_deg
+    assert score(name, "smo").rear_slip_rms_deg <= slow - gain, slow
 
 
 @pytest.mark.parametrize("name", ["slalom_bank_high_mu", "slalom_bank_ramp_dry", "track_laps_dry"])

@@ -96,9 +96,13 @@ def _bank() -> tuple[Drive, float]:  # quasi-steady: the bank estimator's delay 
     return library_drive("bank_straight"), 6.0
 
 
+def _dry_slalom() -> tuple[Drive, float]:  # the dry road's memory is between 0 and 1
+    return library_drive("slalom_bank_ramp_dry"), 7.05
+
+
 DRIVES: dict[str, Callable[[], tuple[Drive, float]]] = {
     "lane change": _lane_change, "lane change at 20 Hz": _lane_change_20hz,
-    "spike and dropout": _spike_and_dropout, "bank": _bank,
+    "spike and dropout": _spike_and_dropout, "bank": _bank, "dry slalom": _dry_slalom,
 }
 
 
@@ -152,6 +156,7 @@ def test_the_split_states_are_the_interesting_ones() -> None:
         ("spike and dropout", lambda e: e.plausibility._away[4] > 0.0 and e._recovering > 0.0),
         ("bank", lambda e: len(e.bank._pending) > 0 and e.bank.learning),
         ("lane change at 20 Hz", lambda e: e._previous_sample is not None),
+        ("dry slalom", lambda e: 0.0 < e._dry_road < 1.0),
     ):
         d, split = DRIVES[drive_name]()
         estimator = make("smo", config)

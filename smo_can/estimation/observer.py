@@ -67,6 +67,14 @@ LINEAR_UTILIZATION = 0.5
 """Share of an axle's friction force [-] below which its tire is taken as linear."""
 YAW_ACCELERATION_TIME = 0.05
 """Low-pass time constant [s] of the measured yaw acceleration (axle forces, excitation)."""
+DRY_ROAD_MEMORY = 3.0
+"""Time constant [s] over which the dry road's force an axle has shown is forgotten."""
+FAST_BIAS_FULL_USE = 0.3
+"""Largest use of the adapted friction [-] (the more used axle's) at which the residual bias
+learns at ``dry_residual_bias_time`` in full."""
+FAST_BIAS_NO_USE = 0.6
+"""Use of the adapted friction [-] from which the residual bias learns at
+``residual_bias_time`` only (a dry axle in linear handling is kept below 1 / 1.6 of it)."""
 
 
 def _switch(error: float, boundary: float) -> float:
@@ -135,6 +143,7 @@ class SlidingModeObserver(EstimatorBase):
     _excitation_yaw_acceleration: float
     _last_measured_yaw_rate: float | None
     _reference_yaw_rate: float
+    _dry_road: float
 
     def __init__(self, config: VehicleConfig) -> None:
         vehicle = config.vehicle
@@ -190,6 +199,12 @@ class SlidingModeObserver(EstimatorBase):
         self._saturated_share = 1.0 - self._quiet_share
         """The rest of the adaptation rate [-], given with the saturation evidence."""
         self._bias_learning_time = tuning.residual_bias_time
+        self._bias_rate = (1.0 / tuning.residual_bias_time if tuning.residual_bias_time > 0.0
+                           else 0.0)
+        """1 / residual_bias_time [1/s]."""
+        self._dry_bias_rate = (1.0 / tuning.dry_residual_bias_time
+                               if tuning.dry_residual_bias_time > 0.0 else self._bias_rate)
+        """1 / dry_residual_bias_time [1/s] (the slow rate when that is 0)."""
         self._bias_limit = config.bank_estimator.maximum_bias
         self._gain_learning_time = tuning.accelerometer_gain_time
         self._gain_learning_scale = (GAIN_REFERENCE_ACCELERATION * GAIN_REFERENCE_ACCELERATION
@@ -226,6 +241,7 @@ class SlidingModeObserver(EstimatorBase):
         self.accelerometer_gain_error = 0.0
         self._reference_yaw_rate = 0.0
         self.saturation_evidence = 0.0
+        self._dry_road = 0.0
         self.trust.reset()
 
     # state ----------------------------------------------------------------------------------
@@ -237,7 +253,7 @@ class SlidingModeObserver(EstimatorBase):
             self._measured_yaw_acceleration, self._excitation_derivative,
             self._excitation_yaw_acceleration, self._last_measured_yaw_rate,
             self._reference_yaw_rate, self.saturation_evidence,
-            self.trust.snapshot() if self._saturating else None,
+            self.trust.snapshot() if self._saturating else None, self._dry_road,
         )
 
     def _restore_own(self, own: SlidingModeState | KinematicState | None) -> None:
@@ -261,6 +277,7 @@ class SlidingModeObserver(EstimatorBase):
         else:
             self.trust.reset()
         self.saturation_evidence = own.saturation_evidence
+        self._dry_road = own.dry_road
 
     def learned_bounds(self) -> dict[str, tuple[float, float]]:
         """Saturating tires: the bank and residual biases [m/s^2], the accelerometer gain
@@ -319,6 +336,7 @@ class SlidingModeObserver(EstimatorBase):
         if self._saturating:
             self.trust.restart(sample.longitudinal_acceleration)
         self.virtual_error = 0.0  # z(0) = 0 on every (re)entry
+        self._dry_road = 0.0  # after a stop or a dropout the road may be another
         self.yaw_rate = sample.yaw_rate
         self._last_measured_yaw_rate = sample.yaw_rate
         self._reference_yaw_rate = sample.yaw_rate
@@ -497,12 +515,41 @@ class SlidingModeObserver(EstimatorBase):
         evidence = 0.0 if evidence < 0.0 else 1.0 if evidence > 1.0 else evidence
         self.saturation_evidence = evidence
         excitation *= self._quiet_share + self._saturated_share * evidence
+        front_coefficient = abs(front_force) / front_load
+        rear_coefficient = abs(rear_force) / rear_load
+        onset = self._margin_onset  # the margin's method only where it applies (hot path)
         # Residual bias: while the car handles linearly the model is trusted, so what the
         # virtual measurement keeps integrating (z settles at bias error / lambda) is a bias
         # the bank estimator missed (a bank met in a maneuver, vibration-noisy learning).
+        # Faster on a road that has shown a dry road's force while both axles use little of
+        # their friction: there the tire model is surest (on a low-mu road the first
+        # saturation's transient would be learned as a bias).
         residual_step = dt * (1.0 - evidence) * self._bandwidth * z  # both learners' [m/s]
         if self._bias_learning_time > 0.0:
-            correction = self.bias_correction + residual_step / self._bias_learning_time
+            coefficient = front_coefficient if front_coefficient > rear_coefficient else (
+                rear_coefficient)
+            dry_road = self._dry_road
+            if dry_road > 0.0:  # forgotten over DRY_ROAD_MEMORY, at 0.001 entirely
+                dry_road -= dt / (DRY_ROAD_MEMORY + dt) * dry_road
+                if dry_road < 1e-3:
+                    dry_road = 0.0
+            if coefficient > onset:
+                dry_now = self._dry_share(coefficient)
+                if dry_now > dry_road:
+                    dry_road = dry_now
+            self._dry_road = dry_road
+            learning_time = self._bias_learning_time
+            if dry_road > 0.0:
+                front_use = front_coefficient / self.front_friction
+                rear_use = rear_coefficient / self.rear_friction
+                use = front_use if front_use > rear_use else rear_use
+                if use < FAST_BIAS_NO_USE:
+                    share = (FAST_BIAS_NO_USE - use) / (FAST_BIAS_NO_USE - FAST_BIAS_FULL_USE)
+                    rate = self._bias_rate
+                    rate += dry_road * (share if share < 1.0 else 1.0) * (
+                        self._dry_bias_rate - rate)
+                    learning_time = 1.0 / rate
+            correction = self.bias_correction + residual_step / learning_time
             limit = self._bias_limit
             self.bias_correction = limit if correction > limit else -limit if correction < -limit else (
                 correction)
@@ -533,9 +580,6 @@ class SlidingModeObserver(EstimatorBase):
         rear_push = dt * (self._rear_lateral * s_lateral + self._rear_yaw * s_yaw)
         front_mu = self.front_friction + self._front_friction_rate * front_dmu * front_push
         rear_mu = self.rear_friction + self._rear_friction_rate * rear_dmu * rear_push
-        front_coefficient = abs(front_force) / front_load
-        rear_coefficient = abs(rear_force) / rear_load
-        onset = self._margin_onset  # the margin's method only where it applies (hot path)
         front_floor = front_coefficient * (self._floor_margin if front_coefficient <= onset else (
             self._friction_margin(front_coefficient, evidence)))
         rear_floor = rear_coefficient * (self._floor_margin if rear_coefficient <= onset else (

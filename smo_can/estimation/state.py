@@ -133,6 +133,8 @@ class SlidingModeState:
     saturation_evidence: float
     trust: TrustState | None = None
     """The trust bounds' and friction's state (None: not kept, as in a free-secant observer)."""
+    dry_road: float = 0.0
+    """How far [0..1] the road has recently shown a dry road's axle force (remembered)."""
 
 
 @dataclass(frozen=True, slots=True)

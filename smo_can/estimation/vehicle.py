@@ -221,6 +221,15 @@ class ObserverTuning:
         metadata=_spec("s", "time constant of the residual bias learned from the virtual "
                             "measurement while the car handles linearly (0: off)", positive=False),
     )
+    dry_residual_bias_time: float = field(
+        default=1.0,
+        metadata=_spec("s", "time constant of the residual bias while the road has shown a dry "
+                            "road's force (an axle force coefficient ramped in from "
+                            "linear_margin_onset_force to linear_margin_full_force, remembered "
+                            "over 3 s) and both axles use little of their adapted friction "
+                            "(full below 0.3, none from 0.6): the model is trusted most there "
+                            "(0: residual_bias_time everywhere)", positive=False),
+    )
     accelerometer_gain_time: float = field(
         default=20.0,
         metadata=_spec("s", "time constant of the lateral accelerometer's gain error learned "
@@ -345,6 +354,7 @@ PHYSICAL_RANGES: dict[str, tuple[float, float]] = {
     "observer.excitation_yaw_acceleration": (0.0, 20.0),
     "observer.linear_handling_rate_share": (0.0, 1.0),
     "observer.residual_bias_time": (0.0, 1e4),
+    "observer.dry_residual_bias_time": (0.0, 1e4),
     "observer.accelerometer_gain_time": (0.0, 1e4),
     "observer.accelerometer_gain_limit": (1e-4, 0.5),
     "observer.excitation_time": (1e-3, 10.0),
