@@ -525,9 +525,9 @@ class SlidingModeObserver(EstimatorBase):
         # their friction: there the tire model is surest (on a low-mu road the first
         # saturation's transient would be learned as a bias).
         residual_step = dt * (1.0 - evidence) * self._bandwidth * z  # both learners' [m/s]
+        coefficient = front_coefficient if front_coefficient > rear_coefficient else (
+            rear_coefficient)  # the more loaded axle's (also the stiffness dead zone's)
         if self._bias_learning_time > 0.0:
-            coefficient = front_coefficient if front_coefficient > rear_coefficient else (
-                rear_coefficient)
             dry_road = self._dry_road
             if dry_road > 0.0:  # forgotten over DRY_ROAD_MEMORY, at 0.001 entirely
                 dry_road -= dt / (DRY_ROAD_MEMORY + dt) * dry_road
@@ -603,8 +603,6 @@ class SlidingModeObserver(EstimatorBase):
         # at error / lambda and would otherwise walk k in every long corner; a wrong stiffness
         # shows as a larger transient at each corner's entry and exit.
         dead_zone = self._stiffness_dead_zone
-        coefficient = front_coefficient if front_coefficient > rear_coefficient else (
-            rear_coefficient)
         if dead_zone > 0.0 and coefficient > onset:
             dead_zone *= self._dry_share(coefficient)
             outside = z - dead_zone if z > dead_zone else z + dead_zone if z < -dead_zone else 0.0
