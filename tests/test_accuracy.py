@@ -115,7 +115,8 @@ def _without_the_dry_road_bias_rate(name: str) -> VehicleConfig:
 
 
 @pytest.mark.parametrize("name", ["slow_j_turn_snow", "continuous_lane_changes_snow",
-                                  "wide_lane_change_low_mu", "lane_change_ice"])
+                                  "wide_lane_change_low_mu", "lane_change_ice",
+                                  "suv_slow_j_turn_snow", "suv_continuous_lane_changes_snow"])
 def test_the_dry_road_bias_rate_leaves_a_low_mu_drive_alone(name: str) -> None:
     """A low-mu road (nearly) never shows a dry road's force: the residual bias learns at its
     slow rate there (faster, the first saturation's transient would be learned as a bias: a
@@ -133,8 +134,8 @@ def test_the_dry_road_bias_rate_leaves_a_low_mu_drive_alone(name: str) -> None:
 @pytest.mark.parametrize(("name", "gain"), [("slalom_bank_ramp_dry", 0.04),
                                             ("brake_in_turn", 0.2)])
 def test_the_dry_road_bias_rate_learns_what_a_dry_maneuver_hides(name: str, gain: float) -> None:
-    """A bank met in a slalom (0.31 -> 0.25 deg) and braking in a turn (0.57 -> 0.28): on a
-    dry road at a low use of the grip the residual bias learns in 1 s, not 5 s."""
+    """A bank met in a slalom (0.31 -> 0.25 deg) and braking in a turn (0.57 -> 0.28) with the
+    dry road's residual bias rate, against without it (``dry_residual_bias_time`` = 0)."""
     off = run_estimator(make_estimator("smo", _without_the_dry_road_bias_rate(name)), drive(name))
     slow = score_trace(drive(name), off, "smo").rear_slip_rms_deg
     assert score(name, "smo").rear_slip_rms_deg <= slow - gain, slow

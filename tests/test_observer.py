@@ -183,3 +183,93 @@ def test_boundary_layer_option_reduces_chattering() -> None:
 def test_unknown_estimator_name_lists_the_choices() -> None:
     with pytest.raises(ConfigError, match="smo, fw, linear, integration"):
         make_estimator("kalman", CONFIG)
+
+
+class _Driver:
+    """Feeds an SMO synthetic, self-consistent samples at 100 Hz: steady-state steering for
+    the yaw rate a_y / u (a neutral road, no noise)."""
+
+    def __init__(self, estimator: SlidingModeObserver) -> None:
+        self.estimator = estimator
+        self.vehicle = estimator.vehicle
+
+    def hold(self, duration: float, lateral_acceleration: float, speed: float = 20.0,
+             to_lateral_acceleration: float | None = None, to_speed: float | None = None,
+             offset: float = 0.0) -> None:
+        """Ramp (or hold) a_y [m/s^2] and speed [m/s] over ``duration`` [s]; the
+        accelerometer reads ``offset`` [m/s^2] high."""
+        steps = round(duration / 0.01)
+        end_ay = lateral_acceleration if to_lateral_acceleration is None else to_lateral_acceleration
+        end_speed = speed if to_speed is None else to_speed
+        vehicle = self.vehicle
+        for k in range(1, steps + 1):
+            a_y = lateral_acceleration + (end_ay - lateral_acceleration) * k / steps
+            u = speed + (end_speed - speed) * k / steps
+            r = a_y / u
+            road_wheel = r * (vehicle.wheelbase + vehicle.understeer_gradient * u * u) / u
+            self.estimator.step(SensorSample(road_wheel * vehicle.steering_ratio, r,
+                                             a_y + offset, 0.0, u), 0.01)
+
+
+def _smo(**observer: float) -> SlidingModeObserver:
+    config = load_default_vehicle_config()
+    config = dataclasses.replace(config, observer=dataclasses.replace(config.observer,
+                                                                      **observer))
+    estimator = make_estimator("smo", config)
+    assert isinstance(estimator, SlidingModeObserver)
+    return estimator
+
+
+def test_the_dry_road_memory_fills_in_a_dry_corner_fades_and_restarts_empty() -> None:
+    smo = _smo()
+    drive = _Driver(smo)
+    drive.hold(2.0, 0.0)
+    assert smo._dry_road == 0.0  # straight: nothing shown
+    drive.hold(1.0, 0.0, to_lateral_acceleration=7.0)
+    drive.hold(1.0, 7.0)  # 0.71 g: a dry road's force on both axles
+    assert smo._dry_road == 1.0
+    drive.hold(0.5, 7.0, to_lateral_acceleration=0.0)
+    drive.hold(1.0, 0.0)
+    shown = smo._dry_road
+    drive.hold(3.0, 0.0)  # forgotten with DRY_ROAD_MEMORY's 3 s time constant
+    assert smo._dry_road == pytest.approx(shown * (1.0 - 0.01 / 3.01) ** 300, rel=1e-9)
+    assert 0.2 < smo._dry_road < 0.5
+    drive.hold(2.0, 0.0, to_speed=2.0)  # below the operating speed, and back
+    drive.hold(0.5, 0.0, speed=2.0)
+    drive.hold(2.0, 0.0, speed=2.0, to_speed=20.0)
+    assert smo._dry_road == 0.0  # the road after a stop may be another
+
+
+@pytest.mark.parametrize("dry_time", [0.0, 5.0])
+def test_a_dry_residual_bias_time_of_0_or_the_slow_one_changes_nothing(dry_time: float) -> None:
+    """``dry_residual_bias_time`` 0 (or equal to ``residual_bias_time``) is the slow learner
+    everywhere, bit for bit."""
+    estimates = []
+    for smo in (_smo(dry_residual_bias_time=dry_time, residual_bias_time=5.0),
+                _smo(dry_residual_bias_time=0.0, residual_bias_time=5.0)):
+        drive = _Driver(smo)
+        drive.hold(1.0, 0.0, to_lateral_acceleration=7.0)
+        drive.hold(1.0, 7.0, to_lateral_acceleration=0.0)
+        estimates.append((smo._dry_road, smo.bias_correction, smo.lateral_velocity))
+    assert estimates[0] == estimates[1]
+    assert estimates[0][0] == 0.0
+
+
+def test_the_residual_bias_learns_faster_after_a_dry_corner_at_a_low_use_of_the_grip() -> None:
+    """An accelerometer offset met on the straight 2.5 s after a 0.71 g corner (the dry road's
+    memory at 0.47, the use of the grip ~0): the dry road's learner takes up ~4x as much
+    of it in 0.6 s as the slow one (the bank estimator, which learns it too, alike in both)."""
+    learned, bank = {}, set()
+    for dry_time in (1.0, 0.0):
+        smo = _smo(dry_residual_bias_time=dry_time)
+        drive = _Driver(smo)
+        drive.hold(1.0, 0.0, to_lateral_acceleration=7.0)
+        drive.hold(1.0, 7.0)
+        drive.hold(0.5, 7.0, to_lateral_acceleration=0.0)
+        drive.hold(2.0, 0.0)
+        start = smo.bias_correction
+        drive.hold(0.6, 0.0, offset=0.3)
+        bank.add(smo.bank.bias)
+        learned[dry_time] = smo.bias_correction - start
+    assert len(bank) == 1
+    assert learned[1.0] > 1.8 * learned[0.0] > 0.0, learned

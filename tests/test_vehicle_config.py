@@ -73,6 +73,19 @@ def test_optional_tables_and_their_errors(tmp_path: Path) -> None:
         load_vehicle_config(write(tmp_path, GOOD + "[observer]\nadaptation_rat = 2\n"))
 
 
+@pytest.mark.parametrize("key", ["residual_bias_time", "dry_residual_bias_time",
+                                 "accelerometer_gain_time"])
+def test_a_learning_time_is_off_or_at_least_one_step(tmp_path: Path, key: str) -> None:
+    """0 turns a learner off; a positive time shorter than a step only overflows its rate
+    (1e-310 s gave an infinite rate: a NaN bias or a division by zero in the step)."""
+    assert getattr(load_vehicle_config(
+        write(tmp_path, GOOD + f"[observer]\n{key} = 0\n")).observer, key) == 0.0
+    for value in ("1e-310", "0.001"):
+        with pytest.raises(ConfigError, match=rf"\[observer\] expected {key} = 0 \(off\) or at "
+                                              rf"least 0.01 s, got {value}"):
+            load_vehicle_config(write(tmp_path, GOOD + f"[observer]\n{key} = {value}\n"))
+
+
 def test_other_tools_keys_and_tables_are_ignored_with_a_warning(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:

@@ -68,13 +68,15 @@ LINEAR_UTILIZATION = 0.5
 YAW_ACCELERATION_TIME = 0.05
 """Low-pass time constant [s] of the measured yaw acceleration (axle forces, excitation)."""
 DRY_ROAD_MEMORY = 3.0
-"""Time constant [s] over which the dry road's force an axle has shown is forgotten."""
+"""Time constant [s] with which the dry road's force an axle has shown is forgotten (a
+first-order decay, set to 0 below 0.001)."""
 FAST_BIAS_FULL_USE = 0.3
 """Largest use of the adapted friction [-] (the more used axle's) at which the residual bias
 learns at ``dry_residual_bias_time`` in full."""
 FAST_BIAS_NO_USE = 0.6
 """Use of the adapted friction [-] from which the residual bias learns at
-``residual_bias_time`` only (a dry axle in linear handling is kept below 1 / 1.6 of it)."""
+``residual_bias_time`` only (just below the 1 / 1.6 = 0.625 of its force that the default
+``linear_friction_margin`` keeps a dry axle in linear handling at)."""
 
 
 def _switch(error: float, boundary: float) -> float:
@@ -199,12 +201,14 @@ class SlidingModeObserver(EstimatorBase):
         self._saturated_share = 1.0 - self._quiet_share
         """The rest of the adaptation rate [-], given with the saturation evidence."""
         self._bias_learning_time = tuning.residual_bias_time
-        self._bias_rate = (1.0 / tuning.residual_bias_time if tuning.residual_bias_time > 0.0
-                           else 0.0)
-        """1 / residual_bias_time [1/s]."""
-        self._dry_bias_rate = (1.0 / tuning.dry_residual_bias_time
-                               if tuning.dry_residual_bias_time > 0.0 else self._bias_rate)
-        """1 / dry_residual_bias_time [1/s] (the slow rate when that is 0)."""
+        self._fast_bias = (tuning.residual_bias_time > 0.0
+                           and tuning.dry_residual_bias_time > 0.0
+                           and tuning.dry_residual_bias_time != tuning.residual_bias_time)
+        """The residual bias learns faster on a dry road (dry_residual_bias_time in use)."""
+        self._bias_rate = 1.0 / tuning.residual_bias_time if self._fast_bias else 0.0
+        """1 / residual_bias_time [1/s] (0 where unused)."""
+        self._dry_bias_rate = 1.0 / tuning.dry_residual_bias_time if self._fast_bias else 0.0
+        """1 / dry_residual_bias_time [1/s] (0 where unused)."""
         self._bias_limit = config.bank_estimator.maximum_bias
         self._gain_learning_time = tuning.accelerometer_gain_time
         self._gain_learning_scale = (GAIN_REFERENCE_ACCELERATION * GAIN_REFERENCE_ACCELERATION
@@ -528,28 +532,32 @@ class SlidingModeObserver(EstimatorBase):
         coefficient = front_coefficient if front_coefficient > rear_coefficient else (
             rear_coefficient)  # the more loaded axle's (also the stiffness dead zone's)
         if self._bias_learning_time > 0.0:
-            dry_road = self._dry_road
-            if dry_road > 0.0:  # forgotten over DRY_ROAD_MEMORY, at 0.001 entirely
-                dry_road -= dt / (DRY_ROAD_MEMORY + dt) * dry_road
-                if dry_road < 1e-3:
-                    dry_road = 0.0
-            if coefficient > onset:
-                dry_now = self._dry_share(coefficient)
-                if dry_now > dry_road:
-                    dry_road = dry_now
-            self._dry_road = dry_road
-            learning_time = self._bias_learning_time
-            if dry_road > 0.0:
-                front_use = front_coefficient / self.front_friction
-                rear_use = rear_coefficient / self.rear_friction
-                use = front_use if front_use > rear_use else rear_use
-                if use < FAST_BIAS_NO_USE:
-                    share = (FAST_BIAS_NO_USE - use) / (FAST_BIAS_NO_USE - FAST_BIAS_FULL_USE)
-                    rate = self._bias_rate
-                    rate += dry_road * (share if share < 1.0 else 1.0) * (
-                        self._dry_bias_rate - rate)
-                    learning_time = 1.0 / rate
-            correction = self.bias_correction + residual_step / learning_time
+            correction = self.bias_correction
+            rate = 0.0  # 1 / the time constant [1/s], where the dry road's applies
+            if self._fast_bias:
+                dry_road = self._dry_road
+                if dry_road > 0.0:  # 3 s time constant (DRY_ROAD_MEMORY), 0 below 0.001
+                    dry_road -= dt / (DRY_ROAD_MEMORY + dt) * dry_road
+                    if dry_road < 1e-3:
+                        dry_road = 0.0
+                if coefficient > onset:
+                    dry_now = self._dry_share(coefficient)
+                    if dry_now > dry_road:
+                        dry_road = dry_now
+                self._dry_road = dry_road
+                if dry_road > 0.0:
+                    front_use = front_coefficient / self.front_friction
+                    rear_use = rear_coefficient / self.rear_friction
+                    use = front_use if front_use > rear_use else rear_use
+                    if use < FAST_BIAS_NO_USE:  # 1 / time blended, by the memory and the use
+                        share = (FAST_BIAS_NO_USE - use) / (FAST_BIAS_NO_USE - FAST_BIAS_FULL_USE)
+                        rate = self._bias_rate
+                        rate += dry_road * (share if share < 1.0 else 1.0) * (
+                            self._dry_bias_rate - rate)
+            if rate > 0.0:
+                correction += residual_step * rate
+            else:
+                correction += residual_step / self._bias_learning_time
             limit = self._bias_limit
             self.bias_correction = limit if correction > limit else -limit if correction < -limit else (
                 correction)

@@ -21,6 +21,9 @@ LOGGER = logging.getLogger(__name__)
 
 GRAVITY = 9.80665
 """Standard gravity [m/s^2]."""
+MINIMUM_LEARNING_TIME = 0.01
+"""Shortest learning time constant [s] a TOML may give (0 turns a learner off): one observer
+step; shorter ones only overflow the learner's rate."""
 
 
 def _spec(unit: str, doc: str, *, positive: bool = True, signed: bool = False) -> dict[str, Any]:
@@ -224,11 +227,14 @@ class ObserverTuning:
     dry_residual_bias_time: float = field(
         default=1.0,
         metadata=_spec("s", "time constant of the residual bias while the road has shown a dry "
-                            "road's force (an axle force coefficient ramped in from "
-                            "linear_margin_onset_force to linear_margin_full_force, remembered "
-                            "over 3 s) and both axles use little of their adapted friction "
-                            "(full below 0.3, none from 0.6): the model is trusted most there "
-                            "(0: residual_bias_time everywhere)", positive=False),
+                            "road's force (the larger axle force coefficient ramped in from "
+                            "linear_margin_onset_force to linear_margin_full_force, forgotten "
+                            "with a 3 s time constant) and both axles use little of their "
+                            "adapted friction (full below 0.3, none from 0.6); 1 / time is "
+                            "blended by both from 1 / residual_bias_time: the model is trusted "
+                            "most there (0: residual_bias_time everywhere; no effect with "
+                            "residual_bias_time = 0 or saturating_tires = false)",
+                       positive=False),
     )
     accelerometer_gain_time: float = field(
         default=20.0,
@@ -485,6 +491,13 @@ def parse_vehicle_config(document: Mapping[str, Any], source: str = "<config>") 
             f"maximum_friction, got {observer.minimum_friction}, {observer.initial_friction} "
             f"and {observer.maximum_friction}"
         )
+    for key in ("residual_bias_time", "dry_residual_bias_time", "accelerometer_gain_time"):
+        value = getattr(observer, key)
+        if 0.0 < value < MINIMUM_LEARNING_TIME:
+            raise ConfigError(
+                f"{source}: [observer] expected {key} = 0 (off) or at least "
+                f"{MINIMUM_LEARNING_TIME} s, got {value}"
+            )
     if not observer.linear_margin_onset_force < observer.linear_margin_full_force:
         raise ConfigError(
             f"{source}: [observer] expected linear_margin_onset_force < "
