@@ -212,8 +212,7 @@ class _Driver:
 
 
 def _smo(**observer: float) -> SlidingModeObserver:
-    config = load_default_vehicle_config()
-    config = dataclasses.replace(config, observer=dataclasses.replace(config.observer,
+    config = dataclasses.replace(CONFIG, observer=dataclasses.replace(CONFIG.observer,
                                                                       **observer))
     estimator = make_estimator("smo", config)
     assert isinstance(estimator, SlidingModeObserver)

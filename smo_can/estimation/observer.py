@@ -530,7 +530,10 @@ class SlidingModeObserver(EstimatorBase):
         # saturation's transient would be learned as a bias).
         residual_step = dt * (1.0 - evidence) * self._bandwidth * z  # both learners' [m/s]
         coefficient = front_coefficient if front_coefficient > rear_coefficient else (
-            rear_coefficient)  # the more loaded axle's (also the stiffness dead zone's)
+            rear_coefficient)  # the more loaded axle's
+        # how far it is into a dry road's range: the dry road's memory and the stiffness
+        # dead zone (the method only above the onset: the hot path)
+        dry_share = 0.0 if coefficient <= onset else self._dry_share(coefficient)
         if self._bias_learning_time > 0.0:
             correction = self.bias_correction
             rate = 0.0  # 1 / the time constant [1/s], where the dry road's applies
@@ -540,10 +543,8 @@ class SlidingModeObserver(EstimatorBase):
                     dry_road -= dt / (DRY_ROAD_MEMORY + dt) * dry_road
                     if dry_road < 1e-3:
                         dry_road = 0.0
-                if coefficient > onset:
-                    dry_now = self._dry_share(coefficient)
-                    if dry_now > dry_road:
-                        dry_road = dry_now
+                if dry_share > dry_road:
+                    dry_road = dry_share
                 self._dry_road = dry_road
                 if dry_road > 0.0:
                     front_use = front_coefficient / self.front_friction
@@ -612,7 +613,7 @@ class SlidingModeObserver(EstimatorBase):
         # shows as a larger transient at each corner's entry and exit.
         dead_zone = self._stiffness_dead_zone
         if dead_zone > 0.0 and coefficient > onset:
-            dead_zone *= self._dry_share(coefficient)
+            dead_zone *= dry_share
             outside = z - dead_zone if z > dead_zone else z + dead_zone if z < -dead_zone else 0.0
             s_lateral = excitation * _switch(outside, self._boundary_lateral)
             front_push = dt * (self._front_lateral * s_lateral + self._front_yaw * s_yaw)
