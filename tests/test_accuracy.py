@@ -7,7 +7,9 @@ and peak <= 2.0 deg of rear slip on each Section 5 maneuver.
 
 import copy
 import dataclasses
+import functools
 import math
+from types import ModuleType
 
 import numpy as np
 import pytest
@@ -304,6 +306,35 @@ def test_accelerometer_position_in_the_vehicle_toml_removes_its_lever_arm() -> N
                for label, c in (("without", config), ("with", told))}
         assert rms["with"] < 0.8 * rms["without"], name
         assert rms["with"] < score(name, "smo").rear_slip_rms_deg + 0.1, name
+
+
+@functools.cache
+def _robustness_benchmark() -> ModuleType:
+    """tools/robustness_benchmark.py, loaded once (its simulated variants are cached in it)."""
+    return load_tool("robustness_benchmark")
+
+
+@pytest.mark.parametrize(("name", "variant", "rms_bound", "peak_bound"), [
+    ("slow_j_turn_snow", "tire stiffness kept on low mu", 0.30, 0.80),  # measured 0.18 / 0.40
+    ("slow_j_turn_snow", "tire stiffness -33% at mu 0.35", 0.40, 1.40),  # 0.24 / 1.00
+    ("wide_lane_change_low_mu", "tire stiffness kept on low mu", 0.25, 0.90),  # 0.13 / 0.58
+    ("wide_lane_change_low_mu", "tire stiffness -33% at mu 0.35", 0.35, 1.20),  # 0.22 / 0.88
+    ("suv_slow_j_turn_snow", "tire stiffness kept on low mu", 0.30, 0.80),  # 0.17 / 0.38
+    ("suv_slow_j_turn_snow", "tire stiffness -33% at mu 0.35", 0.45, 1.50),  # 0.30 / 1.13
+])
+def test_low_mu_tracking_holds_whether_the_tire_keeps_its_stiffness_on_snow_or_not(
+    name: str, variant: str, rms_bound: float, peak_bound: float
+) -> None:
+    """An unseen tire model may keep its cornering stiffness on a low-mu road (Magic Formula's
+    friction scaling) or lose more of it than the library's tires (23% at mu 0.35): the same
+    maneuvers on those tires (the robustness benchmark's rows, its own scoring) stay tracked,
+    an order of magnitude better than the fixed-stiffness observer (5.3-6.1 deg RMS on the
+    J-turns, 2.2 on the wide lane change)."""
+    robustness = _robustness_benchmark()
+    rms, peak = (float(x) for x in robustness.score((name, variant, "smo")).split("/"))
+    assert rms <= rms_bound and peak <= peak_bound, (rms, peak)
+    fixed = float(robustness.score((name, variant, "linear")).split("/")[0])
+    assert rms < 0.4 * fixed, fixed
 
 
 @pytest.mark.parametrize("name", ["continuous_lane_changes_snow", "track_laps_dry"])

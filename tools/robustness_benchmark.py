@@ -7,6 +7,8 @@ stiffness scaled, front/rear mismatched, mass and inertia off, and at 50 Hz inst
 accelerometer and with the accelerometer 0.5 m ahead of the CG (the vehicle TOML
 without and with its ``roll_gradient`` / ``accelerometer_x``), and with sensor gain
 errors (speed 2% high, a_y 3% low or 5% high, a_y 0.3 m/s^2 high in left turns only),
+with a simulated tire whose cornering stiffness does not drop on a low-mu road (friction
+scaled as Magic Formula's lambda_mu does) or drops twice as much as the library's,
 with a_y or the yaw rate 20 ms behind the other (two clusters, or frames of other phases),
 and with single impossible input samples (spikes at
 the top of the DBC's ranges, valid frames otherwise) and a 0.5 s gap of lost frames, all
@@ -61,6 +63,8 @@ VARIANTS: dict[str, dict[str, float]] = {
     "a_y spike 29 m/s^2 20 ms": {},
     "steering spike 13 rad 20 ms": {},
     "dropout 0.5 s": {},
+    "tire stiffness kept on low mu": {},
+    "tire stiffness -33% at mu 0.35": {},
 }
 FAULT_TIME = 5.0
 """Start of the spikes and the dropout [s]."""
@@ -88,6 +92,11 @@ ROLL_GRADIENT = math.radians(4.0) / GRAVITY
 """Body roll of the rolled variants [rad/(m/s^2)]: 4 deg/g, a typical sedan."""
 ACCELEROMETER_X = 0.5
 """Accelerometer position of the moved variants [m ahead of the CG]."""
+LOW_MU_STIFFNESS_LOSS = {"tire stiffness kept on low mu": 0.0,
+                         "tire stiffness -33% at mu 0.35": 0.5}
+"""Tire variants: the simulated tires' ``low_mu_stiffness_factor`` (the share of cornering
+stiffness lost from mu 1 to mu 0; the library's tires lose 0.35, 23% at mu 0.35). Whether an
+unseen tire model loses stiffness on snow is not known; the observer assumes nothing."""
 MOUNTING = {"roll 4 deg/g": "roll_gradient", "roll 4 deg/g in TOML": "roll_gradient",
             "a_y sensor 0.5 m ahead": "accelerometer_x", "0.5 m ahead in TOML": "accelerometer_x"}
 """Variants simulated with a mounting effect, by the vehicle key that describes it."""
@@ -99,16 +108,32 @@ def _drive(name: str, seed: int) -> Drive:
     return make_drive(name, seed=seed)
 
 
+@functools.cache
+def _simulated(name: str, variant: str) -> Drive:
+    """The variant's drive: the library's, or the same maneuver (seed 1) on another car: the
+    accelerometer mounted otherwise, other tires (simulated once per worker process)."""
+    mounting = MOUNTING.get(variant)
+    if mounting is not None:
+        value = ROLL_GRADIENT if mounting == "roll_gradient" else ACCELEROMETER_X
+        scenario = getattr(maneuvers, name)(1)
+        return simulate(dataclasses.replace(scenario, vehicle=dataclasses.replace(
+            scenario.vehicle, **{mounting: value})))
+    if variant in LOW_MU_STIFFNESS_LOSS:
+        scenario = getattr(maneuvers, name)(1)
+        loss = LOW_MU_STIFFNESS_LOSS[variant]
+        vehicle = scenario.vehicle
+        return simulate(dataclasses.replace(scenario, vehicle=dataclasses.replace(
+            vehicle,
+            front_tire=dataclasses.replace(vehicle.front_tire, low_mu_stiffness_factor=loss),
+            rear_tire=dataclasses.replace(vehicle.rear_tire, low_mu_stiffness_factor=loss))))
+    return _drive(name, 2 if variant == "noise seed 2" else 1)
+
+
 def score(job: tuple[str, str, str]) -> str:
     name, variant, estimator = job
     mounting = MOUNTING.get(variant)
     value = ROLL_GRADIENT if mounting == "roll_gradient" else ACCELEROMETER_X
-    if mounting is not None:  # the same maneuver with the accelerometer mounted otherwise
-        scenario = getattr(maneuvers, name)(1)
-        drive = simulate(dataclasses.replace(scenario, vehicle=dataclasses.replace(
-            scenario.vehicle, **{mounting: value})))
-    else:
-        drive = _drive(name, 2 if variant == "noise seed 2" else 1)
+    drive = _simulated(name, variant)
     if variant == "50 Hz rows":
         drive = drive.rows(slice(None, None, 2))
     if variant in SENSOR_GAINS:
