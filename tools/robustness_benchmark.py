@@ -7,7 +7,8 @@ stiffness scaled, front/rear mismatched, mass and inertia off, and at 50 Hz inst
 accelerometer and with the accelerometer 0.5 m ahead of the CG (the vehicle TOML
 without and with its ``roll_gradient`` / ``accelerometer_x``), and with sensor gain
 errors (speed 2% high, a_y 3% low or 5% high, a_y 0.3 m/s^2 high in left turns only),
-with a simulated tire whose cornering stiffness does not drop on a low-mu road (friction
+with the yaw rate's offset 0.5 deg/s instead of 0.15 (the v_dot_m bias then changes with
+speed: u times it), with a simulated tire whose cornering stiffness does not drop on a low-mu road (friction
 scaled as Magic Formula's lambda_mu does) or drops twice as much as the library's,
 with a_y or the yaw rate 20 ms behind the other (two clusters, or frames of other phases),
 and with single impossible input samples (spikes at
@@ -65,6 +66,7 @@ VARIANTS: dict[str, dict[str, float]] = {
     "dropout 0.5 s": {},
     "tire stiffness kept on low mu": {},
     "tire stiffness -33% at mu 0.35": {},
+    "yaw rate offset 0.5 deg/s": {},
 }
 FAULT_TIME = 5.0
 """Start of the spikes and the dropout [s]."""
@@ -97,6 +99,10 @@ LOW_MU_STIFFNESS_LOSS = {"tire stiffness kept on low mu": 0.0,
 """Tire variants: the simulated tires' ``low_mu_stiffness_factor`` (the share of cornering
 stiffness lost from mu 1 to mu 0; the library's tires lose 0.35, 23% at mu 0.35). Whether an
 unseen tire model loses stiffness on snow is not known; the observer assumes nothing."""
+YAW_RATE_OFFSET = {"yaw rate offset 0.5 deg/s": math.radians(0.5)}
+"""Offset variants: the simulated yaw rate sensor's constant offset [rad/s] (library: 0.15
+deg/s). An ESC compensates its yaw rate at standstill; a bias of u times the offset in
+v_dot_m = a_y - u r follows every change of speed, which the bias learners must track."""
 MOUNTING = {"roll 4 deg/g": "roll_gradient", "roll 4 deg/g in TOML": "roll_gradient",
             "a_y sensor 0.5 m ahead": "accelerometer_x", "0.5 m ahead in TOML": "accelerometer_x"}
 """Variants simulated with a mounting effect, by the vehicle key that describes it."""
@@ -111,13 +117,18 @@ def _drive(name: str, seed: int) -> Drive:
 @functools.cache
 def _simulated(name: str, variant: str) -> Drive:
     """The variant's drive: the library's, or the same maneuver (seed 1) on another car: the
-    accelerometer mounted otherwise, other tires (simulated once per worker process)."""
+    accelerometer mounted otherwise, another yaw rate offset, other tires (simulated once per
+    worker process)."""
     mounting = MOUNTING.get(variant)
     if mounting is not None:
         value = ROLL_GRADIENT if mounting == "roll_gradient" else ACCELEROMETER_X
         scenario = getattr(maneuvers, name)(1)
         return simulate(dataclasses.replace(scenario, vehicle=dataclasses.replace(
             scenario.vehicle, **{mounting: value})))
+    if variant in YAW_RATE_OFFSET:
+        scenario = getattr(maneuvers, name)(1)
+        return simulate(dataclasses.replace(scenario, sensors=dataclasses.replace(
+            scenario.sensors, yaw_rate_offset=YAW_RATE_OFFSET[variant])))
     if variant in LOW_MU_STIFFNESS_LOSS:
         scenario = getattr(maneuvers, name)(1)
         loss = LOW_MU_STIFFNESS_LOSS[variant]
