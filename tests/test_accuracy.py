@@ -337,6 +337,17 @@ def test_low_mu_tracking_holds_whether_the_tire_keeps_its_stiffness_on_snow_or_n
     assert rms < 0.4 * fixed, fixed
 
 
+def test_a_larger_yaw_rate_offset_costs_the_dry_track_little() -> None:
+    """0.5 deg/s of yaw rate offset instead of the library's 0.15: a bias of u times it in
+    v_dot_m that changes with every change of speed (robustness row). Measured 0.20 / 0.65
+    (0.11 / 0.45 with 0.15 deg/s); the fixed-stiffness observer 0.64."""
+    robustness = _robustness_benchmark()
+    job = ("track_laps_dry", "yaw rate offset 0.5 deg/s")
+    rms, peak = (float(x) for x in robustness.score((*job, "smo")).split("/"))
+    assert rms <= 0.30 and peak <= 1.0, (rms, peak)
+    assert rms < 0.5 * float(robustness.score((*job, "linear")).split("/")[0])
+
+
 @pytest.mark.parametrize("name", ["continuous_lane_changes_snow", "track_laps_dry"])
 def test_a_dropout_is_flagged_until_the_estimate_has_settled_again(name: str) -> None:
     """0.5 s of lost frames in a drift: the held state is wrong by up to 16 deg; integrating
