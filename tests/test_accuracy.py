@@ -328,13 +328,13 @@ def test_low_mu_tracking_holds_whether_the_tire_keeps_its_stiffness_on_snow_or_n
     """An unseen tire model may keep its cornering stiffness on a low-mu road (Magic Formula's
     friction scaling) or lose more of it than the library's tires (23% at mu 0.35): the same
     maneuvers on those tires (the robustness benchmark's rows, its own scoring) stay tracked,
-    an order of magnitude better than the fixed-stiffness observer (5.3-6.1 deg RMS on the
-    J-turns, 2.2 on the wide lane change)."""
+    10-35x better than the fixed-stiffness observer (5.3-6.1 deg RMS on the J-turns, 2.2 on
+    the wide lane change)."""
     robustness = _robustness_benchmark()
     rms, peak = (float(x) for x in robustness.score((name, variant, "smo")).split("/"))
     assert rms <= rms_bound and peak <= peak_bound, (rms, peak)
     fixed = float(robustness.score((name, variant, "linear")).split("/")[0])
-    assert rms < 0.4 * fixed, fixed
+    assert rms < 0.2 * fixed, fixed
 
 
 def test_a_larger_yaw_rate_offset_costs_the_dry_track_little() -> None:

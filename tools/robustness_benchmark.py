@@ -8,8 +8,9 @@ accelerometer and with the accelerometer 0.5 m ahead of the CG (the vehicle TOML
 without and with its ``roll_gradient`` / ``accelerometer_x``), and with sensor gain
 errors (speed 2% high, a_y 3% low or 5% high, a_y 0.3 m/s^2 high in left turns only),
 with the yaw rate's offset 0.5 deg/s instead of 0.15 (the v_dot_m bias then changes with
-speed: u times it), with a simulated tire whose cornering stiffness does not drop on a low-mu road (friction
-scaled as Magic Formula's lambda_mu does) or drops twice as much as the library's,
+speed: u times it), with simulated tires whose cornering stiffness does not drop on a low-mu
+road (friction scaled as Magic Formula's lambda_mu does) or drops by a third at mu 0.35 (the
+library's: 23%),
 with a_y or the yaw rate 20 ms behind the other (two clusters, or frames of other phases),
 and with single impossible input samples (spikes at
 the top of the DBC's ranges, valid frames otherwise) and a 0.5 s gap of lost frames, all
