@@ -141,7 +141,9 @@ def scenario(tmp_path_factory: pytest.TempPathFactory) -> Scenario:
             # A: the drive in real time, with noise on other IDs, everything captured
             with s.capture_a.open("w") as capture:
                 candump = subprocess.Popen(["candump", "-L", "-r", CAPTURE_BUFFER, INTERFACE], stdout=capture)
-                noise = [subprocess.Popen(["cangen", INTERFACE, "-g", "5", "-I", ident, "-L", "8",
+                # 100 Hz per noise ID (the filter test needs > 1000 frames of them in the drive's
+                # 17 s; more only starves the emulated VM's daemon)
+                noise = [subprocess.Popen(["cangen", INTERFACE, "-g", "10", "-I", ident, "-L", "8",
                                            "-D", "r"]) for ident in ("7A0", "6F1")]
                 time.sleep(0.5)
                 s.marks["play"] = time.monotonic()
