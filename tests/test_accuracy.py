@@ -314,6 +314,12 @@ def _robustness_benchmark() -> ModuleType:
     return load_tool("robustness_benchmark")
 
 
+def robustness_score(name: str, variant: str, estimator: str) -> tuple[float, float]:
+    """A robustness benchmark cell: rear slip (RMS, peak) [deg], as the benchmark prints it."""
+    rms, peak = _robustness_benchmark().score((name, variant, estimator)).split("/")
+    return float(rms), float(peak)
+
+
 @pytest.mark.parametrize(("name", "variant", "rms_bound", "peak_bound"), [
     ("slow_j_turn_snow", "tire stiffness kept on low mu", 0.30, 0.80),  # measured 0.18 / 0.40
     ("slow_j_turn_snow", "tire stiffness -33% at mu 0.35", 0.40, 1.40),  # 0.24 / 1.00
@@ -330,10 +336,9 @@ def test_low_mu_tracking_holds_whether_the_tire_keeps_its_stiffness_on_snow_or_n
     maneuvers on those tires (the robustness benchmark's rows, its own scoring) stay tracked,
     10-35x better than the fixed-stiffness observer (5.3-6.1 deg RMS on the J-turns, 2.2 on
     the wide lane change)."""
-    robustness = _robustness_benchmark()
-    rms, peak = (float(x) for x in robustness.score((name, variant, "smo")).split("/"))
+    rms, peak = robustness_score(name, variant, "smo")
     assert rms <= rms_bound and peak <= peak_bound, (rms, peak)
-    fixed = float(robustness.score((name, variant, "linear")).split("/")[0])
+    fixed = robustness_score(name, variant, "linear")[0]
     assert rms < 0.2 * fixed, fixed
 
 
@@ -341,11 +346,9 @@ def test_a_larger_yaw_rate_offset_costs_the_dry_track_little() -> None:
     """0.5 deg/s of yaw rate offset instead of the library's 0.15: a bias of u times it in
     v_dot_m that changes with every change of speed (robustness row). Measured 0.20 / 0.65
     (0.11 / 0.45 with 0.15 deg/s); the fixed-stiffness observer 0.64."""
-    robustness = _robustness_benchmark()
-    job = ("track_laps_dry", "yaw rate offset 0.5 deg/s")
-    rms, peak = (float(x) for x in robustness.score((*job, "smo")).split("/"))
+    rms, peak = robustness_score("track_laps_dry", "yaw rate offset 0.5 deg/s", "smo")
     assert rms <= 0.30 and peak <= 1.0, (rms, peak)
-    assert rms < 0.5 * float(robustness.score((*job, "linear")).split("/")[0])
+    assert rms < 0.5 * robustness_score("track_laps_dry", "yaw rate offset 0.5 deg/s", "linear")[0]
 
 
 @pytest.mark.parametrize("name", ["continuous_lane_changes_snow", "track_laps_dry"])

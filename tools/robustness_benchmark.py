@@ -107,6 +107,8 @@ v_dot_m = a_y - u r follows every change of speed, which the bias learners must 
 MOUNTING = {"roll 4 deg/g": "roll_gradient", "roll 4 deg/g in TOML": "roll_gradient",
             "a_y sensor 0.5 m ahead": "accelerometer_x", "0.5 m ahead in TOML": "accelerometer_x"}
 """Variants simulated with a mounting effect, by the vehicle key that describes it."""
+MOUNTING_VALUES = {"roll_gradient": ROLL_GRADIENT, "accelerometer_x": ACCELEROMETER_X}
+"""The simulated (and, for the "in TOML" variants, declared) value of each mounting key."""
 
 
 @functools.cache
@@ -120,31 +122,28 @@ def _simulated(name: str, variant: str) -> Drive:
     """The variant's drive: the library's, or the same maneuver (seed 1) on another car: the
     accelerometer mounted otherwise, another yaw rate offset, other tires (simulated once per
     worker process)."""
-    mounting = MOUNTING.get(variant)
-    if mounting is not None:
-        value = ROLL_GRADIENT if mounting == "roll_gradient" else ACCELEROMETER_X
-        scenario = getattr(maneuvers, name)(1)
-        return simulate(dataclasses.replace(scenario, vehicle=dataclasses.replace(
-            scenario.vehicle, **{mounting: value})))
-    if variant in YAW_RATE_OFFSET:
-        scenario = getattr(maneuvers, name)(1)
-        return simulate(dataclasses.replace(scenario, sensors=dataclasses.replace(
-            scenario.sensors, yaw_rate_offset=YAW_RATE_OFFSET[variant])))
-    if variant in LOW_MU_STIFFNESS_LOSS:
-        scenario = getattr(maneuvers, name)(1)
+    if variant not in MOUNTING and variant not in YAW_RATE_OFFSET and (
+            variant not in LOW_MU_STIFFNESS_LOSS):
+        return _drive(name, 2 if variant == "noise seed 2" else 1)
+    scenario = getattr(maneuvers, name)(1)
+    vehicle = scenario.vehicle
+    if variant in MOUNTING:
+        mounting = MOUNTING[variant]
+        vehicle = dataclasses.replace(vehicle, **{mounting: MOUNTING_VALUES[mounting]})
+    elif variant in YAW_RATE_OFFSET:
+        scenario = dataclasses.replace(scenario, sensors=dataclasses.replace(
+            scenario.sensors, yaw_rate_offset=YAW_RATE_OFFSET[variant]))
+    else:
         loss = LOW_MU_STIFFNESS_LOSS[variant]
-        vehicle = scenario.vehicle
-        return simulate(dataclasses.replace(scenario, vehicle=dataclasses.replace(
+        vehicle = dataclasses.replace(
             vehicle,
             front_tire=dataclasses.replace(vehicle.front_tire, low_mu_stiffness_factor=loss),
-            rear_tire=dataclasses.replace(vehicle.rear_tire, low_mu_stiffness_factor=loss))))
-    return _drive(name, 2 if variant == "noise seed 2" else 1)
+            rear_tire=dataclasses.replace(vehicle.rear_tire, low_mu_stiffness_factor=loss))
+    return simulate(dataclasses.replace(scenario, vehicle=vehicle))
 
 
 def score(job: tuple[str, str, str]) -> str:
     name, variant, estimator = job
-    mounting = MOUNTING.get(variant)
-    value = ROLL_GRADIENT if mounting == "roll_gradient" else ACCELEROMETER_X
     drive = _simulated(name, variant)
     if variant == "50 Hz rows":
         drive = drive.rows(slice(None, None, 2))
@@ -167,8 +166,9 @@ def score(job: tuple[str, str, str]) -> str:
     factors = VARIANTS[variant]
     vehicle = dataclasses.replace(
         config.vehicle, **{k: getattr(config.vehicle, k) * f for k, f in factors.items()})
+    mounting = MOUNTING.get(variant)
     if mounting is not None and variant.endswith("in TOML"):
-        vehicle = dataclasses.replace(vehicle, **{mounting: value})
+        vehicle = dataclasses.replace(vehicle, **{mounting: MOUNTING_VALUES[mounting]})
     config = dataclasses.replace(config, vehicle=vehicle)
     s = score_trace(drive, run_estimator(make_estimator(estimator, config), drive), estimator)
     return f"{s.rear_slip_rms_deg:.2f}/{s.rear_slip_peak_deg:.2f}"
