@@ -38,6 +38,11 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 INTERFACE = os.environ.get("SMO_CAN_VCAN", "")
 WATCHDOG_USEC = 2_000_000
+LOOP_RATE = 50.0
+"""The daemon's loop rate here [Hz]: half the default. Under software emulation a tick costs
+4-10 ms and the host's other load takes the vCPUs (at 100 Hz, CI runs gave 18-91 Hz of
+estimates and a watchdog gap of 6.9 s); the 100 Hz grid itself is unit-tested on the fake
+clock (tests/test_daemon.py). This suite is about the kernel's CAN stack."""
 # candump's socket receive buffer (bytes; root forces it past rmem_max). With the default
 # ~200 KiB, candump under software emulation fell behind the 400 frames/s of noise plus the
 # drive and the kernel dropped ~2% of the frames from its socket (CI run of 2026-12-13).
@@ -128,7 +133,7 @@ def scenario(tmp_path_factory: pytest.TempPathFactory) -> Scenario:
     with s.stderr.open("w") as stderr:
         daemon = subprocess.Popen(
             [smo_can, "run", "--interface", "socketcan", "--channel", INTERFACE,
-             "--vehicle", str(s.vehicle), "--health-interval", "1"],
+             "--vehicle", str(s.vehicle), "--health-interval", "1", "--rate", str(LOOP_RATE)],
             stdout=subprocess.DEVNULL, stderr=stderr, env=env,
         )
         try:

@@ -19,7 +19,7 @@ from smo_can.io.logs import read_log
 from smo_can.io.vehicle_toml import load_vehicle_config
 from smo_can.scoring.evaluate import DriveScore, score_trace
 
-from .conftest import ROOT, WATCHDOG_USEC, Scenario
+from .conftest import LOOP_RATE, ROOT, WATCHDOG_USEC, Scenario
 
 CAN = load_default_can_config()
 ESTIMATE = CAN.output_database.get_message_by_name("SMO_Estimate")
@@ -44,9 +44,9 @@ def test_ready_watchdog_and_stopping_over_the_notify_socket(scenario: Scenario) 
     for start, end in (("play", "played"), ("recreated", "sighup"), ("sighup", "sigterm")):
         assert any((pings > marks[start]) & (pings < marks[end])), (start, end)
     # The loop pings only while it keeps its deadlines (unit-tested on the fake clock). Here
-    # the software-emulated VM ticks at ~10 ms of cost against a 10 ms period, so ticks overrun
-    # for long stretches: CI runs gave a longest gap of 1.20-1.72 s, one 4.66 s (the
-    # daemon logged a single tick 3.5 s late). 3 WatchdogSec tolerates that; a loop stuck in
+    # the software-emulated VM ticks at 4-10 ms of cost, so ticks overrun for long stretches:
+    # CI runs at 100 Hz gave a longest gap of 1.20-1.72 s, then 4.66 s (the daemon logged a
+    # single tick 3.5 s late) and 6.91 s (hence LOOP_RATE). 3 WatchdogSec; a loop stuck in
     # any phase never pings again (the phases above) or leaves a gap of the rest of the run.
     longest = int(np.argmax(gaps))
     where = [name for name, t in marks.items() if t <= pings[longest + 1]]
@@ -77,7 +77,7 @@ def test_captured_frames_decode_with_cantools(scenario: Scenario) -> None:
 
 def _offline(messages: list[can.Message], scenario: Scenario) -> DriveScore:
     vehicle = load_vehicle_config(scenario.vehicle)
-    run = replay(messages, TickProcessor(CAN, make_estimator("smo", vehicle), rate=100.0,
+    run = replay(messages, TickProcessor(CAN, make_estimator("smo", vehicle), rate=LOOP_RATE,
                                          minimum_speed=vehicle.observer.minimum_speed))
     return score_trace(run.drive, run.trace, "smo")
 
@@ -109,10 +109,10 @@ def test_output_rate_counters_and_checksums(scenario: Scenario) -> None:
     playing = scenario.marks["played"] - scenario.marks["play"]
     rate = len(frames) / playing
     print(f"SMO_Estimate: {rate:.0f} Hz, median period {np.median(np.diff(times)) * 1e3:.1f} ms")
-    # 100 Hz on the loop's grid (tests/test_daemon.py on a fake clock); under software
-    # emulation a tick costs 4-10 ms and the host's other load takes the vCPUs: CI runs gave
-    # 25-91 Hz (median periods 10.2-16.6 ms). Asserted here: the estimate keeps flowing
-    # through the drive at a tenth of its rate, every frame counted and checksummed (below).
+    # LOOP_RATE on the loop's grid (tests/test_daemon.py on a fake clock); under software
+    # emulation a tick costs 4-10 ms and the host's other load takes the vCPUs: CI runs at
+    # 100 Hz gave 18-91 Hz. Asserted here: the estimate keeps flowing through the drive at a
+    # fifth of its rate, every frame counted and checksummed (below).
     assert rate > 10.0
     assert all(m.data[7] == frame_checksum(ESTIMATE.frame_id, m.data, 7) for m in frames)
     counters = np.array([m.data[6] >> 4 for m in frames])
