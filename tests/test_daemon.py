@@ -455,6 +455,61 @@ def test_a_socketcan_reopen_waits_for_the_interface_to_exist() -> None:
     present.close()
 
 
+class BacklogBus(can.BusABC):
+    """A bus that always has a frame ready, each read costing ``cost`` of the fake clock (a
+    machine that reads no faster than the frames come)."""
+
+    def __init__(self, frames: list[can.Message], clock: FakeClock, cost: float,
+                 **kwargs: object) -> None:
+        self._frames = itertools.cycle(frames)
+        self._clock = clock
+        self._cost = cost
+        self.reads = 0
+        self.channel_info = "backlog"
+        super().__init__(channel=kwargs.get("channel"))
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        pass
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        self._clock.advance(self._cost)
+        self.reads += 1
+        return next(self._frames), False
+
+
+def test_a_backlog_is_read_over_several_ticks_not_in_one(
+        vehicle_file: str, sensor_offset_3s: list[can.Message],
+        caplog: pytest.LogCaptureFixture) -> None:
+    """Frames arriving as fast as they are read once held a drain for 5 s in the emulated
+    VM: a drain reads for half a period at most, the rest waits in the socket's buffer."""
+    clock = FakeClock()
+    buses: list[BacklogBus] = []
+    input_ids = set(Daemon(settings(vehicle_file)).processor.decoder.input_ids)
+    frames = [m for m in sensor_offset_3s if m.arbitration_id in input_ids][:400]
+
+    def factory(**kwargs: object) -> can.BusABC:
+        buses.append(BacklogBus(frames, clock, 0.001, **kwargs))
+        return buses[0]
+
+    caplog.set_level(logging.WARNING)
+    daemon = Daemon(settings(vehicle_file), bus_factory=factory, clock=clock)
+    assert daemon.bus.open()
+    costs, reads = [], []
+    for _ in range(20):
+        start, before = clock(), buses[0].reads
+        daemon.tick()
+        costs.append(clock() - start)
+        reads.append(buses[0].reads - before)
+    # 1 ms a frame against a 5 ms budget, the clock looked at every 8 frames: 7 frames a tick
+    assert max(costs) <= 0.5 * PERIOD + 8 * 0.001
+    assert reads == [7] * 20
+    assert daemon.bus.counters.drain_limited == 20
+    assert daemon.bus.counters.frames_in == 140
+    assert daemon.processor.decoder.counters.accepted == 140  # every frame read decoded
+    assert "event=drain_limited channel=" in caplog.text and "limit=time frames=7" in caplog.text
+    daemon.bus.close()
+
+
 # signals -----------------------------------------------------------------------------------
 def test_sigterm_stops_within_a_tick_and_sends_a_last_invalid_frame(vehicle_file: str) -> None:
     seen: dict[str, float] = {}

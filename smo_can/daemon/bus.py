@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import logging
+import math
 import os
 import socket
 import threading
@@ -143,6 +144,8 @@ class BusManager:
 
     MAX_FRAMES_PER_DRAIN = 2000
     """Frames read per tick at most, so a flood cannot stall the loop."""
+    DRAIN_CLOCK_EVERY = 8
+    """Frames read between two looks at the clock against the drain's time budget."""
 
     def __init__(
         self,
@@ -155,6 +158,7 @@ class BusManager:
         clock: Callable[[], float] = time.monotonic,
         bus_options: dict[str, Any] | None = None,
         background_reopen: bool = True,
+        drain_budget: float | None = None,
     ) -> None:
         self.interface = interface
         self.channel = channel
@@ -165,6 +169,11 @@ class BusManager:
         self._factory = factory
         self._clock = clock
         self._options = bus_options or {}
+        self.drain_budget = drain_budget
+        """Time one drain may read for [s] (None: no limit but the frame count). Frames
+        arriving as fast as they are read (a backlog, a machine slower than the bus) would
+        otherwise keep one drain going for as long as they come; the rest wait in the
+        kernel's socket buffer for the next tick."""
         self._filters = [{"can_id": i, "can_mask": 0x7FF, "extended": False}
                          for i in sorted(set(receive_ids))]
         self.bus: can.BusABC | None = None
@@ -273,19 +282,33 @@ class BusManager:
         self._retry_at = self._clock() + self._retry_delay
 
     def drain(self, receive: Callable[[int, bytes | bytearray, bool, bool, bool], object]) -> int:
-        """Read every pending frame without blocking; returns how many were read.
+        """Read the pending frames without blocking; returns how many were read.
 
         ``receive(arbitration_id, data, is_error_frame, is_remote_frame, is_extended_id)``
         per frame: a frame's identity is its ID *and* format (a 29-bit frame with an
         input's number is not that input; SocketCAN's kernel filters drop it already).
+        A drain stops at ``MAX_FRAMES_PER_DRAIN`` frames or when it has read for
+        ``drain_budget`` (looked at every ``DRAIN_CLOCK_EVERY`` frames); the rest stay in
+        the socket's buffer for the next tick.
         """
         bus = self.bus
         if bus is None:
             return 0
         count = 0
         counters = self.counters
+        budget = self.drain_budget
+        clock = self._clock
+        until = math.inf if budget is None else clock() + budget
+        every = self.DRAIN_CLOCK_EVERY
+        limit = ""
         try:
-            while count < self.MAX_FRAMES_PER_DRAIN:
+            while True:
+                if count >= self.MAX_FRAMES_PER_DRAIN:
+                    limit = "frames"
+                    break
+                if count % every == every - 1 and clock() >= until:
+                    limit = "time"
+                    break
                 message = bus.recv(timeout=0.0)
                 if message is None:
                     break
@@ -301,10 +324,10 @@ class BusManager:
                                         id=f"{message.arbitration_id:#x}")
                 receive(message.arbitration_id, message.data, message.is_error_frame,
                         message.is_remote_frame, message.is_extended_id)
-            else:
+            if limit:
                 counters.drain_limited += 1
-                self.events.warning("drain_limited", channel=self.channel,
-                                    frames=self.MAX_FRAMES_PER_DRAIN)
+                self.events.warning("drain_limited", channel=self.channel, limit=limit,
+                                    frames=count)
         except (can.CanError, OSError) as exc:  # ENETDOWN, ENODEV, ...: reopen with backoff
             counters.receive_errors += 1
             self._lost("receive", exc)

@@ -59,6 +59,14 @@ from smo_can.io.vehicle_toml import load_vehicle
 
 __all__ = ["EXIT_BUS", "EXIT_CONFIG", "EXIT_OK", "Daemon", "DaemonSettings", "load_configuration"]
 
+DRAIN_SHARE = 0.5
+"""Share of the period one tick's drain may read frames for: a backlog (frames arriving
+as fast as the machine reads them) is read over the next ticks instead of holding one tick
+for as long as it lasts. On this project's dev host a frame costs ~7 us to decode plus the
+socket read, so half of a 10 ms period is hundreds of frames, more than a 1 Mbit/s bus
+carries in it (~80); in the CI's software-emulated VM a read and decode cost 0.5-1.3 ms on
+an idle guest, and one drain once read a replay's 1500 frames for 5 s while they came."""
+
 RELOAD_SWITCH_INTERVAL = 0.0005
 """GIL switch interval [s] while a reload worker runs (default 5 ms): the loop thread waits
 at most this long for the GIL after each socket call or sleep, not 5 ms. The cyclic garbage
@@ -184,7 +192,8 @@ class Daemon:
         self.processor = configuration.processor
         self.bus = BusManager(settings.interface, settings.channel,
                               self.processor.decoder.input_ids, self.events,
-                              factory=bus_factory, clock=clock, bus_options=settings.bus_options)
+                              factory=bus_factory, clock=clock, bus_options=settings.bus_options,
+                              drain_budget=DRAIN_SHARE / settings.rate)
         self.period = 1.0 / settings.rate
         self.costs = CostWindow()
         self.ticks = 0

@@ -86,6 +86,8 @@ class Scenario:
     capture_c: Path
     stderr: Path
     exit_code: int | None = None
+    plays: int = 0
+    """How often phase C played the drive's start."""
     notify: list[tuple[float, str]] = field(default_factory=list)
     marks: dict[str, float] = field(default_factory=dict)
     """Phase boundaries [s, monotonic]."""
@@ -100,6 +102,12 @@ class Scenario:
                 fields["event"] = match.group(1)
                 out.append({k: v.strip('"') for k, v in fields.items()})
         return out
+
+
+def _valid_ticks(stderr: Path) -> int:
+    """The daemon's valid ticks so far, from its latest health line (0 before the first)."""
+    found = re.findall(r"event=health .*?valid_ticks=(\d+)", stderr.read_text(errors="replace"))
+    return int(found[-1]) if found else 0
 
 
 def _sh(command: str) -> None:
@@ -180,7 +188,17 @@ def scenario(tmp_path_factory: pytest.TempPathFactory) -> Scenario:
                 time.sleep(0.3)
                 head = directory / "head.log"
                 head.write_text("".join(s.log.read_text().splitlines(keepends=True)[:1500]))
-                subprocess.run(["canplayer", "-I", str(head), f"{INTERFACE}=can0"], check=True)
+                # The drive's start, played again while the daemon has not shown valid ticks
+                # since the re-creation (at most 3 times): a stall of the emulated VM over a
+                # whole play leaves the inputs stale (one CI run: 5 s of it in a 4.3 s play)
+                base = _valid_ticks(s.stderr)
+                for _ in range(3):
+                    subprocess.run(["canplayer", "-I", str(head), f"{INTERFACE}=can0"],
+                                   check=True)
+                    s.plays += 1
+                    time.sleep(1.2)  # a health line after the play
+                    if _valid_ticks(s.stderr) - base >= 20:
+                        break
                 # D: SIGHUP (same files: a reload keeps everything), then SIGTERM
                 s.marks["sighup"] = time.monotonic()
                 daemon.send_signal(signal.SIGHUP)

@@ -185,9 +185,10 @@ def test_interface_removal_and_recreation_recovers(scenario: Scenario) -> None:
     assert kinds.count("bus_open") >= 2
     frames = estimates(scenario.capture_c)
     valid = [ESTIMATE.decode(bytes(m.data))["EstimateValid"] for m in frames]
-    print(f"after re-creation: {len(frames)} estimate frames, {sum(valid)} valid")
+    print(f"after re-creation: {len(frames)} estimate frames, {sum(valid)} valid, "
+          f"{scenario.plays} play(s) of the drive's start")
     # valid estimates again after the interface came back (how many depends on how often
-    # the starved player left the inputs stale)
+    # the starved player left the inputs stale; the start is played up to 3 times)
     assert len(frames) > 100 and sum(valid) > 10
 
 
