@@ -481,7 +481,7 @@ def test_a_backlog_is_read_over_several_ticks_not_in_one(
         vehicle_file: str, sensor_offset_3s: list[can.Message],
         caplog: pytest.LogCaptureFixture) -> None:
     """Frames arriving as fast as they are read once held a drain for 5 s in the emulated
-    VM: a drain reads for half a period at most, the rest waits in the socket's buffer."""
+    VM: a drain reads for 2 periods at most, the rest waits in the socket's buffer."""
     clock = FakeClock()
     buses: list[BacklogBus] = []
     input_ids = set(Daemon(settings(vehicle_file)).processor.decoder.input_ids)
@@ -500,13 +500,13 @@ def test_a_backlog_is_read_over_several_ticks_not_in_one(
         daemon.tick()
         costs.append(clock() - start)
         reads.append(buses[0].reads - before)
-    # 1 ms a frame against a 5 ms budget, the clock looked at every 8 frames: 7 frames a tick
-    assert max(costs) <= 0.5 * PERIOD + 8 * 0.001
-    assert reads == [7] * 20
+    # 1 ms a frame against 2 periods (20 ms), the clock looked at every 8 frames: 23 a tick
+    assert max(costs) <= 2 * PERIOD + 8 * 0.001
+    assert reads == [23] * 20
     assert daemon.bus.counters.drain_limited == 20
-    assert daemon.bus.counters.frames_in == 140
-    assert daemon.processor.decoder.counters.accepted == 140  # every frame read decoded
-    assert "event=drain_limited channel=" in caplog.text and "limit=time frames=7" in caplog.text
+    assert daemon.bus.counters.frames_in == 460
+    assert daemon.processor.decoder.counters.accepted == 460  # every frame read decoded
+    assert "event=drain_limited channel=" in caplog.text and "limit=time frames=23" in caplog.text
     daemon.bus.close()
 
 

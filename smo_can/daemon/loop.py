@@ -59,13 +59,14 @@ from smo_can.io.vehicle_toml import load_vehicle
 
 __all__ = ["EXIT_BUS", "EXIT_CONFIG", "EXIT_OK", "Daemon", "DaemonSettings", "load_configuration"]
 
-DRAIN_SHARE = 0.5
-"""Share of the period one tick's drain may read frames for: a backlog (frames arriving
-as fast as the machine reads them) is read over the next ticks instead of holding one tick
-for as long as it lasts. On this project's dev host a frame costs ~7 us to decode plus the
-socket read, so half of a 10 ms period is hundreds of frames, more than a 1 Mbit/s bus
-carries in it (~80); in the CI's software-emulated VM a read and decode cost 0.5-1.3 ms on
-an idle guest, and one drain once read a replay's 1500 frames for 5 s while they came."""
+DRAIN_PERIODS = 2.0
+"""Periods one tick's drain may read frames for. Frames that arrive as fast as the machine
+reads them would otherwise hold one drain for as long as they come: in the CI's
+software-emulated VM (a read and decode cost 0.5-3 ms there, ~7 us of decode on the dev
+host) one drain read a replay's 1500 frames for 5 s, no estimate meanwhile. Longer than a
+period, so that the reads keep the socket's share of the time (at half a period the same VM
+read half of the frames and the kernel dropped the rest): a tick at least every ~2 periods,
+late but with the inputs current."""
 
 RELOAD_SWITCH_INTERVAL = 0.0005
 """GIL switch interval [s] while a reload worker runs (default 5 ms): the loop thread waits
@@ -193,7 +194,7 @@ class Daemon:
         self.bus = BusManager(settings.interface, settings.channel,
                               self.processor.decoder.input_ids, self.events,
                               factory=bus_factory, clock=clock, bus_options=settings.bus_options,
-                              drain_budget=DRAIN_SHARE / settings.rate)
+                              drain_budget=DRAIN_PERIODS / settings.rate)
         self.period = 1.0 / settings.rate
         self.costs = CostWindow()
         self.ticks = 0
