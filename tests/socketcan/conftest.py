@@ -21,6 +21,8 @@ inputs), never the daemon's timing (that is tools/bench_daemon.py's job).
 
 from __future__ import annotations
 
+import contextlib
+import datetime
 import os
 import re
 import shutil
@@ -88,18 +90,25 @@ class Scenario:
     exit_code: int | None = None
     plays: int = 0
     """How often phase C played the drive's start."""
+    wall_offset: float = 0.0
+    """Unix time minus the monotonic clock [s] (the daemon's log lines carry local time)."""
     notify: list[tuple[float, str]] = field(default_factory=list)
     marks: dict[str, float] = field(default_factory=dict)
     """Phase boundaries [s, monotonic]."""
 
     def events(self) -> list[dict[str, str]]:
-        """The daemon's structured event lines as dicts."""
+        """The daemon's structured event lines as dicts (``at``: the line's time on this
+        process's monotonic clock [s], as text)."""
         out = []
         for line in self.stderr.read_text(errors="replace").splitlines():
             match = re.search(r"event=(\S+)(.*)$", line)
             if match:
                 fields = dict(re.findall(r'(\w+)=("[^"]*"|\S+)', match.group(2)))
                 fields["event"] = match.group(1)
+                stamp = line[:23]  # logging's asctime, local time
+                with contextlib.suppress(ValueError):
+                    wall = datetime.datetime.strptime(stamp, "%Y-%m-%d %H:%M:%S,%f").timestamp()
+                    fields["at"] = repr(wall - self.wall_offset)
                 out.append({k: v.strip('"') for k, v in fields.items()})
         return out
 
@@ -151,13 +160,14 @@ def scenario(tmp_path_factory: pytest.TempPathFactory) -> Scenario:
                 assert time.monotonic() < deadline, "no READY=1 within 120 s"
                 time.sleep(0.1)
             s.marks["ready"] = time.monotonic()
+            s.wall_offset = time.time() - s.marks["ready"]
             # A: the drive in real time, with noise on other IDs, everything captured
             with s.capture_a.open("w") as capture:
                 candump = subprocess.Popen(["candump", "-L", "-r", CAPTURE_BUFFER, INTERFACE], stdout=capture)
-                # 100 Hz per noise ID (the filter test needs > 1000 frames of them in the drive's
-                # 17 s; more only starves the emulated VM's daemon)
+                # one noise ID at 100 Hz (the filter test needs > 1000 of its frames in the
+                # drive's 17 s; two at 200 Hz, then 100, starved the emulated VM's daemon)
                 noise = [subprocess.Popen(["cangen", INTERFACE, "-g", "10", "-I", ident, "-L", "8",
-                                           "-D", "r"]) for ident in ("7A0", "6F1")]
+                                           "-D", "r"]) for ident in ("7A0",)]
                 time.sleep(0.5)
                 s.marks["play"] = time.monotonic()
                 subprocess.run(["canplayer", "-I", str(s.log), f"{INTERFACE}=can0"], check=True)

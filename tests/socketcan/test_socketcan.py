@@ -44,14 +44,26 @@ def test_ready_watchdog_and_stopping_over_the_notify_socket(scenario: Scenario) 
     for start, end in (("play", "played"), ("recreated", "sighup"), ("sighup", "sigterm")):
         assert any((pings > marks[start]) & (pings < marks[end])), (start, end)
     # The loop pings only while it keeps its deadlines (unit-tested on the fake clock). Here
-    # the software-emulated VM ticks at 4-10 ms of cost, so ticks overrun for long stretches:
-    # CI runs at 100 Hz gave a longest gap of 1.20-1.72 s, then 4.66 s (the daemon logged a
-    # single tick 3.5 s late) and 6.91 s (hence LOOP_RATE). 3 WatchdogSec; a loop stuck in
-    # any phase never pings again (the phases above) or leaves a gap of the rest of the run.
+    # the software-emulated VM reads a frame in 0.5-3 ms, so for seconds at a time every tick
+    # overruns (CI runs' longest gaps 1.2-6.5 s, growing with the host's load): a gap longer
+    # than WatchdogSec must be such a stretch, the loop ticking and overrunning through it
+    # (its health lines), never a loop held in one place (a drain once held it 5 s: no health
+    # line, no tick).
     longest = int(np.argmax(gaps))
     where = [name for name, t in marks.items() if t <= pings[longest + 1]]
-    assert gaps[longest] < 3 * WATCHDOG_USEC / 1e6, (
-        f"no WATCHDOG=1 for {gaps[longest]:.2f} s, ending after phase {where[-1]!r}")
+    start, end = pings[longest], pings[longest + 1]
+    if end - start > WATCHDOG_USEC / 1e6:
+        health = [e for e in scenario.events() if e["event"] == "health" and "at" in e]
+        inside = [e for e in health if start < float(e["at"]) < end]
+        before = [e for e in health if float(e["at"]) <= start]
+        stalls = np.diff([start] + [float(e["at"]) for e in inside] + [end])
+        assert inside and before, f"no health line in the {end - start:.2f} s without WATCHDOG=1"
+        assert int(inside[-1]["ticks"]) > int(before[-1]["ticks"]), "no tick without WATCHDOG=1"
+        assert int(inside[-1]["overruns"]) > int(before[-1]["overruns"]), (
+            f"no WATCHDOG=1 for {end - start:.2f} s and no overrun, after phase {where[-1]!r}")
+        # health every 1 s while the loop runs: the loop itself never stood still for long
+        assert max(stalls) < 2 * WATCHDOG_USEC / 1e6, (
+            f"the loop stood still for {max(stalls):.2f} s, after phase {where[-1]!r}")
     assert any(text.startswith("STATUS=ticks=") for text in texts)
     # RELOADING=1 for SIGHUP, then READY=1 again with the status
     reloading = next(i for i, text in enumerate(texts) if text.startswith("RELOADING=1\n"))
@@ -143,28 +155,32 @@ def test_output_rate_counters_and_checksums(scenario: Scenario) -> None:
 
 def test_kernel_filters_pass_only_the_input_ids(scenario: Scenario) -> None:
     captured = list(read_log(scenario.capture_a))
-    noise = sum(1 for m in captured if m.arbitration_id in (0x7A0, 0x6F1))
+    noise = sum(1 for m in captured if m.arbitration_id == 0x7A0)
     assert noise > 1000
     # what canplayer sent: every input frame of the log (candump's capture is no reference
-    # for the count: a capturing socket that falls behind loses frames, the daemon's may not)
+    # for the count: a capturing socket that falls behind loses frames)
     played_inputs = sum(1 for m in read_log(scenario.log) if m.arbitration_id in INPUT_IDS)
     events = scenario.events()
     flood = next(i for i, e in enumerate(events) if e["event"] == "send_failed")
     before_flood = [e for e in events[:flood] if e["event"] == "health"]
     # the daemon's frame count after playback (phase A): the inputs only, none of the noise
-    # (a leak of the noise would add > 1000 frames)
+    # (a leak of the noise would add > 1000 frames). The kernel drops what a socket has no
+    # room for: the emulated VM's daemon, overloaded, once lost 131 of 5950 (2%)
     frames_in = int(before_flood[-1]["in"])
-    assert played_inputs - 50 <= frames_in <= played_inputs
-    # no frame rejected by the decoder (a leaked noise ID, a bad DLC, CRC or counter). The
-    # estimator's own plausibility rejects are another matter: when the emulated VM stalls
-    # (~0.3 s, all inputs stale), canplayer then sends what it owes in a burst and the
-    # steering and speed race through the log faster than a car can: rejecting those is
-    # right (seen once in CI: implausible_steering_wheel_angle:49, implausible_vehicle_speed:22)
-    for e in before_flood:
-        classes = [] if e["rejects"] == "0" else e["rejects"].split(",")
-        decoder_rejects = [c for c in classes
-                           if not c.startswith(("implausible_", "inconsistent_"))]
-        assert not decoder_rejects, e["rejects"]
+    lost = played_inputs - frames_in
+    assert 0 <= lost < 0.1 * played_inputs
+    # no frame rejected by the decoder (a leaked noise ID, a bad DLC, CRC or counter) but
+    # for an alive counter's jump where the kernel lost frames. The estimator's own
+    # plausibility rejects are another matter: when the emulated VM stalls (~0.3 s, all
+    # inputs stale), canplayer then sends what it owes in a burst and the steering and speed
+    # race through the log faster than a car can: rejecting those is right (seen once in
+    # CI: implausible_steering_wheel_angle:49, implausible_vehicle_speed:22)
+    classes = dict(c.split(":") for c in before_flood[-1]["rejects"].split(",")) if (
+        before_flood[-1]["rejects"] != "0") else {}
+    decoder = {k: int(v) for k, v in classes.items()
+               if not k.startswith(("implausible_", "inconsistent_"))}
+    assert int(decoder.pop("counter", 0)) <= lost
+    assert not decoder, before_flood[-1]["rejects"]
 
 
 def test_enobufs_drops_frames_without_stalling_the_loop(scenario: Scenario) -> None:
