@@ -51,6 +51,8 @@ from smo_can.testing.harness import FakeClock, VirtualRun, run_stepped, run_virt
 CAN = load_default_can_config()
 ESTIMATE = CAN.output_database.get_message_by_name("SMO_Estimate")
 PERIOD = 0.01
+WALL_START = 1.8e9
+"""Unix time [s] at the fake clock's zero in the tests that need a wall clock."""
 
 
 def messages_of(drive: Drive, *, references: bool = True) -> list[can.Message]:
@@ -460,10 +462,12 @@ class BacklogBus(can.BusABC):
     machine that reads no faster than the frames come)."""
 
     def __init__(self, frames: list[can.Message], clock: FakeClock, cost: float,
-                 **kwargs: object) -> None:
+                 age: float | None = None, **kwargs: object) -> None:
         self._frames = itertools.cycle(frames)
         self._clock = clock
         self._cost = cost
+        self._age = age
+        """Each frame's age [s] when read: its timestamp that much before the wall clock."""
         self.reads = 0
         self.channel_info = "backlog"
         super().__init__(channel=kwargs.get("channel"))
@@ -474,7 +478,12 @@ class BacklogBus(can.BusABC):
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         self._clock.advance(self._cost)
         self.reads += 1
-        return next(self._frames), False
+        message = next(self._frames)
+        if self._age is not None:  # a copy: the frames are a shared fixture's
+            message = can.Message(arbitration_id=message.arbitration_id, data=message.data,
+                                  is_extended_id=False,
+                                  timestamp=WALL_START + self._clock() - self._age)
+        return message, False
 
 
 def test_a_backlog_is_read_over_several_ticks_not_in_one(
@@ -507,6 +516,28 @@ def test_a_backlog_is_read_over_several_ticks_not_in_one(
     assert daemon.bus.counters.frames_in == 460
     assert daemon.processor.decoder.counters.accepted == 460  # every frame read decoded
     assert "event=drain_limited channel=" in caplog.text and "limit=time frames=23" in caplog.text
+    assert daemon.health().fields()["lag_p99_ms"] == "-"  # no kernel timestamps on "virtual"
+    daemon.bus.close()
+
+
+@pytest.mark.parametrize("age", [0.002, 0.3])
+def test_the_health_line_reports_how_far_the_loop_reads_behind_the_bus(
+        vehicle_file: str, sensor_offset_3s: list[can.Message], age: float) -> None:
+    """SocketCAN stamps each frame in the kernel: the newest frame's age when a drain ends."""
+    clock = FakeClock()
+    input_ids = set(Daemon(settings(vehicle_file)).processor.decoder.input_ids)
+    frames = [m for m in sensor_offset_3s if m.arbitration_id in input_ids][:400]
+
+    def factory(**kwargs: object) -> can.BusABC:
+        return BacklogBus(frames, clock, 0.001, age, **kwargs)
+
+    daemon = Daemon(settings(vehicle_file, interface="socketcan", channel="vcan-fake"),
+                    bus_factory=factory, clock=clock,
+                    wall_clock=lambda: WALL_START + clock())
+    assert daemon.bus.open()
+    for _ in range(5):
+        daemon.tick()
+    assert daemon.health().fields()["lag_p99_ms"] == f"{age * 1e3:.1f}"
     daemon.bus.close()
 
 

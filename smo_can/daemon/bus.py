@@ -31,7 +31,7 @@ from typing import Any
 import can
 
 from smo_can.daemon.events import EventLog
-from smo_can.daemon.health import BusCounters
+from smo_can.daemon.health import BusCounters, CostWindow
 
 BusFactory = Callable[..., can.BusABC]
 
@@ -159,6 +159,7 @@ class BusManager:
         bus_options: dict[str, Any] | None = None,
         background_reopen: bool = True,
         drain_budget: float | None = None,
+        wall_clock: Callable[[], float] = time.time,
     ) -> None:
         self.interface = interface
         self.channel = channel
@@ -169,6 +170,11 @@ class BusManager:
         self._factory = factory
         self._clock = clock
         self._options = bus_options or {}
+        self._wall_clock = wall_clock
+        self.input_lag = CostWindow()
+        """Age [s] of the newest frame read when a drain ends, by its kernel receive
+        timestamp (SocketCAN's SO_TIMESTAMPNS, Unix time): ~0 while the loop keeps up,
+        the backlog's depth when it does not."""
         self.drain_budget = drain_budget
         """Time one drain may read for [s] (None: no limit but the frame count). Frames
         arriving as fast as they are read (a backlog, a machine slower than the bus) would
@@ -313,6 +319,7 @@ class BusManager:
                 if message is None:
                     break
                 count += 1
+                stamp = message.timestamp
                 if message.is_error_frame:
                     kind, state = classify_error_frame(message.arbitration_id, message.data)
                     counters.error_frames[kind] = counters.error_frames.get(kind, 0) + 1
@@ -324,6 +331,8 @@ class BusManager:
                                         id=f"{message.arbitration_id:#x}")
                 receive(message.arbitration_id, message.data, message.is_error_frame,
                         message.is_remote_frame, message.is_extended_id)
+            if count and self._kernel_filters:  # SocketCAN stamps frames in the kernel
+                self.input_lag.add(self._wall_clock() - stamp)
             if limit:
                 counters.drain_limited += 1
                 self.events.warning("drain_limited", channel=self.channel, limit=limit,

@@ -19,6 +19,11 @@ class CostWindow:
         self._values[self._count % self._size] = cost
         self._count += 1
 
+    @property
+    def samples(self) -> int:
+        """Values recorded so far (the window holds the last ``size``)."""
+        return self._count
+
     def percentile(self, fraction: float) -> float:
         """The ``fraction`` quantile [s] of the window (0.0 when empty)."""
         n = min(self._count, self._size)
@@ -40,7 +45,7 @@ class BusCounters:
     receive_errors: int = 0
     reopens: int = 0
     drain_limited: int = 0
-    """Ticks that stopped draining at the per-tick frame limit (a flood)."""
+    """Ticks that stopped draining at the per-tick frame limit (a flood) or time budget."""
     error_frames: dict[str, int] = field(default_factory=dict)
     """Error frames by class (bus-off, error-passive, warning, protocol, ...)."""
 
@@ -68,6 +73,9 @@ class Health:
     """Tick cost 99th percentile [s]."""
     reloads: int = 0
     reload_failures: int = 0
+    input_lag_p99: float | None = None
+    """99th percentile [s] of the newest frame's age when a drain ends (kernel receive
+    timestamps, SocketCAN only; None without): how far the loop reads behind the bus."""
 
     def fields(self) -> dict[str, str]:
         """``key -> text`` for STATUS= and the health / stopped log lines (no spaces in a value)."""
@@ -84,6 +92,7 @@ class Health:
             "bus": f"{'open' if self.bus_open else 'closed'}/{self.bus_state}",
             "cost_p50_us": f"{self.cost_p50 * 1e6:.0f}",
             "cost_p99_us": f"{self.cost_p99 * 1e6:.0f}",
+            "lag_p99_ms": "-" if self.input_lag_p99 is None else f"{self.input_lag_p99 * 1e3:.1f}",
             "reloads": str(self.reloads),
             "reload_failures": str(self.reload_failures),
         }

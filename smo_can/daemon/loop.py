@@ -194,7 +194,8 @@ class Daemon:
         self.bus = BusManager(settings.interface, settings.channel,
                               self.processor.decoder.input_ids, self.events,
                               factory=bus_factory, clock=clock, bus_options=settings.bus_options,
-                              drain_budget=DRAIN_PERIODS / settings.rate)
+                              drain_budget=DRAIN_PERIODS / settings.rate,
+                              wall_clock=wall_clock)
         self.period = 1.0 / settings.rate
         self.costs = CostWindow()
         self.ticks = 0
@@ -435,6 +436,8 @@ class Daemon:
             bus_open=self.bus.is_open, bus_state=self.bus.state,
             cost_p50=self.costs.percentile(0.5), cost_p99=self.costs.percentile(0.99),
             reloads=self.reloads, reload_failures=self.reload_failures,
+            input_lag_p99=self.bus.input_lag.percentile(0.99) if (
+                self.bus.input_lag.samples) else None,
         )
 
     def status_line(self) -> str:

@@ -126,6 +126,12 @@ def test_output_rate_counters_and_checksums(scenario: Scenario) -> None:
     # 100 Hz gave 18-91 Hz. Asserted here: the estimate keeps flowing through the drive at a
     # fifth of its rate, every frame counted and checksummed (below).
     assert rate > 10.0
+    # the input lag from SocketCAN's kernel timestamps (printed: the emulated VM's load)
+    health = [e for e in scenario.events() if e["event"] == "health"]
+    lag = [e["lag_p99_ms"] for e in health if e["lag_p99_ms"] != "-"]
+    print(f"input lag p99 over the health lines: max {max(map(float, lag)):.1f} ms, "
+          f"last {lag[-1]} ms")
+    assert lag and all(float(x) >= 0.0 for x in lag)
     assert all(m.data[7] == frame_checksum(ESTIMATE.frame_id, m.data, 7) for m in frames)
     counters = np.array([m.data[6] >> 4 for m in frames])
     steps = np.diff(counters) % 16
