@@ -509,13 +509,13 @@ def test_a_backlog_is_read_over_several_ticks_not_in_one(
         daemon.tick()
         costs.append(clock() - start)
         reads.append(buses[0].reads - before)
-    # 1 ms a frame against 2 periods (20 ms), the clock looked at every 8 frames: 23 a tick
+    # 1 ms a frame against 2 periods (20 ms), the clock looked at every 8 frames: 24 a tick
     assert max(costs) <= 2 * PERIOD + 8 * 0.001
-    assert reads == [23] * 20
+    assert reads == [24] * 20
     assert daemon.bus.counters.drain_limited == 20
-    assert daemon.bus.counters.frames_in == 460
-    assert daemon.processor.decoder.counters.accepted == 460  # every frame read decoded
-    assert "event=drain_limited channel=" in caplog.text and "limit=time frames=23" in caplog.text
+    assert daemon.bus.counters.frames_in == 480
+    assert daemon.processor.decoder.counters.accepted == 480  # every frame read decoded
+    assert "event=drain_limited channel=" in caplog.text and "limit=time frames=24" in caplog.text
     assert daemon.health().fields()["lag_p99_ms"] == "-"  # no kernel timestamps on "virtual"
     daemon.bus.close()
 

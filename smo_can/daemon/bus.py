@@ -173,8 +173,9 @@ class BusManager:
         self._wall_clock = wall_clock
         self.input_lag = CostWindow()
         """Age [s] of the newest frame read when a drain ends, by its kernel receive
-        timestamp (SocketCAN's SO_TIMESTAMPNS, Unix time): ~0 while the loop keeps up,
-        the backlog's depth when it does not."""
+        timestamp (SocketCAN's SO_TIMESTAMPNS, Unix time; a step of the wall clock gives
+        a wrong sample): 0 to a period while the loop keeps up (a frame waits for the next
+        tick), the backlog's depth when it does not."""
         self.drain_budget = drain_budget
         """Time one drain may read for [s] (None: no limit but the frame count). Frames
         arriving as fast as they are read (a backlog, a machine slower than the bus) would
@@ -294,8 +295,8 @@ class BusManager:
         per frame: a frame's identity is its ID *and* format (a 29-bit frame with an
         input's number is not that input; SocketCAN's kernel filters drop it already).
         A drain stops at ``MAX_FRAMES_PER_DRAIN`` frames or when it has read for
-        ``drain_budget`` (looked at every ``DRAIN_CLOCK_EVERY`` frames); the rest stay in
-        the socket's buffer for the next tick.
+        ``drain_budget`` (the clock looked at after every ``DRAIN_CLOCK_EVERY`` frames); the
+        rest stay in the socket's buffer for the next tick.
         """
         bus = self.bus
         if bus is None:
@@ -307,12 +308,13 @@ class BusManager:
         until = math.inf if budget is None else clock() + budget
         every = self.DRAIN_CLOCK_EVERY
         limit = ""
+        stamp = math.nan
         try:
             while True:
                 if count >= self.MAX_FRAMES_PER_DRAIN:
                     limit = "frames"
                     break
-                if count % every == every - 1 and clock() >= until:
+                if count and count % every == 0 and clock() >= until:
                     limit = "time"
                     break
                 message = bus.recv(timeout=0.0)

@@ -7,7 +7,8 @@ from dataclasses import dataclass, field
 
 
 class CostWindow:
-    """The last ``size`` tick costs [s] in a preallocated ring; percentiles on demand."""
+    """The last ``size`` durations [s] (tick costs, input lags) in a preallocated ring;
+    percentiles on demand."""
 
     def __init__(self, size: int = 2048) -> None:
         self._values = array("d", bytes(8 * size))
@@ -15,7 +16,7 @@ class CostWindow:
         self._count = 0
 
     def add(self, cost: float) -> None:
-        """Record one tick's cost [s]."""
+        """Record one duration [s]."""
         self._values[self._count % self._size] = cost
         self._count += 1
 
@@ -75,7 +76,8 @@ class Health:
     reload_failures: int = 0
     input_lag_p99: float | None = None
     """99th percentile [s] of the newest frame's age when a drain ends (kernel receive
-    timestamps, SocketCAN only; None without): how far the loop reads behind the bus."""
+    timestamps, SocketCAN only; None on other interfaces and before the first frame):
+    how far the loop reads behind the bus."""
 
     def fields(self) -> dict[str, str]:
         """``key -> text`` for STATUS= and the health / stopped log lines (no spaces in a value)."""

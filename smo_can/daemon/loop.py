@@ -65,8 +65,10 @@ reads them would otherwise hold one drain for as long as they come: in the CI's
 software-emulated VM (a read and decode cost 0.5-3 ms there, ~7 us of decode on the dev
 host) one drain read a replay's 1500 frames for 5 s, no estimate meanwhile. Longer than a
 period, so that the reads keep the socket's share of the time (at half a period the same VM
-read half of the frames and the kernel dropped the rest): a tick at least every ~2 periods,
-late but with the inputs current."""
+read 4552 of 5950 frames, the kernel dropped the rest): a tick at least every ~2 periods.
+Such a tick overruns, so a backlog that lasts sends no WATCHDOG=1 and systemd restarts the
+service after WatchdogSec; frames read as they come are current, a backlog's are late
+(``lag_p99_ms`` in the health line)."""
 
 RELOAD_SWITCH_INTERVAL = 0.0005
 """GIL switch interval [s] while a reload worker runs (default 5 ms): the loop thread waits

@@ -21,8 +21,6 @@ inputs), never the daemon's timing (that is tools/bench_daemon.py's job).
 
 from __future__ import annotations
 
-import contextlib
-import datetime
 import os
 import re
 import shutil
@@ -90,25 +88,18 @@ class Scenario:
     exit_code: int | None = None
     plays: int = 0
     """How often phase C played the drive's start."""
-    wall_offset: float = 0.0
-    """Unix time minus the monotonic clock [s] (the daemon's log lines carry local time)."""
     notify: list[tuple[float, str]] = field(default_factory=list)
     marks: dict[str, float] = field(default_factory=dict)
     """Phase boundaries [s, monotonic]."""
 
     def events(self) -> list[dict[str, str]]:
-        """The daemon's structured event lines as dicts (``at``: the line's time on this
-        process's monotonic clock [s], as text)."""
+        """The daemon's structured event lines as dicts."""
         out = []
         for line in self.stderr.read_text(errors="replace").splitlines():
             match = re.search(r"event=(\S+)(.*)$", line)
             if match:
                 fields = dict(re.findall(r'(\w+)=("[^"]*"|\S+)', match.group(2)))
                 fields["event"] = match.group(1)
-                stamp = line[:23]  # logging's asctime, local time
-                with contextlib.suppress(ValueError):
-                    wall = datetime.datetime.strptime(stamp, "%Y-%m-%d %H:%M:%S,%f").timestamp()
-                    fields["at"] = repr(wall - self.wall_offset)
                 out.append({k: v.strip('"') for k, v in fields.items()})
         return out
 
@@ -146,6 +137,7 @@ def scenario(tmp_path_factory: pytest.TempPathFactory) -> Scenario:
     listener = threading.Thread(target=_listen, args=(server, s.notify, stop), daemon=True)
     listener.start()
     env = dict(os.environ, NOTIFY_SOCKET="@" + address[1:], WATCHDOG_USEC=str(WATCHDOG_USEC))
+    env.pop("JOURNAL_STREAM", None)  # plain log lines on stderr, not the journal's
     smo_can = str(Path(sys.executable).with_name("smo-can"))
     with s.stderr.open("w") as stderr:
         daemon = subprocess.Popen(
@@ -160,7 +152,6 @@ def scenario(tmp_path_factory: pytest.TempPathFactory) -> Scenario:
                 assert time.monotonic() < deadline, "no READY=1 within 120 s"
                 time.sleep(0.1)
             s.marks["ready"] = time.monotonic()
-            s.wall_offset = time.time() - s.marks["ready"]
             # A: the drive in real time, with noise on other IDs, everything captured
             with s.capture_a.open("w") as capture:
                 candump = subprocess.Popen(["candump", "-L", "-r", CAPTURE_BUFFER, INTERFACE], stdout=capture)

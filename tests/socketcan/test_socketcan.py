@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import re
 import subprocess
 import sys
 
@@ -45,25 +46,26 @@ def test_ready_watchdog_and_stopping_over_the_notify_socket(scenario: Scenario) 
         assert any((pings > marks[start]) & (pings < marks[end])), (start, end)
     # The loop pings only while it keeps its deadlines (unit-tested on the fake clock). Here
     # the software-emulated VM reads a frame in 0.5-3 ms, so for seconds at a time every tick
-    # overruns (CI runs' longest gaps 1.2-6.5 s, growing with the host's load): a gap longer
-    # than WatchdogSec must be such a stretch, the loop ticking and overrunning through it
-    # (its health lines), never a loop held in one place (a drain once held it 5 s: no health
-    # line, no tick).
-    longest = int(np.argmax(gaps))
-    where = [name for name, t in marks.items() if t <= pings[longest + 1]]
-    start, end = pings[longest], pings[longest + 1]
-    if end - start > WATCHDOG_USEC / 1e6:
-        health = [e for e in scenario.events() if e["event"] == "health" and "at" in e]
-        inside = [e for e in health if start < float(e["at"]) < end]
-        before = [e for e in health if float(e["at"]) <= start]
-        stalls = np.diff([start] + [float(e["at"]) for e in inside] + [end])
-        assert inside and before, f"no health line in the {end - start:.2f} s without WATCHDOG=1"
-        assert int(inside[-1]["ticks"]) > int(before[-1]["ticks"]), "no tick without WATCHDOG=1"
-        assert int(inside[-1]["overruns"]) > int(before[-1]["overruns"]), (
-            f"no WATCHDOG=1 for {end - start:.2f} s and no overrun, after phase {where[-1]!r}")
-        # health every 1 s while the loop runs: the loop itself never stood still for long
-        assert max(stalls) < 2 * WATCHDOG_USEC / 1e6, (
-            f"the loop stood still for {max(stalls):.2f} s, after phase {where[-1]!r}")
+    # overruns (CI runs' longest gaps 1.2-6.5 s, growing with the host's load). So every gap
+    # longer than WatchdogSec must be such a stretch, told by the STATUS= the loop sends
+    # with each health line (1 s): after the gap's first second each tick was late (an
+    # on-time one would have pinged), so the overruns rise from one STATUS= to the next;
+    # and STATUS= keeps coming, never more than 2 WatchdogSec apart (the emulator once held
+    # a single tick 1.8 s): a loop held in one place (a drain once held it 5 s) sends none.
+    status = [(t, dict(re.findall(r"(\w+)=(\S+)", text[text.index("STATUS="):])))
+              for t, text in scenario.notify if "STATUS=ticks=" in text]
+    for start, end in itertools.pairwise(pings):
+        if end - start <= WATCHDOG_USEC / 1e6:
+            continue
+        phase = [name for name, t in marks.items() if t <= end][-1]
+        times = [start] + [t for t, _ in status if start < t < end] + [end]
+        assert max(np.diff(times)) < 2 * WATCHDOG_USEC / 1e6, (
+            f"no WATCHDOG=1 for {end - start:.2f} s and no STATUS= for {max(np.diff(times)):.2f}"
+            f" s of it, ending after phase {phase!r}: the loop stood still")
+        overruns = [int(f["overruns"]) for t, f in status if start + 1.0 < t < end]
+        assert all(b > a for a, b in itertools.pairwise(overruns)), (
+            f"no WATCHDOG=1 for {end - start:.2f} s without overruns throughout, ending after "
+            f"phase {phase!r}: {overruns}")
     assert any(text.startswith("STATUS=ticks=") for text in texts)
     # RELOADING=1 for SIGHUP, then READY=1 again with the status
     reloading = next(i for i, text in enumerate(texts) if text.startswith("RELOADING=1\n"))
@@ -129,9 +131,9 @@ def test_output_rate_counters_and_checksums(scenario: Scenario) -> None:
     # the input lag from SocketCAN's kernel timestamps (printed: the emulated VM's load)
     health = [e for e in scenario.events() if e["event"] == "health"]
     lag = [e["lag_p99_ms"] for e in health if e["lag_p99_ms"] != "-"]
+    assert lag and all(float(x) >= 0.0 for x in lag), "no input lag measured on SocketCAN"
     print(f"input lag p99 over the health lines: max {max(map(float, lag)):.1f} ms, "
           f"last {lag[-1]} ms")
-    assert lag and all(float(x) >= 0.0 for x in lag)
     assert all(m.data[7] == frame_checksum(ESTIMATE.frame_id, m.data, 7) for m in frames)
     counters = np.array([m.data[6] >> 4 for m in frames])
     steps = np.diff(counters) % 16
@@ -170,11 +172,12 @@ def test_kernel_filters_pass_only_the_input_ids(scenario: Scenario) -> None:
     flood = next(i for i, e in enumerate(events) if e["event"] == "send_failed")
     before_flood = [e for e in events[:flood] if e["event"] == "health"]
     # the daemon's frame count after playback (phase A): the inputs only, none of the noise
-    # (a leak of the noise would add > 1000 frames). The kernel drops what a socket has no
-    # room for: the emulated VM's daemon, overloaded, once lost 131 of 5950 (2%)
+    # (a leak of the noise would add > 1000 frames). Not read by then: what the kernel
+    # dropped from a full socket and what still waited in it (the emulated VM's daemon,
+    # overloaded, once had 131 of 5950 unread, 2%)
     frames_in = int(before_flood[-1]["in"])
     lost = played_inputs - frames_in
-    assert 0 <= lost < 0.1 * played_inputs
+    assert 0 <= lost < 0.1 * played_inputs, f"{frames_in} of {played_inputs} input frames read"
     # no frame rejected by the decoder (a leaked noise ID, a bad DLC, CRC or counter) but
     # for an alive counter's jump where the kernel lost frames. The estimator's own
     # plausibility rejects are another matter: when the emulated VM stalls (~0.3 s, all
