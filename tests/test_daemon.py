@@ -521,9 +521,10 @@ def test_a_backlog_is_read_over_several_ticks_not_in_one(
 
 
 @pytest.mark.parametrize("age", [0.002, 0.3])
-def test_the_health_line_reports_how_far_the_loop_reads_behind_the_bus(
+def test_a_loop_behind_the_bus_reports_its_lag_and_flags_the_estimate_invalid(
         vehicle_file: str, sensor_offset_3s: list[can.Message], age: float) -> None:
-    """SocketCAN stamps each frame in the kernel: the newest frame's age when a drain ends."""
+    """SocketCAN stamps each frame in the kernel: the newest frame's age when a drain ends is
+    reported, and a frame read late counts from when it came (the estimate invalid)."""
     clock = FakeClock()
     input_ids = set(Daemon(settings(vehicle_file)).processor.decoder.input_ids)
     frames = [m for m in sensor_offset_3s if m.arbitration_id in input_ids][:400]
@@ -538,6 +539,13 @@ def test_the_health_line_reports_how_far_the_loop_reads_behind_the_bus(
     for _ in range(5):
         daemon.tick()
     assert daemon.health().fields()["lag_p99_ms"] == f"{age * 1e3:.1f}"
+    # a frame's time is the kernel's: 0.3 s behind the bus, every input is stale (4 periods)
+    counters = daemon.processor.counters
+    if age < 0.01:
+        assert (counters.estimator_steps, counters.input_fault_ticks) == (5, 0)
+    else:
+        assert (counters.estimator_steps, counters.input_fault_ticks) == (0, 5)
+        assert daemon.health().fields()["stale"] != "-"
     daemon.bus.close()
 
 

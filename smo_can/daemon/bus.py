@@ -288,12 +288,16 @@ class BusManager:
                              daemon=True).start()
         self._retry_at = self._clock() + self._retry_delay
 
-    def drain(self, receive: Callable[[int, bytes | bytearray, bool, bool, bool], object]) -> int:
+    def drain(
+        self, receive: Callable[[int, bytes | bytearray, bool, bool, bool, float], object],
+    ) -> int:
         """Read the pending frames without blocking; returns how many were read.
 
-        ``receive(arbitration_id, data, is_error_frame, is_remote_frame, is_extended_id)``
-        per frame: a frame's identity is its ID *and* format (a 29-bit frame with an
-        input's number is not that input; SocketCAN's kernel filters drop it already).
+        ``receive(arbitration_id, data, is_error_frame, is_remote_frame, is_extended_id,
+        arrival)`` per frame: a frame's identity is its ID *and* format (a 29-bit frame with
+        an input's number is not that input; SocketCAN's kernel filters drop it already).
+        ``arrival`` is when the kernel received it [s, this manager's clock] on SocketCAN
+        (its SO_TIMESTAMPNS stamp moved onto the monotonic clock), NaN elsewhere.
         A drain stops at ``MAX_FRAMES_PER_DRAIN`` frames or when it has read for
         ``drain_budget`` (the clock looked at after every ``DRAIN_CLOCK_EVERY`` frames); the
         rest stay in the socket's buffer for the next tick.
@@ -309,6 +313,8 @@ class BusManager:
         every = self.DRAIN_CLOCK_EVERY
         limit = ""
         stamp = math.nan
+        kernel_stamps = self._kernel_filters  # SocketCAN stamps frames in the kernel
+        to_clock = clock() - self._wall_clock() if kernel_stamps else math.nan
         try:
             while True:
                 if count >= self.MAX_FRAMES_PER_DRAIN:
@@ -332,8 +338,8 @@ class BusManager:
                     self.events.warning("error_frame", channel=self.channel, kind=kind,
                                         id=f"{message.arbitration_id:#x}")
                 receive(message.arbitration_id, message.data, message.is_error_frame,
-                        message.is_remote_frame, message.is_extended_id)
-            if count and self._kernel_filters:  # SocketCAN stamps frames in the kernel
+                        message.is_remote_frame, message.is_extended_id, stamp + to_clock)
+            if count and kernel_stamps:
                 self.input_lag.add(self._wall_clock() - stamp)
             if limit:
                 counters.drain_limited += 1

@@ -449,10 +449,15 @@ class Daemon:
     # the loop ----------------------------------------------------------------------------
     def _receive(
         self, arbitration_id: int, data: bytes | bytearray, is_error: bool, is_remote: bool,
-        is_extended: bool,
+        is_extended: bool, arrival: float,
     ) -> None:
-        self.processor.receive(arbitration_id, data, self._now, is_error_frame=is_error,
-                               is_remote_frame=is_remote, is_extended_id=is_extended)
+        # A frame's time is when the kernel received it (SocketCAN), else this tick's: a
+        # frame read late from a backlog is as old as it is, and stales its input (never
+        # later than the tick: a wall-clock step; NaN compares False)
+        now = self._now
+        self.processor.receive(arbitration_id, data, arrival if arrival < now else now,
+                               is_error_frame=is_error, is_remote_frame=is_remote,
+                               is_extended_id=is_extended)
 
     def _messages(self, frames: list[tuple[int, bytes]], now: float) -> list[can.Message]:
         """python-can messages for the frames, one reused object per ID (no per-tick growth)."""
