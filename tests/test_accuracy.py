@@ -346,9 +346,10 @@ def test_a_larger_yaw_rate_offset_costs_the_dry_track_little() -> None:
     """0.5 deg/s of yaw rate offset instead of the library's 0.15: a bias of u times it in
     v_dot_m that changes with every change of speed (robustness row). Measured 0.20 / 0.65
     (0.11 / 0.45 with 0.15 deg/s); the fixed-stiffness observer 0.64."""
-    rms, peak = robustness_score("track_laps_dry", "yaw rate offset 0.5 deg/s", "smo")
+    drive = ("track_laps_dry", "yaw rate offset 0.5 deg/s")
+    rms, peak = robustness_score(*drive, "smo")
     assert rms <= 0.30 and peak <= 1.0, (rms, peak)
-    assert rms < 0.5 * robustness_score("track_laps_dry", "yaw rate offset 0.5 deg/s", "linear")[0]
+    assert rms < 0.5 * robustness_score(*drive, "linear")[0]
 
 
 @pytest.mark.parametrize("name", ["continuous_lane_changes_snow", "track_laps_dry"])

@@ -26,6 +26,7 @@ import pytest
 
 import smo_can.daemon.loop as loop
 from conftest import drive as library_drive
+from smo_can.can.codec import InputDecoder
 from smo_can.can.config import default_can_config_path, load_default_can_config
 from smo_can.can.drive_log import frames_from_drive
 from smo_can.can.e2e import frame_checksum
@@ -457,6 +458,12 @@ def test_a_socketcan_reopen_waits_for_the_interface_to_exist() -> None:
     present.close()
 
 
+def input_frames(messages: list[can.Message]) -> list[can.Message]:
+    """The first 400 frames of the default DBC's input IDs (a backlog bus cycles them)."""
+    input_ids = set(InputDecoder(CAN).input_ids)
+    return [m for m in messages if m.arbitration_id in input_ids][:400]
+
+
 class BacklogBus(can.BusABC):
     """A bus that always has a frame ready, each read costing ``cost`` of the fake clock (a
     machine that reads no faster than the frames come)."""
@@ -493,8 +500,7 @@ def test_a_backlog_is_read_over_several_ticks_not_in_one(
     VM: a drain reads for 2 periods at most, the rest waits in the socket's buffer."""
     clock = FakeClock()
     buses: list[BacklogBus] = []
-    input_ids = set(Daemon(settings(vehicle_file)).processor.decoder.input_ids)
-    frames = [m for m in sensor_offset_3s if m.arbitration_id in input_ids][:400]
+    frames = input_frames(sensor_offset_3s)
 
     def factory(**kwargs: object) -> can.BusABC:
         buses.append(BacklogBus(frames, clock, 0.001, **kwargs))
@@ -526,8 +532,7 @@ def test_a_loop_behind_the_bus_reports_its_lag_and_flags_the_estimate_invalid(
     """SocketCAN stamps each frame in the kernel: the newest frame's age when a drain ends is
     reported, and a frame read late counts from when it came (the estimate invalid)."""
     clock = FakeClock()
-    input_ids = set(Daemon(settings(vehicle_file)).processor.decoder.input_ids)
-    frames = [m for m in sensor_offset_3s if m.arbitration_id in input_ids][:400]
+    frames = input_frames(sensor_offset_3s)
 
     def factory(**kwargs: object) -> can.BusABC:
         return BacklogBus(frames, clock, 0.001, age, **kwargs)

@@ -309,12 +309,13 @@ class BusManager:
         counters = self.counters
         budget = self.drain_budget
         clock = self._clock
-        until = math.inf if budget is None else clock() + budget
+        start = clock()
+        until = math.inf if budget is None else start + budget
         every = self.DRAIN_CLOCK_EVERY
         limit = ""
         stamp = math.nan
         kernel_stamps = self._kernel_filters  # SocketCAN stamps frames in the kernel
-        to_clock = clock() - self._wall_clock() if kernel_stamps else math.nan
+        to_clock = start - self._wall_clock() if kernel_stamps else math.nan
         try:
             while True:
                 if count >= self.MAX_FRAMES_PER_DRAIN:
