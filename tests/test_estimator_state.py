@@ -52,7 +52,9 @@ def contents(value: object) -> object:
     if isinstance(value, float):
         return value.hex()
     if isinstance(value, EstimatorBase):
-        return tuple((k, contents(v)) for k, v in sorted(vars(value).items()))
+        names = {name for cls in type(value).__mro__ for name in getattr(cls, "__slots__", ())}
+        names.update(getattr(value, "__dict__", {}))
+        return tuple((k, contents(getattr(value, k))) for k in sorted(names))
     if isinstance(value, BankBiasEstimator | InputPlausibility | TrustEstimator):
         return tuple((k, contents(getattr(value, k))) for k in sorted(type(value).__slots__))
     if isinstance(value, list | tuple | deque):

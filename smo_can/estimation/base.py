@@ -64,6 +64,14 @@ class EstimatorBase:
 
     name = "base"
 
+    __slots__ = (
+        "_accelerometer_x", "_active", "_corrects_mounting", "_decay_time", "_fingerprints",
+        "_interrupted", "_last", "_previous_sample", "_previous_yaw_rate", "_recovering",
+        "_roll_pickup", "_yaw_acceleration", "bank", "bias_correction", "config",
+        "front_cornering_stiffness", "lateral_velocity", "minimum_speed", "plausibility",
+        "rear_cornering_stiffness", "vehicle", "virtual_lateral_velocity", "yaw_rate"
+    )
+
     lateral_velocity: float
     """Estimated lateral velocity [m/s]."""
     yaw_rate: float

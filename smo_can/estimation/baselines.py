@@ -22,6 +22,7 @@ class LinearObserver(EstimatorBase):
     """Fixed-stiffness Luenberger observer on the bicycle model, L = [-u, l2]."""
 
     name = "linear"
+    __slots__ = ()
 
     def _enter_operating_range(self, sample: SensorSample) -> None:
         self.yaw_rate = sample.yaw_rate
@@ -51,6 +52,11 @@ class KinematicObserver(EstimatorBase):
     """
 
     name = "fw"
+
+    __slots__ = (
+        "_filtered_speed", "_model", "_speed_derivative", "longitudinal_velocity",
+        "use_accelerometer"
+    )
 
     POLE_FACTOR = 2.0
     """alpha: error poles at -alpha |r| [-]."""
@@ -131,6 +137,7 @@ class IntegrationEstimator(EstimatorBase):
     """Leaky integration of the measured lateral velocity derivative a_y - u r_m - bias."""
 
     name = "integration"
+    __slots__ = ()
 
     LEAK_TIME = 3.0
     """Time constant of the leak toward zero [s]."""

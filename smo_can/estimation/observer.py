@@ -49,7 +49,7 @@ from smo_can.estimation.bicycle import observer_state_step
 from smo_can.estimation.records import SensorSample
 from smo_can.estimation.state import KinematicState, LearnedState, SlidingModeState, StateRejected
 from smo_can.estimation.trust import TrustEstimator, TrustVehicle
-from smo_can.estimation.vehicle import GRAVITY, VehicleConfig, steady_state_yaw_rate
+from smo_can.estimation.vehicle import GRAVITY, VehicleConfig
 
 SLIP_DEAD_ZONE_SATURATING = 0.01
 """Slip angle [rad] below which the linear-range stiffness learning fades out."""
@@ -122,6 +122,26 @@ class SlidingModeObserver(EstimatorBase):
 
     name = "smo"
 
+    __slots__ = (
+        "_bandwidth", "_bank_share", "_bias_learning_time", "_bias_limit", "_bias_rate",
+        "_boundary_lateral", "_boundary_yaw", "_dry_bias_rate", "_dry_road",
+        "_excitation_acceleration", "_excitation_derivative", "_excitation_time",
+        "_excitation_yaw", "_excitation_yaw_acceleration", "_factor_max", "_factor_min",
+        "_factor_rate_front", "_factor_rate_rear", "_fast_bias", "_floor_margin", "_force_time",
+        "_friction_max", "_friction_min", "_front_arm", "_front_arm_squared", "_front_force",
+        "_front_friction_rate", "_front_lateral", "_front_load", "_front_max", "_front_min",
+        "_front_nominal", "_front_yaw", "_gain_front", "_gain_learning_scale",
+        "_gain_learning_time", "_gain_limit", "_gain_rear", "_grip_exponent", "_initial_friction",
+        "_last_measured_yaw_rate", "_linear_margin", "_margin_onset", "_margin_span", "_mass",
+        "_measured_yaw_acceleration", "_quiet_share", "_rear_arm", "_rear_arm_squared",
+        "_rear_force", "_rear_friction_rate", "_rear_lateral", "_rear_load", "_rear_max",
+        "_rear_min", "_rear_nominal", "_rear_yaw", "_reference_yaw_rate", "_saturated_share",
+        "_saturating", "_slip_dead_zone", "_stiffness_dead_zone", "_understeer_gradient",
+        "_wheelbase", "_yaw_inertia", "_yaw_rate_gain", "accelerometer_gain_error",
+        "front_friction", "front_stiffness_factor", "rear_friction", "rear_stiffness_factor",
+        "saturation_evidence", "trust", "virtual_error"
+    )
+
     virtual_error: float
     """Virtual measurement error z = v' - v_hat [m/s]."""
     front_friction: float
@@ -162,6 +182,15 @@ class SlidingModeObserver(EstimatorBase):
         self._factor_max = bounds.max_fraction
         wheelbase = vehicle.wheelbase
         self._wheelbase = wheelbase
+        # the bicycle model's constants, read once (the hot path's inline observer step)
+        self._mass = vehicle.mass
+        self._yaw_inertia = vehicle.yaw_inertia
+        self._front_arm = vehicle.cg_to_front_axle
+        self._rear_arm = vehicle.cg_to_rear_axle
+        self._front_arm_squared = vehicle.cg_to_front_axle * vehicle.cg_to_front_axle
+        self._rear_arm_squared = vehicle.cg_to_rear_axle * vehicle.cg_to_rear_axle
+        self._front_nominal = front
+        self._rear_nominal = rear
         self._understeer_gradient = vehicle.understeer_gradient
         weight = vehicle.mass * GRAVITY
         self._front_load = weight * vehicle.cg_to_rear_axle / wheelbase
@@ -442,9 +471,10 @@ class SlidingModeObserver(EstimatorBase):
         if not self._saturating:
             self._advance_free_secant(sample, road_wheel_angle, bias, dt)
             return
-        vehicle = self.vehicle
-        a = vehicle.cg_to_front_axle
-        b = vehicle.cg_to_rear_axle
+        a = self._front_arm
+        b = self._rear_arm
+        mass = self._mass
+        inertia = self._yaw_inertia
         speed = sample.vehicle_speed
         inv_speed = 1.0 / speed
         measured_yaw_rate = sample.yaw_rate
@@ -453,17 +483,38 @@ class SlidingModeObserver(EstimatorBase):
         r = self.yaw_rate
         front_load = self._front_load
         rear_load = self._rear_load
-        front_linear = self.front_stiffness_factor * vehicle.front_cornering_stiffness
-        rear_linear = self.rear_stiffness_factor * vehicle.rear_cornering_stiffness
+        front_nominal = self._front_nominal
+        rear_nominal = self._rear_nominal
+        front_linear = self.front_stiffness_factor * front_nominal
+        rear_linear = self.rear_stiffness_factor * rear_nominal
         front_capacity = self.front_friction * front_load
         rear_capacity = self.rear_friction * rear_load
-        # The model's stiffness over this step: the secant at the current slip angles.
-        cf = brush_secant(front_linear, front_capacity, road_wheel_angle - (v + a * r) * inv_speed)
-        cr = brush_secant(rear_linear, rear_capacity, (b * r - v) * inv_speed)
-        v_new, r_new = observer_state_step(
-            vehicle, v, r, cf, cr, road_wheel_angle, speed,
-            measured_yaw_rate, self._yaw_rate_gain, dt, self._bank_share * bias,
-        )
+        # The model's stiffness over this step: the secant at the current slip angles
+        # (brush_secant inline, here and below: the hot path).
+        slip = road_wheel_angle - (v + a * r) * inv_speed
+        magnitude = slip if slip >= 0.0 else -slip
+        x = front_linear * magnitude / (3.0 * front_capacity)
+        cf = front_capacity / magnitude if x >= 1.0 else front_linear * (1.0 - x + x * x / 3.0)
+        slip = (b * r - v) * inv_speed
+        magnitude = slip if slip >= 0.0 else -slip
+        x = rear_linear * magnitude / (3.0 * rear_capacity)
+        cr = rear_capacity / magnitude if x >= 1.0 else rear_linear * (1.0 - x + x * x / 3.0)
+        # observer_state_step inline (the same operations in the same order)
+        yaw_gain = self._yaw_rate_gain
+        mass_speed = mass * speed
+        inertia_speed = inertia * speed
+        coupling = b * cr - a * cf
+        m11 = 1.0 - dt * (-(cf + cr) / mass_speed)
+        m12 = -dt * (coupling / mass_speed)
+        m21 = -dt * (coupling / inertia_speed)
+        m22 = 1.0 - dt * (-(self._front_arm_squared * cf + self._rear_arm_squared * cr)
+                          / inertia_speed - yaw_gain)
+        rhs1 = v + dt * (cf * road_wheel_angle / mass - speed * measured_yaw_rate
+                         - self._bank_share * bias)
+        rhs2 = r + dt * (a * cf * road_wheel_angle / inertia + yaw_gain * measured_yaw_rate)
+        det = m11 * m22 - m12 * m21
+        v_new = (m22 * rhs1 - m12 * rhs2) / det
+        r_new = (m11 * rhs2 - m21 * rhs1) / det
         lateral_acceleration = measured_acceleration * (1.0 - self.accelerometer_gain_error)
         # The virtual measurement error z after the step, backward Euler (as _virtual_error,
         # with the gain-corrected a_y; inline: the hot path).
@@ -479,8 +530,8 @@ class SlidingModeObserver(EstimatorBase):
                 (measured_yaw_rate - previous) / dt - self._measured_yaw_acceleration)
         yaw_acceleration = self._measured_yaw_acceleration
         k = dt / (self._force_time + dt)
-        mass_ay = vehicle.mass * measured_acceleration
-        yaw_moment = vehicle.yaw_inertia * yaw_acceleration
+        mass_ay = mass * measured_acceleration
+        yaw_moment = inertia * yaw_acceleration
         wheelbase = a + b
         front_force = self._front_force
         front_force += k * ((mass_ay * b + yaw_moment) / wheelbase - front_force)
@@ -508,8 +559,11 @@ class SlidingModeObserver(EstimatorBase):
         # Evidence of saturation: the yaw rate leaves the linear steady state (lagged like
         # the car's yaw response). Without it the car handles linearly and the parameters
         # adapt at a share of the rate (a bank or an offset cannot walk them).
-        steady = steady_state_yaw_rate(self._wheelbase, self._understeer_gradient,
-                                       road_wheel_angle, speed)
+        # steady_state_yaw_rate inline (the hot path)
+        denominator = wheelbase + self._understeer_gradient * speed * speed
+        if denominator < 0.2 * wheelbase:  # beyond the critical speed of an oversteerer
+            denominator = 0.2 * wheelbase
+        steady = speed * road_wheel_angle / denominator
         reference = self._reference_yaw_rate
         reference += dt / (REFERENCE_YAW_TIME + dt) * (steady - reference)
         self._reference_yaw_rate = reference
@@ -574,17 +628,46 @@ class SlidingModeObserver(EstimatorBase):
         # Sign law through the chain rule: d theta = Gamma^-1 (dF/dtheta) W_row^T P sat(x').
         front_slip = road_wheel_angle - (v_new + a * r_new) * inv_speed
         rear_slip = (b * r_new - v_new) * inv_speed
-        front_dmu, front_dc = brush_gradients(front_linear, front_capacity, front_slip)
-        rear_dmu, rear_dc = brush_gradients(rear_linear, rear_capacity, rear_slip)
-        # dF/dC scaled by min(1, |alpha| / SLIP_DEAD_ZONE_SATURATING): a smooth dead zone
-        share = abs(front_slip) / SLIP_DEAD_ZONE_SATURATING
-        if share < 1.0:
-            front_dc *= share
-        share = abs(rear_slip) / SLIP_DEAD_ZONE_SATURATING
-        if share < 1.0:
-            rear_dc *= share
-        s_lateral = excitation * _switch(z, self._boundary_lateral)
-        s_yaw = excitation * _switch(measured_yaw_rate - r_new, self._boundary_yaw)
+        # brush_gradients inline; dF/dC scaled by min(1, |alpha| / SLIP_DEAD_ZONE_SATURATING):
+        # a smooth dead zone
+        front_magnitude = front_slip if front_slip >= 0.0 else -front_slip
+        x = front_linear * front_magnitude / (3.0 * front_capacity)
+        sign = 1.0 if front_slip >= 0.0 else -1.0
+        if x >= 1.0:
+            front_dmu, front_dc = sign, 0.0
+        else:
+            w = 1.0 - x
+            ww = w * w
+            front_dmu, front_dc = sign * (1.0 - ww * w - 3.0 * x * ww), ww * front_slip
+            share = front_magnitude / SLIP_DEAD_ZONE_SATURATING
+            if share < 1.0:
+                front_dc *= share
+        rear_magnitude = rear_slip if rear_slip >= 0.0 else -rear_slip
+        x = rear_linear * rear_magnitude / (3.0 * rear_capacity)
+        sign = 1.0 if rear_slip >= 0.0 else -1.0
+        if x >= 1.0:
+            rear_dmu, rear_dc = sign, 0.0
+        else:
+            w = 1.0 - x
+            ww = w * w
+            rear_dmu, rear_dc = sign * (1.0 - ww * w - 3.0 * x * ww), ww * rear_slip
+            share = rear_magnitude / SLIP_DEAD_ZONE_SATURATING
+            if share < 1.0:
+                rear_dc *= share
+        # _switch inline (sat(error / boundary), or sign(error) without a boundary layer)
+        boundary = self._boundary_lateral
+        if boundary > 0.0:
+            ratio = z / boundary
+            s_lateral = excitation * (1.0 if ratio > 1.0 else -1.0 if ratio < -1.0 else ratio)
+        else:
+            s_lateral = excitation * (1.0 if z > 0.0 else -1.0 if z < 0.0 else 0.0)
+        error = measured_yaw_rate - r_new
+        boundary = self._boundary_yaw
+        if boundary > 0.0:
+            ratio = error / boundary
+            s_yaw = excitation * (1.0 if ratio > 1.0 else -1.0 if ratio < -1.0 else ratio)
+        else:
+            s_yaw = excitation * (1.0 if error > 0.0 else -1.0 if error < 0.0 else 0.0)
         front_push = dt * (self._front_lateral * s_lateral + self._front_yaw * s_yaw)
         rear_push = dt * (self._rear_lateral * s_lateral + self._rear_yaw * s_yaw)
         front_mu = self.front_friction + self._front_friction_rate * front_dmu * front_push
@@ -636,10 +719,16 @@ class SlidingModeObserver(EstimatorBase):
         self.front_stiffness_factor = front_k
         self.rear_stiffness_factor = rear_k
         # Report the model's secant stiffness at the new state.
-        self.front_cornering_stiffness = brush_secant(
-            front_k * vehicle.front_cornering_stiffness, front_friction * front_load, front_slip)
-        self.rear_cornering_stiffness = brush_secant(
-            rear_k * vehicle.rear_cornering_stiffness, rear_friction * rear_load, rear_slip)
+        linear = front_k * front_nominal
+        capacity = front_friction * front_load
+        x = linear * front_magnitude / (3.0 * capacity)
+        self.front_cornering_stiffness = (capacity / front_magnitude if x >= 1.0
+                                          else linear * (1.0 - x + x * x / 3.0))
+        linear = rear_k * rear_nominal
+        capacity = rear_friction * rear_load
+        x = linear * rear_magnitude / (3.0 * capacity)
+        self.rear_cornering_stiffness = (capacity / rear_magnitude if x >= 1.0
+                                         else linear * (1.0 - x + x * x / 3.0))
         self.lateral_velocity = v_new
         self.yaw_rate = r_new
         self.virtual_error = z

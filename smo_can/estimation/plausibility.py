@@ -135,16 +135,24 @@ class InputPlausibility:
 
         ``sample`` must be finite and ``dt`` [s] >= 0.
         """
-        values = [sample.steering_wheel_angle, sample.yaw_rate, sample.lateral_acceleration,
-                  sample.longitudinal_acceleration, sample.vehicle_speed]
+        steering = sample.steering_wheel_angle
+        yaw_rate = sample.yaw_rate
+        lateral = sample.lateral_acceleration
+        longitudinal = sample.longitudinal_acceleration
+        speed = sample.vehicle_speed
+        values = [steering, yaw_rate, lateral, longitudinal, speed]
         held = self._held
         if self._quiet and held is not None:  # the common case: every value plausible
-            # indexed: zip(values, held, bounds, strict=True) cost 0.4 us more (hot path)
-            for i, (maximum, rate, step) in enumerate(self._bounds):
-                value = values[i]
-                if abs(value) > maximum or abs(value - held[i]) > rate * dt + step:
-                    break
-            else:
+            # unrolled: a loop over the inputs cost 0.4 us more (the hot path)
+            (max0, rate0, step0), (max1, rate1, step1), (max2, rate2, step2), (
+                max3, rate3, step3), (max4, rate4, step4) = self._bounds
+            held0, held1, held2, held3, held4 = held
+            if not (abs(steering) > max0 or abs(steering - held0) > rate0 * dt + step0
+                    or abs(yaw_rate) > max1 or abs(yaw_rate - held1) > rate1 * dt + step1
+                    or abs(lateral) > max2 or abs(lateral - held2) > rate2 * dt + step2
+                    or abs(longitudinal) > max3
+                    or abs(longitudinal - held3) > rate3 * dt + step3
+                    or abs(speed) > max4 or abs(speed - held4) > rate4 * dt + step4):
                 self._held = values
                 self.implausible = False
                 return sample
