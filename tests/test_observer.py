@@ -318,3 +318,14 @@ def test_the_inline_hot_path_equals_the_brush_curve_and_the_bicycle_step_functio
             estimator.front_stiffness_factor * vehicle.front_cornering_stiffness,
             estimator.front_friction * estimator._front_load, delta - (v + a * r) * inv_speed)
     assert beyond_linear > 50  # the drive took the rear axle well past its linear range
+
+
+def test_a_sample_is_finite_exactly_when_every_value_is() -> None:
+    assert SensorSample(1e308, 0.0, 1e308, 0.0, 20.0).is_finite()  # the sum overflows
+    assert SensorSample(-1e308, -1e308, 0.0, 0.0, 20.0).is_finite()
+    for bad in (math.nan, math.inf, -math.inf):
+        for i in range(5):
+            values = [0.1, 0.2, 0.3, 0.4, 20.0]
+            values[i] = bad
+            assert not SensorSample(*values).is_finite()
+    assert not SensorSample(math.inf, 0.0, -math.inf, 0.0, 20.0).is_finite()

@@ -11,6 +11,10 @@ import math
 from smo_can.estimation.records import Estimate
 from smo_can.estimation.vehicle import GRAVITY, VehicleParameters
 
+_atan2 = math.atan2
+_asin = math.asin
+_new_tuple = tuple.__new__
+
 
 def observer_state_step(
     vehicle: VehicleParameters,
@@ -90,20 +94,23 @@ def build_estimate(
     cases are flagged invalid by the caller. ``trust`` is (rear_slip_angle_bound,
     body_slip_angle_bound, road_friction, friction_utilization), NaN where not computed.
     """
-    # _make of the fields in order: keywords cost the named tuple's __new__ 0.7 us more, its
-    # positional arguments 0.2 us more (the hot path)
-    return Estimate._make((
+    # the tuple built directly in field order: _make costs a Python call more, keywords cost
+    # the named tuple's __new__ 0.7 us more, its positional arguments 0.2 us more (the hot
+    # path); bank_angle_from_bias inline
+    ratio = lateral_acceleration_bias / GRAVITY
+    ratio = ratio if ratio < 1.0 else 1.0
+    return _new_tuple(Estimate, (
         lateral_velocity,
         yaw_rate,
-        math.atan2(lateral_velocity, speed),  # body_slip_angle
-        math.atan2(lateral_velocity - vehicle.cg_to_rear_axle * yaw_rate, speed),  # rear_slip_angle
+        _atan2(lateral_velocity, speed),  # body_slip_angle
+        _atan2(lateral_velocity - vehicle.cg_to_rear_axle * yaw_rate, speed),  # rear_slip_angle
         road_wheel_angle
-        - math.atan2(lateral_velocity + vehicle.cg_to_front_axle * yaw_rate, speed),  # front_slip_angle
+        - _atan2(lateral_velocity + vehicle.cg_to_front_axle * yaw_rate, speed),  # front_slip_angle
         front_cornering_stiffness,
         rear_cornering_stiffness,
         virtual_lateral_velocity,
         lateral_acceleration_bias,
-        bank_angle_from_bias(lateral_acceleration_bias),
+        _asin(ratio if ratio > -1.0 else -1.0),  # bank_angle
         valid,
         trust[0],  # rear_slip_angle_bound
         trust[1],  # body_slip_angle_bound

@@ -41,6 +41,11 @@ class SensorSample:
 
     def is_finite(self) -> bool:
         """True when every value is a finite number."""
+        # A NaN or an infinity anywhere makes the sum non-finite; only a finite sum that
+        # overflowed needs the values one by one (one call instead of five: the hot path).
+        if _isfinite(self.steering_wheel_angle + self.yaw_rate + self.lateral_acceleration
+                     + self.longitudinal_acceleration + self.vehicle_speed):
+            return True
         return (
             _isfinite(self.steering_wheel_angle)
             and _isfinite(self.yaw_rate)
