@@ -67,7 +67,7 @@ class EstimatorBase:
     __slots__ = (
         "_accelerometer_x", "_active", "_corrects_mounting", "_decay_time", "_fingerprints",
         "_interrupted", "_last", "_previous_sample", "_previous_yaw_rate", "_recovering",
-        "_roll_pickup", "_yaw_acceleration", "bank", "bias_correction", "config",
+        "_roll_pickup", "_steering_ratio", "_yaw_acceleration", "bank", "bias_correction", "config",
         "front_cornering_stiffness", "lateral_velocity", "minimum_speed", "plausibility",
         "rear_cornering_stiffness", "vehicle", "virtual_lateral_velocity", "yaw_rate"
     )
@@ -97,6 +97,7 @@ class EstimatorBase:
         self.vehicle = config.vehicle
         self.minimum_speed = config.observer.minimum_speed
         self._decay_time = config.observer.low_speed_decay_time
+        self._steering_ratio = config.vehicle.steering_ratio
         self._roll_pickup = config.vehicle.roll_pickup
         self._accelerometer_x = config.vehicle.accelerometer_x
         self._corrects_mounting = self._roll_pickup != 0.0 or self._accelerometer_x != 0.0
@@ -277,7 +278,7 @@ class EstimatorBase:
         if self._corrects_mounting:
             sample = self._at_the_cg(sample, dt)
         speed = sample.vehicle_speed
-        road_wheel_angle = sample.steering_wheel_angle / self.vehicle.steering_ratio
+        road_wheel_angle = sample.steering_wheel_angle / self._steering_ratio
         bank_bias = self.bank.update(
             sample.steering_wheel_angle, sample.yaw_rate, sample.lateral_acceleration, speed, dt
         )
@@ -310,7 +311,10 @@ class EstimatorBase:
                 self._recovering = (self._recovering - dt if self._handling_is_linear()
                                     else GAP_RECOVERY_TIME)
             valid = plausible and self._recovering <= 0.0
-            if not (
+            # the sum first (one call, the hot path): non-finite if any of them is, or if a
+            # finite sum overflowed
+            if not _isfinite(self.lateral_velocity + self.yaw_rate + self.virtual_lateral_velocity
+                             ) and not (
                 _isfinite(self.lateral_velocity)
                 and _isfinite(self.yaw_rate)
                 and _isfinite(self.virtual_lateral_velocity)
