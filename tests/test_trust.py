@@ -106,14 +106,19 @@ def test_utilization_reaches_the_limit_in_a_slide_only() -> None:
     assert np.all((use[valid] >= 0.0) & (use[valid] <= 1.0))
 
 
-CAR = TrustVehicle(1650.0, 155000.0, 137000.0, 9000.0, 7000.0, 0.05, 1.6, 1.0, 2.0, 0.5)
+CAR = TrustVehicle(1650.0, 9000.0, 7000.0, 0.05, 1.6, 1.0, 2.0, 0.5)
+FRONT_STIFFNESS = 155000.0
+"""The sedan's front axle linear-range stiffness k C0 [N/rad]."""
+REAR_STIFFNESS = 137000.0
+"""The sedan's rear axle linear-range stiffness k C0 [N/rad]."""
 """A sedan's numbers for the trust estimator alone."""
 
 
 def test_a_restart_makes_the_bound_wide_again() -> None:
     trust = TrustEstimator(CAR)
     for _ in range(500):  # 5 s of straight driving at 20 m/s: the bound settles low
-        trust.update(0.01, 20.0, 1.0, 1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        trust.update(0.01, 20.0, FRONT_STIFFNESS, REAR_STIFFNESS,
+                     0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     settled = trust.velocity_bound
     assert settled < 0.02
     trust.restart(0.0)
@@ -145,8 +150,8 @@ def test_a_longitudinal_acceleration_bump_does_not_read_as_friction() -> None:
 def test_road_friction_and_the_bounds_stay_physical_on_absurd_forces() -> None:
     trust = TrustEstimator(CAR)
     for _ in range(200):  # a 5 g "slide" at 5 m/s: nothing a car does, values still bounded
-        trust.update(0.01, 5.0, 1.0, 1.0, 0.6, -0.6, 0.1, 0.1, 45000.0, 35000.0, 20.0, 49.0,
-                     5.0, 0.0)
+        trust.update(0.01, 5.0, FRONT_STIFFNESS, REAR_STIFFNESS,
+                     0.6, 0.6, 0.1, 0.1, 45000.0, 35000.0, 20.0, 49.0, 5.0, 0.0)
     assert trust.road_friction == 1.6
     assert trust.rear_slip_angle_bound <= math.pi / 2
     assert 0.0 <= trust.friction_utilization <= 1.0

@@ -134,17 +134,20 @@ class BankBiasEstimator:
             self._filtered_yaw_rate = yaw_rate
             self._filtered_steering = steering_wheel_angle
             self._initialized = True
+        # locals in place of the attributes' repeated loads (the hot path)
+        filtered_yaw = self._filtered_yaw_rate
+        filtered_steering = self._filtered_steering
+        yaw_acceleration = self._yaw_acceleration
+        steering_rate = self._steering_rate
         k = dt / (_SIGNAL_FILTER_TIME + dt)
-        new_yaw = self._filtered_yaw_rate + k * (yaw_rate - self._filtered_yaw_rate)
-        new_steer = self._filtered_steering + k * (steering_wheel_angle - self._filtered_steering)
+        new_yaw = filtered_yaw + k * (yaw_rate - filtered_yaw)
+        new_steer = filtered_steering + k * (steering_wheel_angle - filtered_steering)
         if dt > 0.0:
             kd = dt / (_DERIVATIVE_FILTER_TIME + dt)
-            self._yaw_acceleration += kd * (
-                (new_yaw - self._filtered_yaw_rate) / dt - self._yaw_acceleration
-            )
-            self._steering_rate += kd * (
-                (new_steer - self._filtered_steering) / dt - self._steering_rate
-            )
+            yaw_acceleration += kd * ((new_yaw - filtered_yaw) / dt - yaw_acceleration)
+            self._yaw_acceleration = yaw_acceleration
+            steering_rate += kd * ((new_steer - filtered_steering) / dt - steering_rate)
+            self._steering_rate = steering_rate
         self._filtered_yaw_rate = new_yaw
         self._filtered_steering = new_steer
 
@@ -152,8 +155,8 @@ class BankBiasEstimator:
         # the steady-state yaw rate only where the cheaper conditions hold (the hot path)
         if (
             speed >= self._minimum_speed
-            and abs(self._steering_rate) <= tuning.steering_rate_limit
-            and abs(self._yaw_acceleration) <= tuning.yaw_acceleration_limit
+            and abs(steering_rate) <= tuning.steering_rate_limit
+            and abs(yaw_acceleration) <= tuning.yaw_acceleration_limit
             and abs(lateral_acceleration) <= tuning.lateral_acceleration_limit
         ):
             reference = steady_state_yaw_rate(
@@ -164,7 +167,8 @@ class BankBiasEstimator:
         pending = self._pending
         if not quasi_steady:
             # The filtered derivatives lag: samples just before the break are suspect too.
-            pending.clear()
+            if pending:  # (the call only where there is something to clear: the hot path)
+                pending.clear()
             self._quasi_steady_time = 0.0
             self.learning = False
             return self.bias

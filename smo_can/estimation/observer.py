@@ -252,10 +252,9 @@ class SlidingModeObserver(EstimatorBase):
         # The yaw-rate boundary layer matches the lateral one through the wheelbase.
         self._boundary_yaw = tuning.boundary_layer / wheelbase
         self.trust = TrustEstimator(TrustVehicle(
-            vehicle.mass, vehicle.front_cornering_stiffness, vehicle.rear_cornering_stiffness,
-            self._front_load, self._rear_load, tuning.minimum_friction, tuning.maximum_friction,
-            tuning.initial_friction, tuning.virtual_measurement_bandwidth,
-            tuning.excitation_acceleration))
+            vehicle.mass, self._front_load, self._rear_load, tuning.minimum_friction,
+            tuning.maximum_friction, tuning.initial_friction,
+            tuning.virtual_measurement_bandwidth, tuning.excitation_acceleration))
         """Bounds on the slip angles, road friction and utilization (saturating tires)."""
         super().__init__(config)  # reset() sets the state below (_reset_state)
 
@@ -719,21 +718,21 @@ class SlidingModeObserver(EstimatorBase):
         self.front_stiffness_factor = front_k
         self.rear_stiffness_factor = rear_k
         # Report the model's secant stiffness at the new state.
-        linear = front_k * front_nominal
+        front_linear = front_k * front_nominal
         capacity = front_friction * front_load
-        x = linear * front_magnitude / (3.0 * capacity)
+        x = front_linear * front_magnitude / (3.0 * capacity)
         self.front_cornering_stiffness = (capacity / front_magnitude if x >= 1.0
-                                          else linear * (1.0 - x + x * x / 3.0))
-        linear = rear_k * rear_nominal
+                                          else front_linear * (1.0 - x + x * x / 3.0))
+        rear_linear = rear_k * rear_nominal
         capacity = rear_friction * rear_load
-        x = linear * rear_magnitude / (3.0 * capacity)
+        x = rear_linear * rear_magnitude / (3.0 * capacity)
         self.rear_cornering_stiffness = (capacity / rear_magnitude if x >= 1.0
-                                         else linear * (1.0 - x + x * x / 3.0))
+                                         else rear_linear * (1.0 - x + x * x / 3.0))
         self.lateral_velocity = v_new
         self.yaw_rate = r_new
         self.virtual_error = z
         self.virtual_lateral_velocity = v_new + z
         self.trust.update(
-            dt, speed, front_k, rear_k, front_slip, rear_slip, front_friction, rear_friction,
-            front_force, rear_force, sample.longitudinal_acceleration, measured_acceleration, z,
-            excitation_derivative)
+            dt, speed, front_linear, rear_linear, front_magnitude, rear_magnitude, front_friction,
+            rear_friction, front_force, rear_force, sample.longitudinal_acceleration,
+            measured_acceleration, z, excitation_derivative)

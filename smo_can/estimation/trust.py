@@ -99,10 +99,6 @@ class TrustVehicle:
 
     mass: float
     """Vehicle mass [kg]."""
-    front_cornering_stiffness: float
-    """Nominal front axle cornering stiffness C0 [N/rad] (times the learned factor k)."""
-    rear_cornering_stiffness: float
-    """Nominal rear axle cornering stiffness C0 [N/rad]."""
     front_load: float
     """Static front axle load Fz [N]."""
     rear_load: float
@@ -127,11 +123,9 @@ class TrustEstimator:
         "_excitation_scale",
         "_friction_range",
         "_front_load",
-        "_front_stiffness",
         "_mass",
         "_prior",
         "_rear_load",
-        "_rear_stiffness",
         "body_slip_angle_bound",
         "friction_utilization",
         "longitudinal_acceleration",
@@ -147,8 +141,6 @@ class TrustEstimator:
         self.vehicle = vehicle
         # the hot path reads plain attributes
         self._mass = vehicle.mass
-        self._front_stiffness = vehicle.front_cornering_stiffness
-        self._rear_stiffness = vehicle.rear_cornering_stiffness
         self._front_load = vehicle.front_load
         self._rear_load = vehicle.rear_load
         self._friction_range = (vehicle.minimum_friction, vehicle.maximum_friction)
@@ -203,8 +195,8 @@ class TrustEstimator:
 
     def update(
         self, dt: float, speed: float,
-        front_stiffness_factor: float, rear_stiffness_factor: float,
-        front_slip_angle: float, rear_slip_angle: float,
+        front_linear_stiffness: float, rear_linear_stiffness: float,
+        front_abs_slip: float, rear_abs_slip: float,
         front_friction: float, rear_friction: float,
         front_force: float, rear_force: float,
         longitudinal_acceleration: float, lateral_acceleration: float,
@@ -212,7 +204,8 @@ class TrustEstimator:
     ) -> None:
         """Advance by ``dt`` [s].
 
-        Speed [m/s], learned linear-stiffness factors [-], slip angles [rad], adapted axle
+        Speed [m/s], learned linear-range axle stiffnesses k C0 [N/rad], slip angle
+        magnitudes |alpha| [rad] (the observer has both at hand: the hot path), adapted axle
         friction coefficients [-], measured axle forces [N], accelerations [m/s^2], z [m/s],
         low-passed v_dot_m [m/s^2]. A speed below 1 m/s counts as 1 m/s (the observer runs
         above its minimum speed; a long row's interpolation may start lower).
@@ -221,11 +214,7 @@ class TrustEstimator:
             speed = 1.0
         front_load = self._front_load
         rear_load = self._rear_load
-        front_linear_stiffness = front_stiffness_factor * self._front_stiffness
-        rear_linear_stiffness = rear_stiffness_factor * self._rear_stiffness
         # How hard the tire model pins v: the more saturated axle's tangent stiffness.
-        front_abs_slip = abs(front_slip_angle)
-        rear_abs_slip = abs(rear_slip_angle)
         front_ratio = front_abs_slip * front_linear_stiffness / (3.0 * front_friction * front_load)
         rear_ratio = rear_abs_slip * rear_linear_stiffness / (3.0 * rear_friction * rear_load)
         ratio = front_ratio if front_ratio > rear_ratio else rear_ratio
