@@ -1,0 +1,64 @@
+"""Hash of every estimate of the SMO over every library maneuver (a check, not a test).
+
+A change meant to be bit for bit (a faster hot path, a refactor) must leave every line of
+this output as it was: run it on both trees and diff. Each maneuver is run clean with seed 1,
+then with a 30 ms speed spike to 110 m/s at row 300 and a yaw-rate spike to 2.6 rad/s at
+row 700 (the plausibility's slow path); two dry drives also with the paper's free secant
+stiffnesses. A hash covers every field of every estimate (``repr``: bit for bit, NaN and -0.0
+included) and the learned frictions, stiffness factors, residual bias and gain error.
+
+  python tools/estimate_hashes.py > new.txt   # ~1.5 min; the same on the old tree, then diff
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+
+from smo_can.estimation.observer import SlidingModeObserver
+from smo_can.estimation.records import SensorSample
+from smo_can.estimation.vehicle import VehicleConfig
+from smo_can.sim.maneuvers import MANEUVERS, make_drive, vehicle_config_for
+
+FREE_SECANT_DRIVES = ("slalom_bank_high_mu", "lane_change_ice")
+SPIKES = {300: ("vehicle_speed", 110.0), 301: ("vehicle_speed", 110.0),
+          302: ("vehicle_speed", 110.0), 700: ("yaw_rate", 2.6)}
+"""Row -> (input, value) replaced in the spiked run."""
+
+
+def estimate_hash(name: str, config: VehicleConfig, spiked: bool) -> str:
+    """The hex digest of one run of the SMO over maneuver ``name`` (seed 1)."""
+    drive = make_drive(name)
+    estimator = SlidingModeObserver(config)
+    digest = hashlib.sha256()
+    previous = drive.time[0] - 0.01
+    for row, (time, sample) in enumerate(drive.samples()):
+        if spiked and row in SPIKES:
+            field, value = SPIKES[row]
+            sample = dataclasses.replace(sample, **{field: value})
+        assert isinstance(sample, SensorSample)
+        estimate = estimator.step(sample, time - previous)
+        previous = time
+        digest.update(repr(tuple(estimate)).encode())
+        digest.update(repr((
+            estimator.front_friction, estimator.rear_friction,
+            estimator.front_stiffness_factor, estimator.rear_stiffness_factor,
+            estimator.bias_correction, estimator.accelerometer_gain_error)).encode())
+    return digest.hexdigest()[:16]
+
+
+def main() -> None:
+    for name in MANEUVERS:
+        config = vehicle_config_for(name)
+        variants = {"default": config}
+        if name in FREE_SECANT_DRIVES:
+            variants["free secant"] = dataclasses.replace(
+                config, observer=dataclasses.replace(config.observer, saturating_tires=False))
+        for label, variant in variants.items():
+            for spiked in (False, True):
+                run = f"{label}, spiked" if spiked else label
+                print(f"{name:36} {run:22} {estimate_hash(name, variant, spiked)}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
