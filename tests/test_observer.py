@@ -274,51 +274,44 @@ def test_the_residual_bias_learns_faster_after_a_dry_corner_at_a_low_use_of_the_
     assert learned[1.0] > 1.8 * learned[0.0] > 0.0, learned
 
 
-def test_the_inline_hot_path_equals_the_brush_curve_and_the_bicycle_step_functions() -> None:
-    """_advance inlines brush_secant, brush_gradients and observer_state_step for speed: its
-    state step and reported stiffness are theirs exactly, in the linear range and beyond."""
-    from smo_can.estimation.bicycle import observer_state_step
-    from smo_can.estimation.observer import brush_secant
+
+HOT_PATH_VARIANTS = {
+    "default": {},
+    "sign() instead of sat()": {"boundary_layer": 0.0},
+    "no grip scaling, no dead zones, no excitation gate": {
+        "linear_stiffness_grip_exponent": 0.0, "linear_stiffness_dead_zone": 0.0,
+        "adaptation_slip_dead_zone": 0.0, "excitation_acceleration": 0.0},
+}
+
+
+@pytest.mark.parametrize("variant", list(HOT_PATH_VARIANTS))
+@pytest.mark.parametrize("name", ["slow_j_turn_snow", "brake_in_turn", "sensor_offset"])
+def test_the_inline_hot_path_equals_the_step_written_with_its_building_blocks(
+        name: str, variant: str) -> None:
+    """_advance inlines brush_secant, brush_gradients, observer_state_step, _switch and the
+    steady-state yaw rate for speed: every estimate and learned value is the readable
+    step's (tests/reference_observer.py) bit for bit, at 100 Hz and in 50 Hz substeps, with
+    spikes (a slide on snow, braking in a dry turn, offsets the bias learners take)."""
+    from reference_observer import ReferenceObserver
+
     from smo_can.sim.maneuvers import make_drive, vehicle_config_for
 
-    name = "slow_j_turn_snow"  # linear handling, saturation and a slide
     config = vehicle_config_for(name)
-    vehicle = config.vehicle
-    a, b = vehicle.cg_to_front_axle, vehicle.cg_to_rear_axle
-    estimator = SlidingModeObserver(config)
-    drive = make_drive(name)
-    previous_time = drive.time[0] - 0.01
-    beyond_linear = 0
-    for time, sample in drive.samples():
-        dt = time - previous_time
-        previous_time = time
-        if sample.vehicle_speed < 5.0:
-            continue
-        delta = sample.steering_wheel_angle / vehicle.steering_ratio
-        bias = 0.05
-        v, r = estimator.lateral_velocity, estimator.yaw_rate
-        inv_speed = 1.0 / sample.vehicle_speed
-        front_linear = estimator.front_stiffness_factor * vehicle.front_cornering_stiffness
-        rear_linear = estimator.rear_stiffness_factor * vehicle.rear_cornering_stiffness
-        front_capacity = estimator.front_friction * estimator._front_load
-        rear_capacity = estimator.rear_friction * estimator._rear_load
-        cf = brush_secant(front_linear, front_capacity, delta - (v + a * r) * inv_speed)
-        cr = brush_secant(rear_linear, rear_capacity, (b * r - v) * inv_speed)
-        beyond_linear += cr < 0.9 * rear_linear
-        expected = observer_state_step(
-            vehicle, v, r, cf, cr, delta, sample.vehicle_speed, sample.yaw_rate,
-            config.observer.yaw_rate_gain, dt, config.observer.bias_in_model * bias)
-        estimator._advance(sample, delta, bias, dt)
-        assert (estimator.lateral_velocity, estimator.yaw_rate) == expected
-        v, r = expected
-        assert estimator.rear_cornering_stiffness == brush_secant(
-            estimator.rear_stiffness_factor * vehicle.rear_cornering_stiffness,
-            estimator.rear_friction * estimator._rear_load, (b * r - v) * inv_speed)
-        assert estimator.front_cornering_stiffness == brush_secant(
-            estimator.front_stiffness_factor * vehicle.front_cornering_stiffness,
-            estimator.front_friction * estimator._front_load, delta - (v + a * r) * inv_speed)
-    assert beyond_linear > 50  # the drive took the rear axle well past its linear range
-
+    config = dataclasses.replace(config, observer=dataclasses.replace(
+        config.observer, **HOT_PATH_VARIANTS[variant]))
+    rows = list(make_drive(name).samples())
+    for every in (1, 2):  # 100 Hz rows, and 50 Hz rows integrated in two substeps
+        fast, reference = SlidingModeObserver(config), ReferenceObserver(config)
+        previous = rows[0][0] - 0.01 * every
+        for row, (time, sample) in enumerate(rows[::every]):
+            if row in (150, 151):
+                sample = dataclasses.replace(sample, vehicle_speed=110.0)
+            dt, previous = time - previous, time
+            fast_estimate, reference_estimate = fast.step(sample, dt), reference.step(sample, dt)
+            assert repr(tuple(fast_estimate)) == repr(tuple(reference_estimate)), (every, row)
+            assert fast.learned() == reference.learned(), (every, row)
+        assert repr(fast.snapshot()) == repr(reference.snapshot()).replace(
+            "ReferenceObserver", "SlidingModeObserver")
 
 def test_a_sample_is_finite_exactly_when_every_value_is() -> None:
     assert SensorSample(1e308, 0.0, 1e308, 0.0, 20.0).is_finite()  # the sum overflows

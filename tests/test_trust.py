@@ -107,11 +107,11 @@ def test_utilization_reaches_the_limit_in_a_slide_only() -> None:
 
 
 CAR = TrustVehicle(1650.0, 9000.0, 7000.0, 0.05, 1.6, 1.0, 2.0, 0.5)
+"""A sedan's numbers for the trust estimator alone."""
 FRONT_STIFFNESS = 155000.0
 """The sedan's front axle linear-range stiffness k C0 [N/rad]."""
 REAR_STIFFNESS = 137000.0
 """The sedan's rear axle linear-range stiffness k C0 [N/rad]."""
-"""A sedan's numbers for the trust estimator alone."""
 
 
 def test_a_restart_makes_the_bound_wide_again() -> None:

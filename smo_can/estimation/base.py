@@ -302,7 +302,7 @@ class EstimatorBase:
                 # not from a sample below the operating speed (or of before a gap): its speed
                 # may be ~0 or negative
                 previous = sample if entering else (self._previous_sample or sample)
-                ratio = self.vehicle.steering_ratio
+                ratio = self._steering_ratio
                 for k in range(1, substeps + 1):
                     between = previous.towards(sample, k / substeps)
                     self._advance(between, between.steering_wheel_angle / ratio,
