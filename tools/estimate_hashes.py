@@ -16,7 +16,6 @@ import dataclasses
 import hashlib
 
 from smo_can.estimation.observer import SlidingModeObserver
-from smo_can.estimation.records import SensorSample
 from smo_can.estimation.vehicle import VehicleConfig
 from smo_can.sim.maneuvers import MANEUVERS, make_drive, vehicle_config_for
 
@@ -36,7 +35,6 @@ def estimate_hash(name: str, config: VehicleConfig, spiked: bool) -> str:
         if spiked and row in SPIKES:
             field, value = SPIKES[row]
             sample = dataclasses.replace(sample, **{field: value})
-        assert isinstance(sample, SensorSample)
         estimate = estimator.step(sample, time - previous)
         previous = time
         digest.update(repr(tuple(estimate)).encode())

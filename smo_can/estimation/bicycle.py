@@ -12,7 +12,6 @@ from smo_can.estimation.records import Estimate
 from smo_can.estimation.vehicle import GRAVITY, VehicleParameters
 
 _atan2 = math.atan2
-_asin = math.asin
 _new_tuple = tuple.__new__
 
 
@@ -96,9 +95,7 @@ def build_estimate(
     """
     # the tuple built directly in field order: _make costs a Python call more, keywords cost
     # the named tuple's __new__ 0.7 us more, its positional arguments 0.2 us more (the hot
-    # path); bank_angle_from_bias inline
-    ratio = lateral_acceleration_bias / GRAVITY
-    ratio = ratio if ratio < 1.0 else 1.0
+    # path)
     return _new_tuple(Estimate, (
         lateral_velocity,
         yaw_rate,
@@ -110,7 +107,7 @@ def build_estimate(
         rear_cornering_stiffness,
         virtual_lateral_velocity,
         lateral_acceleration_bias,
-        _asin(ratio if ratio > -1.0 else -1.0),  # bank_angle
+        bank_angle_from_bias(lateral_acceleration_bias),
         valid,
         trust[0],  # rear_slip_angle_bound
         trust[1],  # body_slip_angle_bound
