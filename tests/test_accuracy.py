@@ -40,15 +40,15 @@ SMO_BOUNDS = {
     "brake_in_turn": (0.40, 1.40),  # measured 0.28 / 1.00 (0.57 / 1.75 before the dry-road bias rate)
     "standstill_drive_off_stop": (0.15, 0.30),  # measured 0.04 / 0.11
     "circle_to_limit": (0.25, 0.60),  # measured 0.10 / 0.34
-    "sensor_offset": (0.35, 0.60),  # measured 0.24 / 0.39
+    "sensor_offset": (0.35, 0.60),  # measured 0.23 / 0.36
     "lane_change_ice": (0.40, 1.55),  # measured 0.26 / 1.16
     "slalom_bank_ramp_dry": (0.35, 1.10),  # measured 0.25 / 0.77 (0.31 / 0.93 before)
     "suv_slow_j_turn_snow": (0.30, 1.90),  # measured 0.17 / 1.31
     "suv_slalom_bank_high_mu": (0.35, 1.10),  # measured 0.22 / 0.80
     "suv_continuous_lane_changes_snow": (0.35, 1.10),  # measured 0.21 / 0.76
     "track_laps_dry": (0.20, 0.70),  # measured 0.11 / 0.45
-    "suv_track_laps_dry": (0.50, 1.40),  # measured 0.37 / 0.94
-    "race_laps_dry": (0.35, 1.40),  # measured 0.23 / 0.95
+    "suv_track_laps_dry": (0.50, 1.40),  # measured 0.37 / 0.95
+    "race_laps_dry": (0.35, 1.40),  # measured 0.23 / 0.92
 }
 DRY_MARGIN_DEG = 0.01
 """How much worse [deg RMS] than the fixed-stiffness observer the SMO may be on a dry drive:
@@ -56,7 +56,7 @@ the rounding of equal figures (standstill_drive_off_stop: 0.04 both); on every o
 drive but one the SMO is better (measured 0.08-0.37 against 0.22-4.44)."""
 DRY_EXCEPTIONS = {"sensor_offset": 0.1}
 """Dry drives where the SMO is known to be worse, with the allowed margin [deg RMS]
-(sensor_offset: 0.24 against 0.17. Its 0.5 m/s^2 a_y offset alone costs 0.17, the 1 deg/s
+(sensor_offset: 0.23 against 0.17. Its 0.5 m/s^2 a_y offset alone costs 0.17, the 1 deg/s
 yaw-rate offset alone 0.08: a_y - u r cannot tell an offset from a road bank, and the model
 takes the bias as a bank, which the tires carry, 0.2 deg of rear slip at 0.5 m/s^2; the
 fixed-stiffness observer ignores a_y)."""
@@ -108,6 +108,28 @@ def test_smo_is_never_meaningfully_worse_than_the_fixed_stiffness_observer_on_a_
     margin = DRY_EXCEPTIONS.get(name, DRY_MARGIN_DEG)
     assert smo.rear_slip_rms_deg <= fixed.rear_slip_rms_deg + margin, (smo, fixed)
     assert smo.body_slip_rms_deg <= fixed.body_slip_rms_deg + margin, (smo, fixed)
+
+
+@pytest.mark.parametrize(("lateral_offset", "yaw_offset_deg", "rms_bound", "peak_bound"), [
+    (-0.5, 1.0, 0.20, 0.35),  # measured 0.12 / 0.21; 0.52 / 1.64 counting the bias twice
+    (0.5, -1.0, 0.20, 0.35),  # measured 0.11 / 0.18; 0.23 / 0.72 counting it twice
+])
+def test_the_residual_bias_is_handed_over_to_the_bank_estimator(
+    lateral_offset: float, yaw_offset_deg: float, rms_bound: float, peak_bound: float,
+) -> None:
+    """sensor_offset with the offsets' signs changed so that their biases in a_y - u r add up
+    (-0.85 m/s^2). The residual bias learns it in the first seconds, the bank estimator a
+    settle time later: kept, the correction counted it twice (0.23 m/s^2 over), and a dry
+    road's friction walked to 0.08 in the next lane change (``EstimatorBase._hand_over_bias``)."""
+    scenario = maneuvers.sensor_offset(1)
+    scenario = dataclasses.replace(scenario, sensors=dataclasses.replace(
+        scenario.sensors, lateral_acceleration_offset=lateral_offset,
+        yaw_rate_offset=math.radians(yaw_offset_deg)))
+    offset_drive = simulate(scenario)
+    smo = make_estimator("smo", vehicle_config_for("sensor_offset"))
+    s = score_trace(offset_drive, run_estimator(smo, offset_drive), "smo")
+    assert s.rear_slip_rms_deg <= rms_bound and s.rear_slip_peak_deg <= peak_bound, s
+    assert smo.front_friction > 0.5 and smo.rear_friction > 0.5  # type: ignore[attr-defined]
 
 
 def _without_the_dry_road_bias_rate(name: str) -> VehicleConfig:

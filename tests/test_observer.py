@@ -219,6 +219,47 @@ def _smo(**observer: float) -> SlidingModeObserver:
     return estimator
 
 
+def test_the_residual_bias_gives_the_bank_estimator_back_what_it_learns_later() -> None:
+    """An accelerometer 0.5 m/s^2 high: in a 0.6 g corner only the residual bias learns it
+    (the bank estimator learns in quasi-steady driving below 0.4 g); on the straight after it
+    the bank estimator learns it too. Measured: the sum 0.52, 0.54, 0.52, 0.51 in the first
+    four seconds of the straight (0.85, 0.75, 0.63, 0.56 when the correction kept it all)."""
+    smo = _smo()
+    drive = _Driver(smo)
+    drive.hold(0.5, 0.0, to_lateral_acceleration=6.0, offset=0.5)
+    drive.hold(4.0, 6.0, offset=0.5)
+    assert smo.bank.bias == 0.0 and smo.bias_correction > 0.4
+    drive.hold(0.5, 6.0, to_lateral_acceleration=0.0, offset=0.5)
+    drive.hold(1.0, 0.0, offset=0.5)
+    assert smo.bias_correction <= CONFIG.bank_estimator.change_threshold  # what it keeps
+    for _ in range(6):
+        assert abs(smo.bank.bias + smo.bias_correction - 0.5) < 0.06
+        drive.hold(1.0, 0.0, offset=0.5)
+    assert abs(smo.bias_correction) < 0.01
+
+
+@pytest.mark.parametrize(("correction", "learned", "after"), [
+    (0.2, 0.05, 0.15), (0.2, 0.3, 0.05), (0.2, -0.1, 0.2), (0.04, 0.1, 0.04),
+    (-0.2, -0.05, -0.15), (-0.2, -0.3, -0.05), (-0.2, 0.1, -0.2), (-0.04, -0.1, -0.04),
+])
+def test_the_hand_over_gives_back_only_what_the_correction_holds_beyond_the_threshold(
+    correction: float, learned: float, after: float,
+) -> None:
+    """The bank estimator's change_threshold (0.05 m/s^2) is kept; only while it learns for
+    the first time."""
+    assert CONFIG.bank_estimator.change_threshold == 0.05
+    smo = _smo()
+    assert smo.bank.first_learning
+    smo.bias_correction = correction
+    smo._hand_over_bias(learned)
+    assert smo.bias_correction == pytest.approx(after, abs=1e-15)
+    smo.bank._learned_time = CONFIG.bank_estimator.time_constant  # it has learned
+    assert not smo.bank.first_learning
+    smo.bias_correction = correction
+    smo._hand_over_bias(learned)
+    assert smo.bias_correction == correction
+
+
 def test_the_dry_road_memory_fills_in_a_dry_corner_fades_and_restarts_empty() -> None:
     smo = _smo()
     drive = _Driver(smo)

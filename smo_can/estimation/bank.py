@@ -112,6 +112,13 @@ class BankBiasEstimator:
         self._fast_bias = bias
 
     @property
+    def first_learning(self) -> bool:
+        """True while the bias comes from less than ``time_constant`` [s] of learned samples:
+        the running mean's start after construction, a reset or :meth:`restore_bias`, when
+        the bias is learned for the first time."""
+        return self._learned_time < self._tuning.time_constant
+
+    @property
     def bank_angle(self) -> float:
         """Bank angle [rad] equivalent to the current bias (left side higher > 0)."""
         return bank_angle_from_bias(self.bias)

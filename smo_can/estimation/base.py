@@ -65,7 +65,8 @@ class EstimatorBase:
     name = "base"
 
     __slots__ = (
-        "_accelerometer_x", "_active", "_corrects_mounting", "_decay_time", "_fingerprints",
+        "_accelerometer_x", "_active", "_bias_hand_over_keep", "_corrects_mounting", "_decay_time",
+        "_fingerprints",
         "_interrupted", "_last", "_previous_sample", "_previous_yaw_rate", "_recovering",
         "_roll_pickup", "_steering_ratio", "_yaw_acceleration", "bank", "bias_correction", "config",
         "front_cornering_stiffness", "lateral_velocity", "minimum_speed", "plausibility",
@@ -103,6 +104,9 @@ class EstimatorBase:
         self._corrects_mounting = self._roll_pickup != 0.0 or self._accelerometer_x != 0.0
         """a_y is corrected for the accelerometer's roll pick-up or position (_at_the_cg)."""
         self.bank = BankBiasEstimator(config.vehicle, config.bank_estimator, self.minimum_speed)
+        self._bias_hand_over_keep = config.bank_estimator.change_threshold
+        """What the residual correction keeps of a bias the bank estimator learns [m/s^2]
+        (:meth:`_hand_over_bias`)."""
         self.plausibility = InputPlausibility()
         """Replaces physically impossible input values (spikes) by the last accepted ones."""
         self._fingerprints: tuple[str, str] | None = None
@@ -279,9 +283,13 @@ class EstimatorBase:
             sample = self._at_the_cg(sample, dt)
         speed = sample.vehicle_speed
         road_wheel_angle = sample.steering_wheel_angle / self._steering_ratio
-        bank_bias = self.bank.update(
+        bank = self.bank
+        previous_bank_bias = bank.bias
+        bank_bias = bank.update(
             sample.steering_wheel_angle, sample.yaw_rate, sample.lateral_acceleration, speed, dt
         )
+        if bank_bias != previous_bank_bias and self.bias_correction != 0.0:
+            self._hand_over_bias(bank_bias - previous_bank_bias)
         threshold = self.minimum_speed + (0.0 if self._active else SPEED_HYSTERESIS)
         if speed < threshold:
             # Below the operating speed: adaptation frozen, state decays, output invalid.
@@ -330,6 +338,30 @@ class EstimatorBase:
         )
         self._last = estimate
         return estimate
+
+    def _hand_over_bias(self, learned: float) -> None:
+        """The bank estimator has just learned ``learned`` [m/s^2] of bias for the first time
+        (its start, :attr:`BankBiasEstimator.first_learning`): the residual correction gives
+        it back as far as it holds more than the bank estimator's ``change_threshold`` of the
+        same sign.
+
+        Until the bank estimator has learned, the correction stands in for it, and the bank
+        estimator then learns the same bias a settle time later: kept, the sum counted it
+        twice (a 0.5 m/s^2 accelerometer offset against a 1 deg/s yaw-rate offset: 0.23
+        m/s^2 too much, which walked a dry road's friction to 0.08 in the next lane change).
+        Later the correction holds what the bank estimator does not see (a corner's model
+        error, a bank met in a maneuver), and what is within the threshold is the bank
+        estimator's own noise: both are left alone (handed over too, they cost the dry
+        track's robustness rows and the slow J-turn up to 0.6 deg).
+        """
+        correction = self.bias_correction
+        keep = self._bias_hand_over_keep
+        if not (correction > keep or correction < -keep) or not self.bank.first_learning:
+            return
+        if correction > keep and learned > 0.0:
+            self.bias_correction = correction - learned if correction - learned > keep else keep
+        elif correction < -keep and learned < 0.0:
+            self.bias_correction = correction - learned if correction - learned < -keep else -keep
 
     def _at_the_cg(self, sample: SensorSample, dt: float) -> SensorSample:
         """The sample with the accelerometer's mounting errors taken out of a_y.
