@@ -47,8 +47,8 @@ SMO_BOUNDS = {
     "suv_slalom_bank_high_mu": (0.35, 1.10),  # measured 0.22 / 0.80
     "suv_continuous_lane_changes_snow": (0.35, 1.10),  # measured 0.21 / 0.76
     "track_laps_dry": (0.20, 0.70),  # measured 0.11 / 0.45
-    "suv_track_laps_dry": (0.50, 1.40),  # measured 0.37 / 0.95
-    "race_laps_dry": (0.35, 1.40),  # measured 0.23 / 0.92
+    "suv_track_laps_dry": (0.50, 1.40),  # measured 0.37 / 0.96
+    "race_laps_dry": (0.35, 1.40),  # measured 0.23 / 0.93
 }
 DRY_MARGIN_DEG = 0.01
 """How much worse [deg RMS] than the fixed-stiffness observer the SMO may be on a dry drive:
@@ -111,8 +111,8 @@ def test_smo_is_never_meaningfully_worse_than_the_fixed_stiffness_observer_on_a_
 
 
 @pytest.mark.parametrize(("lateral_offset", "yaw_offset_deg", "rms_bound", "peak_bound"), [
-    (-0.5, 1.0, 0.20, 0.35),  # measured 0.12 / 0.21; 0.52 / 1.64 counting the bias twice
-    (0.5, -1.0, 0.20, 0.35),  # measured 0.11 / 0.18; 0.23 / 0.72 counting it twice
+    (-0.5, 1.0, 0.20, 0.35),  # measured 0.13 / 0.22; 0.52 / 1.64 counting the bias twice
+    (0.5, -1.0, 0.20, 0.35),  # measured 0.12 / 0.20; 0.23 / 0.72 counting it twice
 ])
 def test_the_residual_bias_is_handed_over_to_the_bank_estimator(
     lateral_offset: float, yaw_offset_deg: float, rms_bound: float, peak_bound: float,

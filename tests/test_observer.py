@@ -238,26 +238,77 @@ def test_the_residual_bias_gives_the_bank_estimator_back_what_it_learns_later() 
     assert abs(smo.bias_correction) < 0.01
 
 
-@pytest.mark.parametrize(("correction", "learned", "after"), [
-    (0.2, 0.05, 0.15), (0.2, 0.3, 0.05), (0.2, -0.1, 0.2), (0.04, 0.1, 0.04),
-    (-0.2, -0.05, -0.15), (-0.2, -0.3, -0.05), (-0.2, 0.1, -0.2), (-0.04, -0.1, -0.04),
+@pytest.mark.parametrize(("correction", "handed", "learned", "after", "handed_after"), [
+    (0.2, 0.0, 0.05, 0.15, 0.05), (0.2, 0.0, 0.3, 0.05, 0.15), (0.2, 0.0, -0.1, 0.2, 0.0),
+    (0.04, 0.0, 0.1, 0.04, 0.0),
+    (-0.2, 0.0, -0.05, -0.15, -0.05), (-0.2, 0.0, -0.3, -0.05, -0.15), (-0.2, 0.0, 0.1, -0.2, 0.0),
+    (-0.04, 0.0, -0.1, -0.04, 0.0),
+    (0.05, 0.15, -0.1, 0.15, 0.05), (0.05, 0.15, -0.3, 0.2, 0.0),  # moving back: given back
+    (-0.05, -0.15, 0.1, -0.15, -0.05),
 ])
-def test_the_hand_over_gives_back_only_what_the_correction_holds_beyond_the_threshold(
-    correction: float, learned: float, after: float,
+def test_the_hand_over_gives_back_what_the_correction_holds_beyond_the_threshold_net(
+    correction: float, handed: float, learned: float, after: float, handed_after: float,
 ) -> None:
-    """The bank estimator's change_threshold (0.05 m/s^2) is kept; only while it learns for
-    the first time."""
+    """The bank estimator's change_threshold (0.05 m/s^2) is kept; what it learns back is
+    returned (its noise must not drain the correction)."""
     assert CONFIG.bank_estimator.change_threshold == 0.05
     smo = _smo()
-    assert smo.bank.first_learning
     smo.bias_correction = correction
+    smo._bias_handed_over = handed
     smo._hand_over_bias(learned)
     assert smo.bias_correction == pytest.approx(after, abs=1e-15)
-    smo.bank._learned_time = CONFIG.bank_estimator.time_constant  # it has learned
+    assert smo._bias_handed_over == pytest.approx(handed_after, abs=1e-15)
+
+
+def _bank_learns_then_a_corner_then_a_straight(stand_in: bool) -> SlidingModeObserver:
+    smo = _smo()
+    smo._bias_stand_in = stand_in
+    drive = _Driver(smo)
+    drive.hold(3.0, 0.0)  # the bank estimator learns (0)
     assert not smo.bank.first_learning
-    smo.bias_correction = correction
-    smo._hand_over_bias(learned)
-    assert smo.bias_correction == correction
+    drive.hold(0.5, 0.0, to_lateral_acceleration=6.0, offset=0.5)  # an offset from here on
+    drive.hold(4.0, 6.0, offset=0.5)
+    assert smo.bias_correction > 0.4  # learned by the residual only
+    drive.hold(0.5, 6.0, to_lateral_acceleration=0.0, offset=0.5)
+    drive.hold(3.0, 0.0, offset=0.5)
+    assert smo.bank.bias > 0.4  # and now by the bank estimator
+    return smo
+
+
+def test_nothing_is_handed_over_once_the_bank_estimator_has_learned() -> None:
+    """After its first learning the correction holds what the bank estimator does not see:
+    the run is bit for bit the one without any hand-over."""
+    with_rule = _bank_learns_then_a_corner_then_a_straight(True)
+    without = _bank_learns_then_a_corner_then_a_straight(False)
+    assert with_rule.bias_correction == without.bias_correction
+    assert with_rule.bank.bias == without.bank.bias
+    assert with_rule.lateral_velocity == without.lateral_velocity
+
+
+def test_the_bank_estimator_s_noise_does_not_drain_the_correction() -> None:
+    """A correction of 0.3 m/s^2 (learned before the bank estimator), straight driving with
+    no bias and a_y noise of 0.3 m/s^2: the bank estimator's first learning moves up and down
+    and learns ~0 net. Measured: 0.27 after 1 s (0.04 when every upward step was taken)."""
+    smo = _smo()
+    smo.bias_correction = 0.3
+    rng = np.random.default_rng(7)
+    for noise in 0.3 * rng.standard_normal(100):
+        smo.step(SensorSample(0.0, 0.0, float(noise), 0.0, 20.0), 0.01)
+    assert not smo.bank.first_learning
+    assert smo.bias_correction > 0.2, (smo.bias_correction, smo.bank.bias)
+
+
+def test_a_restored_residual_bias_is_not_handed_over() -> None:
+    """Restored learned values are a consistent pair: the correction is not a stand-in."""
+    smo = _smo()
+    smo.bias_correction = 0.3
+    learned = smo.learned()
+    restarted = _smo()
+    restarted.restore_learned(learned)
+    assert restarted.bias_correction == 0.3 and not restarted._bias_stand_in
+    fresh = _smo()
+    fresh.restore_learned(_smo().learned())
+    assert fresh._bias_stand_in  # nothing restored to keep
 
 
 def test_the_dry_road_memory_fills_in_a_dry_corner_fades_and_restarts_empty() -> None:

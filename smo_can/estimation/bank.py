@@ -31,7 +31,6 @@ class BankBiasEstimator:
         "_filtered_steering",
         "_filtered_yaw_rate",
         "_initialized",
-        "_learned_time",
         "_minimum_speed",
         "_noise_variance",
         "_pending",
@@ -43,6 +42,7 @@ class BankBiasEstimator:
         "_wheelbase",
         "_yaw_acceleration",
         "bias",
+        "learned_time",
         "learning",
     )
 
@@ -71,7 +71,8 @@ class BankBiasEstimator:
         self._yaw_acceleration = 0.0
         self._steering_rate = 0.0
         self._quasi_steady_time = 0.0
-        self._learned_time = 0.0
+        self.learned_time = 0.0
+        """Time [s] of the quasi-steady samples learned since construction or a reset."""
         self._fast_bias = 0.0
         self._noise_variance = 0.0
         self._pending.clear()
@@ -81,7 +82,7 @@ class BankBiasEstimator:
         return BankState(
             self.bias, self.learning, self._initialized, self._filtered_yaw_rate,
             self._filtered_steering, self._yaw_acceleration, self._steering_rate,
-            self._quasi_steady_time, self._learned_time, self._fast_bias, self._noise_variance,
+            self._quasi_steady_time, self.learned_time, self._fast_bias, self._noise_variance,
             tuple(self._pending),
         )
 
@@ -96,7 +97,7 @@ class BankBiasEstimator:
         self._yaw_acceleration = state.yaw_acceleration
         self._steering_rate = state.steering_rate
         self._quasi_steady_time = state.quasi_steady_time
-        self._learned_time = state.learned_time
+        self.learned_time = state.learned_time
         self._fast_bias = min(max(state.fast_bias, -limit), limit)
         self._noise_variance = state.noise_variance
         self._pending.clear()
@@ -114,9 +115,9 @@ class BankBiasEstimator:
     @property
     def first_learning(self) -> bool:
         """True while the bias comes from less than ``time_constant`` [s] of learned samples:
-        the running mean's start after construction, a reset or :meth:`restore_bias`, when
-        the bias is learned for the first time."""
-        return self._learned_time < self._tuning.time_constant
+        the running mean's start since construction or a reset, when the bias is learned for
+        the first time (as after :meth:`restore_bias` on a new estimator: a restart)."""
+        return self.learned_time < self._tuning.time_constant
 
     @property
     def bank_angle(self) -> float:
@@ -196,13 +197,13 @@ class BankBiasEstimator:
             # Straight driving is the most trustworthy; learn more slowly when cornering.
             slowdown = 1.0 + centripetal / tuning.cornering_acceleration
             # Until enough samples are learned, a running mean: a fast start.
-            self._learned_time += sample_dt
-            fast_time = min(tuning.time_constant * slowdown, self._learned_time)
+            self.learned_time += sample_dt
+            fast_time = min(tuning.time_constant * slowdown, self.learned_time)
             fast = self._fast_bias + sample_dt / (fast_time + sample_dt) * (raw - self._fast_bias)
             self._fast_bias = fast
             # The output averages longer (less noise) unless the fast mean has moved away
             # from it: then the road bank is changing and the output follows the fast mean.
-            slow_time = min(tuning.averaging_time * slowdown, self._learned_time)
+            slow_time = min(tuning.averaging_time * slowdown, self.learned_time)
             # "moved away" means beyond the fast mean's own noise (3 sigma), which grows
             # at lower sample rates: sigma_fast = sigma_raw sqrt(dt / (2 tau_fast))
             residual = raw - fast

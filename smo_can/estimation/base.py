@@ -65,8 +65,8 @@ class EstimatorBase:
     name = "base"
 
     __slots__ = (
-        "_accelerometer_x", "_active", "_bias_hand_over_keep", "_corrects_mounting", "_decay_time",
-        "_fingerprints",
+        "_accelerometer_x", "_active", "_bias_hand_over_keep", "_bias_hand_over_time",
+        "_bias_handed_over", "_bias_stand_in", "_corrects_mounting", "_decay_time", "_fingerprints",
         "_interrupted", "_last", "_previous_sample", "_previous_yaw_rate", "_recovering",
         "_roll_pickup", "_steering_ratio", "_yaw_acceleration", "bank", "bias_correction", "config",
         "front_cornering_stiffness", "lateral_velocity", "minimum_speed", "plausibility",
@@ -107,6 +107,9 @@ class EstimatorBase:
         self._bias_hand_over_keep = config.bank_estimator.change_threshold
         """What the residual correction keeps of a bias the bank estimator learns [m/s^2]
         (:meth:`_hand_over_bias`)."""
+        self._bias_hand_over_time = config.bank_estimator.time_constant
+        """The bank estimator's first learning: samples learned while it has learned less
+        than this [s] (:attr:`BankBiasEstimator.first_learning`, inline: the hot path)."""
         self.plausibility = InputPlausibility()
         """Replaces physically impossible input values (spikes) by the last accepted ones."""
         self._fingerprints: tuple[str, str] | None = None
@@ -120,6 +123,8 @@ class EstimatorBase:
         self.rear_cornering_stiffness = self.vehicle.rear_cornering_stiffness
         self.virtual_lateral_velocity = 0.0
         self.bias_correction = 0.0
+        self._bias_handed_over = 0.0
+        self._bias_stand_in = True
         self._recovering = 0.0
         self._interrupted = False
         self._active = False
@@ -156,7 +161,7 @@ class EstimatorBase:
                 previous.longitudinal_acceleration, previous.vehicle_speed),
             self._previous_yaw_rate, self._yaw_acceleration,
             self.bank.snapshot(), self.plausibility.snapshot(), self._own_state(),
-            self._interrupted,
+            self._interrupted, self._bias_handed_over, self._bias_stand_in,
         )
 
     def restore(self, state: EstimatorState) -> None:
@@ -175,6 +180,8 @@ class EstimatorBase:
         self.bias_correction = state.bias_correction
         self._recovering = state.recovering
         self._interrupted = state.interrupted
+        self._bias_handed_over = state.bias_handed_over
+        self._bias_stand_in = state.bias_stand_in
         self._active = state.active
         self._last = state.last
         previous = state.previous_sample
@@ -230,6 +237,8 @@ class EstimatorBase:
         values = state.as_dict()
         check_values(values, self.learned_bounds())
         self._set_learned(values)
+        # a restored residual bias holds what the restored bank bias did not: not a stand-in
+        self._bias_stand_in = self.bias_correction == 0.0
 
     def _enter_operating_range(self, sample: SensorSample) -> None:
         """Called on the first step at or above the operating speed."""
@@ -285,10 +294,11 @@ class EstimatorBase:
         road_wheel_angle = sample.steering_wheel_angle / self._steering_ratio
         bank = self.bank
         previous_bank_bias = bank.bias
+        first_learning = self._bias_stand_in and bank.learned_time < self._bias_hand_over_time
         bank_bias = bank.update(
             sample.steering_wheel_angle, sample.yaw_rate, sample.lateral_acceleration, speed, dt
         )
-        if bank_bias != previous_bank_bias and self.bias_correction != 0.0:
+        if first_learning and bank_bias != previous_bank_bias:
             self._hand_over_bias(bank_bias - previous_bank_bias)
         threshold = self.minimum_speed + (0.0 if self._active else SPEED_HYSTERESIS)
         if speed < threshold:
@@ -340,10 +350,10 @@ class EstimatorBase:
         return estimate
 
     def _hand_over_bias(self, learned: float) -> None:
-        """The bank estimator has just learned ``learned`` [m/s^2] of bias for the first time
-        (its start, :attr:`BankBiasEstimator.first_learning`): the residual correction gives
-        it back as far as it holds more than the bank estimator's ``change_threshold`` of the
-        same sign.
+        """The bank estimator, learning for the first time, has just learned ``learned``
+        [m/s^2] more bias: the residual correction gives it back as far as it holds more than
+        the bank estimator's ``change_threshold`` of the same sign, and takes back what it
+        gave when the bank estimator's bias moves back (its noise: the net change counts).
 
         Until the bank estimator has learned, the correction stands in for it, and the bank
         estimator then learns the same bias a settle time later: kept, the sum counted it
@@ -352,16 +362,24 @@ class EstimatorBase:
         Later the correction holds what the bank estimator does not see (a corner's model
         error, a bank met in a maneuver), and what is within the threshold is the bank
         estimator's own noise: both are left alone (handed over too, they cost the dry
-        track's robustness rows and the slow J-turn up to 0.6 deg).
+        track's robustness rows and the slow J-turn up to 0.6 deg). So is a restored one.
         """
+        handed = self._bias_handed_over
+        if handed * learned < 0.0:  # moving back: return what was given, up to |learned|
+            back = -learned if abs(learned) < abs(handed) else handed
+            self.bias_correction += back
+            self._bias_handed_over = handed - back
+            return
         correction = self.bias_correction
         keep = self._bias_hand_over_keep
-        if not (correction > keep or correction < -keep) or not self.bank.first_learning:
-            return
         if correction > keep and learned > 0.0:
-            self.bias_correction = correction - learned if correction - learned > keep else keep
+            given = learned if correction - learned > keep else correction - keep
         elif correction < -keep and learned < 0.0:
-            self.bias_correction = correction - learned if correction - learned < -keep else -keep
+            given = learned if correction - learned < -keep else correction + keep
+        else:
+            return
+        self.bias_correction = correction - given
+        self._bias_handed_over = handed + given
 
     def _at_the_cg(self, sample: SensorSample, dt: float) -> SensorSample:
         """The sample with the accelerometer's mounting errors taken out of a_y.

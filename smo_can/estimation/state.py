@@ -182,6 +182,11 @@ class EstimatorState:
     """The estimator's own part (None: it has none)."""
     interrupted: bool = False
     """An input was faulted (implausible too long) or inconsistent: restart on the next step."""
+    bias_handed_over: float = 0.0
+    """Residual bias [m/s^2] handed over to the bank estimator in its first learning."""
+    bias_stand_in: bool = True
+    """The residual bias stands in for the bank estimator until it has learned (False after
+    learned values were restored)."""
 
 
 @dataclass(frozen=True, slots=True)
