@@ -65,8 +65,8 @@ class EstimatorBase:
     name = "base"
 
     __slots__ = (
-        "_accelerometer_x", "_active", "_bias_hand_over_keep", "_bias_hand_over_time",
-        "_bias_handed_over", "_bias_stand_in", "_corrects_mounting", "_decay_time", "_fingerprints",
+        "_accelerometer_x", "_active", "_bias_handed_over", "_bias_stand_in", "_corrects_mounting",
+        "_decay_time", "_fingerprints",
         "_interrupted", "_last", "_previous_sample", "_previous_yaw_rate", "_recovering",
         "_roll_pickup", "_steering_ratio", "_yaw_acceleration", "bank", "bias_correction", "config",
         "front_cornering_stiffness", "lateral_velocity", "minimum_speed", "plausibility",
@@ -104,12 +104,6 @@ class EstimatorBase:
         self._corrects_mounting = self._roll_pickup != 0.0 or self._accelerometer_x != 0.0
         """a_y is corrected for the accelerometer's roll pick-up or position (_at_the_cg)."""
         self.bank = BankBiasEstimator(config.vehicle, config.bank_estimator, self.minimum_speed)
-        self._bias_hand_over_keep = config.bank_estimator.change_threshold
-        """What the residual correction keeps of a bias the bank estimator learns [m/s^2]
-        (:meth:`_hand_over_bias`)."""
-        self._bias_hand_over_time = config.bank_estimator.time_constant
-        """The bank estimator's first learning: samples learned while it has learned less
-        than this [s] (:attr:`BankBiasEstimator.first_learning`, inline: the hot path)."""
         self.plausibility = InputPlausibility()
         """Replaces physically impossible input values (spikes) by the last accepted ones."""
         self._fingerprints: tuple[str, str] | None = None
@@ -238,7 +232,7 @@ class EstimatorBase:
         check_values(values, self.learned_bounds())
         self._set_learned(values)
         # a restored residual bias holds what the restored bank bias did not: not a stand-in
-        self._bias_stand_in = self.bias_correction == 0.0
+        self._bias_stand_in = self.bias_correction == 0.0 and self.bank.first_learning
 
     def _enter_operating_range(self, sample: SensorSample) -> None:
         """Called on the first step at or above the operating speed."""
@@ -294,12 +288,14 @@ class EstimatorBase:
         road_wheel_angle = sample.steering_wheel_angle / self._steering_ratio
         bank = self.bank
         previous_bank_bias = bank.bias
-        first_learning = self._bias_stand_in and bank.learned_time < self._bias_hand_over_time
         bank_bias = bank.update(
             sample.steering_wheel_angle, sample.yaw_rate, sample.lateral_acceleration, speed, dt
         )
-        if first_learning and bank_bias != previous_bank_bias:
-            self._hand_over_bias(bank_bias - previous_bank_bias)
+        if self._bias_stand_in:  # until the bank estimator's first learning is over
+            if bank_bias != previous_bank_bias:
+                self._hand_over_bias(bank_bias - previous_bank_bias)
+            if not bank.first_learning:  # (the sample that completed it counted)
+                self._bias_stand_in = False
         threshold = self.minimum_speed + (0.0 if self._active else SPEED_HYSTERESIS)
         if speed < threshold:
             # Below the operating speed: adaptation frozen, state decays, output invalid.
@@ -371,7 +367,7 @@ class EstimatorBase:
             self._bias_handed_over = handed - back
             return
         correction = self.bias_correction
-        keep = self._bias_hand_over_keep
+        keep = self.config.bank_estimator.change_threshold
         if correction > keep and learned > 0.0:
             given = learned if correction - learned > keep else correction - keep
         elif correction < -keep and learned < 0.0:

@@ -185,8 +185,8 @@ class EstimatorState:
     bias_handed_over: float = 0.0
     """Residual bias [m/s^2] handed over to the bank estimator in its first learning."""
     bias_stand_in: bool = True
-    """The residual bias stands in for the bank estimator until it has learned (False after
-    learned values were restored)."""
+    """The residual bias stands in for the bank estimator: until the bank estimator's first
+    learning is over (never for a residual bias restored with the learned values)."""
 
 
 @dataclass(frozen=True, slots=True)
