@@ -38,7 +38,8 @@ SMO_BOUNDS = {
     "slalom_bank_high_mu": (0.40, 1.30),  # measured 0.26 / 0.91
     "bank_straight": (0.15, 0.30),  # measured 0.08 / 0.18
     "brake_in_turn": (0.40, 1.40),  # measured 0.28 / 1.00 (0.57 / 1.75 before the dry-road bias rate)
-    "standstill_drive_off_stop": (0.15, 0.30),  # measured 0.04 / 0.11
+    "standstill_drive_off_stop": (0.15, 0.30),  # measured 0.03 / 0.10 (0.04 / 0.11 before the
+    # yaw-rate offset learned at standstill)
     "circle_to_limit": (0.25, 0.60),  # measured 0.10 / 0.34
     "sensor_offset": (0.35, 0.60),  # measured 0.23 / 0.36
     "lane_change_ice": (0.40, 1.55),  # measured 0.26 / 1.16
@@ -52,8 +53,9 @@ SMO_BOUNDS = {
 }
 DRY_MARGIN_DEG = 0.01
 """How much worse [deg RMS] than the fixed-stiffness observer the SMO may be on a dry drive:
-the rounding of equal figures (standstill_drive_off_stop: 0.04 both); on every other dry
-drive but one the SMO is better (measured 0.08-0.37 against 0.22-4.44)."""
+the rounding of equal figures (standstill_drive_off_stop was 0.04 both, 0.03 against 0.04
+since the yaw-rate offset is learned at standstill); on every other dry drive but one the SMO
+is better (measured 0.08-0.37 against 0.22-4.44)."""
 DRY_EXCEPTIONS = {"sensor_offset": 0.1}
 """Dry drives where the SMO is known to be worse, with the allowed margin [deg RMS]
 (sensor_offset: 0.23 against 0.17. Its 0.5 m/s^2 a_y offset alone costs 0.17, the 1 deg/s

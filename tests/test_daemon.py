@@ -1094,21 +1094,46 @@ def test_the_state_file_is_written_every_interval_while_learning_and_at_stop(
 
 
 def test_an_unchanged_state_is_not_rewritten(
-    vehicle_file: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """Standing still nothing is learned: the file is not written again (no flash wear)."""
+    """Standing still with nothing to learn (the yaw-rate offset's learning turned off; it
+    holds after each standstill's span too, test_yaw_offset.py): the file is not written
+    again (no flash wear)."""
+    vehicle_file = tmp_path / "v.toml"
+    vehicle_file.write_text(vehicle_config_to_toml(vehicle_config_for("wide_lane_change_low_mu"))
+                            + "[observer]\nstandstill_yaw_rate_offset_limit = 0.0\n")
     path = tmp_path / "state.json"
     synced: list[str] = []
     real_sync = loop.sync_state_file  # type: ignore[attr-defined]
     monkeypatch.setattr(loop, "sync_state_file", lambda p: (synced.append(p), real_sync(p)))
     standing = messages_of(segment("standstill_drive_off_stop", 0.0, 2.0), references=False)
-    first = run_stepped(standing, settings(vehicle_file, state=str(path), state_interval=0.2))
+    first = run_stepped(standing, settings(str(vehicle_file), state=str(path),
+                                           state_interval=0.2))
     assert first.daemon.state_writes == 1  # the nominal state, once
     assert synced == [str(path)]  # and fsynced at stop, though unchanged since
     inode = path.stat().st_ino
-    second = run_stepped(standing, settings(vehicle_file, state=str(path), state_interval=0.2))
+    second = run_stepped(standing, settings(str(vehicle_file), state=str(path),
+                                            state_interval=0.2))
     assert second.daemon.state_writes == 0 and path.stat().st_ino == inode
     assert synced == [str(path)]  # restored from the disk: nothing to sync
+
+
+def test_the_yaw_rate_offset_learned_at_standstill_is_kept(vehicle_file: str,
+                                                           tmp_path: Path) -> None:
+    """The drive's yaw-rate sensor reads 0.15 deg/s standing still: learned in its 2 s of
+    standstill, written to the state file, and restored by the next start."""
+    path = tmp_path / "state.json"
+    standing = messages_of(segment("standstill_drive_off_stop", 0.0, 2.0), references=False)
+    first = run_stepped(standing, settings(vehicle_file, state=str(path), state_interval=0.2))
+    assert first.daemon.state_writes >= 2  # the nominal state, then what the stop learned
+    learned = json.loads(path.read_text())["learned"]
+    assert learned["yaw_rate_offset"] == pytest.approx(math.radians(0.15), abs=math.radians(0.05))
+    restarted = run_stepped(messages_of(segment("standstill_drive_off_stop", 0.0, 0.5),
+                                        references=False),
+                            settings(vehicle_file, state=str(path), state_interval=0.2))
+    estimator = restarted.daemon.estimator
+    assert isinstance(estimator, EstimatorBase)
+    assert estimator.yaw_offset.offset == learned["yaw_rate_offset"]  # half a second: no learning
 
 
 def test_a_state_file_that_cannot_be_written_never_stops_the_daemon(

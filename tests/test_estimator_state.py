@@ -14,7 +14,7 @@ from conftest import drive as library_drive
 from smo_can.estimation.bank import BankBiasEstimator
 from smo_can.estimation.base import EstimatorBase
 from smo_can.estimation.plausibility import InputPlausibility
-from smo_can.estimation.records import Estimate
+from smo_can.estimation.records import Estimate, SensorSample
 from smo_can.estimation.registry import ESTIMATORS
 from smo_can.estimation.state import (
     STATE_VERSION,
@@ -28,6 +28,7 @@ from smo_can.estimation.state import (
 )
 from smo_can.estimation.trust import TrustEstimator
 from smo_can.estimation.vehicle import VehicleConfig
+from smo_can.estimation.yaw_offset import YawRateOffsetEstimator
 from smo_can.io.drive_csv import Drive
 from smo_can.io.state_file import MAXIMUM_FILE_SIZE, load_state_file, write_state_file
 from smo_can.sim.faults import with_dropout, with_spike
@@ -55,7 +56,8 @@ def contents(value: object) -> object:
         names = {name for cls in type(value).__mro__ for name in getattr(cls, "__slots__", ())}
         names.update(getattr(value, "__dict__", {}))
         return tuple((k, contents(getattr(value, k))) for k in sorted(names))
-    if isinstance(value, BankBiasEstimator | InputPlausibility | TrustEstimator):
+    if isinstance(value, BankBiasEstimator | InputPlausibility | TrustEstimator
+                  | YawRateOffsetEstimator):
         return tuple((k, contents(getattr(value, k))) for k in sorted(type(value).__slots__))
     if isinstance(value, list | tuple | deque):
         return tuple(contents(v) for v in value)
@@ -102,9 +104,14 @@ def _dry_slalom() -> tuple[Drive, float]:  # the dry road's memory is between 0 
     return library_drive("slalom_bank_ramp_dry"), 7.05
 
 
+def _standstill() -> tuple[Drive, float]:  # the yaw-rate offset is being learned
+    return library_drive("standstill_drive_off_stop"), 1.5
+
+
 DRIVES: dict[str, Callable[[], tuple[Drive, float]]] = {
     "lane change": _lane_change, "lane change at 20 Hz": _lane_change_20hz,
     "spike and dropout": _spike_and_dropout, "bank": _bank, "dry slalom": _dry_slalom,
+    "standstill": _standstill,
 }
 
 
@@ -159,6 +166,8 @@ def test_the_split_states_are_the_interesting_ones() -> None:
         ("bank", lambda e: len(e.bank._pending) > 0 and e.bank.learning),
         ("lane change at 20 Hz", lambda e: e._previous_sample is not None),
         ("dry slalom", lambda e: 0.0 < e._dry_road < 1.0),
+        ("standstill", lambda e: e.yaw_offset.learned_time > 0.0 and e.yaw_offset.offset != 0.0
+         and e.yaw_offset.standstill_time > 0.0),
     ):
         d, split = DRIVES[drive_name]()
         estimator = make("smo", config)
@@ -236,7 +245,7 @@ def test_the_learned_part_names_the_parameters_and_round_trips_through_a_file(
     original = make(name, config)
     run(original, rows(library_drive(LANE_CHANGE))[:500])
     learned = original.learned()
-    expected_names = ["bank_bias"]
+    expected_names = ["bank_bias", "yaw_rate_offset"]
     if name == "smo":
         expected_names += ["residual_bias", "accelerometer_gain_error", "front_friction",
                            "rear_friction", "front_stiffness_factor", "rear_stiffness_factor"]
@@ -262,7 +271,8 @@ def test_the_paper_mode_learns_the_free_stiffnesses() -> None:
     estimator = make("smo", config)
     run(estimator, rows(library_drive(LANE_CHANGE))[:500])
     values = estimator.learned().as_dict()
-    assert list(values) == ["bank_bias", "front_cornering_stiffness", "rear_cornering_stiffness"]
+    assert list(values) == ["bank_bias", "yaw_rate_offset", "front_cornering_stiffness",
+                            "rear_cornering_stiffness"]
     assert values["rear_cornering_stiffness"] == estimator.rear_cornering_stiffness
     low, high = estimator.learned_bounds()["front_cornering_stiffness"]
     assert low == config.stiffness_bounds.min_fraction * config.vehicle.front_cornering_stiffness
@@ -320,6 +330,9 @@ BREAKAGES: dict[str, tuple[Callable[[dict[str, object]], object], str]] = {
                  "bank_bias = '0.1' is not a number"),
     "a boolean": (lambda d: {**d, "learned": {**_learned(d), "bank_bias": True}},
                   "is not a number"),
+    "a yaw-rate offset beyond its limit": (
+        lambda d: {**d, "learned": {**_learned(d), "yaw_rate_offset": 0.06}},
+        "yaw_rate_offset = 0.06 outside its tuning bounds [-0.05, 0.05]"),
 }
 
 
@@ -357,6 +370,41 @@ def test_a_good_state_file_is_taken_and_the_age_limit_is_configurable(
         load_state_file(path, fresh.learned(), fresh.learned_bounds(), now=now, max_age=DAY)
     write_raw(path, _document(fresh, now + 600.0))  # a clock a little behind is tolerated
     load_state_file(path, fresh.learned(), fresh.learned_bounds(), now=now)
+
+
+def test_a_state_file_from_before_the_yaw_rate_offset_is_taken(
+    fresh: EstimatorBase, tmp_path: Path
+) -> None:
+    """The yaw-rate offset joined the learned values after the state file's version 1
+    shipped: a file without it keeps the rest of what was learned, the offset unlearned."""
+    path = tmp_path / "state.json"
+    now = time.time()
+    document = _document(fresh, now - 3600.0)
+    document["learned"] = {k: v for k, v in _learned(document).items() if k != "yaw_rate_offset"}
+    write_raw(path, document)
+    state, _ = load_state_file(path, fresh.learned(), fresh.learned_bounds(), now=now)
+    values = state.as_dict()
+    assert values["yaw_rate_offset"] == 0.0 and values["front_friction"] == 0.4
+    assert [n for n, _ in state.values] == list(fresh.learned_bounds())
+    fresh.restore_learned(state)
+    assert fresh.front_friction == 0.4  # type: ignore[attr-defined]
+
+
+def test_the_learned_yaw_rate_offset_survives_a_restart(tmp_path: Path) -> None:
+    config = vehicle_config_for(LANE_CHANGE)
+    original = make("smo", config)
+    for _ in range(400):  # 4 s standing still, the sensor reading 0.02 rad/s
+        original.step(SensorSample(0.0, 0.02, 0.0, 0.0, 0.0), 0.01)
+    assert original.yaw_offset.offset == pytest.approx(0.02)
+    path = tmp_path / "state.json"
+    write_state_file(path, original.learned(), time.time(), durable=False)
+    restarted = make("smo", config)
+    loaded, _ = load_state_file(path, restarted.learned(), restarted.learned_bounds(),
+                                now=time.time())
+    restarted.restore_learned(loaded)
+    assert restarted.yaw_offset.offset == original.yaw_offset.offset
+    estimate = restarted.step(SensorSample(0.0, 0.02, 0.0, 0.0, 20.0), 0.01)
+    assert estimate.yaw_rate == pytest.approx(0.0, abs=1e-9)  # driving off with it taken out
 
 
 def test_no_state_file_and_an_unreadable_one(fresh: EstimatorBase, tmp_path: Path) -> None:

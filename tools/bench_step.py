@@ -2,7 +2,8 @@
 
 Prints the median (and p90) of one ``step()`` of the SMO, of each baseline
 and of the bank estimator alone, stepping through a real simulated drive,
-plus the same 2x2 observer update written with numpy for comparison.
+plus the same 2x2 observer update written with numpy for comparison, and the SMO's step
+once a yaw-rate offset has been learned at standstill (each sample is then corrected).
 Goal: <= 15 us per SMO step. Usage: python tools/bench_step.py [--repeat 5]
 """
 
@@ -53,6 +54,17 @@ def main() -> None:
 
         median, p90 = per_call_us(step, n, args.repeat)
         print(f"{name + '.step()':<36}{median:>12.2f}{p90:>10.2f}")
+
+    # after a standstill the yaw-rate offset is learned and every sample is corrected (a new
+    # sample per tick): what a deployed car pays (the drive itself starts at speed)
+    corrected = make_estimator("smo", config)
+    corrected.yaw_offset.offset = 0.003  # type: ignore[attr-defined]
+
+    def corrected_step(i: int) -> object:
+        return corrected.step(samples[i], dts[i])
+
+    median, p90 = per_call_us(corrected_step, n, args.repeat)
+    print(f"{'smo.step(), yaw-rate offset learned':<36}{median:>12.2f}{p90:>10.2f}")
 
     bank = make_estimator("smo", config).bank  # type: ignore[attr-defined]
 

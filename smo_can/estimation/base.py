@@ -30,6 +30,7 @@ from smo_can.estimation.state import (
     vehicle_fingerprint,
 )
 from smo_can.estimation.vehicle import VehicleConfig
+from smo_can.estimation.yaw_offset import YawRateOffsetEstimator
 
 _isfinite = math.isfinite  # one global load instead of two (the per-tick checks)
 
@@ -70,7 +71,7 @@ class EstimatorBase:
         "_interrupted", "_last", "_previous_sample", "_previous_yaw_rate", "_recovering",
         "_roll_pickup", "_steering_ratio", "_yaw_acceleration", "bank", "bias_correction", "config",
         "front_cornering_stiffness", "lateral_velocity", "minimum_speed", "plausibility",
-        "rear_cornering_stiffness", "vehicle", "virtual_lateral_velocity", "yaw_rate"
+        "rear_cornering_stiffness", "vehicle", "virtual_lateral_velocity", "yaw_offset", "yaw_rate"
     )
 
     lateral_velocity: float
@@ -106,6 +107,10 @@ class EstimatorBase:
         self.bank = BankBiasEstimator(config.vehicle, config.bank_estimator, self.minimum_speed)
         self.plausibility = InputPlausibility()
         """Replaces physically impossible input values (spikes) by the last accepted ones."""
+        self.yaw_offset = YawRateOffsetEstimator(
+            config.observer.standstill_yaw_rate_offset_limit,
+            config.observer.standstill_learning_time)
+        """Learns the yaw-rate sensor's offset at standstill; subtracted from every sample."""
         self._fingerprints: tuple[str, str] | None = None
         self.reset()  # sets the state declared on the class
 
@@ -128,6 +133,7 @@ class EstimatorBase:
         self._yaw_acceleration = 0.0
         self.bank.reset()
         self.plausibility.reset()
+        self.yaw_offset.reset()
         self._reset_state()
 
     def _reset_state(self) -> None:
@@ -156,6 +162,7 @@ class EstimatorBase:
             self._previous_yaw_rate, self._yaw_acceleration,
             self.bank.snapshot(), self.plausibility.snapshot(), self._own_state(),
             self._interrupted, self._bias_handed_over, self._bias_stand_in,
+            self.yaw_offset.snapshot(),
         )
 
     def restore(self, state: EstimatorState) -> None:
@@ -184,6 +191,7 @@ class EstimatorBase:
         self._yaw_acceleration = state.yaw_acceleration
         self.bank.restore(state.bank)
         self.plausibility.restore(state.plausibility)
+        self.yaw_offset.restore(state.yaw_rate_offset)
         self._restore_own(state.own)
         bounds = self.learned_bounds()
         outside = {name: min(max(value, bounds[name][0]), bounds[name][1])
@@ -210,16 +218,19 @@ class EstimatorBase:
     def learned_bounds(self) -> dict[str, tuple[float, float]]:
         """The range of each learned value under this tuning (what it is clamped to)."""
         limit = self.config.bank_estimator.maximum_bias
-        return {"bank_bias": (-limit, limit)}
+        offset = self.yaw_offset.limit
+        return {"bank_bias": (-limit, limit), "yaw_rate_offset": (-offset, offset)}
 
     def _learned_values(self) -> dict[str, float]:
         """The learned values by name, SI, in :meth:`learned_bounds` order."""
-        return {"bank_bias": self.bank.bias}
+        return {"bank_bias": self.bank.bias, "yaw_rate_offset": self.yaw_offset.offset}
 
     def _set_learned(self, values: Mapping[str, float]) -> None:
         """Set learned values (any of :meth:`learned_bounds`' names)."""
         if "bank_bias" in values:
             self.bank.restore_bias(values["bank_bias"])
+        if "yaw_rate_offset" in values:
+            self.yaw_offset.offset = values["yaw_rate_offset"]
 
     def restore_learned(self, state: LearnedState) -> None:
         """Start from learned parameters (a restart; everything else as after :meth:`reset`).
@@ -281,10 +292,19 @@ class EstimatorBase:
                 self._recovering = GAP_RECOVERY_TIME
             self._active = False
             self._previous_sample = None
+            self.yaw_offset.interrupt()
             plausible = False
         if self._corrects_mounting:
             sample = self._at_the_cg(sample, dt)
         speed = sample.vehicle_speed
+        minimum_speed = self.minimum_speed
+        yaw_offset = self.yaw_offset
+        if speed < minimum_speed:  # a standstill is below it: the offset is learned there
+            yaw_offset.update(sample.yaw_rate, speed, dt)
+        if yaw_offset.offset != 0.0:  # the sensor's offset out of the yaw rate, for all that follows
+            sample = SensorSample(
+                sample.steering_wheel_angle, sample.yaw_rate - yaw_offset.offset,
+                sample.lateral_acceleration, sample.longitudinal_acceleration, speed)
         road_wheel_angle = sample.steering_wheel_angle / self._steering_ratio
         bank = self.bank
         previous_bank_bias = bank.bias
@@ -296,7 +316,7 @@ class EstimatorBase:
                 self._hand_over_bias(bank_bias - previous_bank_bias)
             if not bank.first_learning:  # (the sample that completed it counted)
                 self._bias_stand_in = False
-        threshold = self.minimum_speed + (0.0 if self._active else SPEED_HYSTERESIS)
+        threshold = minimum_speed + (0.0 if self._active else SPEED_HYSTERESIS)
         if speed < threshold:
             # Below the operating speed: adaptation frozen, state decays, output invalid.
             self._active = False

@@ -128,7 +128,7 @@ class InputPlausibility:
         self._confirm = list(state.confirm) or [0] * len(INPUTS)
         self._since_accepted = list(state.since_accepted) or [0.0] * len(INPUTS)
         self.faulted = state.faulted
-        self._quiet = self._settled()
+        self._quiet = self._held is not None and self._settled()  # as after reset() when None
 
     def check(self, sample: SensorSample, dt: float) -> SensorSample:
         """The sample with implausible values replaced; sets :attr:`implausible`.

@@ -7,9 +7,9 @@
   what a SIGHUP reload carries over (:mod:`smo_can.daemon.loop`).
 - :class:`LearnedState` is the part that outlives a restart: what the estimator has learned
   about the car and the road, not where the car is now (for the SMO: friction per axle,
-  linear-range stiffness factors, residual bias, accelerometer gain error, and the bank
-  estimator's bias). ``smo-can run --state FILE`` keeps it in a small JSON file
-  (:mod:`smo_can.io.state_file`).
+  linear-range stiffness factors, residual bias, accelerometer gain error; for every
+  estimator the bank estimator's bias and the yaw-rate offset learned at standstill).
+  ``smo-can run --state FILE`` keeps it in a small JSON file (:mod:`smo_can.io.state_file`).
 
 Both name the estimator and carry a fingerprint of the vehicle they belong to (the
 ``[vehicle]`` parameters, not its name or tuning), so a state is never restored into
@@ -81,6 +81,18 @@ class BankState:
     noise_variance: float
     pending: tuple[tuple[float, float, float, float], ...]
     """The delay line: (arrival time [s], a_y - u r_m [m/s^2], |u r_m| [m/s^2], dt [s])."""
+
+
+@dataclass(frozen=True, slots=True)
+class YawRateOffsetState:
+    """:class:`smo_can.estimation.yaw_offset.YawRateOffsetEstimator` between two updates."""
+
+    offset: float = 0.0
+    """Learned yaw-rate sensor offset [rad/s]."""
+    standstill_time: float = 0.0
+    """How long [s] the car has stood still."""
+    learned_time: float = 0.0
+    """Time [s] of the standstill samples learned since construction or a reset."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -187,6 +199,8 @@ class EstimatorState:
     bias_stand_in: bool = True
     """The residual bias stands in for the bank estimator: until the bank estimator's first
     learning is over (never for a residual bias restored with the learned values)."""
+    yaw_rate_offset: YawRateOffsetState = YawRateOffsetState()
+    """The yaw-rate offset learner (standstill)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -219,6 +233,18 @@ def check_identity(version: object, estimator: object, vehicle: object,
     if vehicle != expected.vehicle:
         raise StateRejected(f"another vehicle (fingerprint {vehicle!r}, this one is "
                             f"{expected.vehicle!r} of {expected.vehicle_name!r})")
+
+
+LATER_LEARNED_VALUES: dict[str, float] = {"yaw_rate_offset": 0.0}
+"""Learned values added after :data:`STATE_VERSION` first shipped, with what a state that
+lacks them (written before) means: nothing learned. Such a state is taken, not refused."""
+
+
+def with_later_values(values: Mapping[str, object],
+                      bounds: Mapping[str, tuple[float, float]]) -> dict[str, object]:
+    """``values`` with the :data:`LATER_LEARNED_VALUES` of ``bounds`` that it lacks."""
+    return {**{name: value for name, value in LATER_LEARNED_VALUES.items()
+               if name in bounds and name not in values}, **values}
 
 
 def check_values(values: Mapping[str, object], bounds: Mapping[str, tuple[float, float]]) -> None:

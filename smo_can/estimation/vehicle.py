@@ -276,6 +276,15 @@ class ObserverTuning:
     low_speed_decay_time: float = field(
         default=0.5, metadata=_spec("s", "time constant of the state decay below minimum speed")
     )
+    standstill_yaw_rate_offset_limit: float = field(
+        default=0.05,
+        metadata=_spec("rad/s", "largest yaw-rate sensor offset learned at standstill; 0 turns "
+                       "the learning off", positive=False),
+    )
+    standstill_learning_time: float = field(
+        default=2.0,
+        metadata=_spec("s", "time constant of the yaw-rate offset learned at standstill"),
+    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -370,6 +379,8 @@ PHYSICAL_RANGES: dict[str, tuple[float, float]] = {
     "observer.bias_in_model": (0.0, 1.0),
     "observer.boundary_layer": (0.0, 10.0),
     "observer.minimum_speed": (0.5, 50.0),
+    "observer.standstill_yaw_rate_offset_limit": (0.0, 0.2),
+    "observer.standstill_learning_time": (0.1, 1e3),
     "observer.low_speed_decay_time": (0.01, 100.0),
     "bank_estimator.time_constant": (0.01, 100.0),
     "bank_estimator.averaging_time": (0.01, 1e3),

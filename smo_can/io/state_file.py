@@ -22,6 +22,7 @@ from smo_can.estimation.state import (
     StateRejected,
     check_identity,
     check_values,
+    with_later_values,
 )
 
 STATE_FORMAT = "smo-can estimator state"
@@ -150,9 +151,10 @@ def load_state_file(
                             f"(limit {max_age / 86400.0:g} days)")
     if age < -CLOCK_TOLERANCE:
         raise StateRejected(f"saved {-age / 3600.0:.1f} h in the future (the clock went back?)")
-    learned = document.get("learned")
-    if not isinstance(learned, dict):
+    saved = document.get("learned")
+    if not isinstance(saved, dict):
         raise StateRejected("no learned values")
+    learned: dict[str, Any] = with_later_values(saved, bounds)  # a file from before one was added
     check_values(learned, bounds)
     values = tuple((name, float(learned[name])) for name in bounds)
     vehicle_name = document.get("vehicle")
