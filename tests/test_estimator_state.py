@@ -166,8 +166,8 @@ def test_the_split_states_are_the_interesting_ones() -> None:
         ("bank", lambda e: len(e.bank._pending) > 0 and e.bank.learning),
         ("lane change at 20 Hz", lambda e: e._previous_sample is not None),
         ("dry slalom", lambda e: 0.0 < e._dry_road < 1.0),
-        ("standstill", lambda e: e.yaw_offset.learned_time > 0.0 and e.yaw_offset.offset != 0.0
-         and e.yaw_offset.standstill_time > 0.0),
+        ("standstill", lambda e: e.yaw_offset._released_time > 0.0 and len(e.yaw_offset._trail) > 0
+         and e.yaw_offset._trusted and not e.yaw_offset._committed),
     ):
         d, split = DRIVES[drive_name]()
         estimator = make("smo", config)
@@ -330,9 +330,9 @@ BREAKAGES: dict[str, tuple[Callable[[dict[str, object]], object], str]] = {
                  "bank_bias = '0.1' is not a number"),
     "a boolean": (lambda d: {**d, "learned": {**_learned(d), "bank_bias": True}},
                   "is not a number"),
-    "a yaw-rate offset beyond its limit": (
-        lambda d: {**d, "learned": {**_learned(d), "yaw_rate_offset": 0.06}},
-        "yaw_rate_offset = 0.06 outside its tuning bounds [-0.05, 0.05]"),
+    "a yaw-rate offset not a number": (
+        lambda d: {**d, "learned": {**_learned(d), "yaw_rate_offset": math.nan}},
+        "yaw_rate_offset = nan is not finite"),
 }
 
 
@@ -390,11 +390,34 @@ def test_a_state_file_from_before_the_yaw_rate_offset_is_taken(
     assert fresh.front_friction == 0.4  # type: ignore[attr-defined]
 
 
+@pytest.mark.parametrize("limit", [0.05, 0.01, 0.0])
+def test_a_yaw_rate_offset_beyond_the_limit_is_clamped_not_refused(
+    limit: float, tmp_path: Path
+) -> None:
+    """A narrower standstill_yaw_rate_offset_limit (0 turns the learning off) keeps the rest of
+    what was learned: only the offset is clamped."""
+    config = vehicle_config_for(LANE_CHANGE)
+    narrower = make("smo", dataclasses.replace(config, observer=dataclasses.replace(
+        config.observer, standstill_yaw_rate_offset_limit=limit)))
+    path = tmp_path / "state.json"
+    document = _document(narrower, time.time() - 60.0)
+    document["learned"] = {**_learned(document), "yaw_rate_offset": 0.06}
+    write_raw(path, document)
+    state, _ = load_state_file(path, narrower.learned(), narrower.learned_bounds(),
+                               now=time.time())
+    assert state.as_dict()["yaw_rate_offset"] == limit
+    narrower.restore_learned(dataclasses.replace(state, values=tuple(
+        (n, 0.06 if n == "yaw_rate_offset" else v) for n, v in state.values)))
+    assert narrower.yaw_offset.offset == limit
+    assert narrower.front_friction == 0.4  # type: ignore[attr-defined]
+
+
 def test_the_learned_yaw_rate_offset_survives_a_restart(tmp_path: Path) -> None:
     config = vehicle_config_for(LANE_CHANGE)
     original = make("smo", config)
     for _ in range(400):  # 4 s standing still, the sensor reading 0.02 rad/s
         original.step(SensorSample(0.0, 0.02, 0.0, 0.0, 0.0), 0.01)
+    original.step(SensorSample(0.0, 0.02, 0.0, 0.0, 0.5), 0.01)  # rolling off: merged
     assert original.yaw_offset.offset == pytest.approx(0.02)
     path = tmp_path / "state.json"
     write_state_file(path, original.learned(), time.time(), durable=False)

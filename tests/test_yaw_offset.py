@@ -12,7 +12,11 @@ from smo_can.estimation.registry import ESTIMATORS, make_estimator
 from smo_can.estimation.state import YawRateOffsetState
 from smo_can.estimation.vehicle import VehicleConfig
 from smo_can.estimation.yaw_offset import (
+    CREEP_SPEED,
+    CREEP_YAW_TOLERANCE,
     LEARNING_SPAN,
+    MINIMUM_STOP_TIME,
+    MOTION_TRAIL,
     STANDSTILL_SETTLE_TIME,
     STANDSTILL_SPEED,
     YawRateOffsetEstimator,
@@ -26,105 +30,200 @@ from smo_can.sim.simulate import simulate
 DT = 0.01
 LIMIT = 0.05
 LEARNING_TIME = 2.0
+WHEELBASE = 2.75
+SPAN = STANDSTILL_SETTLE_TIME + LEARNING_SPAN * LEARNING_TIME
 
 
-def learner() -> YawRateOffsetEstimator:
-    return YawRateOffsetEstimator(LIMIT, LEARNING_TIME)
+class Car:
+    """Feeds a learner sample by sample, as the estimators do (the previous speed known)."""
 
+    def __init__(self, limit: float = LIMIT) -> None:
+        self.learner = YawRateOffsetEstimator(limit, LEARNING_TIME, WHEELBASE)
+        self.previous: float | None = None
 
-def feed(estimator: YawRateOffsetEstimator, yaw_rates: np.ndarray, speed: float = 0.0) -> float:
-    offset = estimator.offset
-    for r in yaw_rates:
-        offset = estimator.update(float(r), speed, DT)
-    return offset
+    @property
+    def offset(self) -> float:
+        return self.learner.offset
+
+    def run(self, yaw_rates: np.ndarray | float, seconds: float = 0.0, *, speed: float = 0.0,
+            road_wheel_angle: float = 0.0) -> float:
+        rates = (np.full(round(seconds / DT), yaw_rates) if isinstance(yaw_rates, float)
+                 else yaw_rates)
+        for r in rates:
+            self.learner.update(float(r), speed, road_wheel_angle, DT, self.previous)
+            self.previous = speed
+        return self.learner.offset
+
+    def drive_off(self) -> float:
+        """Moving off through the low speeds: the stop ends."""
+        for speed in (0.1, 0.5, 1.0, 2.0):
+            self.run(0.0, DT, speed=speed)
+        return self.learner.offset
+
+    def arrive(self) -> None:
+        """Coming to rest through the low speeds."""
+        for speed in (2.0, 1.0, 0.5, 0.1):
+            self.run(0.0, DT, speed=speed)
 
 
 def noisy(offset: float, seconds: float, seed: int = 1, noise: float = 0.005) -> np.ndarray:
+    """Readings of a sensor at rest [rad/s]: 0.3 deg/s RMS of noise around ``offset``."""
     rng = np.random.default_rng(seed)
     return offset + noise * rng.standard_normal(round(seconds / DT))
 
 
-def test_a_standstill_learns_the_offset_after_it_has_settled() -> None:
-    estimator = learner()
-    # nothing within the settle time (the body still rocks after the stop)
-    assert feed(estimator, noisy(0.02, STANDSTILL_SETTLE_TIME - 0.05)) == 0.0
-    # then a running mean: 0.5 s is enough within the noise's 0.005 / sqrt(50)
-    assert feed(estimator, noisy(0.02, 0.55, seed=2)) == pytest.approx(0.02, abs=0.002)
-    assert feed(estimator, noisy(0.02, 4.0, seed=3)) == pytest.approx(0.02, abs=0.001)
+def test_a_stop_is_learned_as_its_mean_when_it_ends() -> None:
+    car = Car()
+    assert car.run(noisy(0.02, 3.0)) == 0.0  # merged only when the stop ends
+    assert car.drive_off() == pytest.approx(0.02, abs=0.0015)  # the first stop: its mean
+    assert car.learner.learned_time == pytest.approx(  # (to a sample)
+        3.0 - STANDSTILL_SETTLE_TIME - MOTION_TRAIL, abs=1.5 * DT)
+
+
+def test_the_settle_time_and_the_rolling_off_are_not_learned() -> None:
+    """Noise-free: the stop's mean is exactly that of the readings between the settle time
+    and the last MOTION_TRAIL, where the body still rocks and the car starts to roll."""
+    car = Car()
+    car.run(0.012, STANDSTILL_SETTLE_TIME - 0.1)
+    car.run(0.010, 2.0)
+    car.run(0.013, MOTION_TRAIL - 0.05)  # within STEADY_TOLERANCE: not motion, not learned
+    assert car.drive_off() == pytest.approx(0.010, abs=1e-12)
+
+
+def test_a_stop_shorter_than_the_minimum_counts_nothing() -> None:
+    car = Car()
+    car.run(noisy(0.02, STANDSTILL_SETTLE_TIME + MOTION_TRAIL + MINIMUM_STOP_TIME - 0.05))
+    assert car.drive_off() == 0.0
+
+
+def test_a_long_stop_merges_at_the_end_of_its_span_and_then_holds() -> None:
+    """A stop with the ignition on does not keep changing the learned state (the daemon
+    rewrites its state file when it changes)."""
+    car = Car()
+    learned = car.run(noisy(0.02, SPAN + 0.05))
+    assert learned == pytest.approx(0.02, abs=0.001)
+    assert car.run(noisy(0.03, 30.0)) == learned
+    assert car.drive_off() == learned
+
+
+def test_a_later_stop_weighs_by_its_learned_time() -> None:
+    """The offset drifts with temperature: each stop renews it by 1 - exp(-T / learning_time)."""
+    car = Car()
+    car.run(0.01, 3.0)
+    car.drive_off()
+    car.run(0.0, 60.0, speed=20.0)
+    car.arrive()
+    car.run(0.03, 3.0)
+    before = car.learner.learned_time
+    offset = car.drive_off()
+    learned = car.learner.learned_time - before
+    assert learned == pytest.approx(3.0 - STANDSTILL_SETTLE_TIME - MOTION_TRAIL, abs=1.5 * DT)
+    assert offset == pytest.approx(0.01 + 0.02 * (1.0 - math.exp(-learned / LEARNING_TIME)),
+                                   abs=1e-9)
 
 
 def test_nothing_is_learned_while_the_car_moves() -> None:
-    estimator = learner()
-    for speed in (STANDSTILL_SPEED, -STANDSTILL_SPEED, 0.5, 20.0, -3.0):
-        assert feed(estimator, noisy(0.02, 3.0), speed=speed) == 0.0
-    # the speed noise of a car at rest (0.03 m/s RMS) is a standstill
-    rng = np.random.default_rng(4)
-    for r in noisy(0.02, 3.0):
-        estimator.update(float(r), 0.03 * float(rng.standard_normal()), DT)
-    assert estimator.offset == pytest.approx(0.02, abs=0.002)
+    car = Car()
+    for speed in (STANDSTILL_SPEED, -STANDSTILL_SPEED, 0.05, 3.0, -3.0):
+        car.run(noisy(0.02, 3.0), speed=speed)
+    assert car.drive_off() == 0.0
 
 
-def test_a_moving_reading_is_no_offset_and_the_standstill_settles_again() -> None:
-    """A car creeping below the speed sensor's resolution (or a turntable) yaws: beyond the
-    limit the standstill is not learned from, and after it the settle time starts over."""
-    estimator = learner()
-    assert feed(estimator, noisy(0.08, 3.0)) == 0.0  # creeping at 0.4 m/s on a 5 m circle
-    assert feed(estimator, noisy(0.01, STANDSTILL_SETTLE_TIME - 0.05)) == 0.0
-    assert feed(estimator, noisy(0.01, 3.0)) == pytest.approx(0.01, abs=0.001)
-    # driving off and stopping again: the new stop settles before anything is learned
-    feed(estimator, noisy(0.0, 1.0), speed=5.0)
-    assert feed(estimator, noisy(0.04, STANDSTILL_SETTLE_TIME - 0.05)) == pytest.approx(
-        0.01, abs=0.001)
+def test_with_the_steering_turned_a_creep_could_yaw_unseen_so_nothing_is_learned() -> None:
+    """Creeping at 0.2 m/s at full lock (4.5 m) reads 0 m/s and 0.044 rad/s, steadily: within
+    the limit and steady, so only the steering tells it from an offset."""
+    car = Car()
+    car.run(0.044, 5.0, road_wheel_angle=0.55)
+    assert car.drive_off() == 0.0
+    car.arrive()
+    limit = CREEP_YAW_TOLERANCE * WHEELBASE / CREEP_SPEED  # 4.6 deg of road wheel angle
+    car.run(noisy(0.01, 3.0), road_wheel_angle=0.9 * limit)
+    assert car.drive_off() == pytest.approx(0.01, abs=0.0015)
 
 
-def test_each_standstill_renews_the_offset() -> None:
-    """The offset drifts with temperature: a later standstill replaces it in a few time
-    constants (a low-pass once the first standstills have learned LEARNING_TIME)."""
-    estimator = learner()
-    feed(estimator, noisy(0.01, 10.0))
-    feed(estimator, noisy(0.0, 60.0), speed=20.0)
-    after_one_time_constant = feed(estimator, noisy(0.03, STANDSTILL_SETTLE_TIME + LEARNING_TIME))
-    assert 0.020 < after_one_time_constant < 0.026  # 0.01 + 0.02 (1 - 1/e) = 0.0226
-    # the rest of the standstill's span: 0.01 + 0.02 (1 - exp(-3)) = 0.029
-    rest = (LEARNING_SPAN - 1.0) * LEARNING_TIME
-    assert feed(estimator, noisy(0.03, rest)) == pytest.approx(0.029, abs=0.001)
+@pytest.mark.parametrize("case", ["beyond the limit", "a turntable starting", "stopping"])
+def test_motion_during_a_stop_drops_the_whole_stop(case: str) -> None:
+    """Nothing of a stop that shows motion is kept, neither before nor after it."""
+    car = Car()
+    t = np.arange(0.0, 6.0, DT)
+    if case == "beyond the limit":
+        rates = np.where((t > 2.0) & (t < 2.5), 0.06, 0.02)
+    elif case == "a turntable starting":  # 0.02 rad/s^2 from 2 s, to 0.04 rad/s
+        rates = np.clip(0.02 * (t - 2.0), 0.0, 0.04)
+    else:  # a turntable coming to rest by 2 s
+        rates = np.clip(0.02 * (2.0 - t), 0.0, 0.04)
+    car.run(rates)
+    assert car.drive_off() == 0.0
+    car.arrive()
+    car.run(noisy(0.01, 3.0))  # the next stop is learned again
+    assert car.drive_off() == pytest.approx(0.01, abs=0.0015)
 
 
-def test_a_long_standstill_learns_for_its_span_then_holds() -> None:
-    """A stop with the ignition on does not keep changing the learned state (the daemon
-    rewrites its state file when it changes)."""
-    estimator = learner()
-    span = STANDSTILL_SETTLE_TIME + LEARNING_SPAN * LEARNING_TIME
-    learned = feed(estimator, noisy(0.02, span))
-    assert learned == pytest.approx(0.02, abs=0.001)
-    assert feed(estimator, noisy(0.03, 30.0)) == learned
-    feed(estimator, noisy(0.0, 0.1), speed=3.0)  # the next standstill learns again
-    assert feed(estimator, noisy(0.03, span)) == pytest.approx(0.03, abs=0.002)
+def test_a_speed_that_jumps_to_zero_is_no_stop() -> None:
+    """A speed signal stuck at 0 while the car drives a curve (the plausibility checks take
+    the 0 after 0.3 s): the stop is not reached through the low speeds, so not learned."""
+    car = Car()
+    car.run(0.0, 1.0, speed=15.0)
+    car.run(0.03, 5.0, speed=0.0)  # a 500 m curve at 15 m/s
+    assert car.drive_off() == 0.0
+    car.arrive()
+    car.run(noisy(0.01, 3.0))
+    assert car.drive_off() == pytest.approx(0.01, abs=0.0015)
 
 
-def test_a_dropout_restarts_the_standstill() -> None:
-    estimator = learner()
-    feed(estimator, noisy(0.02, STANDSTILL_SETTLE_TIME - 0.05))
-    estimator.interrupt()
-    assert feed(estimator, noisy(0.02, 0.5)) == 0.0
+def test_after_a_dropout_a_stop_counts_once_the_car_was_seen_moving() -> None:
+    car = Car()
+    car.learner.interrupt()
+    car.previous = None  # the estimators forget the sample before a gap
+    car.run(noisy(0.03, 3.0))
+    assert car.drive_off() == 0.0  # how the car came to this stop is not known
+    car.arrive()
+    car.run(noisy(0.01, 3.0))
+    assert car.drive_off() == pytest.approx(0.01, abs=0.0015)
+
+
+def test_a_skipped_sample_ends_the_stop() -> None:
+    car = Car()
+    car.run(noisy(0.02, STANDSTILL_SETTLE_TIME + 0.6))
+    car.learner.skip()  # what was learned counts (0.6 s, less the trail: below the minimum)
+    car.run(noisy(0.02, STANDSTILL_SETTLE_TIME - 0.05, seed=2))
+    assert car.drive_off() == 0.0  # the new stop had not settled
 
 
 def test_limit_zero_turns_the_learning_off() -> None:
-    estimator = YawRateOffsetEstimator(0.0, LEARNING_TIME)
-    assert feed(estimator, noisy(0.02, 5.0)) == 0.0
+    car = Car(limit=0.0)
+    car.run(noisy(0.02, 5.0))
+    assert car.drive_off() == 0.0
 
 
-def test_snapshot_restore_continues_and_clamps() -> None:
-    estimator = learner()
-    feed(estimator, noisy(0.02, 1.5))
-    copy = learner()
-    copy.restore(estimator.snapshot())
+def test_snapshot_restore_continues_bit_for_bit_and_clamps() -> None:
+    car = Car()
+    car.run(noisy(0.02, 2.5))  # mid-stop: released readings and a trail
+    copy = Car()
+    copy.learner.restore(car.learner.snapshot())
+    copy.previous = car.previous
+    assert copy.learner.snapshot() == car.learner.snapshot()
     rest = noisy(0.02, 2.0, seed=5)
-    assert feed(copy, rest) == feed(estimator, rest)
-    copy.restore(YawRateOffsetState(offset=0.3))
+    assert copy.run(rest) == car.run(rest)
+    assert copy.drive_off() == car.drive_off() != 0.0
+    copy.learner.restore(YawRateOffsetState(offset=0.3))
     assert copy.offset == LIMIT
-    copy.restore(YawRateOffsetState(offset=-0.3))
+    copy.learner.restore(YawRateOffsetState(offset=-0.3))
     assert copy.offset == -LIMIT
+
+
+def test_a_restored_offset_is_refined_not_replaced_by_the_next_stop() -> None:
+    car = Car()
+    car.learner.restore_offset(0.02)
+    car.run(0.0, 1.8)  # 0.5 s learned (to a sample)
+    before = car.learner.learned_time
+    assert before == LEARNING_TIME  # the restored offset counts as learned
+    offset = car.drive_off()
+    learned = car.learner.learned_time - before
+    assert learned == pytest.approx(0.5, abs=1.5 * DT)
+    assert offset == pytest.approx(0.02 * math.exp(-learned / LEARNING_TIME), abs=1e-9)
+    car.learner.restore_offset(0.3)
+    assert car.offset == LIMIT
 
 
 # --- in the estimators --------------------------------------------------------------------
@@ -178,8 +277,8 @@ def test_the_estimate_uses_the_corrected_yaw_rate() -> None:
     estimator = make_estimator("smo", vehicle_config_for("step_steer"))
     for _ in range(300):
         estimator.step(SensorSample(0.0, 0.03, 0.0, 0.0, 0.0), DT)
-    for _ in range(300):
-        estimate = estimator.step(SensorSample(0.0, 0.03, 0.0, 0.0, 20.0), DT)
+    for i in range(500):  # driving off at 4 m/s^2
+        estimate = estimator.step(SensorSample(0.0, 0.03, 0.0, 4.0, min(0.04 * i, 20.0)), DT)
     assert estimate.valid
     assert abs(estimate.yaw_rate) < 1e-3
     assert abs(estimate.lateral_acceleration_bias) < 0.05  # not u times 0.03 = 0.6 m/s^2

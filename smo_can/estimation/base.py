@@ -26,6 +26,7 @@ from smo_can.estimation.state import (
     StateRejected,
     check_identity,
     check_values,
+    normalized_values,
     tuning_fingerprint,
     vehicle_fingerprint,
 )
@@ -109,7 +110,7 @@ class EstimatorBase:
         """Replaces physically impossible input values (spikes) by the last accepted ones."""
         self.yaw_offset = YawRateOffsetEstimator(
             config.observer.standstill_yaw_rate_offset_limit,
-            config.observer.standstill_learning_time)
+            config.observer.standstill_learning_time, config.vehicle.wheelbase)
         """Learns the yaw-rate sensor's offset at standstill; subtracted from every sample."""
         self._fingerprints: tuple[str, str] | None = None
         self.reset()  # sets the state declared on the class
@@ -230,7 +231,7 @@ class EstimatorBase:
         if "bank_bias" in values:
             self.bank.restore_bias(values["bank_bias"])
         if "yaw_rate_offset" in values:
-            self.yaw_offset.offset = values["yaw_rate_offset"]
+            self.yaw_offset.restore_offset(values["yaw_rate_offset"])
 
     def restore_learned(self, state: LearnedState) -> None:
         """Start from learned parameters (a restart; everything else as after :meth:`reset`).
@@ -239,9 +240,10 @@ class EstimatorBase:
         the values are exactly this estimator's, finite and within :meth:`learned_bounds`.
         """
         check_identity(state.version, state.estimator, state.vehicle, self.learned())
-        values = state.as_dict()
-        check_values(values, self.learned_bounds())
-        self._set_learned(values)
+        bounds = self.learned_bounds()
+        values = normalized_values(state.as_dict(), bounds)
+        check_values(values, bounds)
+        self._set_learned(values)  # type: ignore[arg-type]  # (numbers: checked)
         # a restored residual bias holds what the restored bank bias did not: not a stand-in
         self._bias_stand_in = self.bias_correction == 0.0 and self.bank.first_learning
 
@@ -268,6 +270,7 @@ class EstimatorBase:
         if dt == 0.0 and self._last is not None and sample.is_finite():
             return self._last  # no time has passed (a repeated timestamp): nothing to integrate
         if not (sample.is_finite() and _isfinite(dt)) or dt <= 0.0:
+            self.yaw_offset.skip()  # the car may move unseen: a standstill ends
             return self._hold_invalid()
         # A spike (an impossible change) is replaced by the last accepted value: the
         # estimate goes on from plausible inputs and is flagged invalid for this tick only.
@@ -300,7 +303,10 @@ class EstimatorBase:
         minimum_speed = self.minimum_speed
         yaw_offset = self.yaw_offset
         if speed < minimum_speed:  # a standstill is below it: the offset is learned there
-            yaw_offset.update(sample.yaw_rate, speed, dt)
+            previous = self._previous_sample
+            yaw_offset.update(sample.yaw_rate, speed,
+                              sample.steering_wheel_angle / self._steering_ratio, dt,
+                              None if previous is None else previous.vehicle_speed)
         if yaw_offset.offset != 0.0:  # the sensor's offset out of the yaw rate, for all that follows
             sample = SensorSample(
                 sample.steering_wheel_angle, sample.yaw_rate - yaw_offset.offset,

@@ -92,7 +92,22 @@ class YawRateOffsetState:
     standstill_time: float = 0.0
     """How long [s] the car has stood still."""
     learned_time: float = 0.0
-    """Time [s] of the standstill samples learned since construction or a reset."""
+    """Time [s] of the stops merged into the offset since construction or a reset."""
+    trusted: bool = False
+    """The current stop may still be learned from."""
+    committed: bool = False
+    """The current stop's mean has been merged."""
+    filtered: float = math.nan
+    """Low-passed reading of the current stop [rad/s] (NaN before its first)."""
+    released_sum: float = 0.0
+    """Integral [rad] of the current stop's learned readings."""
+    released_time: float = 0.0
+    """Time [s] of the current stop's learned readings."""
+    trail: tuple[tuple[float, float], ...] = ()
+    """The stop's latest readings, not yet learned: (yaw rate [rad/s], dt [s])."""
+    trail_time: float = 0.0
+    arrival_known: bool = True
+    """How the next stop is reached is known (False after a dropout until the car moved)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -239,12 +254,26 @@ LATER_LEARNED_VALUES: dict[str, float] = {"yaw_rate_offset": 0.0}
 """Learned values added after :data:`STATE_VERSION` first shipped, with what a state that
 lacks them (written before) means: nothing learned. Such a state is taken, not refused."""
 
+CLAMPED_LEARNED_VALUES = ("yaw_rate_offset",)
+"""Learned values clamped into the running tuning's bounds instead of refused: a sensor's
+property that a tuning may bound more tightly (``standstill_yaw_rate_offset_limit``, whose 0
+turns the learning off). Any other value out of bounds refuses the whole state."""
 
-def with_later_values(values: Mapping[str, object],
+
+def normalized_values(values: Mapping[str, object],
                       bounds: Mapping[str, tuple[float, float]]) -> dict[str, object]:
-    """``values`` with the :data:`LATER_LEARNED_VALUES` of ``bounds`` that it lacks."""
-    return {**{name: value for name, value in LATER_LEARNED_VALUES.items()
-               if name in bounds and name not in values}, **values}
+    """``values`` with the :data:`LATER_LEARNED_VALUES` of ``bounds`` that it lacks, and the
+    finite :data:`CLAMPED_LEARNED_VALUES` clamped into ``bounds`` (then :func:`check_values`
+    them)."""
+    normalized = {**{name: value for name, value in LATER_LEARNED_VALUES.items()
+                     if name in bounds and name not in values}, **values}
+    for name in CLAMPED_LEARNED_VALUES:
+        value = normalized.get(name)
+        if name in bounds and isinstance(value, int | float) and not isinstance(value, bool) and (
+                math.isfinite(value)):
+            low, high = bounds[name]
+            normalized[name] = low if value < low else high if value > high else value
+    return normalized
 
 
 def check_values(values: Mapping[str, object], bounds: Mapping[str, tuple[float, float]]) -> None:

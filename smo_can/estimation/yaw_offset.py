@@ -7,90 +7,236 @@ gentle curve but by the steering angle, and the steady-state yaw rate from steer
 with a road bank (0.4 deg/s per 3 deg of bank at 20 m/s for the sedan, through the
 understeer) and a steering-angle offset as much as with the offset sought.
 
-The estimators subtract the learned offset from the measured yaw rate before anything else
-sees it (the bank estimator's ``a_y - u r_m``, the model, the virtual measurement).
+What looks like a standstill may not be one, and each case is refused:
+
+- a car creeping below the speed sensor's resolution (its speed reads 0): learned only with
+  the steering near the centre, where such a creep yaws less than
+  :data:`CREEP_YAW_TOLERANCE`;
+- a speed signal that jumps or sticks to 0 while the car drives on: a stop counts only when
+  the speed came down to it from below :data:`ARRIVAL_SPEED`;
+- motion that starts or ends during a stop (a turntable, a car rolling off before its speed
+  shows it): the whole stop is dropped if its low-passed reading leaves the stop's mean by
+  :data:`STEADY_TOLERANCE` or goes beyond the limit, and its last :data:`MOTION_TRAIL` is
+  never learned.
+
+A stop is learned as one mean, merged into the offset when the stop ends (or its learning
+span is over): nothing of a stop that is dropped is kept. The estimators subtract the offset
+from the measured yaw rate before the estimator proper sees it (the bank estimator's
+``a_y - u r_m``, the model, the virtual measurement); the plausibility checks see the raw
+reading.
 """
 
 from __future__ import annotations
 
+import math
+from collections import deque
+
 from smo_can.estimation.state import YawRateOffsetState
 
-STANDSTILL_SPEED = 0.15
-"""|speed| [m/s] below which the car stands still (an ESC reports 0 there; the simulator's
-speed noise is 0.03 m/s RMS, so 5 sigma)."""
+STANDSTILL_SPEED = 0.02
+"""|speed| [m/s] below which the car may stand still (an ESC reads 0 at rest; the
+simulator's wheel-speed sensors read 0 below 0.05 m/s)."""
+
+ARRIVAL_SPEED = 1.0
+"""A stop counts only if the sample before it was slower than this [m/s]: a car comes to
+rest through the low speeds, a speed signal that jumps to 0 (stuck, or re-anchored by the
+plausibility checks after 0.3 s) does not."""
 
 STANDSTILL_SETTLE_TIME = 1.0
 """How long [s] the car must have stood still before its yaw rate is learned (the body
 rocks on its springs for a moment after the stop)."""
 
+MOTION_TRAIL = 0.3
+"""The last part [s] of a stop that ends by the car moving off, never learned: a car starts
+to move before its speed reads more than 0."""
+
+MINIMUM_STOP_TIME = 0.5
+"""Learned time [s] a stop needs to count."""
+
 LEARNING_SPAN = 3.0
-"""How long each standstill learns, in ``learning_time``s (the offset is then within 5% of
-a new value); after it the offset is held, so a long stop with the ignition on does not
-rewrite the learned state every few seconds."""
+"""How long each stop learns, in ``learning_time``s (its weight is then 95%); after it the
+offset is held, so a long stop with the ignition on does not rewrite the learned state."""
+
+STEADY_FILTER_TIME = 0.2
+"""Low-pass time constant [s] of the reading for the steadiness check."""
+
+STEADY_TOLERANCE = 0.005
+"""How far [rad/s] (0.29 deg/s) the low-passed reading may leave the stop's mean (six times
+its noise with a 0.3 deg/s RMS sensor) before the stop counts as motion."""
+
+CREEP_SPEED = 0.3
+"""Speed [m/s] at which a creeping car may still read 0."""
+
+CREEP_YAW_TOLERANCE = 0.0087
+"""Largest yaw rate [rad/s] (0.5 deg/s) a car creeping unseen at :data:`CREEP_SPEED` may
+have where it is learned: it bounds the road wheel angle to ``tolerance * wheelbase /
+CREEP_SPEED`` (4.6 deg for the sedan, 73 deg at the steering wheel)."""
 
 
 class YawRateOffsetEstimator:
     """Learns the yaw-rate sensor's offset [rad/s] while the car stands still.
 
-    After :data:`STANDSTILL_SETTLE_TIME` of standstill each sample is learned, for
-    :data:`LEARNING_SPAN` ``learning_time``s: a running mean at first, then a low-pass with
-    the time constant ``learning_time`` [s], so every standstill of a few seconds renews it
-    (the offset drifts with temperature). A reading
-    beyond ``limit`` [rad/s] is no sensor offset but motion the speed does not show (a car
-    creeping below the speed sensor's resolution, a turntable, a ferry): that standstill is
-    not learned from until it has settled again. ``limit`` 0 turns the learning off.
+    Once a stop has lasted :data:`STANDSTILL_SETTLE_TIME` its readings are learned, for
+    :data:`LEARNING_SPAN` ``learning_time``s, as the stop's mean. When the stop ends (or its
+    span is over) the mean is merged: the first stop's replaces the offset, a later one's
+    weighs ``1 - exp(-T / learning_time)`` (T: the stop's learned time), so each stop of a
+    few seconds renews it (the offset drifts with temperature). A reading beyond ``limit``
+    [rad/s] is motion, not an offset: that stop is dropped. ``limit`` 0 turns the learning
+    off. ``wheelbase`` [m] bounds the steering angle (:data:`CREEP_YAW_TOLERANCE`).
     """
 
-    __slots__ = ("_learning_end", "learned_time", "learning_time", "limit", "offset",
-                 "standstill_time")
+    __slots__ = (
+        "_arrival_known", "_committed", "_filtered", "_learning_end", "_released_sum",
+        "_released_time", "_steering_limit", "_trail", "_trail_time", "_trusted", "learned_time",
+        "learning_time", "limit", "offset", "standstill_time",
+    )
 
-    def __init__(self, limit: float, learning_time: float) -> None:
+    def __init__(self, limit: float, learning_time: float, wheelbase: float) -> None:
         self.limit = limit
         self.learning_time = learning_time
         self._learning_end = STANDSTILL_SETTLE_TIME + LEARNING_SPAN * learning_time
+        self._steering_limit = CREEP_YAW_TOLERANCE * wheelbase / CREEP_SPEED
+        self._trail: deque[tuple[float, float]] = deque()
+        """The stop's latest readings, not yet learned: (yaw rate [rad/s], dt [s])."""
         self.reset()
 
     def reset(self) -> None:
         """Forget the offset."""
         self.offset = 0.0
         """Learned yaw-rate sensor offset [rad/s] (subtract it from the measured yaw rate)."""
+        self.learned_time = 0.0
+        """Time [s] of the stops merged into the offset since construction or a reset (a
+        restored offset counts as one ``learning_time``)."""
+        self._arrival_known = True  # at the start the car is taken to be parked
+        self._begin_stop(trusted=False)
         self.standstill_time = 0.0
         """How long [s] the car has stood still (0 while it moves)."""
-        self.learned_time = 0.0
-        """Time [s] of the samples learned since construction or a reset."""
+
+    def _begin_stop(self, *, trusted: bool) -> None:
+        self.standstill_time = 0.0
+        self._trusted = trusted
+        self._committed = False
+        self._filtered = math.nan
+        self._released_sum = 0.0
+        self._released_time = 0.0
+        self._trail.clear()
+        self._trail_time = 0.0
 
     def snapshot(self) -> YawRateOffsetState:
         """The whole state as a frozen record."""
-        return YawRateOffsetState(self.offset, self.standstill_time, self.learned_time)
+        return YawRateOffsetState(
+            self.offset, self.standstill_time, self.learned_time, self._trusted,
+            self._committed, self._filtered, self._released_sum, self._released_time,
+            tuple(self._trail), self._trail_time, self._arrival_known)
 
     def restore(self, state: YawRateOffsetState) -> None:
         """Continue from ``state`` (the offset clamped into this ``limit``)."""
-        limit = self.limit
-        offset = state.offset
-        self.offset = limit if offset > limit else -limit if offset < -limit else offset
+        self.offset = self._clamped(state.offset)
         self.standstill_time = state.standstill_time
         self.learned_time = state.learned_time
+        self._trusted = state.trusted
+        self._committed = state.committed
+        self._filtered = state.filtered
+        self._released_sum = state.released_sum
+        self._released_time = state.released_time
+        self._trail.clear()
+        self._trail.extend(state.trail)
+        self._trail_time = state.trail_time
+        self._arrival_known = state.arrival_known
+
+    def restore_offset(self, offset: float) -> None:
+        """Start from a learned ``offset`` [rad/s] (a restart): clamped into the limit, and
+        counted as learned for one ``learning_time``, so the next stop refines it."""
+        self.offset = self._clamped(offset)
+        self.learned_time = self.learning_time if self.offset != 0.0 else 0.0
+
+    def _clamped(self, offset: float) -> float:
+        limit = self.limit
+        return limit if offset > limit else -limit if offset < -limit else offset
 
     def interrupt(self) -> None:
-        """The inputs were lost for a while (a dropout): a standstill starts over."""
-        self.standstill_time = 0.0
+        """The inputs were lost for a while (a dropout): the stop ends, and how the next one
+        is reached is unknown (one counts again once the car has been seen moving)."""
+        self._end_stop(moving_off=True)
+        self._arrival_known = False
 
-    def update(self, yaw_rate: float, speed: float, dt: float) -> float:
-        """Advance by ``dt`` [s] with the measured yaw rate [rad/s] and speed [m/s]; return
-        the offset [rad/s]."""
+    def skip(self) -> None:
+        """No usable sample this tick (a non-finite one): the stop ends, the car may have
+        moved (the sample before is still known, and with it how the next stop is reached)."""
+        self._end_stop(moving_off=True)
+
+    def update(self, yaw_rate: float, speed: float, road_wheel_angle: float, dt: float,
+               previous_speed: float | None) -> float:
+        """Advance by ``dt`` [s] with the measured yaw rate [rad/s], speed [m/s] and road
+        wheel angle [rad]; ``previous_speed`` [m/s] is the sample before's (None: none).
+        Return the offset [rad/s]."""
         if not -STANDSTILL_SPEED < speed < STANDSTILL_SPEED or self.limit <= 0.0:
-            self.standstill_time = 0.0
+            self._end_stop(moving_off=True)
+            if previous_speed is not None or self._arrival_known:
+                self._arrival_known = True  # seen moving: the next stop's arrival is known
             return self.offset
+        if previous_speed is not None and not (
+                -STANDSTILL_SPEED < previous_speed < STANDSTILL_SPEED):
+            self._end_stop(moving_off=True)  # it moved in between (unseen by this learner)
+        if self.standstill_time == 0.0:  # a stop begins
+            if previous_speed is None:
+                arrived = self._arrival_known
+            else:
+                arrived = -ARRIVAL_SPEED < previous_speed < ARRIVAL_SPEED
+            self._begin_stop(trusted=arrived)
         standstill = self.standstill_time + dt
         self.standstill_time = standstill
-        if standstill < STANDSTILL_SETTLE_TIME or standstill > self._learning_end:
+        if not self._trusted or self._committed:
             return self.offset
-        if abs(yaw_rate) > self.limit:  # it moves: not a standstill, settle again
-            self.standstill_time = 0.0
+        filtered = self._filtered
+        filtered = yaw_rate if filtered != filtered else (  # NaN: the stop's first reading
+            filtered + dt / (STEADY_FILTER_TIME + dt) * (yaw_rate - filtered))
+        self._filtered = filtered
+        if standstill < STANDSTILL_SETTLE_TIME:
             return self.offset
-        learned = self.learned_time + dt
-        self.learned_time = learned
-        # a running mean at first (the first sample weighs 1), then a low-pass
-        memory = learned if learned < self.learning_time else self.learning_time
-        self.offset += dt / memory * (yaw_rate - self.offset)
+        if standstill > self._learning_end:  # the span is over, the car still standing
+            self._release(0.0)
+            self._commit()
+            return self.offset
+        steering = road_wheel_angle if road_wheel_angle >= 0.0 else -road_wheel_angle
+        if steering > self._steering_limit:  # a creep there would yaw: not learned, not motion
+            return self.offset
+        mean = self._released_sum / self._released_time if self._released_time > 0.0 else (
+            filtered)
+        if abs(filtered) > self.limit or abs(filtered - mean) > STEADY_TOLERANCE:
+            self._trusted = False  # motion: nothing of this stop is learned
+            return self.offset
+        self._trail.append((yaw_rate, dt))
+        self._trail_time += dt
+        self._release(MOTION_TRAIL)
         return self.offset
+
+    def _release(self, keep: float) -> None:
+        """Learn the stop's readings older than ``keep`` [s]."""
+        trail = self._trail
+        while trail and self._trail_time - trail[0][1] >= keep:
+            yaw_rate, dt = trail.popleft()
+            self._trail_time -= dt
+            self._released_sum += yaw_rate * dt
+            self._released_time += dt
+        if not trail:
+            self._trail_time = 0.0
+
+    def _end_stop(self, *, moving_off: bool) -> None:
+        if self.standstill_time == 0.0:
+            return
+        if self._trusted and not self._committed:
+            self._release(MOTION_TRAIL if moving_off else 0.0)
+            self._commit()
+        self._begin_stop(trusted=False)
+
+    def _commit(self) -> None:
+        """Merge the stop's mean into the offset (if it learned long enough)."""
+        self._committed = True
+        time = self._released_time
+        if time < MINIMUM_STOP_TIME:
+            return
+        mean = self._released_sum / time
+        weight = 1.0 if self.learned_time == 0.0 else 1.0 - math.exp(-time / self.learning_time)
+        self.offset = self._clamped(self.offset + weight * (mean - self.offset))
+        self.learned_time += time

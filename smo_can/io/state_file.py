@@ -22,7 +22,7 @@ from smo_can.estimation.state import (
     StateRejected,
     check_identity,
     check_values,
-    with_later_values,
+    normalized_values,
 )
 
 STATE_FORMAT = "smo-can estimator state"
@@ -154,7 +154,7 @@ def load_state_file(
     saved = document.get("learned")
     if not isinstance(saved, dict):
         raise StateRejected("no learned values")
-    learned: dict[str, Any] = with_later_values(saved, bounds)  # a file from before one was added
+    learned: dict[str, Any] = normalized_values(saved, bounds)  # older file, narrower tuning
     check_values(learned, bounds)
     values = tuple((name, float(learned[name])) for name in bounds)
     vehicle_name = document.get("vehicle")
