@@ -90,6 +90,15 @@ def test_the_settle_time_and_the_rolling_off_are_not_learned() -> None:
     assert car.drive_off() == pytest.approx(0.010, abs=1e-12)
 
 
+def test_a_noisy_sensor_s_short_stops_are_learned() -> None:
+    """The motion check does not drop stops for the sensor's noise: 0.6 deg/s RMS (three
+    times the simulator's), 2 s stops (0.7 s learned), 20 of them, each within 0.2 deg/s."""
+    for seed in range(20):
+        car = Car()
+        car.run(noisy(-0.026, 2.0, seed=seed, noise=math.radians(0.6)))
+        assert car.drive_off() == pytest.approx(-0.026, abs=math.radians(0.2)), seed
+
+
 def test_a_stop_shorter_than_the_minimum_counts_nothing() -> None:
     car = Car()
     car.run(noisy(0.02, STANDSTILL_SETTLE_TIME + MOTION_TRAIL + MINIMUM_STOP_TIME - 0.05))

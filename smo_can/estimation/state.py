@@ -99,6 +99,8 @@ class YawRateOffsetState:
     """The current stop's mean has been merged."""
     filtered: float = math.nan
     """Low-passed reading of the current stop [rad/s] (NaN before its first)."""
+    reference: float = math.nan
+    """The low-passed reading when the stop's learning began [rad/s] (NaN before)."""
     released_sum: float = 0.0
     """Integral [rad] of the current stop's learned readings."""
     released_time: float = 0.0

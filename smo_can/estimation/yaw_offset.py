@@ -15,9 +15,9 @@ What looks like a standstill may not be one, and each case is refused:
 - a speed signal that jumps or sticks to 0 while the car drives on: a stop counts only when
   the speed came down to it from below :data:`ARRIVAL_SPEED`;
 - motion that starts or ends during a stop (a turntable, a car rolling off before its speed
-  shows it): the whole stop is dropped if its low-passed reading leaves the stop's mean by
-  :data:`STEADY_TOLERANCE` or goes beyond the limit, and its last :data:`MOTION_TRAIL` is
-  never learned.
+  shows it): the whole stop is dropped if its low-passed reading leaves its value when the
+  stop's learning began by :data:`STEADY_TOLERANCE`, or goes beyond the limit, and its last
+  :data:`MOTION_TRAIL` is never learned.
 
 A stop is learned as one mean, merged into the offset when the stop ends (or its learning
 span is over): nothing of a stop that is dropped is kept. The estimators subtract the offset
@@ -57,12 +57,13 @@ LEARNING_SPAN = 3.0
 """How long each stop learns, in ``learning_time``s (its weight is then 95%); after it the
 offset is held, so a long stop with the ignition on does not rewrite the learned state."""
 
-STEADY_FILTER_TIME = 0.2
+STEADY_FILTER_TIME = 0.5
 """Low-pass time constant [s] of the reading for the steadiness check."""
 
-STEADY_TOLERANCE = 0.005
-"""How far [rad/s] (0.29 deg/s) the low-passed reading may leave the stop's mean (six times
-its noise with a 0.3 deg/s RMS sensor) before the stop counts as motion."""
+STEADY_TOLERANCE = 0.008
+"""How far [rad/s] (0.46 deg/s) the low-passed reading may leave its value when the stop's
+learning began before the stop counts as motion: 5 sigma of that difference with a 0.6 deg/s
+RMS sensor at 100 Hz (three times the simulator's noise), 16 with the simulator's."""
 
 CREEP_SPEED = 0.3
 """Speed [m/s] at which a creeping car may still read 0."""
@@ -86,7 +87,8 @@ class YawRateOffsetEstimator:
     """
 
     __slots__ = (
-        "_arrival_known", "_committed", "_filtered", "_learning_end", "_released_sum",
+        "_arrival_known", "_committed", "_filtered", "_learning_end", "_reference",
+        "_released_sum",
         "_released_time", "_steering_limit", "_trail", "_trail_time", "_trusted", "learned_time",
         "learning_time", "limit", "offset", "standstill_time",
     )
@@ -117,6 +119,7 @@ class YawRateOffsetEstimator:
         self._trusted = trusted
         self._committed = False
         self._filtered = math.nan
+        self._reference = math.nan
         self._released_sum = 0.0
         self._released_time = 0.0
         self._trail.clear()
@@ -126,8 +129,8 @@ class YawRateOffsetEstimator:
         """The whole state as a frozen record."""
         return YawRateOffsetState(
             self.offset, self.standstill_time, self.learned_time, self._trusted,
-            self._committed, self._filtered, self._released_sum, self._released_time,
-            tuple(self._trail), self._trail_time, self._arrival_known)
+            self._committed, self._filtered, self._reference, self._released_sum,
+            self._released_time, tuple(self._trail), self._trail_time, self._arrival_known)
 
     def restore(self, state: YawRateOffsetState) -> None:
         """Continue from ``state`` (the offset clamped into this ``limit``)."""
@@ -137,6 +140,7 @@ class YawRateOffsetEstimator:
         self._trusted = state.trusted
         self._committed = state.committed
         self._filtered = state.filtered
+        self._reference = state.reference
         self._released_sum = state.released_sum
         self._released_time = state.released_time
         self._trail.clear()
@@ -201,9 +205,10 @@ class YawRateOffsetEstimator:
         steering = road_wheel_angle if road_wheel_angle >= 0.0 else -road_wheel_angle
         if steering > self._steering_limit:  # a creep there would yaw: not learned, not motion
             return self.offset
-        mean = self._released_sum / self._released_time if self._released_time > 0.0 else (
-            filtered)
-        if abs(filtered) > self.limit or abs(filtered - mean) > STEADY_TOLERANCE:
+        reference = self._reference
+        if reference != reference:  # NaN: learning begins, from the settled reading
+            reference = self._reference = filtered
+        if abs(filtered) > self.limit or abs(filtered - reference) > STEADY_TOLERANCE:
             self._trusted = False  # motion: nothing of this stop is learned
             return self.offset
         self._trail.append((yaw_rate, dt))
