@@ -180,15 +180,35 @@ def test_a_speed_that_jumps_to_zero_is_no_stop() -> None:
     assert car.drive_off() == pytest.approx(0.01, abs=0.0015)
 
 
-def test_after_a_dropout_a_stop_counts_once_the_car_was_seen_moving() -> None:
+@pytest.mark.parametrize(("last_speed", "learned"), [(15.0, False), (0.8, True), (None, True)])
+def test_after_a_dropout_a_stop_is_judged_by_the_last_speed_before_it(
+    last_speed: float | None, learned: bool
+) -> None:
+    """The input checks hold a speed that drops to 0 at once (a sensor that reads 0 below
+    2 km/h, or one stuck at 0), and the estimator restarts after them: a stop after 15 m/s is
+    no stop, one after 0.8 m/s is; None: nothing new is known (here: parked at the start)."""
     car = Car()
-    car.learner.interrupt()
+    car.learner.interrupt(last_speed)
     car.previous = None  # the estimators forget the sample before a gap
-    car.run(noisy(0.03, 3.0))
-    assert car.drive_off() == 0.0  # how the car came to this stop is not known
-    car.arrive()
     car.run(noisy(0.01, 3.0))
+    assert car.drive_off() == (pytest.approx(0.01, abs=0.0015) if learned else 0.0)
+
+
+def test_the_faster_the_last_speed_before_a_stop_the_closer_the_steering_must_be_to_centre(
+) -> None:
+    """A sensor that reads 0 below 1 m/s can hide a car rolling on at 0.9 m/s: at 72 deg of
+    steering wheel (4.5 deg of road wheel) it would yaw 1.5 deg/s. After 0.9 m/s the stop is
+    learned only within 1.6 deg of road wheel angle (0.5 deg/s at 0.9 m/s)."""
+    car = Car()
+    car.run(0.0, DT, speed=0.9)
+    car.run(0.026, 3.0, road_wheel_angle=math.radians(4.5))
+    assert car.drive_off() == 0.0
+    car.run(0.0, DT, speed=0.9)
+    car.run(noisy(0.01, 3.0), road_wheel_angle=math.radians(1.5))
     assert car.drive_off() == pytest.approx(0.01, abs=0.0015)
+    car.arrive()  # from 0.1 m/s: the creep is taken at 0.3 m/s, 4.6 deg
+    car.run(noisy(0.02, 3.0), road_wheel_angle=math.radians(4.5))
+    assert 0.014 < car.drive_off() < 0.02  # merged (0.01 + 0.01 * 0.57)
 
 
 def test_a_skipped_sample_ends_the_stop() -> None:

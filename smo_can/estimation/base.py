@@ -294,8 +294,9 @@ class EstimatorBase:
             if self._active:  # a state that may be stale: valid again once it has settled
                 self._recovering = GAP_RECOVERY_TIME
             self._active = False
+            previous = self._previous_sample
+            self.yaw_offset.interrupt(None if previous is None else previous.vehicle_speed)
             self._previous_sample = None
-            self.yaw_offset.interrupt()
             plausible = False
         if self._corrects_mounting:
             sample = self._at_the_cg(sample, dt)

@@ -108,8 +108,10 @@ class YawRateOffsetState:
     trail: tuple[tuple[float, float], ...] = ()
     """The stop's latest readings, not yet learned: (yaw rate [rad/s], dt [s])."""
     trail_time: float = 0.0
-    arrival_known: bool = True
-    """How the next stop is reached is known (False after a dropout until the car moved)."""
+    last_speed: float = 0.0
+    """|speed| [m/s] last seen (across a dropout), from which the next stop is reached."""
+    steering_limit: float = 0.0
+    """Largest |road wheel angle| [rad] learned in the current stop."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -380,7 +380,7 @@ PHYSICAL_RANGES: dict[str, tuple[float, float]] = {
     "observer.boundary_layer": (0.0, 10.0),
     "observer.minimum_speed": (0.5, 50.0),
     "observer.standstill_yaw_rate_offset_limit": (0.0, 0.2),
-    "observer.standstill_learning_time": (0.1, 1e3),
+    "observer.standstill_learning_time": (0.3, 1e3),  # a span of 0.9 s: 0.5 s learned + the trail
     "observer.low_speed_decay_time": (0.01, 100.0),
     "bank_estimator.time_constant": (0.01, 100.0),
     "bank_estimator.averaging_time": (0.01, 1e3),

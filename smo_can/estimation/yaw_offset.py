@@ -84,20 +84,23 @@ class YawRateOffsetEstimator:
     few seconds renews it (the offset drifts with temperature). A reading beyond ``limit``
     [rad/s] is motion, not an offset: that stop is dropped. ``limit`` 0 turns the learning
     off. ``wheelbase`` [m] bounds the steering angle (:data:`CREEP_YAW_TOLERANCE`).
+
+    At a reset the car is taken to be parked: a car powered up on a platform that turns
+    steadily (a ferry, a turntable) learns the platform's yaw, which yaw rate and speed
+    cannot tell from an offset.
     """
 
     __slots__ = (
-        "_arrival_known", "_committed", "_filtered", "_learning_end", "_reference",
-        "_released_sum",
-        "_released_time", "_steering_limit", "_trail", "_trail_time", "_trusted", "learned_time",
-        "learning_time", "limit", "offset", "standstill_time",
+        "_committed", "_filtered", "_last_speed", "_learning_end", "_reference", "_released_sum",
+        "_released_time", "_steering_limit", "_trail", "_trail_time", "_trusted", "_wheelbase",
+        "learned_time", "learning_time", "limit", "offset", "standstill_time",
     )
 
     def __init__(self, limit: float, learning_time: float, wheelbase: float) -> None:
         self.limit = limit
         self.learning_time = learning_time
         self._learning_end = STANDSTILL_SETTLE_TIME + LEARNING_SPAN * learning_time
-        self._steering_limit = CREEP_YAW_TOLERANCE * wheelbase / CREEP_SPEED
+        self._wheelbase = wheelbase
         self._trail: deque[tuple[float, float]] = deque()
         """The stop's latest readings, not yet learned: (yaw rate [rad/s], dt [s])."""
         self.reset()
@@ -109,14 +112,14 @@ class YawRateOffsetEstimator:
         self.learned_time = 0.0
         """Time [s] of the stops merged into the offset since construction or a reset (a
         restored offset counts as one ``learning_time``)."""
-        self._arrival_known = True  # at the start the car is taken to be parked
-        self._begin_stop(trusted=False)
+        self._last_speed = 0.0  # |speed| [m/s] last seen; at the start the car is parked
+        self._begin_stop(trusted=False, steering_limit=0.0)
+
+    def _begin_stop(self, *, trusted: bool, steering_limit: float) -> None:
         self.standstill_time = 0.0
         """How long [s] the car has stood still (0 while it moves)."""
-
-    def _begin_stop(self, *, trusted: bool) -> None:
-        self.standstill_time = 0.0
         self._trusted = trusted
+        self._steering_limit = steering_limit  # [rad] of road wheel angle, for this stop
         self._committed = False
         self._filtered = math.nan
         self._reference = math.nan
@@ -130,7 +133,8 @@ class YawRateOffsetEstimator:
         return YawRateOffsetState(
             self.offset, self.standstill_time, self.learned_time, self._trusted,
             self._committed, self._filtered, self._reference, self._released_sum,
-            self._released_time, tuple(self._trail), self._trail_time, self._arrival_known)
+            self._released_time, tuple(self._trail), self._trail_time, self._last_speed,
+            self._steering_limit)
 
     def restore(self, state: YawRateOffsetState) -> None:
         """Continue from ``state`` (the offset clamped into this ``limit``)."""
@@ -146,7 +150,8 @@ class YawRateOffsetEstimator:
         self._trail.clear()
         self._trail.extend(state.trail)
         self._trail_time = state.trail_time
-        self._arrival_known = state.arrival_known
+        self._last_speed = state.last_speed
+        self._steering_limit = state.steering_limit
 
     def restore_offset(self, offset: float) -> None:
         """Start from a learned ``offset`` [rad/s] (a restart): clamped into the limit, and
@@ -158,11 +163,13 @@ class YawRateOffsetEstimator:
         limit = self.limit
         return limit if offset > limit else -limit if offset < -limit else offset
 
-    def interrupt(self) -> None:
-        """The inputs were lost for a while (a dropout): the stop ends, and how the next one
-        is reached is unknown (one counts again once the car has been seen moving)."""
+    def interrupt(self, last_speed: float | None) -> None:
+        """The inputs were lost for a while (a dropout, or an input held by the plausibility
+        checks): the stop ends; ``last_speed`` [m/s] is the last sample's before (None: as
+        known already), from which the next stop is reached."""
         self._end_stop(moving_off=True)
-        self._arrival_known = False
+        if last_speed is not None:
+            self._last_speed = abs(last_speed)
 
     def skip(self) -> None:
         """No usable sample this tick (a non-finite one): the stop ends, the car may have
@@ -172,22 +179,19 @@ class YawRateOffsetEstimator:
     def update(self, yaw_rate: float, speed: float, road_wheel_angle: float, dt: float,
                previous_speed: float | None) -> float:
         """Advance by ``dt`` [s] with the measured yaw rate [rad/s], speed [m/s] and road
-        wheel angle [rad]; ``previous_speed`` [m/s] is the sample before's (None: none).
-        Return the offset [rad/s]."""
+        wheel angle [rad]; ``previous_speed`` [m/s] is the sample before's (None: none, as
+        after a dropout). Return the offset [rad/s]."""
+        arrival = self._last_speed if previous_speed is None else abs(previous_speed)
+        self._last_speed = abs(speed)
         if not -STANDSTILL_SPEED < speed < STANDSTILL_SPEED or self.limit <= 0.0:
             self._end_stop(moving_off=True)
-            if previous_speed is not None or self._arrival_known:
-                self._arrival_known = True  # seen moving: the next stop's arrival is known
             return self.offset
-        if previous_speed is not None and not (
-                -STANDSTILL_SPEED < previous_speed < STANDSTILL_SPEED):
+        if arrival >= STANDSTILL_SPEED:
             self._end_stop(moving_off=True)  # it moved in between (unseen by this learner)
-        if self.standstill_time == 0.0:  # a stop begins
-            if previous_speed is None:
-                arrived = self._arrival_known
-            else:
-                arrived = -ARRIVAL_SPEED < previous_speed < ARRIVAL_SPEED
-            self._begin_stop(trusted=arrived)
+        if self.standstill_time == 0.0:  # a stop begins: how was it reached?
+            creep = arrival if arrival > CREEP_SPEED else CREEP_SPEED
+            self._begin_stop(trusted=arrival < ARRIVAL_SPEED,
+                             steering_limit=CREEP_YAW_TOLERANCE * self._wheelbase / creep)
         standstill = self.standstill_time + dt
         self.standstill_time = standstill
         if not self._trusted or self._committed:
@@ -233,7 +237,7 @@ class YawRateOffsetEstimator:
         if self._trusted and not self._committed:
             self._release(MOTION_TRAIL if moving_off else 0.0)
             self._commit()
-        self._begin_stop(trusted=False)
+        self._begin_stop(trusted=False, steering_limit=0.0)
 
     def _commit(self) -> None:
         """Merge the stop's mean into the offset (if it learned long enough)."""
