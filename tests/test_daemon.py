@@ -1118,6 +1118,19 @@ def test_an_unchanged_state_is_not_rewritten(
     assert synced == [str(path)]  # restored from the disk: nothing to sync
 
 
+def test_a_stop_s_yaw_rate_offset_is_logged_once(vehicle_file: str,
+                                                events_logged: list[str]) -> None:
+    """The drive stands 2 s, drives off and stops again: the first stop's offset (the
+    sensor's 0.15 deg/s) is logged once, at the first health line after the drive-off."""
+    drive = messages_of(segment("standstill_drive_off_stop", 0.0, 6.0), references=False)
+    run_stepped(drive, settings(vehicle_file, health_interval=0.5))
+    learned = named(events_logged, "yaw_rate_offset_learned")
+    assert len(learned) == 1
+    fields = dict(item.split("=") for item in learned[0].split()[1:])
+    assert float(fields["offset_deg_s"]) == pytest.approx(0.15, abs=0.05)
+    assert 0.5 <= float(fields["learned_s"]) <= 1.0  # 2 s less the settle time and the trail
+
+
 def test_the_yaw_rate_offset_learned_at_standstill_is_kept(vehicle_file: str,
                                                            tmp_path: Path) -> None:
     """The drive's yaw-rate sensor reads 0.15 deg/s standing still: learned in its 2 s of

@@ -219,6 +219,9 @@ class Daemon:
         self._deadline = 0.0
         self._last_ping = -math.inf
         self._last_health = 0.0
+        self._offset_learned_time: float | None = None
+        """The yaw-rate offset learner's learned time [s] when last reported (None: not yet
+        read): a change is a stop's offset merged, logged as one event."""
         self._ready = False
         self._worker: _ReloadWorker | None = None
         self._switch_interval = sys.getswitchinterval()
@@ -539,6 +542,20 @@ class Daemon:
             health = self.health()
             self.events.info("health", **health.fields())
             self.notifier.status(health.status_text())
+            self._report_yaw_rate_offset()
+
+    def _report_yaw_rate_offset(self) -> None:
+        """One ``yaw_rate_offset_learned`` event when a stop's offset has been merged since
+        the last health line (an engineer sees what the sensor's zero was taken to be)."""
+        estimator = self.estimator
+        if not isinstance(estimator, EstimatorBase):
+            return
+        learner = estimator.yaw_offset
+        reported = self._offset_learned_time
+        self._offset_learned_time = learner.learned_time
+        if reported is not None and learner.learned_time > reported:
+            self.events.info("yaw_rate_offset_learned", offset_deg_s=math.degrees(learner.offset),
+                             learned_s=learner.learned_time - reported)
 
     def run(self) -> int:
         """Open the bus and loop until asked to stop; returns the exit code."""
