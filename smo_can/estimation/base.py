@@ -237,7 +237,9 @@ class EstimatorBase:
         """Start from learned parameters (a restart; everything else as after :meth:`reset`).
 
         Raises :class:`StateRejected` for another version, estimator or vehicle, or unless
-        the values are exactly this estimator's, finite and within :meth:`learned_bounds`.
+        the values are exactly this estimator's, finite and within :meth:`learned_bounds`
+        (but a yaw-rate offset: clamped into them, and taken as 0 from a state without one;
+        :func:`smo_can.estimation.state.normalized_values`).
         """
         check_identity(state.version, state.estimator, state.vehicle, self.learned())
         bounds = self.learned_bounds()
