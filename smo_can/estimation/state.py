@@ -108,6 +108,7 @@ class YawRateOffsetState:
     trail: tuple[tuple[float, float], ...] = ()
     """The stop's latest readings, not yet learned: (yaw rate [rad/s], dt [s])."""
     trail_time: float = 0.0
+    """Time [s] the trail spans."""
     last_speed: float = 0.0
     """|speed| [m/s] last seen (across a dropout), from which the next stop is reached."""
     steering_limit: float = 0.0

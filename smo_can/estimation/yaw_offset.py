@@ -11,9 +11,12 @@ What looks like a standstill may not be one, and each case is refused:
 
 - a car creeping below the speed sensor's resolution (its speed reads 0): learned only with
   the steering near the centre, where such a creep yaws less than
-  :data:`CREEP_YAW_TOLERANCE`;
+  :data:`CREEP_YAW_TOLERANCE`; the creep is taken as fast as the last speed seen before the
+  stop, at least :data:`CREEP_SPEED` (a sensor that reads 0 below 2 km/h can hide a car
+  rolling on at 0.5 m/s);
 - a speed signal that jumps or sticks to 0 while the car drives on: a stop counts only when
-  the speed came down to it from below :data:`ARRIVAL_SPEED`;
+  the last speed seen before it (across a dropout, or the input checks holding a sudden drop
+  to 0) was below :data:`ARRIVAL_SPEED`;
 - motion that starts or ends during a stop (a turntable, a car rolling off before its speed
   shows it): the whole stop is dropped if its low-passed reading leaves its value when the
   stop's learning began by :data:`STEADY_TOLERANCE`, or goes beyond the limit, and its last
@@ -38,9 +41,9 @@ STANDSTILL_SPEED = 0.02
 simulator's wheel-speed sensors read 0 below 0.05 m/s)."""
 
 ARRIVAL_SPEED = 1.0
-"""A stop counts only if the sample before it was slower than this [m/s]: a car comes to
-rest through the low speeds, a speed signal that jumps to 0 (stuck, or re-anchored by the
-plausibility checks after 0.3 s) does not."""
+"""A stop counts only if the last speed seen before it was below this [m/s]: a car comes to
+rest through the low speeds, a speed signal that jumps to 0 while it drives on (stuck, then
+re-anchored by the plausibility checks after 0.3 s) does not."""
 
 STANDSTILL_SETTLE_TIME = 1.0
 """How long [s] the car must have stood still before its yaw rate is learned (the body
@@ -66,12 +69,14 @@ learning began before the stop counts as motion: 5 sigma of that difference with
 RMS sensor at 100 Hz (three times the simulator's noise), 16 with the simulator's."""
 
 CREEP_SPEED = 0.3
-"""Speed [m/s] at which a creeping car may still read 0."""
+"""Speed [m/s] at which a creeping car may still read 0 (the last speed seen before the stop
+instead, if that is more)."""
 
 CREEP_YAW_TOLERANCE = 0.0087
-"""Largest yaw rate [rad/s] (0.5 deg/s) a car creeping unseen at :data:`CREEP_SPEED` may
-have where it is learned: it bounds the road wheel angle to ``tolerance * wheelbase /
-CREEP_SPEED`` (4.6 deg for the sedan, 73 deg at the steering wheel)."""
+"""Largest yaw rate [rad/s] (0.5 deg/s) a car creeping unseen may have where it is learned:
+it bounds the road wheel angle to ``tolerance * wheelbase / creep speed`` (for the sedan 4.6
+deg, 73 deg at the steering wheel, at :data:`CREEP_SPEED`; 1.4 deg after a last speed of 1
+m/s)."""
 
 
 class YawRateOffsetEstimator:
@@ -167,14 +172,14 @@ class YawRateOffsetEstimator:
         """The inputs were lost for a while (a dropout, or an input held by the plausibility
         checks): the stop ends; ``last_speed`` [m/s] is the last sample's before (None: as
         known already), from which the next stop is reached."""
-        self._end_stop(moving_off=True)
+        self._end_stop()
         if last_speed is not None:
             self._last_speed = abs(last_speed)
 
     def skip(self) -> None:
         """No usable sample this tick (a non-finite one): the stop ends, the car may have
         moved (the sample before is still known, and with it how the next stop is reached)."""
-        self._end_stop(moving_off=True)
+        self._end_stop()
 
     def update(self, yaw_rate: float, speed: float, road_wheel_angle: float, dt: float,
                previous_speed: float | None) -> float:
@@ -184,10 +189,10 @@ class YawRateOffsetEstimator:
         arrival = self._last_speed if previous_speed is None else abs(previous_speed)
         self._last_speed = abs(speed)
         if not -STANDSTILL_SPEED < speed < STANDSTILL_SPEED or self.limit <= 0.0:
-            self._end_stop(moving_off=True)
+            self._end_stop()
             return self.offset
         if arrival >= STANDSTILL_SPEED:
-            self._end_stop(moving_off=True)  # it moved in between (unseen by this learner)
+            self._end_stop()  # it moved in between (unseen by this learner)
         if self.standstill_time == 0.0:  # a stop begins: how was it reached?
             creep = arrival if arrival > CREEP_SPEED else CREEP_SPEED
             self._begin_stop(trusted=arrival < ARRIVAL_SPEED,
@@ -231,11 +236,12 @@ class YawRateOffsetEstimator:
         if not trail:
             self._trail_time = 0.0
 
-    def _end_stop(self, *, moving_off: bool) -> None:
+    def _end_stop(self) -> None:
+        """The stop ends: the car moves off, or may have (its last MOTION_TRAIL not learned)."""
         if self.standstill_time == 0.0:
             return
         if self._trusted and not self._committed:
-            self._release(MOTION_TRAIL if moving_off else 0.0)
+            self._release(MOTION_TRAIL)
             self._commit()
         self._begin_stop(trusted=False, steering_limit=0.0)
 
