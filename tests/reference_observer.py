@@ -96,6 +96,7 @@ class ReferenceObserver(SlidingModeObserver):
         # Conditionals in place of min() and max() here and below: the same results, NaN
         # included, at a tenth of the builtins' cost (the hot path).
         excitation = 1.0
+        yaw_excitation = 1.0
         if self._excitation_acceleration > 0.0:
             excitation = abs(excitation_derivative) / self._excitation_acceleration
             if self._excitation_yaw > 0.0:
@@ -117,6 +118,7 @@ class ReferenceObserver(SlidingModeObserver):
             REFERENCE_YAW_SPAN * tolerance)
         evidence = 0.0 if evidence < 0.0 else 1.0 if evidence > 1.0 else evidence
         self.saturation_evidence = evidence
+        v_dot_excitation = excitation
         excitation *= self._quiet_share + self._saturated_share * evidence
         front_coefficient = abs(front_force) / front_load
         rear_coefficient = abs(rear_force) / rear_load
@@ -186,8 +188,17 @@ class ReferenceObserver(SlidingModeObserver):
         s_yaw = excitation * _switch(measured_yaw_rate - r_new, self._boundary_yaw)
         front_push = dt * (self._front_lateral * s_lateral + self._front_yaw * s_yaw)
         rear_push = dt * (self._rear_lateral * s_lateral + self._rear_yaw * s_yaw)
-        front_mu = self.front_friction + self._front_friction_rate * front_dmu * front_push
-        rear_mu = self.rear_friction + self._rear_friction_rate * rear_dmu * rear_push
+        # the friction, in linear handling below a dry road's force: the yaw motion's
+        # excitation only
+        friction_share = 1.0
+        if yaw_excitation < v_dot_excitation:
+            gate = (1.0 - evidence) * (1.0 - dry_share)
+            friction_share = (v_dot_excitation + gate * (yaw_excitation - v_dot_excitation)) / (
+                v_dot_excitation)
+        front_mu = self.front_friction + self._front_friction_rate * front_dmu * (
+            front_push * friction_share)
+        rear_mu = self.rear_friction + self._rear_friction_rate * rear_dmu * (
+            rear_push * friction_share)
         front_floor = front_coefficient * (self._floor_margin if front_coefficient <= onset else (
             self._friction_margin(front_coefficient, evidence)))
         rear_floor = rear_coefficient * (self._floor_margin if rear_coefficient <= onset else (

@@ -28,28 +28,31 @@ from smo_can.sim.simulate import simulate
 
 # drive: (rear slip RMS bound, rear slip peak bound) [deg]
 SMO_BOUNDS = {
-    "lti_step_steer": (0.15, 0.25),  # measured 0.02 / 0.09
-    "lti_slalom_and_turn": (0.15, 0.25),  # measured 0.03 / 0.11
-    "step_steer": (0.25, 0.35),  # measured 0.13 / 0.20
+    "lti_step_steer": (0.15, 0.25),  # measured 0.03 / 0.05
+    "lti_slalom_and_turn": (0.15, 0.25),  # measured 0.03 / 0.06
+    "step_steer": (0.25, 0.35),  # measured 0.14 / 0.22
     "slalom_and_turn": (0.20, 0.35),  # measured 0.09 / 0.22
-    "slow_j_turn_snow": (0.30, 1.00),  # measured 0.15 / 0.76
-    "wide_lane_change_low_mu": (0.30, 1.10),  # measured 0.17 / 0.79
-    "continuous_lane_changes_snow": (0.35, 1.10),  # measured 0.21 / 0.78
+    "slow_j_turn_snow": (0.45, 1.00),  # measured 0.31 / 0.73 (0.15 / 0.76 with the friction
+    # started at 1.0: two errors that cancelled on this seed; seeds 4-7 0.73 -> 0.44 mean)
+    "wide_lane_change_low_mu": (0.25, 0.75),  # measured 0.12 / 0.47 (0.17 / 0.79 before)
+    "continuous_lane_changes_snow": (0.30, 0.85),  # measured 0.18 / 0.57 (0.21 / 0.78 before)
     "slalom_bank_high_mu": (0.40, 1.30),  # measured 0.26 / 0.91
-    "bank_straight": (0.15, 0.30),  # measured 0.08 / 0.18
+    "bank_straight": (0.15, 0.30),  # measured 0.08 / 0.19
     "brake_in_turn": (0.40, 1.40),  # measured 0.28 / 1.00 (0.57 / 1.75 before the dry-road bias rate)
     "standstill_drive_off_stop": (0.15, 0.30),  # measured 0.03 / 0.10 (0.04 / 0.11 before the
     # yaw-rate offset learned at standstill)
-    "circle_to_limit": (0.25, 0.60),  # measured 0.10 / 0.34
-    "sensor_offset": (0.35, 0.60),  # measured 0.23 / 0.36
-    "lane_change_ice": (0.40, 1.55),  # measured 0.26 / 1.16
-    "slalom_bank_ramp_dry": (0.35, 1.10),  # measured 0.25 / 0.77 (0.31 / 0.93 before)
-    "suv_slow_j_turn_snow": (0.30, 1.90),  # measured 0.17 / 1.31
-    "suv_slalom_bank_high_mu": (0.35, 1.10),  # measured 0.22 / 0.80
-    "suv_continuous_lane_changes_snow": (0.35, 1.10),  # measured 0.21 / 0.76
-    "track_laps_dry": (0.20, 0.70),  # measured 0.11 / 0.45
-    "suv_track_laps_dry": (0.50, 1.40),  # measured 0.37 / 0.96
-    "race_laps_dry": (0.35, 1.40),  # measured 0.23 / 0.93
+    "circle_to_limit": (0.25, 0.60),  # measured 0.12 / 0.36
+    "sensor_offset": (0.35, 0.65),  # measured 0.25 / 0.51 (0.23 / 0.36 before)
+    "lane_change_ice": (0.30, 0.90),  # measured 0.15 / 0.55 (0.26 / 1.16 before)
+    "slalom_bank_ramp_dry": (0.35, 1.10),  # measured 0.25 / 0.76
+    "suv_slow_j_turn_snow": (0.50, 2.40),  # measured 0.36 / 1.95 (0.17 / 1.31 before; seeds
+    # 4-7 0.70 -> 0.43 mean)
+    "suv_slalom_bank_high_mu": (0.35, 1.10),  # measured 0.23 / 0.83
+    "suv_continuous_lane_changes_snow": (0.30, 0.85),  # measured 0.18 / 0.59 (0.21 / 0.76
+    # before)
+    "track_laps_dry": (0.20, 0.70),  # measured 0.11 / 0.47
+    "suv_track_laps_dry": (0.50, 1.40),  # measured 0.38 / 0.97
+    "race_laps_dry": (0.35, 1.40),  # measured 0.23 / 0.89
 }
 DRY_MARGIN_DEG = 0.01
 """How much worse [deg RMS] than the fixed-stiffness observer the SMO may be on a dry drive:
@@ -58,7 +61,7 @@ since the yaw-rate offset is learned at standstill); on every other dry drive bu
 is better (measured 0.08-0.37 against 0.22-4.44)."""
 DRY_EXCEPTIONS = {"sensor_offset": 0.1}
 """Dry drives where the SMO is known to be worse, with the allowed margin [deg RMS]
-(sensor_offset: 0.23 against 0.17. Its 0.5 m/s^2 a_y offset alone costs 0.17, the 1 deg/s
+(sensor_offset: 0.25 against 0.17. Its 0.5 m/s^2 a_y offset alone costs 0.17, the 1 deg/s
 yaw-rate offset alone 0.08: a_y - u r cannot tell an offset from a road bank, and the model
 takes the bias as a bank, which the tires carry, 0.2 deg of rear slip at 0.5 m/s^2; the
 fixed-stiffness observer ignores a_y)."""
@@ -113,8 +116,8 @@ def test_smo_is_never_meaningfully_worse_than_the_fixed_stiffness_observer_on_a_
 
 
 @pytest.mark.parametrize(("lateral_offset", "yaw_offset_deg", "rms_bound", "peak_bound"), [
-    (-0.5, 1.0, 0.20, 0.35),  # measured 0.13 / 0.22; 0.52 / 1.64 counting the bias twice
-    (0.5, -1.0, 0.20, 0.35),  # measured 0.12 / 0.20; 0.23 / 0.72 counting it twice
+    (-0.5, 1.0, 0.20, 0.35),  # measured 0.13 / 0.27; 0.52 / 1.64 counting the bias twice
+    (0.5, -1.0, 0.20, 0.35),  # measured 0.12 / 0.24; 0.23 / 0.72 counting it twice
 ])
 def test_the_residual_bias_is_handed_over_to_the_bank_estimator(
     lateral_offset: float, yaw_offset_deg: float, rms_bound: float, peak_bound: float,
@@ -131,7 +134,9 @@ def test_the_residual_bias_is_handed_over_to_the_bank_estimator(
     smo = make_estimator("smo", vehicle_config_for("sensor_offset"))
     s = score_trace(offset_drive, run_estimator(smo, offset_drive), "smo")
     assert s.rear_slip_rms_deg <= rms_bound and s.rear_slip_peak_deg <= peak_bound, s
-    assert smo.front_friction > 0.5 and smo.rear_friction > 0.5  # type: ignore[attr-defined]
+    # not walked to the floor and left there (measured 0.54 / 0.70 and 0.47 / 0.79 at the end;
+    # the friction starts at 0.6)
+    assert smo.front_friction > 0.35 and smo.rear_friction > 0.35  # type: ignore[attr-defined]
 
 
 def _without_the_dry_road_bias_rate(name: str) -> VehicleConfig:
@@ -271,8 +276,9 @@ def test_bias_estimate_follows_the_bank_on_a_straight_road() -> None:
 def test_roll_gradient_in_the_vehicle_toml_removes_the_accelerometers_roll_pick_up() -> None:
     """Body roll (4 deg/g) tilts a body-mounted accelerometer: a_y reads ~7% high.
 
-    Measured on the slow J-turn: 1.63 deg RMS rear slip error uncompensated,
-    0.31 deg with ``roll_gradient`` in the vehicle TOML (0.27 without roll at all).
+    Measured on the slow J-turn: 0.55 deg RMS rear slip error uncompensated,
+    0.33 deg with ``roll_gradient`` in the vehicle TOML (0.31 without roll at all; 1.63 and
+    0.31 with the friction started at 1.0).
     """
     gradient = math.radians(4.0) / GRAVITY
     scenario = maneuvers.slow_j_turn_snow(1)
@@ -295,7 +301,7 @@ def test_roll_gradient_in_the_vehicle_toml_removes_the_accelerometers_roll_pick_
             run = run_estimator(make_estimator(estimator, vehicle), rolled)
             rms[estimator, name] = score_trace(rolled, run, estimator).rear_slip_rms_deg
         assert rms[estimator, "with"] < rms[estimator, "without"], estimator
-    assert rms["smo", "with"] < 0.4 * rms["smo", "without"]
+    assert rms["smo", "with"] < 0.7 * rms["smo", "without"]
     assert rms["smo", "with"] < score("slow_j_turn_snow", "smo").rear_slip_rms_deg + 0.25
 
 
@@ -345,12 +351,14 @@ def robustness_score(name: str, variant: str, estimator: str) -> tuple[float, fl
 
 
 @pytest.mark.parametrize(("name", "variant", "rms_bound", "peak_bound"), [
-    ("slow_j_turn_snow", "tire stiffness kept on low mu", 0.30, 0.80),  # measured 0.18 / 0.40
-    ("slow_j_turn_snow", "tire stiffness -33% at mu 0.35", 0.40, 1.40),  # 0.24 / 1.00
-    ("wide_lane_change_low_mu", "tire stiffness kept on low mu", 0.25, 0.90),  # 0.13 / 0.58
-    ("wide_lane_change_low_mu", "tire stiffness -33% at mu 0.35", 0.35, 1.20),  # 0.22 / 0.88
-    ("suv_slow_j_turn_snow", "tire stiffness kept on low mu", 0.30, 0.80),  # 0.17 / 0.38
-    ("suv_slow_j_turn_snow", "tire stiffness -33% at mu 0.35", 0.45, 1.50),  # 0.30 / 1.13
+    # measured on seed 1 (and the mean RMS of seeds 1-5, with the friction started at 0.6 /
+    # at 1.0 before: seed 1 was the lucky one)
+    ("slow_j_turn_snow", "tire stiffness kept on low mu", 0.60, 1.60),  # 0.48 / 1.22 (0.44 / 0.50)
+    ("slow_j_turn_snow", "tire stiffness -33% at mu 0.35", 0.40, 1.40),  # 0.27 / 0.95 (0.54 / 0.77)
+    ("wide_lane_change_low_mu", "tire stiffness kept on low mu", 0.25, 0.80),  # 0.13 / 0.51
+    ("wide_lane_change_low_mu", "tire stiffness -33% at mu 0.35", 0.25, 0.80),  # 0.12 / 0.46
+    ("suv_slow_j_turn_snow", "tire stiffness kept on low mu", 0.60, 1.70),  # 0.48 / 1.31 (0.45 / 0.54)
+    ("suv_slow_j_turn_snow", "tire stiffness -33% at mu 0.35", 0.45, 2.00),  # 0.30 / 1.58 (0.53 / 0.78)
 ])
 def test_low_mu_tracking_holds_whether_the_tire_keeps_its_stiffness_on_snow_or_not(
     name: str, variant: str, rms_bound: float, peak_bound: float

@@ -219,16 +219,16 @@ def test_restore_into_another_tuning_keeps_the_state_and_clamps_the_learned_valu
     run(original, rows(library_drive(LANE_CHANGE))[:400])
     before = original.snapshot()
     assert before.own is not None and isinstance(before.own, SlidingModeState)
-    assert before.own.rear_friction < 0.3 and before.own.front_stiffness_factor < 0.99
+    assert before.own.rear_friction < 0.3 and before.own.front_stiffness_factor < 0.995
     tuned = dataclasses.replace(
         config, observer=dataclasses.replace(config.observer, minimum_friction=0.3),
-        stiffness_bounds=dataclasses.replace(config.stiffness_bounds, linear_min_fraction=0.99))
+        stiffness_bounds=dataclasses.replace(config.stiffness_bounds, linear_min_fraction=0.995))
     restored = make("smo", tuned)
     restored.restore(before)
     after = restored.snapshot()
     assert isinstance(after.own, SlidingModeState)
-    assert after.own.rear_friction == 0.3 and after.own.front_stiffness_factor == 0.99
-    assert after.own.rear_stiffness_factor == max(0.99, before.own.rear_stiffness_factor)
+    assert after.own.rear_friction == 0.3 and after.own.front_stiffness_factor == 0.995
+    assert after.own.rear_stiffness_factor == max(0.995, before.own.rear_stiffness_factor)
     unclamped = dataclasses.replace(after, tuning=before.tuning, own=dataclasses.replace(
         after.own, front_friction=before.own.front_friction,
         rear_friction=before.own.rear_friction,

@@ -73,6 +73,24 @@ def test_optional_tables_and_their_errors(tmp_path: Path) -> None:
         load_vehicle_config(write(tmp_path, GOOD + "[observer]\nadaptation_rat = 2\n"))
 
 
+@pytest.mark.parametrize("key", ["initial_friction", "dry_road_friction"])
+def test_a_friction_is_within_the_adapted_friction_s_bounds(tmp_path: Path, key: str) -> None:
+    config = load_vehicle_config(write(tmp_path, GOOD + f"[observer]\n{key} = 0.9\n"))
+    assert getattr(config.observer, key) == 0.9
+    for value in (0.04, 1.7):  # outside [minimum_friction 0.05, maximum_friction 1.6]
+        with pytest.raises(ConfigError, match=rf"\[observer\] expected minimum_friction <= "
+                                              rf"{key} <= maximum_friction, got 0.05, {value}"):
+            load_vehicle_config(write(tmp_path, GOOD + f"[observer]\n{key} = {value}\n"))
+
+
+def test_the_friction_starts_between_snow_and_dry_asphalt() -> None:
+    """The adapted friction starts at 0.6 (the road is not known yet); the utilization is
+    measured against a dry road's 1.0 until a friction is identified."""
+    observer = load_default_vehicle_config().observer
+    assert observer.initial_friction == 0.6
+    assert observer.dry_road_friction == 1.0
+
+
 @pytest.mark.parametrize("key", ["residual_bias_time", "dry_residual_bias_time",
                                  "accelerometer_gain_time"])
 def test_a_learning_time_is_off_or_at_least_one_step(tmp_path: Path, key: str) -> None:

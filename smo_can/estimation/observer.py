@@ -253,7 +253,7 @@ class SlidingModeObserver(EstimatorBase):
         self._boundary_yaw = tuning.boundary_layer / wheelbase
         self.trust = TrustEstimator(TrustVehicle(
             vehicle.mass, self._front_load, self._rear_load, tuning.minimum_friction,
-            tuning.maximum_friction, tuning.initial_friction,
+            tuning.maximum_friction, tuning.dry_road_friction,
             tuning.virtual_measurement_bandwidth, tuning.excitation_acceleration))
         """Bounds on the slip angles, road friction and utilization (saturating tires)."""
         super().__init__(config)  # reset() sets the state below (_reset_state)
@@ -547,6 +547,7 @@ class SlidingModeObserver(EstimatorBase):
         # Conditionals in place of min() and max() here and below: the same results, NaN
         # included, at a tenth of the builtins' cost (the hot path).
         excitation = 1.0
+        yaw_excitation = 1.0  # the yaw motion's share of it (1: no yaw excitation scale)
         if self._excitation_acceleration > 0.0:
             excitation = abs(excitation_derivative) / self._excitation_acceleration
             if self._excitation_yaw > 0.0:
@@ -571,7 +572,9 @@ class SlidingModeObserver(EstimatorBase):
             REFERENCE_YAW_SPAN * tolerance)
         evidence = 0.0 if evidence < 0.0 else 1.0 if evidence > 1.0 else evidence
         self.saturation_evidence = evidence
-        excitation *= self._quiet_share + self._saturated_share * evidence
+        rate_share = self._quiet_share + self._saturated_share * evidence
+        v_dot_excitation = excitation  # before the rate share (the friction's gate below)
+        excitation *= rate_share
         front_coefficient = abs(front_force) / front_load
         rear_coefficient = abs(rear_force) / rear_load
         onset = self._margin_onset  # the margin's method only where it applies (hot path)
@@ -669,8 +672,22 @@ class SlidingModeObserver(EstimatorBase):
             s_yaw = excitation * (1.0 if error > 0.0 else -1.0 if error < 0.0 else 0.0)
         front_push = dt * (self._front_lateral * s_lateral + self._front_yaw * s_yaw)
         rear_push = dt * (self._rear_lateral * s_lateral + self._rear_yaw * s_yaw)
-        front_mu = self.front_friction + self._front_friction_rate * front_dmu * front_push
-        rear_mu = self.rear_friction + self._rear_friction_rate * rear_dmu * rear_push
+        # The friction, in linear handling and below a dry road's force, moves with the yaw
+        # motion's excitation only: a bank met on a straight moves v_dot_m without any yaw and
+        # would walk a friction that starts below a dry road's (initial_friction 0.6) down to
+        # the floor, where the model saturates (the banked straight: 0.66 / 1.89 deg). Near
+        # the limit, or at a dry road's force (where the friction floor holds it), v_dot_m
+        # counts in full (without it the circle to the limit lost 0.05-0.07 deg).
+        if yaw_excitation < v_dot_excitation:  # (so v_dot_excitation > 0)
+            friction_share = (v_dot_excitation + (1.0 - evidence) * (1.0 - dry_share) * (
+                yaw_excitation - v_dot_excitation)) / v_dot_excitation
+            front_push_friction = front_push * friction_share
+            rear_push_friction = rear_push * friction_share
+        else:
+            front_push_friction = front_push
+            rear_push_friction = rear_push
+        front_mu = self.front_friction + self._front_friction_rate * front_dmu * front_push_friction
+        rear_mu = self.rear_friction + self._rear_friction_rate * rear_dmu * rear_push_friction
         front_floor = front_coefficient * (self._floor_margin if front_coefficient <= onset else (
             self._friction_margin(front_coefficient, evidence)))
         rear_floor = rear_coefficient * (self._floor_margin if rear_coefficient <= onset else (

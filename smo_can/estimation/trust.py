@@ -27,7 +27,7 @@ sqrt((F / Fz)^2 + (a_x / g)^2) either axle has shown over the last ``FRICTION_ME
 carries less than its peak, so the current value alone reads low). Otherwise NaN.
 **Utilization** is given in the operating range: the more used axle's force coefficient
 over the friction the road has shown while it is remembered, else over the adapted axle
-friction capped at the TOML's ``initial_friction`` (the prior), or over the coefficient
+friction capped at the TOML's ``dry_road_friction`` (the prior), or over the coefficient
 itself if larger: 0..1.
 """
 
@@ -108,7 +108,8 @@ class TrustVehicle:
     maximum_friction: float
     """Largest road friction coefficient reported [-]."""
     friction_prior: float
-    """Friction coefficient [-] assumed before any is identified (``initial_friction``)."""
+    """A dry road's friction coefficient [-]: the utilization's reference while none is
+    identified (``dry_road_friction``)."""
     bandwidth: float
     """The virtual measurement's lambda [1/s]."""
     excitation_acceleration: float

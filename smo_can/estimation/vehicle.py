@@ -153,7 +153,15 @@ class ObserverTuning:
         metadata=_spec("1/s", "normalized adaptation rate of the linear-range stiffness factor"),
     )
     initial_friction: float = field(
-        default=1.0, metadata=_spec("-", "axle friction coefficient at start and after a reset")
+        default=0.6,
+        metadata=_spec("-", "axle friction coefficient at start and after a reset (the road is "
+                            "not known yet: between snow and dry asphalt; a dry road's forces "
+                            "lift it through the friction floor)"),
+    )
+    dry_road_friction: float = field(
+        default=1.0,
+        metadata=_spec("-", "a dry road's friction coefficient: what friction_utilization is "
+                            "measured against while no friction is identified"),
     )
     minimum_friction: float = field(
         default=0.05, metadata=_spec("-", "lower bound of the axle friction coefficient")
@@ -358,6 +366,7 @@ PHYSICAL_RANGES: dict[str, tuple[float, float]] = {
     "observer.initial_friction": (0.01, 3.0),
     "observer.minimum_friction": (0.01, 3.0),
     "observer.maximum_friction": (0.01, 3.0),
+    "observer.dry_road_friction": (0.01, 3.0),
     "observer.friction_floor_margin": (0.0, 1.0),
     "observer.linear_friction_margin": (0.0, 5.0),
     "observer.linear_margin_onset_force": (0.01, 3.0),
@@ -500,6 +509,12 @@ def parse_vehicle_config(document: Mapping[str, Any], source: str = "<config>") 
         raise ConfigError(
             f"{source}: [observer] expected minimum_friction <= initial_friction <= "
             f"maximum_friction, got {observer.minimum_friction}, {observer.initial_friction} "
+            f"and {observer.maximum_friction}"
+        )
+    if not observer.minimum_friction <= observer.dry_road_friction <= observer.maximum_friction:
+        raise ConfigError(
+            f"{source}: [observer] expected minimum_friction <= dry_road_friction <= "
+            f"maximum_friction, got {observer.minimum_friction}, {observer.dry_road_friction} "
             f"and {observer.maximum_friction}"
         )
     for key in ("residual_bias_time", "dry_residual_bias_time", "accelerometer_gain_time"):
