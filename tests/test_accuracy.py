@@ -58,7 +58,7 @@ DRY_MARGIN_DEG = 0.01
 """How much worse [deg RMS] than the fixed-stiffness observer the SMO may be on a dry drive:
 the rounding of equal figures (standstill_drive_off_stop was 0.04 both, 0.03 against 0.04
 since the yaw-rate offset is learned at standstill); on every other dry drive but one the SMO
-is better (measured 0.08-0.37 against 0.22-4.44)."""
+is better (measured 0.08-0.38 against 0.22-4.44)."""
 DRY_EXCEPTIONS = {"sensor_offset": 0.1}
 """Dry drives where the SMO is known to be worse, with the allowed margin [deg RMS]
 (sensor_offset: 0.25 against 0.17. Its 0.5 m/s^2 a_y offset alone costs 0.17, the 1 deg/s
@@ -277,8 +277,8 @@ def test_roll_gradient_in_the_vehicle_toml_removes_the_accelerometers_roll_pick_
     """Body roll (4 deg/g) tilts a body-mounted accelerometer: a_y reads ~7% high.
 
     Measured on the slow J-turn: 0.55 deg RMS rear slip error uncompensated,
-    0.33 deg with ``roll_gradient`` in the vehicle TOML (0.31 without roll at all; 1.63 and
-    0.31 with the friction started at 1.0).
+    0.33 deg with ``roll_gradient`` in the vehicle TOML (0.31 without roll at all; 0.62, 0.19
+    and 0.15 with the friction started at 1.0).
     """
     gradient = math.radians(4.0) / GRAVITY
     scenario = maneuvers.slow_j_turn_snow(1)
@@ -302,7 +302,7 @@ def test_roll_gradient_in_the_vehicle_toml_removes_the_accelerometers_roll_pick_
             rms[estimator, name] = score_trace(rolled, run, estimator).rear_slip_rms_deg
         assert rms[estimator, "with"] < rms[estimator, "without"], estimator
     assert rms["smo", "with"] < 0.7 * rms["smo", "without"]
-    assert rms["smo", "with"] < score("slow_j_turn_snow", "smo").rear_slip_rms_deg + 0.25
+    assert rms["smo", "with"] < score("slow_j_turn_snow", "smo").rear_slip_rms_deg + 0.05
 
 
 @pytest.mark.parametrize(("name", "every", "rms_bound"), [

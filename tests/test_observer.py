@@ -373,6 +373,7 @@ HOT_PATH_VARIANTS = {
     "no grip scaling, no dead zones, no excitation gate": {
         "linear_stiffness_grip_exponent": 0.0, "linear_stiffness_dead_zone": 0.0,
         "adaptation_slip_dead_zone": 0.0, "excitation_acceleration": 0.0},
+    "no yaw excitation (no friction gate)": {"excitation_yaw_acceleration": 0.0},
 }
 
 
@@ -453,9 +454,10 @@ def test_the_friction_falls_on_snow_in_the_turn_in() -> None:
     assert observer.front_friction < 0.45 and observer.rear_friction < 0.45
 
 
-def test_the_utilization_is_measured_against_a_dry_road_until_a_friction_is_identified() -> None:
-    """friction_utilization in linear handling: the force coefficient over the adapted friction
-    capped at dry_road_friction, not at the friction the adaptation starts from."""
+def test_the_utilization_s_reference_is_capped_at_dry_road_friction() -> None:
+    """friction_utilization while no friction is identified: the force coefficient over the
+    adapted friction held within [initial_friction, dry_road_friction] (a cap of 0.3, below
+    the start, raises it; at 1.0 the reference is the adapted 0.55-0.6, or the start)."""
     from smo_can.sim.maneuvers import make_drive, vehicle_config_for
 
     config = vehicle_config_for("bank_straight")

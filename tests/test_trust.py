@@ -6,7 +6,6 @@ change of the observer or of the calibration that makes them vacuous or overconf
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -25,11 +24,8 @@ from smo_can.estimation.trust import (
 from smo_can.estimation.vehicle import parse_vehicle_config
 from smo_can.scoring.evaluate import run_estimator, score_mask
 from smo_can.scoring.trust import score_trust
-from smo_can.sim import maneuvers
 from smo_can.sim.faults import with_spike
 from smo_can.sim.maneuvers import vehicle_config_for
-from smo_can.sim.sensors import SensorParameters
-from smo_can.sim.simulate import simulate
 
 LOW_MU = ("wide_lane_change_low_mu", "continuous_lane_changes_snow", "lane_change_ice",
           "slow_j_turn_snow")
@@ -94,31 +90,13 @@ def test_road_friction_is_given_near_the_limit_and_right(name: str) -> None:
     assert np.median(error) <= 0.05, name
 
 
-@pytest.mark.parametrize(("name", "share_above_half"), [
-    ("bank_straight", 0.0), ("standstill_drive_off_stop", 0.0),
-    ("sensor_offset", 0.1),  # measured 0.07 (0.00 with the library's sensor offsets)
-])
-def test_road_friction_is_not_claimed_in_linear_driving(
-        name: str, share_above_half: float) -> None:
-    """Never a road friction, and a utilization above 0.5 on at most that share of the rows
-    (0.2 g at most). sensor_offset's 0.5 m/s^2 and 1 deg/s offsets walk the adapted friction,
-    which starts at 0.6, toward the floor in its first lane change before the bias learners
-    agree (1.15 s of 16 above 0.5; the utilization is measured against it): the same drive
-    with the library's offsets (0.08 m/s^2, 0.15 deg/s) never reads above 0.5 (the test
-    below)."""
+@pytest.mark.parametrize("name", ["bank_straight", "sensor_offset", "standstill_drive_off_stop"])
+def test_road_friction_is_not_claimed_in_linear_driving(name: str) -> None:
+    """Never a road friction, and a utilization below 0.5 (0.2 g at most; sensor_offset's
+    offsets walk its adapted friction toward the floor in the first lane change, and the
+    utilization, against the adapted friction not below the start of 0.6, reads at most 0.40
+    there, the truth 0.19: it read 1.0 against the adapted friction alone)."""
     t = trace(name, "smo")
-    assert not np.any(np.isfinite(t.columns["road_friction"]))
-    utilization = t.columns["friction_utilization"]
-    given = utilization[np.isfinite(utilization)]
-    assert np.mean(given > 0.5) <= share_above_half
-
-
-def test_the_offset_drive_with_ordinary_offsets_reads_a_low_utilization() -> None:
-    """sensor_offset's lane changes (0.2 g on a dry road) with the library's sensor offsets:
-    the utilization stays below 0.5 throughout (measured at most 0.30)."""
-    scenario = dataclasses.replace(maneuvers.sensor_offset(1), sensors=SensorParameters())
-    d = simulate(scenario)
-    t = run_estimator(make_estimator("smo", vehicle_config_for("sensor_offset")), d)
     assert not np.any(np.isfinite(t.columns["road_friction"]))
     assert np.nanmax(t.columns["friction_utilization"]) < 0.5
 

@@ -84,8 +84,8 @@ def test_a_friction_is_within_the_adapted_friction_s_bounds(tmp_path: Path, key:
 
 
 def test_the_friction_starts_between_snow_and_dry_asphalt() -> None:
-    """The adapted friction starts at 0.6 (the road is not known yet); the utilization is
-    measured against a dry road's 1.0 until a friction is identified."""
+    """The adapted friction starts at 0.6 (the road is not known yet); until a friction is
+    identified the utilization is measured against the adapted one held within [0.6, 1.0]."""
     observer = load_default_vehicle_config().observer
     assert observer.initial_friction == 0.6
     assert observer.dry_road_friction == 1.0

@@ -27,7 +27,8 @@ sqrt((F / Fz)^2 + (a_x / g)^2) either axle has shown over the last ``FRICTION_ME
 carries less than its peak, so the current value alone reads low). Otherwise NaN.
 **Utilization** is given in the operating range: the more used axle's force coefficient
 over the friction the road has shown while it is remembered, else over the adapted axle
-friction capped at the TOML's ``dry_road_friction`` (the prior), or over the coefficient
+friction held within the TOML's ``[initial_friction, dry_road_friction]`` (the start and the
+prior), or over the coefficient
 itself if larger: 0..1.
 """
 
@@ -108,12 +109,16 @@ class TrustVehicle:
     maximum_friction: float
     """Largest road friction coefficient reported [-]."""
     friction_prior: float
-    """A dry road's friction coefficient [-]: the utilization's reference while none is
-    identified (``dry_road_friction``)."""
+    """A dry road's friction coefficient [-]: the utilization's reference at most while none
+    is identified (``dry_road_friction``)."""
     bandwidth: float
     """The virtual measurement's lambda [1/s]."""
     excitation_acceleration: float
     """|low-passed v_dot_m| [m/s^2] of full excitation (0: always full)."""
+    friction_start: float = 0.0
+    """The friction coefficient [-] the observer's adaptation starts from
+    (``initial_friction``): the utilization's reference at least while none is identified
+    (0: no such floor)."""
 
 
 class TrustEstimator:
@@ -127,6 +132,7 @@ class TrustEstimator:
         "_mass",
         "_prior",
         "_rear_load",
+        "_start",
         "body_slip_angle_bound",
         "friction_utilization",
         "longitudinal_acceleration",
@@ -146,6 +152,7 @@ class TrustEstimator:
         self._rear_load = vehicle.rear_load
         self._friction_range = (vehicle.minimum_friction, vehicle.maximum_friction)
         self._prior = vehicle.friction_prior
+        self._start = vehicle.friction_start
         self._bandwidth = vehicle.bandwidth
         self._excitation_scale = (1.0 / vehicle.excitation_acceleration
                                   if vehicle.excitation_acceleration > 0.0 else 0.0)
@@ -269,13 +276,21 @@ class TrustEstimator:
             self.road_friction = math.nan
         self.peak_force_coefficient = peak
         # Against the friction the road shows while an axle is beyond its linear range, else
-        # the adapted axle friction up to the prior (the adapted one is lifted far above the
-        # force in linear dry handling), or the force in use if more (the road offers at least
-        # what it carries): 0..1. Not against the remembered peak once the slide is over: it
-        # decays toward 0, and the utilization of a straight after a slide read 1.0.
+        # the adapted axle friction within [the observer's start, the prior] (the adapted one
+        # is lifted far above the force in linear dry handling, and an offset can walk it
+        # down there: sensor_offset's read 1.0 at 0.2 g; the floor also took the wide lane
+        # change's median error 0.165 -> 0.043 and ice's 0.151 -> 0.098), or the force in use
+        # if more (the road offers at least what it carries): 0..1. Not against the
+        # remembered peak once the slide is over: it decays toward 0, and the utilization of
+        # a straight after a slide read 1.0.
         if identifiable:
             front_friction = rear_friction = peak
         else:
+            start = self._start
+            if front_friction < start:
+                front_friction = start
+            if rear_friction < start:
+                rear_friction = start
             prior = self._prior
             if front_friction > prior:
                 front_friction = prior

@@ -220,7 +220,9 @@ class ObserverTuning:
     excitation_yaw_acceleration: float = field(
         default=0.1,
         metadata=_spec("rad/s^2", "|d r_m / dt| (low-passed) at which adaptation runs at full "
-                                  "rate", positive=False),
+                                  "rate; the friction, in linear handling below a dry road's "
+                                  "force, on this excitation only (0: no yaw excitation and "
+                                  "no such gate)", positive=False),
     )
     linear_handling_rate_share: float = field(
         default=0.7,
@@ -515,7 +517,7 @@ def parse_vehicle_config(document: Mapping[str, Any], source: str = "<config>") 
         raise ConfigError(
             f"{source}: [observer] expected minimum_friction <= dry_road_friction <= "
             f"maximum_friction, got {observer.minimum_friction}, {observer.dry_road_friction} "
-            f"and {observer.maximum_friction}"
+            f"and {observer.maximum_friction} (dry_road_friction defaults to 1.0)"
         )
     for key in ("residual_bias_time", "dry_residual_bias_time", "accelerometer_gain_time"):
         value = getattr(observer, key)
