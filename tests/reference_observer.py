@@ -118,7 +118,7 @@ class ReferenceObserver(SlidingModeObserver):
             REFERENCE_YAW_SPAN * tolerance)
         evidence = 0.0 if evidence < 0.0 else 1.0 if evidence > 1.0 else evidence
         self.saturation_evidence = evidence
-        v_dot_excitation = excitation
+        full_excitation = excitation
         excitation *= self._quiet_share + self._saturated_share * evidence
         front_coefficient = abs(front_force) / front_load
         rear_coefficient = abs(rear_force) / rear_load
@@ -191,10 +191,10 @@ class ReferenceObserver(SlidingModeObserver):
         # the friction, in linear handling below a dry road's force: the yaw motion's
         # excitation only
         friction_share = 1.0
-        if yaw_excitation < v_dot_excitation:
+        if yaw_excitation < full_excitation:
             gate = (1.0 - evidence) * (1.0 - dry_share)
-            friction_share = (v_dot_excitation + gate * (yaw_excitation - v_dot_excitation)) / (
-                v_dot_excitation)
+            friction_share = (full_excitation + gate * (yaw_excitation - full_excitation)) / (
+                full_excitation)
         front_mu = self.front_friction + self._front_friction_rate * front_dmu * (
             front_push * friction_share)
         rear_mu = self.rear_friction + self._rear_friction_rate * rear_dmu * (

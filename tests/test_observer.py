@@ -417,17 +417,20 @@ def test_a_sample_is_finite_exactly_when_every_value_is() -> None:
     assert not SensorSample(math.inf, 0.0, -math.inf, 0.0, 20.0).is_finite()
 
 
-def _lowest_friction(name: str, config: object | None = None) -> float:
-    """The lowest adapted axle friction over a library drive."""
+def _stepped(name: str, until: float = math.inf) -> tuple[SlidingModeObserver, float]:
+    """The SMO stepped through a library drive up to ``until`` [s], and the lowest adapted
+    axle friction on the way."""
     from smo_can.sim.maneuvers import make_drive, vehicle_config_for
 
-    observer = SlidingModeObserver(config or vehicle_config_for(name))  # type: ignore[arg-type]
+    observer = SlidingModeObserver(vehicle_config_for(name))
     lowest, previous = math.inf, None
     for time, sample in make_drive(name).samples():
+        if time > until:
+            break
         observer.step(sample, 0.01 if previous is None else time - previous)
         previous = time
         lowest = min(lowest, observer.front_friction, observer.rear_friction)
-    return lowest
+    return observer, lowest
 
 
 def test_a_bank_met_on_a_straight_does_not_walk_the_friction_down() -> None:
@@ -435,22 +438,14 @@ def test_a_bank_met_on_a_straight_does_not_walk_the_friction_down() -> None:
     yaw motion's excitation only, and a bank ramping in on a straight moves v_dot_m without
     any yaw (measured lowest 0.55; 0.05, the floor, with v_dot_m's excitation, and the
     rear slip error 0.66 / 1.89 deg against 0.08 / 0.19)."""
-    assert _lowest_friction("bank_straight") > 0.45
+    assert _stepped("bank_straight")[1] > 0.45
 
 
 def test_the_friction_falls_on_snow_in_the_turn_in() -> None:
     """The slow J-turn on snow (mu 0.35): 1.5 s into the turn-in (4.5 s, 0.2 g) both axles'
     friction is below 0.45 (measured 0.26 / 0.35; started at 1.0 it was 0.83 / 0.92 there, the
     brush curve still linear at 0.2 g on mu 1, and the rear reached 0.4 only at 5.5 s)."""
-    from smo_can.sim.maneuvers import make_drive, vehicle_config_for
-
-    observer = SlidingModeObserver(vehicle_config_for("slow_j_turn_snow"))
-    previous = None
-    for time, sample in make_drive("slow_j_turn_snow").samples():
-        if time > 4.5:
-            break
-        observer.step(sample, 0.01 if previous is None else time - previous)
-        previous = time
+    observer = _stepped("slow_j_turn_snow", until=4.5)[0]
     assert observer.front_friction < 0.45 and observer.rear_friction < 0.45
 
 

@@ -574,7 +574,7 @@ class SlidingModeObserver(EstimatorBase):
         evidence = 0.0 if evidence < 0.0 else 1.0 if evidence > 1.0 else evidence
         self.saturation_evidence = evidence
         rate_share = self._quiet_share + self._saturated_share * evidence
-        v_dot_excitation = excitation  # before the rate share (the friction's gate below)
+        full_excitation = excitation  # v_dot_m's or the yaw's, before the rate share (the gate below)
         excitation *= rate_share
         front_coefficient = abs(front_force) / front_load
         rear_coefficient = abs(rear_force) / rear_load
@@ -679,9 +679,9 @@ class SlidingModeObserver(EstimatorBase):
         # the floor, where the model saturates (the banked straight: 0.66 / 1.89 deg). Near
         # the limit, or at a dry road's force (where the friction floor holds it), v_dot_m
         # counts in full (without it the circle to the limit lost 0.05-0.07 deg).
-        if yaw_excitation < v_dot_excitation:  # (so v_dot_excitation > 0)
-            friction_share = (v_dot_excitation + (1.0 - evidence) * (1.0 - dry_share) * (
-                yaw_excitation - v_dot_excitation)) / v_dot_excitation
+        if yaw_excitation < full_excitation:  # (so full_excitation > 0)
+            friction_share = (full_excitation + (1.0 - evidence) * (1.0 - dry_share) * (
+                yaw_excitation - full_excitation)) / full_excitation
             front_push_friction = front_push * friction_share
             rear_push_friction = rear_push * friction_share
         else:

@@ -507,18 +507,15 @@ def parse_vehicle_config(document: Mapping[str, Any], source: str = "<config>") 
             f"{bounds.linear_min_fraction}"
         )
     observer = _parse_table(ObserverTuning, document.get("observer", {}), "observer", source)
-    if not observer.minimum_friction <= observer.initial_friction <= observer.maximum_friction:
-        raise ConfigError(
-            f"{source}: [observer] expected minimum_friction <= initial_friction <= "
-            f"maximum_friction, got {observer.minimum_friction}, {observer.initial_friction} "
-            f"and {observer.maximum_friction}"
-        )
-    if not observer.minimum_friction <= observer.dry_road_friction <= observer.maximum_friction:
-        raise ConfigError(
-            f"{source}: [observer] expected minimum_friction <= dry_road_friction <= "
-            f"maximum_friction, got {observer.minimum_friction}, {observer.dry_road_friction} "
-            f"and {observer.maximum_friction} (dry_road_friction defaults to 1.0)"
-        )
+    for key in ("initial_friction", "dry_road_friction"):  # frictions within the adapted box
+        value = getattr(observer, key)
+        if not observer.minimum_friction <= value <= observer.maximum_friction:
+            default = ObserverTuning.__dataclass_fields__[key].default
+            raise ConfigError(
+                f"{source}: [observer] expected minimum_friction <= {key} <= "
+                f"maximum_friction, got {observer.minimum_friction}, {value} "
+                f"and {observer.maximum_friction} ({key} defaults to {default})"
+            )
     for key in ("residual_bias_time", "dry_residual_bias_time", "accelerometer_gain_time"):
         value = getattr(observer, key)
         if 0.0 < value < MINIMUM_LEARNING_TIME:
