@@ -36,8 +36,9 @@ SMO_BOUNDS = {
     # started at 1.0: two errors that cancelled on this seed; seeds 4-7 0.73 -> 0.44 mean)
     "wide_lane_change_low_mu": (0.25, 0.75),  # measured 0.12 / 0.47 (0.17 / 0.79 before)
     "continuous_lane_changes_snow": (0.30, 0.85),  # measured 0.18 / 0.57 (0.21 / 0.78 before)
-    "slalom_bank_high_mu": (0.40, 1.30),  # measured 0.26 / 0.91
-    "bank_straight": (0.15, 0.30),  # measured 0.08 / 0.19
+    "slalom_bank_high_mu": (0.40, 1.30),  # measured 0.27 / 0.99 (0.26 / 0.91 before the
+    # take-over: the bias counted twice met the bank's rise in the slalom)
+    "bank_straight": (0.15, 0.30),  # measured 0.07 / 0.17 (0.08 / 0.19 before the take-over)
     "brake_in_turn": (0.40, 1.40),  # measured 0.28 / 1.00 (0.57 / 1.75 before the dry-road bias rate)
     "standstill_drive_off_stop": (0.15, 0.30),  # measured 0.03 / 0.10 (0.04 / 0.11 before the
     # yaw-rate offset learned at standstill)
@@ -47,7 +48,7 @@ SMO_BOUNDS = {
     "slalom_bank_ramp_dry": (0.35, 1.10),  # measured 0.25 / 0.76
     "suv_slow_j_turn_snow": (0.50, 2.40),  # measured 0.36 / 1.95 (0.17 / 1.31 before; seeds
     # 4-7 0.70 -> 0.43 mean)
-    "suv_slalom_bank_high_mu": (0.35, 1.10),  # measured 0.23 / 0.83
+    "suv_slalom_bank_high_mu": (0.35, 1.10),  # measured 0.23 / 0.85
     "suv_continuous_lane_changes_snow": (0.30, 0.85),  # measured 0.18 / 0.59 (0.21 / 0.76
     # before)
     "track_laps_dry": (0.20, 0.70),  # measured 0.11 / 0.47

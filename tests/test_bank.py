@@ -74,3 +74,26 @@ def test_noise_does_not_move_the_bias_at_50_hz() -> None:
             values.append(bias)
         worst = max(worst, float(np.max(np.abs(np.array(values[150:]) - 0.1))))
     assert worst < 0.07  # measured 0.052; without the noise band 0.103
+
+
+def test_following_flags_a_change_of_the_bank_only() -> None:
+    """``following``: a learned sample with the fast mean beyond change_threshold from the
+    output (a bank met after the bias was learned), False once the output has caught up and
+    whenever the driving is not quasi-steady (the observer's take-over relies on it)."""
+    bank = make()
+    for _ in range(300):  # learns 0
+        bank.update(0.0, 0.0, 0.0, 20.0, 0.01)
+        assert not bank.following
+    flags = []
+    for _ in range(300):  # a 5 deg bank
+        bank.update(0.0, 0.0, GRAVITY * math.sin(math.radians(5.0)), 20.0, 0.01)
+        flags.append(bank.following)
+    assert any(flags[:50]) and not any(flags[-100:])
+    for _ in range(100):  # back to level: following again
+        bank.update(0.0, 0.0, 0.0, 20.0, 0.01)
+        if bank.following:
+            break
+    assert bank.following
+    for _ in range(100):  # steered hard right after: not quasi-steady
+        bank.update(2.0, 0.0, 0.0, 20.0, 0.01)
+        assert not bank.following

@@ -275,14 +275,118 @@ def _bank_learns_then_a_corner_then_a_straight(stand_in: bool) -> SlidingModeObs
     return smo
 
 
-def test_nothing_is_handed_over_once_the_bank_estimator_has_learned() -> None:
-    """After its first learning the correction holds what the bank estimator does not see:
-    the run is bit for bit the one without any hand-over."""
+def test_the_first_learning_s_hand_over_ends_with_it() -> None:
+    """After its first learning the stand-in's hand-over (with its give-back) is over: the
+    run is bit for bit the one that never had a stand-in."""
     with_rule = _bank_learns_then_a_corner_then_a_straight(True)
     without = _bank_learns_then_a_corner_then_a_straight(False)
     assert with_rule.bias_correction == without.bias_correction
     assert with_rule.bank.bias == without.bank.bias
     assert with_rule.lateral_velocity == without.lateral_velocity
+
+
+def test_a_bias_the_bank_estimator_follows_leaves_the_correction() -> None:
+    """A 0.5 m/s^2 offset met in a corner is learned by the residual correction (0.46); on
+    the straight after it the bank estimator, having learned 0 before, follows the change:
+    the correction gives up what it holds beyond the change threshold. Measured: the sum
+    0.45, 0.49, 0.51, 0.52 from 1.5 s into the straight (0.76, 0.76, 0.71, 0.67 when the
+    correction kept it: counted twice), the correction 0.05-0.06 (0.36-0.21)."""
+    smo = _bank_learns_then_a_corner_then_a_straight(False)
+    assert smo.bias_correction < 0.1
+    assert abs(smo.bank.bias + smo.bias_correction - 0.5) < 0.06
+    drive = _Driver(smo)
+    for _ in range(3):  # and it stays taken over
+        drive.hold(0.5, 0.0, offset=0.5)
+        assert abs(smo.bank.bias + smo.bias_correction - 0.5) < 0.06
+
+
+@pytest.mark.parametrize(("correction", "learned", "after"), [
+    (0.2, 0.05, 0.15), (0.2, 0.3, 0.05), (0.2, -0.1, 0.2), (0.04, 0.1, 0.04),
+    (-0.2, -0.05, -0.15), (-0.2, -0.3, -0.05), (-0.2, 0.1, -0.2), (-0.04, -0.1, -0.04),
+    (0.0, 0.1, 0.0),
+])
+def test_the_take_over_keeps_the_threshold_and_the_sign(
+    correction: float, learned: float, after: float,
+) -> None:
+    """What the correction holds beyond change_threshold (0.05 m/s^2) of the learned
+    change's sign goes, at most |learned|; nothing of the other sign, nothing given back."""
+    assert CONFIG.bank_estimator.change_threshold == 0.05
+    smo = _smo()
+    smo.bias_correction = correction
+    smo._take_over_bias(learned)
+    assert smo.bias_correction == pytest.approx(after, abs=1e-15)
+    assert smo._bias_handed_over == 0.0
+
+
+def test_a_restored_residual_bias_is_not_taken_over_during_the_first_learning() -> None:
+    """Restored learned values (bank 0, correction 0.3) and a 0.5 m/s^2 offset on the straight
+    after the restart: the bank estimator's fast start follows from its first sample, but the
+    restored pair is left alone until its first learning is over (the take-over took 0.25 of
+    the 0.30 on the first learned sample without the gate)."""
+    smo = _smo()
+    smo.bias_correction = 0.3
+    learned = smo.learned()
+    restarted = _smo()
+    restarted.restore_learned(learned)
+    drive = _Driver(restarted)
+    followed_early = False
+    while restarted.bank.first_learning:
+        drive.hold(0.01, 0.0, offset=0.5)
+        followed_early = followed_early or restarted.bank.following
+    assert followed_early
+    assert restarted.bias_correction > 0.28, restarted.bias_correction
+
+
+def test_a_change_followed_in_a_corner_is_not_taken_over(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """In a steady corner the bank estimator also learns what the roll pick-up adds to a_y,
+    which the correction and the gain learner hold otherwise: a change it follows at
+    |u r| = 3 m/s^2 takes nothing (taken there, the slow J-turn with 4 deg/g of roll went
+    0.68 -> 0.88 deg mean over seeds 1-4). The run is bit for bit the one without the
+    take-over, though the bank estimator followed."""
+
+    def run() -> tuple[float, float, bool]:
+        smo = _smo()
+        drive = _Driver(smo)
+        drive.hold(3.0, 3.0)  # learns 0 in the corner
+        assert not smo.bank.first_learning
+        smo.bias_correction = 0.3
+        followed = False
+        for _ in range(200):
+            drive.hold(0.01, 3.0, offset=0.3)
+            followed = followed or smo.bank.following
+        return smo.bias_correction, smo.bank.bias, followed
+
+    with_take_over = run()
+    assert with_take_over[2] and with_take_over[1] > 0.1  # it followed the offset
+    monkeypatch.setattr(SlidingModeObserver, "_take_over_bias", lambda self, learned: None)
+    assert run() == with_take_over
+
+
+def test_a_bias_the_bank_estimator_does_not_follow_stays_in_the_correction(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The bank estimator's steps within its own noise (no change followed) take nothing:
+    a correction of 0.3 m/s^2 after the first learning, straight driving with a_y noise of
+    0.1 m/s^2 and no bias. The run is bit for bit the one without the take-over (the
+    correction's own learning takes it to 0.22 in 2 s)."""
+
+    def run() -> tuple[float, bool]:
+        smo = _smo()
+        _Driver(smo).hold(3.0, 0.0)
+        assert not smo.bank.first_learning
+        smo.bias_correction = 0.3
+        followed = False
+        for noise in 0.1 * np.random.default_rng(3).standard_normal(200):
+            smo.step(SensorSample(0.0, 0.0, float(noise), 0.0, 20.0), 0.01)
+            followed = followed or smo.bank.following
+        return smo.bias_correction, followed
+
+    with_take_over, followed = run()
+    assert not followed
+    monkeypatch.setattr(SlidingModeObserver, "_take_over_bias", lambda self, learned: None)
+    assert run() == (with_take_over, False)
 
 
 def test_the_bank_estimator_s_noise_does_not_drain_the_correction() -> None:

@@ -42,6 +42,7 @@ class BankBiasEstimator:
         "_wheelbase",
         "_yaw_acceleration",
         "bias",
+        "following",
         "learned_time",
         "learning",
     )
@@ -65,6 +66,12 @@ class BankBiasEstimator:
         """Current lateral acceleration bias estimate [m/s^2]."""
         self.learning = False
         """True while the conditions have held long enough for samples to be learned."""
+        self.following = False
+        """True when the last :meth:`update` learned a sample with the fast mean beyond the
+        change threshold (``change_threshold`` or the fast mean's 3 sigma noise band, the
+        larger) from the output: the road's bank changes and the output follows it (each
+        update sets it; snapshot and restored like the rest; during the first learning the
+        running mean's start sets it too)."""
         self._initialized = False
         self._filtered_yaw_rate = 0.0
         self._filtered_steering = 0.0
@@ -83,7 +90,7 @@ class BankBiasEstimator:
             self.bias, self.learning, self._initialized, self._filtered_yaw_rate,
             self._filtered_steering, self._yaw_acceleration, self._steering_rate,
             self._quasi_steady_time, self.learned_time, self._fast_bias, self._noise_variance,
-            tuple(self._pending),
+            tuple(self._pending), self.following,
         )
 
     def restore(self, state: BankState) -> None:
@@ -102,6 +109,7 @@ class BankBiasEstimator:
         self._noise_variance = state.noise_variance
         self._pending.clear()
         self._pending.extend(state.pending)
+        self.following = state.following
 
     def restore_bias(self, bias: float) -> None:
         """Start from a learned ``bias`` [m/s^2] (a restart): the output and the fast mean.
@@ -179,6 +187,7 @@ class BankBiasEstimator:
                 pending.clear()
             self._quasi_steady_time = 0.0
             self.learning = False
+            self.following = False
             return self.bias
         self._quasi_steady_time += dt
         now = self._quasi_steady_time
@@ -188,6 +197,7 @@ class BankBiasEstimator:
         # and for settle_time after it (a delay line, released when old enough).
         limit = tuning.maximum_bias
         settle = tuning.settle_time
+        following = False
         while pending and now - pending[0][0] >= settle:
             arrival, raw, centripetal, sample_dt = pending.popleft()
             if arrival < settle:
@@ -214,7 +224,9 @@ class BankBiasEstimator:
                 self._noise_variance * sample_dt / (2.0 * fast_time)))
             if abs(fast - self.bias) > threshold:
                 slow_time = fast_time
+                following = True
             bias = self.bias + sample_dt / (slow_time + sample_dt) * (raw - self.bias)
             self.bias = limit if bias > limit else -limit if bias < -limit else bias
             self._fast_bias = limit if fast > limit else -limit if fast < -limit else fast
+        self.following = following
         return self.bias

@@ -325,6 +325,9 @@ class EstimatorBase:
                 self._hand_over_bias(bank_bias - previous_bank_bias)
             if not bank.first_learning:  # (the sample that completed it counted)
                 self._bias_stand_in = False
+        elif bank.following and bank_bias != previous_bank_bias and not bank.first_learning and (
+                abs(speed * sample.yaw_rate) < self.config.bank_estimator.cornering_acceleration):
+            self._take_over_bias(bank_bias - previous_bank_bias)  # on a straight only
         threshold = minimum_speed + (0.0 if self._active else SPEED_HYSTERESIS)
         if speed < threshold:
             # Below the operating speed: adaptation frozen, state decays, output invalid.
@@ -388,6 +391,8 @@ class EstimatorBase:
         error, a bank met in a maneuver), and what is within the threshold is the bank
         estimator's own noise: both are left alone (handed over too, they cost the dry
         track's robustness rows and the slow J-turn up to 0.6 deg). So is a restored one.
+        The one exception, once the bank estimator's first learning is over: a change of the
+        bank it follows on a straight (:meth:`_take_over_bias`).
         """
         handed = self._bias_handed_over
         if handed * learned < 0.0:  # moving back: return what was given, up to |learned|
@@ -405,6 +410,28 @@ class EstimatorBase:
             return
         self.bias_correction = correction - given
         self._bias_handed_over = handed + given
+
+    def _take_over_bias(self, learned: float) -> None:
+        """The bank estimator, after its first learning, following a change of the road's
+        bank on a straight, has just learned ``learned`` [m/s^2] more bias: as much of it as
+        the residual correction holds beyond the bank estimator's ``change_threshold`` of the
+        same sign leaves the correction (which never passes the threshold nor changes sign).
+
+        The correction learns a bank met on the move before the bank estimator sees it
+        (it learns in quasi-steady driving only, and lags); once it has, the sum counted
+        the change twice (the banked straight: the correction up to 0.13 m/s^2 on top of a
+        bank estimate within 0.003 of the truth, decaying over seconds). Unlike the first
+        learning's hand-over nothing is given back: a bank estimator that follows a change
+        follows the road, not its own noise.
+        """
+        correction = self.bias_correction
+        keep = self.config.bank_estimator.change_threshold
+        if correction > keep and learned > 0.0:
+            self.bias_correction = correction - (
+                learned if correction - learned > keep else correction - keep)
+        elif correction < -keep and learned < 0.0:
+            self.bias_correction = correction - (
+                learned if correction - learned < -keep else correction + keep)
 
     def _at_the_cg(self, sample: SensorSample, dt: float) -> SensorSample:
         """The sample with the accelerometer's mounting errors taken out of a_y.

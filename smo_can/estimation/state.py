@@ -81,6 +81,8 @@ class BankState:
     noise_variance: float
     pending: tuple[tuple[float, float, float, float], ...]
     """The delay line: (arrival time [s], a_y - u r_m [m/s^2], |u r_m| [m/s^2], dt [s])."""
+    following: bool = False
+    """The last update followed a change of the bank (``BankBiasEstimator.following``)."""
 
 
 @dataclass(frozen=True, slots=True)
