@@ -400,16 +400,23 @@ class EstimatorBase:
             self.bias_correction += back
             self._bias_handed_over = handed - back
             return
+        given = self._correction_beyond_threshold(learned)
+        if given == 0.0:
+            return
+        self.bias_correction -= given
+        self._bias_handed_over = handed + given
+
+    def _correction_beyond_threshold(self, learned: float) -> float:
+        """How much of ``learned`` [m/s^2] the residual correction holds beyond the bank
+        estimator's ``change_threshold`` of the same sign (0 if none): what it gives up to the
+        bank estimator, at most ``learned``, never past the threshold nor changing sign."""
         correction = self.bias_correction
         keep = self.config.bank_estimator.change_threshold
         if correction > keep and learned > 0.0:
-            given = learned if correction - learned > keep else correction - keep
-        elif correction < -keep and learned < 0.0:
-            given = learned if correction - learned < -keep else correction + keep
-        else:
-            return
-        self.bias_correction = correction - given
-        self._bias_handed_over = handed + given
+            return learned if correction - learned > keep else correction - keep
+        if correction < -keep and learned < 0.0:
+            return learned if correction - learned < -keep else correction + keep
+        return 0.0
 
     def _take_over_bias(self, learned: float) -> None:
         """The bank estimator, after its first learning, following a change of the road's
@@ -424,14 +431,7 @@ class EstimatorBase:
         learning's hand-over nothing is given back: a bank estimator that follows a change
         follows the road, not its own noise.
         """
-        correction = self.bias_correction
-        keep = self.config.bank_estimator.change_threshold
-        if correction > keep and learned > 0.0:
-            self.bias_correction = correction - (
-                learned if correction - learned > keep else correction - keep)
-        elif correction < -keep and learned < 0.0:
-            self.bias_correction = correction - (
-                learned if correction - learned < -keep else correction + keep)
+        self.bias_correction -= self._correction_beyond_threshold(learned)
 
     def _at_the_cg(self, sample: SensorSample, dt: float) -> SensorSample:
         """The sample with the accelerometer's mounting errors taken out of a_y.
