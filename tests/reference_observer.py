@@ -245,17 +245,19 @@ class ReferenceObserver(SlidingModeObserver):
         rear_k = lo if rear_k < lo else hi if rear_k > hi else rear_k
         self.front_stiffness_factor = front_k
         self.rear_stiffness_factor = rear_k
-        # Report the model's secant stiffness at the new state.
-        self.front_cornering_stiffness = brush_secant(
-            front_k * vehicle.front_cornering_stiffness, front_friction * front_load, front_slip)
-        self.rear_cornering_stiffness = brush_secant(
-            rear_k * vehicle.rear_cornering_stiffness, rear_friction * rear_load, rear_slip)
+        # Report the model's secant stiffness this step used.
+        self.front_cornering_stiffness = cf
+        self.rear_cornering_stiffness = cr
         self.lateral_velocity = v_new
         self.yaw_rate = r_new
         self.virtual_error = z
         self.virtual_lateral_velocity = v_new + z
-        self.trust.update(
-            dt, speed, front_k * vehicle.front_cornering_stiffness,
+        # the trust estimator once its update period has passed
+        self.trust.elapsed += dt
+        if self.trust.elapsed < self.trust.update_after:
+            return
+        self._trust_outputs = self.trust.update(
+            self.trust.elapsed, speed, front_k * vehicle.front_cornering_stiffness,
             rear_k * vehicle.rear_cornering_stiffness, abs(front_slip), abs(rear_slip),
             front_friction, rear_friction, front_force, rear_force,
             sample.longitudinal_acceleration, measured_acceleration, z, excitation_derivative)

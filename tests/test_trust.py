@@ -206,3 +206,38 @@ def test_utilization_after_a_slide_is_against_the_adapted_friction_again(name: s
     utilization = t.columns["friction_utilization"][mask]
     known = np.isfinite(utilization) & np.isfinite(d.extra["true_friction_utilization"][mask])
     assert np.mean(utilization[known] > 0.99) < 0.5, name
+
+
+@pytest.mark.parametrize(("every", "updates_per_step"), [(1, 0.5), (2, 1.0)])
+def test_the_observer_updates_the_trust_estimator_once_its_period_has_passed(
+        every: int, updates_per_step: float, monkeypatch: pytest.MonkeyPatch) -> None:
+    """At 100 Hz every second step (the hot path), at 50 Hz every step; each update
+    integrates the whole time since the last one, and a (re)start's first step updates."""
+    name = "slalom_bank_high_mu"
+    observer = make_estimator("smo", vehicle_config_for(name))
+    passed: list[float] = []
+    update = TrustEstimator.update
+
+    def counting_update(trust: TrustEstimator, dt: float,
+                        *rest: float) -> tuple[float, float, float, float]:
+        passed.append(dt)
+        return update(trust, dt, *rest)
+
+    monkeypatch.setattr(TrustEstimator, "update", counting_update)
+    rows = list(drive(name).samples())[::every]
+    previous = rows[0][0] - 0.01 * every
+    steps = 0
+    first_bound = math.nan
+    for time, sample in rows:
+        estimate = observer.step(sample, time - previous)
+        previous = time
+        if estimate.valid:
+            steps += 1
+            if steps == 1:
+                first_bound = estimate.rear_slip_angle_bound
+                assert len(passed) == 1  # the entering step updated
+    assert math.isfinite(first_bound)
+    assert len(passed) == pytest.approx(updates_per_step * steps, abs=2)
+    # the time integrated is the time driven in the operating range (0.01 s a step)
+    assert sum(passed) == pytest.approx(0.01 * every * steps, abs=0.03)
+    assert max(passed) == pytest.approx(0.02, abs=0.0015)  # (the drive's timestamp jitter)

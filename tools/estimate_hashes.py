@@ -8,14 +8,20 @@ stiffnesses. A hash covers every field of every estimate (``repr``: bit for bit,
 included) and the learned frictions, stiffness factors, residual bias and gain error.
 
   python tools/estimate_hashes.py > new.txt   # ~1.5 min; the same on the old tree, then diff
+
+``--exclude FIELD`` (repeatable) leaves an :class:`Estimate` field out of the hashes: for a
+change meant to move only that field (the trust outputs, the reported stiffness) and to
+leave every other bit as it was.
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import hashlib
 
 from smo_can.estimation.observer import SlidingModeObserver
+from smo_can.estimation.records import Estimate
 from smo_can.estimation.vehicle import VehicleConfig
 from smo_can.sim.maneuvers import MANEUVERS, make_drive, vehicle_config_for
 
@@ -25,8 +31,11 @@ SPIKES = {300: ("vehicle_speed", 110.0), 301: ("vehicle_speed", 110.0),
 """Row -> (input, value) replaced in the spiked run."""
 
 
-def estimate_hash(name: str, config: VehicleConfig, spiked: bool) -> str:
-    """The hex digest of one run of the SMO over maneuver ``name`` (seed 1)."""
+def estimate_hash(name: str, config: VehicleConfig, spiked: bool,
+                  excluded: frozenset[str] = frozenset()) -> str:
+    """The hex digest of one run of the SMO over maneuver ``name`` (seed 1), without the
+    ``excluded`` estimate fields."""
+    kept = [i for i, field in enumerate(Estimate._fields) if field not in excluded]
     drive = make_drive(name)
     estimator = SlidingModeObserver(config)
     digest = hashlib.sha256()
@@ -37,7 +46,7 @@ def estimate_hash(name: str, config: VehicleConfig, spiked: bool) -> str:
             sample = dataclasses.replace(sample, **{field: value})
         estimate = estimator.step(sample, time - previous)
         previous = time
-        digest.update(repr(tuple(estimate)).encode())
+        digest.update(repr([estimate[i] for i in kept]).encode())
         digest.update(repr((
             estimator.front_friction, estimator.rear_friction,
             estimator.front_stiffness_factor, estimator.rear_stiffness_factor,
@@ -46,6 +55,11 @@ def estimate_hash(name: str, config: VehicleConfig, spiked: bool) -> str:
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--exclude", action="append", default=[], metavar="FIELD",
+                        choices=Estimate._fields, help="an Estimate field left out (repeatable)")
+    excluded = frozenset(parser.parse_args().exclude)
     for name in MANEUVERS:
         config = vehicle_config_for(name)
         variants = {"default": config}
@@ -55,7 +69,7 @@ def main() -> None:
         for label, variant in variants.items():
             for spiked in (False, True):
                 run = f"{label}, spiked" if spiked else label
-                print(f"{name:36} {run:22} {estimate_hash(name, variant, spiked)}", flush=True)
+                print(f"{name:36} {run:22} {estimate_hash(name, variant, spiked, excluded)}", flush=True)
 
 
 if __name__ == "__main__":

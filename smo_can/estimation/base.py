@@ -60,6 +60,10 @@ m u / (c_f + c_r) ~ 0.14 s at 20 m/s; see :meth:`EstimatorBase._handling_is_line
 SPEED_HYSTERESIS = 0.5
 """Extra speed [m/s] above ``minimum_speed`` needed to become valid again."""
 
+NO_TRUST = (math.nan, math.nan, math.nan, math.nan)
+"""The trust outputs of an estimator that computes none of them (and below the operating
+speed): see :attr:`EstimatorBase._trust_outputs`."""
+
 
 class EstimatorBase:
     """Template for the estimators: bias, low-speed hold and validity in one place."""
@@ -70,7 +74,8 @@ class EstimatorBase:
         "_accelerometer_x", "_active", "_bias_handed_over", "_bias_stand_in", "_corrects_mounting",
         "_decay_time", "_fingerprints",
         "_interrupted", "_last", "_previous_sample", "_previous_yaw_rate", "_recovering",
-        "_roll_pickup", "_steering_ratio", "_yaw_acceleration", "bank", "bias_correction", "config",
+        "_roll_pickup", "_steering_ratio", "_trust_outputs", "_yaw_acceleration", "bank",
+        "bias_correction", "config",
         "front_cornering_stiffness", "lateral_velocity", "minimum_speed", "plausibility",
         "rear_cornering_stiffness", "vehicle", "virtual_lateral_velocity", "yaw_offset", "yaw_rate"
     )
@@ -94,6 +99,10 @@ class EstimatorBase:
     _previous_sample: SensorSample | None
     _previous_yaw_rate: float | None
     _yaw_acceleration: float
+    _trust_outputs: tuple[float, float, float, float]
+    """(rear_slip_angle_bound [rad], body_slip_angle_bound [rad], road_friction [-],
+    friction_utilization [-]) reported in the operating range: NO_TRUST unless a subclass
+    that computes them sets them (an attribute, not a method: the hot path)."""
 
     def __init__(self, config: VehicleConfig) -> None:
         self.config = config
@@ -132,6 +141,7 @@ class EstimatorBase:
         self._previous_sample = None
         self._previous_yaw_rate = None
         self._yaw_acceleration = 0.0
+        self._trust_outputs = NO_TRUST
         self.bank.reset()
         self.plausibility.reset()
         self.yaw_offset.reset()
@@ -252,11 +262,6 @@ class EstimatorBase:
     def _enter_operating_range(self, sample: SensorSample) -> None:
         """Called on the first step at or above the operating speed."""
 
-    def _trust(self) -> tuple[float, float, float, float]:
-        """(rear_slip_angle_bound [rad], body_slip_angle_bound [rad], road_friction [-],
-        friction_utilization [-]); NaN for an estimator that computes none of them."""
-        return (math.nan, math.nan, math.nan, math.nan)
-
     def _handling_is_linear(self) -> bool:
         """True when the car handles in its tires' linear range (no sign of saturation)."""
         return True
@@ -269,9 +274,14 @@ class EstimatorBase:
 
     def step(self, sample: SensorSample, dt: float) -> Estimate:
         """Advance by ``dt`` [s] with one sensor sample; return the estimate."""
-        if dt == 0.0 and self._last is not None and sample.is_finite():
-            return self._last  # no time has passed (a repeated timestamp): nothing to integrate
-        if not (sample.is_finite() and _isfinite(dt)) or dt <= 0.0:
+        # one sum for the common case (inline: the hot path); only a sum that overflowed needs
+        # the values one by one
+        if not (_isfinite(sample.steering_wheel_angle + sample.yaw_rate
+                          + sample.lateral_acceleration + sample.longitudinal_acceleration
+                          + sample.vehicle_speed + dt)
+                or (sample.is_finite() and _isfinite(dt))) or dt <= 0.0:
+            if dt == 0.0 and self._last is not None and sample.is_finite():
+                return self._last  # no time has passed (a repeated timestamp): nothing to integrate
             self.yaw_offset.skip()  # the car may move unseen: a standstill ends
             return self._hold_invalid()
         # A spike (an impossible change) is replaced by the last accepted value: the
@@ -336,6 +346,7 @@ class EstimatorBase:
             self.yaw_rate = sample.yaw_rate
             self.virtual_lateral_velocity = self.lateral_velocity
             valid = False
+            trust = NO_TRUST
         else:
             entering = not self._active
             if entering:
@@ -367,12 +378,12 @@ class EstimatorBase:
             ):  # cannot happen with finite input; never let it reach the bus
                 self.reset()
                 return self._hold_invalid()
+            trust = self._trust_outputs
         self._previous_sample = sample
         estimate = build_estimate(
             self.vehicle, self.lateral_velocity, self.yaw_rate, road_wheel_angle, speed,
             self.front_cornering_stiffness, self.rear_cornering_stiffness,
-            self.virtual_lateral_velocity, bank_bias + self.bias_correction, valid,
-            self._trust(),
+            self.virtual_lateral_velocity, bank_bias + self.bias_correction, valid, trust,
         )
         self._last = estimate
         return estimate

@@ -12,6 +12,7 @@ from smo_can.estimation.records import Estimate
 from smo_can.estimation.vehicle import GRAVITY, VehicleParameters
 
 _atan2 = math.atan2
+_asin = math.asin
 _new_tuple = tuple.__new__
 
 
@@ -93,6 +94,9 @@ def build_estimate(
     cases are flagged invalid by the caller. ``trust`` is (rear_slip_angle_bound,
     body_slip_angle_bound, road_friction, friction_utilization), NaN where not computed.
     """
+    # bank_angle_from_bias inline (a call less: the hot path)
+    ratio = lateral_acceleration_bias / GRAVITY
+    ratio = ratio if ratio < 1.0 else 1.0
     # the tuple built directly in field order: _make costs a Python call more, keywords cost
     # the named tuple's __new__ 0.7 us more, its positional arguments 0.2 us more (the hot
     # path)
@@ -107,7 +111,7 @@ def build_estimate(
         rear_cornering_stiffness,
         virtual_lateral_velocity,
         lateral_acceleration_bias,
-        bank_angle_from_bias(lateral_acceleration_bias),
+        _asin(ratio if ratio > -1.0 else -1.0),  # bank_angle
         valid,
         trust[0],  # rear_slip_angle_bound
         trust[1],  # body_slip_angle_bound

@@ -44,7 +44,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from smo_can.estimation.base import EstimatorBase
+from smo_can.estimation.base import NO_TRUST, EstimatorBase
 from smo_can.estimation.bicycle import observer_state_step
 from smo_can.estimation.records import SensorSample
 from smo_can.estimation.state import KinematicState, LearnedState, SlidingModeState, StateRejected
@@ -307,8 +307,10 @@ class SlidingModeObserver(EstimatorBase):
         self._reference_yaw_rate = own.reference_yaw_rate
         if own.trust is not None:
             self.trust.restore(own.trust)
+            self._trust_outputs = self.trust.outputs()
         else:
             self.trust.reset()
+            self._trust_outputs = NO_TRUST
         self.saturation_evidence = own.saturation_evidence
         self._dry_road = own.dry_road
 
@@ -359,11 +361,6 @@ class SlidingModeObserver(EstimatorBase):
                 self.front_stiffness_factor * self.vehicle.front_cornering_stiffness)
             self.rear_cornering_stiffness = (
                 self.rear_stiffness_factor * self.vehicle.rear_cornering_stiffness)
-
-    def _trust(self) -> tuple[float, float, float, float]:
-        if not (self._saturating and self._active):  # none below the operating speed
-            return super()._trust()
-        return self.trust.outputs()
 
     def _enter_operating_range(self, sample: SensorSample) -> None:
         if self._saturating:
@@ -735,22 +732,24 @@ class SlidingModeObserver(EstimatorBase):
         rear_k = lo if rear_k < lo else hi if rear_k > hi else rear_k
         self.front_stiffness_factor = front_k
         self.rear_stiffness_factor = rear_k
-        # Report the model's secant stiffness at the new state.
-        front_linear = front_k * front_nominal
-        capacity = front_friction * front_load
-        x = front_linear * front_magnitude / (3.0 * capacity)
-        self.front_cornering_stiffness = (capacity / front_magnitude if x >= 1.0
-                                          else front_linear * (1.0 - x + x * x / 3.0))
+        # Reported: the model's secant stiffness this step used (the paper's theta_hat in the
+        # step; at the new state it cost a second brush evaluation per axle, the hot path).
+        self.front_cornering_stiffness = cf
+        self.rear_cornering_stiffness = cr
+        front_linear = front_k * front_nominal  # (the trust estimator's: the learned ones)
         rear_linear = rear_k * rear_nominal
-        capacity = rear_friction * rear_load
-        x = rear_linear * rear_magnitude / (3.0 * capacity)
-        self.rear_cornering_stiffness = (capacity / rear_magnitude if x >= 1.0
-                                         else rear_linear * (1.0 - x + x * x / 3.0))
         self.lateral_velocity = v_new
         self.yaw_rate = r_new
         self.virtual_error = z
         self.virtual_lateral_velocity = v_new + z
-        self.trust.update(
-            dt, speed, front_linear, rear_linear, front_magnitude, rear_magnitude, front_friction,
+        # the trust estimator's slow filters once its update period has passed (the hot
+        # path: every second step at 100 Hz)
+        trust = self.trust
+        elapsed = trust.elapsed + dt
+        if elapsed < trust.update_after:
+            trust.elapsed = elapsed
+            return
+        self._trust_outputs = trust.update(
+            elapsed, speed, front_linear, rear_linear, front_magnitude, rear_magnitude, front_friction,
             rear_friction, front_force, rear_force, sample.longitudinal_acceleration,
             measured_acceleration, z, excitation_derivative)
