@@ -9,7 +9,6 @@ import math
 import os
 import re
 import shutil
-import time
 from pathlib import Path
 
 import can
@@ -308,9 +307,7 @@ def test_one_frame_stamped_1e6_s_late_is_bridged(tmp_path: Path, capsys) -> None
     late = len(items) // 2
     items[late].timestamp += 1e6
     p = processor()
-    start = time.perf_counter()
-    result = replay(items, p)
-    assert time.perf_counter() - start < 10.0
+    result = replay(items, p)  # (bridged: not 1e8 ticks to fill the jump)
     assert [d.frame for d in result.discontinuities] == [late + 1, late + 2]
     assert result.discontinuities[0].jump == pytest.approx(1e6, rel=1e-6)
     assert abs(p.counters.ticks - normal.counters.ticks) <= 2  # memory follows the frames
@@ -353,18 +350,18 @@ def test_non_finite_and_absurd_timestamps_are_skipped_and_counted() -> None:
     items[100].timestamp = math.nan
     items[200].timestamp = 1e300
     items[300].timestamp = -math.inf
-    start = time.perf_counter()
-    result = replay(items, processor())
-    assert time.perf_counter() - start < 5.0
+    normal = processor()
+    replay(drive_messages(3.0), normal)
+    p = processor()
+    result = replay(items, p)
     assert result.bad_timestamps == 3 and not result.discontinuities
+    assert abs(p.counters.ticks - normal.counters.ticks) <= 2  # no tick towards 1e300 s
 
 
 def test_csv2log_of_a_drive_ending_at_1e9_s_ends(tmp_path: Path, capsys) -> None:
     text = HEADER + "\n" + "".join(f"{0.01 * k},0.1,0.05,1.0,0,15\n" for k in range(200))
     (tmp_path / "d.csv").write_text(text + "1e9,0.1,0.05,1.0,0,15\n")
-    start = time.perf_counter()
     assert main(["csv2log", str(tmp_path / "d.csv"), "-o", str(tmp_path / "d.log")]) == 0
-    assert time.perf_counter() - start < 10.0
     out = capsys.readouterr().out
     assert "rows 201-202: time jumps +1e+09 s" in out
     assert len((tmp_path / "d.log").read_text().splitlines()) < 800
@@ -383,6 +380,10 @@ def test_csv2log_of_a_drive_ending_at_1e9_s_ends(tmp_path: Path, capsys) -> None
         ["csv2log", "d.csv", "-o", "d.log", "--start", "nan"],
         ["csv2log", "d.csv", "-o", "d.log", "--start", "inf"],
         ["replay", "a.log", "--max-gap", "0"],
+        ["simulate", "race_laps_dry", "--duration", "0"],
+        ["simulate", "race_laps_dry", "--duration", "-60"],
+        ["simulate", "race_laps_dry", "--duration", "nan"],
+        ["simulate", "race_laps_dry", "--duration", "3601"],
     ],
 )
 def test_bad_numeric_arguments_are_usage_errors(argv: list[str], capsys) -> None:
@@ -826,9 +827,7 @@ def test_a_log_of_jumps_everywhere_ends_and_says_so_briefly(tmp_path: Path, caps
     for k, message in enumerate(items):
         message.timestamp += 1000.0 * (k % 2)  # every frame a jump of +-1000 s
     log = write_log(tmp_path / "jumpy.log", items)
-    start = time.perf_counter()
-    assert main(["replay", str(log)]) in (0, 3)
-    assert time.perf_counter() - start < 20.0
+    assert main(["replay", str(log)]) in (0, 3)  # (it ends: no tick to fill a jump)
     out = capsys.readouterr()
     text = out.out + out.err
     assert text.count("bridged") <= 10
