@@ -3,11 +3,14 @@
 import csv
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from conftest import drive as library_drive
 from smo_can.cli.main import main
+from smo_can.io.drive_csv import read_drive_csv
 from smo_can.io.estimate_csv import ESTIMATE_COLUMNS
-from smo_can.sim.maneuvers import MANEUVERS
+from smo_can.sim.maneuvers import LAPPING, MANEUVERS, make_drive
 
 
 def test_section4_prints_the_error_table(capsys: pytest.CaptureFixture[str]) -> None:
@@ -34,6 +37,31 @@ def test_simulate_then_estimate(tmp_path: Path, capsys: pytest.CaptureFixture[st
         assert tuple(next(csv.reader(handle))) == ESTIMATE_COLUMNS
     assert main(["simulate", "no_such_maneuver", "-d", str(tmp_path)]) == 3
     assert "unknown maneuver 'no_such_maneuver'" in capsys.readouterr().err
+
+
+def test_simulate_makes_a_lapping_drive_of_the_duration_asked(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["simulate", "race_laps_dry", "--duration", "4", "-d", str(tmp_path)]) == 0
+    short = read_drive_csv(tmp_path / "race_laps_dry.csv")
+    assert 399 <= len(short) <= 401 and short.time[-1] == pytest.approx(4.0, abs=0.011)
+    assert "(seed 1, 4 s)" in (tmp_path / "race_laps_dry.toml").read_text()
+    # the same car, track and driver as the library's drive: its true motion, cut short
+    library = library_drive("race_laps_dry")
+    np.testing.assert_allclose(short.reference["lateral_velocity"],
+                               library.reference["lateral_velocity"][: len(short)], atol=1e-9)
+    assert library.time[-1] > 170.0
+    # a maneuver with an end of its own takes no duration; nothing is written
+    assert main(["simulate", "slow_j_turn_snow", "--duration", "30", "-d", str(tmp_path)]) == 3
+    err = capsys.readouterr().err
+    assert "'slow_j_turn_snow' has an end of its own" in err and ", ".join(LAPPING) in err
+    assert not (tmp_path / "slow_j_turn_snow.csv").exists()
+    assert main(["simulate", "all", "--duration", "30", "-d", str(tmp_path)]) == 3
+    assert "not 'all'" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="has an end of its own"):
+        make_drive("lti_step_steer", duration=5.0)
+    with pytest.raises(ValueError, match="expected a positive time up to 3600 s"):
+        make_drive("race_laps_dry", duration=float("nan"))
 
 
 def test_demo_on_a_short_log(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

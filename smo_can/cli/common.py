@@ -88,8 +88,10 @@ def add_can_arguments(parser: object) -> None:
     )
 
 
-def _number_type(name: str, check: Callable[[float], bool], allowed: str
-                 ) -> Callable[[str], float]:
+def number_type(name: str, check: Callable[[float], bool], allowed: str
+                ) -> Callable[[str], float]:
+    """An argparse type: a finite number that passes ``check``, else a message naming the
+    text and ``allowed``."""
     def parse(text: str) -> float:
         try:
             value = float(text)
@@ -103,13 +105,13 @@ def _number_type(name: str, check: Callable[[float], bool], allowed: str
     return parse
 
 
-rate_type = _number_type("rate", lambda v: MIN_RATE <= v <= MAX_RATE,
+rate_type = number_type("rate", lambda v: MIN_RATE <= v <= MAX_RATE,
                          f"a rate from {MIN_RATE:g} to {MAX_RATE:g} Hz")
 """``--rate``: 1 to 1000 Hz."""
-start_type = _number_type("start", lambda v: abs(v) <= TIME_LIMIT,
+start_type = number_type("start", lambda v: abs(v) <= TIME_LIMIT,
                           f"a finite time within +-{TIME_LIMIT:g} s")
 """``--start``: a finite timestamp [s]."""
-gap_type = _number_type("gap", lambda v: 0.0 < v <= 1e6, "a positive time up to 1e6 s")
+gap_type = number_type("gap", lambda v: 0.0 < v <= 1e6, "a positive time up to 1e6 s")
 """``--max-gap``: seconds."""
 
 
@@ -238,6 +240,7 @@ __all__ = [
     "jobs_type",
     "load_can",
     "load_vehicle",
+    "number_type",
     "output_file",
     "plain",
     "rate_type",

@@ -102,6 +102,9 @@ class Maneuver:
     """How the vehicle TOML an engineer wrote for this car is off: factors on fields of
     :class:`~smo_can.estimation.vehicle.VehicleParameters` (e.g. ``{"yaw_inertia": 1.15}``: the TOML's
     yaw inertia 15% above the simulated car's). Empty: the TOML is the car's nominal bicycle."""
+    scenario: Callable[[int], Scenario] | None = None
+    """Seed -> the scenario that :attr:`make` simulates (None for the LTI drives): how a
+    lapping drive is made for another duration (:func:`make_drive`)."""
 
     def __post_init__(self) -> None:
         known = {f.name for f in fields(VehicleParameters)}
@@ -503,17 +506,32 @@ for _group, _scenarios in (
         MANEUVERS[_scenario.__name__] = Maneuver(
             _scenario.__name__, _group, " ".join((_scenario.__doc__ or "").split()),
             (lambda f: lambda seed: simulate(f(seed)))(_scenario), _scenario(1).vehicle,
-            TOML_ERRORS.get(_scenario.__name__, {}),
+            TOML_ERRORS.get(_scenario.__name__, {}), _scenario,
         )
 
+LAPPING = tuple(name for name, maneuver in MANEUVERS.items() if maneuver.group == "dry_track")
+"""The lapping drives: the ones :func:`make_drive` makes for any duration."""
+MAXIMUM_DURATION = 3600.0
+"""Longest lapping drive :func:`make_drive` makes [s] (an hour: 360,000 rows at 100 Hz)."""
 
-def make_drive(name: str, seed: int = 1) -> Drive:
-    """The named maneuver's drive for a seed."""
+
+def make_drive(name: str, seed: int = 1, duration: float | None = None) -> Drive:
+    """The named maneuver's drive for a seed; a lapping drive (:data:`LAPPING`) lasts
+    ``duration`` [s] when given (the same car, track and driver for longer: minutes of
+    lapping, as a measured test drive has), instead of its own."""
     try:
         maneuver = MANEUVERS[name]
     except KeyError:
         raise KeyError(f"unknown maneuver {name!r}; expected one of: {', '.join(MANEUVERS)}") from None
-    return maneuver.make(seed)
+    if duration is None:
+        return maneuver.make(seed)
+    if name not in LAPPING or maneuver.scenario is None:
+        raise ValueError(f"maneuver {name!r} has an end of its own, it takes no duration; the "
+                         f"lapping drives do: {', '.join(LAPPING)}")
+    if not 0.0 < duration <= MAXIMUM_DURATION:  # (a NaN fails it too)
+        raise ValueError(f"duration {duration!r}: expected a positive time up to "
+                         f"{MAXIMUM_DURATION:g} s")
+    return simulate(replace(maneuver.scenario(seed), duration=duration))
 
 
 def vehicle_config_for(name: str) -> VehicleConfig:
