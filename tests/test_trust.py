@@ -6,6 +6,7 @@ change of the observer or of the calibration that makes them vacuous or overconf
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -13,6 +14,7 @@ import pytest
 
 from conftest import drive, trace
 from smo_can.errors import ConfigError
+from smo_can.estimation.base import INTEGRATION_STEP
 from smo_can.estimation.records import SensorSample
 from smo_can.estimation.registry import make_estimator
 from smo_can.estimation.trust import (
@@ -24,7 +26,7 @@ from smo_can.estimation.trust import (
 from smo_can.estimation.vehicle import parse_vehicle_config
 from smo_can.scoring.evaluate import run_estimator, score_mask
 from smo_can.scoring.trust import score_trust
-from smo_can.sim.faults import with_spike
+from smo_can.sim.faults import with_dropout, with_spike
 from smo_can.sim.maneuvers import vehicle_config_for
 
 LOW_MU = ("wide_lane_change_low_mu", "continuous_lane_changes_snow", "lane_change_ice",
@@ -236,8 +238,68 @@ def test_the_observer_updates_the_trust_estimator_once_its_period_has_passed(
             if steps == 1:
                 first_bound = estimate.rear_slip_angle_bound
                 assert len(passed) == 1  # the entering step updated
+            if every == 2:  # on the row's own sample (its last substep), not an interpolated one
+                assert observer.trust.elapsed == 0.0, time
     assert math.isfinite(first_bound)
     assert len(passed) == pytest.approx(updates_per_step * steps, abs=2)
     # the time integrated is the time driven in the operating range (0.01 s a step)
     assert sum(passed) == pytest.approx(0.01 * every * steps, abs=0.03)
     assert max(passed) == pytest.approx(0.02, abs=0.0015)  # (the drive's timestamp jitter)
+
+
+def test_a_restart_integrates_no_time_from_before_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    """After a dropout the first update integrates the restart step alone, not the time left
+    over from before the gap."""
+    name = "slalom_bank_high_mu"
+    d = drive(name)
+    observer = make_estimator("smo", vehicle_config_for(name))
+    passed: list[tuple[int, float]] = []
+    update = TrustEstimator.update
+    step = 0
+
+    def counting_update(trust: TrustEstimator, dt: float,
+                        *rest: float) -> tuple[float, float, float, float]:
+        passed.append((step, dt))
+        return update(trust, dt, *rest)
+
+    monkeypatch.setattr(TrustEstimator, "update", counting_update)
+    gapped = with_dropout(d, 8.0, 0.305)  # a gap that ends with 0.005 s of a period left
+    rows = list(gapped.samples())
+    previous = rows[0][0] - 0.01
+    gap_step = -1
+    for step, (time, sample) in enumerate(rows):  # (step: read by counting_update)
+        if time - previous > 0.1:
+            gap_step = step
+            assert observer.trust.elapsed > 0.0  # (a period under way when the gap came)
+        observer.step(sample, time - previous)
+        previous = time
+    assert gap_step > 0
+    after = [dt for at, dt in passed if at == gap_step]
+    assert after == [INTEGRATION_STEP]  # the restart step's own time (a gap is one step)
+
+
+def test_a_free_secant_tuning_restored_from_a_saturating_snapshot_reports_no_trust() -> None:
+    """The daemon's reload carries the state to another tuning of the same car; the paper's
+    free secant stiffnesses compute no trust outputs: they must not stand frozen."""
+    name = "slalom_bank_high_mu"
+    config = vehicle_config_for(name)
+    rows = list(drive(name).samples())
+    saturating = make_estimator("smo", config)
+    previous = rows[0][0] - 0.01
+    for time, sample in rows[:800]:
+        estimate = saturating.step(sample, time - previous)
+        previous = time
+    assert estimate.valid and math.isfinite(estimate.rear_slip_angle_bound)
+    free = make_estimator("smo", dataclasses.replace(
+        config, observer=dataclasses.replace(config.observer, saturating_tires=False)))
+    free.restore(saturating.snapshot())
+    valid = 0
+    for time, sample in rows[800:]:
+        estimate = free.step(sample, time - previous)
+        previous = time
+        if estimate.valid:
+            valid += 1
+            assert all(math.isnan(value) for value in (
+                estimate.rear_slip_angle_bound, estimate.body_slip_angle_bound,
+                estimate.road_friction, estimate.friction_utilization)), time
+    assert valid > 500

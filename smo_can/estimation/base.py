@@ -262,6 +262,9 @@ class EstimatorBase:
     def _enter_operating_range(self, sample: SensorSample) -> None:
         """Called on the first step at or above the operating speed."""
 
+    def _substepping(self, dt: float, substeps: int) -> None:
+        """Called before a long row of ``dt`` [s] is advanced in ``substeps`` equal substeps."""
+
     def _handling_is_linear(self) -> bool:
         """True when the car handles in its tires' linear range (no sign of saturation)."""
         return True
@@ -356,6 +359,7 @@ class EstimatorBase:
                 self._advance(sample, road_wheel_angle, bank_bias + self.bias_correction, dt)
             else:  # a long row (50, 20, 10 Hz drives): substeps along the inputs' ramp
                 substeps = math.ceil(dt / INTEGRATION_STEP)
+                self._substepping(dt, substeps)
                 # not from a sample below the operating speed (or of before a gap): its speed
                 # may be ~0 or negative
                 previous = sample if entering else (self._previous_sample or sample)

@@ -307,7 +307,9 @@ class SlidingModeObserver(EstimatorBase):
         self._reference_yaw_rate = own.reference_yaw_rate
         if own.trust is not None:
             self.trust.restore(own.trust)
-            self._trust_outputs = self.trust.outputs()
+            # (a free-secant tuning restored from a saturating one's snapshot, as on a
+            # reload, never updates the trust estimator: its outputs would stand frozen)
+            self._trust_outputs = self.trust.outputs() if self._saturating else NO_TRUST
         else:
             self.trust.reset()
             self._trust_outputs = NO_TRUST
@@ -361,6 +363,17 @@ class SlidingModeObserver(EstimatorBase):
                 self.front_stiffness_factor * self.vehicle.front_cornering_stiffness)
             self.rear_cornering_stiffness = (
                 self.rear_stiffness_factor * self.vehicle.rear_cornering_stiffness)
+
+    def _substepping(self, dt: float, substeps: int) -> None:
+        # a trust update that falls due in this row lands on its last substep, the row's own
+        # sample (not on an interpolated one: at 50 Hz every update would otherwise be half a
+        # row old)
+        if not self._saturating:  # (the paper's free secant stiffnesses: no trust outputs)
+            return
+        trust = self.trust
+        due = trust.elapsed + dt
+        if due >= trust.update_after:
+            trust.update_after = due - 0.5 * dt / substeps
 
     def _enter_operating_range(self, sample: SensorSample) -> None:
         if self._saturating:

@@ -2,7 +2,8 @@
 
 Pure numerics, updated from what the observer knows; no I/O. The observer updates it once
 at least ``UPDATE_PERIOD`` has passed (every second step of a 100 Hz drive, every step of a
-50 Hz one; between updates the last outputs stand): its time constants are 0.1 s and longer,
+50 Hz one, on the row's own sample, not on an interpolated substep; between updates the last
+outputs stand): its time constants are 0.1 s and longer,
 and half the updates took a 1.5 us share off the observer's step (pooled coverage unchanged).
 
 **Bound.** The lateral velocity error e_v of the observer behaves like
@@ -199,6 +200,7 @@ class TrustEstimator:
             self.velocity_bound = RESTART_VELOCITY_BOUND
         self.peak_force_coefficient = 0.0
         self.longitudinal_acceleration = longitudinal_acceleration
+        self.elapsed = 0.0  # (time before the restart is not integrated)
         self.update_after = 0.0  # the outputs at once
 
     def snapshot(self) -> TrustState:
