@@ -60,8 +60,9 @@ def test_simulate_makes_a_lapping_drive_of_the_duration_asked(
     assert "not 'all'" in capsys.readouterr().err
     with pytest.raises(ValueError, match="has an end of its own"):
         make_drive("lti_step_steer", duration=5.0)
-    with pytest.raises(ValueError, match="expected a positive time up to 3600 s"):
-        make_drive("race_laps_dry", duration=float("nan"))
+    for bad in (float("nan"), 0.5, True):
+        with pytest.raises(ValueError, match="expected a time from 1 to 3600 s"):
+            make_drive("race_laps_dry", duration=bad)
 
 
 def test_demo_on_a_short_log(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

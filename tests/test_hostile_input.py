@@ -381,6 +381,7 @@ def test_csv2log_of_a_drive_ending_at_1e9_s_ends(tmp_path: Path, capsys) -> None
         ["csv2log", "d.csv", "-o", "d.log", "--start", "inf"],
         ["replay", "a.log", "--max-gap", "0"],
         ["simulate", "race_laps_dry", "--duration", "0"],
+        ["simulate", "race_laps_dry", "--duration", "0.005"],
         ["simulate", "race_laps_dry", "--duration", "-60"],
         ["simulate", "race_laps_dry", "--duration", "nan"],
         ["simulate", "race_laps_dry", "--duration", "3601"],

@@ -1,9 +1,9 @@
 """Trust bounds on the slip angle estimates and the road friction (beyond the paper).
 
 Pure numerics, updated from what the observer knows; no I/O. The observer updates it once
-at least ``UPDATE_PERIOD`` has passed (every second step of a 100 Hz drive, every step of a
-50 Hz one, on the row's own sample, not on an interpolated substep; between updates the last
-outputs stand): its time constants are 0.1 s and longer,
+at least ``UPDATE_PERIOD`` has passed (every second step of a 100 Hz drive, once a row at
+50 Hz and slower, on the row's own sample, not on an interpolated substep; between updates
+the last outputs stand): its time constants are 0.1 s and longer,
 and half the updates took a 1.5 us share off the observer's step (pooled coverage unchanged).
 
 **Bound.** The lateral velocity error e_v of the observer behaves like
@@ -83,7 +83,8 @@ MAXIMUM_ANGLE_BOUND = math.pi / 2.0
 UPDATE_PERIOD = 0.015
 """Time [s] passed since the last update (``TrustEstimator.elapsed``) from which the
 observer updates the trust estimator again: 0.02 s at 100 Hz (the step after the one
-0.01 s short), every step at 50 Hz."""
+0.01 s short), every step at 50 Hz; a longer row's substeps update it once, on the last (the
+row's own sample)."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -511,6 +511,8 @@ for _group, _scenarios in (
 
 LAPPING = tuple(name for name, maneuver in MANEUVERS.items() if maneuver.group == "dry_track")
 """The lapping drives: the ones :func:`make_drive` makes for any duration."""
+MINIMUM_DURATION = 1.0
+"""Shortest lapping drive :func:`make_drive` makes [s] (100 rows)."""
 MAXIMUM_DURATION = 3600.0
 """Longest lapping drive :func:`make_drive` makes [s] (an hour: 360,000 rows at 100 Hz)."""
 
@@ -518,7 +520,9 @@ MAXIMUM_DURATION = 3600.0
 def make_drive(name: str, seed: int = 1, duration: float | None = None) -> Drive:
     """The named maneuver's drive for a seed; a lapping drive (:data:`LAPPING`) lasts
     ``duration`` [s] when given (the same car, track and driver for longer: minutes of
-    lapping, as a measured test drive has), instead of its own."""
+    lapping, as a measured test drive has), instead of its own. Its true motion is the
+    library drive's over their common time; its sensor noise is another draw (a drive's
+    noise is drawn for its whole length)."""
     try:
         maneuver = MANEUVERS[name]
     except KeyError:
@@ -528,9 +532,9 @@ def make_drive(name: str, seed: int = 1, duration: float | None = None) -> Drive
     if name not in LAPPING or maneuver.scenario is None:
         raise ValueError(f"maneuver {name!r} has an end of its own, it takes no duration; the "
                          f"lapping drives do: {', '.join(LAPPING)}")
-    if not 0.0 < duration <= MAXIMUM_DURATION:  # (a NaN fails it too)
-        raise ValueError(f"duration {duration!r}: expected a positive time up to "
-                         f"{MAXIMUM_DURATION:g} s")
+    if isinstance(duration, bool) or not MINIMUM_DURATION <= duration <= MAXIMUM_DURATION:
+        raise ValueError(f"duration {duration!r}: expected a time from {MINIMUM_DURATION:g} to "
+                         f"{MAXIMUM_DURATION:g} s")  # (a NaN fails it too)
     return simulate(replace(maneuver.scenario(seed), duration=duration))
 
 

@@ -1,7 +1,8 @@
 """``smo-can simulate``: make a logged drive (CSV + vehicle TOML) from the maneuver library.
 
 The lapping drives (track_laps_dry, suv_track_laps_dry, race_laps_dry) take --duration:
-minutes of the same lapping, as a measured test drive has (up to an hour)."""
+minutes of the same lapping, as a measured test drive has (1 s to an hour; the same true
+motion as the library drive over their common time, another draw of the sensor noise)."""
 
 from __future__ import annotations
 
@@ -17,12 +18,13 @@ from smo_can.sim.maneuvers import (
     LAPPING,
     MANEUVERS,
     MAXIMUM_DURATION,
+    MINIMUM_DURATION,
     make_drive,
     vehicle_config_for,
 )
 
-duration_type = number_type("duration", lambda v: 0.0 < v <= MAXIMUM_DURATION,
-                            f"a positive time up to {MAXIMUM_DURATION:g} s")
+duration_type = number_type("duration", lambda v: MINIMUM_DURATION <= v <= MAXIMUM_DURATION,
+                            f"a time from {MINIMUM_DURATION:g} to {MAXIMUM_DURATION:g} s")
 """``--duration``: seconds."""
 
 
