@@ -3,7 +3,9 @@
 Prints the median (and p90) of one ``step()`` of the SMO, of each baseline
 and of the bank estimator alone, stepping through a real simulated drive,
 plus the same 2x2 observer update written with numpy for comparison, and the SMO's step
-once a yaw-rate offset has been learned at standstill (each sample is then corrected).
+once a yaw-rate offset has been learned at standstill (each sample is then corrected), and
+the SMO's step on straight and track driving, where the bank estimator learns at every step
+(the benchmark's lane changes on snow rarely let it).
 Goal: <= 15 us per SMO step. Usage: python tools/bench_step.py [--repeat 5]
 """
 
@@ -22,6 +24,8 @@ from smo_can.estimation.registry import ESTIMATORS, make_estimator
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
 
 DRIVE = "continuous_lane_changes_snow"
+STRAIGHT_DRIVES = ("bank_straight", "track_laps_dry")
+"""Drives of mostly quasi-steady driving, on which the SMO's step is also timed."""
 
 
 def per_call_us(function: Callable[[int], object], calls: int, repeat: int) -> tuple[float, float]:
@@ -65,6 +69,19 @@ def main() -> None:
 
     median, p90 = per_call_us(corrected_step, n, args.repeat)
     print(f"{'smo.step(), yaw-rate offset learned':<36}{median:>12.2f}{p90:>10.2f}")
+
+    for name in STRAIGHT_DRIVES:  # the bank estimator learning at (nearly) every step
+        other = make_drive(name)
+        other_samples = [s for _, s in other.samples()]
+        other_dts = np.diff(other.time, prepend=other.time[0] - 0.01).tolist()
+        observer = make_estimator("smo", vehicle_config_for(name))
+
+        def other_step(i: int, e: object = observer, rows: list[SensorSample] = other_samples,
+                       steps: list[float] = other_dts) -> object:
+            return e.step(rows[i], steps[i])  # type: ignore[attr-defined]
+
+        median, p90 = per_call_us(other_step, len(other_samples), args.repeat)
+        print(f"{'smo.step(), ' + name:<36}{median:>12.2f}{p90:>10.2f}")
 
     bank = make_estimator("smo", config).bank  # type: ignore[attr-defined]
 

@@ -15,7 +15,10 @@ from collections import deque
 
 from smo_can.estimation.bicycle import bank_angle_from_bias
 from smo_can.estimation.state import BankState
-from smo_can.estimation.vehicle import BankEstimatorTuning, VehicleParameters, steady_state_yaw_rate
+from smo_can.estimation.vehicle import BankEstimatorTuning, VehicleParameters
+
+_isfinite = math.isfinite
+_sqrt = math.sqrt
 
 _SIGNAL_FILTER_TIME = 0.1
 """Time constant of the low-pass on yaw rate and steering before differentiating [s]."""
@@ -27,20 +30,31 @@ class BankBiasEstimator:
     """Estimates the lateral-acceleration bias [m/s^2] and its bank angle [rad]."""
 
     __slots__ = (
+        "_averaging_time",
+        "_change_threshold",
+        "_cornering_acceleration",
         "_fast_bias",
         "_filtered_steering",
         "_filtered_yaw_rate",
         "_initialized",
+        "_lateral_acceleration_limit",
+        "_learning_after",
+        "_maximum_bias",
         "_minimum_speed",
         "_noise_variance",
         "_pending",
         "_quasi_steady_time",
+        "_settle_time",
         "_steering_rate",
+        "_steering_rate_limit",
         "_steering_ratio",
+        "_time_constant",
         "_tuning",
         "_understeer_gradient",
         "_wheelbase",
         "_yaw_acceleration",
+        "_yaw_acceleration_limit",
+        "_yaw_rate_tolerance",
         "bias",
         "following",
         "learned_time",
@@ -55,6 +69,18 @@ class BankBiasEstimator:
         self._steering_ratio = vehicle.steering_ratio
         self._tuning = tuning
         self._minimum_speed = minimum_speed
+        # the tuning's values as plain attributes (the hot path)
+        self._steering_rate_limit = tuning.steering_rate_limit
+        self._yaw_acceleration_limit = tuning.yaw_acceleration_limit
+        self._lateral_acceleration_limit = tuning.lateral_acceleration_limit
+        self._yaw_rate_tolerance = tuning.yaw_rate_tolerance
+        self._settle_time = tuning.settle_time
+        self._learning_after = 2.0 * tuning.settle_time
+        self._maximum_bias = tuning.maximum_bias
+        self._cornering_acceleration = tuning.cornering_acceleration
+        self._time_constant = tuning.time_constant
+        self._averaging_time = tuning.averaging_time
+        self._change_threshold = tuning.change_threshold
         self._pending: deque[tuple[float, float, float, float]] = deque()
         """Quasi-steady samples awaiting release: (arrival time in the window [s],
         a_y - u r_m [m/s^2], |u r_m| [m/s^2], dt [s])."""
@@ -145,12 +171,13 @@ class BankBiasEstimator:
         Inputs: steering wheel angle [rad], measured yaw rate [rad/s],
         measured lateral acceleration [m/s^2], speed [m/s].
         """
-        tuning = self._tuning
         if not self._initialized:
             self._filtered_yaw_rate = yaw_rate
             self._filtered_steering = steering_wheel_angle
             self._initialized = True
-        # locals in place of the attributes' repeated loads (the hot path)
+        # locals in place of the attributes' repeated loads, the tuning's values kept as
+        # attributes, conditionals for min() / max() and steady_state_yaw_rate inline: the
+        # same operations in the same order (the hot path; straight driving learns every step)
         filtered_yaw = self._filtered_yaw_rate
         filtered_steering = self._filtered_steering
         yaw_acceleration = self._yaw_acceleration
@@ -168,65 +195,82 @@ class BankBiasEstimator:
         self._filtered_steering = new_steer
 
         quasi_steady = False
-        # the steady-state yaw rate only where the cheaper conditions hold (the hot path)
+        # the steady-state yaw rate only where the cheaper conditions hold
         if (
             speed >= self._minimum_speed
-            and abs(steering_rate) <= tuning.steering_rate_limit
-            and abs(yaw_acceleration) <= tuning.yaw_acceleration_limit
-            and abs(lateral_acceleration) <= tuning.lateral_acceleration_limit
+            and abs(steering_rate) <= self._steering_rate_limit
+            and abs(yaw_acceleration) <= self._yaw_acceleration_limit
+            and abs(lateral_acceleration) <= self._lateral_acceleration_limit
         ):
-            reference = steady_state_yaw_rate(
-                self._wheelbase, self._understeer_gradient,
-                steering_wheel_angle / self._steering_ratio, speed)
+            wheelbase = self._wheelbase
+            denominator = wheelbase + self._understeer_gradient * speed * speed
+            if denominator < 0.2 * wheelbase:  # beyond the critical speed of an oversteerer
+                denominator = 0.2 * wheelbase
+            reference = speed * (steering_wheel_angle / self._steering_ratio) / denominator
             quasi_steady = (
-                abs(yaw_rate - reference) <= tuning.yaw_rate_tolerance + 0.1 * abs(reference))
+                abs(yaw_rate - reference) <= self._yaw_rate_tolerance + 0.1 * abs(reference))
         pending = self._pending
         if not quasi_steady:
             # The filtered derivatives lag: samples just before the break are suspect too.
-            if pending:  # (the call only where there is something to clear: the hot path)
+            if pending:  # (the call only where there is something to clear)
                 pending.clear()
             self._quasi_steady_time = 0.0
             self.learning = False
             self.following = False
             return self.bias
-        self._quasi_steady_time += dt
-        now = self._quasi_steady_time
+        now = self._quasi_steady_time + dt
+        self._quasi_steady_time = now
         pending.append((now, lateral_acceleration - speed * yaw_rate, abs(speed * yaw_rate), dt))
-        self.learning = now >= 2.0 * tuning.settle_time
+        self.learning = now >= self._learning_after
         # A sample is learned only once the conditions held for settle_time before it
         # and for settle_time after it (a delay line, released when old enough).
-        limit = tuning.maximum_bias
-        settle = tuning.settle_time
+        settle = self._settle_time
         following = False
+        if not (pending and now - pending[0][0] >= settle):
+            self.following = following
+            return self.bias
+        averaging_time = self._averaging_time
+        bias = self.bias
+        fast_bias = self._fast_bias
+        learned_time = self.learned_time
+        noise_variance = self._noise_variance
         while pending and now - pending[0][0] >= settle:
             arrival, raw, centripetal, sample_dt = pending.popleft()
             if arrival < settle:
                 continue
-            if not math.isfinite(raw):
+            if not _isfinite(raw):
                 continue
             # Straight driving is the most trustworthy; learn more slowly when cornering.
-            slowdown = 1.0 + centripetal / tuning.cornering_acceleration
+            slowdown = 1.0 + centripetal / self._cornering_acceleration
             # Until enough samples are learned, a running mean: a fast start.
-            self.learned_time += sample_dt
-            fast_time = min(tuning.time_constant * slowdown, self.learned_time)
-            fast = self._fast_bias + sample_dt / (fast_time + sample_dt) * (raw - self._fast_bias)
-            self._fast_bias = fast
+            learned_time += sample_dt
+            fast_time = self._time_constant * slowdown
+            fast_time = learned_time if learned_time < fast_time else fast_time  # min()
+            fast = fast_bias + sample_dt / (fast_time + sample_dt) * (raw - fast_bias)
+            fast_bias = fast
             # The output averages longer (less noise) unless the fast mean has moved away
             # from it: then the road bank is changing and the output follows the fast mean.
-            slow_time = min(tuning.averaging_time * slowdown, self.learned_time)
+            slow_time = averaging_time * slowdown
+            slow_time = learned_time if learned_time < slow_time else slow_time  # min()
             # "moved away" means beyond the fast mean's own noise (3 sigma), which grows
             # at lower sample rates: sigma_fast = sigma_raw sqrt(dt / (2 tau_fast))
             residual = raw - fast
-            self._noise_variance += sample_dt / (tuning.averaging_time + sample_dt) * (
-                residual * residual - self._noise_variance
+            noise_variance += sample_dt / (averaging_time + sample_dt) * (
+                residual * residual - noise_variance
             )
-            threshold = max(tuning.change_threshold, 3.0 * math.sqrt(
-                self._noise_variance * sample_dt / (2.0 * fast_time)))
-            if abs(fast - self.bias) > threshold:
+            threshold = 3.0 * _sqrt(noise_variance * sample_dt / (2.0 * fast_time))
+            change_threshold = self._change_threshold
+            threshold = threshold if threshold > change_threshold else change_threshold  # max()
+            if abs(fast - bias) > threshold:
                 slow_time = fast_time
                 following = True
-            bias = self.bias + sample_dt / (slow_time + sample_dt) * (raw - self.bias)
-            self.bias = limit if bias > limit else -limit if bias < -limit else bias
-            self._fast_bias = limit if fast > limit else -limit if fast < -limit else fast
+            bias = bias + sample_dt / (slow_time + sample_dt) * (raw - bias)
+            limit = self._maximum_bias
+            bias = limit if bias > limit else -limit if bias < -limit else bias
+            fast_bias = limit if fast > limit else -limit if fast < -limit else fast
+        self.bias = bias
+        self._fast_bias = fast_bias
+        self.learned_time = learned_time
+        self._noise_variance = noise_variance
         self.following = following
-        return self.bias
+        return bias
