@@ -600,7 +600,13 @@ class SlidingModeObserver(EstimatorBase):
             rear_coefficient)  # the more loaded axle's
         # how far it is into a dry road's range: the dry road's memory and the stiffness
         # dead zone (the method only above the onset: the hot path)
-        dry_share = 0.0 if coefficient <= onset else self._dry_share(coefficient)
+        # (_dry_share inline, here and in the friction floor below: the hot path)
+        if coefficient <= onset:
+            dry_share = 0.0
+        else:
+            dry_share = (coefficient - onset) / self._margin_span
+            if dry_share > 1.0:
+                dry_share = 1.0
         if self._bias_learning_time > 0.0:
             correction = self.bias_correction
             rate = 0.0  # 1 / the time constant [1/s], where the dry road's applies
@@ -699,10 +705,21 @@ class SlidingModeObserver(EstimatorBase):
             rear_push_friction = rear_push
         front_mu = self.front_friction + self._front_friction_rate * front_dmu * front_push_friction
         rear_mu = self.rear_friction + self._rear_friction_rate * rear_dmu * rear_push_friction
-        front_floor = front_coefficient * (self._floor_margin if front_coefficient <= onset else (
-            self._friction_margin(front_coefficient, evidence)))
-        rear_floor = rear_coefficient * (self._floor_margin if rear_coefficient <= onset else (
-            self._friction_margin(rear_coefficient, evidence)))
+        # the floor's margin: _friction_margin inline
+        floor_margin = self._floor_margin
+        linear_margin = self._linear_margin
+        if front_coefficient <= onset or linear_margin <= floor_margin:
+            front_floor = front_coefficient * floor_margin
+        else:
+            ramp = (front_coefficient - onset) / self._margin_span
+            front_floor = front_coefficient * (floor_margin + (linear_margin - floor_margin) * (
+                1.0 if ramp > 1.0 else ramp) * (1.0 - evidence))
+        if rear_coefficient <= onset or linear_margin <= floor_margin:
+            rear_floor = rear_coefficient * floor_margin
+        else:
+            ramp = (rear_coefficient - onset) / self._margin_span
+            rear_floor = rear_coefficient * (floor_margin + (linear_margin - floor_margin) * (
+                1.0 if ramp > 1.0 else ramp) * (1.0 - evidence))
         lo, hi = self._friction_min, self._friction_max
         if front_floor < lo:
             front_floor = lo
@@ -725,7 +742,13 @@ class SlidingModeObserver(EstimatorBase):
         if dead_zone > 0.0 and coefficient > onset:
             dead_zone *= dry_share
             outside = z - dead_zone if z > dead_zone else z + dead_zone if z < -dead_zone else 0.0
-            s_lateral = excitation * _switch(outside, self._boundary_lateral)
+            boundary = self._boundary_lateral  # _switch inline
+            if boundary > 0.0:
+                ratio = outside / boundary
+                s_lateral = excitation * (1.0 if ratio > 1.0 else -1.0 if ratio < -1.0 else ratio)
+            else:
+                s_lateral = excitation * (
+                    1.0 if outside > 0.0 else -1.0 if outside < 0.0 else 0.0)
             front_push = dt * (self._front_lateral * s_lateral + self._front_yaw * s_yaw)
             rear_push = dt * (self._rear_lateral * s_lateral + self._rear_yaw * s_yaw)
         # The linear-range stiffness is observable where the tire is linear: near its limit
