@@ -40,15 +40,20 @@ def per_call_us(function: Callable[[int], object], calls: int, repeat: int) -> t
     return statistics.median(batches), batches[min(len(batches) - 1, int(0.9 * len(batches)))]
 
 
+def drive_steps(name: str) -> tuple[list[SensorSample], list[float]]:
+    """A library drive's samples and the dt [s] before each (0.01 s before the first)."""
+    drive = make_drive(name)
+    return ([s for _, s in drive.samples()],
+            np.diff(drive.time, prepend=drive.time[0] - 0.01).tolist())
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeat", type=int, default=7, help="batches per figure")
     args = parser.parse_args()
-    drive = make_drive(DRIVE)
     config = vehicle_config_for(DRIVE)
-    samples: list[SensorSample] = [s for _, s in drive.samples()]
+    samples, dts = drive_steps(DRIVE)
     n = len(samples)
-    dts = np.diff(drive.time, prepend=drive.time[0] - 0.01).tolist()
     print(f"{'what':<36}{'median [us]':>12}{'p90 [us]':>10}   ({n} steps of {DRIVE} per batch)")
     for name in ESTIMATORS:
         estimator = make_estimator(name, config)
@@ -71,9 +76,7 @@ def main() -> None:
     print(f"{'smo.step(), yaw-rate offset learned':<36}{median:>12.2f}{p90:>10.2f}")
 
     for name in STRAIGHT_DRIVES:  # the bank estimator learning at (nearly) every step
-        other = make_drive(name)
-        other_samples = [s for _, s in other.samples()]
-        other_dts = np.diff(other.time, prepend=other.time[0] - 0.01).tolist()
+        other_samples, other_dts = drive_steps(name)
         observer = make_estimator("smo", vehicle_config_for(name))
 
         def other_step(i: int, e: object = observer, rows: list[SensorSample] = other_samples,

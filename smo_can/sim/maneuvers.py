@@ -529,13 +529,20 @@ def make_drive(name: str, seed: int = 1, duration: float | None = None) -> Drive
         raise KeyError(f"unknown maneuver {name!r}; expected one of: {', '.join(MANEUVERS)}") from None
     if duration is None:
         return maneuver.make(seed)
-    if name not in LAPPING or maneuver.scenario is None:
+    check_duration(name, duration)
+    assert maneuver.scenario is not None  # (every lapping drive has one)
+    return simulate(replace(maneuver.scenario(seed), duration=duration))
+
+
+def check_duration(name: str, duration: float) -> None:
+    """Raise ValueError unless the maneuver ``name`` is a lapping drive (:data:`LAPPING`) and
+    ``duration`` [s] a time from MINIMUM_DURATION to MAXIMUM_DURATION."""
+    if name not in LAPPING:
         raise ValueError(f"maneuver {name!r} has an end of its own, it takes no duration; the "
                          f"lapping drives do: {', '.join(LAPPING)}")
     if isinstance(duration, bool) or not MINIMUM_DURATION <= duration <= MAXIMUM_DURATION:
         raise ValueError(f"duration {duration!r}: expected a time from {MINIMUM_DURATION:g} to "
                          f"{MAXIMUM_DURATION:g} s")  # (a NaN fails it too)
-    return simulate(replace(maneuver.scenario(seed), duration=duration))
 
 
 def vehicle_config_for(name: str) -> VehicleConfig:

@@ -19,6 +19,7 @@ from smo_can.sim.maneuvers import (
     MANEUVERS,
     MAXIMUM_DURATION,
     MINIMUM_DURATION,
+    check_duration,
     make_drive,
     vehicle_config_for,
 )
@@ -59,9 +60,11 @@ def _run(args: argparse.Namespace) -> int:
     for name in names:
         if name not in MANEUVERS:
             raise ConfigError(f"unknown maneuver {name!r}; expected one of: all, {', '.join(MANEUVERS)}")
-        if args.duration is not None and name not in LAPPING:
-            raise ConfigError(f"--duration: maneuver {name!r} has an end of its own; the lapping "
-                              f"drives take a duration: {', '.join(LAPPING)}")
+        if args.duration is not None:
+            try:
+                check_duration(name, args.duration)  # before anything is written
+            except ValueError as exc:
+                raise ConfigError(f"--duration: {exc}") from None
     for name in names:
         csv_path, toml_path = write_maneuver(name, Path(args.directory), args.seed, args.duration)
         print(f"{name}: wrote {csv_path} and {toml_path}")
