@@ -29,6 +29,30 @@ def test_the_true_bias_is_what_the_observer_uses_and_reports(budget_tool: Module
                                rtol=0.0, atol=1e-12)
 
 
+def test_after_a_standstill_the_true_bias_counts_the_learned_yaw_rate_offset(
+    budget_tool: ModuleType,
+) -> None:
+    """The observer takes the yaw-rate offset it learned at the stop out of r_m before the
+    bias: the bias it needs is the true one of a_y - u r_m plus u times that offset."""
+    d = drive("standstill_drive_off_stop")
+    truth = d.extra["true_lateral_acceleration_bias"]
+    estimator = budget_tool.with_true_bias(vehicle_config_for("standstill_drive_off_stop"),
+                                           truth)
+    offsets = []
+    reported = []
+    previous = None
+    for t, sample in d.samples():
+        estimate = estimator.step(sample, 0.01 if previous is None else t - previous)
+        previous = t
+        offsets.append(estimator.yaw_offset.offset)
+        reported.append(estimate.lateral_acceleration_bias)
+    offset = np.array(offsets)
+    assert np.max(np.abs(offset)) > 1e-3  # it did learn one (the drive's 0.15 deg/s)
+    moving = d.vehicle_speed > 5.0
+    np.testing.assert_allclose(np.array(reported)[moving],
+                               (truth + d.vehicle_speed * offset)[moving], rtol=0.0, atol=1e-12)
+
+
 def test_the_slow_j_turns_error_is_mostly_its_bias_estimates(budget_tool: ModuleType) -> None:
     """Seed 4, the library's worst of seeds 1-6: 0.71 / 2.67 deg with the bias the SMO
     learns (0.015 m/s^2 low, as the mean of its quasi-steady rows is: 0.0125), 0.20 / 0.72

@@ -32,6 +32,7 @@ from smo_can.estimation.bank import BankBiasEstimator
 from smo_can.estimation.records import Estimate, Estimator, SensorSample
 from smo_can.estimation.registry import make_estimator
 from smo_can.estimation.vehicle import VehicleConfig
+from smo_can.estimation.yaw_offset import YawRateOffsetEstimator
 from smo_can.io.drive_csv import Drive, FloatArray
 from smo_can.scoring.evaluate import run_estimator, score_mask, score_trace
 from smo_can.sim.maneuvers import MANEUVERS, make_drive, vehicle_config_for
@@ -41,40 +42,52 @@ DRIVES = ("slow_j_turn_snow", "suv_slow_j_turn_snow")
 
 class TrueBias(BankBiasEstimator):
     """The bank estimator with its output replaced by a drive's true bias, row by row (it
-    still runs, so its ``learning`` flag and the observer's use of it are unchanged)."""
+    still runs, so its ``learning`` flag and the observer's use of it are unchanged).
 
-    __slots__ = ("_row", "_truth")
+    The true bias is that of ``a_y - u r_m``; the observer takes a yaw-rate offset learned
+    at a standstill out of ``r_m`` before the bias, so the bias it needs is the true one plus
+    ``u`` times that offset (``yaw_offset``: the observer's learner)."""
 
-    def set_truth(self, truth: FloatArray) -> None:
+    __slots__ = ("_row", "_truth", "_yaw_offset")
+
+    def set_truth(self, truth: FloatArray, yaw_offset: YawRateOffsetEstimator) -> None:
         """The true bias [m/s^2] per row of the drive about to be run."""
         self._truth = truth
+        self._yaw_offset = yaw_offset
         self._row = 0
 
     def update(self, steering_wheel_angle: float, yaw_rate: float, lateral_acceleration: float,
                speed: float, dt: float) -> float:
         super().update(steering_wheel_angle, yaw_rate, lateral_acceleration, speed, dt)
-        self.bias = float(self._truth[min(self._row, len(self._truth) - 1)])
+        self.bias = (float(self._truth[min(self._row, len(self._truth) - 1)])
+                     + speed * self._yaw_offset.offset)
         self._row += 1
         return self.bias
 
 
 class LearningRows:
-    """An estimator wrapped to record, per step, whether its bank estimator was learning."""
+    """An estimator wrapped to record, per step, whether its bank estimator was learning and
+    the yaw-rate offset [rad/s] it had learned."""
 
-    def __init__(self, estimator: Estimator, bank: BankBiasEstimator) -> None:
+    def __init__(self, estimator: Estimator, bank: BankBiasEstimator,
+                 yaw_offset: YawRateOffsetEstimator) -> None:
         self.name = estimator.name
         self._estimator = estimator
         self._bank = bank
+        self._yaw_offset = yaw_offset
         self.learning: list[bool] = []
+        self.yaw_rate_offset: list[float] = []
 
     def step(self, sample: SensorSample, dt: float) -> Estimate:
         estimate = self._estimator.step(sample, dt)
         self.learning.append(self._bank.learning)
+        self.yaw_rate_offset.append(self._yaw_offset.offset)
         return estimate
 
     def reset(self) -> None:
         self._estimator.reset()
         self.learning.clear()
+        self.yaw_rate_offset.clear()
 
 
 class Budget(NamedTuple):
@@ -104,7 +117,7 @@ def with_true_bias(config: VehicleConfig, truth: FloatArray) -> Estimator:
     oracle = make_estimator("smo", oracle_config)
     true_bias = TrueBias(oracle_config.vehicle, oracle_config.bank_estimator,
                          oracle_config.observer.minimum_speed)
-    true_bias.set_truth(truth)
+    true_bias.set_truth(truth, oracle.yaw_offset)  # type: ignore[attr-defined]
     oracle.bank = true_bias  # type: ignore[attr-defined]
     return oracle
 
@@ -116,14 +129,16 @@ def budget(job: tuple[str, int]) -> Budget:
     truth = drive.extra["true_lateral_acceleration_bias"]
     config = vehicle_config_for(name)
     smo = make_estimator("smo", config)
-    recorder = LearningRows(smo, smo.bank)  # type: ignore[attr-defined]
+    recorder = LearningRows(smo, smo.bank, smo.yaw_offset)  # type: ignore[attr-defined]
     learned_trace = run_estimator(recorder, drive)
     learned = score_trace(drive, learned_trace, "smo")
     mask = score_mask(drive, learned_trace)
-    bias_error = learned_trace.columns["lateral_acceleration_bias"] - truth
+    # the bias of a_y - u (r_m - the learned yaw-rate offset), which the observer estimates
+    offset_term = drive.vehicle_speed * np.array(recorder.yaw_rate_offset)
+    bias_error = learned_trace.columns["lateral_acceleration_bias"] - (truth + offset_term)
     learning = np.array(recorder.learning, dtype=bool)
-    raw = drive.lateral_acceleration - drive.vehicle_speed * drive.yaw_rate
-    quasi_steady = (float(np.mean(raw[learning]) - np.mean(truth[learning]))
+    raw = drive.lateral_acceleration - drive.vehicle_speed * drive.yaw_rate + offset_term
+    quasi_steady = (float(np.mean(raw[learning]) - np.mean((truth + offset_term)[learning]))
                     if learning.any() else float("nan"))
     dt = float(np.median(np.diff(drive.time))) if len(drive) > 1 else 0.0
 
