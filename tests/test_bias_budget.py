@@ -38,19 +38,13 @@ def test_after_a_standstill_the_true_bias_counts_the_learned_yaw_rate_offset(
     truth = d.extra["true_lateral_acceleration_bias"]
     estimator = budget_tool.with_true_bias(vehicle_config_for("standstill_drive_off_stop"),
                                            truth)
-    offsets = []
-    reported = []
-    previous = None
-    for t, sample in d.samples():
-        estimate = estimator.step(sample, 0.01 if previous is None else t - previous)
-        previous = t
-        offsets.append(estimator.yaw_offset.offset)
-        reported.append(estimate.lateral_acceleration_bias)
-    offset = np.array(offsets)
+    recorder = budget_tool.LearningRows(estimator, estimator.bank, estimator.yaw_offset)
+    reported = run_estimator(recorder, d).columns["lateral_acceleration_bias"]
+    offset = np.array(recorder.yaw_rate_offset)
     assert np.max(np.abs(offset)) > 1e-3  # it did learn one (the drive's 0.15 deg/s)
     moving = d.vehicle_speed > 5.0
-    np.testing.assert_allclose(np.array(reported)[moving],
-                               (truth + d.vehicle_speed * offset)[moving], rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(reported[moving], (truth + d.vehicle_speed * offset)[moving],
+                               rtol=0.0, atol=1e-12)
 
 
 def test_the_slow_j_turns_error_is_mostly_its_bias_estimates(budget_tool: ModuleType) -> None:
