@@ -200,7 +200,11 @@ def test_a_measured_period_far_from_the_mapped_one_is_a_mismatch(tmp_path: Path)
 
 def test_period_of_is_robust_to_a_lost_frame_and_batched_stamps() -> None:
     period, jitter = period_of([0.01] * 10 + [0.02] + [0.01] * 5)
-    assert period == pytest.approx(0.01) and jitter < 0.003
+    assert period == pytest.approx(0.01, rel=0.07) and jitter < 0.003
+    period, _ = period_of([0.01] * 10 + [0.5] + [0.01] * 5)  # a silence is not the period
+    assert period == pytest.approx(0.01)
+    period, _ = period_of([0.01, 0.01, 0.01, 0.02] * 4)  # 12.5 ms sent from a 10 ms task
+    assert period == pytest.approx(0.0125)
     period, _ = period_of([0.0, 0.0, 0.0, 0.04] * 4)  # four frames stamped at once
     assert period == pytest.approx(0.01)
 

@@ -152,8 +152,10 @@ def test_the_daemon_logs_the_role_and_flags_the_estimate(tmp_path: Path) -> None
         'role="lateral_acceleration', "role=lateral_acceleration"]
     assert "kind=sign" in contradicted[-1] and "scale_factor=-1" in contradicted[-1]
     measured = [line for line in lines if line.startswith("event=period_measured ")]
-    assert {line.split("message=")[1].split()[0] for line in measured} == {
-        "KINEMATICS", "STEER_ANGLE_SENSOR", "SPEED"}
+    messages = [line.split("message=")[1].split()[0] for line in measured]
+    assert sorted(messages) == ["KINEMATICS", "SPEED", "STEER_ANGLE_SENSOR"]  # one per message
+    assert any("roles=" in line and "," in line.split("roles=")[1].split()[0]
+               for line in measured if "KINEMATICS" in line)
     assert any("pin=" in line for line in measured)
     warned = [line for line in lines if line.startswith("event=config_warning ")]
     assert any("KINEMATICS.ACCEL_Y" in line for line in warned)

@@ -217,6 +217,8 @@ class InputDecoder:
         """Per role of a multiplexed message: its period meter."""
         self.measured: dict[str, MeasuredPeriod] = {}
         """The measured period of each role that has one."""
+        self._changing: dict[int, float] = {}
+        """Per role: the latest window's period that differed from the one in use."""
         self.new_periods: list[MeasuredPeriod] = []
         """Measured periods not yet reported (the caller empties it)."""
         mappings = {**config.inputs, **config.references}
@@ -359,30 +361,45 @@ class InputDecoder:
                     self._measured(handler, index, period, jitter, len(intervals))
             return
         for index in indices:
-            intervals = self._meters[index].add(timestamp)
+            role_meter = self._meters.get(index)
+            intervals = None if role_meter is None else role_meter.add(timestamp)
             if intervals is not None:
                 period, jitter = period_of(intervals)
                 self._measured(handler, index, period, jitter, len(intervals))
 
     def _measured(self, handler: _Handler, index: int, period: float, jitter: float,
                   intervals: int) -> None:
-        """A window's period for one role: the first, or one far from the period in use, is
-        taken (and reported); NaN or a period outside 0.1 ms..10 s is not (the next window
-        may do better)."""
+        """A window's period for one role. With a configured (or DBC) period only the first
+        is taken, to report a mismatch, and measuring stops. Without one the first valid
+        window is taken, and a later one when two windows in a row agree with each other
+        and differ from the period in use by more than MISMATCH_RATIO (a bursty bus's
+        windows differ from each other: no change then); NaN or a period outside
+        0.1 ms..10 s never is."""
         if not 1e-4 <= period <= 10.0:
             return
         role = self.roles[index]
         current = self.measured.get(role)
         if current is not None and 1.0 / MISMATCH_RATIO <= period / current.period <= (
                 MISMATCH_RATIO):
+            self._changing.pop(index, None)
             return
+        if current is not None:
+            previous = self._changing.get(index)
+            self._changing[index] = period
+            if previous is None or not 1.0 / MISMATCH_RATIO <= period / previous <= (
+                    MISMATCH_RATIO):
+                return  # a change shows in two windows that agree
+            del self._changing[index]
         measured = MeasuredPeriod(role, handler.message.name, period, jitter, intervals,
                                   handler.settings.period)
         self.measured[role] = measured
         self.new_periods.append(measured)
-        if handler.settings.period is None:
-            self.limits[index] = period * self.config.stale_periods
-            self._refresh_limits()
+        if handler.settings.period is not None:  # the configured one wins: told once
+            handler.meter = None
+            self._meters.pop(index, None)
+            return
+        self.limits[index] = period * self.config.stale_periods
+        self._refresh_limits()
 
     def _status_fault(self, handler: _Handler, state: object) -> bool:
         """A frame whose sender says its values are not usable: fault the message's roles."""
@@ -573,7 +590,8 @@ class InputDecoder:
                 value = -value
             values[index] = value
             updated[index] = timestamp
-        self._measure(handler, handler.role_indices, timestamp)
+        if handler.meter is not None or self._meters:  # (a configured period: told once)
+            self._measure(handler, handler.role_indices, timestamp)
         self.counters.accepted += 1
         return True
 

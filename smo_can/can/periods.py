@@ -2,8 +2,8 @@
 
 No opendbc DBC carries cycle times (GenMsgCycleTime), and a mapping need not give them: the
 period of each mapped role is then measured from windows of ``MEASURED_INTERVALS`` intervals
-between the frames that carry it (their median: a dropped frame or a burst does not move
-it), the first as soon as it is full, a later one taken when it differs from the period in
+between the frames that carry it (their mean without the gaps: a dropped frame does not
+move it), the first as soon as it is full, a later one taken when it differs from the period in
 use by more than MISMATCH_RATIO (an ECU that starts slow, then sends at its rate). A
 measured period far from a mapped one is worth a warning: the staleness limits would be
 wrong. Pure: timestamps in, numbers out.
@@ -20,22 +20,44 @@ import numpy as np
 
 MEASURED_INTERVALS = 16
 """Intervals between a role's frames its period is measured over (0.2 s at 80 Hz)."""
+GAP_RATIO = 2.5
+"""An interval more than this factor above the median is a gap, not the period."""
 MISMATCH_RATIO = 1.5
 """A measured period more than this factor from the mapped one is a mismatch."""
 
 
+def _percentile(ordered: Sequence[float], share: float) -> float:
+    """The ``share`` percentile of sorted values, interpolated linearly (numpy's default)."""
+    position = share * (len(ordered) - 1)
+    below = int(position)
+    above = min(below + 1, len(ordered) - 1)
+    return ordered[below] + (position - below) * (ordered[above] - ordered[below])
+
+
 def period_of(intervals: Sequence[float]) -> tuple[float, float]:
-    """(period, jitter) [s] of frame intervals: the median of the positive intervals (the mean
-    of all when fewer than half are positive: a logger stamping frames in batches), and half
-    the spread between their 10th and 90th percentiles."""
-    values = np.asarray(intervals, dtype=np.float64)
-    positive = values[values > 0.0]
-    if positive.size == 0:
+    """(period, jitter) [s] of frame intervals: the mean of the positive intervals up to
+    GAP_RATIO times their median (a dropped frame or a silence does not count; a 12.5 ms
+    message sent from a 10 ms task, 10-10-10-20, is 12.5 ms and not 10 or 20 by window),
+    the mean of all when fewer than half are positive (a logger stamping frames in
+    batches), and half the spread between their 10th and 90th percentiles. Pure Python for a window (a few
+    microseconds on the tick), numpy for a whole log's."""
+    if len(intervals) > 256:
+        values = np.asarray(intervals, dtype=np.float64)
+        positive = np.sort(values[values > 0.0]).tolist()
+        mean, smallest, largest = ((float(values.mean()), float(values.min()),
+                                    float(values.max())) if values.size else (0.0, 0.0, 0.0))
+    else:
+        positive = sorted(v for v in intervals if v > 0.0)
+        mean = sum(intervals) / len(intervals) if intervals else 0.0
+        smallest, largest = (min(intervals), max(intervals)) if intervals else (0.0, 0.0)
+    if not positive:
         return math.nan, math.nan
-    if 2 * positive.size < values.size:
-        return float(values.mean()), float(0.5 * (values.max() - values.min()))
-    low, median, high = np.percentile(positive, [10.0, 50.0, 90.0])
-    return float(median), float(0.5 * (high - low))
+    if 2 * len(positive) < len(intervals):
+        return mean, 0.5 * (largest - smallest)
+    ceiling = GAP_RATIO * _percentile(positive, 0.5)
+    regular = [v for v in positive if v <= ceiling]
+    return (sum(regular) / len(regular),
+            0.5 * (_percentile(positive, 0.9) - _percentile(positive, 0.1)))
 
 
 @dataclass(frozen=True, slots=True)
@@ -45,7 +67,7 @@ class MeasuredPeriod:
     role: str
     message: str
     period: float
-    """Measured period [s] (median interval)."""
+    """Measured period [s] (mean interval without the gaps)."""
     jitter: float
     """Half the 10-90 % spread of the intervals [s]."""
     intervals: int

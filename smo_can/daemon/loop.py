@@ -41,6 +41,7 @@ from typing import Any, TypeVar
 
 import can
 
+from smo_can.can import periods
 from smo_can.can.config import CanConfig, load_can
 from smo_can.can.tick import TickProcessor
 from smo_can.daemon.bus import BusFactory, BusManager
@@ -301,14 +302,14 @@ class Daemon:
                             {"config": config.source, "warning": warning})
 
     def _report_periods(self) -> None:
-        """One event per period measured on the bus since the last look: ``period_measured``
-        (with the line that pins it when none was configured), or ``period_mismatch`` when
-        it is far from the configured or DBC one."""
+        """One event per message whose period was measured since the last look:
+        ``period_measured`` (with the line that pins it when none was configured), or
+        ``period_mismatch`` when it is far from the configured or DBC one."""
         decoder = self.processor.decoder
-        for measured in decoder.new_periods:
-            fields = dict(message=measured.message, role=measured.role,
+        for measured, roles in periods.by_message(decoder.new_periods):
+            fields = dict(message=measured.message, roles=",".join(roles),
                           period_ms=1e3 * measured.period, jitter_ms=1e3 * measured.jitter)
-            if measured.mismatch and measured.expected is not None:  # once per role
+            if measured.mismatch and measured.expected is not None:
                 self.events.log(logging.WARNING, "period_mismatch", False,
                                 {**fields, "expected_ms": 1e3 * measured.expected})
             else:
