@@ -16,6 +16,8 @@ from smo_can.estimation.base import EstimatorBase
 from smo_can.estimation.plausibility import InputPlausibility
 from smo_can.estimation.records import Estimate, SensorSample
 from smo_can.estimation.registry import ESTIMATORS
+from smo_can.estimation.sensor_watch import SensorWatch
+from smo_can.estimation.sensor_watch import _Unchanged as Unchanged
 from smo_can.estimation.state import (
     STATE_VERSION,
     EstimatorState,
@@ -57,7 +59,7 @@ def contents(value: object) -> object:
         names.update(getattr(value, "__dict__", {}))
         return tuple((k, contents(getattr(value, k))) for k in sorted(names))
     if isinstance(value, BankBiasEstimator | InputPlausibility | TrustEstimator
-                  | YawRateOffsetEstimator):
+                  | YawRateOffsetEstimator | SensorWatch | Unchanged):
         return tuple((k, contents(getattr(value, k))) for k in sorted(type(value).__slots__))
     if isinstance(value, list | tuple | deque):
         return tuple(contents(v) for v in value)

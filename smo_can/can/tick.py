@@ -61,6 +61,9 @@ class TickCounters:
     frames_out: int = 0
     mapping_fault_ticks: int = 0
     """Ticks flagged invalid because the inputs contradict each other (a mapping found wrong)."""
+    stuck_input_ticks: int = 0
+    """Ticks flagged invalid because an input's value stayed while the car moved
+    (:mod:`smo_can.estimation.sensor_watch`)."""
 
 
 class TickProcessor:
@@ -82,6 +85,8 @@ class TickProcessor:
         self.consistency = (MappingConsistency(vehicle) if isinstance(vehicle, VehicleParameters)
                             else None)
         """The inputs checked against each other (None: an estimator without a vehicle)."""
+        self._watch = getattr(estimator, "sensor_watch", None)
+        """The estimator's stuck-input watch (None: it has none)."""
         self.mapping_findings: list[Finding] = []
         """What the data say is mapped wrong now (empty: nothing)."""
         self.mapping_revision = 0
@@ -139,7 +144,11 @@ class TickProcessor:
             estimate = self.estimator.step(sample, dt)
             self._last_step = now
             counters.estimator_steps += 1
-            input_fault = False
+            watch = self._watch
+            input_fault = watch is not None and watch.stuck is not None
+            if input_fault:  # a sensor frozen behind fresh frames: a broken input
+                counters.input_fault_ticks += 1
+                counters.stuck_input_ticks += 1
             consistency = self.consistency
             if consistency is not None:
                 consistency.update(sample, dt, decoder.rear_wheels())
@@ -147,8 +156,9 @@ class TickProcessor:
                 if self._until_judged <= 0:
                     self._judge_mapping()
                 if self.mapping_findings:  # the inputs contradict each other: not valid
+                    if not input_fault:
+                        counters.input_fault_ticks += 1
                     input_fault = True
-                    counters.input_fault_ticks += 1
                     counters.mapping_fault_ticks += 1
         else:
             estimate = self.estimator.step(_NAN_SAMPLE, dt)  # holds the last values, invalid

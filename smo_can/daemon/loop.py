@@ -472,6 +472,9 @@ class Daemon:
             rejects.update({f"implausible_{k}": v for k, v in plausibility.counts.items() if v})
             if plausibility.inconsistent:
                 rejects["inconsistent_ay_ur"] = plausibility.inconsistent
+        watch = getattr(processor.estimator, "sensor_watch", None)
+        if watch is not None:  # ticks an input was stuck (fresh frames, a frozen value)
+            rejects.update({f"stuck_{k}": v for k, v in watch.counts.items() if v})
         return Health(
             ticks=self.ticks, overruns=self.overruns, frames_in=b.frames_in,
             frames_out=b.frames_out, dropped=b.send_dropped,

@@ -17,6 +17,7 @@ from smo_can.estimation.bank import BankBiasEstimator
 from smo_can.estimation.bicycle import build_estimate
 from smo_can.estimation.plausibility import InputPlausibility
 from smo_can.estimation.records import Estimate, SensorSample
+from smo_can.estimation.sensor_watch import SensorWatch
 from smo_can.estimation.state import (
     STATE_VERSION,
     EstimatorState,
@@ -57,6 +58,11 @@ GAP_RECOVERY_TIME = 0.5
 linear handling, where the model pins the lateral velocity again (about four time constants
 m u / (c_f + c_r) ~ 0.14 s at 20 m/s; see :meth:`EstimatorBase._handling_is_linear`)."""
 
+MAXIMUM_SLIP_ANGLE = math.radians(30.0)
+"""An estimate whose body or rear slip angle [rad] is beyond this is never valid: road tires
+reach their peak force by ~10 deg and a car kept on the road (the library's snow drifts: 20
+deg) stays well inside it; beyond it the estimate is more likely an input's fault than a
+drift (a frozen a_y on a dry circuit: 80 deg, valid, before this)."""
 SPEED_HYSTERESIS = 0.5
 """Extra speed [m/s] above ``minimum_speed`` needed to become valid again."""
 
@@ -74,10 +80,11 @@ class EstimatorBase:
         "_accelerometer_x", "_active", "_bias_handed_over", "_bias_stand_in", "_corrects_mounting",
         "_decay_time", "_fingerprints",
         "_interrupted", "_last", "_previous_sample", "_previous_yaw_rate", "_recovering",
-        "_roll_pickup", "_steering_ratio", "_trust_outputs", "_yaw_acceleration", "bank",
-        "bias_correction", "config",
+        "_roll_pickup", "_slip_limit", "_steering_ratio", "_trust_outputs", "_yaw_acceleration",
+        "bank", "bias_correction", "config",
         "front_cornering_stiffness", "lateral_velocity", "minimum_speed", "plausibility",
-        "rear_cornering_stiffness", "vehicle", "virtual_lateral_velocity", "yaw_offset", "yaw_rate"
+        "rear_cornering_stiffness", "sensor_watch", "vehicle", "virtual_lateral_velocity",
+        "yaw_offset", "yaw_rate"
     )
 
     lateral_velocity: float
@@ -117,6 +124,9 @@ class EstimatorBase:
         self.bank = BankBiasEstimator(config.vehicle, config.bank_estimator, self.minimum_speed)
         self.plausibility = InputPlausibility()
         """Replaces physically impossible input values (spikes) by the last accepted ones."""
+        self.sensor_watch = SensorWatch(config.vehicle)
+        """Faults an input whose value stays while the others say the car moves."""
+        self._slip_limit = math.tan(MAXIMUM_SLIP_ANGLE)
         self.yaw_offset = YawRateOffsetEstimator(
             config.observer.standstill_yaw_rate_offset_limit,
             config.observer.standstill_learning_time, config.vehicle.wheelbase)
@@ -144,6 +154,7 @@ class EstimatorBase:
         self._trust_outputs = NO_TRUST
         self.bank.reset()
         self.plausibility.reset()
+        self.sensor_watch.reset()
         self.yaw_offset.reset()
         self._reset_state()
 
@@ -173,7 +184,7 @@ class EstimatorBase:
             self._previous_yaw_rate, self._yaw_acceleration,
             self.bank.snapshot(), self.plausibility.snapshot(), self._own_state(),
             self._interrupted, self._bias_handed_over, self._bias_stand_in,
-            self.yaw_offset.snapshot(),
+            self.yaw_offset.snapshot(), self.sensor_watch.snapshot(),
         )
 
     def restore(self, state: EstimatorState) -> None:
@@ -203,6 +214,7 @@ class EstimatorBase:
         self.bank.restore(state.bank)
         self.plausibility.restore(state.plausibility)
         self.yaw_offset.restore(state.yaw_rate_offset)
+        self.sensor_watch.restore(state.sensor_watch)
         self._restore_own(state.own)
         bounds = self.learned_bounds()
         outside = {name: min(max(value, bounds[name][0]), bounds[name][1])
@@ -298,6 +310,14 @@ class EstimatorBase:
             # the estimate (invalid) rather than integrate it, and restart after it.
             self._interrupted = True
             return self._hold_invalid()
+        watch = self.sensor_watch
+        if dt > MAXIMUM_STEP:  # what the inputs did in the gap is unknown
+            watch.reset()
+        if watch.update(sample, dt) is not None:
+            # a value frozen while the car moves (a dead sensor behind a gateway): as for a
+            # stale one, hold (invalid, InputFault on the bus) and restart once it moves
+            self._interrupted = True
+            return self._hold_invalid()
         gap = dt > MAXIMUM_STEP or self._interrupted
         self._interrupted = False
         if gap:
@@ -371,7 +391,11 @@ class EstimatorBase:
             if self._recovering > 0.0:  # counts down only through uninterrupted linear handling
                 self._recovering = (self._recovering - dt if self._handling_is_linear()
                                     else GAP_RECOVERY_TIME)
-            valid = plausible and self._recovering <= 0.0
+            limit = self._slip_limit * speed
+            lateral_velocity = self.lateral_velocity
+            valid = (plausible and self._recovering <= 0.0 and -limit <= lateral_velocity <= limit
+                     and abs(lateral_velocity - self.vehicle.cg_to_rear_axle * self.yaw_rate)
+                     <= limit)
             # the sum first (one call, the hot path): non-finite if any of them is, or if a
             # finite sum overflowed
             if not _isfinite(self.lateral_velocity + self.yaw_rate + self.virtual_lateral_velocity

@@ -183,6 +183,19 @@ class KinematicState:
 
 
 @dataclass(frozen=True, slots=True)
+class SensorWatchState:
+    """What :class:`smo_can.estimation.sensor_watch.SensorWatch` keeps between two samples."""
+
+    inputs: tuple[tuple[float, ...], ...] = ()
+    """Per watched input: (value, time unchanged, reference range low/high, second range
+    low/high, quantum, mean square change, noise learning time); () as after reset()."""
+    references: tuple[float, ...] | None = None
+    """The low-passed (a_y / u, steady-state yaw rate, u r, yaw rate, a_y)."""
+    counts: tuple[int, ...] = ()
+    stuck: str | None = None
+
+
+@dataclass(frozen=True, slots=True)
 class EstimatorState:
     """Everything an :class:`smo_can.estimation.base.EstimatorBase` keeps between two steps."""
 
@@ -223,6 +236,8 @@ class EstimatorState:
     learning is over (never for a residual bias restored with the learned values)."""
     yaw_rate_offset: YawRateOffsetState = YawRateOffsetState()
     """The yaw-rate offset learner (standstill)."""
+    sensor_watch: SensorWatchState = SensorWatchState()
+    """The stuck-input watch."""
 
 
 @dataclass(frozen=True, slots=True)

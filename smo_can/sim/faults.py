@@ -1,4 +1,4 @@
-"""Input faults injected into a drive: spikes, frozen sensors, late sensors and dropped frames.
+"""Input faults injected into a drive: spikes, frozen, drifting and late sensors, dropped frames.
 
 Pure functions: each returns a new :class:`~smo_can.io.drive_csv.Drive` (every column copied)
 and never changes its input. Units are SI like the drive's: times and durations in s,
@@ -79,6 +79,21 @@ def with_frozen(drive: Drive, column: str, start: float, duration: float) -> Dri
     values = getattr(out, column)
     first = int(np.argmax(window))
     values[window] = values[max(0, first - 1)]
+    return out
+
+
+def with_drift(drive: Drive, column: str, start: float, duration: float, offset: float) -> Drive:
+    """The drive with sensor ``column`` drifting: an offset growing linearly from 0 at
+    ``start`` [s] to ``offset`` [the column's unit] ``duration`` [s] later, held after (a
+    yaw-rate sensor whose zero walks with its temperature)."""
+    _check_column(column)
+    window = fault_window(drive, start, duration)
+    out = copy_drive(drive)
+    first = int(np.argmax(window))
+    time = drive.time
+    share = np.clip((time - time[first]) / duration, 0.0, 1.0)
+    share[:first] = 0.0
+    setattr(out, column, getattr(drive, column) + offset * share)
     return out
 
 

@@ -181,12 +181,21 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
         f"{log}: vehicle {vehicle_path or '<embedded default>'} ({vehicle.name}); {ticks} ticks "
         f"in {seconds:.2f} s ({ticks / max(seconds, 1e-9):,.0f} ticks/s), "
         f"{frames_summary(result, processor)}, out {processor.counters.frames_out}, "
-        f"input-fault ticks {processor.counters.input_fault_ticks}, valid ticks "
-        f"{int(result.trace.valid.sum())}")])
+        f"input-fault ticks {processor.counters.input_fault_ticks}{_stuck(processor)}, "
+        f"valid ticks {int(result.trace.valid.sum())}")])
     score = None
     if "rear_slip_angle" in result.drive.reference:
         score = score_trace(result.drive, result.trace, args.estimator)
     return line, score, ticks, seconds
+
+
+def _stuck(processor: TickProcessor) -> str:
+    """`` (stuck: yaw_rate 120)`` when an input's value stayed while the car moved."""
+    watch = getattr(processor.estimator, "sensor_watch", None)
+    counts = {k: v for k, v in watch.counts.items() if v} if watch is not None else {}
+    if not counts:
+        return ""
+    return " (stuck: " + ", ".join(f"{k} {v}" for k, v in counts.items()) + ")"
 
 
 def _outputs(logs: list[str], target: str | None, suffix: str, option: str) -> list[str | None]:
