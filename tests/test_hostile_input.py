@@ -302,23 +302,26 @@ def drive_messages(seconds: float = 10.0) -> list[can.Message]:
     return messages(frames_from_drive(smooth_drive(seconds), CONFIG, references=False))
 
 
-def test_one_frame_stamped_1e6_s_late_is_bridged(tmp_path: Path, capsys) -> None:
+def test_one_frame_stamped_1e6_s_late_is_dropped(tmp_path: Path, capsys) -> None:
+    """Alone: the frames after it go on from the clock before it (issue 31: not a bridge)."""
     items = drive_messages()
     normal = processor()
     replay(items, normal)
     late = len(items) // 2
     items[late].timestamp += 1e6
     p = processor()
-    result = replay(items, p)  # (bridged: not 1e8 ticks to fill the jump)
-    assert [d.frame for d in result.discontinuities] == [late + 1, late + 2]
-    assert result.discontinuities[0].jump == pytest.approx(1e6, rel=1e-6)
-    assert abs(p.counters.ticks - normal.counters.ticks) <= 2  # memory follows the frames
+    result = replay(items, p)  # (not 1e8 ticks to fill the jump, nor two bridges)
+    assert not result.discontinuities and result.dropped.counts["ahead"] == 1
+    assert result.dropped.first["ahead"][0] == late + 1
+    assert result.dropped.first["ahead"][2] == pytest.approx(1e6, rel=1e-6)
+    assert p.counters.ticks == normal.counters.ticks  # memory follows the frames
     assert np.all(np.diff(result.trace.time) > 0)
     assert result.trace.valid[-300:].all()  # estimated after it
     log = write_log(tmp_path / "late.log", items)
     assert main(["replay", str(log), "--csv", str(tmp_path / "est.csv")]) == 0
     out = capsys.readouterr().out
-    assert f"frame {late + 1} (timestamp" in out and "jumps +1e+06 s; bridged" in out
+    assert f"ahead 1 (first frame {late + 1}," in out and "+1e+06 s off the clock" in out
+    assert "bridged" not in out
     read = read_drive_csv  # the estimate CSV's time is monotonic: it reads as a drive column
     assert main(["log2csv", str(log), "-o", str(tmp_path / "back.csv")]) == 0
     assert len(read(tmp_path / "back.csv")) > 990
@@ -863,8 +866,10 @@ def test_a_log_of_jumps_everywhere_ends_and_says_so_briefly(tmp_path: Path, caps
     out = capsys.readouterr()
     text = out.out + out.err
     assert text.count("bridged") <= 10
-    assert "more discontinuities of its clock" in text or re.search(
-        r"clock jumps \d+ times \(first at frame 2\)", text)
+    # every other frame alone off the clock: dropped, on one line (issue 31: not bridges)
+    found = re.findall(r"(\d+) frames dropped for their timestamp.*: ahead (\d+) \(first frame 2,",
+                       text)
+    assert found and found[0][0] == found[0][1] == str(len(items) // 2)
 
 
 def test_status_on_a_big_endian_message_uses_the_general_decoder(tmp_path: Path) -> None:

@@ -5,14 +5,27 @@ received, every tick whose time has come is run. What the decoder saw at
 each tick is kept as a drive (sensor and reference columns), so a replay is
 scored like any drive.
 
-A discontinuity of the log's clock (a frame more than ``max_gap`` after the
-previous one, or more than ``max_back`` before it: a frame stamped late, a
-clock reset, two logs concatenated) is reported and bridged: the frames after
-it continue from the time before it (the tick times stay monotonic and no
-frame is lost), the decoder forgets its inputs (every role must be received
-again) and the estimator holds its state, as after a silence. So the number
-of ticks, and the memory, follow the frames, never the timestamps. Frames
-with a non-finite timestamp or one beyond ``TIME_LIMIT`` are skipped and counted.
+A silence (no frame for up to ``max_gap``, at most ``MAX_GAP_LIMIT`` = 60 s) is
+replayed tick by tick, as input-fault ticks like the daemon would run them: it
+writes at most ``max_gap`` x rate rows. A longer one is a discontinuity, as is a
+step back of more than ``max_back`` (a clock reset, two logs concatenated): it is
+reported and bridged: the frames after it continue from the time before it (the
+tick times stay monotonic, no frame is lost, no tick is run for the jump), the
+decoder forgets its inputs (every role must be received again) and the estimator
+holds its state. So the ticks, the rows and the memory follow the frames, never
+the time a log spans.
+
+A jump is taken only when the next frame confirms it: a frame more than
+``max_ahead`` after the replay clock or ``max_back`` before it waits for the next
+one; when that one goes on from it, the jump (a silence, or a bridge) is taken;
+when it goes on from the clock before it, the frame alone was stamped wrong and is
+dropped (counted ``ahead`` or ``behind`` in :class:`DroppedStamps`), and the
+frames after it continue as if it had not been there. A frame stamped NaN or
++-inf (``not_finite``), or beyond ``TIME_LIMIT`` (``beyond_limit``), is dropped
+and counted likewise. A negative stamp is no error by itself (a log may run on a
+negative clock): among positive ones it is ``behind``. A last frame has no next
+one to judge it: after a silence it is taken, beyond ``max_gap`` or behind it is
+dropped.
 
 The reference roles go stale like the inputs (``stale_periods`` x their period
 without a frame carrying the value): a reference dropout is a gap (NaN) in the
@@ -21,7 +34,8 @@ drive, never the last value held, so it is not scored.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+import math
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -43,9 +57,52 @@ the next one early: rows held and skipped at random)."""
 MAX_GAP = 10.0
 """A forward jump of the log's clock beyond this [s] is a discontinuity (a shorter one is a
 silence, replayed as input-fault ticks like the daemon would run them)."""
+MAX_GAP_LIMIT = 60.0
+"""The largest ``max_gap`` [s]: a silence costs at most this x the loop rate ticks (a larger
+one would let a log's time, not its frames, set the replay's time and memory)."""
 MAX_BACK = 0.1
 """A frame stamped more than this [s] before the previous one is a discontinuity (a shorter
 step back is taken as frames of several channels slightly out of order)."""
+MAX_AHEAD = 0.1
+"""A frame more than this [s] after the latest one waits for the next frame to confirm the
+step (a shorter one is taken at once: a frame's own jitter)."""
+STAMP_REASONS = ("not_finite", "beyond_limit", "behind", "ahead")
+"""Why a frame was dropped for its timestamp (each counted in :class:`DroppedStamps`)."""
+
+
+@dataclass
+class DroppedStamps:
+    """Frames dropped for their timestamp, by reason (:data:`STAMP_REASONS`)."""
+
+    counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(STAMP_REASONS, 0))
+    first: dict[str, tuple[int, float, float]] = field(default_factory=dict)
+    """Reason -> (1-based frame, its timestamp [s], its step from the replay clock [s]) of
+    the first one dropped for it."""
+
+    @property
+    def total(self) -> int:
+        """Every frame dropped for its timestamp."""
+        return sum(self.counts.values())
+
+    def add(self, reason: str, frame: int, timestamp: float, step: float) -> None:
+        """Count one dropped frame."""
+        self.counts[reason] += 1
+        self.first.setdefault(reason, (frame, timestamp, step))
+
+    def describe(self) -> str:
+        """One line for a summary (empty when none was dropped)."""
+        if not self.total:
+            return ""
+        parts = []
+        for reason in STAMP_REASONS:
+            if reason in self.first:
+                frame, timestamp, step = self.first[reason]
+                where = f"frame {frame}, {timestamp:.6f}"
+                parts.append(f"{reason.replace('_', ' ')} {self.counts[reason]} (first {where}"
+                             + (f", {step:+.6g} s off the clock" if math.isfinite(step) else "")
+                             + ")")
+        return (f"{self.total} frames dropped for their timestamp, each alone (the frames "
+                f"around it agree): {'; '.join(parts)}")
 
 
 @dataclass(frozen=True)
@@ -77,12 +134,17 @@ class ReplayResult:
     frames_read: int = 0
     """Frames of the log (good or not)."""
     discontinuities: list[Discontinuity] = field(default_factory=list)
-    bad_timestamps: int = 0
-    """Frames skipped for a non-finite timestamp or one beyond TIME_LIMIT."""
+    dropped: DroppedStamps = field(default_factory=DroppedStamps)
+    """Frames dropped for their timestamp, by reason."""
     log_frames: FrameFilter | None = None
     """What the log reader left out (IDs no role uses, other channels), when it filtered."""
     measured: dict[str, MeasuredPeriod] = field(default_factory=dict)
     """The period measured for each role (see :mod:`smo_can.can.periods`)."""
+
+    @property
+    def bad_timestamps(self) -> int:
+        """Frames dropped for their timestamp (every reason)."""
+        return self.dropped.total
 
     @property
     def frames_in_log(self) -> int:
@@ -98,6 +160,95 @@ def describe_discontinuities(log: str, found: list[Discontinuity], limit: int = 
     return lines
 
 
+class _Clock:
+    """The replay's clock over a log's stamps: which frames are fed at what time, where the
+    clock is bridged and which frames are dropped (the rules of the module docstring)."""
+
+    def __init__(self, max_gap: float, max_back: float, max_ahead: float,
+                 bridge: Callable[[], None]) -> None:
+        self.max_gap = max_gap
+        self.max_back = max_back
+        self.max_ahead = max_ahead
+        self.bridge = bridge
+        """Called at a discontinuity, before the frame after it is fed."""
+        self.count = 0
+        """Frames judged so far (the 1-based position of the latest)."""
+        self.offset = 0.0
+        """Replay time minus log time [s] (changed by each bridge)."""
+        self.latest = math.nan
+        """The latest replay time fed [s] (NaN before the first frame)."""
+        self.pending: tuple[int, can.Message, float] | None = None
+        """(frame, message, replay time) of a frame out of line, waiting for the next one."""
+        self.discontinuities: list[Discontinuity] = []
+        self.dropped = DroppedStamps()
+
+    def timed(self, messages: Iterable[can.Message]) -> Iterator[tuple[can.Message, float]]:
+        """The frames to feed, each with its replay time, in order."""
+        limit = TIME_LIMIT
+        max_back = self.max_back
+        max_ahead = self.max_ahead
+        for self.count, message in enumerate(messages, start=1):
+            raw = message.timestamp
+            if not -limit <= raw <= limit:  # also NaN
+                reason = "not_finite" if raw != raw or raw in (math.inf, -math.inf) else (
+                    "beyond_limit")
+                self.dropped.add(reason, self.count, raw, math.nan)
+                continue
+            t = raw + self.offset
+            latest = self.latest
+            if self.pending is None and latest - max_back <= t <= latest + max_ahead:
+                if t > latest:
+                    self.latest = t
+                yield message, t
+            elif self.pending is None:
+                if latest != latest:  # the first frame starts the clock
+                    self.latest = t
+                    yield message, t
+                else:
+                    self.pending = (self.count, message, t)
+            else:
+                yield from self._resolve(message, t)
+        if self.pending is not None:  # no next frame to judge it: a silence before it stands
+            frame, held, held_t = self.pending
+            step = held_t - self.latest
+            if 0.0 < step <= self.max_gap:
+                self.latest = held_t
+                yield held, held_t
+            else:  # (a bridge to one frame would only forget the inputs)
+                self.dropped.add("ahead" if step > 0 else "behind", frame, held.timestamp, step)
+
+    def _confirms(self, step: float, held_t: float, t: float) -> bool:
+        """Whether the frame at ``t`` goes on from the held frame (at ``held_t``, ``step`` from
+        the clock), not from the clock before it."""
+        if step > 0:
+            return t >= held_t - self.max_back
+        return held_t - self.max_back <= t < self.latest - self.max_back
+
+    def _resolve(self, message: can.Message, t: float) -> Iterator[tuple[can.Message, float]]:
+        """The held frame judged by the next one (taken or dropped), then the next one."""
+        frame, held, held_t = self.pending  # type: ignore[misc]
+        self.pending = None
+        latest = self.latest
+        step = held_t - latest
+        if not self._confirms(step, held_t, t):
+            self.dropped.add("ahead" if step > 0 else "behind", frame, held.timestamp, step)
+        elif step > self.max_gap or step < 0.0:
+            self.discontinuities.append(Discontinuity(frame, held.timestamp, step))
+            self.offset = latest - held.timestamp
+            t = message.timestamp + self.offset
+            self.bridge()
+            yield held, latest
+        else:  # a silence: replayed
+            self.latest = latest = held_t
+            yield held, held_t
+        if latest - self.max_back <= t <= latest + self.max_ahead:
+            if t > latest:
+                self.latest = t
+            yield message, t
+        else:
+            self.pending = (self.count, message, t)
+
+
 def replay(
     messages: Iterable[can.Message],
     processor: TickProcessor,
@@ -106,12 +257,15 @@ def replay(
     progress: Callable[[float], None] | None = None,
     max_gap: float = MAX_GAP,
     max_back: float = MAX_BACK,
+    max_ahead: float = MAX_AHEAD,
     progress_every: int = 20000,
 ) -> ReplayResult:
     """Run ``processor`` over ``messages`` (in timestamp order) and collect the results;
-    ``progress(log time)`` is called every ``progress_every`` frames."""
-    if not max_gap > 0.0 or not max_back >= 0.0:
-        raise ValueError(f"max_gap {max_gap} must be > 0 and max_back {max_back} >= 0")
+    ``progress(log time)`` is called every ``progress_every`` frames. ``max_gap`` [s] at most
+    ``MAX_GAP_LIMIT``: a silence costs its length x the rate ticks."""
+    if not 0.0 < max_gap <= MAX_GAP_LIMIT or not max_back >= 0.0 or not max_ahead >= 0.0:
+        raise ValueError(f"max_gap {max_gap} must be in (0, {MAX_GAP_LIMIT:g}] s, max_back "
+                         f"{max_back} and max_ahead {max_ahead} >= 0")
     period = processor.period
     decoder = processor.decoder
     times: list[float] = []
@@ -130,12 +284,7 @@ def replay(
     next_tick: float | None = None
     first_tick = 0.0
     tick_count = 0
-    discontinuities: list[Discontinuity] = []
-    bad_timestamps = 0
-    count = 0
-    offset = 0.0
-    latest = 0.0
-    limit = TIME_LIMIT
+    clock = _Clock(max_gap, max_back, max_ahead, processor.bridge)
 
     def run_tick(now: float) -> None:
         output = processor.tick(now)
@@ -155,28 +304,9 @@ def replay(
         for arbitration_id, data in output.frames:
             frames.append((now, arbitration_id, data))
 
-    for count, message in enumerate(messages, start=1):
-        raw = message.timestamp
-        if not -limit <= raw <= limit:  # also NaN
-            bad_timestamps += 1
-            continue
-        t = raw + offset
+    for message, t in clock.timed(messages):
         if next_tick is None:
             first_tick = next_tick = t + TICK_PHASE * period
-            latest = t
-        elif t > latest:
-            if t > latest + max_gap:
-                discontinuities.append(Discontinuity(count, raw, t - latest))
-                offset = latest - raw
-                t = latest
-                processor.bridge()
-            else:
-                latest = t
-        elif t < latest - max_back:
-            discontinuities.append(Discontinuity(count, raw, t - latest))
-            offset = latest - raw
-            t = latest
-            processor.bridge()
         while next_tick <= t:
             run_tick(next_tick)
             tick_count += 1
@@ -187,7 +317,7 @@ def replay(
                               is_remote_frame=message.is_remote_frame)
         else:  # what receive() does for a data frame, without the call
             decode(message.arbitration_id, message.data, t, message.is_extended_id)
-        if progress is not None and count % progress_every == 0:
+        if progress is not None and clock.count % progress_every == 0:
             progress(t)
     if next_tick is not None:
         run_tick(next_tick)
@@ -211,7 +341,7 @@ def replay(
         time, {column: row_array[:, i] for i, column in enumerate(TRACE_COLUMNS)},
         np.asarray(valid, dtype=np.float64),
     )
-    return ReplayResult(drive, trace, frames, count, discontinuities, bad_timestamps,
+    return ReplayResult(drive, trace, frames, clock.count, clock.discontinuities, clock.dropped,
                         measured=dict(decoder.measured))
 
 

@@ -18,7 +18,7 @@ from typing import Any
 from smo_can.can import config as can_config
 from smo_can.can.config import CanConfig
 from smo_can.can.periods import by_message
-from smo_can.can.replay import ReplayResult, describe_discontinuities
+from smo_can.can.replay import MAX_GAP_LIMIT, ReplayResult, describe_discontinuities
 from smo_can.can.tick import TickProcessor
 from smo_can.errors import ConfigError, OutputError
 from smo_can.exit_codes import EXIT_BUS, EXIT_CONFIG, EXIT_FINDINGS, EXIT_OK, EXIT_USAGE
@@ -116,8 +116,9 @@ rate_type = number_type("rate", lambda v: MIN_RATE <= v <= MAX_RATE,
 start_type = number_type("start", lambda v: abs(v) <= TIME_LIMIT,
                           f"a finite time within +-{TIME_LIMIT:g} s")
 """``--start``: a finite timestamp [s]."""
-gap_type = number_type("gap", lambda v: 0.0 < v <= 1e6, "a positive time up to 1e6 s")
-"""``--max-gap``: seconds."""
+gap_type = number_type("gap", lambda v: 0.0 < v <= MAX_GAP_LIMIT,
+                        f"a positive time up to {MAX_GAP_LIMIT:g} s")
+"""``--max-gap``: seconds, at most 60 (a silence is replayed tick by tick)."""
 
 
 def jobs_type(text: str) -> int:
@@ -175,11 +176,11 @@ def frames_summary(result: ReplayResult, processor: TickProcessor) -> str:
 
 def decoding_lines(log: str, result: ReplayResult, processor: TickProcessor) -> list[str]:
     """What a log's decoding found worth a line: each kind of reject with its message,
-    signal and first value, the periods measured, the timestamps skipped, the jumps."""
+    signal and first value, the periods measured, the frames dropped for their timestamp,
+    the jumps."""
     lines = describe_discontinuities(log, result.discontinuities)
-    if result.bad_timestamps:
-        lines.append(f"{log}: {result.bad_timestamps} frames skipped: timestamp not finite or "
-                     "beyond +-1e10 s")
+    if result.dropped.total:
+        lines.append(f"{log}: {result.dropped.describe()}")
     lines += [f"{log}: rejected {line}" for line in
               processor.decoder.counters.describe_rejects()]
     lines += [f"{log}: {measured.describe(roles)}"

@@ -13,11 +13,15 @@ whole name when two logs share a stem). With --scheduler the replays run on that
 Dask cluster (smo-can[cluster]), one task per log: the logs are read here and
 shipped, the outputs are written here, identical to a local replay.
 
-A jump of a log's clock (a frame more than ``--max-gap`` after the previous
-one, or stamped back in time: a late frame, a clock reset) is reported with
-the frame and the jump, and bridged: the later frames continue from the time
-before it, the inputs are re-received and the estimator holds its state, as
-after a silence. A log without one usable frame is an error (exit 3). Outputs
+A silence of a log (no frame for up to ``--max-gap``, 10 s by default, 60 s at
+most) is replayed as input-fault ticks, as the daemon would run them; a longer
+jump of its clock, or one back in time (a clock reset), is reported with the
+frame and the jump and bridged: no tick is run for it, the later frames continue
+from the time before it, the inputs are re-received and the estimator holds its
+state. A jump is taken only when the next frame goes on from it: a single frame
+stamped ahead or behind the frames around it, or stamped NaN or +-inf, is
+dropped and counted by reason, the others replayed as if it were not there.
+A log without one usable frame is an error (exit 3). Outputs
 are written to temporary files and renamed when complete; an output that is
 an input is refused before any work.
 """
@@ -259,7 +263,8 @@ def add_subparser(subparsers: Any) -> None:
     parser.add_argument("--rate", type=rate_type, default=defaults.rate,
                         help="loop rate [Hz], 1 to 1000")
     parser.add_argument("--max-gap", type=gap_type, default=MAX_GAP,
-                        help="a longer jump of a log's clock [s] is bridged")
+                        help="a longer silence of a log's clock [s] is bridged (no ticks "
+                             "for it); at most 60")
     add_input_channel_argument(parser)
     parser.add_argument("--csv", help="estimate CSV ('-': stdout; a directory with several logs)")
     parser.add_argument("-o", "--output",
