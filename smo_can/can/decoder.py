@@ -22,8 +22,9 @@ from smo_can.can.periods import MISMATCH_RATIO, MeasuredPeriod, PeriodMeter, per
 from smo_can.estimation.records import SensorSample
 from smo_can.estimation.roles import REFERENCE_ROLES, SENSOR_ROLES, WHEEL_ROLES
 
-REJECT_CLASSES = ("dlc", "crc", "counter", "status", "range", "nan", "decode")
-"""Why an input frame was rejected (each counted in :attr:`DecoderCounters.rejects`)."""
+REJECT_CLASSES = ("fd", "dlc", "crc", "counter", "status", "range", "nan", "decode")
+"""Why an input frame was rejected (each counted in :attr:`DecoderCounters.rejects`); ``fd``:
+a CAN FD frame on the ID of a message the DBC has as a classic one."""
 
 _NO_RAW = -(1 << 80)
 """A raw value no signal has (the fast path's "no invalid value")."""
@@ -126,6 +127,9 @@ class _Handler:
     multiplexed message's roles have one each, in ``InputDecoder._meters``)."""
     byte_order: str = "little"
     """How the fast path reads the frame as one integer (its layout's byte order)."""
+    fd: bool = False
+    """The DBC has the message as a CAN FD frame (``Message.is_fd``): else an FD frame on
+    its ID is another sender's, not this message."""
 
 
 @dataclass
@@ -253,7 +257,7 @@ class InputDecoder:
         handler = _Handler(
             message, settings, settings.checksum,
             None if modulo is None else CounterCheck(modulo, self.config.max_counter_skips),
-            message.length, usable=settings.usable,
+            message.length, usable=settings.usable, fd=bool(message.is_fd),
         )
         if IntegerLayout.supports(message):
             handler.layout = IntegerLayout(message)
@@ -449,11 +453,16 @@ class InputDecoder:
         return self.counters.reject("counter", name, f"{name} = {value}: not the next count")
 
     def decode(self, arbitration_id: int, data: bytes | bytearray, timestamp: float,
-               is_extended_id: bool = False) -> bool:
-        """Check and decode one frame; True when it updated the cache."""
+               is_extended_id: bool = False, is_fd: bool = False) -> bool:
+        """Check and decode one frame; True when it updated the cache. ``is_fd``: a CAN FD
+        frame, rejected (``fd``) unless the DBC has its message as one."""
         handler = (self._extended if is_extended_id else self._handlers).get(arbitration_id)
         if handler is None:
             return self._ignore(arbitration_id, is_extended_id)
+        if is_fd and not handler.fd:
+            name = handler.message.name
+            return self.counters.reject("fd", name, f"{name}: a CAN FD frame ({len(data)} "
+                                                    "bytes); the DBC has it as classic CAN")
         if len(data) != handler.length:
             name = handler.message.name
             return self.counters.reject("dlc", name, f"{name}: {len(data)} bytes, "

@@ -311,10 +311,11 @@ def replay(
             run_tick(next_tick)
             tick_count += 1
             next_tick = first_tick + tick_count * period  # no rounding drift over long logs
-        if message.is_error_frame or message.is_remote_frame:
+        if message.is_error_frame or message.is_remote_frame or message.is_fd:
             processor.receive(message.arbitration_id, message.data, t,
                               is_error_frame=message.is_error_frame,
-                              is_remote_frame=message.is_remote_frame)
+                              is_remote_frame=message.is_remote_frame,
+                              is_extended_id=message.is_extended_id, is_fd=message.is_fd)
         else:  # what receive() does for a data frame, without the call
             decode(message.arbitration_id, message.data, t, message.is_extended_id)
         if progress is not None and clock.count % progress_every == 0:

@@ -101,16 +101,17 @@ class TickProcessor:
     def receive(
         self, arbitration_id: int, data: bytes | bytearray, timestamp: float,
         *, is_error_frame: bool = False, is_remote_frame: bool = False,
-        is_extended_id: bool = False,
+        is_extended_id: bool = False, is_fd: bool = False,
     ) -> bool:
-        """One received frame; True when it updated the input cache."""
+        """One received frame; True when it updated the input cache (a CAN FD frame only on a
+        message the DBC has as FD: else rejected, counted ``fd``)."""
         if is_error_frame:
             self.counters.error_frames += 1
             return False
         if is_remote_frame:
             self.counters.remote_frames += 1
             return False
-        return self.decoder.decode(arbitration_id, data, timestamp, is_extended_id)
+        return self.decoder.decode(arbitration_id, data, timestamp, is_extended_id, is_fd)
 
     def bridge(self) -> None:
         """After a discontinuity of the frames' clock: forget the inputs (every role must be

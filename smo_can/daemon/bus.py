@@ -295,12 +295,12 @@ class BusManager:
         self._retry_at = self._clock() + self._retry_delay
 
     def drain(
-        self, receive: Callable[[int, bytes | bytearray, bool, bool, bool, float], object],
+        self, receive: Callable[[int, bytes | bytearray, bool, bool, bool, float, bool], object],
     ) -> int:
         """Read the pending frames without blocking; returns how many were read.
 
         ``receive(arbitration_id, data, is_error_frame, is_remote_frame, is_extended_id,
-        arrival)`` per frame: a frame's identity is its ID *and* format (a 29-bit frame with
+        arrival, is_fd)`` per frame: a frame's identity is its ID *and* format (a 29-bit frame with
         an input's number is not that input; SocketCAN's kernel filters drop it already).
         ``arrival`` is when the kernel received it [s, this manager's clock] on SocketCAN
         (its SO_TIMESTAMPNS stamp moved onto the monotonic clock), NaN elsewhere.
@@ -345,7 +345,8 @@ class BusManager:
                     self.events.warning("error_frame", channel=self.channel, kind=kind,
                                         id=f"{message.arbitration_id:#x}")
                 receive(message.arbitration_id, message.data, message.is_error_frame,
-                        message.is_remote_frame, message.is_extended_id, stamp + to_clock)
+                        message.is_remote_frame, message.is_extended_id, stamp + to_clock,
+                        message.is_fd)
             if count and kernel_stamps:
                 self.input_lag.add(self._wall_clock() - stamp)
             if limit:

@@ -492,7 +492,7 @@ class Daemon:
     # the loop ----------------------------------------------------------------------------
     def _receive(
         self, arbitration_id: int, data: bytes | bytearray, is_error: bool, is_remote: bool,
-        is_extended: bool, arrival: float,
+        is_extended: bool, arrival: float, is_fd: bool = False,
     ) -> None:
         # A frame's time is when the kernel received it (SocketCAN), else this tick's: a
         # frame read late from a backlog is as old as it is, and stales its input (never
@@ -500,7 +500,7 @@ class Daemon:
         now = self._now
         self.processor.receive(arbitration_id, data, arrival if arrival < now else now,
                                is_error_frame=is_error, is_remote_frame=is_remote,
-                               is_extended_id=is_extended)
+                               is_extended_id=is_extended, is_fd=is_fd)
 
     def _messages(self, frames: list[tuple[int, bytes]], now: float) -> list[can.Message]:
         """python-can messages for the frames, one reused object per ID (no per-tick growth)."""

@@ -208,7 +208,7 @@ def run_stepped(
     schedule = [can.Message(timestamp=origin + m.timestamp - first, arbitration_id=m.arbitration_id,
                             data=m.data, is_extended_id=m.is_extended_id,
                             is_error_frame=m.is_error_frame, is_remote_frame=m.is_remote_frame,
-                            dlc=m.dlc)
+                            dlc=m.dlc, is_fd=m.is_fd)
                 for m in messages]
     end = (schedule[-1].timestamp if schedule else origin) + tail
     due = sorted(((origin + at, k, action) for k, (at, action) in enumerate(actions)),
