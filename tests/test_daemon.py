@@ -1045,6 +1045,12 @@ STATE_CASES = {
     "out of bounds": (_edited(rear_friction=2.0), {}, "rear_friction = 2.0 outside"),
     "non-finite": (_edited(front_stiffness_factor=math.nan), {}, "is not finite"),
     "unreadable JSON": (_truncated, {}, "not JSON"),
+    "a yaw-rate offset beyond its physical range": (
+        _edited(yaw_rate_offset=1e308), {}, "yaw_rate_offset = 1e+308 outside its physical range"),
+    "an integer too large for a float": (_edited(front_friction=10**400), {},
+                                         "front_friction = an integer of 1329 bits, too large"),
+    "a saved_at too large for a float": (_edited(saved_at=10**400), {},
+                                         "saved_at = an integer of 1329 bits is not a time"),
 }
 
 
@@ -1067,6 +1073,7 @@ def test_a_state_file_that_fails_a_check_is_ignored_with_one_event(
     assert seen["start"] == fresh_learned(vehicle_file)  # started from nominal
     ignored = named(events_logged, "state_ignored")
     assert len(ignored) == 1 and reason in ignored[0], ignored
+    assert f"path={path}" in ignored[0] and "OverflowError" not in ignored[0]
     assert not named(events_logged, "state_restored")
     t, valid, _ = status(run)
     assert valid[(t > 0.5) & (t < 0.95)].all()  # the estimate runs as on a first start

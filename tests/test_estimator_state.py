@@ -333,6 +333,21 @@ BREAKAGES: dict[str, tuple[Callable[[dict[str, object]], object], str]] = {
     "a yaw-rate offset not a number": (
         lambda d: {**d, "learned": {**_learned(d), "yaw_rate_offset": math.nan}},
         "yaw_rate_offset = nan is not finite"),
+    # beyond any tuning's limit (0.2 rad/s) an offset is no sensor's: refused, never clamped
+    "a yaw-rate offset of 1e308": (
+        lambda d: {**d, "learned": {**_learned(d), "yaw_rate_offset": 1e308}},
+        "yaw_rate_offset = 1e+308 outside its physical range [-0.2, 0.2] (refused, not clamped)"),
+    "a yaw-rate offset of -0.25 rad/s": (
+        lambda d: {**d, "learned": {**_learned(d), "yaw_rate_offset": -0.25}},
+        "yaw_rate_offset = -0.25 outside its physical range"),
+    "an integer too large for a float": (
+        lambda d: {**d, "learned": {**_learned(d), "front_friction": 10**400}},
+        "front_friction = an integer of 1329 bits, too large for a number"),
+    "a yaw-rate offset too large for a float": (
+        lambda d: {**d, "learned": {**_learned(d), "yaw_rate_offset": -(10**400)}},
+        "yaw_rate_offset = an integer of 1329 bits, too large for a number"),
+    "a saved_at too large for a float": (lambda d: {**d, "saved_at": 10**400},
+                                         "saved_at = an integer of 1329 bits is not a time"),
 }
 
 

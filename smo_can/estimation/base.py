@@ -248,7 +248,8 @@ class EstimatorBase:
 
         Raises :class:`StateRejected` for another version, estimator or vehicle, or unless
         the values are exactly this estimator's, finite and within :meth:`learned_bounds`
-        (but a yaw-rate offset: clamped into them, and taken as 0 from a state without one;
+        (but a yaw-rate offset within its physical range: clamped into them, and taken as 0
+        from a state without one; one beyond that range, 1e308, refuses the state:
         :func:`smo_can.estimation.state.normalized_values`).
         """
         check_identity(state.version, state.estimator, state.vehicle, self.learned())

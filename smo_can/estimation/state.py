@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 from smo_can.estimation.records import Estimate
 from smo_can.estimation.trust import TrustState
-from smo_can.estimation.vehicle import VehicleConfig, VehicleParameters
+from smo_can.estimation.vehicle import PHYSICAL_RANGES, VehicleConfig, VehicleParameters
 
 STATE_VERSION = 1
 """Version of :class:`EstimatorState`, :class:`LearnedState` and the state file's layout."""
@@ -261,25 +261,56 @@ LATER_LEARNED_VALUES: dict[str, float] = {"yaw_rate_offset": 0.0}
 """Learned values added after :data:`STATE_VERSION` first shipped, with what a state that
 lacks them (written before) means: nothing learned. Such a state is taken, not refused."""
 
-CLAMPED_LEARNED_VALUES = ("yaw_rate_offset",)
-"""Learned values clamped into the running tuning's bounds instead of refused: a sensor's
+CLAMPED_LEARNED_VALUES: dict[str, float] = {
+    "yaw_rate_offset": PHYSICAL_RANGES["observer.standstill_yaw_rate_offset_limit"][1],
+}
+"""Learned values clamped into the running tuning's bounds instead of refused, with their
+physical limit (the largest bound any tuning may set, in the value's unit): a sensor's
 property that a tuning may bound more tightly (``standstill_yaw_rate_offset_limit``, whose 0
-turns the learning off). Any other value out of bounds refuses the whole state."""
+turns the learning off). Beyond its physical limit a value is no sensor's (1e308 rad/s): the
+whole state is refused, never clamped to a limit and used. Any other value out of bounds
+refuses the whole state."""
+
+
+def finite_number(value: object) -> float | None:
+    """``value`` as a float if it is a finite real number (not a bool), else None (a string,
+    NaN, or an integer too large for a float such as 10**400)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    try:
+        number = float(value)
+    except OverflowError:
+        return None
+    return number if math.isfinite(number) else None
+
+
+def _not_a_value(name: str, value: object) -> StateRejected:
+    """Why ``value`` (not a :func:`finite_number`) is refused."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        return StateRejected(f"{name} = an integer of {value.bit_length()} bits, too large for "
+                             "a number")
+    if isinstance(value, float):
+        return StateRejected(f"{name} = {value!r} is not finite")
+    return StateRejected(f"{name} = {value!r} is not a number")
 
 
 def normalized_values(values: Mapping[str, object],
                       bounds: Mapping[str, tuple[float, float]]) -> dict[str, object]:
     """``values`` with the :data:`LATER_LEARNED_VALUES` of ``bounds`` that it lacks, and the
-    finite :data:`CLAMPED_LEARNED_VALUES` clamped into ``bounds`` (then :func:`check_values`
-    them)."""
+    finite :data:`CLAMPED_LEARNED_VALUES` within their physical limit clamped into
+    ``bounds`` (then :func:`check_values` them). Raises :class:`StateRejected` for one
+    beyond its physical limit."""
     normalized = {**{name: value for name, value in LATER_LEARNED_VALUES.items()
                      if name in bounds and name not in values}, **values}
-    for name in CLAMPED_LEARNED_VALUES:
-        value = normalized.get(name)
-        if name in bounds and isinstance(value, int | float) and not isinstance(value, bool) and (
-                math.isfinite(value)):
-            low, high = bounds[name]
-            normalized[name] = low if value < low else high if value > high else value
+    for name, limit in CLAMPED_LEARNED_VALUES.items():
+        value = finite_number(normalized.get(name))
+        if name not in bounds or value is None:
+            continue  # refused by check_values, if at all
+        if abs(value) > limit:
+            raise StateRejected(f"{name} = {value!r} outside its physical range "
+                                f"[{-limit!r}, {limit!r}] (refused, not clamped)")
+        low, high = bounds[name]
+        normalized[name] = low if value < low else high if value > high else value
     return normalized
 
 
@@ -294,10 +325,8 @@ def check_values(values: Mapping[str, object], bounds: Mapping[str, tuple[float,
             + (f", missing {', '.join(missing)}" if missing else "")
             + (f", unexpected {', '.join(unknown)}" if unknown else ""))
     for name, (low, high) in bounds.items():
-        value = values[name]
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise StateRejected(f"{name} = {value!r} is not a number")
-        if not math.isfinite(value):
-            raise StateRejected(f"{name} = {value!r} is not finite")
+        value = finite_number(values[name])
+        if value is None:
+            raise _not_a_value(name, values[name])
         if not low <= value <= high:
             raise StateRejected(f"{name} = {value!r} outside its tuning bounds [{low!r}, {high!r}]")

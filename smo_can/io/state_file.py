@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import os
 import time
 from collections.abc import Mapping
@@ -22,6 +21,7 @@ from smo_can.estimation.state import (
     StateRejected,
     check_identity,
     check_values,
+    finite_number,
     normalized_values,
 )
 
@@ -124,6 +124,13 @@ def _document(path: str | Path) -> dict[str, Any]:
     return document
 
 
+def _shown(value: object) -> str:
+    """``value`` for a message: an integer too large for a float by its size, not its digits."""
+    if isinstance(value, int) and not isinstance(value, bool) and finite_number(value) is None:
+        return f"an integer of {value.bit_length()} bits"
+    return repr(value)
+
+
 def load_state_file(
     path: str | Path, expected: LearnedState, bounds: Mapping[str, tuple[float, float]], *,
     now: float, max_age: float = DEFAULT_MAX_AGE,
@@ -141,11 +148,10 @@ def load_state_file(
     document = _document(path)
     check_identity(document.get("version"), document.get("estimator"),
                    document.get("vehicle_fingerprint"), expected)
-    saved_at = document.get("saved_at")
-    if isinstance(saved_at, bool) or not isinstance(saved_at, int | float) or not math.isfinite(
-            saved_at):
-        raise StateRejected(f"saved_at = {saved_at!r} is not a time")
-    age = now - float(saved_at)
+    saved_at = finite_number(document.get("saved_at"))
+    if saved_at is None:
+        raise StateRejected(f"saved_at = {_shown(document.get('saved_at'))} is not a time")
+    age = now - saved_at
     if age > max_age:
         raise StateRejected(f"stale: saved {age / 86400.0:.1f} days ago "
                             f"(limit {max_age / 86400.0:g} days)")
