@@ -41,7 +41,7 @@ from smo_can.daemon.notify import SystemdNotifier
 from smo_can.estimation.base import EstimatorBase
 from smo_can.estimation.registry import make_estimator
 from smo_can.estimation.state import LearnedState, SlidingModeState
-from smo_can.exit_codes import EXIT_BUS, EXIT_CONFIG
+from smo_can.exit_codes import EXIT_BUS, EXIT_CONFIG, EXIT_USAGE
 from smo_can.io.drive_csv import Drive
 from smo_can.io.state_file import load_state_file, state_file_text, write_state_file
 from smo_can.io.vehicle_toml import load_vehicle, vehicle_config_to_toml
@@ -758,10 +758,25 @@ def test_config_errors_at_start_up_exit_3_without_a_traceback(
     assert "Traceback" not in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("argv", [["--rate", "5000"], ["--rate", "nan"],
+                                  ["--health-interval", "nan"], ["--health-interval", "-1"],
+                                  ["--health-interval", "0"], ["--health-interval", "inf"]])
+def test_run_s_bad_numbers_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    """README: a bad command line exits 2 (--rate 5000 exited 3; --health-interval nan never
+    logged a health line and -1 logged one every tick)."""
+    codes: list[int] = []
+    thread = threading.Thread(target=lambda: codes.append(main(
+        ["run", "--interface", "virtual", "--channel", virtual_channel(), *argv])), daemon=True)
+    thread.start()
+    thread.join(60.0)  # the daemon started would run on: fail, never hang
+    assert codes == [EXIT_USAGE]
+    assert f"argument {argv[0]}: '{argv[1]}': expected" in capsys.readouterr().err
+
+
 def test_config_errors_exit_with_distinct_codes(tmp_path: Path) -> None:
     assert main(["run", "--interface", "virtual", "--config", str(tmp_path / "none.toml")]) \
         == EXIT_CONFIG
-    assert main(["run", "--interface", "virtual", "--rate", "0"]) == EXIT_CONFIG
+    assert main(["run", "--interface", "virtual", "--rate", "0"]) == EXIT_USAGE  # README: 2
     assert main(["run", "--interface", "no-such-interface", "--channel", "x"]) == EXIT_BUS
 
 

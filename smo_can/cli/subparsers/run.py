@@ -1,8 +1,10 @@
 """``smo-can run``: the daemon (SocketCAN by default; any python-can interface by option).
 
-Exit codes: 0 stopped cleanly (SIGTERM/SIGINT), 3 configuration error at
-start-up (any file that does not load: missing, not UTF-8, not TOML, invalid),
-4 the bus could not be opened at start-up. SIGHUP reloads the configuration in
+Exit codes: 0 stopped cleanly (SIGTERM/SIGINT), 2 a bad command line (--rate
+outside 1-1000 Hz, --health-interval not a positive number), 3 configuration
+error at start-up (any file that does not load: missing, not UTF-8, not TOML,
+invalid, a FIFO or a device; --state naming an input file, or the state file of
+a daemon still running), 4 the bus could not be opened at start-up. SIGHUP reloads the configuration in
 the background (the same vehicle file: the whole observer state kept; only the
 tuning changed: the whole state carried into the new tuning, the learned
 parameters clamped into its bounds; another vehicle: fresh); a file that does
@@ -14,8 +16,12 @@ estimator's bias) across restarts: restored at start, written atomically every
 --state-interval seconds when it changed and at stop. A state file of another
 vehicle (a fingerprint of the [vehicle] parameters), estimator or version, older
 than --state-max-age, with a value that is not finite or outside its tuning
-bounds, or that does not parse is ignored with one event=state_ignored line
-naming the reason; the daemon starts fresh and overwrites it.
+bounds (a yaw-rate offset beyond a narrower limit is clamped, beyond its
+physical range refused), or that does not parse is ignored with one
+event=state_ignored line naming the file and the reason; the daemon starts fresh
+and overwrites it. The file is written through a new temporary file beside it,
+renamed over it; FILE.lock beside it is locked while the daemon runs (one
+daemon per state file).
 """
 
 from __future__ import annotations
@@ -23,13 +29,17 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from smo_can.cli.common import add_can_arguments
+from smo_can.cli.common import add_can_arguments, number_type, rate_type
 from smo_can.daemon.events import EventLog, setup_logging
 from smo_can.daemon.loop import Daemon, DaemonSettings
 from smo_can.errors import SmoCanError
 from smo_can.estimation.registry import ESTIMATORS
 from smo_can.exit_codes import EXIT_CONFIG
 from smo_can.io.state_file import DEFAULT_MAX_AGE
+
+interval_type = number_type("interval", lambda v: 0.0 < v <= 1e6,
+                            "a positive number of seconds up to 1e6")
+"""``--health-interval``: seconds (NaN never logged a health line, -1 one every tick)."""
 
 
 def settings_from_args(args: argparse.Namespace) -> DaemonSettings:
@@ -45,9 +55,6 @@ def settings_from_args(args: argparse.Namespace) -> DaemonSettings:
 def _run(args: argparse.Namespace) -> int:
     setup_logging()
     events = EventLog()
-    if not 1.0 <= args.rate <= 2000.0:
-        events.error("config_error", error=f"--rate {args.rate}: expected 1..2000 Hz")
-        return EXIT_CONFIG
     if not (args.state_interval > 0.0 and args.state_max_age > 0.0):  # NaN too
         events.error("config_error", error=f"--state-interval {args.state_interval} and "
                      f"--state-max-age {args.state_max_age}: expected positive numbers")
@@ -71,9 +78,10 @@ def add_subparser(subparsers: Any) -> None:
     parser.add_argument("--interface", default="socketcan",
                         help="python-can interface (socketcan; virtual for tests)")
     parser.add_argument("--channel", default="can0", help="CAN channel (can0)")
-    parser.add_argument("--rate", type=float, default=100.0, help="loop rate [Hz] (100)")
+    parser.add_argument("--rate", type=rate_type, default=100.0,
+                        help="loop rate [Hz], 1 to 1000 (100)")
     parser.add_argument("--estimator", default="smo", choices=list(ESTIMATORS))
-    parser.add_argument("--health-interval", type=float, default=10.0,
+    parser.add_argument("--health-interval", type=interval_type, default=10.0,
                         help="seconds between health lines (10)")
     parser.add_argument("--state", metavar="FILE",
                         help="state file of the learned parameters (JSON), kept across restarts "
