@@ -15,3 +15,12 @@ class DriveFormatError(SmoCanError, ValueError):
 
 class OutputError(SmoCanError, OSError):
     """An output file cannot be written (no permission, disk full, ...)."""
+
+
+class InputFileMissing(ConfigError):
+    """An input file does not exist (a first start's state file is one, not an error)."""
+
+
+class InputFileTooLarge(ConfigError):
+    """An input file is larger than what is read of its kind (a symlink to /dev/zero, a log
+    given as a config)."""

@@ -22,7 +22,6 @@ import functools
 import importlib
 import os
 import re
-import stat
 import sys
 from collections.abc import Callable, Collection, Iterable
 from dataclasses import dataclass, field
@@ -36,6 +35,7 @@ from cantools.database.errors import Error as CantoolsError
 from textparser import Grammar, ParseError, Parser
 
 from smo_can.errors import ConfigError
+from smo_can.io.files import read_regular
 
 MAX_DBC_BYTES = 64 * 1024 * 1024
 """The largest DBC file read [bytes] (the largest opendbc ships is under 1 MiB)."""
@@ -253,40 +253,8 @@ def _bundled_directory() -> Path | None:
 
 def _read_capped(path: Path) -> bytes:
     """The bytes of a regular file of at most MAX_DBC_BYTES; never blocks on a FIFO or a
-    device (checked before opening, opened non-blocking, checked again once open)."""
-    try:
-        status = os.stat(path)
-        _check_regular(path, status)
-        flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
-        descriptor = os.open(path, flags)
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read DBC: {exc.strerror or exc}") from None
-    try:
-        _check_regular(path, os.fstat(descriptor))
-        chunks: list[bytes] = []
-        size = 0
-        while chunk := os.read(descriptor, min(1 << 20, MAX_DBC_BYTES + 1 - size)):
-            chunks.append(chunk)
-            size += len(chunk)
-            if size > MAX_DBC_BYTES:
-                _check_regular(path, os.fstat(descriptor), size)
-        return b"".join(chunks)
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read DBC: {exc.strerror or exc}") from None
-    finally:
-        os.close(descriptor)
-
-
-def _check_regular(path: Path, status: os.stat_result, size: int | None = None) -> None:
-    """Refuse what is not a regular file, or one above MAX_DBC_BYTES."""
-    if not stat.S_ISREG(status.st_mode):
-        what = ("a FIFO" if stat.S_ISFIFO(status.st_mode) else "a directory"
-                if stat.S_ISDIR(status.st_mode) else "a device or socket")
-        raise ConfigError(f"{path}: not a regular file ({what}); expected a DBC file")
-    size = status.st_size if size is None else size
-    if size > MAX_DBC_BYTES:
-        raise ConfigError(f"{path}: {size} bytes ({size / 2**20:.1f} MiB); a DBC file of at "
-                          f"most {MAX_DBC_BYTES // 2**20} MiB is read")
+    device (:func:`smo_can.io.files.read_regular`)."""
+    return read_regular(path, "DBC file", MAX_DBC_BYTES)
 
 
 def _decode(data: bytes, path: Path, notes: _Notes) -> str:

@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import math
-import os
 import re
 import shutil
 import sys
@@ -20,9 +18,10 @@ from smo_can.can.config import CanConfig
 from smo_can.can.periods import by_message
 from smo_can.can.replay import ReplayResult, describe_discontinuities
 from smo_can.can.tick import TickProcessor
-from smo_can.errors import ConfigError, OutputError
+from smo_can.errors import ConfigError
 from smo_can.exit_codes import EXIT_BUS, EXIT_CONFIG, EXIT_FINDINGS, EXIT_OK, EXIT_USAGE
 from smo_can.io.drive_csv import TIME_LIMIT
+from smo_can.io.files import output_path, same_file
 from smo_can.io.vehicle_toml import load_vehicle
 from smo_can.scoring.evaluate import DriveScore
 
@@ -197,13 +196,6 @@ def decoding_lines(log: str, result: ReplayResult, processor: TickProcessor) -> 
     return lines
 
 
-def _same_file(a: Path, b: Path) -> bool:
-    try:
-        return a.resolve() == b.resolve() or (a.exists() and b.exists() and a.samefile(b))
-    except OSError:
-        return False
-
-
 def check_outputs(outputs: Iterable[str | Path | None],
                   inputs: Iterable[str | Path | None]) -> None:
     """Before any work: refuse an output that is an input, that another output also names,
@@ -215,11 +207,11 @@ def check_outputs(outputs: Iterable[str | Path | None],
             continue
         path = Path(output)
         for source in sources:
-            if _same_file(path, source):
+            if same_file(path, source):
                 raise ConfigError(f"{path}: output file is also an input ({source}); "
                                   "refusing to overwrite it, choose another output path")
         for other in taken:
-            if _same_file(path, other):
+            if same_file(path, other):
                 raise ConfigError(f"{path}: two outputs would be written to this file")
         taken.append(path)
         if path.is_dir():
@@ -232,30 +224,11 @@ def check_outputs(outputs: Iterable[str | Path | None],
 @contextmanager
 def atomic_output(path: str | Path) -> Iterator[Path]:
     """A temporary path beside ``path`` (same name ending, so the same log format) that
-    replaces ``path`` when the block succeeds and is removed when it fails."""
-    path = Path(path)
-    # python-can takes the format from the last suffixes: keep exactly the file's own ones
-    # (".log.gz": two), and no dot in the rest of the name
-    suffixes = path.suffixes[-2:] if path.suffix.lower() == ".gz" else path.suffixes[-1:]
-    ending = "".join(suffixes)
-    base = path.name[:len(path.name) - len(ending)].replace(".", "_")
-    try:
-        handle, name = tempfile.mkstemp(prefix=f".{base}-tmp-", suffix=ending,
-                                        dir=path.parent if str(path.parent) else ".")
-        os.close(handle)
-    except OSError as exc:
-        raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
-    temporary = Path(name)
-    try:
+    replaces ``path`` when the block succeeds and is removed when it fails; a FIFO or a
+    character device is written through, never replaced
+    (:func:`smo_can.io.files.output_path`)."""
+    with output_path(path) as temporary:
         yield temporary
-        os.replace(temporary, path)
-    except OutputError:
-        raise
-    except OSError as exc:  # the work is done before the block: this is the writing
-        raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
-    finally:
-        with contextlib.suppress(OSError):
-            temporary.unlink(missing_ok=True)
 
 
 def plain(text: str | None) -> str:

@@ -14,12 +14,9 @@ refused) within the physical ranges of :data:`COLUMN_RANGES`.
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import io
 import math
-import os
-import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,9 +24,10 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from smo_can.errors import DriveFormatError, OutputError
+from smo_can.errors import DriveFormatError
 from smo_can.estimation.records import SensorSample
 from smo_can.estimation.roles import REFERENCE_ROLES, ROLE_UNITS, SENSOR_ROLES
+from smo_can.io.files import output_path
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -238,30 +236,18 @@ def read_drive_csv(path: str | Path) -> Drive:
 
 def write_drive_csv(drive: Drive, path: str | Path, *, include_extra: bool = True) -> None:
     """Write a drive as CSV (sensor columns, then reference, then extra columns), atomically
-    (a temporary file beside it, then renamed). A NaN reference or extra cell is written
+    (a temporary file beside it, then renamed; a FIFO or a device written through:
+    :func:`smo_can.io.files.output_path`). A NaN reference or extra cell is written
     empty (a gap: not scored, read back as NaN)."""
     names = list(SENSOR_COLUMNS) + list(drive.reference)
     if include_extra:
         names += list(drive.extra)
     data = np.column_stack([drive.column(name) for name in names])
-    path = Path(path)
-    try:
-        descriptor, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp",
-                                            dir=path.parent if str(path.parent) else ".")
-    except OSError as exc:
-        raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
-    temporary = Path(name)
-    try:
-        with open(descriptor, "w", newline="", encoding="utf-8") as handle:
-            writer = csv.writer(handle)
-            writer.writerow(names)
-            sensors = len(SENSOR_COLUMNS)
-            for row in data.tolist():
-                writer.writerow([repr(value) for value in row[:sensors]]
-                                + ["" if value != value else repr(value) for value in row[sensors:]])
-        os.replace(temporary, path)  # atomic: a crash leaves the old file or the new one
-    except OSError as exc:
-        raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
-    finally:
-        with contextlib.suppress(OSError):
-            temporary.unlink(missing_ok=True)
+    with output_path(path) as temporary, temporary.open("w", newline="",
+                                                        encoding="utf-8") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(names)
+        sensors = len(SENSOR_COLUMNS)
+        for row in data.tolist():
+            writer.writerow([repr(value) for value in row[:sensors]]
+                            + ["" if value != value else repr(value) for value in row[sensors:]])

@@ -418,15 +418,23 @@ def read_log(path: str | Path, frames: FrameFilter | None = None) -> Iterator[ca
             handle.close()
 
 
-def open_log_writer(path: str | Path) -> can.Listener:
-    """A python-can writer for ``path`` (can.Logger: ``.log`` is candump -L, ``.asc``,
-    ``.blf``, ``.csv``, ``.trc``, ``.db``, ``.mf4``, each also ``SUFFIX.gz``)."""
+def check_log_writable(path: str | Path) -> str:
+    """The log format (suffix) python-can writes ``path`` in; a ConfigError naming ``path``
+    when it has none (checked on the user's path before any work: the temporary file written
+    in its place would name itself in the error)."""
     suffix, compressed = log_format(path)
     if suffix not in WRITE_SUFFIXES:
         shown = suffix + COMPRESSED if compressed else suffix
         raise ConfigError(f"{path}: unknown log format {shown or Path(path).name!r}; expected "
                           f"one of {', '.join(WRITE_SUFFIXES)} (python-can's writers), each also "
                           f"gzip-compressed as SUFFIX{COMPRESSED}")
+    return suffix
+
+
+def open_log_writer(path: str | Path) -> can.Listener:
+    """A python-can writer for ``path`` (can.Logger: ``.log`` is candump -L, ``.asc``,
+    ``.blf``, ``.csv``, ``.trc``, ``.db``, ``.mf4``, each also ``SUFFIX.gz``)."""
+    suffix = check_log_writable(path)
     try:
         return can.Logger(str(path))
     except ImportError as exc:

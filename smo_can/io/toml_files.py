@@ -7,19 +7,16 @@ from pathlib import Path
 from typing import Any
 
 from smo_can.errors import ConfigError
+from smo_can.io.files import MAX_TOML_BYTES, read_regular
 
 
 def read_toml(path: str | Path, what: str) -> dict[str, Any]:
-    """The parsed TOML document at ``path``; ``what`` names it in errors ("vehicle file")."""
+    """The parsed TOML document at ``path``; ``what`` names it in errors ("vehicle file").
+
+    A regular file of at most :data:`~smo_can.io.files.MAX_TOML_BYTES` only
+    (:func:`~smo_can.io.files.read_regular`): a FIFO would hang a start or a reload."""
     path = Path(path)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: {what} not found") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{path}: {what} is a directory, expected a TOML file") from None
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read {what}: {exc.strerror}") from None
+    data = read_regular(path, what, MAX_TOML_BYTES)  # never blocks: a FIFO, a device refused
     try:
         text = data.decode("utf-8-sig")  # a byte order mark is accepted
     except UnicodeDecodeError as exc:

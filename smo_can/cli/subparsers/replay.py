@@ -58,7 +58,7 @@ from smo_can.daemon.loop import DaemonSettings
 from smo_can.errors import ConfigError
 from smo_can.estimation.registry import ESTIMATORS, make_estimator
 from smo_can.io.estimate_csv import write_estimate_csv
-from smo_can.io.logs import frame, open_log_writer
+from smo_can.io.logs import check_log_writable, frame, open_log_writer
 from smo_can.scoring.evaluate import DriveScore, score_trace
 
 if TYPE_CHECKING:
@@ -220,6 +220,9 @@ def _run(args: argparse.Namespace) -> int:
         if target is not None and len(logs) > 1:
             os.makedirs(target, exist_ok=True)  # its parent exists (checked above)
     check_outputs([*csvs, *outs], [*logs, args.config, *vehicles, *config_files(config)])
+    for out in outs:
+        if out is not None and out != STDOUT:
+            check_log_writable(out)  # on the user's path, not the temporary file's
     labels = log_labels(logs)
     if args.scheduler is not None:
         from smo_can.tuning.fleet import replay_logs
