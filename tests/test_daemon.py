@@ -1008,7 +1008,8 @@ def test_the_learned_state_survives_a_restart(
     values = learned.as_dict()
     assert values["front_friction"] < 0.5 and values["rear_friction"] < 0.5  # low mu learned
     assert load(path, vehicle_file).values == learned.values  # written at stop, exactly
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["vcan0.json"]  # no temporary left
+    assert sorted(p.name for p in tmp_path.iterdir()) == [  # no temporary left; the lock kept
+        "vcan0.json", "vcan0.json.lock"]
     document = json.loads(path.read_text())
     assert document["vehicle"] == LANE_CHANGE and document["version"] == 1
     assert abs(document["saved_at"] - time.time()) < 600.0

@@ -5,10 +5,12 @@ honour the umask; errors name the user's path."""
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import stat
 import threading
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -19,9 +21,11 @@ from smo_can.can.config import default_can_config_path
 from smo_can.cli.main import main
 from smo_can.daemon.loop import Daemon, DaemonSettings
 from smo_can.errors import ConfigError
+from smo_can.estimation.registry import make_estimator
 from smo_can.exit_codes import EXIT_CONFIG
 from smo_can.io.drive_csv import read_drive_csv, write_drive_csv
 from smo_can.io.files import MAX_TOML_BYTES, output_path, read_regular
+from smo_can.io.state_file import StateFileLock, write_state_file
 from smo_can.io.toml_files import read_toml
 from smo_can.io.vehicle_toml import load_vehicle, vehicle_config_to_toml
 from smo_can.sim.maneuvers import vehicle_config_for
@@ -151,6 +155,108 @@ def test_a_reload_naming_a_fifo_fails_and_never_hangs(
     assert finishes(daemon.reload) is False
     assert daemon.reload_failures == 1 and "not a regular file (a FIFO)" in str(
         daemon.last_reload_error)
+
+
+def test_a_state_file_that_is_a_fifo_is_refused_without_blocking(
+    vehicle: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    fifo = tmp_path / "s.json"
+    os.mkfifo(fifo)
+    code = finishes(lambda: main(["run", "--interface", "virtual", "--channel",
+                                  virtual_channel(), "--vehicle", str(vehicle),
+                                  "--state", str(fifo)]))
+    assert code == EXIT_CONFIG
+    assert f"{fifo}: not a regular file (a FIFO)" in capsys.readouterr().err
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)  # not replaced
+
+
+# the state file: an input that is an output ----------------------------------------------------
+def test_the_state_file_cannot_be_the_vehicle_the_config_or_a_dbc(
+    vehicle: Path, can_files: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    dbc = can_files.parent / "smo_can.dbc"
+    for state in (vehicle, can_files, dbc, Path(os.path.relpath(vehicle))):
+        before = state.read_bytes()
+        argv = ["run", "--interface", "virtual", "--channel", virtual_channel(), "--vehicle",
+                str(vehicle), "--config", str(can_files), "--state", str(state)]
+        code = finishes(lambda argv=argv: main(argv))  # type: ignore[misc]
+        assert code == EXIT_CONFIG
+        assert "--state names an input file" in capsys.readouterr().err
+        assert state.read_bytes() == before
+    hard = vehicle.parent / "hard.json"  # the same inode under another name
+    os.link(vehicle, hard)
+    with pytest.raises(ConfigError, match="--state names an input file"):
+        Daemon(settings(vehicle, state=str(hard)), clock=FakeClock())
+
+
+def test_two_daemons_cannot_share_a_state_file(
+    vehicle: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    state = tmp_path / "s.json"
+    first = Daemon(settings(vehicle, state=str(state)), clock=FakeClock())
+    code = finishes(lambda: main(["run", "--interface", "virtual", "--channel",
+                                  virtual_channel(), "--vehicle", str(vehicle), "--state",
+                                  str(state)]))
+    assert code == EXIT_CONFIG
+    err = capsys.readouterr().err
+    assert f"{state}: state file in use by another smo-can" in err and "s.json.lock" in err
+    first.shutdown()  # the lock released at stop
+    second = Daemon(settings(vehicle, state=str(state)), clock=FakeClock())
+    second.shutdown()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["car.toml", "s.json", "s.json.lock"]
+
+
+def test_a_lock_is_exclusive_and_released(tmp_path: Path) -> None:
+    lock = StateFileLock(tmp_path / "s.json")
+    with pytest.raises(ConfigError, match="in use by another smo-can"):
+        StateFileLock(tmp_path / "s.json")
+    lock.release()
+    StateFileLock(tmp_path / "s.json").release()
+
+
+def test_a_symlinked_state_path_is_refused(vehicle: Path, tmp_path: Path) -> None:
+    victim = tmp_path / "victim"
+    victim.write_text("precious")
+    (tmp_path / "s.json").symlink_to(victim)
+    with pytest.raises(ConfigError, match=r"s.json: not a regular file \(a symbolic link\)"):
+        Daemon(settings(vehicle, state=str(tmp_path / "s.json")), clock=FakeClock())
+    assert victim.read_text() == "precious"
+
+
+def test_a_planted_lock_symlink_is_never_followed(vehicle: Path, tmp_path: Path) -> None:
+    victim = tmp_path / "victim"
+    victim.write_text("precious")
+    (tmp_path / "s.json.lock").symlink_to(victim)
+    with pytest.raises(ConfigError, match=r"s.json.lock: a symbolic link"):
+        Daemon(settings(vehicle, state=str(tmp_path / "s.json")), clock=FakeClock())
+    assert victim.read_text() == "precious"
+
+
+def test_a_planted_temporary_symlink_is_never_followed(tmp_path: Path) -> None:
+    victim = tmp_path / "victim"
+    victim.write_text("precious")
+    (tmp_path / "s.json.tmp").symlink_to(victim)
+    estimator = make_estimator("smo", vehicle_config_for("wide_lane_change_low_mu"))
+    write_state_file(tmp_path / "s.json", estimator.learned(), time.time())  # type: ignore[attr-defined]
+    assert victim.read_text() == "precious"
+    assert not (tmp_path / "s.json").is_symlink()
+    assert json.loads((tmp_path / "s.json").read_text())["format"] == "smo-can estimator state"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.json", "s.json.tmp", "victim"]
+
+
+def test_the_state_file_s_temporary_file_is_a_new_one_each_write(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Two writers never share a temporary file (the old FILE.tmp, truncated by each, tore
+    the file both renamed)."""
+    estimator = make_estimator("smo", vehicle_config_for("wide_lane_change_low_mu"))
+    names: list[str] = []
+    real = os.replace
+    monkeypatch.setattr("smo_can.io.state_file.os.replace",
+                        lambda a, b: (names.append(os.fspath(a)), real(a, b)))
+    for k in range(3):
+        write_state_file(tmp_path / "s.json", estimator.learned(), time.time() + k)  # type: ignore[attr-defined]
+    assert len(set(names)) == 3 and all(Path(n).parent == tmp_path for n in names)
 
 
 # outputs ---------------------------------------------------------------------------------------

@@ -17,7 +17,10 @@ into the newly tuned one, its learned parameters clamped into the new bounds; an
 vehicle starts fresh. With ``--state FILE`` the learned part is restored at start (after
 the checks of :func:`smo_can.io.state_file.load_state_file`; a state that fails one is
 ignored with one ``event=state_ignored`` naming the reason) and written atomically from
-the housekeeping every ``state_interval`` seconds when it changed, and at stop.
+the housekeeping every ``state_interval`` seconds when it changed, and at stop. The state
+file is locked for the daemon's life (:class:`~smo_can.io.state_file.StateFileLock`: a
+second daemon on it exits 3) and is never one of the files read (the vehicle TOML, the CAN
+config, a DBC: refused at start and on a reload).
 
 The clock and the sleep are injected (``time.monotonic`` / ``time.sleep`` by default): the
 tests run the loop on a fake clock (:func:`smo_can.testing.harness.run_stepped`).
@@ -55,7 +58,14 @@ from smo_can.estimation.registry import make_estimator
 from smo_can.estimation.state import LearnedState, StateFileMissing, StateRejected
 from smo_can.estimation.vehicle import VehicleConfig
 from smo_can.exit_codes import EXIT_BUS, EXIT_CONFIG, EXIT_OK
-from smo_can.io.state_file import DEFAULT_MAX_AGE, load_state_file, sync_state_file, write_state_file
+from smo_can.io.files import same_file
+from smo_can.io.state_file import (
+    DEFAULT_MAX_AGE,
+    StateFileLock,
+    load_state_file,
+    sync_state_file,
+    write_state_file,
+)
 from smo_can.io.vehicle_toml import load_vehicle
 
 __all__ = ["EXIT_BUS", "EXIT_CONFIG", "EXIT_OK", "Daemon", "DaemonSettings", "load_configuration"]
@@ -122,6 +132,20 @@ def _loaded(what: str, path: str | None, load: Callable[[str | None], _T]) -> _T
                           f"at offset {exc.start})") from exc
     except Exception as exc:  # a loader's own bug must not crash the daemon or show a traceback
         raise ConfigError(f"{name}: invalid {what} ({type(exc).__name__}: {exc})") from exc
+
+
+def _check_state_is_no_input(settings: DaemonSettings, config: CanConfig) -> None:
+    """Refuse a state file that is one of the files read (the vehicle TOML, the CAN config,
+    a DBC): it is replaced at every write, so the next start would find JSON there."""
+    state = settings.state
+    if state is None:
+        return
+    inputs = [settings.vehicle, settings.config, config.source, config.dbc_path,
+              config.output_dbc_path]
+    for source in inputs:
+        if source is not None and same_file(state, source):
+            raise ConfigError(f"{state}: --state names an input file ({source}); refusing to "
+                              "overwrite it, choose another state file path")
 
 
 def load_configuration(settings: DaemonSettings) -> tuple[CanConfig, VehicleConfig]:
@@ -235,7 +259,12 @@ class Daemon:
         self._state_written: LearnedState | None = None
         self._state_synced = True
         self._last_state_save = 0.0
+        self._state_lock: StateFileLock | None = None
         if settings.state is not None:
+            self._state_lock = StateFileLock(settings.state)  # ConfigError: another daemon's
+            if self._state_lock.error is not None:
+                self.events.warning("state_unlocked", path=settings.state,
+                                    error=self._state_lock.error)
             self._restore_state(settings.state)
 
     # configuration -----------------------------------------------------------------------
@@ -243,6 +272,7 @@ class Daemon:
         """Load and validate the files, build estimator and tick (any thread; touches no state)."""
         settings = self.settings
         can_config, vehicle = load_configuration(settings)
+        _check_state_is_no_input(settings, can_config)
         try:
             estimator = make_estimator(settings.estimator, vehicle)
             processor = TickProcessor(can_config, estimator, rate=settings.rate,
@@ -636,6 +666,8 @@ class Daemon:
         if self.bus.is_open:
             self.bus.send(self._messages(self.processor.final_frames(), now))
         self.save_state(durable=True)
+        if self._state_lock is not None:
+            self._state_lock.release()
         self.events.info("stopped", **self.health().fields())
         self.bus.close()
         self.notifier.close()

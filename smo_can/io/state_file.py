@@ -1,19 +1,25 @@
 """The state file: an estimator's :class:`LearnedState` as a small JSON file, written atomically.
 
 What ``smo-can run --state FILE`` keeps across restarts; read back with every check of
-:func:`load_state_file` (format, version, estimator, vehicle, age, values in bounds).
+:func:`load_state_file` (format, version, estimator, vehicle, age, values in bounds);
+written through a unique temporary file renamed over it (:func:`write_state_file`); held
+by one daemon at a time (:class:`StateFileLock`, ``FILE.lock``).
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
+import fcntl
 import json
 import os
+import stat
 import time
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
+from smo_can.errors import ConfigError, InputFileMissing, InputFileTooLarge
 from smo_can.estimation.state import (
     STATE_VERSION,
     LearnedState,
@@ -24,6 +30,7 @@ from smo_can.estimation.state import (
     finite_number,
     normalized_values,
 )
+from smo_can.io.files import create_exclusive, file_kind, read_regular
 
 STATE_FORMAT = "smo-can estimator state"
 """The state file's ``format`` value."""
@@ -57,17 +64,20 @@ def state_file_text(state: LearnedState, saved_at: float) -> str:
 
 def write_state_file(path: str | Path, state: LearnedState, saved_at: float, *,
                      durable: bool = False) -> None:
-    """Write the state atomically: a temporary file beside ``path``, then ``os.replace``.
+    """Write the state atomically: a unique temporary file beside ``path``, then ``os.replace``.
 
-    A reader sees the old file or the new one, never a part. ``durable`` also fsyncs the
-    file and its directory (at stop); without it a power cut may lose the last write or
-    two, which the next start takes as an older or unreadable state, never as a wrong one.
-    Raises OSError (or ValueError on a non-finite value) and leaves the old file in place.
+    The temporary file is new (``O_EXCL``, ``O_NOFOLLOW``, mode 0600: a planted
+    ``FILE.tmp`` symlink is never followed, two writers never share one), so a reader sees
+    the old file or a whole new one, never a part. ``durable`` also fsyncs the file and its
+    directory (at stop); without it a power cut may lose the last write or two, which the
+    next start takes as an older or unreadable state, never as a wrong one. Raises OSError
+    (or ValueError on a non-finite value) and leaves the old file in place.
     """
     text = state_file_text(state, saved_at).encode("utf-8")
-    target = os.fspath(path)
-    temporary = f"{target}.tmp"
-    descriptor = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, 0o600)
+    target = os.path.abspath(os.fspath(path))
+    directory = os.path.dirname(target)
+    descriptor, temporary = create_exclusive(directory, f".{os.path.basename(target)}.",
+                                             ".tmp", 0o600)
     try:
         try:
             view = memoryview(text)
@@ -83,34 +93,102 @@ def write_state_file(path: str | Path, state: LearnedState, saved_at: float, *,
             os.unlink(temporary)
         raise
     if durable:
-        directory = os.open(os.path.dirname(os.path.abspath(target)), os.O_RDONLY)
+        directory_descriptor = os.open(directory, os.O_RDONLY | os.O_CLOEXEC)
         try:
-            os.fsync(directory)
+            os.fsync(directory_descriptor)
         except OSError:  # some filesystems do not sync directories
             pass
         finally:
-            os.close(directory)
+            os.close(directory_descriptor)
 
 
 def sync_state_file(path: str | Path) -> None:
     """fsync a state file written without ``durable`` (at stop, when nothing changed since)."""
-    descriptor = os.open(os.fspath(path), os.O_RDONLY | os.O_CLOEXEC)
+    descriptor = os.open(os.fspath(path), os.O_RDONLY | os.O_CLOEXEC | os.O_NOFOLLOW
+                         | os.O_NONBLOCK)
     try:
         os.fsync(descriptor)
     finally:
         os.close(descriptor)
 
 
+class StateFileLock:
+    """The exclusive lock of one state file, held while a daemon runs: ``FILE.lock`` beside
+    it, locked with ``fcntl.flock``.
+
+    The lock is on a file of its own because the state file is replaced at every write (a
+    lock on it would lock the old inode) and several daemons share one state directory
+    (``/var/lib/smo-can/%i.json``). The lock file is never removed (removing it would let a
+    third daemon lock a new one while the second still holds the old); the kernel releases
+    the lock when the process dies, so a crash never leaves it held.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        """Lock ``path``'s lock file. Raises :class:`ConfigError` when another process holds
+        it or ``path`` is not a regular file; a lock file that cannot be created (a missing
+        or read-only directory, where the state cannot be written either) leaves the lock
+        not held, :attr:`error` saying why (a state file never stops the daemon)."""
+        self.path = Path(path)
+        self.lock_path = Path(f"{os.fspath(path)}.lock")
+        self.error: str | None = None
+        """Why the lock could not be taken (None: held)."""
+        self._handle: BinaryIO | None = None
+        _check_state_path(self.path)
+        flags = (os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
+        try:
+            descriptor = os.open(self.lock_path, flags, 0o600)
+        except OSError as exc:
+            if exc.errno == errno.ELOOP:  # a planted symlink: never followed, never ignored
+                raise ConfigError(f"{self.lock_path}: a symbolic link; expected the state "
+                                  "file's lock (remove it)") from None
+            self.error = f"{exc.strerror or exc} ({self.lock_path})"
+            return
+        # held while the daemon runs: closed by release(), or on GC
+        self._handle = open(descriptor, "rb", buffering=0)  # noqa: SIM115
+        try:
+            if not stat.S_ISREG(os.fstat(descriptor).st_mode):
+                raise ConfigError(f"{self.lock_path}: not a regular file; expected the state "
+                                  f"file's lock")
+            fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self.release()
+            raise ConfigError(f"{self.path}: state file in use by another smo-can (its lock "
+                              f"{self.lock_path} is held); give each daemon its own --state"
+                              ) from None
+        except BaseException:
+            self.release()
+            raise
+
+    def release(self) -> None:
+        """Unlock (closing the lock file); idempotent."""
+        handle, self._handle = self._handle, None
+        if handle is not None:
+            handle.close()
+
+
+def _check_state_path(path: Path) -> None:
+    """Refuse a state path that exists and is not a regular file (a symlink, a FIFO, a
+    device, a directory): it is replaced at every write, never written through."""
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot use as state file: {exc.strerror or exc}") from None
+    if not stat.S_ISREG(mode):
+        raise ConfigError(f"{path}: not a regular file ({file_kind(mode)}); a state file is "
+                          "replaced at every write: give a path of its own")
+
+
 def _document(path: str | Path) -> dict[str, Any]:
     try:
-        with open(path, "rb") as file:
-            raw = file.read(MAXIMUM_FILE_SIZE + 1)
-    except FileNotFoundError:
+        raw = read_regular(path, "state file", MAXIMUM_FILE_SIZE)  # never blocks on a FIFO
+    except InputFileMissing:
         raise StateFileMissing("no state file yet") from None
-    except OSError as exc:
-        raise StateRejected(f"unreadable ({exc.strerror or exc})") from None
-    if len(raw) > MAXIMUM_FILE_SIZE:
-        raise StateRejected(f"larger than {MAXIMUM_FILE_SIZE} bytes")
+    except InputFileTooLarge:
+        raise StateRejected(f"larger than {MAXIMUM_FILE_SIZE} bytes") from None
+    except ConfigError as exc:
+        raise StateRejected(f"unreadable ({str(exc).removeprefix(f'{path}: ')})") from None
     try:
         document = json.loads(raw.decode("utf-8"))
     except UnicodeDecodeError:
