@@ -41,7 +41,7 @@ from smo_can.daemon.notify import SystemdNotifier
 from smo_can.estimation.base import EstimatorBase
 from smo_can.estimation.registry import make_estimator
 from smo_can.estimation.state import LearnedState, SlidingModeState
-from smo_can.exit_codes import EXIT_BUS, EXIT_CONFIG
+from smo_can.exit_codes import EXIT_BUS, EXIT_CONFIG, EXIT_USAGE
 from smo_can.io.drive_csv import Drive
 from smo_can.io.state_file import load_state_file, state_file_text, write_state_file
 from smo_can.io.vehicle_toml import load_vehicle, vehicle_config_to_toml
@@ -758,10 +758,25 @@ def test_config_errors_at_start_up_exit_3_without_a_traceback(
     assert "Traceback" not in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("argv", [["--rate", "5000"], ["--rate", "nan"],
+                                  ["--health-interval", "nan"], ["--health-interval", "-1"],
+                                  ["--health-interval", "0"], ["--health-interval", "inf"]])
+def test_run_s_bad_numbers_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    """README: a bad command line exits 2 (--rate 5000 exited 3; --health-interval nan never
+    logged a health line and -1 logged one every tick)."""
+    codes: list[int] = []
+    thread = threading.Thread(target=lambda: codes.append(main(
+        ["run", "--interface", "virtual", "--channel", virtual_channel(), *argv])), daemon=True)
+    thread.start()
+    thread.join(60.0)  # the daemon started would run on: fail, never hang
+    assert codes == [EXIT_USAGE]
+    assert f"argument {argv[0]}: '{argv[1]}': expected" in capsys.readouterr().err
+
+
 def test_config_errors_exit_with_distinct_codes(tmp_path: Path) -> None:
     assert main(["run", "--interface", "virtual", "--config", str(tmp_path / "none.toml")]) \
         == EXIT_CONFIG
-    assert main(["run", "--interface", "virtual", "--rate", "0"]) == EXIT_CONFIG
+    assert main(["run", "--interface", "virtual", "--rate", "0"]) == EXIT_USAGE  # README: 2
     assert main(["run", "--interface", "no-such-interface", "--channel", "x"]) == EXIT_BUS
 
 
@@ -993,7 +1008,8 @@ def test_the_learned_state_survives_a_restart(
     values = learned.as_dict()
     assert values["front_friction"] < 0.5 and values["rear_friction"] < 0.5  # low mu learned
     assert load(path, vehicle_file).values == learned.values  # written at stop, exactly
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["vcan0.json"]  # no temporary left
+    assert sorted(p.name for p in tmp_path.iterdir()) == [  # no temporary left; the lock kept
+        "vcan0.json", "vcan0.json.lock"]
     document = json.loads(path.read_text())
     assert document["vehicle"] == LANE_CHANGE and document["version"] == 1
     assert abs(document["saved_at"] - time.time()) < 600.0
@@ -1045,6 +1061,12 @@ STATE_CASES = {
     "out of bounds": (_edited(rear_friction=2.0), {}, "rear_friction = 2.0 outside"),
     "non-finite": (_edited(front_stiffness_factor=math.nan), {}, "is not finite"),
     "unreadable JSON": (_truncated, {}, "not JSON"),
+    "a yaw-rate offset beyond its physical range": (
+        _edited(yaw_rate_offset=1e308), {}, "yaw_rate_offset = 1e+308 outside its physical range"),
+    "an integer too large for a float": (_edited(front_friction=10**400), {},
+                                         "front_friction = an integer of 1329 bits, too large"),
+    "a saved_at too large for a float": (_edited(saved_at=10**400), {},
+                                         "saved_at = an integer of 1329 bits is not a time"),
 }
 
 
@@ -1067,6 +1089,7 @@ def test_a_state_file_that_fails_a_check_is_ignored_with_one_event(
     assert seen["start"] == fresh_learned(vehicle_file)  # started from nominal
     ignored = named(events_logged, "state_ignored")
     assert len(ignored) == 1 and reason in ignored[0], ignored
+    assert f"path={path}" in ignored[0] and "OverflowError" not in ignored[0]
     assert not named(events_logged, "state_restored")
     t, valid, _ = status(run)
     assert valid[(t > 0.5) & (t < 0.95)].all()  # the estimate runs as on a first start
