@@ -3,6 +3,7 @@ loopback for the tuning and fleet-replay tests; the tools' scripts as modules.""
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import importlib.util
 import json
@@ -72,12 +73,13 @@ def _stop(processes: list[subprocess.Popen[bytes]]) -> None:
             process.wait(timeout=STOP_TIMEOUT)
 
 
-@pytest.fixture(scope="module")
-def scheduler(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
-    """``tcp://127.0.0.1:PORT`` of a ``dask scheduler`` with two ``dask worker`` processes, on
-    free ports the scheduler picked; all three stopped afterwards."""
+@contextlib.contextmanager
+def dask_cluster(root: Path, workers: int = 2) -> Iterator[tuple[str, list[subprocess.Popen[bytes]]]]:
+    """(``tcp://127.0.0.1:PORT``, [scheduler, workers...]) of a ``dask scheduler`` with
+    ``workers`` ``dask worker`` processes, on free ports the scheduler picked; all stopped
+    afterwards."""
     distributed = pytest.importorskip("distributed")
-    root = tmp_path_factory.mktemp("cluster")
+    root.mkdir(parents=True, exist_ok=True)
     scheduler_file = root / "scheduler.json"
     dask = [sys.executable, "-m", "dask"]
     env = dict(os.environ)
@@ -97,7 +99,7 @@ def scheduler(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
             time.sleep(0.1)
         address = json.loads(scheduler_file.read_text())["address"]
         assert address.startswith("tcp://127.0.0.1:")
-        for k in range(2):
+        for k in range(workers):
             log = (root / f"worker{k}.log").open("wb")
             logs.append(log)
             processes.append(subprocess.Popen(
@@ -105,10 +107,17 @@ def scheduler(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
                  "--no-dashboard", "--death-timeout", "60", "--name", f"test-worker-{k}"],
                 stdout=log, stderr=subprocess.STDOUT, env=env))
         with distributed.Client(address, timeout="20s") as client:
-            client.wait_for_workers(2, timeout=START_TIMEOUT)
-        yield address
+            client.wait_for_workers(workers, timeout=START_TIMEOUT)
+        yield address, processes
     finally:
         _stop(processes[1:])
         _stop(processes[:1])
         for log in logs:
             log.close()
+
+
+@pytest.fixture(scope="module")
+def scheduler(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    """``tcp://127.0.0.1:PORT`` of a ``dask scheduler`` with two ``dask worker`` processes."""
+    with dask_cluster(tmp_path_factory.mktemp("cluster")) as (address, _):
+        yield address

@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
+from typing import Any
 
 import pytest
 
+from conftest import dask_cluster
 from smo_can.can.config import load_can
 from smo_can.can.replay import replay
 from smo_can.can.tick import TickProcessor
@@ -19,7 +21,7 @@ from smo_can.io.logs import read_log
 from smo_can.io.vehicle_toml import load_vehicle_config, vehicle_config_to_toml
 from smo_can.scoring.evaluate import run_estimator, score_trace
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
-from smo_can.tuning.engine import SerialEngine
+from smo_can.tuning.engine import DaskEngine, SerialEngine
 from smo_can.tuning.fleet import replay_logs
 from smo_can.tuning.grid import apply_combination, combinations, parse_axis, tuned_vehicle_toml
 from smo_can.tuning.results import parse_metric
@@ -205,3 +207,25 @@ def test_cluster_replay_equals_a_local_replay(drives: Path, scheduler: str) -> N
         remote[2].unpack()
     result, _, seconds = first.unpack()
     assert seconds > 0.0 and result.drive.name == "j_turn"
+
+
+def test_a_scheduler_killed_mid_sweep_is_exit_3_without_a_traceback(
+        drives: Path, tmp_path: Path, capfd: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Our one-line error only: the Dask library's own logged tracebacks stay out of stderr."""
+    with dask_cluster(tmp_path / "cluster", workers=1) as (address, processes):
+        original = DaskEngine.map
+
+        def kill_then_map(engine: DaskEngine, *args: Any, **kwargs: Any) -> Any:
+            processes[0].kill()  # the scheduler dies as the sweep starts
+            processes[0].wait()
+            return original(engine, *args, **kwargs)
+
+        monkeypatch.setattr(DaskEngine, "map", kill_then_map)
+        capfd.readouterr()
+        code = main(["tune", str(drives), *GRID, "--scheduler", address,
+                     "-o", str(tmp_path / "out.csv")])
+        err = capfd.readouterr().err
+    assert code == 3
+    assert "smo-can tune: error:" in err and "Traceback" not in err, err
+    assert not (tmp_path / "out.csv").exists()

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import subprocess
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 
@@ -104,8 +105,13 @@ def main() -> None:
                f"{args.at:g} s)")
     print(summary)
     if args.markdown:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                                text=True, check=False).stdout.strip() or "unknown"
+        title = (f"# Stuck and drifting sensors\n\nWritten by `python tools/"
+                 f"sensor_fault_benchmark.py --seed {args.seed} --at {args.at:g} --markdown "
+                 f"{args.markdown}` at commit {commit}. Rear slip errors over the valid rows.\n")
         with open(args.markdown, "w", encoding="utf-8") as out:
-            out.write("\n".join([*lines, "", summary, ""]))
+            out.write("\n".join([title, *lines, "", summary, ""]))
 
 
 if __name__ == "__main__":

@@ -12,6 +12,8 @@ Dask (``pip install 'smo-can[cluster]'``) is imported only when a cluster is use
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import logging
 import os
 import sys
@@ -158,6 +160,19 @@ class DaskEngine(AbstractContextManager["DaskEngine"]):
         """The results (or :class:`Failure`) of ``function(shared[i], *args)``, in call order."""
         if not calls:
             return []
+        quiet = logging.getLogger("distributed")
+        level = quiet.level
+        quiet.setLevel(logging.CRITICAL)  # its logged tracebacks on a lost scheduler: ours says it
+        try:
+            return self._map(function, shared, calls, progress)
+        except (OSError, TimeoutError, asyncio.CancelledError) as exc:
+            raise ConfigError(f"lost the Dask scheduler {self.description}: "
+                              f"{describe(exc)}") from None
+        finally:
+            quiet.setLevel(level)
+
+    def _map(self, function: Callable[..., Any], shared: Sequence[object], calls: Sequence[Call],
+             progress: Progress | None) -> list[Any]:
         used = sorted({index for index, _ in calls})
         scattered = dict(zip(used, self.client.scatter([shared[i] for i in used], hash=False),
                              strict=True))
@@ -187,7 +202,9 @@ class DaskEngine(AbstractContextManager["DaskEngine"]):
                 if progress is not None:
                     progress(done, len(futures), failed)
         finally:
-            self.client.cancel([f for f in futures if f is not None] + list(scattered.values()))
+            with contextlib.suppress(Exception):  # (a lost scheduler cannot cancel)
+                self.client.cancel([f for f in futures if f is not None]
+                                   + list(scattered.values()))
         return results
 
 
