@@ -58,6 +58,8 @@ def score_drive(name: str, seed: int, at: float) -> list[tuple[str, str, float, 
     drive = make_drive(name, seed)
     config = vehicle_config_for(name)
     start = float(drive.time[0]) + at
+    if start > float(drive.time[-1]) - 1.0:
+        return []  # too short for a fault at ``at``
     clean = run_estimator(make_estimator("smo", config), drive)
     after = drive.time >= start
     moving = drive.vehicle_speed >= 5.0
