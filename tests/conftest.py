@@ -7,6 +7,7 @@ import contextlib
 import functools
 import importlib.util
 import json
+import logging
 import os
 import subprocess
 import sys
@@ -121,3 +122,22 @@ def scheduler(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     """``tcp://127.0.0.1:PORT`` of a ``dask scheduler`` with two ``dask worker`` processes."""
     with dask_cluster(tmp_path_factory.mktemp("cluster")) as (address, _):
         yield address
+
+
+@pytest.fixture
+def events_logged() -> Iterator[list[str]]:
+    """Every event line the daemon logs while the test runs."""
+    logger = logging.getLogger("smo_can")
+    lines: list[str] = []
+
+    class Keep(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            lines.append(record.getMessage())
+
+    handler = Keep(logging.INFO)
+    level = logger.level
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    yield lines
+    logger.removeHandler(handler)
+    logger.setLevel(level)

@@ -4,7 +4,6 @@ acting on it."""
 
 from __future__ import annotations
 
-import logging
 import math
 from collections.abc import Iterator
 from pathlib import Path
@@ -114,7 +113,8 @@ def test_a_gap_restarts_the_filters_and_nan_is_not_counted() -> None:
     assert checks["lateral_acceleration"].verdict == 1
 
 
-def test_the_daemon_logs_the_role_and_flags_the_estimate(tmp_path: Path) -> None:
+def test_the_daemon_logs_the_role_and_flags_the_estimate(tmp_path: Path,
+                                                          events_logged: list[str]) -> None:
     """A Toyota whose a_y is mapped with the wrong sign, live on a fake clock: one
     mapping_contradicted event per verdict, the last naming lateral_acceleration,
     EstimateValid 0 after it, and the periods it measured (the mapping gives none) logged
@@ -129,35 +129,21 @@ def test_the_daemon_logs_the_role_and_flags_the_estimate(tmp_path: Path) -> None
     (tmp_path / "flipped.toml").write_text(flipped)
     vehicle = tmp_path / "v.toml"
     vehicle.write_text(vehicle_config_to_toml(vehicle_config_for("track_laps_dry")))
-    lines: list[str] = []
-
-    class Keep(logging.Handler):
-        def emit(self, record: logging.LogRecord) -> None:
-            lines.append(record.getMessage())
-
-    logger = logging.getLogger("smo_can")
-    handler, level = Keep(logging.INFO), logger.level
-    logger.addHandler(handler)
-    logger.setLevel(logging.INFO)
-    try:
-        run = run_stepped(frames, DaemonSettings(
-            config=str(tmp_path / "flipped.toml"), vehicle=str(vehicle), interface="virtual",
-            channel=virtual_channel(), health_interval=5.0))
-    finally:
-        logger.removeHandler(handler)
-        logger.setLevel(level)
-    contradicted = [line for line in lines if line.startswith("event=mapping_contradicted ")]
+    run = run_stepped(frames, DaemonSettings(
+        config=str(tmp_path / "flipped.toml"), vehicle=str(vehicle), interface="virtual",
+        channel=virtual_channel(), health_interval=5.0))
+    contradicted = [line for line in events_logged if line.startswith("event=mapping_contradicted ")]
     # first "lateral_acceleration or yaw_rate" (a_y against u r), then the steering says which
     assert [line.split()[1] for line in contradicted] == [
         'role="lateral_acceleration', "role=lateral_acceleration"]
     assert "kind=sign" in contradicted[-1] and "scale_factor=-1" in contradicted[-1]
-    measured = [line for line in lines if line.startswith("event=period_measured ")]
+    measured = [line for line in events_logged if line.startswith("event=period_measured ")]
     messages = [line.split("message=")[1].split()[0] for line in measured]
     assert sorted(messages) == ["KINEMATICS", "SPEED", "STEER_ANGLE_SENSOR"]  # one per message
     assert any("roles=" in line and "," in line.split("roles=")[1].split()[0]
                for line in measured if "KINEMATICS" in line)
     assert any("pin=" in line for line in measured)
-    warned = [line for line in lines if line.startswith("event=config_warning ")]
+    warned = [line for line in events_logged if line.startswith("event=config_warning ")]
     assert any("KINEMATICS.ACCEL_Y" in line for line in warned)
     config = load_can_config(tmp_path / "flipped.toml")
     estimate = config.output_database.get_message_by_name("SMO_Estimate")

@@ -17,7 +17,6 @@ import signal
 import socket
 import threading
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import can
@@ -873,25 +872,6 @@ def test_error_frames_are_classified() -> None:
 # estimator state: reload and restart -------------------------------------------------------
 LANE_CHANGE = "wide_lane_change_low_mu"
 DAY = 86400.0
-
-
-@pytest.fixture
-def events_logged() -> Iterator[list[str]]:
-    """Every event line the daemon logs while the test runs."""
-    logger = logging.getLogger("smo_can")
-    lines: list[str] = []
-
-    class Keep(logging.Handler):
-        def emit(self, record: logging.LogRecord) -> None:
-            lines.append(record.getMessage())
-
-    handler = Keep(logging.INFO)
-    level = logger.level
-    logger.addHandler(handler)
-    logger.setLevel(logging.INFO)
-    yield lines
-    logger.removeHandler(handler)
-    logger.setLevel(level)
 
 
 def named(lines: list[str], event: str) -> list[str]:

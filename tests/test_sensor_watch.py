@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import logging
 import math
+from pathlib import Path
 
 import can
 import numpy as np
@@ -94,7 +94,8 @@ def test_an_estimate_beyond_any_slip_a_road_car_reaches_is_never_valid() -> None
                                > np.abs(frozen.vehicle_speed)))
 
 
-def test_the_daemon_flags_a_stuck_sensor_as_an_input_fault_and_names_it(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_the_daemon_flags_a_stuck_sensor_as_an_input_fault_and_names_it(
+        tmp_path: Path, events_logged: list[str]) -> None:
     """Fresh frames, good counters and CRCs, a frozen yaw rate: InputFault 1, EstimateValid
     0 on the bus, and the health line counts stuck_yaw_rate."""
     name = "wide_lane_change_low_mu"
@@ -105,23 +106,9 @@ def test_the_daemon_flags_a_stuck_sensor_as_an_input_fault_and_names_it(tmp_path
               for t, i, d in frames_from_drive(frozen, config, references=False)]
     vehicle = tmp_path / "v.toml"
     vehicle.write_text(vehicle_config_to_toml(vehicle_config_for(name)))
-    lines: list[str] = []
-
-    class Keep(logging.Handler):
-        def emit(self, record: logging.LogRecord) -> None:
-            lines.append(record.getMessage())
-
-    logger = logging.getLogger("smo_can")
-    handler, level = Keep(logging.INFO), logger.level
-    logger.addHandler(handler)
-    logger.setLevel(logging.INFO)
-    try:
-        run = run_stepped(frames, DaemonSettings(
-            vehicle=str(vehicle), interface="virtual", channel=virtual_channel(),
-            health_interval=2.0))
-    finally:
-        logger.removeHandler(handler)
-        logger.setLevel(level)
+    run = run_stepped(frames, DaemonSettings(
+        vehicle=str(vehicle), interface="virtual", channel=virtual_channel(),
+        health_interval=2.0))
     estimate = config.output_database.get_message_by_name("SMO_Estimate")
     origin = run.captured[0].timestamp  # the daemon's clock at the drive's start
     decoded = [(m.timestamp - origin, estimate.decode(bytes(m.data))) for m in run.captured
@@ -131,4 +118,4 @@ def test_the_daemon_flags_a_stuck_sensor_as_an_input_fault_and_names_it(tmp_path
     assert before and all(f["EstimateValid"] == 1 for f in before)  # type: ignore[index]
     assert late and all(f["EstimateValid"] == 0 and f["InputFault"] == 1  # type: ignore[index]
                         for f in late)
-    assert any("stuck_yaw_rate:" in line for line in lines if line.startswith("event=health"))
+    assert any("stuck_yaw_rate:" in line for line in events_logged if line.startswith("event=health"))
