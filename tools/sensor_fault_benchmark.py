@@ -88,7 +88,7 @@ def main() -> None:
     names = ([n for n in args.drives.split(",") if n] or
              [n for n, m in MANEUVERS.items() if m.group not in SKIPPED_GROUPS])
     header = ("| drive | fault | clean worst [deg] | faulted worst [deg] | margin [deg] "
-              "| valid |v|>u | clean valid | valid after fault |")
+              "| valid rows, abs(v) > u | clean valid | valid after fault |")
     lines = [header, "|" + "---|" * 8]
     print(header, flush=True)
     margins = []
