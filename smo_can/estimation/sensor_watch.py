@@ -109,25 +109,38 @@ class _Unchanged:
         self.low = self.high = reference
         self.low2 = self.high2 = second
 
+    def changed(self, value: float, reference: float, second: float, dt: float,
+                learning: float, minimum_time: float) -> None:
+        """A sample whose value differs from the last one (the common case): the change is
+        learned as noise while the input lives (``learning``: the filter's gain), then the
+        clock and the ranges start over."""
+        change = value - self.value
+        if change == change:  # (NaN at the first sample: nothing to learn)
+            if self.time < minimum_time:
+                self.square += learning * (change * change - self.square)
+                self.learned += dt
+            magnitude = abs(change)
+            if magnitude < self.quantum:
+                self.quantum = magnitude
+        self.value = value
+        self.time = 0.0
+        self.low = self.high = reference
+        self.low2 = self.high2 = second
+
     def noisy(self) -> bool:
         """True when the input's noise spans NOISE_QUANTA quanta (it cannot repeat a value)."""
         square = self.square
         return self.learned >= NOISE_LEARNING_TIME and square >= self.floor and (
             square >= (NOISE_QUANTA * self.quantum) ** 2)
 
-    def stuck(self, value: float, reference: float, second: float, dt: float,
+    def stuck(self, reference: float, second: float, dt: float, learning: float,
               limits: WatchLimits) -> bool:
-        """One sample: True when the value stayed while both references moved enough, or
-        while a noisy input cannot have repeated it."""
+        """A sample with the same value as the last one: True when both references moved
+        enough meanwhile, or when a noisy input cannot have repeated it."""
         minimum_time = limits.minimum_time
-        change = value - self.value
-        if self.time < minimum_time and change == change:  # live: its noise is learned
-            k = dt / (NOISE_FILTER_TIME + dt)
-            self.square += k * (change * change - self.square)
+        if self.time < minimum_time:  # still live: a repeat is part of its noise
+            self.square -= learning * self.square
             self.learned += dt
-        if value != self.value:
-            self.restart(value, reference, second)
-            return False
         self.time += dt
         if self.time >= limits.repeat_time and self.noisy():
             return True
@@ -196,35 +209,43 @@ class SensorWatch:
         speed = sample.vehicle_speed
         yaw = sample.yaw_rate
         lateral = sample.lateral_acceleration
-        moving = speed >= MINIMUM_SPEED
-        raw = (lateral / speed if moving else 0.0,
-               steady_state_yaw_rate(self._wheelbase, self._understeer,
-                                     sample.steering_wheel_angle / self._ratio, speed)
-               if moving else 0.0,
-               speed * yaw, yaw, lateral)
-        previous = self._references
-        filtered: tuple[float, ...] = raw
-        if previous is not None and moving:
-            k = dt / (REFERENCE_FILTER_TIME + dt)
-            p0, p1, p2, p3, p4 = previous
-            filtered = (p0 + k * (raw[0] - p0), p1 + k * (raw[1] - p1), p2 + k * (raw[2] - p2),
-                        p3 + k * (raw[3] - p3), p4 + k * (raw[4] - p4))
-        self._references = filtered
-        # each reference against its input filtered alike: a filter's lag after a ramp that
-        # ended is not motion, only a disagreement that moves is
-        kinematic, steady, centripetal = (filtered[0] - filtered[3], filtered[1] - filtered[3],
-                                          filtered[2] - filtered[4])
         yaw_input, lateral_input = self._inputs
-        if not moving or previous is None:  # motion counts only while moving
+        if speed < MINIMUM_SPEED:  # motion counts only while moving
+            self._references = None
+            yaw_input.restart(yaw, 0.0, 0.0)
+            lateral_input.restart(lateral, 0.0, 0.0)
+            self.stuck = None
+            return None
+        # each reference against its input, low-passed (one filter of the difference: a
+        # filter's lag after a ramp that ended is not motion, only a disagreement that moves)
+        kinematic = lateral / speed - yaw
+        steady = steady_state_yaw_rate(self._wheelbase, self._understeer,
+                                       sample.steering_wheel_angle / self._ratio, speed) - yaw
+        centripetal = speed * yaw - lateral
+        previous = self._references
+        if previous is None:
+            self._references = (kinematic, steady, centripetal)
             yaw_input.restart(yaw, kinematic, steady)
             lateral_input.restart(lateral, centripetal, centripetal)
             self.stuck = None
             return None
+        k = dt / (REFERENCE_FILTER_TIME + dt)
+        p0, p1, p2 = previous
+        kinematic = p0 + k * (kinematic - p0)
+        steady = p1 + k * (steady - p1)
+        centripetal = p2 + k * (centripetal - p2)
+        self._references = (kinematic, steady, centripetal)
         limits = self._limits
+        minimum_time = limits.minimum_time
+        learning = dt / (NOISE_FILTER_TIME + dt)
         stuck = None
-        if yaw_input.stuck(yaw, kinematic, steady, dt, limits):
+        if yaw != yaw_input.value:
+            yaw_input.changed(yaw, kinematic, steady, dt, learning, minimum_time)
+        elif yaw_input.stuck(kinematic, steady, dt, learning, limits):
             stuck = "yaw_rate"
-        if lateral_input.stuck(lateral, centripetal, centripetal, dt, limits):
+        if lateral != lateral_input.value:
+            lateral_input.changed(lateral, centripetal, centripetal, dt, learning, minimum_time)
+        elif lateral_input.stuck(centripetal, centripetal, dt, learning, limits):
             stuck = stuck or "lateral_acceleration"
         if stuck is not None:
             self.counts[stuck] += 1

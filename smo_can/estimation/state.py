@@ -190,7 +190,7 @@ class SensorWatchState:
     """Per watched input: (value, time unchanged, reference range low/high, second range
     low/high, quantum, mean square change, noise learning time); () as after reset()."""
     references: tuple[float, ...] | None = None
-    """The low-passed (a_y / u, steady-state yaw rate, u r, yaw rate, a_y)."""
+    """The low-passed (a_y / u - r, steady-state yaw rate - r, u r - a_y)."""
     counts: tuple[int, ...] = ()
     stuck: str | None = None
 
