@@ -61,9 +61,6 @@ class TickCounters:
     frames_out: int = 0
     mapping_fault_ticks: int = 0
     """Ticks flagged invalid because the inputs contradict each other (a mapping found wrong)."""
-    stuck_input_ticks: int = 0
-    """Ticks flagged invalid because an input's value stayed while the car moved
-    (:mod:`smo_can.estimation.sensor_watch`)."""
 
 
 class TickProcessor:
@@ -147,9 +144,8 @@ class TickProcessor:
             counters.estimator_steps += 1
             watch = self._watch
             input_fault = watch is not None and watch.stuck is not None
-            if input_fault:  # a sensor frozen behind fresh frames: a broken input
+            if input_fault:  # a sensor frozen behind fresh frames (counted by the watch)
                 counters.input_fault_ticks += 1
-                counters.stuck_input_ticks += 1
             consistency = self.consistency
             if consistency is not None:
                 consistency.update(sample, dt, decoder.rear_wheels())

@@ -114,6 +114,7 @@ class _Unchanged:
         """A sample whose value differs from the last one (the common case): the change is
         learned as noise while the input lives (``learning``: the filter's gain), then the
         clock and the ranges start over."""
+        # restart() written out below: the call cost 0.9 us of the watch's 1.2 us per sample
         change = value - self.value
         if change == change:  # (NaN at the first sample: nothing to learn)
             if self.time < minimum_time:
