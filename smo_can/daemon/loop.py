@@ -505,6 +505,9 @@ class Daemon:
         watch = getattr(processor.estimator, "sensor_watch", None)
         if watch is not None:  # ticks an input was stuck (fresh frames, a frozen value)
             rejects.update({f"stuck_{k}": v for k, v in watch.counts.items() if v})
+        drift = getattr(processor.estimator, "yaw_drift", None)
+        if drift is not None and drift.ticks:  # a yaw rate walking away from steering and a_y
+            rejects["drifting_yaw_rate"] = drift.ticks
         return Health(
             ticks=self.ticks, overruns=self.overruns, frames_in=b.frames_in,
             frames_out=b.frames_out, dropped=b.send_dropped,

@@ -31,7 +31,8 @@ from smo_can.estimation.state import (
     tuning_fingerprint,
     vehicle_fingerprint,
 )
-from smo_can.estimation.vehicle import VehicleConfig
+from smo_can.estimation.vehicle import GRAVITY, VehicleConfig
+from smo_can.estimation.yaw_drift import YawRateDriftCheck
 from smo_can.estimation.yaw_offset import YawRateOffsetEstimator
 
 _isfinite = math.isfinite  # one global load instead of two (the per-tick checks)
@@ -53,6 +54,10 @@ YAW_ACCELERATION_FILTER_TIME = 0.02
 (short: the integrated correction is x (r - r0) whatever the noise, a lag is what costs;
 0.02 s beat 0.05 and 0.1 s on the J-turn and the lane changes with the sensor 0.5 m ahead)."""
 
+DRIFT_UTILIZATION = 0.5
+"""Share [-] of the road friction (of the last estimate) that |a_y| may use in a sample of
+the yaw-rate drift check: the steady-state relation it checks holds for linear tyres only
+(braking does not count: on a straight it leaves the relation as it is)."""
 GAP_RECOVERY_TIME = 0.5
 """After a dropout the estimate is invalid until it has run this long [s] in uninterrupted
 linear handling, where the model pins the lateral velocity again (about four time constants
@@ -84,7 +89,7 @@ class EstimatorBase:
         "bank", "bias_correction", "config",
         "front_cornering_stiffness", "lateral_velocity", "minimum_speed", "plausibility",
         "rear_cornering_stiffness", "sensor_watch", "vehicle", "virtual_lateral_velocity",
-        "yaw_offset", "yaw_rate"
+        "yaw_drift", "yaw_offset", "yaw_rate"
     )
 
     lateral_velocity: float
@@ -131,6 +136,10 @@ class EstimatorBase:
             config.observer.standstill_yaw_rate_offset_limit,
             config.observer.standstill_learning_time, config.vehicle.wheelbase)
         """Learns the yaw-rate sensor's offset at standstill; subtracted from every sample."""
+        self.yaw_drift = YawRateDriftCheck(config.vehicle.wheelbase,
+                                           config.vehicle.understeer_gradient,
+                                           config.vehicle.steering_ratio)
+        """Faults a yaw rate that walks away from steering and a_y on near-straights."""
         self._fingerprints: tuple[str, str] | None = None
         self.reset()  # sets the state declared on the class
 
@@ -155,6 +164,7 @@ class EstimatorBase:
         self.bank.reset()
         self.plausibility.reset()
         self.sensor_watch.reset()
+        self.yaw_drift.reset()
         self.yaw_offset.reset()
         self._reset_state()
 
@@ -184,7 +194,7 @@ class EstimatorBase:
             self._previous_yaw_rate, self._yaw_acceleration,
             self.bank.snapshot(), self.plausibility.snapshot(), self._own_state(),
             self._interrupted, self._bias_handed_over, self._bias_stand_in,
-            self.yaw_offset.snapshot(), self.sensor_watch.snapshot(),
+            self.yaw_offset.snapshot(), self.sensor_watch.snapshot(), self.yaw_drift.snapshot(),
         )
 
     def restore(self, state: EstimatorState) -> None:
@@ -215,6 +225,7 @@ class EstimatorBase:
         self.plausibility.restore(state.plausibility)
         self.yaw_offset.restore(state.yaw_rate_offset)
         self.sensor_watch.restore(state.sensor_watch)
+        self.yaw_drift.restore(state.yaw_drift)
         self._restore_own(state.own)
         bounds = self.learned_bounds()
         outside = {name: min(max(value, bounds[name][0]), bounds[name][1])
@@ -314,6 +325,7 @@ class EstimatorBase:
         watch = self.sensor_watch
         if dt > MAXIMUM_STEP:  # what the inputs did in the gap is unknown
             watch.reset()
+            self.yaw_drift.interrupt()
         if watch.update(sample, dt) is not None:
             # a value frozen while the car moves (a dead sensor behind a gateway): as for a
             # stale one, hold (invalid, InputFault on the bus) and restart once it moves
@@ -348,6 +360,17 @@ class EstimatorBase:
             sample = SensorSample(
                 sample.steering_wheel_angle, sample.yaw_rate - yaw_offset.offset,
                 sample.lateral_acceleration, sample.longitudinal_acceleration, speed)
+        lateral = sample.lateral_acceleration
+        linear = not abs(lateral) > DRIFT_UTILIZATION * GRAVITY * self._trust_outputs[2]
+        if self.yaw_drift.update(sample.yaw_rate, yaw_offset.offset, lateral,
+                                 sample.longitudinal_acceleration, speed,
+                                 sample.steering_wheel_angle, linear, dt) and (
+                speed >= minimum_speed):
+            # the yaw rate walks away from what steering and a_y say on a near-straight: as
+            # for a stuck input, hold (invalid, InputFault) and restart once it is back
+            watch.stuck = "yaw_rate"
+            self._interrupted = True
+            return self._hold_invalid()
         road_wheel_angle = sample.steering_wheel_angle / self._steering_ratio
         bank = self.bank
         previous_bank_bias = bank.bias

@@ -196,6 +196,26 @@ class SensorWatchState:
 
 
 @dataclass(frozen=True, slots=True)
+class YawDriftState:
+    """What :class:`smo_can.estimation.yaw_drift.YawRateDriftCheck` keeps between samples."""
+
+    baseline: float = 0.0
+    """[rad/s] the residual's slow mean."""
+    fast: float = 0.0
+    """[rad/s] the residual's fast mean."""
+    learned: float = 0.0
+    """[s] qualifying time seen."""
+    steering: float = math.nan
+    """[rad] the last steering wheel angle (NaN: none since a gap)."""
+    steering_rate: float = 0.0
+    """[rad/s] the low-passed steering wheel rate."""
+    offset: float = 0.0
+    """[rad/s] the yaw-rate offset taken out of the last sample."""
+    drifting: bool = False
+    ticks: int = 0
+
+
+@dataclass(frozen=True, slots=True)
 class EstimatorState:
     """Everything an :class:`smo_can.estimation.base.EstimatorBase` keeps between two steps."""
 
@@ -238,6 +258,8 @@ class EstimatorState:
     """The yaw-rate offset learner (standstill)."""
     sensor_watch: SensorWatchState = SensorWatchState()
     """The stuck-input watch."""
+    yaw_drift: YawDriftState = YawDriftState()
+    """The yaw-rate drift check."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -2,10 +2,10 @@
 
 A car that stands still does not yaw, so what its yaw-rate sensor reads there is the
 sensor's offset plus noise; ESC systems learn the offset there, and so does this. Driving
-straight is no such reference here: without wheel speeds, a straight cannot be told from a
-gentle curve but by the steering angle, and the steady-state yaw rate from steering moves
-with a road bank (0.4 deg/s per 3 deg of bank at 20 m/s for the sedan, through the
-understeer) and a steering-angle offset as much as with the offset sought.
+straight is no reference to learn from here: a steering-angle offset and the understeer's
+error move the steering's yaw rate as much as the offset sought. It is one to *check*
+against: a yaw rate that walks away from steering and a_y on near-straights is faulted
+(:mod:`smo_can.estimation.yaw_drift`).
 
 What looks like a standstill may not be one, and each case is refused:
 

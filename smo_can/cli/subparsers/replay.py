@@ -194,12 +194,15 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
 
 
 def _stuck(processor: TickProcessor) -> str:
-    """`` (stuck: yaw_rate 120)`` when an input's value stayed while the car moved."""
+    """`` (stuck: yaw_rate 120)`` when an input's value stayed while the car moved, ``drifting:
+    yaw_rate N`` when the yaw rate walked away from steering and a_y."""
     watch = getattr(processor.estimator, "sensor_watch", None)
     counts = {k: v for k, v in watch.counts.items() if v} if watch is not None else {}
-    if not counts:
-        return ""
-    return " (stuck: " + ", ".join(f"{k} {v}" for k, v in counts.items()) + ")"
+    drift = getattr(processor.estimator, "yaw_drift", None)
+    parts = [f"stuck: {', '.join(f'{k} {v}' for k, v in counts.items())}"] if counts else []
+    if drift is not None and drift.ticks:
+        parts.append(f"drifting: yaw_rate {drift.ticks}")
+    return f" ({'; '.join(parts)})" if parts else ""
 
 
 def _outputs(logs: list[str], target: str | None, suffix: str, option: str) -> list[str | None]:

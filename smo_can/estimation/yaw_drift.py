@@ -1,0 +1,167 @@
+"""A yaw-rate offset that walks while driving, seen against steering and a_y on near-straights.
+
+In steady state with linear tyres the bicycle model ties the yaw rate to the road wheel
+angle and the *measured* lateral acceleration whatever the road's bank:
+
+    delta = L r / u + K_us a_y_m   so   r_ref = (u / L) (delta - K_us a_y_m)
+
+(on a bank the tyres carry the gravity's side share, the accelerometer reads it and the
+driver steers it: both terms move together, so r_ref stays 0 on a banked straight). The
+check follows the residual ``r - r_ref`` on near-straight, quasi-steady samples: a fast
+low-pass of it against a baseline learned slowly over the drive (a steering-angle offset,
+the understeer's error and a constant yaw offset sit in the baseline). A yaw-rate offset
+that walks (a gyro warming up, a sensor failing) moves the fast filter away from the
+baseline; beyond :data:`LIMIT` the yaw rate is drifting. The fault ends when the residual
+is back within half the limit (a standstill that learns the new offset repairs it).
+
+Where it cannot see: a drive without near-straights (a J-turn on snow, a steady circle)
+never qualifies, and a walk slower than the baseline's time constant is followed by it
+(docs/decisions/0001-yaw-rate-drift-on-near-straights.md). Pure numerics: samples
+in, a verdict out.
+"""
+
+from __future__ import annotations
+
+import math
+
+from smo_can.estimation.state import YawDriftState
+
+MINIMUM_SPEED = 10.0
+"""[m/s] below which no sample qualifies (the offset's share of v_dot, u times it, is small
+there, and a_y / u noisy)."""
+STEERING_RATE_LIMIT = 0.1
+"""[rad/s] of the steering wheel (5.7 deg/s), low-passed: above it the yaw rate lags the
+steering and the steady-state relation does not hold."""
+STEERING_RATE_FILTER_TIME = 0.2
+"""[s] low-pass time constant of the steering wheel rate."""
+UNDERSTEER_TERM_LIMIT = math.radians(1.0)
+"""[rad/s] largest ``|K_us a_y u / L|`` of a qualifying sample: the understeer gradient's
+error (~30% in hindsight on the library's drives) moves the residual by its share of this."""
+LATERAL_LIMIT = 2.0
+"""[m/s^2] largest |a_y| of a qualifying sample: two thirds of what snow carries, where the
+friction estimate may not have learned the road yet."""
+LONGITUDINAL_LIMIT = 2.0
+"""[m/s^2] largest |a_x| of a qualifying sample that corners (|a_y| above
+:data:`STRAIGHT_LATERAL_LIMIT`): braking and traction move load between the axles and so
+the understeer (a race car trail-braking from 60 m/s at 1 m/s^2 of a_y left the relation
+by 0.7 deg/s)."""
+STRAIGHT_LATERAL_LIMIT = 0.5
+"""[m/s^2] |a_y| below which a sample is straight-line driving, whatever its a_x."""
+FAULTED_LATERAL_LIMIT = 1.0
+"""[m/s^2] largest |a_y| of a sample that may end a fault (the observer's own linearity flag
+is frozen while the estimate is held)."""
+FAST_TIME = 1.0
+"""[s] (of qualifying samples) low-pass time constant of the residual that is judged."""
+BASELINE_TIME = 30.0
+"""[s] (of qualifying samples) time constant of the baseline: sensor offsets that stay."""
+LEARNING_TIME = 3.0
+"""[s] of qualifying samples before a verdict (the baseline is their mean until then)."""
+LIMIT = math.radians(0.7)
+"""[rad/s] (0.7 deg/s) the fast residual may leave the baseline: 1.7 times the library's
+clean drives of seeds 1-2 (largest 0.41 deg/s, race laps braking), below the 0.9-1.6 deg/s
+at which the offset ramp puts the estimate 1 deg beyond the clean run's worst."""
+
+
+class YawRateDriftCheck:
+    """The residual's baseline and fast filter, and the verdict (:attr:`drifting`)."""
+
+    __slots__ = ("_gain_understeer", "_ratio", "_wheelbase", "baseline", "drifting", "fast",
+                 "learned", "offset", "steering", "steering_rate", "ticks")
+
+    def __init__(self, wheelbase: float, understeer_gradient: float, steering_ratio: float
+                 ) -> None:
+        self._wheelbase = wheelbase
+        self._gain_understeer = understeer_gradient
+        self._ratio = steering_ratio
+        self.ticks = 0
+        """Samples judged drifting, since construction."""
+        self.reset()
+
+    def reset(self) -> None:
+        """Start over: nothing learned, not drifting."""
+        self.baseline = 0.0
+        """[rad/s] the residual's slow mean."""
+        self.fast = 0.0
+        """[rad/s] the residual's fast mean."""
+        self.learned = 0.0
+        """[s] qualifying time seen."""
+        self.steering = math.nan
+        """[rad] steering wheel angle of the last sample (NaN after a gap)."""
+        self.steering_rate = math.inf
+        """[rad/s] low-passed steering wheel rate (infinite until one is known)."""
+        self.drifting = False
+        self.offset = 0.0
+        """[rad/s] the yaw-rate offset taken out of the last sample."""
+
+    def snapshot(self) -> YawDriftState:
+        """The check's state as a frozen record (:meth:`restore` continues from it)."""
+        return YawDriftState(self.baseline, self.fast, self.learned, self.steering,
+                             self.steering_rate, self.offset, self.drifting, self.ticks)
+
+    def restore(self, state: YawDriftState) -> None:
+        """Continue from ``state``."""
+        (self.baseline, self.fast, self.learned, self.steering, self.steering_rate,
+         self.offset, self.drifting, self.ticks) = (
+            state.baseline, state.fast, state.learned, state.steering, state.steering_rate,
+            state.offset, state.drifting, state.ticks)
+
+    def interrupt(self) -> None:
+        """Frames were lost: the steering rate starts over, what was learned stays."""
+        self.steering = math.nan
+        self.steering_rate = math.inf
+
+    def update(self, yaw_rate: float, offset: float, lateral_acceleration: float,
+               longitudinal_acceleration: float, speed: float, steering_wheel_angle: float,
+               linear: bool, dt: float) -> bool:
+        """One sample (SI, ISO 8855; ``yaw_rate`` with ``offset`` taken out; ``linear``: the
+        tyres are far from the friction the observer has learned): True while drifting."""
+        if offset != self.offset:  # re-learned at a standstill
+            if not self.drifting:  # a residual that was fine stays so (a drifting one is
+                self.baseline -= offset - self.offset  # left to show the repair)
+                self.fast -= offset - self.offset
+            self.offset = offset
+        previous = self.steering
+        self.steering = steering_wheel_angle
+        if previous != previous:  # (NaN after a gap) the steering's rate is unknown
+            return self.drifting
+        rate = abs(steering_wheel_angle - previous) / dt
+        if self.steering_rate == math.inf:  # the first rate since a gap
+            self.steering_rate = rate
+        else:
+            self.steering_rate += dt / (STEERING_RATE_FILTER_TIME + dt) * (
+                rate - self.steering_rate)
+        if (speed < MINIMUM_SPEED or self.steering_rate > STEERING_RATE_LIMIT
+                or abs(lateral_acceleration) > LATERAL_LIMIT
+                or (abs(longitudinal_acceleration) > LONGITUDINAL_LIMIT
+                    and abs(lateral_acceleration) > STRAIGHT_LATERAL_LIMIT)):
+            return self.drifting
+        per_wheelbase = speed / self._wheelbase
+        understeer = self._gain_understeer * lateral_acceleration * per_wheelbase
+        if abs(understeer) > UNDERSTEER_TERM_LIMIT:
+            return self.drifting
+        if self.drifting:
+            if abs(lateral_acceleration) > FAULTED_LATERAL_LIMIT:
+                self.ticks += 1
+                return True
+        elif not linear:
+            return False
+        residual = yaw_rate - (per_wheelbase * steering_wheel_angle / self._ratio - understeer)
+        self._learn(residual, dt)
+        if self.learned >= LEARNING_TIME:
+            deviation = abs(self.fast - self.baseline)
+            self.drifting = deviation > (0.5 * LIMIT if self.drifting else LIMIT)
+        if self.drifting:
+            self.ticks += 1
+        return self.drifting
+
+    def _learn(self, residual: float, dt: float) -> None:
+        """Both filters take ``residual`` [rad/s]; the baseline is frozen while drifting."""
+        learned = self.learned + dt
+        # both are the plain mean until their time constant has passed
+        self.fast += dt / min(learned, FAST_TIME) * (residual - self.fast)
+        if not self.drifting:
+            # the mean of the learning time, then a slow follower (a baseline that kept
+            # the mean of all the drive so far would take in a walk that starts early)
+            span = learned if learned <= LEARNING_TIME else BASELINE_TIME
+            self.baseline += dt / span * (residual - self.baseline)
+        self.learned = learned

@@ -1,0 +1,198 @@
+"""A yaw-rate offset that walks while driving: faulted on near-straights, never valid far off."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import can
+import numpy as np
+import pytest
+
+from conftest import drive as library_drive
+from smo_can.can.config import load_default_can_config
+from smo_can.can.drive_log import frames_from_drive
+from smo_can.daemon.loop import DaemonSettings
+from smo_can.estimation.registry import make_estimator
+from smo_can.estimation.vehicle import GRAVITY, VehicleParameters
+from smo_can.estimation.yaw_drift import (
+    LATERAL_LIMIT,
+    LEARNING_TIME,
+    LIMIT,
+    UNDERSTEER_TERM_LIMIT,
+    YawRateDriftCheck,
+)
+from smo_can.io.drive_csv import Drive
+from smo_can.io.estimate_csv import EstimateTrace
+from smo_can.io.vehicle_toml import vehicle_config_to_toml
+from smo_can.scoring.evaluate import run_estimator, score_mask
+from smo_can.sim import faults
+from smo_can.sim.maneuvers import vehicle_config_for
+from smo_can.testing.harness import run_stepped, virtual_channel
+
+FAULT_AT = 5.0
+"""[s] into the drive: the offset starts to walk there."""
+RAMP = (10.0, math.radians(2.0))
+"""0 -> 2 deg/s over 10 s, then held (tools/sensor_fault_benchmark.py's drift)."""
+DT = 0.01
+
+
+def _worst(drive: Drive, trace: EstimateTrace, rows: np.ndarray) -> float:
+    """Largest |rear slip error| [deg] over the scored (valid, at speed) rows among ``rows``."""
+    error = np.degrees(np.abs(trace.columns["rear_slip_angle"]
+                              - drive.reference["rear_slip_angle"]))
+    chosen = rows & score_mask(drive, trace)
+    return float(error[chosen].max()) if chosen.any() else 0.0
+
+
+@pytest.mark.parametrize("name", [
+    "bank_straight",   # was 15.5 deg beyond the clean run's worst, valid throughout
+    "race_laps_dry",   # 4.2
+    "track_laps_dry",  # 3.5
+])
+def test_a_walking_yaw_offset_never_gives_a_valid_estimate_far_off(name: str) -> None:
+    drive = library_drive(name)
+    config = vehicle_config_for(name)
+    start = float(drive.time[0]) + FAULT_AT
+    clean = run_estimator(make_estimator("smo", config), drive)
+    drifted = faults.with_drift(drive, "yaw_rate", start, *RAMP)
+    estimator = make_estimator("smo", config)
+    trace = run_estimator(estimator, drifted)
+    everything = np.ones(len(drive), dtype=bool)
+    assert _worst(drifted, trace, drive.time >= start) <= _worst(drive, clean, everything) + 1.0
+    assert estimator.yaw_drift.ticks > 0  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("name", [
+    "bank_straight", "circle_to_limit", "lane_change_ice", "sensor_offset",
+    "standstill_drive_off_stop", "slalom_bank_ramp_dry", "continuous_lane_changes_snow",
+])
+def test_clean_drives_never_look_drifting(name: str) -> None:
+    """Banks, a steering-angle offset, ice and the limit: no drift verdict, and so no valid
+    tick lost to it (seed 1 here; seeds 1-4 of every library drive in the note)."""
+    estimator = make_estimator("smo", vehicle_config_for(name))
+    run_estimator(estimator, library_drive(name))
+    assert estimator.yaw_drift.ticks == 0  # type: ignore[attr-defined]
+
+
+def _banked_straight(vehicle: VehicleParameters, bank: float, speed: float
+                     ) -> tuple[float, float]:
+    """(steering wheel angle [rad], a_y [m/s^2]) that hold a straight on a bank [rad]."""
+    lateral = GRAVITY * math.sin(bank)
+    return vehicle.understeer_gradient * lateral * vehicle.steering_ratio, lateral
+
+
+def _check(vehicle: VehicleParameters) -> YawRateDriftCheck:
+    return YawRateDriftCheck(vehicle.wheelbase, vehicle.understeer_gradient,
+                             vehicle.steering_ratio)
+
+
+def _run(check: YawRateDriftCheck, seconds: float, steering: float, lateral: float,
+         speed: float, yaw_rate: object, offset: float = 0.0, linear: bool = True,
+         start: float = 0.0, longitudinal: float = 0.0) -> float | None:
+    """Feed ``seconds`` of samples; the time [s] of the first drifting verdict (or None)."""
+    first = None
+    for k in range(round(seconds / DT)):
+        t = start + k * DT
+        rate = yaw_rate(t) if callable(yaw_rate) else float(yaw_rate)  # type: ignore[arg-type]
+        if check.update(rate, offset, lateral, longitudinal, speed, steering, linear, DT) and first is None:
+            first = t
+    return first
+
+
+def test_a_bank_is_not_a_drift_and_a_walk_on_it_is_seen_in_time() -> None:
+    """On a 6 deg bank the driver steers the gravity's share and the accelerometer reads it:
+    a steady offset of 1.5 deg/s (a sensor's own) is learned, a walk of 0.2 deg/s per s
+    from 5 s is faulted within 4.5 s (the limit plus the fast filter's lag)."""
+    vehicle = vehicle_config_for("bank_straight").vehicle
+    steering, lateral = _banked_straight(vehicle, math.radians(6.0), 22.0)
+    check = _check(vehicle)
+    steady = math.radians(1.5)
+    assert _run(check, 5.0, steering, lateral, 22.0, steady) is None
+    rate = math.radians(0.2)
+    first = _run(check, 10.0, steering, lateral, 22.0, lambda t: steady + rate * (t - 5.0),
+                 start=5.0)
+    assert first is not None and first - 5.0 < (LIMIT / rate) + 1.5
+    assert check.ticks > 0
+
+
+def test_the_fault_ends_when_the_residual_is_back_and_a_learned_offset_keeps_it_quiet() -> None:
+    vehicle = vehicle_config_for("bank_straight").vehicle
+    check = _check(vehicle)
+    _run(check, LEARNING_TIME + 1.0, 0.0, 0.0, 20.0, 0.0)
+    _run(check, 3.0, 0.0, 0.0, 20.0, 2.0 * LIMIT)
+    assert check.drifting
+    _run(check, 0.5, 0.0, 0.0, 20.0, 0.0)  # the fast filter comes back within 1 s
+    _run(check, 3.0, 0.0, 0.0, 20.0, 0.0)
+    assert not check.drifting
+
+
+def test_an_offset_learned_at_a_stop_is_no_drift() -> None:
+    """A 3 deg/s offset the sensor always had, learned at a stop mid-drive: taken out of the
+    yaw rate and out of the baseline alike, nothing changes."""
+    vehicle = vehicle_config_for("bank_straight").vehicle
+    check = _check(vehicle)
+    offset = math.radians(3.0)
+    _run(check, LEARNING_TIME + 2.0, 0.0, 0.0, 20.0, offset)  # not learned yet: in the baseline
+    assert _run(check, 5.0, 0.0, 0.0, 20.0, 0.0, offset=offset) is None
+
+
+def test_no_verdict_where_the_relation_does_not_hold() -> None:
+    """Saturating tyres, a fast steering wheel, low speed, a large understeer term: the
+    samples do not count (a large residual there faults nothing)."""
+    vehicle = vehicle_config_for("bank_straight").vehicle
+    check = _check(vehicle)
+    _run(check, LEARNING_TIME + 1.0, 0.0, 0.0, 20.0, 0.0)
+    wrong = 5.0 * LIMIT
+    assert _run(check, 3.0, 0.0, 0.0, 20.0, wrong, linear=False) is None
+    assert _run(check, 3.0, 0.0, 0.0, 8.0, wrong) is None
+    assert _run(check, 3.0, 0.0, 8.0, 20.0, wrong) is None
+    fast = 60.0  # a_y whose understeer term is 1.2 times the limit, below LATERAL_LIMIT
+    lateral = 1.2 * UNDERSTEER_TERM_LIMIT * vehicle.wheelbase / (
+        vehicle.understeer_gradient * fast)
+    assert lateral < LATERAL_LIMIT
+    assert _run(check, 3.0, 0.0, lateral, fast, wrong) is None
+    assert _run(check, 3.0, 0.0, 1.0, 20.0, wrong, longitudinal=-4.0) is None  # trail braking
+    weave = YawRateDriftCheck(vehicle.wheelbase, vehicle.understeer_gradient,
+                              vehicle.steering_ratio)
+    _run(weave, LEARNING_TIME + 1.0, 0.0, 0.0, 20.0, 0.0)
+    for k in range(300):  # the steering wheel swept at 1 rad/s
+        weave.update(wrong, 0.0, 0.0, 0.0, 20.0, 0.3 * math.sin(k * DT / 0.3), True, DT)
+    assert not weave.drifting
+
+
+def test_a_snapshot_continues_bit_for_bit() -> None:
+    vehicle = vehicle_config_for("bank_straight").vehicle
+    first, second = _check(vehicle), _check(vehicle)
+    _run(first, 4.0, 0.1, 0.5, 20.0, lambda t: 0.001 * t)
+    second.restore(first.snapshot())
+    for k in range(500):
+        rate = 0.004 + 0.0004 * k * DT
+        assert first.update(rate, 0.0, 0.5, 0.0, 20.0, 0.1, True, DT) == second.update(
+            rate, 0.0, 0.5, 0.0, 20.0, 0.1, True, DT)
+    assert first.snapshot() == second.snapshot()
+
+
+def test_the_daemon_flags_a_drifting_yaw_rate_and_names_it(
+        tmp_path: Path, events_logged: list[str]) -> None:
+    """The walk on the banked straight over the bus: InputFault 1 and EstimateValid 0 once
+    faulted, the health line counts drifting_yaw_rate."""
+    name = "bank_straight"
+    drive = library_drive(name)
+    drifted = faults.with_drift(drive, "yaw_rate", float(drive.time[0]) + FAULT_AT, *RAMP)
+    config = load_default_can_config()
+    frames = [can.Message(timestamp=t, arbitration_id=i, data=d, is_extended_id=False)
+              for t, i, d in frames_from_drive(drifted, config, references=False)]
+    vehicle = tmp_path / "v.toml"
+    vehicle.write_text(vehicle_config_to_toml(vehicle_config_for(name)))
+    run = run_stepped(frames, DaemonSettings(
+        vehicle=str(vehicle), interface="virtual", channel=virtual_channel(),
+        health_interval=2.0))
+    estimate = config.output_database.get_message_by_name("SMO_Estimate")
+    decoded = [estimate.decode(bytes(m.data)) for m in run.captured
+               if m.arbitration_id == estimate.frame_id]
+    faulted = [f for f in decoded if f["InputFault"] == 1]  # type: ignore[index]
+    assert faulted and all(f["EstimateValid"] == 0 for f in faulted)  # type: ignore[index]
+    assert decoded[-1]["InputFault"] == 1  # type: ignore[index]  # held until it is back
+    assert any("drifting_yaw_rate:" in line for line in events_logged
+               if line.startswith("event=health"))
