@@ -60,12 +60,12 @@ def test_replay_cli_bar_only_on_a_terminal(tmp_path: Path, monkeypatch: pytest.M
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
     import smo_can.cli.subparsers.replay as verb
 
-    original = verb.replay_log
+    original = verb.replay_log_into
 
     def often(*args: object, **kwargs: object) -> object:
         kwargs["progress_every"] = 500
         return original(*args, **kwargs)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(verb, "replay_log", often)
+    monkeypatch.setattr(verb, "replay_log_into", often)
     assert main(["replay", str(tmp_path / "d.log")]) == 0
     assert "d.log:" in capsys.readouterr().err  # the bar, on the terminal

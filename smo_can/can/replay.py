@@ -30,14 +30,21 @@ dropped.
 The reference roles go stale like the inputs (``stale_periods`` x their period
 without a frame carrying the value): a reference dropout is a gap (NaN) in the
 drive, never the last value held, so it is not scored.
+
+The per-tick outputs go to sinks as they are made (:func:`replay_into`), in blocks of
+``BLOCK_TICKS`` ticks: a replay writing files (``smo-can replay``,
+:mod:`smo_can.can.replay_sinks`) holds one block, whatever its log spans.
+:func:`replay` and :func:`replay_log` collect the blocks (:class:`Collector`) into a
+:class:`ReplayResult` for the callers that need the whole replay.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import Protocol
 
 import can
 import numpy as np
@@ -45,7 +52,7 @@ import numpy as np
 from smo_can.can.config import CanConfig
 from smo_can.can.periods import MeasuredPeriod
 from smo_can.can.tick import TickProcessor
-from smo_can.io.drive_csv import REFERENCE_COLUMNS, TIME_LIMIT, Drive
+from smo_can.io.drive_csv import REFERENCE_COLUMNS, TIME_LIMIT, Drive, FloatArray
 from smo_can.io.estimate_csv import TRACE_COLUMNS, EstimateTrace
 from smo_can.io.logs import FrameFilter, read_log
 
@@ -124,13 +131,9 @@ class Discontinuity:
 
 
 @dataclass
-class ReplayResult:
-    """Per tick: the decoded inputs (as a drive), the estimates, and every output frame."""
+class ReplayRun:
+    """What a replay found besides its per-tick outputs (those went to its sinks)."""
 
-    drive: Drive
-    trace: EstimateTrace
-    output_frames: list[tuple[float, int, bytes]]
-    """(tick time [s], arbitration ID, data) of every frame the ticks produced."""
     frames_read: int = 0
     """Frames of the log (good or not)."""
     discontinuities: list[Discontinuity] = field(default_factory=list)
@@ -150,6 +153,81 @@ class ReplayResult:
     def frames_in_log(self) -> int:
         """Every frame of the log, read or left out."""
         return self.log_frames.frames if self.log_frames is not None else self.frames_read
+
+
+@dataclass(kw_only=True)
+class ReplayResult(ReplayRun):
+    """A replay kept whole: per tick the decoded inputs (as a drive), the estimates, and
+    every output frame (memory grows with the ticks: about 0.2 kB each, 0.6 kB with their
+    output frames)."""
+
+    drive: Drive
+    trace: EstimateTrace
+    output_frames: list[tuple[float, int, bytes]]
+    """(tick time [s], arbitration ID, data) of every frame the ticks produced."""
+
+
+@dataclass
+class ReplayBlock:
+    """Consecutive ticks of a replay, in tick order: what the decoder saw, the estimates
+    and the frames those ticks produced."""
+
+    drive: Drive
+    """Per tick: the sensor columns (NaN where stale: a gap) and a column per reference role
+    the decoder maps (NaN where stale or not yet received)."""
+    trace: EstimateTrace
+    frames: list[tuple[float, int, bytes]]
+    """(tick time [s], arbitration ID, data) of the frames these ticks produced."""
+
+
+class ReplaySink(Protocol):
+    """Where a replay's per-tick outputs go: block after block, every tick in one."""
+
+    def block(self, block: ReplayBlock) -> None:
+        """Take the next block (its arrays and list are the sink's: the replay keeps none)."""
+
+
+BLOCK_TICKS = 4096
+"""Ticks per :class:`ReplayBlock` (the last one of a replay may have fewer): what a replay
+holds of its outputs at most, about 1.1 kB a tick before a block is made, whatever the log
+spans."""
+
+
+class Collector:
+    """A sink that keeps every block, for a :class:`ReplayResult` (scoring, tests, tools)."""
+
+    def __init__(self, name: str, reference_roles: Sequence[str]) -> None:
+        self.name = name
+        self.reference_roles = list(reference_roles)
+        """The reference columns of the blocks (those of an empty replay)."""
+        self.blocks: list[ReplayBlock] = []
+
+    def block(self, block: ReplayBlock) -> None:
+        """Keep one more block."""
+        self.blocks.append(block)
+
+    def result(self, run: ReplayRun) -> ReplayResult:
+        """The blocks as one result, with ``run``'s findings; a reference role never
+        received fresh is left out of the drive (no column of NaN only)."""
+        def joined(columns: list[FloatArray]) -> FloatArray:
+            return np.concatenate(columns) if columns else np.zeros(0)
+
+        drives = [b.drive for b in self.blocks]
+        traces = [b.trace for b in self.blocks]
+        time = joined([d.time for d in drives])
+        reference = {role: joined([d.reference[role] for d in drives])
+                     for role in self.reference_roles}
+        swa, yaw, ay, ax, speed = (joined([getattr(d, role) for d in drives])
+                                   for role in SENSOR_FIELDS)
+        drive = Drive(time, swa, yaw, ay, ax, speed, name=self.name,
+                      reference={role: column for role, column in reference.items()
+                                 if not np.all(np.isnan(column))})
+        trace = EstimateTrace(time, {column: joined([t.columns[column] for t in traces])
+                                     for column in TRACE_COLUMNS},
+                              joined([t.valid for t in traces]))
+        frames = [f for b in self.blocks for f in b.frames]
+        return ReplayResult(drive=drive, trace=trace, output_frames=frames,
+                            **{f.name: getattr(run, f.name) for f in fields(ReplayRun)})
 
 
 def describe_discontinuities(log: str, found: list[Discontinuity], limit: int = 10) -> list[str]:
@@ -249,9 +327,68 @@ class _Clock:
             self.pending = (self.count, message, t)
 
 
-def replay(
+SENSOR_FIELDS = ("steering_wheel_angle", "yaw_rate", "lateral_acceleration",
+                 "longitudinal_acceleration", "vehicle_speed")
+"""The sensor columns of a block's drive, in the order a tick records them (and
+:class:`~smo_can.io.drive_csv.Drive` takes them)."""
+
+
+class _Ticks:
+    """The ticks' outputs since the last block, as lists (the cheapest to append to): a
+    :class:`ReplayBlock` for the sinks every ``size`` ticks and at :meth:`flush`."""
+
+    def __init__(self, sinks: Sequence[ReplaySink], reference_roles: Sequence[str],
+                 name: str, size: int) -> None:
+        self.sinks = list(sinks)
+        self.reference_roles = list(reference_roles)
+        self.name = name
+        self.size = size
+        self.times: list[float] = []
+        self.sensors: list[tuple[float, float, float, float, float]] = []
+        self.references: list[tuple[float, ...]] = []
+        self.rows: list[tuple[float, ...]] = []
+        """Per tick the estimate, in TRACE_COLUMNS order."""
+        self.valid: list[float] = []
+        self.frames: list[tuple[float, int, bytes]] = []
+
+    def flush(self) -> None:
+        """Hand the ticks since the last block to every sink as one block (none when there
+        is no tick), and forget them."""
+        if not self.times:
+            return
+        block = self._block()
+        for sink in self.sinks:
+            sink.block(block)
+        for kept in (self.times, self.sensors, self.references, self.rows, self.valid,
+                     self.frames):
+            kept.clear()  # (in place: the tick loop holds these lists)
+
+    def _block(self) -> ReplayBlock:
+        n = len(self.times)
+        sensors = np.asarray(self.sensors, dtype=np.float64).reshape(n, len(SENSOR_FIELDS))
+        references = np.asarray(self.references, dtype=np.float64).reshape(
+            n, len(self.reference_roles))
+        rows = np.asarray(self.rows, dtype=np.float64).reshape(n, len(TRACE_COLUMNS))
+        time = np.asarray(self.times, dtype=np.float64)
+        drive = Drive(
+            time, sensors[:, 0], sensors[:, 1], sensors[:, 2], sensors[:, 3], sensors[:, 4],
+            reference={role: references[:, i] for i, role in enumerate(self.reference_roles)},
+            name=self.name,
+        )
+        trace = EstimateTrace(time, {column: rows[:, i] for i, column in enumerate(TRACE_COLUMNS)},
+                              np.asarray(self.valid, dtype=np.float64))
+        return ReplayBlock(drive, trace, list(self.frames))
+
+
+def reference_roles(processor: TickProcessor) -> list[str]:
+    """The reference roles the processor's decoder maps (the reference columns of a block)."""
+    return [role for role in REFERENCE_COLUMNS if role in processor.decoder.roles]
+
+
+def replay_into(
     messages: Iterable[can.Message],
     processor: TickProcessor,
+    sinks: Sequence[ReplaySink],
     *,
     name: str = "replay",
     progress: Callable[[float], None] | None = None,
@@ -259,23 +396,26 @@ def replay(
     max_back: float = MAX_BACK,
     max_ahead: float = MAX_AHEAD,
     progress_every: int = 20000,
-) -> ReplayResult:
-    """Run ``processor`` over ``messages`` (in timestamp order) and collect the results;
-    ``progress(log time)`` is called every ``progress_every`` frames. ``max_gap`` [s] at most
-    ``MAX_GAP_LIMIT``: a silence costs its length x the rate ticks."""
+    block_ticks: int | None = None,
+) -> ReplayRun:
+    """Run ``processor`` over ``messages`` (in timestamp order), handing the per-tick outputs
+    to ``sinks`` in blocks of ``block_ticks`` ticks (None: :data:`BLOCK_TICKS`) as they are
+    made (memory bounded by a block, whatever the log spans); ``progress(log time)`` is
+    called every ``progress_every`` frames. ``max_gap`` [s] at most ``MAX_GAP_LIMIT``: a
+    silence costs its length x the rate ticks."""
     if not 0.0 < max_gap <= MAX_GAP_LIMIT or not max_back >= 0.0 or not max_ahead >= 0.0:
         raise ValueError(f"max_gap {max_gap} must be in (0, {MAX_GAP_LIMIT:g}] s, max_back "
                          f"{max_back} and max_ahead {max_ahead} >= 0")
+    if block_ticks is None:
+        block_ticks = BLOCK_TICKS
+    if block_ticks < 1:
+        raise ValueError(f"block_ticks {block_ticks} must be >= 1")
     period = processor.period
     decoder = processor.decoder
-    times: list[float] = []
-    sensors: list[tuple[float, float, float, float, float]] = []
-    references: list[tuple[float, ...]] = []
-    rows: list[tuple[float, ...]] = []
-    valid: list[float] = []
-    frames: list[tuple[float, int, bytes]] = []
-    reference_roles = [role for role in REFERENCE_COLUMNS if role in decoder.roles]
-    reference_indices = [decoder.roles.index(role) for role in reference_roles]
+    ticks = _Ticks(sinks, reference_roles(processor), name, block_ticks)
+    times, sensors, references = ticks.times, ticks.sensors, ticks.references
+    rows, valid, frames = ticks.rows, ticks.valid, ticks.frames
+    reference_indices = [decoder.roles.index(role) for role in ticks.reference_roles]
     cache = decoder.values
     updated = decoder.updated
     limits = decoder.limits  # (a period measured during the replay changes its entry)
@@ -292,7 +432,7 @@ def replay(
         s = decoder.fresh_sample(now) if output.input_fault else output.sample  # stale: a gap
         times.append(now)
         sensors.append((s.steering_wheel_angle, s.yaw_rate, s.lateral_acceleration,
-                        s.longitudinal_acceleration, s.vehicle_speed))
+                        s.longitudinal_acceleration, s.vehicle_speed))  # SENSOR_FIELDS order
         references.append(tuple([cache[i] if now - updated[i] <= limits[i] else nan
                                  for i in reference_indices]))
         rows.append((e.lateral_velocity, e.body_slip_angle, e.rear_slip_angle,
@@ -303,6 +443,8 @@ def replay(
         valid.append(1.0 if output.valid else 0.0)
         for arbitration_id, data in output.frames:
             frames.append((now, arbitration_id, data))
+        if len(times) >= block_ticks:
+            ticks.flush()
 
     for message, t in clock.timed(messages):
         if next_tick is None:
@@ -322,28 +464,38 @@ def replay(
             progress(t)
     if next_tick is not None:
         run_tick(next_tick)
-    n = len(times)
-    sensor_array = np.asarray(sensors, dtype=np.float64).reshape(n, 5)
-    reference_array = np.asarray(references, dtype=np.float64).reshape(n, len(reference_roles))
-    row_array = np.asarray(rows, dtype=np.float64).reshape(n, len(TRACE_COLUMNS))
-    time = np.asarray(times, dtype=np.float64)
-    drive = Drive(
-        time=time,
-        steering_wheel_angle=sensor_array[:, 0],
-        yaw_rate=sensor_array[:, 1],
-        lateral_acceleration=sensor_array[:, 2],
-        longitudinal_acceleration=sensor_array[:, 3],
-        vehicle_speed=sensor_array[:, 4],  # NaN where stale: a gap, not scored
-        reference={role: reference_array[:, i] for i, role in enumerate(reference_roles)
-                   if not np.all(np.isnan(reference_array[:, i]))},
-        name=name,
-    )
-    trace = EstimateTrace(
-        time, {column: row_array[:, i] for i, column in enumerate(TRACE_COLUMNS)},
-        np.asarray(valid, dtype=np.float64),
-    )
-    return ReplayResult(drive, trace, frames, clock.count, clock.discontinuities, clock.dropped,
-                        measured=dict(decoder.measured))
+    ticks.flush()
+    return ReplayRun(clock.count, clock.discontinuities, clock.dropped,
+                     measured=dict(decoder.measured))
+
+
+def replay(
+    messages: Iterable[can.Message],
+    processor: TickProcessor,
+    *,
+    name: str = "replay",
+    progress: Callable[[float], None] | None = None,
+    max_gap: float = MAX_GAP,
+    max_back: float = MAX_BACK,
+    max_ahead: float = MAX_AHEAD,
+    progress_every: int = 20000,
+) -> ReplayResult:
+    """:func:`replay_into` a :class:`Collector`: the whole replay in memory (see
+    :class:`ReplayResult`)."""
+    collector = Collector(name, reference_roles(processor))
+    run = replay_into(messages, processor, [collector], name=name, progress=progress,
+                      max_gap=max_gap, max_back=max_back, max_ahead=max_ahead,
+                      progress_every=progress_every)
+    return collector.result(run)
+
+
+def emit(result: ReplayResult, sinks: Sequence[ReplaySink]) -> None:
+    """Hand a replay kept whole (one run elsewhere, e.g. on a Dask worker) to ``sinks`` as
+    one block: what they write is what :func:`replay_into` would have given them."""
+    block = ReplayBlock(result.drive, result.trace, list(result.output_frames))
+    if len(block.drive):
+        for sink in sinks:
+            sink.block(block)
 
 
 def log_filter(config: CanConfig, channel: str | None = None) -> FrameFilter:
@@ -351,6 +503,28 @@ def log_filter(config: CanConfig, channel: str | None = None) -> FrameFilter:
     on ``channel`` (None: any, one per mapped ID)."""
     return FrameFilter(ids=frozenset((m.frame_id, m.extended) for m in config.messages.values()),
                        channel=channel)
+
+
+def replay_log_into(
+    path: str | Path,
+    processor: TickProcessor,
+    sinks: Sequence[ReplaySink],
+    *,
+    input_channel: str | None = None,
+    name: str | None = None,
+    progress: Callable[[float], None] | None = None,
+    max_gap: float = MAX_GAP,
+    progress_every: int = 20000,
+    block_ticks: int | None = None,
+) -> ReplayRun:
+    """:func:`replay_into` of a log file, reading only the frames the decoder uses (the
+    others counted, not parsed) on ``input_channel`` (None: any, one per mapped ID)."""
+    frames = log_filter(processor.config, input_channel)
+    run = replay_into(read_log(path, frames), processor, sinks, name=name or Path(path).stem,
+                      progress=progress, max_gap=max_gap, progress_every=progress_every,
+                      block_ticks=block_ticks)
+    run.log_frames = frames
+    return run
 
 
 def replay_log(
@@ -363,13 +537,12 @@ def replay_log(
     max_gap: float = MAX_GAP,
     progress_every: int = 20000,
 ) -> ReplayResult:
-    """:func:`replay` of a log file, reading only the frames the decoder uses (the others
-    counted, not parsed) on ``input_channel`` (None: any, one per mapped ID)."""
-    frames = log_filter(processor.config, input_channel)
-    result = replay(read_log(path, frames), processor, name=name or Path(path).stem,
-                    progress=progress, max_gap=max_gap, progress_every=progress_every)
-    result.log_frames = frames
-    return result
+    """:func:`replay_log_into` a :class:`Collector`: the whole replay in memory."""
+    name = name or Path(path).stem
+    collector = Collector(name, reference_roles(processor))
+    run = replay_log_into(path, processor, [collector], input_channel=input_channel, name=name,
+                          progress=progress, max_gap=max_gap, progress_every=progress_every)
+    return collector.result(run)
 
 
 def complete_rows(drive: Drive) -> np.ndarray:

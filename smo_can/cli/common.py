@@ -16,7 +16,7 @@ from typing import Any
 from smo_can.can import config as can_config
 from smo_can.can.config import CanConfig
 from smo_can.can.periods import by_message
-from smo_can.can.replay import MAX_GAP_LIMIT, ReplayResult, describe_discontinuities
+from smo_can.can.replay import MAX_GAP_LIMIT, ReplayRun, describe_discontinuities
 from smo_can.can.tick import TickProcessor
 from smo_can.errors import ConfigError
 from smo_can.exit_codes import EXIT_BUS, EXIT_CONFIG, EXIT_FINDINGS, EXIT_OK, EXIT_USAGE
@@ -157,7 +157,7 @@ def add_input_channel_argument(parser: argparse.ArgumentParser) -> None:
              "default: any, but a mapped ID on two channels is refused)")
 
 
-def frames_summary(result: ReplayResult, processor: TickProcessor) -> str:
+def frames_summary(result: ReplayRun, processor: TickProcessor) -> str:
     """How a log's frames went: read, accepted, rejected by class, left out by ID and
     channel (the look-alikes among them)."""
     d = processor.decoder.counters
@@ -173,7 +173,7 @@ def frames_summary(result: ReplayResult, processor: TickProcessor) -> str:
     return text + ")"
 
 
-def decoding_lines(log: str, result: ReplayResult, processor: TickProcessor) -> list[str]:
+def decoding_lines(log: str, result: ReplayRun, processor: TickProcessor) -> list[str]:
     """What a log's decoding found worth a line: each kind of reject with its message,
     signal and first value, the periods measured, the frames dropped for their timestamp,
     the jumps."""

@@ -6,8 +6,10 @@ from __future__ import annotations
 import csv
 import io
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -61,28 +63,56 @@ SPEED_COLUMN = "vehicle_speed"
 out the rows below the scoring speed, as estimate and replay do)."""
 
 
+class RowWriter(Protocol):
+    """What writes CSV rows (a :func:`csv.writer`)."""
+
+    def writerow(self, row: Iterable[Any], /) -> Any:
+        """Write one row of cells."""
+
+
+def estimate_header(*, all_columns: bool = False, reference: Iterable[str] = (),
+                    speed: bool = False) -> list[str]:
+    """The estimate CSV's header: :data:`ESTIMATE_COLUMNS` (with ``all_columns`` also
+    :data:`EXTRA_ESTIMATE_COLUMNS`), ``reference_<role>`` per reference role, then with
+    ``speed`` :data:`SPEED_COLUMN`."""
+    names = list(ESTIMATE_COLUMNS) + (list(EXTRA_ESTIMATE_COLUMNS) if all_columns else [])
+    return (names + [REFERENCE_PREFIX + role for role in reference]
+            + ([SPEED_COLUMN] if speed else []))
+
+
+def write_estimate_rows(writer: RowWriter, trace: EstimateTrace, *, all_columns: bool = False,
+                        reference: dict[str, FloatArray] | None = None,
+                        speed: FloatArray | None = None) -> None:
+    """Write a trace's rows (no header) to ``writer``, in the columns of
+    :func:`estimate_header` with the same options: ``repr`` of each estimate (``nan`` when
+    NaN), ``valid`` as 1/0, empty reference and speed cells where NaN. A trace written in
+    consecutive blocks gives the text of one call with the whole trace."""
+    names = list(ESTIMATE_COLUMNS) + (list(EXTRA_ESTIMATE_COLUMNS) if all_columns else [])
+    data = [trace.time] + [
+        trace.valid if name == "valid" else trace.columns[name] for name in names[1:]
+    ] + list((reference or {}).values()) + ([] if speed is None else [speed])
+    table = np.column_stack(data)
+    valid = ESTIMATE_COLUMNS.index("valid")
+    estimates = len(names)
+    for row in table.tolist():
+        cells = [repr(value) for value in row[:estimates]]
+        cells[valid] = str(int(row[valid]))
+        cells += ["" if value != value else repr(value) for value in row[estimates:]]
+        writer.writerow(cells)
+
+
 def write_estimate_csv(trace: EstimateTrace, path: str | Path, *, all_columns: bool = False,
                        reference: dict[str, FloatArray] | None = None,
                        speed: FloatArray | None = None) -> None:
     """Write a trace as the estimate CSV (with ``reference``: its columns after the estimates,
     as ``reference_<role>``, empty cells where NaN; with ``speed``: ``vehicle_speed``)."""
-    names = list(ESTIMATE_COLUMNS) + (list(EXTRA_ESTIMATE_COLUMNS) if all_columns else [])
     reference = dict(reference or {})
-    data = [trace.time] + [
-        trace.valid if name == "valid" else trace.columns[name] for name in names[1:]
-    ] + list(reference.values()) + ([] if speed is None else [speed])
-    table = np.column_stack(data)
-    valid = ESTIMATE_COLUMNS.index("valid")
-    estimates = len(names)
     with Path(path).open("w", newline="", encoding="utf-8") as handle:
         writer = csv.writer(handle)
-        writer.writerow(names + [REFERENCE_PREFIX + role for role in reference]
-                        + ([] if speed is None else [SPEED_COLUMN]))
-        for row in table.tolist():
-            cells = [repr(value) for value in row[:estimates]]
-            cells[valid] = str(int(row[valid]))
-            cells += ["" if value != value else repr(value) for value in row[estimates:]]
-            writer.writerow(cells)
+        writer.writerow(estimate_header(all_columns=all_columns, reference=reference,
+                                        speed=speed is not None))
+        write_estimate_rows(writer, trace, all_columns=all_columns, reference=reference,
+                            speed=speed)
 
 
 def read_estimate_csv(path: str | Path

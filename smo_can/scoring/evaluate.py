@@ -138,6 +138,88 @@ def score_trace(drive: Drive, trace: EstimateTrace, estimator: str) -> DriveScor
     )
 
 
+class _RunningError:
+    """:func:`error_stats` over consecutive blocks of rows, in constant memory: the squared
+    errors summed per block as :func:`error_stats` sums them (numpy's pairwise sum), the
+    block sums one after the other; a peak NaN stays NaN."""
+
+    def __init__(self) -> None:
+        self.squares = 0.0
+        self.peak = 0.0
+        self.count = 0
+
+    def add(self, estimate: FloatArray, reference: FloatArray,
+            mask: npt.NDArray[np.bool_]) -> None:
+        """One block's rows."""
+        selected = mask & np.isfinite(reference)
+        if not np.any(selected):
+            return
+        error = estimate[selected] - reference[selected]
+        self.squares += float(np.sum(error * error))
+        self.peak = float(np.maximum(self.peak, np.max(np.abs(error))))
+        self.count += int(selected.sum())
+
+    def stats(self) -> ErrorStats:
+        """The statistics so far (NaN and 0 before a row is selected)."""
+        if not self.count:
+            return ErrorStats(math.nan, math.nan, 0)
+        return ErrorStats(math.sqrt(self.squares / self.count), self.peak, self.count)
+
+
+class RunningScore:
+    """:func:`score_trace` of a drive and its trace handed over in consecutive blocks of
+    rows, in constant memory (a replay streamed to files). Counts, peaks, the scored
+    fraction and finiteness are those of :func:`score_trace` on the whole; so is an RMS when
+    one block holds every row, else it may differ in the last bits (the squares are summed
+    block by block, not pairwise over every row), far below a printed digit."""
+
+    def __init__(self, drive: str, estimator: str) -> None:
+        self.drive = drive
+        self.estimator = estimator
+        self.rows = 0
+        self.scored = 0
+        self.valid_rows = 0
+        """Rows with a valid estimate (at any speed)."""
+        self.finite = True
+        self.received: set[str] = set()
+        """Reference roles with a finite value in some row so far."""
+        self.bias_seen = False
+        """Whether the drive has a true bias column (``extra``)."""
+        self.errors = {name: _RunningError() for name in ("rear_slip_angle", "body_slip_angle",
+                                                          "bias", "bank_angle")}
+
+    def add(self, drive: Drive, trace: EstimateTrace) -> None:
+        """The next block of rows (the same rows of ``drive`` and ``trace``)."""
+        mask = score_mask(drive, trace)
+        self.rows += len(mask)
+        self.scored += int(np.count_nonzero(mask))
+        self.valid_rows += int(trace.valid.sum())
+        self.finite = self.finite and all(
+            bool(np.all(np.isfinite(column))) for name, column in trace.columns.items()
+            if name not in OPTIONAL_COLUMNS)
+        self.received |= {role for role, column in drive.reference.items()
+                          if np.any(np.isfinite(column))}
+        for name in ("rear_slip_angle", "body_slip_angle", "bank_angle"):
+            if name in drive.reference:
+                self.errors[name].add(np.degrees(trace.columns[name]),
+                                      np.degrees(drive.reference[name]), mask)
+        truth = drive.extra.get("true_lateral_acceleration_bias")
+        if truth is not None:
+            self.bias_seen = True
+            self.errors["bias"].add(trace.columns["lateral_acceleration_bias"], truth, mask)
+
+    def score(self) -> DriveScore:
+        """The score of every row so far."""
+        rear = self.errors["rear_slip_angle"].stats()
+        body = self.errors["body_slip_angle"].stats()
+        bias = self.errors["bias"].stats().rms if self.bias_seen else math.nan
+        bank = self.errors["bank_angle"].stats().rms
+        return DriveScore(
+            self.drive, self.estimator, rear.rms, rear.peak, body.rms, body.peak, bias, bank,
+            self.scored / self.rows if self.rows else 0.0, self.finite,
+        )
+
+
 def drive_at(drive: Drive, times: FloatArray, max_age: float | None = None) -> Drive:
     """The drive's rows at ``times``: at each time the latest row at or before it (sample and
     hold, as a tick sees its frames). Where that row is older than ``max_age`` [s] (default:

@@ -22,13 +22,15 @@ state. A jump is taken only when the next frame goes on from it: a single frame
 stamped ahead or behind the frames around it, or stamped NaN or +-inf, is
 dropped and counted by reason, the others replayed as if it were not there.
 A log without one usable frame is an error (exit 3). Outputs
-are written to temporary files and renamed when complete; an output that is
-an input is refused before any work.
+are written as the ticks run (memory stays bounded whatever a log spans), to
+temporary files renamed when complete; an output that is an input is refused
+before any work.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import sys
@@ -37,8 +39,10 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from smo_can.can.config import CanConfig
 from smo_can.can.drive_log import extended_ids
-from smo_can.can.replay import MAX_GAP, ReplayResult, replay_log
+from smo_can.can.replay import MAX_GAP, ReplayRun, ReplaySink, emit, replay_log_into
+from smo_can.can.replay_sinks import ScoreSink, estimate_csv_sink, frame_log_sink
 from smo_can.can.tick import TickProcessor
 from smo_can.cli.common import (
     STDOUT,
@@ -61,9 +65,8 @@ from smo_can.cli.progress import progress_bar
 from smo_can.daemon.loop import DaemonSettings
 from smo_can.errors import ConfigError
 from smo_can.estimation.registry import ESTIMATORS, make_estimator
-from smo_can.io.estimate_csv import write_estimate_csv
-from smo_can.io.logs import check_log_writable, frame, open_log_writer
-from smo_can.scoring.evaluate import DriveScore, score_trace
+from smo_can.io.logs import check_log_writable
+from smo_can.scoring.evaluate import DriveScore, RunningScore
 
 if TYPE_CHECKING:
     from smo_can.tuning.fleet import ReplayedLog
@@ -97,7 +100,7 @@ def log_labels(logs: list[str]) -> list[str]:
     return unique
 
 
-def no_usable_frame(log: str, result: ReplayResult, processor: TickProcessor) -> ConfigError:
+def no_usable_frame(log: str, result: ReplayRun, processor: TickProcessor) -> ConfigError:
     """The error for a log of which no frame was accepted (garbage, or another car's bus)."""
     rejects = "; ".join(processor.decoder.counters.describe_rejects(limit=3))
     return ConfigError(
@@ -110,8 +113,8 @@ def no_usable_frame(log: str, result: ReplayResult, processor: TickProcessor) ->
 
 
 def _replay_here(log: str, args: argparse.Namespace, processor: TickProcessor,
-                 label: str | None) -> tuple[ReplayResult, float]:
-    """Replay one log in this process; (result, seconds)."""
+                 label: str | None, sinks: list[ReplaySink]) -> tuple[ReplayRun, float]:
+    """Replay one log in this process into ``sinks``; (run, seconds)."""
     bar = _progress(log) if len(args.logs) == 1 and sys.stderr.isatty() else None
     progress = None
     if bar is not None:
@@ -124,35 +127,36 @@ def _replay_here(log: str, args: argparse.Namespace, processor: TickProcessor,
 
     start = time.perf_counter()
     try:
-        result = replay_log(log, processor, name=label or Path(log).stem,
-                            progress=progress, max_gap=args.max_gap,
-                            input_channel=args.input_channel)
+        run = replay_log_into(log, processor, sinks, name=label or Path(log).stem,
+                              progress=progress, max_gap=args.max_gap,
+                              input_channel=args.input_channel)
     finally:
         if bar is not None:
             bar.close()
-    return result, time.perf_counter() - start
+    return run, time.perf_counter() - start
 
 
-def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
-               log_path: str | None, label: str | None = None,
-               remote: ReplayedLog | None = None) -> tuple[str, DriveScore | None, int, float]:
-    """Replay one log; (summary line, score or None, ticks, seconds). ``remote``: the log
-    already replayed on a Dask worker (:func:`smo_can.tuning.fleet.replay_logs`), checked,
-    written and scored here exactly as a local replay."""
-    config = load_can(args.config, warn=False)  # (warned once, in _run)
-    vehicle_path = vehicle_for(log, args.vehicle)
-    vehicle = load_vehicle(vehicle_path)
-    if remote is None:
-        estimator = make_estimator(args.estimator, vehicle)
-        processor = TickProcessor(config, estimator, rate=args.rate,
-                                  minimum_speed=vehicle.observer.minimum_speed,
-                                  encode_frames=log_path is not None)
-        result, seconds = _replay_here(log, args, processor, label)
-    else:
-        result, processor, seconds = remote.unpack()
+def _sinks(outputs: contextlib.ExitStack, config: CanConfig, args: argparse.Namespace,
+           csv_path: str | None, log_path: str | None) -> list[ReplaySink]:
+    """The streaming sinks of the outputs asked for, each writing a temporary file that
+    ``outputs`` renames when it closes without an error (and removes after one)."""
+    sinks: list[ReplaySink] = []
+    if csv_path is not None:
+        sinks.append(outputs.enter_context(estimate_csv_sink(
+            outputs.enter_context(output_file(csv_path)))))
+    if log_path is not None:
+        sinks.append(outputs.enter_context(frame_log_sink(
+            outputs.enter_context(output_file(log_path, ".log")), args.channel,
+            extended_ids(config))))
+    return sinks
+
+
+def _check_replayed(log: str, run: ReplayRun, processor: TickProcessor) -> None:
+    """Raise :class:`ConfigError` for a log of which no frame was usable or no tick had
+    every input role."""
     d = processor.decoder.counters
     if d.accepted == 0:
-        raise no_usable_frame(log, result, processor)
+        raise no_usable_frame(log, run, processor)
     if processor.counters.estimator_steps == 0:
         decoder = processor.decoder
         missing = [role for role in decoder.input_roles if math.isnan(decoder.value(role))]
@@ -163,33 +167,45 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
             + (f"; no period measured for {', '.join(processor.decoder.unmeasured_roles())}"
                if processor.decoder.unmeasured_roles() else "")
             + "); nothing was estimated" + (
-                f"; the log's clock jumps {len(result.discontinuities)} times (first at frame "
-                f"{result.discontinuities[0].frame}), each making every input be received again"
-                if result.discontinuities else "")
+                f"; the log's clock jumps {len(run.discontinuities)} times (first at frame "
+                f"{run.discontinuities[0].frame}), each making every input be received again"
+                if run.discontinuities else "")
         )
-    if csv_path is not None:
-        with output_file(csv_path) as temporary:
-            write_estimate_csv(result.trace, temporary)
-    if log_path is not None:
-        extended = extended_ids(config)
-        with output_file(log_path, ".log") as temporary:
-            writer = open_log_writer(temporary)
-            try:
-                for t, arbitration_id, data in result.output_frames:
-                    writer.on_message_received(frame(arbitration_id, data, t, args.channel,
-                                                     is_extended_id=arbitration_id in extended))
-            finally:
-                writer.stop()
+
+
+def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
+               log_path: str | None, label: str | None = None,
+               remote: ReplayedLog | None = None) -> tuple[str, DriveScore | None, int, float]:
+    """Replay one log; (summary line, score or None, ticks, seconds). The outputs are
+    streamed to their files as the ticks run (memory bounded whatever the log spans) and
+    scored on the way. ``remote``: the log already replayed on a Dask worker
+    (:func:`smo_can.tuning.fleet.replay_logs`), checked, written and scored here exactly as
+    a local replay."""
+    config = load_can(args.config, warn=False)  # (warned once, in _run)
+    vehicle_path = vehicle_for(log, args.vehicle)
+    vehicle = load_vehicle(vehicle_path)
+    scoring = RunningScore(label or Path(log).stem, args.estimator)
+    with contextlib.ExitStack() as outputs:
+        sinks = [*_sinks(outputs, config, args, csv_path, log_path), ScoreSink(scoring)]
+        if remote is None:
+            estimator = make_estimator(args.estimator, vehicle)
+            processor = TickProcessor(config, estimator, rate=args.rate,
+                                      minimum_speed=vehicle.observer.minimum_speed,
+                                      encode_frames=log_path is not None)
+            run, seconds = _replay_here(log, args, processor, label, sinks)
+        else:
+            result, processor, seconds = remote.unpack()
+            emit(result, sinks)
+            run = result
+        _check_replayed(log, run, processor)  # (an error discards the outputs)
     ticks = processor.counters.ticks
-    line = "\n".join([*decoding_lines(log, result, processor), (
+    line = "\n".join([*decoding_lines(log, run, processor), (
         f"{log}: vehicle {vehicle_path or '<embedded default>'} ({vehicle.name}); {ticks} ticks "
         f"in {seconds:.2f} s ({ticks / max(seconds, 1e-9):,.0f} ticks/s), "
-        f"{frames_summary(result, processor)}, out {processor.counters.frames_out}, "
+        f"{frames_summary(run, processor)}, out {processor.counters.frames_out}, "
         f"input-fault ticks {processor.counters.input_fault_ticks}{_stuck(processor)}, "
-        f"valid ticks {int(result.trace.valid.sum())}")])
-    score = None
-    if "rear_slip_angle" in result.drive.reference:
-        score = score_trace(result.drive, result.trace, args.estimator)
+        f"valid ticks {scoring.valid_rows}")])
+    score = scoring.score() if "rear_slip_angle" in scoring.received else None
     return line, score, ticks, seconds
 
 
