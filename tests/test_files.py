@@ -337,3 +337,42 @@ def test_a_failure_inside_the_block_names_the_user_s_path(tmp_path: Path) -> Non
         raise ValueError(f"cannot encode {temporary}")
     assert str(caught.value) == f"{target}: cannot write: cannot encode {target}"
     assert [p.name for p in tmp_path.iterdir()] == []
+
+
+def _write_many(path: str, count: int, first: float) -> None:
+    """A writer process: ``count`` state files to ``path``, each with its own saved_at."""
+    estimator = make_estimator("smo", vehicle_config_for("wide_lane_change_low_mu"))
+    learned = estimator.learned()  # type: ignore[attr-defined]
+    for k in range(count):
+        write_state_file(path, learned, first + k)
+
+
+def test_two_writers_and_a_reader_never_see_a_torn_state_file(tmp_path: Path) -> None:
+    """The probe's race (541 of 16.7k reads saw the file empty or torn with the old shared
+    FILE.tmp): two processes writing the same state file while a third reads it. Every
+    read is one whole document, written by one of them."""
+    import multiprocessing
+
+    path = tmp_path / "s.json"
+    _write_many(str(path), 1, 0.0)
+    context = multiprocessing.get_context("fork")
+    writers = [context.Process(target=_write_many, args=(str(path), 150, 1000.0 * (w + 1)))
+               for w in range(2)]
+    for writer in writers:
+        writer.start()
+    reads, torn = 0, []
+    while any(writer.is_alive() for writer in writers) or reads < 200:
+        text = path.read_text()
+        reads += 1
+        try:
+            document = json.loads(text)
+        except ValueError:
+            torn.append(text[:80])
+            continue
+        if document.get("format") != "smo-can estimator state":
+            torn.append(text[:80])
+    for writer in writers:
+        writer.join()
+        assert writer.exitcode == 0
+    assert not torn, f"{len(torn)} of {reads} reads torn, e.g. {torn[0]!r}"
+    assert not [p.name for p in tmp_path.iterdir() if p.name != "s.json"]  # no temporary left
