@@ -70,9 +70,10 @@ def observer_state_step(
 def bank_angle_from_bias(lateral_acceleration_bias: float) -> float:
     """Bank angle [rad] whose gravity component equals the bias [m/s^2]."""
     ratio = lateral_acceleration_bias / GRAVITY
-    # max(-1, min(1, ratio)) without the builtins (a tenth of their cost; NaN gives 1 alike)
-    ratio = ratio if ratio < 1.0 else 1.0
-    return math.asin(ratio if ratio > -1.0 else -1.0)
+    # max(-1, min(1, ratio)) without the builtins (a tenth of their cost), NaN kept: a NaN
+    # bias is no bank (NaN, never a finite 90 deg; the output encoder sends NaN as invalid)
+    ratio = 1.0 if ratio > 1.0 else ratio
+    return math.asin(-1.0 if ratio < -1.0 else ratio)
 
 
 def build_estimate(
@@ -96,7 +97,7 @@ def build_estimate(
     """
     # bank_angle_from_bias inline (a call less: the hot path)
     ratio = lateral_acceleration_bias / GRAVITY
-    ratio = ratio if ratio < 1.0 else 1.0
+    ratio = 1.0 if ratio > 1.0 else ratio  # (NaN kept: a NaN bank angle, as above)
     # the tuple built directly in field order: _make costs a Python call more, keywords cost
     # the named tuple's __new__ 0.7 us more, its positional arguments 0.2 us more (the hot
     # path)
@@ -111,7 +112,7 @@ def build_estimate(
         rear_cornering_stiffness,
         virtual_lateral_velocity,
         lateral_acceleration_bias,
-        _asin(ratio if ratio > -1.0 else -1.0),  # bank_angle
+        _asin(-1.0 if ratio < -1.0 else ratio),  # bank_angle
         valid,
         trust[0],  # rear_slip_angle_bound
         trust[1],  # body_slip_angle_bound
