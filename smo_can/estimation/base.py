@@ -56,7 +56,9 @@ YAW_ACCELERATION_FILTER_TIME = 0.02
 GAP_RECOVERY_TIME = 0.5
 """After a dropout the estimate is invalid until it has run this long [s] in uninterrupted
 linear handling, where the model pins the lateral velocity again (about four time constants
-m u / (c_f + c_r) ~ 0.14 s at 20 m/s; see :meth:`EstimatorBase._handling_is_linear`)."""
+m u / (c_f + c_r) ~ 0.14 s at 20 m/s; see :meth:`EstimatorBase._handling_is_linear`). The
+default rule (:meth:`EstimatorBase._recovery_left`); the SMO with saturating tires counts
+its tire model's pull on v instead (docs/validity.md)."""
 
 MAXIMUM_SLIP_ANGLE = math.radians(30.0)
 """An estimate whose body or rear slip angle [rad] is beyond this is never valid: road tires
@@ -135,7 +137,7 @@ class EstimatorBase:
         self.reset()  # sets the state declared on the class
 
     def reset(self) -> None:
-        """Straight driving, nominal stiffness, no bias."""
+        """Straight driving, nominal stiffness, no bias: as constructed."""
         self.lateral_velocity = 0.0
         self.yaw_rate = 0.0
         self.front_cornering_stiffness = self.vehicle.front_cornering_stiffness
@@ -154,7 +156,9 @@ class EstimatorBase:
         self._trust_outputs = NO_TRUST
         self.bank.reset()
         self.plausibility.reset()
-        self.sensor_watch.reset()
+        # as constructed (its reset() keeps a sensor's resolution and noise across a gap),
+        # the same object (the tick holds it)
+        self.sensor_watch.restore(SensorWatch(self.vehicle).snapshot())
         self.yaw_offset.reset()
         self._reset_state()
 
@@ -268,6 +272,7 @@ class EstimatorBase:
         bounds = self.learned_bounds()
         values = normalized_values(state.as_dict(), bounds)
         check_values(values, bounds)
+        self.reset()  # (after the checks: a refused state leaves the estimator as it was)
         self._set_learned(values)  # type: ignore[arg-type]  # (numbers: checked)
         # a restored residual bias holds what the restored bank bias did not: not a stand-in
         self._bias_stand_in = self.bias_correction == 0.0 and self.bank.first_learning
@@ -277,6 +282,12 @@ class EstimatorBase:
 
     def _substepping(self, dt: float, substeps: int) -> None:
         """Called before a long row of ``dt`` [s] is advanced in ``substeps`` equal substeps."""
+
+    def _recovery_left(self, dt: float) -> float:
+        """What is left of the recovery after a restart, one step of ``dt`` [s] later: it
+        counts down only through uninterrupted linear handling (0: valid again)."""
+        left = self._recovering - dt
+        return left if self._handling_is_linear() else GAP_RECOVERY_TIME
 
     def _handling_is_linear(self) -> bool:
         """True when the car handles in its tires' linear range (no sign of saturation)."""
@@ -333,6 +344,10 @@ class EstimatorBase:
             previous = self._previous_sample
             self.yaw_offset.interrupt(None if previous is None else previous.vehicle_speed)
             self._previous_sample = None
+            # the mounting correction's r_dot restarts here: from the yaw rate of before the
+            # gap the gap's whole yaw-rate change would fall into one step's r_dot
+            self._previous_yaw_rate = None
+            self._yaw_acceleration = 0.0
             plausible = False
         if self._corrects_mounting:
             sample = self._at_the_cg(sample, dt)
@@ -389,9 +404,8 @@ class EstimatorBase:
                     between = previous.towards(sample, k / substeps)
                     self._advance(between, between.steering_wheel_angle / ratio,
                                   bank_bias + self.bias_correction, dt / substeps)
-            if self._recovering > 0.0:  # counts down only through uninterrupted linear handling
-                self._recovering = (self._recovering - dt if self._handling_is_linear()
-                                    else GAP_RECOVERY_TIME)
+            if self._recovering > 0.0:  # until the restart has settled (_recovery_left)
+                self._recovering = self._recovery_left(dt)
             limit = self._slip_limit * speed
             lateral_velocity = self.lateral_velocity
             valid = (plausible and self._recovering <= 0.0 and -limit <= lateral_velocity <= limit

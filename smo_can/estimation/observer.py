@@ -78,6 +78,21 @@ FAST_BIAS_NO_USE = 0.6
 ``residual_bias_time`` only (just below the 1 / 1.6 = 0.625 of its force that the default
 ``linear_friction_margin`` keeps a dry axle in linear handling at)."""
 
+RESTART_FREEZE_PINNING = 1.0
+"""Time constants [-] of the tire model's pull on v after a restart during which the
+adaptation is frozen (the parameters of before it): the integral over time of
+(C_f + C_r) (1 - x)^2 / (m u), x the more saturated axle's brush slip over its sliding slip
+(the trust bound's pinning rate without its floor). The held state's error is a state
+error, not a tire's: learned, it walked the race track's front friction 1.05 -> 0.45."""
+RESTART_PINNING = 3.0
+"""Time constants [-] of that pull after which the restarted estimate is valid again: e^-3,
+5% of the held state's error, is left if the model is right; an axle in a slide pulls
+nothing, so a restart in a drift stays invalid (a restart in the snow drifts, valid on the
+front axle's pull alone, was 2-5 deg off)."""
+RESTART_MINIMUM_TIME = 0.2
+"""Shortest time [s] from a restart to a valid estimate (the 0.1 s filters of the measured
+axle forces and of the excitation, twice)."""
+
 
 def _switch(error: float, boundary: float) -> float:
     """sign(error), or the boundary-layer sat(error / boundary) when boundary > 0."""
@@ -125,21 +140,21 @@ class SlidingModeObserver(EstimatorBase):
     __slots__ = (
         "_bandwidth", "_bank_share", "_bias_learning_time", "_bias_limit", "_bias_rate",
         "_boundary_lateral", "_boundary_yaw", "_dry_bias_rate", "_dry_road",
-        "_excitation_acceleration", "_excitation_derivative", "_excitation_time",
-        "_excitation_yaw", "_excitation_yaw_acceleration", "_factor_max", "_factor_min",
-        "_factor_rate_front", "_factor_rate_rear", "_fast_bias", "_floor_margin", "_force_time",
-        "_friction_max", "_friction_min", "_front_arm", "_front_arm_squared", "_front_force",
-        "_front_friction_rate", "_front_lateral", "_front_load", "_front_max", "_front_min",
-        "_front_nominal", "_front_yaw", "_gain_front", "_gain_learning_scale",
-        "_gain_learning_time", "_gain_limit", "_gain_rear", "_grip_exponent", "_initial_friction",
-        "_last_measured_yaw_rate", "_linear_margin", "_margin_onset", "_margin_span", "_mass",
-        "_measured_yaw_acceleration", "_quiet_share", "_rear_arm", "_rear_arm_squared",
-        "_rear_force", "_rear_friction_rate", "_rear_lateral", "_rear_load", "_rear_max",
-        "_rear_min", "_rear_nominal", "_rear_yaw", "_reference_yaw_rate", "_saturated_share",
-        "_saturating", "_slip_dead_zone", "_stiffness_dead_zone", "_understeer_gradient",
-        "_wheelbase", "_yaw_inertia", "_yaw_rate_gain", "accelerometer_gain_error",
-        "front_friction", "front_stiffness_factor", "rear_friction", "rear_stiffness_factor",
-        "saturation_evidence", "trust", "virtual_error"
+        "_excitation_acceleration", "_excitation_derivative", "_excitation_time", "_excitation_yaw",
+        "_excitation_yaw_acceleration", "_factor_max", "_factor_min", "_factor_rate_front",
+        "_factor_rate_rear", "_fast_bias", "_floor_margin", "_force_time", "_friction_max",
+        "_friction_min", "_front_arm", "_front_arm_squared", "_front_force", "_front_friction_rate",
+        "_front_lateral", "_front_load", "_front_max", "_front_min", "_front_nominal", "_front_yaw",
+        "_gain_front", "_gain_learning_scale", "_gain_learning_time", "_gain_limit", "_gain_rear",
+        "_grip_exponent", "_initial_friction", "_last_measured_yaw_rate", "_linear_margin",
+        "_margin_onset", "_margin_span", "_mass", "_measured_yaw_acceleration", "_quiet_share",
+        "_rear_arm", "_rear_arm_squared", "_rear_force", "_rear_friction_rate", "_rear_lateral",
+        "_rear_load", "_rear_max", "_rear_min", "_rear_nominal", "_rear_yaw", "_reference_yaw_rate",
+        "_saturated_share", "_saturating", "_settle_pinning", "_settle_time", "_settling",
+        "_slip_dead_zone", "_stiffness_dead_zone", "_understeer_gradient", "_wheelbase",
+        "_yaw_inertia", "_yaw_rate_gain", "accelerometer_gain_error", "front_friction",
+        "front_stiffness_factor", "rear_friction", "rear_stiffness_factor", "saturation_evidence",
+        "trust", "virtual_error"
     )
 
     virtual_error: float
@@ -275,6 +290,9 @@ class SlidingModeObserver(EstimatorBase):
         self._reference_yaw_rate = 0.0
         self.saturation_evidence = 0.0
         self._dry_road = 0.0
+        self._settling = 0
+        self._settle_pinning = 0.0
+        self._settle_time = 0.0
         self.trust.reset()
 
     # state ----------------------------------------------------------------------------------
@@ -287,6 +305,7 @@ class SlidingModeObserver(EstimatorBase):
             self._excitation_yaw_acceleration, self._last_measured_yaw_rate,
             self._reference_yaw_rate, self.saturation_evidence,
             self.trust.snapshot() if self._saturating else None, self._dry_road,
+            self._settling, self._settle_pinning, self._settle_time,
         )
 
     def _restore_own(self, own: SlidingModeState | KinematicState | None) -> None:
@@ -315,6 +334,9 @@ class SlidingModeObserver(EstimatorBase):
             self._trust_outputs = NO_TRUST
         self.saturation_evidence = own.saturation_evidence
         self._dry_road = own.dry_road
+        self._settling = own.settling
+        self._settle_pinning = own.settle_pinning
+        self._settle_time = own.settle_time
 
     def learned_bounds(self) -> dict[str, tuple[float, float]]:
         """Saturating tires: the bank and residual biases [m/s^2], the accelerometer gain
@@ -379,10 +401,43 @@ class SlidingModeObserver(EstimatorBase):
         if self._saturating:
             self.trust.restart(sample.longitudinal_acceleration)
         self.virtual_error = 0.0  # z(0) = 0 on every (re)entry
+        if self._recovering > 0.0 and self._saturating:  # a restart: settle before learning
+            self._settling = 1
+            self._settle_pinning = 0.0
+            self._settle_time = 0.0
         self._dry_road = 0.0  # after a stop or a dropout the road may be another
         self.yaw_rate = sample.yaw_rate
         self._last_measured_yaw_rate = sample.yaw_rate
         self._reference_yaw_rate = sample.yaw_rate
+
+    def _recovery_left(self, dt: float) -> float:
+        """The restart rule (docs/validity.md). ``_settling``: 1 from a restart, the
+        adaptation frozen (the parameters of before it) until the tire model has pulled v
+        for RESTART_FREEZE_PINNING time constants (the more saturated axle's tangent
+        stiffness: nothing in a slide; see :meth:`_advance`); then z restarts at 0 from
+        that v and the adaptation resumes (2); valid (0) once the pull has reached
+        RESTART_PINNING. Never before RESTART_MINIMUM_TIME. The paper's free secant
+        stiffnesses: the base rule (linear handling)."""
+        if not self._saturating:
+            return super()._recovery_left(dt)
+        settling = self._settling
+        if not settling:  # (a state restored without the settling: start it now)
+            self._settling = 1
+            self._settle_pinning = 0.0
+            self._settle_time = 0.0
+            return 1.0
+        pinning = self._settle_pinning
+        if self._settle_time < RESTART_MINIMUM_TIME or pinning < RESTART_FREEZE_PINNING:
+            return 1.0
+        if settling == 1:  # the state has settled: z restarts from it, the adaptation resumes
+            self._settling = 2
+            self.virtual_error = 0.0
+            self.virtual_lateral_velocity = self.lateral_velocity
+            return 1.0
+        if pinning < RESTART_PINNING:
+            return 1.0
+        self._settling = 0
+        return 0.0
 
     def _handling_is_linear(self) -> bool:
         """No sign of saturation in the yaw rate, and both axles' measured forces well below
@@ -505,10 +560,18 @@ class SlidingModeObserver(EstimatorBase):
         magnitude = slip if slip >= 0.0 else -slip
         x = front_linear * magnitude / (3.0 * front_capacity)
         cf = front_capacity / magnitude if x >= 1.0 else front_linear * (1.0 - x + x * x / 3.0)
+        front_x = x
         slip = (b * r - v) * inv_speed
         magnitude = slip if slip >= 0.0 else -slip
         x = rear_linear * magnitude / (3.0 * rear_capacity)
         cr = rear_capacity / magnitude if x >= 1.0 else rear_linear * (1.0 - x + x * x / 3.0)
+        settling = self._settling
+        learning = settling != 1  # (frozen while a restart's state settles)
+        if settling:  # a restart settling: how hard the model pulls v (tangent stiffness)
+            ratio = front_x if front_x > x else x  # the more saturated axle's
+            tangent = 0.0 if ratio >= 1.0 else (1.0 - ratio) * (1.0 - ratio)
+            self._settle_pinning += dt * (front_linear + rear_linear) * tangent / (mass * speed)
+            self._settle_time += dt
         # observer_state_step inline (the same operations in the same order)
         yaw_gain = self._yaw_rate_gain
         mass_speed = mass * speed
@@ -633,8 +696,9 @@ class SlidingModeObserver(EstimatorBase):
             else:
                 correction += residual_step / self._bias_learning_time
             limit = self._bias_limit
-            self.bias_correction = limit if correction > limit else -limit if correction < -limit else (
-                correction)
+            if learning:
+                self.bias_correction = limit if correction > limit else -limit if (
+                    correction < -limit) else correction
         # Accelerometer gain error (uncompensated roll pick-up, sensitivity, camber): the part
         # of the same residual that grows with a_y, left and right corners alike (an LMS step
         # on residual = bias + gain a_y).
@@ -642,8 +706,9 @@ class SlidingModeObserver(EstimatorBase):
             gain = self.accelerometer_gain_error + residual_step * (
                 lateral_acceleration / self._gain_learning_scale)
             limit = self._gain_limit
-            self.accelerometer_gain_error = limit if gain > limit else -limit if gain < -limit else (
-                gain)
+            if learning:
+                self.accelerometer_gain_error = limit if gain > limit else -limit if (
+                    gain < -limit) else gain
         # Sign law through the chain rule: d theta = Gamma^-1 (dF/dtheta) W_row^T P sat(x').
         front_slip = road_wheel_angle - (v_new + a * r_new) * inv_speed
         rear_slip = (b * r_new - v_new) * inv_speed
@@ -732,8 +797,12 @@ class SlidingModeObserver(EstimatorBase):
         front_friction = front_floor if front_mu < front_floor else hi if front_mu > hi else (
             front_mu)
         rear_friction = rear_floor if rear_mu < rear_floor else hi if rear_mu > hi else rear_mu
-        self.front_friction = front_friction
-        self.rear_friction = rear_friction
+        if learning:
+            self.front_friction = front_friction
+            self.rear_friction = rear_friction
+        else:
+            front_friction = self.front_friction
+            rear_friction = self.rear_friction
         # On a dry road's forces the linear-range stiffness learns from the virtual measurement
         # only beyond a dead zone: a steady offset (accelerometer gain or bias error) settles z
         # at error / lambda and would otherwise walk k in every long corner; a wrong stiffness
@@ -766,8 +835,12 @@ class SlidingModeObserver(EstimatorBase):
         rear_k = self.rear_stiffness_factor + self._factor_rate_rear * rear_dc * rear_push
         front_k = lo if front_k < lo else hi if front_k > hi else front_k
         rear_k = lo if rear_k < lo else hi if rear_k > hi else rear_k
-        self.front_stiffness_factor = front_k
-        self.rear_stiffness_factor = rear_k
+        if learning:
+            self.front_stiffness_factor = front_k
+            self.rear_stiffness_factor = rear_k
+        else:
+            front_k = self.front_stiffness_factor
+            rear_k = self.rear_stiffness_factor
         # Reported: the model's secant stiffness this step used (the paper's theta_hat in the
         # step; at the new state it cost a second brush evaluation per axle, the hot path).
         self.front_cornering_stiffness = cf

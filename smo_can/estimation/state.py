@@ -169,6 +169,12 @@ class SlidingModeState:
     """The trust bounds' and friction's state (None: not kept, as in a free-secant observer)."""
     dry_road: float = 0.0
     """How far [0..1] the road has recently shown a dry road's axle force (remembered)."""
+    settling: int = 0
+    """How far a restart has settled: 1 adaptation frozen, 2 adapting, invalid; 0 done."""
+    settle_pinning: float = 0.0
+    """Time constants [-] of the tire model's pull on v since the restart."""
+    settle_time: float = 0.0
+    """Time [s] since the restart (while settling)."""
 
 
 @dataclass(frozen=True, slots=True)

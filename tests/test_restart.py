@@ -1,0 +1,161 @@
+"""After a gap: the mounting correction, the NaN bias, restore_learned, and the restart rule
+(validity from evidence of convergence, docs/validity.md). Deterministic: library drives
+and fixed samples, no wall clock."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import pytest
+
+from conftest import drive, load_tool
+from smo_can.can.codec import OutputEncoder
+from smo_can.can.config import load_default_can_config
+from smo_can.estimation.bicycle import bank_angle_from_bias, build_estimate
+from smo_can.estimation.observer import (
+    RESTART_FREEZE_PINNING,
+    RESTART_MINIMUM_TIME,
+    RESTART_PINNING,
+    SlidingModeObserver,
+)
+from smo_can.estimation.records import SensorSample
+from smo_can.estimation.registry import make_estimator
+from smo_can.io.vehicle_toml import load_default_vehicle_config
+from smo_can.scoring.evaluate import run_estimator
+from smo_can.sim.maneuvers import make_drive, vehicle_config_for
+
+bench = load_tool("restart_benchmark")
+
+
+def _corner(yaw_rate: float) -> SensorSample:
+    speed = 20.0
+    return SensorSample(0.9, yaw_rate, speed * yaw_rate, 0.0, speed)
+
+
+# 1. the mounting correction's r_dot does not span a gap ------------------------------------
+def test_the_first_tick_after_a_gap_has_no_yaw_acceleration_from_across_it() -> None:
+    base = load_default_vehicle_config()
+    config = replace(base, vehicle=replace(base.vehicle, accelerometer_x=0.5))
+    estimator = make_estimator("smo", config)
+    for _ in range(200):
+        estimator.step(_corner(0.1), 0.01)
+    estimator.step(_corner(0.4), 1.0)  # 1 s later, the yaw rate 0.3 rad/s higher
+    # before: (0.3 rad/s / 0.0125 s) low-passed, 9.6 rad/s^2: 4.8 m/s^2 off a_y at x = 0.5 m
+    assert estimator._yaw_acceleration == 0.0
+    estimator.step(_corner(0.4), 0.01)
+    assert abs(estimator._yaw_acceleration) < 1e-9  # a steady yaw rate after the gap
+
+
+# 2. a NaN bias is no bank angle, and nothing NaN or wrong reaches the bus -----------------
+def test_a_nan_bias_gives_a_nan_bank_angle_not_90_degrees() -> None:
+    assert math.isnan(bank_angle_from_bias(math.nan))
+    assert bank_angle_from_bias(100.0) == pytest.approx(math.pi / 2)
+    assert bank_angle_from_bias(-100.0) == pytest.approx(-math.pi / 2)
+    vehicle = load_default_vehicle_config().vehicle
+    estimate = build_estimate(vehicle, 0.1, 0.2, 0.01, 20.0, 9e4, 1.2e5, 0.1, math.nan, True)
+    assert math.isnan(estimate.bank_angle)
+    encoder = OutputEncoder(load_default_can_config())
+    assert not encoder.estimate_ok(estimate)  # EstimateValid 0, ParametersValid 0
+    _, data = encoder.parameters_frame(estimate, encoder.estimate_ok(estimate))
+    message = encoder._parameters.message
+    decoded = message.decode(data)
+    assert all(math.isfinite(float(v)) for v in decoded.values())
+    assert decoded["ParametersValid"] == 0
+
+
+# 3. restore_learned is a restart: as a fresh estimator + restore_learned -------------------
+@pytest.mark.parametrize("name", ["slalom_bank_high_mu", "slow_j_turn_snow"])
+def test_restore_learned_behaves_as_on_a_fresh_estimator(name: str) -> None:
+    library = drive(name)
+    config = vehicle_config_for(name)
+    ran = make_estimator("smo", config)
+    samples = list(library.samples())
+    half = len(samples) // 2
+    previous = None
+    for t, sample in samples[:half]:
+        ran.step(sample, 0.01 if previous is None else t - previous)
+        previous = t
+    learned = ran.learned()
+    fresh = make_estimator("smo", config)
+    fresh.restore_learned(learned)
+    ran.restore_learned(learned)
+    assert ran.snapshot() == fresh.snapshot()
+    previous = None
+    for t, sample in samples[half:]:
+        dt = 0.01 if previous is None else t - previous
+        previous = t
+        assert ran.step(sample, dt) == fresh.step(sample, dt)
+
+
+# 4. the restart rule: valid again once converged, never while not --------------------------
+def _case(name: str, kind: str):  # type: ignore[no-untyped-def]  # (a tool's Result)
+    library = drive(name)
+    clean = run_estimator(make_estimator("smo", vehicle_config_for(name)), library)
+    (case,) = [c for c in bench.cases(library) if c.kind == kind]
+    return bench.score_case(library, clean, name, 1, case)
+
+
+def test_a_dropout_mid_corner_is_valid_again_within_a_second_and_right() -> None:
+    result = _case("circle_to_limit", "mid-corner")
+    # a linear corner: valid after 0.49 s before the rule as now (measured 0.39 s)
+    assert RESTART_MINIMUM_TIME <= result.time_to_valid < 1.0
+    assert result.valid_share == 1.0
+    assert result.worst_excess < 0.1  # [deg] over the uninterrupted run
+
+
+def test_the_issue_s_race_track_dropout_at_20_s_is_valid_again_and_right() -> None:
+    """Issue 32: a 1 s silence at 20 s mid-corner on race_laps_dry (seed 1) was invalid for
+    62.5 s. The first 30 s of the same laps (the same motion, another noise draw)."""
+    library = make_drive("race_laps_dry", 1, duration=30.0)
+    clean = run_estimator(make_estimator("smo", vehicle_config_for("race_laps_dry")), library)
+    case = bench.Case("mid-corner", float(library.time[0]) + 20.0, 1.0)
+    result = bench.score_case(library, clean, "race_laps_dry", 1, case)
+    assert result.valid_share >= 0.99  # of 1-4 s after the return (measured 100%)
+    assert result.worst_excess <= 0.3  # [deg] (measured 0.09)
+    assert result.time_to_valid < 1.0  # [s] (measured 0.77; before: none in the 30 s)
+
+
+def test_a_dropout_in_a_steady_corner_of_the_track_is_valid_again() -> None:
+    result = _case("suv_track_laps_dry", "mid-corner")
+    # before the rule: 69.5 s to valid (the lapping's corners are never linear for 0.5 s)
+    assert result.time_to_valid < 1.5
+    assert result.valid_share > 0.9
+    assert result.worst_excess < 0.2
+
+
+def test_a_restart_in_a_slide_stays_invalid_while_the_rear_axle_slides() -> None:
+    result = _case("slow_j_turn_snow", "steering 2 s, drift")
+    # the model cannot pull v with an axle sliding: no pinning, no validity (restarted
+    # without the rule it was 2-5 deg off for the rest of the drift)
+    assert result.valid_share == 0.0
+    assert result.worst_excess == 0.0
+
+
+def test_the_adaptation_is_frozen_while_a_restart_settles() -> None:
+    config = vehicle_config_for("circle_to_limit")
+    observer = make_estimator("smo", config)
+    assert isinstance(observer, SlidingModeObserver)
+    for _ in range(300):
+        observer.step(_corner(0.3), 0.01)
+    frozen = (observer.front_friction, observer.rear_friction, observer.bias_correction,
+              observer.front_stiffness_factor, observer.rear_stiffness_factor)
+    estimate = observer.step(_corner(0.35), 1.0)  # a dropout's return: a restart
+    assert observer._settling == 1 and not estimate.valid
+    steps = 0
+    phases = []
+    while observer._settling:
+        estimate = observer.step(_corner(0.35), 0.01)
+        assert estimate.valid == (not observer._settling)
+        if observer._settling == 1:  # frozen until the model has pulled v a time constant
+            assert (observer.front_friction, observer.rear_friction, observer.bias_correction,
+                    observer.front_stiffness_factor, observer.rear_stiffness_factor) == frozen
+            assert observer._settle_pinning < RESTART_FREEZE_PINNING or (
+                observer._settle_time < RESTART_MINIMUM_TIME)
+        if not phases or phases[-1] != observer._settling:
+            phases.append(observer._settling)
+        steps += 1
+        assert steps < 300
+    assert phases == [1, 2, 0]  # frozen, adapting (invalid), valid
+    assert estimate.valid and observer._settle_pinning >= RESTART_PINNING
+    assert steps >= round(RESTART_MINIMUM_TIME / 0.01) - 1
