@@ -128,9 +128,12 @@ def test_stale_input_flags_invalid_holds_values_and_recovers() -> None:
     fault = np.array([o.input_fault for o in outputs])
     assert valid[(t > 1.0) & (t < 2.0)].all()
     assert fault[(t > 2.05) & (t < 3.0)].all() and not valid[(t > 2.05) & (t < 3.0)].any()
-    # back after the observer's dropout rule: 0.5 s of linear handling on the fresh inputs
+    # back after the observer's restart rule (docs/validity.md): invalid until its tire model
+    # has pulled v for 3 time constants on the fresh inputs (measured: valid from 5.76 s;
+    # the former rule, 0.5 s of linear handling, made it valid from 3.6 s while it was 1-4
+    # deg off the uninterrupted run)
     assert not valid[(t > 3.0) & (t < 3.4)].any()
-    assert valid[(t > 3.6)].all()
+    assert valid[(t > 5.8)].all()
     # the frames keep coming, invalid, with the last values held
     during = [o for o in outputs if 2.1 < o.time < 2.9]
     assert all(len(o.frames) >= 1 for o in during)
