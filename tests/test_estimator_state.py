@@ -30,6 +30,7 @@ from smo_can.estimation.state import (
 )
 from smo_can.estimation.trust import TrustEstimator
 from smo_can.estimation.vehicle import VehicleConfig
+from smo_can.estimation.yaw_drift import YawRateDriftCheck
 from smo_can.estimation.yaw_offset import YawRateOffsetEstimator
 from smo_can.io.drive_csv import Drive
 from smo_can.io.state_file import MAXIMUM_FILE_SIZE, load_state_file, write_state_file
@@ -59,7 +60,7 @@ def contents(value: object) -> object:
         names.update(getattr(value, "__dict__", {}))
         return tuple((k, contents(getattr(value, k))) for k in sorted(names))
     if isinstance(value, BankBiasEstimator | InputPlausibility | TrustEstimator
-                  | YawRateOffsetEstimator | SensorWatch | Unchanged):
+                  | YawRateOffsetEstimator | SensorWatch | Unchanged | YawRateDriftCheck):
         return tuple((k, contents(getattr(value, k))) for k in sorted(type(value).__slots__))
     if isinstance(value, list | tuple | deque):
         return tuple(contents(v) for v in value)
