@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from conftest import drive, load_tool
@@ -23,6 +24,7 @@ from smo_can.estimation.records import SensorSample
 from smo_can.estimation.registry import make_estimator
 from smo_can.io.vehicle_toml import load_default_vehicle_config
 from smo_can.scoring.evaluate import run_estimator
+from smo_can.sim import faults
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
 
 bench = load_tool("restart_benchmark")
@@ -159,3 +161,22 @@ def test_the_adaptation_is_frozen_while_a_restart_settles() -> None:
     assert phases == [1, 2, 0]  # frozen, adapting (invalid), valid
     assert estimate.valid and observer._settle_pinning >= RESTART_PINNING
     assert steps >= round(RESTART_MINIMUM_TIME / 0.01) - 1
+
+
+def test_nan_rows_restart_the_estimate_as_a_gap_in_time_does() -> None:
+    """A drive CSV's rows of NaN (log2csv writes a stale input so) are a silence: the
+    estimate restarts after them, invalid for at least RESTART_MINIMUM_TIME, instead of
+    integrating on from the state held through them as if no time had passed (it did)."""
+    name = "circle_to_limit"
+    library = drive(name)
+    start = float(library.time[0]) + 12.0
+    silent = (library.time >= start) & (library.time < start + 1.0)
+    holed = faults.copy_drive(library)
+    for column in ("steering_wheel_angle", "yaw_rate", "lateral_acceleration",
+                   "longitudinal_acceleration", "vehicle_speed"):
+        getattr(holed, column)[silent] = math.nan
+    trace = run_estimator(make_estimator("smo", vehicle_config_for(name)), holed)
+    after = (library.time >= start + 1.0) & (library.time < start + 1.0 + RESTART_MINIMUM_TIME)
+    assert after.any() and not np.any(trace.valid[after] > 0.5)
+    back = (library.time >= start + 2.5) & (library.time < start + 4.0)
+    assert np.all(trace.valid[back] > 0.5)  # valid again by the restart rule

@@ -321,6 +321,9 @@ class EstimatorBase:
             if dt == 0.0 and self._last is not None and sample.is_finite():
                 return self._last  # no time has passed (a repeated timestamp): nothing to integrate
             self.yaw_offset.skip()  # the car may move unseen: a standstill ends
+            # nothing is known of what the car did meanwhile (a drive CSV's NaN rows, a stale
+            # input): restart after it, as after a gap in time
+            self._interrupted = True
             return self._hold_invalid()
         # A spike (an impossible change) is replaced by the last accepted value: the
         # estimate goes on from plausible inputs and is flagged invalid for this tick only.
