@@ -58,8 +58,11 @@ def test_non_finite_input_holds_last_values_flagged_invalid(name: str) -> None:
         assert held.lateral_velocity == good.lateral_velocity
     for bad_dt in (-0.01, math.nan):
         assert not estimator.step(turning(), bad_dt).valid
-    last = estimator.step(turning(), 0.01)
-    assert last.valid
+    # what the car did meanwhile is unknown: a restart, invalid at first, valid again by the
+    # restart rule in the steady turn (within 2 s)
+    steps = [estimator.step(turning(), 0.01) for _ in range(200)]
+    assert not steps[0].valid and steps[-1].valid
+    last = steps[-1]
     assert estimator.step(turning(), 0.0) == last  # a repeated timestamp: no time, no change
 
 
