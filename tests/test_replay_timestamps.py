@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 import can
+import numpy as np
 import pytest
 
 from smo_can.can.config import load_default_can_config
@@ -158,3 +159,30 @@ def test_the_summary_names_each_reason_with_its_first_frame(tmp_path: Path, caps
     assert "2 frames dropped for their timestamp" in out
     assert "behind 1 (first frame 3000," in out and "ahead 1 (first frame 4000," in out
     assert "bridged" not in out
+
+
+@pytest.mark.parametrize(("offset", "reason"), [(3600.0, "ahead"), (-3600.0, "behind")])
+def test_a_stray_first_frame_is_dropped_not_a_discontinuity(offset: float, reason: str
+                                                            ) -> None:
+    """A log whose first frame is stamped an hour off (a logger's header frame): dropped
+    and counted, no discontinuity, and the replay is the one without it (it set the clock
+    and made a discontinuity of the frames after it)."""
+    items = frames()
+    clean, _ = run(items[1:])
+    stray = can.Message(timestamp=items[0].timestamp + offset,
+                        arbitration_id=items[0].arbitration_id, data=items[0].data,
+                        is_extended_id=items[0].is_extended_id)
+    result, _ = run([stray, *items[1:]])
+    assert result.dropped.counts[reason] == 1 and result.dropped.total == 1
+    assert result.dropped.first[reason][0] == 1  # frame 1
+    assert not result.discontinuities
+    np.testing.assert_array_equal(result.trace.time, clean.trace.time)
+    np.testing.assert_array_equal(result.trace.valid, clean.trace.valid)
+
+
+def test_short_logs_keep_their_frames() -> None:
+    """One or two frames: nothing to judge the first by, each kept."""
+    items = frames()
+    for count in (1, 2):
+        result, p = run(items[:count])
+        assert result.dropped.total == 0 and p.decoder.counters.accepted == count

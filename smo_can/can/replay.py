@@ -25,7 +25,9 @@ frames after it continue as if it had not been there. A frame stamped NaN or
 and counted likewise. A negative stamp is no error by itself (a log may run on a
 negative clock): among positive ones it is ``behind``. A last frame has no next
 one to judge it: after a silence it is taken, beyond ``max_gap`` or behind it is
-dropped.
+dropped. The first frame is judged by the two after it: when they go on from each other
+and not from it, it is dropped likewise (a header frame stamped off the log's clock does
+not set the clock).
 
 The reference roles go stale like the inputs (``stale_periods`` x their period
 without a frame carrying the value): a reference dropout is a gap (NaN) in the
@@ -238,6 +240,10 @@ def describe_discontinuities(log: str, found: list[Discontinuity], limit: int = 
     return lines
 
 
+START_FRAMES = 3
+"""Frames with a stamp that judge the first one (:meth:`_Clock._begin`)."""
+
+
 class _Clock:
     """The replay's clock over a log's stamps: which frames are fed at what time, where the
     clock is bridged and which frames are dropped (the rules of the module docstring)."""
@@ -265,6 +271,8 @@ class _Clock:
         limit = TIME_LIMIT
         max_back = self.max_back
         max_ahead = self.max_ahead
+        start: list[tuple[int, can.Message, float]] | None = []
+        """The first frames with a stamp, until :meth:`_begin` has judged the first."""
         for self.count, message in enumerate(messages, start=1):
             raw = message.timestamp
             if not -limit <= raw <= limit:  # also NaN
@@ -273,19 +281,21 @@ class _Clock:
                 self.dropped.add(reason, self.count, raw, math.nan)
                 continue
             t = raw + self.offset
-            latest = self.latest
-            if self.pending is None and latest - max_back <= t <= latest + max_ahead:
-                if t > latest:
-                    self.latest = t
-                yield message, t
-            elif self.pending is None:
-                if latest != latest:  # the first frame starts the clock
-                    self.latest = t
+            if start is None:
+                latest = self.latest  # (the common case of _feed, inline: the hot loop)
+                if self.pending is None and latest - max_back <= t <= latest + max_ahead:
+                    if t > latest:
+                        self.latest = t
                     yield message, t
                 else:
-                    self.pending = (self.count, message, t)
-            else:
-                yield from self._resolve(message, t)
+                    yield from self._feed(message, t)
+                continue
+            start.append((self.count, message, t))
+            if len(start) == START_FRAMES:
+                yield from self._begin(start)
+                start = None
+        if start:
+            yield from self._begin(start)
         if self.pending is not None:  # no next frame to judge it: a silence before it stands
             frame, held, held_t = self.pending
             step = held_t - self.latest
@@ -294,6 +304,44 @@ class _Clock:
                 yield held, held_t
             else:  # (a bridge to one frame would only forget the inputs)
                 self.dropped.add("ahead" if step > 0 else "behind", frame, held.timestamp, step)
+
+    def _goes_on(self, earlier: float, later: float) -> bool:
+        """Whether a frame at ``later`` [s] goes on from one at ``earlier`` on one clock."""
+        return -self.max_back <= later - earlier <= self.max_gap
+
+    def _begin(self, start: list[tuple[int, can.Message, float]]
+               ) -> Iterator[tuple[can.Message, float]]:
+        """The first frames: the first one is dropped when the two after it go on from each
+        other and not from it (a header frame stamped off the log's clock would otherwise
+        set the clock and make a discontinuity of every frame after it); then all are fed."""
+        current = self.count
+        if len(start) == START_FRAMES:
+            (first, message, t1), (_, _, t2), (_, _, t3) = start
+            if (not self._goes_on(t1, t2) and not self._goes_on(t1, t3)
+                    and self._goes_on(t2, t3)):
+                self.dropped.add("ahead" if t1 > t2 else "behind", first, message.timestamp,
+                                 t1 - t2)
+                start = start[1:]
+        for self.count, message, t in start:
+            yield from self._feed(message, t)
+        self.count = current
+
+    def _feed(self, message: can.Message, t: float) -> Iterator[tuple[can.Message, float]]:
+        """One frame at replay time ``t`` [s]: fed, held for the next one to judge, or
+        judged with the one held (:meth:`_resolve`)."""
+        latest = self.latest
+        if self.pending is None and latest - self.max_back <= t <= latest + self.max_ahead:
+            if t > latest:
+                self.latest = t
+            yield message, t
+        elif self.pending is None:
+            if latest != latest:  # the first frame starts the clock
+                self.latest = t
+                yield message, t
+            else:
+                self.pending = (self.count, message, t)
+        else:
+            yield from self._resolve(message, t)
 
     def _confirms(self, step: float, held_t: float, t: float) -> bool:
         """Whether the frame at ``t`` goes on from the held frame (at ``held_t``, ``step`` from
