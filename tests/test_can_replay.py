@@ -140,6 +140,27 @@ def test_stale_input_flags_invalid_holds_values_and_recovers() -> None:
     assert len({o.estimate.lateral_velocity for o in during}) == 1
 
 
+def test_a_stale_steering_angle_is_bridged_degraded_and_valid_on_its_return() -> None:
+    """No steering frames (0xC5) for 1 s: InputFault 1 and invalid while they are missing,
+    v propagated by the kinematics (not held), and valid again with the first fresh
+    steering angle (the observer goes on from the propagated state: no restart)."""
+    d = smooth_drive(6.0)
+    frames = [f for f in frames_from_drive(d, CONFIG, references=False)
+              if not (f[1] == 0xC5 and 2.0 <= f[0] < 3.0)]
+    outputs = run_ticks(processor(), frames, 5.9)
+    clean = run_ticks(processor(), list(frames_from_drive(d, CONFIG, references=False)), 5.9)
+    t = np.array([o.time for o in outputs])
+    valid = np.array([o.valid for o in outputs])
+    fault = np.array([o.input_fault for o in outputs])
+    stale = (t > 2.1) & (t < 3.0)
+    assert fault[stale].all() and not valid[stale].any()
+    assert len({o.estimate.lateral_velocity for o in outputs if 2.1 < o.time < 2.9}) > 10
+    assert valid[t > 3.1].all()
+    v = np.array([o.estimate.lateral_velocity for o in outputs])
+    v_clean = np.array([o.estimate.lateral_velocity for o in clean])
+    assert np.abs(v - v_clean)[t > 2.0].max() < 0.05  # [m/s]
+
+
 def test_error_frames_are_counted_and_outputs_keep_their_rates() -> None:
     p = processor()
     frames = list(frames_from_drive(smooth_drive(3.0), CONFIG, references=False))

@@ -44,18 +44,22 @@ def test_standstill_reversing_and_drive_off_stay_finite(name: str) -> None:
 
 @pytest.mark.parametrize("name", list(ESTIMATORS))
 def test_non_finite_input_holds_last_values_flagged_invalid(name: str) -> None:
+    """A non-finite yaw rate or speed holds (a lost steering angle alone propagates v,
+    tests/test_restart.py, but not from a held state)."""
     estimator = make_estimator(name, CONFIG)
     for _ in range(100):
         good = estimator.step(turning(), 0.01)
     assert good.valid
     for bad in (
-        SensorSample(math.nan, 0.1, 1.0, 0.0, 20.0),
         SensorSample(0.6, math.inf, 1.0, 0.0, 20.0),
         SensorSample(0.6, 0.1, 1.0, 0.0, -math.inf),
     ):
         held = estimator.step(bad, 0.01)
         assert not held.valid
         assert held.lateral_velocity == good.lateral_velocity
+    # the steering angle alone lost (after a hold: no propagation from a held state)
+    lost = estimator.step(SensorSample(math.nan, 0.1, 1.0, 0.0, 20.0), 0.01)
+    assert not lost.valid and lost.lateral_velocity == good.lateral_velocity
     for bad_dt in (-0.01, math.nan):
         assert not estimator.step(turning(), bad_dt).valid
     # what the car did meanwhile is unknown: a restart, invalid at first, valid again by the

@@ -13,6 +13,7 @@ import pytest
 from conftest import drive, load_tool
 from smo_can.can.codec import OutputEncoder
 from smo_can.can.config import load_default_can_config
+from smo_can.estimation.base import DEGRADED_TIME
 from smo_can.estimation.bicycle import bank_angle_from_bias, build_estimate
 from smo_can.estimation.observer import (
     RESTART_FREEZE_PINNING,
@@ -127,11 +128,51 @@ def test_a_dropout_in_a_steady_corner_of_the_track_is_valid_again() -> None:
 
 
 def test_a_restart_in_a_slide_stays_invalid_while_the_rear_axle_slides() -> None:
-    result = _case("slow_j_turn_snow", "steering 2 s, drift")
-    # the model cannot pull v with an axle sliding: no pinning, no validity (restarted
-    # without the rule it was 2-5 deg off for the rest of the drift)
+    result = _case("slow_j_turn_snow", "drift")
+    # every frame lost for 1 s in the drift: the model cannot pull v with an axle sliding,
+    # no pinning, no validity (restarted without the rule it was 2-5 deg off for the rest
+    # of the drift)
     assert result.valid_share == 0.0
     assert result.worst_excess == 0.0
+
+
+@pytest.mark.parametrize("name", ["slow_j_turn_snow", "lane_change_ice", "race_laps_dry"])
+def test_a_lost_steering_angle_is_bridged_by_the_kinematics(name: str) -> None:
+    """Issue 32: the steering angle stale for 2 s in the drift (yaw rate, a_y and speed
+    good): v goes on by v_dot = a_y - u r - bias, invalid; when the steering returns the
+    observer goes on from there (held and restarted, the J-turn's rear slip was 7 deg off
+    at the return and invalid for the rest of the drift)."""
+    result = _case(name, "steering 2 s, drift")
+    assert result.valid_share >= 0.95  # of 1-2 s after the return (measured 100%)
+    assert result.worst_excess <= 0.5  # [deg] over the uninterrupted run (measured <= 0.2)
+
+
+def test_the_estimate_is_invalid_while_the_steering_is_lost_and_follows_the_drift() -> None:
+    name = "slow_j_turn_snow"
+    library = drive(name)
+    (case,) = [c for c in bench.cases(library) if c.kind == "steering 2 s, drift"]
+    window = faults.fault_window(library, case.start, case.duration)
+    config = vehicle_config_for(name)
+    clean = run_estimator(make_estimator("smo", config), library)
+    trace = bench.run_stale_input(make_estimator("smo", config), library, window)
+    assert not np.any(trace.valid[window] > 0.5)
+    assert np.all(np.isnan(trace.columns["rear_slip_angle_bound"][window]))
+    drift = np.degrees(np.abs(trace.columns["rear_slip_angle"][window]
+                              - clean.columns["rear_slip_angle"][window]))
+    assert drift.max() < 1.0  # [deg] off the uninterrupted run while propagated (held: 8.6)
+
+
+def test_a_propagation_ends_after_degraded_time_and_the_estimate_restarts() -> None:
+    """Beyond DEGRADED_TIME the bias's error integrated is too much: hold, then restart."""
+    estimator = make_estimator("smo", vehicle_config_for("circle_to_limit"))
+    turning = SensorSample(0.6, 0.3, 3.6, 0.0, 12.0)
+    for _ in range(300):
+        estimator.step(turning, 0.01)
+    lost = SensorSample(math.nan, 0.3, 3.6, 0.0, 12.0)
+    for _ in range(round(DEGRADED_TIME / 0.01) + 50):
+        estimator.step(lost, 0.01)
+    assert estimator._interrupted  # type: ignore[attr-defined]
+    assert not estimator.step(turning, 0.01).valid
 
 
 def test_the_adaptation_is_frozen_while_a_restart_settles() -> None:

@@ -4,8 +4,8 @@ For each library drive (but the LTI ones) and seed: the SMO on the uninterrupted
 then with a 1 s dropout (every frame lost: ``smo_can.sim.faults.with_dropout``) starting
 mid-corner, at the limit and in a drift, where the drive has them (:func:`cases`), and
 with the steering angle's frames lost for 2 s in the drift: a stale input role, as the
-daemon's tick delivers it (:func:`run_stale_input`: the estimator stepped with NaN, then
-the first fresh sample's dt spans the fault, a restart like a dropout's).
+daemon's tick delivers it (:func:`run_stale_input`: the estimator stepped with the steering
+NaN, degraded, then going on from the propagated state).
 
 Per case: the share of valid rows (at the scoring speed) in the window after the frames
 return (1-4 s for a dropout, 1-2 s for the steering fault), the worst excess |rear slip
@@ -116,22 +116,19 @@ def cases(drive: Drive) -> list[Case]:
 
 def run_stale_input(estimator: Estimator, drive: Drive, window: npt.NDArray[np.bool_]
                     ) -> EstimateTrace:
-    """As :func:`smo_can.scoring.evaluate.run_estimator`, with one input role stale over
-    ``window``'s rows as the tick (``smo_can.can.tick``) runs the estimator then: stepped
-    with NaN (it holds its values, invalid), and the first fresh step's dt is the time since
-    the last fresh one."""
-    nan = SensorSample(math.nan, math.nan, math.nan, math.nan, math.nan)
+    """As :func:`smo_can.scoring.evaluate.run_estimator`, with the steering angle stale
+    over ``window``'s rows as the tick (``smo_can.can.tick``) runs the estimator then:
+    every tick stepped with its own dt, the fresh inputs and NaN for the steering angle
+    (degraded: v propagated by the kinematics, invalid)."""
     n = len(drive)
     out = np.zeros((len(TRACE_COLUMNS), n))
     valid = np.zeros(n)
-    last_step: float | None = None
     previous: float | None = None
     for i, (t, sample) in enumerate(drive.samples()):
         if window[i]:
-            e = estimator.step(nan, 0.01 if previous is None else t - previous)
-        else:
-            e = estimator.step(sample, 0.01 if last_step is None else t - last_step)
-            last_step = t
+            sample = SensorSample(math.nan, sample.yaw_rate, sample.lateral_acceleration,
+                                  sample.longitudinal_acceleration, sample.vehicle_speed)
+        e = estimator.step(sample, 0.01 if previous is None else t - previous)
         previous = t
         out[:, i] = (e.lateral_velocity, e.body_slip_angle, e.rear_slip_angle,
                      e.front_slip_angle, e.front_cornering_stiffness,

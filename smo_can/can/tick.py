@@ -95,7 +95,6 @@ class TickProcessor:
         no frames: the encoding is a third of its time)."""
         self.counters = TickCounters()
         self._last_tick: float | None = None
-        self._last_step: float | None = None
         self._next_estimate = -math.inf
         self._next_parameters = -math.inf
         self._next_trust = -math.inf
@@ -120,7 +119,7 @@ class TickProcessor:
         received again) and restart the step clock; the estimator holds its state, as after
         a silence."""
         self.decoder.reset()
-        self._last_step = None
+        self._last_tick = None
 
     def _due(self, now: float, next_due: float, period: float) -> tuple[bool, float]:
         half_tick = 0.5 * self.period
@@ -133,14 +132,15 @@ class TickProcessor:
         """Run one tick at time ``now`` [s] (the frames' clock)."""
         counters = self.counters
         counters.ticks += 1
+        previous_tick = self._last_tick
         self._last_tick = now
         decoder = self.decoder
         fresh = decoder.inputs_fresh(now)
         sample = decoder.sample() if fresh else _NAN_SAMPLE
-        dt = self.period if self._last_step is None else now - self._last_step
+        # every tick steps the estimator, with this tick's time (it counts the time it held)
+        dt = self.period if previous_tick is None else now - previous_tick
         if fresh:  # every input received within its staleness limit, so finite
             estimate = self.estimator.step(sample, dt)
-            self._last_step = now
             counters.estimator_steps += 1
             watch = self._watch
             input_fault = watch is not None and watch.stuck is not None
@@ -157,8 +157,9 @@ class TickProcessor:
                         counters.input_fault_ticks += 1
                     input_fault = True
                     counters.mapping_fault_ticks += 1
-        else:
-            estimate = self.estimator.step(_NAN_SAMPLE, dt)  # holds the last values, invalid
+        else:  # the fresh inputs, NaN for the stale: with the steering angle alone lost the
+            # estimator propagates v (degraded, invalid), else it holds its last values
+            estimate = self.estimator.step(decoder.fresh_sample(now), dt)
             input_fault = True
             counters.input_fault_ticks += 1
         speed = sample.vehicle_speed

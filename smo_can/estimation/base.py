@@ -54,6 +54,16 @@ YAW_ACCELERATION_FILTER_TIME = 0.02
 (short: the integrated correction is x (r - r0) whatever the noise, a lag is what costs;
 0.02 s beat 0.05 and 0.1 s on the J-turn and the lane changes with the sensor 0.5 m ahead)."""
 
+DEGRADED_YAW_RATE = 2.5
+"""[rad/s] largest |yaw rate| propagated without the steering angle (a spin is beyond)."""
+DEGRADED_LATERAL_ACCELERATION = 15.0
+"""[m/s^2] largest |a_y| propagated without the steering angle (1.5 g)."""
+DEGRADED_SPEED = 100.0
+"""[m/s] largest speed propagated without the steering angle."""
+DEGRADED_TIME = 3.0
+"""[s] longest propagation without the steering angle: the learned bias's error, integrated
+(0.1 m/s^2 over 3 s: 0.3 m/s), grows past what the observer corrects at once; after it the
+estimate holds, and restarts when the steering returns."""
 DRIFT_UTILIZATION = 0.5
 """Share [-] of the road friction (of the last estimate) that |a_y| may use in a sample of
 the yaw-rate drift check: the steady-state relation it checks holds for linear tyres only
@@ -84,14 +94,40 @@ class EstimatorBase:
     name = "base"
 
     __slots__ = (
-        "_accelerometer_x", "_active", "_bias_handed_over", "_bias_stand_in", "_corrects_mounting",
-        "_decay_time", "_fingerprints",
-        "_interrupted", "_last", "_previous_sample", "_previous_yaw_rate", "_recovering",
-        "_roll_pickup", "_slip_limit", "_steering_ratio", "_trust_outputs", "_yaw_acceleration",
-        "bank", "bias_correction", "config",
-        "front_cornering_stiffness", "lateral_velocity", "minimum_speed", "plausibility",
-        "rear_cornering_stiffness", "sensor_watch", "vehicle", "virtual_lateral_velocity",
-        "yaw_drift", "yaw_offset", "yaw_rate"
+        "_accelerometer_x",
+        "_active",
+        "_bias_handed_over",
+        "_bias_stand_in",
+        "_corrects_mounting",
+        "_decay_time",
+        "_degraded",
+        "_degraded_time",
+        "_fingerprints",
+        "_held_time",
+        "_interrupted",
+        "_last",
+        "_previous_sample",
+        "_previous_yaw_rate",
+        "_recovering",
+        "_roll_pickup",
+        "_slip_limit",
+        "_steering_ratio",
+        "_trust_outputs",
+        "_yaw_acceleration",
+        "bank",
+        "bias_correction",
+        "config",
+        "front_cornering_stiffness",
+        "lateral_velocity",
+        "minimum_speed",
+        "plausibility",
+        "rear_cornering_stiffness",
+        "sensor_watch",
+        "vehicle",
+        "virtual_lateral_velocity",
+        "yaw_drift",
+        "yaw_offset",
+        "yaw_rate"
     )
 
     lateral_velocity: float
@@ -108,6 +144,12 @@ class EstimatorBase:
     """Residual bias [m/s^2] an estimator learns on top of the bank estimator's (0 here)."""
     _recovering: float
     _interrupted: bool
+    _degraded: bool
+    """The last steps propagated v without the steering angle (:meth:`_propagate`)."""
+    _degraded_time: float
+    """[s] propagated so since the last full sample."""
+    _held_time: float
+    """[s] of the steps held since the last full sample (their time passed all the same)."""
     _active: bool
     _last: Estimate | None
     _previous_sample: SensorSample | None
@@ -157,6 +199,9 @@ class EstimatorBase:
         self._bias_stand_in = True
         self._recovering = 0.0
         self._interrupted = False
+        self._degraded = False
+        self._degraded_time = 0.0
+        self._held_time = 0.0
         self._active = False
         self._last = None
         self._previous_sample = None
@@ -199,6 +244,7 @@ class EstimatorBase:
             self.bank.snapshot(), self.plausibility.snapshot(), self._own_state(),
             self._interrupted, self._bias_handed_over, self._bias_stand_in,
             self.yaw_offset.snapshot(), self.sensor_watch.snapshot(), self.yaw_drift.snapshot(),
+            self._degraded, self._degraded_time, self._held_time,
         )
 
     def restore(self, state: EstimatorState) -> None:
@@ -217,6 +263,9 @@ class EstimatorBase:
         self.bias_correction = state.bias_correction
         self._recovering = state.recovering
         self._interrupted = state.interrupted
+        self._degraded = state.degraded
+        self._degraded_time = state.degraded_time
+        self._held_time = state.held_time
         self._bias_handed_over = state.bias_handed_over
         self._bias_stand_in = state.bias_stand_in
         self._active = state.active
@@ -320,15 +369,28 @@ class EstimatorBase:
                 or (sample.is_finite() and _isfinite(dt))) or dt <= 0.0:
             if dt == 0.0 and self._last is not None and sample.is_finite():
                 return self._last  # no time has passed (a repeated timestamp): nothing to integrate
+            if self._propagate(sample, dt):  # only the steering angle lost: degraded
+                return self._last  # type: ignore[return-value]
             self.yaw_offset.skip()  # the car may move unseen: a standstill ends
             # nothing is known of what the car did meanwhile (a drive CSV's NaN rows, a stale
             # input): restart after it, as after a gap in time
             self._interrupted = True
+            self._degraded = False
+            if dt > 0.0 and _isfinite(dt):
+                self._held_time += dt
             return self._hold_invalid()
+        plausibility = self.plausibility
+        span = dt  # since the last full sample: the time held counts (the plausibility's
+        if self._held_time:  # rates, a gap's length)
+            span += self._held_time
+            self._held_time = 0.0
+        if self._degraded:  # the steering is back after a propagation: the observer goes on
+            self._degraded = False  # from the propagated state; the last accepted
+            self._degraded_time = 0.0  # steering angle is of before the fault
+            plausibility.reset()
         # A spike (an impossible change) is replaced by the last accepted value: the
         # estimate goes on from plausible inputs and is flagged invalid for this tick only.
-        plausibility = self.plausibility
-        sample = plausibility.check(sample, dt)
+        sample = plausibility.check(sample, span)
         plausible = not plausibility.implausible
         if plausibility.faulted or not plausibility.consistent(sample):
             # An input implausible for longer than a spike, or a_y and u r disagreeing beyond
@@ -337,7 +399,7 @@ class EstimatorBase:
             self._interrupted = True
             return self._hold_invalid()
         watch = self.sensor_watch
-        if dt > MAXIMUM_STEP:  # what the inputs did in the gap is unknown
+        if span > MAXIMUM_STEP:  # what the inputs did in the gap is unknown
             watch.reset()
             self.yaw_drift.interrupt()
         if watch.update(sample, dt) is not None:
@@ -345,7 +407,7 @@ class EstimatorBase:
             # stale one, hold (invalid, InputFault on the bus) and restart once it moves
             self._interrupted = True
             return self._hold_invalid()
-        gap = dt > MAXIMUM_STEP or self._interrupted
+        gap = span > MAXIMUM_STEP or self._interrupted
         self._interrupted = False
         if gap:
             # Frames were lost (a logger dropout, a silent bus): nothing is known about the
@@ -530,6 +592,53 @@ class EstimatorBase:
             lateral_acceleration -= self._accelerometer_x * self._yaw_acceleration
         return SensorSample(sample.steering_wheel_angle, sample.yaw_rate, lateral_acceleration,
                             sample.longitudinal_acceleration, sample.vehicle_speed)
+
+    def _propagate(self, sample: SensorSample, dt: float) -> bool:
+        """Degraded: with the steering angle lost (NaN) and yaw rate, a_y and speed finite
+        and plausible, v goes on by the kinematics alone, ``v_dot = a_y - u r - bias`` (the
+        bias learned before), the model and the adaptation held; the estimate is invalid
+        and the trust bounds NaN. True when it did so; False (hold) otherwise: another
+        input lost too, below the operating speed, after a gap or a held fault, or a step
+        longer than MAXIMUM_STEP [s], or beyond DEGRADED_TIME. The observer goes on from
+        the propagated state with the first full sample after it (its v, r, z and the
+        adaptation as they were; the plausibility checks start over)."""
+        yaw_rate = sample.yaw_rate
+        lateral = sample.lateral_acceleration
+        speed = sample.vehicle_speed
+        if not (sample.steering_wheel_angle != sample.steering_wheel_angle
+                and self._active and not self._interrupted and 0.0 < dt <= MAXIMUM_STEP
+                and self._degraded_time + dt <= DEGRADED_TIME
+                and abs(yaw_rate) <= DEGRADED_YAW_RATE
+                and abs(lateral) <= DEGRADED_LATERAL_ACCELERATION
+                and self.minimum_speed <= speed <= DEGRADED_SPEED):  # (False for NaN)
+            return False
+        previous = self._previous_sample
+        road_wheel_angle = 0.0 if previous is None else (
+            previous.steering_wheel_angle / self._steering_ratio)
+        yaw_rate -= self.yaw_offset.offset
+        bias = self.bank.bias + self.bias_correction
+        limit = self._slip_limit * speed
+        self.lateral_velocity = max(-limit, min(limit, self.lateral_velocity + (
+            lateral - speed * yaw_rate - bias) * dt))
+        self.yaw_rate = yaw_rate
+        self.virtual_lateral_velocity = self.lateral_velocity
+        self._degraded = True
+        self._degraded_time += dt
+        self._previous_sample = SensorSample(
+            road_wheel_angle * self._steering_ratio, yaw_rate, lateral,
+            sample.longitudinal_acceleration, speed)
+        self._previous_yaw_rate = None  # (the mounting correction's r_dot starts over)
+        self._yaw_acceleration = 0.0
+        self._propagated(yaw_rate)
+        self._last = build_estimate(
+            self.vehicle, self.lateral_velocity, yaw_rate, road_wheel_angle, speed,
+            self.front_cornering_stiffness, self.rear_cornering_stiffness,
+            self.virtual_lateral_velocity, bias, False, NO_TRUST)
+        return True
+
+    def _propagated(self, yaw_rate: float) -> None:
+        """A subclass's own state after a step of :meth:`_propagate` (``yaw_rate`` [rad/s]
+        measured, offset out)."""
 
     def _hold_invalid(self) -> Estimate:
         """Repeat the last values flagged invalid (neutral values before the first step)."""

@@ -397,6 +397,9 @@ class SlidingModeObserver(EstimatorBase):
         if due >= trust.update_after:
             trust.update_after = due - 0.5 * dt / substeps
 
+    def _propagated(self, yaw_rate: float) -> None:
+        self._last_measured_yaw_rate = yaw_rate  # (no r_dot across the propagation's start)
+
     def _enter_operating_range(self, sample: SensorSample) -> None:
         if self._saturating:
             self.trust.restart(sample.longitudinal_acceleration)

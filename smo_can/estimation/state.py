@@ -266,6 +266,12 @@ class EstimatorState:
     """The stuck-input watch."""
     yaw_drift: YawDriftState = YawDriftState()
     """The yaw-rate drift check."""
+    degraded: bool = False
+    """The last steps propagated v without the steering angle."""
+    degraded_time: float = 0.0
+    """[s] propagated so since the last full sample."""
+    held_time: float = 0.0
+    """[s] of the steps held since the last full sample."""
 
 
 @dataclass(frozen=True, slots=True)
