@@ -221,3 +221,24 @@ def test_nan_rows_restart_the_estimate_as_a_gap_in_time_does() -> None:
     assert after.any() and not np.any(trace.valid[after] > 0.5)
     back = (library.time >= start + 2.5) & (library.time < start + 4.0)
     assert np.all(trace.valid[back] > 0.5)  # valid again by the restart rule
+
+
+def test_only_the_steering_angle_lost_is_propagated() -> None:
+    """One step of the kinematics with the steering lost; a second input lost (a_x here,
+    or the yaw rate) holds instead (nothing NaN may reach the state)."""
+    estimator = make_estimator("smo", vehicle_config_for("circle_to_limit"))
+    turning = SensorSample(0.6, 0.3, 3.6, 0.0, 12.0)
+    for _ in range(300):
+        good = estimator.step(turning, 0.01)
+    bias = good.lateral_acceleration_bias
+    lost = estimator.step(SensorSample(math.nan, 0.3, 3.6, 0.0, 12.0), 0.01)
+    assert not lost.valid
+    assert lost.lateral_velocity == pytest.approx(
+        good.lateral_velocity + (3.6 - 12.0 * 0.3 - bias) * 0.01, abs=1e-12)
+    for second in (SensorSample(math.nan, 0.3, 3.6, math.nan, 12.0),
+                   SensorSample(math.nan, math.nan, 3.6, 0.0, 12.0)):
+        other = make_estimator("smo", vehicle_config_for("circle_to_limit"))
+        for _ in range(300):
+            before = other.step(turning, 0.01)
+        held = other.step(second, 0.01)
+        assert held.lateral_velocity == before.lateral_velocity and not held.valid

@@ -369,8 +369,9 @@ class EstimatorBase:
                 or (sample.is_finite() and _isfinite(dt))) or dt <= 0.0:
             if dt == 0.0 and self._last is not None and sample.is_finite():
                 return self._last  # no time has passed (a repeated timestamp): nothing to integrate
-            if self._propagate(sample, dt):  # only the steering angle lost: degraded
-                return self._last  # type: ignore[return-value]
+            propagated = self._propagate(sample, dt)
+            if propagated is not None:  # only the steering angle lost: degraded
+                return propagated
             self.yaw_offset.skip()  # the car may move unseen: a standstill ends
             # nothing is known of what the car did meanwhile (a drive CSV's NaN rows, a stale
             # input): restart after it, as after a gap in time
@@ -593,11 +594,11 @@ class EstimatorBase:
         return SensorSample(sample.steering_wheel_angle, sample.yaw_rate, lateral_acceleration,
                             sample.longitudinal_acceleration, sample.vehicle_speed)
 
-    def _propagate(self, sample: SensorSample, dt: float) -> bool:
-        """Degraded: with the steering angle lost (NaN) and yaw rate, a_y and speed finite
-        and plausible, v goes on by the kinematics alone, ``v_dot = a_y - u r - bias`` (the
+    def _propagate(self, sample: SensorSample, dt: float) -> Estimate | None:
+        """Degraded: with the steering angle lost (NaN) and yaw rate, a_y, a_x and speed
+        finite and plausible, v goes on by the kinematics alone, ``v_dot = a_y - u r - bias`` (the
         bias learned before), the model and the adaptation held; the estimate is invalid
-        and the trust bounds NaN. True when it did so; False (hold) otherwise: another
+        and the trust bounds NaN. The estimate when it did so; None (hold) otherwise: another
         input lost too, below the operating speed, after a gap or a held fault, or a step
         longer than MAXIMUM_STEP [s], or beyond DEGRADED_TIME. The observer goes on from
         the propagated state with the first full sample after it (its v, r, z and the
@@ -610,8 +611,9 @@ class EstimatorBase:
                 and self._degraded_time + dt <= DEGRADED_TIME
                 and abs(yaw_rate) <= DEGRADED_YAW_RATE
                 and abs(lateral) <= DEGRADED_LATERAL_ACCELERATION
-                and self.minimum_speed <= speed <= DEGRADED_SPEED):  # (False for NaN)
-            return False
+                and self.minimum_speed <= speed <= DEGRADED_SPEED  # (False for NaN)
+                and _isfinite(sample.longitudinal_acceleration)):
+            return None
         previous = self._previous_sample
         road_wheel_angle = 0.0 if previous is None else (
             previous.steering_wheel_angle / self._steering_ratio)
@@ -634,7 +636,7 @@ class EstimatorBase:
             self.vehicle, self.lateral_velocity, yaw_rate, road_wheel_angle, speed,
             self.front_cornering_stiffness, self.rear_cornering_stiffness,
             self.virtual_lateral_velocity, bias, False, NO_TRUST)
-        return True
+        return self._last
 
     def _propagated(self, yaw_rate: float) -> None:
         """A subclass's own state after a step of :meth:`_propagate` (``yaw_rate`` [rad/s]
