@@ -6,7 +6,9 @@ the yaw rate's offset drifting 0 -> 2 deg/s over 10 s (then held), each from ``-
 Per drive and fault: the largest |rear slip error| [deg] over the valid rows (speed >= the
 scoring speed) of the clean run and of the faulted one after the fault's start, the
 margin between them (the goal: <= 1 deg), the valid rows with |v| > u (the goal: none),
-and the share of valid rows of the clean run and of the faulted run after the fault.
+and the share of valid rows of the clean run and of the faulted run after the fault; the
+summary counts the clean drives on which the yaw-rate drift check gave a verdict (a false
+alarm: the goal is none).
 
 Usage: python tools/sensor_fault_benchmark.py [--drives a,b] [--seed 2] [--at 5]
            [--jobs 2] [--markdown FILE]
@@ -53,14 +55,17 @@ def _over_speed(drive: Drive, trace: EstimateTrace) -> int:
 
 
 def score_drive(name: str, seed: int, at: float) -> list[tuple[str, str, float, float, int,
-                                                               float, float]]:
-    """(drive, fault, clean worst, faulted worst, |v|>u rows, clean valid, faulted valid)."""
+                                                               float, float, int]]:
+    """(drive, fault, clean worst, faulted worst, |v|>u rows, clean valid, faulted valid,
+    the clean run's ticks judged drifting by the yaw-rate drift check)."""
     drive = make_drive(name, seed)
     config = vehicle_config_for(name)
     start = float(drive.time[0]) + at
     if start > float(drive.time[-1]) - 1.0:
         return []  # too short for a fault at ``at``
-    clean = run_estimator(make_estimator("smo", config), drive)
+    clean_estimator = make_estimator("smo", config)
+    clean = run_estimator(clean_estimator, drive)
+    false_alarms = clean_estimator.yaw_drift.ticks  # type: ignore[attr-defined]
     after = drive.time >= start
     moving = drive.vehicle_speed >= 5.0
     clean_worst = _worst(drive, clean, np.ones(len(drive), dtype=bool))
@@ -72,7 +77,7 @@ def score_drive(name: str, seed: int, at: float) -> list[tuple[str, str, float, 
         moving_after = after & moving
         share = float(np.mean(trace.valid[moving_after] > 0.5)) if moving_after.any() else 0.0
         rows.append((name, fault, clean_worst, _worst(faulted, trace, after),
-                     _over_speed(faulted, trace), clean_valid, share))
+                     _over_speed(faulted, trace), clean_valid, share, false_alarms))
     return rows
 
 
@@ -92,10 +97,12 @@ def main() -> None:
     lines = [header, "|" + "---|" * 8]
     print(header, flush=True)
     margins = []
+    alarmed: dict[str, int] = {}
     with ProcessPoolExecutor(args.jobs) as pool:
         futures = [pool.submit(score_drive, n, args.seed, args.at) for n in names]
         for future in futures:
-            for name, fault, clean, worst, over, clean_valid, share in future.result():
+            for name, fault, clean, worst, over, clean_valid, share, alarms in future.result():
+                alarmed[name] = alarms
                 margin = max(worst - clean, 0.0)
                 margins.append(margin)
                 line = (f"| {name} | {fault} | {clean:.2f} | {worst:.2f} | {margin:.2f} | "
@@ -104,7 +111,8 @@ def main() -> None:
                 print(line, flush=True)
     summary = (f"worst margin {max(margins):.2f} deg; cases over 1 deg: "
                f"{sum(m > 1.0 for m in margins)}/{len(margins)} (seed {args.seed}, fault at "
-               f"{args.at:g} s)")
+               f"{args.at:g} s); clean drives with a drift verdict: "
+               f"{sum(n > 0 for n in alarmed.values())}/{len(alarmed)}")
     print(summary)
     if args.markdown:
         commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
