@@ -30,10 +30,10 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from smo_can.estimation.records import Estimator, SensorSample
+from smo_can.estimation.records import Estimator
 from smo_can.estimation.registry import make_estimator
 from smo_can.io.drive_csv import Drive
-from smo_can.io.estimate_csv import TRACE_COLUMNS, EstimateTrace
+from smo_can.io.estimate_csv import EstimateTrace
 from smo_can.scoring.evaluate import SCORING_SPEED, run_estimator
 from smo_can.sim import faults
 from smo_can.sim.maneuvers import MANEUVERS, make_drive, vehicle_config_for
@@ -120,23 +120,9 @@ def run_stale_input(estimator: Estimator, drive: Drive, window: npt.NDArray[np.b
     over ``window``'s rows as the tick (``smo_can.can.tick``) runs the estimator then:
     every tick stepped with its own dt, the fresh inputs and NaN for the steering angle
     (degraded: v propagated by the kinematics, invalid)."""
-    n = len(drive)
-    out = np.zeros((len(TRACE_COLUMNS), n))
-    valid = np.zeros(n)
-    previous: float | None = None
-    for i, (t, sample) in enumerate(drive.samples()):
-        if window[i]:
-            sample = SensorSample(math.nan, sample.yaw_rate, sample.lateral_acceleration,
-                                  sample.longitudinal_acceleration, sample.vehicle_speed)
-        e = estimator.step(sample, 0.01 if previous is None else t - previous)
-        previous = t
-        out[:, i] = (e.lateral_velocity, e.body_slip_angle, e.rear_slip_angle,
-                     e.front_slip_angle, e.front_cornering_stiffness,
-                     e.rear_cornering_stiffness, e.virtual_lateral_velocity,
-                     e.lateral_acceleration_bias, e.bank_angle, e.rear_slip_angle_bound,
-                     e.body_slip_angle_bound, e.road_friction, e.friction_utilization)
-        valid[i] = 1.0 if e.valid else 0.0
-    return EstimateTrace(drive.time, dict(zip(TRACE_COLUMNS, out, strict=True)), valid)
+    lost = faults.copy_drive(drive)
+    lost.steering_wheel_angle[window] = math.nan  # a drive's NaN is the tick's stale role
+    return run_estimator(estimator, lost)
 
 
 @dataclass(frozen=True)
