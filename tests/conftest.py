@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import contextlib
 import functools
-import importlib.util
 import json
 import logging
 import os
@@ -16,13 +15,15 @@ from collections.abc import Iterator
 from pathlib import Path
 from types import ModuleType
 
+import numpy as np
 import pytest
 
 from smo_can.estimation.registry import make_estimator
 from smo_can.io.drive_csv import Drive
 from smo_can.io.estimate_csv import EstimateTrace
-from smo_can.scoring.evaluate import DriveScore, run_estimator, score_trace
+from smo_can.scoring.evaluate import DriveScore, run_estimator, score_mask, score_trace
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
+from smo_can.testing.scripts import load_script
 
 TOOLS = Path(__file__).resolve().parents[1] / "tools"
 """The repository's tools/ folder (scripts, not a package)."""
@@ -30,18 +31,22 @@ TOOLS = Path(__file__).resolve().parents[1] / "tools"
 
 def load_tool(name: str) -> ModuleType:
     """Import ``tools/<name>.py`` as a module (registered in ``sys.modules``)."""
-    spec = importlib.util.spec_from_file_location(name, TOOLS / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
+    return load_script(TOOLS / f"{name}.py")
 
 
 @functools.cache
 def drive(name: str, seed: int = 1) -> Drive:
     """A library drive, simulated once per session."""
     return make_drive(name, seed)
+
+
+def worst_rear_slip_error(drive: Drive, trace: EstimateTrace, rows: np.ndarray) -> float:
+    """Largest |rear slip error| [deg] over the scored (valid, at speed) rows among ``rows``
+    (0 where none is)."""
+    error = np.degrees(np.abs(trace.columns["rear_slip_angle"]
+                              - drive.reference["rear_slip_angle"]))
+    chosen = rows & score_mask(drive, trace)
+    return float(error[chosen].max()) if chosen.any() else 0.0
 
 
 @functools.cache

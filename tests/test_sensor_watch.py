@@ -10,15 +10,14 @@ import numpy as np
 import pytest
 
 from conftest import drive as library_drive
+from conftest import worst_rear_slip_error
 from smo_can.can.config import load_default_can_config
 from smo_can.can.drive_log import frames_from_drive
 from smo_can.daemon.loop import DaemonSettings
 from smo_can.estimation.registry import make_estimator
 from smo_can.estimation.sensor_watch import WatchLimits
-from smo_can.io.drive_csv import Drive
-from smo_can.io.estimate_csv import EstimateTrace
 from smo_can.io.vehicle_toml import vehicle_config_to_toml
-from smo_can.scoring.evaluate import run_estimator, score_mask
+from smo_can.scoring.evaluate import run_estimator
 from smo_can.sim import faults
 from smo_can.sim.maneuvers import vehicle_config_for
 from smo_can.testing.harness import run_stepped, virtual_channel
@@ -26,13 +25,6 @@ from smo_can.testing.harness import run_stepped, virtual_channel
 FAULT_AT = 5.0
 """[s] into the drive."""
 
-
-def _rear_slip_error(drive: Drive, trace: EstimateTrace, rows: np.ndarray) -> float:
-    """Largest |rear slip error| [deg] over the scored (valid, at speed) rows among ``rows``."""
-    error = np.degrees(np.abs(trace.columns["rear_slip_angle"]
-                              - drive.reference["rear_slip_angle"]))
-    chosen = rows & score_mask(drive, trace)
-    return float(error[chosen].max()) if chosen.any() else 0.0
 
 
 @pytest.mark.parametrize(("name", "column"), [
@@ -51,8 +43,8 @@ def test_a_frozen_input_never_gives_a_valid_estimate_far_off(name: str, column: 
     trace = run_estimator(estimator, frozen)
     after = drive.time >= start
     everything = np.ones(len(drive), dtype=bool)
-    assert _rear_slip_error(frozen, trace, after) <= _rear_slip_error(drive, clean,
-                                                                      everything) + 1.0
+    faulted_worst = worst_rear_slip_error(frozen, trace, after)
+    assert faulted_worst <= worst_rear_slip_error(drive, clean, everything) + 1.0
     assert estimator.sensor_watch.counts[column] > 0  # type: ignore[attr-defined]
     late = drive.time >= start + 1.0
     assert not np.any(trace.valid[late] > 0.5)  # invalid for as long as it stays frozen

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from conftest import drive as library_drive
+from conftest import worst_rear_slip_error
 from smo_can.can.config import load_default_can_config
 from smo_can.can.drive_log import frames_from_drive
 from smo_can.daemon.loop import DaemonSettings
@@ -22,10 +23,8 @@ from smo_can.estimation.yaw_drift import (
     UNDERSTEER_TERM_LIMIT,
     YawRateDriftCheck,
 )
-from smo_can.io.drive_csv import Drive
-from smo_can.io.estimate_csv import EstimateTrace
 from smo_can.io.vehicle_toml import vehicle_config_to_toml
-from smo_can.scoring.evaluate import run_estimator, score_mask
+from smo_can.scoring.evaluate import run_estimator
 from smo_can.sim import faults
 from smo_can.sim.maneuvers import vehicle_config_for
 from smo_can.testing.harness import run_stepped, virtual_channel
@@ -36,13 +35,6 @@ RAMP = (10.0, math.radians(2.0))
 """0 -> 2 deg/s over 10 s, then held (tools/sensor_fault_benchmark.py's drift)."""
 DT = 0.01
 
-
-def _worst(drive: Drive, trace: EstimateTrace, rows: np.ndarray) -> float:
-    """Largest |rear slip error| [deg] over the scored (valid, at speed) rows among ``rows``."""
-    error = np.degrees(np.abs(trace.columns["rear_slip_angle"]
-                              - drive.reference["rear_slip_angle"]))
-    chosen = rows & score_mask(drive, trace)
-    return float(error[chosen].max()) if chosen.any() else 0.0
 
 
 @pytest.mark.parametrize("name", [
@@ -59,7 +51,8 @@ def test_a_walking_yaw_offset_never_gives_a_valid_estimate_far_off(name: str) ->
     estimator = make_estimator("smo", config)
     trace = run_estimator(estimator, drifted)
     everything = np.ones(len(drive), dtype=bool)
-    assert _worst(drifted, trace, drive.time >= start) <= _worst(drive, clean, everything) + 1.0
+    faulted_worst = worst_rear_slip_error(drifted, trace, drive.time >= start)
+    assert faulted_worst <= worst_rear_slip_error(drive, clean, everything) + 1.0
     assert estimator.yaw_drift.ticks > 0  # type: ignore[attr-defined]
 
 
