@@ -40,6 +40,7 @@ from smo_can.io.logs import frame
 from smo_can.io.vehicle_toml import vehicle_config_to_toml
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
 from smo_can.testing.capture import bus_frames, with_periods, write_capture
+from smo_can.testing.scripts import load_script
 
 TOOLS = Path(__file__).resolve().parent
 BUNDLED = TOOLS.parent / "smo_can" / "data" / "drives" / "slow_j_turn_snow.log"
@@ -53,12 +54,7 @@ TEMPORARY = re.compile(rb";   \S*-tmp-[0-9a-f]+\.trc")
 
 
 def _tool(name: str) -> object:
-    spec = importlib.util.spec_from_file_location(name, TOOLS / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
+    return load_script(TOOLS / f"{name}.py")
 
 
 def _small_drive() -> Drive:
