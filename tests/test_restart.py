@@ -147,6 +147,44 @@ def test_a_lost_steering_angle_is_bridged_by_the_kinematics(name: str) -> None:
     assert result.worst_excess <= 0.5  # [deg] over the uninterrupted run (measured <= 0.2)
 
 
+@pytest.mark.parametrize("name", ["slow_j_turn_snow", "lane_change_ice"])
+def test_an_implausible_steering_angle_is_bridged_like_a_lost_one(name: str) -> None:
+    """Issue 32: the steering's frames carry garbage for 2 s in the drift (counter and CRC
+    good, only the plausibility check can tell): degraded as when it is lost, not held and
+    restarted (held, the J-turn was valid in none of the 1-2 s after the return)."""
+    result = _case(name, "steering garbage 2 s, drift")
+    assert result.valid_share >= 0.95  # (measured 100%)
+    assert result.worst_excess <= 0.5  # [deg] (measured <= 0.41)
+
+
+def test_garbage_in_the_steering_is_invalid_while_it_lasts_and_follows_the_drift() -> None:
+    name = "slow_j_turn_snow"
+    library = drive(name)
+    (case,) = [c for c in bench.cases(library) if c.kind == "steering garbage 2 s, drift"]
+    window = faults.fault_window(library, case.start, case.duration)
+    config = vehicle_config_for(name)
+    clean = run_estimator(make_estimator("smo", config), library)
+    trace = bench.run_garbage_steering(make_estimator("smo", config), library, window, 1)
+    rows = np.flatnonzero(window)[1:]  # (the first garbage value happens to be plausible)
+    assert not np.any(trace.valid[rows] > 0.5)
+    drift = np.degrees(np.abs(trace.columns["rear_slip_angle"][window]
+                              - clean.columns["rear_slip_angle"][window]))
+    assert drift.max() < 1.0  # [deg] off the uninterrupted run while propagated
+
+
+def test_an_implausible_steering_with_another_input_faulted_holds() -> None:
+    """Only the steering alone is bridged: with the speed implausible too, hold (and restart)."""
+    estimator = make_estimator("smo", vehicle_config_for("circle_to_limit"))
+    turning = SensorSample(0.6, 0.3, 3.6, 0.0, 12.0)
+    for _ in range(300):
+        estimator.step(turning, 0.01)
+    for k in range(30):
+        broken = SensorSample(10.0 * (-1) ** k, 0.3, 3.6, 0.0, 12.0 + 30.0 * (-1) ** k)
+        estimate = estimator.step(broken, 0.01)
+        assert not estimate.valid
+    assert estimator._interrupted  # type: ignore[attr-defined]
+
+
 def test_the_estimate_is_invalid_while_the_steering_is_lost_and_follows_the_drift() -> None:
     name = "slow_j_turn_snow"
     library = drive(name)

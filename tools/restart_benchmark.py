@@ -5,7 +5,9 @@ then with a 1 s dropout (every frame lost: ``smo_can.sim.faults.with_dropout``) 
 mid-corner, at the limit and in a drift, where the drive has them (:func:`cases`), and
 with the steering angle's frames lost for 2 s in the drift: a stale input role, as the
 daemon's tick delivers it (:func:`run_stale_input`: the estimator stepped with the steering
-NaN, degraded, then going on from the propagated state).
+NaN, degraded, then going on from the propagated state), and with its frames carrying
+garbage for 2 s in the drift (:func:`run_garbage_steering`: implausible values, every check
+sum good; degraded likewise once the plausibility check faults the steering alone).
 
 Per case: the share of valid rows (at the scoring speed) in the window after the frames
 return (1-4 s for a dropout, 1-2 s for the steering fault), the worst excess |rear slip
@@ -111,6 +113,7 @@ def cases(drive: Drive) -> list[Case]:
     start = _first(drift, time, earliest, float(time[-1]) - STALE_STEERING - STALE_WINDOW[1])
     if start is not None:
         found.append(Case("steering 2 s, drift", start, STALE_STEERING))
+        found.append(Case("steering garbage 2 s, drift", start, STALE_STEERING))
     return found
 
 
@@ -123,6 +126,22 @@ def run_stale_input(estimator: Estimator, drive: Drive, window: npt.NDArray[np.b
     lost = faults.copy_drive(drive)
     lost.steering_wheel_angle[window] = math.nan  # a drive's NaN is the tick's stale role
     return run_estimator(estimator, lost)
+
+
+GARBAGE_STEERING = 10.0
+"""[rad] the steering garbage's span: uniform in +- this, a new value every row."""
+
+
+def run_garbage_steering(estimator: Estimator, drive: Drive, window: npt.NDArray[np.bool_],
+                         seed: int) -> EstimateTrace:
+    """As :func:`smo_can.scoring.evaluate.run_estimator`, with the steering angle random in
+    +- :data:`GARBAGE_STEERING` over ``window``'s rows (a sensor sending garbage in frames
+    whose counter and CRC are good: only the plausibility check can tell)."""
+    broken = faults.copy_drive(drive)
+    rng = np.random.default_rng(seed)
+    broken.steering_wheel_angle[window] = rng.uniform(-GARBAGE_STEERING, GARBAGE_STEERING,
+                                                      int(window.sum()))
+    return run_estimator(estimator, broken)
 
 
 @dataclass(frozen=True)
@@ -158,7 +177,9 @@ def score_case(drive: Drive, clean: EstimateTrace, name: str, seed: int, case: C
     window = faults.fault_window(drive, case.start, case.duration)
     if case.stale:
         faulted = drive
-        trace = run_stale_input(make_estimator("smo", config), drive, window)
+        estimator = make_estimator("smo", config)
+        trace = (run_garbage_steering(estimator, drive, window, seed)
+                 if "garbage" in case.kind else run_stale_input(estimator, drive, window))
         clean_rows = np.arange(len(drive))
         after = np.zeros(len(drive), dtype=bool)
         after[int(np.flatnonzero(window)[-1]) + 1:] = True

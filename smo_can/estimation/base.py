@@ -74,6 +74,8 @@ linear handling, where the model pins the lateral velocity again (about four tim
 m u / (c_f + c_r) ~ 0.14 s at 20 m/s; see :meth:`EstimatorBase._handling_is_linear`). The
 default rule (:meth:`EstimatorBase._recovery_left`); the SMO with saturating tires counts
 its tire model's pull on v instead (docs/validity.md)."""
+STEERING_ONLY = ("steering_wheel_angle",)
+"""The faulted inputs of an implausible steering angle alone (a degraded stretch)."""
 
 MAXIMUM_SLIP_ANGLE = math.radians(30.0)
 """An estimate whose body or rear slip angle [rad] is beyond this is never valid: road tires
@@ -394,11 +396,23 @@ class EstimatorBase:
         sample = plausibility.check(sample, span)
         plausible = not plausibility.implausible
         if plausibility.faulted or not plausibility.consistent(sample):
+            if plausibility.faulted and plausibility.faulted_inputs() == STEERING_ONLY and (
+                    plausibility.consistent(sample)):
+                # only the steering angle implausible for longer than a spike: degraded as
+                # when it is lost; the plausibility check goes on and says when it is back
+                propagated = self._propagate(
+                    SensorSample(math.nan, sample.yaw_rate, sample.lateral_acceleration,
+                                 sample.longitudinal_acceleration, sample.vehicle_speed), span)
+                if propagated is not None:
+                    self._degraded = False  # (no plausibility reset when it is back)
+                    return propagated
             # An input implausible for longer than a spike, or a_y and u r disagreeing beyond
             # a spin (one of them is wrong, which one is unknown): like a stale sensor, hold
             # the estimate (invalid) rather than integrate it, and restart after it.
             self._interrupted = True
             return self._hold_invalid()
+        if self._degraded_time:  # a full sample ends a degraded stretch
+            self._degraded_time = 0.0
         watch = self.sensor_watch
         if span > MAXIMUM_STEP:  # what the inputs did in the gap is unknown
             watch.reset()

@@ -205,6 +205,12 @@ class InputPlausibility:
             return sample
         return SensorSample(*values)
 
+    def faulted_inputs(self) -> tuple[str, ...]:
+        """The inputs implausible for longer than ``hold_time``, in :data:`INPUTS` order."""
+        hold_time = self._limits.hold_time
+        return tuple(name for name, since in zip(INPUTS, self._since_accepted, strict=True)
+                     if since > hold_time)
+
     def _settled(self) -> bool:
         """No input away, unconfirmed, bridged or with a rejected candidate (a derived state:
         what :meth:`check`'s fast path needs; a value used in place of a sample's, dt > 0,
