@@ -41,6 +41,7 @@ DT = 0.01
     "bank_straight",   # was 15.5 deg beyond the clean run's worst, valid throughout
     "race_laps_dry",   # 4.2
     "track_laps_dry",  # 3.5
+    "sensor_offset",   # 3.4 (its corrections steer too fast for a steady-state reference)
 ])
 def test_a_walking_yaw_offset_never_gives_a_valid_estimate_far_off(name: str) -> None:
     drive = library_drive(name)
@@ -149,9 +150,31 @@ def test_no_verdict_where_the_relation_does_not_hold() -> None:
     weave = YawRateDriftCheck(vehicle.wheelbase, vehicle.understeer_gradient,
                               vehicle.steering_ratio)
     _run(weave, LEARNING_TIME + 1.0, 0.0, 0.0, 20.0, 0.0)
-    for k in range(300):  # the steering wheel swept at 1 rad/s
-        weave.update(wrong, 0.0, 0.0, 0.0, 20.0, 0.3 * math.sin(k * DT / 0.3), True, DT)
+    for k in range(300):  # the steering wheel swept at 3 rad/s (a slow weave counts)
+        weave.update(wrong, 0.0, 0.0, 0.0, 20.0, 0.3 * math.sin(k * DT / 0.1), True, DT)
     assert not weave.drifting
+
+
+def test_a_slow_weave_counts_against_the_lagged_reference() -> None:
+    """A car weaving at 0.2 Hz whose yaw rate lags the steady state by 0.15 s (a lane
+    change's pace): no verdict; the same weave with the offset 1.5 deg/s off: drifting."""
+    vehicle = vehicle_config_for("bank_straight").vehicle
+    speed = 20.0
+
+    def weave(check: YawRateDriftCheck, seconds: float, offset: float) -> bool:
+        lagged = 0.0
+        for k in range(round(seconds / DT)):
+            steering = 0.3 * math.sin(2.0 * math.pi * 0.2 * k * DT)
+            steady = speed / vehicle.wheelbase * steering / vehicle.steering_ratio
+            lagged += DT / (0.15 + DT) * (steady - lagged)
+            check.update(lagged + offset, 0.0, speed * lagged, 0.0, speed, steering, True, DT)
+        return check.drifting
+
+    check = _check(vehicle)
+    assert not weave(check, 20.0, 0.0)
+    assert check.ticks == 0
+    assert check.learned > LEARNING_TIME  # (the weave's samples count)
+    assert weave(check, 5.0, math.radians(1.5))
 
 
 def test_a_snapshot_continues_bit_for_bit() -> None:

@@ -219,6 +219,10 @@ class YawDriftState:
     """[rad/s] the yaw-rate offset taken out of the last sample."""
     drifting: bool = False
     ticks: int = 0
+    reference: float = math.nan
+    """[rad/s] the steady-state yaw rate, lagged (NaN: none since a gap)."""
+    reference_rate: float = math.inf
+    """[rad/s^2] its low-passed rate of change (infinite: none since a gap)."""
 
 
 @dataclass(frozen=True, slots=True)

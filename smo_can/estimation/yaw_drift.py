@@ -7,7 +7,8 @@ angle and the *measured* lateral acceleration whatever the road's bank:
 
 (on a bank the tyres carry the gravity's side share, the accelerometer reads it and the
 driver steers it: both terms move together, so r_ref stays 0 on a banked straight). The
-check follows the residual ``r - r_ref`` on near-straight, quasi-steady samples: a fast
+check follows the residual ``r - r_ref`` (``r_ref`` lagged by :data:`REFERENCE_LAG`, as
+the car's yaw lags its steering) on near-straight samples, a slow weave's too: a fast
 low-pass of it against a baseline learned slowly over the drive (a steering-angle offset,
 the understeer's error and a constant yaw offset sit in the baseline). A yaw-rate offset
 that walks (a gyro warming up, a sensor failing) moves the fast filter away from the
@@ -29,11 +30,21 @@ from smo_can.estimation.state import YawDriftState
 MINIMUM_SPEED = 10.0
 """[m/s] below which no sample qualifies (the offset's share of v_dot, u times it, is small
 there, and a_y / u noisy)."""
-STEERING_RATE_LIMIT = 0.1
-"""[rad/s] of the steering wheel (5.7 deg/s), low-passed: above it the yaw rate lags the
-steering and the steady-state relation does not hold."""
+STEERING_RATE_LIMIT = 0.5
+"""[rad/s] of the steering wheel (29 deg/s), low-passed: above it the yaw rate's lag behind
+the steering is more than a first-order lag of :data:`REFERENCE_LAG` describes."""
 STEERING_RATE_FILTER_TIME = 0.2
 """[s] low-pass time constant of the steering wheel rate."""
+REFERENCE_RATE_SPEED = 5.0
+"""[m/s^3] speed times the largest low-passed rate of change of the lagged reference of a
+qualifying sample (0.25 rad/s^2 at 20 m/s, 0.1 at 50): the car's yaw lag is not the
+reference's and the difference grows with speed; its error is that difference times the
+rate (a steering rate limit alone let a race car at 50 m/s change the reference at
+0.8 rad/s^2 and look drifting)."""
+REFERENCE_LAG = 0.15
+"""[s] first-order lag of the steady-state yaw rate, as the car's yaw response lags the
+steering (the observer's linearity check lags its reference alike): with it a sample may
+steer at up to :data:`STEERING_RATE_LIMIT`."""
 UNDERSTEER_TERM_LIMIT = math.radians(1.0)
 """[rad/s] largest ``|K_us a_y u / L|`` of a qualifying sample: the understeer gradient's
 error (~30% in hindsight on the library's drives) moves the residual by its share of this."""
@@ -66,7 +77,8 @@ class YawRateDriftCheck:
     """The residual's baseline and fast filter, and the verdict (:attr:`drifting`)."""
 
     __slots__ = ("_gain_understeer", "_ratio", "_wheelbase", "baseline", "drifting", "fast",
-                 "learned", "offset", "steering", "steering_rate", "ticks")
+                 "learned", "offset", "reference", "reference_rate", "steering",
+                 "steering_rate", "ticks")
 
     def __init__(self, wheelbase: float, understeer_gradient: float, steering_ratio: float
                  ) -> None:
@@ -89,6 +101,10 @@ class YawRateDriftCheck:
         """[rad] steering wheel angle of the last sample (NaN after a gap)."""
         self.steering_rate = math.inf
         """[rad/s] low-passed steering wheel rate (infinite until one is known)."""
+        self.reference = math.nan
+        """[rad/s] the steady-state yaw rate, lagged (NaN until one is known)."""
+        self.reference_rate = math.inf
+        """[rad/s^2] its low-passed rate of change (infinite until one is known)."""
         self.drifting = False
         self.offset = 0.0
         """[rad/s] the yaw-rate offset taken out of the last sample."""
@@ -96,19 +112,23 @@ class YawRateDriftCheck:
     def snapshot(self) -> YawDriftState:
         """The check's state as a frozen record (:meth:`restore` continues from it)."""
         return YawDriftState(self.baseline, self.fast, self.learned, self.steering,
-                             self.steering_rate, self.offset, self.drifting, self.ticks)
+                             self.steering_rate, self.offset, self.drifting, self.ticks,
+                             self.reference, self.reference_rate)
 
     def restore(self, state: YawDriftState) -> None:
         """Continue from ``state``."""
         (self.baseline, self.fast, self.learned, self.steering, self.steering_rate,
-         self.offset, self.drifting, self.ticks) = (
+         self.offset, self.drifting, self.ticks, self.reference, self.reference_rate) = (
             state.baseline, state.fast, state.learned, state.steering, state.steering_rate,
-            state.offset, state.drifting, state.ticks)
+            state.offset, state.drifting, state.ticks, state.reference, state.reference_rate)
 
     def interrupt(self) -> None:
-        """Frames were lost: the steering rate starts over, what was learned stays."""
+        """Frames were lost: the steering rate and the lagged reference start over, what was
+        learned stays."""
         self.steering = math.nan
         self.steering_rate = math.inf
+        self.reference = math.nan
+        self.reference_rate = math.inf
 
     def update(self, yaw_rate: float, offset: float, lateral_acceleration: float,
                longitudinal_acceleration: float, speed: float, steering_wheel_angle: float,
@@ -130,13 +150,28 @@ class YawRateDriftCheck:
         else:
             self.steering_rate += dt / (STEERING_RATE_FILTER_TIME + dt) * (
                 rate - self.steering_rate)
+        per_wheelbase = speed / self._wheelbase
+        understeer = self._gain_understeer * lateral_acceleration * per_wheelbase
+        steady = per_wheelbase * steering_wheel_angle / self._ratio - understeer
+        reference = self.reference
+        if reference != reference:  # (NaN: the first since a gap)
+            self.reference = steady
+            return self.drifting
+        change = dt / (REFERENCE_LAG + dt) * (steady - reference)
+        reference += change
+        self.reference = reference
+        change = abs(change) / dt
+        if self.reference_rate == math.inf:  # the first rate since a gap
+            self.reference_rate = change
+        else:
+            self.reference_rate += dt / (STEERING_RATE_FILTER_TIME + dt) * (
+                change - self.reference_rate)
         if (speed < MINIMUM_SPEED or self.steering_rate > STEERING_RATE_LIMIT
+                or speed * self.reference_rate > REFERENCE_RATE_SPEED
                 or abs(lateral_acceleration) > LATERAL_LIMIT
                 or (abs(longitudinal_acceleration) > LONGITUDINAL_LIMIT
                     and abs(lateral_acceleration) > STRAIGHT_LATERAL_LIMIT)):
             return self.drifting
-        per_wheelbase = speed / self._wheelbase
-        understeer = self._gain_understeer * lateral_acceleration * per_wheelbase
         if abs(understeer) > UNDERSTEER_TERM_LIMIT:
             return self.drifting
         if self.drifting:
@@ -145,7 +180,7 @@ class YawRateDriftCheck:
                 return True
         elif not linear:
             return False
-        residual = yaw_rate - (per_wheelbase * steering_wheel_angle / self._ratio - understeer)
+        residual = yaw_rate - reference
         self._learn(residual, dt)
         if self.learned >= LEARNING_TIME:
             deviation = abs(self.fast - self.baseline)
