@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import subprocess
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
@@ -37,6 +36,7 @@ from smo_can.io.estimate_csv import EstimateTrace
 from smo_can.scoring.evaluate import SCORING_SPEED, run_estimator
 from smo_can.sim import faults
 from smo_can.sim.maneuvers import MANEUVERS, make_drive, vehicle_config_for
+from smo_can.testing.scripts import written_by
 
 SKIPPED_GROUPS = ("section4",)
 """The LTI drives of the paper's section 4: no corner, limit or drift to restart in."""
@@ -232,10 +232,8 @@ def main() -> None:
                f"{max(r.worst_excess for r in results):.2f} deg, goals met {met}/{len(goals)}")
     print(summary)
     if args.markdown:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                text=True, check=False).stdout.strip() or "unknown"
-        title = (f"# Validity after a restart\n\nWritten by `python tools/restart_benchmark.py "
-                 f"--seeds {args.seeds} --markdown {args.markdown}` at commit {commit}.\n")
+        command = f"python tools/restart_benchmark.py --seeds {args.seeds} --markdown {args.markdown}"
+        title = f"# Validity after a restart\n\n{written_by(command)}\n"
         with open(args.markdown, "w", encoding="utf-8") as out:
             out.write("\n".join([title, *lines, "", summary, ""]))
 

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import subprocess
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 
@@ -30,6 +29,7 @@ from smo_can.io.estimate_csv import EstimateTrace
 from smo_can.scoring.evaluate import run_estimator, score_mask
 from smo_can.sim import faults
 from smo_can.sim.maneuvers import MANEUVERS, make_drive, vehicle_config_for
+from smo_can.testing.scripts import written_by
 
 FAULTS: dict[str, Callable[[Drive, float], Drive]] = {
     "yaw rate frozen": lambda d, at: faults.with_frozen(d, "yaw_rate", at, 1e4),
@@ -115,11 +115,10 @@ def main() -> None:
                f"{sum(n > 0 for n in alarmed.values())}/{len(alarmed)}")
     print(summary)
     if args.markdown:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                text=True, check=False).stdout.strip() or "unknown"
-        title = (f"# Stuck and drifting sensors\n\nWritten by `python tools/"
-                 f"sensor_fault_benchmark.py --seed {args.seed} --at {args.at:g} --markdown "
-                 f"{args.markdown}` at commit {commit}. Rear slip errors over the valid rows.\n")
+        command = (f"python tools/sensor_fault_benchmark.py --seed {args.seed} --at "
+                   f"{args.at:g} --markdown {args.markdown}")
+        title = (f"# Stuck and drifting sensors\n\n{written_by(command)} Rear slip errors over "
+                 "the valid rows.\n")
         with open(args.markdown, "w", encoding="utf-8") as out:
             out.write("\n".join([title, *lines, "", summary, ""]))
 

@@ -1,8 +1,10 @@
-"""Import a script by its path (the repository's ``tools/*.py`` are scripts, not a package)."""
+"""Helpers of the repository's ``tools/*.py`` scripts (scripts, not a package): import one by
+its path; the header line of a table one writes."""
 
 from __future__ import annotations
 
 import importlib.util
+import subprocess
 import sys
 from pathlib import Path
 from types import ModuleType
@@ -19,3 +21,19 @@ def load_script(path: str | Path) -> ModuleType:
     sys.modules[path.stem] = module
     spec.loader.exec_module(module)
     return module
+
+
+def current_commit() -> str:
+    """The short hash of the checkout's HEAD (``git rev-parse --short HEAD`` in the working
+    directory), or ``unknown`` outside a git checkout."""
+    try:
+        done = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, check=False)
+    except OSError:
+        return "unknown"
+    return done.stdout.strip() or "unknown"
+
+
+def written_by(command: str) -> str:
+    """The header line of a table a tool writes: ``Written by `command` at commit HASH.``"""
+    return f"Written by `{command}` at commit {current_commit()}."
