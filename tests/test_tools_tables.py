@@ -1,11 +1,15 @@
-"""The tools' tables: chattering.py's default layers, bench_replay.py's goal line."""
+"""The tools' tables: chattering.py's default layers, bench_replay.py's goal line, the
+header line of the Markdown pages the benchmarks write."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import pytest
 
 from conftest import load_tool
 from smo_can.estimation.vehicle import ObserverTuning
+from smo_can.testing import scripts
 
 
 def test_chattering_default_layers_include_the_default_boundary_layer() -> None:
@@ -31,3 +35,29 @@ def test_chattering_runs_on_given_layers(layers: str, capsys: pytest.CaptureFixt
     chattering.main(["--layers", layers])
     out = capsys.readouterr().out
     assert out.count("lti_slalom_and_turn") == 2 and "(default)" in out
+
+
+def test_written_by_names_the_command_and_the_commit(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(scripts, "current_commit", lambda: "abc1234")
+    assert scripts.written_by("python tools/x.py --seed 3") == \
+        "Written by `python tools/x.py --seed 3` at commit abc1234."
+
+
+def test_accuracy_benchmark_writes_its_table_with_the_command(tmp_path: Path) -> None:
+    accuracy = load_tool("accuracy_benchmark")
+    page = tmp_path / "accuracy.md"
+    argv = ["--only", "lti_step_steer", "--no-figures", "--jobs", "1", "-o", str(tmp_path),
+            "--markdown", str(page)]
+    assert accuracy.main(argv) == 0
+    lines = page.read_text(encoding="utf-8").splitlines()
+    assert lines[0] == "# Accuracy on the simulated drives"
+    assert lines[2].startswith("Written by `python tools/accuracy_benchmark.py --only "
+                               f"lti_step_steer --no-figures --jobs 1 -o {tmp_path} --markdown "
+                               f"{page}` at commit ")
+    assert sum(line.startswith("| lti_step_steer |") for line in lines) == 4  # the estimators
+
+
+def test_accuracy_figures_call_a_simulated_reference_the_simulator_s_truth() -> None:
+    accuracy = load_tool("accuracy_benchmark")
+    assert "measured" not in accuracy.reference_label(simulated=True)
+    assert "measured" in accuracy.reference_label(simulated=False)

@@ -7,6 +7,8 @@ by side, like Figs. 5.2/5.3) as PNG.
 
   python tools/accuracy_benchmark.py                 # the simulated library
   python tools/accuracy_benchmark.py --drives DIR    # logged-drive CSVs (+ .toml beside each)
+  python tools/accuracy_benchmark.py --markdown docs/accuracy.md   # also the table, its header
+                                                     # naming the command and the commit
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import shlex
 import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -32,6 +35,7 @@ from smo_can.io.drive_csv import Drive, read_drive_csv
 from smo_can.io.estimate_csv import EstimateTrace
 from smo_can.scoring.evaluate import DriveScore, run_estimator, score_trace
 from smo_can.sim.maneuvers import MANEUVERS, make_drive, vehicle_config_for
+from smo_can.testing.scripts import written_by
 
 FIGURE_ESTIMATORS = ("smo", "fw")
 
@@ -52,18 +56,26 @@ def evaluate(source: str, figures: Path | None) -> list[DriveScore]:
         name: run_estimator(make_estimator(name, config), drive) for name in ESTIMATORS
     }
     if figures is not None and "rear_slip_angle" in drive.reference:
-        draw(drive, traces, figures / f"rear_slip_{drive.name}.png")
+        draw(drive, traces, figures / f"rear_slip_{drive.name}.png",
+             reference_label(simulated=source in MANEUVERS))
     return [score_trace(drive, trace, name) for name, trace in traces.items()]
 
 
-def draw(drive: Drive, traces: dict[str, EstimateTrace], path: Path) -> None:
-    """Measured vs estimated rear slip, one panel per estimator (paper Figs. 5.2/5.3)."""
+def reference_label(*, simulated: bool) -> str:
+    """The figures' name for the reference: a library drive's is the simulator's truth,
+    a logged drive's what its reference sensor measured."""
+    return "reference (simulator truth)" if simulated else "reference (measured)"
+
+
+def draw(drive: Drive, traces: dict[str, EstimateTrace], path: Path,
+         label: str = "reference") -> None:
+    """Reference vs estimated rear slip, one panel per estimator (paper Figs. 5.2/5.3)."""
     fig, axes = plt.subplots(1, len(FIGURE_ESTIMATORS), figsize=(11, 3.4), sharey=True)
     measured = np.degrees(drive.reference["rear_slip_angle"])
     for ax, name in zip(axes, FIGURE_ESTIMATORS, strict=True):
         trace = traces[name]
         estimate = np.where(trace.valid > 0.5, np.degrees(trace.columns["rear_slip_angle"]), np.nan)
-        ax.plot(drive.time, measured, "k", lw=2, label="measured (reference)")
+        ax.plot(drive.time, measured, "k", lw=2, label=label)
         ax.plot(drive.time, estimate, "C3" if name == "smo" else "C0",
                 label=f"{'SMO' if name == 'smo' else 'F&W'} estimate")
         ax.set(xlabel="time [s]", title=f"{drive.name}: {'SMO' if name == 'smo' else 'F&W'}")
@@ -83,6 +95,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("-o", "--output", default="out/accuracy", help="output directory")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     parser.add_argument("--jobs", type=int, default=2, help="parallel processes")
+    parser.add_argument("--markdown", metavar="FILE",
+                        help="also write the table to FILE, headed by the command and the commit")
     args = parser.parse_args(argv)
     if args.drives:
         sources = [str(p) for p in sorted(Path(args.drives).glob("*.csv"))]
@@ -113,7 +127,22 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(f"wrote {out / 'accuracy.md'}, {out / 'accuracy.json'}"
           + ("" if figures is None else f" and figures in {figures}/"))
+    if args.markdown:
+        given = sys.argv[1:] if argv is None else argv
+        command = " ".join(["python tools/accuracy_benchmark.py", *map(shlex.quote, given)])
+        title = f"the drives of {args.drives}" if args.drives else "the simulated drives"
+        Path(args.markdown).write_text(markdown_page(command, title, scores), encoding="utf-8")
+        print(f"wrote {args.markdown}")
     return 0
+
+
+def markdown_page(command: str, title: str, scores: list[DriveScore]) -> str:
+    """The table as a page of its own, headed by the command that wrote it and the commit."""
+    return (f"# Accuracy on {title}\n\n{written_by(command)} Error of each "
+            "estimator against the drive's reference: rear and body slip angle RMS / peak "
+            "[deg], lateral acceleration bias RMS [m/s^2], and the share of rows scored "
+            "(a valid estimate at 5 m/s or more).\n\n"
+            + score_table(scores, markdown=True) + "\n")
 
 
 if __name__ == "__main__":
