@@ -1,6 +1,8 @@
 """The CLI verbs that the other tests do not drive: section4, maneuvers, simulate, estimate, demo."""
 
 import csv
+import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -8,6 +10,7 @@ import pytest
 
 from conftest import drive as library_drive
 from smo_can.cli.main import main
+from smo_can.cli.subparsers import demo
 from smo_can.io.drive_csv import read_drive_csv
 from smo_can.io.estimate_csv import ESTIMATE_COLUMNS
 from smo_can.sim.maneuvers import LAPPING, MANEUVERS, make_drive
@@ -76,8 +79,62 @@ def test_demo_on_a_short_log(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     out = capsys.readouterr().out
     assert "u= 10." in out and "valid=1" in out
     assert "rear slip RMS [deg]" in out
+    assert "nan" not in out  # the first line, before the reference's period is known: ref --
+    assert "demo: the log ended, so the daemon stopped" in out
     assert figure.stat().st_size > 10000
     assert main(["demo", "--log", str(tmp_path / "none.log")]) == 3
+
+
+def test_demo_line_without_a_reference_reads_dashes() -> None:
+    estimate = {demo.LATERAL_VELOCITY.name: 0.0, demo.BODY_SLIP_ANGLE.name: 0.0,
+                demo.REAR_SLIP_ANGLE.name: 0.0, demo.ESTIMATE_VALID: 0.0}
+    line = demo.live_line(0.04, math.nan, estimate, {}, math.nan)
+    assert "u=   -- m/s" in line and "(ref     --, err    --)" in line and "nan" not in line
+    line = demo.live_line(0.5, 10.5, estimate, {}, math.radians(-1.5))
+    assert "(ref  -1.50, err +1.50)" in line
+
+
+def test_demo_runs_with_a_short_tail_and_a_short_switch_interval(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    """The demo's daemon stops before its inputs go stale at the log's end, and its loop
+    thread waits less for the GIL held by the player, capture and live line (an overrun on
+    a quiet machine); the interpreter's switch interval is restored after."""
+    seen: dict[str, float] = {}
+    before = sys.getswitchinterval()
+
+    def fake_run_virtual(messages: object, settings: object, **kwargs: object) -> object:
+        seen["tail"] = kwargs["tail"]  # type: ignore[assignment]
+        seen["switch"] = sys.getswitchinterval()
+        raise RuntimeError("stop here")
+
+    monkeypatch.setattr(demo, "run_virtual", fake_run_virtual)
+    with pytest.raises(RuntimeError, match="stop here"):
+        main(["demo", "--no-figure"])
+    assert seen["tail"] == demo.DEMO_TAIL < 0.04 - 0.01  # 4 periods of 10 ms, less one tick
+    assert seen["switch"] == min(before, demo.DEMO_SWITCH_INTERVAL)
+    assert sys.getswitchinterval() == before
+
+
+def test_demo_figure_calls_the_reference_what_it_is(tmp_path: Path,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    pytest.importorskip("matplotlib")
+    from matplotlib.figure import Figure
+
+    legends: list[list[str]] = []
+    save = Figure.savefig
+
+    def savefig(self: Figure, *args: object, **kwargs: object) -> None:
+        legends.append([t.get_text() for t in self.axes[0].get_legend().get_texts()])
+        save(self, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(Figure, "savefig", savefig)
+    t = np.linspace(0.0, 1.0, 11)
+    for bundled in (True, False):
+        demo._figure(t, np.zeros_like(t), np.zeros_like(t), np.ones_like(t),
+                     tmp_path / "demo.png", demo.reference_label(bundled=bundled))
+    assert legends[0][0] == "reference (simulator truth)"
+    assert legends[1][0] == "reference (the log's REF frames)"
+    assert not any("measured" in text for legend in legends for text in legend)
 
 
 VERBS = ["csv2log", "demo", "estimate", "maneuvers", "section4", "simulate", "log2csv", "replay",

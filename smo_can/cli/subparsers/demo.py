@@ -3,7 +3,7 @@
 Plays the bundled slow J-turn on snow (or ``--log``) into ``smo-can run``'s
 loop over python-can's virtual interface with its recorded timing, prints a
 live line of the estimates against the reference frames, then the error
-summary, and writes the paper-style figure (measured vs estimated rear slip).
+summary, and writes the paper-style figure (reference vs estimated rear slip).
 """
 
 from __future__ import annotations
@@ -44,6 +44,18 @@ from smo_can.testing.harness import run_virtual, virtual_channel
 
 BUNDLED_DRIVE = "slow_j_turn_snow"
 
+DEMO_TAIL = 0.015
+"""How long the daemon runs on after the log's last frame [s]: time for a tick to read the
+last frames, and with the tick's own 10 ms less than the 4 periods of a 10 ms input after
+which it is stale, so the final ``event=stopped`` line does not list every input as stale
+only because the log ended (harness default: 0.3 s)."""
+
+DEMO_SWITCH_INTERVAL = 0.0005
+"""The GIL switch interval [s] while the demo runs (CPython's default is 5 ms). The demo's
+player, capture and live line share the daemon's process, which a deployed daemon does not:
+with the default the loop thread could wait for the GIL long enough to overrun a 10 ms tick
+(three runs: 1, 0 and 5 overruns; with 0.5 ms none)."""
+
 
 def _number(value: float, form: str, unit: str = "") -> str:
     """``value`` in ``form`` with ``unit``, or ``--`` when not given (NaN)."""
@@ -53,15 +65,18 @@ def _number(value: float, form: str, unit: str = "") -> str:
 def live_line(elapsed: float, speed: float, estimate: dict[str, float],
               trust: dict[str, float], reference: float) -> str:
     """The demo's live line: bus values (deg, m/s, -; NaN where not available), the reference
-    rear slip [rad]."""
+    rear slip [rad], the speed [m/s] (each NaN until its first frame and period are known:
+    then ``--``)."""
     rear = estimate[REAR_SLIP_ANGLE.name]
     bound = trust.get(REAR_SLIP_ANGLE_BOUND.name, math.nan)
     friction = trust.get(ROAD_FRICTION.name, math.nan)
     use = trust.get(FRICTION_UTILIZATION.name, math.nan)
-    return (f"t={elapsed:6.2f} s  u={speed:5.1f} m/s  v={estimate[LATERAL_VELOCITY.name]:+6.2f} m/s"
+    return (f"t={elapsed:6.2f} s  u={_number(speed, '5.1f'):>5} m/s"
+            f"  v={estimate[LATERAL_VELOCITY.name]:+6.2f} m/s"
             f"  beta={estimate[BODY_SLIP_ANGLE.name]:+6.2f} deg"
             f"  rear slip {rear:+6.2f} +- {_number(bound, '.2f')} deg"
-            f" (ref {math.degrees(reference):+6.2f}, err {rear - math.degrees(reference):+5.2f})"
+            f" (ref {_number(math.degrees(reference), '+6.2f'):>6},"
+            f" err {_number(rear - math.degrees(reference), '+5.2f'):>5})"
             f"  mu {_number(friction, '.2f')}  use {_number(100.0 * use, '.0f', '%')}"
             f"  valid={estimate[ESTIMATE_VALID]:.0f}")
 
@@ -125,18 +140,31 @@ def _run(args: argparse.Namespace) -> int:
         return EXIT_CONFIG
     print(f"demo: playing {log.name} ({messages[-1].timestamp - messages[0].timestamp:.1f} s, "
           f"{len(messages)} frames) into the daemon on a virtual bus, vehicle {vehicle}")
-    result = run_virtual(messages, settings, listeners=[LivePrinter(config)])
+    switch_interval = sys.getswitchinterval()
+    sys.setswitchinterval(min(switch_interval, DEMO_SWITCH_INTERVAL))
+    try:
+        result = run_virtual(messages, settings, listeners=[LivePrinter(config)],
+                             tail=DEMO_TAIL)
+    finally:
+        sys.setswitchinterval(switch_interval)
+    print(f"demo: the log ended, so the daemon stopped ({DEMO_TAIL:g} s after its last frame)")
     if result.score is not None:
         print(score_table([result.score]))
     if not args.no_figure:
         _figure(result.drive.time, result.drive.reference.get("rear_slip_angle"),
                 result.estimates.columns["rear_slip_angle"], result.estimates.valid,
-                Path(args.figure))
+                Path(args.figure), reference_label(bundled=not args.log))
     return result.exit_code
 
 
+def reference_label(*, bundled: bool) -> str:
+    """The figure's name for the reference: the bundled drive is simulated (its reference
+    frames carry the simulator's truth), another log's are what its reference sensor sent."""
+    return "reference (simulator truth)" if bundled else "reference (the log's REF frames)"
+
+
 def _figure(time_s: np.ndarray, reference: np.ndarray | None, estimate: np.ndarray,
-            valid: np.ndarray, path: Path) -> None:
+            valid: np.ndarray, path: Path, label: str) -> None:
     try:
         import matplotlib
 
@@ -149,7 +177,7 @@ def _figure(time_s: np.ndarray, reference: np.ndarray | None, estimate: np.ndarr
     t = time_s - time_s[0]
     fig, ax = plt.subplots(figsize=(8, 3.6))
     if reference is not None:
-        ax.plot(t, np.degrees(reference), "k", lw=2, label="measured (reference frames)")
+        ax.plot(t, np.degrees(reference), "k", lw=2, label=label)
     ax.plot(t, np.where(valid > 0.5, np.degrees(estimate), np.nan), "C3",
             label="SMO estimate (daemon frames)")
     ax.set(xlabel="time [s]", ylabel="rear axle side slip angle [deg]",
@@ -171,7 +199,7 @@ def add_subparser(subparsers: Any) -> None:
     parser.add_argument("--rate", type=rate_type, default=DaemonSettings().rate,
                         help="loop rate [Hz], 1 to 1000")
     parser.add_argument("--figure", default="out/demo_rear_slip.png",
-                        help="where to write the figure of measured vs estimated rear slip")
+                        help="where to write the figure of reference vs estimated rear slip")
     parser.add_argument("--no-figure", action="store_true",
                         help="do not write the figure (no matplotlib needed)")
     parser.set_defaults(func=_run)
