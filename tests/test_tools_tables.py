@@ -45,7 +45,7 @@ def test_written_by_names_the_command_and_the_commit(monkeypatch: pytest.MonkeyP
 
 def test_accuracy_benchmark_writes_its_table_with_the_command(tmp_path: Path) -> None:
     accuracy = load_tool("accuracy_benchmark")
-    page = tmp_path / "accuracy.md"
+    page = tmp_path / "page.md"  # not -o's accuracy.md
     argv = ["--only", "lti_step_steer", "--no-figures", "--jobs", "1", "-o", str(tmp_path),
             "--markdown", str(page)]
     assert accuracy.main(argv) == 0
@@ -55,6 +55,12 @@ def test_accuracy_benchmark_writes_its_table_with_the_command(tmp_path: Path) ->
                                f"lti_step_steer --no-figures --jobs 1 -o {tmp_path} --markdown "
                                f"{page}` at commit ")
     assert sum(line.startswith("| lti_step_steer |") for line in lines) == 4  # the estimators
+    page.write_text(page.read_text(encoding="utf-8") + f"{accuracy.KEEP_BELOW}\n## By hand\n",
+                    encoding="utf-8")
+    assert accuracy.main(argv) == 0  # rewritten: the table anew, what follows the line kept
+    text = page.read_text(encoding="utf-8")
+    assert text.startswith("# Accuracy on the simulated drives\n")
+    assert text.endswith(f"|\n\n{accuracy.KEEP_BELOW}\n## By hand\n") and text.count("## By hand") == 1
 
 
 def test_accuracy_figures_call_a_simulated_reference_the_simulator_s_truth() -> None:

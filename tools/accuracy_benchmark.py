@@ -131,9 +131,25 @@ def main(argv: list[str] | None = None) -> int:
         given = sys.argv[1:] if argv is None else argv
         command = " ".join(["python tools/accuracy_benchmark.py", *map(shlex.quote, given)])
         title = f"the drives of {args.drives}" if args.drives else "the simulated drives"
-        Path(args.markdown).write_text(markdown_page(command, title, scores), encoding="utf-8")
+        write_page(Path(args.markdown), markdown_page(command, title, scores))
         print(f"wrote {args.markdown}")
     return 0
+
+
+KEEP_BELOW = "<!-- Written by hand below this line: kept when the table above is rewritten. -->"
+"""A line in the page: what follows it (docs/accuracy.md's robustness and trust sections) is
+kept when the tool rewrites the table."""
+
+
+def write_page(path: Path, page: str) -> None:
+    """Write ``page`` to ``path``, keeping what an existing file holds from ``KEEP_BELOW``."""
+    kept = ""
+    if path.exists():
+        text = path.read_text(encoding="utf-8")
+        at = text.find(KEEP_BELOW)
+        if at >= 0:
+            kept = "\n" + text[at:]
+    path.write_text(page + kept, encoding="utf-8")
 
 
 def markdown_page(command: str, title: str, scores: list[DriveScore]) -> str:
