@@ -347,7 +347,7 @@ def _robustness_benchmark() -> ModuleType:
 
 def robustness_score(name: str, variant: str, estimator: str) -> tuple[float, float]:
     """A robustness benchmark cell: rear slip (RMS, peak) [deg], as the benchmark prints it."""
-    rms, peak = _robustness_benchmark().score((name, variant, estimator)).split("/")
+    rms, peak = _robustness_benchmark().score((name, variant, estimator, False)).split("/")
     return float(rms), float(peak)
 
 

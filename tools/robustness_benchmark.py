@@ -18,7 +18,7 @@ the top of the DBC's ranges, valid frames otherwise) and a 0.5 s gap of lost fra
 at 5 s (``smo_can.sim.faults``). Each row is printed as soon as all its drives are scored.
 
 Usage: python tools/robustness_benchmark.py [--estimator smo] [--jobs 2]
-           [--drives a,b] [--variants "nominal,dropout 0.5 s"]
+           [--drives a,b] [--variants "nominal,dropout 0.5 s"] [--trust]
 """
 
 from __future__ import annotations
@@ -33,9 +33,10 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from smo_can.estimation.registry import ESTIMATORS, make_estimator
-from smo_can.estimation.vehicle import GRAVITY
+from smo_can.estimation.vehicle import GRAVITY, VehicleConfig
 from smo_can.io.drive_csv import Drive
 from smo_can.scoring.evaluate import run_estimator, score_trace
+from smo_can.scoring.trust import score_trust
 from smo_can.sim import faults, maneuvers
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
 from smo_can.sim.simulate import simulate
@@ -145,8 +146,8 @@ def _simulated(name: str, variant: str) -> Drive:
     return simulate(dataclasses.replace(scenario, vehicle=vehicle))
 
 
-def score(job: tuple[str, str, str]) -> str:
-    name, variant, estimator = job
+def variant_case(name: str, variant: str) -> tuple[Drive, VehicleConfig]:
+    """The variant's drive and the vehicle TOML the estimator is given for it."""
     drive = _simulated(name, variant)
     if variant == "50 Hz rows":
         drive = drive.rows(slice(None, None, 2))
@@ -172,8 +173,19 @@ def score(job: tuple[str, str, str]) -> str:
     mounting = MOUNTING.get(variant)
     if mounting is not None and variant.endswith("in TOML"):
         vehicle = dataclasses.replace(vehicle, **{mounting: MOUNTING_VALUES[mounting]})
-    config = dataclasses.replace(config, vehicle=vehicle)
-    s = score_trace(drive, run_estimator(make_estimator(estimator, config), drive), estimator)
+    return drive, dataclasses.replace(config, vehicle=vehicle)
+
+
+def score(job: tuple[str, str, str, bool]) -> str:
+    """One cell: rear slip RMS/peak [deg]; with ``trust`` (the job's last item) the rear
+    bound's coverage [%] / non-vacuity ratio instead."""
+    name, variant, estimator, trust = job
+    drive, config = variant_case(name, variant)
+    trace = run_estimator(make_estimator(estimator, config), drive)
+    if trust:
+        rear = score_trust(drive, trace).rear
+        return f"{100.0 * rear.coverage:.1f}/{rear.non_vacuity:.2f}"
+    s = score_trace(drive, trace, estimator)
     return f"{s.rear_slip_rms_deg:.2f}/{s.rear_slip_peak_deg:.2f}"
 
 
@@ -201,13 +213,18 @@ def main() -> None:
                         f"{', '.join(DRIVES)}")
     parser.add_argument("--variants", default="all",
                         help="comma-separated variants (the rows; see above)")
+    parser.add_argument("--trust", action="store_true",
+                        help="score the rear slip bound instead: coverage [%%] / non-vacuity "
+                             "ratio (mean bound / (2.5 RMS + 0.15 deg), <= 1 passes)")
     args = parser.parse_args()
     drives = _pick(args.drives, DRIVES, "drive(s)")
     variants = _pick(args.variants, list(VARIANTS), "variant(s)")
-    jobs = [(name, variant, args.estimator) for variant in variants for name in drives]
+    jobs = [(name, variant, args.estimator, args.trust) for variant in variants
+            for name in drives]
     width = max(len(v) for v in variants)
     columns = [max(len(name), 11) + 2 for name in drives]  # whole names (RMS/peak is 11 wide)
-    print(f"{args.estimator} rear slip RMS/peak [deg]", flush=True)
+    print(f"{args.estimator} rear slip bound coverage [%]/non-vacuity ratio" if args.trust
+          else f"{args.estimator} rear slip RMS/peak [deg]", flush=True)
     print(" " * width + "".join(f"{name:>{w}}" for name, w in zip(drives, columns, strict=True)),
           flush=True)
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
