@@ -7,6 +7,7 @@ figures (tick cost, jitter, latency) are in tools/bench_daemon.py.
 """
 
 import dataclasses
+import gc
 import itertools
 import json
 import logging
@@ -17,6 +18,7 @@ import signal
 import socket
 import threading
 import time
+import weakref
 from pathlib import Path
 
 import can
@@ -720,6 +722,37 @@ def test_a_slow_reload_keeps_every_tick_and_is_swapped_in_between_two_ticks(
     assert loading.sum() == 100 and valid[loading].all()  # every tick while loading
     assert valid[(t > 0.5) & (t < 3.0)].all() and np.allclose(np.diff(t), PERIOD)
     assert daemon.overruns == 0
+
+
+def test_a_reload_leaves_the_old_configuration_to_the_collector(
+    vehicle_file: str, sensor_offset_3s: list[can.Message]
+) -> None:
+    """The reload freezes what it parsed (gc.freeze: later collections skip it) only after
+    the swap and a collection: frozen before the swap, the old configuration's cycles were
+    kept for good, one configuration more per SIGHUP."""
+    old: dict[str, weakref.ref[object]] = {}
+
+    class Cycle:
+        """What a configuration may hold in a reference cycle (a parser's graph)."""
+
+    def hup(daemon: Daemon) -> None:
+        cycle = Cycle()
+        cycle.itself = cycle  # type: ignore[attr-defined]
+        daemon.processor.held = cycle  # type: ignore[attr-defined]
+        old["cycle"] = weakref.ref(cycle)
+        old["processor"] = weakref.ref(daemon.processor)
+        old["config"] = weakref.ref(daemon.can_config)
+        os.kill(os.getpid(), signal.SIGHUP)
+
+    try:
+        run = run_stepped(sensor_offset_3s, settings(vehicle_file), settle_reloads=False,
+                          actions=[(1.0, hup), (1.5, lambda d: d.wait_for_reload(60.0))])
+        assert run.exit_code == 0 and run.daemon.reloads == 1
+        del run
+        gc.collect()
+        assert {name: ref() is None for name, ref in old.items()} == dict.fromkeys(old, True)
+    finally:
+        gc.unfreeze()  # (the test process's other objects back to the collector)
 
 
 def test_reload_in_the_calling_thread(vehicle_file: str, tmp_path: Path) -> None:
