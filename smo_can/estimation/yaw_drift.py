@@ -145,11 +145,11 @@ class YawRateDriftCheck:
         if previous != previous:  # (NaN after a gap) the steering's rate is unknown
             return self.drifting
         rate = abs(steering_wheel_angle - previous) / dt
-        if self.steering_rate == math.inf:  # the first rate since a gap
-            self.steering_rate = rate
-        else:
-            self.steering_rate += dt / (STEERING_RATE_FILTER_TIME + dt) * (
-                rate - self.steering_rate)
+        k = dt / (STEERING_RATE_FILTER_TIME + dt)  # (the two rates' low-pass)
+        steering_rate = self.steering_rate
+        steering_rate = rate if steering_rate == math.inf else (  # (inf: the first since a gap)
+            steering_rate + k * (rate - steering_rate))
+        self.steering_rate = steering_rate
         per_wheelbase = speed / self._wheelbase
         understeer = self._gain_understeer * lateral_acceleration * per_wheelbase
         steady = per_wheelbase * steering_wheel_angle / self._ratio - understeer
@@ -161,13 +161,12 @@ class YawRateDriftCheck:
         reference += change
         self.reference = reference
         change = abs(change) / dt
-        if self.reference_rate == math.inf:  # the first rate since a gap
-            self.reference_rate = change
-        else:
-            self.reference_rate += dt / (STEERING_RATE_FILTER_TIME + dt) * (
-                change - self.reference_rate)
-        if (speed < MINIMUM_SPEED or self.steering_rate > STEERING_RATE_LIMIT
-                or speed * self.reference_rate > REFERENCE_RATE_SPEED
+        reference_rate = self.reference_rate
+        reference_rate = change if reference_rate == math.inf else (
+            reference_rate + k * (change - reference_rate))
+        self.reference_rate = reference_rate
+        if (speed < MINIMUM_SPEED or steering_rate > STEERING_RATE_LIMIT
+                or speed * reference_rate > REFERENCE_RATE_SPEED
                 or abs(lateral_acceleration) > LATERAL_LIMIT
                 or (abs(longitudinal_acceleration) > LONGITUDINAL_LIMIT
                     and abs(lateral_acceleration) > STRAIGHT_LATERAL_LIMIT)):
