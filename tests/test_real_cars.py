@@ -112,7 +112,7 @@ def test_periods_are_measured_and_pinned(capture: Path, capsys: pytest.CaptureFi
                  str(vehicle_toml)]) == 0
     out = capsys.readouterr().out
     assert "KINEMATICS (yaw_rate, lateral_acceleration, longitudinal_acceleration): period" in out
-    assert re.search(r"pin it: period = 0\.0(1|09\d*) in \[messages.KINEMATICS\]", out)
+    assert re.search(r"pin it: period = 0\.01(25|2\d*) in \[messages.KINEMATICS\]", out)
     # a mapped period far from the bus's is a warning (the staleness limits follow it)
     document = _mapping(messages={"SPEED": {"period": 0.1}})
     result, _ = _replay(capture, document=document)
@@ -222,7 +222,7 @@ def test_inspect_is_clean_on_the_right_mapping(capture: Path, capsys: pytest.Cap
     out = capsys.readouterr().out
     assert "findings: none" in out
     assert "WHEEL_SPEEDS.WHEEL_SPEED_RL / WHEEL_SPEED_RR" in out  # found by name, unmapped
-    assert re.search(r"  period = 0\.0(1|09\d*) in \[messages.KINEMATICS\] \(measured", out)
+    assert re.search(r"  period = 0\.01(25|2\d*) in \[messages.KINEMATICS\] \(measured", out)
 
 
 @pytest.mark.parametrize("role", ["lateral_acceleration", "yaw_rate", "steering_wheel_angle"])

@@ -61,8 +61,8 @@ def reference_roles_to_send(drive: Drive, config: CanConfig) -> list[str]:
 
 
 def _send_rows(times: FloatArray, period: float, max_gap: float) -> Iterator[tuple[float, int]]:
-    """(send time, row) of one message: at the rows' own times, at most one per period (a row
-    within half a period of its due time is taken), and the latest row repeated at the period
+    """(send time, row) of one message: at the rows' own times, one per period on average (a
+    row within half a period of its due time is taken), and the latest row repeated at the period
     where rows are further apart than that (never across a gap beyond ``max_gap``)."""
     n = len(times)
     steps = np.diff(times)
@@ -84,7 +84,9 @@ def _send_rows(times: FloatArray, period: float, max_gap: float) -> Iterator[tup
                     due += period
         if t >= due - tolerance:
             yield t, i
-            due = t + period
+            # the next due time from this one's, not from the row's: a message of 12.5 ms on
+            # rows of 10 ms goes out 10-10-20 ms apart, 12.5 ms on average, not on every row
+            due = t + period if t - due > tolerance else due + period
         previous = i
 
 
