@@ -1,0 +1,51 @@
+"""tools/make_capture.py: a simulated capture of a car's bus from its mapping, that the
+mapping's own replay reads back (opendbc's Toyota DBC, unmodified)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from conftest import load_tool
+from smo_can.cli.main import main as smo_can
+
+make_capture = load_tool("make_capture")
+TOYOTA = str(Path(__file__).parent.parent / "dbc" / "examples" / "toyota_new_mc_pt.toml")
+
+
+def test_a_capture_of_the_toyota_mapping_replays_and_scores(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    capture = tmp_path / "rav4.log"
+    assert make_capture.main([
+        "step_steer", "--config", TOYOTA, "-o", str(capture), "--period", "KINEMATICS=0.0125",
+        "--period", "STEER_ANGLE_SENSOR=0.0125", "--period", "SPEED=0.025",
+        "--wheels", "WHEEL_SPEEDS,WHEEL_SPEED_RL,WHEEL_SPEED_RR",
+        "--filler", "4"]) == 0
+    assert capture.with_suffix(".csv").is_file() and capture.with_suffix(".toml").is_file()
+    capsys.readouterr()
+    estimates = tmp_path / "est.csv"
+    assert smo_can(["replay", str(capture), "--config", TOYOTA, "--vehicle",
+                    str(capture.with_suffix(".toml")), "--csv", str(estimates)]) == 0
+    out = capsys.readouterr().out
+    assert "pin it: period = 0.0125 in [messages.KINEMATICS]" in out  # as the car sends it
+    assert smo_can(["score", str(estimates), str(capture.with_suffix(".csv"))]) == 0
+    row = capsys.readouterr().out.strip().splitlines()[-1].split()
+    assert float(row[2]) < 0.5  # [deg] rear slip RMS (measured 0.1-0.4 on such captures)
+
+
+@pytest.mark.parametrize("argument", ["--period=KINEMATICS", "--wheels=ONE,TWO",
+                                      "--period=KINEMATICS=-1"])
+def test_a_malformed_option_is_a_usage_error(argument: str, tmp_path: Path) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        make_capture.main(["step_steer", "--config", TOYOTA, "-o", str(tmp_path / "c.log"),
+                           argument])
+    assert exit_info.value.code == 2
+
+
+def test_a_mapping_that_is_not_there_is_named(tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    missing = tmp_path / "none.toml"
+    assert make_capture.main(["step_steer", "--config", str(missing),
+                              "-o", str(tmp_path / "c.log")]) == 3
+    assert str(missing) in capsys.readouterr().err

@@ -1,0 +1,97 @@
+"""A simulated capture of your car's bus, from your mapping: to try ``inspect``, ``replay``
+and the daemon before a real capture exists (not a test).
+
+A library maneuver's drive (``smo-can simulate``'s) is encoded in the car's own layout by
+the mapping ``--config`` (its DBC, signs, scales, counters and checksums), each mapped
+message at its ``--period`` (or the mapping's / the DBC's), beside the car's rear wheel
+speeds in their own message (``--wheels``, unmapped: ``inspect`` finds them) and
+``--filler`` other messages of the DBC with random payloads, as a powertrain bus carries
+them (``smo_can.testing.capture``). Beside the capture go the drive's CSV (its truth, to
+score against) and the vehicle TOML to run with.
+
+  python tools/make_capture.py suv_track_laps_dry --config dbc/examples/toyota_new_mc_pt.toml \\
+      --period KINEMATICS=0.0125 --period STEER_ANGLE_SENSOR=0.0125 --period SPEED=0.025 \\
+      --wheels WHEEL_SPEEDS,WHEEL_SPEED_RL,WHEEL_SPEED_RR --filler 14 -o capture.log
+
+writes capture.log (candump -L; any python-can format by its suffix), capture.csv and
+capture.toml. Exit 0 written, 2 usage, 3 a bad file or name.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from smo_can.cli.common import atomic_output
+from smo_can.errors import ConfigError
+from smo_can.exit_codes import EXIT_CONFIG, EXIT_OK
+from smo_can.io.drive_csv import write_drive_csv
+from smo_can.io.vehicle_toml import vehicle_config_to_toml
+from smo_can.sim.maneuvers import MANEUVERS, make_drive, vehicle_config_for
+from smo_can.testing.capture import Traffic, WheelSpeeds, bus_frames, with_periods, write_capture
+
+
+def _period(text: str) -> tuple[str, float]:
+    """``MESSAGE=SECONDS`` -> (message, period [s])."""
+    name, _, value = text.partition("=")
+    try:
+        period = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected MESSAGE=SECONDS") from None
+    if not name or not 0.0 < period <= 10.0:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected MESSAGE=SECONDS, 0 < s <= 10")
+    return name, period
+
+
+def _wheels(text: str) -> WheelSpeeds:
+    """``MESSAGE,REAR_LEFT,REAR_RIGHT`` -> where the car sends its rear wheel speeds."""
+    parts = text.split(",")
+    if len(parts) != 3 or not all(parts):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected MESSAGE,REAR_LEFT,REAR_RIGHT")
+    message, rear_left, rear_right = parts
+    return WheelSpeeds(message, rear_left, rear_right)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Write the capture, the drive CSV and the vehicle TOML; the exit status."""
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("maneuver", choices=sorted(MANEUVERS), metavar="MANEUVER",
+                        help="a library maneuver (smo-can simulate --help lists them)")
+    parser.add_argument("--config", required=True, help="your CAN mapping (TOML)")
+    parser.add_argument("-o", "--output", default="capture.log",
+                        help="the capture (default capture.log); .csv and .toml beside it")
+    parser.add_argument("--period", type=_period, action="append", default=[],
+                        metavar="MESSAGE=SECONDS", help="how the car sends a mapped message")
+    parser.add_argument("--wheels", type=_wheels, metavar="MESSAGE,REAR_LEFT,REAR_RIGHT",
+                        help="the DBC message and signals (km/h) of the rear wheel speeds")
+    parser.add_argument("--filler", type=int, default=0, metavar="N",
+                        help="other messages of the DBC with random payloads (default 0)")
+    parser.add_argument("--seed", type=int, default=1, help="the drive's noise seed")
+    args = parser.parse_args(argv)
+    output = Path(args.output)
+    try:
+        truth = with_periods(args.config, dict(args.period))
+        drive = make_drive(args.maneuver, args.seed)
+        frames = bus_frames(drive, truth, Traffic(args.wheels, max(0, args.filler), 0.025),
+                            seed=args.seed)
+    except (ConfigError, KeyError, OSError, ValueError) as exc:
+        print(f"make_capture: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    try:
+        write_capture(frames, output)
+        write_drive_csv(drive, output.with_suffix(".csv"))
+        with atomic_output(output.with_suffix(".toml")) as temporary:
+            temporary.write_text(vehicle_config_to_toml(vehicle_config_for(args.maneuver)),
+                                 encoding="utf-8")
+    except OSError as exc:  # (OutputError too: it names the file)
+        print(f"make_capture: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    print(f"{output}: {len(frames)} frames of {args.maneuver} (seed {args.seed}); "
+          f"{output.with_suffix('.csv')}: its truth; {output.with_suffix('.toml')}: the vehicle")
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())
