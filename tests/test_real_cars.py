@@ -239,11 +239,25 @@ def test_inspect_names_the_flipped_role_and_the_scale_to_use(
     findings = out[out.index("findings ("):]
     assert findings.startswith("findings (1):") and f"{role}: sign: its sign is flipped" in findings
     assert f"fix: scale = {right!r} in [signals.{role}] (now {-right!r})" in findings
+    assert "unless" not in findings  # the rear wheel speeds settle which one it is
     # the tick finds it too, within the minute: the estimate does not stay valid
     result, processor = _replay(capture, document=document)
     assert any(role in finding.role.split(" or ") for finding in processor.mapping_findings)
     assert processor.counters.mapping_fault_ticks > 0.4 * len(result.trace.time)
     assert result.trace.valid.mean() < 0.6
+
+
+def test_a_speed_in_km_h_is_named_with_the_conversion(
+        capture: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        vehicle_toml: Path) -> None:
+    """A gain near a unit conversion is given as that conversion, not the fit's factor."""
+    document = _mapping()
+    document["signals"]["vehicle_speed"]["scale"] = 1.0  # the DBC's km/h taken as m/s
+    (tmp_path / "kmh.toml").write_text(_toml(document))
+    assert main(["inspect", str(capture), "--config", str(tmp_path / "kmh.toml"),
+                 "--vehicle", str(vehicle_toml)]) == 1
+    out = capsys.readouterr().out
+    assert f"scale = {1.0 / 3.6!r} in [signals.vehicle_speed] (now 1.0: km/h -> m/s)" in out
 
 
 def _toml(document: dict) -> str:

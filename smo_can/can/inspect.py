@@ -308,11 +308,42 @@ def _fix(config: CanConfig, role: str, kind: str, factor: float) -> str:
                 "flipped)")
     if mapping is None:
         return f"map {role}"
+    if kind == "gain":
+        unit = _unit_factor(factor)
+        if unit is not None:
+            return (f"scale = {mapping.scale * unit[0]!r} in [signals.{role}] (now "
+                    f"{mapping.scale!r}: {unit[1]})")
     if kind in ("sign", "gain"):
         return (f"scale = {mapping.scale * factor!r} in [signals.{role}] (now "
                 f"{mapping.scale!r})")
     return (f"check [signals.{role}] ({mapping.message}.{'+'.join(mapping.signals)}): the "
             "sensor, or another signal")
+
+
+def _wheels_settle(checks: dict[str, PairCheck], role: str) -> bool:
+    """True when the rear wheel speeds say that ``role`` alone is flipped, not the other two
+    (the yaw rate against them: contradicting when it is the flipped one, agreeing else)."""
+    wheels = checks.get("wheel_yaw")
+    if wheels is None or wheels.verdict == 0:
+        return False
+    return wheels.verdict == (-1 if role == "yaw_rate" else 1)
+
+
+UNIT_FACTORS = {"km/h -> m/s": 1.0 / 3.6, "m/s -> km/h": 3.6, "mph -> m/s": 0.44704,
+                "m/s -> mph": 1.0 / 0.44704, "deg -> rad": math.pi / 180.0,
+                "rad -> deg": 180.0 / math.pi, "g -> m/s^2": 9.80665, "m/s^2 -> g": 1.0 / 9.80665}
+"""Unit conversions a gain finding is snapped to (the factor the scale needs)."""
+UNIT_FACTOR_TOLERANCE = 0.03
+"""Relative distance [-] of a measured factor from a conversion within which it is taken as
+that conversion (the measured one carries the sensors' gains and the fit's noise)."""
+
+
+def _unit_factor(factor: float) -> tuple[float, str] | None:
+    """The unit conversion ``factor`` [-] is within UNIT_FACTOR_TOLERANCE of, if any."""
+    for name, known in UNIT_FACTORS.items():
+        if abs(factor / known - 1.0) <= UNIT_FACTOR_TOLERANCE:
+            return known, name
+    return None
 
 
 def _sign_issues(config: CanConfig, checks: dict[str, PairCheck]) -> list[Issue]:
@@ -325,7 +356,8 @@ def _sign_issues(config: CanConfig, checks: dict[str, PairCheck]) -> list[Issue]
                                   f"its gain is off by a factor {1.0 / finding.factor:.3g}")
         hint = ("; the checks cannot tell which (map the rear wheel speeds, or drive with "
                 "more steering in linear handling)") if len(roles) > 1 else ""
-        if finding.kind == "sign" and len(roles) == 1 and roles[0] in _OTHER_TWO:
+        if finding.kind == "sign" and len(roles) == 1 and roles[0] in _OTHER_TWO and not (
+                _wheels_settle(checks, roles[0])):
             first, second = _OTHER_TWO[roles[0]]
             hint += (f"; unless {first} and {second} are both flipped instead: check one sign "
                      "on a known left turn")
