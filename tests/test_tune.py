@@ -148,6 +148,29 @@ def test_serial_sweep_scores_like_estimate_and_replay(
                  "-o", str(vehicle)]) == 3  # an input is never an output
 
 
+def test_a_campaign_without_a_reference_says_why_nothing_scored(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A capture of the car's own bus has no reference: tuning on it scores nothing, and the
+    error says what a drive is scored against."""
+    drive = read_drive_csv(str(_library_csv(tmp_path)))
+    drive.reference.clear()
+    bare = tmp_path / "bare.csv"
+    write_drive_csv(drive, bare)
+    vehicle = tmp_path / "v.toml"
+    vehicle.write_text(vehicle_config_to_toml(vehicle_config_for("lti_step_steer")))
+    assert main(["tune", str(bare), *GRID, "--workers", "0", "--vehicle", str(vehicle),
+                 "-o", str(tmp_path / "r.csv"), "--best-toml", str(tmp_path / "t.toml")]) == 3
+    assert "scored against its reference" in capsys.readouterr().err
+    assert not (tmp_path / "t.toml").exists()
+
+
+def _library_csv(directory: Path) -> Path:
+    """lti_step_steer as a drive CSV in ``directory``."""
+    path = directory / "lti_step_steer.csv"
+    write_drive_csv(make_drive("lti_step_steer"), path)
+    return path
+
+
 def test_help_is_plain_with_every_option(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["tune", "--help"]) == 0
     text = " ".join(capsys.readouterr().out.split())

@@ -109,7 +109,8 @@ def _run(args: argparse.Namespace) -> int:
         best = ranked[0] if ranked and ranked[0].scored else None
         if best is None:
             print(f"smo-can tune: error: no combination scored {args.metric.column} on any "
-                  f"drive; {args.best_toml} not written", file=sys.stderr)
+                  f"drive (a drive is scored against its reference: REF frames in a log, "
+                  f"reference columns in a CSV); {args.best_toml} not written", file=sys.stderr)
             return 3
         config = sweep.configs[(args.vehicle, best.combination.index)]
         header = [f"{args.vehicle} tuned by smo-can tune: {best.combination.label(axes)}",
