@@ -21,6 +21,7 @@ from smo_can.estimation.observer import (
     RESTART_PINNING,
     SlidingModeObserver,
 )
+from smo_can.estimation.plausibility import PlausibilityLimits
 from smo_can.estimation.records import SensorSample
 from smo_can.estimation.registry import make_estimator
 from smo_can.io.vehicle_toml import load_default_vehicle_config
@@ -157,21 +158,6 @@ def test_an_implausible_steering_angle_is_bridged_like_a_lost_one(name: str) -> 
     assert result.worst_excess <= 0.5  # [deg] (measured <= 0.41)
 
 
-def test_garbage_in_the_steering_is_invalid_while_it_lasts_and_follows_the_drift() -> None:
-    name = "slow_j_turn_snow"
-    library = drive(name)
-    (case,) = [c for c in bench.cases(library) if c.kind == "steering garbage 2 s, drift"]
-    window = faults.fault_window(library, case.start, case.duration)
-    config = vehicle_config_for(name)
-    clean = run_estimator(make_estimator("smo", config), library)
-    trace = bench.run_garbage_steering(make_estimator("smo", config), library, window, 1)
-    rows = np.flatnonzero(window)[1:]  # (the first garbage value happens to be plausible)
-    assert not np.any(trace.valid[rows] > 0.5)
-    drift = np.degrees(np.abs(trace.columns["rear_slip_angle"][window]
-                              - clean.columns["rear_slip_angle"][window]))
-    assert drift.max() < 1.0  # [deg] off the uninterrupted run while propagated
-
-
 def test_an_implausible_steering_with_another_input_faulted_holds() -> None:
     """Only the steering alone is bridged: with the speed implausible too, hold (and restart)."""
     estimator = make_estimator("smo", vehicle_config_for("circle_to_limit"))
@@ -185,19 +171,32 @@ def test_an_implausible_steering_with_another_input_faulted_holds() -> None:
     assert estimator._interrupted  # type: ignore[attr-defined]
 
 
-def test_the_estimate_is_invalid_while_the_steering_is_lost_and_follows_the_drift() -> None:
+@pytest.mark.parametrize("kind", ["steering 2 s, drift", "steering garbage 2 s, drift"])
+def test_the_estimate_is_invalid_while_the_steering_is_lost_and_follows_the_drift(
+        kind: str) -> None:
+    """Stale (NaN) or garbage (implausible) for 2 s in the drift: invalid, no bounds once
+    propagated (garbage: after the plausibility check's bridge of a spike), and within 1 deg
+    of the uninterrupted run (held: 8.6 deg off)."""
     name = "slow_j_turn_snow"
     library = drive(name)
-    (case,) = [c for c in bench.cases(library) if c.kind == "steering 2 s, drift"]
+    (case,) = [c for c in bench.cases(library) if c.kind == kind]
     window = faults.fault_window(library, case.start, case.duration)
     config = vehicle_config_for(name)
     clean = run_estimator(make_estimator("smo", config), library)
-    trace = bench.run_stale_input(make_estimator("smo", config), library, window)
-    assert not np.any(trace.valid[window] > 0.5)
-    assert np.all(np.isnan(trace.columns["rear_slip_angle_bound"][window]))
+    estimator = make_estimator("smo", config)
+    if "garbage" in kind:
+        trace = bench.run_garbage_steering(estimator, library, window, 1)
+        rows = np.flatnonzero(window)[1:]  # (the first garbage value happens to be plausible)
+        bridged = round(PlausibilityLimits().hold_time / 0.01) + 1  # rows bridged as a spike
+    else:
+        trace = bench.run_stale_input(estimator, library, window)
+        rows = np.flatnonzero(window)
+        bridged = 0
+    assert not np.any(trace.valid[rows] > 0.5)
+    assert np.all(np.isnan(trace.columns["rear_slip_angle_bound"][rows[bridged:]]))
     drift = np.degrees(np.abs(trace.columns["rear_slip_angle"][window]
                               - clean.columns["rear_slip_angle"][window]))
-    assert drift.max() < 1.0  # [deg] off the uninterrupted run while propagated (held: 8.6)
+    assert drift.max() < 1.0  # [deg] off the uninterrupted run while propagated
 
 
 def test_a_propagation_ends_after_degraded_time_and_the_estimate_restarts() -> None:
