@@ -724,24 +724,21 @@ def test_a_slow_reload_keeps_every_tick_and_is_swapped_in_between_two_ticks(
     assert daemon.overruns == 0
 
 
-def test_a_reload_leaves_the_old_configuration_to_the_collector(
+def test_a_reload_leaves_no_old_configuration_behind(
     vehicle_file: str, sensor_offset_3s: list[can.Message]
 ) -> None:
-    """The reload freezes what it parsed (gc.freeze: later collections skip it) only after
-    the swap and a collection: frozen before the swap, the old configuration's cycles were
-    kept for good, one configuration more per SIGHUP."""
+    """The reload freezes what is alive when it ends (gc.freeze: later collections skip it),
+    the old configuration included; it is freed by reference counting after the swap only
+    while it holds no reference cycle (a collection to free one cost 160 ms in the tick with
+    a 10,000-message DBC, tools/bench_daemon.py): the old processor, decoder, CAN config and
+    DBC must be gone after a reload."""
     old: dict[str, weakref.ref[object]] = {}
 
-    class Cycle:
-        """What a configuration may hold in a reference cycle (a parser's graph)."""
-
     def hup(daemon: Daemon) -> None:
-        cycle = Cycle()
-        cycle.itself = cycle  # type: ignore[attr-defined]
-        daemon.processor.held = cycle  # type: ignore[attr-defined]
-        old["cycle"] = weakref.ref(cycle)
         old["processor"] = weakref.ref(daemon.processor)
+        old["decoder"] = weakref.ref(daemon.processor.decoder)
         old["config"] = weakref.ref(daemon.can_config)
+        old["database"] = weakref.ref(daemon.can_config.database)
         os.kill(os.getpid(), signal.SIGHUP)
 
     try:
@@ -749,7 +746,6 @@ def test_a_reload_leaves_the_old_configuration_to_the_collector(
                           actions=[(1.0, hup), (1.5, lambda d: d.wait_for_reload(60.0))])
         assert run.exit_code == 0 and run.daemon.reloads == 1
         del run
-        gc.collect()
         assert {name: ref() is None for name, ref in old.items()} == dict.fromkeys(old, True)
     finally:
         gc.unfreeze()  # (the test process's other objects back to the collector)

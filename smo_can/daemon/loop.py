@@ -399,11 +399,10 @@ class Daemon:
         worker = self._worker
         if worker is not None and worker.done:
             self._worker = None
+            self._end_reload(freeze=True)
             if worker.configuration is not None:
                 self._swap(worker.configuration)
-                self._end_reload(freeze=True)
             else:
-                self._end_reload(freeze=False)
                 self._refuse(worker.error or RuntimeError("the reload worker ended"))
             worker = None
         if worker is None and self.reload_requested:
@@ -420,9 +419,8 @@ class Daemon:
 
     def _end_reload(self, *, freeze: bool) -> None:
         sys.setswitchinterval(self._switch_interval)
-        if freeze:  # after the swap: what the old configuration held in cycles goes first
-            gc.collect()  # (frozen, it would stay for good), then the new configuration is
-            gc.freeze()  # frozen: O(1), its objects are not scanned by later collections
+        if freeze:  # O(1): the parse's objects are not scanned by the next collections (the
+            gc.freeze()  # old configuration, frozen too, goes by refcount: it holds no cycle)
         if self._gc_enabled:
             gc.enable()
 
