@@ -162,6 +162,19 @@ def test_help_is_plain_with_defaults_every_option_and_exit_codes(
             assert f"(default: {action.default})" in " ".join(text.split()), action.dest
 
 
+def test_no_verb_s_help_shows_markup(capsys: pytest.CaptureFixture[str]) -> None:
+    """Every verb (run's too: it began with ``smo-can run``, as a newcomer read it)."""
+    import argparse
+
+    from smo_can.cli.main import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    for verb in sub.choices:
+        with pytest.raises(SystemExit):
+            build_parser().parse_args([verb, "--help"])
+        assert "`" not in capsys.readouterr().out, verb
+
+
 def test_defaults_come_from_the_settings_dataclasses(capsys: pytest.CaptureFixture[str]) -> None:
     from smo_can.cli.main import build_parser
     from smo_can.daemon.loop import DaemonSettings

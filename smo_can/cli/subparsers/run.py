@@ -29,7 +29,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from smo_can.cli.common import add_can_arguments, number_type, rate_type
+from smo_can.cli.common import add_can_arguments, number_type, plain, rate_type
 from smo_can.daemon.events import EventLog, setup_logging
 from smo_can.daemon.loop import Daemon, DaemonSettings
 from smo_can.errors import SmoCanError
@@ -71,7 +71,7 @@ def _run(args: argparse.Namespace) -> int:
 def add_subparser(subparsers: Any) -> None:
     """Register ``run``."""
     parser = subparsers.add_parser("run", help="run the estimator daemon on a CAN bus",
-                                   description=__doc__,
+                                   description=plain(__doc__),
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
     add_can_arguments(parser)
     parser.add_argument("--vehicle", help="vehicle TOML (default: the embedded sedan)")
