@@ -49,6 +49,33 @@ def worst_rear_slip_error(drive: Drive, trace: EstimateTrace, rows: np.ndarray) 
     return float(error[chosen].max()) if chosen.any() else 0.0
 
 
+def daemon_estimates(drive: Drive, name: str, directory: Path
+                     ) -> list[tuple[float, dict[str, float]]]:
+    """``drive``'s sensor frames (our DBC) through the daemon on a virtual bus with maneuver
+    ``name``'s vehicle (its TOML in ``directory``), a health line every 2 s: every
+    SMO_Estimate frame decoded, with its time [s] from the first frame sent."""
+    import can
+
+    from smo_can.can.config import load_default_can_config
+    from smo_can.can.drive_log import frames_from_drive
+    from smo_can.daemon.loop import DaemonSettings
+    from smo_can.io.vehicle_toml import vehicle_config_to_toml
+    from smo_can.testing.harness import run_stepped, virtual_channel
+
+    config = load_default_can_config()
+    frames = [can.Message(timestamp=t, arbitration_id=i, data=d, is_extended_id=False)
+              for t, i, d in frames_from_drive(drive, config, references=False)]
+    vehicle = directory / "v.toml"
+    vehicle.write_text(vehicle_config_to_toml(vehicle_config_for(name)))
+    run = run_stepped(frames, DaemonSettings(
+        vehicle=str(vehicle), interface="virtual", channel=virtual_channel(),
+        health_interval=2.0))
+    estimate = config.output_database.get_message_by_name("SMO_Estimate")
+    origin = run.captured[0].timestamp  # the daemon's clock at the drive's start
+    return [(m.timestamp - origin, estimate.decode(bytes(m.data)))
+            for m in run.captured if m.arbitration_id == estimate.frame_id]
+
+
 @functools.cache
 def trace(name: str, estimator: str) -> EstimateTrace:
     """An estimator's trace over a library drive with the drive's vehicle TOML."""

@@ -5,22 +5,16 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import can
 import numpy as np
 import pytest
 
+from conftest import daemon_estimates, worst_rear_slip_error
 from conftest import drive as library_drive
-from conftest import worst_rear_slip_error
-from smo_can.can.config import load_default_can_config
-from smo_can.can.drive_log import frames_from_drive
-from smo_can.daemon.loop import DaemonSettings
 from smo_can.estimation.registry import make_estimator
 from smo_can.estimation.sensor_watch import WatchLimits
-from smo_can.io.vehicle_toml import vehicle_config_to_toml
 from smo_can.scoring.evaluate import run_estimator
 from smo_can.sim import faults
 from smo_can.sim.maneuvers import vehicle_config_for
-from smo_can.testing.harness import run_stepped, virtual_channel
 
 FAULT_AT = 5.0
 """[s] into the drive."""
@@ -93,18 +87,7 @@ def test_the_daemon_flags_a_stuck_sensor_as_an_input_fault_and_names_it(
     name = "wide_lane_change_low_mu"
     drive = library_drive(name)
     frozen = faults.with_frozen(drive, "yaw_rate", float(drive.time[0]) + FAULT_AT, 1e4)
-    config = load_default_can_config()
-    frames = [can.Message(timestamp=t, arbitration_id=i, data=d, is_extended_id=False)
-              for t, i, d in frames_from_drive(frozen, config, references=False)]
-    vehicle = tmp_path / "v.toml"
-    vehicle.write_text(vehicle_config_to_toml(vehicle_config_for(name)))
-    run = run_stepped(frames, DaemonSettings(
-        vehicle=str(vehicle), interface="virtual", channel=virtual_channel(),
-        health_interval=2.0))
-    estimate = config.output_database.get_message_by_name("SMO_Estimate")
-    origin = run.captured[0].timestamp  # the daemon's clock at the drive's start
-    decoded = [(m.timestamp - origin, estimate.decode(bytes(m.data))) for m in run.captured
-               if m.arbitration_id == estimate.frame_id]
+    decoded = daemon_estimates(frozen, name, tmp_path)
     before = [f for t, f in decoded if FAULT_AT - 2.0 < t < FAULT_AT]
     late = [f for t, f in decoded if t > FAULT_AT + 0.5]
     assert before and all(f["EstimateValid"] == 1 for f in before)  # type: ignore[index]

@@ -5,15 +5,11 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import can
 import numpy as np
 import pytest
 
+from conftest import daemon_estimates, worst_rear_slip_error
 from conftest import drive as library_drive
-from conftest import worst_rear_slip_error
-from smo_can.can.config import load_default_can_config
-from smo_can.can.drive_log import frames_from_drive
-from smo_can.daemon.loop import DaemonSettings
 from smo_can.estimation.registry import make_estimator
 from smo_can.estimation.vehicle import GRAVITY, VehicleParameters
 from smo_can.estimation.yaw_drift import (
@@ -23,11 +19,9 @@ from smo_can.estimation.yaw_drift import (
     UNDERSTEER_TERM_LIMIT,
     YawRateDriftCheck,
 )
-from smo_can.io.vehicle_toml import vehicle_config_to_toml
 from smo_can.scoring.evaluate import run_estimator
 from smo_can.sim import faults
 from smo_can.sim.maneuvers import vehicle_config_for
-from smo_can.testing.harness import run_stepped, virtual_channel
 
 FAULT_AT = 5.0
 """[s] into the drive: the offset starts to walk there."""
@@ -196,17 +190,7 @@ def test_the_daemon_flags_a_drifting_yaw_rate_and_names_it(
     name = "bank_straight"
     drive = library_drive(name)
     drifted = faults.with_drift(drive, "yaw_rate", float(drive.time[0]) + FAULT_AT, *RAMP)
-    config = load_default_can_config()
-    frames = [can.Message(timestamp=t, arbitration_id=i, data=d, is_extended_id=False)
-              for t, i, d in frames_from_drive(drifted, config, references=False)]
-    vehicle = tmp_path / "v.toml"
-    vehicle.write_text(vehicle_config_to_toml(vehicle_config_for(name)))
-    run = run_stepped(frames, DaemonSettings(
-        vehicle=str(vehicle), interface="virtual", channel=virtual_channel(),
-        health_interval=2.0))
-    estimate = config.output_database.get_message_by_name("SMO_Estimate")
-    decoded = [estimate.decode(bytes(m.data)) for m in run.captured
-               if m.arbitration_id == estimate.frame_id]
+    decoded = [f for _, f in daemon_estimates(drifted, name, tmp_path)]
     faulted = [f for f in decoded if f["InputFault"] == 1]  # type: ignore[index]
     assert faulted and all(f["EstimateValid"] == 0 for f in faulted)  # type: ignore[index]
     assert decoded[-1]["InputFault"] == 1  # type: ignore[index]  # held until it is back
