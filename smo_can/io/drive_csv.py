@@ -127,10 +127,8 @@ def _text(path: Path) -> str:
         ) from None
 
 
-def read_drive_csv(path: str | Path) -> Drive:
-    """Read a logged-drive CSV, naming row and column of any bad cell."""
-    path = Path(path)
-    reader = csv.reader(io.StringIO(_text(path), newline=""))
+def _header(path: Path, reader: Iterator[list[str]]) -> list[str]:
+    """The header row's column names, each unique, the sensor columns among them."""
     try:
         header = [name.strip() for name in next(reader)]
     except StopIteration:
@@ -151,6 +149,36 @@ def read_drive_csv(path: str | Path) -> Drive:
             f"{path}: missing required column(s) {', '.join(missing)}; "
             f"header has: {', '.join(header)}"
         )
+    return header
+
+
+def _cell(path: Path, line_number: int, name: str, cell: str) -> float:
+    """One cell's value: a sensor cell must be a plain number, not NaN (the ranges come later);
+    a reference gap (empty) and any cell of a column smo-can does not read may be text: NaN."""
+    try:
+        value = float(cell)
+        if "_" in cell:
+            raise ValueError(cell)
+    except ValueError:
+        if name not in SENSOR_COLUMNS and (name not in REFERENCE_COLUMNS or not cell.strip()):
+            # a gap in a reference (no reference here) or any cell of a
+            # column smo-can does not read (a label, a status text)
+            return math.nan
+        raise DriveFormatError(
+            f"{path}: row {line_number}, column {name}: {cell!r} is not a number "
+            f"(expected a plain decimal number in "
+            f"{COLUMN_UNITS.get(name, 'any unit')})"
+        ) from None
+    if math.isnan(value) and name in SENSOR_COLUMNS:
+        raise DriveFormatError(
+            f"{path}: row {line_number}, column {name}: NaN is not a sensor value"
+        )
+    return value
+
+
+def _rows(path: Path, reader: Iterator[list[str]],
+          header: list[str]) -> tuple[list[list[float]], list[int]]:
+    """The data rows' values and their line numbers (blank rows skipped)."""
     rows: list[list[float]] = []
     lines: list[int] = []
     line_number = 1
@@ -162,38 +190,18 @@ def read_drive_csv(path: str | Path) -> Drive:
                 raise DriveFormatError(
                     f"{path}: row {line_number}: {len(row)} cells, header has {len(header)}"
                 )
-            values = []
-            for name, cell in zip(header, row, strict=True):
-                try:
-                    value = float(cell)
-                    if "_" in cell:
-                        raise ValueError(cell)
-                except ValueError:
-                    if name not in SENSOR_COLUMNS and (
-                        name not in REFERENCE_COLUMNS or not cell.strip()
-                    ):
-                        # a gap in a reference (no reference here) or any cell of a
-                        # column smo-can does not read (a label, a status text)
-                        values.append(math.nan)
-                        continue
-                    raise DriveFormatError(
-                        f"{path}: row {line_number}, column {name}: {cell!r} is not a number "
-                        f"(expected a plain decimal number in "
-                        f"{COLUMN_UNITS.get(name, 'any unit')})"
-                    ) from None
-                if math.isnan(value) and name in SENSOR_COLUMNS:
-                    raise DriveFormatError(
-                        f"{path}: row {line_number}, column {name}: NaN is not a sensor value"
-                    )
-                values.append(value)
-            rows.append(values)
+            rows.append([_cell(path, line_number, name, cell)
+                         for name, cell in zip(header, row, strict=True)])
             lines.append(line_number)
     except csv.Error as exc:
         raise DriveFormatError(f"{path}: row {line_number + 1}: not CSV: {exc}") from None
     if not rows:
         raise DriveFormatError(f"{path}: no data rows after the header")
-    data = np.asarray(rows, dtype=np.float64)
-    columns = {name: data[:, i] for i, name in enumerate(header)}
+    return rows, lines
+
+
+def _check_columns(path: Path, columns: dict[str, FloatArray], lines: list[int]) -> None:
+    """Time finite and never going back; every ranged column within its physical range."""
     time = columns["time"]
     steps = np.diff(time)
     if steps.size and not np.all(steps >= 0.0):  # a repeated time is a row of no duration
@@ -217,6 +225,17 @@ def read_drive_csv(path: str | Path) -> Drive:
                 f"{path}: row {lines[bad]}, column {name}: {float(column[bad])!r} is outside the "
                 f"physical range {low:g} to {high:g} {COLUMN_UNITS[name]}"
             )
+
+
+def read_drive_csv(path: str | Path) -> Drive:
+    """Read a logged-drive CSV, naming row and column of any bad cell."""
+    path = Path(path)
+    reader = csv.reader(io.StringIO(_text(path), newline=""))
+    header = _header(path, reader)
+    rows, lines = _rows(path, reader, header)
+    data = np.asarray(rows, dtype=np.float64)
+    columns = {name: data[:, i] for i, name in enumerate(header)}
+    _check_columns(path, columns, lines)
     return Drive(
         time=columns["time"],
         steering_wheel_angle=columns["steering_wheel_angle"],
