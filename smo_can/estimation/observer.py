@@ -49,7 +49,7 @@ from smo_can.estimation.bicycle import observer_state_step
 from smo_can.estimation.records import SensorSample
 from smo_can.estimation.state import KinematicState, LearnedState, SlidingModeState, StateRejected
 from smo_can.estimation.trust import TrustEstimator, TrustVehicle
-from smo_can.estimation.vehicle import GRAVITY, VehicleConfig
+from smo_can.estimation.vehicle import GRAVITY, VehicleConfig, steady_state_yaw_rate
 
 SLIP_DEAD_ZONE_SATURATING = 0.01
 """Slip angle [rad] below which the linear-range stiffness learning fades out."""
@@ -533,262 +533,272 @@ class SlidingModeObserver(EstimatorBase):
     def _advance(
         self, sample: SensorSample, road_wheel_angle: float, bias: float, dt: float
     ) -> None:
-        """Brush axles: friction and linear-range stiffness adapted by the sign law (the
-        paper's free secant stiffnesses in :meth:`_advance_free_secant`; one call less on the
-        default's hot path)."""
+        """One step of the brush-axle observer, stage by stage as docs/observer.md reads it:
+        tire secants, state step and virtual error, axle forces and excitation, saturation
+        evidence, residual learners, sign law and projection, estimate and trust (the
+        paper's free secant stiffnesses: :meth:`_advance_free_secant`)."""
         if not self._saturating:
             self._advance_free_secant(sample, road_wheel_angle, bias, dt)
             return
-        a = self._front_arm
-        b = self._rear_arm
-        mass = self._mass
-        inertia = self._yaw_inertia
         speed = sample.vehicle_speed
-        inv_speed = 1.0 / speed
-        measured_yaw_rate = sample.yaw_rate
-        measured_acceleration = sample.lateral_acceleration
         v = self.lateral_velocity
         r = self.yaw_rate
-        front_load = self._front_load
-        rear_load = self._rear_load
-        front_nominal = self._front_nominal
-        rear_nominal = self._rear_nominal
-        front_linear = self.front_stiffness_factor * front_nominal
-        rear_linear = self.rear_stiffness_factor * rear_nominal
-        front_capacity = self.front_friction * front_load
-        rear_capacity = self.rear_friction * rear_load
-        # The model's stiffness over this step: the secant at the current slip angles
-        # (brush_secant inline, here and below: the hot path).
-        slip = road_wheel_angle - (v + a * r) * inv_speed
-        magnitude = slip if slip >= 0.0 else -slip
-        x = front_linear * magnitude / (3.0 * front_capacity)
-        cf = front_capacity / magnitude if x >= 1.0 else front_linear * (1.0 - x + x * x / 3.0)
-        front_x = x
-        slip = (b * r - v) * inv_speed
-        magnitude = slip if slip >= 0.0 else -slip
-        x = rear_linear * magnitude / (3.0 * rear_capacity)
-        cr = rear_capacity / magnitude if x >= 1.0 else rear_linear * (1.0 - x + x * x / 3.0)
-        settling = self._settling
-        learning = settling != 1  # (frozen while a restart's state settles)
-        if settling:  # a restart settling: how hard the model pulls v (tangent stiffness)
-            ratio = front_x if front_x > x else x  # the more saturated axle's
-            tangent = 0.0 if ratio >= 1.0 else (1.0 - ratio) * (1.0 - ratio)
-            self._settle_pinning += dt * (front_linear + rear_linear) * tangent / (mass * speed)
-            self._settle_time += dt
-        # observer_state_step inline (the same operations in the same order)
-        yaw_gain = self._yaw_rate_gain
-        mass_speed = mass * speed
-        inertia_speed = inertia * speed
-        coupling = b * cr - a * cf
-        m11 = 1.0 - dt * (-(cf + cr) / mass_speed)
-        m12 = -dt * (coupling / mass_speed)
-        m21 = -dt * (coupling / inertia_speed)
-        m22 = 1.0 - dt * (-(self._front_arm_squared * cf + self._rear_arm_squared * cr)
-                          / inertia_speed - yaw_gain)
-        rhs1 = v + dt * (cf * road_wheel_angle / mass - speed * measured_yaw_rate
-                         - self._bank_share * bias)
-        rhs2 = r + dt * (a * cf * road_wheel_angle / inertia + yaw_gain * measured_yaw_rate)
-        det = m11 * m22 - m12 * m21
-        v_new = (m22 * rhs1 - m12 * rhs2) / det
-        r_new = (m11 * rhs2 - m21 * rhs1) / det
-        lateral_acceleration = measured_acceleration * (1.0 - self.accelerometer_gain_error)
-        # The virtual measurement error z after the step, backward Euler (as _virtual_error,
-        # with the gain-corrected a_y; inline: the hot path).
-        measured_derivative = lateral_acceleration - speed * measured_yaw_rate - bias
+        front_linear = self.front_stiffness_factor * self._front_nominal
+        rear_linear = self.rear_stiffness_factor * self._rear_nominal
+        front_capacity = self.front_friction * self._front_load
+        rear_capacity = self.rear_friction * self._rear_load
+        inv_speed = 1.0 / speed
+        front_slip = road_wheel_angle - (v + self._front_arm * r) * inv_speed
+        rear_slip = (self._rear_arm * r - v) * inv_speed
+        # 1. The model's stiffness over this step: the secant at the current slip angles.
+        cf = brush_secant(front_linear, front_capacity, front_slip)
+        cr = brush_secant(rear_linear, rear_capacity, rear_slip)
+        learning = self._settle(front_slip, rear_slip, speed, dt)
+        # 2. State step (paper eq. 1, backward Euler) and the virtual measurement's error z.
+        v_new, r_new = observer_state_step(
+            self.vehicle, lateral_velocity=v, yaw_rate=r, front_cornering_stiffness=cf,
+            rear_cornering_stiffness=cr, road_wheel_angle=road_wheel_angle, speed=speed,
+            measured_yaw_rate=sample.yaw_rate, yaw_rate_gain=self._yaw_rate_gain, dt=dt,
+            lateral_disturbance=self._bank_share * bias)
+        lateral_acceleration = sample.lateral_acceleration * (1.0 - self.accelerometer_gain_error)
+        measured_derivative = lateral_acceleration - speed * sample.yaw_rate - bias
         z = (self.virtual_error + dt * measured_derivative - (v_new - v)) / (
             1.0 + dt * self._bandwidth)
-        # Measured axle forces and excitation (low-passed).
+        # 3. Measured axle forces and the excitation.
+        front_force, rear_force = self._measured_axle_forces(sample, dt)
+        excitation, yaw_excitation = self._excitation(measured_derivative, dt)
+        # 4. Evidence of saturation; the linear handling's share of the adaptation rate.
+        evidence = self._saturation_evidence(road_wheel_angle, speed, sample.yaw_rate, dt)
+        full_excitation = excitation  # before the rate share (the friction's gate)
+        excitation *= self._quiet_share + self._saturated_share * evidence
+        front_coefficient = abs(front_force) / self._front_load
+        rear_coefficient = abs(rear_force) / self._rear_load
+        coefficient = front_coefficient if front_coefficient > rear_coefficient else (
+            rear_coefficient)  # the more loaded axle's
+        dry_share = 0.0 if coefficient <= self._margin_onset else self._dry_share(coefficient)
+        # 5. Residual learners: what z keeps integrating in linear handling is a bias.
+        residual_step = dt * (1.0 - evidence) * self._bandwidth * z  # both learners' [m/s]
+        self._learn_residual_bias(residual_step, dt, front_coefficient, rear_coefficient,
+                                  dry_share, learning)
+        self._learn_gain_error(residual_step, lateral_acceleration, learning)
+        # 6. Sign law through the chain rule, d theta = Gamma^-1 (dF/dtheta) W_row^T P sat(x'),
+        # projected onto the parameters' boxes.
+        new_front_slip = road_wheel_angle - (v_new + self._front_arm * r_new) * inv_speed
+        new_rear_slip = (self._rear_arm * r_new - v_new) * inv_speed
+        front_dmu, front_dc = self._dead_zoned_gradients(front_linear, front_capacity,
+                                                         new_front_slip)
+        rear_dmu, rear_dc = self._dead_zoned_gradients(rear_linear, rear_capacity, new_rear_slip)
+        s_yaw = excitation * _switch(sample.yaw_rate - r_new, self._boundary_yaw)
+        s_lateral = excitation * _switch(z, self._boundary_lateral)
+        front_push = dt * (self._front_lateral * s_lateral + self._front_yaw * s_yaw)
+        rear_push = dt * (self._rear_lateral * s_lateral + self._rear_yaw * s_yaw)
+        friction_share = self._friction_share(full_excitation, yaw_excitation, evidence,
+                                              dry_share)
+        front_friction, rear_friction = self._project_friction(
+            self.front_friction + self._front_friction_rate * front_dmu * (
+                front_push * friction_share),
+            self.rear_friction + self._rear_friction_rate * rear_dmu * (
+                rear_push * friction_share),
+            front_coefficient, rear_coefficient, evidence, learning)
+        if self._stiffness_dead_zone > 0.0 and coefficient > self._margin_onset:
+            dead_zone = self._stiffness_dead_zone * dry_share
+            outside = z - dead_zone if z > dead_zone else z + dead_zone if z < -dead_zone else 0.0
+            s_lateral = excitation * _switch(outside, self._boundary_lateral)
+            front_push = dt * (self._front_lateral * s_lateral + self._front_yaw * s_yaw)
+            rear_push = dt * (self._rear_lateral * s_lateral + self._rear_yaw * s_yaw)
+        front_k, rear_k = self._project_stiffness_factors(
+            self.front_stiffness_factor + self._factor_rate_front * self._grip_scaled(
+                front_dc, front_coefficient, front_friction) * front_push,
+            self.rear_stiffness_factor + self._factor_rate_rear * self._grip_scaled(
+                rear_dc, rear_coefficient, rear_friction) * rear_push, learning)
+        # 7. The estimate: the secant stiffness this step used (the paper's theta_hat), the
+        # new state, and the trust estimator's slow filters once its period has passed.
+        self.front_cornering_stiffness = cf
+        self.rear_cornering_stiffness = cr
+        self.lateral_velocity = v_new
+        self.yaw_rate = r_new
+        self.virtual_error = z
+        self.virtual_lateral_velocity = v_new + z
+        trust = self.trust
+        elapsed = trust.elapsed + dt
+        if elapsed < trust.update_after:
+            trust.elapsed = elapsed
+            return
+        self._trust_outputs = trust.update(
+            elapsed, speed, front_k * self._front_nominal, rear_k * self._rear_nominal,
+            abs(new_front_slip), abs(new_rear_slip), front_friction, rear_friction, front_force,
+            rear_force, sample.longitudinal_acceleration, sample.lateral_acceleration, z,
+            self._excitation_derivative)
+
+    def _settle(self, front_slip: float, rear_slip: float, speed: float, dt: float) -> bool:
+        """False while a restart's state settles (the adaptation frozen); meanwhile adds how
+        hard the tire model pulls v, the more saturated axle's tangent stiffness
+        (C_f + C_r) (1 - x)^2 / (m u), to the settling's integral (:meth:`_recovery_left`)."""
+        settling = self._settling
+        if settling:
+            front_linear = self.front_stiffness_factor * self._front_nominal
+            rear_linear = self.rear_stiffness_factor * self._rear_nominal
+            front_x = front_linear * abs(front_slip) / (
+                3.0 * (self.front_friction * self._front_load))
+            rear_x = rear_linear * abs(rear_slip) / (3.0 * (self.rear_friction * self._rear_load))
+            ratio = front_x if front_x > rear_x else rear_x
+            tangent = 0.0 if ratio >= 1.0 else (1.0 - ratio) * (1.0 - ratio)
+            self._settle_pinning += dt * (front_linear + rear_linear) * tangent / (
+                self._mass * speed)
+            self._settle_time += dt
+        return settling != 1
+
+    def _measured_axle_forces(self, sample: SensorSample, dt: float) -> tuple[float, float]:
+        """The axle forces [N] that a_y and the yaw acceleration say the tires carry:
+        F_f = (m a_y b + I r_dot) / L, F_r = (m a_y a - I r_dot) / L, low-passed (r_dot from
+        the measured yaw rate, low-passed too)."""
+        yaw_rate = sample.yaw_rate
         previous = self._last_measured_yaw_rate
-        self._last_measured_yaw_rate = measured_yaw_rate
+        self._last_measured_yaw_rate = yaw_rate
         if previous is not None:
             k = dt / (YAW_ACCELERATION_TIME + dt)
             self._measured_yaw_acceleration += k * (
-                (measured_yaw_rate - previous) / dt - self._measured_yaw_acceleration)
-        yaw_acceleration = self._measured_yaw_acceleration
+                (yaw_rate - previous) / dt - self._measured_yaw_acceleration)
+        a, b = self._front_arm, self._rear_arm
         k = dt / (self._force_time + dt)
-        mass_ay = mass * measured_acceleration
-        yaw_moment = inertia * yaw_acceleration
+        mass_ay = self._mass * sample.lateral_acceleration
+        yaw_moment = self._yaw_inertia * self._measured_yaw_acceleration
         wheelbase = a + b
-        front_force = self._front_force
-        front_force += k * ((mass_ay * b + yaw_moment) / wheelbase - front_force)
-        self._front_force = front_force
-        rear_force = self._rear_force
-        rear_force += k * ((mass_ay * a - yaw_moment) / wheelbase - rear_force)
-        self._rear_force = rear_force
+        self._front_force += k * ((mass_ay * b + yaw_moment) / wheelbase - self._front_force)
+        self._rear_force += k * ((mass_ay * a - yaw_moment) / wheelbase - self._rear_force)
+        return self._front_force, self._rear_force
+
+    def _excitation(self, measured_derivative: float, dt: float) -> tuple[float, float]:
+        """(excitation, its yaw share) [0..1]: the low-passed |v_dot_m| over
+        ``excitation_acceleration``, or the low-passed |r_dot| over
+        ``excitation_yaw_acceleration`` if more (a transient makes the parameters
+        observable); 1 without a scale. (Conditionals in place of min() and max(): the same
+        results, NaN included, at a tenth of the builtins' cost.)"""
         k = dt / (self._excitation_time + dt)
-        excitation_derivative = self._excitation_derivative
-        excitation_derivative += k * (measured_derivative - excitation_derivative)
-        self._excitation_derivative = excitation_derivative
+        self._excitation_derivative += k * (measured_derivative - self._excitation_derivative)
         self._excitation_yaw_acceleration += k * (
-            yaw_acceleration - self._excitation_yaw_acceleration)
-        # Conditionals in place of min() and max() here and below: the same results, NaN
-        # included, at a tenth of the builtins' cost (the hot path).
+            self._measured_yaw_acceleration - self._excitation_yaw_acceleration)
         excitation = 1.0
         yaw_excitation = 1.0  # the yaw motion's share of it (1: no yaw excitation scale)
         if self._excitation_acceleration > 0.0:
-            excitation = abs(excitation_derivative) / self._excitation_acceleration
+            excitation = abs(self._excitation_derivative) / self._excitation_acceleration
             if self._excitation_yaw > 0.0:
                 yaw_excitation = abs(self._excitation_yaw_acceleration) / self._excitation_yaw
                 if yaw_excitation > excitation:
                     excitation = yaw_excitation
             if not excitation < 1.0:
                 excitation = 1.0
-        # Evidence of saturation: the yaw rate leaves the linear steady state (lagged like
-        # the car's yaw response). Without it the car handles linearly and the parameters
-        # adapt at a share of the rate (a bank or an offset cannot walk them).
-        # steady_state_yaw_rate inline (the hot path)
-        denominator = wheelbase + self._understeer_gradient * speed * speed
-        if denominator < 0.2 * wheelbase:  # beyond the critical speed of an oversteerer
-            denominator = 0.2 * wheelbase
-        steady = speed * road_wheel_angle / denominator
+        return excitation, yaw_excitation
+
+    def _saturation_evidence(self, road_wheel_angle: float, speed: float, yaw_rate: float,
+                             dt: float) -> float:
+        """How far [0..1] the measured yaw rate leaves the linear steady state, lagged by
+        REFERENCE_YAW_TIME like the car's yaw response (the paper's Fig. 5.1 sign of an axle
+        beyond its linear range): without it the parameters adapt at a share of the rate, so
+        that a bank or an offset cannot walk them. Kept in :attr:`saturation_evidence`."""
+        steady = steady_state_yaw_rate(self._wheelbase, self._understeer_gradient,
+                                       road_wheel_angle, speed)
         reference = self._reference_yaw_rate
         reference += dt / (REFERENCE_YAW_TIME + dt) * (steady - reference)
         self._reference_yaw_rate = reference
         tolerance = REFERENCE_YAW_TOLERANCE + REFERENCE_YAW_SHARE * abs(reference)
-        evidence = (abs(measured_yaw_rate - reference) - tolerance) / (
-            REFERENCE_YAW_SPAN * tolerance)
+        evidence = (abs(yaw_rate - reference) - tolerance) / (REFERENCE_YAW_SPAN * tolerance)
         evidence = 0.0 if evidence < 0.0 else 1.0 if evidence > 1.0 else evidence
         self.saturation_evidence = evidence
-        rate_share = self._quiet_share + self._saturated_share * evidence
-        full_excitation = excitation  # v_dot_m's or the yaw's, before the rate share (the gate below)
-        excitation *= rate_share
-        front_coefficient = abs(front_force) / front_load
-        rear_coefficient = abs(rear_force) / rear_load
-        onset = self._margin_onset  # the margin's method only where it applies (hot path)
-        # Residual bias: while the car handles linearly the model is trusted, so what the
-        # virtual measurement keeps integrating (z settles at bias error / lambda) is a bias
-        # the bank estimator missed (a bank met in a maneuver, vibration-noisy learning).
-        # Faster on a road that has shown a dry road's force while both axles use little of
-        # their friction: there the tire model is surest (on a low-mu road the first
-        # saturation's transient would be learned as a bias).
-        residual_step = dt * (1.0 - evidence) * self._bandwidth * z  # both learners' [m/s]
-        coefficient = front_coefficient if front_coefficient > rear_coefficient else (
-            rear_coefficient)  # the more loaded axle's
-        # how far it is into a dry road's range: the dry road's memory and the stiffness
-        # dead zone (the method only above the onset: the hot path)
-        # (_dry_share inline, here and in the friction floor below: the hot path)
-        if coefficient <= onset:
-            dry_share = 0.0
+        return evidence
+
+    def _learn_residual_bias(self, residual_step: float, dt: float, front_coefficient: float,
+                             rear_coefficient: float, dry_share: float, learning: bool) -> None:
+        """The residual bias [m/s^2] (while learning): what the virtual measurement keeps
+        integrating in linear handling (z settles at bias error / lambda) is a bias the bank
+        estimator missed (a bank met in a maneuver, vibration-noisy learning). Faster on a
+        road that has shown a dry road's force while both axles use little of their friction:
+        there the tire model is surest (on a low-mu road the first saturation's transient
+        would be learned as a bias)."""
+        if self._bias_learning_time <= 0.0:
+            return
+        rate = 0.0  # 1 / the time constant [1/s], where the dry road's applies
+        if self._fast_bias:
+            dry_road = self._dry_road
+            if dry_road > 0.0:  # 3 s time constant (DRY_ROAD_MEMORY), 0 below 0.001
+                dry_road -= dt / (DRY_ROAD_MEMORY + dt) * dry_road
+                if dry_road < 1e-3:
+                    dry_road = 0.0
+            if dry_share > dry_road:
+                dry_road = dry_share
+            self._dry_road = dry_road
+            if dry_road > 0.0:
+                front_use = front_coefficient / self.front_friction
+                rear_use = rear_coefficient / self.rear_friction
+                use = front_use if front_use > rear_use else rear_use
+                if use < FAST_BIAS_NO_USE:  # 1 / time blended, by the memory and the use
+                    share = (FAST_BIAS_NO_USE - use) / (FAST_BIAS_NO_USE - FAST_BIAS_FULL_USE)
+                    rate = self._bias_rate
+                    rate += dry_road * (share if share < 1.0 else 1.0) * (
+                        self._dry_bias_rate - rate)
+        correction = self.bias_correction
+        if rate > 0.0:
+            correction += residual_step * rate
         else:
-            dry_share = (coefficient - onset) / self._margin_span
-            if dry_share > 1.0:
-                dry_share = 1.0
-        if self._bias_learning_time > 0.0:
-            correction = self.bias_correction
-            rate = 0.0  # 1 / the time constant [1/s], where the dry road's applies
-            if self._fast_bias:
-                dry_road = self._dry_road
-                if dry_road > 0.0:  # 3 s time constant (DRY_ROAD_MEMORY), 0 below 0.001
-                    dry_road -= dt / (DRY_ROAD_MEMORY + dt) * dry_road
-                    if dry_road < 1e-3:
-                        dry_road = 0.0
-                if dry_share > dry_road:
-                    dry_road = dry_share
-                self._dry_road = dry_road
-                if dry_road > 0.0:
-                    front_use = front_coefficient / self.front_friction
-                    rear_use = rear_coefficient / self.rear_friction
-                    use = front_use if front_use > rear_use else rear_use
-                    if use < FAST_BIAS_NO_USE:  # 1 / time blended, by the memory and the use
-                        share = (FAST_BIAS_NO_USE - use) / (FAST_BIAS_NO_USE - FAST_BIAS_FULL_USE)
-                        rate = self._bias_rate
-                        rate += dry_road * (share if share < 1.0 else 1.0) * (
-                            self._dry_bias_rate - rate)
-            if rate > 0.0:
-                correction += residual_step * rate
-            else:
-                correction += residual_step / self._bias_learning_time
-            limit = self._bias_limit
-            if learning:
-                self.bias_correction = limit if correction > limit else -limit if (
-                    correction < -limit) else correction
-        # Accelerometer gain error (uncompensated roll pick-up, sensitivity, camber): the part
-        # of the same residual that grows with a_y, left and right corners alike (an LMS step
-        # on residual = bias + gain a_y).
-        if self._gain_learning_time > 0.0:
-            gain = self.accelerometer_gain_error + residual_step * (
-                lateral_acceleration / self._gain_learning_scale)
-            limit = self._gain_limit
-            if learning:
-                self.accelerometer_gain_error = limit if gain > limit else -limit if (
-                    gain < -limit) else gain
-        # Sign law through the chain rule: d theta = Gamma^-1 (dF/dtheta) W_row^T P sat(x').
-        front_slip = road_wheel_angle - (v_new + a * r_new) * inv_speed
-        rear_slip = (b * r_new - v_new) * inv_speed
-        # brush_gradients inline; dF/dC scaled by min(1, |alpha| / SLIP_DEAD_ZONE_SATURATING):
-        # a smooth dead zone
-        front_magnitude = front_slip if front_slip >= 0.0 else -front_slip
-        x = front_linear * front_magnitude / (3.0 * front_capacity)
-        sign = 1.0 if front_slip >= 0.0 else -1.0
-        if x >= 1.0:
-            front_dmu, front_dc = sign, 0.0
-        else:
-            w = 1.0 - x
-            ww = w * w
-            front_dmu, front_dc = sign * (1.0 - ww * w - 3.0 * x * ww), ww * front_slip
-            share = front_magnitude / SLIP_DEAD_ZONE_SATURATING
-            if share < 1.0:
-                front_dc *= share
-        rear_magnitude = rear_slip if rear_slip >= 0.0 else -rear_slip
-        x = rear_linear * rear_magnitude / (3.0 * rear_capacity)
-        sign = 1.0 if rear_slip >= 0.0 else -1.0
-        if x >= 1.0:
-            rear_dmu, rear_dc = sign, 0.0
-        else:
-            w = 1.0 - x
-            ww = w * w
-            rear_dmu, rear_dc = sign * (1.0 - ww * w - 3.0 * x * ww), ww * rear_slip
-            share = rear_magnitude / SLIP_DEAD_ZONE_SATURATING
-            if share < 1.0:
-                rear_dc *= share
-        # _switch inline (sat(error / boundary), or sign(error) without a boundary layer)
-        boundary = self._boundary_lateral
-        if boundary > 0.0:
-            ratio = z / boundary
-            s_lateral = excitation * (1.0 if ratio > 1.0 else -1.0 if ratio < -1.0 else ratio)
-        else:
-            s_lateral = excitation * (1.0 if z > 0.0 else -1.0 if z < 0.0 else 0.0)
-        error = measured_yaw_rate - r_new
-        boundary = self._boundary_yaw
-        if boundary > 0.0:
-            ratio = error / boundary
-            s_yaw = excitation * (1.0 if ratio > 1.0 else -1.0 if ratio < -1.0 else ratio)
-        else:
-            s_yaw = excitation * (1.0 if error > 0.0 else -1.0 if error < 0.0 else 0.0)
-        front_push = dt * (self._front_lateral * s_lateral + self._front_yaw * s_yaw)
-        rear_push = dt * (self._rear_lateral * s_lateral + self._rear_yaw * s_yaw)
-        # The friction, in linear handling and below a dry road's force, moves with the yaw
-        # motion's excitation only: a bank met on a straight moves v_dot_m without any yaw and
-        # would walk a friction that starts below a dry road's (initial_friction 0.6) down to
-        # the floor, where the model saturates (the banked straight: 0.66 / 1.89 deg). Near
-        # the limit, or at a dry road's force (where the friction floor holds it), v_dot_m
-        # counts in full (without it the circle to the limit lost 0.05-0.07 deg).
+            correction += residual_step / self._bias_learning_time
+        limit = self._bias_limit
+        if learning:
+            self.bias_correction = limit if correction > limit else -limit if (
+                correction < -limit) else correction
+
+    def _learn_gain_error(self, residual_step: float, lateral_acceleration: float,
+                          learning: bool) -> None:
+        """The accelerometer's gain error [-] (while learning; uncompensated roll pick-up,
+        sensitivity, camber): the part of the same residual that grows with a_y, left and
+        right corners alike (an LMS step on residual = bias + gain a_y)."""
+        if self._gain_learning_time <= 0.0:
+            return
+        gain = self.accelerometer_gain_error + residual_step * (
+            lateral_acceleration / self._gain_learning_scale)
+        limit = self._gain_limit
+        if learning:
+            self.accelerometer_gain_error = limit if gain > limit else -limit if (
+                gain < -limit) else gain
+
+    @staticmethod
+    def _dead_zoned_gradients(linear_stiffness: float, friction_force: float,
+                              slip_angle: float) -> tuple[float, float]:
+        """:func:`brush_gradients` with dF/dC scaled by min(1, |alpha| /
+        SLIP_DEAD_ZONE_SATURATING): small slip angles carry little information against sensor
+        and bias errors (a smooth dead zone)."""
+        dmu, dc = brush_gradients(linear_stiffness, friction_force, slip_angle)
+        share = abs(slip_angle) / SLIP_DEAD_ZONE_SATURATING
+        if share < 1.0:
+            dc *= share
+        return dmu, dc
+
+    @staticmethod
+    def _friction_share(full_excitation: float, yaw_excitation: float, evidence: float,
+                        dry_share: float) -> float:
+        """The share [0..1] of the push the friction takes. In linear handling and below a
+        dry road's force it moves with the yaw motion's excitation only: a bank met on a
+        straight moves v_dot_m without any yaw and would walk a friction that starts below a
+        dry road's down to the floor, where the model saturates. Near the limit, or at a dry
+        road's force (where the friction floor holds it), v_dot_m counts in full."""
         if yaw_excitation < full_excitation:  # (so full_excitation > 0)
-            friction_share = (full_excitation + (1.0 - evidence) * (1.0 - dry_share) * (
-                yaw_excitation - full_excitation)) / full_excitation
-            front_push_friction = front_push * friction_share
-            rear_push_friction = rear_push * friction_share
-        else:
-            front_push_friction = front_push
-            rear_push_friction = rear_push
-        front_mu = self.front_friction + self._front_friction_rate * front_dmu * front_push_friction
-        rear_mu = self.rear_friction + self._rear_friction_rate * rear_dmu * rear_push_friction
-        # the floor's margin: _friction_margin inline
-        floor_margin = self._floor_margin
-        linear_margin = self._linear_margin
-        if front_coefficient <= onset or linear_margin <= floor_margin:
-            front_floor = front_coefficient * floor_margin
-        else:
-            ramp = (front_coefficient - onset) / self._margin_span
-            front_floor = front_coefficient * (floor_margin + (linear_margin - floor_margin) * (
-                1.0 if ramp > 1.0 else ramp) * (1.0 - evidence))
-        if rear_coefficient <= onset or linear_margin <= floor_margin:
-            rear_floor = rear_coefficient * floor_margin
-        else:
-            ramp = (rear_coefficient - onset) / self._margin_span
-            rear_floor = rear_coefficient * (floor_margin + (linear_margin - floor_margin) * (
-                1.0 if ramp > 1.0 else ramp) * (1.0 - evidence))
+            gate = (1.0 - evidence) * (1.0 - dry_share)
+            return (full_excitation + gate * (yaw_excitation - full_excitation)) / full_excitation
+        return 1.0
+
+    def _project_friction(self, front_mu: float, rear_mu: float, front_coefficient: float,
+                          rear_coefficient: float, evidence: float,
+                          learning: bool) -> tuple[float, float]:
+        """The axle frictions [-] after the sign law's step, projected onto [the floor,
+        maximum_friction]: the floor is the measured force coefficient times
+        :meth:`_friction_margin` (a tire cannot carry more than its friction), within
+        [minimum_friction, maximum_friction]. Returned (and kept while learning; else the
+        frictions of before)."""
         lo, hi = self._friction_min, self._friction_max
+        onset = self._margin_onset
+        front_floor = front_coefficient * (self._floor_margin if front_coefficient <= onset else (
+            self._friction_margin(front_coefficient, evidence)))
+        rear_floor = rear_coefficient * (self._floor_margin if rear_coefficient <= onset else (
+            self._friction_margin(rear_coefficient, evidence)))
         if front_floor < lo:
             front_floor = lo
         if rear_floor < lo:
@@ -797,71 +807,34 @@ class SlidingModeObserver(EstimatorBase):
             front_floor = hi
         if hi < rear_floor:
             rear_floor = hi
-        front_friction = front_floor if front_mu < front_floor else hi if front_mu > hi else (
-            front_mu)
-        rear_friction = rear_floor if rear_mu < rear_floor else hi if rear_mu > hi else rear_mu
-        if learning:
-            self.front_friction = front_friction
-            self.rear_friction = rear_friction
-        else:
-            front_friction = self.front_friction
-            rear_friction = self.rear_friction
-        # On a dry road's forces the linear-range stiffness learns from the virtual measurement
-        # only beyond a dead zone: a steady offset (accelerometer gain or bias error) settles z
-        # at error / lambda and would otherwise walk k in every long corner; a wrong stiffness
-        # shows as a larger transient at each corner's entry and exit.
-        dead_zone = self._stiffness_dead_zone
-        if dead_zone > 0.0 and coefficient > onset:
-            dead_zone *= dry_share
-            outside = z - dead_zone if z > dead_zone else z + dead_zone if z < -dead_zone else 0.0
-            boundary = self._boundary_lateral  # _switch inline
-            if boundary > 0.0:
-                ratio = outside / boundary
-                s_lateral = excitation * (1.0 if ratio > 1.0 else -1.0 if ratio < -1.0 else ratio)
-            else:
-                s_lateral = excitation * (
-                    1.0 if outside > 0.0 else -1.0 if outside < 0.0 else 0.0)
-            front_push = dt * (self._front_lateral * s_lateral + self._front_yaw * s_yaw)
-            rear_push = dt * (self._rear_lateral * s_lateral + self._rear_yaw * s_yaw)
-        # The linear-range stiffness is observable where the tire is linear: near its limit
-        # the force is set by mu and k, confounded with it, walked on any offset (a race
-        # car's 1.25 g corners). Its rate is scaled by the measured unused share of the grip,
-        # (1 - |F| / (mu Fz))^exponent (inline: the hot path).
+        if not learning:
+            return self.front_friction, self.rear_friction
+        front = front_floor if front_mu < front_floor else hi if front_mu > hi else front_mu
+        rear = rear_floor if rear_mu < rear_floor else hi if rear_mu > hi else rear_mu
+        self.front_friction = front
+        self.rear_friction = rear
+        return front, rear
+
+    def _grip_scaled(self, gradient: float, coefficient: float, friction: float) -> float:
+        """dF/dC scaled by the measured unused share of the grip, (1 - |F| / (mu Fz)) to the
+        ``linear_stiffness_grip_exponent``: the linear-range stiffness is observable where
+        the tire is linear; near its limit the force is set by mu and k, confounded with it,
+        walked on any offset (a race car's 1.25 g corners)."""
         exponent = self._grip_exponent
-        if exponent > 0.0:
-            unused = 1.0 - front_coefficient / front_friction
-            front_dc = front_dc * unused ** exponent if unused > 0.0 else 0.0
-            unused = 1.0 - rear_coefficient / rear_friction
-            rear_dc = rear_dc * unused ** exponent if unused > 0.0 else 0.0
+        if exponent <= 0.0:
+            return gradient
+        unused = 1.0 - coefficient / friction
+        return gradient * unused ** exponent if unused > 0.0 else 0.0
+
+    def _project_stiffness_factors(self, front_k: float, rear_k: float,
+                                   learning: bool) -> tuple[float, float]:
+        """The linear-range stiffness factors k [-] after the sign law's step, projected onto
+        their box; returned (and kept while learning; else the factors of before)."""
+        if not learning:
+            return self.front_stiffness_factor, self.rear_stiffness_factor
         lo, hi = self._factor_min, self._factor_max
-        front_k = self.front_stiffness_factor + self._factor_rate_front * front_dc * front_push
-        rear_k = self.rear_stiffness_factor + self._factor_rate_rear * rear_dc * rear_push
         front_k = lo if front_k < lo else hi if front_k > hi else front_k
         rear_k = lo if rear_k < lo else hi if rear_k > hi else rear_k
-        if learning:
-            self.front_stiffness_factor = front_k
-            self.rear_stiffness_factor = rear_k
-        else:
-            front_k = self.front_stiffness_factor
-            rear_k = self.rear_stiffness_factor
-        # Reported: the model's secant stiffness this step used (the paper's theta_hat in the
-        # step; at the new state it cost a second brush evaluation per axle, the hot path).
-        self.front_cornering_stiffness = cf
-        self.rear_cornering_stiffness = cr
-        front_linear = front_k * front_nominal  # (the trust estimator's: the learned ones)
-        rear_linear = rear_k * rear_nominal
-        self.lateral_velocity = v_new
-        self.yaw_rate = r_new
-        self.virtual_error = z
-        self.virtual_lateral_velocity = v_new + z
-        # the trust estimator's slow filters once its update period has passed (the hot
-        # path: every second step at 100 Hz)
-        trust = self.trust
-        elapsed = trust.elapsed + dt
-        if elapsed < trust.update_after:
-            trust.elapsed = elapsed
-            return
-        self._trust_outputs = trust.update(
-            elapsed, speed, front_linear, rear_linear, front_magnitude, rear_magnitude, front_friction,
-            rear_friction, front_force, rear_force, sample.longitudinal_acceleration,
-            measured_acceleration, z, excitation_derivative)
+        self.front_stiffness_factor = front_k
+        self.rear_stiffness_factor = rear_k
+        return front_k, rear_k
