@@ -12,3 +12,21 @@ EXIT_CONFIG = 3
 a reload keeps the old configuration)."""
 EXIT_BUS = 4
 """The daemon could not open the bus at start-up."""
+
+MEANINGS: dict[int, str] = {
+    EXIT_OK: "done",
+    EXIT_FINDINGS: "the capture contradicts the mapping: see the findings",
+    EXIT_USAGE: "usage: a bad command line",
+    EXIT_CONFIG: "a configuration or input file missing or invalid, or an input without a "
+                 "usable frame",
+    EXIT_BUS: "the bus could not be opened at start-up",
+}
+"""What each code means, as a verb's --help lists it (the one text of each; which codes a
+verb lists is its own: :func:`smo_can.cli.common.add_verb`)."""
+DAEMON_STOPPED = "done: the daemon stopped cleanly"
+"""EXIT_OK's meaning for the verbs that run the daemon (those that can return EXIT_BUS)."""
+
+COMMON_EXITS = (EXIT_OK, EXIT_USAGE, EXIT_CONFIG)
+"""What a verb that reads files returns (most verbs)."""
+DAEMON_EXITS = (*COMMON_EXITS, EXIT_BUS)
+"""What a verb that runs the daemon on a bus returns (run, demo)."""

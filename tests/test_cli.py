@@ -2,6 +2,7 @@
 
 import csv
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -11,6 +12,7 @@ import pytest
 from conftest import drive as library_drive
 from smo_can.cli.main import main
 from smo_can.cli.subparsers import demo
+from smo_can.exit_codes import EXIT_BUS, EXIT_CONFIG, EXIT_FINDINGS, EXIT_OK, EXIT_USAGE
 from smo_can.io.drive_csv import read_drive_csv
 from smo_can.io.estimate_csv import ESTIMATE_COLUMNS
 from smo_can.sim.maneuvers import LAPPING, MANEUVERS, make_drive
@@ -152,7 +154,7 @@ def test_help_is_plain_with_defaults_every_option_and_exit_codes(
     assert main([verb, "--help"]) == 0
     text = capsys.readouterr().out
     assert "`" not in text  # no reStructuredText markup
-    assert "exit codes:" in text and "  2  usage" in text and "  3  " in text
+    assert "exit codes:" in text and "  2  usage" in text  # (which codes: the test below)
     parser = build_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
     for action in sub.choices[verb]._actions:
@@ -160,6 +162,54 @@ def test_help_is_plain_with_defaults_every_option_and_exit_codes(
         if (action.option_strings and action.default not in (None, False, argparse.SUPPRESS)
                 and not isinstance(action.default, list)):
             assert f"(default: {action.default})" in " ".join(text.split()), action.dest
+
+
+EXITS_OF = {verb: {EXIT_OK, EXIT_USAGE, EXIT_CONFIG} for verb in (
+    "section4", "simulate", "estimate", "csv2log", "replay", "log2csv", "score", "tune")}
+"""The codes each verb can return, read from its code (most read a file: 3 when it is bad)."""
+EXITS_OF |= {
+    "maneuvers": {EXIT_OK, EXIT_USAGE},  # reads no file
+    "inspect": {EXIT_OK, EXIT_FINDINGS, EXIT_USAGE, EXIT_CONFIG},  # its findings
+    "run": {EXIT_OK, EXIT_USAGE, EXIT_CONFIG, EXIT_BUS},  # the daemon opens a bus
+    "demo": {EXIT_OK, EXIT_USAGE, EXIT_CONFIG, EXIT_BUS},
+}
+
+
+def listed_exit_codes(help_text: str) -> dict[int, str]:
+    """The codes of the "exit codes:" list that ends a --help, with their lines."""
+    head, _, section = help_text.rstrip().rpartition("\nexit codes:\n")
+    assert head, "no exit codes list"
+    lines = section.splitlines()
+    found = [re.fullmatch(r"  (\d+)  (.+)", line) for line in lines]
+    assert all(found), lines  # the list is the end of the help
+    return {int(m.group(1)): m.group(2) for m in found if m}
+
+
+def test_each_verb_s_help_lists_the_exit_codes_it_can_return(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """Not one shared list: tune never returns inspect's 1 nor the daemon's 4."""
+    import argparse
+
+    from smo_can.cli.main import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    assert set(sub.choices) == set(EXITS_OF)
+    for verb, expected in EXITS_OF.items():
+        assert main([verb, "--help"]) == 0
+        assert set(listed_exit_codes(capsys.readouterr().out)) == expected, verb
+    # the top-level help: every code, with the verbs that return it where not all do
+    assert main(["--help"]) == 0
+    listed = listed_exit_codes(capsys.readouterr().out)
+    assert set(listed) == set().union(*EXITS_OF.values())
+    for code, line in listed.items():
+        verbs = sorted(verb for verb, codes in EXITS_OF.items() if code in codes)
+        named = sorted(verb for verb in EXITS_OF if re.search(rf"\b{verb}\b", line))
+        if len(verbs) == len(EXITS_OF):
+            assert named == [], line
+        elif "all verbs but" in line:
+            assert named == sorted(set(EXITS_OF) - set(verbs)), line
+        else:
+            assert named == verbs, line
 
 
 def test_no_verb_s_help_shows_markup(capsys: pytest.CaptureFixture[str]) -> None:

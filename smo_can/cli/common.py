@@ -8,7 +8,7 @@ import re
 import shutil
 import sys
 import tempfile
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Collection, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -19,7 +19,7 @@ from smo_can.can.periods import by_message
 from smo_can.can.replay import MAX_GAP_LIMIT, ReplayRun, describe_discontinuities
 from smo_can.can.tick import TickProcessor
 from smo_can.errors import ConfigError
-from smo_can.exit_codes import EXIT_BUS, EXIT_CONFIG, EXIT_FINDINGS, EXIT_OK, EXIT_USAGE
+from smo_can.exit_codes import COMMON_EXITS, DAEMON_STOPPED, EXIT_BUS, EXIT_OK, MEANINGS
 from smo_can.io.drive_csv import TIME_LIMIT
 from smo_can.io.files import output_path, same_file
 from smo_can.io.vehicle_toml import load_vehicle
@@ -31,16 +31,36 @@ MIN_RATE = 1.0
 MAX_JOBS = 256
 STDOUT = "-"
 """An output path of '-' means standard output."""
-EXIT_CODES_EPILOG = (
-    "exit codes:\n"
-    f"  {EXIT_OK}  done (the daemon: stopped cleanly by SIGTERM/SIGINT)\n"
-    f"  {EXIT_FINDINGS}  inspect: the capture contradicts the mapping (see its findings)\n"
-    f"  {EXIT_USAGE}  usage: a bad command line\n"
-    f"  {EXIT_CONFIG}  a configuration or input file missing or invalid, or an input without a "
-    "usable frame\n"
-    f"  {EXIT_BUS}  the bus could not be opened at start-up (run, demo)"
-)
-"""The epilog of every verb's --help (the values of :mod:`smo_can.exit_codes`)."""
+
+
+def exit_meaning(code: int, codes: Collection[int]) -> str:
+    """What ``code`` means in the help of a verb that returns ``codes``
+    (:data:`smo_can.exit_codes.MEANINGS`; 0 of a verb that can return EXIT_BUS, i.e. runs
+    the daemon: :data:`~smo_can.exit_codes.DAEMON_STOPPED`)."""
+    if code == EXIT_OK and EXIT_BUS in codes:
+        return DAEMON_STOPPED
+    return MEANINGS[code]
+
+
+def exit_codes_epilog(codes: Collection[int]) -> str:
+    """The "exit codes:" list that ends a verb's --help: ``codes`` in increasing order, each
+    with its meaning (:func:`exit_meaning`)."""
+    return "\n".join(["exit codes:", *(f"  {code}  {exit_meaning(code, codes)}"
+                                       for code in sorted(codes))])
+
+
+def every_exit_code(returned_by: Mapping[int, Sequence[str]], verbs: Sequence[str]) -> str:
+    """The "exit codes:" list of the top-level --help: every code of
+    :data:`smo_can.exit_codes.MEANINGS` with the ``verbs`` that return it (``returned_by``)
+    where they are not all."""
+    lines = ["exit codes:"]
+    for code, meaning in sorted(MEANINGS.items()):
+        names = [verb for verb in verbs if verb in returned_by.get(code, ())]
+        others = [verb for verb in verbs if verb not in names]
+        note = ("" if not others else f" ({', '.join(names)})" if len(names) <= len(others)
+                else f" (all verbs but {', '.join(others)})")
+        lines.append(f"  {code}  {meaning}{note}")
+    return "\n".join(lines)
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
@@ -238,14 +258,23 @@ def plain(text: str | None) -> str:
     return text.replace("``", "")
 
 
-def add_verb(subparsers: Any, name: str, summary: str, doc: str | None) -> argparse.ArgumentParser:
+def add_verb(subparsers: Any, name: str, summary: str, doc: str | None,
+             exits: Collection[int] = COMMON_EXITS) -> argparse.ArgumentParser:
     """A sub-command's parser: the module docstring as its description (plain text), every
-    option's default shown (:class:`HelpFormatter`), the exit codes in the epilog."""
+    option's default shown (:class:`HelpFormatter`), the exit codes it returns (``exits``,
+    :mod:`smo_can.exit_codes`) in the epilog (:func:`set_exits`)."""
     parser: argparse.ArgumentParser = subparsers.add_parser(
         name, help=summary, description=plain(doc), formatter_class=HelpFormatter,
-        epilog=EXIT_CODES_EPILOG,
     )
+    set_exits(parser, exits)
     return parser
+
+
+def set_exits(parser: argparse.ArgumentParser, exits: Collection[int]) -> None:
+    """A verb's exit codes: its epilog (:func:`exit_codes_epilog`), and ``exit_codes`` among
+    its defaults (the top-level help names the verbs of each code from them)."""
+    parser.epilog = exit_codes_epilog(exits)
+    parser.set_defaults(exit_codes=tuple(sorted(exits)))
 
 
 @contextmanager
@@ -267,7 +296,6 @@ def output_file(path: str | Path, stdout_suffix: str = ".csv") -> Iterator[Path]
 
 
 __all__ = [
-    "EXIT_CODES_EPILOG",
     "STDOUT",
     "HelpFormatter",
     "add_can_arguments",
@@ -277,6 +305,9 @@ __all__ = [
     "check_outputs",
     "config_files",
     "decoding_lines",
+    "every_exit_code",
+    "exit_codes_epilog",
+    "exit_meaning",
     "frames_summary",
     "gap_type",
     "jobs_type",
@@ -287,5 +318,6 @@ __all__ = [
     "plain",
     "rate_type",
     "score_table",
+    "set_exits",
     "start_type",
 ]

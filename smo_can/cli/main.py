@@ -7,7 +7,7 @@ import sys
 from collections.abc import Sequence
 
 from smo_can import __version__
-from smo_can.cli.common import EXIT_CODES_EPILOG, HelpFormatter
+from smo_can.cli.common import HelpFormatter, every_exit_code
 from smo_can.cli.subparsers import (
     csv2log,
     demo,
@@ -35,7 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="smo-can",
         description="Lateral velocity and side slip estimation from ESC sensors "
         "(Tseng's adaptive sliding-mode observer).",
-        epilog=EXIT_CODES_EPILOG, formatter_class=HelpFormatter,
+        formatter_class=HelpFormatter,
     )
     parser.add_argument("--version", action="version", version=f"smo-can {__version__}",
                         help="print the version and exit")
@@ -43,7 +43,18 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers.required = True
     for module in _SUBCOMMANDS:
         module.add_subparser(subparsers)
+    parser.epilog = _exit_codes(subparsers.choices)
     return parser
+
+
+def _exit_codes(verbs: dict[str, argparse.ArgumentParser]) -> str:
+    """The top-level help's exit codes, each with the verbs that return it (each verb's own
+    list: its ``exit_codes`` default, :func:`smo_can.cli.common.set_exits`)."""
+    returned_by: dict[int, list[str]] = {}
+    for name, verb in verbs.items():
+        for code in verb.get_default("exit_codes"):
+            returned_by.setdefault(code, []).append(name)
+    return every_exit_code(returned_by, list(verbs))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -38,7 +38,7 @@ from smo_can.can.schema import (
 from smo_can.cli.common import add_can_arguments, add_verb, rate_type, score_table
 from smo_can.daemon.events import setup_logging
 from smo_can.daemon.loop import DaemonSettings, load_configuration
-from smo_can.exit_codes import EXIT_CONFIG
+from smo_can.exit_codes import DAEMON_EXITS, EXIT_CONFIG
 from smo_can.io.logs import read_log
 from smo_can.testing.harness import run_virtual, virtual_channel
 
@@ -193,7 +193,8 @@ def _figure(time_s: np.ndarray, reference: np.ndarray | None, estimate: np.ndarr
 
 def add_subparser(subparsers: Any) -> None:
     """Register ``demo``."""
-    parser = add_verb(subparsers, "demo", "run the daemon on a virtual bus with a drive", __doc__)
+    parser = add_verb(subparsers, "demo", "run the daemon on a virtual bus with a drive", __doc__,
+                      exits=DAEMON_EXITS)
     parser.add_argument("--log", help="CAN log to play (default: the bundled slow J-turn)")
     parser.add_argument("--vehicle", help="vehicle TOML (default: the one beside the log)")
     add_can_arguments(parser)

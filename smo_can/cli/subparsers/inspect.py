@@ -31,7 +31,7 @@ from smo_can.cli.common import (
     rate_type,
 )
 from smo_can.cli.subparsers.replay import no_usable_frame
-from smo_can.exit_codes import EXIT_FINDINGS, EXIT_OK
+from smo_can.exit_codes import COMMON_EXITS, EXIT_FINDINGS, EXIT_OK
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -73,7 +73,7 @@ def _run(args: argparse.Namespace) -> int:
 def add_subparser(subparsers: Any) -> None:
     """Register ``inspect``."""
     parser = add_verb(subparsers, "inspect", "check a CAN mapping against a capture of the car",
-                      __doc__)
+                      __doc__, exits=(*COMMON_EXITS, EXIT_FINDINGS))
     parser.add_argument("log", help="CAN log of the car's bus, any format python-can reads")
     add_can_arguments(parser)
     parser.add_argument("--vehicle", help="vehicle TOML (default: the embedded sedan; the "

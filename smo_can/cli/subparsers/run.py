@@ -29,12 +29,12 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from smo_can.cli.common import add_can_arguments, number_type, plain, rate_type
+from smo_can.cli.common import add_can_arguments, number_type, plain, rate_type, set_exits
 from smo_can.daemon.events import EventLog, setup_logging
 from smo_can.daemon.loop import Daemon, DaemonSettings
 from smo_can.errors import SmoCanError
 from smo_can.estimation.registry import ESTIMATORS
-from smo_can.exit_codes import EXIT_CONFIG
+from smo_can.exit_codes import DAEMON_EXITS, EXIT_CONFIG
 from smo_can.io.state_file import DEFAULT_MAX_AGE
 
 interval_type = number_type("interval", lambda v: 0.0 < v <= 1e6,
@@ -73,6 +73,7 @@ def add_subparser(subparsers: Any) -> None:
     parser = subparsers.add_parser("run", help="run the estimator daemon on a CAN bus",
                                    description=plain(__doc__),
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
+    set_exits(parser, DAEMON_EXITS)
     add_can_arguments(parser)
     parser.add_argument("--vehicle", help="vehicle TOML (default: the embedded sedan)")
     parser.add_argument("--interface", default="socketcan",
