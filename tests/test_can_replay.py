@@ -11,11 +11,12 @@ from conftest import drive as library_drive
 from smo_can.can.config import load_default_can_config
 from smo_can.can.drive_log import frames_from_drive
 from smo_can.can.replay import replay
+from smo_can.can.schema import ESTIMATE_MESSAGE, PARAMETER_SIGNALS, PARAMETERS_MESSAGE
 from smo_can.can.tick import TickProcessor
 from smo_can.cli.main import main
 from smo_can.estimation.registry import make_estimator
 from smo_can.io.drive_csv import Drive, read_drive_csv, write_drive_csv
-from smo_can.io.estimate_csv import ESTIMATE_COLUMNS
+from smo_can.io.estimate_csv import ESTIMATE_COLUMNS, read_estimate_csv
 from smo_can.io.logs import read_log
 from smo_can.io.vehicle_toml import vehicle_config_to_toml
 from smo_can.scoring.evaluate import run_estimator, score_trace
@@ -208,6 +209,64 @@ def test_replay_cli_contract(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert np.max(np.abs(a[:, 3] - b[:, 3])) < math.radians(0.006)  # rear slip angle
     assert np.array_equal(a[:, 7], b[:, 7])  # valid
     assert len(list(read_log(tmp_path / "est.log"))) > len(rows)
+
+
+BUNDLED = Path(__file__).resolve().parents[1] / "smo_can" / "data" / "drives"
+
+
+def _output_frames(log: Path) -> tuple[list[float], list[tuple[float, dict[str, float]]]]:
+    """The SMO_Estimate times [s] of a log, and (time, values in SI by quantity) of each of
+    its SMO_Parameters frames, decoded frame by frame with cantools."""
+    database = CONFIG.output_database
+    parameters = database.get_message_by_name(PARAMETERS_MESSAGE)
+    estimate_id = database.get_message_by_name(ESTIMATE_MESSAGE).frame_id
+    times: list[float] = []
+    sent: list[tuple[float, dict[str, float]]] = []
+    for message in read_log(log):
+        if message.arbitration_id == estimate_id:
+            times.append(message.timestamp)
+        elif message.arbitration_id == parameters.frame_id:
+            values = parameters.decode(bytes(message.data), decode_choices=False)
+            sent.append((message.timestamp, {s.quantity: float(values[s.name]) * s.to_si
+                                             for s in PARAMETER_SIGNALS}))
+    return times, sent
+
+
+def test_log2csv_estimates_takes_the_parameters_of_each_row_s_own_tick(
+        tmp_path: Path) -> None:
+    """SMO_Parameters follows SMO_Estimate in its tick: each row gets its own tick's values
+    (the first row's are no longer NaN), a tick without one the latest before it."""
+    seconds = 3.0  # a short drive: the bundled one's first seconds
+    lines = (BUNDLED / "slow_j_turn_snow.log").read_text().splitlines(keepends=True)
+    start = float(lines[0][1:lines[0].index(")")])
+    short = [line for line in lines if float(line[1:line.index(")")]) < start + seconds]
+    (tmp_path / "short.log").write_text("".join(short))
+    assert main(["replay", str(tmp_path / "short.log"), "--vehicle",
+                 str(BUNDLED / "slow_j_turn_snow.toml"), "-o", str(tmp_path / "out.log"),
+                 "--csv", str(tmp_path / "replay.csv")]) == 0
+    assert main(["log2csv", "--estimates", str(tmp_path / "out.log"),
+                 "-o", str(tmp_path / "cap.csv")]) == 0
+    trace, _, _ = read_estimate_csv(tmp_path / "cap.csv")
+    replayed, _, _ = read_estimate_csv(tmp_path / "replay.csv")
+    times, sent = _output_frames(tmp_path / "out.log")
+    assert np.array_equal(trace.time, times) and len(sent) < len(times)
+    own = np.isin(times, [t for t, _ in sent])  # the ticks that send SMO_Parameters
+    assert own[0] and own.sum() == len(sent)
+    parameters = CONFIG.output_database.get_message_by_name(PARAMETERS_MESSAGE)
+    for signal in (s for s in PARAMETER_SIGNALS if s.quantity in ESTIMATE_COLUMNS):
+        name = signal.quantity
+        # row by row: the values of the latest frame of the row's tick or before it ...
+        expected = [next(v[name] for t, v in reversed(sent) if t <= time) for time in times]
+        assert np.array_equal(trace.columns[name], expected), name
+        # ... so the first row is complete, a row without its own frame keeps the latest
+        # before its tick (as before), one with it holds what the estimator had at that tick
+        assert np.isfinite(trace.columns[name][0]), name
+        before = [next((v[name] for t, v in reversed(sent) if t < time), math.nan)
+                  for time in times]
+        assert np.array_equal(trace.columns[name][~own], np.asarray(before)[~own]), name
+        resolution = parameters.get_signal_by_name(signal.name).scale * signal.to_si
+        error = np.abs(trace.columns[name][own] - replayed.columns[name][own])
+        assert np.max(error) <= 0.5 * resolution * (1.0 + 1e-9), name
 
 
 def test_replay_of_several_logs_in_parallel(tmp_path: Path) -> None:

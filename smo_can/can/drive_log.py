@@ -140,8 +140,8 @@ def frames_from_drive(drive: Drive, config: CanConfig, *, references: bool = Tru
 
 @dataclass
 class DecodedEstimates:
-    """Estimates decoded from SMO_Estimate frames (parameters from the latest SMO_Parameters,
-    bounds and friction from SMO_Trust)."""
+    """Estimates decoded from SMO_Estimate frames, with the parameters (SMO_Parameters) and
+    the bounds and friction (SMO_Trust) of their tick (:func:`estimates_from_frames`)."""
 
     trace: EstimateTrace
     rejected: int
@@ -160,14 +160,67 @@ def _trust_decoder(message: Message) -> Callable[[bytes], tuple[float, ...]]:
     return decode
 
 
+_PARAMETERS_AT = 1 + len(ESTIMATE_SIGNALS)
+"""Where SMO_Parameters' values start in a row: time, SMO_Estimate's values, SMO_Parameters',
+SMO_Trust's, then EstimateValid."""
+_TRUST_AT = _PARAMETERS_AT + len(PARAMETER_SIGNALS)
+_UNAVAILABLE = (math.nan,) * len(TRUST_SIGNALS)
+
+
+class _TickRows:
+    """A capture's estimate rows, assembled per tick (SI).
+
+    A tick sends SMO_Estimate first, then SMO_Trust and SMO_Parameters when due, so a tick's
+    frames are an SMO_Estimate frame and the output frames after it up to the next one (the
+    estimate message's cadence; in a replay's log they share one timestamp, on a live bus they
+    follow within the tick). Each row has its tick's own SMO_Parameters and SMO_Trust values;
+    a tick without one takes the latest SMO_Parameters (NaN before the first) and the latest
+    SMO_Trust while it is fresh (``trust_fresh`` [s] old at most; else NaN, as without
+    SMO_Trust)."""
+
+    def __init__(self, trust_fresh: float) -> None:
+        self.rows: list[list[float]] = []
+        self._parameters: tuple[float, ...] = (math.nan,) * len(PARAMETER_SIGNALS)
+        self._trust = _UNAVAILABLE
+        self._trust_time = -math.inf
+        self._trust_fresh = trust_fresh
+        self._own: set[str] = {PARAMETERS_MESSAGE, TRUST_MESSAGE}
+        """The messages the latest row has its tick's frame of (all of them before a row)."""
+
+    def estimate(self, time: float, values: Iterable[float], valid: float) -> None:
+        """An SMO_Estimate frame: a new row (a new tick)."""
+        fresh = time - self._trust_time <= self._trust_fresh
+        self.rows.append([time, *values, *self._parameters,
+                          *(self._trust if fresh else _UNAVAILABLE), valid])
+        self._own = set()
+
+    def parameters(self, values: tuple[float, ...]) -> None:
+        """An SMO_Parameters frame: the latest values, and its tick's row's."""
+        self._parameters = values
+        self._fill(PARAMETERS_MESSAGE, _PARAMETERS_AT, values)
+
+    def trust(self, time: float, values: tuple[float, ...]) -> None:
+        """An SMO_Trust frame at ``time`` [s]: the latest values, and its tick's row's."""
+        self._trust, self._trust_time = values, time
+        self._fill(TRUST_MESSAGE, _TRUST_AT, values)
+
+    def _fill(self, message: str, at: int, values: tuple[float, ...]) -> None:
+        """The first frame of ``message`` after the latest row's SMO_Estimate is its tick's."""
+        if message not in self._own:
+            self.rows[-1][at:at + len(values)] = values
+            self._own.add(message)
+
+
 def estimates_from_frames(messages: Iterable[can.Message], config: CanConfig) -> DecodedEstimates:
     """Decode the observer's output frames of a capture into estimate rows (SI).
 
-    Each SMO_Estimate frame is a row, with the latest SMO_Parameters values (NaN before the
-    first). An SMO_Trust frame belongs to the SMO_Estimate frame before it (the tick sends it
-    right after); a row without its own takes the latest one's values while it is fresh
-    (``stale_periods`` x its period), else NaN. No SMO_Trust (a log recorded before it
-    existed, an output DBC without it): those columns are NaN; NotAvailable is NaN.
+    Each SMO_Estimate frame is a row, with the SMO_Parameters and SMO_Trust values of its
+    tick: the frames of those that follow it before the next SMO_Estimate frame (the tick
+    sends them right after it). A row without its own SMO_Parameters (the message is slower)
+    takes the latest one's values (NaN before the first); without its own SMO_Trust, the
+    latest one's while it is fresh (``stale_periods`` x its period), else NaN
+    (:class:`_TickRows`). No SMO_Trust (a log recorded before it existed, an output DBC
+    without it): those columns are NaN; NotAvailable is NaN.
     """
     database = config.output_database
     estimate = config.output_messages[ESTIMATE_MESSAGE]
@@ -177,18 +230,13 @@ def estimates_from_frames(messages: Iterable[can.Message], config: CanConfig) ->
     parameters_message = database.get_message_by_name(parameters.name)
     estimate_crc = estimate_message.get_signal_by_name(CRC_SIGNAL).start // 8
     parameters_crc = parameters_message.get_signal_by_name(CRC_SIGNAL).start // 8
-    rows: list[tuple[float, ...]] = []
-    latest: tuple[float, ...] = (math.nan,) * len(PARAMETER_SIGNALS)
-    unavailable: tuple[float, ...] = (math.nan,) * len(TRUST_SIGNALS)
-    trust_latest = unavailable
-    trust_time = -math.inf
-    trust_paired = True  # the latest row has its own SMO_Trust values (or there is no row)
     trust_fresh = 0.0
     if trust is not None:
         trust_message = database.get_message_by_name(trust.name)
         trust_crc = trust_message.get_signal_by_name(CRC_SIGNAL).start // 8
         decode_trust = _trust_decoder(trust_message)
         trust_fresh = trust.known_period * config.stale_periods
+    ticks = _TickRows(trust_fresh)
     rejected = 0
 
     def intact(data: bytes, length: int, data_id: int, crc_byte: int) -> bool:
@@ -204,29 +252,23 @@ def estimates_from_frames(messages: Iterable[can.Message], config: CanConfig) ->
                 rejected += 1
                 continue
             p = parameters_message.decode_simple(data, decode_choices=False)
-            latest = tuple(float(p[s.name]) * s.to_si  # type: ignore[arg-type]
-                           for s in PARAMETER_SIGNALS)
+            ticks.parameters(tuple(float(p[s.name]) * s.to_si  # type: ignore[arg-type]
+                                   for s in PARAMETER_SIGNALS))
         elif message.arbitration_id == estimate.frame_id and extended == estimate.extended:
             if not intact(data, estimate_message.length, estimate.data_id, estimate_crc):
                 rejected += 1
                 continue
             e = estimate_message.decode_simple(data, decode_choices=False)
-            held = trust_latest if message.timestamp - trust_time <= trust_fresh else unavailable
-            rows.append((message.timestamp,
-                         *(float(e[s.name]) * s.to_si for s in ESTIMATE_SIGNALS),  # type: ignore[arg-type]
-                         *latest, *held, float(e[ESTIMATE_VALID])))  # type: ignore[arg-type]
-            trust_paired = False
+            ticks.estimate(message.timestamp,
+                           (float(e[s.name]) * s.to_si for s in ESTIMATE_SIGNALS),  # type: ignore[arg-type]
+                           float(e[ESTIMATE_VALID]))  # type: ignore[arg-type]
         elif (trust is not None and message.arbitration_id == trust.frame_id
               and extended == trust.extended):
             if not intact(data, trust_message.length, trust.data_id, trust_crc):
                 rejected += 1
                 continue
-            trust_latest = decode_trust(data)
-            trust_time = message.timestamp
-            if not trust_paired:  # the values of the estimate frame just before it
-                row = rows[-1]
-                rows[-1] = (*row[:-1 - len(TRUST_SIGNALS)], *trust_latest, row[-1])
-                trust_paired = True
+            ticks.trust(message.timestamp, decode_trust(data))
+    rows = ticks.rows
     carried = (*ESTIMATE_SIGNALS, *PARAMETER_SIGNALS, *TRUST_SIGNALS)
     table = np.asarray(rows, dtype=np.float64).reshape(len(rows), len(carried) + 2)
     nan = np.full(len(rows), np.nan)

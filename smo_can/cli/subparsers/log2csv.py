@@ -9,9 +9,10 @@ microsecond (a log's resolution), and a reference that is absent or stale
 not scored).
 
 With --estimates: the observer's SMO_Estimate / SMO_Parameters / SMO_Trust
-frames, one row per estimate frame (the bounds, road friction and friction
-utilization nan where NotAvailable, or in a log without SMO_Trust frames),
-with the reference at that time as reference_<role> columns and the measured
+frames, one row per estimate frame with the other frames of its tick (a tick
+without SMO_Parameters: the latest before it; the bounds, road friction and
+friction utilization nan where NotAvailable, or in a log without SMO_Trust
+frames), with the reference at that time as reference_<role> columns and the measured
 vehicle_speed (when the capture has reference frames), and the error summary:
 a candump -L capture of the live daemon is scored like a replay.
 
