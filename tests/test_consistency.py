@@ -80,6 +80,36 @@ def test_swapped_wheel_speeds_are_the_finding_not_the_three_others() -> None:
     assert verdicts[-1][1] == [WHEELS]
 
 
+@pytest.mark.parametrize("known", [False, True])
+def test_the_wheel_speed_pair_says_what_its_slope_is(known: bool) -> None:
+    """Its reference is the rear wheel-speed difference divided by the rear track width where
+    that is known, else in m/s: the slope is then 1/track [1/m], the width it gives beside."""
+    track = 1.6
+    monitor = MappingConsistency(vehicle_config_for("track_laps_dry").vehicle,
+                                 track_width=track if known else None)
+    drive = library_drive("track_laps_dry").rows(slice(0, 4001))
+    half = 0.5 * track * drive.yaw_rate
+    for k in range(1, len(drive.time)):
+        u = drive.vehicle_speed[k]
+        monitor.update(SensorSample(drive.steering_wheel_angle[k], drive.yaw_rate[k],
+                                    drive.lateral_acceleration[k],
+                                    drive.longitudinal_acceleration[k], u),
+                       drive.time[k] - drive.time[k - 1], (u - half[k], u + half[k]))
+    check = monitor.checks()["wheel_yaw"]
+    text = check.describe()
+    assert check.verdict > 0 and "over the track" not in text
+    if known:
+        assert check.slope == pytest.approx(1.0, rel=1e-6)
+        assert (f"yaw rate against the rear wheel-speed difference divided by the rear track "
+                f"width ({track:.2f} m): ") in text
+        assert f", slope {check.slope:+.3f} over " in text
+    else:
+        assert check.slope == pytest.approx(1.0 / track, rel=1e-6)
+        assert text.startswith("yaw rate against the rear wheel-speed difference: ")
+        assert (f", slope 1/track = {check.slope:+.3f} 1/m (track width "
+                f"{1.0 / check.slope:.2f} m) over ") in text
+
+
 def test_without_the_steering_the_pairs_say_which_two() -> None:
     """The first 25 s of the track: the steering pair has too little linear handling yet."""
     verdicts = list(judged(library_drive("track_laps_dry").rows(slice(0, 2501)),

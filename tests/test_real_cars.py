@@ -222,6 +222,13 @@ def test_inspect_is_clean_on_the_right_mapping(capture: Path, capsys: pytest.Cap
     out = capsys.readouterr().out
     assert "findings: none" in out
     assert "WHEEL_SPEEDS.WHEEL_SPEED_RL / WHEEL_SPEED_RR" in out  # found by name, unmapped
+    # the wheel-speed pair's slope is 1/track, and says so with the track width it gives
+    assert TRAFFIC.wheels is not None and "over the track" not in out
+    widths = re.findall(r"yaw rate against the rear wheel-speed difference: .*slope 1/track = "
+                        r"\+(\d\.\d+) 1/m \(track width (\d\.\d\d) m\)", out)
+    assert len(widths) == 1, out
+    assert 1.0 / float(widths[0][0]) == pytest.approx(float(widths[0][1]), abs=0.01)
+    assert float(widths[0][1]) == pytest.approx(TRAFFIC.wheels.track_width, rel=0.05)
     assert re.search(r"  period = 0\.01(25|2\d*) in \[messages.KINEMATICS\] \(measured", out)
 
 

@@ -517,8 +517,8 @@ def inspect_log(log: str | Path, config: CanConfig, vehicle: VehicleConfig, *,
     issues += _sign_issues(config, checks)
     wheel = checks["wheel_yaw"]
     if wheel.verdict > 0 and wheel.slope > 0.0:
-        notes.append(f"the rear wheels' speed difference over the yaw rate gives a rear track "
-                     f"of {1.0 / wheel.slope:.2f} m")
+        notes.append(f"the rear wheel-speed difference divided by the yaw rate gives a rear "
+                     f"track width of {1.0 / wheel.slope:.2f} m (1/track = {wheel.slope:.3f} 1/m)")
     lateral = checks["lateral_acceleration"]
     if lateral.verdict == 0:
         inspection.unjudged = (f"the signs were not judged, too little driving: "

@@ -8,7 +8,8 @@ else notices. But the car's own physics ties the inputs together, whatever the r
 - ``steering_yaw``: in linear handling the yaw rate follows the steering's steady-state yaw
   rate u delta / (L + K u^2) (same sign; the slope is the model's, near 1);
 - ``longitudinal_acceleration``: low-passed, a_x equals du/dt (plus the grade; slope 1);
-- ``wheel_yaw``: the rear wheels' speed difference over the track is the yaw rate.
+- ``wheel_yaw``: the rear wheel-speed difference divided by the rear track width is the yaw
+  rate (without the track width: the slope is 1/track, in 1/m).
 
 Each pair is accumulated as weighted moments over the driving time that excites it
 (``memory``: exponential forgetting, inf for a whole log), and judged by its correlation
@@ -70,11 +71,12 @@ _WHAT = {
     "steering_yaw": ("yaw rate", "the steering's steady-state yaw rate"),
     "lateral_acceleration": ("low-passed a_y", "u r"),
     "longitudinal_acceleration": ("low-passed a_x", "du/dt"),
-    "wheel_yaw": ("yaw rate", "the rear wheel-speed difference over the track"),
+    "wheel_yaw": ("yaw rate", "the rear wheel-speed difference"),
     "lateral_gain": ("low-passed a_y", "u r (every sample)"),
     "steering_gain": ("yaw rate", "the steering's steady-state yaw rate (every sample)"),
 }
-"""Per pair: (the input judged, what it is compared with)."""
+"""Per pair: (the input judged, what it is compared with; wheel_yaw's: in m/s, or divided by
+the rear track width where it is known, :meth:`PairCheck.describe`)."""
 def _agree(a: float, b: float) -> bool:
     """The magnitudes of ``a`` and ``b`` agree within LINEAR_TOLERANCE (signs aside)."""
     return abs(abs(a) - abs(b)) <= LINEAR_TOLERANCE * max(abs(a), abs(b))
@@ -119,21 +121,37 @@ class PairCheck:
     """Standard deviation of the reference [its unit] in the window."""
     correlation: float
     slope: float
-    """Input per unit of reference (least squares about the means)."""
+    """Input per unit of reference (least squares about the means); wheel_yaw's without a
+    ``track_width``: 1/track [1/m] (yaw rate [rad/s] per m/s of wheel-speed difference)."""
     spread: float
     """Standard deviation of the input [its unit] in the window."""
     verdict: int
     """+1 agrees, -1 contradicts, 0 not judged (too little excitation or time, or unclear)."""
+    track_width: float | None = None
+    """wheel_yaw: the rear track width [m] the wheel-speed difference was divided by (None:
+    not known, the difference taken in m/s)."""
 
     def describe(self) -> str:
-        """``low-passed a_y against u r: correlation -0.87, slope -1.06 over 41 s``."""
+        """``low-passed a_y against u r: correlation -0.87, slope -1.06 over 41 s``; the
+        wheel speeds' without a track width: ``..., slope 1/track = +0.625 1/m (track width
+        1.60 m) over 41 s``."""
         judged, reference = _WHAT[self.name]
+        wheels = self.name == "wheel_yaw"
+        if wheels and self.track_width is not None:
+            reference += f" divided by the rear track width ({self.track_width:.2f} m)"
         if self.verdict == 0 and (self.time < MINIMUM_TIME
                                   or self.excitation < _EXCITATION[self.name]):
             return (f"{judged} against {reference}: not judged ({self.time:.0f} s of driving "
                     f"that excites it, {MINIMUM_TIME:.0f} s needed)")
+        slope = (self._per_track() if wheels and self.track_width is None
+                 else f"{self.slope:+.3f}")
         return (f"{judged} against {reference}: correlation {self.correlation:+.2f}, slope "
-                f"{self.slope:+.3f} over {self.time:.0f} s")
+                f"{slope} over {self.time:.0f} s")
+
+    def _per_track(self) -> str:
+        """wheel_yaw's slope without a track width: 1/track [1/m], and the track it gives."""
+        width = f" (track width {1.0 / self.slope:.2f} m)" if self.slope > 0.0 else ""
+        return f"1/track = {self.slope:+.3f} 1/m{width}"
 
 
 @dataclass(frozen=True, slots=True)
@@ -150,7 +168,8 @@ class Finding:
     """The pair(s) that say so (:meth:`PairCheck.describe`)."""
 
 
-def _judge(name: str, moments: _Moments) -> PairCheck:
+def _judge(name: str, moments: _Moments, track_width: float | None = None) -> PairCheck:
+    """A pair's verdict from its moments (``track_width`` [m]: wheel_yaw's, or None)."""
     time = moments.sw  # the weights are the samples' dt: the (forgotten) excited time
     var_x, var_y, cov = moments.spread()
     excitation = math.sqrt(var_x)
@@ -159,15 +178,17 @@ def _judge(name: str, moments: _Moments) -> PairCheck:
     verdict = 0
     if time >= MINIMUM_TIME and excitation >= _EXCITATION[name]:
         verdict = 1 if correlation >= AGREEMENT else -1 if correlation <= -AGREEMENT else 0
-    return PairCheck(name, time, excitation, correlation, slope, math.sqrt(var_y), verdict)
+    return PairCheck(name, time, excitation, correlation, slope, math.sqrt(var_y), verdict,
+                     track_width if name == "wheel_yaw" else None)
 
 
 class MappingConsistency:
     """Accumulates the pairs from samples and judges them (:meth:`checks`).
 
     ``memory`` [s of excited driving]: the exponential forgetting of each pair (math.inf:
-    everything counts, for a whole log). ``track_width`` [m]: the rear track, for the
-    wheel-speed yaw rate (None: that pair judges the sign only, its slope is the track).
+    everything counts, for a whole log). ``track_width`` [m]: the rear track width the
+    rear wheel-speed difference is divided by for the wheel-speed yaw rate (None: not known;
+    that pair judges the sign, its slope is 1/track [1/m]).
     """
 
     def __init__(self, vehicle: VehicleParameters, *, memory: float = 60.0,
@@ -176,6 +197,7 @@ class MappingConsistency:
         self._understeer = vehicle.understeer_gradient
         self._ratio = vehicle.steering_ratio
         self._memory = memory
+        self._track_width = track_width or None
         self._track = track_width or 1.0
         self._moments = {name: _Moments() for name in _EXCITATION}
         self._keep = (math.nan, 1.0)
@@ -243,7 +265,8 @@ class MappingConsistency:
 
     def checks(self) -> dict[str, PairCheck]:
         """Every pair's verdict now."""
-        return {name: _judge(name, moments) for name, moments in self._moments.items()}
+        return {name: _judge(name, moments, self._track_width)
+                for name, moments in self._moments.items()}
 
 
 WHEELS = "rear wheel speeds"
