@@ -478,45 +478,6 @@ def test_the_residual_bias_learns_faster_after_a_dry_corner_at_a_low_use_of_the_
 
 
 
-HOT_PATH_VARIANTS = {
-    "default": {},
-    "sign() instead of sat()": {"boundary_layer": 0.0},
-    "no grip scaling, no dead zones, no excitation gate": {
-        "linear_stiffness_grip_exponent": 0.0, "linear_stiffness_dead_zone": 0.0,
-        "adaptation_slip_dead_zone": 0.0, "excitation_acceleration": 0.0},
-    "no yaw excitation (no friction gate)": {"excitation_yaw_acceleration": 0.0},
-}
-
-
-@pytest.mark.parametrize("variant", list(HOT_PATH_VARIANTS))
-@pytest.mark.parametrize("name", ["slow_j_turn_snow", "brake_in_turn", "sensor_offset"])
-def test_the_inline_hot_path_equals_the_step_written_with_its_building_blocks(
-        name: str, variant: str) -> None:
-    """_advance inlines brush_secant, brush_gradients, observer_state_step, _switch and the
-    steady-state yaw rate for speed: every estimate and learned value is the readable
-    step's (tests/reference_observer.py) bit for bit, at 100 Hz and in 50 Hz substeps, with
-    spikes (a slide on snow, braking in a dry turn, offsets the bias learners take)."""
-    from reference_observer import ReferenceObserver
-
-    from smo_can.sim.maneuvers import make_drive, vehicle_config_for
-
-    config = vehicle_config_for(name)
-    config = dataclasses.replace(config, observer=dataclasses.replace(
-        config.observer, **HOT_PATH_VARIANTS[variant]))
-    rows = list(make_drive(name).samples())
-    for every in (1, 2):  # 100 Hz rows, and 50 Hz rows integrated in two substeps
-        fast, reference = SlidingModeObserver(config), ReferenceObserver(config)
-        previous = rows[0][0] - 0.01 * every
-        for row, (time, sample) in enumerate(rows[::every]):
-            if row in (150, 151):
-                sample = dataclasses.replace(sample, vehicle_speed=110.0)
-            dt, previous = time - previous, time
-            fast_estimate, reference_estimate = fast.step(sample, dt), reference.step(sample, dt)
-            assert repr(tuple(fast_estimate)) == repr(tuple(reference_estimate)), (every, row)
-            assert fast.learned() == reference.learned(), (every, row)
-        assert repr(fast.snapshot()) == repr(reference.snapshot()).replace(
-            "ReferenceObserver", "SlidingModeObserver")
-
 def test_a_sample_is_finite_exactly_when_every_value_is() -> None:
     assert SensorSample(1e308, 0.0, 1e308, 0.0, 20.0).is_finite()  # the sum overflows
     assert SensorSample(-1e308, -1e308, 0.0, 0.0, 20.0).is_finite()

@@ -123,8 +123,11 @@ REAR_STIFFNESS = 137000.0
 def test_a_restart_makes_the_bound_wide_again() -> None:
     trust = TrustEstimator(CAR)
     for _ in range(500):  # 5 s of straight driving at 20 m/s: the bound settles low
-        trust.update(0.01, 20.0, FRONT_STIFFNESS, REAR_STIFFNESS,
-                     0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        trust.update(0.01, speed=20.0, front_linear_stiffness=FRONT_STIFFNESS,
+                     rear_linear_stiffness=REAR_STIFFNESS, front_abs_slip=0.0,
+                     rear_abs_slip=0.0, front_friction=1.0, rear_friction=1.0,
+                     front_force=0.0, rear_force=0.0, longitudinal_acceleration=0.0,
+                     lateral_acceleration=0.0, virtual_error=0.0, excitation_derivative=0.0)
     settled = trust.velocity_bound
     assert settled < 0.02
     trust.restart(0.0)
@@ -156,8 +159,11 @@ def test_a_longitudinal_acceleration_bump_does_not_read_as_friction() -> None:
 def test_road_friction_and_the_bounds_stay_physical_on_absurd_forces() -> None:
     trust = TrustEstimator(CAR)
     for _ in range(200):  # a 5 g "slide" at 5 m/s: nothing a car does, values still bounded
-        trust.update(0.01, 5.0, FRONT_STIFFNESS, REAR_STIFFNESS,
-                     0.6, 0.6, 0.1, 0.1, 45000.0, 35000.0, 20.0, 49.0, 5.0, 0.0)
+        trust.update(0.01, speed=5.0, front_linear_stiffness=FRONT_STIFFNESS,
+                     rear_linear_stiffness=REAR_STIFFNESS, front_abs_slip=0.6,
+                     rear_abs_slip=0.6, front_friction=0.1, rear_friction=0.1,
+                     front_force=45000.0, rear_force=35000.0, longitudinal_acceleration=20.0,
+                     lateral_acceleration=49.0, virtual_error=5.0, excitation_derivative=0.0)
     assert trust.road_friction == 1.6
     assert trust.rear_slip_angle_bound <= math.pi / 2
     assert 0.0 <= trust.friction_utilization <= 1.0
@@ -221,9 +227,9 @@ def test_the_observer_updates_the_trust_estimator_once_its_period_has_passed(
     update = TrustEstimator.update
 
     def counting_update(trust: TrustEstimator, dt: float,
-                        *rest: float) -> tuple[float, float, float, float]:
+                        **rest: float) -> tuple[float, float, float, float]:
         passed.append(dt)
-        return update(trust, dt, *rest)
+        return update(trust, dt, **rest)
 
     monkeypatch.setattr(TrustEstimator, "update", counting_update)
     rows = list(drive(name).samples())[::every]
@@ -258,9 +264,9 @@ def test_a_restart_integrates_no_time_from_before_it(monkeypatch: pytest.MonkeyP
     step = 0
 
     def counting_update(trust: TrustEstimator, dt: float,
-                        *rest: float) -> tuple[float, float, float, float]:
+                        **rest: float) -> tuple[float, float, float, float]:
         passed.append((step, dt))
-        return update(trust, dt, *rest)
+        return update(trust, dt, **rest)
 
     monkeypatch.setattr(TrustEstimator, "update", counting_update)
     gapped = with_dropout(d, 8.0, 0.305)  # a gap that ends with 0.005 s of a period left

@@ -4,7 +4,8 @@ A change meant to be bit for bit (a faster hot path, a refactor) must leave ever
 this output as it was: run it on both trees and diff. Each maneuver is run clean with seed 1,
 then with a 30 ms speed spike to 110 m/s at row 300 and a yaw-rate spike to 2.6 rad/s at
 row 700 (the plausibility's slow path); two dry drives also with the paper's free secant
-stiffnesses. A hash covers every field of every estimate (``repr``: bit for bit, NaN and -0.0
+stiffnesses, and three drives with the tunings that take the step's other branches
+(TUNING_VARIANTS). A hash covers every field of every estimate (``repr``: bit for bit, NaN and -0.0
 included) and the learned frictions, stiffness factors, residual bias and gain error.
 
   python tools/estimate_hashes.py > new.txt   # ~1.5 min; the same on the old tree, then diff
@@ -26,6 +27,16 @@ from smo_can.estimation.vehicle import VehicleConfig
 from smo_can.sim.maneuvers import MANEUVERS, make_drive, vehicle_config_for
 
 FREE_SECANT_DRIVES = ("slalom_bank_high_mu", "lane_change_ice")
+TUNING_VARIANTS = {
+    "sign() for sat()": {"boundary_layer": 0.0},
+    "no gates": {"linear_stiffness_grip_exponent": 0.0, "linear_stiffness_dead_zone": 0.0,
+                 "adaptation_slip_dead_zone": 0.0, "excitation_acceleration": 0.0},
+    "no yaw excitation": {"excitation_yaw_acceleration": 0.0},
+}
+"""Observer tunings that take the step's other branches (a sign law without a boundary
+layer, no grip scaling, dead zones or excitation gate, no yaw excitation), each run on the
+VARIANT_DRIVES (a slide on snow, braking in a dry turn, offsets the bias learners take)."""
+VARIANT_DRIVES = ("slow_j_turn_snow", "brake_in_turn", "sensor_offset")
 SPIKES = {300: ("vehicle_speed", 110.0), 301: ("vehicle_speed", 110.0),
           302: ("vehicle_speed", 110.0), 700: ("yaw_rate", 2.6)}
 """Row -> (input, value) replaced in the spiked run."""
@@ -66,6 +77,10 @@ def main() -> None:
         if name in FREE_SECANT_DRIVES:
             variants["free secant"] = dataclasses.replace(
                 config, observer=dataclasses.replace(config.observer, saturating_tires=False))
+        if name in VARIANT_DRIVES:
+            for label, overrides in TUNING_VARIANTS.items():
+                variants[label] = dataclasses.replace(
+                    config, observer=dataclasses.replace(config.observer, **overrides))
         for label, variant in variants.items():
             for spiked in (False, True):
                 run = f"{label}, spiked" if spiked else label

@@ -601,12 +601,8 @@ class SlidingModeObserver(EstimatorBase):
                 rear_push * friction_share),
             front_coefficient, rear_coefficient, evidence, learning)
         if self._stiffness_dead_zone > 0.0 and coefficient > self._margin_onset:
-            dead_zone = self._stiffness_dead_zone * dry_share
-            outside = z - dead_zone if z > dead_zone else z + dead_zone if z < -dead_zone else 0.0
-            s_lateral = excitation * _switch(outside, self._boundary_lateral)
-            front_push = dt * (self._front_lateral * s_lateral + self._front_yaw * s_yaw)
-            rear_push = dt * (self._rear_lateral * s_lateral + self._rear_yaw * s_yaw)
-        front_k, rear_k = self._project_stiffness_factors(
+            front_push, rear_push = self._dead_zoned_pushes(z, excitation, s_yaw, dry_share, dt)
+        self._project_stiffness_factors(
             self.front_stiffness_factor + self._factor_rate_front * self._grip_scaled(
                 front_dc, front_coefficient, front_friction) * front_push,
             self.rear_stiffness_factor + self._factor_rate_rear * self._grip_scaled(
@@ -624,11 +620,35 @@ class SlidingModeObserver(EstimatorBase):
         if elapsed < trust.update_after:
             trust.elapsed = elapsed
             return
-        self._trust_outputs = trust.update(
-            elapsed, speed, front_k * self._front_nominal, rear_k * self._rear_nominal,
-            abs(new_front_slip), abs(new_rear_slip), front_friction, rear_friction, front_force,
-            rear_force, sample.longitudinal_acceleration, sample.lateral_acceleration, z,
-            self._excitation_derivative)
+        self._update_trust(elapsed, sample, new_front_slip, new_rear_slip)
+
+    def _update_trust(self, elapsed: float, sample: SensorSample, front_slip: float,
+                      rear_slip: float) -> None:
+        """The trust estimator's update over ``elapsed`` [s], from the step's new slip angles
+        [rad] and what the step left: the learned parameters, the measured axle forces, z."""
+        self._trust_outputs = self.trust.update(
+            elapsed, speed=sample.vehicle_speed,
+            front_linear_stiffness=self.front_stiffness_factor * self._front_nominal,
+            rear_linear_stiffness=self.rear_stiffness_factor * self._rear_nominal,
+            front_abs_slip=abs(front_slip), rear_abs_slip=abs(rear_slip),
+            front_friction=self.front_friction, rear_friction=self.rear_friction,
+            front_force=self._front_force, rear_force=self._rear_force,
+            longitudinal_acceleration=sample.longitudinal_acceleration,
+            lateral_acceleration=sample.lateral_acceleration, virtual_error=self.virtual_error,
+            excitation_derivative=self._excitation_derivative)
+
+    def _dead_zoned_pushes(self, z: float, excitation: float, s_yaw: float, dry_share: float,
+                           dt: float) -> tuple[float, float]:
+        """The axles' pushes for the linear-range stiffness on a dry road's forces: z counts
+        only beyond a dead zone (``linear_stiffness_dead_zone`` x the dry share). A steady
+        offset (an accelerometer gain or bias error) settles z at error / lambda and would
+        otherwise walk k in every long corner; a wrong stiffness shows as a larger transient
+        at each corner's entry and exit."""
+        dead_zone = self._stiffness_dead_zone * dry_share
+        outside = z - dead_zone if z > dead_zone else z + dead_zone if z < -dead_zone else 0.0
+        s_lateral = excitation * _switch(outside, self._boundary_lateral)
+        return (dt * (self._front_lateral * s_lateral + self._front_yaw * s_yaw),
+                dt * (self._rear_lateral * s_lateral + self._rear_yaw * s_yaw))
 
     def _settle(self, front_slip: float, rear_slip: float, speed: float, dt: float) -> bool:
         """False while a restart's state settles (the adaptation frozen); meanwhile adds how

@@ -228,7 +228,7 @@ class TrustEstimator:
          self.friction_utilization) = state.outputs
 
     def update(
-        self, dt: float, speed: float,
+        self, dt: float, *, speed: float,
         front_linear_stiffness: float, rear_linear_stiffness: float,
         front_abs_slip: float, rear_abs_slip: float,
         front_friction: float, rear_friction: float,
@@ -249,20 +249,10 @@ class TrustEstimator:
         self.update_after = UPDATE_PERIOD
         if speed < 1.0:
             speed = 1.0
-        front_load = self._front_load
-        rear_load = self._rear_load
-        # How hard the tire model pins v: the more saturated axle's tangent stiffness.
-        front_ratio = front_abs_slip * front_linear_stiffness / (3.0 * front_friction * front_load)
-        rear_ratio = rear_abs_slip * rear_linear_stiffness / (3.0 * rear_friction * rear_load)
-        ratio = front_ratio if front_ratio > rear_ratio else rear_ratio
-        tangent = 0.0 if ratio >= 1.0 else (1.0 - ratio) * (1.0 - ratio)
-        excitation = 1.0
-        if self._excitation_scale > 0.0:
-            excitation = abs(excitation_derivative) * self._excitation_scale
-            if excitation > 1.0:
-                excitation = 1.0
-        pinning = ((front_linear_stiffness + rear_linear_stiffness) * tangent / (self._mass * speed)
-                   + PINNING_FLOOR + EXCITATION_PINNING * excitation)
+        pinning = self._pinning(speed, front_linear_stiffness * front_abs_slip / (
+            3.0 * front_friction * self._front_load), rear_linear_stiffness * rear_abs_slip / (
+            3.0 * rear_friction * self._rear_load), front_linear_stiffness + rear_linear_stiffness,
+            excitation_derivative)
         residual = self.residual
         residual += dt / (RESIDUAL_TIME + dt) * (abs(virtual_error) - residual)
         self.residual = residual
@@ -282,8 +272,8 @@ class TrustEstimator:
         filtered += dt / (LONGITUDINAL_TIME + dt) * (longitudinal_acceleration - filtered)
         self.longitudinal_acceleration = filtered
         along = filtered * filtered / _GRAVITY_SQUARED
-        front_coefficient = front_force / front_load
-        rear_coefficient = rear_force / rear_load
+        front_coefficient = front_force / self._front_load
+        rear_coefficient = rear_force / self._rear_load
         front_coefficient = _sqrt(front_coefficient * front_coefficient + along)
         rear_coefficient = _sqrt(rear_coefficient * rear_coefficient + along)
         identifiable = (
@@ -293,6 +283,34 @@ class TrustEstimator:
             rear_abs_slip >= IDENTIFIABLE_SLIP
             and abs(rear_force) <= SECANT_DROP * rear_linear_stiffness * rear_abs_slip
         )
+        peak = self._road_friction(dt, front_coefficient, rear_coefficient, identifiable)
+        if identifiable:
+            front_friction = rear_friction = peak
+        utilization = self._utilization(front_coefficient, rear_coefficient, front_friction,
+                                        rear_friction, identifiable)
+        self.friction_utilization = utilization
+        return (angle, angle, self.road_friction, utilization)
+
+    def _pinning(self, speed: float, front_ratio: float, rear_ratio: float,
+                 linear_stiffness: float, excitation_derivative: float) -> float:
+        """How hard [1/s] the tire model pins v: the more saturated axle's tangent stiffness
+        ``(C_f + C_r) (1 - x)^2 / (m u)`` (x: its brush slip over the sliding slip, the
+        ratios given), plus the excitation's share and the floor."""
+        ratio = front_ratio if front_ratio > rear_ratio else rear_ratio
+        tangent = 0.0 if ratio >= 1.0 else (1.0 - ratio) * (1.0 - ratio)
+        excitation = 1.0
+        if self._excitation_scale > 0.0:
+            excitation = abs(excitation_derivative) * self._excitation_scale
+            if excitation > 1.0:
+                excitation = 1.0
+        return (linear_stiffness * tangent / (self._mass * speed)
+                + PINNING_FLOOR + EXCITATION_PINNING * excitation)
+
+    def _road_friction(self, dt: float, front_coefficient: float, rear_coefficient: float,
+                       identifiable: bool) -> float:
+        """The remembered peak force coefficient [-] (fading over FRICTION_MEMORY), raised by
+        the more used axle's while the friction is identifiable; sets :attr:`road_friction`
+        (within the reported range while identifiable, else NaN)."""
         peak = self.peak_force_coefficient * (1.0 - dt / (FRICTION_MEMORY + dt))
         if identifiable:
             coefficient = front_coefficient if front_coefficient > rear_coefficient else (
@@ -304,17 +322,18 @@ class TrustEstimator:
         else:
             self.road_friction = math.nan
         self.peak_force_coefficient = peak
-        # Against the friction the road shows while an axle is beyond its linear range, else
-        # the adapted axle friction within [the observer's start, the prior] (the adapted one
-        # is lifted far above the force in linear dry handling, and an offset can walk it
-        # down there: sensor_offset's read 1.0 at 0.2 g; the floor also took the wide lane
-        # change's median error 0.165 -> 0.043 and ice's 0.151 -> 0.098), or the force in use
-        # if more (the road offers at least what it carries): 0..1. Not against the
-        # remembered peak once the slide is over: it decays toward 0, and the utilization of
-        # a straight after a slide read 1.0.
-        if identifiable:
-            front_friction = rear_friction = peak
-        else:
+        return peak
+
+    def _utilization(self, front_coefficient: float, rear_coefficient: float,
+                     front_friction: float, rear_friction: float, identifiable: bool) -> float:
+        """The more used axle's force coefficient over its friction [0..1]: the road's peak
+        while identifiable (the frictions given are then that peak), else the adapted axle
+        friction within [the observer's start, the prior] (the adapted one is lifted far
+        above the force in linear dry handling, and an offset can walk it down there), or the
+        force in use if more (the road offers at least what it carries). Not against the
+        remembered peak once the slide is over: it decays toward 0, and the utilization of a
+        straight after a slide read 1.0."""
+        if not identifiable:
             start = self._start
             if front_friction < start:
                 front_friction = start
@@ -327,6 +346,4 @@ class TrustEstimator:
                 rear_friction = prior
         front_use = front_coefficient / front_friction if front_coefficient < front_friction else 1.0
         rear_use = rear_coefficient / rear_friction if rear_coefficient < rear_friction else 1.0
-        utilization = front_use if front_use > rear_use else rear_use
-        self.friction_utilization = utilization
-        return (angle, angle, self.road_friction, utilization)
+        return front_use if front_use > rear_use else rear_use
