@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import hashlib
+from typing import Any
 
 from smo_can.estimation.observer import SlidingModeObserver
 from smo_can.estimation.records import Estimate
@@ -27,7 +28,7 @@ from smo_can.estimation.vehicle import VehicleConfig
 from smo_can.sim.maneuvers import MANEUVERS, make_drive, vehicle_config_for
 
 FREE_SECANT_DRIVES = ("slalom_bank_high_mu", "lane_change_ice")
-TUNING_VARIANTS = {
+TUNING_VARIANTS: dict[str, dict[str, Any]] = {
     "sign() for sat()": {"boundary_layer": 0.0},
     "no gates": {"linear_stiffness_grip_exponent": 0.0, "linear_stiffness_dead_zone": 0.0,
                  "adaptation_slip_dead_zone": 0.0, "excitation_acceleration": 0.0},
