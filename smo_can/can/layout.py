@@ -50,6 +50,14 @@ def _shift(signal: Signal, length: int) -> int:
     return 8 * length - msb_from_top - signal.length
 
 
+def bit_field(signal: Signal, length: int) -> BitField:
+    """The bits of an integer ``signal`` in a frame of ``length`` bytes read as one integer
+    in the signal's own byte order (:attr:`IntegerLayout.byte_order`'s convention)."""
+    return BitField(_shift(signal, length), (1 << signal.length) - 1,
+                    1 << (signal.length - 1) if signal.is_signed else 0,
+                    float(signal.scale), float(signal.offset))
+
+
 class IntegerLayout:
     """Bit fields of a plain integer message of one byte order, by signal name."""
 
@@ -58,13 +66,8 @@ class IntegerLayout:
         self.byte_order = ("big" if message.signals
                            and message.signals[0].byte_order == "big_endian" else "little")
         """How the frame is read as one integer (``int.from_bytes(data, byte_order)``)."""
-        self.fields: dict[str, BitField] = {}
-        for signal in message.signals:
-            self.fields[signal.name] = BitField(
-                _shift(signal, message.length), (1 << signal.length) - 1,
-                1 << (signal.length - 1) if signal.is_signed else 0,
-                float(signal.scale), float(signal.offset),
-            )
+        self.fields: dict[str, BitField] = {
+            signal.name: bit_field(signal, message.length) for signal in message.signals}
 
     @staticmethod
     def supports(message: Message) -> bool:
@@ -80,10 +83,16 @@ class IntegerLayout:
         """The frame as one integer in this layout's byte order."""
         return int.from_bytes(data, self.byte_order)  # type: ignore[arg-type]
 
-    def pack(self, values: dict[str, float]) -> bytearray:
-        """Frame data from physical values (missing signals are 0)."""
+    def pack_word(self, values: dict[str, float]) -> int:
+        """The frame of physical values as one integer in :attr:`byte_order` (missing
+        signals are 0)."""
         word = 0
         fields = self.fields
         for name, value in values.items():
             word |= fields[name].insert(value)
-        return bytearray(word.to_bytes(self.length, self.byte_order))  # type: ignore[arg-type]
+        return word
+
+    def pack(self, values: dict[str, float]) -> bytearray:
+        """Frame data from physical values (missing signals are 0)."""
+        return bytearray(self.pack_word(values).to_bytes(
+            self.length, self.byte_order))  # type: ignore[arg-type]
