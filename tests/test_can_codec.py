@@ -10,13 +10,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from smo_can.can.codec import OutputEncoder
-from smo_can.can.config import load_can_config, load_default_can_config
+from smo_can.can.checksums import make_checksum
+from smo_can.can.codec import FrameEncoder, OutputEncoder
+from smo_can.can.config import MessageSettings, load_can_config, load_default_can_config
 from smo_can.can.dbc import opendbc_dbc_text, parse_dbc_text
 from smo_can.can.decoder import REJECT_CLASSES, InputDecoder
 from smo_can.can.e2e import frame_checksum
 from smo_can.can.input_encoder import InputEncoder, role_values
 from smo_can.can.layout import IntegerLayout
+from smo_can.errors import ConfigError
 from smo_can.estimation.records import Estimate, SensorSample
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -265,3 +267,63 @@ def test_fast_layout_reads_motorola_signals_as_cantools(name: str) -> None:
             decoded = message.decode(data, decode_choices=False)
             assert message.decode(bytes(layout.pack(dict(decoded))),  # type: ignore[arg-type]
                                   decode_choices=False) == decoded
+
+
+FINISH_DBC = """VERSION ""
+BS_:
+BU_: A
+BO_ 32 INTEL: 8 A
+ SG_ Value : 0|16@1- (0.01,0) [-300|300] "" A
+ SG_ AliveCounter : 52|4@1+ (1,0) [0|15] "" A
+ SG_ Checksum : 56|8@1+ (1,0) [0|255] "" A
+BO_ 33 MOTOROLA: 8 A
+ SG_ Value : 7|16@0- (0.01,0) [-300|300] "" A
+ SG_ AliveCounter : 51|4@0+ (1,0) [0|15] "" A
+ SG_ Checksum : 63|8@0+ (1,0) [0|255] "" A
+BO_ 34 MIXED: 8 A
+ SG_ Value : 0|32@1- (1,0) [-100|100] "" A
+ SG_ Flag : 39|1@0+ (1,0) [0|1] "" A
+ SG_ AliveCounter : 48|8@1+ (1,0) [0|255] "" A
+ SG_ Checksum : 56|8@1+ (1,0) [0|255] "" A
+BO_ 35 FLOAT_COUNTER: 8 A
+ SG_ AliveCounter : 0|32@1- (1,0) [0|15] "" A
+ SG_ Checksum : 56|8@1+ (1,0) [0|255] "" A
+SIG_VALTYPE_ 34 Value : 1;
+SIG_VALTYPE_ 35 AliveCounter : 1;
+"""
+
+
+def _finishing(message: cantools.database.can.Message) -> FrameEncoder:
+    checksum = make_checksum(algorithm="j1850", message=message, crc_signal="Checksum",
+                             where=message.name)
+    return FrameEncoder(message, MessageSettings(
+        message.name, message.frame_id, 0.01, "AliveCounter", "Checksum", message.frame_id,
+        checksum=checksum))
+
+
+@pytest.mark.parametrize("name", ["INTEL", "MOTOROLA", "MIXED"])
+def test_every_packing_path_finishes_the_frame_as_cantools_encodes_it(name: str) -> None:
+    """The alive counter and the checksum come from FrameEncoder.finish on the fast path of
+    either byte order and on cantools' (a float signal, mixed orders): each frame is what
+    cantools packs of the count, with the J1850 checksum; a counter value the caller gave
+    is overwritten, the count wraps at its bits."""
+    message = cantools.database.load_string(FINISH_DBC).get_message_by_name(name)
+    encoder = _finishing(message)
+    assert (encoder.layout is None) == (name == "MIXED")
+    modulo = 1 << message.get_signal_by_name("AliveCounter").length
+    for k in range(modulo + 3):
+        values = {s.name: 0.0 for s in message.signals} | {"Value": -12.34 + k,
+                                                           "AliveCounter": 9.0}
+        data = encoder.pack(dict(values))
+        expected = bytearray(message.encode(
+            values | {"AliveCounter": k % modulo, "Checksum": 0}, strict=False))
+        expected[7] = frame_checksum(message.frame_id, expected, 7)
+        assert data == bytes(expected), k
+    assert encoder.counter_value == 3
+
+
+def test_a_float_alive_counter_is_refused() -> None:
+    message = cantools.database.load_string(FINISH_DBC).get_message_by_name("FLOAT_COUNTER")
+    with pytest.raises(ConfigError, match=r"FLOAT_COUNTER\.AliveCounter: an alive counter is an "
+                                           r"integer signal"):
+        _finishing(message)

@@ -10,13 +10,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import Literal, NamedTuple
 
 from cantools.database.can import Message
 
 from smo_can.can.config import CanConfig, MessageSettings, invalid_raw
-from smo_can.can.e2e import checksum_seed, checksum_with_seed
-from smo_can.can.layout import IntegerLayout
+from smo_can.can.layout import BitField, IntegerLayout, bit_field
 from smo_can.can.ranges import RANGE_TOLERANCE, dbc_range, decorative_reason, raw_span
 from smo_can.can.schema import (
     BELOW_MINIMUM_SPEED,
@@ -34,13 +33,8 @@ from smo_can.can.schema import (
     TRUST_SIGNALS,
     OutputSignal,
 )
+from smo_can.errors import ConfigError
 from smo_can.estimation.records import Estimate
-
-
-def _checksum_byte(message: Message, crc_signal: str | None) -> int:
-    if crc_signal is None:
-        return -1
-    return int(message.get_signal_by_name(crc_signal).start // 8)
 
 
 def encodable_range(message: Message, name: str) -> tuple[float, float]:
@@ -54,19 +48,46 @@ def encodable_range(message: Message, name: str) -> tuple[float, float]:
 
 
 class FrameEncoder:
-    """Encodes one message with clamping, alive counter and checksum."""
+    """Encodes one message with clamping, alive counter and checksum: values are packed into
+    the frame as one integer, which :meth:`finish` makes the frame of (the one place of the
+    counter and the checksum, also for the SMO_Trust fast path)."""
 
     def __init__(self, message: Message, settings: MessageSettings) -> None:
         self.message = message
         self.settings = settings
-        self.checksum_byte = _checksum_byte(message, settings.crc)
         self.ranges = {s.name: encodable_range(message, s.name) for s in message.signals}
-        self.counter_modulo = (
-            1 << message.get_signal_by_name(settings.counter).length if settings.counter else 1
-        )
-        self.counter_value = 0
         self.layout = IntegerLayout(message) if IntegerLayout.supports(message) else None
         self.checksum = settings.checksum
+        self.counter_value = 0
+        """The alive counter's next count."""
+        self.counter_modulo = 1
+        counter = None if settings.counter is None else message.get_signal_by_name(settings.counter)
+        self.byte_order: Literal["little", "big"] = (
+            self.layout.byte_order if self.layout is not None  # type: ignore[assignment]
+            else "big" if counter is not None and counter.byte_order == "big_endian"
+            else "little")
+        """How :meth:`finish` reads a packed frame's integer (the layout's, else the
+        counter's: its bits are where :func:`bit_field` has them)."""
+        self._length = message.length
+        self._fill = None if self.checksum is None else self.checksum.fill
+        self._counter: BitField | None = None
+        """The counter's bits (None: no counter)."""
+        self._keep = -1
+        """The packed frame's bits but the counter's."""
+        self._shift = -1
+        """The counter's shift when its raw value is the count (scale 1, offset 0), else -1."""
+        self._counter_zero = 0.0
+        """The counter's physical value of raw 0 (the cantools path packs every signal)."""
+        if counter is not None:
+            if counter.is_float:
+                raise ConfigError(f"{message.name}.{counter.name}: an alive counter is an "
+                                  "integer signal, not a float one")
+            self.counter_modulo = 1 << counter.length
+            field = self._counter = bit_field(counter, message.length)
+            self._keep = ~(field.mask << field.start)
+            if field.scale == 1.0 and field.offset == 0.0:
+                self._shift = field.start
+            self._counter_zero = field.offset
 
     def clamp(self, values: dict[str, float]) -> bool:
         """Clamp values in place into their DBC range (NaN -> 0); True if any changed."""
@@ -96,19 +117,32 @@ class FrameEncoder:
 
     def pack(self, values: dict[str, float]) -> bytes:
         """Frame data of ``values`` as they are (in range: see :meth:`clamp`), with the
-        alive counter and the checksum set."""
+        alive counter and the checksum set (:meth:`finish`; the CRC signal packed as 0)."""
         settings = self.settings
-        if settings.counter is not None:
-            values[settings.counter] = self.counter_value
-            self.counter_value = (self.counter_value + 1) % self.counter_modulo
         if settings.crc is not None:
             values[settings.crc] = 0
         if self.layout is not None:
-            data = self.layout.pack(values)
-        else:
-            data = bytearray(self.message.encode(values, scaling=True, padding=False, strict=False))
-        if self.checksum is not None:
-            self.checksum.fill(data)
+            return self.finish(self.layout.pack_word(values))
+        if settings.counter is not None:
+            values[settings.counter] = self._counter_zero
+        data = self.message.encode(values, scaling=True, padding=False, strict=False)
+        return self.finish(int.from_bytes(data, self.byte_order))
+
+    def finish(self, word: int) -> bytes:
+        """The frame data of a packed frame: ``word`` the frame as one integer in
+        :attr:`byte_order` (the CRC's bits as packed, the counter's any); the alive
+        counter's count in its field, then advanced (modulo its bits), and the checksum
+        set last (it may cover the counter)."""
+        counter = self._counter
+        if counter is not None:
+            count = self.counter_value
+            self.counter_value = (count + 1) % self.counter_modulo
+            shift = self._shift  # the count < 2 ** bits: no mask
+            word = (word & self._keep) | (count << shift if shift >= 0 else counter.insert(count))
+        data = bytearray(word.to_bytes(self._length, self.byte_order))
+        fill = self._fill
+        if fill is not None:
+            fill(data)
         return bytes(data)
 
 
@@ -195,7 +229,7 @@ class _TrustEncoder:
 
     def __init__(self, message: Message, settings: MessageSettings) -> None:
         self.frame = FrameEncoder(message, settings)
-        """The general path, and the alive counter of both paths."""
+        """The general path, and the counter and checksum of both (:meth:`FrameEncoder.finish`)."""
         self.fields = tuple(_trust_field(message, s) for s in TRUST_SIGNALS)
         self.names = tuple(s.name for s in TRUST_SIGNALS)
         self._unavailable = tuple(f.not_available for f in self.fields)
@@ -206,10 +240,6 @@ class _TrustEncoder:
                 and settings.crc is not None):
             fields = layout.fields
             self._shifts = tuple((fields[name].start, fields[name].mask) for name in self.names)
-            self._counter_start = fields[settings.counter].start
-            self._length = message.length
-            self._checksum_byte = self.frame.checksum_byte
-            self._seed = checksum_seed(settings.data_id)
 
     def encode(self, values: tuple[float, float, float, float] | None) -> bytes:
         """The frame of ``values`` (None: every value NotAvailable)."""
@@ -225,16 +255,10 @@ class _TrustEncoder:
         if shifts is None:  # another layout: through cantools, physical values
             return frame.pack({name: raw * f.scale + f.offset
                                for name, f, raw in zip(self.names, fields, raws, strict=True)})
-        counter = frame.counter_value
-        frame.counter_value = (counter + 1) % frame.counter_modulo
         (s0, m0), (s1, m1), (s2, m2), (s3, m3) = shifts
         r0, r1, r2, r3 = raws  # a signed raw value in its two's complement (the mask)
-        data = bytearray(((counter << self._counter_start) | ((r0 & m0) << s0) | ((r1 & m1) << s1)
-                          | ((r2 & m2) << s2) | ((r3 & m3) << s3)).to_bytes(self._length,
-                                                                              "little"))
-        checksum_byte = self._checksum_byte
-        data[checksum_byte] = checksum_with_seed(self._seed, data, checksum_byte)
-        return bytes(data)
+        return frame.finish(((r0 & m0) << s0) | ((r1 & m1) << s1) | ((r2 & m2) << s2)
+                            | ((r3 & m3) << s3))
 
 
 _LATERAL_VELOCITY, _BODY_SLIP_ANGLE, _REAR_SLIP_ANGLE = (s.name for s in ESTIMATE_SIGNALS)
