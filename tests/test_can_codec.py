@@ -1,5 +1,7 @@
 """Frame codecs: every bad-frame class rejected and counted, fuzzing, outputs, mapping equivalence."""
 
+import collections
+import dataclasses
 import math
 import struct
 from pathlib import Path
@@ -12,14 +14,23 @@ from hypothesis import strategies as st
 
 from smo_can.can.checksums import make_checksum
 from smo_can.can.codec import FrameEncoder, OutputEncoder
-from smo_can.can.config import MessageSettings, load_can_config, load_default_can_config
+from smo_can.can.config import (
+    CanConfig,
+    MessageSettings,
+    load_can_config,
+    load_default_can_config,
+    parse_can_config,
+)
 from smo_can.can.dbc import opendbc_dbc_text, parse_dbc_text
 from smo_can.can.decoder import REJECT_CLASSES, InputDecoder
+from smo_can.can.drive_log import drive_frames
 from smo_can.can.e2e import frame_checksum
 from smo_can.can.input_encoder import InputEncoder, role_values
 from smo_can.can.layout import IntegerLayout
 from smo_can.errors import ConfigError
 from smo_can.estimation.records import Estimate, SensorSample
+from smo_can.io.drive_csv import Drive
+from smo_can.io.logs import frame, open_log_writer, read_log
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = load_default_can_config()
@@ -34,8 +45,9 @@ def fed(config=CONFIG, rounds: int = 2) -> tuple[InputDecoder, InputEncoder]:
     decoder, encoder = InputDecoder(config), InputEncoder(config)
     values = role_values(SAMPLE, REFERENCE)
     for k in range(rounds):
-        for frame_id in encoder.message_ids(references=True):
-            assert decoder.decode(frame_id, encoder.encode(frame_id, values), 0.01 * k)
+        for frame_id, extended in encoder.frame_keys(references=True):
+            assert decoder.decode(frame_id, encoder.encode((frame_id, extended), values),
+                                  0.01 * k, extended)
     return decoder, encoder
 
 
@@ -62,7 +74,8 @@ def test_the_second_mapping_decodes_the_same_physical_values() -> None:
     assert b.vehicle_speed == pytest.approx(a.vehicle_speed, abs=0.01)
     # the raw signals really use the other conventions
     message = OTHER.database.get_message_by_name("STEER_ANGLE")
-    raw = message.decode(InputEncoder(OTHER).encode(message.frame_id, role_values(SAMPLE)))
+    raw = message.decode(InputEncoder(OTHER).encode((message.frame_id, False),
+                                                    role_values(SAMPLE)))
     assert raw["STEER_ANGLE_CW"] == pytest.approx(-math.degrees(SAMPLE.steering_wheel_angle), abs=0.07)
 
 
@@ -327,3 +340,111 @@ def test_a_float_alive_counter_is_refused() -> None:
     with pytest.raises(ConfigError, match=r"FLOAT_COUNTER\.AliveCounter: an alive counter is an "
                                            r"integer signal"):
         _finishing(message)
+
+
+TWINS_DBC = """VERSION ""
+BS_:
+BU_: ECU
+BO_ 16 STD: 8 ECU
+ SG_ YAW : 0|16@1- (0.01,0) [-100|100] "deg/s" ECU
+ SG_ AY : 16|16@1- (0.001,0) [-20|20] "m/s^2" ECU
+ SG_ AliveCounter : 52|4@1+ (1,0) [0|15] "" ECU
+ SG_ Checksum : 56|8@1+ (1,0) [0|255] "" ECU
+BO_ 2147483664 EXT: 8 ECU
+ SG_ AX : 0|16@1- (0.001,0) [-20|20] "m/s^2" ECU
+ SG_ SPEED : 16|16@1+ (0.01,0) [0|300] "km/h" ECU
+ SG_ AliveCounter : 52|4@1+ (1,0) [0|15] "" ECU
+ SG_ Checksum : 56|8@1+ (1,0) [0|255] "" ECU
+BO_ 32 ALL: 8 ECU
+ SG_ ANGLE : 0|16@1- (0.1,0) [-3000|3000] "deg" ECU
+ SG_ YAW : 16|16@1- (0.01,0) [-100|100] "deg/s" ECU
+ SG_ AY : 32|16@1- (0.001,0) [-20|20] "m/s^2" ECU
+ SG_ AX : 48|8@1- (0.1,0) [-12|12] "m/s^2" ECU
+ SG_ SPEED : 56|8@1+ (1,0) [0|250] "km/h" ECU
+BA_DEF_ BO_ "GenMsgCycleTime" INT 0 65535;
+BA_ "GenMsgCycleTime" BO_ 16 10;
+BA_ "GenMsgCycleTime" BO_ 2147483664 20;
+BA_ "GenMsgCycleTime" BO_ 32 10;
+"""
+"""0x10 twice: STD as an 11-bit frame, EXT as a 29-bit one (bit 31 of the DBC's ID)."""
+
+DEG = math.pi / 180.0
+TWIN_ROLES = {"yaw_rate": ("STD", "YAW", DEG), "lateral_acceleration": ("STD", "AY", 1.0),
+              "longitudinal_acceleration": ("EXT", "AX", 1.0),
+              "vehicle_speed": ("EXT", "SPEED", 1.0 / 3.6)}
+"""Role -> (twin, signal, scale) of the roles on STD and EXT."""
+
+
+def _twins_mapping(tmp_path: Path, twins: set[str]) -> dict[str, object]:
+    """The TOML document mapping the roles of the ``twins`` to them (with counter and CRC),
+    the other roles to the same signals of ALL."""
+    signals: dict[str, object] = {
+        "steering_wheel_angle": {"message": "ALL", "signal": "ANGLE", "scale": DEG}}
+    for role, (twin, signal, scale) in TWIN_ROLES.items():
+        signals[role] = {"message": twin if twin in twins else "ALL", "signal": signal,
+                         "scale": scale}
+    e2e = {"counter": "AliveCounter", "crc": "Checksum"}
+    return {"can": {"dbc": str(tmp_path / "twins.dbc")}, "signals": signals,
+            "messages": {name: e2e for name in sorted(twins)}}
+
+
+def twins_config(tmp_path: Path) -> CanConfig:
+    """Yaw rate and a_y on STD (0x10, 11-bit), a_x and speed on EXT (0x10, 29-bit).
+
+    The loader refuses two mapped messages of one ID number (checked here); the encoder and
+    the decoder key by frame identity all the same, so the config is put together from two
+    halves the loader takes, each mapping one twin."""
+    (tmp_path / "twins.dbc").write_text(TWINS_DBC)
+    with pytest.raises(ConfigError, match="share the ID number 0x10"):
+        parse_can_config(_twins_mapping(tmp_path, {"STD", "EXT"}), "twins.toml", tmp_path)
+    standard, extended = (parse_can_config(_twins_mapping(tmp_path, {twin}), "twins.toml",
+                                           tmp_path) for twin in ("STD", "EXT"))
+    inputs = dict(standard.inputs)
+    for role in ("longitudinal_acceleration", "vehicle_speed"):
+        inputs[role] = extended.inputs[role]
+    return dataclasses.replace(standard, inputs=inputs,
+                               messages={**standard.messages, "EXT": extended.messages["EXT"]})
+
+
+def test_one_id_as_an_11_and_a_29_bit_message_is_two_input_messages(tmp_path: Path) -> None:
+    """Both twins of 0x10 are encoded, each with its own layout, counter and format: in the
+    frames of a drive, in a log written and read back, and decoded back to the drive's
+    values (no frame taken for its twin: no reject, no look-alike)."""
+    database = cantools.database.load_string(TWINS_DBC, "dbc")
+    assert [(m.name, m.frame_id, m.is_extended_frame) for m in database.messages] == [
+        ("STD", 0x10, False), ("EXT", 0x10, True), ("ALL", 0x20, False)]
+    config = twins_config(tmp_path)
+    encoder = InputEncoder(config)
+    assert sorted(encoder.frame_keys(references=False)) == [(0x10, False), (0x10, True),
+                                                            (0x20, False)]
+    assert encoder.periods() == {(0x10, False): 0.01, (0x10, True): 0.02, (0x20, False): 0.01}
+    values = role_values(SAMPLE)
+    std = database.get_message_by_name("STD").decode(encoder.encode((0x10, False), values))
+    ext = database.get_message_by_name("EXT").decode(encoder.encode((0x10, True), values))
+    assert std["YAW"] == pytest.approx(math.degrees(SAMPLE.yaw_rate), abs=0.005)
+    assert ext["SPEED"] == pytest.approx(SAMPLE.vehicle_speed * 3.6, abs=0.005)
+
+    t = np.arange(0.0, 1.0, 0.01)
+    drive = Drive(t, np.full_like(t, 0.3), 0.2 + 0.1 * t, np.full_like(t, 2.5),
+                  np.full_like(t, -1.25), 12.0 + t, name="twins")
+    frames = list(drive_frames(drive, config))
+    counts = collections.Counter((i, x) for _, i, _, x in frames)
+    assert counts == {(0x10, False): 100, (0x10, True): 50, (0x20, False): 100}
+    path = tmp_path / "twins.log"
+    writer = open_log_writer(path)
+    for time, frame_id, data, extended in frames:
+        writer.on_message_received(frame(frame_id, data, time, "can0", is_extended_id=extended))
+    writer.stop()
+    read = list(read_log(path))
+    assert [(m.arbitration_id, m.is_extended_id, bytes(m.data)) for m in read] == [
+        (i, x, d) for _, i, d, x in frames]
+    decoder = InputDecoder(config)
+    for message in read:
+        assert decoder.decode(message.arbitration_id, message.data, message.timestamp,
+                              message.is_extended_id)
+    assert (decoder.counters.rejected, decoder.counters.lookalikes) == (0, 0)
+    sample = decoder.sample()
+    assert sample.yaw_rate == pytest.approx(0.2 + 0.1 * t[-1], abs=math.radians(0.005))
+    assert sample.lateral_acceleration == pytest.approx(2.5, abs=0.0005)
+    assert sample.longitudinal_acceleration == pytest.approx(-1.25, abs=0.0005)
+    assert sample.vehicle_speed == pytest.approx(12.0 + t[-2], abs=0.005 / 3.6)

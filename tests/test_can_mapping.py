@@ -215,7 +215,7 @@ def test_the_encoder_splits_a_composite_into_its_steps(tmp_path: Path) -> None:
     decoder = InputDecoder(loaded)
     encoder = InputEncoder(loaded)
     for degrees in (-12.3, 10.5, 0.35, -0.7):
-        data = encoder.encode(16, {"steering_wheel_angle": math.radians(degrees)})
+        data = encoder.encode((16, False), {"steering_wheel_angle": math.radians(degrees)})
         assert decoder.decode(16, data, 0.0)
         assert math.degrees(decoder.value("steering_wheel_angle")) == pytest.approx(degrees,
                                                                                     abs=0.051)

@@ -117,7 +117,7 @@ def test_partial_reference_is_encoded_and_marked_absent(tmp_path: Path) -> None:
     # the decoder takes a NotAvailable signal as absent, the others of the frame as values
     encoder = InputEncoder(CONFIG)
     assert encoder.can_mark_absent("bank_angle")
-    data = encoder.encode(REF_ID, {"lateral_velocity": 0.5, "body_slip_angle": 0.01,
+    data = encoder.encode((REF_ID, False), {"lateral_velocity": 0.5, "body_slip_angle": 0.01,
                                    "rear_slip_angle": math.nan, "bank_angle": math.nan})
     decoder = InputDecoder(CONFIG)
     assert decoder.decode(REF_ID, data, 1.0)

@@ -127,10 +127,10 @@ def test_a_status_fault_invalidates_every_output_frame_of_its_window(message: st
 def test_only_usable_status_values_are_accepted(status: int) -> None:
     decoder, encoder = InputDecoder(CONFIG), InputEncoder(CONFIG)
     values = role_values(SensorSample(0.1, 0.1, 1.0, 0.0, 15.0))
-    for frame_id in encoder.message_ids(references=False):
-        assert decoder.decode(frame_id, encoder.encode(frame_id, values), 0.0)
+    for key in encoder.frame_keys(references=False):
+        assert decoder.decode(key[0], encoder.encode(key, values), 0.0, key[1])
     assert decoder.inputs_fresh(0.001)
-    data = with_signal(ID["YRS_Inertial"], encoder.encode(ID["YRS_Inertial"], values),
+    data = with_signal(ID["YRS_Inertial"], encoder.encode((ID["YRS_Inertial"], False), values),
                        YRS_Status=status)
     accepted = decoder.decode(ID["YRS_Inertial"], data, 0.01)
     assert accepted == (status == 0)
@@ -260,8 +260,8 @@ def test_absurd_outputs_never_go_out_valid(changes: dict[str, float], estimate_v
     p = TickProcessor(CONFIG, _Fixed(estimate(**changes)), rate=100.0, minimum_speed=4.0)
     values = role_values(SensorSample(0.1, 0.1, 1.0, 0.0, 15.0))
     encoder = InputEncoder(CONFIG)
-    for frame_id in encoder.message_ids(references=False):
-        p.receive(frame_id, encoder.encode(frame_id, values), 0.0)
+    for key in encoder.frame_keys(references=False):
+        p.receive(key[0], encoder.encode(key, values), 0.0, is_extended_id=key[1])
     output = p.tick(0.005)
     assert output.valid == bool(estimate_valid)
     decoded = {i: decode_output(i, d) for i, d in output.frames}
@@ -885,11 +885,11 @@ def test_status_on_a_big_endian_message_uses_the_general_decoder(tmp_path: Path)
     decoder, encoder = InputDecoder(config), InputEncoder(config)
     values = role_values(SensorSample(0.1, 0.1, 1.0, 0.0, 15.0))
     for _ in range(2):
-        for frame_id in encoder.message_ids(references=False):
-            assert decoder.decode(frame_id, encoder.encode(frame_id, values), 0.0)
+        for key in encoder.frame_keys(references=False):
+            assert decoder.decode(key[0], encoder.encode(key, values), 0.0, key[1])
     message = config.database.get_message_by_name("STEER_ANGLE")
     for status, accepted in ((3, True), (2, False), (0, True)):
-        data = encoder.encode(message.frame_id, values)
+        data = encoder.encode((message.frame_id, False), values)
         fields = message.decode(data, decode_choices=False)
         fields["STEER_STATUS"] = status
         data = bytearray(message.encode(fields))

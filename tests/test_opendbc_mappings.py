@@ -638,7 +638,7 @@ def test_the_input_encoder_writes_frames_opendbc_reads(platform: Platform) -> No
     loaded = config_with_periods(platform.toml)
     encoder = InputEncoder(loaded)
     periods = encoder.periods()
-    assert periods == {s.frame_id: PERIOD for s in loaded.messages.values()}
+    assert periods == {(s.frame_id, s.extended): PERIOD for s in loaded.messages.values()}
     decoder = InputDecoder(loaded)
     parser = parser_for(platform, loaded.messages)
     for k in range(FRAMES):
@@ -646,7 +646,7 @@ def test_the_input_encoder_writes_frames_opendbc_reads(platform: Platform) -> No
         expected = platform.bus(values)
         for message, settings in loaded.messages.items():
             timestamp = k * PERIOD
-            data = encoder.encode(settings.frame_id, values)
+            data = encoder.encode((settings.frame_id, settings.extended), values)
             assert settings.frame_id in parser.update(
                 [nanos(timestamp), [(settings.frame_id, data, 0)]]), (message, k, data.hex())
             state = parser.message_states[settings.frame_id]

@@ -90,9 +90,9 @@ def _send_rows(times: FloatArray, period: float, max_gap: float) -> Iterator[tup
         previous = i
 
 
-def frames_from_drive(drive: Drive, config: CanConfig, *, references: bool = True,
-                      max_gap: float = MAX_GAP) -> Iterator[tuple[float, int, bytes]]:
-    """(time [s], ID, data) of every input (and reference) frame, in time order.
+def drive_frames(drive: Drive, config: CanConfig, *, references: bool = True,
+                 max_gap: float = MAX_GAP) -> Iterator[tuple[float, int, bytes, bool]]:
+    """(time [s], ID, data, 29-bit) of every input (and reference) frame, in time order.
 
     Each message is sent at the rows' own times (the time a row was sampled, jitter
     included), at most once per cycle time (GenMsgCycleTime): a message slower than the
@@ -105,12 +105,13 @@ def frames_from_drive(drive: Drive, config: CanConfig, *, references: bool = Tru
     frame (a dropout). Across a gap between rows longer than ``max_gap`` (see
     :func:`drive_gaps`) no frame is sent: the messages resume at the row after it, so the
     frame count follows the rows, not the times. Frames of different messages at one row are
-    0.1 ms apart. The ID's format (11/29-bit) is the message's (:func:`extended_ids`).
+    0.1 ms apart. Each frame carries its message's format (11/29-bit): a message is its
+    frame identity, (ID, 29-bit flag), as the decoder has it.
     """
     encoder = InputEncoder(config)
     roles = reference_roles_to_send(drive, config) if references else []
-    ids = encoder.message_ids(references=bool(roles))
-    sensor_ids = set(encoder.message_ids(references=False))
+    keys = encoder.frame_keys(references=bool(roles))
+    sensor_keys = set(encoder.frame_keys(references=False))
     periods = encoder.periods()
     times = drive.time
     nan = math.nan
@@ -119,15 +120,15 @@ def frames_from_drive(drive: Drive, config: CanConfig, *, references: bool = Tru
                drive.vehicle_speed.tolist()]
     reference_columns = {role: drive.reference[role].tolist() if role in drive.reference else None
                          for role in roles}
-    def stream(k: int, frame_id: int) -> Iterator[tuple[float, int, int, int]]:
-        for t, row in _send_rows(times, periods[frame_id], max_gap):
-            yield t + 0.0001 * k, k, frame_id, row
+    def stream(k: int, key: tuple[int, bool]) -> Iterator[tuple[float, int, tuple[int, bool], int]]:
+        for t, row in _send_rows(times, periods[key], max_gap):
+            yield t + 0.0001 * k, k, key, row
 
-    streams = [stream(k, frame_id) for k, frame_id in enumerate(ids)]
-    for t, _, frame_id, row in heapq.merge(*streams):
+    streams = [stream(k, key) for k, key in enumerate(keys)]
+    for t, _, key, row in heapq.merge(*streams):
         sample = SensorSample(*(column[row] for column in columns))
         reference = None
-        if frame_id not in sensor_ids:
+        if key not in sensor_keys:
             reference = {role: nan if column is None else column[row]
                          for role, column in reference_columns.items()}
             if all(value != value for value in reference.values()):
@@ -135,7 +136,18 @@ def frames_from_drive(drive: Drive, config: CanConfig, *, references: bool = Tru
         elif roles:
             reference = {role: nan if column is None else column[row]
                          for role, column in reference_columns.items()}
-        yield t, frame_id, encoder.encode(frame_id, role_values(sample, reference))
+        yield t, key[0], encoder.encode(key, role_values(sample, reference)), key[1]
+
+
+def frames_from_drive(drive: Drive, config: CanConfig, *, references: bool = True,
+                      max_gap: float = MAX_GAP) -> Iterator[tuple[float, int, bytes]]:
+    """(time [s], ID, data) of :func:`drive_frames` without the 29-bit flag: for a caller
+    that has the format elsewhere (:func:`extended_ids`: right while no two mapped messages
+    share an ID number, which the config's loader refuses); one writing a log takes the
+    flag of :func:`drive_frames`."""
+    for t, frame_id, data, _ in drive_frames(drive, config, references=references,
+                                             max_gap=max_gap):
+        yield t, frame_id, data
 
 
 @dataclass

@@ -67,11 +67,14 @@ def split_composite(total: float, mapping: SignalMapping, encoder: FrameEncoder
 
 
 class InputEncoder:
-    """Role values -> input and reference frames (the inverse mapping, for csv2log and tests)."""
+    """Role values -> input and reference frames (the inverse mapping, for csv2log and tests).
+
+    Messages are keyed by their frame identity (ID, 29-bit flag), as the decoder's
+    ``frame_keys``: a DBC may have one ID number as an 11-bit and as a 29-bit frame."""
 
     def __init__(self, config: CanConfig) -> None:
         self.config = config
-        self._messages: dict[int, _InputMessage] = {}
+        self._messages: dict[tuple[int, bool], _InputMessage] = {}
         mappings = {**config.inputs, **config.references}
         by_message: dict[str, list[SignalMapping]] = {}
         for mapping in mappings.values():
@@ -89,39 +92,43 @@ class InputEncoder:
                     if raw is not None:
                         signal = message.get_signal_by_name(signal_name)
                         absent[signal_name] = raw * float(signal.scale) + float(signal.offset)
-            self._messages[message.frame_id] = _InputMessage(
-                FrameEncoder(message, config.messages[name]), mapped, selector, used_pages,
+            settings = config.messages[name]
+            self._messages[(message.frame_id, settings.extended)] = _InputMessage(
+                FrameEncoder(message, settings), mapped, selector, used_pages,
                 pages, set().union(*pages.values()) if pages else set(), absent,
             )
 
-    def periods(self) -> dict[int, float]:
-        """Transmit period [s] per frame ID (GenMsgCycleTime, else the configured period)."""
+    def periods(self) -> dict[tuple[int, bool], float]:
+        """Transmit period [s] per frame key (GenMsgCycleTime, else the configured period)."""
         out = {}
-        for frame_id, entry in self._messages.items():
+        for key, entry in self._messages.items():
             cycle = entry.encoder.message.cycle_time
             period = entry.encoder.settings.period
             if not cycle and period is None:
                 name = entry.encoder.message.name
                 raise ConfigError(f"[messages.{name}]: {name} has no GenMsgCycleTime and no "
                                   "period; frames cannot be sent without one: give period [s]")
-            out[frame_id] = (
+            out[key] = (
                 cycle / 1000.0 if cycle else period / max(1, len(entry.pages))  # type: ignore[operator]
             )
         return out
 
-    def message_ids(self, *, references: bool) -> list[int]:
-        """Frame IDs of the input messages, and of the reference messages when asked."""
+    def frame_keys(self, *, references: bool) -> list[tuple[int, bool]]:
+        """(ID, 29-bit flag) of the input messages, and of the reference messages when
+        asked, in the mapping's order."""
         return [
-            frame_id for frame_id, entry in self._messages.items()
+            key for key, entry in self._messages.items()
             if references or not all(m.role in REFERENCE_ROLES for m in entry.mapped)
         ]
 
-    def encode(self, frame_id: int, values: dict[str, float]) -> bytes:
-        """One frame of ``frame_id`` from role values (SI); pages of a multiplexed message
-        alternate from one call to the next."""
-        entry = self._messages.get(frame_id)
+    def encode(self, key: tuple[int, bool], values: dict[str, float]) -> bytes:
+        """One frame of the message ``key`` (ID, 29-bit flag) from role values (SI); pages
+        of a multiplexed message alternate from one call to the next."""
+        entry = self._messages.get(key)
         if entry is None:
-            raise KeyError(f"no input message with frame ID {frame_id:#x}")
+            frame_id, extended = key
+            raise KeyError(f"no input message with the {'29' if extended else '11'}-bit "
+                           f"frame ID {frame_id:#x}")
         encoder = entry.encoder
         signals: dict[str, float] = {s.name: 0.0 for s in encoder.message.signals}
         page_signals: set[str] | None = None
