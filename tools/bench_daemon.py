@@ -31,7 +31,7 @@ import can
 import numpy as np
 
 from smo_can.can.config import default_can_config_path, load_can, load_default_can_config
-from smo_can.can.drive_log import frames_from_drive
+from smo_can.can.drive_log import drive_frames
 from smo_can.daemon.events import EventLog
 from smo_can.daemon.loop import Daemon, DaemonSettings
 from smo_can.daemon.notify import SystemdNotifier
@@ -45,7 +45,7 @@ MANEUVER = "continuous_lane_changes_snow"
 class MemoryBus(can.BusABC):
     """Frames arrive at their scheduled time (or cyclically, ``cyclic``); sends are counted."""
 
-    def __init__(self, frames: list[tuple[float, int, bytes]], *, cyclic: bool = False,
+    def __init__(self, frames: list[tuple[float, int, bytes, bool]], *, cyclic: bool = False,
                  **kwargs: object) -> None:
         self._frames = frames
         self._cyclic = cyclic
@@ -63,15 +63,15 @@ class MemoryBus(can.BusABC):
                 self._burst = 0
                 return None, True
             self._burst += 1
-            t, i, data = frames[self._next % len(frames)]
+            t, i, data, extended = frames[self._next % len(frames)]
             self._next += 1
-            return can.Message(arbitration_id=i, data=data, is_extended_id=False), True
+            return can.Message(arbitration_id=i, data=data, is_extended_id=extended), True
         now = time.monotonic() - self._start
         if self._next < len(frames) and frames[self._next][0] <= now:
-            t, i, data = frames[self._next]
+            t, i, data, extended = frames[self._next]
             self._next += 1
             return can.Message(timestamp=t, arbitration_id=i, data=data,
-                               is_extended_id=False), True
+                               is_extended_id=extended), True
         return None, True
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
@@ -158,7 +158,7 @@ def main() -> None:
     args = parser.parse_args()
     config = load_default_can_config()
     drive = make_drive(MANEUVER)
-    frames = list(frames_from_drive(drive, config))
+    frames = list(drive_frames(drive, config))
     with tempfile.TemporaryDirectory() as directory:
         vehicle = Path(directory) / "v.toml"
         vehicle.write_text(vehicle_config_to_toml(vehicle_config_for(MANEUVER)))
@@ -179,8 +179,8 @@ def main() -> None:
               f"(estimator steps {daemon.processor.counters.estimator_steps})")
 
         # 2 + 3. jitter and latency on the virtual bus, real time
-        messages = [can.Message(timestamp=t, arbitration_id=i, data=d, is_extended_id=False)
-                    for t, i, d in frames if t < 8.0]
+        messages = [can.Message(timestamp=t, arbitration_id=i, data=d, is_extended_id=x)
+                    for t, i, d, x in frames if t < 8.0]
         for rate in (100.0, 500.0):
             settings = DaemonSettings(vehicle=str(vehicle), interface="virtual",
                                       channel=virtual_channel(), rate=rate, health_interval=1e9,

@@ -26,7 +26,7 @@ import can
 import numpy as np
 
 from smo_can.can.config import CanConfig, load_can_config, load_default_can_config
-from smo_can.can.drive_log import frames_from_drive
+from smo_can.can.drive_log import drive_frames
 from smo_can.can.replay import replay_log
 from smo_can.can.tick import TickProcessor
 from smo_can.estimation.registry import make_estimator
@@ -120,8 +120,8 @@ def main() -> None:
     print(f"drive: {args.maneuver} x{args.minutes:g} min, median of {args.repeat}")
     with tempfile.TemporaryDirectory() as directory:
         log = Path(directory) / "drive.log"
-        write_capture([frame(i, d, t, "can0") for t, i, d in frames_from_drive(drive, config)],
-                      log)
+        write_capture([frame(i, d, t, "can0", is_extended_id=x)
+                       for t, i, d, x in drive_frames(drive, config)], log)
         _report("our DBC, every frame mapped", *_time_logs(log, config, vehicle, args.repeat),
                 log_seconds)
         toyota = load_can_config(TOYOTA)

@@ -8,7 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from smo_can.can.config import load_default_can_config
-from smo_can.can.drive_log import frames_from_drive
+from smo_can.can.drive_log import drive_frames
 from smo_can.io.logs import frame, open_log_writer
 from smo_can.io.vehicle_toml import vehicle_config_to_toml
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
@@ -21,8 +21,9 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     drive = make_drive(NAME)
     writer = open_log_writer(out / f"{NAME}.log")
-    for t, arbitration_id, data in frames_from_drive(drive, load_default_can_config()):
-        writer.on_message_received(frame(arbitration_id, data, t, "can0"))
+    for t, arbitration_id, data, extended in drive_frames(drive, load_default_can_config()):
+        writer.on_message_received(frame(arbitration_id, data, t, "can0",
+                                         is_extended_id=extended))
     writer.stop()
     (out / f"{NAME}.toml").write_text(
         f"# Vehicle of the bundled demo drive {NAME} (simulated, seed 1)\n"

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from smo_can.can.config import load_default_can_config
-from smo_can.can.drive_log import frames_from_drive
+from smo_can.can.drive_log import drive_frames
 from smo_can.io.drive_csv import Drive
 from smo_can.io.logs import frame
 from smo_can.io.vehicle_toml import vehicle_config_to_toml
@@ -75,19 +75,20 @@ def make_logs(directory: Path) -> None:
     bench = _tool("bench_replay")
     name = "continuous_lane_changes_snow"
     drive = bench.repeat_drive(make_drive(name), 2.0)  # type: ignore[attr-defined]
-    write_capture([frame(i, d, t, "can0") for t, i, d in frames_from_drive(drive, config)],
-                  directory / "bench_drive.log")
+    write_capture([frame(i, d, t, "can0", is_extended_id=x)
+                   for t, i, d, x in drive_frames(drive, config)], directory / "bench_drive.log")
     (directory / "bench_drive.toml").write_text(vehicle_config_to_toml(vehicle_config_for(name)))
     toyota = with_periods(bench.TOYOTA, bench.TOYOTA_PERIODS)  # type: ignore[attr-defined]
     write_capture(bus_frames(drive, toyota, bench.BUSY),  # type: ignore[attr-defined]
                   directory / "bench_toyota.log")
-    small = list(frames_from_drive(_small_drive(), config))
+    small = list(drive_frames(_small_drive(), config))
     for suffix in FORMATS:
-        write_capture([frame(i, d, 1_700_000_000.0 + t, "can0") for t, i, d in small],
+        write_capture([frame(i, d, 1_700_000_000.0 + t, "can0", is_extended_id=x)
+                       for t, i, d, x in small],
                       directory / f"format{suffix}")
     for name in MANEUVERS:
-        write_capture([frame(i, d, t, "can0")
-                       for t, i, d in frames_from_drive(make_drive(name), config)],
+        write_capture([frame(i, d, t, "can0", is_extended_id=x)
+                       for t, i, d, x in drive_frames(make_drive(name), config)],
                       directory / f"{name}.log")
         (directory / f"{name}.toml").write_text(vehicle_config_to_toml(vehicle_config_for(name)))
 

@@ -19,7 +19,7 @@ import argparse
 import sys
 from typing import Any
 
-from smo_can.can.drive_log import MAX_GAP, drive_gaps, extended_ids, frames_from_drive
+from smo_can.can.drive_log import MAX_GAP, drive_frames, drive_gaps
 from smo_can.cli.common import (
     STDOUT,
     add_can_arguments,
@@ -52,17 +52,15 @@ def _run(args: argparse.Namespace) -> int:
         print(f"{args.drive}: rows {row + 1}-{row + 2}: time jumps {after - before:+.6g} s "
               f"({before:.6f} -> {after:.6f} s, beyond --max-gap {args.max_gap:g} s); "
               "no frames are sent across it", file=report)
-    extended = extended_ids(config)
     count = 0
     with output_file(args.output, ".log") as temporary:
         writer = open_log_writer(temporary)
         try:
-            for t, arbitration_id, data in frames_from_drive(
+            for t, arbitration_id, data, extended in drive_frames(
                 drive, config, references=not args.no_reference, max_gap=args.max_gap
             ):
                 writer.on_message_received(frame(arbitration_id, data, args.start + t,
-                                                 args.channel,
-                                                 is_extended_id=arbitration_id in extended))
+                                                 args.channel, is_extended_id=extended))
                 count += 1
         finally:
             writer.stop()
