@@ -57,7 +57,10 @@ def test_a_nan_bias_gives_a_nan_bank_angle_not_90_degrees() -> None:
     assert bank_angle_from_bias(100.0) == pytest.approx(math.pi / 2)
     assert bank_angle_from_bias(-100.0) == pytest.approx(-math.pi / 2)
     vehicle = load_default_vehicle_config().vehicle
-    estimate = build_estimate(vehicle, 0.1, 0.2, 0.01, 20.0, 9e4, 1.2e5, 0.1, math.nan, True)
+    estimate = build_estimate(
+        vehicle=vehicle, lateral_velocity=0.1, yaw_rate=0.2, road_wheel_angle=0.01, speed=20.0,
+        front_cornering_stiffness=9e4, rear_cornering_stiffness=1.2e5,
+        virtual_lateral_velocity=0.1, lateral_acceleration_bias=math.nan, valid=True)
     assert math.isnan(estimate.bank_angle)
     encoder = OutputEncoder(load_default_can_config())
     assert not encoder.estimate_ok(estimate)  # EstimateValid 0, ParametersValid 0

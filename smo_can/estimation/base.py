@@ -527,10 +527,12 @@ class EstimatorBase:
             trust = self._trust_outputs
         self._previous_sample = sample
         estimate = build_estimate(
-            self.vehicle, self.lateral_velocity, self.yaw_rate, road_wheel_angle, speed,
-            self.front_cornering_stiffness, self.rear_cornering_stiffness,
-            self.virtual_lateral_velocity, bank_bias + self.bias_correction, valid, trust,
-        )
+            vehicle=self.vehicle, lateral_velocity=self.lateral_velocity, yaw_rate=self.yaw_rate,
+            road_wheel_angle=road_wheel_angle, speed=speed,
+            front_cornering_stiffness=self.front_cornering_stiffness,
+            rear_cornering_stiffness=self.rear_cornering_stiffness,
+            virtual_lateral_velocity=self.virtual_lateral_velocity,
+            lateral_acceleration_bias=bank_bias + self.bias_correction, valid=valid, trust=trust)
         self._last = estimate
         return estimate
 
@@ -647,9 +649,12 @@ class EstimatorBase:
         self._yaw_acceleration = 0.0
         self._propagated(yaw_rate)
         self._last = build_estimate(
-            self.vehicle, self.lateral_velocity, yaw_rate, road_wheel_angle, speed,
-            self.front_cornering_stiffness, self.rear_cornering_stiffness,
-            self.virtual_lateral_velocity, bias, False, NO_TRUST)
+            vehicle=self.vehicle, lateral_velocity=self.lateral_velocity, yaw_rate=yaw_rate,
+            road_wheel_angle=road_wheel_angle, speed=speed,
+            front_cornering_stiffness=self.front_cornering_stiffness,
+            rear_cornering_stiffness=self.rear_cornering_stiffness,
+            virtual_lateral_velocity=self.virtual_lateral_velocity,
+            lateral_acceleration_bias=bias, valid=False, trust=NO_TRUST)
         return self._last
 
     def _propagated(self, yaw_rate: float) -> None:
@@ -660,7 +665,9 @@ class EstimatorBase:
         """Repeat the last values flagged invalid (neutral values before the first step)."""
         if self._last is None:
             return build_estimate(
-                self.vehicle, 0.0, 0.0, 0.0, 1.0, self.front_cornering_stiffness,
-                self.rear_cornering_stiffness, 0.0, 0.0, False,
+                vehicle=self.vehicle, lateral_velocity=0.0, yaw_rate=0.0, road_wheel_angle=0.0,
+                speed=1.0, front_cornering_stiffness=self.front_cornering_stiffness,
+                rear_cornering_stiffness=self.rear_cornering_stiffness,
+                virtual_lateral_velocity=0.0, lateral_acceleration_bias=0.0, valid=False,
             )
         return self._last._replace(valid=False)

@@ -13,7 +13,6 @@ from smo_can.estimation.vehicle import GRAVITY, VehicleParameters
 
 _atan2 = math.atan2
 _asin = math.asin
-_new_tuple = tuple.__new__
 
 
 def observer_state_step(
@@ -77,6 +76,7 @@ def bank_angle_from_bias(lateral_acceleration_bias: float) -> float:
 
 
 def build_estimate(
+    *,
     vehicle: VehicleParameters,
     lateral_velocity: float,
     yaw_rate: float,
@@ -91,17 +91,22 @@ def build_estimate(
 ) -> Estimate:
     """Derive the slip angles from a state and package an :class:`Estimate`.
 
-    atan2 keeps every angle finite at standstill and when reversing; those
-    cases are flagged invalid by the caller. ``trust`` is (rear_slip_angle_bound,
-    body_slip_angle_bound, road_friction, friction_utilization), NaN where not computed.
+    The state: lateral velocity [m/s], yaw rate [rad/s], road wheel angle [rad] and speed
+    [m/s]; the stiffnesses [N/rad], the virtual lateral velocity [m/s] and the bias [m/s^2]
+    are reported as given, the bank angle [rad] derived from the bias. atan2 keeps every
+    angle finite at standstill and when reversing; those cases are flagged invalid by the
+    caller. ``trust`` is (rear_slip_angle_bound [rad], body_slip_angle_bound [rad],
+    road_friction [-], friction_utilization [-]), NaN where not computed. Keyword-only
+    (ten floats in a row are easily swapped); raises TypeError unless :class:`Estimate`
+    has exactly the fifteen fields filled here.
     """
     # bank_angle_from_bias inline (a call less: the hot path)
     ratio = lateral_acceleration_bias / GRAVITY
     ratio = 1.0 if ratio > 1.0 else ratio  # (NaN kept: a NaN bank angle, as above)
-    # the tuple built directly in field order: _make costs a Python call more, keywords cost
-    # the named tuple's __new__ 0.7 us more, its positional arguments 0.2 us more (the hot
-    # path)
-    return _new_tuple(Estimate, (
+    # in field order; _make checks the count (a field added to Estimate raises here rather
+    # than shift the values; one moved: tests/test_build_estimate.py). Keywords would cost
+    # the named tuple's __new__ 0.7 us more per tick (the hot path)
+    return Estimate._make((
         lateral_velocity,
         yaw_rate,
         _atan2(lateral_velocity, speed),  # body_slip_angle
