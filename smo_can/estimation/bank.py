@@ -113,10 +113,12 @@ class BankBiasEstimator:
     def snapshot(self) -> BankState:
         """The whole state (filters, delay line, means) as a frozen record."""
         return BankState(
-            self.bias, self.learning, self._initialized, self._filtered_yaw_rate,
-            self._filtered_steering, self._yaw_acceleration, self._steering_rate,
-            self._quasi_steady_time, self.learned_time, self._fast_bias, self._noise_variance,
-            tuple(self._pending), self.following,
+            bias=self.bias, learning=self.learning, initialized=self._initialized,
+            filtered_yaw_rate=self._filtered_yaw_rate, filtered_steering=self._filtered_steering,
+            yaw_acceleration=self._yaw_acceleration, steering_rate=self._steering_rate,
+            quasi_steady_time=self._quasi_steady_time, learned_time=self.learned_time,
+            fast_bias=self._fast_bias, noise_variance=self._noise_variance,
+            pending=tuple(self._pending), following=self.following,
         )
 
     def restore(self, state: BankState) -> None:

@@ -235,18 +235,24 @@ class EstimatorBase:
         vehicle, tuning = self._vehicle_and_tuning()
         previous = self._previous_sample
         return EstimatorState(
-            STATE_VERSION, self.name, vehicle, self.config.name, tuning,
-            self.lateral_velocity, self.yaw_rate, self.front_cornering_stiffness,
-            self.rear_cornering_stiffness, self.virtual_lateral_velocity, self.bias_correction,
-            self._recovering, self._active, self._last,
-            None if previous is None else (
+            version=STATE_VERSION, estimator=self.name, vehicle=vehicle,
+            vehicle_name=self.config.name, tuning=tuning,
+            lateral_velocity=self.lateral_velocity, yaw_rate=self.yaw_rate,
+            front_cornering_stiffness=self.front_cornering_stiffness,
+            rear_cornering_stiffness=self.rear_cornering_stiffness,
+            virtual_lateral_velocity=self.virtual_lateral_velocity,
+            bias_correction=self.bias_correction, recovering=self._recovering,
+            active=self._active, last=self._last,
+            previous_sample=None if previous is None else (
                 previous.steering_wheel_angle, previous.yaw_rate, previous.lateral_acceleration,
                 previous.longitudinal_acceleration, previous.vehicle_speed),
-            self._previous_yaw_rate, self._yaw_acceleration,
-            self.bank.snapshot(), self.plausibility.snapshot(), self._own_state(),
-            self._interrupted, self._bias_handed_over, self._bias_stand_in,
-            self.yaw_offset.snapshot(), self.sensor_watch.snapshot(), self.yaw_drift.snapshot(),
-            self._degraded, self._degraded_time, self._held_time,
+            previous_yaw_rate=self._previous_yaw_rate, yaw_acceleration=self._yaw_acceleration,
+            bank=self.bank.snapshot(), plausibility=self.plausibility.snapshot(),
+            own=self._own_state(), interrupted=self._interrupted,
+            bias_handed_over=self._bias_handed_over, bias_stand_in=self._bias_stand_in,
+            yaw_rate_offset=self.yaw_offset.snapshot(), sensor_watch=self.sensor_watch.snapshot(),
+            yaw_drift=self.yaw_drift.snapshot(), degraded=self._degraded,
+            degraded_time=self._degraded_time, held_time=self._held_time,
         )
 
     def restore(self, state: EstimatorState) -> None:
@@ -301,8 +307,9 @@ class EstimatorBase:
     def learned(self) -> LearnedState:
         """What the estimator has learned about the car and the road (what a restart keeps)."""
         vehicle, tuning = self._vehicle_and_tuning()
-        return LearnedState(STATE_VERSION, self.name, vehicle, self.config.name, tuning,
-                            tuple(self._learned_values().items()))
+        return LearnedState(version=STATE_VERSION, estimator=self.name, vehicle=vehicle,
+                            vehicle_name=self.config.name, tuning=tuning,
+                            values=tuple(self._learned_values().items()))
 
     def learned_bounds(self) -> dict[str, tuple[float, float]]:
         """The range of each learned value under this tuning (what it is clamped to)."""

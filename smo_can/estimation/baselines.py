@@ -83,8 +83,10 @@ class KinematicObserver(EstimatorBase):
         self._speed_derivative = 0.0
 
     def _own_state(self) -> KinematicState:
-        return KinematicState(self.longitudinal_velocity, self._filtered_speed,
-                              self._speed_derivative, self._model.snapshot())
+        return KinematicState(longitudinal_velocity=self.longitudinal_velocity,
+                              filtered_speed=self._filtered_speed,
+                              speed_derivative=self._speed_derivative,
+                              model=self._model.snapshot())
 
     def _restore_own(self, own: SlidingModeState | KinematicState | None) -> None:
         if not isinstance(own, KinematicState):
