@@ -369,55 +369,32 @@ class EstimatorBase:
         raise NotImplementedError
 
     def step(self, sample: SensorSample, dt: float) -> Estimate:
-        """Advance by ``dt`` [s] with one sensor sample; return the estimate."""
+        """Advance by ``dt`` [s] with one sensor sample; return the estimate.
+
+        The stages in order: a sample not whole (:meth:`_step_incomplete`), the plausibility
+        checks (:meth:`_step_faulted`), a stuck input (:class:`SensorWatch`), a gap
+        (:meth:`_restart_after_gap`), the accelerometer's mounting correction
+        (:meth:`_at_the_cg`), the yaw-rate offset and drift checks (:meth:`_yaw_rate_checked`),
+        the bank bias (:meth:`_bank_bias`), the advance and the validity
+        (:meth:`_estimate_from`).
+        """
         # one sum for the common case (inline: the hot path); only a sum that overflowed needs
         # the values one by one
         if not (_isfinite(sample.steering_wheel_angle + sample.yaw_rate
                           + sample.lateral_acceleration + sample.longitudinal_acceleration
                           + sample.vehicle_speed + dt)
                 or (sample.is_finite() and _isfinite(dt))) or dt <= 0.0:
-            if dt == 0.0 and self._last is not None and sample.is_finite():
-                return self._last  # no time has passed (a repeated timestamp): nothing to integrate
-            propagated = self._propagate(sample, dt)
-            if propagated is not None:  # only the steering angle lost: degraded
-                return propagated
-            self.yaw_offset.skip()  # the car may move unseen: a standstill ends
-            # nothing is known of what the car did meanwhile (a drive CSV's NaN rows, a stale
-            # input): restart after it, as after a gap in time
-            self._interrupted = True
-            self._degraded = False
-            if dt > 0.0 and _isfinite(dt):
-                self._held_time += dt
-            return self._hold_invalid()
-        plausibility = self.plausibility
-        span = dt  # since the last full sample: the time held counts (the plausibility's
-        if self._held_time:  # rates, a gap's length)
-            span += self._held_time
-            self._held_time = 0.0
-        if self._degraded:  # the steering is back after a propagation: the observer goes on
-            self._degraded = False  # from the propagated state; the last accepted
-            self._degraded_time = 0.0  # steering angle is of before the fault
-            plausibility.reset()
+            return self._step_incomplete(sample, dt)
+        span = dt  # since the last full sample (the plausibility's rates, a gap's length)
+        if self._held_time or self._degraded:
+            span = self._resume(dt)
         # A spike (an impossible change) is replaced by the last accepted value: the
         # estimate goes on from plausible inputs and is flagged invalid for this tick only.
+        plausibility = self.plausibility
         sample = plausibility.check(sample, span)
         plausible = not plausibility.implausible
         if plausibility.faulted or not plausibility.consistent(sample):
-            if plausibility.faulted and plausibility.faulted_inputs() == STEERING_ONLY and (
-                    plausibility.consistent(sample)):
-                # only the steering angle implausible for longer than a spike: degraded as
-                # when it is lost; the plausibility check goes on and says when it is back
-                propagated = self._propagate(
-                    SensorSample(math.nan, sample.yaw_rate, sample.lateral_acceleration,
-                                 sample.longitudinal_acceleration, sample.vehicle_speed), span)
-                if propagated is not None:
-                    self._degraded = False  # (no plausibility reset when it is back)
-                    return propagated
-            # An input implausible for longer than a spike, or a_y and u r disagreeing beyond
-            # a spin (one of them is wrong, which one is unknown): like a stale sensor, hold
-            # the estimate (invalid) rather than integrate it, and restart after it.
-            self._interrupted = True
-            return self._hold_invalid()
+            return self._step_faulted(sample, span)
         if self._degraded_time:  # a full sample ends a degraded stretch
             self._degraded_time = 0.0
         watch = self.sensor_watch
@@ -432,33 +409,116 @@ class EstimatorBase:
         gap = span > MAXIMUM_STEP or self._interrupted
         self._interrupted = False
         if gap:
-            # Frames were lost (a logger dropout, a silent bus): nothing is known about the
-            # gap, so the estimate starts over from the held state as on re-entering the
-            # operating range (z = 0, measured yaw rate) and this tick is invalid. Integrating
-            # stale inputs across it would put the gap's whole v_dot error into the estimate.
-            dt = INTEGRATION_STEP
-            if self._active:  # a state that may be stale: valid again once it has settled
-                self._recovering = GAP_RECOVERY_TIME
-            self._active = False
-            previous = self._previous_sample
-            self.yaw_offset.interrupt(None if previous is None else previous.vehicle_speed)
-            self._previous_sample = None
-            # the mounting correction's r_dot restarts here: from the yaw rate of before the
-            # gap the gap's whole yaw-rate change would fall into one step's r_dot
-            self._previous_yaw_rate = None
-            self._yaw_acceleration = 0.0
+            dt = self._restart_after_gap()
             plausible = False
         if self._corrects_mounting:
             sample = self._at_the_cg(sample, dt)
+        checked = self._yaw_rate_checked(sample, dt)
+        if checked is None:
+            return self._hold_invalid()
+        sample = checked
+        road_wheel_angle = sample.steering_wheel_angle / self._steering_ratio
+        bank_bias = self._bank_bias(sample, dt)
+        return self._estimate_from(sample, road_wheel_angle, bank_bias, dt, plausible)
+
+    def _step_incomplete(self, sample: SensorSample, dt: float) -> Estimate:
+        """The estimate after a sample with a value lost (NaN, infinite) or a ``dt`` [s] that
+        is not positive (or not finite): the last one again if no time passed (a repeated
+        timestamp: nothing to integrate), the degraded propagation if only the steering angle
+        is lost (:meth:`_propagate`), the held one (invalid) otherwise, restarting after it.
+
+        Nothing is known of what the car did meanwhile (a drive CSV's NaN rows, a stale
+        input): the restart is the one after a gap in time, the time held counts for it.
+        """
+        if dt == 0.0 and self._last is not None and sample.is_finite():
+            return self._last
+        propagated = self._propagate(sample, dt)
+        if propagated is not None:  # only the steering angle lost: degraded
+            return propagated
+        self.yaw_offset.skip()  # the car may move unseen: a standstill ends
+        self._interrupted = True
+        self._degraded = False
+        if dt > 0.0 and _isfinite(dt):
+            self._held_time += dt
+        return self._hold_invalid()
+
+    def _resume(self, dt: float) -> float:
+        """The span [s] since the last full sample, ``dt`` [s] included, after held steps
+        (their time passed all the same) or degraded ones (the steering is back: the
+        observer goes on from the propagated state; the last accepted steering angle is of
+        before the fault, so the plausibility checks start over)."""
+        span = dt
+        if self._held_time:
+            span += self._held_time
+            self._held_time = 0.0
+        if self._degraded:
+            self._degraded = False
+            self._degraded_time = 0.0
+            self.plausibility.reset()
+        return span
+
+    def _step_faulted(self, sample: SensorSample, span: float) -> Estimate:
+        """The estimate after a sample the plausibility checks fault (``sample`` as they
+        returned it, ``span`` [s] since the last full sample): an input implausible for
+        longer than a spike, or a_y and u r disagreeing beyond a spin (one of them is wrong,
+        which one is unknown).
+
+        The steering angle alone implausible (the others consistent) is degraded as when it
+        is lost (:meth:`_propagate`), the plausibility check going on to say when it is back;
+        anything else is held (invalid) as a stale sensor is, rather than integrated, with a
+        restart after it.
+        """
+        plausibility = self.plausibility
+        if plausibility.faulted and plausibility.faulted_inputs() == STEERING_ONLY and (
+                plausibility.consistent(sample)):
+            propagated = self._propagate(
+                SensorSample(math.nan, sample.yaw_rate, sample.lateral_acceleration,
+                             sample.longitudinal_acceleration, sample.vehicle_speed), span)
+            if propagated is not None:
+                self._degraded = False  # (no plausibility reset when it is back)
+                return propagated
+        self._interrupted = True
+        return self._hold_invalid()
+
+    def _restart_after_gap(self) -> float:
+        """Start over from the held state after lost frames (a logger dropout, a silent bus)
+        or a held fault; returns the dt [s] of this tick's step (INTEGRATION_STEP).
+
+        Nothing is known about the gap: as on re-entering the operating range (z = 0,
+        measured yaw rate), invalid until it has settled (GAP_RECOVERY_TIME) if the state
+        may be stale. Integrating stale inputs across the gap would put its whole v_dot
+        error into the estimate, and the mounting correction's r_dot its whole yaw-rate
+        change into one step's r_dot: both start over.
+        """
+        if self._active:
+            self._recovering = GAP_RECOVERY_TIME
+        self._active = False
+        previous = self._previous_sample
+        self.yaw_offset.interrupt(None if previous is None else previous.vehicle_speed)
+        self._previous_sample = None
+        self._previous_yaw_rate = None
+        self._yaw_acceleration = 0.0
+        return INTEGRATION_STEP
+
+    def _yaw_rate_checked(self, sample: SensorSample, dt: float) -> SensorSample | None:
+        """The sample with the yaw-rate sensor's offset [rad/s] out of its yaw rate (for all
+        that follows), or None when the yaw rate drifts: one step of ``dt`` [s].
+
+        Below the operating speed (a standstill is below it) the offset is learned first
+        (:class:`YawRateOffsetEstimator`). At the operating speed, a yaw rate that walks away
+        from what steering and a_y say on a near-straight (:class:`YawRateDriftCheck`; its
+        samples count while |a_y| stays within DRIFT_UTILIZATION of the friction) is faulted
+        as a stuck input is (InputFault), the estimate held until it is back.
+        """
         speed = sample.vehicle_speed
         minimum_speed = self.minimum_speed
         yaw_offset = self.yaw_offset
-        if speed < minimum_speed:  # a standstill is below it: the offset is learned there
+        if speed < minimum_speed:
             previous = self._previous_sample
             yaw_offset.update(sample.yaw_rate, speed,
                               sample.steering_wheel_angle / self._steering_ratio, dt,
                               None if previous is None else previous.vehicle_speed)
-        if yaw_offset.offset != 0.0:  # the sensor's offset out of the yaw rate, for all that follows
+        if yaw_offset.offset != 0.0:
             sample = SensorSample(
                 sample.steering_wheel_angle, sample.yaw_rate - yaw_offset.offset,
                 sample.lateral_acceleration, sample.longitudinal_acceleration, speed)
@@ -468,16 +528,20 @@ class EstimatorBase:
                                  sample.longitudinal_acceleration, speed,
                                  sample.steering_wheel_angle, linear, dt) and (
                 speed >= minimum_speed):
-            # the yaw rate walks away from what steering and a_y say on a near-straight: as
-            # for a stuck input, hold (invalid, InputFault) and restart once it is back
-            watch.stuck = "yaw_rate"
+            self.sensor_watch.stuck = "yaw_rate"
             self._interrupted = True
-            return self._hold_invalid()
-        road_wheel_angle = sample.steering_wheel_angle / self._steering_ratio
+            return None
+        return sample
+
+    def _bank_bias(self, sample: SensorSample, dt: float) -> float:
+        """The bank estimator's bias [m/s^2] after one step of ``dt`` [s], with what it
+        learned handed over from the residual correction (:meth:`_hand_over_bias` in its
+        first learning, :meth:`_take_over_bias` after it, on a straight)."""
         bank = self.bank
         previous_bank_bias = bank.bias
         bank_bias = bank.update(
-            sample.steering_wheel_angle, sample.yaw_rate, sample.lateral_acceleration, speed, dt
+            sample.steering_wheel_angle, sample.yaw_rate, sample.lateral_acceleration,
+            sample.vehicle_speed, dt
         )
         if self._bias_stand_in:  # until the bank estimator's first learning is over
             if bank_bias != previous_bank_bias:
@@ -485,38 +549,29 @@ class EstimatorBase:
             if not bank.first_learning:  # (the sample that completed it counted)
                 self._bias_stand_in = False
         elif bank.following and bank_bias != previous_bank_bias and not bank.first_learning and (
-                abs(speed * sample.yaw_rate) < self.config.bank_estimator.cornering_acceleration):
+                abs(sample.vehicle_speed * sample.yaw_rate)
+                < self.config.bank_estimator.cornering_acceleration):
             self._take_over_bias(bank_bias - previous_bank_bias)  # on a straight only
-        threshold = minimum_speed + (0.0 if self._active else SPEED_HYSTERESIS)
-        if speed < threshold:
-            # Below the operating speed: adaptation frozen, state decays, output invalid.
-            self._active = False
-            self.lateral_velocity *= math.exp(-dt / self._decay_time)
-            self.yaw_rate = sample.yaw_rate
-            self.virtual_lateral_velocity = self.lateral_velocity
+        return bank_bias
+
+    def _estimate_from(self, sample: SensorSample, road_wheel_angle: float, bank_bias: float,
+                       dt: float, plausible: bool) -> Estimate:
+        """The estimate after one step of ``dt`` [s] from a checked and corrected sample at
+        ``road_wheel_angle`` [rad], with the bank estimator's ``bank_bias`` [m/s^2]: below
+        the operating speed (with hysteresis) the decay (:meth:`_below_operating_speed`),
+        invalid; in it the advance (:meth:`_advance_with_substeps`), valid if ``plausible``,
+        settled after a restart and with neither the body nor the rear slip angle beyond
+        MAXIMUM_SLIP_ANGLE. A state gone non-finite resets the estimator and is held."""
+        speed = sample.vehicle_speed
+        if speed < self.minimum_speed + (0.0 if self._active else SPEED_HYSTERESIS):
+            self._below_operating_speed(sample, dt)
             valid = False
             trust = NO_TRUST
         else:
-            entering = not self._active
-            if entering:
-                self._active = True
-                self._enter_operating_range(sample)
-            if dt <= INTEGRATION_STEP:
-                self._advance(sample, road_wheel_angle, bank_bias + self.bias_correction, dt)
-            else:  # a long row (50, 20, 10 Hz drives): substeps along the inputs' ramp
-                substeps = math.ceil(dt / INTEGRATION_STEP)
-                self._substepping(dt, substeps)
-                # not from a sample below the operating speed (or of before a gap): its speed
-                # may be ~0 or negative
-                previous = sample if entering else (self._previous_sample or sample)
-                ratio = self._steering_ratio
-                for k in range(1, substeps + 1):
-                    between = previous.towards(sample, k / substeps)
-                    self._advance(between, between.steering_wheel_angle / ratio,
-                                  bank_bias + self.bias_correction, dt / substeps)
+            self._advance_with_substeps(sample, road_wheel_angle, bank_bias, dt)
             if self._recovering > 0.0:  # until the restart has settled (_recovery_left)
                 self._recovering = self._recovery_left(dt)
-            limit = self._slip_limit * speed
+            limit = self._slip_limit * speed  # (MAXIMUM_SLIP_ANGLE, body and rear)
             lateral_velocity = self.lateral_velocity
             valid = (plausible and self._recovering <= 0.0 and -limit <= lateral_velocity <= limit
                      and abs(lateral_velocity - self.vehicle.cg_to_rear_axle * self.yaw_rate)
@@ -542,6 +597,39 @@ class EstimatorBase:
             lateral_acceleration_bias=bank_bias + self.bias_correction, valid=valid, trust=trust)
         self._last = estimate
         return estimate
+
+    def _below_operating_speed(self, sample: SensorSample, dt: float) -> None:
+        """One step of ``dt`` [s] below the operating speed: the adaptation frozen, the
+        lateral velocity decaying (``low_speed_decay_time``), the measured yaw rate taken."""
+        self._active = False
+        self.lateral_velocity *= math.exp(-dt / self._decay_time)
+        self.yaw_rate = sample.yaw_rate
+        self.virtual_lateral_velocity = self.lateral_velocity
+
+    def _advance_with_substeps(self, sample: SensorSample, road_wheel_angle: float,
+                               bank_bias: float, dt: float) -> None:
+        """Advance the estimator by ``dt`` [s] in the operating range (:meth:`_advance`, the
+        bias [m/s^2] the bank estimator's plus the residual correction's), entering it first
+        if it was not in it; a ``dt`` longer than INTEGRATION_STEP in equal substeps along
+        the inputs' ramp from the previous sample (the sliding mode's chattering grows with
+        the step)."""
+        entering = not self._active
+        if entering:
+            self._active = True
+            self._enter_operating_range(sample)
+        if dt <= INTEGRATION_STEP:
+            self._advance(sample, road_wheel_angle, bank_bias + self.bias_correction, dt)
+            return
+        substeps = math.ceil(dt / INTEGRATION_STEP)
+        self._substepping(dt, substeps)
+        # not from a sample below the operating speed (or of before a gap): its speed may be
+        # ~0 or negative
+        previous = sample if entering else (self._previous_sample or sample)
+        ratio = self._steering_ratio
+        for k in range(1, substeps + 1):
+            between = previous.towards(sample, k / substeps)
+            self._advance(between, between.steering_wheel_angle / ratio,
+                          bank_bias + self.bias_correction, dt / substeps)
 
     def _hand_over_bias(self, learned: float) -> None:
         """The bank estimator, learning for the first time, has just learned ``learned``
