@@ -171,48 +171,18 @@ class BankBiasEstimator:
         """Advance by ``dt`` [s] and return the bias [m/s^2].
 
         Inputs: steering wheel angle [rad], measured yaw rate [rad/s],
-        measured lateral acceleration [m/s^2], speed [m/s].
+        measured lateral acceleration [m/s^2], speed [m/s]. In stages: the derivative
+        filters (:meth:`_filter_derivatives`), the quasi-steady gate (:meth:`_quasi_steady`),
+        the delay line, the delayed learning (:meth:`_learn_released`) with its output
+        follower (:meth:`_fast_mean_moved_away`).
         """
         if not self._initialized:
             self._filtered_yaw_rate = yaw_rate
             self._filtered_steering = steering_wheel_angle
             self._initialized = True
-        # locals in place of the attributes' repeated loads, the tuning's values kept as
-        # attributes, conditionals for min() / max() and steady_state_yaw_rate inline: the
-        # same operations in the same order (the hot path; straight driving learns every step)
-        filtered_yaw = self._filtered_yaw_rate
-        filtered_steering = self._filtered_steering
-        yaw_acceleration = self._yaw_acceleration
-        steering_rate = self._steering_rate
-        k = dt / (_SIGNAL_FILTER_TIME + dt)
-        new_yaw = filtered_yaw + k * (yaw_rate - filtered_yaw)
-        new_steer = filtered_steering + k * (steering_wheel_angle - filtered_steering)
-        if dt > 0.0:
-            kd = dt / (_DERIVATIVE_FILTER_TIME + dt)
-            yaw_acceleration += kd * ((new_yaw - filtered_yaw) / dt - yaw_acceleration)
-            self._yaw_acceleration = yaw_acceleration
-            steering_rate += kd * ((new_steer - filtered_steering) / dt - steering_rate)
-            self._steering_rate = steering_rate
-        self._filtered_yaw_rate = new_yaw
-        self._filtered_steering = new_steer
-
-        quasi_steady = False
-        # the steady-state yaw rate only where the cheaper conditions hold
-        if (
-            speed >= self._minimum_speed
-            and abs(steering_rate) <= self._steering_rate_limit
-            and abs(yaw_acceleration) <= self._yaw_acceleration_limit
-            and abs(lateral_acceleration) <= self._lateral_acceleration_limit
-        ):
-            wheelbase = self._wheelbase
-            denominator = wheelbase + self._understeer_gradient * speed * speed
-            if denominator < 0.2 * wheelbase:  # beyond the critical speed of an oversteerer
-                denominator = 0.2 * wheelbase
-            reference = speed * (steering_wheel_angle / self._steering_ratio) / denominator
-            quasi_steady = (
-                abs(yaw_rate - reference) <= self._yaw_rate_tolerance + 0.1 * abs(reference))
+        self._filter_derivatives(steering_wheel_angle, yaw_rate, dt)
         pending = self._pending
-        if not quasi_steady:
+        if not self._quasi_steady(steering_wheel_angle, yaw_rate, lateral_acceleration, speed):
             # The filtered derivatives lag: samples just before the break are suspect too.
             if pending:  # (the call only where there is something to clear)
                 pending.clear()
@@ -226,21 +196,82 @@ class BankBiasEstimator:
         self.learning = now >= self._learning_after
         # A sample is learned only once the conditions held for settle_time before it
         # and for settle_time after it (a delay line, released when old enough).
-        settle = self._settle_time
-        following = False
-        if not (pending and now - pending[0][0] >= settle):
-            self.following = following
+        if not (pending and now - pending[0][0] >= self._settle_time):
+            self.following = False
             return self.bias
+        return self._learn_released(now)
+
+    def _filter_derivatives(self, steering_wheel_angle: float, yaw_rate: float,
+                            dt: float) -> None:
+        """One step of ``dt`` [s] of the low-passed yaw rate [rad/s] and steering wheel angle
+        [rad] (_SIGNAL_FILTER_TIME) and of their low-passed difference quotients, the yaw
+        acceleration [rad/s^2] and steering rate [rad/s] (_DERIVATIVE_FILTER_TIME; held
+        for a ``dt`` that is not positive): differentiated raw, the sensors' noise would
+        dominate them."""
+        # locals in place of the attributes' repeated loads: the same operations in the
+        # same order (the hot path)
+        filtered_yaw = self._filtered_yaw_rate
+        filtered_steering = self._filtered_steering
+        k = dt / (_SIGNAL_FILTER_TIME + dt)
+        new_yaw = filtered_yaw + k * (yaw_rate - filtered_yaw)
+        new_steer = filtered_steering + k * (steering_wheel_angle - filtered_steering)
+        if dt > 0.0:
+            yaw_acceleration = self._yaw_acceleration
+            steering_rate = self._steering_rate
+            kd = dt / (_DERIVATIVE_FILTER_TIME + dt)
+            self._yaw_acceleration = yaw_acceleration + kd * (
+                (new_yaw - filtered_yaw) / dt - yaw_acceleration)
+            self._steering_rate = steering_rate + kd * (
+                (new_steer - filtered_steering) / dt - steering_rate)
+        self._filtered_yaw_rate = new_yaw
+        self._filtered_steering = new_steer
+
+    def _quasi_steady(self, steering_wheel_angle: float, yaw_rate: float,
+                      lateral_acceleration: float, speed: float) -> bool:
+        """True when the driving is quasi-steady and linear: at the operating speed [m/s],
+        the filtered steering rate, yaw acceleration and |a_y| [m/s^2] within the tuning's
+        limits and the measured yaw rate [rad/s] within ``yaw_rate_tolerance`` (plus 10%) of
+        the steady-state one for the steering wheel angle [rad]. There v_dot ~ 0, so
+        a_y - u r_m is the bias."""
+        # the steady-state yaw rate only where the cheaper conditions hold; conditionals for
+        # max() and steady_state_yaw_rate inline (the hot path)
+        if not (
+            speed >= self._minimum_speed
+            and abs(self._steering_rate) <= self._steering_rate_limit
+            and abs(self._yaw_acceleration) <= self._yaw_acceleration_limit
+            and abs(lateral_acceleration) <= self._lateral_acceleration_limit
+        ):
+            return False
+        wheelbase = self._wheelbase
+        denominator = wheelbase + self._understeer_gradient * speed * speed
+        if denominator < 0.2 * wheelbase:  # beyond the critical speed of an oversteerer
+            denominator = 0.2 * wheelbase
+        reference = speed * (steering_wheel_angle / self._steering_ratio) / denominator
+        return abs(yaw_rate - reference) <= self._yaw_rate_tolerance + 0.1 * abs(reference)
+
+    def _learn_released(self, now: float) -> float:
+        """Learn every pending sample that has waited ``settle_time`` [s] by ``now`` [s] (the
+        window's time) and return the bias [m/s^2]: a fast mean (``time_constant``, a
+        running mean until that much is learned) and the output, averaging longer
+        (``averaging_time``) unless it follows the fast mean (:meth:`_fast_mean_moved_away`);
+        both slower when cornering, both clamped to ``maximum_bias``.
+
+        A sample that arrived within ``settle_time`` of the window's start, or a non-finite
+        one, is dropped.
+        """
+        # locals in place of the attributes, conditionals for min() (the hot path: straight
+        # driving learns every step)
+        pending = self._pending
+        settle = self._settle_time
         averaging_time = self._averaging_time
         bias = self.bias
         fast_bias = self._fast_bias
         learned_time = self.learned_time
         noise_variance = self._noise_variance
+        following = False
         while pending and now - pending[0][0] >= settle:
             arrival, raw, centripetal, sample_dt = pending.popleft()
-            if arrival < settle:
-                continue
-            if not _isfinite(raw):
+            if arrival < settle or not _isfinite(raw):
                 continue
             # Straight driving is the most trustworthy; learn more slowly when cornering.
             slowdown = 1.0 + centripetal / self._cornering_acceleration
@@ -250,20 +281,13 @@ class BankBiasEstimator:
             fast_time = learned_time if learned_time < fast_time else fast_time  # min()
             fast = fast_bias + sample_dt / (fast_time + sample_dt) * (raw - fast_bias)
             fast_bias = fast
-            # The output averages longer (less noise) unless the fast mean has moved away
-            # from it: then the road bank is changing and the output follows the fast mean.
             slow_time = averaging_time * slowdown
             slow_time = learned_time if learned_time < slow_time else slow_time  # min()
-            # "moved away" means beyond the fast mean's own noise (3 sigma), which grows
-            # at lower sample rates: sigma_fast = sigma_raw sqrt(dt / (2 tau_fast))
             residual = raw - fast
             noise_variance += sample_dt / (averaging_time + sample_dt) * (
                 residual * residual - noise_variance
             )
-            threshold = 3.0 * _sqrt(noise_variance * sample_dt / (2.0 * fast_time))
-            change_threshold = self._change_threshold
-            threshold = threshold if threshold > change_threshold else change_threshold  # max()
-            if abs(fast - bias) > threshold:
+            if self._fast_mean_moved_away(fast - bias, noise_variance, sample_dt, fast_time):
                 slow_time = fast_time
                 following = True
             bias = bias + sample_dt / (slow_time + sample_dt) * (raw - bias)
@@ -276,3 +300,15 @@ class BankBiasEstimator:
         self._noise_variance = noise_variance
         self.following = following
         return bias
+
+    def _fast_mean_moved_away(self, distance: float, noise_variance: float,
+                              sample_dt: float, fast_time: float) -> bool:
+        """The output follower: True when the fast mean is ``distance`` [m/s^2] from the
+        output, beyond ``change_threshold`` and its own noise's 3 sigma, sigma_fast =
+        sigma_raw sqrt(dt / (2 tau_fast)) (``noise_variance`` [(m/s^2)^2] of the raw samples,
+        ``sample_dt`` [s], ``fast_time`` [s]; it grows at lower sample rates). Then the road
+        bank is changing and the output follows the fast mean."""
+        threshold = 3.0 * _sqrt(noise_variance * sample_dt / (2.0 * fast_time))
+        change_threshold = self._change_threshold
+        threshold = threshold if threshold > change_threshold else change_threshold  # max()
+        return abs(distance) > threshold
