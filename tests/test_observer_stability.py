@@ -41,7 +41,10 @@ def test_continuous_observer_is_stable_over_the_box(front: float, rear: float) -
 def discrete_jacobian(cf: float, cr: float, u: float, dt: float) -> np.ndarray:
     """Jacobian of the implemented update with respect to (v, r), by finite differences."""
     def step(v: float, r: float) -> np.ndarray:
-        return np.array(observer_state_step(VEHICLE, v, r, cf, cr, 0.01, u, 0.1, GAIN, dt))
+        return np.array(observer_state_step(
+            VEHICLE, lateral_velocity=v, yaw_rate=r, front_cornering_stiffness=cf,
+            rear_cornering_stiffness=cr, road_wheel_angle=0.01, speed=u, measured_yaw_rate=0.1,
+            yaw_rate_gain=GAIN, dt=dt))
 
     base = step(0.3, 0.1)
     h = 1e-6

@@ -100,8 +100,11 @@ def main() -> None:
 
     def float_update(i: int) -> object:
         s = samples[i]
-        return observer_state_step(vehicle, 0.1, s.yaw_rate, 1.2e5, 1.3e5, 0.01,
-                                   max(s.vehicle_speed, 5.0), s.yaw_rate, 40.0, 0.01)
+        return observer_state_step(
+            vehicle, lateral_velocity=0.1, yaw_rate=s.yaw_rate, front_cornering_stiffness=1.2e5,
+            rear_cornering_stiffness=1.3e5, road_wheel_angle=0.01,
+            speed=max(s.vehicle_speed, 5.0), measured_yaw_rate=s.yaw_rate, yaw_rate_gain=40.0,
+            dt=0.01)
 
     def numpy_update(i: int) -> object:
         s = samples[i]

@@ -15,7 +15,11 @@ from collections import deque
 
 from smo_can.estimation.bicycle import bank_angle_from_bias
 from smo_can.estimation.state import BankState
-from smo_can.estimation.vehicle import BankEstimatorTuning, VehicleParameters
+from smo_can.estimation.vehicle import (
+    BankEstimatorTuning,
+    VehicleParameters,
+    steady_state_yaw_rate,
+)
 
 _isfinite = math.isfinite
 _sqrt = math.sqrt
@@ -233,8 +237,7 @@ class BankBiasEstimator:
         limits and the measured yaw rate [rad/s] within ``yaw_rate_tolerance`` (plus 10%) of
         the steady-state one for the steering wheel angle [rad]. There v_dot ~ 0, so
         a_y - u r_m is the bias."""
-        # the steady-state yaw rate only where the cheaper conditions hold; conditionals for
-        # max() and steady_state_yaw_rate inline (the hot path)
+        # the steady-state yaw rate only where the cheaper conditions hold
         if not (
             speed >= self._minimum_speed
             and abs(self._steering_rate) <= self._steering_rate_limit
@@ -242,11 +245,8 @@ class BankBiasEstimator:
             and abs(lateral_acceleration) <= self._lateral_acceleration_limit
         ):
             return False
-        wheelbase = self._wheelbase
-        denominator = wheelbase + self._understeer_gradient * speed * speed
-        if denominator < 0.2 * wheelbase:  # beyond the critical speed of an oversteerer
-            denominator = 0.2 * wheelbase
-        reference = speed * (steering_wheel_angle / self._steering_ratio) / denominator
+        reference = steady_state_yaw_rate(self._wheelbase, self._understeer_gradient,
+                                          steering_wheel_angle / self._steering_ratio, speed)
         return abs(yaw_rate - reference) <= self._yaw_rate_tolerance + 0.1 * abs(reference)
 
     def _learn_released(self, now: float) -> float:

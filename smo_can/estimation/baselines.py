@@ -31,10 +31,12 @@ class LinearObserver(EstimatorBase):
         self, sample: SensorSample, road_wheel_angle: float, bias: float, dt: float
     ) -> None:
         v, r = observer_state_step(
-            self.vehicle, self.lateral_velocity, self.yaw_rate, self.front_cornering_stiffness,
-            self.rear_cornering_stiffness, road_wheel_angle, sample.vehicle_speed,
-            sample.yaw_rate, self.config.observer.yaw_rate_gain, dt,
-        )
+            self.vehicle, lateral_velocity=self.lateral_velocity, yaw_rate=self.yaw_rate,
+            front_cornering_stiffness=self.front_cornering_stiffness,
+            rear_cornering_stiffness=self.rear_cornering_stiffness,
+            road_wheel_angle=road_wheel_angle, speed=sample.vehicle_speed,
+            measured_yaw_rate=sample.yaw_rate, yaw_rate_gain=self.config.observer.yaw_rate_gain,
+            dt=dt)
         self.lateral_velocity = v
         self.yaw_rate = r
         self.virtual_lateral_velocity = v

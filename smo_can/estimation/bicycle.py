@@ -17,6 +17,7 @@ _asin = math.asin
 
 def observer_state_step(
     vehicle: VehicleParameters,
+    *,
     lateral_velocity: float,
     yaw_rate: float,
     front_cornering_stiffness: float,

@@ -475,9 +475,10 @@ class SlidingModeObserver(EstimatorBase):
         cf = self.front_cornering_stiffness
         cr = self.rear_cornering_stiffness
         v_new, r_new = observer_state_step(
-            vehicle, v, self.yaw_rate, cf, cr, road_wheel_angle, speed,
-            measured_yaw_rate, self._yaw_rate_gain, dt, self._bank_share * bias,
-        )
+            vehicle, lateral_velocity=v, yaw_rate=self.yaw_rate, front_cornering_stiffness=cf,
+            rear_cornering_stiffness=cr, road_wheel_angle=road_wheel_angle, speed=speed,
+            measured_yaw_rate=measured_yaw_rate, yaw_rate_gain=self._yaw_rate_gain, dt=dt,
+            lateral_disturbance=self._bank_share * bias)
         z = self._virtual_error(sample, bias, dt, v, v_new)
         inv_speed = 1.0 / speed
         front_slip = road_wheel_angle - (v_new + vehicle.cg_to_front_axle * r_new) * inv_speed
