@@ -1,8 +1,10 @@
 """Vehicle parameters and estimator tuning, validated from a parsed TOML document.
 
-A vehicle needs only its ``[vehicle]`` table; every tuning default is
-derived from it (see :mod:`smo_can.estimation.observer`). Optional tables:
-``[stiffness_bounds]``, ``[observer]`` and ``[bank_estimator]``.
+A vehicle needs only its ``[vehicle]`` table. The tuning defaults are fixed values, the
+same for every car (chosen on the simulator's drives: docs/observer.md, "Defaults"); the
+observer scales its gains by the vehicle's nominal stiffness, mass and inertia, so one set
+serves any car.
+Optional tables: ``[stiffness_bounds]``, ``[observer]`` and ``[bank_estimator]``.
 All values are SI: kg, m, kg m^2, N/rad, s, rad.
 """
 
