@@ -453,13 +453,11 @@ class SlidingModeObserver(EstimatorBase):
             and abs(self._rear_force) < LINEAR_UTILIZATION * self.rear_friction * self._rear_load
         )
 
-    def _virtual_error(
-        self, sample: SensorSample, bias: float, dt: float, v_old: float, v_new: float,
-    ) -> float:
-        """z: the virtual measurement error after the step, backward Euler."""
-        measured_derivative = (
-            sample.lateral_acceleration - sample.vehicle_speed * sample.yaw_rate - bias
-        )
+    def _virtual_error(self, measured_derivative: float, dt: float, v_old: float,
+                       v_new: float) -> float:
+        """z [m/s]: the virtual measurement error after a step of ``dt`` [s] from ``v_old`` to
+        ``v_new`` [m/s], backward Euler, with v_dot_m = ``measured_derivative`` [m/s^2]
+        (paper eqs. 3-4)."""
         return (self.virtual_error + dt * measured_derivative - (v_new - v_old)) / (
             1.0 + dt * self._bandwidth
         )
@@ -479,7 +477,8 @@ class SlidingModeObserver(EstimatorBase):
             rear_cornering_stiffness=cr, road_wheel_angle=road_wheel_angle, speed=speed,
             measured_yaw_rate=measured_yaw_rate, yaw_rate_gain=self._yaw_rate_gain, dt=dt,
             lateral_disturbance=self._bank_share * bias)
-        z = self._virtual_error(sample, bias, dt, v, v_new)
+        z = self._virtual_error(
+            sample.lateral_acceleration - speed * measured_yaw_rate - bias, dt, v, v_new)
         inv_speed = 1.0 / speed
         front_slip = road_wheel_angle - (v_new + vehicle.cg_to_front_axle * r_new) * inv_speed
         rear_slip = (vehicle.cg_to_rear_axle * r_new - v_new) * inv_speed
@@ -563,8 +562,7 @@ class SlidingModeObserver(EstimatorBase):
             lateral_disturbance=self._bank_share * bias)
         lateral_acceleration = sample.lateral_acceleration * (1.0 - self.accelerometer_gain_error)
         measured_derivative = lateral_acceleration - speed * sample.yaw_rate - bias
-        z = (self.virtual_error + dt * measured_derivative - (v_new - v)) / (
-            1.0 + dt * self._bandwidth)
+        z = self._virtual_error(measured_derivative, dt, v, v_new)
         # 3. Measured axle forces and the excitation.
         front_force, rear_force = self._measured_axle_forces(sample, dt)
         excitation, yaw_excitation = self._excitation(measured_derivative, dt)
@@ -576,7 +574,7 @@ class SlidingModeObserver(EstimatorBase):
         rear_coefficient = abs(rear_force) / self._rear_load
         coefficient = front_coefficient if front_coefficient > rear_coefficient else (
             rear_coefficient)  # the more loaded axle's
-        dry_share = 0.0 if coefficient <= self._margin_onset else self._dry_share(coefficient)
+        dry_share = self._dry_share(coefficient)
         # 5. Residual learners: what z keeps integrating in linear handling is a bias.
         residual_step = dt * (1.0 - evidence) * self._bandwidth * z  # both learners' [m/s]
         self._learn_residual_bias(residual_step, dt, front_coefficient, rear_coefficient,
