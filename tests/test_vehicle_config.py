@@ -176,18 +176,20 @@ def test_every_numeric_key_has_a_physical_range() -> None:
     import dataclasses
 
     from smo_can.estimation.vehicle import (
-        PHYSICAL_RANGES,
         BankEstimatorTuning,
         ObserverTuning,
         StiffnessBounds,
         VehicleParameters,
+        physical_range,
     )
-    for table, cls in (("vehicle", VehicleParameters), ("stiffness_bounds", StiffnessBounds),
-                       ("observer", ObserverTuning), ("bank_estimator", BankEstimatorTuning)):
+    for cls in (VehicleParameters, StiffnessBounds, ObserverTuning, BankEstimatorTuning):
         for f in dataclasses.fields(cls):
             if f.type in ("float", float):
-                assert f"{table}.{f.name}" in PHYSICAL_RANGES, f.name
-                low, high = PHYSICAL_RANGES[f"{table}.{f.name}"]
+                low, high = physical_range(cls, f.name)
+                assert low < high, f.name
                 default = f.default
                 if isinstance(default, float):
                     assert low <= default <= high, f.name
+            else:
+                with pytest.raises(KeyError, match=f.name):
+                    physical_range(cls, f.name)

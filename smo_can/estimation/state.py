@@ -27,7 +27,12 @@ from dataclasses import dataclass
 
 from smo_can.estimation.records import Estimate
 from smo_can.estimation.trust import TrustState
-from smo_can.estimation.vehicle import PHYSICAL_RANGES, VehicleConfig, VehicleParameters
+from smo_can.estimation.vehicle import (
+    ObserverTuning,
+    VehicleConfig,
+    VehicleParameters,
+    physical_range,
+)
 
 STATE_VERSION = 1
 """Version of :class:`EstimatorState`, :class:`LearnedState` and the state file's layout."""
@@ -315,7 +320,7 @@ LATER_LEARNED_VALUES: dict[str, float] = {"yaw_rate_offset": 0.0}
 lacks them (written before) means: nothing learned. Such a state is taken, not refused."""
 
 CLAMPED_LEARNED_VALUES: dict[str, float] = {
-    "yaw_rate_offset": PHYSICAL_RANGES["observer.standstill_yaw_rate_offset_limit"][1],
+    "yaw_rate_offset": physical_range(ObserverTuning, "standstill_yaw_rate_offset_limit")[1],
 }
 """Learned values clamped into the running tuning's bounds instead of refused, with their
 physical limit (the largest bound any tuning may set, in the value's unit): a sensor's

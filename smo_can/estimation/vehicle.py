@@ -28,24 +28,39 @@ MINIMUM_LEARNING_TIME = 0.01
 step; shorter ones only overflow the learner's rate."""
 
 
-def _spec(unit: str, doc: str, *, positive: bool = True, signed: bool = False) -> dict[str, Any]:
-    return {"unit": unit, "doc": doc, "positive": positive and not signed, "signed": signed}
+def _spec(unit: str, doc: str, *, limits: tuple[float, float] | None = None,
+          positive: bool = True, signed: bool = False) -> dict[str, Any]:
+    """A field's metadata: its unit, what it is, its sign rule and its physical range
+    ``limits`` (min, max) in that unit, refused outside at load (a mass of 1e300 kg or a
+    steering ratio of 1e-300 is a typo or an attack, never a car); None for a switch."""
+    return {"unit": unit, "doc": doc, "limits": limits, "positive": positive and not signed,
+            "signed": signed}
+
+
+def physical_range(cls: type, name: str) -> tuple[float, float]:
+    """The physical range (min, max) of numeric field ``name`` of tuning record ``cls``."""
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    limits: tuple[float, float] | None = fields[name].metadata["limits"]
+    if limits is None:
+        raise KeyError(f"{cls.__name__}.{name} has no physical range (not a number)")
+    return limits
 
 
 @dataclass(frozen=True, slots=True)
 class VehicleParameters:
     """The bicycle-model parameters of one vehicle (the ``[vehicle]`` table)."""
 
-    mass: float = field(metadata=_spec("kg", "vehicle mass"))
-    yaw_inertia: float = field(metadata=_spec("kg m^2", "yaw moment of inertia"))
-    cg_to_front_axle: float = field(metadata=_spec("m", "distance from CG to front axle"))
-    cg_to_rear_axle: float = field(metadata=_spec("m", "distance from CG to rear axle"))
-    steering_ratio: float = field(metadata=_spec("-", "steering wheel to road wheel ratio"))
+    mass: float = field(metadata=_spec("kg", "vehicle mass", limits=(100.0, 1e5)))
+    yaw_inertia: float = field(metadata=_spec("kg m^2", "yaw moment of inertia", limits=(10.0, 1e7)))
+    cg_to_front_axle: float = field(metadata=_spec("m", "distance from CG to front axle", limits=(0.1, 10.0)))
+    cg_to_rear_axle: float = field(metadata=_spec("m", "distance from CG to rear axle", limits=(0.1, 10.0)))
+    steering_ratio: float = field(metadata=_spec("-", "steering wheel to road wheel ratio",
+        limits=(1.0, 50.0)))
     front_cornering_stiffness: float = field(
-        metadata=_spec("N/rad", "nominal front axle cornering stiffness")
+        metadata=_spec("N/rad", "nominal front axle cornering stiffness", limits=(1000.0, 5e6))
     )
     rear_cornering_stiffness: float = field(
-        metadata=_spec("N/rad", "nominal rear axle cornering stiffness")
+        metadata=_spec("N/rad", "nominal rear axle cornering stiffness", limits=(1000.0, 5e6))
     )
     roll_gradient: float = field(
         default=0.0,
@@ -53,8 +68,7 @@ class VehicleParameters:
             "rad/(m/s^2)",
             "body roll per lateral acceleration (4 deg/g = 0.00712); the body-mounted "
             "accelerometer's g sin(roll) pick-up is taken out of a_y (0: none)",
-            positive=False,
-        ),
+            positive=False, limits=(0.0, 0.02)),
     )
     accelerometer_x: float = field(
         default=0.0,
@@ -62,8 +76,7 @@ class VehicleParameters:
             "m",
             "accelerometer position ahead of the CG (negative: behind); the x r_dot it "
             "reads on top of the CG's a_y is taken out (0: at the CG)",
-            signed=True,
-        ),
+            signed=True, limits=(-5.0, 5.0)),
     )
 
     @property
@@ -115,13 +128,16 @@ class StiffnessBounds:
     """
 
     min_fraction: float = field(
-        default=0.03, metadata=_spec("-", "lower bound of a free secant stiffness (paper mode)")
+        default=0.03, metadata=_spec("-", "lower bound of a free secant stiffness (paper mode)",
+            limits=(0.001, 10.0))
     )
     max_fraction: float = field(
-        default=1.5, metadata=_spec("-", "upper bound as a fraction of nominal stiffness")
+        default=1.5, metadata=_spec("-", "upper bound as a fraction of nominal stiffness",
+            limits=(0.001, 10.0))
     )
     linear_min_fraction: float = field(
-        default=0.6, metadata=_spec("-", "lower bound of the learned linear-range stiffness")
+        default=0.6, metadata=_spec("-", "lower bound of the learned linear-range stiffness",
+            limits=(0.01, 10.0))
     )
 
 
@@ -134,7 +150,7 @@ class ObserverTuning:
     """
 
     virtual_measurement_bandwidth: float = field(
-        default=2.0, metadata=_spec("1/s", "lambda of the virtual measurement filter")
+        default=2.0, metadata=_spec("1/s", "lambda of the virtual measurement filter", limits=(0.01, 100.0))
     )
     saturating_tires: bool = field(
         default=True,
@@ -145,36 +161,38 @@ class ObserverTuning:
     adaptation_rate: float = field(
         default=6.0,
         metadata=_spec("1/s", "normalized adaptation rate gamma of the free secant stiffnesses "
-                              "(saturating_tires = false)"),
+                              "(saturating_tires = false)", limits=(1e-4, 1000.0)),
     )
     friction_adaptation_rate: float = field(
-        default=60.0, metadata=_spec("1/s", "normalized adaptation rate of the axle friction")
+        default=60.0, metadata=_spec("1/s", "normalized adaptation rate of the axle friction",
+            limits=(1e-6, 1e4))
     )
     linear_stiffness_adaptation_rate: float = field(
         default=1.5,
-        metadata=_spec("1/s", "normalized adaptation rate of the linear-range stiffness factor"),
+        metadata=_spec("1/s", "normalized adaptation rate of the linear-range stiffness factor",
+            limits=(1e-6, 1000.0)),
     )
     initial_friction: float = field(
         default=0.6,
         metadata=_spec("-", "axle friction coefficient at start and after a reset (the road is "
                             "not known yet: between snow and dry asphalt; a dry road's forces "
-                            "lift it through the friction floor)"),
+                            "lift it through the friction floor)", limits=(0.01, 3.0)),
     )
     dry_road_friction: float = field(
         default=1.0,
         metadata=_spec("-", "a dry road's friction coefficient: what friction_utilization is "
-                            "measured against while no friction is identified"),
+                            "measured against while no friction is identified", limits=(0.01, 3.0)),
     )
     minimum_friction: float = field(
-        default=0.05, metadata=_spec("-", "lower bound of the axle friction coefficient")
+        default=0.05, metadata=_spec("-", "lower bound of the axle friction coefficient", limits=(0.01, 3.0))
     )
     maximum_friction: float = field(
-        default=1.6, metadata=_spec("-", "upper bound of the axle friction coefficient")
+        default=1.6, metadata=_spec("-", "upper bound of the axle friction coefficient", limits=(0.01, 3.0))
     )
     friction_floor_margin: float = field(
         default=0.9,
         metadata=_spec("-", "the friction is kept above this share of the measured axle "
-                            "force / axle load (0: no floor)", positive=False),
+                            "force / axle load (0: no floor)", positive=False, limits=(0.0, 1.0)),
     )
     linear_friction_margin: float = field(
         default=1.6,
@@ -183,17 +201,17 @@ class ObserverTuning:
                             "friction above this multiple of it (a dry tire in linear "
                             "handling is far from its limit); at most friction_floor_margin: "
                             "only that",
-                       positive=False),
+                       positive=False, limits=(0.0, 5.0)),
     )
     linear_margin_onset_force: float = field(
         default=0.4,
         metadata=_spec("-", "measured axle force / axle load below which "
-                            "linear_friction_margin does not apply (low-mu roads)"),
+                            "linear_friction_margin does not apply (low-mu roads)", limits=(0.01, 3.0)),
     )
     linear_margin_full_force: float = field(
         default=0.6,
         metadata=_spec("-", "measured axle force / axle load from which "
-                            "linear_friction_margin applies in full"),
+                            "linear_friction_margin applies in full", limits=(0.01, 3.0)),
     )
     linear_stiffness_dead_zone: float = field(
         default=0.1,
@@ -202,39 +220,41 @@ class ObserverTuning:
                             "(ramped in like linear_friction_margin); a steady offset (an "
                             "accelerometer gain or bias error) settles z at error / lambda, a "
                             "wrong stiffness shows as a larger transient (0: off)",
-                       positive=False),
+                       positive=False, limits=(0.0, 5.0)),
     )
     linear_stiffness_grip_exponent: float = field(
         default=3.0,
         metadata=_spec("-", "the linear-range stiffness adapts at (1 - |F| / (mu Fz))^this of "
                             "its rate, with |F| the measured axle force and mu the adapted "
                             "friction: near the limit the force is set by mu, and k, confounded "
-                            "with it, walks on any offset (0: off)", positive=False),
+                            "with it, walks on any offset (0: off)", positive=False, limits=(0.0, 10.0)),
     )
     axle_force_time: float = field(
-        default=0.1, metadata=_spec("s", "low-pass time constant of the measured axle forces")
+        default=0.1, metadata=_spec("s", "low-pass time constant of the measured axle forces",
+            limits=(0.001, 10.0))
     )
     excitation_acceleration: float = field(
         default=0.5,
         metadata=_spec("m/s^2", "|a_y - u r - bias| (low-passed) at which adaptation runs at "
-                                "full rate (0: always full rate)", positive=False),
+                                "full rate (0: always full rate)", positive=False, limits=(0.0, 50.0)),
     )
     excitation_yaw_acceleration: float = field(
         default=0.1,
         metadata=_spec("rad/s^2", "|d r_m / dt| (low-passed) at which adaptation runs at full "
                                   "rate; the friction, in linear handling below a dry road's "
                                   "force, on this excitation only (0: no yaw excitation and "
-                                  "no such gate)", positive=False),
+                                  "no such gate)", positive=False, limits=(0.0, 20.0)),
     )
     linear_handling_rate_share: float = field(
         default=0.7,
         metadata=_spec("-", "share of the adaptation rates while the yaw rate follows the linear "
-                            "model (no evidence of saturation)", positive=False),
+                            "model (no evidence of saturation)", positive=False, limits=(0.0, 1.0)),
     )
     residual_bias_time: float = field(
         default=5.0,
         metadata=_spec("s", "time constant of the residual bias learned from the virtual "
-                            "measurement while the car handles linearly (0: off)", positive=False),
+                            "measurement while the car handles linearly (0: off)", positive=False,
+            limits=(0.0, 1e4)),
     )
     dry_residual_bias_time: float = field(
         default=1.0,
@@ -246,56 +266,61 @@ class ObserverTuning:
                             "blended by both from 1 / residual_bias_time: the model is trusted "
                             "most there (0: residual_bias_time everywhere; no effect with "
                             "residual_bias_time = 0 or saturating_tires = false)",
-                       positive=False),
+                       positive=False, limits=(0.0, 1e4)),
     )
     accelerometer_gain_time: float = field(
         default=20.0,
         metadata=_spec("s", "time constant of the lateral accelerometer's gain error learned "
-                            "like the residual bias (at 5 m/s^2; 0: off)", positive=False),
+                            "like the residual bias (at 5 m/s^2; 0: off)", positive=False, limits=(0.0, 1e4)),
     )
     accelerometer_gain_limit: float = field(
-        default=0.1, metadata=_spec("-", "largest learned accelerometer gain error magnitude")
+        default=0.1, metadata=_spec("-", "largest learned accelerometer gain error magnitude",
+            limits=(1e-4, 0.5))
     )
     excitation_time: float = field(
-        default=0.2, metadata=_spec("s", "low-pass time constant of the excitation signals")
+        default=0.2, metadata=_spec("s", "low-pass time constant of the excitation signals",
+            limits=(0.001, 10.0))
     )
     yaw_rate_weight: float = field(
         default=1.0,
-        metadata=_spec("-", "weight of the yaw rate error against the virtual error", positive=False),
+        metadata=_spec("-", "weight of the yaw rate error against the virtual error", positive=False,
+            limits=(0.0, 100.0)),
     )
     yaw_rate_gain: float = field(
-        default=40.0, metadata=_spec("1/s", "observer gain l2 on the yaw rate error")
+        default=40.0, metadata=_spec("1/s", "observer gain l2 on the yaw rate error", limits=(0.1, 1e4))
     )
     adaptation_slip_dead_zone: float = field(
         default=0.01,
         metadata=_spec("rad", "slip angle below which adaptation fades out (smooth dead zone)",
-                       positive=False),
+                       positive=False, limits=(0.0, 0.5)),
     )
     bias_in_model: float = field(
         default=1.0,
         metadata=_spec("-", "share of the estimated bias treated as road bank in the model",
-                       positive=False),
+                       positive=False, limits=(0.0, 1.0)),
     )
     boundary_layer: float = field(
         default=0.03,
         metadata=_spec(
-            "m/s", "boundary layer of sat() in place of sign(); 0 selects sign()", positive=False
-        ),
+            "m/s", "boundary layer of sat() in place of sign(); 0 selects sign()", positive=False,
+            limits=(0.0, 10.0)),
     )
     minimum_speed: float = field(
-        default=4.0, metadata=_spec("m/s", "speed below which adaptation is frozen")
+        default=4.0, metadata=_spec("m/s", "speed below which adaptation is frozen", limits=(0.5, 50.0))
     )
     low_speed_decay_time: float = field(
-        default=0.5, metadata=_spec("s", "time constant of the state decay below minimum speed")
+        default=0.5, metadata=_spec("s", "time constant of the state decay below minimum speed",
+            limits=(0.01, 100.0))
     )
     standstill_yaw_rate_offset_limit: float = field(
         default=0.05,
         metadata=_spec("rad/s", "largest yaw-rate sensor offset learned at standstill; 0 turns "
-                       "the learning off", positive=False),
+                       "the learning off", positive=False, limits=(0.0, 0.2)),
     )
     standstill_learning_time: float = field(
         default=2.0,
-        metadata=_spec("s", "time constant of the yaw-rate offset learned at standstill"),
+        metadata=_spec("s", "time constant of the yaw-rate offset learned at standstill",
+            limits=(0.3, 1000.0)),
     )
 
 
@@ -304,35 +329,42 @@ class BankEstimatorTuning:
     """Tuning of the bank / lateral-acceleration bias estimator (``[bank_estimator]``)."""
 
     time_constant: float = field(
-        default=0.3, metadata=_spec("s", "low-pass time constant while quasi-steady")
+        default=0.3, metadata=_spec("s", "low-pass time constant while quasi-steady", limits=(0.01, 100.0))
     )
     averaging_time: float = field(
-        default=2.0, metadata=_spec("s", "averaging time of the output while the bank is steady")
+        default=2.0, metadata=_spec("s", "averaging time of the output while the bank is steady",
+            limits=(0.01, 1000.0))
     )
     change_threshold: float = field(
-        default=0.05, metadata=_spec("m/s^2", "fast-slow difference that means the bank changes")
+        default=0.05, metadata=_spec("m/s^2", "fast-slow difference that means the bank changes",
+            limits=(1e-4, 5.0))
     )
     cornering_acceleration: float = field(
         default=1.0,
-        metadata=_spec("m/s^2", "u r at which learning is twice as slow as when driving straight"),
+        metadata=_spec("m/s^2", "u r at which learning is twice as slow as when driving straight",
+            limits=(0.01, 50.0)),
     )
     yaw_rate_tolerance: float = field(
-        default=0.02, metadata=_spec("rad/s", "allowed |r_m - r_ref| (plus 10% of |r_ref|)")
+        default=0.02, metadata=_spec("rad/s", "allowed |r_m - r_ref| (plus 10% of |r_ref|)",
+            limits=(1e-4, 1.0))
     )
     yaw_acceleration_limit: float = field(
-        default=0.05, metadata=_spec("rad/s^2", "allowed |d r_m / dt| (filtered)")
+        default=0.05, metadata=_spec("rad/s^2", "allowed |d r_m / dt| (filtered)", limits=(1e-4, 10.0))
     )
     steering_rate_limit: float = field(
-        default=0.15, metadata=_spec("rad/s", "allowed |d swa / dt| of the steering wheel")
+        default=0.15, metadata=_spec("rad/s", "allowed |d swa / dt| of the steering wheel",
+            limits=(1e-4, 20.0))
     )
     lateral_acceleration_limit: float = field(
-        default=4.0, metadata=_spec("m/s^2", "allowed |a_y| for the linear region")
+        default=4.0, metadata=_spec("m/s^2", "allowed |a_y| for the linear region", limits=(0.1, 20.0))
     )
     maximum_bias: float = field(
-        default=2.0, metadata=_spec("m/s^2", "clamp of the bias estimate (about 12 deg bank)")
+        default=2.0, metadata=_spec("m/s^2", "clamp of the bias estimate (about 12 deg bank)",
+            limits=(0.01, 10.0))
     )
     settle_time: float = field(
-        default=0.1, metadata=_spec("s", "how long conditions must hold before and after a learned sample")
+        default=0.1, metadata=_spec("s", "how long conditions must hold before and after a learned sample",
+            limits=(0.001, 10.0))
     )
 
 
@@ -348,67 +380,6 @@ class VehicleConfig:
 
 
 _T = TypeVar("_T")
-
-PHYSICAL_RANGES: dict[str, tuple[float, float]] = {
-    # [vehicle]: any road vehicle from a small car to a heavy truck, with margin
-    "vehicle.mass": (100.0, 1e5),
-    "vehicle.yaw_inertia": (10.0, 1e7),
-    "vehicle.cg_to_front_axle": (0.1, 10.0),
-    "vehicle.cg_to_rear_axle": (0.1, 10.0),
-    "vehicle.steering_ratio": (1.0, 50.0),
-    "vehicle.front_cornering_stiffness": (1e3, 5e6),
-    "vehicle.rear_cornering_stiffness": (1e3, 5e6),
-    "vehicle.roll_gradient": (0.0, 0.02),
-    "vehicle.accelerometer_x": (-5.0, 5.0),
-    "stiffness_bounds.min_fraction": (1e-3, 10.0),
-    "stiffness_bounds.max_fraction": (1e-3, 10.0),
-    "stiffness_bounds.linear_min_fraction": (0.01, 10.0),
-    "observer.virtual_measurement_bandwidth": (0.01, 100.0),
-    "observer.adaptation_rate": (1e-4, 1e3),
-    "observer.friction_adaptation_rate": (1e-6, 1e4),
-    "observer.linear_stiffness_adaptation_rate": (1e-6, 1e3),
-    "observer.initial_friction": (0.01, 3.0),
-    "observer.minimum_friction": (0.01, 3.0),
-    "observer.maximum_friction": (0.01, 3.0),
-    "observer.dry_road_friction": (0.01, 3.0),
-    "observer.friction_floor_margin": (0.0, 1.0),
-    "observer.linear_friction_margin": (0.0, 5.0),
-    "observer.linear_margin_onset_force": (0.01, 3.0),
-    "observer.linear_margin_full_force": (0.01, 3.0),
-    "observer.linear_stiffness_dead_zone": (0.0, 5.0),
-    "observer.linear_stiffness_grip_exponent": (0.0, 10.0),
-    "observer.axle_force_time": (1e-3, 10.0),
-    "observer.excitation_acceleration": (0.0, 50.0),
-    "observer.excitation_yaw_acceleration": (0.0, 20.0),
-    "observer.linear_handling_rate_share": (0.0, 1.0),
-    "observer.residual_bias_time": (0.0, 1e4),
-    "observer.dry_residual_bias_time": (0.0, 1e4),
-    "observer.accelerometer_gain_time": (0.0, 1e4),
-    "observer.accelerometer_gain_limit": (1e-4, 0.5),
-    "observer.excitation_time": (1e-3, 10.0),
-    "observer.yaw_rate_weight": (0.0, 100.0),
-    "observer.yaw_rate_gain": (0.1, 1e4),
-    "observer.adaptation_slip_dead_zone": (0.0, 0.5),
-    "observer.bias_in_model": (0.0, 1.0),
-    "observer.boundary_layer": (0.0, 10.0),
-    "observer.minimum_speed": (0.5, 50.0),
-    "observer.standstill_yaw_rate_offset_limit": (0.0, 0.2),
-    "observer.standstill_learning_time": (0.3, 1e3),  # a span of 0.9 s: 0.5 s learned + the trail
-    "observer.low_speed_decay_time": (0.01, 100.0),
-    "bank_estimator.time_constant": (0.01, 100.0),
-    "bank_estimator.averaging_time": (0.01, 1e3),
-    "bank_estimator.change_threshold": (1e-4, 5.0),
-    "bank_estimator.cornering_acceleration": (0.01, 50.0),
-    "bank_estimator.yaw_rate_tolerance": (1e-4, 1.0),
-    "bank_estimator.yaw_acceleration_limit": (1e-4, 10.0),
-    "bank_estimator.steering_rate_limit": (1e-4, 20.0),
-    "bank_estimator.lateral_acceleration_limit": (0.1, 20.0),
-    "bank_estimator.maximum_bias": (0.01, 10.0),
-    "bank_estimator.settle_time": (1e-3, 10.0),
-}
-"""Physical range of every numeric vehicle and tuning key ("table.key": (min, max), in the
-key's unit): a value outside it is refused at load, naming the range (a mass of 1e300 kg or
-a steering ratio of 1e-300 is a typo or an attack, never a car)."""
 
 
 def _parse_table(cls: type[_T], table: object, table_name: str, source: str) -> _T:
@@ -455,7 +426,7 @@ def _parse_table(cls: type[_T], table: object, table_name: str, source: str) -> 
             raise ConfigError(
                 f"{source}: [{table_name}] {name} = {raw!r}: expected a non-negative number in {unit}"
             )
-        limits = PHYSICAL_RANGES.get(f"{table_name}.{name}")
+        limits = f.metadata["limits"]
         if limits is not None and not limits[0] <= value <= limits[1]:
             raise ConfigError(
                 f"{source}: [{table_name}] {name} = {raw!r}: outside its physical range "
