@@ -8,8 +8,8 @@ and reopens it with exponential backoff. Error frames are read and classified
 
 After a loss the old bus is shut down and the new one opened in threads of their
 own: closing and binding a CAN_RAW socket take the kernel's RTNL lock, which the
-removal of an interface holds for seconds under emulation (the loop stood still for
-2 s in the VM suite; WatchdogSec=2s). Only the first open, at start-up, is inline.
+removal of an interface can hold for seconds, past the watchdog under emulation
+(docs/decisions/0004, 'bus reopen'). Only the first open, at start-up, is inline.
 python-can also sets CAN_RAW_ERR_FILTER / CAN_RAW_FILTER with ``setsockopt``, which
 waits for that lock *holding the GIL*: a SocketCAN reopen is therefore only tried once
 the interface exists again (``if_nametoindex``, no lock), which is when it can succeed.

@@ -71,22 +71,21 @@ from smo_can.io.vehicle_toml import load_vehicle
 __all__ = ["EXIT_BUS", "EXIT_CONFIG", "EXIT_OK", "Daemon", "DaemonSettings", "load_configuration"]
 
 DRAIN_PERIODS = 2.0
-"""Periods one tick's drain may read frames for. Frames that arrive as fast as the machine
-reads them would otherwise hold one drain for as long as they come: in the CI's
-software-emulated VM (a read and decode cost 0.5-3 ms there, ~7 us of decode on the dev
-host) one drain read a replay's 1500 frames for 5 s, no estimate meanwhile. Longer than a
-period, so that the reads keep the socket's share of the time (at half a period the same VM
-read 4552 of 5950 frames, the kernel dropped the rest): a tick at least every ~2 periods.
-Such a tick overruns, so a backlog that lasts sends no WATCHDOG=1 and systemd restarts the
-service after WatchdogSec; frames read as they come are current, a backlog's are late
-(``lag_p99_ms`` in the health line)."""
+"""Periods [-] one tick's drain may read frames for (its budget: this over the loop rate).
+Frames that arrive as fast as the machine reads them would otherwise hold one drain, and
+the estimate, for as long as they come. Longer than a period, so that the reads keep the
+socket's share of the time (shorter, the kernel drops frames): a tick at least every ~2 periods
+(docs/decisions/0004, 'DRAIN_PERIODS'). Such a tick overruns, so a backlog that lasts sends
+no WATCHDOG=1 and systemd restarts the service after WatchdogSec; frames read as they come
+are current, a backlog's are late (``lag_p99_ms`` in the health line)."""
 
 RELOAD_SWITCH_INTERVAL = 0.0005
-"""GIL switch interval [s] while a reload worker runs (default 5 ms): the loop thread waits
-at most this long for the GIL after each socket call or sleep, not 5 ms. The cyclic garbage
-collector is off meanwhile (its full passes over a growing 10,000-message DBC held the GIL
-for up to 0.1 s), and what the parse left is frozen out of its scans afterwards (cantools'
-objects are freed by reference counting: no growth over reloads)."""
+"""GIL switch interval [s] while a reload worker runs (CPython's default: 5 ms): the loop
+thread waits at most this long for the GIL after each socket call or sleep. The cyclic
+garbage collector is off meanwhile (its full passes over a big DBC's growing parse hold the
+GIL for many ticks), and what the parse left is frozen out of its scans afterwards
+(cantools' objects are freed by reference counting: no growth over reloads;
+docs/decisions/0004, 'RELOAD_SWITCH_INTERVAL')."""
 
 _T = TypeVar("_T")
 

@@ -46,13 +46,12 @@ INTEGRATION_STEP = 0.0125
 """Longest step [s] of the estimator's own update. A longer dt (a 50, 20 or 10 Hz drive)
 is split into equal substeps with the inputs interpolated from the previous sample, so the
 sliding mode's discrete chattering (gamma dt of nominal stiffness per step) does not grow
-with the sample period: at 20 Hz the slow J-turn's rear slip error is 0.55 deg RMS this
-way, 2.17 deg in one step per row."""
+with the sample period (docs/decisions/0004, 'INTEGRATION_STEP')."""
 
 YAW_ACCELERATION_FILTER_TIME = 0.02
 """Low-pass time constant [s] of the yaw acceleration for the accelerometer's lever arm
 (short: the integrated correction is x (r - r0) whatever the noise, a lag is what costs;
-0.02 s beat 0.05 and 0.1 s on the J-turn and the lane changes with the sensor 0.5 m ahead)."""
+docs/decisions/0004, 'YAW_ACCELERATION_FILTER_TIME')."""
 
 DEGRADED_YAW_RATE = 2.5
 """[rad/s] largest |yaw rate| propagated without the steering angle (a spin is beyond)."""
@@ -79,9 +78,9 @@ STEERING_ONLY = ("steering_wheel_angle",)
 
 MAXIMUM_SLIP_ANGLE = math.radians(30.0)
 """An estimate whose body or rear slip angle [rad] is beyond this is never valid: road tires
-reach their peak force by ~10 deg and a car kept on the road (the library's snow drifts: 20
-deg) stays well inside it; beyond it the estimate is more likely an input's fault than a
-drift (a frozen a_y on a dry circuit: 80 deg, valid, before this)."""
+reach their peak force by ~10 deg and a car kept on the road stays well inside it; beyond it
+the estimate is more likely an input's fault than a drift (docs/decisions/0004,
+'MAXIMUM_SLIP_ANGLE')."""
 SPEED_HYSTERESIS = 0.5
 """Extra speed [m/s] above ``minimum_speed`` needed to become valid again."""
 
@@ -639,14 +638,12 @@ class EstimatorBase:
 
         Until the bank estimator has learned, the correction stands in for it, and the bank
         estimator then learns the same bias a settle time later: kept, the sum counted it
-        twice (a 0.5 m/s^2 accelerometer offset against a 1 deg/s yaw-rate offset: 0.23
-        m/s^2 too much, which walked a dry road's friction to 0.08 in the next lane change).
-        Later the correction holds what the bank estimator does not see (a corner's model
-        error, a bank met in a maneuver), and what is within the threshold is the bank
-        estimator's own noise: both are left alone (handed over too, they cost the dry
-        track's robustness rows and the slow J-turn up to 0.6 deg). So is a restored one.
-        The one exception, once the bank estimator's first learning is over: a change of the
-        bank it follows on a straight (:meth:`_take_over_bias`).
+        twice. Later the correction holds what the bank estimator does not see (a corner's
+        model error, a bank met in a maneuver), and what is within the threshold is the bank
+        estimator's own noise: both are left alone, and so is a restored one
+        (docs/decisions/0004, '_hand_over_bias'). The one exception, once the bank
+        estimator's first learning is over: a change of the bank it follows on a straight
+        (:meth:`_take_over_bias`).
         """
         handed = self._bias_handed_over
         if handed * learned < 0.0:  # moving back: return what was given, up to |learned|
@@ -680,8 +677,7 @@ class EstimatorBase:
 
         The correction learns a bank met on the move before the bank estimator sees it
         (it learns in quasi-steady driving only, and lags); once it has, the sum counted
-        the change twice (the banked straight: the correction up to 0.13 m/s^2 on top of a
-        bank estimate within 0.003 of the truth, decaying over seconds). Unlike the first
+        the change twice (docs/decisions/0004, '_take_over_bias'). Unlike the first
         learning's hand-over nothing is given back: a bank estimator that follows a change
         follows the road, not its own noise.
         """

@@ -106,7 +106,8 @@ def build_estimate(
     ratio = 1.0 if ratio > 1.0 else ratio  # (NaN kept: a NaN bank angle, as above)
     # in field order; _make checks the count (a field added to Estimate raises here rather
     # than shift the values; one moved: tests/test_build_estimate.py). Keywords would cost
-    # the named tuple's __new__ 0.7 us more per tick (the hot path)
+    # the named tuple's __new__ more per tick (the hot path; docs/decisions/0004,
+    # 'hot-path inlining')
     return Estimate._make((
         lateral_velocity,
         yaw_rate,

@@ -51,13 +51,15 @@ AGREEMENT = 0.5
 GAIN_LIMITS = (0.7, 1.43)
 """A clear agreement (correlation >= GAIN_CORRELATION) over FOLLOW_TIME whose slope lies
 outside these is a gain error (a unit: g for m/s^2, km/h or mph for m/s, deg for rad). Not
-tighter: in a drift a_x = du/dt - r v and a_y = dv/dt + u r part ways (a J-turn on snow:
-slopes of 0.75 for 13 s; a mph scale on km/h: 0.62)."""
+tighter: in a drift a_x = du/dt - r v and a_y = dv/dt + u r part ways (docs/decisions/0004,
+'GAIN_LIMITS')."""
 GAIN_CORRELATION = 0.9
-"""How clear: a slide on ice correlates 0.8 at a slope of 0.37 (a_y held by the friction)."""
+"""How clear [-]: a slide on ice, a_y held by the friction, correlates less and its slope
+is no gain error (docs/decisions/0004, 'GAIN_CORRELATION')."""
 FOLLOW_TIME = 20.0
 """Driving time [s] with a_y or u r excited after which a_y must follow u r at all (a
-correlation of FOLLOW_CORRELATION at least: the library's slides on ice and snow keep 0.68)."""
+correlation of FOLLOW_CORRELATION at least, which slides on ice and snow keep;
+docs/decisions/0004, 'FOLLOW_TIME')."""
 FOLLOW_CORRELATION = 0.3
 FOLLOW_EXCITATION = 1.0
 """Standard deviation [m/s^2] of a_y or of u r that a drive must have for the follow check."""

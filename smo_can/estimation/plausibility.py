@@ -143,7 +143,8 @@ class InputPlausibility:
         values = [steering, yaw_rate, lateral, longitudinal, speed]
         held = self._held
         if self._quiet and held is not None:  # the common case: every value plausible
-            # unrolled: a loop over the inputs cost 0.4 us more (the hot path)
+            # unrolled: a loop over the inputs costs more (the hot path; docs/decisions/0004,
+            # 'hot-path inlining')
             (max0, rate0, step0), (max1, rate1, step1), (max2, rate2, step2), (
                 max3, rate3, step3), (max4, rate4, step4) = self._bounds
             held0, held1, held2, held3, held4 = held

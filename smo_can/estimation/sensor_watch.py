@@ -2,11 +2,11 @@
 
 A sensor that dies behind a gateway keeps its frames coming, with a good counter and CRC,
 carrying its last value. Nothing in the frames shows it, and the observer integrates the
-frozen value: a yaw rate frozen before a lane change on ice put 61 deg of rear slip into an
-estimate flagged valid. A live sensor's value changes from sample to sample (noise, or at
-least its CAN resolution, whenever the quantity moves); so the check, per watched input,
-is the time its value has been exactly unchanged and how far the quantities that the car's
-kinematics tie it to have moved in that time:
+frozen value into an estimate flagged valid (docs/decisions/0004, 'sensor_watch'). A live
+sensor's value changes from sample to sample (noise, or at least its CAN resolution,
+whenever the quantity moves); so the check, per watched input, is the time its value has
+been exactly unchanged and how far the quantities that the car's kinematics tie it to have
+moved in that time:
 
 - ``yaw_rate``: a_y / u (v_dot aside, a_y = u r) and the steering's steady-state yaw rate,
   both low-passed over REFERENCE_FILTER_TIME; stuck once both moved by more than
@@ -114,7 +114,8 @@ class _Unchanged:
         """A sample whose value differs from the last one (the common case): the change is
         learned as noise while the input lives (``learning``: the filter's gain), then the
         clock and the ranges start over."""
-        # restart() written out below: the call cost 0.9 us of the watch's 1.2 us per sample
+        # restart() written out below: the call would cost most of the watch's time per
+        # sample (the hot path; docs/decisions/0004, 'hot-path inlining')
         change = value - self.value
         if change == change:  # (NaN at the first sample: nothing to learn)
             if self.time < minimum_time:

@@ -3,8 +3,9 @@
 Pure numerics, updated from what the observer knows; no I/O. The observer updates it once
 at least ``UPDATE_PERIOD`` has passed (every second step of a 100 Hz drive, once a row at
 50 Hz and slower, on the row's own sample, not on an interpolated substep; between updates
-the last outputs stand): its time constants are 0.1 s and longer,
-and half the updates took a 1.5 us share off the observer's step (pooled coverage unchanged).
+the last outputs stand): its time constants are 0.1 s and longer, so half the updates
+cost the observer's step less and leave the coverage as it was (docs/decisions/0004,
+'UPDATE_PERIOD').
 
 **Bound.** The lateral velocity error e_v of the observer behaves like
 ``e_v' = -kappa e_v + d`` with d the unmodelled part of v_dot_m (bias, model and sensor

@@ -39,23 +39,22 @@ REFERENCE_RATE_SPEED = 5.0
 """[m/s^3] speed times the largest low-passed rate of change of the lagged reference of a
 qualifying sample (0.25 rad/s^2 at 20 m/s, 0.1 at 50): the car's yaw lag is not the
 reference's and the difference grows with speed; its error is that difference times the
-rate (a steering rate limit alone let a race car at 50 m/s change the reference at
-0.8 rad/s^2 and look drifting)."""
+rate (docs/decisions/0004, 'REFERENCE_RATE_SPEED')."""
 REFERENCE_LAG = 0.15
 """[s] first-order lag of the steady-state yaw rate, as the car's yaw response lags the
 steering (the observer's linearity check lags its reference alike): with it a sample may
 steer at up to :data:`STEERING_RATE_LIMIT`."""
 UNDERSTEER_TERM_LIMIT = math.radians(1.0)
 """[rad/s] largest ``|K_us a_y u / L|`` of a qualifying sample: the understeer gradient's
-error (~30% in hindsight on the library's drives) moves the residual by its share of this."""
+error moves the residual by its share of this (docs/decisions/0004,
+'UNDERSTEER_TERM_LIMIT')."""
 LATERAL_LIMIT = 2.0
 """[m/s^2] largest |a_y| of a qualifying sample: two thirds of what snow carries, where the
 friction estimate may not have learned the road yet."""
 LONGITUDINAL_LIMIT = 2.0
 """[m/s^2] largest |a_x| of a qualifying sample that corners (|a_y| above
 :data:`STRAIGHT_LATERAL_LIMIT`): braking and traction move load between the axles and so
-the understeer (a race car trail-braking from 60 m/s at 1 m/s^2 of a_y left the relation
-by 0.7 deg/s)."""
+the understeer (docs/decisions/0004, 'LONGITUDINAL_LIMIT')."""
 STRAIGHT_LATERAL_LIMIT = 0.5
 """[m/s^2] |a_y| below which a sample is straight-line driving, whatever its a_x."""
 FAULTED_LATERAL_LIMIT = 1.0
@@ -68,9 +67,9 @@ BASELINE_TIME = 30.0
 LEARNING_TIME = 3.0
 """[s] of qualifying samples before a verdict (the baseline is their mean until then)."""
 LIMIT = math.radians(0.7)
-"""[rad/s] (0.7 deg/s) the fast residual may leave the baseline: 1.7 times the library's
-clean drives of seeds 1-2 (largest 0.41 deg/s, race laps braking), below the 0.9-1.6 deg/s
-at which the offset ramp puts the estimate 1 deg beyond the clean run's worst."""
+"""[rad/s] (0.7 deg/s) the fast residual may leave the baseline: above what clean drives
+show, below the walk at which an offset puts the estimate 1 deg off (docs/decisions/0001;
+docs/decisions/0004, 'yaw_drift.LIMIT')."""
 
 
 class YawRateDriftCheck:

@@ -54,8 +54,8 @@ DEMO_SWITCH_INTERVAL = 0.0005
 """The GIL switch interval [s] while the demo runs (CPython's default is 5 ms). The demo's
 player, capture and live line share the daemon's process, which a deployed daemon does not:
 with the default the loop thread could wait for the GIL long enough to overrun a 10 ms tick
-(three runs at a load average of ~1.7 on 2 cores: 1, 0 and 5 overruns; with 0.5 ms 0, 0, 0).
-A machine busy with other work can still make it overrun."""
+(docs/decisions/0004, 'DEMO_SWITCH_INTERVAL'). A machine busy with other work can still make
+it overrun."""
 
 
 def _number(value: float, form: str, unit: str = "") -> str:
