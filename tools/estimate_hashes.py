@@ -22,6 +22,8 @@ import dataclasses
 import hashlib
 from typing import Any
 
+import numpy as np
+
 from smo_can.estimation.observer import SlidingModeObserver
 from smo_can.estimation.records import Estimate
 from smo_can.estimation.vehicle import VehicleConfig
@@ -43,6 +45,18 @@ SPIKES = {300: ("vehicle_speed", 110.0), 301: ("vehicle_speed", 110.0),
 """Row -> (input, value) replaced in the spiked run."""
 
 
+def canonical(value: object) -> object:
+    """``value`` as the Python scalar it equals (a numpy float64 or bool_ as float or bool):
+    the hash covers the values, bit for bit, not the scalar type a drive's numpy rows leave
+    in them (the compiled build returns Python floats where the interpreter passes numpy's
+    through)."""
+    if isinstance(value, np.bool_ | bool):
+        return bool(value)
+    if isinstance(value, np.floating | float):
+        return float(value)
+    return value
+
+
 def estimate_hash(name: str, config: VehicleConfig, spiked: bool,
                   excluded: frozenset[str] = frozenset()) -> str:
     """The hex digest of one run of the SMO over maneuver ``name`` (seed 1), without the
@@ -58,11 +72,11 @@ def estimate_hash(name: str, config: VehicleConfig, spiked: bool,
             sample = dataclasses.replace(sample, **{field: value})
         estimate = estimator.step(sample, time - previous)
         previous = time
-        digest.update(repr([estimate[i] for i in kept]).encode())
-        digest.update(repr((
+        digest.update(repr([canonical(estimate[i]) for i in kept]).encode())
+        digest.update(repr(tuple(map(canonical, (
             estimator.front_friction, estimator.rear_friction,
             estimator.front_stiffness_factor, estimator.rear_stiffness_factor,
-            estimator.bias_correction, estimator.accelerometer_gain_error)).encode())
+            estimator.bias_correction, estimator.accelerometer_gain_error)))).encode())
     return digest.hexdigest()[:16]
 
 
