@@ -29,6 +29,13 @@ TOOLS = Path(__file__).resolve().parents[1] / "tools"
 """The repository's tools/ folder (scripts, not a package)."""
 
 
+def same_state(first: object, second: object) -> bool:
+    """Whether two state records hold the same values, NaN fields included (by repr, exact
+    for floats): == tells two NaN objects apart unless they are one object, which the
+    compiled build, boxing each snapshot's floats anew, never gives."""
+    return repr(first) == repr(second)
+
+
 def load_tool(name: str) -> ModuleType:
     """Import ``tools/<name>.py`` as a module (registered in ``sys.modules``)."""
     return load_script(TOOLS / f"{name}.py")
@@ -173,3 +180,14 @@ def events_logged() -> Iterator[list[str]]:
     yield lines
     logger.removeHandler(handler)
     logger.setLevel(level)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Under the compiled build (tools/compiled_suite.sh), skip the tests that patch a class
+    of the estimator: a compiled class's methods cannot be replaced."""
+    if os.environ.get("SMO_CAN_EXPECT_COMPILED") != "1":
+        return
+    skip = pytest.mark.skip(reason="patches an estimator class: the compiled build's are fixed")
+    for item in items:
+        if "pure_python" in item.keywords:
+            item.add_marker(skip)

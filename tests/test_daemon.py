@@ -27,6 +27,7 @@ import pytest
 
 import smo_can.daemon.loop as loop
 from conftest import drive as library_drive
+from conftest import same_state
 from smo_can.can.config import default_can_config_path, load_default_can_config
 from smo_can.can.decoder import InputDecoder
 from smo_can.can.drive_log import frames_from_drive
@@ -954,16 +955,16 @@ def test_reload_keeps_carries_or_resets_the_estimator_state(
     assert tuned is not old and tuned.config.observer.minimum_friction == 0.5
     assert isinstance(after.own, SlidingModeState) and after.own.rear_friction == 0.5
     assert after.tuning != before.tuning
-    assert dataclasses.replace(after, tuning=before.tuning, own=dataclasses.replace(
+    assert same_state(dataclasses.replace(after, tuning=before.tuning, own=dataclasses.replace(
         after.own, front_friction=before.own.front_friction,
-        rear_friction=before.own.rear_friction)) == before
+        rear_friction=before.own.rear_friction)), before)
     assert after.own.front_friction == max(0.5, before.own.front_friction)
     # another car: a fresh estimator
     vehicle.write_text(heavier(base))
     assert daemon.reload()
     other = smo(daemon)
-    assert other.snapshot() == make_estimator(  # type: ignore[attr-defined]
-        "smo", load_vehicle(str(vehicle))).snapshot()
+    assert same_state(other.snapshot(), make_estimator(  # type: ignore[attr-defined]
+        "smo", load_vehicle(str(vehicle))).snapshot())
     kept = [re.search(r'observer_state=("[^"]*"|\S+)', line).group(1)  # type: ignore[union-attr]
             for line in named(events_logged, "reloaded")]
     assert kept == ["all", '"all, new tuning"', '"none (vehicle changed)"']

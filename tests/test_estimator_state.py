@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from conftest import drive as library_drive
+from conftest import same_state
 from smo_can.estimation.bank import BankBiasEstimator
 from smo_can.estimation.base import EstimatorBase
 from smo_can.estimation.plausibility import InputPlausibility
@@ -196,7 +197,8 @@ def test_the_state_record_is_frozen_versioned_and_names_its_estimator_and_vehicl
     assert isinstance(state.bank.pending, tuple) and isinstance(state.plausibility.away, tuple)
     again = estimator.snapshot()
     run(estimator, steps[300:400])
-    assert state == again != estimator.snapshot()  # a snapshot shares nothing mutable
+    assert same_state(state, again)  # a snapshot shares nothing mutable
+    assert not same_state(again, estimator.snapshot())
     fw = make("fw", config).snapshot()
     assert fw.own is not None and fw.own.model.estimator == "linear"  # type: ignore[union-attr]
 
@@ -237,7 +239,7 @@ def test_restore_into_another_tuning_keeps_the_state_and_clamps_the_learned_valu
         rear_friction=before.own.rear_friction,
         front_stiffness_factor=before.own.front_stiffness_factor,
         rear_stiffness_factor=before.own.rear_stiffness_factor))
-    assert unclamped == before  # everything else carried as it was
+    assert same_state(unclamped, before)  # everything else carried as it was
 
 
 @pytest.mark.parametrize("name", list(ESTIMATORS))

@@ -344,6 +344,7 @@ def test_a_restored_residual_bias_is_not_taken_over_during_the_first_learning() 
     assert restarted.bias_correction > 0.28, restarted.bias_correction
 
 
+@pytest.mark.pure_python
 def test_a_change_followed_in_a_corner_is_not_taken_over(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
@@ -371,6 +372,7 @@ def test_a_change_followed_in_a_corner_is_not_taken_over(
     assert run() == with_take_over
 
 
+@pytest.mark.pure_python
 def test_a_bias_the_bank_estimator_does_not_follow_stays_in_the_correction(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:

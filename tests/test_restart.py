@@ -10,7 +10,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from conftest import drive, load_tool
+from conftest import drive, load_tool, same_state
 from smo_can.can.codec import OutputEncoder
 from smo_can.can.config import load_default_can_config
 from smo_can.estimation.base import DEGRADED_TIME
@@ -87,12 +87,12 @@ def test_restore_learned_behaves_as_on_a_fresh_estimator(name: str) -> None:
     fresh = make_estimator("smo", config)
     fresh.restore_learned(learned)
     ran.restore_learned(learned)
-    assert ran.snapshot() == fresh.snapshot()
+    assert same_state(ran.snapshot(), fresh.snapshot())
     previous = None
     for t, sample in samples[half:]:
         dt = 0.01 if previous is None else t - previous
         previous = t
-        assert ran.step(sample, dt) == fresh.step(sample, dt)
+        assert same_state(ran.step(sample, dt), fresh.step(sample, dt))
 
 
 # 4. the restart rule: valid again once converged, never while not --------------------------

@@ -11,7 +11,7 @@ import pytest
 from conftest import daemon_estimates, worst_rear_slip_error
 from conftest import drive as library_drive
 from smo_can.estimation.registry import make_estimator
-from smo_can.estimation.sensor_watch import WatchLimits
+from smo_can.estimation.sensor_watch import SensorWatch, WatchLimits
 from smo_can.scoring.evaluate import run_estimator
 from smo_can.sim import faults
 from smo_can.sim.maneuvers import vehicle_config_for
@@ -70,7 +70,7 @@ def test_an_estimate_beyond_any_slip_a_road_car_reaches_is_never_valid() -> None
     frozen = faults.with_frozen(drive, "lateral_acceleration", float(drive.time[0]) + 5.0, 1e4)
     estimator = make_estimator("smo", vehicle_config_for(name))
     blind = WatchLimits(yaw_rate_motion=1e9, lateral_acceleration_motion=1e9, repeat_time=1e9)
-    estimator.sensor_watch.__init__(estimator.vehicle, blind)  # type: ignore[attr-defined, misc]
+    estimator.sensor_watch = SensorWatch(estimator.vehicle, blind)  # type: ignore[attr-defined]
     trace = run_estimator(estimator, frozen)
     body = np.abs(trace.columns["body_slip_angle"])
     assert np.max(body) > math.radians(30.0)  # the fault is still there

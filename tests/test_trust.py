@@ -216,6 +216,7 @@ def test_utilization_after_a_slide_is_against_the_adapted_friction_again(name: s
     assert np.mean(utilization[known] > 0.99) < 0.5, name
 
 
+@pytest.mark.pure_python
 @pytest.mark.parametrize(("every", "updates_per_step"), [(1, 0.5), (2, 1.0)])
 def test_the_observer_updates_the_trust_estimator_once_its_period_has_passed(
         every: int, updates_per_step: float, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -253,6 +254,7 @@ def test_the_observer_updates_the_trust_estimator_once_its_period_has_passed(
     assert max(passed) == pytest.approx(0.02, abs=0.0015)  # (the drive's timestamp jitter)
 
 
+@pytest.mark.pure_python
 def test_a_restart_integrates_no_time_from_before_it(monkeypatch: pytest.MonkeyPatch) -> None:
     """After a dropout the first update integrates the restart step alone, not the time left
     over from before the gap."""

@@ -20,10 +20,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import hashlib
+import sys
 from typing import Any
 
 import numpy as np
 
+from smo_can.estimation import build_description
 from smo_can.estimation.observer import SlidingModeObserver
 from smo_can.estimation.records import Estimate
 from smo_can.estimation.vehicle import VehicleConfig
@@ -86,6 +88,7 @@ def main() -> None:
     parser.add_argument("--exclude", action="append", default=[], metavar="FIELD",
                         choices=Estimate._fields, help="an Estimate field left out (repeatable)")
     excluded = frozenset(parser.parse_args().exclude)
+    print(f"estimate_hashes: {build_description()}", file=sys.stderr)  # which build was hashed
     for name in MANEUVERS:
         config = vehicle_config_for(name)
         variants = {"default": config}

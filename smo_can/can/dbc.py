@@ -229,10 +229,13 @@ def _resolve(path: Path, base: Path) -> Path:
 
 
 def bundled_dbc_directory() -> Path:
-    """Where the project's own DBC files are (source tree, or installed data files)."""
+    """Where the project's own DBC files are (source tree, or installed data files: in the
+    environment's prefix, or beside the package after ``pip install --target DIR``)."""
+    beside_package = Path(__file__).resolve().parents[2]
     candidates = [
-        Path(__file__).resolve().parents[2] / "dbc",
+        beside_package / "dbc",
         Path(sys.prefix) / "share" / "smo-can" / "dbc",
+        beside_package / "share" / "smo-can" / "dbc",
     ]
     for candidate in candidates:
         if (candidate / "smo_can.dbc").exists():

@@ -29,6 +29,18 @@ _SUBCOMMANDS = (run, demo, section4, simulate, estimate, maneuvers, csv2log, rep
                 log2csv, score, tune)
 
 
+class _VersionAction(argparse.Action):
+    """``--version``: the version and the estimator's build (pure Python or compiled),
+    looked up only when asked (it imports the estimator's modules)."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: object, option_string: str | None = None) -> None:
+        from smo_can.estimation import build_description
+
+        print(f"smo-can {__version__} ({build_description()})")
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every sub-command registered."""
     parser = argparse.ArgumentParser(
@@ -37,8 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
         "(Tseng's adaptive sliding-mode observer).",
         formatter_class=HelpFormatter,
     )
-    parser.add_argument("--version", action="version", version=f"smo-can {__version__}",
-                        help="print the version and exit")
+    parser.add_argument("--version", action=_VersionAction, nargs=0,
+                        help="print the version and how the estimator runs, and exit")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     subparsers.required = True
     for module in _SUBCOMMANDS:

@@ -14,6 +14,7 @@ import math
 from collections import deque
 
 from smo_can.estimation.bicycle import bank_angle_from_bias
+from smo_can.estimation.compiled import mypyc_attr
 from smo_can.estimation.state import BankState
 from smo_can.estimation.vehicle import (
     BankEstimatorTuning,
@@ -30,6 +31,7 @@ _DERIVATIVE_FILTER_TIME = 0.2
 """Time constant of the low-pass on their difference quotients [s]."""
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)
 class BankBiasEstimator:
     """Estimates the lateral-acceleration bias [m/s^2] and its bank angle [rad]."""
 

@@ -15,6 +15,7 @@ from collections.abc import Mapping
 
 from smo_can.estimation.bank import BankBiasEstimator
 from smo_can.estimation.bicycle import build_estimate
+from smo_can.estimation.compiled import mypyc_attr
 from smo_can.estimation.plausibility import InputPlausibility
 from smo_can.estimation.records import Estimate, SensorSample
 from smo_can.estimation.sensor_watch import SensorWatch
@@ -89,6 +90,7 @@ NO_TRUST = (math.nan, math.nan, math.nan, math.nan)
 speed): see :attr:`EstimatorBase._trust_outputs`."""
 
 
+@mypyc_attr(serializable=True)
 class EstimatorBase:
     """Template for the estimators: bias, low-speed hold and validity in one place."""
 

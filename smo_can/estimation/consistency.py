@@ -27,6 +27,7 @@ import itertools
 import math
 from dataclasses import dataclass
 
+from smo_can.estimation.compiled import mypyc_attr
 from smo_can.estimation.records import SensorSample
 from smo_can.estimation.vehicle import VehicleParameters, steady_state_yaw_rate
 
@@ -84,6 +85,7 @@ def _agree(a: float, b: float) -> bool:
     return abs(abs(a) - abs(b)) <= LINEAR_TOLERANCE * max(abs(a), abs(b))
 
 
+@mypyc_attr(serializable=True)
 class _Moments:
     """Weighted, exponentially forgotten moments of one (reference x, input y) pair."""
 
@@ -110,6 +112,7 @@ class _Moments:
                 self.sxy / w - mx * my)
 
 
+@mypyc_attr(serializable=True)
 @dataclass(frozen=True, slots=True)
 class PairCheck:
     """One pair's verdict."""
@@ -156,6 +159,7 @@ class PairCheck:
         return f"1/track = {self.slope:+.3f} 1/m{width}"
 
 
+@mypyc_attr(serializable=True)
 @dataclass(frozen=True, slots=True)
 class Finding:
     """A role the data say is mapped wrong."""
@@ -184,6 +188,7 @@ def _judge(name: str, moments: _Moments, track_width: float | None = None) -> Pa
                      track_width if name == "wheel_yaw" else None)
 
 
+@mypyc_attr(serializable=True)
 class MappingConsistency:
     """Accumulates the pairs from samples and judges them (:meth:`checks`).
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from smo_can.estimation.compiled import mypyc_attr
 from smo_can.estimation.records import SensorSample
 from smo_can.estimation.state import PlausibilityState
 
@@ -24,6 +25,7 @@ INPUTS = ("steering_wheel_angle", "yaw_rate", "lateral_acceleration",
 """The checked inputs, in :class:`SensorSample` order."""
 
 
+@mypyc_attr(serializable=True)
 @dataclass(frozen=True, slots=True)
 class InputLimit:
     """What one input can physically do: |value| <= maximum, |change| <= rate * dt + step."""
@@ -36,6 +38,7 @@ class InputLimit:
     """Allowed change on top of rate * dt between two samples (noise) [unit]."""
 
 
+@mypyc_attr(serializable=True)
 @dataclass(frozen=True, slots=True)
 class PlausibilityLimits:
     """Limits of the ESC inputs (SI). Generous for any road car: they catch the impossible."""
@@ -67,6 +70,7 @@ class PlausibilityLimits:
     """Largest |a_y - u r| [m/s^2], the lateral velocity's rate of change (1.5 g: a spin)."""
 
 
+@mypyc_attr(serializable=True)
 class InputPlausibility:
     """Replaces physically impossible input values by the last accepted ones."""
 

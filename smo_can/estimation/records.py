@@ -10,9 +10,12 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple, Protocol
 
+from smo_can.estimation.compiled import mypyc_attr
+
 _isfinite = math.isfinite  # one global load instead of two (the per-tick checks)
 
 
+@mypyc_attr(serializable=True)
 @dataclass(slots=True)
 class SensorSample:
     """One set of ESC sensor values as seen by the estimator at a tick."""

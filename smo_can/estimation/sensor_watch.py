@@ -35,6 +35,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from smo_can.estimation.compiled import mypyc_attr
 from smo_can.estimation.records import SensorSample
 from smo_can.estimation.state import SensorWatchState
 from smo_can.estimation.vehicle import VehicleParameters, steady_state_yaw_rate
@@ -59,6 +60,7 @@ NOISE_LEARNING_TIME = 1.0
 """Moving time [s] before the noise is trusted."""
 
 
+@mypyc_attr(serializable=True)
 @dataclass(frozen=True, slots=True)
 class WatchLimits:
     """How much the references must move under an unchanged input before it is stuck."""
@@ -79,6 +81,7 @@ class WatchLimits:
     spans NOISE_QUANTA quanta does so with a probability far below 1e-9)."""
 
 
+@mypyc_attr(serializable=True)
 class _Unchanged:
     """One input: how long its value has been unchanged, and its references' range since."""
 
@@ -160,6 +163,7 @@ class _Unchanged:
         return self.high - self.low > limit and self.high2 - self.low2 > limit
 
 
+@mypyc_attr(serializable=True)
 class SensorWatch:
     """Watches the inputs for values that stay while the car moves (:attr:`stuck`)."""
 

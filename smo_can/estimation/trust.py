@@ -42,6 +42,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from smo_can.estimation.compiled import mypyc_attr
 from smo_can.estimation.vehicle import GRAVITY
 
 _sqrt = math.sqrt
@@ -88,6 +89,7 @@ observer updates the trust estimator again: 0.02 s at 100 Hz (the step after the
 row's own sample)."""
 
 
+@mypyc_attr(serializable=True)
 @dataclass(frozen=True, slots=True)
 class TrustState:
     """What :class:`TrustEstimator` keeps between steps."""
@@ -108,6 +110,7 @@ class TrustState:
     """Time passed [s] from which the next update is due."""
 
 
+@mypyc_attr(serializable=True)
 @dataclass(frozen=True, slots=True)
 class TrustVehicle:
     """What the trust estimator needs to know of the car and the observer's tuning."""
@@ -135,6 +138,7 @@ class TrustVehicle:
     (0: no such floor)."""
 
 
+@mypyc_attr(serializable=True)
 class TrustEstimator:
     """Bounds on rear / body slip and the road friction, from the observer's quantities."""
 

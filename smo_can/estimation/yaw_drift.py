@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 
+from smo_can.estimation.compiled import mypyc_attr
 from smo_can.estimation.state import YawDriftState
 
 MINIMUM_SPEED = 10.0
@@ -72,6 +73,7 @@ show, below the walk at which an offset puts the estimate 1 deg off (docs/decisi
 docs/decisions/0004, 'yaw_drift.LIMIT')."""
 
 
+@mypyc_attr(serializable=True)
 class YawRateDriftCheck:
     """The residual's baseline and fast filter, and the verdict (:attr:`drifting`)."""
 

@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 from collections import deque
 
+from smo_can.estimation.compiled import mypyc_attr
 from smo_can.estimation.state import YawRateOffsetState
 
 STANDSTILL_SPEED = 0.02
@@ -79,6 +80,7 @@ deg, 73 deg at the steering wheel, at :data:`CREEP_SPEED`; 1.4 deg after a last 
 m/s)."""
 
 
+@mypyc_attr(serializable=True)
 class YawRateOffsetEstimator:
     """Learns the yaw-rate sensor's offset [rad/s] while the car stands still.
 
