@@ -18,7 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.append(str(Path(__file__).resolve().parents[1]))  # a build first on the path wins
 
 from smo_can.estimation.vehicle import VehicleConfig
 from smo_can.io.drive_csv import write_drive_csv
