@@ -6,7 +6,9 @@ plus the same 2x2 observer update written with numpy for comparison, and the SMO
 once a yaw-rate offset has been learned at standstill (each sample is then corrected), and
 the SMO's step on straight and track driving, where the bank estimator learns at every step
 (the benchmark's lane changes on snow rarely let it).
-Goal: <= 15 us per SMO step. Usage: python tools/bench_step.py [--repeat 5]
+Goal (issue 34): <= 8 us median per SMO step (trust and friction included) on this drive,
+in the build that runs (compiled: docs/compiled.md; the first line names it).
+Usage: python tools/bench_step.py [--repeat 5]
 """
 
 from __future__ import annotations
@@ -18,11 +20,14 @@ from collections.abc import Callable
 
 import numpy as np
 
+from smo_can.estimation import build_description
 from smo_can.estimation.bicycle import observer_state_step
 from smo_can.estimation.records import SensorSample
 from smo_can.estimation.registry import ESTIMATORS, make_estimator
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
 
+GOAL_STEP_US = 8.0
+"""Issue 34's goal: the median SMO step [us]."""
 DRIVE = "continuous_lane_changes_snow"
 STRAIGHT_DRIVES = ("bank_straight", "track_laps_dry")
 """Drives of mostly quasi-steady driving, on which the SMO's step is also timed."""
@@ -54,7 +59,9 @@ def main() -> None:
     config = vehicle_config_for(DRIVE)
     samples, dts = drive_steps(DRIVE)
     n = len(samples)
+    print(build_description())
     print(f"{'what':<36}{'median [us]':>12}{'p90 [us]':>10}   ({n} steps of {DRIVE} per batch)")
+    smo_median = float("nan")
     for name in ESTIMATORS:
         estimator = make_estimator(name, config)
 
@@ -63,6 +70,8 @@ def main() -> None:
 
         median, p90 = per_call_us(step, n, args.repeat)
         print(f"{name + '.step()':<36}{median:>12.2f}{p90:>10.2f}")
+        if name == "smo":
+            smo_median = median
 
     # after a standstill the yaw-rate offset is learned and every sample is corrected (a new
     # sample per tick): what a deployed car pays (the drive itself starts at speed)
@@ -122,6 +131,8 @@ def main() -> None:
                             ("2x2 update, numpy", numpy_update)):
         median, p90 = per_call_us(function, n, args.repeat)
         print(f"{label:<36}{median:>12.2f}{p90:>10.2f}")
+    met = "met" if smo_median <= GOAL_STEP_US else "NOT met"
+    print(f"goal: SMO step <= {GOAL_STEP_US:g} us median: {met} ({smo_median:.2f} us)")
 
 
 if __name__ == "__main__":
