@@ -6,7 +6,6 @@ spans; what they write is byte for byte what the same sinks write from a replay 
 
 from __future__ import annotations
 
-import csv
 from collections.abc import Collection, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -15,7 +14,7 @@ from typing import TextIO
 import can
 
 from smo_can.can.replay import ReplayBlock
-from smo_can.io.estimate_csv import estimate_header, write_estimate_rows
+from smo_can.io.estimate_csv import estimate_header_line, estimate_rows_text
 from smo_can.io.logs import frame, open_log_writer
 from smo_can.scoring.evaluate import RunningScore
 
@@ -25,12 +24,12 @@ class EstimateCsvSink:
     on an open text handle: the header at once, then each block's rows."""
 
     def __init__(self, handle: TextIO) -> None:
-        self.writer = csv.writer(handle)
-        self.writer.writerow(estimate_header())
+        self.handle = handle
+        handle.write(estimate_header_line())
 
     def block(self, block: ReplayBlock) -> None:
-        """Write the block's rows."""
-        write_estimate_rows(self.writer, block.trace)
+        """Write the block's rows (one text per block)."""
+        self.handle.write(estimate_rows_text(block.trace))
 
 
 class FrameLogSink:

@@ -9,7 +9,6 @@ import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
 
 import numpy as np
 
@@ -63,11 +62,8 @@ SPEED_COLUMN = "vehicle_speed"
 out the rows below the scoring speed, as estimate and replay do)."""
 
 
-class RowWriter(Protocol):
-    """What writes CSV rows (a :func:`csv.writer`)."""
-
-    def writerow(self, row: Iterable[Any], /) -> Any:
-        """Write one row of cells."""
+CSV_LINE_END = "\r\n"
+"""The estimate CSV's line ending (that of :func:`csv.writer`, which wrote it first)."""
 
 
 def estimate_header(*, all_columns: bool = False, reference: Iterable[str] = (),
@@ -80,25 +76,36 @@ def estimate_header(*, all_columns: bool = False, reference: Iterable[str] = (),
             + ([SPEED_COLUMN] if speed else []))
 
 
-def write_estimate_rows(writer: RowWriter, trace: EstimateTrace, *, all_columns: bool = False,
-                        reference: dict[str, FloatArray] | None = None,
-                        speed: FloatArray | None = None) -> None:
-    """Write a trace's rows (no header) to ``writer``, in the columns of
-    :func:`estimate_header` with the same options: ``repr`` of each estimate (``nan`` when
-    NaN), ``valid`` as 1/0, empty reference and speed cells where NaN. A trace written in
-    consecutive blocks gives the text of one call with the whole trace."""
+def estimate_header_line(*, all_columns: bool = False, reference: Iterable[str] = (),
+                         speed: bool = False) -> str:
+    """:func:`estimate_header` as the CSV's first line (its names need no quoting)."""
+    return ",".join(estimate_header(all_columns=all_columns, reference=reference,
+                                    speed=speed)) + CSV_LINE_END
+
+
+def estimate_rows_text(trace: EstimateTrace, *, all_columns: bool = False,
+                       reference: dict[str, FloatArray] | None = None,
+                       speed: FloatArray | None = None) -> str:
+    """A trace's rows (no header) as CSV text, in the columns of :func:`estimate_header` with
+    the same options: ``repr`` of each estimate (``nan`` when NaN), ``valid`` as 1/0, empty
+    reference and speed cells where NaN; each line ends in :data:`CSV_LINE_END`. No cell
+    needs quoting. A trace formatted in consecutive blocks gives the text of the whole
+    trace. One ``%`` format per row: the cells are made in C, not one call each."""
     names = list(ESTIMATE_COLUMNS) + (list(EXTRA_ESTIMATE_COLUMNS) if all_columns else [])
     data = [trace.time] + [
         trace.valid if name == "valid" else trace.columns[name] for name in names[1:]
     ] + list((reference or {}).values()) + ([] if speed is None else [speed])
-    table = np.column_stack(data)
-    valid = ESTIMATE_COLUMNS.index("valid")
+    rows = np.column_stack(data).tolist()
+    row_format = ",".join("%d" if name == "valid" else "%r" for name in names)
     estimates = len(names)
-    for row in table.tolist():
-        cells = [repr(value) for value in row[:estimates]]
-        cells[valid] = str(int(row[valid]))
-        cells += ["" if value != value else repr(value) for value in row[estimates:]]
-        writer.writerow(cells)
+    if estimates == len(data):
+        row_format += CSV_LINE_END
+        return "".join([row_format % tuple(row) for row in rows])
+    return "".join([
+        row_format % tuple(row[:estimates])
+        + "".join(["," if value != value else f",{value!r}" for value in row[estimates:]])
+        + CSV_LINE_END
+        for row in rows])
 
 
 def write_estimate_csv(trace: EstimateTrace, path: str | Path, *, all_columns: bool = False,
@@ -108,11 +115,10 @@ def write_estimate_csv(trace: EstimateTrace, path: str | Path, *, all_columns: b
     as ``reference_<role>``, empty cells where NaN; with ``speed``: ``vehicle_speed``)."""
     reference = dict(reference or {})
     with Path(path).open("w", newline="", encoding="utf-8") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(estimate_header(all_columns=all_columns, reference=reference,
-                                        speed=speed is not None))
-        write_estimate_rows(writer, trace, all_columns=all_columns, reference=reference,
-                            speed=speed)
+        handle.write(estimate_header_line(all_columns=all_columns, reference=reference,
+                                          speed=speed is not None))
+        handle.write(estimate_rows_text(trace, all_columns=all_columns, reference=reference,
+                                        speed=speed))
 
 
 def read_estimate_csv(path: str | Path
