@@ -553,19 +553,21 @@ class InputDecoder:
             if faulted[handler.role_indices[0]] if handler.role_indices else False:
                 for i in handler.role_indices:
                     faulted[i] = False
-        present: list[float | None] = []
+        found: list[float | None] = []
+        """Per role, in ``fast_roles`` order: its SI value, None where absent (the checks of
+        every role pass before any is stored)."""
         # BitField.extract inlined over plain tuples: this is the hottest loop
-        for position, (_, start, mask, sign, dbc_scale, dbc_offset, low, high, _, _, _, _, absent,
-                       extra, total_low, total_high) in enumerate(handler.fast_roles):
+        for (_, start, mask, sign, dbc_scale, dbc_offset, low, high, scale, offset, reverse,
+             reverse_value, absent, extra, total_low, total_high) in handler.fast_roles:
             raw = (word >> start) & mask
             if sign and raw & sign:
                 raw -= sign << 1
             if raw == absent:  # the sender says: not available in this frame
-                present.append(None)
+                found.append(None)
                 continue
             physical = raw * dbc_scale + dbc_offset
             if not low <= physical <= high:
-                return self._range_reject(handler, position, 0, physical, low, high)
+                return self._range_reject(handler, len(found), 0, physical, low, high)
             if extra:  # a composite: the sum of its signals
                 for k, part in enumerate(extra, start=1):
                     raw = (word >> part.start) & part.mask
@@ -576,29 +578,28 @@ class InputDecoder:
                         break
                     value = raw * part.dbc_scale + part.dbc_offset
                     if not part.low <= value <= part.high:
-                        return self._range_reject(handler, position, k, value, part.low, part.high)
+                        return self._range_reject(handler, len(found), k, value, part.low,
+                                                  part.high)
                     physical += value
                 if physical != physical:
-                    present.append(None)
+                    found.append(None)
                     continue
                 if not total_low <= physical <= total_high:
-                    return self._range_reject(handler, position, -1, physical, total_low,
+                    return self._range_reject(handler, len(found), -1, physical, total_low,
                                               total_high)
-            present.append(physical)
+            physical = physical * scale + offset
+            if reverse is not None and reverse.extract(word) == reverse_value:
+                physical = -physical
+            found.append(physical)
         values = self.values
         updated = self.updated
-        for role, found in zip(handler.fast_roles, present, strict=True):
-            index = role.slot
-            if found is None:
+        for index, si in zip(handler.role_indices, found, strict=True):
+            if si is None:
                 values[index] = math.nan
                 updated[index] = -math.inf
-                continue
-            value = found * role.scale + role.offset
-            reverse = role.reverse
-            if reverse is not None and reverse.extract(word) == role.reverse_value:
-                value = -value
-            values[index] = value
-            updated[index] = timestamp
+            else:
+                values[index] = si
+                updated[index] = timestamp
         if handler.meter is not None or self._meters:  # (a configured period: told once)
             self._measure(handler, handler.role_indices, timestamp)
         self.counters.accepted += 1
