@@ -230,6 +230,8 @@ class InputDecoder:
             self._add_role(index, mappings[role])
         self._index = {role: i for i, role in enumerate(self.roles)}
         self._sensor_indices = [self._index.get(role, -1) for role in SENSOR_ROLES]
+        self._all_sensors = min(self._sensor_indices) >= 0
+        """Every sensor role mapped (the speed too, not from the wheels)."""
         self._rear_wheels = (
             self._index.get("wheel_speed_rear_left", -1),
             self._index.get("wheel_speed_rear_right", -1),
@@ -629,11 +631,17 @@ class InputDecoder:
     def inputs_fresh(self, now: float) -> bool:
         """True when every input role is fresh (the hot path of the tick)."""
         updated = self.updated
-        return all(now - updated[index] <= limit for index, limit in self._freshness)
+        for index, limit in self._freshness:  # noqa: SIM110 (all() of a generator costs more)
+            if not now - updated[index] <= limit:
+                return False
+        return True
 
     def sample(self) -> SensorSample:
         """The cached inputs as an estimator sample (NaN where never received)."""
         values = self.values
+        if self._all_sensors:
+            a, b, c, d, e = self._sensor_indices
+            return SensorSample(values[a], values[b], values[c], values[d], values[e])
         swa, yaw, ay, ax, speed = (values[i] if i >= 0 else math.nan for i in self._sensor_indices)
         if self._sensor_indices[4] < 0:
             left, right = self._rear_wheels
