@@ -21,9 +21,9 @@ def test_chattering_default_layers_include_the_default_boundary_layer() -> None:
 
 def test_bench_replay_prints_its_goal_and_verdict() -> None:
     bench = load_tool("bench_replay")
-    assert bench.goal_line(25_000.0, 0.4).endswith("met (25,000 ticks/s, 0.40x)")
-    assert "NOT met" in bench.goal_line(19_000.0, 0.4)
-    assert "NOT met" in bench.goal_line(25_000.0, 0.2)
+    assert bench.goal_line(25_000.0, 1.1).endswith("met (25,000 ticks/s, 1.10x)")
+    assert "NOT met" in bench.goal_line(19_000.0, 1.1)
+    assert "NOT met" in bench.goal_line(25_000.0, 0.9)
     assert "goal: replay >= 20,000 ticks/s" in bench.goal_line(1.0, 1.0)
 
 
