@@ -24,8 +24,9 @@ from smo_can.io.frame_filter import KEEP, FrameFilter
 
 CANDUMP_FORMAT = "candump -L lines '(timestamp) channel ID#DATA' (hex ID, hex data)"
 """What a candump -L log holds, in words (for errors)."""
-BLOCK_BYTES = 1 << 20
-"""Bytes read at a time (a block is cut after its last newline): what the reader holds."""
+BLOCK_BYTES = 1 << 16
+"""Bytes read at a time (a block is cut after its last newline): the reader holds one
+block and its lines taken apart, about five times its size."""
 
 _CANDUMP = re.compile(
     rb"\(([^()\s]+)\)[ \t]+(\S+)[ \t]+([0-9A-Fa-f]{1,8})#"
