@@ -50,9 +50,13 @@ def _trace(rows: int, seed: int) -> EstimateTrace:
         special = rng.random(rows) < 0.2
         values[special] = rng.choice(SPECIAL, size=int(special.sum()))
         return values
+    def held() -> np.ndarray:  # runs of one value, as estimates held over ticks
+        values = column()
+        return values[np.sort(rng.integers(0, rows, size=rows))]
     time = np.cumsum(rng.random(rows))
-    return EstimateTrace(time, {name: column() for name in TRACE_COLUMNS},
-                         rng.integers(0, 2, size=rows).astype(np.float64))
+    columns = {name: held() if k % 2 else column() for k, name in enumerate(TRACE_COLUMNS)}
+    columns["bank_angle"][:20] = np.tile([0.0, -0.0, 0.0, 0.0, -0.0], 4)  # equal, not alike
+    return EstimateTrace(time, columns, rng.integers(0, 2, size=rows).astype(np.float64))
 
 
 @pytest.mark.parametrize("all_columns", [False, True])

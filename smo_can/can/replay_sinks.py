@@ -14,7 +14,7 @@ from typing import TextIO
 import can
 
 from smo_can.can.replay import ReplayBlock
-from smo_can.io.estimate_csv import estimate_header_line, estimate_rows_text
+from smo_can.io.estimate_csv import estimate_header_line, estimate_row_chunks
 from smo_can.io.logs import frame, open_log_writer
 from smo_can.scoring.evaluate import RunningScore
 
@@ -28,8 +28,8 @@ class EstimateCsvSink:
         handle.write(estimate_header_line())
 
     def block(self, block: ReplayBlock) -> None:
-        """Write the block's rows (one text per block)."""
-        self.handle.write(estimate_rows_text(block.trace))
+        """Write the block's rows."""
+        self.handle.writelines(estimate_row_chunks(block.trace))
 
 
 class FrameLogSink:

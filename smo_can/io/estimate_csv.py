@@ -6,7 +6,7 @@ from __future__ import annotations
 import csv
 import io
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -83,29 +83,58 @@ def estimate_header_line(*, all_columns: bool = False, reference: Iterable[str] 
                                     speed=speed)) + CSV_LINE_END
 
 
+def _cells(column: FloatArray, text: Callable[[float], str]) -> list[str]:
+    """``text`` of each value of ``column``; a value with the bits of the one before it
+    takes its text (estimates held over ticks are formatted once)."""
+    values = np.ascontiguousarray(column, dtype=np.float64)
+    if not len(values):
+        return []
+    bits = values.view(np.uint64)
+    starts = np.flatnonzero(np.concatenate(([True], bits[1:] != bits[:-1])))
+    texts = list(map(text, values[starts].tolist()))
+    if len(starts) == len(values):
+        return texts
+    return list(np.repeat(np.array(texts, dtype=object), np.diff(starts, append=len(values))))
+
+
+def _valid_text(value: float) -> str:
+    return str(int(value))
+
+
+def _gap_text(value: float) -> str:
+    return "" if value != value else repr(value)
+
+
+CHUNK_ROWS = 512
+"""Rows formatted at a time (what the formatting holds besides its text)."""
+
+
+def estimate_row_chunks(trace: EstimateTrace, *, all_columns: bool = False,
+                        reference: dict[str, FloatArray] | None = None,
+                        speed: FloatArray | None = None) -> Iterator[str]:
+    """A trace's rows (no header) as CSV text, :data:`CHUNK_ROWS` rows a piece, in the
+    columns of :func:`estimate_header` with the same options: ``repr`` of each estimate
+    (``nan`` when NaN), ``valid`` as 1/0, empty reference and speed cells where NaN; each
+    line ends in :data:`CSV_LINE_END`; no cell needs quoting. A trace formatted in
+    consecutive blocks gives the text of the whole trace. Formatted a column at a time: a
+    value repeated from the row before is formatted once."""
+    names = list(ESTIMATE_COLUMNS) + (list(EXTRA_ESTIMATE_COLUMNS) if all_columns else [])
+    data = [(trace.time, repr)] + [
+        (trace.valid, _valid_text) if name == "valid" else (trace.columns[name], repr)
+        for name in names[1:]
+    ] + [(column, _gap_text)
+         for column in [*(reference or {}).values(), *([] if speed is None else [speed])]]
+    for start in range(0, len(trace.time), CHUNK_ROWS):
+        columns = [_cells(column[start:start + CHUNK_ROWS], text) for column, text in data]
+        yield CSV_LINE_END.join(map(",".join, zip(*columns, strict=True))) + CSV_LINE_END
+
+
 def estimate_rows_text(trace: EstimateTrace, *, all_columns: bool = False,
                        reference: dict[str, FloatArray] | None = None,
                        speed: FloatArray | None = None) -> str:
-    """A trace's rows (no header) as CSV text, in the columns of :func:`estimate_header` with
-    the same options: ``repr`` of each estimate (``nan`` when NaN), ``valid`` as 1/0, empty
-    reference and speed cells where NaN; each line ends in :data:`CSV_LINE_END`. No cell
-    needs quoting. A trace formatted in consecutive blocks gives the text of the whole
-    trace. One ``%`` format per row: the cells are made in C, not one call each."""
-    names = list(ESTIMATE_COLUMNS) + (list(EXTRA_ESTIMATE_COLUMNS) if all_columns else [])
-    data = [trace.time] + [
-        trace.valid if name == "valid" else trace.columns[name] for name in names[1:]
-    ] + list((reference or {}).values()) + ([] if speed is None else [speed])
-    rows = np.column_stack(data).tolist()
-    row_format = ",".join("%d" if name == "valid" else "%r" for name in names)
-    estimates = len(names)
-    if estimates == len(data):
-        row_format += CSV_LINE_END
-        return "".join([row_format % tuple(row) for row in rows])
-    return "".join([
-        row_format % tuple(row[:estimates])
-        + "".join(["," if value != value else f",{value!r}" for value in row[estimates:]])
-        + CSV_LINE_END
-        for row in rows])
+    """:func:`estimate_row_chunks` as one text."""
+    return "".join(estimate_row_chunks(trace, all_columns=all_columns, reference=reference,
+                                       speed=speed))
 
 
 def write_estimate_csv(trace: EstimateTrace, path: str | Path, *, all_columns: bool = False,
@@ -117,8 +146,8 @@ def write_estimate_csv(trace: EstimateTrace, path: str | Path, *, all_columns: b
     with Path(path).open("w", newline="", encoding="utf-8") as handle:
         handle.write(estimate_header_line(all_columns=all_columns, reference=reference,
                                           speed=speed is not None))
-        handle.write(estimate_rows_text(trace, all_columns=all_columns, reference=reference,
-                                        speed=speed))
+        handle.writelines(estimate_row_chunks(trace, all_columns=all_columns,
+                                              reference=reference, speed=speed))
 
 
 def read_estimate_csv(path: str | Path
