@@ -101,7 +101,7 @@ class _FastRole(NamedTuple):
     """Accepted range of a composite's sum."""
 
 
-@dataclass
+@dataclass(slots=True)
 class _Handler:
     """Everything needed to check and decode one input message, built once."""
 
@@ -547,8 +547,11 @@ class InputDecoder:
             if not handler.counter.accept(count):  # type: ignore[union-attr]
                 return self._counter_reject(handler, count)
         status_field = handler.status_field
-        if status_field is not None:
-            state = status_field.extract(word)
+        if status_field is not None:  # (BitField.extract inlined)
+            bits = (word >> status_field.start) & status_field.mask
+            if status_field.sign_bit and bits & status_field.sign_bit:
+                bits -= status_field.sign_bit << 1
+            state = bits * status_field.scale + status_field.offset
             if state not in handler.usable:
                 return self._status_fault(handler, int(state))
             faulted = self.status_faulted
