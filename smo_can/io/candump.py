@@ -166,10 +166,11 @@ class CandumpReader:
                     pass
                 else:
                     can_id, extended, channel = known
-                    yield message_type(timestamp=timestamp, arbitration_id=can_id,
-                                       is_extended_id=extended, channel=channel,
-                                       data=bytearray.fromhex(data.decode()),
-                                       is_rx=not direction or direction in b"Rr")
+                    # (positional: timestamp, arbitration_id, is_extended_id, is_remote_frame,
+                    # is_error_frame, channel, dlc, data, is_fd, is_rx; faster than keywords)
+                    yield message_type(timestamp, can_id, extended, False, False, channel, None,
+                                       bytearray.fromhex(data.decode()), False,
+                                       not direction or direction in b"Rr")
                     continue
             message = self.line(number, _rebuilt(stamp, head, data, direction),
                                 None if frames is None else KEEP)
