@@ -54,6 +54,7 @@ import numpy as np
 from smo_can.can.config import CanConfig
 from smo_can.can.periods import MeasuredPeriod
 from smo_can.can.tick import TickProcessor
+from smo_can.estimation.records import Estimate
 from smo_can.io.drive_csv import REFERENCE_COLUMNS, TIME_LIMIT, Drive, FloatArray
 from smo_can.io.estimate_csv import TRACE_COLUMNS, EstimateTrace
 from smo_can.io.logs import FrameFilter, read_log
@@ -381,6 +382,11 @@ SENSOR_FIELDS = ("steering_wheel_angle", "yaw_rate", "lateral_acceleration",
 :class:`~smo_can.io.drive_csv.Drive` takes them)."""
 
 
+ESTIMATE_FIELDS = Estimate._fields
+"""An :class:`~smo_can.estimation.records.Estimate`'s fields, in order (every
+:data:`TRACE_COLUMNS` is one)."""
+
+
 class _Ticks:
     """The ticks' outputs since the last block, as lists (the cheapest to append to): a
     :class:`ReplayBlock` for the sinks every ``size`` ticks and at :meth:`flush`."""
@@ -394,8 +400,8 @@ class _Ticks:
         self.times: list[float] = []
         self.sensors: list[tuple[float, float, float, float, float]] = []
         self.references: list[tuple[float, ...]] = []
-        self.rows: list[tuple[float, ...]] = []
-        """Per tick the estimate, in TRACE_COLUMNS order."""
+        self.rows: list[Estimate] = []
+        """Per tick the estimate."""
         self.valid: list[float] = []
         self.frames: list[tuple[float, int, bytes]] = []
 
@@ -416,14 +422,15 @@ class _Ticks:
         sensors = np.asarray(self.sensors, dtype=np.float64).reshape(n, len(SENSOR_FIELDS))
         references = np.asarray(self.references, dtype=np.float64).reshape(
             n, len(self.reference_roles))
-        rows = np.asarray(self.rows, dtype=np.float64).reshape(n, len(TRACE_COLUMNS))
+        rows = np.asarray(self.rows, dtype=np.float64).reshape(n, len(Estimate._fields))
         time = np.asarray(self.times, dtype=np.float64)
         drive = Drive(
             time, sensors[:, 0], sensors[:, 1], sensors[:, 2], sensors[:, 3], sensors[:, 4],
             reference={role: references[:, i] for i, role in enumerate(self.reference_roles)},
             name=self.name,
         )
-        trace = EstimateTrace(time, {column: rows[:, i] for i, column in enumerate(TRACE_COLUMNS)},
+        trace = EstimateTrace(time, {column: rows[:, ESTIMATE_FIELDS.index(column)]
+                                     for column in TRACE_COLUMNS},
                               np.asarray(self.valid, dtype=np.float64))
         return ReplayBlock(drive, trace, list(self.frames))
 
@@ -476,18 +483,13 @@ def replay_into(
 
     def run_tick(now: float) -> None:
         output = processor.tick(now)
-        e = output.estimate
         s = decoder.fresh_sample(now) if output.input_fault else output.sample  # stale: a gap
         times.append(now)
         sensors.append((s.steering_wheel_angle, s.yaw_rate, s.lateral_acceleration,
                         s.longitudinal_acceleration, s.vehicle_speed))  # SENSOR_FIELDS order
         references.append(tuple([cache[i] if now - updated[i] <= limits[i] else nan
                                  for i in reference_indices]))
-        rows.append((e.lateral_velocity, e.body_slip_angle, e.rear_slip_angle,
-                     e.front_slip_angle, e.front_cornering_stiffness, e.rear_cornering_stiffness,
-                     e.virtual_lateral_velocity, e.lateral_acceleration_bias, e.bank_angle,
-                     e.rear_slip_angle_bound, e.body_slip_angle_bound, e.road_friction,
-                     e.friction_utilization))  # in TRACE_COLUMNS order
+        rows.append(output.estimate)  # (a tuple: its fields become a block's columns)
         valid.append(1.0 if output.valid else 0.0)
         for arbitration_id, data in output.frames:
             frames.append((now, arbitration_id, data))
