@@ -162,13 +162,13 @@ class TickProcessor:
             estimate = self.estimator.step(decoder.fresh_sample(now), dt)
             input_fault = True
             counters.input_fault_ticks += 1
-        speed = sample.vehicle_speed
-        below = math.isfinite(speed) and speed < self.minimum_speed
         frames: list[tuple[int, bytes]] = []
         encoder = self.encoder
         valid = estimate.valid and not input_fault and encoder.estimate_ok(estimate)
         if not self.encode_frames:
             return TickOutput(now, estimate, frames, input_fault, valid, sample)
+        speed = sample.vehicle_speed
+        below = math.isfinite(speed) and speed < self.minimum_speed
         due, self._next_estimate = self._due(now, self._next_estimate, encoder.estimate_period)
         if due:
             frames.append(encoder.estimate_frame(estimate, input_fault, below, valid))
