@@ -398,10 +398,12 @@ class _Ticks:
         self.name = name
         self.size = size
         self.times: list[float] = []
-        self.sensors: list[tuple[float, float, float, float, float]] = []
-        self.references: list[tuple[float, ...]] = []
-        self.rows: list[Estimate] = []
-        """Per tick the estimate."""
+        self.sensors: list[float] = []
+        """Per tick its SENSOR_FIELDS, one after the other."""
+        self.references: list[float] = []
+        """Per tick a value per reference role, one after the other."""
+        self.rows: list[float] = []
+        """Per tick the estimate's fields (ESTIMATE_FIELDS), one after the other."""
         self.valid: list[float] = []
         self.frames: list[tuple[float, int, bytes]] = []
 
@@ -419,10 +421,11 @@ class _Ticks:
 
     def _block(self) -> ReplayBlock:
         n = len(self.times)
-        sensors = np.asarray(self.sensors, dtype=np.float64).reshape(n, len(SENSOR_FIELDS))
-        references = np.asarray(self.references, dtype=np.float64).reshape(
+        # (flat lists: numpy converts them several times faster than lists of tuples)
+        sensors = np.array(self.sensors, dtype=np.float64).reshape(n, len(SENSOR_FIELDS))
+        references = np.array(self.references, dtype=np.float64).reshape(
             n, len(self.reference_roles))
-        rows = np.asarray(self.rows, dtype=np.float64).reshape(n, len(Estimate._fields))
+        rows = np.array(self.rows, dtype=np.float64).reshape(n, len(ESTIMATE_FIELDS))
         time = np.asarray(self.times, dtype=np.float64)
         drive = Drive(
             time, sensors[:, 0], sensors[:, 1], sensors[:, 2], sensors[:, 3], sensors[:, 4],
@@ -468,8 +471,9 @@ def replay_into(
     period = processor.period
     decoder = processor.decoder
     ticks = _Ticks(sinks, reference_roles(processor), name, block_ticks)
-    times, sensors, references = ticks.times, ticks.sensors, ticks.references
-    rows, valid, frames = ticks.rows, ticks.valid, ticks.frames
+    times, valid, frames = ticks.times, ticks.valid, ticks.frames
+    add_sensors, add_references = ticks.sensors.extend, ticks.references.extend
+    add_estimate = ticks.rows.extend
     reference_indices = [decoder.roles.index(role) for role in ticks.reference_roles]
     cache = decoder.values
     updated = decoder.updated
@@ -485,11 +489,11 @@ def replay_into(
         output = processor.tick(now)
         s = decoder.fresh_sample(now) if output.input_fault else output.sample  # stale: a gap
         times.append(now)
-        sensors.append((s.steering_wheel_angle, s.yaw_rate, s.lateral_acceleration,
-                        s.longitudinal_acceleration, s.vehicle_speed))  # SENSOR_FIELDS order
-        references.append(tuple([cache[i] if now - updated[i] <= limits[i] else nan
-                                 for i in reference_indices]))
-        rows.append(output.estimate)  # (a tuple: its fields become a block's columns)
+        add_sensors((s.steering_wheel_angle, s.yaw_rate, s.lateral_acceleration,
+                     s.longitudinal_acceleration, s.vehicle_speed))  # SENSOR_FIELDS order
+        add_references([cache[i] if now - updated[i] <= limits[i] else nan
+                        for i in reference_indices])
+        add_estimate(output.estimate)  # (a tuple: its fields, in ESTIMATE_FIELDS order)
         valid.append(1.0 if output.valid else 0.0)
         for arbitration_id, data in output.frames:
             frames.append((now, arbitration_id, data))
