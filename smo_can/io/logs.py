@@ -27,9 +27,10 @@ import can
 
 from smo_can.errors import ConfigError
 from smo_can.io.candump import CANDUMP_FORMAT, read_candump
-from smo_can.io.frame_filter import KEEP, LOOKALIKE, OTHER_CHANNEL, OTHER_ID, FrameFilter
+from smo_can.io.frame_filter import FrameFilter
 
-__all__ = ["KEEP", "LOOKALIKE", "OTHER_CHANNEL", "OTHER_ID", "FrameFilter"]
+__all__ = ["COMPRESSED", "READ_SUFFIXES", "WRITE_SUFFIXES", "FrameFilter", "check_log_writable",
+           "frame", "log_format", "open_log_writer", "read_log"]
 
 COMPRESSED = ".gz"
 """A log's suffix after its format's for a gzip-compressed log (``drive.blf.gz``)."""
