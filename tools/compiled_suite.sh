@@ -6,8 +6,9 @@
 # 2. runs the tests with it first on the path (SMO_CAN_EXPECT_COMPILED=1:
 #    tests/test_compiled_build.py checks every listed module runs compiled; the tests marked
 #    pure_python, which patch an estimator class, are skipped);
-# 3. hashes every estimate of tools/estimate_hashes.py with both builds, side by side, and
-#    fails unless the two are identical (bit for bit).
+# 3. hashes every estimate of tools/estimate_hashes.py and every output of
+#    tools/replay_hashes.py (the same logs) with both builds, side by side, and fails unless
+#    each pair of lists is identical (bit for bit, byte for byte).
 # Needs a C compiler (gcc) and the .venv of tools/quickstart.sh.
 set -eu
 cd "$(dirname "$0")/.."
@@ -19,13 +20,21 @@ SMO_CAN_COMPILE=1 .venv/bin/python -m pip wheel -q --no-deps -w "$out/wheel" .
 .venv/bin/python -m pip install -q --no-deps --target "$site" "$out"/wheel/smo_can-*.whl
 # the pytest script, not python -m pytest: -m would put the source tree first on the path
 PYTHONPATH="$site" SMO_CAN_EXPECT_COMPILED=1 .venv/bin/pytest -q -p no:cacheprovider "$@"
-.venv/bin/python tools/estimate_hashes.py > "$out/hashes_pure.txt" &
+
+same() {  # same WHAT PURE COMPILED: fail unless the two hash lists are identical
+    if diff "$2" "$3"; then
+        echo "compiled_suite: $(wc -l < "$2") $1 hashes identical in both builds"
+    else
+        echo "compiled_suite: the compiled build's $1 differ from the pure-Python ones" >&2
+        exit 1
+    fi
+}
+.venv/bin/python tools/estimate_hashes.py > "$out/estimates_pure.txt" &
 pure=$!
-PYTHONPATH="$site" .venv/bin/python tools/estimate_hashes.py > "$out/hashes_compiled.txt"
+PYTHONPATH="$site" .venv/bin/python tools/estimate_hashes.py > "$out/estimates_compiled.txt"
 wait "$pure"
-if diff "$out/hashes_pure.txt" "$out/hashes_compiled.txt"; then
-    echo "compiled_suite: $(wc -l < "$out/hashes_pure.txt") estimate hashes identical in both builds"
-else
-    echo "compiled_suite: the compiled build's estimates differ from the pure-Python ones" >&2
-    exit 1
-fi
+same estimate "$out/estimates_pure.txt" "$out/estimates_compiled.txt"
+mkdir -p "$out/logs"  # made by the first run, replayed by both: the very same files
+.venv/bin/python tools/replay_hashes.py "$out/logs" > "$out/replay_pure.txt"
+PYTHONPATH="$site" .venv/bin/python tools/replay_hashes.py "$out/logs" > "$out/replay_compiled.txt"
+same replay "$out/replay_pure.txt" "$out/replay_compiled.txt"
