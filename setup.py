@@ -10,12 +10,14 @@ about the build is in pyproject.toml.
 
 from __future__ import annotations
 
+import atexit
 import inspect
 import os
 import shlex
 import shutil
 import sys
 import sysconfig
+import tempfile
 import tomllib
 from pathlib import Path
 
@@ -59,12 +61,15 @@ def ext_modules() -> list[object]:
         sys.exit("SMO_CAN_COMPILE=1 needs mypy (mypyc) in the build environment: pip "
                  "installs it in an isolated build; with --no-build-isolation, pip install "
                  "'mypy>=1.10,<3' first")
-    options = {"opt_level": "3"}
+    options: dict[str, str] = {"opt_level": "3", "target_dir": str(BUILD_BASE / "mypyc")}
     if "group_name" in inspect.signature(mypycify).parameters:
         options["group_name"] = "smo_can"  # the shared runtime library's name, not a hash
     return list(mypycify(compiled_sources(), **options))
 
 
+BUILD_BASE = Path(tempfile.mkdtemp(prefix="smo-can-build-"))
+"""A fresh build directory per compiled build: a build/ left by an earlier one (other
+modules, another runtime library) is never reused or packaged."""
+atexit.register(shutil.rmtree, BUILD_BASE, ignore_errors=True)
 compiled = ext_modules()
-# force: compile again rather than reuse a build/ left by an earlier (other) build
-setup(ext_modules=compiled, options={"build_ext": {"force": True}} if compiled else {})
+setup(ext_modules=compiled, options={"build": {"build_base": str(BUILD_BASE)}} if compiled else {})

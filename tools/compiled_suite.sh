@@ -34,7 +34,15 @@ pure=$!
 PYTHONPATH="$site" .venv/bin/python tools/estimate_hashes.py > "$out/estimates_compiled.txt"
 wait "$pure"
 same estimate "$out/estimates_pure.txt" "$out/estimates_compiled.txt"
-mkdir -p "$out/logs"  # made by the first run, replayed by both: the very same files
-.venv/bin/python tools/replay_hashes.py "$out/logs" > "$out/replay_pure.txt"
-PYTHONPATH="$site" .venv/bin/python tools/replay_hashes.py "$out/logs" > "$out/replay_compiled.txt"
+logs="$PWD/$out/logs"  # made by the first run, replayed by both: the very same files
+mkdir -p "$logs"
+.venv/bin/python tools/replay_hashes.py "$logs" > "$out/replay_pure.txt"
+PYTHONPATH="$site" .venv/bin/python tools/replay_hashes.py "$logs" > "$out/replay_compiled.txt"
+# a replay failing alike in both builds proves nothing: most must run (4 of 34 exit 3 by design)
+succeeded=$(grep -c " exit 0" "$out/replay_pure.txt" || true)
+if [ "$succeeded" -lt 20 ]; then
+    echo "compiled_suite: only $succeeded replays of tools/replay_hashes.py ran clean:" >&2
+    grep " exit [^0]" "$out/replay_pure.txt" >&2
+    exit 1
+fi
 same replay "$out/replay_pure.txt" "$out/replay_compiled.txt"

@@ -160,6 +160,7 @@ def main() -> None:
     parser.add_argument("directory", type=Path, help="where the logs are (made if empty)")
     parser.add_argument("--summaries", type=Path, help="also write the masked summaries here")
     args = parser.parse_args()
+    args.directory = args.directory.resolve()  # the replays run in it: OUT/ must be absolute
     args.directory.mkdir(parents=True, exist_ok=True)
     if not any(args.directory.iterdir()):
         make_logs(args.directory)
