@@ -146,19 +146,16 @@ class CandumpReader:
             if frames is not None:
                 decision = decisions.get(head)
                 if decision is None:
-                    decision = _decision(frames, self.path, head)
+                    decision = self._decide(frames, head)
                     if decision is None:  # an error frame, a head no number
                         message = self.line(number, _rebuilt(stamp, head, data, direction))
                         if message is not None:
                             yield message
                         continue
-                    decisions[head] = decision
                 counts[decision] += 1
                 if decision:
                     continue
-            known = heads.get(head)
-            if known is None:
-                known = heads[head] = _plain_head(head)
+            known = heads.get(head) or self._head(head)  # (a head's tuple is never empty)
             if known is not None and 0 < len(data) <= 128 and not len(data) & 1:
                 try:
                     timestamp = float(stamp)
@@ -178,6 +175,23 @@ class CandumpReader:
                 yield message
         return before + len(lines)
 
+    def _decide(self, frames: FrameFilter, head: bytes) -> int | None:
+        """The filter's answer for a plain line's ``channel ID`` head, remembered per head
+        text (None, not remembered: an error frame or a head the full parser must judge)."""
+        decision = self._decisions.get(head)
+        if decision is None:
+            decision = _decision(frames, self.path, head)
+            if decision is not None:
+                self._decisions[head] = decision
+        return decision
+
+    def _head(self, head: bytes) -> tuple[int, bool, str | int] | None:
+        """:func:`_plain_head` of ``head``, remembered per head text (a None too)."""
+        heads = self._heads
+        if head not in heads:
+            heads[head] = _plain_head(head)
+        return heads[head]
+
     def line(self, number: int, raw: bytes, decided: int | None = None) -> can.Message | None:
         """The message of line ``number`` (None: a blank line or a frame left out);
         ``decided``: the filter's answer for it, already counted."""
@@ -191,20 +205,13 @@ class CandumpReader:
         plain = raw[:1] == b"(" and close > 1 and head[:1] == b" " and head.count(b" ") == 2
         decision = decided
         if frames is not None and plain and decision is None:
-            decision = self._decisions.get(head)
-            if decision is None:
-                decision = _decision(frames, path, head)
-                if decision is not None:
-                    self._decisions[head] = decision
+            decision = self._decide(frames, head)
             if decision is not None:
                 counts[decision] += 1
                 if decision:
                     return None
         # the common line "(stamp) channel ID#DATA [R|T]" without the regex
-        if head in self._heads:
-            known = self._heads[head]
-        else:
-            known = self._heads[head] = _plain_head(head)
+        known = self._head(head)
         rest = raw[mark + 1:].split()
         if (plain and known is not None and 1 <= len(rest) <= 2
                 and (len(rest) == 1 or rest[1] in _DIRECTIONS)
