@@ -8,6 +8,7 @@ the others through cantools' compiled codecs.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -596,6 +597,11 @@ class InputDecoder:
             if reverse is not None and reverse.extract(word) == reverse_value:
                 physical = -physical
             found.append(physical)
+        return self._store(handler, found, timestamp)
+
+    def _store(self, handler: _Handler, found: Sequence[float | None], timestamp: float) -> bool:
+        """A fast-path frame that passed every check: its roles' SI values (None: absent)
+        into the cache at ``timestamp``, its period measured, counted accepted."""
         values = self.values
         updated = self.updated
         for index, si in zip(handler.role_indices, found, strict=True):
@@ -609,6 +615,27 @@ class InputDecoder:
             self._measure(handler, handler.role_indices, timestamp)
         self.counters.accepted += 1
         return True
+
+    def apply(self, handler: _Handler, count: int | None, found: Sequence[float],
+              timestamp: float) -> bool:
+        """What :meth:`decode` does with a frame of ``handler`` whose checksum, sender status
+        and ranges were checked beforehand (:mod:`smo_can.can.batch_decode`), ``count`` its
+        alive counter (None: none) and ``found`` its roles' SI values: the checks that
+        depend on the frames before it (the counter's continuity, a status fault's end),
+        then the update."""
+        if count is not None and not handler.counter.accept(count):  # type: ignore[union-attr]
+            return self._counter_reject(handler, count)
+        if handler.status_field is not None:
+            faulted = self.status_faulted
+            if faulted[handler.role_indices[0]] if handler.role_indices else False:
+                for i in handler.role_indices:
+                    faulted[i] = False
+        return self._store(handler, found, timestamp)
+
+    def handlers(self) -> list[tuple[tuple[int, bool], _Handler]]:
+        """((ID, 29-bit flag), handler) of every message the decoder uses."""
+        return [*(((i, False), h) for i, h in self._handlers.items()),
+                *(((i, True), h) for i, h in self._extended.items())]
 
     def value(self, role: str) -> float:
         """Latest value of a role (SI), NaN before the first frame."""

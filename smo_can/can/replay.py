@@ -51,6 +51,7 @@ from typing import Protocol
 import can
 import numpy as np
 
+from smo_can.can.batch_decode import BatchDecoder
 from smo_can.can.config import CanConfig
 from smo_can.can.periods import MeasuredPeriod
 from smo_can.can.tick import TickProcessor
@@ -194,6 +195,10 @@ BLOCK_TICKS = 4096
 """Ticks per :class:`ReplayBlock` (the last one of a replay may have fewer): what a replay
 holds of its outputs at most, about 1.1 kB a tick before a block is made, whatever the log
 spans."""
+
+CHUNK_FRAMES = 2048
+"""Frames checked at once by :class:`~smo_can.can.batch_decode.BatchDecoder` before they are
+fed: the numpy pass per message costs tens of microseconds, so a few per thousand frames."""
 
 
 class Collector:
@@ -480,10 +485,13 @@ def replay_into(
     limits = decoder.limits  # (a period measured during the replay changes its entry)
     nan = np.nan
     decode = decoder.decode
+    apply = decoder.apply
+    planner = BatchDecoder(decoder)
     next_tick: float | None = None
     first_tick = 0.0
     tick_count = 0
-    clock = _Clock(max_gap, max_back, max_ahead, processor.bridge)
+    chunk: list[can.Message] = []
+    chunk_times: list[float] = []
 
     def run_tick(now: float) -> None:
         output = processor.tick(now)
@@ -500,22 +508,41 @@ def replay_into(
         if len(times) >= block_ticks:
             ticks.flush()
 
+    def feed_chunk() -> None:
+        """The frames gathered so far, in order, each after the ticks due before it."""
+        nonlocal next_tick, first_tick, tick_count
+        for message, t, entry in zip(chunk, chunk_times, planner.plan(chunk), strict=True):
+            if next_tick is None:
+                first_tick = next_tick = t + TICK_PHASE * period
+            while next_tick <= t:
+                run_tick(next_tick)
+                tick_count += 1
+                next_tick = first_tick + tick_count * period  # no rounding drift over long logs
+            if entry is not None:  # checked ahead (batch_decode): what depends on the past
+                apply(entry[0], entry[1], entry[2], t)
+            elif message.is_error_frame or message.is_remote_frame or message.is_fd:
+                processor.receive(message.arbitration_id, message.data, t,
+                                  is_error_frame=message.is_error_frame,
+                                  is_remote_frame=message.is_remote_frame,
+                                  is_extended_id=message.is_extended_id, is_fd=message.is_fd)
+            else:  # what receive() does for a data frame, without the call
+                decode(message.arbitration_id, message.data, t, message.is_extended_id)
+        chunk.clear()
+        chunk_times.clear()
+
+    def bridge() -> None:  # the frames before a discontinuity are fed before it is bridged
+        feed_chunk()
+        processor.bridge()
+
+    clock = _Clock(max_gap, max_back, max_ahead, bridge)
     for message, t in clock.timed(messages):
-        if next_tick is None:
-            first_tick = next_tick = t + TICK_PHASE * period
-        while next_tick <= t:
-            run_tick(next_tick)
-            tick_count += 1
-            next_tick = first_tick + tick_count * period  # no rounding drift over long logs
-        if message.is_error_frame or message.is_remote_frame or message.is_fd:
-            processor.receive(message.arbitration_id, message.data, t,
-                              is_error_frame=message.is_error_frame,
-                              is_remote_frame=message.is_remote_frame,
-                              is_extended_id=message.is_extended_id, is_fd=message.is_fd)
-        else:  # what receive() does for a data frame, without the call
-            decode(message.arbitration_id, message.data, t, message.is_extended_id)
+        chunk.append(message)
+        chunk_times.append(t)
+        if len(chunk) >= CHUNK_FRAMES:
+            feed_chunk()
         if progress is not None and clock.count % progress_every == 0:
             progress(t)
+    feed_chunk()
     if next_tick is not None:
         run_tick(next_tick)
     ticks.flush()
