@@ -130,11 +130,13 @@ def read_payload(path: Path, can_config: CanConfig | None, *, rate: float = LOG_
                     str(path), frames)
 
 
-def replay_payload(log: LogDrive, config: VehicleConfig, estimator: str
-                   ) -> tuple[ReplayResult, TickProcessor]:
-    """Replay a log through the tick code exactly as ``smo-can replay`` does."""
+def replay_payload(log: LogDrive, config: VehicleConfig, estimator: str, *,
+                   encode_frames: bool = True) -> tuple[ReplayResult, TickProcessor]:
+    """Replay a log through the tick code exactly as ``smo-can replay`` does (without its
+    output frames when not ``encode_frames``: a score needs only the estimates)."""
     processor = TickProcessor(log.can_config, make_estimator(estimator, config), rate=log.rate,
-                              minimum_speed=config.observer.minimum_speed)
+                              minimum_speed=config.observer.minimum_speed,
+                              encode_frames=encode_frames)
     result = replay(iter(log.messages), processor, name=log.name, max_gap=log.max_gap)
     result.log_frames = log.frames
     return result, processor
@@ -159,7 +161,7 @@ def score_payload(payload: Payload, config: VehicleConfig, estimator: str = "smo
     if isinstance(payload, Drive):
         trace = run_estimator(make_estimator(estimator, config), payload)
         return score_trace(payload, trace, estimator)
-    result, processor = replay_payload(payload, config, estimator)
+    result, processor = replay_payload(payload, config, estimator, encode_frames=False)
     _check_replay(payload, result, processor)
     return score_trace(result.drive, result.trace, estimator)
 
