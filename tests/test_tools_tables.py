@@ -27,6 +27,21 @@ def test_bench_replay_prints_its_goal_and_verdict() -> None:
     assert "goal: replay >= 20,000 ticks/s" in bench.goal_line(1.0, 1.0)
 
 
+def test_bench_replay_rewrites_only_its_own_builds_section(tmp_path: Path) -> None:
+    bench = load_tool("bench_replay")
+    page = tmp_path / "replay_speed.md"
+    row = ["| log | replay, no output | 1 | 2 | 3x | 1.10x | met |"]
+    bench.write_section(page, "pure Python", bench.markdown_section("pure Python", "c1", row, None))
+    bench.write_section(page, "compiled", bench.markdown_section("compiled", "c2", row, "t 1"))
+    bench.write_section(page, "pure Python", bench.markdown_section("pure Python", "c3", [], None))
+    text = page.read_text(encoding="utf-8")
+    assert text.startswith("# Replay speed")
+    assert "`c1`" not in text and text.count("`c3`") == 1 and text.count("`c2`") == 1
+    assert text.index("## pure Python") < text.index("## compiled")  # each stays in its place
+    assert text.count(bench.TABLE_HEAD) == 2 and text.count("| log | replay") == 1
+    assert "t 1." in text
+
+
 @pytest.mark.parametrize("layers", ["0,0.03"])
 def test_chattering_runs_on_given_layers(layers: str, capsys: pytest.CaptureFixture[str],
                                          monkeypatch: pytest.MonkeyPatch) -> None:

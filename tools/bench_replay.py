@@ -15,13 +15,18 @@ rate. The estimator's step runs as installed: the first line says whether
 smo_can.estimation is compiled.
 
 Usage: python tools/bench_replay.py [--maneuver NAME] [--repeat 5] [--minutes 2] [--no-tune]
+       [--markdown docs/replay_speed.md]   # also its build's section of that page
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import os
+import platform
+import shlex
 import statistics
+import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -41,7 +46,7 @@ from smo_can.io.drive_csv import Drive, write_drive_csv
 from smo_can.io.logs import frame
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
 from smo_can.testing.capture import Traffic, WheelSpeeds, bus_frames, with_periods, write_capture
-from smo_can.testing.scripts import load_script
+from smo_can.testing.scripts import load_script, written_by
 from smo_can.tuning.engine import SerialEngine
 from smo_can.tuning.grid import parse_axis
 from smo_can.tuning.sweep import prepare_sweep
@@ -57,11 +62,16 @@ BUSY = Traffic(WheelSpeeds("WHEEL_SPEEDS", "WHEEL_SPEED_RL", "WHEEL_SPEED_RR"),
 """The RAV4's other traffic: its wheel speeds and 14 more messages at 40 Hz."""
 
 
+def goal_met(tick_rate: float, ratio: float) -> bool:
+    """Whether a replay at ``tick_rate`` [ticks/s], ``ratio`` x the bare loop, meets the goal."""
+    return tick_rate >= GOAL_TICKS_PER_SECOND and ratio >= GOAL_RATIO
+
+
 def goal_line(tick_rate: float, ratio: float) -> str:
     """The goal and whether this run met it."""
-    met = tick_rate >= GOAL_TICKS_PER_SECOND and ratio >= GOAL_RATIO
     return (f"goal: replay >= {GOAL_TICKS_PER_SECOND:,.0f} ticks/s on one core and >= "
-            f"{GOAL_RATIO:.1f}x the bare-decode rate: {'met' if met else 'NOT met'} "
+            f"{GOAL_RATIO:.1f}x the bare-decode rate: "
+            f"{'met' if goal_met(tick_rate, ratio) else 'NOT met'} "
             f"({tick_rate:,.0f} ticks/s, {ratio:.2f}x)")
 
 
@@ -141,21 +151,29 @@ def _time_logs(log: Path, config: CanConfig, vehicle: VehicleConfig, repeat: int
                    statistics.median(with_csv))
 
 
-def _report(title: str, t: Timings, log_seconds: float) -> None:
+def _report(title: str, t: Timings, log_seconds: float) -> list[str]:
+    """Print the figures of one log; its rows of the markdown table."""
     print(f"{title}: {t.frames} frames, {t.ticks} ticks at 100 Hz ({t.frames / t.ticks:.2f} "
           "frames/tick)")
     print(f"  bare cantools loop     : {t.frames / t.bare:10,.0f} frames/s  "
           f"{t.ticks / t.bare:10,.0f} tick-equivalents/s")
+    rows = [f"| {title} | bare cantools loop | {t.frames / t.bare:,.0f} | {t.ticks / t.bare:,.0f} "
+            "| | 1.00x | |"]
     for label, seconds in (("replay, no output", t.replay), ("replay --csv", t.replay_csv)):
         print(f"  {label:23}: {t.frames / seconds:10,.0f} frames/s  {t.ticks / seconds:10,.0f} "
               f"ticks/s  = {log_seconds / seconds:,.0f}x real time, {t.bare / seconds:.2f}x "
               "the bare loop")
+        met = goal_met(t.ticks / seconds, t.bare / seconds)
+        rows.append(f"| {title} | {label} | {t.frames / seconds:,.0f} | {t.ticks / seconds:,.0f} "
+                    f"| {log_seconds / seconds:,.0f}x | {t.bare / seconds:.2f}x | "
+                    f"{'met' if met else 'NOT met'} |")
     print(f"  {goal_line(t.ticks / t.replay, t.bare / t.replay)} (no output)")
     print(f"  {goal_line(t.ticks / t.replay_csv, t.bare / t.replay_csv)} (--csv)")
+    return rows
 
 
-def _tune(repeat: int) -> None:
-    """tools/bench_tune.py's sweep (its 12 combinations) in this process: tasks/s."""
+def _tune(repeat: int) -> str:
+    """tools/bench_tune.py's sweep (its 12 combinations) in this process: its line of tasks/s."""
     tune = load_script(Path(__file__).resolve().parent / "bench_tune.py")
     axes = [parse_axis("observer.friction_adaptation_rate=30,45,60,75"),
             parse_axis("observer.linear_handling_rate_share=0.5,0.6,0.7")]
@@ -164,8 +182,53 @@ def _tune(repeat: int) -> None:
             write_drive_csv(make_drive(name), Path(directory) / f"{name}.csv")
         sweep = prepare_sweep([directory], axes)
     seconds, _ = tune.timed_sweep(sweep, SerialEngine(), repeat)
-    print(f"tuning sweep (tools/bench_tune.py's drives and grid, serial, best of {repeat}): "
-          f"{sweep.tasks} tasks in {seconds:.2f} s = {sweep.tasks / seconds:.1f} tasks/s")
+    line = (f"tuning sweep (tools/bench_tune.py's drives and grid, serial, best of {repeat}): "
+            f"{sweep.tasks} tasks in {seconds:.2f} s = {sweep.tasks / seconds:.1f} tasks/s")
+    print(line)
+    return line
+
+
+TABLE_HEAD = ("| log | run | frames/s | ticks/s | x real time | x the bare loop | goal |\n"
+              "| --- | --- | ---: | ---: | ---: | ---: | --- |")
+
+
+def markdown_section(build: str, command: str, rows: list[str], tune: str | None) -> str:
+    """The figures of one build as a section of its own, between its markers."""
+    return "\n".join([
+        _marker(build), f"## {build}", "", f"{written_by(command)} {machine()}", "",
+        TABLE_HEAD, *rows, "", *([f"{tune}.", ""] if tune else []), _marker(build, end=True)])
+
+
+def _marker(build: str, *, end: bool = False) -> str:
+    return f"<!-- {'/' if end else ''}bench_replay: {build} -->"
+
+
+def machine() -> str:
+    """This machine in a few words (the figures are its own)."""
+    return (f"Python {platform.python_version()} on {platform.machine()}, "
+            f"{os.cpu_count()} cores.")
+
+
+PAGE_HEAD = """# Replay speed
+
+Written by `tools/bench_replay.py --markdown`, a section per build of the estimation package
+(pure Python, compiled: docs/compiled.md), each rewritten by a run in that build. Goals (issue
+34): a replay >= 20,000 ticks/s on one core and >= 1.0x the bare decode loop (python-can's
+LogReader and cantools' `decode_message` of every frame) timed in the same run. Compare ratios
+across sections: the two were not timed side by side.
+"""
+
+
+def write_section(path: Path, build: str, section: str) -> None:
+    """Put ``section`` in the page at ``path`` in place of its build's (the other build's
+    section and everything else kept; the page made when missing)."""
+    text = path.read_text(encoding="utf-8") if path.exists() else PAGE_HEAD
+    start, end = text.find(_marker(build)), text.find(_marker(build, end=True))
+    if start >= 0 and end > start:
+        text = text[:start] + section + text[end + len(_marker(build, end=True)):]
+    else:
+        text = text.rstrip("\n") + "\n\n" + section + "\n"
+    path.write_text(text, encoding="utf-8")
 
 
 def main() -> None:
@@ -175,26 +238,34 @@ def main() -> None:
     parser.add_argument("--minutes", type=float, default=2.0, help="log length [min]")
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--no-tune", action="store_true", help="leave out the tuning sweep")
+    parser.add_argument("--markdown", metavar="FILE",
+                        help="also write the figures to FILE (docs/replay_speed.md), in the "
+                             "section of this build")
     args = parser.parse_args()
     config = load_default_can_config()
     vehicle = vehicle_config_for(args.maneuver)
     drive = repeat_drive(make_drive(args.maneuver), args.minutes)
     log_seconds = float(drive.time[-1] - drive.time[0])
+    build = estimation_build()
     print(f"drive: {args.maneuver} x{args.minutes:g} min, median of {args.repeat}; estimation "
-          f"package: {estimation_build()}")
+          f"package: {build}")
     with tempfile.TemporaryDirectory() as directory:
         log = Path(directory) / "drive.log"
         write_capture([frame(i, d, t, "can0", is_extended_id=x)
                        for t, i, d, x in drive_frames(drive, config)], log)
-        _report("our DBC, every frame mapped", _time_logs(log, config, vehicle, args.repeat),
-                log_seconds)
+        rows = _report(f"{args.maneuver} x{args.minutes:g} min, our DBC, every frame mapped",
+                       _time_logs(log, config, vehicle, args.repeat), log_seconds)
         toyota = load_can_config(TOYOTA)
         busy = Path(directory) / "toyota.log"
         write_capture(bus_frames(drive, with_periods(TOYOTA, TOYOTA_PERIODS), BUSY), busy)
-        _report("a real bus: Toyota new_mc, opendbc's DBC, 3/4 of the frames unmapped",
-                _time_logs(busy, toyota, vehicle, args.repeat), log_seconds)
-    if not args.no_tune:
-        _tune(args.repeat)
+        rows += _report("the same drive on a real bus: Toyota new_mc, opendbc's DBC, 3/4 of "
+                        "the frames unmapped", _time_logs(busy, toyota, vehicle, args.repeat),
+                        log_seconds)
+    tune = None if args.no_tune else _tune(args.repeat)
+    if args.markdown:
+        command = " ".join(["python tools/bench_replay.py", *map(shlex.quote, sys.argv[1:])])
+        write_section(Path(args.markdown), build, markdown_section(build, command, rows, tune))
+        print(f"wrote the {build} section of {args.markdown}")
 
 
 if __name__ == "__main__":
