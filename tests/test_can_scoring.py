@@ -241,3 +241,23 @@ def test_stdout_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> No
     assert "wrote" in captured.err
     assert main(["replay", str(log), "-o", "-"]) == 0
     assert " can0 300#" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("rows_at_once", [1, 7, 4096])
+def test_run_estimator_keeps_every_estimate_of_every_row(
+        rows_at_once: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    from smo_can.scoring import evaluate
+
+    monkeypatch.setattr(evaluate, "ROWS_AT_ONCE", rows_at_once)
+    drive = library_drive("lane_change_ice").rows(slice(0, 1003))
+    vehicle = vehicle_config_for("lane_change_ice")
+    trace = evaluate.run_estimator(make_estimator("smo", vehicle), drive)
+    estimator = make_estimator("smo", vehicle)
+    previous = None
+    for i, (t, sample) in enumerate(drive.samples()):  # the rows one by one, as the daemon
+        e = estimator.step(sample, 0.01 if previous is None else t - previous)
+        previous = t
+        assert np.array_equal([trace.columns[c][i] for c in trace.columns],
+                              [getattr(e, c) for c in trace.columns], equal_nan=True)
+        assert trace.valid[i] == (1.0 if e.valid else 0.0)
+    assert len(trace.valid) == len(drive) == 1003

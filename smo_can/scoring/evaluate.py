@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from operator import attrgetter
 
 import numpy as np
 import numpy.typing as npt
@@ -19,31 +20,45 @@ OPTIONAL_COLUMNS = (
 of :attr:`DriveScore.finite`."""
 
 
+ROWS_AT_ONCE = 4096
+"""Estimates kept as tuples before they are copied into the trace's array at once (a
+numpy store per value and row cost as much as a compiled step)."""
+
+
 def run_estimator(estimator: Estimator, drive: Drive) -> EstimateTrace:
     """Step ``estimator`` once per row of ``drive`` with the row's own dt."""
     n = len(drive)
     out = np.zeros((len(TRACE_COLUMNS), n))
     valid = np.zeros(n)
+    pick = attrgetter(*TRACE_COLUMNS)
+    rows: list[tuple[float, ...]] = []
+    flags: list[bool] = []
+    done = 0
     previous_time: float | None = None
-    for i, (t, sample) in enumerate(drive.samples()):
+    for t, sample in drive.samples():
         dt = 0.01 if previous_time is None else t - previous_time
         previous_time = t
         e = estimator.step(sample, dt)
-        out[0, i] = e.lateral_velocity
-        out[1, i] = e.body_slip_angle
-        out[2, i] = e.rear_slip_angle
-        out[3, i] = e.front_slip_angle
-        out[4, i] = e.front_cornering_stiffness
-        out[5, i] = e.rear_cornering_stiffness
-        out[6, i] = e.virtual_lateral_velocity
-        out[7, i] = e.lateral_acceleration_bias
-        out[8, i] = e.bank_angle
-        out[9, i] = e.rear_slip_angle_bound
-        out[10, i] = e.body_slip_angle_bound
-        out[11, i] = e.road_friction
-        out[12, i] = e.friction_utilization
-        valid[i] = 1.0 if e.valid else 0.0
+        rows.append(pick(e))
+        flags.append(e.valid)
+        if len(rows) == ROWS_AT_ONCE:
+            done = _store_rows(out, valid, done, rows, flags)
+    _store_rows(out, valid, done, rows, flags)
     return EstimateTrace(drive.time, dict(zip(TRACE_COLUMNS, out, strict=True)), valid)
+
+
+def _store_rows(out: FloatArray, valid: FloatArray, done: int, rows: list[tuple[float, ...]],
+                flags: list[bool]) -> int:
+    """Copy the kept rows into columns ``done``.. of ``out`` and ``valid`` (1.0 / 0.0), empty
+    the lists; the columns filled so far."""
+    if rows:
+        end = done + len(rows)
+        out[:, done:end] = np.array(rows, dtype=np.float64).T
+        valid[done:end] = np.array(flags, dtype=np.float64)
+        rows.clear()
+        flags.clear()
+        done = end
+    return done
 
 
 @dataclass(frozen=True)
