@@ -45,10 +45,12 @@ from smo_can.estimation.registry import make_estimator
 from smo_can.estimation.state import LearnedState, SlidingModeState
 from smo_can.exit_codes import EXIT_BUS, EXIT_CONFIG, EXIT_USAGE
 from smo_can.io.drive_csv import Drive
+from smo_can.io.logs import read_log
 from smo_can.io.state_file import load_state_file, state_file_text, write_state_file
 from smo_can.io.vehicle_toml import load_vehicle, vehicle_config_to_toml
 from smo_can.scoring.evaluate import score_trace
 from smo_can.sim.maneuvers import vehicle_config_for
+from smo_can.testing.capture import write_capture
 from smo_can.testing.harness import FakeClock, VirtualRun, run_stepped, run_virtual, virtual_channel
 
 CAN = load_default_can_config()
@@ -1235,3 +1237,32 @@ def test_kernel_filters_pass_a_mapped_29_bit_message() -> None:
     ]
     decoder = InputDecoder(load_default_can_config())
     assert decoder.frame_keys == [(i, False) for i in decoder.input_ids]
+
+
+def _output_dbc_with_29_bit_estimate(directory: Path) -> Path:
+    """A copy of the bundled CAN config whose output DBC has SMO_Estimate on the 29-bit ID
+    of the same number (0x300), an input ID number the 11-bit inputs do not use."""
+    dbc = (default_can_config_path().parent / "smo_can.dbc").read_text()
+    extended = 0x300 | 0x80000000  # a DBC's 29-bit flag
+    (directory / "out.dbc").write_text(re.sub(r"(BO_ |SG_ |VAL_ )768\b", rf"\g<1>{extended}", dbc))
+    path = _can_config_copy(directory)
+    path.write_text(path.read_text().replace("[can]\n", '[can]\noutput_dbc = "out.dbc"\n', 1))
+    return path
+
+
+def test_an_output_message_the_output_dbc_has_as_29_bit_goes_out_as_29_bit(
+    vehicle_file: str, tmp_path: Path, sensor_offset_3s: list[can.Message]
+) -> None:
+    config = _output_dbc_with_29_bit_estimate(tmp_path)
+    run = run_stepped(sensor_offset_3s, settings(vehicle_file, config=str(config)))
+    assert run.exit_code == 0
+    sent = [m for m in run.captured if m.arbitration_id in (0x300, 0x301)]
+    estimates = [m for m in sent if m.arbitration_id == 0x300]
+    assert estimates and all(m.is_extended_id for m in estimates)
+    assert all(not m.is_extended_id for m in sent if m.arbitration_id == 0x301)
+    log = tmp_path / "in.log"
+    write_capture(sensor_offset_3s, log)
+    assert main(["replay", str(log), "--config", str(config), "--vehicle", vehicle_file,
+                 "-o", str(tmp_path / "out.log")]) == 0
+    written = [m for m in read_log(tmp_path / "out.log") if m.arbitration_id == 0x300]
+    assert written and all(m.is_extended_id for m in written)

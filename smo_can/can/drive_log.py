@@ -41,10 +41,11 @@ def drive_gaps(drive: Drive, max_gap: float = MAX_GAP) -> list[tuple[int, float,
             for i in np.flatnonzero(steps > max_gap)]
 
 
-def extended_ids(config: CanConfig) -> set[int]:
-    """The ID numbers of the input, reference and output messages that are 29-bit."""
-    return {m.frame_id for m in [*config.messages.values(), *config.output_messages.values()]
-            if m.extended}
+def output_extended_ids(config: CanConfig) -> frozenset[int]:
+    """The ID numbers of the output messages that are 29-bit (an output frame is an
+    (ID, data) pair: this says which to send as 29-bit; an input's ID number is no output's
+    business, though it may equal one)."""
+    return frozenset(m.frame_id for m in config.output_messages.values() if m.extended)
 
 
 def reference_roles_to_send(drive: Drive, config: CanConfig) -> list[str]:
@@ -142,9 +143,8 @@ def drive_frames(drive: Drive, config: CanConfig, *, references: bool = True,
 def frames_from_drive(drive: Drive, config: CanConfig, *, references: bool = True,
                       max_gap: float = MAX_GAP) -> Iterator[tuple[float, int, bytes]]:
     """(time [s], ID, data) of :func:`drive_frames` without the 29-bit flag: for a caller
-    that has the format elsewhere (:func:`extended_ids`: right while no two mapped messages
-    share an ID number, which the config's loader refuses); one writing a log takes the
-    flag of :func:`drive_frames`."""
+    that has the format elsewhere (the mapped messages' ID numbers are distinct, which the
+    config's loader checks); one writing a log takes the flag of :func:`drive_frames`."""
     for t, frame_id, data, _ in drive_frames(drive, config, references=references,
                                              max_gap=max_gap):
         yield t, frame_id, data

@@ -46,6 +46,7 @@ import can
 
 from smo_can.can import periods
 from smo_can.can.config import CanConfig, load_can
+from smo_can.can.drive_log import output_extended_ids
 from smo_can.can.tick import TickProcessor
 from smo_can.daemon.bus import BusFactory, BusManager
 from smo_can.daemon.events import EventLog
@@ -236,6 +237,8 @@ class Daemon:
         self.channel = settings.channel
         self._now = 0.0
         self._outgoing: dict[int, can.Message] = {}
+        self._extended_outputs = output_extended_ids(self.can_config)
+        """The output ID numbers the output DBC has as 29-bit."""
         self.tick_starts = array("d", bytes(8 * settings.record_ticks))
         """Start times [s, the clock] of the first ``record_ticks`` ticks (preallocated)."""
         watchdog = self.notifier.watchdog_interval
@@ -314,6 +317,8 @@ class Daemon:
         self._mapping_revision = 0  # a new mapping is judged anew
         self.vehicle = vehicle
         self.can_config = new.can_config
+        self._outgoing.clear()  # (the output DBC may give an ID another format)
+        self._extended_outputs = output_extended_ids(new.can_config)
         self.estimator = estimator
         self.processor = processor
         self.bus.set_receive_ids(processor.decoder.frame_keys)
@@ -545,7 +550,8 @@ class Daemon:
             message = cache.get(arbitration_id)
             if message is None:
                 message = can.Message(arbitration_id=arbitration_id, data=data,
-                                      is_extended_id=False, channel=self.channel, is_rx=False)
+                                      is_extended_id=arbitration_id in self._extended_outputs,
+                                      channel=self.channel, is_rx=False)
                 cache[arbitration_id] = message
             else:
                 message.data = bytearray(data)

@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from smo_can.can.config import CanConfig
-from smo_can.can.drive_log import extended_ids
+from smo_can.can.drive_log import output_extended_ids
 from smo_can.can.replay import MAX_GAP, ReplayRun, ReplaySink, emit, replay_log_into
 from smo_can.can.replay_sinks import ScoreSink, estimate_csv_sink, frame_log_sink
 from smo_can.can.tick import TickProcessor
@@ -147,7 +147,7 @@ def _sinks(outputs: contextlib.ExitStack, config: CanConfig, args: argparse.Name
     if log_path is not None:
         sinks.append(outputs.enter_context(frame_log_sink(
             outputs.enter_context(output_file(log_path, ".log")), args.channel,
-            extended_ids(config))))
+            output_extended_ids(config))))
     return sinks
 
 
