@@ -497,7 +497,8 @@ def test_demo_line_shows_the_bound_friction_and_utilization(capsys: pytest.Captu
     values = estimate(rear_slip_angle=math.radians(3.21), road_friction=math.nan)
     estimate_frame = encoder.estimate_frame(values, False, False)
     for frame_id, data in (encoder.trust_frame(values, True), estimate_frame):
-        printer.on_message_received(can.Message(arbitration_id=frame_id, data=data, timestamp=1.0))
+        printer.on_message_received(can.Message(arbitration_id=frame_id, data=data, timestamp=1.0,
+                                                is_extended_id=False))
     line = capsys.readouterr().out.strip()
     assert "\n" not in line
     assert "rear slip  +3.21 +- 0.40 deg" in line
@@ -505,6 +506,21 @@ def test_demo_line_shows_the_bound_friction_and_utilization(capsys: pytest.Captu
     values = estimate(road_friction=0.35, friction_utilization=math.nan,
                       rear_slip_angle_bound=math.nan)
     for frame_id, data in (encoder.trust_frame(values, True), estimate_frame):
-        printer.on_message_received(can.Message(arbitration_id=frame_id, data=data, timestamp=1.0))
+        printer.on_message_received(can.Message(arbitration_id=frame_id, data=data, timestamp=1.0,
+                                                is_extended_id=False))
     line = capsys.readouterr().out.strip()
     assert "+- -- deg" in line and "mu 0.35" in line and "use --" in line
+
+
+def test_demo_line_takes_only_the_estimates_own_format(capsys: pytest.CaptureFixture[str]) -> None:
+    printer = demo.LivePrinter(CONFIG, interval=0.0)
+    encoder = OutputEncoder(CONFIG)
+    frame_id, data = encoder.estimate_frame(estimate(rear_slip_angle=math.radians(3.21)), False,
+                                            False)
+    printer.on_message_received(can.Message(arbitration_id=frame_id, data=data, timestamp=1.0,
+                                            is_extended_id=True))  # another sender's 29-bit ID
+    assert capsys.readouterr().out == ""
+    assert printer.decoder.counters.ignored == 1  # no input's either: ignored, counted
+    printer.on_message_received(can.Message(arbitration_id=frame_id, data=data, timestamp=1.0,
+                                            is_extended_id=False))
+    assert "rear slip  +3.21" in capsys.readouterr().out

@@ -88,7 +88,12 @@ class LivePrinter(can.Listener):
     def __init__(self, config: CanConfig, interval: float = 0.5) -> None:
         self.decoder = InputDecoder(config)
         self.estimate = config.output_database.get_message_by_name(ESTIMATE_MESSAGE)
+        estimate = config.output_messages[ESTIMATE_MESSAGE]
+        self._estimate_key = (estimate.frame_id, estimate.extended)
         trust = config.output_messages.get(TRUST_MESSAGE)
+        self._trust_key = None if trust is None else (trust.frame_id, trust.extended)
+        """(ID, 29-bit flag) of SMO_Estimate and SMO_Trust: a frame's identity, as the
+        decoder's (an input may have either one's ID number in the other format)."""
         self.trust = (None if trust is None
                       else config.output_database.get_message_by_name(trust.name))
         self._trust_names = tuple(s.name for s in TRUST_SIGNALS)
@@ -102,13 +107,15 @@ class LivePrinter(can.Listener):
         self._start = time.monotonic()
 
     def on_message_received(self, msg: can.Message) -> None:
-        trust, decode_trust = self.trust, self._decode_trust
-        if trust is not None and decode_trust is not None and msg.arbitration_id == trust.frame_id:
+        key = (msg.arbitration_id, msg.is_extended_id)
+        decode_trust = self._decode_trust
+        if decode_trust is not None and key == self._trust_key:
             self.trust_values = dict(zip(self._trust_names, decode_trust(bytes(msg.data)),
                                          strict=True))
             return
-        if msg.arbitration_id != self.estimate.frame_id:
-            self.decoder.decode(msg.arbitration_id, msg.data, msg.timestamp)
+        if key != self._estimate_key:
+            self.decoder.decode(msg.arbitration_id, msg.data, msg.timestamp, msg.is_extended_id,
+                                msg.is_fd)
             return
         now = time.monotonic()
         with self._lock:
