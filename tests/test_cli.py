@@ -196,7 +196,9 @@ def test_each_verb_s_help_lists_the_exit_codes_it_can_return(
     assert set(sub.choices) == set(EXITS_OF)
     for verb, expected in EXITS_OF.items():
         assert main([verb, "--help"]) == 0
-        assert set(listed_exit_codes(capsys.readouterr().out)) == expected, verb
+        text = capsys.readouterr().out
+        assert set(listed_exit_codes(text)) == expected, verb
+        assert text.lower().count("exit codes:") == 1, verb  # the list, not a second one
     # the top-level help: every code, with the verbs that return it where not all do
     assert main(["--help"]) == 0
     listed = listed_exit_codes(capsys.readouterr().out)

@@ -1,14 +1,14 @@
 """``smo-can run``: the daemon (SocketCAN by default; any python-can interface by option).
 
-Exit codes: 0 stopped cleanly (SIGTERM/SIGINT), 2 a bad command line (--rate
-outside 1-1000 Hz, --health-interval not a positive number), 3 configuration
-error at start-up (any file that does not load: missing, not UTF-8, not TOML,
-invalid, a FIFO or a device; --state naming an input file, or the state file of
-a daemon still running), 4 the bus could not be opened at start-up. SIGHUP reloads the configuration in
-the background (the same vehicle file: the whole observer state kept; only the
-tuning changed: the whole state carried into the new tuning, the learned
-parameters clamped into its bounds; another vehicle: fresh); a file that does
-not load is refused and logged, the old configuration kept.
+It stops cleanly on SIGTERM or SIGINT. A bad command line (--rate outside 1-1000 Hz,
+--health-interval not a positive number) is a usage error; a configuration error at
+start-up is any file that does not load (missing, not UTF-8, not TOML, invalid, a FIFO
+or a device), --state naming an input file, or the state file of a daemon still running
+(the exit codes below). SIGHUP reloads the configuration in the background (the same
+vehicle file: the whole observer state kept; only the tuning changed: the whole state
+carried into the new tuning, the learned parameters clamped into its bounds; another
+vehicle: fresh); a file that does not load is refused and logged, the old configuration
+kept.
 
 --state FILE keeps what the estimator learned (for the SMO: friction per axle,
 linear-range stiffness factors, residual bias, accelerometer gain error, the bank
