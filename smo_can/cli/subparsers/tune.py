@@ -31,6 +31,7 @@ from smo_can.cli.common import add_verb, atomic_output, check_outputs, gap_type,
 from smo_can.daemon.loop import DaemonSettings
 from smo_can.errors import ConfigError
 from smo_can.estimation.registry import ESTIMATORS
+from smo_can.exit_codes import EXIT_CONFIG, EXIT_USAGE
 from smo_can.io.toml_files import read_toml
 from smo_can.io.vehicle_toml import load_vehicle_config
 from smo_can.tuning.engine import MAX_WORKERS, open_engine, terminal_progress
@@ -72,7 +73,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.best_toml is not None and args.vehicle is None:
         print("smo-can tune: error: --best-toml needs --vehicle (the TOML it tunes)",
               file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     check_outputs([args.output, args.best_toml], [*args.drives, args.vehicle, args.config])
     sweep = prepare_sweep(args.drives, axes, vehicle=args.vehicle, can_config=args.config,
                           rate=args.rate, max_gap=args.max_gap)
@@ -111,7 +112,7 @@ def _run(args: argparse.Namespace) -> int:
             print(f"smo-can tune: error: no combination scored {args.metric.column} on any "
                   f"drive (a drive is scored against its reference: REF frames in a log, "
                   f"reference columns in a CSV); {args.best_toml} not written", file=sys.stderr)
-            return 3
+            return EXIT_CONFIG
         config = sweep.configs[(args.vehicle, best.combination.index)]
         header = [f"{args.vehicle} tuned by smo-can tune: {best.combination.label(axes)}",
                   f"mean {args.metric.column} {best.mean:.4f} deg over {best.scored} drives "
