@@ -12,6 +12,9 @@ EXIT_CONFIG = 3
 a reload keeps the old configuration)."""
 EXIT_BUS = 4
 """The daemon could not open the bus at start-up."""
+EXIT_INTERNAL = 70
+"""An internal error: a bug of smo-can, with its traceback (sysexits' EX_SOFTWARE; not
+Python's 1, which is inspect's findings)."""
 
 MEANINGS: dict[int, str] = {
     EXIT_OK: "done",
@@ -20,6 +23,7 @@ MEANINGS: dict[int, str] = {
     EXIT_CONFIG: "a configuration or input file missing or invalid, or an input without a "
                  "usable frame",
     EXIT_BUS: "the bus could not be opened at start-up",
+    EXIT_INTERNAL: "an internal error (a bug): the traceback says where; please report it",
 }
 """What each code means, as a verb's --help lists it (the one text of each; which codes a
 verb lists is its own: :func:`smo_can.cli.common.add_verb`)."""

@@ -12,7 +12,14 @@ import pytest
 from conftest import drive as library_drive
 from smo_can.cli.main import main
 from smo_can.cli.subparsers import demo
-from smo_can.exit_codes import EXIT_BUS, EXIT_CONFIG, EXIT_FINDINGS, EXIT_OK, EXIT_USAGE
+from smo_can.exit_codes import (
+    EXIT_BUS,
+    EXIT_CONFIG,
+    EXIT_FINDINGS,
+    EXIT_INTERNAL,
+    EXIT_OK,
+    EXIT_USAGE,
+)
 from smo_can.io.drive_csv import read_drive_csv
 from smo_can.io.estimate_csv import ESTIMATE_COLUMNS
 from smo_can.sim.maneuvers import LAPPING, MANEUVERS, make_drive
@@ -110,8 +117,8 @@ def test_demo_runs_with_a_short_tail_and_a_short_switch_interval(
         raise RuntimeError("stop here")
 
     monkeypatch.setattr(demo, "run_virtual", fake_run_virtual)
-    with pytest.raises(RuntimeError, match="stop here"):
-        main(["demo", "--no-figure"])
+    assert main(["demo", "--no-figure"]) == EXIT_INTERNAL  # the error is this test's
+    assert "RuntimeError: stop here" in capsys.readouterr().err
     assert seen["tail"] == demo.DEMO_TAIL < 0.04 - 0.01  # 4 periods of 10 ms, less one tick
     assert seen["switch"] == min(before, demo.DEMO_SWITCH_INTERVAL)
     assert sys.getswitchinterval() == before
@@ -173,6 +180,7 @@ EXITS_OF |= {
     "run": {EXIT_OK, EXIT_USAGE, EXIT_CONFIG, EXIT_BUS},  # the daemon opens a bus
     "demo": {EXIT_OK, EXIT_USAGE, EXIT_CONFIG, EXIT_BUS},
 }
+EXITS_OF = {verb: codes | {EXIT_INTERNAL} for verb, codes in EXITS_OF.items()}  # (a bug: any)
 
 
 def listed_exit_codes(help_text: str) -> dict[int, str]:
@@ -237,3 +245,17 @@ def test_defaults_come_from_the_settings_dataclasses(capsys: pytest.CaptureFixtu
     assert main(["--help"]) == 0
     assert "exit codes:" in capsys.readouterr().out
     assert main(["replay"]) == 2  # usage
+
+
+def test_a_bug_exits_70_with_its_traceback_not_inspect_s_1(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    from smo_can.cli.subparsers import maneuvers
+
+    def broken(args: object) -> int:
+        raise ZeroDivisionError("a bug")
+
+    monkeypatch.setattr(maneuvers, "_run", broken)
+    assert main(["maneuvers"]) == EXIT_INTERNAL == 70
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "ZeroDivisionError: a bug" in err
+    assert "smo-can maneuvers: internal error" in err

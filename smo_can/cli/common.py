@@ -19,7 +19,14 @@ from smo_can.can.periods import by_message
 from smo_can.can.replay import MAX_GAP_LIMIT, ReplayRun, describe_discontinuities
 from smo_can.can.tick import TickProcessor
 from smo_can.errors import ConfigError
-from smo_can.exit_codes import COMMON_EXITS, DAEMON_STOPPED, EXIT_BUS, EXIT_OK, MEANINGS
+from smo_can.exit_codes import (
+    COMMON_EXITS,
+    DAEMON_STOPPED,
+    EXIT_BUS,
+    EXIT_INTERNAL,
+    EXIT_OK,
+    MEANINGS,
+)
 from smo_can.io.drive_csv import TIME_LIMIT
 from smo_can.io.files import output_path, same_file
 from smo_can.io.vehicle_toml import load_vehicle
@@ -273,6 +280,7 @@ def add_verb(subparsers: Any, name: str, summary: str, doc: str | None,
 def set_exits(parser: argparse.ArgumentParser, exits: Collection[int]) -> None:
     """A verb's exit codes: its epilog (:func:`exit_codes_epilog`), and ``exit_codes`` among
     its defaults (the top-level help names the verbs of each code from them)."""
+    exits = {*exits, EXIT_INTERNAL}  # (any verb may meet a bug)
     parser.epilog = exit_codes_epilog(exits)
     parser.set_defaults(exit_codes=tuple(sorted(exits)))
 

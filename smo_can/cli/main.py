@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import traceback
 from collections.abc import Sequence
 
 from smo_can import __version__
@@ -23,7 +24,7 @@ from smo_can.cli.subparsers import (
     tune,
 )
 from smo_can.errors import SmoCanError
-from smo_can.exit_codes import EXIT_CONFIG, EXIT_OK, EXIT_USAGE
+from smo_can.exit_codes import EXIT_CONFIG, EXIT_INTERNAL, EXIT_OK, EXIT_USAGE
 
 _SUBCOMMANDS = (run, demo, section4, simulate, estimate, maneuvers, csv2log, replay, inspect,
                 log2csv, score, tune)
@@ -70,7 +71,8 @@ def _exit_codes(verbs: dict[str, argparse.ArgumentParser]) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the process exit code (2: usage, 3: a bad file or input)."""
+    """Entry point; returns the process exit code (2: usage, 3: a bad file or input, 70: a
+    bug)."""
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -83,6 +85,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_CONFIG
     except BrokenPipeError:  # e.g. piped into head
         return EXIT_OK
+    except Exception:  # a bug: its traceback, and a code no verb gives otherwise
+        traceback.print_exc()
+        print(f"smo-can {args.command}: internal error (a bug of smo-can, traceback above); "
+              "please report it with the command line", file=sys.stderr)
+        return EXIT_INTERNAL
     return result
 
 
