@@ -170,3 +170,55 @@ def test_a_planned_frame_carries_finite_si_values() -> None:
     entries = BatchDecoder(InputDecoder(config)).plan(frames)
     found = [value for entry in entries if entry is not None for value in entry[2]]
     assert found and all(math.isfinite(value) and type(value) is float for value in found)
+
+
+def _restamped(frames: list[can.Message]) -> list[can.Message]:
+    """The frames with their clock broken the ways the replay bridges or drops: a jump ahead
+    beyond max_gap, a step back (two logs concatenated), single frames stamped off, NaN."""
+    out = []
+    for k, message in enumerate(frames):
+        t = message.timestamp
+        t += 30.0 if k >= len(frames) // 3 else 0.0  # a silence beyond max_gap: a bridge
+        t -= 50.0 if k >= 2 * len(frames) // 3 else 0.0  # back in time: a bridge
+        if k % 997 == 5:
+            t += 3.0  # alone ahead: dropped
+        if k % 1499 == 7:
+            t = math.nan
+        out.append(can.Message(timestamp=t, arbitration_id=message.arbitration_id,
+                               data=message.data, is_extended_id=message.is_extended_id,
+                               is_fd=message.is_fd, is_error_frame=message.is_error_frame,
+                               check=False))
+    return out
+
+
+def _replayed(config: CanConfig, frames: list[can.Message]) -> tuple[object, ...]:
+    from smo_can.can.replay import replay
+    from smo_can.can.tick import TickProcessor
+    from smo_can.estimation.registry import make_estimator
+    from smo_can.sim.maneuvers import vehicle_config_for
+
+    vehicle = vehicle_config_for("slow_j_turn_snow")
+    processor = TickProcessor(config, make_estimator("smo", vehicle), rate=100.0,
+                              minimum_speed=vehicle.observer.minimum_speed)
+    result = replay(frames, processor)
+    return (repr(result.trace.columns), repr(result.trace.valid), repr(result.drive.time),
+            repr([result.drive.vehicle_speed, result.drive.yaw_rate]),
+            result.output_frames, repr(result.discontinuities), repr(result.dropped),
+            _state(processor.decoder), repr(processor.counters))
+
+
+@pytest.mark.parametrize("name", ["smo_can", "toyota_new_mc_pt"])
+def test_a_replay_gives_the_same_whatever_its_blocks_of_frames(
+        name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Blocks of 1 (each frame checked alone), 7 and 2048 frames: the same ticks, estimates,
+    frames, bridges, drops and counters, on a log whose clock jumps and frames are bad."""
+    import smo_can.can.replay as replay_module
+
+    config = _config(name)
+    frames = _restamped(_mutated(config, _frames(name, 9000), seed=11))
+    runs = []
+    for size in (1, 7, 2048):
+        monkeypatch.setattr(replay_module, "CHUNK_FRAMES", size)
+        runs.append(_replayed(config, frames))
+    assert runs[0] == runs[1] == runs[2]
+    assert "Discontinuity" in runs[0][5] and runs[0][4]  # bridged twice, frames sent
