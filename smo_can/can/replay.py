@@ -465,8 +465,8 @@ def replay_into(
     to ``sinks`` in blocks of ``block_ticks`` ticks (None: :data:`BLOCK_TICKS`) as they are
     made (memory bounded by a block, whatever the log spans); ``progress(log time)`` is
     called every ``progress_every`` frames as they are read (up to ``CHUNK_FRAMES`` before
-    they are fed: they are checked a block at a time, :mod:`smo_can.can.batch_decode`). ``max_gap`` [s] at most ``MAX_GAP_LIMIT``: a
-    silence costs its length x the rate ticks."""
+    they are fed: they are checked a block at a time, :mod:`smo_can.can.batch_decode`).
+    ``max_gap`` [s] at most ``MAX_GAP_LIMIT``: a silence costs its length x the rate ticks."""
     if not 0.0 < max_gap <= MAX_GAP_LIMIT or not max_back >= 0.0 or not max_ahead >= 0.0:
         raise ValueError(f"max_gap {max_gap} must be in (0, {MAX_GAP_LIMIT:g}] s, max_back "
                          f"{max_back} and max_ahead {max_ahead} >= 0")
