@@ -222,3 +222,85 @@ def test_a_replay_gives_the_same_whatever_its_blocks_of_frames(
         runs.append(_replayed(config, frames))
     assert runs[0] == runs[1] == runs[2]
     assert "Discontinuity" in runs[0][5] and runs[0][4]  # bridged twice, frames sent
+
+
+WIDE_TOML = """
+[can]
+dbc = "wide.dbc"
+output_dbc = "{output}"
+
+[messages.WIDE]
+status = "WideStatus"
+usable = [{usable}]
+
+[signals.steering_wheel_angle]
+message = "SAS_Steering"
+signal = "SteeringWheelAngle"
+
+[signals.yaw_rate]
+message = "YRS_Inertial"
+signal = "YawRate"
+
+[signals.lateral_acceleration]
+message = "YRS_Inertial"
+signal = "LateralAcceleration"
+
+[signals.longitudinal_acceleration]
+message = "YRS_Inertial"
+signal = "LongitudinalAcceleration"
+
+[signals.vehicle_speed]
+message = "WIDE"
+signal = "Speed"
+"""
+
+
+def _wide_config(directory: Path, usable: int, factor: str = "1") -> CanConfig:
+    """Our DBC plus a message WIDE: a 56-bit status and an 8-bit speed of DBC factor
+    ``factor``, its status usable only at ``usable``."""
+    from smo_can.can.config import default_can_config_path
+
+    bundled = default_can_config_path().parent / "smo_can.dbc"
+    text = bundled.read_text().replace("\nBO_ 197 ", f"""
+BO_ 85 WIDE: 8 ESC
+ SG_ WideStatus : 0|56@1+ (1,0) [0|72057594037927935] "" SMO
+ SG_ Speed : 56|8@1+ ({factor},0) [0|0] "m/s" SMO
+
+BO_ 197 """, 1).replace('BA_ "GenMsgCycleTime" BO_ 197 10;',
+                        'BA_ "GenMsgCycleTime" BO_ 197 10;\nBA_ "GenMsgCycleTime" BO_ 85 10;')
+    (directory / "wide.dbc").write_text(text)
+    (directory / "can.toml").write_text(WIDE_TOML.format(output=bundled.as_posix(),
+                                                         usable=usable))
+    return load_can_config(directory / "can.toml")
+
+
+@pytest.mark.parametrize(("status", "usable"), [(2**53 + 1, 2**53 + 1), (2**53, 2**53 + 1),
+                                                (2**53, 2**53), (7, 7), (6, 7)])
+def test_a_status_beyond_a_float64_s_integers_is_judged_as_decode_judges_it(
+        tmp_path: Path, status: int, usable: int) -> None:
+    """decode compares the status as a float with the usable ints: 2**53 + 1 is never met."""
+    config = _wide_config(tmp_path, usable)
+    frames = [can.Message(timestamp=0.01 * k, arbitration_id=85, is_extended_id=False,
+                          data=bytearray((status | (30 << 56)).to_bytes(8, "little")))
+              for k in range(5)]
+    one, batched = InputDecoder(config), InputDecoder(config)
+    for message, entry in zip(frames, BatchDecoder(batched).plan(frames), strict=True):
+        assert (_fed(one, message) == (batched.apply(*entry, message.timestamp)
+                                       if entry is not None else _fed(batched, message)))
+    assert _state(batched) == _state(one)
+
+
+def test_an_overflowing_dbc_factor_warns_no_more_than_decode(tmp_path: Path) -> None:
+    import warnings
+
+    config = _wide_config(tmp_path, 7, factor="1e307")
+    frames = [can.Message(timestamp=0.0, arbitration_id=85, is_extended_id=False,
+                          data=bytearray((7 | (200 << 56)).to_bytes(8, "little")))]
+    one, batched = InputDecoder(config), InputDecoder(config)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a numpy RuntimeWarning would raise here
+        entries = BatchDecoder(batched).plan(frames)
+    for message, entry in zip(frames, entries, strict=True):
+        assert (_fed(one, message) == (batched.apply(*entry, message.timestamp)
+                                       if entry is not None else _fed(batched, message)))
+    assert _state(batched) == _state(one)

@@ -138,7 +138,13 @@ class BatchDecoder:
 
     def _plan_message(self, plan: _Plan, frames: Sequence[Frame], positions: list[int],
                       entries: list[Entry]) -> None:
-        """The entries of one message's frames (a wrong length stays None: a DLC reject)."""
+        """The entries of one message's frames (a wrong length stays None: a DLC reject).
+        Overflow to inf is as silent as Python's float arithmetic (the range check sees it)."""
+        with np.errstate(all="ignore"):
+            self._plan_rows(plan, frames, positions, entries)
+
+    def _plan_rows(self, plan: _Plan, frames: Sequence[Frame], positions: list[int],
+                   entries: list[Entry]) -> None:
         handler = plan.handler
         length = handler.length
         positions = [p for p in positions if len(frames[p].data) == length]
@@ -154,8 +160,9 @@ class BatchDecoder:
         words = padded.view(f"{plan.byte_order}u8").ravel()
         clean = _checksums_ok(handler, rows, datas)
         status = handler.status_field
-        if status is not None:
-            usable = np.array(sorted(handler.usable), dtype=np.float64)
+        if status is not None:  # (a usable int no float64 equals is never met, as in decode)
+            usable = np.array([u for u in sorted(handler.usable) if float(u) == u],
+                              dtype=np.float64)
             clean &= np.isin(_physical(words, status), usable)
         columns = []
         for role in handler.fast_roles:
