@@ -290,7 +290,9 @@ def test_a_status_beyond_a_float64_s_integers_is_judged_as_decode_judges_it(
     assert _state(batched) == _state(one)
 
 
-def test_an_overflowing_dbc_factor_warns_no_more_than_decode(tmp_path: Path) -> None:
+def test_an_overflowing_dbc_factor_is_a_nan_reject_and_warns_no_more_than_decode(
+        tmp_path: Path) -> None:
+    """200 x 1e307 is inf: refused (``nan``) even where the DBC range is decoration."""
     import warnings
 
     config = _wide_config(tmp_path, 7, factor="1e307")
@@ -304,3 +306,5 @@ def test_an_overflowing_dbc_factor_warns_no_more_than_decode(tmp_path: Path) -> 
         assert (_fed(one, message) == (batched.apply(*entry, message.timestamp)
                                        if entry is not None else _fed(batched, message)))
     assert _state(batched) == _state(one)
+    assert one.counters.rejects["nan"] == 1 and math.isnan(one.value("vehicle_speed"))
+    assert "WIDE.Speed = inf (vehicle_speed)" in one.counters.describe_rejects()[0]

@@ -8,6 +8,7 @@ the others through cantools' compiled codecs.
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -180,6 +181,13 @@ class DecoderCounters:
         return lines
 
 
+def _finite(low: float, high: float) -> tuple[float, float]:
+    """An accepted range with an open end (a decorative DBC range: +-inf) closed at the
+    largest float, so that the fast path's one range test also refuses an infinite value (a
+    raw value times an absurd DBC factor), as the general path does (counted ``nan``)."""
+    return max(low, -sys.float_info.max), min(high, sys.float_info.max)
+
+
 def _range_text(low: float, high: float) -> str:
     return f"[{low:g}, {high:g}]"
 
@@ -307,14 +315,15 @@ class InputDecoder:
             bits = fields[name]
             absent = invalid_raw(message, name)
             return _FastPart(bits.start, bits.mask, bits.sign_bit, bits.scale * weight,
-                             bits.offset * weight, low, high, _NO_RAW if absent is None else absent)
+                             bits.offset * weight, *_finite(low, high),
+                             _NO_RAW if absent is None else absent)
 
         first, *others = (fast_part(p.signal, p.weight, p.low, p.high) for p in mapping.parts)
         return _FastRole(
             index, first.start, first.mask, first.sign, first.dbc_scale, first.dbc_offset,
             first.low, first.high, mapping.scale, mapping.offset,
             None if mapping.reverse_signal is None else fields[mapping.reverse_signal],
-            mapping.reverse_value, first.absent, tuple(others), mapping.low, mapping.high,
+            mapping.reverse_value, first.absent, tuple(others), *_finite(mapping.low, mapping.high),
         )
 
     def _refresh_limits(self) -> None:
@@ -428,18 +437,18 @@ class InputDecoder:
             counters.lookalikes += 1
         return False
 
-    def _range_reject(self, handler: _Handler, position: int, part: int, value: float,
-                      low: float, high: float) -> bool:
-        """Count a value outside its accepted range (``part`` -1: a composite's sum)."""
+    def _range_reject(self, handler: _Handler, position: int, part: int, value: float) -> bool:
+        """Count a value outside its accepted range (``part`` -1: a composite's sum), which
+        the reject names as the mapping has it (an open end shown as inf)."""
         mapping = handler.mappings[position]
         if part < 0:
             where = f"{mapping.message}.{'+'.join(mapping.signals)}"
-            shown = value
+            shown, low, high = value, mapping.low, mapping.high
         else:
             piece = mapping.parts[part]
             where = f"{mapping.message}.{piece.signal}"
-            shown, low, high = value / piece.weight, *sorted((low / piece.weight,
-                                                                high / piece.weight))
+            shown, low, high = value / piece.weight, *sorted((piece.low / piece.weight,
+                                                                piece.high / piece.weight))
         reason = "nan" if value != value or value in (math.inf, -math.inf) else "range"
         bounds = "" if reason == "nan" else f" outside the accepted range {_range_text(low, high)}"
         return self.counters.reject(reason, where, f"{where} = {shown:g}{bounds} ({mapping.role})")
@@ -516,12 +525,12 @@ class InputDecoder:
                     break
                 value = float(raw) * weight  # type: ignore[arg-type]
                 if not low <= value <= high or value - value != 0.0:  # (also NaN, inf)
-                    return self._range_reject(handler, position, k, value, low, high)
+                    return self._range_reject(handler, position, k, value)
                 total += value
             if missing:
                 continue
             if not role.low <= total <= role.high:
-                return self._range_reject(handler, position, -1, total, role.low, role.high)
+                return self._range_reject(handler, position, -1, total)
             present.append((role, total))
         values = self.values
         updated = self.updated
@@ -573,7 +582,7 @@ class InputDecoder:
                 continue
             physical = raw * dbc_scale + dbc_offset
             if not low <= physical <= high:
-                return self._range_reject(handler, len(found), 0, physical, low, high)
+                return self._range_reject(handler, len(found), 0, physical)
             if extra:  # a composite: the sum of its signals
                 for k, part in enumerate(extra, start=1):
                     raw = (word >> part.start) & part.mask
@@ -584,15 +593,13 @@ class InputDecoder:
                         break
                     value = raw * part.dbc_scale + part.dbc_offset
                     if not part.low <= value <= part.high:
-                        return self._range_reject(handler, len(found), k, value, part.low,
-                                                  part.high)
+                        return self._range_reject(handler, len(found), k, value)
                     physical += value
                 if physical != physical:
                     found.append(None)
                     continue
                 if not total_low <= physical <= total_high:
-                    return self._range_reject(handler, len(found), -1, physical, total_low,
-                                              total_high)
+                    return self._range_reject(handler, len(found), -1, physical)
             physical = physical * scale + offset
             if reverse is not None and reverse.extract(word) == reverse_value:
                 physical = -physical
