@@ -564,10 +564,7 @@ class InputDecoder:
             state = bits * status_field.scale + status_field.offset
             if state not in handler.usable:
                 return self._status_fault(handler, int(state))
-            faulted = self.status_faulted
-            if faulted[handler.role_indices[0]] if handler.role_indices else False:
-                for i in handler.role_indices:
-                    faulted[i] = False
+            self._end_status_fault(handler)
         found: list[float | None] = []
         """Per role, in ``fast_roles`` order: its SI value, None where absent (the checks of
         every role pass before any is stored)."""
@@ -633,11 +630,17 @@ class InputDecoder:
         if count is not None and not handler.counter.accept(count):  # type: ignore[union-attr]
             return self._counter_reject(handler, count)
         if handler.status_field is not None:
-            faulted = self.status_faulted
-            if faulted[handler.role_indices[0]] if handler.role_indices else False:
-                for i in handler.role_indices:
-                    faulted[i] = False
+            self._end_status_fault(handler)
         return self._store(handler, found, timestamp)
+
+    def _end_status_fault(self, handler: _Handler) -> None:
+        """A usable status on the fast path: the message's roles, faulted together by an
+        earlier frame (:meth:`_status_fault`), are no longer."""
+        indices = handler.role_indices
+        faulted = self.status_faulted
+        if indices and faulted[indices[0]]:
+            for i in indices:
+                faulted[i] = False
 
     def handlers(self) -> list[tuple[tuple[int, bool], _Handler]]:
         """((ID, 29-bit flag), handler) of every message the decoder uses."""
