@@ -58,7 +58,14 @@ class _Plan:
     handler: _Handler
     byte_order: str
     """">" or "<": how a frame, padded to 8 bytes, reads as one uint64."""
-    has_counter: bool
+    usable: np.ndarray
+    """The usable status values a float64 can equal (a usable int no float64 equals is
+    never met, as in decode; empty without a status)."""
+
+
+def _plan_of(handler: _Handler) -> _Plan:
+    return _Plan(handler, ">" if handler.byte_order == "big" else "<",
+                 np.array([u for u in sorted(handler.usable) if float(u) == u], dtype=np.float64))
 
 
 def _fits(field: BitField | None) -> bool:
@@ -100,14 +107,14 @@ def _checksums_ok(handler: _Handler, rows: np.ndarray, datas: list[bytearray]) -
         for column in range(handler.length):
             if column != checksum.checksum_byte:
                 crc = _TABLE[crc ^ rows[:, column]]
-        return bool_array((crc ^ 0xFF) == rows[:, checksum.checksum_byte])
+        return _bools((crc ^ 0xFF) == rows[:, checksum.checksum_byte])
     if isinstance(checksum, ToyotaChecksum) and checksum.length == handler.length:
         total = checksum.base + rows.sum(axis=1, dtype=np.int64) - 2 * rows[:, -1].astype(np.int64)
-        return bool_array(total & 0xFF == 0)
+        return _bools(total & 0xFF == 0)
     return np.fromiter((checksum.valid(d) for d in datas), dtype=bool, count=len(datas))
 
 
-def bool_array(values: np.ndarray) -> np.ndarray:
+def _bools(values: np.ndarray) -> np.ndarray:
     """``values`` as a boolean array (for mypy's sake: numpy's comparisons are untyped)."""
     return np.asarray(values, dtype=bool)
 
@@ -116,11 +123,8 @@ class BatchDecoder:
     """Plans a block of frames for one :class:`InputDecoder` (see the module docstring)."""
 
     def __init__(self, decoder: InputDecoder) -> None:
-        self.decoder = decoder
         self._plans: dict[tuple[int, bool], _Plan] = {
-            key: _Plan(handler, ">" if handler.byte_order == "big" else "<",
-                       handler.counter_field is not None)
-            for key, handler in decoder.handlers() if _batchable(handler)}
+            key: _plan_of(handler) for key, handler in decoder.handlers() if _batchable(handler)}
 
     def plan(self, frames: Sequence[Frame]) -> list[Entry]:
         """Per frame of ``frames``, in order: its :data:`Entry`."""
@@ -136,15 +140,11 @@ class BatchDecoder:
             self._plan_message(plans[key], frames, positions, entries)
         return entries
 
-    def _plan_message(self, plan: _Plan, frames: Sequence[Frame], positions: list[int],
+    @staticmethod
+    @np.errstate(all="ignore")  # overflow to inf as silent as Python's (the range check sees it)
+    def _plan_message(plan: _Plan, frames: Sequence[Frame], positions: list[int],
                       entries: list[Entry]) -> None:
-        """The entries of one message's frames (a wrong length stays None: a DLC reject).
-        Overflow to inf is as silent as Python's float arithmetic (the range check sees it)."""
-        with np.errstate(all="ignore"):
-            self._plan_rows(plan, frames, positions, entries)
-
-    def _plan_rows(self, plan: _Plan, frames: Sequence[Frame], positions: list[int],
-                   entries: list[Entry]) -> None:
+        """The entries of one message's frames (a wrong length stays None: a DLC reject)."""
         handler = plan.handler
         length = handler.length
         positions = [p for p in positions if len(frames[p].data) == length]
@@ -160,10 +160,8 @@ class BatchDecoder:
         words = padded.view(f"{plan.byte_order}u8").ravel()
         clean = _checksums_ok(handler, rows, datas)
         status = handler.status_field
-        if status is not None:  # (a usable int no float64 equals is never met, as in decode)
-            usable = np.array([u for u in sorted(handler.usable) if float(u) == u],
-                              dtype=np.float64)
-            clean &= np.isin(_physical(words, status), usable)
+        if status is not None:
+            clean &= np.isin(_physical(words, status), plan.usable)
         columns = []
         for role in handler.fast_roles:
             raw = _raw(words, role.start, role.mask, role.sign)
@@ -175,14 +173,9 @@ class BatchDecoder:
             if role.reverse is not None:
                 si = np.where(_physical(words, role.reverse) == role.reverse_value, -si, si)
             columns.append(si.tolist())
-        counts: list[int | None]
-        if plan.has_counter:
-            counter = handler.counter_field
-            assert counter is not None
-            counts = ((words >> np.uint64(counter.start))
-                      & np.uint64(counter.mask)).astype(np.int64).tolist()
-        else:
-            counts = [None] * len(positions)
+        counter = handler.counter_field  # (read unsigned, as decode reads it)
+        counts: list[int | None] = ([None] * len(positions) if counter is None
+                                    else _raw(words, counter.start, counter.mask, 0).tolist())
         for position, ok, count, found in zip(positions, clean.tolist(), counts,
                                               zip(*columns, strict=True), strict=True):
             if ok:
