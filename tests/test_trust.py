@@ -135,6 +135,42 @@ def test_a_restart_makes_the_bound_wide_again() -> None:
     assert math.isnan(trust.road_friction) and trust.friction_utilization == 0.0
 
 
+def _settled_bound(straight_yaw_residual: float) -> float:
+    """The rear slip bound [rad] after 5 s at 20 m/s and 3 m/s^2 with that residual [rad/s]."""
+    trust = TrustEstimator(CAR)
+    for _ in range(500):
+        trust.update(0.01, speed=20.0, front_linear_stiffness=FRONT_STIFFNESS,
+                     rear_linear_stiffness=REAR_STIFFNESS, front_abs_slip=0.01,
+                     rear_abs_slip=0.01, front_friction=1.0, rear_friction=1.0,
+                     front_force=1500.0, rear_force=1300.0, longitudinal_acceleration=0.0,
+                     lateral_acceleration=3.0, virtual_error=0.0, excitation_derivative=0.0,
+                     straight_yaw_residual=straight_yaw_residual)
+    return trust.rear_slip_angle_bound
+
+
+def test_a_yaw_offset_seen_on_the_straights_widens_the_bound() -> None:
+    """Beyond 0.3 deg/s the near-straight yaw residual widens the bound, whatever its sign;
+    within it (what clean drives show) it changes nothing."""
+    clean = _settled_bound(0.0)
+    assert _settled_bound(math.radians(0.25)) == clean
+    assert _settled_bound(math.radians(-0.25)) == clean
+    offset = _settled_bound(math.radians(1.0))
+    assert offset == _settled_bound(math.radians(-1.0))
+    # the drive + 0.35 x 20 m/s x 0.7 deg/s = 0.086 m/s^2 over a pinning of ~8.9 1/s: ~0.0097
+    # m/s of lateral velocity, x 3 / 20 m/s: 0.083 deg wider (measured 0.084: 0.28 -> 0.36)
+    assert math.radians(0.07) < offset - clean < math.radians(0.1)
+
+
+def test_the_sensor_offset_drive_is_covered() -> None:
+    """``sensor_offset`` (0.5 m/s^2 and 1 deg/s offsets): the yaw drift check's baseline reads
+    the offset on the lane changes' straights and the bound widens on it (seed 1: 47.5%
+    covered before, measured 93.8%, mean bound 0.35 deg for 0.25 deg RMS)."""
+    rear, rear_bound, _, _ = _errors("sensor_offset")
+    assert np.mean(rear <= rear_bound) >= 0.9
+    rms = math.sqrt(float(np.mean(rear * rear)))
+    assert np.mean(rear_bound) <= 2.5 * rms + math.radians(0.15)
+
+
 def test_the_estimator_reports_no_bound_in_paper_mode() -> None:
     import dataclasses
 

@@ -634,7 +634,8 @@ class SlidingModeObserver(EstimatorBase):
             front_force=self._front_force, rear_force=self._rear_force,
             longitudinal_acceleration=sample.longitudinal_acceleration,
             lateral_acceleration=sample.lateral_acceleration, virtual_error=self.virtual_error,
-            excitation_derivative=self._excitation_derivative)
+            excitation_derivative=self._excitation_derivative,
+            straight_yaw_residual=self.yaw_drift.seen_offset())
 
     def _dead_zoned_pushes(self, z: float, excitation: float, s_yaw: float, dry_share: float,
                            dt: float) -> tuple[float, float]:

@@ -14,10 +14,14 @@ x the brush model's slip over the sliding slip on the more saturated axle (its t
 stiffness falls as (1 - x)^2 and is 0 in a slide), plus a share for excitation (a
 transient makes the parameters observable) and a floor. The bound on e_v follows the same
 equation with ``d`` replaced by its envelope ``beta = VELOCITY_GROWTH + ACCELERATION_GROWTH
-|a_y| + RESIDUAL_GROWTH lambda |z|`` (|z| low-passed: the virtual measurement's residual,
-z settles at the bias error / lambda, is direct evidence of an error), integrated by backward
-Euler. The angle bounds are ``COVERAGE_FACTOR e_v_bound / u + ANGLE_FLOOR`` (the yaw rate is
-measured, so rear and body slip share the lateral velocity's error).
+|a_y| + RESIDUAL_GROWTH lambda |z| + YAW_OFFSET_GROWTH u max(0, |r_s| - YAW_OFFSET_DEADBAND)``
+(|z| low-passed: the virtual measurement's residual, z settles at the bias error / lambda,
+is direct evidence of an error; r_s the yaw drift check's baseline of ``r - r_ref`` on
+near-straights, evidence of a yaw-rate or steering offset that nothing takes out),
+integrated by backward Euler. The angle bounds are ``COVERAGE_FACTOR e_v_bound / u +
+ANGLE_FLOOR`` (the yaw rate is measured, so rear and body slip share the lateral velocity's
+error). Where the coverage and the width conflict the bound covers
+(docs/decisions/0005-the-bound-covers-at-the-limit.md).
 
 The constants were calibrated on the simulator's sedan drives with noise seed 2 (a grid over
 them, keeping pooled coverage >= 93% and the fewest drives whose mean bound exceeds 2.5 x
@@ -54,6 +58,14 @@ ACCELERATION_GROWTH = 0.06
 """Part of the error's drive per unit of |a_y| [-] (model error grows with the load)."""
 RESIDUAL_GROWTH = 2.0
 """Weight [-] of the virtual measurement's residual lambda |z| [m/s^2] in the drive."""
+YAW_OFFSET_DEADBAND = math.radians(0.3)
+"""Near-straight yaw residual [rad/s] (0.3 deg/s) taken as clean: the simulator's 0.15 deg/s
+gyro offset with its steering quantization and understeer error leave 0.06-0.24 deg/s on
+every clean drive (seed 2)."""
+YAW_OFFSET_GROWTH = 0.35
+"""Weight [-] in the drive of u times the near-straight yaw residual beyond the deadband
+[m/s^2]: a yaw-rate offset puts u times itself into v_dot_m (the bias learner takes most of
+it while the speed holds), a steering offset biases the model's front slip."""
 RESIDUAL_TIME = 0.5
 """Low-pass time constant [s] of |z|."""
 PINNING_FLOOR = 1.0
@@ -239,7 +251,7 @@ class TrustEstimator:
         front_friction: float, rear_friction: float,
         front_force: float, rear_force: float,
         longitudinal_acceleration: float, lateral_acceleration: float,
-        virtual_error: float, excitation_derivative: float,
+        virtual_error: float, excitation_derivative: float, straight_yaw_residual: float = 0.0,
     ) -> tuple[float, float, float, float]:
         """Advance by ``dt`` [s] (the time passed since the last update; resets
         :attr:`elapsed`; the next is due after UPDATE_PERIOD) and return :meth:`outputs`.
@@ -247,8 +259,10 @@ class TrustEstimator:
         Speed [m/s], learned linear-range axle stiffnesses k C0 [N/rad], slip angle
         magnitudes |alpha| [rad] (the observer has both at hand: the hot path), adapted axle
         friction coefficients [-], measured axle forces [N], accelerations [m/s^2], z [m/s],
-        low-passed v_dot_m [m/s^2]. A speed below 1 m/s counts as 1 m/s (the observer runs
-        above its minimum speed; a long row's interpolation may start lower).
+        low-passed v_dot_m [m/s^2], the near-straight yaw residual [rad/s]
+        (:meth:`~smo_can.estimation.yaw_drift.YawRateDriftCheck.seen_offset`). A speed below
+        1 m/s counts as 1 m/s (the observer runs above its minimum speed; a long row's
+        interpolation may start lower).
         """
         self.elapsed = 0.0
         self.update_after = UPDATE_PERIOD
@@ -263,6 +277,9 @@ class TrustEstimator:
         self.residual = residual
         drive = (VELOCITY_GROWTH + ACCELERATION_GROWTH * abs(lateral_acceleration)
                  + RESIDUAL_GROWTH * self._bandwidth * residual)
+        offset = abs(straight_yaw_residual) - YAW_OFFSET_DEADBAND
+        if offset > 0.0:  # (an offset seen on the straights: u times it enters v_dot_m)
+            drive += YAW_OFFSET_GROWTH * speed * offset
         bound = (self.velocity_bound + dt * drive) / (1.0 + dt * pinning)
         self.velocity_bound = bound
         angle = COVERAGE_FACTOR * bound / speed + ANGLE_FLOOR

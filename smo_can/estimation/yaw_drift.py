@@ -123,6 +123,12 @@ class YawRateDriftCheck:
             state.baseline, state.fast, state.learned, state.steering, state.steering_rate,
             state.offset, state.drifting, state.ticks, state.reference, state.reference_rate)
 
+    def seen_offset(self) -> float:
+        """[rad/s] the residual's baseline once :data:`LEARNING_TIME` of qualifying samples
+        has passed, else 0: a yaw-rate or steering offset that nothing has taken out (a
+        constant one never counts as drifting; the trust bound widens on it)."""
+        return self.baseline if self.learned >= LEARNING_TIME else 0.0
+
     def interrupt(self) -> None:
         """Frames were lost: the steering rate and the lagged reference start over, what was
         learned stays."""
