@@ -23,11 +23,13 @@ from smo_can.estimation.trust import (
     TrustEstimator,
     TrustVehicle,
 )
-from smo_can.estimation.vehicle import parse_vehicle_config
+from smo_can.estimation.vehicle import GRAVITY, parse_vehicle_config
 from smo_can.scoring.evaluate import run_estimator, score_mask
 from smo_can.scoring.trust import score_trust
+from smo_can.sim import maneuvers
 from smo_can.sim.faults import with_dropout, with_spike
 from smo_can.sim.maneuvers import vehicle_config_for
+from smo_can.sim.simulate import simulate
 
 LOW_MU = ("wide_lane_change_low_mu", "continuous_lane_changes_snow", "lane_change_ice",
           "slow_j_turn_snow")
@@ -159,6 +161,35 @@ def test_a_yaw_offset_seen_on_the_straights_widens_the_bound() -> None:
     # the drive + 0.35 x 20 m/s x 0.7 deg/s = 0.086 m/s^2 over a pinning of ~8.9 1/s: ~0.0097
     # m/s of lateral velocity, x 3 / 20 m/s: 0.083 deg wider (measured 0.084: 0.28 -> 0.36)
     assert math.radians(0.07) < offset - clean < math.radians(0.1)
+
+
+def test_a_learned_accelerometer_gain_error_widens_the_bound() -> None:
+    """|g a_y| joins the load term: a 5% gain error at 3 m/s^2 adds 0.15 m/s^2 to the drive."""
+    clean = _settled_bound(0.0)
+    trust = TrustEstimator(CAR)
+    for _ in range(500):
+        trust.update(0.01, speed=20.0, front_linear_stiffness=FRONT_STIFFNESS,
+                     rear_linear_stiffness=REAR_STIFFNESS, front_abs_slip=0.01,
+                     rear_abs_slip=0.01, front_friction=1.0, rear_friction=1.0,
+                     front_force=1500.0, rear_force=1300.0, longitudinal_acceleration=0.0,
+                     lateral_acceleration=3.0, virtual_error=0.0, excitation_derivative=0.0,
+                     accelerometer_gain_error=-0.05)
+    # 0.15 m/s^2 over a pinning of ~8.9 1/s: ~0.017 m/s, x 3 / 20 m/s: ~0.14 deg wider
+    assert math.radians(0.12) < trust.rear_slip_angle_bound - clean < math.radians(0.17)
+
+
+def test_undeclared_roll_on_the_suv_track_is_covered() -> None:
+    """4 deg/g of body roll the TOML does not declare reads a_y ~7% high; on the SUV's dry
+    track the gain learner finds part of it (0.04-0.06) and the bound widens on what it found
+    (seed 1: 73.0% covered before, measured 92.3%, ratio 0.38)."""
+    scenario = maneuvers.suv_track_laps_dry(1)
+    scenario = dataclasses.replace(scenario, vehicle=dataclasses.replace(
+        scenario.vehicle, roll_gradient=math.radians(4.0) / GRAVITY))
+    rolled = simulate(scenario)
+    run = run_estimator(make_estimator("smo", vehicle_config_for("suv_track_laps_dry")), rolled)
+    rear = score_trust(rolled, run).rear
+    assert rear.coverage >= 0.9
+    assert rear.non_vacuity <= 1.0
 
 
 def test_the_sensor_offset_drive_is_covered() -> None:

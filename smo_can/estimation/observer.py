@@ -635,7 +635,8 @@ class SlidingModeObserver(EstimatorBase):
             longitudinal_acceleration=sample.longitudinal_acceleration,
             lateral_acceleration=sample.lateral_acceleration, virtual_error=self.virtual_error,
             excitation_derivative=self._excitation_derivative,
-            straight_yaw_residual=self.yaw_drift.seen_offset())
+            straight_yaw_residual=self.yaw_drift.seen_offset(),
+            accelerometer_gain_error=self.accelerometer_gain_error)
 
     def _dead_zoned_pushes(self, z: float, excitation: float, s_yaw: float, dry_share: float,
                            dt: float) -> tuple[float, float]:

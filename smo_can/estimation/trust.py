@@ -13,11 +13,13 @@ error) and kappa how hard the tire model pins v: ``(C_f + C_r) (1 - x)^2 / (m u)
 x the brush model's slip over the sliding slip on the more saturated axle (its tangent
 stiffness falls as (1 - x)^2 and is 0 in a slide), plus a share for excitation (a
 transient makes the parameters observable) and a floor. The bound on e_v follows the same
-equation with ``d`` replaced by its envelope ``beta = VELOCITY_GROWTH + ACCELERATION_GROWTH
-|a_y| + RESIDUAL_GROWTH lambda |z| + YAW_OFFSET_GROWTH u max(0, |r_s| - YAW_OFFSET_DEADBAND)``
-(|z| low-passed: the virtual measurement's residual, z settles at the bias error / lambda,
-is direct evidence of an error; r_s the yaw drift check's baseline of ``r - r_ref`` on
-near-straights, evidence of a yaw-rate or steering offset that nothing takes out),
+equation with ``d`` replaced by its envelope ``beta = VELOCITY_GROWTH + (ACCELERATION_GROWTH
++ GAIN_GROWTH |g|) |a_y| + RESIDUAL_GROWTH lambda |z| + YAW_OFFSET_GROWTH u max(0, |r_s| -
+YAW_OFFSET_DEADBAND)`` (|z| low-passed: the virtual measurement's residual, z settles at the
+bias error / lambda, is direct evidence of an error; g the accelerometer gain error the
+observer has learned, evidence of a gain error it has not yet learned in full; r_s the yaw
+drift check's baseline of ``r - r_ref`` on near-straights, evidence of a yaw-rate or
+steering offset that nothing takes out),
 integrated by backward Euler. The angle bounds are ``COVERAGE_FACTOR e_v_bound / u +
 ANGLE_FLOOR`` (the yaw rate is measured, so rear and body slip share the lateral velocity's
 error). Where the coverage and the width conflict the bound covers
@@ -58,6 +60,10 @@ ACCELERATION_GROWTH = 0.06
 """Part of the error's drive per unit of |a_y| [-] (model error grows with the load)."""
 RESIDUAL_GROWTH = 2.0
 """Weight [-] of the virtual measurement's residual lambda |z| [m/s^2] in the drive."""
+GAIN_GROWTH = 1.0
+"""Weight [-] in the drive of |the learned accelerometer gain error x a_y| [m/s^2]: a gain
+error it has found (roll the TOML does not declare, a sensor off its calibration) is one it
+has learned only in part so far; on low mu, where it does not learn, nothing shows it."""
 YAW_OFFSET_DEADBAND = math.radians(0.3)
 """Near-straight yaw residual [rad/s] (0.3 deg/s) taken as clean: the simulator's 0.15 deg/s
 gyro offset with its steering quantization and understeer error leave 0.06-0.24 deg/s on
@@ -252,6 +258,7 @@ class TrustEstimator:
         front_force: float, rear_force: float,
         longitudinal_acceleration: float, lateral_acceleration: float,
         virtual_error: float, excitation_derivative: float, straight_yaw_residual: float = 0.0,
+        accelerometer_gain_error: float = 0.0,
     ) -> tuple[float, float, float, float]:
         """Advance by ``dt`` [s] (the time passed since the last update; resets
         :attr:`elapsed`; the next is due after UPDATE_PERIOD) and return :meth:`outputs`.
@@ -260,7 +267,8 @@ class TrustEstimator:
         magnitudes |alpha| [rad] (the observer has both at hand: the hot path), adapted axle
         friction coefficients [-], measured axle forces [N], accelerations [m/s^2], z [m/s],
         low-passed v_dot_m [m/s^2], the near-straight yaw residual [rad/s]
-        (:meth:`~smo_can.estimation.yaw_drift.YawRateDriftCheck.seen_offset`). A speed below
+        (:meth:`~smo_can.estimation.yaw_drift.YawRateDriftCheck.seen_offset`), the
+        accelerometer gain error the observer has learned [-]. A speed below
         1 m/s counts as 1 m/s (the observer runs above its minimum speed; a long row's
         interpolation may start lower).
         """
@@ -275,7 +283,8 @@ class TrustEstimator:
         residual = self.residual
         residual += dt / (RESIDUAL_TIME + dt) * (abs(virtual_error) - residual)
         self.residual = residual
-        drive = (VELOCITY_GROWTH + ACCELERATION_GROWTH * abs(lateral_acceleration)
+        load = ACCELERATION_GROWTH + GAIN_GROWTH * abs(accelerometer_gain_error)
+        drive = (VELOCITY_GROWTH + load * abs(lateral_acceleration)
                  + RESIDUAL_GROWTH * self._bandwidth * residual)
         offset = abs(straight_yaw_residual) - YAW_OFFSET_DEADBAND
         if offset > 0.0:  # (an offset seen on the straights: u times it enters v_dot_m)
