@@ -155,8 +155,9 @@ def scenario(tmp_path_factory: pytest.TempPathFactory) -> Scenario:
             # A: the drive in real time, with noise on other IDs, everything captured
             with s.capture_a.open("w") as capture:
                 candump = subprocess.Popen(["candump", "-L", "-r", CAPTURE_BUFFER, INTERFACE], stdout=capture)
-                # one noise ID at 100 Hz (the filter test needs > 1000 of its frames in the
-                # drive's 17 s; two at 200 Hz, then 100, starved the emulated VM's daemon)
+                # one noise ID at 100 Hz (the filter test needs more of its frames in the
+                # drive's 17 s than the 10% of input frames it lets the kernel lose; two IDs
+                # at 200 Hz, then 100, starved the emulated VM's daemon)
                 noise = [subprocess.Popen(["cangen", INTERFACE, "-g", "10", "-I", ident, "-L", "8",
                                            "-D", "r"]) for ident in ("7A0",)]
                 time.sleep(0.5)

@@ -164,15 +164,19 @@ def test_output_rate_counters_and_checksums(scenario: Scenario) -> None:
 def test_kernel_filters_pass_only_the_input_ids(scenario: Scenario) -> None:
     captured = list(read_log(scenario.capture_a))
     noise = sum(1 for m in captured if m.arbitration_id == 0x7A0)
-    assert noise > 1000
     # what canplayer sent: every input frame of the log (candump's capture is no reference
     # for the count: a capturing socket that falls behind loses frames)
     played_inputs = sum(1 for m in read_log(scenario.log) if m.arbitration_id in INPUT_IDS)
+    # a leak of the noise into the daemon's socket would make the loss below negative as
+    # long as there is more noise than the loss tolerated (10% of ~5950 inputs). cangen's
+    # count follows the emulated VM's load: at most 1700 (17 s at 100 Hz), 766 once when
+    # the host ran two benchmarks beside the VM
+    assert noise > 0.1 * played_inputs, f"{noise} noise frames for {played_inputs} inputs"
     events = scenario.events()
     flood = next(i for i, e in enumerate(events) if e["event"] == "send_failed")
     before_flood = [e for e in events[:flood] if e["event"] == "health"]
     # the daemon's frame count after playback (phase A): the inputs only, none of the noise
-    # (a leak of the noise would add > 1000 frames). Not read by then: what the kernel
+    # (a leak would add the noise's frames). Not read by then: what the kernel
     # dropped from a full socket and what still waited in it (the emulated VM's daemon,
     # overloaded, once had 131 of 5950 unread, 2%)
     frames_in = int(before_flood[-1]["in"])
