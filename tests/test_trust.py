@@ -137,8 +137,10 @@ def test_a_restart_makes_the_bound_wide_again() -> None:
     assert math.isnan(trust.road_friction) and trust.friction_utilization == 0.0
 
 
-def _settled_bound(straight_yaw_residual: float) -> float:
-    """The rear slip bound [rad] after 5 s at 20 m/s and 3 m/s^2 with that residual [rad/s]."""
+def _settled_bound(straight_yaw_residual: float = 0.0,
+                   accelerometer_gain_error: float = 0.0) -> float:
+    """The rear slip bound [rad] after 5 s at 20 m/s and 3 m/s^2 with those witnesses (the
+    near-straight yaw residual [rad/s], the learned accelerometer gain error [-])."""
     trust = TrustEstimator(CAR)
     for _ in range(500):
         trust.update(0.01, speed=20.0, front_linear_stiffness=FRONT_STIFFNESS,
@@ -146,14 +148,15 @@ def _settled_bound(straight_yaw_residual: float) -> float:
                      rear_abs_slip=0.01, front_friction=1.0, rear_friction=1.0,
                      front_force=1500.0, rear_force=1300.0, longitudinal_acceleration=0.0,
                      lateral_acceleration=3.0, virtual_error=0.0, excitation_derivative=0.0,
-                     straight_yaw_residual=straight_yaw_residual)
+                     straight_yaw_residual=straight_yaw_residual,
+                     accelerometer_gain_error=accelerometer_gain_error)
     return trust.rear_slip_angle_bound
 
 
 def test_a_yaw_offset_seen_on_the_straights_widens_the_bound() -> None:
     """Beyond 0.3 deg/s the near-straight yaw residual widens the bound, whatever its sign;
     within it (what clean drives show) it changes nothing."""
-    clean = _settled_bound(0.0)
+    clean = _settled_bound()
     assert _settled_bound(math.radians(0.25)) == clean
     assert _settled_bound(math.radians(-0.25)) == clean
     offset = _settled_bound(math.radians(1.0))
@@ -165,17 +168,11 @@ def test_a_yaw_offset_seen_on_the_straights_widens_the_bound() -> None:
 
 def test_a_learned_accelerometer_gain_error_widens_the_bound() -> None:
     """|g a_y| joins the load term: a 5% gain error at 3 m/s^2 adds 0.15 m/s^2 to the drive."""
-    clean = _settled_bound(0.0)
-    trust = TrustEstimator(CAR)
-    for _ in range(500):
-        trust.update(0.01, speed=20.0, front_linear_stiffness=FRONT_STIFFNESS,
-                     rear_linear_stiffness=REAR_STIFFNESS, front_abs_slip=0.01,
-                     rear_abs_slip=0.01, front_friction=1.0, rear_friction=1.0,
-                     front_force=1500.0, rear_force=1300.0, longitudinal_acceleration=0.0,
-                     lateral_acceleration=3.0, virtual_error=0.0, excitation_derivative=0.0,
-                     accelerometer_gain_error=-0.05)
+    clean = _settled_bound()
+    wider = _settled_bound(accelerometer_gain_error=-0.05)
+    assert wider == _settled_bound(accelerometer_gain_error=0.05)
     # 0.15 m/s^2 over a pinning of ~8.9 1/s: ~0.017 m/s, x 3 / 20 m/s: ~0.14 deg wider
-    assert math.radians(0.12) < trust.rear_slip_angle_bound - clean < math.radians(0.17)
+    assert math.radians(0.12) < wider - clean < math.radians(0.17)
 
 
 def test_undeclared_roll_on_the_suv_track_is_covered() -> None:
