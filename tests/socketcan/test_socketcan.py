@@ -168,10 +168,11 @@ def test_kernel_filters_pass_only_the_input_ids(scenario: Scenario) -> None:
     # for the count: a capturing socket that falls behind loses frames)
     played_inputs = sum(1 for m in read_log(scenario.log) if m.arbitration_id in INPUT_IDS)
     # a leak of the noise into the daemon's socket would make the loss below negative as
-    # long as there is more noise than the loss tolerated (10% of ~5950 inputs). cangen's
-    # count follows the emulated VM's load: at most 1700 (17 s at 100 Hz), 766 once when
-    # the host ran two benchmarks beside the VM
-    assert noise > 0.1 * played_inputs, f"{noise} noise frames for {played_inputs} inputs"
+    # long as there is more noise than the loss tolerated (10% of ~5950 inputs) plus what
+    # falls after the last health line counted (its 1 s interval: 100 noise frames).
+    # cangen's count follows the emulated VM's load: at most 1700 (17 s at 100 Hz), 766
+    # once when the host ran two benchmarks beside the VM
+    assert noise > 0.1 * played_inputs + 100, f"{noise} noise frames for {played_inputs} inputs"
     events = scenario.events()
     flood = next(i for i, e in enumerate(events) if e["event"] == "send_failed")
     before_flood = [e for e in events[:flood] if e["event"] == "health"]
