@@ -42,6 +42,12 @@ def load_tool(name: str) -> ModuleType:
 
 
 @functools.cache
+def robustness_benchmark() -> ModuleType:
+    """tools/robustness_benchmark.py, loaded once (its simulated variants are cached in it)."""
+    return load_tool("robustness_benchmark")
+
+
+@functools.cache
 def drive(name: str, seed: int = 1) -> Drive:
     """A library drive, simulated once per session."""
     return make_drive(name, seed)

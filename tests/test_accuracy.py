@@ -7,14 +7,12 @@ and peak <= 2.0 deg of rear slip on each Section 5 maneuver.
 
 import copy
 import dataclasses
-import functools
 import math
-from types import ModuleType
 
 import numpy as np
 import pytest
 
-from conftest import drive, load_tool, score, trace
+from conftest import drive, load_tool, robustness_benchmark, score, trace
 from smo_can.estimation.plausibility import PlausibilityLimits
 from smo_can.estimation.records import Estimator
 from smo_can.estimation.registry import ESTIMATORS, make_estimator
@@ -339,15 +337,9 @@ def test_accelerometer_position_in_the_vehicle_toml_removes_its_lever_arm() -> N
         assert rms["with"] < score(name, "smo").rear_slip_rms_deg + 0.1, name
 
 
-@functools.cache
-def _robustness_benchmark() -> ModuleType:
-    """tools/robustness_benchmark.py, loaded once (its simulated variants are cached in it)."""
-    return load_tool("robustness_benchmark")
-
-
 def robustness_score(name: str, variant: str, estimator: str) -> tuple[float, float]:
     """A robustness benchmark cell: rear slip (RMS, peak) [deg], as the benchmark prints it."""
-    rms, peak = _robustness_benchmark().score((name, variant, estimator, False)).split("/")
+    rms, peak = robustness_benchmark().score((name, variant, estimator, False)).split("/")
     return float(rms), float(peak)
 
 

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import drive, trace
+from conftest import drive, robustness_benchmark, trace
 from smo_can.errors import ConfigError
 from smo_can.estimation.base import INTEGRATION_STEP
 from smo_can.estimation.records import SensorSample
@@ -23,13 +23,11 @@ from smo_can.estimation.trust import (
     TrustEstimator,
     TrustVehicle,
 )
-from smo_can.estimation.vehicle import GRAVITY, parse_vehicle_config
+from smo_can.estimation.vehicle import parse_vehicle_config
 from smo_can.scoring.evaluate import run_estimator, score_mask
 from smo_can.scoring.trust import score_trust
-from smo_can.sim import maneuvers
 from smo_can.sim.faults import with_dropout, with_spike
 from smo_can.sim.maneuvers import vehicle_config_for
-from smo_can.sim.simulate import simulate
 
 LOW_MU = ("wide_lane_change_low_mu", "continuous_lane_changes_snow", "lane_change_ice",
           "slow_j_turn_snow")
@@ -179,12 +177,8 @@ def test_undeclared_roll_on_the_suv_track_is_covered() -> None:
     """4 deg/g of body roll the TOML does not declare reads a_y ~7% high; on the SUV's dry
     track the gain learner finds part of it (0.04-0.06) and the bound widens on what it found
     (seed 1: 73.0% covered before, measured 92.3%, ratio 0.38)."""
-    scenario = maneuvers.suv_track_laps_dry(1)
-    scenario = dataclasses.replace(scenario, vehicle=dataclasses.replace(
-        scenario.vehicle, roll_gradient=math.radians(4.0) / GRAVITY))
-    rolled = simulate(scenario)
-    run = run_estimator(make_estimator("smo", vehicle_config_for("suv_track_laps_dry")), rolled)
-    rear = score_trust(rolled, run).rear
+    rolled, config = robustness_benchmark().variant_case("suv_track_laps_dry", "roll 4 deg/g")
+    rear = score_trust(rolled, run_estimator(make_estimator("smo", config), rolled)).rear
     assert rear.coverage >= 0.9
     assert rear.non_vacuity <= 1.0
 
