@@ -64,6 +64,7 @@ class _Plan:
 
 
 def _plan_of(handler: _Handler) -> _Plan:
+    """The message's plan, made once: its byte order and its usable status values."""
     return _Plan(handler, ">" if handler.byte_order == "big" else "<",
                  np.array([u for u in sorted(handler.usable) if float(u) == u], dtype=np.float64))
 

@@ -19,11 +19,10 @@ YAW_OFFSET_DEADBAND)`` (|z| low-passed: the virtual measurement's residual, z se
 bias error / lambda, is direct evidence of an error; g the accelerometer gain error the
 observer has learned, evidence of a gain error it has not yet learned in full; r_s the yaw
 drift check's baseline of ``r - r_ref`` on near-straights, evidence of a yaw-rate or
-steering offset that nothing takes out),
-integrated by backward Euler. The angle bounds are ``COVERAGE_FACTOR e_v_bound / u +
-ANGLE_FLOOR`` (the yaw rate is measured, so rear and body slip share the lateral velocity's
-error). Where the coverage and the width conflict the bound covers
-(docs/decisions/0005-the-bound-covers-at-the-limit.md).
+steering offset that nothing takes out), integrated by backward Euler. The angle bounds are
+``COVERAGE_FACTOR e_v_bound / u + ANGLE_FLOOR`` (the yaw rate is measured, so rear and body
+slip share the lateral velocity's error). Where the coverage and the width conflict the
+bound covers (docs/decisions/0005-the-bound-covers-at-the-limit.md).
 
 The constants were calibrated on the simulator's sedan drives with noise seed 2 (a grid over
 them, keeping pooled coverage >= 93% and the fewest drives whose mean bound exceeds 2.5 x
