@@ -7,6 +7,10 @@ the log carries reference frames, prints the RMS/peak error summary (a
 reference that is absent or stale is a gap, not scored). The vehicle is
 --vehicle for every log, else the TOML beside each log (LOG.toml: drive.log ->
 drive.toml), else the embedded sedan; the summary names the one used.
+With the smo, the summary also gives the linear-range cornering stiffness the
+observer learned, as factors on the TOML's, over how many dry corners; with one
+log, --learned-toml writes the vehicle TOML with those stiffnesses (docs/accuracy.md,
+"A TOML corrected by a replay").
 Several logs are processed in parallel processes; then --csv and -o name
 directories that get one file per log, named after the log (its stem, or its
 whole name when two logs share a stem). With --scheduler the replays run on that
@@ -41,7 +45,7 @@ from typing import TYPE_CHECKING, Any
 
 from smo_can.can.config import CanConfig
 from smo_can.can.drive_log import output_extended_ids
-from smo_can.can.replay import MAX_GAP, ReplayRun, ReplaySink, emit, replay_log_into
+from smo_can.can.replay import MAX_GAP, ReplayBlock, ReplayRun, ReplaySink, emit, replay_log_into
 from smo_can.can.replay_sinks import ScoreSink, estimate_csv_sink, frame_log_sink
 from smo_can.can.tick import TickProcessor
 from smo_can.cli.common import (
@@ -49,6 +53,7 @@ from smo_can.cli.common import (
     add_can_arguments,
     add_input_channel_argument,
     add_verb,
+    atomic_output,
     check_outputs,
     config_files,
     decoding_lines,
@@ -66,7 +71,16 @@ from smo_can.daemon.loop import DaemonSettings
 from smo_can.errors import ConfigError
 from smo_can.estimation.registry import ESTIMATORS, make_estimator
 from smo_can.io.logs import check_log_writable
+from smo_can.io.toml_files import read_toml
+from smo_can.io.vehicle_toml import load_vehicle_config
 from smo_can.scoring.evaluate import DriveScore, RunningScore
+from smo_can.tuning.learned import (
+    CornerCounter,
+    LearnedStiffness,
+    describe,
+    learned_stiffness,
+    learned_vehicle_toml,
+)
 
 if TYPE_CHECKING:
     from smo_can.tuning.fleet import ReplayedLog
@@ -151,6 +165,17 @@ def _sinks(outputs: contextlib.ExitStack, config: CanConfig, args: argparse.Name
     return sinks
 
 
+class _CornerSink:
+    """The dry-road corners of the valid ticks, counted as the blocks come."""
+
+    def __init__(self) -> None:
+        self.counter = CornerCounter()
+
+    def block(self, block: ReplayBlock) -> None:
+        """Count the block's corners."""
+        self.counter.add(block.drive.lateral_acceleration, block.trace.valid)
+
+
 def _check_replayed(log: str, run: ReplayRun, processor: TickProcessor) -> None:
     """Raise :class:`ConfigError` for a log of which no frame was usable or no tick had
     every input role."""
@@ -176,7 +201,7 @@ def _check_replayed(log: str, run: ReplayRun, processor: TickProcessor) -> None:
 def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
                log_path: str | None, label: str | None = None,
                remote: ReplayedLog | None = None) -> tuple[str, DriveScore | None, int, float]:
-    """Replay one log; (summary line, score or None, ticks, seconds). The outputs are
+    """Replay one log; (summary lines, score or None, ticks, seconds). The outputs are
     streamed to their files as the ticks run (memory bounded whatever the log spans) and
     scored on the way. ``remote``: the log already replayed on a Dask worker
     (:func:`smo_can.tuning.fleet.replay_logs`), checked, written and scored here exactly as
@@ -185,8 +210,10 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
     vehicle_path = vehicle_for(log, args.vehicle)
     vehicle = load_vehicle(vehicle_path)
     scoring = RunningScore(label or Path(log).stem, args.estimator)
+    corners = _CornerSink()
     with contextlib.ExitStack() as outputs:
-        sinks = [*_sinks(outputs, config, args, csv_path, log_path), ScoreSink(scoring)]
+        sinks = [*_sinks(outputs, config, args, csv_path, log_path), ScoreSink(scoring),
+                 corners]
         if remote is None:
             estimator = make_estimator(args.estimator, vehicle)
             processor = TickProcessor(config, estimator, rate=args.rate,
@@ -205,8 +232,48 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
         f"{frames_summary(run, processor)}, out {processor.counters.frames_out}, "
         f"input-fault ticks {processor.counters.input_fault_ticks}{_stuck(processor)}, "
         f"valid ticks {scoring.valid_rows}")])
+    learned = learned_stiffness(vehicle, processor.estimator, corners.counter.corners)
+    if learned is not None:
+        line += f"\n{log}: {describe(learned)}"
+    if getattr(args, "learned_toml", None) is not None:
+        _write_learned_toml(args.learned_toml, log, vehicle_path, learned)
     score = scoring.score() if "rear_slip_angle" in scoring.received else None
     return line, score, ticks, seconds
+
+
+def _check_learned_toml(path: str, logs: list[str], estimator: str,
+                        vehicle_path: str | None) -> None:
+    """Before any work: --learned-toml names a file, takes one log and an estimator that
+    learns the linear-range stiffness."""
+    if path == STDOUT:
+        raise ConfigError("--learned-toml -: names a file (the summary is on standard output)")
+    if len(logs) > 1:
+        raise ConfigError(f"--learned-toml {path}: takes one log, not {len(logs)} (the "
+                          "stiffness one drive learned)")
+    if estimator != "smo" or not load_vehicle(vehicle_path).observer.saturating_tires:
+        raise ConfigError(f"--learned-toml {path}: the {estimator} estimator"
+                          + ("" if estimator != "smo" else " with saturating_tires = false")
+                          + " learns no linear-range stiffness (the smo with saturating tires "
+                          "does)")
+
+
+def _write_learned_toml(path: str, log: str, vehicle_path: str | None,
+                        learned: LearnedStiffness | None) -> None:
+    """Write the vehicle TOML with the learned stiffnesses (atomically; read back)."""
+    if learned is None:
+        raise ConfigError(f"--learned-toml {path}: this estimator learns no linear-range "
+                          "stiffness (the smo with saturating_tires = true does); not written")
+    vehicle = load_vehicle(vehicle_path)
+    explicit = read_toml(vehicle_path, "vehicle file") if vehicle_path is not None else {}
+    header = [f"{vehicle_path or 'the embedded default vehicle'} with the cornering "
+              f"stiffnesses learned by smo-can replay {log}:",
+              f"front x{learned.front_factor:.3f}, rear x{learned.rear_factor:.3f} over "
+              f"{learned.corners} dry corners"
+              + ("" if learned.settled else " (too few to be a measurement yet)")]
+    text = learned_vehicle_toml(vehicle, explicit, learned, header)
+    with atomic_output(path) as temporary:
+        temporary.write_text(text, encoding="utf-8")
+    load_vehicle_config(path)  # reads back (checked in learned_vehicle_toml too)
 
 
 def _stuck(processor: TickProcessor) -> str:
@@ -251,7 +318,10 @@ def _run(args: argparse.Namespace) -> int:
     for target in (args.csv, args.output):
         if target is not None and len(logs) > 1:
             os.makedirs(target, exist_ok=True)  # its parent exists (checked above)
-    check_outputs([*csvs, *outs], [*logs, args.config, *vehicles, *config_files(config)])
+    if args.learned_toml is not None:
+        _check_learned_toml(args.learned_toml, logs, args.estimator, vehicles[0])
+    check_outputs([*csvs, *outs, args.learned_toml],
+                  [*logs, args.config, *vehicles, *config_files(config)])
     for out in outs:
         if out is not None and out != STDOUT:
             check_log_writable(out)  # on the user's path, not the temporary file's
@@ -301,6 +371,9 @@ def add_subparser(subparsers: Any) -> None:
     parser.add_argument("-o", "--output",
                         help="output frames log, any format python-can writes ('-': candump -L "
                              "on stdout; a directory with several logs)")
+    parser.add_argument("--learned-toml", metavar="TOML",
+                        help="with one log: write the vehicle TOML with the linear-range "
+                             "cornering stiffnesses the smo learned on it")
     parser.add_argument("--channel", default=defaults.channel,
                         help="channel name of written frames")
     parser.add_argument("--jobs", type=jobs_type, default=min(os.cpu_count() or 1, 256),

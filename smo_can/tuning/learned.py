@@ -1,0 +1,127 @@
+"""What a replay learned about the car's tires, as a vehicle TOML (no I/O, no CAN).
+
+The observer learns the linear-range cornering stiffness of each axle as a factor ``k`` on
+the TOML's (docs/observer.md), from the transients of dry-road corners. A TOML guessed from
+a data sheet or from openpilot's scaling is often 30% off; one replay of a capture with
+enough corners tells by how much, and the TOML it implies (each stiffness times its ``k``)
+starts the next drive where this one ended. A corner is counted each time |a_y| reaches
+``CORNER_ACCELERATION`` after having been below ``CORNER_REARM``, on a valid tick: k learns
+at corner entries and exits on a dry road's forces (measured in docs/accuracy.md, "A TOML
+corrected by a replay").
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from smo_can.estimation.base import EstimatorBase
+from smo_can.estimation.records import Estimator
+from smo_can.estimation.vehicle import VehicleConfig
+from smo_can.tuning.grid import tuned_vehicle_toml
+
+CORNER_ACCELERATION = 4.0
+"""|a_y| [m/s^2] at which a corner is counted: about where an axle carries a dry road's force
+(``linear_margin_onset_force`` 0.4), the only place the linear-range stiffness learns."""
+CORNER_REARM = 2.0
+"""|a_y| [m/s^2] below which the next corner may be counted (hysteresis against noise)."""
+ENOUGH_CORNERS = 25
+"""Dry corners after which the learned factors have settled (docs/accuracy.md: 28 and 39
+corners took a TOML 30-40% off to within 10%; 16 corners about half way, 2 none)."""
+KEEP_BAND = 0.15
+"""A learned factor within 1 +- this is the TOML's stiffness as well as it can be told: on
+the library's drives with the true stiffness in the TOML, k ends at 0.89-1.05."""
+
+
+class CornerCounter:
+    """Counts dry-road corners over consecutive blocks of ticks (the hysteresis carries)."""
+
+    def __init__(self) -> None:
+        self.corners = 0
+        self._armed = True
+
+    def add(self, lateral_acceleration: np.ndarray, valid: np.ndarray) -> None:
+        """Count the corners in the next ticks: measured a_y [m/s^2] (NaN where stale) and
+        the estimate's validity (0/1), one per tick."""
+        armed = self._armed
+        corners = self.corners
+        for a, v in zip(np.abs(lateral_acceleration).tolist(), valid.tolist(), strict=True):
+            if not v or math.isnan(a):
+                continue
+            if armed and a >= CORNER_ACCELERATION:
+                corners += 1
+                armed = False
+            elif a < CORNER_REARM:
+                armed = True
+        self._armed = armed
+        self.corners = corners
+
+
+@dataclass(frozen=True)
+class LearnedStiffness:
+    """The linear-range stiffness factors a run ended with and the stiffnesses they imply."""
+
+    front_factor: float
+    """Learned k of the front axle [-] (1: the TOML's stiffness)."""
+    rear_factor: float
+    """Learned k of the rear axle [-]."""
+    front_cornering_stiffness: float
+    """The TOML's front stiffness times its factor [N/rad, per axle]."""
+    rear_cornering_stiffness: float
+    """The TOML's rear stiffness times its factor [N/rad, per axle]."""
+    corners: int
+    """Dry-road corners the run had (:class:`CornerCounter`)."""
+
+    @property
+    def settled(self) -> bool:
+        """True when the run had :data:`ENOUGH_CORNERS` for the factors to be read."""
+        return self.corners >= ENOUGH_CORNERS
+
+    @property
+    def worth_applying(self) -> bool:
+        """True when a factor is outside 1 +- :data:`KEEP_BAND`: the TOML is measurably off."""
+        return any(abs(f - 1.0) > KEEP_BAND for f in (self.front_factor, self.rear_factor))
+
+
+def learned_stiffness(config: VehicleConfig, estimator: Estimator,
+                      corners: int) -> LearnedStiffness | None:
+    """The factors ``estimator`` (run with ``config``) has learned, applied to ``config``'s
+    stiffnesses; None for an estimator that learns none (the fixed-stiffness ones, or the
+    paper's free secant stiffnesses)."""
+    if not isinstance(estimator, EstimatorBase):
+        return None
+    values = estimator.learned().as_dict()
+    if "front_stiffness_factor" not in values or "rear_stiffness_factor" not in values:
+        return None
+    front, rear = values["front_stiffness_factor"], values["rear_stiffness_factor"]
+    return LearnedStiffness(front, rear, front * config.vehicle.front_cornering_stiffness,
+                            rear * config.vehicle.rear_cornering_stiffness, corners)
+
+
+def describe(learned: LearnedStiffness) -> str:
+    """One summary line: the factors, the stiffnesses, the corners and what to make of it."""
+    verdict = (f"only {learned.corners} dry corners (>= {ENOUGH_CORNERS} settle it): not "
+               "yet a measurement" if not learned.settled else
+               "the TOML is off: --learned-toml writes the corrected one"
+               if learned.worth_applying else
+               f"within {KEEP_BAND:.0%} of the TOML: keep it")
+    return (f"learned linear-range stiffness x{learned.front_factor:.2f} front, "
+            f"x{learned.rear_factor:.2f} rear of the TOML's "
+            f"({learned.front_cornering_stiffness:.0f} / {learned.rear_cornering_stiffness:.0f}"
+            f" N/rad) over {learned.corners} dry corners: {verdict}")
+
+
+def learned_vehicle_toml(config: VehicleConfig, explicit: Mapping[str, Any],
+                         learned: LearnedStiffness, header: Sequence[str] = ()) -> str:
+    """``config``'s vehicle TOML with both cornering stiffnesses replaced by the learned ones
+    (the tuning tables as ``explicit`` set them); it reads back to that configuration."""
+    vehicle = dataclasses.replace(
+        config.vehicle, front_cornering_stiffness=float(round(learned.front_cornering_stiffness)),
+        rear_cornering_stiffness=float(round(learned.rear_cornering_stiffness)))
+    return tuned_vehicle_toml(dataclasses.replace(config, vehicle=vehicle), explicit, (),
+                              header)

@@ -1,0 +1,122 @@
+"""The stiffness a replay learned: corners counted, the summary's verdict, --learned-toml."""
+
+import dataclasses
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import drive as library_drive
+from smo_can.cli.main import main
+from smo_can.estimation.registry import make_estimator
+from smo_can.io.drive_csv import write_drive_csv
+from smo_can.io.vehicle_toml import load_vehicle_config, vehicle_config_to_toml
+from smo_can.sim.maneuvers import vehicle_config_for
+from smo_can.tuning.learned import (
+    CORNER_ACCELERATION,
+    CornerCounter,
+    LearnedStiffness,
+    describe,
+    learned_stiffness,
+)
+
+LEARNED = re.compile(r"learned linear-range stiffness x([0-9.]+) front, x([0-9.]+) rear .* over "
+                     r"(\d+) dry corners: (.*)")
+RMS = re.compile(r"^\S+\s+smo\s+([0-9.]+)", re.MULTILINE)
+
+
+def _corners(lateral_acceleration: list[float], valid: list[int], split: int | None = None) -> int:
+    counter = CornerCounter()
+    a, v = np.array(lateral_acceleration), np.array(valid)
+    if split is None:
+        counter.add(a, v)
+    else:
+        counter.add(a[:split], v[:split])
+        counter.add(a[split:], v[split:])
+    return counter.corners
+
+
+def test_a_corner_counts_once_however_its_noise_crosses_the_threshold() -> None:
+    # left, right, left; inside each corner a_y dips to 3 m/s^2 (noise) and returns
+    left = [0.0, 5.0, 3.0, 6.0, 3.5, 5.0, 1.0]
+    signal = [*left, *(-x for x in left), *left]
+    assert _corners(signal, [1] * len(signal)) == 3
+    assert _corners(signal, [1] * len(signal), split=3) == 3  # the hysteresis carries
+    assert _corners([1.0, CORNER_ACCELERATION, 0.0], [1, 1, 1]) == 1
+    # invalid ticks and stale inputs count nothing
+    assert _corners(signal, [0] * len(signal)) == 0
+    assert _corners([0.0, float("nan"), 0.0], [1, 1, 1]) == 0
+
+
+def test_the_verdict_needs_enough_corners_and_a_factor_outside_the_band() -> None:
+    off = LearnedStiffness(0.70, 0.74, 7.0e4, 7.4e4, corners=30)
+    assert "the TOML is off" in describe(off)
+    assert "keep it" in describe(dataclasses.replace(off, front_factor=0.9, rear_factor=1.1))
+    assert "not yet a measurement" in describe(dataclasses.replace(off, corners=3))
+
+
+def test_only_the_smo_with_saturating_tires_learns_a_stiffness() -> None:
+    config = vehicle_config_for("track_laps_dry")
+    learned = learned_stiffness(config, make_estimator("smo", config), 0)
+    assert learned is not None
+    assert learned.front_cornering_stiffness == config.vehicle.front_cornering_stiffness
+    assert learned_stiffness(config, make_estimator("linear", config), 0) is None
+    free = dataclasses.replace(config, observer=dataclasses.replace(
+        config.observer, saturating_tires=False))
+    assert learned_stiffness(free, make_estimator("smo", free), 0) is None
+
+
+def _replay(log: Path, vehicle: Path, capsys: pytest.CaptureFixture[str],
+            *extra: str) -> tuple[float, float, int, str, float]:
+    assert main(["replay", str(log), "--vehicle", str(vehicle), *extra]) == 0
+    out = capsys.readouterr().out
+    found = LEARNED.search(out)
+    rms = RMS.search(out)
+    assert found is not None and rms is not None, out
+    return (float(found[1]), float(found[2]), int(found[3]), found[4], float(rms[1]))
+
+
+def test_a_toml_40_percent_too_stiff_is_corrected_by_one_replay(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """docs/accuracy.md: the dry track with both stiffnesses x1.4 in the TOML scores 0.40 deg
+    rear slip RMS; one replay learns x0.74 / x0.70, and the TOML it writes scores 0.13 (the
+    true TOML 0.11), where the learned factors are within the band."""
+    truth = vehicle_config_for("track_laps_dry")
+    wrong = dataclasses.replace(truth, vehicle=dataclasses.replace(
+        truth.vehicle, front_cornering_stiffness=1.4 * truth.vehicle.front_cornering_stiffness,
+        rear_cornering_stiffness=1.4 * truth.vehicle.rear_cornering_stiffness))
+    write_drive_csv(library_drive("track_laps_dry"), tmp_path / "track.csv")
+    assert main(["csv2log", str(tmp_path / "track.csv"), "-o", str(tmp_path / "track.log")]) == 0
+    (tmp_path / "wrong.toml").write_text(vehicle_config_to_toml(wrong))
+    corrected = tmp_path / "corrected.toml"
+    front, rear, corners, verdict, wrong_rms = _replay(
+        tmp_path / "track.log", tmp_path / "wrong.toml", capsys, "--learned-toml", str(corrected))
+    assert front < 0.85 and rear < 0.85 and corners >= 25
+    assert verdict.startswith("the TOML is off")
+    learned = load_vehicle_config(corrected)
+    assert learned.observer == truth.observer and learned.vehicle.mass == truth.vehicle.mass
+    for axle in ("front_cornering_stiffness", "rear_cornering_stiffness"):
+        ratio = getattr(learned.vehicle, axle) / getattr(truth.vehicle, axle)
+        assert 0.9 < ratio < 1.1, (axle, ratio)
+    assert "learned by smo-can replay" in corrected.read_text()
+    *_, verdict, corrected_rms = _replay(tmp_path / "track.log", corrected, capsys)
+    assert verdict.startswith("within 15%")
+    assert wrong_rms > 0.3 and corrected_rms < 0.2
+
+
+def test_learned_toml_is_refused_before_any_work(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    log = tmp_path / "a.log"
+    log.write_text("(0.000000) can0 123#00\n")
+    out = tmp_path / "out.toml"
+    for extra, message in (
+            (["--estimator", "linear"], "the linear estimator learns no linear-range stiffness"),
+            ([str(log)], "takes one log, not 2"),
+    ):
+        assert main(["replay", str(log), *extra, "--learned-toml", str(out)]) == 3
+        assert message in capsys.readouterr().err
+    assert main(["replay", str(log), "--learned-toml", "-"]) == 3
+    assert "names a file" in capsys.readouterr().err
+    assert main(["replay", str(log), "--learned-toml", str(log)]) == 3  # an input
+    assert not out.exists() and log.read_text() == "(0.000000) can0 123#00\n"
