@@ -1,6 +1,7 @@
 """The stiffness a replay learned: corners counted, the summary's verdict, --learned-toml."""
 
 import dataclasses
+import os
 import re
 from pathlib import Path
 
@@ -23,7 +24,7 @@ from smo_can.tuning.learned import (
 
 LEARNED = re.compile(r"learned linear-range stiffness x([0-9.]+) front, x([0-9.]+) rear .* over "
                      r"(\d+) dry corners: (.*)")
-RMS = re.compile(r"^\S+\s+smo\s+([0-9.]+)", re.MULTILINE)
+RMS = re.compile(r"\ssmo\s+([0-9.]+)\s")
 
 
 def _corners(lateral_acceleration: list[float], valid: list[int], split: int | None = None) -> int:
@@ -54,6 +55,18 @@ def test_the_verdict_needs_enough_corners_and_a_factor_outside_the_band() -> Non
     assert "the TOML is off" in describe(off)
     assert "keep it" in describe(dataclasses.replace(off, front_factor=0.9, rear_factor=1.1))
     assert "not yet a measurement" in describe(dataclasses.replace(off, corners=3))
+    assert "replay again" in describe(dataclasses.replace(off, at_limit=True))
+
+
+def test_a_factor_at_its_box_edge_is_flagged() -> None:
+    config = vehicle_config_for("track_laps_dry")
+    estimator = make_estimator("smo", config)
+    estimator.rear_stiffness_factor = config.stiffness_bounds.max_fraction
+    learned = learned_stiffness(config, estimator, 30)
+    assert learned is not None and learned.at_limit
+    estimator.rear_stiffness_factor = 1.2
+    learned = learned_stiffness(config, estimator, 30)
+    assert learned is not None and not learned.at_limit
 
 
 def test_only_the_smo_with_saturating_tires_learns_a_stiffness() -> None:
@@ -74,6 +87,8 @@ def _replay(log: Path, vehicle: Path, capsys: pytest.CaptureFixture[str],
     found = LEARNED.search(out)
     rms = RMS.search(out)
     assert found is not None and rms is not None, out
+    if "--learned-toml" in extra:
+        assert f"wrote {extra[extra.index('--learned-toml') + 1]}" in out
     return (float(found[1]), float(found[2]), int(found[3]), found[4], float(rms[1]))
 
 
@@ -116,7 +131,35 @@ def test_learned_toml_is_refused_before_any_work(
     ):
         assert main(["replay", str(log), *extra, "--learned-toml", str(out)]) == 3
         assert message in capsys.readouterr().err
-    assert main(["replay", str(log), "--learned-toml", "-"]) == 3
-    assert "names a file" in capsys.readouterr().err
+    for target in ("-", "/dev/null"):  # (a device would get the TOML, then fail its read-back)
+        assert main(["replay", str(log), "--learned-toml", target]) == 3
+        assert "names a regular file" in capsys.readouterr().err
+    assert main(["replay", str(log), "--learned-toml", str(tmp_path / "missing" / "x.toml")]) == 3
+    assert "does not exist" in capsys.readouterr().err
     assert main(["replay", str(log), "--learned-toml", str(log)]) == 3  # an input
+    fifo = tmp_path / "fifo.toml"
+    os.mkfifo(fifo)
+    assert main(["replay", str(log), "--learned-toml", str(fifo)]) == 3  # (no reader: no hang)
+    assert "names a regular file" in capsys.readouterr().err
     assert not out.exists() and log.read_text() == "(0.000000) can0 123#00\n"
+
+
+def test_any_log_name_is_safe_in_the_header(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    """A file name may hold a newline or a control character: the header escapes it, and a
+    name written as TOML cannot become a table of the written file."""
+    write_drive_csv(library_drive("lane_change_ice"), tmp_path / "ice.csv")
+    log = tmp_path / "x\n[observer]\nsaturating_tires = false\x01.log"
+    assert main(["csv2log", str(tmp_path / "ice.csv"), "-o", str(log)]) == 0
+    vehicle = tmp_path / "ice.toml"
+    vehicle.write_text(vehicle_config_to_toml(vehicle_config_for("lane_change_ice")))
+    out = tmp_path / "learned.toml"
+    *_, verdict, _ = _replay(log, vehicle, capsys, "--learned-toml", str(out))
+    assert verdict.startswith("too few to tell")  # snow and ice: no dry corner
+    learned = load_vehicle_config(out)
+    assert learned.observer.saturating_tires
+    given = load_vehicle_config(vehicle).vehicle
+    assert learned.vehicle.mass == given.mass
+    ratio = learned.vehicle.rear_cornering_stiffness / given.rear_cornering_stiffness
+    assert 0.95 < ratio < 1.05  # no dry corner moves k
+    assert "\\n[observer]\\nsaturating_tires = false\\x01.log" in out.read_text()

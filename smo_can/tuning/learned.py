@@ -32,7 +32,7 @@ CORNER_REARM = 2.0
 """|a_y| [m/s^2] below which the next corner may be counted (hysteresis against noise)."""
 ENOUGH_CORNERS = 25
 """Dry corners after which the learned factors have settled (docs/accuracy.md: 28 and 39
-corners took a TOML 30-40% off to within 10%; 16 corners about half way, 2 none)."""
+corners took a TOML 30-40% off to within 13%; 16 corners about half way, 2 none)."""
 KEEP_BAND = 0.15
 """A learned factor within 1 +- this is the TOML's stiffness as well as it can be told: on
 the library's drives with the true stiffness in the TOML, k ends at 0.89-1.05."""
@@ -51,7 +51,7 @@ class CornerCounter:
         armed = self._armed
         corners = self.corners
         for a, v in zip(np.abs(lateral_acceleration).tolist(), valid.tolist(), strict=True):
-            if not v or math.isnan(a):
+            if not v >= 0.5 or math.isnan(a):  # (an invalid tick, or a NaN flag)
                 continue
             if armed and a >= CORNER_ACCELERATION:
                 corners += 1
@@ -76,6 +76,9 @@ class LearnedStiffness:
     """The TOML's rear stiffness times its factor [N/rad, per axle]."""
     corners: int
     """Dry-road corners the run had (:class:`CornerCounter`)."""
+    at_limit: bool = False
+    """A factor ended at its projection box's edge (``[stiffness_bounds]``): the TOML is off by
+    more than the learner may correct in one run."""
 
     @property
     def settled(self) -> bool:
@@ -99,29 +102,47 @@ def learned_stiffness(config: VehicleConfig, estimator: Estimator,
     if "front_stiffness_factor" not in values or "rear_stiffness_factor" not in values:
         return None
     front, rear = values["front_stiffness_factor"], values["rear_stiffness_factor"]
+    bounds = config.stiffness_bounds
+    edges = (bounds.linear_min_fraction, bounds.max_fraction)
+    at_limit = any(abs(f - edge) < 1e-6 for f in (front, rear) for edge in edges)
     return LearnedStiffness(front, rear, front * config.vehicle.front_cornering_stiffness,
-                            rear * config.vehicle.rear_cornering_stiffness, corners)
+                            rear * config.vehicle.rear_cornering_stiffness, corners, at_limit)
+
+
+def verdict(learned: LearnedStiffness) -> str:
+    """What to make of the factors: too few corners, keep the TOML, or correct it."""
+    if not learned.settled:
+        return f"too few to tell (>= {ENOUGH_CORNERS} settle it): not yet a measurement"
+    if not learned.worth_applying:
+        return f"within {KEEP_BAND:.0%} of the TOML: keep it"
+    if learned.at_limit:
+        return ("the TOML is off by more than one run corrects (a factor at its limit): "
+                "correct it (--learned-toml) and replay again with the corrected one")
+    return "the TOML is off: correct it (--learned-toml)"
 
 
 def describe(learned: LearnedStiffness) -> str:
     """One summary line: the factors, the stiffnesses, the corners and what to make of it."""
-    verdict = (f"only {learned.corners} dry corners (>= {ENOUGH_CORNERS} settle it): not "
-               "yet a measurement" if not learned.settled else
-               "the TOML is off: --learned-toml writes the corrected one"
-               if learned.worth_applying else
-               f"within {KEEP_BAND:.0%} of the TOML: keep it")
     return (f"learned linear-range stiffness x{learned.front_factor:.2f} front, "
-            f"x{learned.rear_factor:.2f} rear of the TOML's "
-            f"({learned.front_cornering_stiffness:.0f} / {learned.rear_cornering_stiffness:.0f}"
-            f" N/rad) over {learned.corners} dry corners: {verdict}")
+            f"x{learned.rear_factor:.2f} rear of the TOML's, i.e. "
+            f"{learned.front_cornering_stiffness:.0f} / {learned.rear_cornering_stiffness:.0f}"
+            f" N/rad per axle, over {learned.corners} dry corners: {verdict(learned)}")
+
+
+def _comment(text: str) -> str:
+    """``text`` safe in a TOML comment: no newline, control character or lone surrogate (a
+    file name may hold any), escaped as Python does (``ascii``)."""
+    return ascii(text)[1:-1]
 
 
 def learned_vehicle_toml(config: VehicleConfig, explicit: Mapping[str, Any],
                          learned: LearnedStiffness, header: Sequence[str] = ()) -> str:
     """``config``'s vehicle TOML with both cornering stiffnesses replaced by the learned ones
-    (the tuning tables as ``explicit`` set them); it reads back to that configuration."""
+    (the tuning tables as ``explicit`` set them; what smo-can does not read, comments and
+    other tools' keys, is not copied); it reads back to that configuration. Raises
+    :class:`~smo_can.errors.ConfigError` for a stiffness outside its physical range."""
     vehicle = dataclasses.replace(
         config.vehicle, front_cornering_stiffness=float(round(learned.front_cornering_stiffness)),
         rear_cornering_stiffness=float(round(learned.rear_cornering_stiffness)))
     return tuned_vehicle_toml(dataclasses.replace(config, vehicle=vehicle), explicit, (),
-                              header)
+                              [_comment(line) for line in header])

@@ -70,6 +70,8 @@ from smo_can.cli.progress import progress_bar
 from smo_can.daemon.loop import DaemonSettings
 from smo_can.errors import ConfigError
 from smo_can.estimation.registry import ESTIMATORS, make_estimator
+from smo_can.estimation.vehicle import VehicleConfig
+from smo_can.io.files import written_through
 from smo_can.io.logs import check_log_writable
 from smo_can.io.toml_files import read_toml
 from smo_can.io.vehicle_toml import load_vehicle_config
@@ -80,6 +82,7 @@ from smo_can.tuning.learned import (
     describe,
     learned_stiffness,
     learned_vehicle_toml,
+    verdict,
 )
 
 if TYPE_CHECKING:
@@ -209,71 +212,81 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
     config = load_can(args.config, warn=False)  # (warned once, in _run)
     vehicle_path = vehicle_for(log, args.vehicle)
     vehicle = load_vehicle(vehicle_path)
+    learned_toml = getattr(args, "learned_toml", None)
+    explicit = (read_toml(vehicle_path, "vehicle file")
+                if learned_toml is not None and vehicle_path is not None else {})
     scoring = RunningScore(label or Path(log).stem, args.estimator)
     corners = _CornerSink()
-    with contextlib.ExitStack() as outputs:
-        sinks = [*_sinks(outputs, config, args, csv_path, log_path), ScoreSink(scoring),
-                 corners]
-        if remote is None:
-            estimator = make_estimator(args.estimator, vehicle)
-            processor = TickProcessor(config, estimator, rate=args.rate,
-                                      minimum_speed=vehicle.observer.minimum_speed,
-                                      encode_frames=log_path is not None)
-            run, seconds = _replay_here(log, args, processor, label, sinks)
-        else:
-            result, processor, seconds = remote.unpack()
-            emit(result, sinks)
-            run = result
-        _check_replayed(log, run, processor)  # (an error discards the outputs)
+    # the learned TOML's temporary file first: an unwritable path fails before the replay
+    with contextlib.ExitStack() as learned_output:
+        learned_file = (learned_output.enter_context(atomic_output(learned_toml))
+                        if learned_toml is not None else None)
+        with contextlib.ExitStack() as outputs:
+            sinks = [*_sinks(outputs, config, args, csv_path, log_path), ScoreSink(scoring),
+                     corners]
+            if remote is None:
+                estimator = make_estimator(args.estimator, vehicle)
+                processor = TickProcessor(config, estimator, rate=args.rate,
+                                          minimum_speed=vehicle.observer.minimum_speed,
+                                          encode_frames=log_path is not None)
+                run, seconds = _replay_here(log, args, processor, label, sinks)
+            else:
+                result, processor, seconds = remote.unpack()
+                emit(result, sinks)
+                run = result
+            _check_replayed(log, run, processor)  # (an error discards the outputs)
+        learned = learned_stiffness(vehicle, processor.estimator, corners.counter.corners)
+        if learned_file is not None:  # (an error discards this file only)
+            learned_file.write_text(_learned_text(log, vehicle_path, vehicle, explicit, learned),
+                                    encoding="utf-8")
     ticks = processor.counters.ticks
-    line = "\n".join([*decoding_lines(log, run, processor), (
+    lines = [*decoding_lines(log, run, processor), (
         f"{log}: vehicle {vehicle_path or '<embedded default>'} ({vehicle.name}); {ticks} ticks "
         f"in {seconds:.2f} s ({ticks / max(seconds, 1e-9):,.0f} ticks/s), "
         f"{frames_summary(run, processor)}, out {processor.counters.frames_out}, "
         f"input-fault ticks {processor.counters.input_fault_ticks}{_stuck(processor)}, "
-        f"valid ticks {scoring.valid_rows}")])
-    learned = learned_stiffness(vehicle, processor.estimator, corners.counter.corners)
+        f"valid ticks {scoring.valid_rows}")]
     if learned is not None:
-        line += f"\n{log}: {describe(learned)}"
-    if getattr(args, "learned_toml", None) is not None:
-        _write_learned_toml(args.learned_toml, log, vehicle_path, learned)
+        lines.append(f"{log}: {describe(learned)}")
+    if learned_toml is not None:
+        load_vehicle_config(learned_toml)  # reads back (checked in learned_vehicle_toml too)
+        lines.append(f"{log}: wrote {learned_toml} (the vehicle with the learned stiffnesses)")
     score = scoring.score() if "rear_slip_angle" in scoring.received else None
-    return line, score, ticks, seconds
+    return "\n".join(lines), score, ticks, seconds
 
 
 def _check_learned_toml(path: str, logs: list[str], estimator: str,
-                        vehicle_path: str | None) -> None:
-    """Before any work: --learned-toml names a file, takes one log and an estimator that
-    learns the linear-range stiffness."""
-    if path == STDOUT:
-        raise ConfigError("--learned-toml -: names a file (the summary is on standard output)")
+                        vehicle: VehicleConfig, vehicle_path: str | None) -> None:
+    """Before any work: --learned-toml names a regular file, takes one log and an estimator
+    that learns the linear-range stiffness."""
+    if path == STDOUT or written_through(Path(path)):
+        raise ConfigError(f"--learned-toml {path}: names a regular file, read back once written "
+                          "(not standard output, a FIFO or a device; the summary gives the "
+                          "learned factors without it)")
     if len(logs) > 1:
         raise ConfigError(f"--learned-toml {path}: takes one log, not {len(logs)} (the "
                           "stiffness one drive learned)")
-    if estimator != "smo" or not load_vehicle(vehicle_path).observer.saturating_tires:
-        raise ConfigError(f"--learned-toml {path}: the {estimator} estimator"
-                          + ("" if estimator != "smo" else " with saturating_tires = false")
-                          + " learns no linear-range stiffness (the smo with saturating tires "
-                          "does)")
+    if estimator != "smo":
+        raise ConfigError(f"--learned-toml {path}: the {estimator} estimator learns no "
+                          "linear-range stiffness (the smo does)")
+    if not vehicle.observer.saturating_tires:
+        raise ConfigError(f"--learned-toml {path}: {vehicle_path or 'the vehicle'} sets "
+                          "[observer] saturating_tires = false: the paper's free secant "
+                          "stiffnesses have no linear-range stiffness to learn")
 
 
-def _write_learned_toml(path: str, log: str, vehicle_path: str | None,
-                        learned: LearnedStiffness | None) -> None:
-    """Write the vehicle TOML with the learned stiffnesses (atomically; read back)."""
-    if learned is None:
-        raise ConfigError(f"--learned-toml {path}: this estimator learns no linear-range "
-                          "stiffness (the smo with saturating_tires = true does); not written")
-    vehicle = load_vehicle(vehicle_path)
-    explicit = read_toml(vehicle_path, "vehicle file") if vehicle_path is not None else {}
+def _learned_text(log: str, vehicle_path: str | None, vehicle: VehicleConfig,
+                  explicit: dict[str, Any], learned: LearnedStiffness | None) -> str:
+    """The vehicle TOML with the learned stiffnesses, its header saying where they come from
+    and what the summary made of them."""
+    if learned is None:  # (refused before the replay: _check_learned_toml)
+        raise ConfigError("--learned-toml: this estimator learns no linear-range stiffness")
     header = [f"{vehicle_path or 'the embedded default vehicle'} with the cornering "
               f"stiffnesses learned by smo-can replay {log}:",
               f"front x{learned.front_factor:.3f}, rear x{learned.rear_factor:.3f} over "
-              f"{learned.corners} dry corners"
-              + ("" if learned.settled else " (too few to be a measurement yet)")]
-    text = learned_vehicle_toml(vehicle, explicit, learned, header)
-    with atomic_output(path) as temporary:
-        temporary.write_text(text, encoding="utf-8")
-    load_vehicle_config(path)  # reads back (checked in learned_vehicle_toml too)
+              f"{learned.corners} dry corners: {verdict(learned)}.",
+              "Only the keys smo-can reads are written (no comments, no other tools' keys)."]
+    return learned_vehicle_toml(vehicle, explicit, learned, header)
 
 
 def _stuck(processor: TickProcessor) -> str:
@@ -309,8 +322,10 @@ def _run(args: argparse.Namespace) -> int:
     logs: list[str] = args.logs
     config = load_can(args.config)  # fail fast on a bad config, before any process starts
     vehicles = [vehicle_for(log, args.vehicle) for log in logs]
-    for path in dict.fromkeys(vehicles):
-        load_vehicle(path)
+    loaded = {path: load_vehicle(path) for path in dict.fromkeys(vehicles)}
+    if args.learned_toml is not None:
+        _check_learned_toml(args.learned_toml, logs, args.estimator, loaded[vehicles[0]],
+                            vehicles[0])
     if args.csv == STDOUT and args.output == STDOUT:
         raise ConfigError("--csv - and -o -: only one output can go to standard output")
     csvs = _outputs(logs, args.csv, ".csv", "--csv")
@@ -318,8 +333,6 @@ def _run(args: argparse.Namespace) -> int:
     for target in (args.csv, args.output):
         if target is not None and len(logs) > 1:
             os.makedirs(target, exist_ok=True)  # its parent exists (checked above)
-    if args.learned_toml is not None:
-        _check_learned_toml(args.learned_toml, logs, args.estimator, vehicles[0])
     check_outputs([*csvs, *outs, args.learned_toml],
                   [*logs, args.config, *vehicles, *config_files(config)])
     for out in outs:
@@ -329,7 +342,6 @@ def _run(args: argparse.Namespace) -> int:
     if args.scheduler is not None:
         from smo_can.tuning.fleet import replay_logs
 
-        loaded = {path: load_vehicle(path) for path in dict.fromkeys(vehicles)}
         remote = replay_logs(logs, vehicles=[loaded[path] for path in vehicles], names=labels,
                              can_config=config, estimator=args.estimator, rate=args.rate,
                              max_gap=args.max_gap, scheduler=args.scheduler)
