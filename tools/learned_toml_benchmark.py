@@ -5,9 +5,12 @@ library drive and TOML factor (both stiffnesses x1.0, x0.7, x1.4), this runs the
 takes the linear-range stiffness factors it ended with (what ``smo-can replay`` prints and
 ``--learned-toml`` writes), runs it again on the corrected TOML and prints the rear slip RMS
 [deg] of both runs, the factors, the drive's dry corners (smo_can.tuning.learned) and the
-summary's verdict. Nothing in it is tuned: it measures the loop a user runs.
+summary's verdict. Nothing in it is tuned. It runs the loop a user runs on the numerics
+(``run_estimator`` on the simulated drive, the corrected stiffness unrounded), not through
+CAN: ``csv2log`` + ``replay --learned-toml`` quantize the inputs and give within ~0.01 deg of
+it (tests/test_learned_toml.py). Prints the markdown table of docs/accuracy.md.
 
-  python tools/learned_toml_benchmark.py [--seed 1] [--drives a,b] [--jobs 2] [--markdown]
+  python tools/learned_toml_benchmark.py [--seed 1] [--drives a,b] [--jobs 2]
 """
 
 from __future__ import annotations
