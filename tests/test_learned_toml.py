@@ -20,41 +20,60 @@ from smo_can.tuning.learned import (
     LearnedStiffness,
     describe,
     learned_stiffness,
+    stiffness_factors,
 )
 
 LEARNED = re.compile(r"learned linear-range stiffness x([0-9.]+) front, x([0-9.]+) rear .* over "
-                     r"(\d+) dry corners: (.*)")
+                     r"(\d+) dry corners \(\d+ s\): (.*)")
 RMS = re.compile(r"\ssmo\s+([0-9.]+)\s")
 
 
-def _corners(lateral_acceleration: list[float], valid: list[int], split: int | None = None) -> int:
+def _corners(lateral_acceleration: np.ndarray, valid: np.ndarray | None = None,
+             split: int | None = None) -> CornerCounter:
+    """Count at 100 Hz, in one block or two."""
     counter = CornerCounter()
-    a, v = np.array(lateral_acceleration), np.array(valid)
+    t = 0.01 * np.arange(len(lateral_acceleration))
+    v = np.ones(len(t)) if valid is None else valid
     if split is None:
-        counter.add(a, v)
+        counter.add(t, lateral_acceleration, v)
     else:
-        counter.add(a[:split], v[:split])
-        counter.add(a[split:], v[split:])
-    return counter.corners
+        counter.add(t[:split], lateral_acceleration[:split], v[:split])
+        counter.add(t[split:], lateral_acceleration[split:], v[split:])
+    return counter
 
 
-def test_a_corner_counts_once_however_its_noise_crosses_the_threshold() -> None:
-    # left, right, left; inside each corner a_y dips to 3 m/s^2 (noise) and returns
-    left = [0.0, 5.0, 3.0, 6.0, 3.5, 5.0, 1.0]
-    signal = [*left, *(-x for x in left), *left]
-    assert _corners(signal, [1] * len(signal)) == 3
-    assert _corners(signal, [1] * len(signal), split=3) == 3  # the hysteresis carries
-    assert _corners([1.0, CORNER_ACCELERATION, 0.0], [1, 1, 1]) == 1
+def _hold(value: float, seconds: float) -> np.ndarray:
+    return np.full(round(100 * seconds), value)
+
+
+def test_corners_count_through_vibration_and_each_turn_of_a_slalom() -> None:
+    rng = np.random.default_rng(3)
+    # a left corner of 6 s at 5 m/s^2 with 1 m/s^2 RMS of vibration, a straight, a right one
+    drive = np.concatenate([_hold(0.0, 2), _hold(5.0, 6), _hold(0.0, 3), _hold(-5.0, 6),
+                            _hold(0.0, 2)])
+    noisy = drive + rng.normal(0.0, 1.0, len(drive))
+    counted = _corners(noisy)
+    assert counted.corners == 2  # (the raw a_y crosses 2 and 4 m/s^2 dozens of times)
+    assert 11.0 < counted.cornering_time < 12.5
+    assert _corners(noisy, split=500).corners == 2  # the filter and hysteresis carry
+    # a slalom: every turn is a corner, though |a_y| never falls below the re-arm level
+    slalom = 6.0 * np.sin(2 * np.pi * 0.5 * 0.01 * np.arange(1000))
+    assert _corners(slalom).corners == 10
+    # a corner too gentle for a dry road's forces counts nothing
+    assert _corners(_hold(CORNER_ACCELERATION - 0.5, 5)).corners == 0
     # invalid ticks and stale inputs count nothing
-    assert _corners(signal, [0] * len(signal)) == 0
-    assert _corners([0.0, float("nan"), 0.0], [1, 1, 1]) == 0
+    assert _corners(noisy, valid=np.zeros(len(noisy))).corners == 0
+    stale = noisy.copy()
+    stale[200:] = np.nan
+    assert _corners(stale).corners == 0
 
 
 def test_the_verdict_needs_enough_corners_and_a_factor_outside_the_band() -> None:
-    off = LearnedStiffness(0.70, 0.74, 7.0e4, 7.4e4, corners=30)
+    off = LearnedStiffness(0.70, 0.74, 7.0e4, 7.4e4, corners=9, cornering_time=75.0)
     assert "the TOML is off" in describe(off)
     assert "keep it" in describe(dataclasses.replace(off, front_factor=0.9, rear_factor=1.1))
     assert "not yet a measurement" in describe(dataclasses.replace(off, corners=3))
+    assert "not yet a measurement" in describe(dataclasses.replace(off, cornering_time=20.0))
     assert "replay again" in describe(dataclasses.replace(off, at_limit=True))
 
 
@@ -62,22 +81,23 @@ def test_a_factor_at_its_box_edge_is_flagged() -> None:
     config = vehicle_config_for("track_laps_dry")
     estimator = make_estimator("smo", config)
     estimator.rear_stiffness_factor = config.stiffness_bounds.max_fraction
-    learned = learned_stiffness(config, estimator, 30)
+    learned = learned_stiffness(config, stiffness_factors(estimator), CornerCounter())
     assert learned is not None and learned.at_limit
     estimator.rear_stiffness_factor = 1.2
-    learned = learned_stiffness(config, estimator, 30)
+    learned = learned_stiffness(config, stiffness_factors(estimator), CornerCounter())
     assert learned is not None and not learned.at_limit
 
 
 def test_only_the_smo_with_saturating_tires_learns_a_stiffness() -> None:
     config = vehicle_config_for("track_laps_dry")
-    learned = learned_stiffness(config, make_estimator("smo", config), 0)
+    learned = learned_stiffness(config, stiffness_factors(make_estimator("smo", config)),
+                                CornerCounter())
     assert learned is not None
     assert learned.front_cornering_stiffness == config.vehicle.front_cornering_stiffness
-    assert learned_stiffness(config, make_estimator("linear", config), 0) is None
+    assert stiffness_factors(make_estimator("linear", config)) is None
     free = dataclasses.replace(config, observer=dataclasses.replace(
         config.observer, saturating_tires=False))
-    assert learned_stiffness(free, make_estimator("smo", free), 0) is None
+    assert stiffness_factors(make_estimator("smo", free)) is None
 
 
 def _replay(log: Path, vehicle: Path, capsys: pytest.CaptureFixture[str],
@@ -107,7 +127,7 @@ def test_a_toml_40_percent_too_stiff_is_corrected_by_one_replay(
     corrected = tmp_path / "corrected.toml"
     front, rear, corners, verdict, wrong_rms = _replay(
         tmp_path / "track.log", tmp_path / "wrong.toml", capsys, "--learned-toml", str(corrected))
-    assert front < 0.85 and rear < 0.85 and corners >= 25
+    assert front < 0.85 and rear < 0.85 and corners >= 8
     assert verdict.startswith("the TOML is off")
     learned = load_vehicle_config(corrected)
     assert learned.observer == truth.observer and learned.vehicle.mass == truth.vehicle.mass

@@ -24,11 +24,13 @@ from smo_can.estimation.vehicle import VehicleConfig
 from smo_can.scoring.evaluate import run_estimator, score_trace
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
 from smo_can.tuning.learned import (
+    ENOUGH_CORNERING,
     ENOUGH_CORNERS,
     KEEP_BAND,
     CornerCounter,
     LearnedStiffness,
     learned_stiffness,
+    stiffness_factors,
 )
 
 DRIVES = ("race_laps_dry", "track_laps_dry", "suv_track_laps_dry", "slalom_bank_high_mu",
@@ -48,8 +50,8 @@ def _run(name: str, seed: int, config: VehicleConfig) -> tuple[float, LearnedSti
     estimator = make_estimator("smo", config)
     trace = run_estimator(estimator, drive)
     counter = CornerCounter()
-    counter.add(drive.lateral_acceleration, trace.valid)
-    learned = learned_stiffness(config, estimator, counter.corners)
+    counter.add(drive.time, drive.lateral_acceleration, trace.valid)
+    learned = learned_stiffness(config, stiffness_factors(estimator), counter)
     assert learned is not None  # the default smo learns it
     return score_trace(drive, trace, "smo").rear_slip_rms_deg, learned
 
@@ -63,7 +65,8 @@ def cell(job: tuple[str, int, float]) -> str:
     after, _ = _run(name, seed, _scaled(truth, front, rear))
     verdict = ("too few corners" if not learned.settled else "apply"
                if learned.worth_applying else "keep")
-    return (f"| {name} | x{factor:.1f} | {learned.corners} | {learned.front_factor:.2f} / "
+    return (f"| {name} | x{factor:.1f} | {learned.corners}, {learned.cornering_time:.0f} s | "
+            f"{learned.front_factor:.2f} / "
             f"{learned.rear_factor:.2f} | {verdict} | {before:.2f} | x{front:.2f} / "
             f"x{rear:.2f} | {after:.2f} |")
 
@@ -77,9 +80,10 @@ def main() -> None:
     jobs = [(name, args.seed, f) for name in args.drives.split(",") for f in FACTORS]
     print(f"Written by `python tools/learned_toml_benchmark.py --seed {args.seed}`: rear slip "
           f"RMS [deg] with the TOML's stiffnesses x the factor, the factors learned (verdict: "
-          f">= {ENOUGH_CORNERS} corners and one outside 1 +- {KEEP_BAND}: apply), and on the "
+          f">= {ENOUGH_CORNERS} corners, >= {ENOUGH_CORNERING:.0f} s in them and one factor outside 1 +- "
+          f"{KEEP_BAND}: apply), and on the "
           "TOML corrected by them (relative to the true stiffness).\n")
-    print("| drive | TOML | dry corners | learned k front / rear | verdict | rear slip RMS "
+    print("| drive | TOML | dry corners, time in them | learned k front / rear | verdict | rear slip RMS "
           "[deg] | corrected TOML | rear slip RMS corrected [deg] |")
     print("|---|---|---|---|---|---|---|---|")
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:

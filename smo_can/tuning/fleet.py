@@ -20,6 +20,7 @@ from smo_can.errors import ConfigError, SmoCanError
 from smo_can.estimation.vehicle import VehicleConfig
 from smo_can.io.logs import read_log
 from smo_can.tuning.engine import Engine, Failure, Progress, describe, open_engine, terminal_progress
+from smo_can.tuning.learned import stiffness_factors
 from smo_can.tuning.tasks import LOG_RATE, LogDrive, replay_payload
 
 
@@ -34,6 +35,10 @@ class ReplayedLog:
     seconds: float = 0.0
     """The replay's own time on its worker [s]."""
     error: str = ""
+    stiffness_factors: tuple[float, float] | None = None
+    """The linear-range stiffness factors the estimator learned, read on the worker
+    (:func:`smo_can.tuning.learned.stiffness_factors`): a worker of the other build (pure or
+    compiled) ships an estimator that does not unpickle whole here."""
 
     def unpack(self) -> tuple[ReplayResult, TickProcessor, float]:
         """(result, processor, seconds), as a local replay has them; raises
@@ -44,11 +49,13 @@ class ReplayedLog:
 
 
 def replay_task(log: LogDrive, vehicle: VehicleConfig, estimator: str
-                ) -> tuple[ReplayResult, TickProcessor, float]:
-    """On a worker: one log through the tick code; (result, processor, seconds)."""
+                ) -> tuple[ReplayResult, TickProcessor, float, tuple[float, float] | None]:
+    """On a worker: one log through the tick code; (result, processor, seconds, the learned
+    stiffness factors or None)."""
     start = time.perf_counter()
     result, processor = replay_payload(log, vehicle, estimator)
-    return result, processor, time.perf_counter() - start
+    return (result, processor, time.perf_counter() - start,
+            stiffness_factors(processor.estimator))
 
 
 def replay_logs(logs: Sequence[str], *, vehicles: VehicleConfig | Sequence[VehicleConfig],
@@ -97,6 +104,7 @@ def replay_logs(logs: Sequence[str], *, vehicles: VehicleConfig | Sequence[Vehic
         if isinstance(outcome, Failure):
             replayed.append(ReplayedLog(log, None, None, error=outcome.reason))
         else:
-            result, processor, seconds = outcome
-            replayed.append(ReplayedLog(log, result, processor, seconds))
+            result, processor, seconds, factors = outcome
+            replayed.append(ReplayedLog(log, result, processor, seconds,
+                                        stiffness_factors=factors))
     return replayed

@@ -4,10 +4,10 @@ The observer learns the linear-range cornering stiffness of each axle as a facto
 the TOML's (docs/observer.md), from the transients of dry-road corners. A TOML guessed from
 a data sheet or from openpilot's scaling is often 30% off; one replay of a capture with
 enough corners tells by how much, and the TOML it implies (each stiffness times its ``k``)
-starts the next drive where this one ended. A corner is counted each time |a_y| reaches
-``CORNER_ACCELERATION`` after having been below ``CORNER_REARM``, on a valid tick: k learns
-at corner entries and exits on a dry road's forces (measured in docs/accuracy.md, "A TOML
-corrected by a replay").
+starts the next drive where this one ended. A corner is counted each time |a_y|, low-passed,
+reaches ``CORNER_ACCELERATION`` after a_y has been below ``CORNER_REARM`` on that side (valid
+ticks only): k learns at corner entries and exits on a dry road's forces (measured in
+docs/accuracy.md, "A TOML corrected by a replay").
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from smo_can.estimation.base import EstimatorBase
+from smo_can.estimation.observer import SlidingModeObserver
 from smo_can.estimation.records import Estimator
 from smo_can.estimation.vehicle import VehicleConfig
 from smo_can.tuning.grid import tuned_vehicle_toml
@@ -30,36 +30,59 @@ CORNER_ACCELERATION = 4.0
 (``linear_margin_onset_force`` 0.4), the only place the linear-range stiffness learns."""
 CORNER_REARM = 2.0
 """|a_y| [m/s^2] below which the next corner may be counted (hysteresis against noise)."""
-ENOUGH_CORNERS = 25
-"""Dry corners after which the learned factors have settled (docs/accuracy.md: 28 and 39
-corners took a TOML 30-40% off to within 13%; 16 corners about half way, 2 none)."""
+CORNER_FILTER_TIME = 0.3
+"""Time constant [s] of the low-pass on |a_y| the corners are counted on."""
+ENOUGH_CORNERS = 8
+"""Dry corners, and ``ENOUGH_CORNERING`` seconds in them, after which the learned factors have
+settled (docs/accuracy.md: the lapping drives' 9-11 corners and 75-81 s took a TOML 30-40%
+off to within 13%; the SUV track's 5 corners and 44 s and the slalom's 10 and 7 s about half
+way, the circle's 1 and 21 s nothing)."""
+ENOUGH_CORNERING = 60.0
+"""Seconds [s] of valid ticks with |a_y| (low-passed) at ``CORNER_ACCELERATION`` or more."""
 KEEP_BAND = 0.15
 """A learned factor within 1 +- this is the TOML's stiffness as well as it can be told: on
 the library's drives with the true stiffness in the TOML, k ends at 0.89-1.05."""
 
 
 class CornerCounter:
-    """Counts dry-road corners over consecutive blocks of ticks (the hysteresis carries)."""
+    """Counts dry-road corners over consecutive blocks of ticks (the filter and the hysteresis
+    carry from one block to the next)."""
 
     def __init__(self) -> None:
         self.corners = 0
+        self.cornering_time = 0.0
+        """[s] of valid ticks with the low-passed |a_y| at CORNER_ACCELERATION or more."""
         self._armed = True
+        self._side = 0.0
+        """The sign of the last corner's a_y (0 before the first)."""
+        self._filtered = 0.0
+        self._last_time: float | None = None
 
-    def add(self, lateral_acceleration: np.ndarray, valid: np.ndarray) -> None:
-        """Count the corners in the next ticks: measured a_y [m/s^2] (NaN where stale) and
-        the estimate's validity (0/1), one per tick."""
-        armed = self._armed
-        corners = self.corners
-        for a, v in zip(np.abs(lateral_acceleration).tolist(), valid.tolist(), strict=True):
+    def add(self, time: np.ndarray, lateral_acceleration: np.ndarray,
+            valid: np.ndarray) -> None:
+        """Count the corners in the next ticks: their times [s], the measured a_y [m/s^2] (NaN
+        where stale) and the estimate's validity (0/1). a_y is low-passed over
+        ``CORNER_FILTER_TIME`` first (a vibrating accelerometer, 1 m/s^2 RMS, would cross the
+        thresholds within a corner); a slalom's every turn is a corner."""
+        armed, side, corners = self._armed, self._side, self.corners
+        filtered, last, cornering = self._filtered, self._last_time, self.cornering_time
+        for t, a, v in zip(time.tolist(), lateral_acceleration.tolist(), valid.tolist(),
+                           strict=True):
             if not v >= 0.5 or math.isnan(a):  # (an invalid tick, or a NaN flag)
                 continue
-            if armed and a >= CORNER_ACCELERATION:
+            step = 0.0 if last is None else max(0.0, t - last)
+            last = t
+            filtered += step / (CORNER_FILTER_TIME + step) * (a - filtered)
+            if abs(filtered) >= CORNER_ACCELERATION:
+                cornering += step
+            if armed and abs(filtered) >= CORNER_ACCELERATION:
                 corners += 1
                 armed = False
-            elif a < CORNER_REARM:
+                side = 1.0 if filtered > 0.0 else -1.0
+            elif side * filtered < CORNER_REARM:  # (out of the corner, or into the next one)
                 armed = True
-        self._armed = armed
-        self.corners = corners
+        self._armed, self._side, self.corners = armed, side, corners
+        self._filtered, self._last_time, self.cornering_time = filtered, last, cornering
 
 
 @dataclass(frozen=True)
@@ -76,14 +99,17 @@ class LearnedStiffness:
     """The TOML's rear stiffness times its factor [N/rad, per axle]."""
     corners: int
     """Dry-road corners the run had (:class:`CornerCounter`)."""
+    cornering_time: float = 0.0
+    """[s] the run spent in them (:attr:`CornerCounter.cornering_time`)."""
     at_limit: bool = False
     """A factor ended at its projection box's edge (``[stiffness_bounds]``): the TOML is off by
     more than the learner may correct in one run."""
 
     @property
     def settled(self) -> bool:
-        """True when the run had :data:`ENOUGH_CORNERS` for the factors to be read."""
-        return self.corners >= ENOUGH_CORNERS
+        """True when the run had :data:`ENOUGH_CORNERS` and :data:`ENOUGH_CORNERING` for the
+        factors to be read."""
+        return self.corners >= ENOUGH_CORNERS and self.cornering_time >= ENOUGH_CORNERING
 
     @property
     def worth_applying(self) -> bool:
@@ -91,28 +117,37 @@ class LearnedStiffness:
         return any(abs(f - 1.0) > KEEP_BAND for f in (self.front_factor, self.rear_factor))
 
 
-def learned_stiffness(config: VehicleConfig, estimator: Estimator,
-                      corners: int) -> LearnedStiffness | None:
-    """The factors ``estimator`` (run with ``config``) has learned, applied to ``config``'s
-    stiffnesses; None for an estimator that learns none (the fixed-stiffness ones, or the
-    paper's free secant stiffnesses)."""
-    if not isinstance(estimator, EstimatorBase):
+def stiffness_factors(estimator: Estimator) -> tuple[float, float] | None:
+    """The (front, rear) linear-range stiffness factors [-] ``estimator`` has learned; None
+    for an estimator that learns none (the fixed-stiffness ones, or the paper's free secant
+    stiffnesses). Read where the estimator ran: one shipped from a worker of another build
+    (pure or compiled) does not unpickle whole."""
+    if not (isinstance(estimator, SlidingModeObserver)
+            and "front_stiffness_factor" in estimator.learned_bounds()):
         return None
-    values = estimator.learned().as_dict()
-    if "front_stiffness_factor" not in values or "rear_stiffness_factor" not in values:
+    return estimator.front_stiffness_factor, estimator.rear_stiffness_factor
+
+
+def learned_stiffness(config: VehicleConfig, factors: tuple[float, float] | None,
+                      counter: CornerCounter) -> LearnedStiffness | None:
+    """The :func:`stiffness_factors` of a run with ``config`` applied to its stiffnesses, with
+    ``counter``'s corners; None without factors."""
+    if factors is None:
         return None
-    front, rear = values["front_stiffness_factor"], values["rear_stiffness_factor"]
+    front, rear = factors
     bounds = config.stiffness_bounds
     edges = (bounds.linear_min_fraction, bounds.max_fraction)
     at_limit = any(abs(f - edge) < 1e-6 for f in (front, rear) for edge in edges)
     return LearnedStiffness(front, rear, front * config.vehicle.front_cornering_stiffness,
-                            rear * config.vehicle.rear_cornering_stiffness, corners, at_limit)
+                            rear * config.vehicle.rear_cornering_stiffness, counter.corners,
+                            counter.cornering_time, at_limit)
 
 
 def verdict(learned: LearnedStiffness) -> str:
     """What to make of the factors: too few corners, keep the TOML, or correct it."""
     if not learned.settled:
-        return f"too few to tell (>= {ENOUGH_CORNERS} settle it): not yet a measurement"
+        return (f"too few to tell ({ENOUGH_CORNERS} corners and {ENOUGH_CORNERING:.0f} s in "
+                "them settle it): not yet a measurement")
     if not learned.worth_applying:
         return f"within {KEEP_BAND:.0%} of the TOML: keep it"
     if learned.at_limit:
@@ -126,7 +161,8 @@ def describe(learned: LearnedStiffness) -> str:
     return (f"learned linear-range stiffness x{learned.front_factor:.2f} front, "
             f"x{learned.rear_factor:.2f} rear of the TOML's, i.e. "
             f"{learned.front_cornering_stiffness:.0f} / {learned.rear_cornering_stiffness:.0f}"
-            f" N/rad per axle, over {learned.corners} dry corners: {verdict(learned)}")
+            f" N/rad per axle, over {learned.corners} dry corners ({learned.cornering_time:.0f} s):"
+            f" {verdict(learned)}")
 
 
 def _comment(text: str) -> str:

@@ -82,6 +82,7 @@ from smo_can.tuning.learned import (
     describe,
     learned_stiffness,
     learned_vehicle_toml,
+    stiffness_factors,
     verdict,
 )
 
@@ -176,7 +177,8 @@ class _CornerSink:
 
     def block(self, block: ReplayBlock) -> None:
         """Count the block's corners."""
-        self.counter.add(block.drive.lateral_acceleration, block.trace.valid)
+        self.counter.add(block.drive.time, block.drive.lateral_acceleration,
+                         block.trace.valid)
 
 
 def _check_replayed(log: str, run: ReplayRun, processor: TickProcessor) -> None:
@@ -235,7 +237,9 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
                 emit(result, sinks)
                 run = result
             _check_replayed(log, run, processor)  # (an error discards the outputs)
-        learned = learned_stiffness(vehicle, processor.estimator, corners.counter.corners)
+        factors = (stiffness_factors(processor.estimator) if remote is None
+                   else remote.stiffness_factors)
+        learned = learned_stiffness(vehicle, factors, corners.counter)
         if learned_file is not None:  # (an error discards this file only)
             learned_file.write_text(_learned_text(log, vehicle_path, vehicle, explicit, learned),
                                     encoding="utf-8")
@@ -284,7 +288,8 @@ def _learned_text(log: str, vehicle_path: str | None, vehicle: VehicleConfig,
     header = [f"{vehicle_path or 'the embedded default vehicle'} with the cornering "
               f"stiffnesses learned by smo-can replay {log}:",
               f"front x{learned.front_factor:.3f}, rear x{learned.rear_factor:.3f} over "
-              f"{learned.corners} dry corners: {verdict(learned)}.",
+              f"{learned.corners} dry corners ({learned.cornering_time:.0f} s): "
+              f"{verdict(learned)}.",
               "Only the keys smo-can reads are written (no comments, no other tools' keys)."]
     return learned_vehicle_toml(vehicle, explicit, learned, header)
 
