@@ -66,6 +66,9 @@ def test_corners_count_through_vibration_and_each_turn_of_a_slalom() -> None:
     stale = noisy.copy()
     stale[200:] = np.nan
     assert _corners(stale).corners == 0
+    # a 10 s silence mid-corner adds none of its time
+    corner = np.concatenate([_hold(5.0, 3), _hold(np.nan, 10), _hold(5.0, 3)])
+    assert 5.0 < _corners(corner).cornering_time < 6.0
 
 
 def test_the_verdict_needs_enough_corners_and_a_factor_outside_the_band() -> None:

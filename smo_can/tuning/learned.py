@@ -29,14 +29,15 @@ CORNER_ACCELERATION = 4.0
 """|a_y| [m/s^2] at which a corner is counted: about where an axle carries a dry road's force
 (``linear_margin_onset_force`` 0.4), the only place the linear-range stiffness learns."""
 CORNER_REARM = 2.0
-"""|a_y| [m/s^2] below which the next corner may be counted (hysteresis against noise)."""
+"""a_y [m/s^2] on the last corner's side below which the next corner may be counted
+(hysteresis against noise; a slalom's next turn passes it)."""
 CORNER_FILTER_TIME = 0.3
-"""Time constant [s] of the low-pass on |a_y| the corners are counted on."""
+"""Time constant [s] of the low-pass on a_y the corners are counted on."""
 ENOUGH_CORNERS = 8
 """Dry corners, and ``ENOUGH_CORNERING`` seconds in them, after which the learned factors have
 settled (docs/accuracy.md: the lapping drives' 9-11 corners and 75-81 s took a TOML 30-40%
-off to within 13%; the SUV track's 5 corners and 44 s and the slalom's 10 and 7 s about half
-way, the circle's 1 and 21 s nothing)."""
+off to within 13%; the SUV track's 5 corners and 44 s and the slalom's 10 and 4 s about half
+way, the circle's 1 and 20 s nothing)."""
 ENOUGH_CORNERING = 60.0
 """Seconds [s] of valid ticks with |a_y| (low-passed) at ``CORNER_ACCELERATION`` or more."""
 KEEP_BAND = 0.15
@@ -61,7 +62,8 @@ class CornerCounter:
     def add(self, time: np.ndarray, lateral_acceleration: np.ndarray,
             valid: np.ndarray) -> None:
         """Count the corners in the next ticks: their times [s], the measured a_y [m/s^2] (NaN
-        where stale) and the estimate's validity (0/1). a_y is low-passed over
+        where stale) and the estimate's validity (0/1): invalid ticks count nothing, not even
+        their time. a_y is low-passed over
         ``CORNER_FILTER_TIME`` first (a vibrating accelerometer, 1 m/s^2 RMS, would cross the
         thresholds within a corner); a slalom's every turn is a corner."""
         armed, side, corners = self._armed, self._side, self.corners
@@ -69,6 +71,7 @@ class CornerCounter:
         for t, a, v in zip(time.tolist(), lateral_acceleration.tolist(), valid.tolist(),
                            strict=True):
             if not v >= 0.5 or math.isnan(a):  # (an invalid tick, or a NaN flag)
+                last = None  # (a silence or a fault counts no time; the filter holds)
                 continue
             step = 0.0 if last is None else max(0.0, t - last)
             last = t
