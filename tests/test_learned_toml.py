@@ -160,6 +160,8 @@ def test_learned_toml_is_refused_before_any_work(
     assert main(["replay", str(log), "--learned-toml", str(tmp_path / "missing" / "x.toml")]) == 3
     assert "does not exist" in capsys.readouterr().err
     assert main(["replay", str(log), "--learned-toml", str(log)]) == 3  # an input
+    assert main(["replay", str(log), "--learned-toml", str(tmp_path / ("a" * 300))]) == 3
+    assert "not a usable output path: File name too long" in capsys.readouterr().err
     fifo = tmp_path / "fifo.toml"
     os.mkfifo(fifo)
     assert main(["replay", str(log), "--learned-toml", str(fifo)]) == 3  # (no reader: no hang)

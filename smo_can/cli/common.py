@@ -242,7 +242,11 @@ def check_outputs(outputs: Iterable[str | Path | None],
             if same_file(path, other):
                 raise ConfigError(f"{path}: two outputs would be written to this file")
         taken.append(path)
-        if path.is_dir():
+        try:
+            is_directory = path.is_dir()
+        except OSError as exc:  # (e.g. a name longer than the file system allows)
+            raise ConfigError(f"{path}: not a usable output path: {exc.strerror}") from None
+        if is_directory:
             raise ConfigError(f"{path}: is a directory, expected an output file path")
         directory = path.parent if str(path.parent) else Path(".")
         if not directory.is_dir():

@@ -291,7 +291,10 @@ def _learned_text(log: str, vehicle_path: str | None, vehicle: VehicleConfig,
               f"{learned.corners} dry corners ({learned.cornering_time:.0f} s): "
               f"{verdict(learned)}.",
               "Only the keys smo-can reads are written (no comments, no other tools' keys)."]
-    return learned_vehicle_toml(vehicle, explicit, learned, header)
+    try:
+        return learned_vehicle_toml(vehicle, explicit, learned, header)
+    except ConfigError as exc:  # (a learned stiffness outside its physical range)
+        raise ConfigError(f"--learned-toml: not written: {exc}") from None
 
 
 def _stuck(processor: TickProcessor) -> str:
