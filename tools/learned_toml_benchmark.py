@@ -63,11 +63,9 @@ def cell(job: tuple[str, int, float]) -> str:
     before, learned = _run(name, seed, _scaled(truth, factor, factor))
     front, rear = factor * learned.front_factor, factor * learned.rear_factor
     after, _ = _run(name, seed, _scaled(truth, front, rear))
-    verdict = ("too few corners" if not learned.settled else "apply"
-               if learned.worth_applying else "keep")
     return (f"| {name} | x{factor:.1f} | {learned.corners}, {learned.cornering_time:.0f} s | "
             f"{learned.front_factor:.2f} / "
-            f"{learned.rear_factor:.2f} | {verdict} | {before:.2f} | x{front:.2f} / "
+            f"{learned.rear_factor:.2f} | {learned.advice} | {before:.2f} | x{front:.2f} / "
             f"x{rear:.2f} | {after:.2f} |")
 
 

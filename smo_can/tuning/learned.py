@@ -63,9 +63,9 @@ class CornerCounter:
             valid: np.ndarray) -> None:
         """Count the corners in the next ticks: their times [s], the measured a_y [m/s^2] (NaN
         where stale) and the estimate's validity (0/1): invalid ticks count nothing, not even
-        their time. a_y is low-passed over
-        ``CORNER_FILTER_TIME`` first (a vibrating accelerometer, 1 m/s^2 RMS, would cross the
-        thresholds within a corner); a slalom's every turn is a corner."""
+        their time. a_y is low-passed over ``CORNER_FILTER_TIME`` first (a vibrating
+        accelerometer, 1 m/s^2 RMS, would cross the thresholds within a corner); a slalom's
+        every turn is a corner."""
         armed, side, corners = self._armed, self._side, self.corners
         filtered, last, cornering = self._filtered, self._last_time, self.cornering_time
         for t, a, v in zip(time.tolist(), lateral_acceleration.tolist(), valid.tolist(),
@@ -76,9 +76,10 @@ class CornerCounter:
             step = 0.0 if last is None else max(0.0, t - last)
             last = t
             filtered += step / (CORNER_FILTER_TIME + step) * (a - filtered)
-            if abs(filtered) >= CORNER_ACCELERATION:
+            in_corner = abs(filtered) >= CORNER_ACCELERATION
+            if in_corner:
                 cornering += step
-            if armed and abs(filtered) >= CORNER_ACCELERATION:
+            if armed and in_corner:
                 corners += 1
                 armed = False
                 side = 1.0 if filtered > 0.0 else -1.0
@@ -119,6 +120,15 @@ class LearnedStiffness:
         """True when a factor is outside 1 +- :data:`KEEP_BAND`: the TOML is measurably off."""
         return any(abs(f - 1.0) > KEEP_BAND for f in (self.front_factor, self.rear_factor))
 
+    @property
+    def advice(self) -> str:
+        """What to do with the factors, in a word: one of :data:`VERDICTS`' keys."""
+        if not self.settled:
+            return "too few corners"
+        if not self.worth_applying:
+            return "keep"
+        return "apply, replay again" if self.at_limit else "apply"
+
 
 def stiffness_factors(estimator: Estimator) -> tuple[float, float] | None:
     """The (front, rear) linear-range stiffness factors [-] ``estimator`` has learned; None
@@ -146,17 +156,21 @@ def learned_stiffness(config: VehicleConfig, factors: tuple[float, float] | None
                             counter.cornering_time, at_limit)
 
 
+VERDICTS = {
+    "too few corners": f"too few to tell ({ENOUGH_CORNERS} corners and {ENOUGH_CORNERING:.0f} s "
+                       "in them settle it): not yet a measurement",
+    "keep": f"within {KEEP_BAND:.0%} of the TOML: keep it",
+    "apply": "the TOML is off: correct it (--learned-toml)",
+    "apply, replay again": "the TOML is off by more than one run corrects (a factor at its "
+                           "limit): correct it (--learned-toml) and replay again with the "
+                           "corrected one",
+}
+"""The summary's sentence for each :attr:`LearnedStiffness.advice`."""
+
+
 def verdict(learned: LearnedStiffness) -> str:
     """What to make of the factors: too few corners, keep the TOML, or correct it."""
-    if not learned.settled:
-        return (f"too few to tell ({ENOUGH_CORNERS} corners and {ENOUGH_CORNERING:.0f} s in "
-                "them settle it): not yet a measurement")
-    if not learned.worth_applying:
-        return f"within {KEEP_BAND:.0%} of the TOML: keep it"
-    if learned.at_limit:
-        return ("the TOML is off by more than one run corrects (a factor at its limit): "
-                "correct it (--learned-toml) and replay again with the corrected one")
-    return "the TOML is off: correct it (--learned-toml)"
+    return VERDICTS[learned.advice]
 
 
 def describe(learned: LearnedStiffness) -> str:
