@@ -10,6 +10,7 @@ import pytest
 
 from conftest import drive as library_drive
 from smo_can.cli.main import main
+from smo_can.estimation.findings import stiffness_factors
 from smo_can.estimation.registry import make_estimator
 from smo_can.io.drive_csv import write_drive_csv
 from smo_can.io.vehicle_toml import load_vehicle_config, vehicle_config_to_toml
@@ -20,7 +21,6 @@ from smo_can.tuning.learned import (
     LearnedStiffness,
     describe,
     learned_stiffness,
-    stiffness_factors,
 )
 
 LEARNED = re.compile(r"learned linear-range stiffness x([0-9.]+) front, x([0-9.]+) rear .* over "

@@ -14,7 +14,12 @@ from pathlib import Path
 
 import pytest
 
+from conftest import drive as library_drive
 from smo_can.cli.main import main
+from smo_can.io.drive_csv import write_drive_csv
+from smo_can.io.vehicle_toml import vehicle_config_to_toml
+from smo_can.sim import faults
+from smo_can.sim.maneuvers import vehicle_config_for
 
 BUNDLED = Path(__file__).resolve().parents[1] / "smo_can" / "data" / "drives"
 LINES_PER_SECOND = 350
@@ -66,6 +71,27 @@ def test_cluster_replay_writes_and_reports_what_a_local_replay_does(
     table = reports["cluster"].splitlines()[-3:]  # the scores, one row per log
     assert table[0].startswith("drive ") and "rear slip RMS [deg]" in table[0]
     assert table[1].startswith("first ") and table[2].startswith("second.log ")
+
+def test_cluster_replay_reports_a_stuck_sensor_as_a_local_replay(
+        tmp_path: Path, scheduler: str, capsys: pytest.CaptureFixture[str]) -> None:
+    """A yaw rate frozen behind fresh frames from 5 s on: the summary names it, and a worker
+    of the other build (the compiled suite's workers import the pure source) reports what a
+    local replay does (before, the shipped estimator lost its watch on the way: no stuck)."""
+    name = "wide_lane_change_low_mu"
+    drive = library_drive(name)
+    frozen = faults.with_frozen(drive, "yaw_rate", float(drive.time[0]) + 5.0, 1e4)
+    write_drive_csv(frozen, tmp_path / "stuck.csv")
+    assert main(["csv2log", str(tmp_path / "stuck.csv"), "-o", str(tmp_path / "stuck.log")]) == 0
+    (tmp_path / "stuck.toml").write_text(vehicle_config_to_toml(vehicle_config_for(name)))
+    capsys.readouterr()
+    reports = []
+    for extra in ([], ["--scheduler", scheduler]):
+        assert main(["replay", str(tmp_path / "stuck.log"), *extra]) == 0
+        reports.append(_untimed(capsys.readouterr().out))
+    found = re.search(r"\(stuck: yaw_rate (\d+)\)", reports[0])
+    assert found is not None and int(found[1]) > 100, reports[0]
+    assert reports[1] == reports[0]
+
 
 def test_cluster_replay_fails_a_log_as_a_local_replay(
         logs: Path, scheduler: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

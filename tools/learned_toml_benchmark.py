@@ -19,6 +19,7 @@ import argparse
 import dataclasses
 from concurrent.futures import ProcessPoolExecutor
 
+from smo_can.estimation.findings import stiffness_factors
 from smo_can.estimation.registry import make_estimator
 from smo_can.estimation.vehicle import VehicleConfig
 from smo_can.scoring.evaluate import run_estimator, score_trace
@@ -30,7 +31,6 @@ from smo_can.tuning.learned import (
     CornerCounter,
     LearnedStiffness,
     learned_stiffness,
-    stiffness_factors,
 )
 
 DRIVES = ("race_laps_dry", "track_laps_dry", "suv_track_laps_dry", "slalom_bank_high_mu",

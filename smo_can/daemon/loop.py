@@ -54,6 +54,7 @@ from smo_can.daemon.health import CostWindow, Health
 from smo_can.daemon.notify import SystemdNotifier
 from smo_can.errors import ConfigError, SmoCanError
 from smo_can.estimation.base import EstimatorBase
+from smo_can.estimation.findings import estimator_findings
 from smo_can.estimation.records import Estimator
 from smo_can.estimation.registry import make_estimator
 from smo_can.estimation.state import LearnedState, StateFileMissing, StateRejected
@@ -506,12 +507,11 @@ class Daemon:
             rejects.update({f"implausible_{k}": v for k, v in plausibility.counts.items() if v})
             if plausibility.inconsistent:
                 rejects["inconsistent_ay_ur"] = plausibility.inconsistent
-        watch = getattr(processor.estimator, "sensor_watch", None)
-        if watch is not None:  # ticks an input was stuck (fresh frames, a frozen value)
-            rejects.update({f"stuck_{k}": v for k, v in watch.counts.items() if v})
-        drift = getattr(processor.estimator, "yaw_drift", None)
-        if drift is not None and drift.ticks:  # a yaw rate walking away from steering and a_y
-            rejects["drifting_yaw_rate"] = drift.ticks
+        findings = estimator_findings(processor.estimator)
+        # ticks an input was stuck (fresh frames, a frozen value)
+        rejects.update({f"stuck_{k}": v for k, v in findings.stuck})
+        if findings.drifting_ticks:  # a yaw rate walking away from steering and a_y
+            rejects["drifting_yaw_rate"] = findings.drifting_ticks
         return Health(
             ticks=self.ticks, overruns=self.overruns, frames_in=b.frames_in,
             frames_out=b.frames_out, dropped=b.send_dropped,

@@ -3,24 +3,25 @@
 The client reads every log (so workers need the package, not the files), each log is one
 task running :func:`smo_can.can.replay.replay` with a :class:`~smo_can.can.tick.TickProcessor`
 exactly as ``smo-can replay`` builds it, and the replay result comes back with the
-processor (its counters) for the client to check, write and score as a local replay.
+processor (its counters) and the estimator's findings for the client to check, write and
+score as a local replay.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from smo_can.can.config import CanConfig
 from smo_can.can.replay import MAX_GAP, ReplayResult, log_filter
 from smo_can.can.tick import TickProcessor
 from smo_can.errors import ConfigError, SmoCanError
+from smo_can.estimation.findings import EstimatorFindings, estimator_findings
 from smo_can.estimation.vehicle import VehicleConfig
 from smo_can.io.logs import read_log
 from smo_can.tuning.engine import Engine, Failure, Progress, describe, open_engine, terminal_progress
-from smo_can.tuning.learned import stiffness_factors
 from smo_can.tuning.tasks import LOG_RATE, LogDrive, replay_payload
 
 
@@ -31,14 +32,14 @@ class ReplayedLog:
     log: str
     result: ReplayResult | None
     processor: TickProcessor | None
-    """The processor after the replay: decoder and tick counters."""
+    """The processor after the replay: decoder and tick counters. Not its estimator: one
+    from a worker of the other build (pure or compiled) does not unpickle whole; read
+    ``findings``."""
     seconds: float = 0.0
     """The replay's own time on its worker [s]."""
     error: str = ""
-    stiffness_factors: tuple[float, float] | None = None
-    """The linear-range stiffness factors the estimator learned, read on the worker
-    (:func:`smo_can.tuning.learned.stiffness_factors`): a worker of the other build (pure or
-    compiled) ships an estimator that does not unpickle whole here."""
+    findings: EstimatorFindings = field(default_factory=EstimatorFindings)
+    """What the estimator found, read on the worker."""
 
     def unpack(self) -> tuple[ReplayResult, TickProcessor, float]:
         """(result, processor, seconds), as a local replay has them; raises
@@ -48,26 +49,29 @@ class ReplayedLog:
         return self.result, self.processor, self.seconds
 
 
-def replay_task(log: LogDrive, vehicle: VehicleConfig, estimator: str
-                ) -> tuple[ReplayResult, TickProcessor, float, tuple[float, float] | None]:
-    """On a worker: one log through the tick code; (result, processor, seconds, the learned
-    stiffness factors or None)."""
+def replay_task(log: LogDrive, vehicle: VehicleConfig, estimator: str, encode_frames: bool
+                ) -> tuple[ReplayResult, TickProcessor, float, EstimatorFindings]:
+    """On a worker: one log through the tick code (its output frames encoded when
+    ``encode_frames``); (result, processor, seconds, the estimator's findings)."""
     start = time.perf_counter()
-    result, processor = replay_payload(log, vehicle, estimator)
+    result, processor = replay_payload(log, vehicle, estimator, encode_frames=encode_frames)
     return (result, processor, time.perf_counter() - start,
-            stiffness_factors(processor.estimator))
+            estimator_findings(processor.estimator))
 
 
 def replay_logs(logs: Sequence[str], *, vehicles: VehicleConfig | Sequence[VehicleConfig],
                 can_config: CanConfig, names: Sequence[str] | None = None,
                 estimator: str = "smo", rate: float = LOG_RATE, max_gap: float = MAX_GAP,
-                scheduler: str | None = None, workers: int | None = None,
+                encode_frames: bool = True, scheduler: str | None = None,
+                workers: int | None = None,
                 engine: Engine | None = None, progress: Progress | None = None
                 ) -> list[ReplayedLog]:
     """Replay every log, one task each, on ``engine`` (default: the cluster at ``scheduler``,
     else a local one of ``workers`` processes); the outcomes in log order. ``vehicles``: one
     for all logs or one per log; ``names``: the replays' drive names (default: the stems).
-    A log that cannot be read or replayed has its ``error``; the others are unaffected."""
+    ``encode_frames``: the output frames are encoded (counted as a local replay counts
+    them: only when it writes them). A log that cannot be read or replayed has its
+    ``error``; the others are unaffected."""
     per_log = [vehicles] * len(logs) if isinstance(vehicles, VehicleConfig) else list(vehicles)
     labels = [Path(log).stem for log in logs] if names is None else list(names)
     if len(per_log) != len(logs) or len(labels) != len(logs):
@@ -88,7 +92,7 @@ def replay_logs(logs: Sequence[str], *, vehicles: VehicleConfig | Sequence[Vehic
             payloads.append(LogDrive(label, messages, can_config, rate, max_gap, str(log),
                                      frames))
             errors.append("")
-        calls = [(k, (per_log[k], estimator)) for k, p in enumerate(payloads) if p is not None]
+        calls = [(k, (per_log[k], estimator, encode_frames)) for k, p in enumerate(payloads) if p is not None]
         if progress is None:
             progress = terminal_progress("replay")
         outcomes = iter(active.map(replay_task, payloads, calls, progress))
@@ -104,7 +108,6 @@ def replay_logs(logs: Sequence[str], *, vehicles: VehicleConfig | Sequence[Vehic
         if isinstance(outcome, Failure):
             replayed.append(ReplayedLog(log, None, None, error=outcome.reason))
         else:
-            result, processor, seconds, factors = outcome
-            replayed.append(ReplayedLog(log, result, processor, seconds,
-                                        stiffness_factors=factors))
+            result, processor, seconds, findings = outcome
+            replayed.append(ReplayedLog(log, result, processor, seconds, findings=findings))
     return replayed

@@ -20,8 +20,6 @@ from typing import Any
 
 import numpy as np
 
-from smo_can.estimation.observer import SlidingModeObserver
-from smo_can.estimation.records import Estimator
 from smo_can.estimation.vehicle import VehicleConfig
 from smo_can.tuning.grid import tuned_vehicle_toml
 
@@ -130,21 +128,10 @@ class LearnedStiffness:
         return "apply, replay again" if self.at_limit else "apply"
 
 
-def stiffness_factors(estimator: Estimator) -> tuple[float, float] | None:
-    """The (front, rear) linear-range stiffness factors [-] ``estimator`` has learned; None
-    for an estimator that learns none (the fixed-stiffness ones, or the paper's free secant
-    stiffnesses). Read where the estimator ran: one shipped from a worker of another build
-    (pure or compiled) does not unpickle whole."""
-    if not (isinstance(estimator, SlidingModeObserver)
-            and "front_stiffness_factor" in estimator.learned_bounds()):
-        return None
-    return estimator.front_stiffness_factor, estimator.rear_stiffness_factor
-
-
 def learned_stiffness(config: VehicleConfig, factors: tuple[float, float] | None,
                       counter: CornerCounter) -> LearnedStiffness | None:
-    """The :func:`stiffness_factors` of a run with ``config`` applied to its stiffnesses, with
-    ``counter``'s corners; None without factors."""
+    """The :func:`~smo_can.estimation.findings.stiffness_factors` of a run with ``config``
+    applied to its stiffnesses, with ``counter``'s corners; None without factors."""
     if factors is None:
         return None
     front, rear = factors

@@ -69,6 +69,7 @@ from smo_can.cli.common import (
 from smo_can.cli.progress import progress_bar
 from smo_can.daemon.loop import DaemonSettings
 from smo_can.errors import ConfigError
+from smo_can.estimation.findings import EstimatorFindings, estimator_findings
 from smo_can.estimation.registry import ESTIMATORS, make_estimator
 from smo_can.estimation.vehicle import VehicleConfig
 from smo_can.io.files import written_through
@@ -82,7 +83,6 @@ from smo_can.tuning.learned import (
     describe,
     learned_stiffness,
     learned_vehicle_toml,
-    stiffness_factors,
     verdict,
 )
 
@@ -237,9 +237,9 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
                 emit(result, sinks)
                 run = result
             _check_replayed(log, run, processor)  # (an error discards the outputs)
-        factors = (stiffness_factors(processor.estimator) if remote is None
-                   else remote.stiffness_factors)
-        learned = learned_stiffness(vehicle, factors, corners.counter)
+        findings = (estimator_findings(processor.estimator) if remote is None
+                    else remote.findings)
+        learned = learned_stiffness(vehicle, findings.stiffness_factors, corners.counter)
         if learned_file is not None:  # (an error discards this file only)
             learned_file.write_text(_learned_text(log, vehicle_path, vehicle, explicit, learned),
                                     encoding="utf-8")
@@ -248,7 +248,7 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
         f"{log}: vehicle {vehicle_path or '<embedded default>'} ({vehicle.name}); {ticks} ticks "
         f"in {seconds:.2f} s ({ticks / max(seconds, 1e-9):,.0f} ticks/s), "
         f"{frames_summary(run, processor)}, out {processor.counters.frames_out}, "
-        f"input-fault ticks {processor.counters.input_fault_ticks}{_stuck(processor)}, "
+        f"input-fault ticks {processor.counters.input_fault_ticks}{_findings(findings)}, "
         f"valid ticks {scoring.valid_rows}")]
     if learned is not None:
         lines.append(f"{log}: {describe(learned)}")
@@ -297,15 +297,12 @@ def _learned_text(log: str, vehicle_path: str | None, vehicle: VehicleConfig,
         raise ConfigError(f"--learned-toml: not written: {exc}") from None
 
 
-def _stuck(processor: TickProcessor) -> str:
+def _findings(findings: EstimatorFindings) -> str:
     """`` (stuck: yaw_rate 120)`` when an input's value stayed while the car moved, ``drifting:
     yaw_rate N`` when the yaw rate walked away from steering and a_y."""
-    watch = getattr(processor.estimator, "sensor_watch", None)
-    counts = {k: v for k, v in watch.counts.items() if v} if watch is not None else {}
-    drift = getattr(processor.estimator, "yaw_drift", None)
-    parts = [f"stuck: {', '.join(f'{k} {v}' for k, v in counts.items())}"] if counts else []
-    if drift is not None and drift.ticks:
-        parts.append(f"drifting: yaw_rate {drift.ticks}")
+    parts = [f"stuck: {', '.join(f'{k} {v}' for k, v in findings.stuck)}"] if findings.stuck else []
+    if findings.drifting_ticks:
+        parts.append(f"drifting: yaw_rate {findings.drifting_ticks}")
     return f" ({'; '.join(parts)})" if parts else ""
 
 
@@ -352,7 +349,8 @@ def _run(args: argparse.Namespace) -> int:
 
         remote = replay_logs(logs, vehicles=[loaded[path] for path in vehicles], names=labels,
                              can_config=config, estimator=args.estimator, rate=args.rate,
-                             max_gap=args.max_gap, scheduler=args.scheduler)
+                             max_gap=args.max_gap, encode_frames=args.output is not None,
+                             scheduler=args.scheduler)
         results = [replay_one(log, args, c, o, label, r)
                    for log, c, o, label, r in zip(logs, csvs, outs, labels, remote, strict=True)]
     elif len(logs) == 1:
