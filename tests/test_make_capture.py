@@ -3,6 +3,7 @@ mapping's own replay reads back (opendbc's Toyota DBC, unmodified)."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -12,6 +13,7 @@ from smo_can.cli.main import main as smo_can
 
 make_capture = load_tool("make_capture")
 TOYOTA = str(Path(__file__).parent.parent / "dbc" / "examples" / "toyota_new_mc_pt.toml")
+OTHER = str(Path(__file__).parent.parent / "dbc" / "examples" / "other_layout.toml")
 
 
 def test_a_capture_of_the_toyota_mapping_replays_and_scores(
@@ -49,3 +51,30 @@ def test_a_mapping_that_is_not_there_is_named(tmp_path: Path,
     assert make_capture.main(["step_steer", "--config", str(missing),
                               "-o", str(tmp_path / "c.log")]) == 3
     assert str(missing) in capsys.readouterr().err
+
+
+def test_mapped_wheel_speeds_carry_the_yaw_rate(tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    """A mapping whose speed is the rear wheels' mean (other_layout): the capture's wheels
+    differ by r t (before, both were the speed, and inspect could not judge the wheels'
+    witness of the yaw rate's sign); inspect reads the track back."""
+    capture = tmp_path / "c.log"
+    assert make_capture.main(["slalom_and_turn", "--config", OTHER, "-o", str(capture),
+                              "--track-width", "1.5"]) == 0
+    capsys.readouterr()
+    smo_can(["inspect", str(capture), "--config", OTHER, "--vehicle",
+             str(capture.with_suffix(".toml"))])
+    out = capsys.readouterr().out
+    found = re.search(r"yaw rate against the rear wheel-speed difference: correlation "
+                      r"([-+.0-9]+), slope 1/track = \S+ 1/m \(track width ([.0-9]+) m\)", out)
+    assert found is not None, out
+    assert float(found[1]) > 0.95 and abs(float(found[2]) - 1.5) < 0.05
+
+
+def test_wheels_in_a_mapped_message_is_refused(tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    """--wheels naming a mapped message wrote a second stream of it, silently."""
+    assert make_capture.main(["step_steer", "--config", OTHER, "-o", str(tmp_path / "c.log"),
+                              "--wheels", "WHEEL_SPEED,WHL_SPD_RL,WHL_SPD_RR"]) == 3
+    assert "wheel speeds' message WHEEL_SPEED is mapped" in capsys.readouterr().err
+    assert not (tmp_path / "c.log").exists()

@@ -228,7 +228,7 @@ def test_inspect_is_clean_on_the_right_mapping(capture: Path, capsys: pytest.Cap
                         r"\+(\d\.\d+) 1/m \(track width (\d\.\d\d) m\)", out)
     assert len(widths) == 1, out
     assert 1.0 / float(widths[0][0]) == pytest.approx(float(widths[0][1]), abs=0.01)
-    assert float(widths[0][1]) == pytest.approx(TRAFFIC.wheels.track_width, rel=0.05)
+    assert float(widths[0][1]) == pytest.approx(TRAFFIC.track_width, rel=0.05)
     assert re.search(r"  period = 0\.01(25|2\d*) in \[messages.KINEMATICS\] \(measured", out)
 
 

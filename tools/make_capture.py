@@ -3,11 +3,13 @@ and the daemon before a real capture exists (not a test).
 
 A library maneuver's drive (``smo-can simulate``'s) is encoded in the car's own layout by
 the mapping ``--config`` (its DBC, signs, scales, counters and checksums), each mapped
-message at its ``--period`` (or the mapping's / the DBC's), beside the car's rear wheel
-speeds in their own message (``--wheels``, unmapped: ``inspect`` finds them) and
-``--filler`` other messages of the DBC with random payloads, as a powertrain bus carries
-them (``smo_can.testing.capture``). Beside the capture go the drive's CSV (its truth, to
-score against) and the vehicle TOML to run with.
+message at its ``--period`` (or the mapping's / the DBC's; mapped wheel speeds are u -+ r t / 2
+with t the ``--track-width``), beside the car's rear wheel speeds in their own message
+(``--wheels``, an unmapped message: ``inspect`` finds them) and ``--filler`` other messages
+of the DBC with random payloads, as a powertrain bus carries them
+(``smo_can.testing.capture``). Beside the capture go the drive's CSV (its truth, to score
+against) and the vehicle TOML to run with: the drive is the library car's, not yours, so
+inspect, replay and score it with that TOML.
 
   python tools/make_capture.py suv_track_laps_dry --config dbc/examples/toyota_new_mc_pt.toml \\
       --period KINEMATICS=0.0125 --period STEER_ANGLE_SENSOR=0.0125 --period SPEED=0.025 \\
@@ -53,6 +55,17 @@ def _wheels(text: str) -> WheelSpeeds:
     return WheelSpeeds(message, rear_left, rear_right)
 
 
+def _track_width(text: str) -> float:
+    """A track width [m] between 0.5 and 3."""
+    try:
+        width = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a track width in m") from None
+    if not 0.5 <= width <= 3.0:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a track width of 0.5-3 m")
+    return width
+
+
 def main(argv: list[str] | None = None) -> int:
     """Write the capture, the drive CSV and the vehicle TOML; the exit status."""
     parser = argparse.ArgumentParser(description=__doc__,
@@ -66,6 +79,9 @@ def main(argv: list[str] | None = None) -> int:
                         metavar="MESSAGE=SECONDS", help="how the car sends a mapped message")
     parser.add_argument("--wheels", type=_wheels, metavar="MESSAGE,REAR_LEFT,REAR_RIGHT",
                         help="the DBC message and signals (km/h) of the rear wheel speeds")
+    parser.add_argument("--track-width", type=_track_width, default=1.6, metavar="M",
+                        help="the track [m] of the wheel speeds, mapped or --wheels: u -+ r t / 2 "
+                             "(default 1.6)")
     parser.add_argument("--filler", type=int, default=0, metavar="N",
                         help="other messages of the DBC with random payloads (default 0)")
     parser.add_argument("--seed", type=int, default=1, help="the drive's noise seed")
@@ -74,7 +90,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         truth = with_periods(args.config, dict(args.period))
         drive = make_drive(args.maneuver, args.seed)
-        frames = bus_frames(drive, truth, Traffic(args.wheels, max(0, args.filler), 0.025),
+        frames = bus_frames(drive, truth, Traffic(args.wheels, max(0, args.filler), 0.025,
+                                                  args.track_width),
                             seed=args.seed)
     except (ConfigError, KeyError, OSError, ValueError) as exc:
         print(f"make_capture: {exc}", file=sys.stderr)

@@ -92,8 +92,11 @@ def _send_rows(times: FloatArray, period: float, max_gap: float) -> Iterator[tup
 
 
 def drive_frames(drive: Drive, config: CanConfig, *, references: bool = True,
-                 max_gap: float = MAX_GAP) -> Iterator[tuple[float, int, bytes, bool]]:
+                 max_gap: float = MAX_GAP, track_width: float = 0.0
+                 ) -> Iterator[tuple[float, int, bytes, bool]]:
     """(time [s], ID, data, 29-bit) of every input (and reference) frame, in time order.
+    Mapped wheel speeds are :func:`~smo_can.can.input_encoder.role_values`' with
+    ``track_width`` [m] (0: all equal to the speed, a drive CSV having no wheel columns).
 
     Each message is sent at the rows' own times (the time a row was sampled, jitter
     included), at most once per cycle time (GenMsgCycleTime): a message slower than the
@@ -137,16 +140,18 @@ def drive_frames(drive: Drive, config: CanConfig, *, references: bool = True,
         elif roles:
             reference = {role: nan if column is None else column[row]
                          for role, column in reference_columns.items()}
-        yield t, key[0], encoder.encode(key, role_values(sample, reference)), key[1]
+        yield t, key[0], encoder.encode(
+            key, role_values(sample, reference, track_width=track_width)), key[1]
 
 
 def frames_from_drive(drive: Drive, config: CanConfig, *, references: bool = True,
-                      max_gap: float = MAX_GAP) -> Iterator[tuple[float, int, bytes]]:
+                      max_gap: float = MAX_GAP, track_width: float = 0.0
+                      ) -> Iterator[tuple[float, int, bytes]]:
     """(time [s], ID, data) of :func:`drive_frames` without the 29-bit flag: for a caller
     that has the format elsewhere (the mapped messages' ID numbers are distinct, which the
     config's loader checks); one writing a log takes the flag of :func:`drive_frames`."""
     for t, frame_id, data, _ in drive_frames(drive, config, references=references,
-                                             max_gap=max_gap):
+                                             max_gap=max_gap, track_width=track_width):
         yield t, frame_id, data
 
 

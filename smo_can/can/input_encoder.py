@@ -174,8 +174,11 @@ class InputEncoder:
         return False
 
 
-def role_values(sample: SensorSample, reference: dict[str, float] | None = None) -> dict[str, float]:
-    """Role values from a sensor sample (+ reference), wheel speeds all equal to the speed."""
+def role_values(sample: SensorSample, reference: dict[str, float] | None = None, *,
+                track_width: float = 0.0) -> dict[str, float]:
+    """Role values from a sensor sample (+ reference); the wheel speeds are the speed -+ the
+    yaw rate times half ``track_width`` [m] (left, right: the inner wheels turn slower; 0,
+    the default: all equal to the speed)."""
     values = {
         "steering_wheel_angle": sample.steering_wheel_angle,
         "yaw_rate": sample.yaw_rate,
@@ -183,8 +186,9 @@ def role_values(sample: SensorSample, reference: dict[str, float] | None = None)
         "longitudinal_acceleration": sample.longitudinal_acceleration,
         "vehicle_speed": sample.vehicle_speed,
     }
+    half = 0.5 * track_width * sample.yaw_rate
     for role in WHEEL_ROLES:
-        values[role] = sample.vehicle_speed
+        values[role] = sample.vehicle_speed + (half if role.endswith("_right") else -half)
     if reference:
         values.update(reference)
     return values

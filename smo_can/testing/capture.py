@@ -2,10 +2,11 @@
 no mapping uses, for the tests and the benchmarks (a capture like ``candump -L`` gives).
 
 A mapping as the car really is (``truth``: its signs, its periods) encodes the drive's
-inputs; beside them go the car's rear wheel speeds (u -+ r t / 2, from the drive) in their
-own message, and ``filler_messages`` other messages of the DBC with random payloads, as a
-powertrain bus carries them (three quarters of a Toyota's frames are of IDs no mapping
-uses). A second bus may be mixed in on another channel. Deterministic for a seed.
+inputs (mapped wheel speeds u -+ r t / 2, from the drive); beside them may go the car's rear
+wheel speeds in an unmapped message of their own, and ``filler_messages`` other messages of
+the DBC with random payloads, as a powertrain bus carries them (three quarters of a
+Toyota's frames are of IDs no mapping uses). A second bus may be mixed in on another
+channel. Deterministic for a seed.
 """
 
 from __future__ import annotations
@@ -36,8 +37,6 @@ class WheelSpeeds:
     scale: float = 3.6
     """DBC unit per m/s (km/h: 3.6)."""
     period: float = 0.0125
-    track_width: float = 1.6
-    """Rear track [m]."""
 
 
 @dataclass(frozen=True)
@@ -49,6 +48,8 @@ class Traffic:
     """How many other messages of the DBC (the lowest IDs no mapping or ``wheels`` uses)."""
     filler_period: float = 0.01
     """The period of each [s]."""
+    track_width: float = 1.6
+    """Track [m] of the wheel speeds, mapped or in ``wheels``: u -+ r t / 2 (left, right)."""
 
 
 def _filler(database_messages: Sequence[Message], taken: set[int], count: int
@@ -72,15 +73,19 @@ def bus_frames(drive: Drive, truth: CanConfig, traffic: Traffic = Traffic(), *,
     database = truth.database
     streams: list[Iterator[tuple[float, int, bytes, bool]]] = []
     extended = {m.frame_id for m in truth.messages.values() if m.extended}
-    streams.append(((t, i, d, i in extended) for t, i, d in frames_from_drive(drive, truth)))
+    streams.append(((t, i, d, i in extended) for t, i, d in frames_from_drive(
+        drive, truth, track_width=traffic.track_width)))
     start, stop = float(drive.time[0]), float(drive.time[-1])
     taken = {m.frame_id for m in truth.messages.values()}
     wheels = traffic.wheels
     if wheels is not None:
         wheel_message = database.get_message_by_name(wheels.message)
+        if wheel_message.frame_id in taken:
+            raise ValueError(f"wheel speeds' message {wheels.message} is mapped: its mapped wheel "
+                             "speeds are encoded with the inputs; name an unmapped message")
         taken.add(wheel_message.frame_id)
         times = drive.time
-        half = 0.5 * wheels.track_width * drive.yaw_rate
+        half = 0.5 * traffic.track_width * drive.yaw_rate
 
         def wheel_frames(message: Message = wheel_message
                          ) -> Iterator[tuple[float, int, bytes, bool]]:
