@@ -210,3 +210,21 @@ def test_a_stuck_unrelated_or_mis_scaled_input_is_named(change: dict[str, float]
     for k in range(1, len(t)):
         monitor.update(SensorSample(*rows[k]), t[k] - t[k - 1])
     assert [(f.role, f.kind) for f in findings(monitor.checks())] == expected
+
+
+def test_wheel_speeds_that_never_differ_are_not_judged_for_that_reason() -> None:
+    """Both rear wheels at the speed over 40 s of driving: not judged because the wheels'
+    difference does not vary, not for want of driving time (it said "40 s of driving that
+    excites it, 10 s needed")."""
+    monitor = MappingConsistency(vehicle_config_for("track_laps_dry").vehicle)
+    drive = library_drive("track_laps_dry").rows(slice(0, 4001))
+    for k in range(1, len(drive.time)):
+        u = drive.vehicle_speed[k]
+        monitor.update(SensorSample(drive.steering_wheel_angle[k], drive.yaw_rate[k],
+                                    drive.lateral_acceleration[k],
+                                    drive.longitudinal_acceleration[k], u),
+                       drive.time[k] - drive.time[k - 1], (u, u))
+    check = monitor.checks()["wheel_yaw"]
+    assert check.verdict == 0 and check.time >= 10.0
+    assert ("not judged (the rear wheel-speed difference hardly varies over "
+            f"{check.time:.0f} s: standard deviation 0, 0.03 needed)") in check.describe()

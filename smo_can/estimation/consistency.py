@@ -144,10 +144,13 @@ class PairCheck:
         wheels = self.name == "wheel_yaw"
         if wheels and self.track_width is not None:
             reference += f" divided by the rear track width ({self.track_width:.2f} m)"
-        if self.verdict == 0 and (self.time < MINIMUM_TIME
-                                  or self.excitation < _EXCITATION[self.name]):
+        if self.verdict == 0 and self.time < MINIMUM_TIME:
             return (f"{judged} against {reference}: not judged ({self.time:.0f} s of driving "
                     f"that excites it, {MINIMUM_TIME:.0f} s needed)")
+        if self.verdict == 0 and self.excitation < _EXCITATION[self.name]:
+            return (f"{judged} against {reference}: not judged ({reference} hardly varies "
+                    f"over {self.time:.0f} s: standard deviation {self.excitation:.3g}, "
+                    f"{_EXCITATION[self.name]:.3g} needed)")
         slope = (self._per_track() if wheels and self.track_width is None
                  else f"{self.slope:+.3f}")
         return (f"{judged} against {reference}: correlation {self.correlation:+.2f}, slope "
