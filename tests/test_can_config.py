@@ -1,5 +1,6 @@
 """CAN configuration: the shipped configs load; mapping errors list what exists."""
 
+import re
 from pathlib import Path
 
 import pytest
@@ -69,3 +70,27 @@ def test_missing_and_malformed_files(tmp_path: Path) -> None:
     (tmp_path / "bad.dbc").write_text("BO_ this is not a dbc")
     with pytest.raises(ConfigError, match="cannot load DBC"):
         load_can_config(write(tmp_path, DEFAULT.replace('dbc = "smo_can.dbc"', 'dbc = "bad.dbc"')))
+
+
+def test_dbc_readme_lists_every_key_the_loader_takes() -> None:
+    """README.md sends a user to dbc/README.md for every key: each key the loader accepts
+    has its row there (a key added without its row fails here)."""
+    from smo_can.can import config as can_config
+
+    text = (ROOT / "dbc" / "README.md").read_text()
+    rows = {key for line in text.splitlines() if line.startswith("| `")
+            for key in re.findall(r"`([a-z_]+)`", line.split("|")[1])}
+    for keys in (can_config._CAN_KEYS, can_config._MESSAGE_KEYS, can_config._SIGNAL_KEYS):
+        assert set(keys) <= rows, sorted(set(keys) - rows)
+
+
+def test_a_list_where_one_signal_is_expected_is_named(tmp_path: Path) -> None:
+    """counter = [two signals]: says the key takes one signal name, not that the signal
+    is missing."""
+    text = DEFAULT.replace(
+        'counter = "AliveCounter"', 'counter = ["AliveCounter", "Checksum"]', 1)
+    (tmp_path / "smo_can.dbc").write_text((ROOT / "dbc" / "smo_can.dbc").read_text())
+    (tmp_path / "m.toml").write_text(text)
+    with pytest.raises(ConfigError, match=r"\[messages.SAS_Steering\] counter: \['AliveCounter', "
+                                          r"'Checksum'\]: expected one signal name"):
+        load_can_config(tmp_path / "m.toml")

@@ -191,7 +191,10 @@ def _message(database: Database, name: object, where: str, dbc: str) -> Message:
 
 def _signal_name(message: Message, name: object, where: str) -> str:
     names = [s.name for s in message.signals]
-    if not isinstance(name, str) or name not in names:
+    if not isinstance(name, str):
+        raise ConfigError(f"{where}: {name!r}: expected one signal name (a string) of message "
+                          f"{message.name}; only a role's signal may be a list (summed)")
+    if name not in names:
         raise ConfigError(
             f"{where}: no signal {name!r} in message {message.name}; it has: {', '.join(names)}"
         )
@@ -459,7 +462,7 @@ def _settings(
     period = _period(message, table, where)
     counter = table.get("counter")
     if counter is not None:
-        counter = _signal_name(message, counter, where)
+        counter = _signal_name(message, counter, f"{where} counter")
     crc, checksum, data_id = _checksum(message, table, counter, where)
     status, usable = _status(message, table, where)
     for key, name in (("counter", counter), ("crc", crc), ("status", status)):
