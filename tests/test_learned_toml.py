@@ -24,7 +24,7 @@ from smo_can.tuning.learned import (
 )
 
 LEARNED = re.compile(r"learned linear-range stiffness x([0-9.]+) front, x([0-9.]+) rear .* over "
-                     r"(\d+) dry corners \(\d+ s\): (.*)")
+                     r"(\d+) dry corners? \(\d+ s\): (.*)")
 RMS = re.compile(r"\ssmo\s+([0-9.]+)\s")
 
 

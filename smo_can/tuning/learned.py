@@ -160,13 +160,18 @@ def verdict(learned: LearnedStiffness) -> str:
     return VERDICTS[learned.advice]
 
 
+def corners_text(learned: LearnedStiffness) -> str:
+    """``9 dry corners (75 s)``, ``1 dry corner (0 s)``."""
+    plural = "" if learned.corners == 1 else "s"
+    return f"{learned.corners} dry corner{plural} ({learned.cornering_time:.0f} s)"
+
+
 def describe(learned: LearnedStiffness) -> str:
     """One summary line: the factors, the stiffnesses, the corners and what to make of it."""
     return (f"learned linear-range stiffness x{learned.front_factor:.2f} front, "
             f"x{learned.rear_factor:.2f} rear of the TOML's, i.e. "
             f"{learned.front_cornering_stiffness:.0f} / {learned.rear_cornering_stiffness:.0f}"
-            f" N/rad per axle, over {learned.corners} dry corners ({learned.cornering_time:.0f} s):"
-            f" {verdict(learned)}")
+            f" N/rad per axle, over {corners_text(learned)}: {verdict(learned)}")
 
 
 def _comment(text: str) -> str:

@@ -80,6 +80,7 @@ from smo_can.scoring.evaluate import DriveScore, RunningScore
 from smo_can.tuning.learned import (
     CornerCounter,
     LearnedStiffness,
+    corners_text,
     describe,
     learned_stiffness,
     learned_vehicle_toml,
@@ -288,8 +289,7 @@ def _learned_text(log: str, vehicle_path: str | None, vehicle: VehicleConfig,
     header = [f"{vehicle_path or 'the embedded default vehicle'} with the cornering "
               f"stiffnesses learned by smo-can replay {log}:",
               f"front x{learned.front_factor:.3f}, rear x{learned.rear_factor:.3f} over "
-              f"{learned.corners} dry corners ({learned.cornering_time:.0f} s): "
-              f"{verdict(learned)}.",
+              f"{corners_text(learned)}: {verdict(learned)}.",
               "Only the keys smo-can reads are written (no comments, no other tools' keys)."]
     try:
         return learned_vehicle_toml(vehicle, explicit, learned, header)
