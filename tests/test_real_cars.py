@@ -290,3 +290,59 @@ def _value(value: object) -> str:
     if isinstance(value, float):
         return repr(value) if math.isfinite(value) else "nan"
     return str(value)
+
+
+HYUNDAI = """
+[can]
+dbc = "opendbc:hyundai_kia_generic"
+[messages.ESP12]
+counter = "ESP12_AliveCounter"
+[signals.steering_wheel_angle]
+message = "SAS11"
+signal = "SAS_Angle"
+scale = 0.017453292519943295
+[signals.yaw_rate]
+message = "ESP12"
+signal = "YAW_RATE"
+scale = 0.017453292519943295
+[signals.lateral_acceleration]
+message = "ESP12"
+signal = "LAT_ACCEL"
+[signals.longitudinal_acceleration]
+message = "ESP12"
+signal = "LONG_ACCEL"
+[signals.wheel_speed_rear_left]
+message = "WHL_SPD11"
+signal = "WHL_SPD_RL"
+scale = 0.2777777777777778
+[signals.wheel_speed_rear_right]
+message = "WHL_SPD11"
+signal = "WHL_SPD_RR"
+scale = 0.2777777777777778
+"""
+"""A Hyundai Sonata's mapping (opendbc's hyundai_kia_generic as published; the speed from
+the rear wheels): a newcomer's, from the README."""
+
+
+def test_a_wrong_checksum_family_is_fixed_before_the_counter(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A capture without checksums read with a 4-bit one that passes 1 frame in 16: the
+    counter's gaps come from the rejected frames, and inspect says to fix the checksum
+    first, not to raise max_counter_skips."""
+    truth = tmp_path / "sonata.toml"
+    truth.write_text(HYUNDAI)
+    config = with_periods(truth, {"ESP12": 0.01, "SAS11": 0.01, "WHL_SPD11": 0.01})
+    write_capture(bus_frames(library_drive("step_steer"), config), tmp_path / "c.log")
+    wrong = tmp_path / "wrong.toml"
+    wrong.write_text(HYUNDAI.replace('counter = "ESP12_AliveCounter"',
+                                     'counter = "ESP12_AliveCounter"\ncrc = "ESP12_Checksum"\n'
+                                     'crc_algorithm = "honda"'))
+    (tmp_path / "car.toml").write_text(
+        (ROOT / "smo_can" / "data" / "sedan.toml").read_text())
+    capsys.readouterr()
+    assert main(["inspect", str(tmp_path / "c.log"), "--config", str(wrong),
+                 "--vehicle", str(tmp_path / "car.toml")]) == 1
+    out = capsys.readouterr().out
+    assert "ESP12.ESP12_AliveCounter: counter: " in out
+    assert "fix: fix ESP12's checksum first" in out and "raise [can] max_counter_skips" not in out
+    assert "fail the honda checksum" in out

@@ -418,7 +418,11 @@ def _reject_issues(processor: TickProcessor, config: CanConfig, tee: _Tee
     frames = {name: len(tee.times.get((s.frame_id, s.extended), []))
               for name, s in config.messages.items()}
     roles = {m.message: role for role, m in config.inputs.items()}
-    for (reason, where), detail in processor.decoder.counters.details.items():
+    details = processor.decoder.counters.details
+    failing_crc = {where.split(".", 1)[0] for (reason, where), detail in details.items()
+                   if reason == "crc" and detail.count > REJECT_SHARE * max(
+                       frames.get(where.split(".", 1)[0], 0), 1)}
+    for (reason, where), detail in details.items():
         message = where.split(".", 1)[0]
         total = max(frames.get(message, 0), 1)
         text = f"{reason}: {detail.count} of {total} frames, first {detail.example}"
@@ -429,7 +433,9 @@ def _reject_issues(processor: TickProcessor, config: CanConfig, tee: _Tee
         fix = {
             "range": f"check the signal's factor, offset and sign; or give min / max (in the "
                      f"DBC's unit) in [signals.{role}]",
-            "counter": f"check counter in [messages.{message}] or raise [can] max_counter_skips",
+            "counter": (f"fix {message}'s checksum first: a frame it rejects leaves a gap in "
+                        "the counter's sequence" if message in failing_crc else
+                        f"check counter in [messages.{message}] or raise [can] max_counter_skips"),
             "dlc": f"check that {message} is this car's message (its length in the DBC)",
             "status": f"check status / usable in [messages.{message}]",
         }.get(reason, "check the mapping of this message")
