@@ -346,3 +346,31 @@ def test_a_wrong_checksum_family_is_fixed_before_the_counter(
     assert "ESP12.ESP12_AliveCounter: counter: " in out
     assert "fix: fix ESP12's checksum first" in out and "raise [can] max_counter_skips" not in out
     assert "fail the honda checksum" in out
+
+
+def test_an_input_clipped_at_its_range_end_is_noted(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The Hyundai's LAT_ACCEL ends at +-10.23 m/s^2: a drive above it is clipped by the
+    sender (here by the encoder, as a sensor would), and inspect says so; the same drive
+    within the range has no such note."""
+    truth = tmp_path / "sonata.toml"
+    truth.write_text(HYUNDAI)
+    config = with_periods(truth, {"ESP12": 0.01, "SAS11": 0.01, "WHL_SPD11": 0.01})
+    (tmp_path / "car.toml").write_text(
+        (ROOT / "smo_can" / "data" / "sedan.toml").read_text())
+    lines = {}
+    for label, gain in (("within", 1.0), ("beyond", 2.5)):
+        drive = library_drive("step_steer")  # a_y up to ~5 m/s^2
+        drive = Drive(drive.time, drive.steering_wheel_angle, drive.yaw_rate,
+                      gain * drive.lateral_acceleration, drive.longitudinal_acceleration,
+                      drive.vehicle_speed)
+        write_capture(bus_frames(drive, config), tmp_path / f"{label}.log")
+        capsys.readouterr()
+        main(["inspect", str(tmp_path / f"{label}.log"), "--config", str(truth),
+              "--vehicle", str(tmp_path / "car.toml")])
+        lines[label] = [line for line in capsys.readouterr().out.splitlines()
+                        if "the sender clips there" in line]
+    assert lines["within"] == []
+    assert len(lines["beyond"]) == 1
+    assert re.search(r"lateral_acceleration: \d+ ticks at 10.2\d m/s\^2, the end of "
+                     r"ESP12.LAT_ACCEL's range", lines["beyond"][0])

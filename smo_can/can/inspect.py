@@ -27,7 +27,7 @@ from cantools.database.can import Message
 from smo_can.can.checksums import make_checksum
 from smo_can.can.config import CanConfig, SignalMapping
 from smo_can.can.periods import MeasuredPeriod, period_of
-from smo_can.can.ranges import dbc_range, decorative_reason
+from smo_can.can.ranges import dbc_range, decorative_reason, raw_span
 from smo_can.can.replay import ReplayResult, complete_rows, log_filter, replay
 from smo_can.can.tick import TickProcessor
 from smo_can.errors import ConfigError
@@ -40,6 +40,9 @@ from smo_can.io.logs import read_log
 
 REJECT_SHARE = 0.01
 """A kind of reject on more than this share of its message's frames is a finding."""
+CLIPPED_TICKS = 3
+"""Ticks an input must sit on an end of its signal's range to be noted as clipped (a value
+that passes through the end once is not)."""
 STALE_SHARE = 0.05
 """A role stale on more than this share of the ticks (after the first complete one) is one."""
 SPEED_GAIN_TOLERANCE = 0.05
@@ -443,6 +446,36 @@ def _reject_issues(processor: TickProcessor, config: CanConfig, tee: _Tee
     return issues, notes
 
 
+def _range_end_notes(config: CanConfig, result: ReplayResult) -> tuple[list[Issue], list[str]]:
+    """A single-signal input that sits on an end of its signal's range (the DBC's, where it is
+    the signal's own, else its bits') for ``CLIPPED_TICKS`` or more: the sender clips there,
+    so the input reads less than the car does (a Hyundai's LAT_ACCEL ends at 10.23 m/s^2)."""
+    notes = []
+    for role, mapping in config.inputs.items():
+        if role not in SENSOR_ROLES or len(mapping.parts) != 1:
+            continue
+        part = mapping.parts[0]
+        signal = config.database.get_message_by_name(mapping.message).get_signal_by_name(
+            part.signal)
+        span = raw_span(signal)
+        if span is None:
+            continue
+        low = part.low if math.isfinite(part.low) else span.low
+        high = part.high if math.isfinite(part.high) else span.high
+        column = result.drive.column(role)
+        step = 0.5 * span.step * abs(mapping.scale)
+        for end in (low, high):
+            value = end * mapping.scale + mapping.offset
+            if abs(value) <= step:  # an unsigned signal's zero (a speed at a stop)
+                continue
+            count = int(np.count_nonzero(np.abs(column - value) <= step))
+            if count >= CLIPPED_TICKS:
+                notes.append(f"{role}: {count} ticks at {value:.4g} {ROLE_UNITS[role]}, the end "
+                             f"of {mapping.message}.{part.signal}'s range: the sender clips "
+                             "there, and the input reads less than the car does")
+    return [], notes
+
+
 def _offset_notes(result: ReplayResult, vehicle: VehicleConfig) -> tuple[list[Issue], list[str]]:
     drive = result.drive
     issues, notes = [], []
@@ -549,7 +582,7 @@ def inspect_log(log: str | Path, config: CanConfig, vehicle: VehicleConfig, *,
                                 f"[messages.{report.message}] period = "
                                 f"{round(report.period.period, 4):g}"))
     for group in (_reject_issues(processor, config, tee), _checksum_notes(config, tee),
-                  _offset_notes(result, vehicle),
+                  _range_end_notes(config, result), _offset_notes(result, vehicle),
                   _speed_notes(result, at_ticks, "" if wheels is None else wheels.how)):
         issues += group[0]
         notes += group[1]
