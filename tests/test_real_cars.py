@@ -374,3 +374,33 @@ def test_an_input_clipped_at_its_range_end_is_noted(
     assert len(lines["beyond"]) == 1
     assert re.search(r"lateral_acceleration: \d+ ticks at 10.2\d m/s\^2, the end of "
                      r"ESP12.LAT_ACCEL's range", lines["beyond"][0])
+
+
+def test_an_input_held_on_its_range_end_is_lost_not_trusted(tmp_path: Path) -> None:
+    """The race car at 1.25 g on the Hyundai's LAT_ACCEL (+-10.23 m/s^2): a_y sits on the end
+    through every hard corner. Stepped with the clipped value the estimate was valid 1.2 deg
+    off in the first 40 s (3.4 over the drive); from the third tick on the end a_y is lost
+    (the estimator holds), every such tick an input fault, and no valid tick is 0.7 deg off.
+    A touch of the end for a tick or two by noise loses nothing: the dry track's vibrating
+    a_y touches it 106 times and stays valid."""
+    truth = tmp_path / "sonata.toml"
+    truth.write_text(HYUNDAI)
+    config = with_periods(truth, {"ESP12": 0.01, "SAS11": 0.01, "WHL_SPD11": 0.01})
+    for name, rows, worst, lost in (("race_laps_dry", 4001, 0.7, True),
+                                    ("track_laps_dry", 6001, 0.5, False)):
+        drive = library_drive(name).rows(slice(0, rows))
+        write_capture(bus_frames(drive, config), tmp_path / f"{name}.log")
+        processor = TickProcessor(load_can_config(truth),
+                                  make_estimator("smo", vehicle_config_for(name)),
+                                  rate=100.0, minimum_speed=1.0, encode_frames=False)
+        result = replay_log(tmp_path / f"{name}.log", processor)
+        valid = result.trace.valid > 0.5
+        truth_slip = np.interp(result.trace.time, drive.time, drive.reference["rear_slip_angle"])
+        error = np.degrees(np.abs(result.trace.columns["rear_slip_angle"] - truth_slip))
+        at_speed = np.interp(result.trace.time, drive.time, drive.vehicle_speed) > 5.0
+        assert error[valid & at_speed].max() < worst, name
+        clipped = processor.counters.clipped.get("lateral_acceleration", 0)
+        if lost:
+            assert clipped > 500 and processor.counters.input_fault_ticks >= clipped
+        else:
+            assert clipped == 0 and valid.mean() > 0.97, name

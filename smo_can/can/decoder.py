@@ -21,6 +21,7 @@ from smo_can.can.config import CanConfig, MessageSettings, SignalMapping, invali
 from smo_can.can.e2e import CounterCheck
 from smo_can.can.layout import BitField, IntegerLayout
 from smo_can.can.periods import MISMATCH_RATIO, MeasuredPeriod, PeriodMeter, period_of
+from smo_can.can.ranges import clip_ends
 from smo_can.estimation.records import SensorSample
 from smo_can.estimation.roles import REFERENCE_ROLES, SENSOR_ROLES, WHEEL_ROLES
 
@@ -241,6 +242,10 @@ class InputDecoder:
         self._sensor_indices = [self._index.get(role, -1) for role in SENSOR_ROLES]
         self._all_sensors = min(self._sensor_indices) >= 0
         """Every sensor role mapped (the speed too, not from the wheels)."""
+        self._clip_slots = self._clipping(config)
+        """(cache index, position in SENSOR_ROLES, low end + tolerance, high end - tolerance)
+        [SI] of each single-signal integer sensor role (:class:`~smo_can.can.ranges.ClipEnds`;
+        a stored value is never beyond an end: the range check rejects it)."""
         self._rear_wheels = (
             self._index.get("wheel_speed_rear_left", -1),
             self._index.get("wheel_speed_rear_right", -1),
@@ -687,6 +692,29 @@ class InputDecoder:
             left, right = self._rear_wheels
             speed = 0.5 * (values[left] + values[right])
         return SensorSample(swa, yaw, ay, ax, speed)
+
+    def _clipping(self, config: CanConfig) -> tuple[tuple[int, int, float, float], ...]:
+        slots = []
+        for position, role in enumerate(SENSOR_ROLES):
+            mapping = config.inputs.get(role)
+            if mapping is None or len(mapping.parts) != 1:
+                continue
+            part = mapping.parts[0]
+            signal = config.database.get_message_by_name(mapping.message).get_signal_by_name(
+                part.signal)
+            ends = clip_ends(signal, part.low, part.high, mapping.scale, mapping.offset)
+            if ends is not None:
+                slots.append((self._index[role], position, ends.low + ends.tolerance,
+                              ends.high - ends.tolerance))
+        return tuple(slots)
+
+    def clipped(self) -> list[int]:
+        """The positions in SENSOR_ROLES of the inputs whose latest value sits on an end of
+        its signal's range (the sender clips there: the car's value is at least that); empty
+        as a rule (the tick's hot path)."""
+        values = self.values
+        return [position for index, position, low, high in self._clip_slots
+                if values[index] <= low or values[index] >= high]
 
     def rear_wheels(self) -> tuple[float, float] | None:
         """(left, right) rear wheel speeds [m/s] where both are mapped, else None."""

@@ -27,7 +27,7 @@ from cantools.database.can import Message
 from smo_can.can.checksums import make_checksum
 from smo_can.can.config import CanConfig, SignalMapping
 from smo_can.can.periods import MeasuredPeriod, period_of
-from smo_can.can.ranges import dbc_range, decorative_reason, raw_span
+from smo_can.can.ranges import clip_ends, dbc_range, decorative_reason
 from smo_can.can.replay import ReplayResult, complete_rows, log_filter, replay
 from smo_can.can.tick import TickProcessor
 from smo_can.errors import ConfigError
@@ -457,18 +457,12 @@ def _range_end_notes(config: CanConfig, result: ReplayResult) -> tuple[list[Issu
         part = mapping.parts[0]
         signal = config.database.get_message_by_name(mapping.message).get_signal_by_name(
             part.signal)
-        span = raw_span(signal)
-        if span is None:
+        ends = clip_ends(signal, part.low, part.high, mapping.scale, mapping.offset)
+        if ends is None:
             continue
-        low = part.low if math.isfinite(part.low) else span.low
-        high = part.high if math.isfinite(part.high) else span.high
         column = result.drive.column(role)
-        step = 0.5 * span.step * abs(mapping.scale)
-        for end in (low, high):
-            value = end * mapping.scale + mapping.offset
-            if abs(value) <= step:  # an unsigned signal's zero (a speed at a stop)
-                continue
-            count = int(np.count_nonzero(np.abs(column - value) <= step))
+        for value in (ends.low, ends.high):
+            count = int(np.count_nonzero(np.abs(column - value) <= ends.tolerance))
             if count >= CLIPPED_TICKS:
                 notes.append(f"{role}: {count} ticks at {value:.4g} {ROLE_UNITS[role]}, the end "
                              f"of {mapping.message}.{part.signal}'s range: the sender clips "

@@ -72,3 +72,35 @@ def dbc_range(signal: Signal) -> tuple[float, float]:
     low = -math.inf if signal.minimum is None else float(signal.minimum)
     high = math.inf if signal.maximum is None else float(signal.maximum)
     return low - RANGE_TOLERANCE, high + RANGE_TOLERANCE
+
+
+@dataclass(frozen=True, slots=True)
+class ClipEnds:
+    """Where a single-signal input sits on an end of its signal's range [SI]: a sender clips
+    there (a Hyundai's LAT_ACCEL at 10.23 m/s^2), so a value on an end says only that the
+    car's is at least that. An end that is 0 (an unsigned speed at a stop) is none: +-inf."""
+
+    low: float
+    high: float
+    tolerance: float
+    """Half a raw step [SI]: a value within it of an end is on the end."""
+
+    def at_end(self, value: float) -> bool:
+        """True when ``value`` [SI] is on either end."""
+        return abs(value - self.low) <= self.tolerance or abs(value - self.high) <= self.tolerance
+
+
+def clip_ends(signal: Signal, low: float, high: float, scale: float, offset: float
+              ) -> ClipEnds | None:
+    """The :class:`ClipEnds` of an integer ``signal`` mapped as SI = value x ``scale`` +
+    ``offset``, its accepted range ``low``..``high`` [DBC unit] (+-inf where the DBC's is
+    none or decoration: then its bits' span); None for a float signal."""
+    span = raw_span(signal)
+    if span is None:
+        return None
+    tolerance = 0.5 * span.step * abs(scale)
+    first = (low if math.isfinite(low) else span.low) * scale + offset
+    second = (high if math.isfinite(high) else span.high) * scale + offset
+    lowest, highest = min(first, second), max(first, second)
+    return ClipEnds(-math.inf if abs(lowest) <= tolerance else lowest,
+                    math.inf if abs(highest) <= tolerance else highest, tolerance)

@@ -8,6 +8,9 @@ check (DLC, CRC, counter, range) or when the sender's status signal says the
 values are not usable: then ``inputs_fresh`` is False, the estimator is
 stepped with NaN (it holds its values, invalid) and the frames carry
 InputFault = 1, EstimateValid = 0, ParametersValid = 0, SMO_Trust's values NotAvailable.
+An input whose value sits on an end of its signal's range (clipped by the sender: a
+Hyundai's a_y at 10.23 m/s^2) for ``CLIPPED_TICKS`` ticks in a row is lost the same way
+while it stays there.
 
 The inputs are also checked against each other (:mod:`smo_can.estimation.consistency`):
 once the data say a role is mapped wrong (its sign, its gain, a stuck or swapped signal:
@@ -19,16 +22,23 @@ again; :attr:`TickProcessor.mapping_findings` names the role.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from smo_can.can.codec import OutputEncoder
 from smo_can.can.config import CanConfig
 from smo_can.can.decoder import InputDecoder
 from smo_can.estimation.consistency import Finding, MappingConsistency, findings
 from smo_can.estimation.records import Estimate, Estimator, SensorSample
+from smo_can.estimation.roles import SENSOR_ROLES
 from smo_can.estimation.vehicle import VehicleParameters
 
 _NAN_SAMPLE = SensorSample(math.nan, math.nan, math.nan, math.nan, math.nan)
+CLIPPED_TICKS = 3
+"""Consecutive ticks an input must sit on an end of its signal's range to be lost: a noise
+spike that touches the end for a frame carries no lost force worth a restart (the dry track's
+vibrating a_y touched 10.23 m/s^2 106 times for 10-20 ms, and losing each restarted the
+estimate: 26% of the lap invalid), a corner held beyond it does (the race car's: valid 3.4
+deg off when stepped with the clipped value, 0.5 when lost from the third tick)."""
 
 
 @dataclass(slots=True)
@@ -61,6 +71,9 @@ class TickCounters:
     frames_out: int = 0
     mapping_fault_ticks: int = 0
     """Ticks flagged invalid because the inputs contradict each other (a mapping found wrong)."""
+    clipped: dict[str, int] = field(default_factory=dict)
+    """Per input role: ticks it was lost for sitting on an end of its signal's range (clipped
+    by the sender) from its ``CLIPPED_TICKS``-th tick there on, each an input-fault tick."""
 
 
 class TickProcessor:
@@ -98,6 +111,8 @@ class TickProcessor:
         self._next_estimate = -math.inf
         self._next_parameters = -math.inf
         self._next_trust = -math.inf
+        self._clip_streaks = [0] * len(SENSOR_ROLES)
+        """Per position in SENSOR_ROLES: consecutive ticks its value sat on a range end."""
 
     def receive(
         self, arbitration_id: int, data: bytes | bytearray, timestamp: float,
@@ -137,9 +152,15 @@ class TickProcessor:
         decoder = self.decoder
         fresh = decoder.inputs_fresh(now)
         sample = decoder.sample() if fresh else _NAN_SAMPLE
+        clipped = self._lost_to_clipping(decoder.clipped() if fresh else [])
         # every tick steps the estimator, with this tick's time (it counts the time it held)
         dt = self.period if previous_tick is None else now - previous_tick
-        if fresh:  # every input received within its staleness limit, so finite
+        if clipped:  # an input on its range's end reads less than the car does: lost, as
+            # a stale one (the estimator holds, or with the steering alone propagates v)
+            estimate = self.estimator.step(self._without(sample, clipped), dt)
+            input_fault = True
+            counters.input_fault_ticks += 1
+        elif fresh:  # every input received within its staleness limit, so finite
             estimate = self.estimator.step(sample, dt)
             counters.estimator_steps += 1
             watch = self._watch
@@ -182,6 +203,27 @@ class TickProcessor:
             frames.append(encoder.parameters_frame(estimate, valid))
         counters.frames_out += len(frames)
         return TickOutput(now, estimate, frames, input_fault, valid, sample)
+
+    def _lost_to_clipping(self, clipped: list[int]) -> list[int]:
+        """The positions (SENSOR_ROLES) whose value has sat on its range end for
+        ``CLIPPED_TICKS`` ticks or more, given those on it at this tick."""
+        streaks = self._clip_streaks
+        if not clipped and not any(streaks):
+            return clipped
+        for position in range(len(streaks)):
+            streaks[position] = streaks[position] + 1 if position in clipped else 0
+        return [position for position in clipped if streaks[position] >= CLIPPED_TICKS]
+
+    def _without(self, sample: SensorSample, positions: list[int]) -> SensorSample:
+        """``sample`` with NaN at ``positions`` (in SENSOR_ROLES order), counted as clipped."""
+        values = [sample.steering_wheel_angle, sample.yaw_rate, sample.lateral_acceleration,
+                  sample.longitudinal_acceleration, sample.vehicle_speed]
+        clipped = self.counters.clipped
+        for position in positions:
+            values[position] = math.nan
+            role = SENSOR_ROLES[position]
+            clipped[role] = clipped.get(role, 0) + 1
+        return SensorSample(*values)
 
     def _judge_mapping(self) -> None:
         """Once a second: what the pairs of inputs say of the mapping now."""

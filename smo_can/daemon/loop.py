@@ -512,6 +512,8 @@ class Daemon:
         rejects.update({f"stuck_{k}": v for k, v in findings.stuck})
         if findings.drifting_ticks:  # a yaw rate walking away from steering and a_y
             rejects["drifting_yaw_rate"] = findings.drifting_ticks
+        # ticks an input sat on its signal's range end (clipped by the sender)
+        rejects.update({f"clipped_{k}": v for k, v in c.clipped.items()})
         return Health(
             ticks=self.ticks, overruns=self.overruns, frames_in=b.frames_in,
             frames_out=b.frames_out, dropped=b.send_dropped,

@@ -245,11 +245,12 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
             learned_file.write_text(_learned_text(log, vehicle_path, vehicle, explicit, learned),
                                     encoding="utf-8")
     ticks = processor.counters.ticks
+    lost = _findings(findings, processor.counters.clipped)
     lines = [*decoding_lines(log, run, processor), (
         f"{log}: vehicle {vehicle_path or '<embedded default>'} ({vehicle.name}); {ticks} ticks "
         f"in {seconds:.2f} s ({ticks / max(seconds, 1e-9):,.0f} ticks/s), "
         f"{frames_summary(run, processor)}, out {processor.counters.frames_out}, "
-        f"input-fault ticks {processor.counters.input_fault_ticks}{_findings(findings)}, "
+        f"input-fault ticks {processor.counters.input_fault_ticks}{lost}, "
         f"valid ticks {scoring.valid_rows}")]
     if learned is not None:
         lines.append(f"{log}: {describe(learned)}")
@@ -297,10 +298,13 @@ def _learned_text(log: str, vehicle_path: str | None, vehicle: VehicleConfig,
         raise ConfigError(f"--learned-toml: not written: {exc}") from None
 
 
-def _findings(findings: EstimatorFindings) -> str:
-    """`` (stuck: yaw_rate 120)`` when an input's value stayed while the car moved, ``drifting:
-    yaw_rate N`` when the yaw rate walked away from steering and a_y."""
+def _findings(findings: EstimatorFindings, clipped: dict[str, int]) -> str:
+    """`` (stuck: yaw_rate 120)`` when an input's value stayed while the car moved, ``clipped:
+    lateral_acceleration N`` when it sat on its signal's range end, ``drifting: yaw_rate N``
+    when the yaw rate walked away from steering and a_y."""
     parts = [f"stuck: {', '.join(f'{k} {v}' for k, v in findings.stuck)}"] if findings.stuck else []
+    if clipped:
+        parts.append(f"clipped: {', '.join(f'{k} {v}' for k, v in clipped.items())}")
     if findings.drifting_ticks:
         parts.append(f"drifting: yaw_rate {findings.drifting_ticks}")
     return f" ({'; '.join(parts)})" if parts else ""
