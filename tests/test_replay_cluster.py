@@ -93,6 +93,29 @@ def test_cluster_replay_reports_a_stuck_sensor_as_a_local_replay(
     assert reports[1] == reports[0]
 
 
+def test_cluster_replay_reads_the_input_channel_as_a_local_replay(
+        logs: Path, scheduler: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A capture of two buses (candump -L any): seconds 0-6 of the bundled log on can0 and
+    seconds 6-12, stamped 0-6, on can1. ``--input-channel can1`` reads the second on both
+    paths (the cluster's client read every channel before: two buses, exit 3)."""
+    lines = (BUNDLED / "slow_j_turn_snow.log").read_text().splitlines()
+    n = LINES_PER_SECOND * 6
+    frames = list(lines[:n])
+    for line in lines[n:2 * n]:
+        stamp, _, rest = line.split(" ", 2)
+        frames.append(f"({float(stamp[1:-1]) - 6.0:.6f}) can1 {rest}")
+    frames.sort(key=lambda line: float(line.split(" ", 1)[0][1:-1]))
+    (tmp_path / "two.log").write_text("\n".join(frames) + "\n")
+    reports = []
+    for extra in ([], ["--scheduler", scheduler]):
+        assert main(["replay", str(tmp_path / "two.log"), "--input-channel", "can1", "--vehicle",
+                     str(logs / "first.toml"), *extra]) == 0, extra
+        reports.append(_untimed(capsys.readouterr().out))
+    assert reports[1] == reports[0]
+    assert main(["replay", str(tmp_path / "two.log"), "--scheduler", scheduler]) == 3
+    assert "--input-channel" in capsys.readouterr().err  # two buses, none chosen
+
+
 def test_cluster_replay_fails_a_log_as_a_local_replay(
         logs: Path, scheduler: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     inputs = [str(logs / "first.log"), str(logs / "other_bus.log")]

@@ -62,7 +62,8 @@ def replay_task(log: LogDrive, vehicle: VehicleConfig, estimator: str, encode_fr
 def replay_logs(logs: Sequence[str], *, vehicles: VehicleConfig | Sequence[VehicleConfig],
                 can_config: CanConfig, names: Sequence[str] | None = None,
                 estimator: str = "smo", rate: float = LOG_RATE, max_gap: float = MAX_GAP,
-                encode_frames: bool = True, scheduler: str | None = None,
+                encode_frames: bool = True, input_channel: str | None = None,
+                scheduler: str | None = None,
                 workers: int | None = None,
                 engine: Engine | None = None, progress: Progress | None = None
                 ) -> list[ReplayedLog]:
@@ -70,7 +71,8 @@ def replay_logs(logs: Sequence[str], *, vehicles: VehicleConfig | Sequence[Vehic
     else a local one of ``workers`` processes); the outcomes in log order. ``vehicles``: one
     for all logs or one per log; ``names``: the replays' drive names (default: the stems).
     ``encode_frames``: the output frames are encoded (counted as a local replay counts
-    them: only when it writes them). A log that cannot be read or replayed has its
+    them: only when it writes them); ``input_channel``: the bus read of a capture of several
+    (None: any, one per mapped ID), as ``--input-channel``. A log that cannot be read or replayed has its
     ``error``; the others are unaffected."""
     per_log = [vehicles] * len(logs) if isinstance(vehicles, VehicleConfig) else list(vehicles)
     labels = [Path(log).stem for log in logs] if names is None else list(names)
@@ -83,7 +85,7 @@ def replay_logs(logs: Sequence[str], *, vehicles: VehicleConfig | Sequence[Vehic
         errors: list[str] = []
         for log, label in zip(logs, labels, strict=True):
             try:  # read as smo-can replay reads it (any format read_log takes, also SUFFIX.gz)
-                frames = log_filter(can_config)
+                frames = log_filter(can_config, input_channel)
                 messages = tuple(read_log(log, frames))
             except (SmoCanError, OSError) as exc:
                 payloads.append(None)

@@ -354,7 +354,7 @@ def _run(args: argparse.Namespace) -> int:
         remote = replay_logs(logs, vehicles=[loaded[path] for path in vehicles], names=labels,
                              can_config=config, estimator=args.estimator, rate=args.rate,
                              max_gap=args.max_gap, encode_frames=args.output is not None,
-                             scheduler=args.scheduler)
+                             input_channel=args.input_channel, scheduler=args.scheduler)
         results = [replay_one(log, args, c, o, label, r)
                    for log, c, o, label, r in zip(logs, csvs, outs, labels, remote, strict=True)]
     elif len(logs) == 1:
