@@ -97,6 +97,30 @@ def test_a_malformed_compressed_candump_line_is_named(tmp_path: Path) -> None:
         list(read_log(path))
 
 
+@pytest.mark.parametrize("name", [".log.gz", ".asc.gz", ".csv.gz", ".trc.gz"])
+@pytest.mark.parametrize("damage", ["truncated", "not gzip"])
+def test_a_broken_gzip_log_is_named_and_exits_3(tmp_path: Path, name: str, damage: str,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    """A gzip stream cut short, or a file that is not gzip at all: exit 3 naming the log,
+    with or without an output (before: exit 70 from re-reading the stream for the line's
+    text, and with --csv the error blamed the output file)."""
+    path = tmp_path / f"d{name}"
+    writer = open_log_writer(path)
+    for _ in range(20):
+        for t, arbitration_id, data in frames_from_drive(_drive(), CONFIG):
+            writer.on_message_received(frame(arbitration_id, data, t, "can0"))
+    writer.stop()
+    if damage == "truncated":
+        path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    else:
+        path.write_bytes(b"garbage\n")
+    for extra in ([], ["--csv", str(tmp_path / "e.csv")]):
+        assert main(["replay", str(path), *extra]) == 3
+        err = capsys.readouterr().err
+        assert f"error: {path}: not a complete gzip stream" in err and "Traceback" not in err
+        assert not (tmp_path / "e.csv").exists()
+
+
 def test_unknown_formats_list_python_cans(tmp_path: Path) -> None:
     (tmp_path / "x.xyz").write_text("")
     with pytest.raises(ConfigError, match=r"unknown log format '\.xyz'.*\.trc.*SUFFIX\.gz"):

@@ -19,6 +19,7 @@ expected.
 from __future__ import annotations
 
 import gzip
+import zlib
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any, cast
@@ -91,11 +92,15 @@ def _lines(handle: IO[bytes], line: list[int]) -> Iterator[str]:
 
 
 def _line_text(path: Path, number: int, compressed: bool = False) -> str:
-    with _open(path, compressed) as handle:
-        for k, raw in enumerate(handle, start=1):
-            if k == number:
-                text = raw.decode("utf-8", errors="backslashreplace").rstrip("\r\n")
-                return repr(text if len(text) <= 80 else text[:77] + "...")
+    """Line ``number`` of the log, quoted and shortened (``''`` where it cannot be read)."""
+    try:
+        with _open(path, compressed) as handle:
+            for k, raw in enumerate(handle, start=1):
+                if k == number:
+                    text = raw.decode("utf-8", errors="backslashreplace").rstrip("\r\n")
+                    return repr(text if len(text) <= 80 else text[:77] + "...")
+    except (OSError, EOFError, zlib.error):  # a broken gzip stream: said by the caller
+        pass
     return "''"
 
 
@@ -176,6 +181,11 @@ def read_log(path: str | Path, frames: FrameFilter | None = None) -> Iterator[ca
     except UnicodeDecodeError as exc:
         raise ConfigError(f"{path}: line {line[0]}: byte {exc.object[exc.start]:#04x} is not "
                           f"UTF-8; expected {expected}") from None
+    except (OSError, EOFError, zlib.error) as exc:  # (gzip.BadGzipFile is an OSError)
+        what = "not a complete gzip stream" if compressed else "cannot read"
+        after = f" after line {line[0]}" if text and line[0] else ""
+        raise ConfigError(f"{path}: {what}{after}: {type(exc).__name__}: {exc}; expected "
+                          f"{expected}") from None
     except Exception as exc:  # python-can's parsers: ValueError, IndexError, struct.error ...
         where = (f"line {line[0]}: {_line_text(path, line[0], compressed)}" if text
                  else "cannot read")
