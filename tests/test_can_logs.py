@@ -127,3 +127,17 @@ def test_unknown_formats_list_python_cans(tmp_path: Path) -> None:
         list(read_log(tmp_path / "x.xyz"))
     with pytest.raises(ConfigError, match=r"unknown log format '\.xyz\.gz'"):
         open_log_writer(tmp_path / "y.xyz.gz")
+
+
+def test_a_compressed_log_finds_the_vehicle_toml_beside_it(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """drive.log.gz -> drive.toml, as drive.log -> drive.toml (it looked for drive.log.toml,
+    so a compressed log ran with the embedded sedan)."""
+    import gzip
+
+    bundled = Path(__file__).resolve().parents[1] / "smo_can" / "data" / "drives"
+    lines = (bundled / "slow_j_turn_snow.log").read_bytes().splitlines(keepends=True)
+    (tmp_path / "drive.log.gz").write_bytes(gzip.compress(b"".join(lines[:700])))
+    (tmp_path / "drive.toml").write_text((bundled / "slow_j_turn_snow.toml").read_text())
+    assert main(["replay", str(tmp_path / "drive.log.gz")]) == 0
+    assert f"vehicle {tmp_path / 'drive.toml'} (slow_j_turn_snow)" in capsys.readouterr().out

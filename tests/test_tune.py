@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import csv
+import gzip
 from pathlib import Path
 from typing import Any
 
@@ -252,3 +253,23 @@ def test_a_scheduler_killed_mid_sweep_is_exit_3_without_a_traceback(
     assert code == 3
     assert "smo-can tune: error:" in err and "Traceback" not in err, err
     assert not (tmp_path / "out.csv").exists()
+
+
+def test_a_compressed_log_is_a_drive(drives: Path, tmp_path: Path,
+                                     capsys: pytest.CaptureFixture[str]) -> None:
+    """j_turn.log.gz scores as j_turn.log (tune took only the last suffix: "not a drive"
+    given by name, "skipping" in a directory), as replay reads SUFFIX.gz."""
+    plain = drives / "j_turn.log"
+    (tmp_path / "in").mkdir()
+    packed = tmp_path / "in" / "j_turn.log.gz"
+    packed.write_bytes(gzip.compress(plain.read_bytes()))
+    (tmp_path / "in" / "j_turn.toml").write_text((drives / "j_turn.toml").read_text())
+    scores = []
+    for path, out in ((plain, "plain.csv"), (packed, "packed.csv"), (tmp_path / "in", "dir.csv")):
+        assert main(["tune", str(path), "--grid", "observer.friction_adaptation_rate=40",
+                     "--workers", "0", "-o", str(tmp_path / out)]) == 0, path
+        err = capsys.readouterr().err
+        assert "skipping" not in err
+        (row,) = _rows(tmp_path / out)
+        scores.append([row[c] for c in SCORE_COLUMNS])
+    assert scores[1] == scores[0] == scores[2] and scores[0][0] != ""

@@ -36,3 +36,16 @@ def vehicle_config_to_toml(config: VehicleConfig) -> str:
 def load_vehicle(path: str | Path | None) -> VehicleConfig:
     """The vehicle TOML at ``path``, or the embedded default vehicle when None."""
     return load_default_vehicle_config() if path is None else load_vehicle_config(path)
+
+
+def vehicle_beside(path: str | Path, vehicle: str | None = None) -> str | None:
+    """``vehicle`` if given, else the vehicle TOML beside a drive or log if it exists: its
+    name with the format's suffix replaced (``drive.log`` and ``drive.log.gz`` ->
+    ``drive.toml``), else None (the embedded default)."""
+    if vehicle is not None:
+        return vehicle
+    path = Path(path)
+    stem = path.with_suffix("") if path.suffix.lower() == ".gz" else path
+    sibling = stem.with_suffix(".toml")
+    return str(sibling) if sibling.is_file() else None
+

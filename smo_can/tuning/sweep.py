@@ -17,7 +17,7 @@ from smo_can.can.config import CanConfig, load_can
 from smo_can.can.replay import MAX_GAP
 from smo_can.errors import SmoCanError
 from smo_can.estimation.vehicle import VehicleConfig
-from smo_can.io.vehicle_toml import load_vehicle
+from smo_can.io.vehicle_toml import load_vehicle, vehicle_beside
 from smo_can.tuning.engine import Engine, Failure, Progress, describe
 from smo_can.tuning.grid import Combination, GridAxis, apply_combination, check_axes, combinations
 from smo_can.tuning.results import ResultRow
@@ -54,14 +54,6 @@ class Sweep:
         return sum(d.payload is not None for d in self.drives) * len(self.combinations)
 
 
-def vehicle_for(drive: Path, vehicle: str | None) -> str | None:
-    """``vehicle`` if given, else the drive's own ``DRIVE.toml`` beside it, else None."""
-    if vehicle is not None:
-        return vehicle
-    sibling = drive.with_suffix(".toml")
-    return str(sibling) if sibling.is_file() else None
-
-
 def prepare_sweep(drives: Sequence[str], axes: Sequence[GridAxis], *, vehicle: str | None = None,
                   can_config: str | None = None, rate: float = LOG_RATE,
                   max_gap: float = MAX_GAP) -> Sweep:
@@ -69,7 +61,7 @@ def prepare_sweep(drives: Sequence[str], axes: Sequence[GridAxis], *, vehicle: s
     check_axes(axes)
     grid = combinations(axes)
     paths, skipped = expand_drives(drives)
-    bases = {vehicle_for(path, vehicle) for path in paths}
+    bases = {vehicle_beside(path, vehicle) for path in paths}
     configs: dict[tuple[str | None, int], VehicleConfig] = {}
     for base_path in sorted(bases, key=lambda p: p or ""):
         base = load_vehicle(base_path)
@@ -85,7 +77,7 @@ def prepare_sweep(drives: Sequence[str], axes: Sequence[GridAxis], *, vehicle: s
             error = ""
         except (SmoCanError, OSError) as exc:
             payload, error = None, describe(exc)
-        read.append(SweepDrive(str(path), vehicle_for(path, vehicle), payload, error))
+        read.append(SweepDrive(str(path), vehicle_beside(path, vehicle), payload, error))
     return Sweep(tuple(axes), tuple(grid), tuple(read), configs, tuple(skipped))
 
 

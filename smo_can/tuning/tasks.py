@@ -9,7 +9,9 @@ the same floats in any process, so a cluster's results equal a serial run's bit 
 from __future__ import annotations
 
 import csv
+import gzip
 import io
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,7 +25,7 @@ from smo_can.errors import ConfigError
 from smo_can.estimation.registry import make_estimator
 from smo_can.estimation.vehicle import VehicleConfig
 from smo_can.io.drive_csv import SENSOR_COLUMNS, Drive, read_drive_csv
-from smo_can.io.logs import READ_SUFFIXES, FrameFilter, read_log
+from smo_can.io.logs import READ_SUFFIXES, FrameFilter, log_format, read_log
 from smo_can.scoring.evaluate import DriveScore, run_estimator, score_trace
 
 SCORED_QUANTITIES = ("rear_slip_angle", "body_slip_angle")
@@ -53,30 +55,32 @@ class LogDrive:
 Payload = Drive | LogDrive
 
 
+def _csv_header(path: Path) -> list[str]:
+    """The first row of a CSV (gzip-compressed as ``.csv.gz``), stripped; [] where it cannot
+    be read."""
+    try:
+        with (gzip.open(path, "rt", encoding="utf-8-sig", newline="") if log_format(path)[1]
+              else path.open(encoding="utf-8-sig", newline="")) as handle:
+            return [cell.strip() for cell in next(csv.reader(io.StringIO(handle.readline())), [])]
+    except (OSError, EOFError, UnicodeDecodeError, zlib.error):
+        return []
+
+
 def _python_can_csv(path: Path) -> bool:
     """True for a python-can CSV log (header ``timestamp,arbitration_id,...``)."""
-    try:
-        with path.open(encoding="utf-8-sig", newline="") as handle:
-            header = next(csv.reader(io.StringIO(handle.readline())), [])
-    except (OSError, UnicodeDecodeError):
-        return False
-    return [cell.strip() for cell in header[:2]] == ["timestamp", "arbitration_id"]
+    return _csv_header(path)[:2] == ["timestamp", "arbitration_id"]
 
 
 def is_drive_file(path: Path) -> bool:
-    """Whether a file found in a directory is a drive: a CAN log by its suffix, or a CSV whose
-    header has the sensor columns (a drive) or python-can's columns (a log)."""
-    suffix = path.suffix.lower()
+    """Whether a file found in a directory is a drive: a CAN log by its suffix (also
+    ``SUFFIX.gz``), or a CSV whose header has the sensor columns (a drive) or python-can's
+    columns (a log)."""
+    suffix, compressed = log_format(path)
     if suffix != ".csv":
         return suffix in READ_SUFFIXES
     if _python_can_csv(path):
         return True
-    try:
-        with path.open(encoding="utf-8-sig", newline="") as handle:
-            header = {cell.strip() for cell in next(csv.reader(io.StringIO(handle.readline())), [])}
-    except (OSError, UnicodeDecodeError):
-        return False
-    return set(SENSOR_COLUMNS) <= header
+    return not compressed and set(SENSOR_COLUMNS) <= set(_csv_header(path))
 
 
 def expand_drives(arguments: Sequence[str]) -> tuple[list[Path], list[Path]]:
@@ -109,8 +113,8 @@ def expand_drives(arguments: Sequence[str]) -> tuple[list[Path], list[Path]]:
 
 
 def is_log(path: Path) -> bool:
-    """A CAN log (else a logged-drive CSV)."""
-    suffix = path.suffix.lower()
+    """A CAN log, also ``SUFFIX.gz`` (else a logged-drive CSV)."""
+    suffix, _ = log_format(path)
     return suffix in READ_SUFFIXES and (suffix != ".csv" or _python_can_csv(path))
 
 

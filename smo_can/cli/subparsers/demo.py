@@ -40,6 +40,7 @@ from smo_can.daemon.events import setup_logging
 from smo_can.daemon.loop import DaemonSettings, load_configuration
 from smo_can.exit_codes import DAEMON_EXITS, EXIT_CONFIG
 from smo_can.io.logs import read_log
+from smo_can.io.vehicle_toml import vehicle_beside
 from smo_can.testing.harness import run_virtual, virtual_channel
 
 BUNDLED_DRIVE = "slow_j_turn_snow"
@@ -136,8 +137,7 @@ def _bundled(name: str) -> Path:
 def _run(args: argparse.Namespace) -> int:
     setup_logging()
     log = Path(args.log) if args.log else _bundled(f"{BUNDLED_DRIVE}.log")
-    vehicle = args.vehicle or (str(log.with_suffix(".toml")) if log.with_suffix(".toml").exists()
-                               else None)
+    vehicle = vehicle_beside(log, args.vehicle)
     settings = DaemonSettings(config=args.config, vehicle=vehicle, interface="virtual",
                               channel=virtual_channel("smo-can-demo"), rate=args.rate,
                               health_interval=5.0)

@@ -10,22 +10,18 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 from typing import Any
 
 from smo_can.cli.common import STDOUT, add_verb, check_outputs, load_vehicle, output_file, score_table
 from smo_can.estimation.registry import ESTIMATORS, make_estimator
 from smo_can.io.drive_csv import read_drive_csv
 from smo_can.io.estimate_csv import write_estimate_csv
+from smo_can.io.vehicle_toml import vehicle_beside
 from smo_can.scoring.evaluate import run_estimator, score_trace
 
 
 def _run(args: argparse.Namespace) -> int:
-    vehicle_path = args.vehicle
-    if vehicle_path is None:
-        sibling = Path(args.drive).with_suffix(".toml")
-        if sibling.exists():
-            vehicle_path = str(sibling)
+    vehicle_path = vehicle_beside(args.drive, args.vehicle)
     check_outputs([args.csv], [args.drive, vehicle_path])
     drive = read_drive_csv(args.drive)
     config = load_vehicle(vehicle_path)

@@ -5,8 +5,8 @@ period after the first frame). Writes the estimate CSV (--csv, '-' for stdout
 with one log) and/or the output frames (-o, any format python-can writes); when
 the log carries reference frames, prints the RMS/peak error summary (a
 reference that is absent or stale is a gap, not scored). The vehicle is
---vehicle for every log, else the TOML beside each log (LOG.toml: drive.log ->
-drive.toml), else the embedded sedan; the summary names the one used.
+--vehicle for every log, else the TOML beside each log (LOG.toml: drive.log and
+drive.log.gz -> drive.toml), else the embedded sedan; the summary names the one used.
 With the smo, the summary also gives the linear-range cornering stiffness the
 observer learned, as factors on the TOML's, over how many dry corners; with one
 log, --learned-toml writes the vehicle TOML with those stiffnesses (docs/accuracy.md,
@@ -75,7 +75,7 @@ from smo_can.estimation.vehicle import VehicleConfig
 from smo_can.io.files import written_through
 from smo_can.io.logs import check_log_writable
 from smo_can.io.toml_files import read_toml
-from smo_can.io.vehicle_toml import load_vehicle_config
+from smo_can.io.vehicle_toml import load_vehicle_config, vehicle_beside
 from smo_can.scoring.evaluate import DriveScore, RunningScore
 from smo_can.tuning.learned import (
     CornerCounter,
@@ -95,14 +95,6 @@ def _progress(path: str) -> Any:
     """A progress bar over the log's time on a terminal's stderr (a silent one elsewhere)."""
     return progress_bar(desc=Path(path).name, unit=" s of log",
                         bar_format="{desc}: {n:.1f}{unit} [{elapsed}, {rate_fmt}]")
-
-
-def vehicle_for(log: str, vehicle: str | None) -> str | None:
-    """The vehicle TOML of a log: ``vehicle`` if given, else LOG.toml beside it if it exists."""
-    if vehicle is not None:
-        return vehicle
-    sibling = Path(log).with_suffix(".toml")
-    return str(sibling) if sibling.is_file() else None
 
 
 def log_labels(logs: list[str]) -> list[str]:
@@ -213,7 +205,7 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
     (:func:`smo_can.tuning.fleet.replay_logs`), checked, written and scored here exactly as
     a local replay."""
     config = load_can(args.config, warn=False)  # (warned once, in _run)
-    vehicle_path = vehicle_for(log, args.vehicle)
+    vehicle_path = vehicle_beside(log, args.vehicle)
     vehicle = load_vehicle(vehicle_path)
     learned_toml = getattr(args, "learned_toml", None)
     explicit = (read_toml(vehicle_path, "vehicle file")
@@ -330,7 +322,7 @@ def _outputs(logs: list[str], target: str | None, suffix: str, option: str) -> l
 def _run(args: argparse.Namespace) -> int:
     logs: list[str] = args.logs
     config = load_can(args.config)  # fail fast on a bad config, before any process starts
-    vehicles = [vehicle_for(log, args.vehicle) for log in logs]
+    vehicles = [vehicle_beside(log, args.vehicle) for log in logs]
     loaded = {path: load_vehicle(path) for path in dict.fromkeys(vehicles)}
     if args.learned_toml is not None:
         _check_learned_toml(args.learned_toml, logs, args.estimator, loaded[vehicles[0]],
