@@ -141,3 +141,16 @@ def test_a_compressed_log_finds_the_vehicle_toml_beside_it(
     (tmp_path / "drive.toml").write_text((bundled / "slow_j_turn_snow.toml").read_text())
     assert main(["replay", str(tmp_path / "drive.log.gz")]) == 0
     assert f"vehicle {tmp_path / 'drive.toml'} (slow_j_turn_snow)" in capsys.readouterr().out
+
+
+@pytest.mark.skipif(HAVE_ASAMMDF, reason="asammdf installed: .mf4 is writable")
+def test_writing_mf4_without_asammdf_is_refused_before_any_work(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """-o x.mf4 without asammdf: exit 3 with the install hint, naming the output (it was exit
+    70: python-can raises NotImplementedError)."""
+    bundled = Path(__file__).resolve().parents[1] / "smo_can" / "data" / "drives"
+    assert main(["replay", str(bundled / "slow_j_turn_snow.log"), "-o",
+                 str(tmp_path / "x.mf4")]) == 3
+    err = capsys.readouterr().err
+    assert f"{tmp_path / 'x.mf4'}: cannot write .mf4 logs without the asammdf package" in err
+    assert "pip install 'smo-can[mf4]'" in err and not list(tmp_path.iterdir())

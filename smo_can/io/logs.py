@@ -19,6 +19,7 @@ expected.
 from __future__ import annotations
 
 import gzip
+import importlib.util
 import zlib
 from collections.abc import Iterator
 from pathlib import Path
@@ -209,6 +210,9 @@ def check_log_writable(path: str | Path) -> str:
         raise ConfigError(f"{path}: unknown log format {shown or Path(path).name!r}; expected "
                           f"one of {', '.join(WRITE_SUFFIXES)} (python-can's writers), each also "
                           f"gzip-compressed as SUFFIX{COMPRESSED}")
+    if suffix == ".mf4" and importlib.util.find_spec("asammdf") is None:
+        raise ConfigError(f"{path}: cannot write .mf4 logs without the asammdf package: pip "
+                          "install 'smo-can[mf4]'")
     return suffix
 
 
@@ -218,7 +222,7 @@ def open_log_writer(path: str | Path) -> can.Listener:
     suffix = check_log_writable(path)
     try:
         return can.Logger(str(path))
-    except ImportError as exc:
+    except (ImportError, NotImplementedError) as exc:  # (.mf4 without asammdf: the latter)
         raise ConfigError(f"{path}: cannot write {suffix} logs: {exc}; install python-can's "
                           "optional dependency (for .mf4: pip install 'smo-can[mf4]')") from None
     except (ValueError, OSError, TypeError) as exc:
