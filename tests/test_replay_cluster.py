@@ -5,10 +5,12 @@ or a missing cluster extra is a clear exit 3."""
 
 from __future__ import annotations
 
+import contextlib
 import gzip
 import re
 import socket
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -16,6 +18,7 @@ import pytest
 
 from conftest import drive as library_drive
 from smo_can.cli.main import main
+from smo_can.errors import ConfigError
 from smo_can.io.drive_csv import write_drive_csv
 from smo_can.io.vehicle_toml import vehicle_config_to_toml
 from smo_can.sim import faults
@@ -148,3 +151,49 @@ def test_without_the_cluster_extra_scheduler_is_exit_3(
     monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed: ImportError
     assert main(["replay", str(logs / "first.log"), "--scheduler", "tcp://127.0.0.1:1"]) == 3
     assert "pip install 'smo-can[cluster]'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("reply", [b"", b"HTTP/1.0 400 Bad Request\r\n\r\n" * 50])
+def test_a_port_that_is_no_scheduler_is_a_clear_refusal(
+        reply: bytes, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A server that accepts and never answers hung the client for good (Dask's timeout does
+    not end it); one that answers bytes gave exit 70 (a 3 EiB array from its 'frame'). Both
+    are a ConfigError naming the address (the timeout injected: 0.5 s + 0.5 s)."""
+    pytest.importorskip("distributed")
+    from smo_can.tuning import engine
+
+    monkeypatch.setattr(engine, "CONNECT_GRACE", 0.5)
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(4)
+    address = f"tcp://127.0.0.1:{server.getsockname()[1]}"
+    accepted: list[socket.socket] = []
+
+    def serve() -> None:
+        with contextlib.suppress(OSError):
+            while True:
+                connection, _ = server.accept()
+                accepted.append(connection)
+                if reply:
+                    connection.sendall(reply)
+
+    threading.Thread(target=serve, daemon=True).start()
+    outcome: list[BaseException] = []
+
+    def connect() -> None:
+        try:
+            engine.DaskEngine(scheduler=address, connect_timeout=0.5)
+        except BaseException as exc:
+            outcome.append(exc)
+
+    trying = threading.Thread(target=connect, daemon=True)
+    trying.start()
+    trying.join(60.0)  # (a bound on a hang, not a timing: the refusal takes ~1 s)
+    server.close()
+    for connection in accepted:
+        connection.close()
+    assert not trying.is_alive(), "still connecting"
+    assert len(outcome) == 1 and isinstance(outcome[0], ConfigError), outcome
+    text = str(outcome[0])
+    assert text.startswith(f"cannot reach the Dask scheduler {address}: ")
+    assert ("no answer within 1 s" if not reply else "is not a Dask scheduler") in text

@@ -17,6 +17,7 @@ import contextlib
 import logging
 import os
 import sys
+import threading
 import time
 import uuid
 from collections.abc import Callable, Sequence
@@ -29,6 +30,9 @@ from smo_can.errors import ConfigError, SmoCanError
 
 CONNECT_TIMEOUT = 10.0
 """Seconds to reach a scheduler given by address."""
+CONNECT_GRACE = 5.0
+"""Seconds beyond ``CONNECT_TIMEOUT`` after which a connection that was accepted but never
+answered (a port that is not a scheduler's) is given up (Dask's own timeout does not end it)."""
 WORKER_TIMEOUT = 60.0
 """Seconds to wait for a cluster's first worker."""
 MAX_WORKERS = 256
@@ -120,11 +124,7 @@ class DaskEngine(AbstractContextManager["DaskEngine"]):
         dask: Any = distributed
         self._cluster: Any = None
         if scheduler is not None:
-            try:
-                self.client: Any = dask.Client(scheduler, timeout=f"{connect_timeout}s")
-            except (OSError, TimeoutError, ValueError) as exc:
-                raise ConfigError(f"cannot reach the Dask scheduler {scheduler}: "
-                                  f"{describe(exc)}") from None
+            self.client: Any = _connect(dask, scheduler, connect_timeout)
             self.description = f"on the cluster at {scheduler}"
         else:
             count = workers if workers is not None else (os.cpu_count() or 1)
@@ -206,6 +206,36 @@ class DaskEngine(AbstractContextManager["DaskEngine"]):
                 self.client.cancel([f for f in futures if f is not None]
                                    + list(scattered.values()))
         return results
+
+
+def _connect(dask: Any, scheduler: str, timeout: float) -> Any:
+    """A Dask client of the scheduler at ``scheduler``, or a ConfigError naming it: nothing
+    listens there, or what does is no scheduler (it answers something else, or accepts and
+    never answers: given up after ``timeout`` + ``CONNECT_GRACE`` seconds)."""
+    outcome: dict[str, Any] = {}
+
+    def connect() -> None:
+        try:
+            outcome["client"] = dask.Client(scheduler, timeout=f"{timeout}s")
+        except BaseException as exc:  # (handed to the caller's thread)
+            outcome["error"] = exc
+
+    thread = threading.Thread(target=connect, name="smo-can-dask-connect", daemon=True)
+    thread.start()
+    thread.join(timeout + CONNECT_GRACE)
+    if thread.is_alive():
+        raise ConfigError(f"cannot reach the Dask scheduler {scheduler}: no answer within "
+                          f"{timeout + CONNECT_GRACE:g} s; is it a Dask scheduler's address?")
+    error = outcome.get("error")
+    if isinstance(error, (OSError, TimeoutError, ValueError)):
+        raise ConfigError(f"cannot reach the Dask scheduler {scheduler}: "
+                          f"{describe(error)}") from None
+    if isinstance(error, Exception):  # it answered, but not as a scheduler does
+        raise ConfigError(f"cannot reach the Dask scheduler {scheduler}: what answers is not "
+                          f"a Dask scheduler ({describe(error)})") from None
+    if error is not None:
+        raise error
+    return outcome["client"]
 
 
 Engine = SerialEngine | DaskEngine
