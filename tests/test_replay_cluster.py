@@ -42,6 +42,8 @@ def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
     with gzip.open(root / "second.log.gz", "wt") as handle:
         handle.write("".join(lines[n:2 * n]))
     (root / "other_bus.log").write_text("(1.000000) can0 7FF#00\n(1.010000) can0 7FF#00\n")
+    (root / "spaced.log").write_text("(1.000000) can0 0C5#0011223344556677\n"
+                                     "(1.010000)  can0   0C5#ZZ\n")
     return root
 
 
@@ -119,14 +121,20 @@ def test_cluster_replay_reads_the_input_channel_as_a_local_replay(
     assert "--input-channel" in capsys.readouterr().err  # two buses, none chosen
 
 
+@pytest.mark.parametrize(("bad", "reason"), [
+    ("other_bus.log", "other_bus.log: no usable frame: 2 frames read, 0 accepted"),
+    ("spaced.log", "spaced.log: line 2: '(1.010000)  can0   0C5#ZZ' is not a candump -L line"),
+])
 def test_cluster_replay_fails_a_log_as_a_local_replay(
-        logs: Path, scheduler: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    inputs = [str(logs / "first.log"), str(logs / "other_bus.log")]
+        bad: str, reason: str, logs: Path, scheduler: str, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """The same error, word for word: the cluster's collapsed the spaces of a quoted line."""
+    inputs = [str(logs / "first.log"), str(logs / bad)]
     errors = []
     for where, extra in (("local", ["--jobs", "2"]), ("cluster", ["--scheduler", scheduler])):
         assert main(["replay", *inputs, "--csv", str(tmp_path / where), *extra]) == 3, where
         errors.append(capsys.readouterr().err)
-    assert f"{logs / 'other_bus.log'}: no usable frame: 2 frames read, 0 accepted" in errors[1]
+    assert f"{logs}/{reason}" in errors[1]
     assert errors[1] == errors[0]
 
 

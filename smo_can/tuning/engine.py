@@ -52,9 +52,10 @@ Call = tuple[int, tuple[Any, ...]]
 
 
 def describe(exc: BaseException) -> str:
-    """The reason a call failed, in one line."""
+    """The reason a call failed, in one line (its line breaks made spaces; the spaces inside
+    it kept: a quoted log line reads as a local run prints it)."""
     text = str(exc) if isinstance(exc, SmoCanError) else f"{type(exc).__name__}: {exc}"
-    return " ".join(text.split())
+    return " ".join(line.strip() for line in text.splitlines() if line.strip())
 
 
 def terminal_progress(what: str) -> Progress | None:
