@@ -376,3 +376,21 @@ def test_two_writers_and_a_reader_never_see_a_torn_state_file(tmp_path: Path) ->
         assert writer.exitcode == 0
     assert not torn, f"{len(torn)} of {reads} reads torn, e.g. {torn[0]!r}"
     assert not [p.name for p in tmp_path.iterdir() if p.name != "s.json"]  # no temporary left
+
+
+@pytest.mark.parametrize("verb", ["replay", "log2csv", "estimate"])
+def test_a_csv_output_named_gz_is_refused(verb: str, tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    """--csv x.csv.gz wrote plain CSV text under a gzip name (no verb reads it back)."""
+    bundled = Path(__file__).resolve().parents[1] / "smo_can" / "data" / "drives"
+    target = tmp_path / "e.csv.gz"
+    if verb == "estimate":
+        write_drive_csv(library_drive("step_steer"), tmp_path / "d.csv")
+        argv = ["estimate", str(tmp_path / "d.csv"), "--csv", str(target)]
+    else:
+        option = "--csv" if verb == "replay" else "-o"
+        argv = [verb, str(bundled / "slow_j_turn_snow.log"), option, str(target)]
+    assert main(argv) == EXIT_CONFIG
+    assert f"{target}: CSV outputs are written plain, not gzip-compressed" in (
+        capsys.readouterr().err)
+    assert not target.exists()

@@ -80,6 +80,9 @@ def test_grid_keys_are_checked_against_the_tuning_tables(
     assert "'observer.nope' is not a tuning key" in err and "stiffness_bounds.min_fraction" in err
     assert main(["tune", str(drive), "--grid", "observer.adaptation_rate=1", "--metric", "yaw:rms",
                  "-o", str(tmp_path / "r.csv")]) == 2
+    assert main(["tune", str(drive), "--grid", "observer.adaptation_rate=1", "--top", "-1",
+                 "-o", str(tmp_path / "r.csv")]) == 2  # (it was taken as "all")
+    assert "'-1': expected a whole number of combinations (0: all)" in capsys.readouterr().err
     with pytest.raises(ConfigError, match=r"min_fraction < 1 < max_fraction"):  # checked as a TOML
         apply_combination(vehicle_config_for("lti_step_steer"),
                           {"stiffness_bounds.min_fraction": 1.5}, "combination")

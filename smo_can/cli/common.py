@@ -224,6 +224,14 @@ def decoding_lines(log: str, result: ReplayRun, processor: TickProcessor) -> lis
     return lines
 
 
+def check_csv_output(path: str | Path | None, option: str) -> None:
+    """Refuse a CSV output named ``.gz``: it would be written plain under a gzip name (no
+    verb reads a compressed CSV back; compress it afterwards)."""
+    if path is not None and str(path) != STDOUT and str(path).lower().endswith(".gz"):
+        raise ConfigError(f"{option} {path}: CSV outputs are written plain, not gzip-compressed; "
+                          "name it .csv (and compress it afterwards if you want)")
+
+
 def check_outputs(outputs: Iterable[str | Path | None],
                   inputs: Iterable[str | Path | None]) -> None:
     """Before any work: refuse an output that is an input, that another output also names,
@@ -314,6 +322,7 @@ __all__ = [
     "add_input_channel_argument",
     "add_verb",
     "atomic_output",
+    "check_csv_output",
     "check_outputs",
     "config_files",
     "decoding_lines",

@@ -12,7 +12,15 @@ import argparse
 import sys
 from typing import Any
 
-from smo_can.cli.common import STDOUT, add_verb, check_outputs, load_vehicle, output_file, score_table
+from smo_can.cli.common import (
+    STDOUT,
+    add_verb,
+    check_csv_output,
+    check_outputs,
+    load_vehicle,
+    output_file,
+    score_table,
+)
 from smo_can.estimation.registry import ESTIMATORS, make_estimator
 from smo_can.io.drive_csv import read_drive_csv
 from smo_can.io.estimate_csv import write_estimate_csv
@@ -22,6 +30,7 @@ from smo_can.scoring.evaluate import run_estimator, score_trace
 
 def _run(args: argparse.Namespace) -> int:
     vehicle_path = vehicle_beside(args.drive, args.vehicle)
+    check_csv_output(args.csv, "--csv")
     check_outputs([args.csv], [args.drive, vehicle_path])
     drive = read_drive_csv(args.drive)
     config = load_vehicle(vehicle_path)

@@ -43,6 +43,7 @@ from smo_can.cli.common import (
     add_can_arguments,
     add_input_channel_argument,
     add_verb,
+    check_csv_output,
     check_outputs,
     config_files,
     decoding_lines,
@@ -68,6 +69,7 @@ TIME_DECIMALS = 6
 
 def _run(args: argparse.Namespace) -> int:
     config = load_can(args.config)
+    check_csv_output(args.output, "-o")
     check_outputs([args.output], [args.log, args.config, *config_files(config)])
     report = sys.stderr if args.output == STDOUT else sys.stdout
     if args.estimates:

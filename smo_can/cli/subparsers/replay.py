@@ -54,6 +54,7 @@ from smo_can.cli.common import (
     add_input_channel_argument,
     add_verb,
     atomic_output,
+    check_csv_output,
     check_outputs,
     config_files,
     decoding_lines,
@@ -334,6 +335,7 @@ def _run(args: argparse.Namespace) -> int:
     for target in (args.csv, args.output):
         if target is not None and len(logs) > 1:
             os.makedirs(target, exist_ok=True)  # its parent exists (checked above)
+    check_csv_output(args.csv, "--csv")
     check_outputs([*csvs, *outs, args.learned_toml],
                   [*logs, args.config, *vehicles, *config_files(config)])
     for out in outs:

@@ -126,6 +126,18 @@ def _run(args: argparse.Namespace) -> int:
     return status
 
 
+
+def _top_type(text: str) -> int:
+    """``--top``: a whole number of combinations, 0 for all."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a whole number of combinations "
+                                         "(0: all)")
+    return value
+
 def add_subparser(subparsers: Any) -> None:
     """Register ``tune``."""
     defaults = DaemonSettings()
@@ -155,7 +167,7 @@ def add_subparser(subparsers: Any) -> None:
                         help="write --vehicle with the best combination")
     parser.add_argument("--estimator", default=defaults.estimator, choices=list(ESTIMATORS),
                         help="the estimator the tuning is for")
-    parser.add_argument("--top", type=int, default=20,
+    parser.add_argument("--top", type=_top_type, default=20,
                         help="print the best N combinations (0: all)")
     parser.add_argument("--config", help="CAN config TOML for CAN logs (if not given: "
                                          "dbc/smo_can.toml)")
