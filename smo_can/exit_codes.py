@@ -15,6 +15,9 @@ EXIT_BUS = 4
 EXIT_INTERNAL = 70
 """An internal error: a bug of smo-can, with its traceback (sysexits' EX_SOFTWARE; not
 Python's 1, which is inspect's findings)."""
+EXIT_INTERRUPTED = 130
+"""Interrupted (Ctrl-C, SIGINT) in a verb that does not stop on it cleanly: the shell's
+128 + SIGINT. Temporary outputs are removed, nothing half-written is left."""
 
 MEANINGS: dict[int, str] = {
     EXIT_OK: "done",
@@ -24,6 +27,7 @@ MEANINGS: dict[int, str] = {
                  "usable frame",
     EXIT_BUS: "the bus could not be opened at start-up",
     EXIT_INTERNAL: "an internal error (a bug): the traceback says where; please report it",
+    EXIT_INTERRUPTED: "interrupted (Ctrl-C): no output was left half-written",
 }
 """What each code means, as a verb's --help lists it (the one text of each; which codes a
 verb lists is its own: :func:`smo_can.cli.common.add_verb`)."""

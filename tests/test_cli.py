@@ -17,6 +17,7 @@ from smo_can.exit_codes import (
     EXIT_CONFIG,
     EXIT_FINDINGS,
     EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
     EXIT_OK,
     EXIT_USAGE,
 )
@@ -180,7 +181,8 @@ EXITS_OF |= {
     "run": {EXIT_OK, EXIT_USAGE, EXIT_CONFIG, EXIT_BUS},  # the daemon opens a bus
     "demo": {EXIT_OK, EXIT_USAGE, EXIT_CONFIG, EXIT_BUS},
 }
-EXITS_OF = {verb: codes | {EXIT_INTERNAL} for verb, codes in EXITS_OF.items()}  # (a bug: any)
+EXITS_OF = {verb: codes | {EXIT_INTERNAL} | ({EXIT_INTERRUPTED} if EXIT_BUS not in codes else set())
+            for verb, codes in EXITS_OF.items()}  # (a bug: any; Ctrl-C: all but the daemon's)
 
 
 def listed_exit_codes(help_text: str) -> dict[int, str]:
@@ -259,3 +261,19 @@ def test_a_bug_exits_70_with_its_traceback_not_inspect_s_1(
     err = capsys.readouterr().err
     assert "Traceback" in err and "ZeroDivisionError: a bug" in err
     assert "smo-can maneuvers: internal error" in err
+
+
+def test_ctrl_c_in_a_batch_verb_is_exit_130_without_a_traceback(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    """Ctrl-C during a replay printed a KeyboardInterrupt traceback (the temporary outputs
+    were removed already); it is one line and the shell's 130."""
+    from smo_can.cli.subparsers import replay
+
+    def interrupted(*_: object, **__: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(replay, "replay_one", interrupted)
+    bundled = Path(__file__).resolve().parents[1] / "smo_can" / "data" / "drives"
+    assert main(["replay", str(bundled / "slow_j_turn_snow.log")]) == EXIT_INTERRUPTED == 130
+    err = capsys.readouterr().err
+    assert err == "smo-can replay: interrupted\n"

@@ -24,6 +24,7 @@ from smo_can.exit_codes import (
     DAEMON_STOPPED,
     EXIT_BUS,
     EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
     EXIT_OK,
     MEANINGS,
 )
@@ -293,6 +294,8 @@ def set_exits(parser: argparse.ArgumentParser, exits: Collection[int]) -> None:
     """A verb's exit codes: its epilog (:func:`exit_codes_epilog`), and ``exit_codes`` among
     its defaults (the top-level help names the verbs of each code from them)."""
     exits = {*exits, EXIT_INTERNAL}  # (any verb may meet a bug)
+    if EXIT_BUS not in exits:  # Ctrl-C: the daemon's verbs stop cleanly on it (0)
+        exits.add(EXIT_INTERRUPTED)
     parser.epilog = exit_codes_epilog(exits)
     parser.set_defaults(exit_codes=tuple(sorted(exits)))
 

@@ -24,7 +24,7 @@ from smo_can.cli.subparsers import (
     tune,
 )
 from smo_can.errors import SmoCanError
-from smo_can.exit_codes import EXIT_CONFIG, EXIT_INTERNAL, EXIT_OK, EXIT_USAGE
+from smo_can.exit_codes import EXIT_CONFIG, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE
 
 _SUBCOMMANDS = (run, demo, section4, simulate, estimate, maneuvers, csv2log, replay, inspect,
                 log2csv, score, tune)
@@ -85,6 +85,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_CONFIG
     except BrokenPipeError:  # e.g. piped into head
         return EXIT_OK
+    except KeyboardInterrupt:  # Ctrl-C in a batch verb (the daemon's verbs stop cleanly on it)
+        print(f"smo-can {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except Exception:  # a bug: its traceback, and a code no verb gives otherwise
         traceback.print_exc()
         print(f"smo-can {args.command}: internal error (a bug of smo-can, traceback above); "
