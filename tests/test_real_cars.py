@@ -372,8 +372,8 @@ def test_an_input_clipped_at_its_range_end_is_noted(
                         if "the sender clips there" in line]
     assert lines["within"] == []
     assert len(lines["beyond"]) == 1
-    assert re.search(r"lateral_acceleration: \d+ ticks at 10.2\d m/s\^2, the end of "
-                     r"ESP12.LAT_ACCEL's range", lines["beyond"][0])
+    assert re.search(r"lateral_acceleration: held on an end of ESP12.LAT_ACCEL's range "
+                     r"\(-10.23 / 10.24 m/s\^2\) on \d+ ticks, each lost", lines["beyond"][0])
 
 
 def test_an_input_held_on_its_range_end_is_lost_not_trusted(tmp_path: Path) -> None:
@@ -386,13 +386,14 @@ def test_an_input_held_on_its_range_end_is_lost_not_trusted(tmp_path: Path) -> N
     truth = tmp_path / "sonata.toml"
     truth.write_text(HYUNDAI)
     config = with_periods(truth, {"ESP12": 0.01, "SAS11": 0.01, "WHL_SPD11": 0.01})
-    for name, rows, worst, lost in (("race_laps_dry", 4001, 0.7, True),
-                                    ("track_laps_dry", 6001, 0.5, False)):
+    for name, rows, worst, lost, rate in (("race_laps_dry", 4001, 0.7, True, 100.0),
+                                          ("track_laps_dry", 6001, 0.5, False, 100.0),
+                                          ("track_laps_dry", 6001, 0.5, False, 200.0)):
         drive = library_drive(name).rows(slice(0, rows))
         write_capture(bus_frames(drive, config), tmp_path / f"{name}.log")
-        processor = TickProcessor(load_can_config(truth),
+        processor = TickProcessor(load_can_config(truth),  # (counted in frames: any rate)
                                   make_estimator("smo", vehicle_config_for(name)),
-                                  rate=100.0, minimum_speed=1.0, encode_frames=False)
+                                  rate=rate, minimum_speed=1.0, encode_frames=False)
         result = replay_log(tmp_path / f"{name}.log", processor)
         valid = result.trace.valid > 0.5
         truth_slip = np.interp(result.trace.time, drive.time, drive.reference["rear_slip_angle"])
@@ -400,7 +401,41 @@ def test_an_input_held_on_its_range_end_is_lost_not_trusted(tmp_path: Path) -> N
         at_speed = np.interp(result.trace.time, drive.time, drive.vehicle_speed) > 5.0
         assert error[valid & at_speed].max() < worst, name
         clipped = processor.counters.clipped.get("lateral_acceleration", 0)
-        if lost:
-            assert clipped > 500 and processor.counters.input_fault_ticks >= clipped
+        beyond = int(np.count_nonzero(np.abs(drive.lateral_acceleration) > 10.24))
+        if lost:  # lost from the third frame on the end: most ticks beyond it, never more
+            assert 0.8 * beyond < clipped <= beyond, (clipped, beyond)
         else:
             assert clipped == 0 and valid.mean() > 0.97, name
+
+
+def _signal(length: int, signed: bool, factor: float, offset: float,
+            minimum: float | None = None, maximum: float | None = None) -> object:
+    from cantools.database.can import Signal
+    from cantools.database.conversion import BaseConversion
+
+    return Signal(name="s", start=0, length=length, is_signed=signed, minimum=minimum,
+                  maximum=maximum, conversion=BaseConversion.factory(scale=factor, offset=offset))
+
+
+def test_clip_ends_are_the_raw_values_a_sender_can_hold() -> None:
+    """The ends in SI: the DBC's range where it is the signal's own, clamped to its bits and
+    to the raw grid; the bits' span where the range is decoration; +-the top for a magnitude
+    whose sign another signal carries; none at a zero end."""
+    from smo_can.can.ranges import clip_ends
+
+    inf = math.inf
+    lateral = _signal(11, False, 0.01, -10.23, -10.23, 10.24)  # the Hyundai's LAT_ACCEL
+    ends = clip_ends(lateral, -10.23, 10.24, 1.0, 0.0)
+    assert (ends.low, ends.high) == pytest.approx((-10.23, 10.24))
+    off_grid = clip_ends(lateral, -10.235, 10.245, 1.0, 0.0)  # ends between raw steps
+    assert (off_grid.low, off_grid.high) == pytest.approx((-10.23, 10.24))
+    toyota = _signal(10, False, 0.03589, -18.375, 0, 65535)  # decorative: its bits, flipped
+    ends = clip_ends(toyota, -inf, inf, -1.0, 0.0)
+    assert (ends.low, ends.high) == pytest.approx((-18.34047, 18.375))
+    wide = clip_ends(toyota, -20.0, 20.0, 1.0, 0.0)  # a range wider than its bits
+    assert (wide.low, wide.high) == pytest.approx((-18.375, 18.34047))
+    magnitude = _signal(14, False, 0.01, 0.0, 0.0, 163.83)  # deg/s, its sign elsewhere
+    ends = clip_ends(magnitude, 0.0, 163.83, math.pi / 180.0, 0.0, sign_bit=True)
+    assert (ends.low, ends.high) == pytest.approx((-2.85937, 2.85937), rel=1e-5)
+    speed = clip_ends(_signal(16, False, 0.01, 0.0, 0.0, 655.35), 0.0, 655.35, 1 / 3.6, 0.0)
+    assert speed.low == -inf and speed.high == pytest.approx(182.0417, rel=1e-5)

@@ -33,6 +33,7 @@ from smo_can.estimation.registry import ESTIMATORS, make_estimator
 from smo_can.estimation.vehicle import VehicleConfig
 from smo_can.io.drive_csv import Drive, read_drive_csv
 from smo_can.io.estimate_csv import EstimateTrace
+from smo_can.io.vehicle_toml import vehicle_beside
 from smo_can.scoring.evaluate import DriveScore, run_estimator, score_trace
 from smo_can.sim.maneuvers import MANEUVERS, make_drive, vehicle_config_for
 from smo_can.testing.scripts import written_by
@@ -44,9 +45,7 @@ def load(source: str) -> tuple[Drive, VehicleConfig]:
     """A library maneuver by name, or a CSV path (vehicle TOML beside it, else the default)."""
     if source in MANEUVERS:
         return make_drive(source), vehicle_config_for(source)
-    path = Path(source)
-    toml = path.with_suffix(".toml")
-    return read_drive_csv(path), load_vehicle(toml if toml.exists() else None)
+    return read_drive_csv(Path(source)), load_vehicle(vehicle_beside(source))
 
 
 def evaluate(source: str, figures: Path | None) -> list[DriveScore]:

@@ -29,6 +29,7 @@ from smo_can.cli.common import atomic_output
 from smo_can.errors import ConfigError
 from smo_can.exit_codes import EXIT_CONFIG, EXIT_OK
 from smo_can.io.drive_csv import write_drive_csv
+from smo_can.io.logs import beside
 from smo_can.io.vehicle_toml import vehicle_config_to_toml
 from smo_can.sim.maneuvers import MANEUVERS, make_drive, vehicle_config_for
 from smo_can.testing.capture import Traffic, WheelSpeeds, bus_frames, with_periods, write_capture
@@ -98,15 +99,15 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_CONFIG
     try:
         write_capture(frames, output)
-        write_drive_csv(drive, output.with_suffix(".csv"))
-        with atomic_output(output.with_suffix(".toml")) as temporary:
+        write_drive_csv(drive, beside(output, ".csv"))
+        with atomic_output(beside(output, ".toml")) as temporary:
             temporary.write_text(vehicle_config_to_toml(vehicle_config_for(args.maneuver)),
                                  encoding="utf-8")
     except OSError as exc:  # (OutputError too: it names the file)
         print(f"make_capture: {exc}", file=sys.stderr)
         return EXIT_CONFIG
     print(f"{output}: {len(frames)} frames of {args.maneuver} (seed {args.seed}); "
-          f"{output.with_suffix('.csv')}: its truth; {output.with_suffix('.toml')}: the vehicle")
+          f"{beside(output, '.csv')}: its truth; {beside(output, '.toml')}: the vehicle")
     return EXIT_OK
 
 

@@ -21,7 +21,7 @@ from smo_can.can.config import CanConfig, MessageSettings, SignalMapping, invali
 from smo_can.can.e2e import CounterCheck
 from smo_can.can.layout import BitField, IntegerLayout
 from smo_can.can.periods import MISMATCH_RATIO, MeasuredPeriod, PeriodMeter, period_of
-from smo_can.can.ranges import clip_ends
+from smo_can.can.ranges import ClipEnds, clip_ends
 from smo_can.estimation.records import SensorSample
 from smo_can.estimation.roles import REFERENCE_ROLES, SENSOR_ROLES, WHEEL_ROLES
 
@@ -193,6 +193,17 @@ def _range_text(low: float, high: float) -> str:
     return f"[{low:g}, {high:g}]"
 
 
+CLIPPED_FRAMES = 3
+"""Frames in a row an input must sit on an end of its signal's range to be lost: a noise
+spike that touches the end for a frame or two carries no lost force worth a restart (the dry
+track's vibrating a_y touched 10.23 m/s^2 106 times for 10-20 ms, and losing each restarted
+the estimate: 26% of the lap invalid), a corner held beyond it does (the race car's: valid
+3.4 deg off when stepped with the clipped value, 0.5 when lost from the third frame)."""
+_CLIP_SPAN = CLIPPED_FRAMES - 1.5
+"""Periods from the first frame on an end to the CLIPPED_FRAMES-th (half a period of slack
+for jitter)."""
+
+
 class InputDecoder:
     """Decodes input and reference frames into a latest-value cache of the roles.
 
@@ -242,10 +253,15 @@ class InputDecoder:
         self._sensor_indices = [self._index.get(role, -1) for role in SENSOR_ROLES]
         self._all_sensors = min(self._sensor_indices) >= 0
         """Every sensor role mapped (the speed too, not from the wheels)."""
+        self.clip_ends: dict[str, ClipEnds] = {}
+        """The range ends of each input role watched for clipping (single integer signals)."""
         self._clip_slots = self._clipping(config)
         """(cache index, position in SENSOR_ROLES, low end + tolerance, high end - tolerance)
         [SI] of each single-signal integer sensor role (:class:`~smo_can.can.ranges.ClipEnds`;
         a stored value is never beyond an end: the range check rejects it)."""
+        self._clip_since = [math.nan] * len(self._clip_slots)
+        """Per clip slot: the time [s] of the first frame of its run on an end (NaN: off)."""
+        self._stale_periods = config.stale_periods
         self._rear_wheels = (
             self._index.get("wheel_speed_rear_left", -1),
             self._index.get("wheel_speed_rear_right", -1),
@@ -341,6 +357,7 @@ class InputDecoder:
         self.values[:] = [math.nan] * len(self.roles)
         self.updated[:] = [-math.inf] * len(self.roles)
         self.status_faulted[:] = [False] * len(self.roles)
+        self._clip_since[:] = [math.nan] * len(self._clip_slots)
         for handler in [*self._handlers.values(), *self._extended.values()]:
             if handler.counter is not None:
                 handler.counter.reset()
@@ -702,19 +719,36 @@ class InputDecoder:
             part = mapping.parts[0]
             signal = config.database.get_message_by_name(mapping.message).get_signal_by_name(
                 part.signal)
-            ends = clip_ends(signal, part.low, part.high, mapping.scale, mapping.offset)
+            ends = clip_ends(signal, part.low, part.high, mapping.scale, mapping.offset,
+                             sign_bit=mapping.reverse_signal is not None)
             if ends is not None:
+                self.clip_ends[role] = ends
                 slots.append((self._index[role], position, ends.low + ends.tolerance,
                               ends.high - ends.tolerance))
         return tuple(slots)
 
     def clipped(self) -> list[int]:
-        """The positions in SENSOR_ROLES of the inputs whose latest value sits on an end of
-        its signal's range (the sender clips there: the car's value is at least that); empty
-        as a rule (the tick's hot path)."""
+        """The positions in SENSOR_ROLES of the inputs that have sat on an end of their
+        signal's range for ``CLIPPED_FRAMES`` frames in a row (their first such frame at
+        least ``CLIPPED_FRAMES`` - 1.5 periods before the latest: jitter-proof; the sender
+        clips there, the car's value is at least that); empty as a rule (the tick's hot
+        path). Counted in frames, not ticks, so that it does not depend on the loop rate."""
         values = self.values
-        return [position for index, position, low, high in self._clip_slots
-                if values[index] <= low or values[index] >= high]
+        since = self._clip_since
+        lost = []
+        for k, (index, position, low, high) in enumerate(self._clip_slots):
+            value = values[index]
+            if value <= low or value >= high:
+                stamp = self.updated[index]
+                first = since[k]
+                if first != first:  # (NaN) its first frame on the end
+                    since[k] = first = stamp
+                limit = self.limits[index]
+                if limit > 0.0 and stamp - first >= _CLIP_SPAN * limit / self._stale_periods:
+                    lost.append(position)
+            elif since[k] == since[k]:
+                since[k] = math.nan
+        return lost
 
     def rear_wheels(self) -> tuple[float, float] | None:
         """(left, right) rear wheel speeds [m/s] where both are mapped, else None."""

@@ -27,7 +27,7 @@ from cantools.database.can import Message
 from smo_can.can.checksums import make_checksum
 from smo_can.can.config import CanConfig, SignalMapping
 from smo_can.can.periods import MeasuredPeriod, period_of
-from smo_can.can.ranges import clip_ends, dbc_range, decorative_reason
+from smo_can.can.ranges import dbc_range, decorative_reason
 from smo_can.can.replay import ReplayResult, complete_rows, log_filter, replay
 from smo_can.can.tick import TickProcessor
 from smo_can.errors import ConfigError
@@ -40,9 +40,6 @@ from smo_can.io.logs import read_log
 
 REJECT_SHARE = 0.01
 """A kind of reject on more than this share of its message's frames is a finding."""
-CLIPPED_TICKS = 3
-"""Ticks an input must sit on an end of its signal's range to be noted as clipped (a value
-that passes through the end once is not)."""
 STALE_SHARE = 0.05
 """A role stale on more than this share of the ticks (after the first complete one) is one."""
 SPEED_GAIN_TOLERANCE = 0.05
@@ -446,27 +443,19 @@ def _reject_issues(processor: TickProcessor, config: CanConfig, tee: _Tee
     return issues, notes
 
 
-def _range_end_notes(config: CanConfig, result: ReplayResult) -> tuple[list[Issue], list[str]]:
-    """A single-signal input that sits on an end of its signal's range (the DBC's, where it is
-    the signal's own, else its bits') for ``CLIPPED_TICKS`` or more: the sender clips there,
-    so the input reads less than the car does (a Hyundai's LAT_ACCEL ends at 10.23 m/s^2)."""
+def _range_end_notes(config: CanConfig, processor: TickProcessor
+                     ) -> tuple[list[Issue], list[str]]:
+    """An input lost on ticks for sitting on an end of its signal's range (``CLIPPED_FRAMES``
+    frames in a row, :meth:`~smo_can.can.decoder.InputDecoder.clipped`): the sender clips
+    there, so the input reads less than the car does (a Hyundai's LAT_ACCEL at 10.23 m/s^2)."""
     notes = []
-    for role, mapping in config.inputs.items():
-        if role not in SENSOR_ROLES or len(mapping.parts) != 1:
-            continue
-        part = mapping.parts[0]
-        signal = config.database.get_message_by_name(mapping.message).get_signal_by_name(
-            part.signal)
-        ends = clip_ends(signal, part.low, part.high, mapping.scale, mapping.offset)
-        if ends is None:
-            continue
-        column = result.drive.column(role)
-        for value in (ends.low, ends.high):
-            count = int(np.count_nonzero(np.abs(column - value) <= ends.tolerance))
-            if count >= CLIPPED_TICKS:
-                notes.append(f"{role}: {count} ticks at {value:.4g} {ROLE_UNITS[role]}, the end "
-                             f"of {mapping.message}.{part.signal}'s range: the sender clips "
-                             "there, and the input reads less than the car does")
+    for role, ticks in processor.counters.clipped.items():
+        mapping = config.inputs[role]
+        ends = processor.decoder.clip_ends[role]
+        where = f" ({ends.low:.4g} / {ends.high:.4g} {ROLE_UNITS[role]})"
+        notes.append(f"{role}: held on an end of {mapping.message}.{mapping.signal}'s range"
+                     f"{where} on {ticks} ticks, each lost (an input fault): the sender clips "
+                     "there, and the input reads less than the car does")
     return [], notes
 
 
@@ -576,7 +565,7 @@ def inspect_log(log: str | Path, config: CanConfig, vehicle: VehicleConfig, *,
                                 f"[messages.{report.message}] period = "
                                 f"{round(report.period.period, 4):g}"))
     for group in (_reject_issues(processor, config, tee), _checksum_notes(config, tee),
-                  _range_end_notes(config, result), _offset_notes(result, vehicle),
+                  _range_end_notes(config, processor), _offset_notes(result, vehicle),
                   _speed_notes(result, at_ticks, "" if wheels is None else wheels.how)):
         issues += group[0]
         notes += group[1]

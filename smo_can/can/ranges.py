@@ -85,22 +85,33 @@ class ClipEnds:
     tolerance: float
     """Half a raw step [SI]: a value within it of an end is on the end."""
 
-    def at_end(self, value: float) -> bool:
-        """True when ``value`` [SI] is on either end."""
-        return abs(value - self.low) <= self.tolerance or abs(value - self.high) <= self.tolerance
 
-
-def clip_ends(signal: Signal, low: float, high: float, scale: float, offset: float
-              ) -> ClipEnds | None:
+def clip_ends(signal: Signal, low: float, high: float, scale: float, offset: float, *,
+              sign_bit: bool = False) -> ClipEnds | None:
     """The :class:`ClipEnds` of an integer ``signal`` mapped as SI = value x ``scale`` +
-    ``offset``, its accepted range ``low``..``high`` [DBC unit] (+-inf where the DBC's is
-    none or decoration: then its bits' span); None for a float signal."""
+    ``offset``: the raw values nearest the ends of its accepted range ``low``..``high`` [DBC
+    unit] (+-inf where the DBC's is none or decoration) that its bits carry; ``sign_bit``: a
+    magnitude whose sign another signal carries (``reverse_signal``), its ends +-the top.
+    None for a float signal."""
     span = raw_span(signal)
     if span is None:
         return None
+    factor, dbc_offset = float(signal.scale), float(signal.offset)
+    bottom = max(low, span.low) if math.isfinite(low) else span.low
+    top = min(high, span.high) if math.isfinite(high) else span.high
+    scaled = ((bottom - dbc_offset) / factor, (top - dbc_offset) / factor)
+    if not all(math.isfinite(x) for x in (*scaled, span.low, span.high)):
+        return None  # (an absurd DBC factor: its values are refused as non-finite anyway)
+    # the raw values inside the range nearest its ends (a DBC end off the raw grid)
+    first = math.ceil((bottom - dbc_offset) / factor - 1e-6) if factor > 0 else math.floor(
+        (bottom - dbc_offset) / factor + 1e-6)
+    last = math.floor((top - dbc_offset) / factor + 1e-6) if factor > 0 else math.ceil(
+        (top - dbc_offset) / factor - 1e-6)
+    ends = sorted(raw * factor * scale + dbc_offset * scale + offset for raw in (first, last))
     tolerance = 0.5 * span.step * abs(scale)
-    first = (low if math.isfinite(low) else span.low) * scale + offset
-    second = (high if math.isfinite(high) else span.high) * scale + offset
-    lowest, highest = min(first, second), max(first, second)
+    lowest, highest = ends
+    if sign_bit:
+        highest = max(abs(lowest), abs(highest))
+        lowest = -highest
     return ClipEnds(-math.inf if abs(lowest) <= tolerance else lowest,
                     math.inf if abs(highest) <= tolerance else highest, tolerance)

@@ -9,8 +9,8 @@ values are not usable: then ``inputs_fresh`` is False, the estimator is
 stepped with NaN (it holds its values, invalid) and the frames carry
 InputFault = 1, EstimateValid = 0, ParametersValid = 0, SMO_Trust's values NotAvailable.
 An input whose value sits on an end of its signal's range (clipped by the sender: a
-Hyundai's a_y at 10.23 m/s^2) for ``CLIPPED_TICKS`` ticks in a row is lost the same way
-while it stays there.
+Hyundai's a_y at 10.23 m/s^2) for ``CLIPPED_FRAMES`` frames in a row is lost the same
+way while it stays there.
 
 The inputs are also checked against each other (:mod:`smo_can.estimation.consistency`):
 once the data say a role is mapped wrong (its sign, its gain, a stuck or swapped signal:
@@ -33,12 +33,6 @@ from smo_can.estimation.roles import SENSOR_ROLES
 from smo_can.estimation.vehicle import VehicleParameters
 
 _NAN_SAMPLE = SensorSample(math.nan, math.nan, math.nan, math.nan, math.nan)
-CLIPPED_TICKS = 3
-"""Consecutive ticks an input must sit on an end of its signal's range to be lost: a noise
-spike that touches the end for a frame carries no lost force worth a restart (the dry track's
-vibrating a_y touched 10.23 m/s^2 106 times for 10-20 ms, and losing each restarted the
-estimate: 26% of the lap invalid), a corner held beyond it does (the race car's: valid 3.4
-deg off when stepped with the clipped value, 0.5 when lost from the third tick)."""
 
 
 @dataclass(slots=True)
@@ -73,7 +67,8 @@ class TickCounters:
     """Ticks flagged invalid because the inputs contradict each other (a mapping found wrong)."""
     clipped: dict[str, int] = field(default_factory=dict)
     """Per input role: ticks it was lost for sitting on an end of its signal's range (clipped
-    by the sender) from its ``CLIPPED_TICKS``-th tick there on, each an input-fault tick."""
+    by the sender) from its ``CLIPPED_FRAMES``-th frame there on
+    (:meth:`~smo_can.can.decoder.InputDecoder.clipped`), each an input-fault tick."""
 
 
 class TickProcessor:
@@ -111,8 +106,6 @@ class TickProcessor:
         self._next_estimate = -math.inf
         self._next_parameters = -math.inf
         self._next_trust = -math.inf
-        self._clip_streaks = [0] * len(SENSOR_ROLES)
-        """Per position in SENSOR_ROLES: consecutive ticks its value sat on a range end."""
 
     def receive(
         self, arbitration_id: int, data: bytes | bytearray, timestamp: float,
@@ -152,11 +145,11 @@ class TickProcessor:
         decoder = self.decoder
         fresh = decoder.inputs_fresh(now)
         sample = decoder.sample() if fresh else _NAN_SAMPLE
-        clipped = self._lost_to_clipping(decoder.clipped() if fresh else [])
+        clipped = decoder.clipped()
         # every tick steps the estimator, with this tick's time (it counts the time it held)
         dt = self.period if previous_tick is None else now - previous_tick
-        if clipped:  # an input on its range's end reads less than the car does: lost, as
-            # a stale one (the estimator holds, or with the steering alone propagates v)
+        if clipped and fresh:  # an input on its range's end reads less than the car does:
+            # lost, as a stale one (the estimator holds, or with the steering alone propagates v)
             estimate = self.estimator.step(self._without(sample, clipped), dt)
             input_fault = True
             counters.input_fault_ticks += 1
@@ -178,9 +171,11 @@ class TickProcessor:
                         counters.input_fault_ticks += 1
                     input_fault = True
                     counters.mapping_fault_ticks += 1
-        else:  # the fresh inputs, NaN for the stale: with the steering angle alone lost the
-            # estimator propagates v (degraded, invalid), else it holds its last values
-            estimate = self.estimator.step(decoder.fresh_sample(now), dt)
+        else:  # the fresh inputs, NaN for the stale (and the clipped): with the steering angle
+            # alone lost the estimator propagates v (degraded, invalid), else it holds
+            fresh_inputs = decoder.fresh_sample(now)
+            estimate = self.estimator.step(
+                self._without(fresh_inputs, clipped) if clipped else fresh_inputs, dt)
             input_fault = True
             counters.input_fault_ticks += 1
         frames: list[tuple[int, bytes]] = []
@@ -203,16 +198,6 @@ class TickProcessor:
             frames.append(encoder.parameters_frame(estimate, valid))
         counters.frames_out += len(frames)
         return TickOutput(now, estimate, frames, input_fault, valid, sample)
-
-    def _lost_to_clipping(self, clipped: list[int]) -> list[int]:
-        """The positions (SENSOR_ROLES) whose value has sat on its range end for
-        ``CLIPPED_TICKS`` ticks or more, given those on it at this tick."""
-        streaks = self._clip_streaks
-        if not clipped and not any(streaks):
-            return clipped
-        for position in range(len(streaks)):
-            streaks[position] = streaks[position] + 1 if position in clipped else 0
-        return [position for position in clipped if streaks[position] >= CLIPPED_TICKS]
 
     def _without(self, sample: SensorSample, positions: list[int]) -> SensorSample:
         """``sample`` with NaN at ``positions`` (in SENSOR_ROLES order), counted as clipped."""

@@ -114,6 +114,13 @@ def log_format(path: str | Path) -> tuple[str, bool]:
     return suffix, False
 
 
+def beside(path: str | Path, suffix: str) -> Path:
+    """The file beside a log or drive with its format's suffix replaced by ``suffix``:
+    ``drive.log`` and ``drive.log.gz`` -> ``drive.toml``."""
+    path = Path(path)
+    return (path.with_suffix("") if path.suffix.lower() == COMPRESSED else path).with_suffix(suffix)
+
+
 def _open(path: Path, compressed: bool) -> IO[bytes]:
     return cast(IO[bytes], gzip.open(path, "rb")) if compressed else path.open("rb")
 

@@ -8,6 +8,7 @@ from importlib import resources
 from pathlib import Path
 
 from smo_can.estimation.vehicle import VehicleConfig, parse_vehicle_config
+from smo_can.io.logs import beside
 from smo_can.io.toml_files import read_toml
 
 
@@ -44,8 +45,5 @@ def vehicle_beside(path: str | Path, vehicle: str | None = None) -> str | None:
     ``drive.toml``), else None (the embedded default)."""
     if vehicle is not None:
         return vehicle
-    path = Path(path)
-    stem = path.with_suffix("") if path.suffix.lower() == ".gz" else path
-    sibling = stem.with_suffix(".toml")
+    sibling = beside(path, ".toml")
     return str(sibling) if sibling.is_file() else None
-

@@ -94,7 +94,8 @@ def replay_logs(logs: Sequence[str], *, vehicles: VehicleConfig | Sequence[Vehic
             payloads.append(LogDrive(label, messages, can_config, rate, max_gap, str(log),
                                      frames))
             errors.append("")
-        calls = [(k, (per_log[k], estimator, encode_frames)) for k, p in enumerate(payloads) if p is not None]
+        calls = [(k, (per_log[k], estimator, encode_frames))
+                 for k, p in enumerate(payloads) if p is not None]
         if progress is None:
             progress = terminal_progress("replay")
         outcomes = iter(active.map(replay_task, payloads, calls, progress))

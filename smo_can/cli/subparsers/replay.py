@@ -330,12 +330,13 @@ def _run(args: argparse.Namespace) -> int:
                             vehicles[0])
     if args.csv == STDOUT and args.output == STDOUT:
         raise ConfigError("--csv - and -o -: only one output can go to standard output")
+    if len(logs) == 1:  # (with several, --csv names a directory)
+        check_csv_output(args.csv, "--csv")
     csvs = _outputs(logs, args.csv, ".csv", "--csv")
     outs = _outputs(logs, args.output, ".log", "-o")
     for target in (args.csv, args.output):
         if target is not None and len(logs) > 1:
             os.makedirs(target, exist_ok=True)  # its parent exists (checked above)
-    check_csv_output(args.csv, "--csv")
     check_outputs([*csvs, *outs, args.learned_toml],
                   [*logs, args.config, *vehicles, *config_files(config)])
     for out in outs:

@@ -126,7 +126,6 @@ def _run(args: argparse.Namespace) -> int:
     return status
 
 
-
 def _top_type(text: str) -> int:
     """``--top``: a whole number of combinations, 0 for all."""
     try:
