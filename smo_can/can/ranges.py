@@ -99,14 +99,14 @@ def clip_ends(signal: Signal, low: float, high: float, scale: float, offset: flo
     factor, dbc_offset = float(signal.scale), float(signal.offset)
     bottom = max(low, span.low) if math.isfinite(low) else span.low
     top = min(high, span.high) if math.isfinite(high) else span.high
-    scaled = ((bottom - dbc_offset) / factor, (top - dbc_offset) / factor)
-    if not all(math.isfinite(x) for x in (*scaled, span.low, span.high)):
+    raw_bottom, raw_top = (bottom - dbc_offset) / factor, (top - dbc_offset) / factor
+    if not all(math.isfinite(x) for x in (raw_bottom, raw_top, span.low, span.high)):
         return None  # (an absurd DBC factor: its values are refused as non-finite anyway)
     # the raw values inside the range nearest its ends (a DBC end off the raw grid)
-    first = math.ceil((bottom - dbc_offset) / factor - 1e-6) if factor > 0 else math.floor(
-        (bottom - dbc_offset) / factor + 1e-6)
-    last = math.floor((top - dbc_offset) / factor + 1e-6) if factor > 0 else math.ceil(
-        (top - dbc_offset) / factor - 1e-6)
+    if factor > 0:
+        first, last = math.ceil(raw_bottom - 1e-6), math.floor(raw_top + 1e-6)
+    else:
+        first, last = math.floor(raw_bottom + 1e-6), math.ceil(raw_top - 1e-6)
     ends = sorted(raw * factor * scale + dbc_offset * scale + offset for raw in (first, last))
     tolerance = 0.5 * span.step * abs(scale)
     lowest, highest = ends

@@ -63,8 +63,7 @@ def replay_logs(logs: Sequence[str], *, vehicles: VehicleConfig | Sequence[Vehic
                 can_config: CanConfig, names: Sequence[str] | None = None,
                 estimator: str = "smo", rate: float = LOG_RATE, max_gap: float = MAX_GAP,
                 encode_frames: bool = True, input_channel: str | None = None,
-                scheduler: str | None = None,
-                workers: int | None = None,
+                scheduler: str | None = None, workers: int | None = None,
                 engine: Engine | None = None, progress: Progress | None = None
                 ) -> list[ReplayedLog]:
     """Replay every log, one task each, on ``engine`` (default: the cluster at ``scheduler``,
@@ -72,8 +71,8 @@ def replay_logs(logs: Sequence[str], *, vehicles: VehicleConfig | Sequence[Vehic
     for all logs or one per log; ``names``: the replays' drive names (default: the stems).
     ``encode_frames``: the output frames are encoded (counted as a local replay counts
     them: only when it writes them); ``input_channel``: the bus read of a capture of several
-    (None: any, one per mapped ID), as ``--input-channel``. A log that cannot be read or replayed has its
-    ``error``; the others are unaffected."""
+    (None: any, one per mapped ID), as ``--input-channel``. A log that cannot be read or
+    replayed has its ``error``; the others are unaffected."""
     per_log = [vehicles] * len(logs) if isinstance(vehicles, VehicleConfig) else list(vehicles)
     labels = [Path(log).stem for log in logs] if names is None else list(names)
     if len(per_log) != len(logs) or len(labels) != len(logs):

@@ -137,6 +137,7 @@ def _top_type(text: str) -> int:
                                          "(0: all)")
     return value
 
+
 def add_subparser(subparsers: Any) -> None:
     """Register ``tune``."""
     defaults = DaemonSettings()
