@@ -45,6 +45,7 @@ from smo_can.can.checksums import (
     DEFAULT_ALGORITHM,
     Checksum,
     HondaChecksum,
+    HyundaiCanFdChecksum,
     J1850Checksum,
     ToyotaChecksum,
     make_checksum,
@@ -63,6 +64,7 @@ OPENDBC = Path(opendbc.__file__).resolve().parent
 TOYOTA = "toyota_new_mc_pt_generated"
 HONDA = "honda_civic_touring_2016_can_generated"
 HONDA_EXTENDED = "honda_civic_hatchback_ex_2017_can_generated"  # LKAS_HUD_A/B: 29-bit IDs
+HYUNDAI_CANFD = "hyundai_canfd_generated"  # Ioniq 5, EV6, ...: 8 to 64-byte CAN FD frames
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -162,6 +164,17 @@ def crc8h2f(data: bytes) -> int:
     return crc ^ 0xFF
 
 
+def crc16_xmodem(data: bytes) -> int:
+    """CRC-16 XMODEM (poly 0x1021, init 0, no final XOR), bit by bit, independent of
+    binascii."""
+    crc = 0
+    for byte in data:
+        crc ^= byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+    return crc
+
+
 def crc16_ccitt_false(data: bytes) -> int:
     """CRC-16 CCITT-FALSE (AUTOSAR Crc_CalculateCRC16: poly 0x1021, init 0xFFFF, no final
     XOR), bit by bit, independent of the package."""
@@ -174,7 +187,8 @@ def crc16_ccitt_false(data: bytes) -> int:
 
 
 def test_the_algorithms() -> None:
-    assert ALGORITHMS == ("j1850", "toyota", "honda", "autosar-p1", "autosar-p2", "autosar-p5")
+    assert ALGORITHMS == ("j1850", "toyota", "honda", "hyundai-canfd", "autosar-p1", "autosar-p2",
+                          "autosar-p5")
     assert DEFAULT_ALGORITHM == "j1850"
 
 
@@ -342,6 +356,59 @@ def test_honda_published_vectors_standard_and_extended() -> None:
             ours[-1] &= 0xF0
             checksum.fill(ours)
             assert ours[-1] & 0x0F == value
+
+
+def test_hyundai_canfd_packer_frames_are_valid_and_every_single_bit_corruption_is_not() -> None:
+    """Every message of opendbc's Hyundai CAN FD DBC with a CHECKSUM (its CANPacker calls
+    hkg_can_fd_checksum on it), of each length it has, random values."""
+    names = checksum_messages(opendbc_database(HYUNDAI_CANFD))
+    lengths = {opendbc_database(HYUNDAI_CANFD).get_message_by_name(n).length for n in names}
+    assert len(names) >= 10 and {"STEERING_SENSORS", "WHEEL_SPEEDS"} <= set(names)
+    assert {8, 16, 24, 32} <= lengths  # every XOR constant (no other length here: below)
+    frames = 0
+    for msg, data in packer_frames(HYUNDAI_CANFD, names, count=2, seed=3):
+        checksum = make_checksum(algorithm="hyundai-canfd", message=msg, crc_signal="CHECKSUM",
+                                 where=f"[messages.{msg.name}]")
+        assert isinstance(checksum, HyundaiCanFdChecksum)
+        assert checksum.valid(data), msg.name
+        assert not any(checksum.valid(corrupted) for corrupted in flips(data)), msg.name
+        refilled = bytearray(data)
+        refilled[0] ^= 0x5A
+        checksum.fill(refilled)
+        assert refilled == data  # fill reproduces the packer's checksum
+        frames += 1
+    assert frames == 2 * len(names)
+
+
+def test_hyundai_canfd_steering_frame_by_hand() -> None:
+    """STEERING_SENSORS (0x125, 16 bytes) at -12.3 deg, counter 5, as opendbc's packer writes
+    it; the CRC worked out with an independent bitwise CRC-16 XMODEM."""
+    msg = opendbc_database(HYUNDAI_CANFD).get_message_by_name("STEERING_SENSORS")
+    address, data, _ = CANPacker(HYUNDAI_CANFD).make_can_msg(
+        "STEERING_SENSORS", 0, {"STEERING_ANGLE": -12.3, "COUNTER": 5})
+    assert address == 0x125 == msg.frame_id
+    assert data.hex() == "11180585ff0000000000000000000000"
+    crc = crc16_xmodem(bytes(data[2:]) + bytes((0x25, 0x01))) ^ 0x041D  # the 16-byte constant
+    assert crc == data[0] | data[1] << 8
+    checksum = make_checksum(algorithm="hyundai-canfd", message=msg, crc_signal="CHECKSUM",
+                             where="[s]")
+    assert checksum.valid(data) and checksum.valid(bytearray(data))
+    assert not checksum.valid(data[:8])
+
+
+@pytest.mark.parametrize("length", [12, 20, 48, 64])
+def test_hyundai_canfd_other_lengths_have_no_xor_as_in_opendbc(length: int) -> None:
+    """A length without a constant (none in the DBC today): opendbc's function itself."""
+    from opendbc.car.hyundai.hyundaicanfd import hkg_can_fd_checksum
+    rng = random.Random(length)
+    checksum = make_checksum(algorithm="hyundai-canfd", crc_signal="CHECKSUM", where="[k]",
+                             message=message("CHECKSUM : 0|16@1+ (1,0) [0|65535]", length=length,
+                                             frame_id=0x3A5))
+    for _ in range(50):
+        frame = bytearray(rng.randbytes(length))
+        checksum.fill(frame)
+        assert frame[0] | frame[1] << 8 == hkg_can_fd_checksum(0x3A5, None, frame)
+        assert frame[0] | frame[1] << 8 == crc16_xmodem(bytes(frame[2:]) + b"\xa5\x03")
 
 
 def test_honda_extended_case_follows_the_29_bit_flag() -> None:
@@ -590,6 +657,8 @@ def all_families() -> list[tuple[Checksum, bytes]]:
     honda_msg = opendbc_database(HONDA).get_message_by_name("POWERTRAIN_DATA")
     toyota = make_checksum(algorithm="toyota", message=toyota_msg, crc_signal="CHECKSUM", where="[t]")
     honda = make_checksum(algorithm="honda", message=honda_msg, crc_signal="CHECKSUM", where="[h]")
+    hyundai = make_checksum(algorithm="hyundai-canfd", crc_signal="CHECKSUM", where="[k]",
+                            message=message("CHECKSUM : 0|16@1+ (1,0) [0|65535]"))
     p1 = make_checksum(algorithm="autosar-p1", message=message(P1_SIGNALS), crc_signal="CRC",
                        data_id=0x123, data_id_mode="nibble", where="[m]")
     p2 = make_checksum(algorithm="autosar-p2", message=vw_mqb().get_message_by_name("LWI_01"),
@@ -598,7 +667,7 @@ def all_families() -> list[tuple[Checksum, bytes]]:
     p5 = make_checksum(algorithm="autosar-p5", message=message(P5_SIGNALS), crc_signal="CRC",
                        data_id=0x1234, where="[m]")
     out = []
-    for checksum in (j1850, toyota, honda, p1, p2, p5):
+    for checksum in (j1850, toyota, honda, hyundai, p1, p2, p5):
         frame = bytearray(rng.randbytes(8))
         frame[1] &= 0xFE  # a Profile 1 counter below 15
         checksum.fill(frame)
@@ -687,6 +756,12 @@ def test_crc_in_the_wrong_place_says_where_it_is_and_where_it_must_be() -> None:
     high_nibble = message("CHECKSUM : 63|4@0+ (1,0) [0|15]")
     text = refusal(algorithm="honda", message=high_nibble, crc_signal="CHECKSUM")
     assert "the high nibble of byte 7" in text
+    text = refusal(algorithm="hyundai-canfd", crc_signal="CRC",
+                   message=message("CRC : 7|16@0+ (1,0) [0|65535]", length=16))
+    assert "bytes 0, 1 (16 bits big-endian)" in text
+    assert 'hyundai-canfd needs it 16 bits little-endian in bytes 0, 1' in text
+    text = refusal(algorithm="hyundai-canfd", message=first_byte, crc_signal="CHECKSUM")
+    assert "is at byte 0" in text
     nibble = message("CRC : 0|4@1+ (1,0) [0|15]")
     text = refusal(algorithm="j1850", message=nibble, crc_signal="CRC")
     assert "must be one whole byte" in text and "the low nibble of byte 0" in text
@@ -749,7 +824,7 @@ def test_a_signal_overlapping_the_header_or_the_checksum() -> None:
 
 def test_data_id_options_that_do_not_belong() -> None:
     msg = message("CHECKSUM : 63|8@0+ (1,0) [0|255]")
-    for algorithm in ("toyota", "honda"):
+    for algorithm in ("toyota", "honda", "hyundai-canfd"):
         text = refusal(algorithm=algorithm, message=msg, crc_signal="CHECKSUM", data_id=0x123)
         assert f'crc_algorithm = "{algorithm}" has no data ID' in text and "meaningless" in text
     text = refusal(algorithm="j1850", message=msg, crc_signal="CHECKSUM", data_id_list=[0] * 16)

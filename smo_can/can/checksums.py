@@ -15,6 +15,11 @@ the family needs once, at load time, so the hot path only computes.
   ``honda_checksum``): 8 minus the sum of the frame ID's nibbles and of every
   nibble of the frame but the checksum, plus 3 for a 29-bit frame, modulo 16, in
   the low nibble of the last byte.
+- ``"hyundai-canfd"``: opendbc's Hyundai/Kia/Genesis CAN FD checksum
+  (``opendbc/car/hyundai/hyundaicanfd.py``, ``hkg_can_fd_checksum``): CRC-16 XMODEM
+  (polynomial 0x1021, start 0; ``binascii.crc_hqx``) over every byte after the first two,
+  then the frame ID's low and high byte, XORed with a constant of the frame length (8, 16,
+  24 and 32 bytes; none for another length), little-endian in bytes 0 and 1.
 - ``"autosar-p1"``, ``"autosar-p2"``, ``"autosar-p5"``: AUTOSAR E2E profiles 1,
   2 and 5 (AUTOSAR_FO_PRS_E2EProtocol, "Specification of E2E Profile 1/2/5")
   through the ``autosar-e2e`` package (import name ``e2e``, imported only when
@@ -44,6 +49,7 @@ changes the caller's frame.
 
 from __future__ import annotations
 
+from binascii import crc_hqx
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol
@@ -54,7 +60,8 @@ from smo_can.errors import ConfigError
 if TYPE_CHECKING:
     from cantools.database.can import Message, Signal
 
-ALGORITHMS: tuple[str, ...] = ("j1850", "toyota", "honda", "autosar-p1", "autosar-p2", "autosar-p5")
+ALGORITHMS: tuple[str, ...] = ("j1850", "toyota", "honda", "hyundai-canfd", "autosar-p1",
+                               "autosar-p2", "autosar-p5")
 """The values of ``crc_algorithm``."""
 
 DEFAULT_ALGORITHM = "j1850"
@@ -165,6 +172,38 @@ class HondaChecksum:
             raise _length_error(data, self.length, self.algorithm)
         others = sum(data.translate(_NIBBLE_SUMS)) - (data[-1] & 0x0F)
         data[-1] = (data[-1] & 0xF0) | ((self.base - others) & 0x0F)
+
+
+HYUNDAI_CANFD_XOR: dict[int, int] = {8: 0x5F29, 16: 0x041D, 24: 0x819D, 32: 0x9F5B}
+"""The final XOR of ``hkg_can_fd_checksum`` by frame length [bytes] (0 for another)."""
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class HyundaiCanFdChecksum:
+    """opendbc's ``hkg_can_fd_checksum`` (opendbc/car/hyundai/hyundaicanfd.py): CRC-16
+    XMODEM over bytes 2.. then the frame ID's two low bytes, XOR a constant of the length,
+    little-endian in bytes 0 and 1."""
+
+    length: int
+    """Frame length [bytes]."""
+    frame_id: int
+    address: bytes = field(repr=False)
+    """The frame ID's low byte then its second byte, as the CRC ends on them."""
+    final_xor: int
+    """:data:`HYUNDAI_CANFD_XOR` of the length."""
+    algorithm: str = field(default="hyundai-canfd", init=False)
+
+    def _crc(self, data: bytes | bytearray) -> int:
+        return crc_hqx(self.address, crc_hqx(memoryview(data)[2:], 0)) ^ self.final_xor
+
+    def valid(self, data: bytes | bytearray) -> bool:
+        return len(data) == self.length and self._crc(data) == data[0] | data[1] << 8
+
+    def fill(self, data: bytearray) -> None:
+        if len(data) != self.length:
+            raise _length_error(data, self.length, self.algorithm)
+        crc = self._crc(data)
+        data[0], data[1] = crc & 0xFF, crc >> 8
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -384,7 +423,7 @@ def _data_id_list(values: object, where: str) -> tuple[int, ...]:
 
 def _refuse_options(algorithm: str, data_id: object, data_id_list: object,
                     data_id_mode: object, where: str) -> None:
-    if data_id is not None and algorithm in ("toyota", "honda"):
+    if data_id is not None and algorithm in ("toyota", "honda", "hyundai-canfd"):
         raise ConfigError(f"{where}: {_quoted(algorithm)} has no data ID: data_id = {data_id!r} "
                           "is meaningless here; remove it")
     if data_id is not None and algorithm == "autosar-p2":
@@ -461,6 +500,19 @@ def _honda(message: Message, crc: Signal, where: str) -> Checksum:
     if extended:
         base += 3
     return HondaChecksum(length=last + 1, frame_id=frame_id, extended=extended, base=base & 0x0F)
+
+
+def _hyundai_canfd(message: Message, crc: Signal, where: str) -> Checksum:
+    algorithm = "hyundai-canfd"
+    _check_place(crc, _little_endian_16(0), "16 bits little-endian in bytes 0, 1", where,
+                 algorithm, "CRC")
+    _no_overlap(message, _little_endian_16(0), {crc.name}, where, algorithm,
+                "checksum (bytes 0, 1)")
+    frame_id = int(message.frame_id)
+    length = int(message.length)
+    return HyundaiCanFdChecksum(length=length, frame_id=frame_id,
+                                address=bytes((frame_id & 0xFF, frame_id >> 8 & 0xFF)),
+                                final_xor=HYUNDAI_CANFD_XOR.get(length, 0))
 
 
 def _autosar_p1(message: Message, crc: Signal, counter_signal: str | None, data_id: object,
@@ -579,6 +631,8 @@ def make_checksum(
         return _toyota(message, crc, where)
     if algorithm == "honda":
         return _honda(message, crc, where)
+    if algorithm == "hyundai-canfd":
+        return _hyundai_canfd(message, crc, where)
     if algorithm == "autosar-p1":
         return _autosar_p1(message, crc, counter_signal, data_id, data_id_mode, where)
     if algorithm == "autosar-p2":
