@@ -91,6 +91,23 @@ def test_decorative_ranges_are_told_apart_from_real_ones() -> None:
     assert span is not None and (span.low, span.high) == (-3072.0, 3070.5)
 
 
+def test_a_signed_signal_whose_range_has_no_negative_value_is_decoration() -> None:
+    """The Hyundai CAN FD STEERING_ANGLE (16 bits signed, 0.1 deg, [0|255]): taken as the
+    signal's own it rejected every right turn; the same range on an unsigned signal, and a
+    signed one reaching below 0, stay real."""
+    database = cantools.database.load_string(
+        'VERSION ""\nNS_ :\nBS_:\nBU_: ECU\nBO_ 293 M: 16 ECU\n'
+        ' SG_ STEERING_ANGLE : 24|16@1- (0.1,0) [0|255] "deg" ECU\n'
+        ' SG_ UNSIGNED : 40|16@1+ (0.1,0) [0|255] "deg" ECU\n'
+        ' SG_ REACHING : 56|16@1- (0.1,0) [-0.1|255] "deg" ECU\n', "dbc")
+    message = database.get_message_by_name("M")
+    reason = decorative_reason(message.get_signal_by_name("STEERING_ANGLE"))
+    assert reason == ("it has no negative value, yet the signal is signed: its bits carry "
+                      "-3276.8..3276.7 deg")
+    assert decorative_reason(message.get_signal_by_name("UNSIGNED")) is None
+    assert decorative_reason(message.get_signal_by_name("REACHING")) is None
+
+
 def test_a_decorative_range_rejects_nothing_and_is_warned(tmp_path: Path) -> None:
     text = mapping().replace('signal = "AY"', 'signal = "AY"\n').replace(
         '[signals.lateral_acceleration]\nmessage = "SENSORS"\nsignal = "AY"\n',

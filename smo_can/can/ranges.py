@@ -3,8 +3,10 @@
 Published DBCs (opendbc's above all) often give ranges that are decoration: ``[0|0]``, or
 ``[0|65535]`` on a signal whose offset makes it signed (Toyota's ACCEL_Y: 10 bits, factor
 0.03589, offset -18.375, so -18.375..18.34 m/s^2). Rejecting frames by such a range rejects
-every frame with a negative value. A range is taken as the signal's own unless it cannot be
-one (:func:`decorative_reason`); then it is not used for rejection and the CAN config warns.
+every frame with a negative value; so does ``[0|255]`` on a signed signal (the Hyundai CAN FD
+STEERING_ANGLE: 16 bits signed, 0.1 deg, so -3276.8..3276.7). A range is taken as the
+signal's own unless it cannot be one (:func:`decorative_reason`); then it is not used for
+rejection and the CAN config warns.
 """
 
 from __future__ import annotations
@@ -48,7 +50,8 @@ def decorative_reason(signal: Signal) -> str | None:
     """Why the DBC's range of ``signal`` cannot be the signal's own (None: it can, or there is
     none): min = max (``[0|0]``), min > max, or a range that claims values its bits cannot
     carry while it excludes values they can (``[0|65535]`` on an offset signal: written as
-    raw limits, it would reject every negative value)."""
+    raw limits, it would reject every negative value), or a signed signal's range without a
+    negative value (its sign bit would be for nothing: ``[0|255]`` on a signed angle)."""
     low, high = signal.minimum, signal.maximum
     if low is None or high is None:
         return None
@@ -64,6 +67,9 @@ def decorative_reason(signal: Signal) -> str | None:
     excludes = low > span.low + RANGE_TOLERANCE or high < span.high - RANGE_TOLERANCE
     if beyond and excludes:
         return f"its bits carry {span.describe(signal.unit or '')}"
+    if signal.is_signed and low >= 0.0 > span.low:
+        return (f"it has no negative value, yet the signal is signed: its bits carry "
+                f"{span.describe(signal.unit or '')}")
     return None
 
 
