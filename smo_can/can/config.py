@@ -139,6 +139,9 @@ class MessageSettings:
     """The checksum of ``crc`` (its family: ``crc_algorithm``), built once."""
     mapped_period: bool = False
     """True when ``period`` was given in the config (not taken from the DBC)."""
+    fd: bool = False
+    """True for a CAN FD message (the DBC's ``VFrameFormat``, or longer than 8 bytes:
+    :mod:`smo_can.can.dbc`): its frames are sent and read as FD."""
 
     @property
     def known_period(self) -> float:
@@ -172,6 +175,11 @@ class CanConfig:
     warnings: tuple[str, ...] = field(default=())
     """What was taken as published but is worth a look: problems of unused DBC messages,
     decorative ranges (one line each, for the CLI's stderr and the daemon's event log)."""
+
+    @property
+    def fd_keys(self) -> frozenset[tuple[int, bool]]:
+        """(ID, 29-bit flag) of the input and reference messages that are CAN FD ones."""
+        return frozenset((m.frame_id, m.extended) for m in self.messages.values() if m.fd)
 
     @property
     def uses_wheel_speeds(self) -> bool:
@@ -471,7 +479,7 @@ def _settings(
                               "must be in every frame of it")
     return MessageSettings(message.name, message.frame_id, period, counter, crc, data_id,
                            status, usable, bool(message.is_extended_frame), checksum,
-                           "period" in table)
+                           "period" in table, bool(message.is_fd))
 
 
 def _used_messages(document: Mapping[str, Any]) -> set[str]:

@@ -11,6 +11,11 @@ identity or its name) is a :class:`~smo_can.errors.ConfigError`; the same proble
 unused message is counted in :attr:`LoadedDbc.warnings` and the message is left out of the
 database. Lines that parse are never rewritten.
 
+A message longer than 8 bytes is a CAN FD one (``Message.is_fd``) whether or not the DBC says
+so with ``VFrameFormat``: a classic frame carries at most 8, and opendbc's CAN FD DBCs
+(``hyundai_canfd_generated``: 16 to 64 bytes) have no such attribute, which left cantools
+taking them as classic and every frame on the bus as another sender's.
+
 ``load_dbc("opendbc:NAME", ...)`` reads a DBC of the installed ``opendbc`` package.
 """
 
@@ -48,6 +53,9 @@ _FOLLOWING = "\nBS_:"
 
 _MAX_PASSES = 64
 """Repairs tried before giving up (each is one more parse of the whole text)."""
+
+CLASSIC_LENGTH = 8
+"""The most bytes a classic CAN frame carries: a longer message is a CAN FD one."""
 
 _SHOWN_NAMES = 5
 _EXTENDED = 0x80000000
@@ -859,6 +867,8 @@ def _checked_database(internal: InternalDatabase, source: str, used: frozenset[s
         problem = (_strict_problem(message) or _shared_identity(identities[_identity(message)])
                    or _shared_name(names[message.name]))
         if problem is None:
+            if message.length > CLASSIC_LENGTH:  # only CAN FD carries it (module docstring)
+                message.is_fd = True
             kept.append(message)
         elif message.name in used:
             raise ConfigError(f"{source}: message {message.name} (used by the mapping): "

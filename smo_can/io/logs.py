@@ -237,7 +237,7 @@ def open_log_writer(path: str | Path) -> can.Listener:
 
 
 def frame(arbitration_id: int, data: bytes, timestamp: float, channel: str,
-          *, is_extended_id: bool = False) -> can.Message:
-    """A python-can message for a frame we send (classic CAN, transmitted)."""
+          *, is_extended_id: bool = False, is_fd: bool = False) -> can.Message:
+    """A python-can message for a frame we send (transmitted; ``is_fd``: a CAN FD one)."""
     return can.Message(timestamp=timestamp, arbitration_id=arbitration_id, data=data,
-                       is_extended_id=is_extended_id, channel=channel, is_rx=False)
+                       is_extended_id=is_extended_id, is_fd=is_fd, channel=channel, is_rx=False)

@@ -111,7 +111,9 @@ def bus_frames(drive: Drive, truth: CanConfig, traffic: Traffic = Traffic(), *,
                 yield t, frame_id, row.tobytes(), False
 
         streams.append(filler())
-    return [can.Message(timestamp=t, arbitration_id=i, data=d, is_extended_id=x, channel=channel)
+    fd = {(m.frame_id, bool(m.is_extended_frame)) for m in database.messages if m.is_fd}
+    return [can.Message(timestamp=t, arbitration_id=i, data=d, is_extended_id=x,
+                        is_fd=(i, x) in fd, channel=channel)
             for t, i, d, x in heapq.merge(*streams, key=lambda f: f[0])]
 
 

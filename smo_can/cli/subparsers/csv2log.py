@@ -53,6 +53,7 @@ def _run(args: argparse.Namespace) -> int:
               f"({before:.6f} -> {after:.6f} s, beyond --max-gap {args.max_gap:g} s); "
               "no frames are sent across it", file=report)
     count = 0
+    fd = config.fd_keys
     with output_file(args.output, ".log") as temporary:
         writer = open_log_writer(temporary)
         try:
@@ -60,7 +61,8 @@ def _run(args: argparse.Namespace) -> int:
                 drive, config, references=not args.no_reference, max_gap=args.max_gap
             ):
                 writer.on_message_received(frame(arbitration_id, data, args.start + t,
-                                                 args.channel, is_extended_id=extended))
+                                                 args.channel, is_extended_id=extended,
+                                                 is_fd=(arbitration_id, extended) in fd))
                 count += 1
         finally:
             writer.stop()
