@@ -168,6 +168,7 @@ class BusManager:
         background_reopen: bool = True,
         drain_budget: float | None = None,
         wall_clock: Callable[[], float] = time.time,
+        fd: bool = False,
     ) -> None:
         self.interface = interface
         self.channel = channel
@@ -178,6 +179,9 @@ class BusManager:
         self._factory = factory
         self._clock = clock
         self._options = bus_options or {}
+        self._fd = fd
+        """The mapping reads CAN FD frames: a SocketCAN socket is opened with python-can's
+        ``fd=True`` (CAN_RAW_FD_FRAMES), without which the kernel never hands it one."""
         self._wall_clock = wall_clock
         self.input_lag = CostWindow()
         """Age [s] of the newest frame read when a drain ends, by its kernel receive
@@ -204,11 +208,33 @@ class BusManager:
         """True while the bus is open."""
         return self.bus is not None
 
-    def set_receive_ids(self, receive_ids: Sequence[int | tuple[int, bool]]) -> None:
-        """New kernel filters (on a config reload)."""
+    def set_receive_ids(self, receive_ids: Sequence[int | tuple[int, bool]], *,
+                        fd: bool | None = None) -> None:
+        """New kernel filters (on a config reload); ``fd``: whether the new mapping reads CAN
+        FD frames (None: as before). A SocketCAN socket that must change that is reopened."""
         self._filters = _filters_of(receive_ids)
+        if fd is not None and fd != self._fd:
+            self._fd = fd
+            if self._opener is not None and self._fd_socket_option:  # opening the old way
+                self._opener.abandon()
+                self._opener = None
+                self._retry_at = self._clock()
+            if self.bus is not None and self._fd_socket_option:
+                self._reopen_now(f"CAN FD frames {'read' if fd else 'no longer read'}")
+                return
         if self.bus is not None and self._kernel_filters:
             self.bus.set_filters(self._filters)  # type: ignore[arg-type]
+
+    @property
+    def _fd_socket_option(self) -> bool:
+        # python-can's fd option on the interface whose socket without it drops FD frames
+        return self.interface == "socketcan"
+
+    def _reopen_now(self, reason: str) -> None:
+        self.events.info("bus_reopen", interface=self.interface, channel=self.channel,
+                         reason=reason)
+        self._drop_bus()
+        self._retry_at = self._clock()
 
     @property
     def _kernel_filters(self) -> bool:
@@ -219,8 +245,9 @@ class BusManager:
 
     def _open_options(self) -> dict[str, Any]:
         filters = self._filters if self._kernel_filters else None
+        fd = {"fd": True} if self._fd and self._fd_socket_option else {}
         return dict(interface=self.interface, channel=self.channel, can_filters=filters,
-                    **self._options)
+                    **{**fd, **self._options})
 
     def open(self) -> bool:
         """Try to open the bus once, now; on failure schedule the next try (backoff up to 5 s)."""
@@ -247,7 +274,8 @@ class BusManager:
         if self._kernel_filters and filters != self._filters:  # a reload while it opened
             bus.set_filters(self._filters)  # type: ignore[arg-type]
         self.events.info("bus_open", interface=self.interface, channel=self.channel,
-                         filters=",".join(f"{f['can_id']:#x}" for f in self._filters))
+                         filters=",".join(f"{f['can_id']:#x}" for f in self._filters),
+                         **({"fd": 1} if self._fd and self._fd_socket_option else {}))
 
     def maintain(self) -> None:
         """Reopen a closed bus when its backoff has passed (called every tick, never blocks)."""
@@ -283,15 +311,18 @@ class BusManager:
         opener = self._opener
         return opener is None or opener.join(timeout)
 
+    def _drop_bus(self) -> None:
+        bus, self.bus = self.bus, None
+        if bus is not None:  # may wait for the kernel's RTNL lock: not in the loop's thread
+            threading.Thread(target=_shutdown_quietly, args=(bus,), name="smo-can-bus-close",
+                             daemon=True).start()
+
     def _lost(self, where: str, exc: BaseException) -> None:
         # not rate-limited: the reopen backoff bounds how often this can happen
         self.events.log(logging.ERROR, "bus_down", False, {
             "interface": self.interface, "channel": self.channel, "where": where,
             "error": str(exc)})
-        bus, self.bus = self.bus, None
-        if bus is not None:  # may wait for the kernel's RTNL lock: not in the loop's thread
-            threading.Thread(target=_shutdown_quietly, args=(bus,), name="smo-can-bus-close",
-                             daemon=True).start()
+        self._drop_bus()
         self._retry_at = self._clock() + self._retry_delay
 
     def drain(

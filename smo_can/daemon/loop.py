@@ -223,7 +223,7 @@ class Daemon:
                               self.processor.decoder.frame_keys, self.events,
                               factory=bus_factory, clock=clock, bus_options=settings.bus_options,
                               drain_budget=DRAIN_PERIODS / settings.rate,
-                              wall_clock=wall_clock)
+                              wall_clock=wall_clock, fd=bool(self.can_config.fd_keys))
         self.period = 1.0 / settings.rate
         self.costs = CostWindow()
         self.ticks = 0
@@ -322,7 +322,7 @@ class Daemon:
         self._extended_outputs = output_extended_ids(new.can_config)
         self.estimator = estimator
         self.processor = processor
-        self.bus.set_receive_ids(processor.decoder.frame_keys)
+        self.bus.set_receive_ids(processor.decoder.frame_keys, fd=bool(new.can_config.fd_keys))
         self.reloads += 1
         self.events.info("reloaded", config=new.can_config.source, vehicle=vehicle.name,
                          observer_state=kept)
