@@ -208,6 +208,48 @@ def vw_bus(values: dict[str, float]) -> BusValues:
     }
 
 
+# ----------------------------------------------------------------------------- Hyundai CAN FD
+
+
+def hyundai_frames(k: int) -> list[Packed]:
+    """Frame k of each mapped message of hyundai_canfd.toml (CAN FD, 16 to 32 bytes),
+    COUNTER k where the message has one; k = 0: -12.3 deg, -0.2 g, rear wheels 48 / 52 km/h.
+    The front wheels and the steering rate carry other values (a mapping on the wrong
+    signal fails)."""
+    s = sign(k)
+    angle = s * (12.3 + 7.7 * k)                  # deg, positive left
+    yaw = -s * (3.0 + 1.1 * k)                    # deg/s
+    lat_g = s * (0.2 + 0.031 * k)                 # g
+    lon_g = -s * (0.05 + 0.02 * k)                # g
+    left, right = 48.0 + 3.0 * k, 52.0 + 3.0 * k  # km/h
+    return [
+        ("STEERING_SENSORS", {"STEERING_ANGLE": angle, "STEERING_RATE": 40.0, "COUNTER": k},
+         {"steering_wheel_angle": (angle * DEG, 0.05 * DEG)}),
+        ("ESC_02_10ms", {"ESC_YawRtVal": yaw, "ESC_LatAccelVal": lat_g, "ESC_LongAccelVal": lon_g},
+         {"yaw_rate": (yaw * DEG, 0.0025 * DEG),
+          "lateral_acceleration": (lat_g * G, 0.000127465 / 2 * G),
+          "longitudinal_acceleration": (lon_g * G, 0.000127465 / 2 * G)}),
+        ("WHEEL_SPEEDS", {"WHL_SpdRLVal": left, "WHL_SpdRRVal": right, "WHL_SpdFLVal": 90.0,
+                          "WHL_SpdFRVal": 10.0, "COUNTER": k},
+         {"wheel_speed_rear_left": (left * KMH, 0.03125 / 2 * KMH),
+          "wheel_speed_rear_right": (right * KMH, 0.03125 / 2 * KMH)}),
+    ]
+
+
+def hyundai_bus(values: dict[str, float]) -> BusValues:
+    """What opendbc must read from frames of the role values (SI)."""
+    return {
+        "STEERING_SENSORS": {"STEERING_ANGLE": (values["steering_wheel_angle"] / DEG,
+                                                0.05 + EXACT)},
+        "ESC_02_10ms": {"ESC_YawRtVal": (values["yaw_rate"] / DEG, 0.0025 + EXACT),
+                        "ESC_LatAccelVal": (values["lateral_acceleration"] / G, 0.000064),
+                        "ESC_LongAccelVal": (values["longitudinal_acceleration"] / G, 0.000064)},
+        "WHEEL_SPEEDS": {"WHL_SpdRLVal": (values["wheel_speed_rear_left"] / KMH, 0.015625 + EXACT),
+                         "WHL_SpdRRVal": (values["wheel_speed_rear_right"] / KMH,
+                                          0.015625 + EXACT)},
+    }
+
+
 # ----------------------------------------------------------------------------- platforms
 
 
@@ -223,11 +265,15 @@ class Platform:
     may be off."""
 
 
-def resolution(swa_deg: float, yaw_deg: float, lat: float, lon: float) -> dict[str, float]:
-    """Half-LSB tolerances (+ float slack) of the roles, speeds all in 0.01 km/h."""
+def resolution(swa_deg: float, yaw_deg: float, lat: float, lon: float,
+               speed_kmh: float = 0.005) -> dict[str, float]:
+    """Half-LSB tolerances (+ float slack) of the roles; speeds (the vehicle's or the
+    wheels') in ``speed_kmh``."""
+    speed = speed_kmh * KMH + EXACT
     return {"steering_wheel_angle": swa_deg * DEG + EXACT, "yaw_rate": yaw_deg * DEG + EXACT,
             "lateral_acceleration": lat + EXACT, "longitudinal_acceleration": lon + EXACT,
-            "vehicle_speed": 0.005 * KMH + EXACT}
+            "vehicle_speed": speed, "wheel_speed_rear_left": speed,
+            "wheel_speed_rear_right": speed}
 
 
 TOYOTA = Platform("toyota_new_mc_pt", "toyota_new_mc_pt_generated", toyota_frames, toyota_bus,
@@ -235,11 +281,13 @@ TOYOTA = Platform("toyota_new_mc_pt", "toyota_new_mc_pt_generated", toyota_frame
 HONDA = Platform("honda_civic_hatchback_ex_2017_can", "honda_civic_hatchback_ex_2017_can_generated",
                  honda_frames, honda_bus, resolution(0.05, 0.122, 0.00075, 0.00075))
 VW = Platform("vw_mqb", "vw_mqb", vw_frames, vw_bus, resolution(0.05, 0.005, 0.005 * G, 0.03125 / 2))
+HYUNDAI = Platform("hyundai_canfd", "hyundai_canfd_generated", hyundai_frames, hyundai_bus,
+                   resolution(0.05, 0.0025, 0.000064 * G, 0.000064 * G, 0.015625))
 
 needs_e2e = pytest.mark.skipif(importlib.util.find_spec("e2e") is None,
                                reason="vw_mqb's autosar-p2 checksums need autosar-e2e")
 PLATFORMS = [pytest.param(TOYOTA, id="toyota"), pytest.param(HONDA, id="honda"),
-             pytest.param(VW, id="vw", marks=needs_e2e)]
+             pytest.param(VW, id="vw", marks=needs_e2e), pytest.param(HYUNDAI, id="hyundai_canfd")]
 COUNTED = [pytest.param(HONDA, id="honda"), pytest.param(VW, id="vw", marks=needs_e2e)]
 
 
@@ -359,6 +407,24 @@ def test_vw_warns_of_pla_01_and_uses_every_range() -> None:
     assert range_warnings(loaded) == [], loaded.warnings
 
 
+def test_hyundai_canfd_is_read_as_fd_and_warns_of_the_steering_angle_range() -> None:
+    """hyundai_canfd.toml loads: every mapped message is CAN FD (16 to 32 bytes, which only
+    FD carries; the DBC has no VFrameFormat), the signed STEERING_ANGLE's [0|255] is warned
+    as decoration (taken as real it rejected every right turn), SCC_CONTROL is left out."""
+    loaded = config(HYUNDAI.toml)
+    assert {name: (s.fd, loaded.database.get_message_by_name(name).length)
+            for name, s in loaded.messages.items()} == {
+        "STEERING_SENSORS": (True, 16), "ESC_02_10ms": (True, 32), "WHEEL_SPEEDS": (True, 24)}
+    assert loaded.fd_keys == {(0x125, False), (0xE5, False), (0xA0, False)}
+    ranges = range_warnings(loaded)
+    assert len(ranges) == 1 and ranges[0].startswith(
+        "STEERING_SENSORS.STEERING_ANGLE: DBC range [0, 255] deg not used for rejection"), ranges
+    overlapping = [w for w in loaded.warnings if "overlapping" in w]
+    assert len(overlapping) == 1 and "SCC_CONTROL" in overlapping[0], loaded.warnings
+    short = [m for m in loaded.database.messages if m.length <= 8]
+    assert short and not any(m.is_fd for m in short)  # the DBC's 8-byte messages stay classic
+
+
 # ----------------------------------------------------------------------------- 2. decoding
 
 
@@ -401,7 +467,7 @@ def test_packer_frames_decode_to_the_documented_values(platform: Platform) -> No
     count = 0
     for k, timestamp, (message, _, expected), address, data in sequence(platform):
         assert address == loaded.messages[message].frame_id
-        assert decoder.decode(address, data, timestamp, False), (
+        assert decoder.decode(address, data, timestamp, False, loaded.messages[message].fd), (
             message, k, data.hex(), decoder.counters.describe_rejects())
         check_roles(decoder, expected, (message, k, data.hex()))
         assert address in parser.update([nanos(timestamp), [(address, data, 0)]]), (message, k)
@@ -618,6 +684,8 @@ def role_sequence(k: int) -> dict[str, float]:
         "lateral_acceleration": s * (0.5 + 0.4 * k),
         "longitudinal_acceleration": -s * (0.3 + 0.25 * k),
         "vehicle_speed": 2.0 + 1.7 * k,
+        "wheel_speed_rear_left": 1.9 + 1.7 * k,
+        "wheel_speed_rear_right": 2.1 + 1.7 * k,
     }
 
 
@@ -656,10 +724,10 @@ def test_the_input_encoder_writes_frames_opendbc_reads(platform: Platform) -> No
                 got = read_back(vl, name)
                 assert abs(got - value) <= tolerance, (message, k, name, "expected", value,
                                                        "opendbc read", got)
-            assert decoder.decode(settings.frame_id, data, timestamp, False), (
+            assert decoder.decode(settings.frame_id, data, timestamp, False, settings.fd), (
                 message, k, decoder.counters.describe_rejects())
-        for role, value in values.items():
-            got = decoder.value(role)
+        for role in loaded.inputs:
+            value, got = values[role], decoder.value(role)
             assert abs(got - value) <= platform.resolution[role], (role, k, value, got)
     assert decoder.counters.rejected == 0
     assert set(expected) == set(loaded.messages)
