@@ -408,6 +408,28 @@ def test_an_input_held_on_its_range_end_is_lost_not_trusted(tmp_path: Path) -> N
             assert clipped == 0 and valid.mean() > 0.97, name
 
 
+def test_a_stale_input_last_seen_on_its_range_end_is_counted_stale_not_clipped(
+        tmp_path: Path) -> None:
+    """a_y on the Hyundai's end for 0.5 s, then its message (ESP12) stops while the others
+    go on: its clipped count is the ticks it was fresh on the end, not also the second of
+    silence after (each such tick counted twice before: stale, and clipped)."""
+    truth = tmp_path / "sonata.toml"
+    truth.write_text(HYUNDAI)
+    config = with_periods(truth, {"ESP12": 0.01, "SAS11": 0.01, "WHL_SPD11": 0.01})
+    t = np.arange(0.0, 1.5, 0.01)
+    drive = Drive(t, 0.05 + 0 * t, 0.2 + 0 * t, 12.0 + 0 * t, 0 * t, 20.0 + 0 * t, name="end")
+    esp12 = config.messages["ESP12"].frame_id
+    frames = [m for m in bus_frames(drive, config)
+              if m.arbitration_id != esp12 or m.timestamp < 0.5]
+    write_capture(frames, tmp_path / "silent.log")
+    processor = TickProcessor(load_can_config(truth), make_estimator("smo", vehicle_config_for(
+        "step_steer")), rate=100.0, minimum_speed=1.0, encode_frames=False)
+    replay_log(tmp_path / "silent.log", processor)
+    clipped = processor.counters.clipped.get("lateral_acceleration", 0)
+    assert 30 <= clipped <= 50, clipped  # <= 0.5 s on the end (134 when the silence counted)
+    assert processor.counters.input_fault_ticks >= 140  # clipped, then stale: all faults
+
+
 def _signal(length: int, signed: bool, factor: float, offset: float,
             minimum: float | None = None, maximum: float | None = None) -> object:
     from cantools.database.can import Signal

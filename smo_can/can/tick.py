@@ -200,14 +200,16 @@ class TickProcessor:
         return TickOutput(now, estimate, frames, input_fault, valid, sample)
 
     def _without(self, sample: SensorSample, positions: list[int]) -> SensorSample:
-        """``sample`` with NaN at ``positions`` (in SENSOR_ROLES order), counted as clipped."""
+        """``sample`` with NaN at ``positions`` (in SENSOR_ROLES order), each counted as
+        clipped where it was a value (a stale input, NaN already, is lost for that)."""
         values = [sample.steering_wheel_angle, sample.yaw_rate, sample.lateral_acceleration,
                   sample.longitudinal_acceleration, sample.vehicle_speed]
         clipped = self.counters.clipped
         for position in positions:
+            if values[position] == values[position]:  # not NaN
+                role = SENSOR_ROLES[position]
+                clipped[role] = clipped.get(role, 0) + 1
             values[position] = math.nan
-            role = SENSOR_ROLES[position]
-            clipped[role] = clipped.get(role, 0) + 1
         return SensorSample(*values)
 
     def _judge_mapping(self) -> None:
