@@ -430,6 +430,26 @@ def test_a_stale_input_last_seen_on_its_range_end_is_counted_stale_not_clipped(
     assert processor.counters.input_fault_ticks >= 140  # clipped, then stale: all faults
 
 
+def test_a_log_clipped_throughout_names_the_input_it_lost(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """a_y on the range end from start to end: nothing is estimated, and replay's refusal
+    says which input was lost and why, not only that no tick had every input."""
+    truth = tmp_path / "sonata.toml"
+    truth.write_text(HYUNDAI)
+    config = with_periods(truth, {"ESP12": 0.01, "SAS11": 0.01, "WHL_SPD11": 0.01})
+    t = np.arange(0.0, 1.0, 0.01)
+    drive = Drive(t, 0.05 + 0 * t, 0.2 + 0 * t, 12.0 + 0 * t, 0 * t, 20.0 + 0 * t, name="end")
+    write_capture(bus_frames(drive, config), tmp_path / "clipped.log")
+    (tmp_path / "car.toml").write_text((ROOT / "smo_can" / "data" / "sedan.toml").read_text())
+    capsys.readouterr()
+    assert main(["replay", str(tmp_path / "clipped.log"), "--config", str(truth),
+                 "--vehicle", str(tmp_path / "car.toml")]) == 3
+    err = capsys.readouterr().err
+    assert "no tick had every input role" in err
+    assert re.search(r"held on an end of its signal's range, so lost: lateral_acceleration "
+                     r"\(\d+ ticks\)", err), err
+
+
 def _signal(length: int, signed: bool, factor: float, offset: float,
             minimum: float | None = None, maximum: float | None = None) -> object:
     from cantools.database.can import Signal

@@ -190,6 +190,9 @@ def _check_replayed(log: str, run: ReplayRun, processor: TickProcessor) -> None:
             f"rejected: {'; '.join(d.describe_rejects(limit=3)) or 'none'}"
             + (f"; no period measured for {', '.join(processor.decoder.unmeasured_roles())}"
                if processor.decoder.unmeasured_roles() else "")
+            + (f"; held on an end of its signal's range, so lost: "
+               f"{', '.join(f'{role} ({n} ticks)' for role, n in processor.counters.clipped.items())}"
+               if processor.counters.clipped else "")
             + "); nothing was estimated" + (
                 f"; the log's clock jumps {len(run.discontinuities)} times (first at frame "
                 f"{run.discontinuities[0].frame}), each making every input be received again"
