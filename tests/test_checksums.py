@@ -44,6 +44,7 @@ from smo_can.can.checksums import (
     ALGORITHMS,
     DEFAULT_ALGORITHM,
     Checksum,
+    FcaGiorgioChecksum,
     HondaChecksum,
     HyundaiCanFdChecksum,
     J1850Checksum,
@@ -65,6 +66,7 @@ TOYOTA = "toyota_new_mc_pt_generated"
 HONDA = "honda_civic_touring_2016_can_generated"
 HONDA_EXTENDED = "honda_civic_hatchback_ex_2017_can_generated"  # LKAS_HUD_A/B: 29-bit IDs
 HYUNDAI_CANFD = "hyundai_canfd_generated"  # Ioniq 5, EV6, ...: 8 to 64-byte CAN FD frames
+FCA_GIORGIO = "fca_giorgio"  # Alfa Romeo Giulia / Stelvio (a plain file, not generated)
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -92,7 +94,8 @@ def opendbc_database(name: str) -> Database:
     """A generated opendbc DBC as cantools reads it: comments without a signal name
     (``CM_ SG_ 304 "..."``) dropped, and the 29-bit IDs that opendbc writes without the
     DBC extended flag (opendbc's rule: an address above 0x7FF is extended) flagged."""
-    text = get_generated_dbcs()[name]
+    generated = get_generated_dbcs()
+    text = generated[name] if name in generated else (OPENDBC / "dbc" / f"{name}.dbc").read_text()
     lines = [line for line in text.splitlines() if not re.match(r'CM_ SG_ \d+ "', line)]
 
     def flag(match: re.Match[str]) -> str:
@@ -187,8 +190,8 @@ def crc16_ccitt_false(data: bytes) -> int:
 
 
 def test_the_algorithms() -> None:
-    assert ALGORITHMS == ("j1850", "toyota", "honda", "hyundai-canfd", "autosar-p1", "autosar-p2",
-                          "autosar-p5")
+    assert ALGORITHMS == ("j1850", "toyota", "honda", "hyundai-canfd", "fca-giorgio", "autosar-p1",
+                          "autosar-p2", "autosar-p5")
     assert DEFAULT_ALGORITHM == "j1850"
 
 
@@ -409,6 +412,51 @@ def test_hyundai_canfd_other_lengths_have_no_xor_as_in_opendbc(length: int) -> N
         checksum.fill(frame)
         assert frame[0] | frame[1] << 8 == hkg_can_fd_checksum(0x3A5, None, frame)
         assert frame[0] | frame[1] << 8 == crc16_xmodem(bytes(frame[2:]) + b"\xa5\x03")
+
+
+def test_fca_giorgio_packer_frames_are_valid_and_every_single_bit_corruption_is_not() -> None:
+    """Every message of opendbc's fca_giorgio DBC with a CHECKSUM (its CANPacker calls
+    fca_giorgio_checksum on them), the three frame IDs with their own XOR among them. One
+    message has its CHECKSUM short of the last byte (NEW_MSG_120: 6 bytes, the CRC in byte
+    3, over bytes 0-4 by opendbc's function, its own CRC among them): refused, not guessed."""
+    database = opendbc_database(FCA_GIORGIO)
+    names = [n for n in checksum_messages(database) if n != "NEW_MSG_120"]
+    text = refusal(algorithm="fca-giorgio", message=database.get_message_by_name("NEW_MSG_120"),
+                   crc_signal="CHECKSUM")
+    assert "is at byte 3" in text and "in the last byte (byte 5)" in text
+    ids = {database.get_message_by_name(n).frame_id for n in names}
+    assert len(names) >= 10 and {"EPS_1", "ABS_1", "ABS_2", "ABS_6"} <= set(names)
+    assert {0xDE, 0x106, 0x122} <= ids
+    frames = 0
+    for msg, data in packer_frames(FCA_GIORGIO, names, count=4, seed=5):
+        checksum = make_checksum(algorithm="fca-giorgio", message=msg, crc_signal="CHECKSUM",
+                                 where=f"[messages.{msg.name}]")
+        assert isinstance(checksum, FcaGiorgioChecksum)
+        assert checksum.valid(data), msg.name
+        assert not any(checksum.valid(corrupted) for corrupted in flips(data)), msg.name
+        refilled = bytearray(data)
+        refilled[-1] ^= 0x5A
+        checksum.fill(refilled)
+        assert refilled == data
+        frames += 1
+    assert frames == 4 * len(names)
+
+
+def test_fca_giorgio_steering_frame_by_hand() -> None:
+    """EPS_1 (0xDE, 6 bytes) as opendbc's packer writes it: CRC-8 (0x1D from 0, bitwise
+    here) of the first 5 bytes, XOR 0x10 (0xDE's own constant, not the default 0x0A)."""
+    msg = opendbc_database(FCA_GIORGIO).get_message_by_name("EPS_1")
+    address, data, _ = CANPacker(FCA_GIORGIO).make_can_msg("EPS_1", 0, {"COUNTER": 3})
+    assert address == 0xDE and len(data) == 6
+    crc = 0
+    for byte in data[:-1]:
+        crc ^= byte
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+    assert data[-1] == crc ^ 0x10
+    checksum = make_checksum(algorithm="fca-giorgio", message=msg, crc_signal="CHECKSUM",
+                             where="[e]")
+    assert checksum.valid(data) and not checksum.valid(data[:-1] + bytes((crc ^ 0x0A,)))
 
 
 def test_honda_extended_case_follows_the_29_bit_flag() -> None:
@@ -659,6 +707,8 @@ def all_families() -> list[tuple[Checksum, bytes]]:
     honda = make_checksum(algorithm="honda", message=honda_msg, crc_signal="CHECKSUM", where="[h]")
     hyundai = make_checksum(algorithm="hyundai-canfd", crc_signal="CHECKSUM", where="[k]",
                             message=message("CHECKSUM : 0|16@1+ (1,0) [0|65535]"))
+    fca = make_checksum(algorithm="fca-giorgio", crc_signal="CHECKSUM", where="[f]",
+                        message=message("CHECKSUM : 63|8@0+ (1,0) [0|255]"))
     p1 = make_checksum(algorithm="autosar-p1", message=message(P1_SIGNALS), crc_signal="CRC",
                        data_id=0x123, data_id_mode="nibble", where="[m]")
     p2 = make_checksum(algorithm="autosar-p2", message=vw_mqb().get_message_by_name("LWI_01"),
@@ -667,7 +717,7 @@ def all_families() -> list[tuple[Checksum, bytes]]:
     p5 = make_checksum(algorithm="autosar-p5", message=message(P5_SIGNALS), crc_signal="CRC",
                        data_id=0x1234, where="[m]")
     out = []
-    for checksum in (j1850, toyota, honda, hyundai, p1, p2, p5):
+    for checksum in (j1850, toyota, honda, hyundai, fca, p1, p2, p5):
         frame = bytearray(rng.randbytes(8))
         frame[1] &= 0xFE  # a Profile 1 counter below 15
         checksum.fill(frame)
@@ -762,6 +812,8 @@ def test_crc_in_the_wrong_place_says_where_it_is_and_where_it_must_be() -> None:
     assert 'hyundai-canfd needs it 16 bits little-endian in bytes 0, 1' in text
     text = refusal(algorithm="hyundai-canfd", message=first_byte, crc_signal="CHECKSUM")
     assert "is at byte 0" in text
+    text = refusal(algorithm="fca-giorgio", message=first_byte, crc_signal="CHECKSUM")
+    assert "is at byte 0" in text and "one whole byte in the last byte (byte 7)" in text
     nibble = message("CRC : 0|4@1+ (1,0) [0|15]")
     text = refusal(algorithm="j1850", message=nibble, crc_signal="CRC")
     assert "must be one whole byte" in text and "the low nibble of byte 0" in text
@@ -824,7 +876,7 @@ def test_a_signal_overlapping_the_header_or_the_checksum() -> None:
 
 def test_data_id_options_that_do_not_belong() -> None:
     msg = message("CHECKSUM : 63|8@0+ (1,0) [0|255]")
-    for algorithm in ("toyota", "honda", "hyundai-canfd"):
+    for algorithm in ("toyota", "honda", "hyundai-canfd", "fca-giorgio"):
         text = refusal(algorithm=algorithm, message=msg, crc_signal="CHECKSUM", data_id=0x123)
         assert f'crc_algorithm = "{algorithm}" has no data ID' in text and "meaningless" in text
     text = refusal(algorithm="j1850", message=msg, crc_signal="CHECKSUM", data_id_list=[0] * 16)

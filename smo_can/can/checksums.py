@@ -20,6 +20,10 @@ the family needs once, at load time, so the hot path only computes.
   (polynomial 0x1021, start 0; ``binascii.crc_hqx``) over every byte after the first two,
   then the frame ID's low and high byte, XORed with a constant of the frame length (8, 16,
   24 and 32 bytes; none for another length), little-endian in bytes 0 and 1.
+- ``"fca-giorgio"``: opendbc's FCA Giorgio checksum (Alfa Romeo Giulia and Stelvio;
+  ``opendbc/car/chrysler/chryslercan.py``, ``fca_giorgio_checksum``): CRC-8 with the SAE
+  J1850 polynomial (0x1D) from 0 over every byte but the last, XORed with a constant of the
+  frame ID (0x10 for 0xDE, 0xF6 for 0x106, 0xF1 for 0x122, else 0x0A), in the last byte.
 - ``"autosar-p1"``, ``"autosar-p2"``, ``"autosar-p5"``: AUTOSAR E2E profiles 1,
   2 and 5 (AUTOSAR_FO_PRS_E2EProtocol, "Specification of E2E Profile 1/2/5")
   through the ``autosar-e2e`` package (import name ``e2e``, imported only when
@@ -60,8 +64,8 @@ from smo_can.errors import ConfigError
 if TYPE_CHECKING:
     from cantools.database.can import Message, Signal
 
-ALGORITHMS: tuple[str, ...] = ("j1850", "toyota", "honda", "hyundai-canfd", "autosar-p1",
-                               "autosar-p2", "autosar-p5")
+ALGORITHMS: tuple[str, ...] = ("j1850", "toyota", "honda", "hyundai-canfd", "fca-giorgio",
+                               "autosar-p1", "autosar-p2", "autosar-p5")
 """The values of ``crc_algorithm``."""
 
 DEFAULT_ALGORITHM = "j1850"
@@ -204,6 +208,37 @@ class HyundaiCanFdChecksum:
             raise _length_error(data, self.length, self.algorithm)
         crc = self._crc(data)
         data[0], data[1] = crc & 0xFF, crc >> 8
+
+
+FCA_GIORGIO_XOR: dict[int, int] = {0xDE: 0x10, 0x106: 0xF6, 0x122: 0xF1}
+"""The final XOR of ``fca_giorgio_checksum`` by frame ID (0x0A for another)."""
+FCA_GIORGIO_DEFAULT_XOR = 0x0A
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class FcaGiorgioChecksum:
+    """opendbc's ``fca_giorgio_checksum`` (opendbc/car/chrysler/chryslercan.py): CRC-8,
+    polynomial 0x1D from 0, over every byte but the last, XOR a constant of the frame ID,
+    in the last byte."""
+
+    length: int
+    """Frame length [bytes]."""
+    frame_id: int
+    final_xor: int
+    """:data:`FCA_GIORGIO_XOR` of the frame ID, XOR 0xFF (what
+    :func:`~smo_can.can.e2e.checksum_with_seed` applies, undone)."""
+    algorithm: str = field(default="fca-giorgio", init=False)
+
+    def valid(self, data: bytes | bytearray) -> bool:
+        last = self.length - 1
+        return len(data) == self.length and (
+            checksum_with_seed(0, data, last) ^ self.final_xor) == data[last]
+
+    def fill(self, data: bytearray) -> None:
+        if len(data) != self.length:
+            raise _length_error(data, self.length, self.algorithm)
+        last = self.length - 1
+        data[last] = checksum_with_seed(0, data, last) ^ self.final_xor
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -423,7 +458,7 @@ def _data_id_list(values: object, where: str) -> tuple[int, ...]:
 
 def _refuse_options(algorithm: str, data_id: object, data_id_list: object,
                     data_id_mode: object, where: str) -> None:
-    if data_id is not None and algorithm in ("toyota", "honda", "hyundai-canfd"):
+    if data_id is not None and algorithm in ("toyota", "honda", "hyundai-canfd", "fca-giorgio"):
         raise ConfigError(f"{where}: {_quoted(algorithm)} has no data ID: data_id = {data_id!r} "
                           "is meaningless here; remove it")
     if data_id is not None and algorithm == "autosar-p2":
@@ -513,6 +548,17 @@ def _hyundai_canfd(message: Message, crc: Signal, where: str) -> Checksum:
     return HyundaiCanFdChecksum(length=length, frame_id=frame_id,
                                 address=bytes((frame_id & 0xFF, frame_id >> 8 & 0xFF)),
                                 final_xor=HYUNDAI_CANFD_XOR.get(length, 0))
+
+
+def _fca_giorgio(message: Message, crc: Signal, where: str) -> Checksum:
+    algorithm = "fca-giorgio"
+    last = int(message.length) - 1
+    _check_place(crc, _byte(last), f"one whole byte in the last byte (byte {last})", where,
+                 algorithm, "CRC")
+    _no_overlap(message, _byte(last), {crc.name}, where, algorithm, f"checksum (byte {last})")
+    frame_id = int(message.frame_id)
+    return FcaGiorgioChecksum(length=last + 1, frame_id=frame_id, final_xor=0xFF ^ FCA_GIORGIO_XOR.get(
+        frame_id, FCA_GIORGIO_DEFAULT_XOR))
 
 
 def _autosar_p1(message: Message, crc: Signal, counter_signal: str | None, data_id: object,
@@ -633,6 +679,8 @@ def make_checksum(
         return _honda(message, crc, where)
     if algorithm == "hyundai-canfd":
         return _hyundai_canfd(message, crc, where)
+    if algorithm == "fca-giorgio":
+        return _fca_giorgio(message, crc, where)
     if algorithm == "autosar-p1":
         return _autosar_p1(message, crc, counter_signal, data_id, data_id_mode, where)
     if algorithm == "autosar-p2":

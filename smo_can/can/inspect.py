@@ -57,7 +57,7 @@ _UNIT_SCALES = {"km/h": 1 / 3.6, "kph": 1 / 3.6, "kmh": 1 / 3.6, "km^h": 1 / 3.6
                 "unit_kilometerperhour": 1 / 3.6, "m/s": 1.0, "mph": 0.44704}
 """SI factor of the wheel-speed units DBCs write (a wheel speed found by name)."""
 _CHECKSUM_NAME = re.compile(r"(?i)(checksum|chksum|crc|(^|_)sum$|^.*sum$)")
-_TRIED = ("j1850", "toyota", "honda", "hyundai-canfd")
+_TRIED = ("j1850", "toyota", "honda", "hyundai-canfd", "fca-giorgio")
 """Checksum families a trial can check without a data ID list (AUTOSAR P2 needs one)."""
 
 
