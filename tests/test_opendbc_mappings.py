@@ -250,6 +250,45 @@ def hyundai_bus(values: dict[str, float]) -> BusValues:
     }
 
 
+# ----------------------------------------------------------------------------- FCA Giorgio
+
+
+def fca_frames(k: int) -> list[Packed]:
+    """Frame k of each mapped message of fca_giorgio.toml, COUNTER k mod 16; k = 0:
+    -20 deg, a_y -1.5 m/s^2, yaw -0.14 rad/s (YAW_RATE's factor is negative: its raw
+    count rises to the right). The front wheels carry other values."""
+    s = sign(k)
+    counter = float(k % 16)
+    angle = s * (20.0 + 9.3 * k)                  # deg
+    yaw = s * (0.14 + 0.0281 * k)                 # rad/s
+    lat = s * (1.5 + 0.37 * k)                    # m/s^2
+    lon = -s * (0.5 + 0.21 * k)                   # m/s^2
+    left, right = 10.0 + 1.7 * k, 10.5 + 1.7 * k  # m/s
+    return [
+        ("EPS_1", {"STEERING_ANGLE": angle, "COUNTER": counter},
+         {"steering_wheel_angle": (angle * DEG, 0.05 * DEG + EXACT)}),
+        ("ABS_2", {"YAW_RATE": yaw, "LATERAL_ACCEL": lat, "LONG_ACCEL": lon, "COUNTER": counter},
+         {"yaw_rate": (yaw, 0.0007 + EXACT), "lateral_acceleration": (lat, 0.005 + EXACT),
+          "longitudinal_acceleration": (lon, 0.005 + EXACT)}),
+        ("ABS_1", {"WHEEL_SPEED_RL": left, "WHEEL_SPEED_RR": right, "WHEEL_SPEED_FL": 30.0,
+                   "WHEEL_SPEED_FR": 1.0, "COUNTER": counter},
+         {"wheel_speed_rear_left": (left, 0.0085 + EXACT),
+          "wheel_speed_rear_right": (right, 0.0085 + EXACT)}),
+    ]
+
+
+def fca_bus(values: dict[str, float]) -> BusValues:
+    """What opendbc must read from frames of the role values (SI)."""
+    return {
+        "EPS_1": {"STEERING_ANGLE": (values["steering_wheel_angle"] / DEG, 0.05 + EXACT)},
+        "ABS_2": {"YAW_RATE": (values["yaw_rate"], 0.0007 + EXACT),
+                  "LATERAL_ACCEL": (values["lateral_acceleration"], 0.005 + EXACT),
+                  "LONG_ACCEL": (values["longitudinal_acceleration"], 0.005 + EXACT)},
+        "ABS_1": {"WHEEL_SPEED_RL": (values["wheel_speed_rear_left"], 0.0085 + EXACT),
+                  "WHEEL_SPEED_RR": (values["wheel_speed_rear_right"], 0.0085 + EXACT)},
+    }
+
+
 # ----------------------------------------------------------------------------- platforms
 
 
@@ -283,12 +322,16 @@ HONDA = Platform("honda_civic_hatchback_ex_2017_can", "honda_civic_hatchback_ex_
 VW = Platform("vw_mqb", "vw_mqb", vw_frames, vw_bus, resolution(0.05, 0.005, 0.005 * G, 0.03125 / 2))
 HYUNDAI = Platform("hyundai_canfd", "hyundai_canfd_generated", hyundai_frames, hyundai_bus,
                    resolution(0.05, 0.0025, 0.000064 * G, 0.000064 * G, 0.015625))
+FCA = Platform("fca_giorgio", "fca_giorgio", fca_frames, fca_bus,
+               resolution(0.05, 0.0007 / DEG, 0.005, 0.005, 0.0085 * 3.6))
 
 needs_e2e = pytest.mark.skipif(importlib.util.find_spec("e2e") is None,
                                reason="vw_mqb's autosar-p2 checksums need autosar-e2e")
 PLATFORMS = [pytest.param(TOYOTA, id="toyota"), pytest.param(HONDA, id="honda"),
-             pytest.param(VW, id="vw", marks=needs_e2e), pytest.param(HYUNDAI, id="hyundai_canfd")]
-COUNTED = [pytest.param(HONDA, id="honda"), pytest.param(VW, id="vw", marks=needs_e2e)]
+             pytest.param(VW, id="vw", marks=needs_e2e), pytest.param(HYUNDAI, id="hyundai_canfd"),
+             pytest.param(FCA, id="fca_giorgio")]
+COUNTED = [pytest.param(HONDA, id="honda"), pytest.param(VW, id="vw", marks=needs_e2e),
+           pytest.param(FCA, id="fca_giorgio")]
 
 
 @functools.cache
@@ -423,6 +466,20 @@ def test_hyundai_canfd_is_read_as_fd_and_warns_of_the_steering_angle_range() -> 
     assert len(overlapping) == 1 and "SCC_CONTROL" in overlapping[0], loaded.warnings
     short = [m for m in loaded.database.messages if m.length <= 8]
     assert short and not any(m.is_fd for m in short)  # the DBC's 8-byte messages stay classic
+
+
+def test_fca_giorgio_warns_of_its_raw_limit_ranges() -> None:
+    """fca_giorgio.toml loads from the DBC as published (a 29-bit ID written without its
+    flag, repaired and named); its four offset signals' raw-limit ranges are warned as
+    decoration, and nothing else."""
+    loaded = config(FCA.toml)
+    ranges = range_warnings(loaded)
+    assert sorted(w.split(":")[0] for w in ranges) == [
+        "ABS_2.LATERAL_ACCEL", "ABS_2.LONG_ACCEL", "ABS_2.YAW_RATE", "EPS_1.STEERING_ANGLE"]
+    assert any("read as 29-bit (CAM_UNKNOWN_6)" in w for w in loaded.warnings), loaded.warnings
+    assert not any(s.fd for s in loaded.messages.values())
+    assert {s.checksum.algorithm for s in loaded.messages.values() if s.checksum} == {
+        "fca-giorgio"}
 
 
 # ----------------------------------------------------------------------------- 2. decoding
