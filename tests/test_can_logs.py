@@ -73,6 +73,30 @@ def test_round_trip_every_format(tmp_path: Path, name: str) -> None:
         assert first == pytest.approx(start, abs=tolerance)
 
 
+def test_a_db_log_keeps_every_frame_written_at_once(tmp_path: Path) -> None:
+    """python-can's SqliteWriter ends its thread after the batch in hand when stopped, and
+    what was still queued is lost: 501 of 5000 frames written in a burst (python-can 4.6).
+    open_log_writer's writer waits for the queue first."""
+    path = tmp_path / "burst.db"
+    writer = open_log_writer(path)
+    for k in range(5000):
+        writer.on_message_received(frame(0x123, bytes((k % 256,)) * 8, k * 0.001, "can0"))
+    writer.stop()
+    back = list(read_log(path))
+    assert len(back) == 5000
+    assert [m.data[0] for m in back[-3:]] == [4997 % 256, 4998 % 256, 4999 % 256]
+
+
+def test_a_trc_log_of_fd_frames_is_refused_before_any_work() -> None:
+    from smo_can.io.logs import check_fd_log
+
+    with pytest.raises(ConfigError, match=r"x\.trc: python-can's \.trc writer drops CAN FD "
+                                          r"frames, and A, B are CAN FD; write \.log"):
+        check_fd_log("x.trc", "A, B")
+    for name in ("x.log", "x.asc", "x.blf", "x.csv", "x.db", "x.log.gz"):
+        check_fd_log(name, "A")  # kept (.csv / .db without the FD flag, which replay reads)
+
+
 @pytest.mark.parametrize("name", [".trc.gz", ".csv.gz", ".log.gz", ".db"])
 def test_replay_and_log2csv_read_compressed_logs(tmp_path: Path, name: str,
                                                  capsys: pytest.CaptureFixture[str]) -> None:

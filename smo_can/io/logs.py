@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import gzip
 import importlib.util
+import time
 import zlib
 from collections.abc import Iterator
 from pathlib import Path
@@ -223,12 +224,47 @@ def check_log_writable(path: str | Path) -> str:
     return suffix
 
 
+FD_DROPPING_SUFFIXES = (".trc",)
+"""Formats whose python-can writer drops CAN FD frames (TRCWriter: "Logging CAN FD is not
+implemented", once per frame, and an empty file). ``.csv`` and ``.db`` keep them but lose
+the FD flag (replay still reads them: a classic frame of an FD message is accepted)."""
+
+
+def check_fd_log(path: str | Path, messages: str) -> None:
+    """ConfigError naming ``path`` when its format would drop the CAN FD frames of
+    ``messages`` (their names, in words); checked before any work."""
+    suffix, _ = log_format(path)
+    if suffix in FD_DROPPING_SUFFIXES:
+        raise ConfigError(f"{path}: python-can's {suffix} writer drops CAN FD frames, and "
+                          f"{messages} are CAN FD; write .log (candump -L), .asc or .blf")
+
+
+class _DrainedSqliteWriter(can.Listener):
+    """python-can's SqliteWriter, stopped only once its queue is empty: its ``stop`` ends the
+    writer thread after the batch in hand, and what was still queued is lost (python-can
+    4.6: 501 of 5000 frames written at once)."""
+
+    def __init__(self, writer: can.SqliteWriter) -> None:
+        self._writer = writer
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self._writer.on_message_received(msg)
+
+    def stop(self) -> None:
+        writer = self._writer
+        thread = getattr(writer, "_writer_thread", None)
+        while not writer.buffer.empty() and (thread is None or thread.is_alive()):
+            time.sleep(0.005)  # the writer thread drains it in batches
+        writer.stop()
+
+
 def open_log_writer(path: str | Path) -> can.Listener:
     """A python-can writer for ``path`` (can.Logger: ``.log`` is candump -L, ``.asc``,
     ``.blf``, ``.csv``, ``.trc``, ``.db``, ``.mf4``, each also ``SUFFIX.gz``)."""
     suffix = check_log_writable(path)
     try:
-        return can.Logger(str(path))
+        writer = can.Logger(str(path))
+        return _DrainedSqliteWriter(writer) if isinstance(writer, can.SqliteWriter) else writer
     except (ImportError, NotImplementedError) as exc:  # (.mf4 without asammdf: the latter)
         raise ConfigError(f"{path}: cannot write {suffix} logs: {exc}; install python-can's "
                           "optional dependency (for .mf4: pip install 'smo-can[mf4]')") from None
