@@ -148,6 +148,10 @@ def test_csv2log_writes_the_fd_messages_as_fd(tmp_path: Path) -> None:
     frames = list(read_log(log))
     assert frames and all(m.is_fd for m in frames if m.arbitration_id in IDS.values())
     assert {m.arbitration_id for m in frames} >= set(IDS.values())
+    # python-can's .trc writer drops FD frames (once a warning per frame, an empty file)
+    assert main(["csv2log", str(drive_csv), "--config", str(config), "-o",
+                 str(tmp_path / "drive.trc")]) == 3
+    assert not (tmp_path / "drive.trc").exists()
 
 
 def _toml(document: dict) -> str:

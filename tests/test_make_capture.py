@@ -13,6 +13,8 @@ from smo_can.cli.main import main as smo_can
 
 make_capture = load_tool("make_capture")
 TOYOTA = str(Path(__file__).parent.parent / "dbc" / "examples" / "toyota_new_mc_pt.toml")
+TOYOTA_PERIODS = ["--period", "KINEMATICS=0.0125", "--period", "STEER_ANGLE_SENSOR=0.0125",
+                  "--period", "SPEED=0.025"]
 OTHER = str(Path(__file__).parent.parent / "dbc" / "examples" / "other_layout.toml")
 
 
@@ -78,3 +80,40 @@ def test_wheels_in_a_mapped_message_is_refused(tmp_path: Path,
                               "--wheels", "WHEEL_SPEED,WHL_SPD_RL,WHL_SPD_RR"]) == 3
     assert "wheel speeds' message WHEEL_SPEED is mapped" in capsys.readouterr().err
     assert not (tmp_path / "c.log").exists()
+
+
+def test_a_capture_named_as_its_truth_or_vehicle_is_refused(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """-o capture.csv: the truth CSV written beside it had the same name, and overwrote it."""
+    for name in ("capture.csv", "capture.toml"):
+        assert make_capture.main(["step_steer", "--config", TOYOTA,
+                                  "-o", str(tmp_path / name)]) == 3
+        assert "name the capture .log, .asc or .blf" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_wheels_too_narrow_for_the_speeds_is_a_clear_refusal(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A --wheels signal that cannot carry the speeds (CLUTCH.ACCEL_NET: +-6.55 at most):
+    exit 3 naming --wheels, not a traceback."""
+    assert make_capture.main(["step_steer", "--config", TOYOTA, "-o", str(tmp_path / "c.log"),
+                              "--wheels", "CLUTCH,ACCEL_NET,ACCEL_NET", *TOYOTA_PERIODS]) == 3
+    err = capsys.readouterr().err
+    assert err.startswith("make_capture: --wheels CLUTCH: ") and "cannot carry" in err, err
+
+
+def test_an_fd_mapping_is_refused_in_a_format_that_drops_fd_frames(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("opendbc")
+    mapping = str(Path(TOYOTA).parent / "hyundai_canfd.toml")
+    periods = ["--period", "ESC_02_10ms=0.01", "--period", "STEERING_SENSORS=0.01",
+               "--period", "WHEEL_SPEEDS=0.02"]
+    assert make_capture.main(["step_steer", "--config", mapping, "-o", str(tmp_path / "c.trc"),
+                              *periods]) == 3
+    assert "drops CAN FD frames, and ESC_02_10ms, STEERING_SENSORS, WHEEL_SPEEDS are CAN FD" in (
+        capsys.readouterr().err)
+    assert make_capture.main(["step_steer", "--config", mapping, "-o", str(tmp_path / "c.log"),
+                              *periods[:2]]) == 3
+    assert "give period [s] (here: --period MESSAGE=SECONDS)" in capsys.readouterr().err
+    assert make_capture.main(["step_steer", "--config", mapping, "-o", str(tmp_path / "c.blf"),
+                              *periods]) == 0

@@ -29,7 +29,7 @@ from smo_can.cli.common import atomic_output
 from smo_can.errors import ConfigError
 from smo_can.exit_codes import EXIT_CONFIG, EXIT_OK
 from smo_can.io.drive_csv import write_drive_csv
-from smo_can.io.logs import beside
+from smo_can.io.logs import beside, check_fd_log
 from smo_can.io.vehicle_toml import vehicle_config_to_toml
 from smo_can.sim.maneuvers import MANEUVERS, make_drive, vehicle_config_for
 from smo_can.testing.capture import Traffic, WheelSpeeds, bus_frames, with_periods, write_capture
@@ -67,6 +67,13 @@ def _track_width(text: str) -> float:
     return width
 
 
+def _with_flag(text: str) -> str:
+    """A config error about a missing period, with the option that gives one here."""
+    if "no GenMsgCycleTime and no period" in text:
+        return text + " (here: --period MESSAGE=SECONDS)"
+    return text
+
+
 def main(argv: list[str] | None = None) -> int:
     """Write the capture, the drive CSV and the vehicle TOML; the exit status."""
     parser = argparse.ArgumentParser(description=__doc__,
@@ -88,14 +95,28 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=1, help="the drive's noise seed")
     args = parser.parse_args(argv)
     output = Path(args.output)
+    if output in (beside(output, ".csv"), beside(output, ".toml")):
+        print(f"make_capture: {output}: the truth CSV and the vehicle TOML are written beside "
+              "the capture with those suffixes; name the capture .log, .asc or .blf",
+              file=sys.stderr)
+        return EXIT_CONFIG
     try:
         truth = with_periods(args.config, dict(args.period))
         drive = make_drive(args.maneuver, args.seed)
         frames = bus_frames(drive, truth, Traffic(args.wheels, max(0, args.filler), 0.025,
                                                   args.track_width),
                             seed=args.seed)
+        fd = sorted({name for name, m in truth.messages.items() if m.fd}) or (
+            ["the DBC's other messages"] if any(m.is_fd for m in frames) else [])
+        if fd:
+            check_fd_log(output, ", ".join(fd))
     except (ConfigError, KeyError, OSError, ValueError) as exc:
-        print(f"make_capture: {exc}", file=sys.stderr)
+        print(f"make_capture: {_with_flag(str(exc))}", file=sys.stderr)
+        return EXIT_CONFIG
+    except OverflowError as exc:  # a --wheels signal too narrow for the drive's speeds
+        print(f"make_capture: --wheels {args.wheels.message}: {str(exc).rstrip('.')}: its "
+              "signals cannot carry the drive's wheel speeds (km/h); are they this car's wheel "
+              "speeds?", file=sys.stderr)
         return EXIT_CONFIG
     try:
         write_capture(frames, output)

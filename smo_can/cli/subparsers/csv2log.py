@@ -34,12 +34,14 @@ from smo_can.cli.common import (
 from smo_can.daemon.loop import DaemonSettings
 from smo_can.errors import ConfigError
 from smo_can.io.drive_csv import TIME_LIMIT, read_drive_csv
-from smo_can.io.logs import check_log_writable, frame, open_log_writer
+from smo_can.io.logs import check_fd_log, check_log_writable, frame, open_log_writer
 
 
 def _run(args: argparse.Namespace) -> int:
     config = load_can(args.config, args.dbc)
     check_outputs([args.output], [args.drive, args.config, args.dbc, *config_files(config)])
+    if config.fd_keys:
+        check_fd_log(args.output, ", ".join(n for n, m in config.messages.items() if m.fd))
     if args.output != STDOUT:
         check_log_writable(args.output)  # on the user's path, not the temporary file's
     drive = read_drive_csv(args.drive)
