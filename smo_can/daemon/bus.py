@@ -26,6 +26,7 @@ import socket
 import threading
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import can
@@ -85,6 +86,18 @@ def _interface_present(channel: str) -> bool:
     except OSError:
         return os.path.exists(f"/sys/class/net/{channel}")
     return True
+
+
+CANFD_MTU = 72
+"""The MTU of a SocketCAN interface that carries CAN FD frames (a classic one has 16)."""
+
+
+def _mtu(channel: str) -> int | None:
+    """The interface's MTU from sysfs (None: unknown)."""
+    try:
+        return int(Path(f"/sys/class/net/{channel}/mtu").read_text())
+    except (OSError, ValueError):
+        return None
 
 
 def _filters_of(receive_ids: Sequence[int | tuple[int, bool]]) -> list[dict[str, Any]]:
@@ -182,6 +195,7 @@ class BusManager:
         self._fd = fd
         """The mapping reads CAN FD frames: a SocketCAN socket is opened with python-can's
         ``fd=True`` (CAN_RAW_FD_FRAMES), without which the kernel never hands it one."""
+        self._warn_fd()
         self._wall_clock = wall_clock
         self.input_lag = CostWindow()
         """Age [s] of the newest frame read when a drain ends, by its kernel receive
@@ -214,16 +228,43 @@ class BusManager:
         FD frames (None: as before). A SocketCAN socket that must change that is reopened."""
         self._filters = _filters_of(receive_ids)
         if fd is not None and fd != self._fd:
+            asked = self._asks_fd
             self._fd = fd
-            if self._opener is not None and self._fd_socket_option:  # opening the old way
+            self._warn_fd()
+            if self._asks_fd != asked and self._opener is not None:  # opening the old way
                 self._opener.abandon()
                 self._opener = None
                 self._retry_at = self._clock()
-            if self.bus is not None and self._fd_socket_option:
+            if self._asks_fd != asked and self.bus is not None:
                 self._reopen_now(f"CAN FD frames {'read' if fd else 'no longer read'}")
                 return
         if self.bus is not None and self._kernel_filters:
             self.bus.set_filters(self._filters)  # type: ignore[arg-type]
+
+    def _warn_fd(self) -> None:
+        """Say where FD frames cannot be asked for here: an interface whose FD options are
+        bit timings that only its user knows (python-can's configuration file sets them)."""
+        if self._fd and not self._fd_socket_option and self.interface != "virtual":
+            self.events.warning(
+                "fd_not_requested", interface=self.interface, channel=self.channel,
+                reason="the mapping reads CAN FD frames; set this interface's FD options (fd, "
+                       "data_bitrate, ...) in python-can's configuration file "
+                       "(/etc/can.conf or ~/can.conf)")
+
+    def _warn_mtu(self) -> None:
+        """A SocketCAN interface with a classic MTU never carries an FD frame."""
+        mtu = _mtu(self.channel) if self._fd and self._asks_fd else None
+        if mtu is not None and mtu < CANFD_MTU:
+            self.events.warning(
+                "fd_mtu", channel=self.channel, mtu=mtu,
+                reason=f"the mapping reads CAN FD frames and {self.channel} is a classic CAN "
+                       f"interface (mtu {mtu}); set it up for FD: ip link set {self.channel} "
+                       "type can bitrate B dbitrate D fd on (vcan: mtu 72)")
+
+    @property
+    def _asks_fd(self) -> bool:
+        """Opened with python-can's fd=True: asked for here, or given in the bus options."""
+        return bool(self._options.get("fd", self._fd and self._fd_socket_option))
 
     @property
     def _fd_socket_option(self) -> bool:
@@ -247,7 +288,7 @@ class BusManager:
         filters = self._filters if self._kernel_filters else None
         fd = {"fd": True} if self._fd and self._fd_socket_option else {}
         return dict(interface=self.interface, channel=self.channel, can_filters=filters,
-                    **{**fd, **self._options})
+                    **{**fd, **self._options})  # (what _asks_fd says)
 
     def open(self) -> bool:
         """Try to open the bus once, now; on failure schedule the next try (backoff up to 5 s)."""
@@ -275,7 +316,9 @@ class BusManager:
             bus.set_filters(self._filters)  # type: ignore[arg-type]
         self.events.info("bus_open", interface=self.interface, channel=self.channel,
                          filters=",".join(f"{f['can_id']:#x}" for f in self._filters),
-                         **({"fd": 1} if self._fd and self._fd_socket_option else {}))
+                         **({"fd": 1} if self._asks_fd else {}))
+        if self._kernel_filters:
+            self._warn_mtu()
 
     def maintain(self) -> None:
         """Reopen a closed bus when its backoff has passed (called every tick, never blocks)."""
