@@ -156,6 +156,24 @@ def flips(data: bytes) -> Iterator[bytes]:
         yield bytes(corrupted)
 
 
+def check_packer_frame(algorithm: str, kind: type, msg: Message, data: bytes,
+                       checksum_bits: tuple[int, int]) -> Checksum:
+    """The checksum of ``msg`` passes a frame of opendbc's packer, fails every single-bit
+    corruption of it, and ``fill`` writes the packer's own checksum back after
+    ``checksum_bits`` = (byte, mask) of it were spoiled."""
+    checksum = make_checksum(algorithm=algorithm, message=msg, crc_signal="CHECKSUM",
+                             where=f"[messages.{msg.name}]")
+    assert isinstance(checksum, kind)
+    assert checksum.valid(data), msg.name
+    assert not any(checksum.valid(corrupted) for corrupted in flips(data)), msg.name
+    refilled = bytearray(data)
+    byte, mask = checksum_bits
+    refilled[byte] ^= mask
+    checksum.fill(refilled)
+    assert refilled == data, msg.name  # fill reproduces the packer's checksum
+    return checksum
+
+
 def crc8h2f(data: bytes) -> int:
     """CRC-8H2F (AUTOSAR Crc_CalculateCRC8H2F: poly 0x2F, init 0xFF, final XOR 0xFF),
     bit by bit, independent of the package."""
@@ -250,15 +268,7 @@ def test_toyota_packer_frames_are_valid_and_every_single_bit_corruption_is_not()
     assert len(names) >= 10 and "SPEED" in names
     frames = 0
     for msg, data in packer_frames(TOYOTA, names, count=4, seed=1):
-        checksum = make_checksum(algorithm="toyota", message=msg, crc_signal="CHECKSUM",
-                                 where=f"[messages.{msg.name}]")
-        assert isinstance(checksum, ToyotaChecksum)
-        assert checksum.valid(data)
-        assert not any(checksum.valid(corrupted) for corrupted in flips(data))
-        refilled = bytearray(data)
-        refilled[-1] ^= 0x5A
-        checksum.fill(refilled)
-        assert refilled == data  # fill reproduces the packer's checksum
+        check_packer_frame("toyota", ToyotaChecksum, msg, data, (-1, 0x5A))
         frames += 1
     assert frames == 4 * len(names)
 
@@ -305,16 +315,10 @@ def test_honda_packer_frames_are_valid_and_every_single_bit_corruption_is_not() 
     frames = extended = 0
     for dbc_name, name in honda_names():
         for msg, data in packer_frames(dbc_name, [name], count=4, seed=2):
-            checksum = make_checksum(algorithm="honda", message=msg, crc_signal="CHECKSUM",
-                                     where=f"[messages.{msg.name}]")
+            checksum = check_packer_frame("honda", HondaChecksum, msg, data,
+                                          (-1, 0x0F))  # only the checksum nibble
             assert isinstance(checksum, HondaChecksum)
             assert checksum.extended == msg.is_extended_frame
-            assert checksum.valid(data)
-            assert not any(checksum.valid(corrupted) for corrupted in flips(data))
-            refilled = bytearray(data)
-            refilled[-1] ^= 0x0F  # only the checksum nibble
-            checksum.fill(refilled)
-            assert refilled == data
             frames += 1
             extended += msg.is_extended_frame
     assert extended == 8 and frames > 80
@@ -370,15 +374,7 @@ def test_hyundai_canfd_packer_frames_are_valid_and_every_single_bit_corruption_i
     assert {8, 16, 24, 32} <= lengths  # every XOR constant (no other length here: below)
     frames = 0
     for msg, data in packer_frames(HYUNDAI_CANFD, names, count=2, seed=3):
-        checksum = make_checksum(algorithm="hyundai-canfd", message=msg, crc_signal="CHECKSUM",
-                                 where=f"[messages.{msg.name}]")
-        assert isinstance(checksum, HyundaiCanFdChecksum)
-        assert checksum.valid(data), msg.name
-        assert not any(checksum.valid(corrupted) for corrupted in flips(data)), msg.name
-        refilled = bytearray(data)
-        refilled[0] ^= 0x5A
-        checksum.fill(refilled)
-        assert refilled == data  # fill reproduces the packer's checksum
+        check_packer_frame("hyundai-canfd", HyundaiCanFdChecksum, msg, data, (0, 0x5A))
         frames += 1
     assert frames == 2 * len(names)
 
@@ -429,15 +425,7 @@ def test_fca_giorgio_packer_frames_are_valid_and_every_single_bit_corruption_is_
     assert {0xDE, 0x106, 0x122} <= ids
     frames = 0
     for msg, data in packer_frames(FCA_GIORGIO, names, count=4, seed=5):
-        checksum = make_checksum(algorithm="fca-giorgio", message=msg, crc_signal="CHECKSUM",
-                                 where=f"[messages.{msg.name}]")
-        assert isinstance(checksum, FcaGiorgioChecksum)
-        assert checksum.valid(data), msg.name
-        assert not any(checksum.valid(corrupted) for corrupted in flips(data)), msg.name
-        refilled = bytearray(data)
-        refilled[-1] ^= 0x5A
-        checksum.fill(refilled)
-        assert refilled == data
+        check_packer_frame("fca-giorgio", FcaGiorgioChecksum, msg, data, (-1, 0x5A))
         frames += 1
     assert frames == 4 * len(names)
 
