@@ -173,7 +173,7 @@ def test_help_is_plain_with_defaults_every_option_and_exit_codes(
 
 
 EXITS_OF = {verb: {EXIT_OK, EXIT_USAGE, EXIT_CONFIG} for verb in (
-    "section4", "simulate", "estimate", "csv2log", "replay", "log2csv", "score", "tune")}
+    "section4", "simulate", "estimate", "csv2log", "replay", "log2csv", "score", "tune", "draft")}
 """The codes each verb can return, read from its code (most read a file: 3 when it is bad)."""
 EXITS_OF |= {
     "maneuvers": {EXIT_OK, EXIT_USAGE},  # reads no file

@@ -26,6 +26,7 @@ from cantools.database.can import Message
 
 from smo_can.can.checksums import make_checksum
 from smo_can.can.config import CanConfig, SignalMapping
+from smo_can.can.draft import DIMENSIONS, unit_scale, wheel_position
 from smo_can.can.periods import MeasuredPeriod, period_of
 from smo_can.can.ranges import dbc_range, decorative_reason
 from smo_can.can.replay import ReplayResult, complete_rows, log_filter, replay
@@ -53,9 +54,7 @@ STANDSTILL_SPEED = 0.05
 """Rows below this speed [m/s] are standstill (the yaw-rate offset)."""
 KEPT_FRAMES = 400
 """Frames kept per message for the checksum trials."""
-_UNIT_SCALES = {"km/h": 1 / 3.6, "kph": 1 / 3.6, "kmh": 1 / 3.6, "km^h": 1 / 3.6,
-                "unit_kilometerperhour": 1 / 3.6, "m/s": 1.0, "mph": 0.44704}
-"""SI factor of the wheel-speed units DBCs write (a wheel speed found by name)."""
+
 _CHECKSUM_NAME = re.compile(r"(?i)(checksum|chksum|crc|(^|_)sum$|^.*sum$)")
 _TRIED = ("j1850", "toyota", "honda", "hyundai-canfd", "fca-giorgio")
 """Checksum families a trial can check without a data ID list (AUTOSAR P2 needs one)."""
@@ -156,11 +155,6 @@ class _Wheels:
         return self.message.frame_id, bool(self.message.is_extended_frame)
 
 
-def _position(name: str, left: bool) -> bool:
-    tags = ("RL", "HL") if left else ("RR", "HR")
-    return any(re.search(rf"(^|_|[a-z]){tag}(_|$|\d)", name) for tag in tags)
-
-
 def find_rear_wheels(config: CanConfig) -> _Wheels | None:
     """The rear wheel speeds: the mapped roles, else a DBC message with one wheel-speed
     signal per rear wheel (by name: WHEEL_SPEED_RL, WHL_SPD_RR, ESP_HL_Radgeschw_02 ...) in
@@ -175,12 +169,12 @@ def find_rear_wheels(config: CanConfig) -> _Wheels | None:
     for message in config.database.messages:
         speeds = [s for s in message.signals if re.search(r"(?i)(wheel|whl|rad)", s.name)
                   and re.search(r"(?i)(speed|spd|geschw|vel)", s.name)]
-        lefts = [s for s in speeds if _position(s.name, True)]
-        rights = [s for s in speeds if _position(s.name, False)]
+        lefts = [s for s in speeds if wheel_position(s.name, True)]
+        rights = [s for s in speeds if wheel_position(s.name, False)]
         if len(lefts) != 1 or len(rights) != 1:
             continue
-        scale = _UNIT_SCALES.get((lefts[0].unit or "").strip().lower())
-        if scale is not None:
+        scale = unit_scale(lefts[0])
+        if scale in DIMENSIONS["vehicle_speed"]:
             return _Wheels(message, lefts[0].name, rights[0].name, scale, 0.0,
                            f"found by name in the DBC: {message.name}.{lefts[0].name} / "
                            f"{rights[0].name} [{lefts[0].unit}]")

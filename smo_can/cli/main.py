@@ -12,6 +12,7 @@ from smo_can.cli.common import HelpFormatter, every_exit_code
 from smo_can.cli.subparsers import (
     csv2log,
     demo,
+    draft,
     estimate,
     inspect,
     log2csv,
@@ -26,8 +27,8 @@ from smo_can.cli.subparsers import (
 from smo_can.errors import SmoCanError
 from smo_can.exit_codes import EXIT_CONFIG, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE
 
-_SUBCOMMANDS = (run, demo, section4, simulate, estimate, maneuvers, csv2log, replay, inspect,
-                log2csv, score, tune)
+_SUBCOMMANDS = (run, demo, section4, simulate, estimate, maneuvers, csv2log, replay, draft,
+                inspect, log2csv, score, tune)
 
 
 class _VersionAction(argparse.Action):

@@ -1,0 +1,319 @@
+"""A first mapping of a car's DBC, drafted from its signal names and units.
+
+For each input role the signal whose name says what it is (the names published DBCs give:
+opendbc's English ones, VW's German ``LWI_Lenkradwinkel`` / ``ESP_Gierrate``, Hyundai's
+``SAS_Angle`` / ``YAW_RATE`` / ``WHL_SpdRLVal`` ...) and whose unit gives its scale to SI;
+a sign bit beside it (VW's ``VZ`` signals) becomes ``reverse_signal``; the checksum family
+of an opendbc DBC comes from its name as opendbc's own parser picks it (opendbc/can/dbc.py,
+``get_checksum_state``). It is a draft, and says so: which candidate is the car's sensor,
+and every sign, are for ``smo-can inspect`` to confirm on a capture.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+from cantools.database.can import Database, Message, Signal
+
+G = 9.80665
+"""Standard gravity [m/s^2]: a signal in g."""
+DEG = math.pi / 180.0
+
+UNIT_SCALES: dict[str, float] = {
+    "deg": DEG, "degree": DEG, "degrees": DEG, "°": DEG, "unit_degreofarc": DEG,
+    "radians": 1.0, "rad/sec": 1.0,
+    "deg/s": DEG, "degree/s": DEG, "°/s": DEG, "º/s": DEG, "deg/sec": DEG,
+    "unit_degreofarcpersecon": DEG,
+    "rad": 1.0, "rad/s": 1.0,
+    "g": G, "unit_forceofgravi": G,
+    "m/s^2": 1.0, "m/s2": 1.0, "m/s²": 1.0, "m/s/s": 1.0, "mps2": 1.0, "m/s**2": 1.0,
+    "unit_meterpersecondsquar": 1.0, "unit_meterpersecsquar": 1.0,
+    "unit_meterpersecsquare": 1.0, "unit_meterpersecon_squar": 1.0,
+    "unit_meterpersecon2": 1.0, "unit_meterperseconsquar": 1.0,
+    "km/h": 1 / 3.6, "kph": 1 / 3.6, "kmh": 1 / 3.6, "km^h": 1 / 3.6,
+    "unit_kilometerperhour": 1 / 3.6, "unit_kilometerperhou": 1 / 3.6,
+    "m/s": 1.0, "mph": 0.44704,
+}
+"""SI factor of the units DBCs write (lower case), by what the unit is of."""
+
+_ROLE_NAMES: dict[str, tuple[str, str]] = {
+    # role: (a name that is it, a name that is something else beside it)
+    "steering_wheel_angle": (
+        r"(steer|str|sas|lwi|wheel).*(angle|angl|winkel)|^sas_angle$|lenkradwinkel"
+        r"|^stepincomp_an_est$",
+        r"rate|speed|spd|geschw|req|cmd|target|torque|trq|desired|limit|fraction|offset|ofs"
+        r"|vz|qbit|qf|stat|sta$|valid|sign|max|min|delta|road|tire|lka|lkas|eps_|hud|_v$"),
+    "yaw_rate": (
+        r"yaw|gier",
+        r"acc|req|cmd|target|offset|ofs|bias|stat|sta$|qf|qbit|valid|_v$|_ub$|vz|raw|sanity"
+        r"|plaus|msalgn|trlr|hitch|stability|index|lin|comp|desired|calc|cnt|_no_|roll"),
+    "lateral_acceleration": (
+        r"lat.*acc|acc.*lat|accel_?y$|acc_?y$|querbeschl",
+        r"stat|sta$|qf|qbit|valid|_v$|raw|offset|req|cmd|target|clean|related|obj|pos|vel"
+        r"|group|vz|yaw|jerk"),
+    "longitudinal_acceleration": (
+        r"lon.*acc|acc.*lon|accel_?x$|acc_?x$|laengsbeschl|langsbeschl",
+        r"stat|sta$|qf|qbit|valid|_v$|raw|offset|req|cmd|target|related|obj|pos|vel|group"
+        r"|vz|pedal|jerk|max|min"),
+    "vehicle_speed": (
+        r"^(vehicle_?speed|veh_?speed|vehspd|speed|esp_v_signal|v_signal|vspd|veh_?spd"
+        r"|vehiclespeed|veh_v_actlbrk)$",
+        r"req|cmd|target|set|limit|hud|max|min"),
+}
+"""Patterns (case-insensitive) of the signal names of each role, and of the names beside
+them that are not the role (a rate, a request, a status, a quality bit ...). A cluster's
+displayed speed (Hyundai's CF_Clu_Vanz) is not among them: it reads a few percent high."""
+_NEVER = r"crc|checksum|chksum|counter|alive|reserv|unknown|new_signal"
+"""Names no role has."""
+_CANONICAL: dict[str, str] = {
+    "steering_wheel_angle": r"^(steer(ing)?_?(wheel_?)?angle|sas_angle|lwi_lenkradwinkel)$",
+    "yaw_rate": r"^(yaw_?rate|esp_gierrate|yrs_yawrate)$",
+    "lateral_acceleration": r"^(lat(eral)?_?accel(eration)?|accel_y|esp_querbeschleunigung)$",
+    "longitudinal_acceleration": r"^(lon(g|gitudinal)?_?accel(eration)?|accel_x|esp_laengsbeschl)$",
+    "vehicle_speed": r"^(vehicle_?speed|speed|esp_v_signal)$",
+}
+"""The names a role's own signal most often has: before any other candidate."""
+
+_WHEEL_SPEED = r"(?i)(wheel|whl|rad)\w*(speed|spd|geschw|vel)|(speed|spd)\w*(wheel|whl)"
+DIMENSIONS: dict[str, tuple[float, ...]] = {
+    "steering_wheel_angle": (DEG, 1.0),
+    "yaw_rate": (DEG, 1.0),
+    "lateral_acceleration": (G, 1.0),
+    "longitudinal_acceleration": (G, 1.0),
+    "vehicle_speed": (1 / 3.6, 1.0, 0.44704),
+}
+"""The SI factors a role's unit may have: a unit of another quantity is not the role's."""
+
+CHECKSUM_FAMILIES: tuple[tuple[tuple[str, ...], str], ...] = (
+    (("honda_", "acura_"), "honda"),
+    (("toyota_", "lexus_"), "toyota"),
+    (("hyundai_canfd_generated",), "hyundai-canfd"),
+    (("fca_giorgio",), "fca-giorgio"),
+    (("vw_mqb", "vw_mqbevo", "vw_meb"), "autosar-p2"),
+)
+"""opendbc's checksum of a DBC by its name's start, for its signals named CHECKSUM (as
+opendbc/can/dbc.py picks it); VW's data ID lists are opendbc's own
+(``VOLKSWAGEN_MQB_MEB_CONSTANTS``, opendbc/car/volkswagen/mqbcan.py)."""
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One signal that may be a role."""
+
+    message: str
+    signal: str
+    unit: str
+    scale: float | None
+    """SI per DBC unit (None: a unit not known here)."""
+    reverse_signal: str | None = None
+    """The sign bit beside it (``VZ_<name>``: 1 is negative), if any."""
+    fraction: str | None = None
+    """A finer part beside it, summed with it (Toyota's STEER_ANGLE + STEER_FRACTION)."""
+    negated: bool = False
+    """Its name says clockwise or to the right (``_CW``, ``RIGHT``): the scale is negative."""
+
+    @property
+    def where(self) -> str:
+        return f"{self.message}.{self.signal}"
+
+
+@dataclass(frozen=True)
+class RoleDraft:
+    role: str
+    chosen: Candidate | None
+    others: tuple[Candidate, ...]
+
+
+@dataclass(frozen=True)
+class MessageDraft:
+    message: str
+    crc: str | None
+    counter: str | None
+    algorithm: str | None
+    """The family (None: a CHECKSUM whose family is not known from the DBC's name)."""
+    data_id_list: tuple[int, ...] = ()
+    """autosar-p2's 16 data IDs."""
+
+
+@dataclass(frozen=True)
+class Draft:
+    dbc: str
+    """How the DBC is named in the mapping (a path or ``opendbc:NAME``)."""
+    roles: tuple[RoleDraft, ...]
+    messages: tuple[MessageDraft, ...]
+
+    def role(self, name: str) -> RoleDraft | None:
+        return next((r for r in self.roles if r.role == name), None)
+
+
+def wheel_position(name: str, left: bool) -> bool:
+    """The signal name says rear left (``RL``, German ``HL``) or rear right (``RR``, ``HR``):
+    ``WHEEL_SPEED_RL``, ``WHL_SPD_RR``, ``WHL_SpdRLVal``, ``ESP_HL_Radgeschw_02``."""
+    tags = ("RL", "HL") if left else ("RR", "HR")
+    return any(re.search(rf"(^|_|[a-z]){tag}(_|$|\d|[A-Z][a-z])", name) for tag in tags)
+
+
+def unit_scale(signal: Signal) -> float | None:
+    """SI per DBC unit of ``signal`` (None: its unit is not known here)."""
+    return UNIT_SCALES.get((signal.unit or "").strip().lower())
+
+
+def _is(pattern: str, name: str) -> bool:
+    return re.search(pattern, name, re.IGNORECASE) is not None
+
+
+def _candidate(message: Message, signal: Signal) -> Candidate:
+    names = {s.name for s in message.signals}
+    reverse = next((n for n in (f"VZ_{signal.name}", re.sub(r"^([A-Z]+_)", r"\1VZ_", signal.name))
+                    if n in names and n != signal.name), None)
+    fraction = next((n for n in (re.sub(r"(?i)angle", "FRACTION", signal.name),)
+                     if n in names and n != signal.name), None)
+    negated = _is(r"(^|_)(cw|right|rechts)(_|$)", signal.name)
+    return Candidate(message.name, signal.name, signal.unit or "", unit_scale(signal), reverse,
+                     fraction, negated)
+
+
+def _fits(role: str, candidate: Candidate) -> bool:
+    """Its unit is of the role's quantity, or unknown (then the draft says to give a scale)."""
+    return candidate.scale is None or any(
+        math.isclose(candidate.scale, s) for s in DIMENSIONS[role])
+
+
+def _rank(role: str, signal: Signal, candidate: Candidate) -> tuple[bool, bool, int]:
+    """Best first: the role's most common name, a known unit, a real sensor's resolution
+    (more bits)."""
+    return (not _is(_CANONICAL[role], signal.name), candidate.scale is None, -int(signal.length))
+
+
+def role_candidates(database: Database, role: str) -> list[Candidate]:
+    """The signals of ``database`` whose name and unit say they are ``role``, best first."""
+    wanted, other = _ROLE_NAMES[role]
+    found = []
+    for message in database.messages:
+        for signal in message.signals:
+            if (signal.length < 6 or not _is(wanted, signal.name) or _is(other, signal.name)
+                    or _is(_NEVER, signal.name)):
+                continue
+            candidate = _candidate(message, signal)
+            if _fits(role, candidate):
+                found.append((_rank(role, signal, candidate), candidate))
+    return [c for _, c in sorted(found, key=lambda item: item[0])]
+
+
+def rear_wheel_candidates(database: Database) -> list[tuple[Candidate, Candidate]]:
+    """(rear left, rear right) wheel speeds in one message, named as such, in a speed unit."""
+    pairs = []
+    for message in database.messages:
+        speeds = [s for s in message.signals if re.search(_WHEEL_SPEED, s.name)
+                  and s.length >= 6 and unit_scale(s) in DIMENSIONS["vehicle_speed"]]
+        lefts = [s for s in speeds if wheel_position(s.name, True)]
+        rights = [s for s in speeds if wheel_position(s.name, False)]
+        if len(lefts) == 1 and len(rights) == 1:
+            pairs.append((_candidate(message, lefts[0]), _candidate(message, rights[0])))
+    return pairs
+
+
+def _family(dbc: str) -> str | None:
+    if not dbc.startswith("opendbc:"):
+        return None
+    name = dbc.removeprefix("opendbc:")
+    return next((family for starts, family in CHECKSUM_FAMILIES if name.startswith(starts)),
+                None)
+
+
+def _vw_data_ids(frame_id: int) -> tuple[int, ...]:
+    """opendbc's data ID list of a VW MQB / MEB message (empty: none, or no opendbc)."""
+    try:
+        from opendbc.car.volkswagen.mqbcan import VOLKSWAGEN_MQB_MEB_CONSTANTS
+    except ImportError:
+        return ()
+    return tuple(VOLKSWAGEN_MQB_MEB_CONSTANTS.get(frame_id, ()))
+
+
+def _message_draft(message: Message, family: str | None) -> MessageDraft | None:
+    names = {s.name for s in message.signals}
+    crc = next((n for n in ("CHECKSUM", "Checksum", "CRC") if n in names), None)
+    counter = next((n for n in ("COUNTER", "Counter") if n in names), None)
+    if crc is None:
+        return None
+    data_ids = _vw_data_ids(int(message.frame_id)) if family == "autosar-p2" else ()
+    if crc != "CHECKSUM" or (family == "autosar-p2" and len(data_ids) != 16):
+        family = None
+    return MessageDraft(message.name, crc, counter if family not in (None, "toyota") else None,
+                        family, data_ids if family == "autosar-p2" else ())
+
+
+def draft_mapping(database: Database, dbc: str) -> Draft:
+    """The draft of a mapping of ``database`` (named ``dbc`` in the mapping's ``[can]``)."""
+    roles = []
+    for role in ("steering_wheel_angle", "yaw_rate", "lateral_acceleration",
+                 "longitudinal_acceleration", "vehicle_speed"):
+        found = role_candidates(database, role)
+        roles.append(RoleDraft(role, found[0] if found else None, tuple(found[1:4])))
+    wheels = rear_wheel_candidates(database)
+    speed = roles[-1]
+    if speed.chosen is None and wheels:  # the speed from the rear wheels' mean
+        roles[-1:] = [RoleDraft("wheel_speed_rear_left", wheels[0][0], ()),
+                      RoleDraft("wheel_speed_rear_right", wheels[0][1], ())]
+    used = {r.chosen.message for r in roles if r.chosen is not None}
+    family = _family(dbc)
+    messages = tuple(d for m in database.messages if m.name in sorted(used)
+                     if (d := _message_draft(m, family)) is not None)
+    return Draft(dbc, tuple(roles), messages)
+
+
+def draft_toml(draft: Draft) -> str:
+    """The mapping TOML of a draft, with what is not checked said in comments."""
+    lines = [
+        f"# Drafted by smo-can draft from {draft.dbc}:",
+        "# each signal chosen by its name and unit. NOT CHECKED: which candidate is the car's",
+        "# sensor, and every sign. Next: a capture of the car, then",
+        "#   smo-can inspect CAPTURE.log --config THIS.toml --vehicle YOUR-CAR.toml",
+        "",
+        "[can]",
+        f'dbc = "{draft.dbc}"',
+    ]
+    for message in draft.messages:
+        lines += ["", f"[messages.{message.message}]"]
+        if message.counter is not None:
+            lines.append(f'counter = "{message.counter}"')
+        if message.algorithm is not None:
+            lines += [f'crc = "{message.crc}"', f'crc_algorithm = "{message.algorithm}"']
+            if message.data_id_list:
+                lines.append("data_id_list = [" + ", ".join(f"0x{v:02X}" for v in
+                                                          message.data_id_list) + "]")
+        else:
+            lines.append(f'# crc = "{message.crc}"   # its family: smo-can inspect names it '
+                         "on a capture")
+    for role in draft.roles:
+        lines.append("")
+        if role.chosen is None:
+            lines += [f"# [signals.{role.role}]: no signal of the DBC is named as one: map it "
+                      "by hand (README, Your car)"]
+            continue
+        lines += [f"[signals.{role.role}]", *_signal_lines(role.chosen)]
+        lines += [f"# or: {c.where} [{c.unit or 'no unit'}]" for c in role.others]
+    return "\n".join(lines) + "\n"
+
+
+def _signal_lines(candidate: Candidate) -> list[str]:
+    unit = candidate.unit or "no unit"
+    signal = (f'["{candidate.signal}", "{candidate.fraction}"]   # summed' if candidate.fraction
+              else f'"{candidate.signal}"')
+    lines = [f'message = "{candidate.message}"', f"signal = {signal}"]
+    sign = -1.0 if candidate.negated else 1.0
+    said = "negated: its name says clockwise / right" if candidate.negated else "not checked"
+    if candidate.scale is None:
+        lines.append(f"# scale = ?   # its unit [{unit}] is not known here: give SI per DBC unit"
+                     + ("; negative: its name says clockwise / right" if candidate.negated else ""))
+    elif sign * candidate.scale != 1.0:
+        lines.append(f"scale = {sign * candidate.scale!r}   # [{unit}] -> SI; the sign {said}")
+    else:
+        lines.append(f"# [{unit}]: SI already; the sign not checked")
+    if candidate.reverse_signal is not None:
+        lines += [f'reverse_signal = "{candidate.reverse_signal}"',
+                  "reverse_value = 1   # 1: negative (a sign bit); not checked",
+                  "forward_value = 0"]
+    return lines

@@ -1,0 +1,165 @@
+"""``smo-can draft``: a mapping drafted from a DBC's names and units, on published DBCs
+as they are. The drafts are held against the example mappings written by hand
+(dbc/examples/), and one is carried through to inspect on a capture of the car."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from smo_can.can.config import load_can_config, parse_can_config
+from smo_can.can.dbc import load_dbc
+from smo_can.can.draft import draft_mapping, draft_toml, wheel_position
+from smo_can.cli.main import main
+from smo_can.testing.capture import bus_frames, with_periods, write_capture
+
+pytest.importorskip("opendbc")
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "dbc" / "examples"
+DEG = math.pi / 180.0
+
+
+def drafted(dbc: str) -> dict:
+    """The draft of ``dbc`` as the TOML it writes, parsed."""
+    database = load_dbc(dbc, base=EXAMPLES, used=()).database
+    return tomllib.loads(draft_toml(draft_mapping(database, dbc)))
+
+
+def chosen(document: dict) -> dict[str, tuple[str, object]]:
+    return {role: (t["message"], t["signal"]) for role, t in document["signals"].items()}
+
+
+@pytest.mark.parametrize("example", ["toyota_new_mc_pt", "vw_mqb", "fca_giorgio",
+                                     "hyundai_canfd"])
+def test_the_draft_picks_the_example_mappings_messages_and_checksums(example: str) -> None:
+    """The hand-written example's every role is drafted from the same message (the signal
+    too, but where the DBC has two sensors: Hyundai's ESC_02 and IMU_01 carry the same
+    three), with the same checksum family on the same messages."""
+    if example == "vw_mqb":
+        pytest.importorskip("e2e")
+    hand = tomllib.loads((EXAMPLES / f"{example}.toml").read_text())
+    draft = drafted(hand["can"]["dbc"])
+    parse_can_config(draft, "draft", EXAMPLES)  # it loads as it is
+    hand_roles, draft_roles = chosen(hand), chosen(draft)
+    if example == "fca_giorgio":  # the hand took the wheels, the draft the named speed
+        hand_roles = {r: v for r, v in hand_roles.items() if not r.startswith("wheel")}
+        assert draft_roles.pop("vehicle_speed")[1] == "VEHICLE_SPEED"
+    assert set(draft_roles) == set(hand_roles), (draft_roles, hand_roles)
+    for role, (message, signal) in hand_roles.items():
+        if example == "hyundai_canfd" and message == "ESC_02_10ms":
+            assert draft_roles[role][0] in ("ESC_02_10ms", "IMU_01_10ms")
+            continue
+        assert draft_roles[role] == (message, signal), role
+    used = {message for message, _ in draft_roles.values()}
+    hand_messages = {n: t for n, t in hand.get("messages", {}).items() if n in used}
+    assert hand_messages, "no checksummed message in common"
+    for name, table in hand_messages.items():
+        for key in ("crc", "crc_algorithm", "counter", "data_id_list"):
+            assert draft["messages"][name].get(key) == table.get(key), (name, key)
+
+
+def test_units_signs_and_parts_as_the_names_say() -> None:
+    """deg -> rad, g -> m/s^2, km/h -> m/s; VW's VZ sign bits as reverse_signal; Toyota's
+    STEER_FRACTION summed with STEER_ANGLE; a name that says clockwise or right negated
+    (other_layout's STEER_ANGLE_CW, YAW_RATE_CW, LAT_ACCEL_RIGHT_G)."""
+    pytest.importorskip("e2e")
+    vw = drafted("opendbc:vw_mqb")["signals"]
+    assert vw["steering_wheel_angle"]["scale"] == pytest.approx(DEG)
+    assert vw["steering_wheel_angle"]["reverse_signal"] == "LWI_VZ_Lenkradwinkel"
+    assert vw["yaw_rate"]["reverse_signal"] == "ESP_VZ_Gierrate"
+    assert vw["lateral_acceleration"]["scale"] == pytest.approx(9.80665)
+    assert vw["vehicle_speed"]["scale"] == pytest.approx(1 / 3.6)
+    toyota = drafted("opendbc:toyota_new_mc_pt_generated")["signals"]
+    assert toyota["steering_wheel_angle"]["signal"] == ["STEER_ANGLE", "STEER_FRACTION"]
+    other = drafted(str(EXAMPLES / "other_layout.dbc"))["signals"]
+    assert other["steering_wheel_angle"]["scale"] == pytest.approx(-DEG)
+    assert other["yaw_rate"]["scale"] == pytest.approx(-DEG)
+    assert other["lateral_acceleration"]["scale"] == pytest.approx(-9.80665)
+    assert other["longitudinal_acceleration"]["scale"] == pytest.approx(9.80665)
+    assert {"wheel_speed_rear_left", "wheel_speed_rear_right"} <= set(other)
+
+
+def test_a_role_no_signal_is_named_as_is_left_for_the_user() -> None:
+    """Honda's yaw rate sits in bits the DBC names LAT_ACCEL: no name says yaw, so the draft
+    says to map it by hand (and the mapping loader then names the missing role)."""
+    text = draft_toml(draft_mapping(load_dbc(
+        "opendbc:honda_civic_hatchback_ex_2017_can_generated", base=EXAMPLES, used=()).database,
+        "opendbc:honda_civic_hatchback_ex_2017_can_generated"))
+    assert "# [signals.yaw_rate]: no signal of the DBC is named as one: map it by hand" in text
+    assert "[signals.steering_wheel_angle]" in text
+
+
+@pytest.mark.parametrize(("name", "left", "right"), [
+    ("WHEEL_SPEED_RL", True, False), ("WHL_SPD_RR", False, True), ("WHL_SpdRLVal", True, False),
+    ("ESP_HL_Radgeschw_02", True, False), ("WHL_SpdFLVal", False, False),
+    ("CURL_SPEED", False, False)])
+def test_rear_wheels_are_told_by_their_names(name: str, left: bool, right: bool) -> None:
+    assert (wheel_position(name, True), wheel_position(name, False)) == (left, right)
+
+
+def test_drafted_then_inspected_on_a_capture_names_the_one_wrong_sign(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The whole path of a newcomer with a Hyundai CAN FD car: draft, then inspect on a
+    capture (the car as the example mapping says it sends, its yaw rate clockwise): inspect
+    finds exactly the flipped yaw rate and says to negate it."""
+    truth = tmp_path / "car.toml"
+    truth.write_text((EXAMPLES / "hyundai_canfd.toml").read_text().replace(
+        'signal = "ESC_YawRtVal"\nscale = 0.017453292519943295',
+        'signal = "ESC_YawRtVal"\nscale = -0.017453292519943295'))
+    config = with_periods(truth, {"ESC_02_10ms": 0.01, "STEERING_SENSORS": 0.01,
+                                  "WHEEL_SPEEDS": 0.02})
+    from conftest import drive as library_drive
+
+    write_capture(bus_frames(library_drive("track_laps_dry").rows(slice(0, 6001)), config),
+                  tmp_path / "c.log")
+    assert main(["simulate", "track_laps_dry", "-d", str(tmp_path)]) == 0
+    mapping = tmp_path / "my-can.toml"
+    assert main(["draft", "opendbc:hyundai_canfd_generated", "-o", str(mapping)]) == 0
+    document = tomllib.loads(mapping.read_text())
+    for role in ("yaw_rate", "lateral_acceleration", "longitudinal_acceleration"):
+        document["signals"][role]["message"] = "ESC_02_10ms"  # the sensor this bus carries
+        document["signals"][role]["signal"] = document["signals"][role]["signal"].replace(
+            "IMU_", "ESC_")
+    assert load_can_config(mapping).messages  # the draft as written loads
+    capsys.readouterr()
+    mapping.write_text(_toml(document))
+    code = main(["inspect", str(tmp_path / "c.log"), "--config", str(mapping), "--vehicle",
+                 str(tmp_path / "track_laps_dry.toml")])
+    out = capsys.readouterr().out
+    assert code == 1, out
+    findings = out.split("findings (1):", 1)[1]
+    assert "yaw_rate: sign: its sign is flipped" in findings, out
+    assert "scale = -0.017453292519943295 in [signals.yaw_rate]" in findings, out
+
+
+def _toml(document: dict) -> str:
+    lines = ["[can]", f'dbc = "{document["can"]["dbc"]}"']
+    for section in ("messages", "signals"):
+        for name, table in document.get(section, {}).items():
+            lines.append(f"[{section}.{name}]")
+            for key, value in table.items():
+                lines.append(f"{key} = " + (f'"{value}"' if isinstance(value, str) else
+                                            repr(value).replace("'", '"')))
+    return "\n".join(lines) + "\n"
+
+
+def test_the_verb_refuses_a_missing_dbc_and_writes_to_stdout(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["draft", "opendbc:no_such_car", "-o", str(tmp_path / "m.toml")]) == 3
+    assert "opendbc has no DBC 'no_such_car'" in capsys.readouterr().err
+    assert main(["draft", str(tmp_path / "none.dbc"), "-o", str(tmp_path / "m.toml")]) == 3
+    assert not (tmp_path / "m.toml").exists()
+    assert main(["draft", str(EXAMPLES / "other_layout.dbc"), "-o",
+                 str(tmp_path / "no-dir" / "m.toml")]) == 3
+    capsys.readouterr()
+    assert main(["draft", "opendbc:toyota_new_mc_pt_generated", "-o", "-"]) == 0
+    captured = capsys.readouterr()
+    assert tomllib.loads(captured.out)["signals"]["yaw_rate"]["signal"] == "YAW_RATE"
+    assert "yaw_rate: KINEMATICS.YAW_RATE [deg/s]" in captured.err  # the summary on stderr
+    assert main(["draft", str(EXAMPLES / "other_layout.dbc"), "-o", str(tmp_path / "m.toml")]) == 0
+    document = tomllib.loads((tmp_path / "m.toml").read_text())
+    assert (tmp_path / document["can"]["dbc"]).resolve() == (EXAMPLES / "other_layout.dbc")
