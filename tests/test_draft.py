@@ -38,16 +38,14 @@ def chosen(document: dict) -> dict[str, tuple[str, object]]:
 def test_the_draft_picks_the_example_mappings_messages_and_checksums(example: str) -> None:
     """The hand-written example's every role is drafted from the same message (the signal
     too, but where the DBC has two sensors: Hyundai's ESC_02 and IMU_01 carry the same
-    three), with the same checksum family on the same messages."""
+    three), with the same checksum family on the same messages. (FCA's named
+    VEHICLE_SPEED has no unit: the rear wheels' m/s are taken, as by hand.)"""
     if example == "vw_mqb":
         pytest.importorskip("e2e")
     hand = tomllib.loads((EXAMPLES / f"{example}.toml").read_text())
     draft = drafted(hand["can"]["dbc"])
     parse_can_config(draft, "draft", EXAMPLES)  # it loads as it is
     hand_roles, draft_roles = chosen(hand), chosen(draft)
-    if example == "fca_giorgio":  # the hand took the wheels, the draft the named speed
-        hand_roles = {r: v for r, v in hand_roles.items() if not r.startswith("wheel")}
-        assert draft_roles.pop("vehicle_speed")[1] == "VEHICLE_SPEED"
     assert set(draft_roles) == set(hand_roles), (draft_roles, hand_roles)
     for role, (message, signal) in hand_roles.items():
         if example == "hyundai_canfd" and message == "ESC_02_10ms":
@@ -81,6 +79,45 @@ def test_units_signs_and_parts_as_the_names_say() -> None:
     assert other["lateral_acceleration"]["scale"] == pytest.approx(-9.80665)
     assert other["longitudinal_acceleration"]["scale"] == pytest.approx(9.80665)
     assert {"wheel_speed_rear_left", "wheel_speed_rear_right"} <= set(other)
+
+
+def test_an_unknown_unit_is_a_scale_to_give_and_the_draft_refused_until_then(
+        tmp_path: Path) -> None:
+    """Hyundai's ESP12.YAW_RATE has no unit in the DBC: taken as 1 it read deg/s as rad/s
+    (57x); the draft writes a scale the loader refuses, naming the key."""
+    from smo_can.errors import ConfigError
+
+    draft = draft_mapping(load_dbc("opendbc:hyundai_kia_generic", base=EXAMPLES,
+                                   used=()).database, "opendbc:hyundai_kia_generic")
+    role = draft.role("yaw_rate")
+    assert role is not None and role.chosen is not None and role.chosen.scale is None
+    path = tmp_path / "m.toml"
+    path.write_text(draft_toml(draft))
+    with pytest.raises(ConfigError, match=r"\[signals.yaw_rate\]: scale = 'SI per DBC unit"):
+        load_can_config(path)
+
+
+@pytest.mark.parametrize("dbc", ["opendbc:gwm_haval_h6_phev_2024", "opendbc:toyota_radar_dsu_tssp",
+                                 "opendbc:tesla_radar_bosch_generated", "opendbc:vw_pq",
+                                 "opendbc:nissan_x_trail_2017_generated", "opendbc:mazda_3_2019"])
+def test_what_is_not_the_cars_own_sensor_is_passed_over(dbc: str) -> None:
+    """An odometer's ACCUMULATOR is no acceleration; a radar target's speed or acceleration,
+    a navigation unit's gyro, the torque sensor's or a rate message's angle are not the
+    car's sensors (what a probe of every opendbc DBC found drafted before)."""
+    draft = draft_mapping(load_dbc(dbc, base=EXAMPLES, used=()).database, dbc)
+    picked = {r.role: r.chosen.where for r in draft.roles if r.chosen is not None}
+    for where in picked.values():
+        assert not any(word in where for word in ("ACCUMULATOR", "OBJECT", "Radar", "Navigation",
+                                                  "STEER_TORQUE_SENSOR", "STEER_RATE.")), picked
+
+
+def test_every_string_is_written_as_valid_toml(tmp_path: Path) -> None:
+    """A DBC path with a quote and a backslash (and a unit with both) stays valid TOML."""
+    dbc = tmp_path / 'a "quoted" \\ name.dbc'
+    dbc.write_text((EXAMPLES / "other_layout.dbc").read_text().replace('"deg"', '"deg \\ #"', 1))
+    assert main(["draft", str(dbc), "-o", str(tmp_path / "m.toml")]) == 0
+    document = tomllib.loads((tmp_path / "m.toml").read_text())
+    assert (tmp_path / document["can"]["dbc"]).resolve() == dbc.resolve()
 
 
 def test_a_role_no_signal_is_named_as_is_left_for_the_user() -> None:

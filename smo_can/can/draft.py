@@ -11,6 +11,7 @@ and every sign, are for ``smo-can inspect`` to confirm on a capture.
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from dataclasses import dataclass
@@ -24,14 +25,16 @@ DEG = math.pi / 180.0
 UNIT_SCALES: dict[str, float] = {
     "deg": DEG, "degree": DEG, "degrees": DEG, "°": DEG, "unit_degreofarc": DEG,
     "radians": 1.0, "rad/sec": 1.0,
-    "deg/s": DEG, "degree/s": DEG, "°/s": DEG, "º/s": DEG, "deg/sec": DEG,
-    "unit_degreofarcpersecon": DEG,
+    "deg/s": DEG, "degree/s": DEG, "°/s": DEG, "º/s": DEG, "deg/sec": DEG, "degs": DEG,
+    "deg/sek": DEG, "grad/s": DEG, "grad/sec": DEG, "unit_degreofarcpersecon": DEG,
+    "unit_degreepersecond": DEG, "unit_degree": DEG,
     "rad": 1.0, "rad/s": 1.0,
     "g": G, "unit_forceofgravi": G,
     "m/s^2": 1.0, "m/s2": 1.0, "m/s²": 1.0, "m/s/s": 1.0, "mps2": 1.0, "m/s**2": 1.0,
     "unit_meterpersecondsquar": 1.0, "unit_meterpersecsquar": 1.0,
     "unit_meterpersecsquare": 1.0, "unit_meterpersecon_squar": 1.0,
     "unit_meterpersecon2": 1.0, "unit_meterperseconsquar": 1.0,
+    "unit_meterpersquaresecond": 1.0, "meters/sec/sec": 1.0,
     "km/h": 1 / 3.6, "kph": 1 / 3.6, "kmh": 1 / 3.6, "km^h": 1 / 3.6,
     "unit_kilometerperhour": 1 / 3.6, "unit_kilometerperhou": 1 / 3.6,
     "m/s": 1.0, "mph": 0.44704,
@@ -50,11 +53,11 @@ _ROLE_NAMES: dict[str, tuple[str, str]] = {
         r"acc|req|cmd|target|offset|ofs|bias|stat|sta$|qf|qbit|valid|_v$|_ub$|vz|raw|sanity"
         r"|plaus|msalgn|trlr|hitch|stability|index|lin|comp|desired|calc|cnt|_no_|roll"),
     "lateral_acceleration": (
-        r"lat.*acc|acc.*lat|accel_?y$|acc_?y$|querbeschl",
+        r"lat\w*acc|(^|_)acc(el)?_?lat|accel_?y$|acc_?y$|querbeschl",
         r"stat|sta$|qf|qbit|valid|_v$|raw|offset|req|cmd|target|clean|related|obj|pos|vel"
         r"|group|vz|yaw|jerk"),
     "longitudinal_acceleration": (
-        r"lon.*acc|acc.*lon|accel_?x$|acc_?x$|laengsbeschl|langsbeschl",
+        r"lon\w*acc|(^|_)acc(el)?_?lon|accel_?x$|acc_?x$|laengsbeschl|langsbeschl",
         r"stat|sta$|qf|qbit|valid|_v$|raw|offset|req|cmd|target|related|obj|pos|vel|group"
         r"|vz|pedal|jerk|max|min"),
     "vehicle_speed": (
@@ -65,8 +68,13 @@ _ROLE_NAMES: dict[str, tuple[str, str]] = {
 """Patterns (case-insensitive) of the signal names of each role, and of the names beside
 them that are not the role (a rate, a request, a status, a quality bit ...). A cluster's
 displayed speed (Hyundai's CF_Clu_Vanz) is not among them: it reads a few percent high."""
-_NEVER = r"crc|checksum|chksum|counter|alive|reserv|unknown|new_signal"
+_NEVER = r"crc|checksum|chksum|counter|alive|reserv|unknown|new_signal|accumul"
 """Names no role has."""
+_OTHER_SENDERS = r"radar|object|point|target|navi|ascm|(^|_)(acc|scc|lkas?|adas|cam)(_|$)"
+"""Messages of other ECUs than the car's own sensors: a radar's targets, an ACC or lane
+keeping module's requests, a navigation unit's gyro."""
+_SENSOR_MESSAGES = r"esc|esp|abs|brake|bremse|sas|lwi|kinematics|yrs|imu|dynamic|steer|wheel"
+"""Messages of the ESC, its sensor cluster or the steering angle sensor: first."""
 _CANONICAL: dict[str, str] = {
     "steering_wheel_angle": r"^(steer(ing)?_?(wheel_?)?angle|sas_angle|lwi_lenkradwinkel)$",
     "yaw_rate": r"^(yaw_?rate|esp_gierrate|yrs_yawrate)$",
@@ -129,7 +137,7 @@ class RoleDraft:
 @dataclass(frozen=True)
 class MessageDraft:
     message: str
-    crc: str | None
+    crc: str
     counter: str | None
     algorithm: str | None
     """The family (None: a CHECKSUM whose family is not known from the DBC's name)."""
@@ -181,10 +189,14 @@ def _fits(role: str, candidate: Candidate) -> bool:
         math.isclose(candidate.scale, s) for s in DIMENSIONS[role])
 
 
-def _rank(role: str, signal: Signal, candidate: Candidate) -> tuple[bool, bool, int]:
-    """Best first: the role's most common name, a known unit, a real sensor's resolution
-    (more bits)."""
-    return (not _is(_CANONICAL[role], signal.name), candidate.scale is None, -int(signal.length))
+def _rank(role: str, message: Message, signal: Signal, candidate: Candidate
+          ) -> tuple[bool, bool, bool, bool, int]:
+    """Best first: a message not named for something else (STEER_TORQUE_SENSOR,
+    STEER_RATE), the role's most common name, a sensor's message, a known unit, a real
+    sensor's resolution (more bits)."""
+    return (_is(_ROLE_NAMES[role][1], message.name), not _is(_CANONICAL[role], signal.name),
+            not _is(_SENSOR_MESSAGES, message.name), candidate.scale is None,
+            -int(signal.length))
 
 
 def role_candidates(database: Database, role: str) -> list[Candidate]:
@@ -192,13 +204,15 @@ def role_candidates(database: Database, role: str) -> list[Candidate]:
     wanted, other = _ROLE_NAMES[role]
     found = []
     for message in database.messages:
+        if _is(_OTHER_SENDERS, message.name):
+            continue
         for signal in message.signals:
             if (signal.length < 6 or not _is(wanted, signal.name) or _is(other, signal.name)
                     or _is(_NEVER, signal.name)):
                 continue
             candidate = _candidate(message, signal)
             if _fits(role, candidate):
-                found.append((_rank(role, signal, candidate), candidate))
+                found.append((_rank(role, message, signal, candidate), candidate))
     return [c for _, c in sorted(found, key=lambda item: item[0])]
 
 
@@ -254,7 +268,8 @@ def draft_mapping(database: Database, dbc: str) -> Draft:
         roles.append(RoleDraft(role, found[0] if found else None, tuple(found[1:4])))
     wheels = rear_wheel_candidates(database)
     speed = roles[-1]
-    if speed.chosen is None and wheels:  # the speed from the rear wheels' mean
+    if wheels and (speed.chosen is None or speed.chosen.scale is None):
+        # the speed from the rear wheels' mean (known units), as for a car without one
         roles[-1:] = [RoleDraft("wheel_speed_rear_left", wheels[0][0], ()),
                       RoleDraft("wheel_speed_rear_right", wheels[0][1], ())]
     used = {r.chosen.message for r in roles if r.chosen is not None}
@@ -273,20 +288,21 @@ def draft_toml(draft: Draft) -> str:
         "#   smo-can inspect CAPTURE.log --config THIS.toml --vehicle YOUR-CAR.toml",
         "",
         "[can]",
-        f'dbc = "{draft.dbc}"',
+        f"dbc = {_string(draft.dbc)}",
     ]
     for message in draft.messages:
-        lines += ["", f"[messages.{message.message}]"]
+        lines += ["", f"[messages.{_key(message.message)}]"]
         if message.counter is not None:
-            lines.append(f'counter = "{message.counter}"')
+            lines.append(f"counter = {_string(message.counter)}")
         if message.algorithm is not None:
-            lines += [f'crc = "{message.crc}"', f'crc_algorithm = "{message.algorithm}"']
+            lines += [f"crc = {_string(message.crc)}",
+                      f"crc_algorithm = {_string(message.algorithm)}"]
             if message.data_id_list:
                 lines.append("data_id_list = [" + ", ".join(f"0x{v:02X}" for v in
                                                           message.data_id_list) + "]")
         else:
-            lines.append(f'# crc = "{message.crc}"   # its family: smo-can inspect names it '
-                         "on a capture")
+            lines.append(f"# crc = {_string(message.crc)}   # its family: smo-can inspect "
+                         "names it on a capture")
     for role in draft.roles:
         lines.append("")
         if role.chosen is None:
@@ -294,26 +310,46 @@ def draft_toml(draft: Draft) -> str:
                       "by hand (README, Your car)"]
             continue
         lines += [f"[signals.{role.role}]", *_signal_lines(role.chosen)]
-        lines += [f"# or: {c.where} [{c.unit or 'no unit'}]" for c in role.others]
+        lines += [f"# or: {c.where} [{_unit(c.unit)}]" for c in role.others]
     return "\n".join(lines) + "\n"
 
 
+def _string(text: str) -> str:
+    """A TOML basic string (JSON's escapes are TOML's)."""
+    return json.dumps(text, ensure_ascii=False)
+
+
+def _key(name: str) -> str:
+    """A TOML key: bare where it can be, else quoted."""
+    return name if re.fullmatch(r"[A-Za-z0-9_-]+", name) else _string(name)
+
+
+UNKNOWN_SCALE = "SI per DBC unit: its unit is not known here"
+"""What a draft writes as the scale of a signal whose unit it does not know: a string, which
+the mapping loader refuses with the key named, so that the draft is not run as if 1."""
+
+
+def _unit(text: str) -> str:
+    """A unit for a comment, on one line."""
+    return re.sub(r"\s+", " ", text) or "no unit"
+
+
 def _signal_lines(candidate: Candidate) -> list[str]:
-    unit = candidate.unit or "no unit"
-    signal = (f'["{candidate.signal}", "{candidate.fraction}"]   # summed' if candidate.fraction
-              else f'"{candidate.signal}"')
-    lines = [f'message = "{candidate.message}"', f"signal = {signal}"]
+    unit = _unit(candidate.unit)
+    signal = (f"[{_string(candidate.signal)}, {_string(candidate.fraction)}]   # summed"
+              if candidate.fraction else _string(candidate.signal))
+    lines = [f"message = {_string(candidate.message)}", f"signal = {signal}"]
     sign = -1.0 if candidate.negated else 1.0
     said = "negated: its name says clockwise / right" if candidate.negated else "not checked"
     if candidate.scale is None:
-        lines.append(f"# scale = ?   # its unit [{unit}] is not known here: give SI per DBC unit"
+        lines.append(f"scale = {_string(UNKNOWN_SCALE)}   # [{unit}]: give it, a number"
                      + ("; negative: its name says clockwise / right" if candidate.negated else ""))
     elif sign * candidate.scale != 1.0:
         lines.append(f"scale = {sign * candidate.scale!r}   # [{unit}] -> SI; the sign {said}")
     else:
         lines.append(f"# [{unit}]: SI already; the sign not checked")
     if candidate.reverse_signal is not None:
-        lines += [f'reverse_signal = "{candidate.reverse_signal}"',
+        lines += [f"reverse_signal = {_string(candidate.reverse_signal)}",
                   "reverse_value = 1   # 1: negative (a sign bit); not checked",
                   "forward_value = 0"]
     return lines

@@ -49,15 +49,18 @@ def _run(args: argparse.Namespace) -> int:
     for role in draft.roles:
         chosen = role.chosen
         found = ("none named so: map it by hand" if chosen is None else
-                 f"{chosen.where} [{chosen.unit or 'no unit'}]"
+                 f"{chosen.where}" + (f" + {chosen.fraction}" if chosen.fraction else "")
+                 + f" [{chosen.unit or 'no unit'}]"
+                 + ("; its scale to give (unit unknown)" if chosen.scale is None else "")
                  + (f", {len(role.others)} other candidate(s) in comments" if role.others else ""))
         print(f"{role.role}: {found}", file=report)
     checked = [m.message for m in draft.messages if m.algorithm is not None]
     if checked:
         print(f"checksums as opendbc checks them: {', '.join(checked)}", file=report)
     mapping = "THIS.toml" if args.output == STDOUT else args.output
-    print(f"{args.output}: drafted; its signs are not checked: smo-can inspect CAPTURE.log "
-          f"--config {mapping} --vehicle YOUR-CAR.toml", file=report)
+    print(f"{'the mapping' if args.output == STDOUT else args.output}: drafted; its signs are "
+          f"not checked: smo-can inspect CAPTURE.log --config {mapping} --vehicle YOUR-CAR.toml",
+          file=report)
     return EXIT_OK
 
 
