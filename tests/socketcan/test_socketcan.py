@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import math
 import re
 import subprocess
 import sys
@@ -193,8 +194,25 @@ def test_kernel_filters_pass_only_the_input_ids(scenario: Scenario) -> None:
         before_flood[-1]["rejects"] != "0") else {}
     decoder = {k: int(v) for k, v in classes.items()
                if not k.startswith(("implausible_", "inconsistent_"))}
-    assert int(decoder.pop("counter", 0)) <= lost
+    # ... and for a frame the kernel delivered out of order: vcan's loopback goes through
+    # the receiving CPU's backlog, and canplayer moving between the VM's two vCPUs let a
+    # frame overtake its predecessor (one CI run: every input ID at once, once, with all
+    # 5950 frames read). candump's socket sees the same order: its stamps go backwards there
+    inverted = _inverted(captured)
+    assert int(decoder.pop("counter", 0)) <= lost + inverted, f"{inverted} frames out of order"
     assert not decoder, before_flood[-1]["rejects"]
+
+
+def _inverted(captured: list) -> int:
+    """Input frames received before a frame of their ID stamped earlier (kernel stamps)."""
+    last: dict[int, float] = {}
+    count = 0
+    for message in captured:
+        if message.arbitration_id in INPUT_IDS:
+            previous = last.get(message.arbitration_id, -math.inf)
+            count += message.timestamp < previous
+            last[message.arbitration_id] = max(previous, message.timestamp)
+    return count
 
 
 def test_enobufs_drops_frames_without_stalling_the_loop(scenario: Scenario) -> None:
