@@ -174,6 +174,16 @@ def check_packer_frame(algorithm: str, kind: type, msg: Message, data: bytes,
     return checksum
 
 
+def check_packer_frames(dbc_name: str, names: list[str], algorithm: str, kind: type,
+                        checksum_bits: tuple[int, int], *, count: int, seed: int) -> None:
+    """:func:`check_packer_frame` on ``count`` packer frames of each of ``names``."""
+    frames = 0
+    for msg, data in packer_frames(dbc_name, names, count=count, seed=seed):
+        check_packer_frame(algorithm, kind, msg, data, checksum_bits)
+        frames += 1
+    assert frames == count * len(names)
+
+
 def crc8h2f(data: bytes) -> int:
     """CRC-8H2F (AUTOSAR Crc_CalculateCRC8H2F: poly 0x2F, init 0xFF, final XOR 0xFF),
     bit by bit, independent of the package."""
@@ -188,18 +198,13 @@ def crc8h2f(data: bytes) -> int:
 def crc16_xmodem(data: bytes) -> int:
     """CRC-16 XMODEM (poly 0x1021, init 0, no final XOR), bit by bit, independent of
     binascii."""
-    crc = 0
-    for byte in data:
-        crc ^= byte << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
-    return crc
+    return crc16_ccitt_false(data, initial=0)
 
 
-def crc16_ccitt_false(data: bytes) -> int:
+def crc16_ccitt_false(data: bytes, initial: int = 0xFFFF) -> int:
     """CRC-16 CCITT-FALSE (AUTOSAR Crc_CalculateCRC16: poly 0x1021, init 0xFFFF, no final
-    XOR), bit by bit, independent of the package."""
-    crc = 0xFFFF
+    XOR), bit by bit, independent of the package (``initial`` 0: XMODEM)."""
+    crc = initial
     for byte in data:
         crc ^= byte << 8
         for _ in range(8):
@@ -266,11 +271,7 @@ def test_j1850_accepts_a_motorola_byte_like_today() -> None:
 def test_toyota_packer_frames_are_valid_and_every_single_bit_corruption_is_not() -> None:
     names = checksum_messages(opendbc_database(TOYOTA))
     assert len(names) >= 10 and "SPEED" in names
-    frames = 0
-    for msg, data in packer_frames(TOYOTA, names, count=4, seed=1):
-        check_packer_frame("toyota", ToyotaChecksum, msg, data, (-1, 0x5A))
-        frames += 1
-    assert frames == 4 * len(names)
+    check_packer_frames(TOYOTA, names, "toyota", ToyotaChecksum, (-1, 0x5A), count=4, seed=1)
 
 
 def test_toyota_speed_frame_of_the_packer() -> None:
@@ -372,11 +373,8 @@ def test_hyundai_canfd_packer_frames_are_valid_and_every_single_bit_corruption_i
     lengths = {opendbc_database(HYUNDAI_CANFD).get_message_by_name(n).length for n in names}
     assert len(names) >= 10 and {"STEERING_SENSORS", "WHEEL_SPEEDS"} <= set(names)
     assert {8, 16, 24, 32} <= lengths  # every XOR constant (no other length here: below)
-    frames = 0
-    for msg, data in packer_frames(HYUNDAI_CANFD, names, count=2, seed=3):
-        check_packer_frame("hyundai-canfd", HyundaiCanFdChecksum, msg, data, (0, 0x5A))
-        frames += 1
-    assert frames == 2 * len(names)
+    check_packer_frames(HYUNDAI_CANFD, names, "hyundai-canfd", HyundaiCanFdChecksum, (0, 0x5A),
+                        count=2, seed=3)
 
 
 def test_hyundai_canfd_steering_frame_by_hand() -> None:
@@ -423,11 +421,8 @@ def test_fca_giorgio_packer_frames_are_valid_and_every_single_bit_corruption_is_
     ids = {database.get_message_by_name(n).frame_id for n in names}
     assert len(names) >= 10 and {"EPS_1", "ABS_1", "ABS_2", "ABS_6"} <= set(names)
     assert {0xDE, 0x106, 0x122} <= ids
-    frames = 0
-    for msg, data in packer_frames(FCA_GIORGIO, names, count=4, seed=5):
-        check_packer_frame("fca-giorgio", FcaGiorgioChecksum, msg, data, (-1, 0x5A))
-        frames += 1
-    assert frames == 4 * len(names)
+    check_packer_frames(FCA_GIORGIO, names, "fca-giorgio", FcaGiorgioChecksum, (-1, 0x5A),
+                        count=4, seed=5)
 
 
 def test_fca_giorgio_steering_frame_by_hand() -> None:
