@@ -106,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
         frames = bus_frames(drive, truth, Traffic(args.wheels, max(0, args.filler), 0.025,
                                                   args.track_width),
                             seed=args.seed)
-        fd = sorted({name for name, m in truth.messages.items() if m.fd}) or (
+        fd = list(truth.fd_messages) or (
             ["the DBC's other messages"] if any(m.is_fd for m in frames) else [])
         if fd:
             check_fd_log(output, ", ".join(fd))

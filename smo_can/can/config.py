@@ -182,6 +182,11 @@ class CanConfig:
         return frozenset((m.frame_id, m.extended) for m in self.messages.values() if m.fd)
 
     @property
+    def fd_messages(self) -> tuple[str, ...]:
+        """The names of the input and reference messages that are CAN FD ones, sorted."""
+        return tuple(sorted(name for name, m in self.messages.items() if m.fd))
+
+    @property
     def uses_wheel_speeds(self) -> bool:
         """True when the speed is the mean of the rear wheel speeds."""
         return "vehicle_speed" not in self.inputs

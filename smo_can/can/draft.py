@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 from cantools.database.can import Database, Message, Signal
 
+from smo_can.can.dbc import OPENDBC_PREFIX
+
 G = 9.80665
 """Standard gravity [m/s^2]: a signal in g."""
 DEG = math.pi / 180.0
@@ -176,8 +178,9 @@ def _candidate(message: Message, signal: Signal) -> Candidate:
     names = {s.name for s in message.signals}
     reverse = next((n for n in (f"VZ_{signal.name}", re.sub(r"^([A-Z]+_)", r"\1VZ_", signal.name))
                     if n in names and n != signal.name), None)
-    fraction = next((n for n in (re.sub(r"(?i)angle", "FRACTION", signal.name),)
-                     if n in names and n != signal.name), None)
+    fraction: str | None = re.sub(r"(?i)angle", "FRACTION", signal.name)
+    if fraction not in names or fraction == signal.name:
+        fraction = None
     negated = _is(r"(^|_)(cw|right|rechts)(_|$)", signal.name)
     return Candidate(message.name, signal.name, signal.unit or "", unit_scale(signal), reverse,
                      fraction, negated)
@@ -230,9 +233,9 @@ def rear_wheel_candidates(database: Database) -> list[tuple[Candidate, Candidate
 
 
 def _family(dbc: str) -> str | None:
-    if not dbc.startswith("opendbc:"):
+    if not dbc.startswith(OPENDBC_PREFIX):
         return None
-    name = dbc.removeprefix("opendbc:")
+    name = dbc.removeprefix(OPENDBC_PREFIX)
     return next((family for starts, family in CHECKSUM_FAMILIES if name.startswith(starts)),
                 None)
 
@@ -274,7 +277,7 @@ def draft_mapping(database: Database, dbc: str) -> Draft:
                       RoleDraft("wheel_speed_rear_right", wheels[0][1], ())]
     used = {r.chosen.message for r in roles if r.chosen is not None}
     family = _family(dbc)
-    messages = tuple(d for m in database.messages if m.name in sorted(used)
+    messages = tuple(d for m in database.messages if m.name in used
                      if (d := _message_draft(m, family)) is not None)
     return Draft(dbc, tuple(roles), messages)
 

@@ -24,7 +24,7 @@ import can
 import numpy as np
 from cantools.database.can import Message
 
-from smo_can.can.checksums import make_checksum
+from smo_can.can.checksums import ALGORITHMS, make_checksum
 from smo_can.can.config import CanConfig, SignalMapping
 from smo_can.can.draft import DIMENSIONS, unit_scale, wheel_position
 from smo_can.can.periods import MeasuredPeriod, period_of
@@ -56,8 +56,9 @@ KEPT_FRAMES = 400
 """Frames kept per message for the checksum trials."""
 
 _CHECKSUM_NAME = re.compile(r"(?i)(checksum|chksum|crc|(^|_)sum$|^.*sum$)")
-_TRIED = ("j1850", "toyota", "honda", "hyundai-canfd", "fca-giorgio")
-"""Checksum families a trial can check without a data ID list (AUTOSAR P2 needs one)."""
+_TRIED = tuple(a for a in ALGORITHMS if not a.startswith("autosar-"))
+"""Checksum families a trial can check without a data ID (the AUTOSAR profiles need one, or
+P2 a list of 16)."""
 
 
 @dataclass(frozen=True)

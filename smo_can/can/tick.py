@@ -206,7 +206,7 @@ class TickProcessor:
                   sample.longitudinal_acceleration, sample.vehicle_speed]
         clipped = self.counters.clipped
         for position in positions:
-            if values[position] == values[position]:  # not NaN
+            if not math.isnan(values[position]):
                 role = SENSOR_ROLES[position]
                 clipped[role] = clipped.get(role, 0) + 1
             values[position] = math.nan

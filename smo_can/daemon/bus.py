@@ -231,13 +231,14 @@ class BusManager:
             asked = self._asks_fd
             self._fd = fd
             self._warn_fd()
-            if self._asks_fd != asked and self._opener is not None:  # opening the old way
-                self._opener.abandon()
-                self._opener = None
-                self._retry_at = self._clock()
-            if self._asks_fd != asked and self.bus is not None:
-                self._reopen_now(f"CAN FD frames {'read' if fd else 'no longer read'}")
-                return
+            if self._asks_fd != asked:  # the socket's option changes: open it anew
+                if self._opener is not None:  # opening the old way
+                    self._opener.abandon()
+                    self._opener = None
+                    self._retry_at = self._clock()
+                if self.bus is not None:
+                    self._reopen_now(f"CAN FD frames {'read' if fd else 'no longer read'}")
+                    return
         if self.bus is not None and self._kernel_filters:
             self.bus.set_filters(self._filters)  # type: ignore[arg-type]
 
@@ -286,9 +287,9 @@ class BusManager:
 
     def _open_options(self) -> dict[str, Any]:
         filters = self._filters if self._kernel_filters else None
-        fd = {"fd": True} if self._fd and self._fd_socket_option else {}
+        asked = {"fd": True} if self._asks_fd else {}  # (a caller's fd option below wins)
         return dict(interface=self.interface, channel=self.channel, can_filters=filters,
-                    **{**fd, **self._options})  # (what _asks_fd says)
+                    **{**asked, **self._options})
 
     def open(self) -> bool:
         """Try to open the bus once, now; on failure schedule the next try (backoff up to 5 s)."""

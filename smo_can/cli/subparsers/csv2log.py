@@ -40,8 +40,8 @@ from smo_can.io.logs import check_fd_log, check_log_writable, frame, open_log_wr
 def _run(args: argparse.Namespace) -> int:
     config = load_can(args.config, args.dbc)
     check_outputs([args.output], [args.drive, args.config, args.dbc, *config_files(config)])
-    if config.fd_keys:
-        check_fd_log(args.output, ", ".join(n for n, m in config.messages.items() if m.fd))
+    if config.fd_messages:
+        check_fd_log(args.output, ", ".join(config.fd_messages))
     if args.output != STDOUT:
         check_log_writable(args.output)  # on the user's path, not the temporary file's
     drive = read_drive_csv(args.drive)
