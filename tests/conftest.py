@@ -53,6 +53,11 @@ def drive(name: str, seed: int = 1) -> Drive:
     return make_drive(name, seed)
 
 
+def first_minute(name: str) -> Drive:
+    """The first 60 s of a library drive (a real capture's length)."""
+    return drive(name).rows(slice(0, 6001))
+
+
 def worst_rear_slip_error(drive: Drive, trace: EstimateTrace, rows: np.ndarray) -> float:
     """Largest |rear slip error| [deg] over the scored (valid, at speed) rows among ``rows``
     (0 where none is)."""

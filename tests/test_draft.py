@@ -149,10 +149,9 @@ def test_drafted_then_inspected_on_a_capture_names_the_one_wrong_sign(
         'signal = "ESC_YawRtVal"\nscale = -0.017453292519943295'))
     config = with_periods(truth, {"ESC_02_10ms": 0.01, "STEERING_SENSORS": 0.01,
                                   "WHEEL_SPEEDS": 0.02})
-    from conftest import drive as library_drive
+    from conftest import first_minute
 
-    write_capture(bus_frames(library_drive("track_laps_dry").rows(slice(0, 6001)), config),
-                  tmp_path / "c.log")
+    write_capture(bus_frames(first_minute("track_laps_dry"), config), tmp_path / "c.log")
     assert main(["simulate", "track_laps_dry", "-d", str(tmp_path)]) == 0
     mapping = tmp_path / "my-can.toml"
     assert main(["draft", "opendbc:hyundai_canfd_generated", "-o", str(mapping)]) == 0

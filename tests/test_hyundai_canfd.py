@@ -14,7 +14,7 @@ import can
 import numpy as np
 import pytest
 
-from conftest import drive as library_drive
+from conftest import first_minute
 from smo_can.can.config import load_can_config, parse_can_config
 from smo_can.can.replay import replay_log
 from smo_can.can.tick import TickProcessor
@@ -41,7 +41,7 @@ MANEUVER = "track_laps_dry"
 @pytest.fixture(scope="module")
 def drive() -> Drive:
     """The first 60 s of the library's dry track laps."""
-    return library_drive(MANEUVER).rows(slice(0, 6001))
+    return first_minute(MANEUVER)
 
 
 @pytest.fixture(scope="module")

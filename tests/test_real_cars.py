@@ -15,6 +15,7 @@ import pytest
 from opendbc import get_generated_dbcs
 
 from conftest import drive as library_drive
+from conftest import first_minute
 from smo_can.can.config import load_can_config, parse_can_config
 from smo_can.can.replay import replay_log
 from smo_can.can.tick import TickProcessor
@@ -39,7 +40,7 @@ MANEUVER = "track_laps_dry"
 @pytest.fixture(scope="module")
 def drive() -> Drive:
     """The first 60 s of the library's dry track laps (the RAV4 capture's length)."""
-    return library_drive(MANEUVER).rows(slice(0, 6001))
+    return first_minute(MANEUVER)
 
 
 @pytest.fixture(scope="module")
