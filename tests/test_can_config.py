@@ -62,6 +62,26 @@ def test_mapping_errors_name_what_exists(tmp_path: Path, old: str, new: str, pat
         load_can_config(write(tmp_path, DEFAULT.replace(old, new, 1)))
 
 
+def test_an_error_names_the_file_and_in_a_large_dbc_the_close_names(tmp_path: Path) -> None:
+    """A newcomer's probe: '[signals.yaw_rate]: no signal ...' named the key but not the
+    file, and a misspelt message of a car's DBC listed all 124 of its messages."""
+    pytest.importorskip("opendbc")
+    example = (ROOT / "dbc" / "examples" / "toyota_new_mc_pt.toml").read_text()
+    path = tmp_path / "my-can.toml"
+    path.write_text(example.replace('signal = "YAW_RATE"', 'signal = "YAW_RAT"', 1))
+    with pytest.raises(ConfigError) as error:
+        load_can_config(path)
+    assert str(error.value).startswith(f"{path}: [signals.yaw_rate]: no signal 'YAW_RAT'")
+    path.write_text(example.replace('message = "KINEMATICS"', 'message = "KINEMATIC"', 1))
+    with pytest.raises(ConfigError, match=r"no message 'KINEMATIC' in opendbc:\S+; did you mean "
+                                          r"KINEMATICS\b.*\? \(it has \d+ messages\)$"):
+        load_can_config(path)
+    path.write_text(example.replace('message = "KINEMATICS"', 'message = "QQQ"', 1))
+    with pytest.raises(ConfigError, match=r"no message 'QQQ' .*; none of its \d+ messages is "
+                                          "named alike$"):
+        load_can_config(path)
+
+
 def test_missing_and_malformed_files(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="CAN config file not found"):
         load_can_config(tmp_path / "none.toml")
@@ -94,3 +114,15 @@ def test_a_list_where_one_signal_is_expected_is_named(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match=r"\[messages.SAS_Steering\] counter: \['AliveCounter', "
                                           r"'Checksum'\]: expected one signal name"):
         load_can_config(tmp_path / "m.toml")
+
+
+def test_every_example_mapping_is_installed() -> None:
+    """A newcomer's probe: the README lists hyundai_canfd.toml and fca_giorgio.toml among the
+    examples, and a pip install left them out (pyproject's data-files is a hand list)."""
+    import tomllib
+
+    listed = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"][
+        "data-files"]["share/smo-can/dbc/examples"]
+    shipped = sorted(f"dbc/examples/{p.name}" for p in (ROOT / "dbc" / "examples").iterdir()
+                     if p.suffix in (".toml", ".dbc"))
+    assert sorted(listed) == shipped

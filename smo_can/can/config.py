@@ -40,6 +40,7 @@ signal's own (:mod:`smo_can.can.ranges`), which is then not used to reject frame
 
 from __future__ import annotations
 
+import difflib
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -198,8 +199,26 @@ def _message(database: Database, name: object, where: str, dbc: str) -> Message:
     try:
         return database.get_message_by_name(name)
     except KeyError:
-        known = ", ".join(sorted(m.name for m in database.messages))
-        raise ConfigError(f"{where}: no message {name!r} in {dbc}; it has: {known}") from None
+        names = sorted(m.name for m in database.messages)
+        raise ConfigError(f"{where}: no message {name!r} in {dbc}; "
+                          f"{_known(name, names, 'message')}") from None
+
+
+LISTED_NAMES = 20
+"""Names an error lists whole; of more, the close matches only (a car's DBC has hundreds)."""
+
+
+def _known(name: str, names: list[str], what: str) -> str:
+    """What an error says of the ``names`` there are, ``name`` not among them."""
+    if len(names) <= LISTED_NAMES:
+        return f"it has: {', '.join(names)}"
+    lower = {n.lower(): n for n in names}
+    close = [lower[n] for n in difflib.get_close_matches(name.lower(), lower, n=5, cutoff=0.6)]
+    if not close:
+        close = [n for n in names if name.lower() in n.lower()][:5]
+    if close:
+        return f"did you mean {', '.join(close)}? (it has {len(names)} {what}s)"
+    return f"none of its {len(names)} {what}s is named alike"
 
 
 def _signal_name(message: Message, name: object, where: str) -> str:
@@ -208,9 +227,8 @@ def _signal_name(message: Message, name: object, where: str) -> str:
         raise ConfigError(f"{where}: {name!r}: expected one signal name (a string) of message "
                           f"{message.name}; only a role's signal may be a list (summed)")
     if name not in names:
-        raise ConfigError(
-            f"{where}: no signal {name!r} in message {message.name}; it has: {', '.join(names)}"
-        )
+        raise ConfigError(f"{where}: no signal {name!r} in message {message.name}; "
+                          f"{_known(name, names, 'signal')}")
     return name
 
 
@@ -593,7 +611,17 @@ def _timing(can_table: Mapping[str, Any], source: str, database: Database,
 
 
 def parse_can_config(document: Mapping[str, Any], source: str, base: Path) -> CanConfig:
-    """Validate a parsed CAN TOML document; DBC paths are relative to ``base``."""
+    """Validate a parsed CAN TOML document; DBC paths are relative to ``base``. An error in
+    a table is named with ``source`` before it (``my-can.toml: [signals.yaw_rate]: ...``)."""
+    try:
+        return _parse_can_config(document, source, base)
+    except ConfigError as exc:
+        if not str(exc).startswith("["):
+            raise
+        raise type(exc)(f"{source}: {exc}") from None
+
+
+def _parse_can_config(document: Mapping[str, Any], source: str, base: Path) -> CanConfig:
     unknown = sorted(set(document) - {"can", "messages", "signals", "reference"})
     if unknown:
         raise ConfigError(f"{source}: unknown table(s) {', '.join(unknown)}; expected: "
