@@ -111,6 +111,42 @@ def test_replay_and_log2csv_read_compressed_logs(tmp_path: Path, name: str,
     assert main(["log2csv", str(tmp_path / f"d{name}"), "-o", str(tmp_path / "d.csv")]) == 0
 
 
+def test_a_last_line_cut_off_says_so_and_how_to_read_the_rest(tmp_path: Path) -> None:
+    """A capture stopped as it was written ends in half a line: the error says it is the
+    last, without its newline, and how to drop it; the same text inside the file, or with
+    its newline, is only the plain error."""
+    good = "(1.000000) can0 0C5#0011223344556677\n"
+    cut = "(29.990407) can0 086#DD076D010"
+    path = tmp_path / "cut.log"
+    path.write_text(good + cut)
+    with pytest.raises(ConfigError, match=rf"line 2: '.*' is not a candump -L line.*\(the last "
+                                          rf"line, without its newline: .*sed -i '\$d' {path}\)$"):
+        list(read_log(path))
+    for text in (good + cut + "\n", cut + "\n" + good):
+        path.write_text(text)
+        with pytest.raises(ConfigError) as error:
+            list(read_log(path))
+        assert "the last line" not in str(error.value)
+
+
+def test_smo_cans_own_csvs_are_no_can_logs(tmp_path: Path) -> None:
+    """A newcomer's probe: inspect on a drive CSV said 'ValueError: too many values to
+    unpack (expected 7)' (python-can's CSV rows). smo-can's own CSVs are named, with the
+    verb that reads them."""
+    import gzip
+
+    drive = tmp_path / "drive.csv"
+    drive.write_text("time,steering_wheel_angle,yaw_rate\n0.0,0.0,0.0\n")
+    with pytest.raises(ConfigError, match=r"drive.csv: a drive CSV .*, not a CAN log: smo-can "
+                                          "estimate and score read it"):
+        list(read_log(drive))
+    estimates = tmp_path / "e.csv.gz"
+    with gzip.open(estimates, "wt") as handle:
+        handle.write("time,lateral_velocity,body_slip_angle\n0.0,0.0,0.0\n")
+    with pytest.raises(ConfigError, match=r"e.csv.gz: an estimate CSV .*: smo-can score reads it"):
+        list(read_log(estimates))
+
+
 def test_a_malformed_compressed_candump_line_is_named(tmp_path: Path) -> None:
     import gzip
 

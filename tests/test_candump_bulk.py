@@ -68,7 +68,10 @@ def _line_by_line(path: Path, frames: FrameFilter | None) -> tuple[object, ...]:
     try:
         with path.open("rb") as handle:
             for number, raw in enumerate(handle, start=1):
-                message = reader.line(number, raw)
+                try:
+                    message = reader.line(number, raw)
+                except ConfigError as exc:  # the last line, cut off: said so
+                    raise exc if raw.endswith(b"\n") else candump.cut_off(exc, path) from None
                 if message is not None:
                     messages.append(_message(message))
     except ConfigError as exc:

@@ -148,6 +148,18 @@ gap_type = number_type("gap", lambda v: 0.0 < v <= MAX_GAP_LIMIT,
 """``--max-gap``: seconds, at most 60 (a silence is replayed tick by tick)."""
 
 
+def seed_type(text: str) -> int:
+    """``--seed``: a drive's noise seed, a whole number >= 0 (numpy's generators take no
+    negative one: -5 was an internal error)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a whole number >= 0")
+    return value
+
+
 def jobs_type(text: str) -> int:
     """``--jobs``: 1 to 256 processes."""
     try:
@@ -260,6 +272,23 @@ def check_outputs(outputs: Iterable[str | Path | None],
         directory = path.parent if str(path.parent) else Path(".")
         if not directory.is_dir():
             raise ConfigError(f"{path}: output directory {directory} does not exist")
+
+
+def check_replaceable(path: str | Path, text: str, what: str, otherwise: str) -> None:
+    """Before any work: refuse to replace a file at ``path`` unless it holds ``text``, what
+    would be written there (``what``: a re-run's own output); another content is a user's
+    (an edited mapping, their vehicle TOML). ``otherwise``: what to do instead."""
+    path = Path(path)
+    try:
+        existing = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: {what} would replace it, and it cannot be read to tell "
+                          f"whether it is one written before ({exc})") from None
+    if existing != text:
+        raise ConfigError(f"{path}: exists and is not {what} (edited, or a file of your own?): "
+                          f"refusing to replace it; {otherwise}")
 
 
 @contextmanager

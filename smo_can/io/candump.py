@@ -58,6 +58,13 @@ def candump_error(path: Path, number: int, raw: bytes) -> ConfigError:
                        f"{CANDUMP_FORMAT}, e.g. '(1.000000) can0 0C5#0011223344556677'")
 
 
+def cut_off(error: ConfigError, path: Path) -> ConfigError:
+    """``error`` of a log's last line, which has no newline: said so, with how to read the
+    rest (a capture stopped as it was written ends in half a line)."""
+    return ConfigError(f"{error} (the last line, without its newline: a capture cut off as it "
+                       f"was written? Drop it to read the rest: sed -i '$d' {path})")
+
+
 def _decision(frames: FrameFilter, path: Path, head: bytes) -> int | None:
     """:meth:`FrameFilter.decide` from a line's ``channel ID`` head (None: an error frame or
     a line the full parser must judge)."""
@@ -124,7 +131,10 @@ class CandumpReader:
             rest = block[end:]
             number = yield from self._block(block[:end], number)
         if rest:
-            message = self.line(number + 1, rest)
+            try:
+                message = self.line(number + 1, rest)
+            except ConfigError as exc:
+                raise cut_off(exc, self.path) from None
             if message is not None:
                 yield message
 

@@ -126,6 +126,29 @@ def _open(path: Path, compressed: bool) -> IO[bytes]:
     return cast(IO[bytes], gzip.open(path, "rb")) if compressed else path.open("rb")
 
 
+_OWN_CSVS = {
+    b"time,steering_wheel_angle,": "a drive CSV (smo-can's inputs and truth), not a CAN log: "
+                                   "smo-can estimate and score read it, smo-can csv2log "
+                                   "--config CAN.toml writes the CAN log of it",
+    b"time,lateral_velocity,": "an estimate CSV (smo-can's estimates), not a CAN log: smo-can "
+                               "score reads it",
+}
+"""The headers of smo-can's own CSVs, which are no CAN logs (python-can's CSV has frames)."""
+
+
+def _check_not_own_csv(path: Path, compressed: bool) -> None:
+    """Refuse one of smo-can's own CSVs named as a CAN log, saying which verb reads it (its
+    rows read as python-can's said 'too many values to unpack')."""
+    try:
+        with _open(path, compressed) as handle:
+            head = handle.readline(256)
+    except (OSError, EOFError, zlib.error):
+        return  # (the reader names what is wrong with the file)
+    what = next((w for start, w in _OWN_CSVS.items() if head.startswith(start)), None)
+    if what is not None:
+        raise ConfigError(f"{path}: {what}")
+
+
 def read_log(path: str | Path, frames: FrameFilter | None = None) -> Iterator[can.Message]:
     """Every message of a log file, in file order (those ``frames`` keeps, counting the
     others)."""
@@ -140,6 +163,8 @@ def read_log(path: str | Path, frames: FrameFilter | None = None) -> Iterator[ca
         raise ConfigError(f"{path}: unknown log format {shown or path.name!r}; expected one of "
                           f"{', '.join(READ_SUFFIXES)} (python-can's readers), each also "
                           f"gzip-compressed as SUFFIX{COMPRESSED}")
+    if suffix == ".csv":
+        _check_not_own_csv(path, compressed)
     expected = _FORMATS.get(suffix, f"a {suffix} log python-can reads")
     if compressed:
         expected = f"gzip-compressed {expected}"
