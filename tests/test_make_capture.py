@@ -39,7 +39,7 @@ def test_a_capture_of_the_toyota_mapping_replays_and_scores(
 
 
 @pytest.mark.parametrize("argument", ["--period=KINEMATICS", "--wheels=ONE,TWO",
-                                      "--period=KINEMATICS=-1"])
+                                      "--period=KINEMATICS=-1", "--seed=-5"])
 def test_a_malformed_option_is_a_usage_error(argument: str, tmp_path: Path) -> None:
     with pytest.raises(SystemExit) as exit_info:
         make_capture.main(["step_steer", "--config", TOYOTA, "-o", str(tmp_path / "c.log"),
@@ -64,9 +64,11 @@ def test_mapped_wheel_speeds_carry_the_yaw_rate(tmp_path: Path,
     assert make_capture.main(["slalom_and_turn", "--config", OTHER, "-o", str(capture),
                               "--track-width", "1.5"]) == 0
     capsys.readouterr()
-    smo_can(["inspect", str(capture), "--config", OTHER, "--vehicle",
-             str(capture.with_suffix(".toml"))])
+    code = smo_can(["inspect", str(capture), "--config", OTHER, "--vehicle",
+                    str(capture.with_suffix(".toml"))])
     out = capsys.readouterr().out
+    # (a probe: the period of a page, 10 ms, was measured on the message's every frame, 5 ms)
+    assert code == 0 and "findings: none" in out, out
     found = re.search(r"yaw rate against the rear wheel-speed difference: correlation "
                       r"([-+.0-9]+), slope 1/track = \S+ 1/m \(track width ([.0-9]+) m\)", out)
     assert found is not None, out
@@ -89,6 +91,93 @@ def test_a_capture_named_as_its_truth_or_vehicle_is_refused(
         assert make_capture.main(["step_steer", "--config", TOYOTA,
                                   "-o", str(tmp_path / name)]) == 3
         assert "name the capture .log, .asc or .blf" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_files_beside_the_capture_never_replace_a_users_own(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A newcomer's probe: -o my-car.log replaced their vehicle TOML my-car.toml, and
+    --config cap.toml -o cap.log the mapping being read. Both are refused, untouched; this
+    maneuver's own vehicle TOML, from a run before, is replaced as before."""
+    mine = tmp_path / "my-car.toml"
+    mine.write_text("mass = 1500.0\n")
+    mapping = tmp_path / "cap.toml"
+    mapping.write_text(Path(TOYOTA).read_text())
+    assert make_capture.main(["step_steer", "--config", str(mapping), *TOYOTA_PERIODS,
+                              "-o", str(tmp_path / "my-car.log")]) == 3
+    assert "my-car.toml: exists and is not this maneuver's vehicle TOML" in (
+        capsys.readouterr().err)
+    assert make_capture.main(["step_steer", "--config", str(mapping), *TOYOTA_PERIODS,
+                              "-o", str(tmp_path / "cap.log")]) == 3
+    assert "output file is also an input" in capsys.readouterr().err
+    assert mine.read_text() == "mass = 1500.0\n"
+    assert mapping.read_text() == Path(TOYOTA).read_text()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cap.toml", "my-car.toml"]
+    for _ in range(2):
+        assert make_capture.main(["step_steer", "--config", str(mapping), *TOYOTA_PERIODS,
+                                  "-o", str(tmp_path / "run.log")]) == 0
+
+
+def test_values_the_mapping_cannot_carry_are_a_warning(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A newcomer's ID.4 draft without ESC_50.Yaw_Rate_Sign: every negative yaw rate was
+    written as 0, silently. The capture is still written (a sender may clip), with a
+    warning naming the role, how many values and what the signal carries."""
+    pytest.importorskip("e2e")
+    mapping = tmp_path / "meb.toml"
+    assert smo_can(["draft", "opendbc:vw_meb", "-o", str(mapping)]) == 0
+    periods = ["--period", "ESC_50=0.01", "--period", "LWI_01=0.01", "--period", "ESP_21=0.02"]
+    capsys.readouterr()
+    assert make_capture.main(["slalom_and_turn", "--config", str(mapping), *periods,
+                              "-o", str(tmp_path / "a.log")]) == 0
+    assert "warning" not in capsys.readouterr().err
+    text = mapping.read_text()
+    mapping.write_text(text.replace('reverse_signal = "Yaw_Rate_Sign"', ""))
+    assert make_capture.main(["slalom_and_turn", "--config", str(mapping), *periods,
+                              "-o", str(tmp_path / "b.log")]) == 0
+    err = capsys.readouterr().err
+    assert re.search(r"warning: yaw_rate: \d+ of \d+ values \(-[\d.]+ \.\. [\d.]+ rad/s\) "
+                     r"outside what ESC_50.Yaw_Rate carries through the mapping \(0 \.\. [\d.]+ rad/s\): "
+                     r"written clamped; it carries no negative value: a sign bit the mapping "
+                     r"lacks\?", err), err
+    assert (tmp_path / "b.log").stat().st_size > 0
+
+
+def test_a_period_of_a_message_not_mapped_names_the_option(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A newcomer's probe: --period ESP21=0.02 (for ESP12) was reported as the mapping's
+    error, '[messages.ESP21]: no message'. The option is named, with the close name."""
+    assert make_capture.main(["step_steer", "--config", TOYOTA, "--period", "KINEMATIC=0.0125",
+                              "-o", str(tmp_path / "c.log")]) == 3
+    err = capsys.readouterr().err
+    assert "--period KINEMATIC=...: " in err and "maps no message 'KINEMATIC'; did you mean " \
+        "KINEMATICS?" in err, err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_standstill_with_mapped_wheel_speeds_is_written(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A probe: at a standstill u - r t / 2 went negative on the yaw rate's noise, and the
+    Hyundai CAN FD wheel speeds (DBC range [0|0]: nothing clamps) overflowed into a
+    traceback (exit 1). A wheel's speed is never below 0."""
+    hyundai = str(Path(TOYOTA).parent / "hyundai_canfd.toml")
+    assert make_capture.main(["standstill_drive_off_stop", "--config", hyundai,
+                              "--period", "STEERING_SENSORS=0.01", "--period", "ESC_02_10ms=0.01",
+                              "--period", "WHEEL_SPEEDS=0.01", "-o", str(tmp_path / "s.log")]) == 0
+    assert "Traceback" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("wheels", "said"), [
+    ("WHEEL_SPEEDS,NOPE,WHEEL_SPEED_RR", "message WHEEL_SPEEDS has no signal 'NOPE'; it has: "),
+    ("WHEEL_SPEED,A,B", "the DBC has no message 'WHEEL_SPEED'; did you mean WHEEL_SPEEDS"),
+])
+def test_wheels_that_are_not_in_the_dbc_are_refused(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], wheels: str, said: str) -> None:
+    """A probe: a misspelt --wheels signal was left at 0 (half the speed: a false finding of
+    inspect's), a misspelt message said only make_capture: 'PCS_HUD'."""
+    assert make_capture.main(["step_steer", "--config", TOYOTA, *TOYOTA_PERIODS, "--wheels",
+                              wheels, "-o", str(tmp_path / "c.log")]) == 3
+    assert f"--wheels {wheels}: {said}" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
 
 

@@ -9,7 +9,9 @@ with t the ``--track-width``), beside the car's rear wheel speeds in their own m
 of the DBC with random payloads, as a powertrain bus carries them
 (``smo_can.testing.capture``). Beside the capture go the drive's CSV (its truth, to score
 against) and the vehicle TOML to run with: the drive is the library car's, not yours, so
-inspect, replay and score it with that TOML.
+inspect, replay and score it with that TOML. None of the three replaces an input (the
+mapping, its DBC) or a TOML that is not this maneuver's vehicle (your own one, named like
+the capture): exit 3 before any work.
 
   python tools/make_capture.py suv_track_laps_dry --config dbc/examples/toyota_new_mc_pt.toml \\
       --period KINEMATICS=0.0125 --period STEER_ANGLE_SENSOR=0.0125 --period SPEED=0.025 \\
@@ -22,10 +24,13 @@ capture.toml. Exit 0 written, 2 usage, 3 a bad file or name.
 from __future__ import annotations
 
 import argparse
+import difflib
 import sys
 from pathlib import Path
 
-from smo_can.cli.common import atomic_output
+from smo_can.can.config import CanConfig, load_can_config
+from smo_can.can.drive_log import uncarried_inputs
+from smo_can.cli.common import atomic_output, check_outputs, check_replaceable, seed_type
 from smo_can.errors import ConfigError
 from smo_can.exit_codes import EXIT_CONFIG, EXIT_OK
 from smo_can.io.drive_csv import write_drive_csv
@@ -92,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
                              "(default 1.6)")
     parser.add_argument("--filler", type=int, default=0, metavar="N",
                         help="other messages of the DBC with random payloads (default 0)")
-    parser.add_argument("--seed", type=int, default=1, help="the drive's noise seed")
+    parser.add_argument("--seed", type=seed_type, default=1, help="the drive's noise seed (>= 0)")
     args = parser.parse_args(argv)
     output = Path(args.output)
     if output in (beside(output, ".csv"), beside(output, ".toml")):
@@ -100,8 +105,15 @@ def main(argv: list[str] | None = None) -> int:
               "the capture with those suffixes; name the capture .log, .asc or .blf",
               file=sys.stderr)
         return EXIT_CONFIG
+    vehicle = vehicle_config_to_toml(vehicle_config_for(args.maneuver))
     try:
-        truth = with_periods(args.config, dict(args.period))
+        truth = with_periods(args.config, _mapped_periods(args.config, dict(args.period)))
+        check_outputs([output, beside(output, ".csv"), beside(output, ".toml")],
+                      [args.config, truth.dbc_path])
+        if args.wheels is not None:
+            _check_wheels(truth, args.wheels)
+        check_replaceable(beside(output, ".toml"), vehicle, "this maneuver's vehicle TOML",
+                          "name the capture otherwise (-o), its .csv and .toml go beside it")
         drive = make_drive(args.maneuver, args.seed)
         frames = bus_frames(drive, truth, Traffic(args.wheels, max(0, args.filler), 0.025,
                                                   args.track_width),
@@ -113,23 +125,61 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, KeyError, OSError, ValueError) as exc:
         print(f"make_capture: {_with_flag(str(exc))}", file=sys.stderr)
         return EXIT_CONFIG
-    except OverflowError as exc:  # a --wheels signal too narrow for the drive's speeds
-        print(f"make_capture: --wheels {args.wheels.message}: {str(exc).rstrip('.')}: its "
-              "signals cannot carry the drive's wheel speeds (km/h); are they this car's wheel "
-              "speeds?", file=sys.stderr)
+    except OverflowError as exc:  # a signal too narrow for the drive (a range of [0|0])
+        if args.wheels is None:
+            print(f"make_capture: {str(exc).rstrip('.')}: a mapped signal whose DBC range says "
+                  "nothing cannot carry the drive's values", file=sys.stderr)
+        else:
+            print(f"make_capture: --wheels {args.wheels.message}: {str(exc).rstrip('.')}: its "
+                  "signals cannot carry the drive's wheel speeds (km/h); are they this car's "
+                  "wheel speeds?", file=sys.stderr)
         return EXIT_CONFIG
     try:
         write_capture(frames, output)
         write_drive_csv(drive, beside(output, ".csv"))
         with atomic_output(beside(output, ".toml")) as temporary:
-            temporary.write_text(vehicle_config_to_toml(vehicle_config_for(args.maneuver)),
-                                 encoding="utf-8")
+            temporary.write_text(vehicle, encoding="utf-8")
     except OSError as exc:  # (OutputError too: it names the file)
         print(f"make_capture: {exc}", file=sys.stderr)
         return EXIT_CONFIG
+    for warning in uncarried_inputs(drive, truth):
+        print(f"make_capture: warning: {warning}", file=sys.stderr)
     print(f"{output}: {len(frames)} frames of {args.maneuver} (seed {args.seed}); "
           f"{beside(output, '.csv')}: its truth; {beside(output, '.toml')}: the vehicle")
     return EXIT_OK
+
+
+def _check_wheels(truth: CanConfig, wheels: WheelSpeeds) -> None:
+    """--wheels names a message of the DBC and two of its signals (a misspelt one was left
+    at 0: half the speed, and a false finding of inspect's)."""
+    where = f"--wheels {wheels.message},{wheels.rear_left},{wheels.rear_right}"
+    try:
+        message = truth.database.get_message_by_name(wheels.message)
+    except KeyError:
+        names = sorted(m.name for m in truth.database.messages)
+        close = difflib.get_close_matches(wheels.message, names, n=3, cutoff=0.5)
+        raise ConfigError(f"{where}: the DBC has no message {wheels.message!r}"
+                          + (f"; did you mean {', '.join(close)}?" if close else "")) from None
+    names = [s.name for s in message.signals]
+    for signal in (wheels.rear_left, wheels.rear_right):
+        if signal not in names:
+            raise ConfigError(f"{where}: message {wheels.message} has no signal {signal!r}; it "
+                              f"has: {', '.join(names)}")
+
+
+def _mapped_periods(mapping: str, periods: dict[str, float]) -> dict[str, float]:
+    """``periods``, each of a message ``mapping`` maps (else a ConfigError naming the option,
+    not the mapping: the name came from the command line)."""
+    if not periods:
+        return periods
+    mapped = sorted(load_can_config(mapping).messages)
+    for name in periods:
+        if name not in mapped:
+            close = difflib.get_close_matches(name, mapped, n=3, cutoff=0.5)
+            raise ConfigError(f"--period {name}=...: {mapping} maps no message {name!r}"
+                              + (f"; did you mean {', '.join(close)}?" if close else "")
+                              + f" (it maps {', '.join(mapped)})")
+    return periods
 
 
 if __name__ == "__main__":

@@ -26,7 +26,7 @@ from smo_can.can.schema import (
     TRUST_SIGNALS,
 )
 from smo_can.estimation.records import SensorSample
-from smo_can.estimation.roles import REFERENCE_ROLES
+from smo_can.estimation.roles import REFERENCE_ROLES, ROLE_UNITS, SENSOR_ROLES
 from smo_can.io.drive_csv import Drive, FloatArray
 from smo_can.io.estimate_csv import TRACE_COLUMNS, EstimateTrace
 
@@ -334,3 +334,30 @@ def score_capture(messages: Iterable[can.Message], config: CanConfig
         name="capture",
     )
     return drive, estimates
+
+
+def uncarried_inputs(drive: Drive, truth: CanConfig) -> list[str]:
+    """The inputs of ``drive`` that frames in ``truth``'s layout cannot carry, each with
+    how many values are written clamped (a yaw rate whose sign bit the mapping lacks is 0 in
+    every right turn: the log is not the drive then, and a writer says so)."""
+    encoder = InputEncoder(truth)
+    warnings = []
+    for role in SENSOR_ROLES:
+        carried = encoder.carried(role)
+        if carried is None:
+            continue
+        values = drive.column(role)
+        outside = int(np.count_nonzero((values < carried[0]) | (values > carried[1])))
+        if outside:
+            mapping = truth.inputs[role]
+            unit = ROLE_UNITS[role]
+            low, high = (f"{round(v, 9) + 0.0:.4g}" for v in carried)  # (not -1.7e-11)
+            why = ("it carries no negative value: a sign bit the mapping lacks?"
+                   if carried[0] >= -1e-9 and np.nanmin(values) < 0.0 else
+                   "the drive goes beyond the signal's range, and its sender clips there "
+                   "too (inspect notes an input held on its range end)")
+            warnings.append(
+                f"{role}: {outside} of {values.size} values ({np.nanmin(values):.4g} .. "
+                f"{np.nanmax(values):.4g} {unit}) outside what {mapping.message}.{mapping.signal} "
+                f"carries through the mapping ({low} .. {high} {unit}): written clamped; {why}")
+    return warnings

@@ -165,6 +165,23 @@ class InputEncoder:
         data, _ = encoder.encode(signals, unavailable)
         return data
 
+    def carried(self, role: str) -> tuple[float, float] | None:
+        """The SI values [low, high] of ``role`` its frames carry unclamped: its signal's
+        encodable range through the mapping (a sign bit: either sign); None: not mapped, or
+        summed from several parts."""
+        for entry in self._messages.values():
+            for mapping in entry.mapped:
+                if mapping.role != role or len(mapping.parts) != 1:
+                    continue
+                low, high = (v * mapping.scale + mapping.offset
+                             for v in entry.encoder.ranges[mapping.signal])
+                low, high = min(low, high), max(low, high)
+                if mapping.reverse_signal is not None:
+                    top = max(abs(low), abs(high))
+                    return -top, top
+                return low, high
+        return None
+
     def can_mark_absent(self, role: str) -> bool:
         """True when the role's signal has a not-available value (it can be left out)."""
         for entry in self._messages.values():
@@ -178,7 +195,8 @@ def role_values(sample: SensorSample, reference: dict[str, float] | None = None,
                 track_width: float = 0.0) -> dict[str, float]:
     """Role values from a sensor sample (+ reference); the wheel speeds are the speed -+ the
     yaw rate times half ``track_width`` [m] (left, right: the inner wheels turn slower; 0,
-    the default: all equal to the speed)."""
+    the default: all equal to the speed), never below 0 (a wheel sensor measures a speed:
+    at a standstill the yaw rate's noise made it negative, beyond what its signal carries)."""
     values = {
         "steering_wheel_angle": sample.steering_wheel_angle,
         "yaw_rate": sample.yaw_rate,
@@ -188,7 +206,8 @@ def role_values(sample: SensorSample, reference: dict[str, float] | None = None,
     }
     half = 0.5 * track_width * sample.yaw_rate
     for role in WHEEL_ROLES:
-        values[role] = sample.vehicle_speed + (half if role.endswith("_right") else -half)
+        speed = sample.vehicle_speed + (half if role.endswith("_right") else -half)
+        values[role] = 0.0 if speed < 0.0 else speed  # a wheel's speed is no velocity (NaN stays)
     if reference:
         values.update(reference)
     return values

@@ -93,8 +93,8 @@ def bus_frames(drive: Drive, truth: CanConfig, traffic: Traffic = Traffic(), *,
                 k = min(int(np.searchsorted(times, t, side="right")) - 1, len(times) - 1)
                 u = float(drive.vehicle_speed[max(k, 0)])
                 values = {s.name: 0.0 for s in message.signals}
-                values[wheels.rear_left] = (u - float(half[max(k, 0)])) * wheels.scale
-                values[wheels.rear_right] = (u + float(half[max(k, 0)])) * wheels.scale
+                values[wheels.rear_left] = max(u - float(half[max(k, 0)]), 0.0) * wheels.scale
+                values[wheels.rear_right] = max(u + float(half[max(k, 0)]), 0.0) * wheels.scale
                 data = message.encode(values, strict=False)
                 yield t, message.frame_id, bytes(data), False
 

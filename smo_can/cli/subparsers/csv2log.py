@@ -19,7 +19,7 @@ import argparse
 import sys
 from typing import Any
 
-from smo_can.can.drive_log import MAX_GAP, drive_frames, drive_gaps
+from smo_can.can.drive_log import MAX_GAP, drive_frames, drive_gaps, uncarried_inputs
 from smo_can.cli.common import (
     STDOUT,
     add_can_arguments,
@@ -70,6 +70,8 @@ def _run(args: argparse.Namespace) -> int:
             writer.stop()
     print(f"{args.drive}: wrote {count} frames ({drive.time[-1] - drive.time[0]:.2f} s) "
           f"to {args.output}", file=report)
+    for warning in uncarried_inputs(drive, config):
+        print(f"smo-can csv2log: warning: {warning}", file=sys.stderr)
     return 0
 
 

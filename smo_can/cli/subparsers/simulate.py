@@ -10,7 +10,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from smo_can.cli.common import add_verb, atomic_output, number_type
+from smo_can.cli.common import add_verb, atomic_output, number_type, seed_type
 from smo_can.errors import ConfigError, OutputError
 from smo_can.io.drive_csv import write_drive_csv
 from smo_can.io.vehicle_toml import vehicle_config_to_toml
@@ -77,7 +77,7 @@ def add_subparser(subparsers: Any) -> None:
                       "simulate a maneuver into a logged-drive CSV and vehicle TOML", __doc__)
     parser.add_argument("maneuver", help="maneuver name (see 'smo-can maneuvers') or 'all'")
     parser.add_argument("-d", "--directory", default=".", help="output directory")
-    parser.add_argument("--seed", type=int, default=1, help="noise seed")
+    parser.add_argument("--seed", type=seed_type, default=1, help="noise seed (>= 0)")
     parser.add_argument("--duration", type=duration_type, default=None,
                         help="seconds of lapping (lapping drives only; default: their own, "
                         "110-180 s)")
