@@ -9,10 +9,11 @@ import tomllib
 from pathlib import Path
 
 import pytest
+from cantools.database.can import Signal
 
 from smo_can.can.config import load_can_config, parse_can_config
 from smo_can.can.dbc import load_dbc
-from smo_can.can.draft import draft_mapping, draft_toml, wheel_position
+from smo_can.can.draft import assumed_unit, draft_mapping, draft_toml, wheel_position
 from smo_can.cli.main import main
 from smo_can.testing.capture import bus_frames, with_periods, write_capture
 
@@ -61,7 +62,7 @@ def test_the_draft_picks_the_example_mappings_messages_and_checksums(example: st
 
 
 def test_units_signs_and_parts_as_the_names_say() -> None:
-    """deg -> rad, g -> m/s^2, km/h -> m/s; VW's VZ sign bits as reverse_signal; Toyota's
+    """deg -> rad, g -> m/s^2, km/h -> m/s; VW's VZ (and MEB's _Sign) bits as reverse_signal; Toyota's
     STEER_FRACTION summed with STEER_ANGLE; a name that says clockwise or right negated
     (other_layout's STEER_ANGLE_CW, YAW_RATE_CW, LAT_ACCEL_RIGHT_G)."""
     pytest.importorskip("e2e")
@@ -69,6 +70,9 @@ def test_units_signs_and_parts_as_the_names_say() -> None:
     assert vw["steering_wheel_angle"]["scale"] == pytest.approx(DEG)
     assert vw["steering_wheel_angle"]["reverse_signal"] == "LWI_VZ_Lenkradwinkel"
     assert vw["yaw_rate"]["reverse_signal"] == "ESP_VZ_Gierrate"
+    meb = drafted("opendbc:vw_meb")["signals"]  # a newcomer's ID.4: its yaw rate lost its sign
+    assert meb["yaw_rate"]["reverse_signal"] == "Yaw_Rate_Sign"
+    assert meb["steering_wheel_angle"]["reverse_signal"] == "LWI_VZ_Lenkradwinkel"
     assert vw["lateral_acceleration"]["scale"] == pytest.approx(9.80665)
     assert vw["vehicle_speed"]["scale"] == pytest.approx(1 / 3.6)
     toyota = drafted("opendbc:toyota_new_mc_pt_generated")["signals"]
@@ -81,20 +85,74 @@ def test_units_signs_and_parts_as_the_names_say() -> None:
     assert {"wheel_speed_rear_left", "wheel_speed_rear_right"} <= set(other)
 
 
-def test_an_unknown_unit_is_a_scale_to_give_and_the_draft_refused_until_then(
+def test_raw_counts_are_a_scale_to_give_and_the_draft_refused_until_then(
         tmp_path: Path) -> None:
-    """Hyundai's ESP12.YAW_RATE has no unit in the DBC: taken as 1 it read deg/s as rad/s
-    (57x); the draft writes a scale the loader refuses, naming the key."""
+    """The 2010 Prius's KINEMATICS.YAW_RATE has no unit and a factor 1 (raw counts; the
+    newer DBCs say 0.244 deg/s per count): no unit is assumed, the draft writes a scale the
+    loader refuses, naming the key."""
     from smo_can.errors import ConfigError
 
-    draft = draft_mapping(load_dbc("opendbc:hyundai_kia_generic", base=EXAMPLES,
-                                   used=()).database, "opendbc:hyundai_kia_generic")
+    dbc = "opendbc:toyota_prius_2010_pt"
+    draft = draft_mapping(load_dbc(dbc, base=EXAMPLES, used=()).database, dbc)
     role = draft.role("yaw_rate")
     assert role is not None and role.chosen is not None and role.chosen.scale is None
     path = tmp_path / "m.toml"
     path.write_text(draft_toml(draft))
     with pytest.raises(ConfigError, match=r"\[signals.yaw_rate\]: scale = 'SI per DBC unit"):
         load_can_config(path)
+
+
+def test_a_unit_the_dbc_does_not_give_is_the_one_its_span_says(tmp_path: Path) -> None:
+    """Hyundai's ESP12.YAW_RATE has no unit: its +-40.96 is deg/s (taken as 1 it read deg/s
+    as rad/s, 57x); the Palisade's DBC gives SAS_Angle and the accelerations none either.
+    The draft loads, and says the unit is assumed."""
+    draft = draft_mapping(load_dbc("opendbc:hyundai_kia_generic", base=EXAMPLES,
+                                   used=()).database, "opendbc:hyundai_kia_generic")
+    text = draft_toml(draft)
+    yaw = tomllib.loads(text)["signals"]["yaw_rate"]
+    assert (yaw["message"], yaw["signal"], yaw["scale"]) == ("ESP12", "YAW_RATE",
+                                                               pytest.approx(DEG))
+    assert "[no unit: deg/s assumed from its span +-40.96]" in text
+    (tmp_path / "m.toml").write_text(text)
+    assert load_can_config(tmp_path / "m.toml").inputs["yaw_rate"].scale == pytest.approx(DEG)
+    palisade = drafted("opendbc:hyundai_palisade_2023_generated")["signals"]
+    assert palisade["steering_wheel_angle"]["scale"] == pytest.approx(DEG)
+    assert "scale" not in palisade["lateral_acceleration"]  # m/s^2: SI already
+
+
+@pytest.mark.parametrize(("role", "scale", "length", "signed", "expected"), [
+    ("yaw_rate", 0.01, 13, True, "deg/s"), ("yaw_rate", 0.0002, 16, True, "rad/s"),
+    ("steering_wheel_angle", 0.1, 16, True, "deg"), ("steering_wheel_angle", 0.001, 15, True,
+                                                     "rad"),
+    ("lateral_acceleration", 0.01, 12, True, "m/s^2"),
+    ("lateral_acceleration", 0.001, 12, True, "g"),
+    ("yaw_rate", 0.1, 16, True, None),  # +-3277: neither deg/s nor rad/s
+    ("lateral_acceleration", 0.01, 16, False, None),  # 0 .. 655
+    ("vehicle_speed", 0.01, 16, False, None)])  # km/h and mph overlap: never assumed
+def test_the_span_tells_the_unit_only_where_the_two_are_far_apart(
+        role: str, scale: float, length: int, signed: bool, expected: str | None) -> None:
+    from cantools.database.conversion import LinearConversion
+
+    signal = Signal("S", 0, length, is_signed=signed,
+                    conversion=LinearConversion(scale, 0.0, is_float=False))
+    found = assumed_unit(role, signal)
+    assert (found[0] if found else None) == expected
+    signal.unit = "deg"
+    assert assumed_unit(role, signal) is None  # the DBC's unit is the unit
+
+
+def test_ford_names_its_accelerations_a_and_its_yaw_rate_w() -> None:
+    """Ford's CAN FD DBC as opendbc's carstate reads it (Yaw_Data_FD1.VehYaw_W_Actl,
+    SteeringPinion_Data.StePinComp_An_Est) with the accelerometer's VehLat2_A_Actl /
+    VehLong2_A_Actl; the draft loads as written."""
+    draft = drafted("opendbc:ford_lincoln_base_pt")
+    parse_can_config(draft, "draft", EXAMPLES)
+    assert chosen(draft) == {
+        "steering_wheel_angle": ("SteeringPinion_Data", "StePinComp_An_Est"),
+        "yaw_rate": ("Yaw_Data_FD1", "VehYaw_W_Actl"),
+        "lateral_acceleration": ("Accel_Data_FD1", "VehLat2_A_Actl"),
+        "longitudinal_acceleration": ("Accel_Data_FD1", "VehLong2_A_Actl"),
+        "vehicle_speed": ("BrakeSysFeatures", "Veh_V_ActlBrk")}
 
 
 @pytest.mark.parametrize("dbc", ["opendbc:gwm_haval_h6_phev_2024", "opendbc:toyota_radar_dsu_tssp",
@@ -121,13 +179,34 @@ def test_every_string_is_written_as_valid_toml(tmp_path: Path) -> None:
 
 
 def test_a_role_no_signal_is_named_as_is_left_for_the_user() -> None:
-    """Honda's yaw rate sits in bits the DBC names LAT_ACCEL: no name says yaw, so the draft
-    says to map it by hand (and the mapping loader then names the missing role)."""
-    text = draft_toml(draft_mapping(load_dbc(
-        "opendbc:honda_civic_hatchback_ex_2017_can_generated", base=EXAMPLES, used=()).database,
-        "opendbc:honda_civic_hatchback_ex_2017_can_generated"))
+    """Mazda's 2017 DBC has no yaw rate by any name: the draft says to map it by hand (and
+    the mapping loader then names the missing role)."""
+    text = draft_toml(draft_mapping(load_dbc("opendbc:mazda_2017", base=EXAMPLES,
+                                             used=()).database, "opendbc:mazda_2017"))
     assert "# [signals.yaw_rate]: no signal of the DBC is named as one: map it by hand" in text
     assert "[signals.steering_wheel_angle]" in text
+
+
+def test_a_hondas_yaw_rate_is_drafted_from_the_bits_the_dbc_calls_lat_accel() -> None:
+    """opendbc's Honda DBCs carry no yaw-rate name: its bits are KINEMATICS.LAT_ACCEL's. The
+    draft decodes them as the hand-written example does (scale and offset), says where that
+    comes from, and offers those bits to no other role."""
+    hand = tomllib.loads((EXAMPLES / "honda_civic_hatchback_ex_2017_can.toml").read_text())
+    for dbc in ("opendbc:honda_civic_hatchback_ex_2017_can_generated",
+                "opendbc:acura_rdx_2020_can_generated", "opendbc:honda_bosch_radarless_generated"):
+        database = load_dbc(dbc, base=EXAMPLES, used=()).database
+        text = draft_toml(draft_mapping(database, dbc))
+        yaw = tomllib.loads(text)["signals"]["yaw_rate"]
+        expected = hand["signals"]["yaw_rate"]
+        assert (yaw["message"], yaw["signal"]) == (expected["message"], expected["signal"])
+        assert yaw["scale"] == pytest.approx(expected["scale"], rel=1e-12)
+        assert yaw["offset"] == pytest.approx(expected["offset"], rel=1e-12)
+        assert "openpilot forks decode them as the yaw rate" in text
+        assert "# or: KINEMATICS.LAT_ACCEL" not in text
+        parse_can_config(tomllib.loads(text), "draft", EXAMPLES)
+    assert draft_mapping(load_dbc("opendbc:toyota_new_mc_pt_generated", base=EXAMPLES,
+                                  used=()).database, "opendbc:toyota_new_mc_pt_generated").role(
+        "yaw_rate").chosen.note is None  # a named yaw rate: no decoding of another's bits
 
 
 @pytest.mark.parametrize(("name", "left", "right"), [
@@ -172,6 +251,71 @@ def test_drafted_then_inspected_on_a_capture_names_the_one_wrong_sign(
     assert "scale = -0.017453292519943295 in [signals.yaw_rate]" in findings, out
 
 
+@pytest.mark.parametrize("lateral_flipped", [False, True])
+def test_a_wrongly_assumed_unit_is_named_by_inspect_with_its_fix(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], lateral_flipped: bool) -> None:
+    """The promise of an assumed unit: a Hyundai whose unitless ESP12.YAW_RATE were rad/s,
+    not the deg/s its span says. Drafted and inspected on a capture of that car, the yaw
+    rate's gain is the finding, snapped to the unit, with the scale that fixes it; with its
+    a_y positive right too (a newcomer's probe: 'not judged', exit 0), both are named."""
+    mapping = tmp_path / "my-can.toml"
+    assert main(["draft", "opendbc:hyundai_kia_generic", "-o", str(mapping)]) == 0
+    text = mapping.read_text()
+    assumed = 'signal = "YAW_RATE"\nscale = 0.017453292519943295'
+    assert assumed in text
+    car = tmp_path / "car.toml"
+    truth = text.replace(assumed, 'signal = "YAW_RATE"\nscale = 1.0')
+    if lateral_flipped:
+        truth = truth.replace('signal = "LAT_ACCEL"\n', 'signal = "LAT_ACCEL"\nscale = -1.0\n')
+    car.write_text(truth)
+    config = with_periods(car, {"ESP12": 0.02, "SAS11": 0.01, "WHL_SPD11": 0.02})
+    from conftest import first_minute
+
+    write_capture(bus_frames(first_minute("track_laps_dry"), config), tmp_path / "c.log")
+    assert main(["simulate", "track_laps_dry", "-d", str(tmp_path)]) == 0
+    capsys.readouterr()
+    code = main(["inspect", str(tmp_path / "c.log"), "--config", str(mapping), "--vehicle",
+                 str(tmp_path / "track_laps_dry.toml")])
+    out = capsys.readouterr().out
+    assert code == 1, out
+    findings = out.split(f"findings ({1 + lateral_flipped}):", 1)[1]
+    assert "yaw_rate: gain" in findings, out
+    assert ("scale = 1.0 in [signals.yaw_rate] (now 0.017453292519943295: the signal is in "
+            "radians, read as degrees)") in findings, out
+    assert ("lateral_acceleration: sign: its sign is flipped" in findings) == lateral_flipped
+
+
+def test_a_magnitude_without_its_sign_bit_is_named_by_inspect(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A newcomer's ID.4: ESC_50.Yaw_Rate is a magnitude, Yaw_Rate_Sign its sign. Mapped
+    without the sign bit, the yaw rate is 0 in right turns and agrees with the rest in left
+    ones: inspect passed it. It now names the sign bit to map."""
+    pytest.importorskip("e2e")
+    mapping = tmp_path / "my-can.toml"
+    assert main(["draft", "opendbc:vw_meb", "-o", str(mapping)]) == 0
+    config = with_periods(mapping, {"ESC_50": 0.01, "LWI_01": 0.01, "ESP_21": 0.02})
+    from conftest import first_minute
+
+    write_capture(bus_frames(first_minute("track_laps_dry"), config), tmp_path / "c.log")
+    assert main(["simulate", "track_laps_dry", "-d", str(tmp_path)]) == 0
+    text = mapping.read_text()
+    bit = ('reverse_signal = "Yaw_Rate_Sign"\nreverse_value = 1   # 1: negative (a sign bit); '
+           "not checked\nforward_value = 0\n")
+    assert bit in text
+    mapping.write_text(text.replace(bit, ""))
+    capsys.readouterr()
+    code = main(["inspect", str(tmp_path / "c.log"), "--config", str(mapping), "--vehicle",
+                 str(tmp_path / "track_laps_dry.toml")])
+    out = capsys.readouterr().out
+    assert code == 1, out
+    assert "yaw_rate: never negative (min 0," in out, out
+    assert 'fix: reverse_signal = "Yaw_Rate_Sign" in [signals.yaw_rate]' in out, out
+    assert "findings (1):" in out, out  # (a probe: a_y, right, was called 'unrelated' too)
+    mapping.write_text(text)  # the draft as written: no such finding
+    assert main(["inspect", str(tmp_path / "c.log"), "--config", str(mapping), "--vehicle",
+                 str(tmp_path / "track_laps_dry.toml")]) == 0, capsys.readouterr().out
+
+
 def _toml(document: dict) -> str:
     lines = ["[can]", f'dbc = "{document["can"]["dbc"]}"']
     for section in ("messages", "signals"):
@@ -181,6 +325,23 @@ def _toml(document: dict) -> str:
                 lines.append(f"{key} = " + (f'"{value}"' if isinstance(value, str) else
                                             repr(value).replace("'", '"')))
     return "\n".join(lines) + "\n"
+
+
+def test_a_mapping_of_your_own_is_never_replaced(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A newcomer's probe: draft -o my-can.toml replaced the mapping they had edited (and a
+    vehicle TOML named so). A file that is not this very draft is refused, untouched; the
+    same draft again is written as before."""
+    mapping = tmp_path / "my-can.toml"
+    args = ["draft", "opendbc:toyota_new_mc_pt_generated", "-o", str(mapping)]
+    assert main(args) == 0 and main(args) == 0  # a re-run: the same text
+    edited = mapping.read_text().replace("scale = ", "scale = -", 1)
+    mapping.write_text(edited)
+    capsys.readouterr()
+    assert main(args) == 3
+    assert "my-can.toml: exists and is not this draft (edited, or a file of your own?)" in (
+        capsys.readouterr().err)
+    assert mapping.read_text() == edited
 
 
 def test_the_verb_refuses_a_missing_dbc_and_writes_to_stdout(
@@ -199,3 +360,19 @@ def test_the_verb_refuses_a_missing_dbc_and_writes_to_stdout(
     assert main(["draft", str(EXAMPLES / "other_layout.dbc"), "-o", str(tmp_path / "m.toml")]) == 0
     document = tomllib.loads((tmp_path / "m.toml").read_text())
     assert (tmp_path / document["can"]["dbc"]).resolve() == (EXAMPLES / "other_layout.dbc")
+
+
+def test_the_drafts_reach_over_every_opendbc_dbc(capsys: pytest.CaptureFixture[str]) -> None:
+    """tools/draft_coverage.py over the installed opendbc: no DBC makes draft fail, and at
+    least the 27 that this change made load as drafted still do (10 before it: the Hyundai
+    CAN DBCs wanted a unit, the Honda ones a yaw rate, Ford's the _A_ names)."""
+    from conftest import load_tool
+
+    assert load_tool("draft_coverage").main() == 0
+    lines = capsys.readouterr().out.splitlines()
+    loads = {line.split()[0] for line in lines[:-1] if line.endswith("loads as drafted")}
+    for name in ("hyundai_kia_generic", "honda_civic_hatchback_ex_2017_can_generated",
+                 "ford_lincoln_base_pt", "vw_meb", "toyota_new_mc_pt_generated"):
+        assert name in loads, name
+    count = int(lines[-1].split()[0])
+    assert count == len(loads) >= 27, lines[-1]

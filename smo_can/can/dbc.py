@@ -180,6 +180,14 @@ def parse_dbc_text(text: str, *, source: str, used: Collection[str]) -> LoadedDb
     return _load(text, source, frozenset(used), _Notes())
 
 
+def opendbc_names() -> list[str]:
+    """Every DBC name of the installed opendbc (``opendbc:NAME``), its generated ones too."""
+    opendbc = _opendbc("")
+    directory = str(opendbc.DBC_PATH)
+    return sorted({p[:-4] for p in os.listdir(directory) if p.endswith(".dbc")}
+                  | set(_generated(opendbc)))
+
+
 def opendbc_dbc_text(name: str) -> str:
     """The text of opendbc's DBC ``name`` (no ``.dbc``): a ``*_generated`` one as opendbc
     composes it from its generator sources, any other read from its dbc/ folder."""
@@ -191,8 +199,7 @@ def opendbc_dbc_text(name: str) -> str:
     path = Path(os.path.join(directory, f"{name}.dbc"))
     if re.fullmatch(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*", name) and path.is_file():
         return _decode(_read_capped(path), path, _Notes())
-    generated = generated or _generated(opendbc)
-    known = sorted({p[:-4] for p in os.listdir(directory) if p.endswith(".dbc")} | set(generated))
+    known = opendbc_names()
     close = difflib.get_close_matches(name, known, n=5, cutoff=0.5)
     brand = [k for k in known if k.split("_")[0] == name.split("_")[0] and k not in close]
     hint = f"; close matches: {', '.join(close)}" if close else f"; it has: {_listed(known, 12)}"

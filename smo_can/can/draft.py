@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import textwrap
 from dataclasses import dataclass
 
 from cantools.database.can import Database, Message, Signal
@@ -55,11 +56,12 @@ _ROLE_NAMES: dict[str, tuple[str, str]] = {
         r"acc|req|cmd|target|offset|ofs|bias|stat|sta$|qf|qbit|valid|_v$|_ub$|vz|raw|sanity"
         r"|plaus|msalgn|trlr|hitch|stability|index|lin|comp|desired|calc|cnt|_no_|roll"),
     "lateral_acceleration": (
-        r"lat\w*acc|(^|_)acc(el)?_?lat|accel_?y$|acc_?y$|querbeschl",
+        r"lat\w*acc|(^|_)acc(el)?_?lat|accel_?y$|acc_?y$|querbeschl|^veh_?lat\w*_a_actl$",
         r"stat|sta$|qf|qbit|valid|_v$|raw|offset|req|cmd|target|clean|related|obj|pos|vel"
         r"|group|vz|yaw|jerk"),
     "longitudinal_acceleration": (
-        r"lon\w*acc|(^|_)acc(el)?_?lon|accel_?x$|acc_?x$|laengsbeschl|langsbeschl",
+        r"lon\w*acc|(^|_)acc(el)?_?lon|accel_?x$|acc_?x$|laengsbeschl|langsbeschl"
+        r"|^veh_?long\w*_a_actl$",
         r"stat|sta$|qf|qbit|valid|_v$|raw|offset|req|cmd|target|related|obj|pos|vel|group"
         r"|vz|pedal|jerk|max|min"),
     "vehicle_speed": (
@@ -68,14 +70,16 @@ _ROLE_NAMES: dict[str, tuple[str, str]] = {
         r"req|cmd|target|set|limit|hud|max|min"),
 }
 """Patterns (case-insensitive) of the signal names of each role, and of the names beside
-them that are not the role (a rate, a request, a status, a quality bit ...). A cluster's
+them that are not the role (a rate, a request, a status, a quality bit ...). Ford names an
+acceleration ``_A_`` (``VehLat_A_Actl``), an angular rate ``_W_``. A cluster's
 displayed speed (Hyundai's CF_Clu_Vanz) is not among them: it reads a few percent high."""
 _NEVER = r"crc|checksum|chksum|counter|alive|reserv|unknown|new_signal|accumul"
 """Names no role has."""
 _OTHER_SENDERS = r"radar|object|point|target|navi|ascm|(^|_)(acc|scc|lkas?|adas|cam)(_|$)"
 """Messages of other ECUs than the car's own sensors: a radar's targets, an ACC or lane
 keeping module's requests, a navigation unit's gyro."""
-_SENSOR_MESSAGES = r"esc|esp|abs|brake|bremse|sas|lwi|kinematics|yrs|imu|dynamic|steer|wheel"
+_SENSOR_MESSAGES = (r"esc|esp|abs|brake|bremse|sas|lwi|kinematics|yrs|imu|dynamic|steer|wheel"
+                    r"|accel")
 """Messages of the ESC, its sensor cluster or the steering angle sensor: first."""
 _CANONICAL: dict[str, str] = {
     "steering_wheel_angle": r"^(steer(ing)?_?(wheel_?)?angle|sas_angle|lwi_lenkradwinkel)$",
@@ -96,6 +100,20 @@ DIMENSIONS: dict[str, tuple[float, ...]] = {
 }
 """The SI factors a role's unit may have: a unit of another quantity is not the role's."""
 
+FULL_SCALES: dict[str, tuple[tuple[str, float, float, float], ...]] = {
+    # role: (unit, SI factor, smallest and largest full scale a sensor has in that unit)
+    "steering_wheel_angle": (("deg", DEG, 90.0, 10000.0), ("rad", 1.0, 2.0, 40.0)),
+    "yaw_rate": (("deg/s", DEG, 20.0, 1000.0), ("rad/s", 1.0, 0.5, 10.0)),
+    "lateral_acceleration": (("m/s^2", 1.0, 5.0, 400.0), ("g", G, 0.8, 4.0)),
+    "longitudinal_acceleration": (("m/s^2", 1.0, 5.0, 400.0), ("g", G, 0.8, 4.0)),
+}
+"""The unit a signal the DBC gives no unit is in, told by its full scale (the largest value
+its bits can carry): a steering angle sensor spans 1.5 to 9 turns each way (+-540 .. 3276
+deg, +-9 .. 57 rad), a yaw-rate sensor +-40 .. 300 deg/s (+-0.7 .. 5 rad/s), an
+accelerometer +-1.3 .. 4 g (+-10 .. 40 m/s^2): each role's two units lie 57x or 9.8x apart,
+with no full scale in both windows. A vehicle speed is not told this way (km/h and mph
+overlap)."""
+
 CHECKSUM_FAMILIES: tuple[tuple[tuple[str, ...], str], ...] = (
     (("honda_", "acura_"), "honda"),
     (("toyota_", "lexus_"), "toyota"),
@@ -109,6 +127,34 @@ opendbc/can/dbc.py picks it); VW's data ID lists are opendbc's own
 
 
 @dataclass(frozen=True)
+class KnownDecoding:
+    """A role whose bits a published DBC names as something else, decoded as they are known
+    to be: ``per_count`` [SI] per raw count of ``signal``, 0 at ``zero_count``."""
+
+    starts: tuple[str, ...]
+    """The opendbc DBC names it holds for (their start)."""
+    role: str
+    message: str
+    signal: str
+    length: int
+    """The signal's bits in those DBCs (another layout: not these bits)."""
+    per_count: float
+    zero_count: int
+    note: str
+
+
+KNOWN_DECODINGS = (
+    KnownDecoding(
+        ("honda_", "acura_"), "yaw_rate", "KINEMATICS", "LAT_ACCEL", 10, -0.244 * math.pi / 180.0,
+        513, "opendbc's Honda DBCs name these bits LAT_ACCEL (a factor that cannot be right: "
+        "-512 .. -491.5 m/s^2); openpilot forks decode them as the yaw rate, 0.244 deg/s per "
+        "count, 0 at count 513, positive clockwise (dbc/examples/"
+        "honda_civic_hatchback_ex_2017_can.toml): NOT YET CHECKED on a capture"),
+)
+"""Roles no signal name gives, where the bits are known (a Honda's yaw rate)."""
+
+
+@dataclass(frozen=True)
 class Candidate:
     """One signal that may be a role."""
 
@@ -118,11 +164,27 @@ class Candidate:
     scale: float | None
     """SI per DBC unit (None: a unit not known here)."""
     reverse_signal: str | None = None
-    """The sign bit beside it (``VZ_<name>``: 1 is negative), if any."""
+    """The sign bit beside it (1 is negative), if any: VW's ``VZ_<name>``,
+    ``<ECU>_VZ_<name>``, ``<name>_VZ`` (EML_06.Yaw_Rate_VZ) or ``<name>_Sign``
+    (ESC_50.Yaw_Rate_Sign, MEB)."""
     fraction: str | None = None
     """A finer part beside it, summed with it (Toyota's STEER_ANGLE + STEER_FRACTION)."""
     negated: bool = False
     """Its name says clockwise or to the right (``_CW``, ``RIGHT``): the scale is negative."""
+    full_scale: float | None = None
+    """Where the DBC gives no unit and ``scale`` is assumed from the signal's full scale
+    (FULL_SCALES): that full scale [DBC value]; None: the unit is the DBC's."""
+    offset: float = 0.0
+    """SI offset (a known decoding of bits the DBC names otherwise: KNOWN_DECODINGS)."""
+    note: str | None = None
+    """Where the decoding comes from, for a comment (KNOWN_DECODINGS)."""
+
+    @property
+    def unit_said(self) -> str:
+        """The unit, as a comment or summary says it."""
+        if self.full_scale is not None:
+            return f"no unit: {self.unit} assumed from its span +-{self.full_scale:g}"
+        return re.sub(r"\s+", " ", self.unit) or "no unit"
 
     @property
     def where(self) -> str:
@@ -170,18 +232,42 @@ def unit_scale(signal: Signal) -> float | None:
     return UNIT_SCALES.get((signal.unit or "").strip().lower())
 
 
+def full_scale(signal: Signal) -> float:
+    """The largest magnitude ``signal``'s bits carry [DBC value]."""
+    low, high = (-(2 ** (signal.length - 1)), 2 ** (signal.length - 1) - 1) if (
+        signal.is_signed) else (0, 2 ** signal.length - 1)
+    return max(abs(low * signal.scale + signal.offset), abs(high * signal.scale + signal.offset))
+
+
+def assumed_unit(role: str, signal: Signal) -> tuple[str, float, float] | None:
+    """(unit, SI factor, full scale) of a signal of ``role`` the DBC gives no unit, from its
+    full scale (FULL_SCALES); None: the DBC gives a unit, the signal is raw counts (factor
+    1: Toyota's older KINEMATICS.YAW_RATE, 0.244 deg/s per count), or its full scale is in
+    no window or the role has none."""
+    if (signal.unit or "").strip() or signal.scale == 1:
+        return None
+    top = full_scale(signal)
+    return next(((unit, factor, top) for unit, factor, low, high in FULL_SCALES.get(role, ())
+                 if low <= top <= high), None)
+
+
 def _is(pattern: str, name: str) -> bool:
     return re.search(pattern, name, re.IGNORECASE) is not None
 
 
-def _candidate(message: Message, signal: Signal) -> Candidate:
+def _candidate(message: Message, signal: Signal, role: str | None = None) -> Candidate:
     names = {s.name for s in message.signals}
-    reverse = next((n for n in (f"VZ_{signal.name}", re.sub(r"^([A-Z]+_)", r"\1VZ_", signal.name))
-                    if n in names and n != signal.name), None)
+    signs = (f"VZ_{signal.name}", re.sub(r"^([A-Z]+_)", r"\1VZ_", signal.name),
+             f"{signal.name}_VZ", f"{signal.name}_Sign")
+    reverse = next((n for n in signs if n in names and n != signal.name), None)
     fraction: str | None = re.sub(r"(?i)angle", "FRACTION", signal.name)
     if fraction not in names or fraction == signal.name:
         fraction = None
     negated = _is(r"(^|_)(cw|right|rechts)(_|$)", signal.name)
+    assumed = None if role is None else assumed_unit(role, signal)
+    if assumed is not None:
+        unit, factor, top = assumed
+        return Candidate(message.name, signal.name, unit, factor, reverse, fraction, negated, top)
     return Candidate(message.name, signal.name, signal.unit or "", unit_scale(signal), reverse,
                      fraction, negated)
 
@@ -193,13 +279,13 @@ def _fits(role: str, candidate: Candidate) -> bool:
 
 
 def _rank(role: str, message: Message, signal: Signal, candidate: Candidate
-          ) -> tuple[bool, bool, bool, bool, int]:
+          ) -> tuple[bool, bool, bool, bool, bool, int]:
     """Best first: a message not named for something else (STEER_TORQUE_SENSOR,
-    STEER_RATE), the role's most common name, a sensor's message, a known unit, a real
-    sensor's resolution (more bits)."""
+    STEER_RATE), the role's most common name, a sensor's message, a unit the DBC gives, one
+    its span tells, a real sensor's resolution (more bits)."""
     return (_is(_ROLE_NAMES[role][1], message.name), not _is(_CANONICAL[role], signal.name),
             not _is(_SENSOR_MESSAGES, message.name), candidate.scale is None,
-            -int(signal.length))
+            candidate.full_scale is not None, -int(signal.length))
 
 
 def role_candidates(database: Database, role: str) -> list[Candidate]:
@@ -213,7 +299,7 @@ def role_candidates(database: Database, role: str) -> list[Candidate]:
             if (signal.length < 6 or not _is(wanted, signal.name) or _is(other, signal.name)
                     or _is(_NEVER, signal.name)):
                 continue
-            candidate = _candidate(message, signal)
+            candidate = _candidate(message, signal, role)
             if _fits(role, candidate):
                 found.append((_rank(role, message, signal, candidate), candidate))
     return [c for _, c in sorted(found, key=lambda item: item[0])]
@@ -262,13 +348,39 @@ def _message_draft(message: Message, family: str | None) -> MessageDraft | None:
                         family, data_ids if family == "autosar-p2" else ())
 
 
+def known_decoding(database: Database, dbc: str, role: str) -> Candidate | None:
+    """``role`` in bits ``database`` names otherwise, where KNOWN_DECODINGS knows them."""
+    name = dbc.removeprefix(OPENDBC_PREFIX) if dbc.startswith(OPENDBC_PREFIX) else None
+    for known in KNOWN_DECODINGS:
+        if known.role != role or name is None or not name.startswith(known.starts):
+            continue
+        try:
+            signal = database.get_message_by_name(known.message).get_signal_by_name(known.signal)
+        except KeyError:
+            continue
+        if signal.length != known.length:
+            continue
+        # SI = per_count (raw - zero), raw = (value - offset) / factor
+        scale = known.per_count / float(signal.scale)
+        offset = -known.per_count * (float(signal.offset) / float(signal.scale) + known.zero_count)
+        return Candidate(known.message, known.signal, f"{known.signal}'s bits, decoded as known",
+                         scale, offset=offset, note=known.note)
+    return None
+
+
 def draft_mapping(database: Database, dbc: str) -> Draft:
     """The draft of a mapping of ``database`` (named ``dbc`` in the mapping's ``[can]``)."""
     roles = []
     for role in ("steering_wheel_angle", "yaw_rate", "lateral_acceleration",
                  "longitudinal_acceleration", "vehicle_speed"):
         found = role_candidates(database, role)
+        known = None if found else known_decoding(database, dbc, role)
+        found = [known] if known is not None else found
         roles.append(RoleDraft(role, found[0] if found else None, tuple(found[1:4])))
+    decoded = {r.chosen.where for r in roles if r.chosen is not None and r.chosen.note}
+    if decoded:  # bits known to be one role are no other's candidate
+        roles = [RoleDraft(r.role, r.chosen, tuple(c for c in r.others if c.where not in decoded))
+                 for r in roles]
     wheels = rear_wheel_candidates(database)
     speed = roles[-1]
     if wheels and (speed.chosen is None or speed.chosen.scale is None):
@@ -313,7 +425,7 @@ def draft_toml(draft: Draft) -> str:
                       "by hand (README, Your car)"]
             continue
         lines += [f"[signals.{role.role}]", *_signal_lines(role.chosen)]
-        lines += [f"# or: {c.where} [{_unit(c.unit)}]" for c in role.others]
+        lines += [f"# or: {c.where} [{c.unit_said}]" for c in role.others]
     return "\n".join(lines) + "\n"
 
 
@@ -332,13 +444,8 @@ UNKNOWN_SCALE = "SI per DBC unit: its unit is not known here"
 the mapping loader refuses with the key named, so that the draft is not run as if 1."""
 
 
-def _unit(text: str) -> str:
-    """A unit for a comment, on one line."""
-    return re.sub(r"\s+", " ", text) or "no unit"
-
-
 def _signal_lines(candidate: Candidate) -> list[str]:
-    unit = _unit(candidate.unit)
+    unit = candidate.unit_said
     signal = (f"[{_string(candidate.signal)}, {_string(candidate.fraction)}]   # summed"
               if candidate.fraction else _string(candidate.signal))
     lines = [f"message = {_string(candidate.message)}", f"signal = {signal}"]
@@ -351,6 +458,13 @@ def _signal_lines(candidate: Candidate) -> list[str]:
         lines.append(f"scale = {sign * candidate.scale!r}   # [{unit}] -> SI; the sign {said}")
     else:
         lines.append(f"# [{unit}]: SI already; the sign not checked")
+    if candidate.offset:
+        lines.append(f"offset = {candidate.offset!r}")
+    if candidate.full_scale is not None:
+        lines.append("# the unit is not checked either: smo-can inspect's gain check on a capture "
+                     "says if it is not")
+    if candidate.note is not None:
+        lines += [f"# {line}" for line in textwrap.wrap(candidate.note, 88)]
     if candidate.reverse_signal is not None:
         lines += [f"reverse_signal = {_string(candidate.reverse_signal)}",
                   "reverse_value = 1   # 1: negative (a sign bit); not checked",

@@ -7,7 +7,10 @@ speed from the rear wheels where no vehicle speed is named, and for opendbc's DB
 checksum family and counter opendbc itself checks (Toyota, Honda, Hyundai CAN FD, FCA
 Giorgio, VW MQB with its data IDs). Other candidates are listed as comments. It is a draft:
 which candidate is your car's sensor, and every sign, are for ``smo-can inspect`` on a
-capture of the car, which names each fix. A role no signal is named as is left for you.
+capture of the car, which names each fix. Bits a DBC names otherwise are drafted where they
+are known (a Honda's yaw rate in KINEMATICS.LAT_ACCEL); a role no signal is named as is
+left for you.
+A file at -o that is not this same draft (your edited mapping) is never replaced.
 
   smo-can draft opendbc:hyundai_canfd_generated -o my-can.toml
   smo-can inspect capture.log --config my-can.toml --vehicle my-car.toml
@@ -23,7 +26,7 @@ from typing import Any
 
 from smo_can.can.dbc import OPENDBC_PREFIX, load_dbc
 from smo_can.can.draft import draft_mapping, draft_toml
-from smo_can.cli.common import STDOUT, add_verb, check_outputs, output_file
+from smo_can.cli.common import STDOUT, add_verb, check_outputs, check_replaceable, output_file
 from smo_can.exit_codes import EXIT_CONFIG, EXIT_OK, EXIT_USAGE
 
 
@@ -43,14 +46,18 @@ def _run(args: argparse.Namespace) -> int:
     check_outputs([args.output], [None if args.dbc.startswith(OPENDBC_PREFIX) else args.dbc])
     loaded = load_dbc(args.dbc, base=Path.cwd(), used=())
     draft = draft_mapping(loaded.database, _dbc_name(args.dbc, args.output))
+    text = draft_toml(draft)
+    if args.output != STDOUT:
+        check_replaceable(args.output, text, "this draft", "remove it first, or draft to "
+                          "another -o (then diff the two)")
     with output_file(args.output, ".toml") as temporary:
-        temporary.write_text(draft_toml(draft), encoding="utf-8")
+        temporary.write_text(text, encoding="utf-8")
     report = sys.stderr if args.output == STDOUT else sys.stdout
     for role in draft.roles:
         chosen = role.chosen
         found = ("none named so: map it by hand" if chosen is None else
                  f"{chosen.where}" + (f" + {chosen.fraction}" if chosen.fraction else "")
-                 + f" [{chosen.unit or 'no unit'}]"
+                 + f" [{chosen.unit_said}]"
                  + ("; its scale to give (unit unknown)" if chosen.scale is None else "")
                  + (f", {len(role.others)} other candidate(s) in comments" if role.others else ""))
         print(f"{role.role}: {found}", file=report)
