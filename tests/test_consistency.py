@@ -80,6 +80,38 @@ def test_swapped_wheel_speeds_are_the_finding_not_the_three_others() -> None:
     assert verdicts[-1][1] == [WHEELS]
 
 
+def test_two_flipped_together_are_named_as_the_pairs_that_explain_them() -> None:
+    """A newcomer's probe: steering and a_y both flipped, wheel speeds mapped. Two ways
+    explain the pairs (those two, or the yaw rate and the wheel speeds); the finding said
+    'lateral_acceleration or rear wheel speeds or steering_wheel_angle or yaw_rate', as if
+    one fix of four would do. It now names the two pairs."""
+    drive = library_drive("track_laps_dry")
+    monitor = MappingConsistency(vehicle_config_for("track_laps_dry").vehicle, track_width=1.6)
+    factors = {"steering_wheel_angle": -1.0, "lateral_acceleration": -1.0}
+    rows = np.column_stack([drive.column(r) * factors.get(r, 1.0) for r in ROLES]).tolist()
+    half = (0.8 * drive.yaw_rate).tolist()
+    t, speed = drive.time.tolist(), drive.vehicle_speed.tolist()
+    for k in range(1, len(t)):
+        monitor.update(SensorSample(*rows[k]), t[k] - t[k - 1],
+                       (speed[k] - half[k], speed[k] + half[k]))
+    (finding,) = findings(monitor.checks())
+    assert finding.alternatives == (("lateral_acceleration", "steering_wheel_angle"),
+                                    (WHEELS, "yaw_rate"))
+    assert finding.role == ("lateral_acceleration and steering_wheel_angle, or "
+                            f"{WHEELS} and yaw_rate")
+    assert finding.roles() == tuple(sorted(("lateral_acceleration", "steering_wheel_angle",
+                                            WHEELS, "yaw_rate")))
+    from smo_can.can.config import load_default_can_config
+    from smo_can.can.inspect import _sign_issues
+
+    (issue,) = _sign_issues(load_default_can_config(), monitor.checks())
+    assert "two signs are flipped" in issue.text and "cannot tell which two" in issue.text
+    both, _, other = issue.fix.partition("; or check the rear wheel speeds")
+    assert both.startswith("scale = -1.0 in [signals.lateral_acceleration]") and (
+        " and scale = -0.017453292519943295 in [signals.steering_wheel_angle]" in both), both
+    assert " and scale = -0.017453292519943295 in [signals.yaw_rate]" in other, issue.fix
+
+
 @pytest.mark.parametrize("known", [False, True])
 def test_the_wheel_speed_pair_says_what_its_slope_is(known: bool) -> None:
     """Its reference is the rear wheel-speed difference divided by the rear track width where
@@ -193,12 +225,16 @@ def test_the_daemon_logs_the_role_and_flags_the_estimate(tmp_path: Path,
     ({"vehicle_speed": 1.609344}, [("vehicle_speed", "gain")]),
     ({"yaw_rate": 57.29577951308232}, [("yaw_rate", "gain")]),
     ({"steering_wheel_angle": 57.29577951308232}, [("steering_wheel_angle", "gain")]),
+    # rad/s read as deg/s: u r all but flat while a_y varies (was: the steering blamed)
+    ({"yaw_rate": 1 / 57.29577951308232}, [("yaw_rate", "gain")]),
+    ({"steering_wheel_angle": 1 / 57.29577951308232}, [("steering_wheel_angle", "gain")]),
+    ({"lateral_acceleration": 1 / 9.80665}, [("lateral_acceleration", "gain")]),
 ])
 def test_a_stuck_unrelated_or_mis_scaled_input_is_named(change: dict[str, float],
                                                          expected: list[tuple[str, str]]) -> None:
     """What the probe's wrong mappings were (a signal that is always 0, a_x and a_y
-    swapped, mph for km/h, deg/s or deg for rad): each named, by the input the off pairs
-    share, within the track's three minutes."""
+    swapped, mph for km/h, deg/s or deg for rad, and the other way round): each named, by
+    the input the off pairs share, within the track's three minutes."""
     drive = library_drive("track_laps_dry")
     monitor = MappingConsistency(vehicle_config_for("track_laps_dry").vehicle)
     columns = {role: drive.column(role) * change.get(role, 1.0) for role in ROLES}
@@ -210,6 +246,50 @@ def test_a_stuck_unrelated_or_mis_scaled_input_is_named(change: dict[str, float]
     for k in range(1, len(t)):
         monitor.update(SensorSample(*rows[k]), t[k] - t[k - 1])
     assert [(f.role, f.kind) for f in findings(monitor.checks())] == expected
+
+
+@pytest.mark.parametrize(("change", "expected"), [
+    # a newcomer's Hyundai: the yaw rate in rad/s read as deg/s, a_y positive right: the sign
+    # pairs never saw a sample whose sides agree, and inspect said 'not judged'
+    ({"yaw_rate": 1 / 57.29577951308232, "lateral_acceleration": -1.0},
+     [("lateral_acceleration", "sign", -1.0), ("yaw_rate", "gain", 57.29577951308232)]),
+    # a_y in g and positive right: one scale fixes both
+    ({"lateral_acceleration": -1 / 9.80665}, [("lateral_acceleration", "gain", -9.80665)]),
+    ({"yaw_rate": -57.29577951308232}, [("yaw_rate", "gain", -1 / 57.29577951308232)]),
+])
+def test_a_gain_and_a_sign_wrong_together_are_both_named(
+        change: dict[str, float], expected: list[tuple[str, str, float]]) -> None:
+    drive = library_drive("track_laps_dry")
+    monitor = MappingConsistency(vehicle_config_for("track_laps_dry").vehicle)
+    rows = np.column_stack([drive.column(r) * change.get(r, 1.0) for r in ROLES]).tolist()
+    t = drive.time.tolist()
+    for k in range(1, len(t)):
+        monitor.update(SensorSample(*rows[k]), t[k] - t[k - 1])
+    found = findings(monitor.checks())
+    assert [(f.role, f.kind) for f in found] == [(r, k) for r, k, _ in expected]
+    for finding, (_, _, factor) in zip(found, expected, strict=True):
+        assert finding.factor == pytest.approx(factor, rel=0.03), finding
+
+
+@pytest.mark.parametrize("known", [False, True])
+def test_the_wheel_speeds_alone_tell_a_yaw_rate_off_by_a_unit(known: bool) -> None:
+    """A probe: a yaw rate in deg/s read as rad/s (57x) on the slow J-turn on snow, too short
+    for the a_y pair: inspect said 'not judged', though the wheel speeds gave a track of
+    0.03 m at correlation 1.00. Their slope (or the track it gives) is now a gain finding."""
+    drive = library_drive("slow_j_turn_snow")
+    monitor = MappingConsistency(vehicle_config_for("slow_j_turn_snow").vehicle,
+                                 track_width=1.6 if known else None)
+    factor = 57.29577951308232
+    rows = np.column_stack([drive.column(r) * (factor if r == "yaw_rate" else 1.0)
+                            for r in ROLES]).tolist()
+    half = (0.8 * drive.yaw_rate).tolist()
+    t, speed = drive.time.tolist(), drive.vehicle_speed.tolist()
+    for k in range(1, len(t)):
+        monitor.update(SensorSample(*rows[k]), t[k] - t[k - 1],
+                       (speed[k] - half[k], speed[k] + half[k]))
+    found = findings(monitor.checks())
+    assert [(f.role, f.kind) for f in found] == [("yaw_rate", "gain")], found
+    assert found[0].factor == pytest.approx(1.0 / factor, rel=0.1)
 
 
 def test_wheel_speeds_that_never_differ_are_not_judged_for_that_reason() -> None:

@@ -166,3 +166,40 @@ def _toml(document: dict) -> str:
             for key, value in table.items():
                 lines.append(f"{key} = " + (f'"{value}"' if isinstance(value, str) else repr(value)))
     return "\n".join(lines) + "\n"
+
+
+def test_a_speed_gain_of_the_rear_wheels_is_fixed_on_their_scales() -> None:
+    """A probe: with the speed the rear wheels' mean (this mapping has no vehicle speed),
+    wheel speeds in m/s read as km/h gave 'fix: map vehicle_speed'. The fix is on the two
+    wheel speeds' scales."""
+    from smo_can.can.inspect import _fix
+
+    config = load_can_config(Path(__file__).resolve().parents[1] / "dbc" / "examples"
+                             / "hyundai_canfd.toml")
+    fix = _fix(config, "vehicle_speed", "gain", 3.6)
+    assert fix == " and ".join(
+        f"scale = 1.0 in [signals.{wheel}] (now 0.2777777777777778: the signal is in m/s, "
+        "read as km/h)" for wheel in ("wheel_speed_rear_left", "wheel_speed_rear_right")), fix
+    assert "(mapped;" in _fix(config, "rear wheel speeds", "sign", -1.0)
+
+
+def test_a_gain_snaps_to_a_unit_of_its_own_quantity_within_the_fits_bias() -> None:
+    """A probe: a yaw rate in rad/s read as deg/s measured 3.6% off 57.3 on race laps, the
+    steering's 25% off (through the vehicle model), and the 3% snap gave a scale off by as
+    much, which inspect then passed. A factor snaps within 10% (the steering's 40%) to a
+    conversion of its own quantity only: never a steering angle to km/h."""
+    from smo_can.can.inspect import _fix
+
+    config = load_can_config(Path(__file__).resolve().parents[1] / "dbc" / "examples"
+                             / "hyundai_canfd.toml")
+    deg = 0.017453292519943295
+    assert _fix(config, "yaw_rate", "gain", 57.29577951308232 * 1.04) == (
+        f"scale = 1.0 in [signals.yaw_rate] (now {deg!r}: the signal is in radians, read as "
+        "degrees)")
+    assert _fix(config, "steering_wheel_angle", "gain", 57.29577951308232 * 0.75).startswith(
+        "scale = 1.0 in [signals.steering_wheel_angle]")
+    assert _fix(config, "lateral_acceleration", "gain", -9.80665 * 1.038) == (
+        f"scale = {9.80665 * 9.80665 * -1.0!r} in [signals.lateral_acceleration] (now 9.80665: "
+        "the signal is in g, read as m/s^2, and its sign flipped)")
+    assert "read as" not in _fix(config, "steering_wheel_angle", "gain", 3.6)
+    assert "read as" not in _fix(config, "yaw_rate", "gain", 57.29577951308232 * 1.15)

@@ -22,7 +22,7 @@ from smo_can.can.tick import TickProcessor
 from smo_can.cli.main import main
 from smo_can.errors import ConfigError
 from smo_can.estimation.registry import make_estimator
-from smo_can.io.drive_csv import Drive, read_drive_csv
+from smo_can.io.drive_csv import Drive, read_drive_csv, write_drive_csv
 from smo_can.io.logs import read_log
 from smo_can.sim.maneuvers import vehicle_config_for
 from smo_can.testing.capture import Traffic, WheelSpeeds, bus_frames, mixed, with_periods, write_capture
@@ -253,6 +253,13 @@ def test_inspect_names_the_flipped_role_and_the_scale_to_use(
     assert any(role in finding.role.split(" or ") for finding in processor.mapping_findings)
     assert processor.counters.mapping_fault_ticks > 0.4 * len(result.trace.time)
     assert result.trace.valid.mean() < 0.6
+    # replay's learned stiffness defers to the mapping (a probe: 'the TOML is off: correct it')
+    capsys.readouterr()
+    assert main(["replay", str(capture), "--config", str(tmp_path / "flipped.toml"),
+                 "--vehicle", str(vehicle_toml), "-o", str(tmp_path / "out.log")]) == 0
+    learned = next(line for line in capsys.readouterr().out.splitlines() if "learned" in line)
+    assert re.search(r"\(but the inputs contradicted each other on \d+ ticks: fix the mapping "
+                     r"first, smo-can inspect;", learned), learned
 
 
 def test_a_speed_in_km_h_is_named_with_the_conversion(
@@ -265,7 +272,8 @@ def test_a_speed_in_km_h_is_named_with_the_conversion(
     assert main(["inspect", str(capture), "--config", str(tmp_path / "kmh.toml"),
                  "--vehicle", str(vehicle_toml)]) == 1
     out = capsys.readouterr().out
-    assert f"scale = {1.0 / 3.6!r} in [signals.vehicle_speed] (now 1.0: km/h -> m/s)" in out
+    assert (f"scale = {1.0 / 3.6!r} in [signals.vehicle_speed] (now 1.0: the signal is in km/h, "
+            "read as m/s)") in out
 
 
 def _toml(document: dict) -> str:
@@ -407,6 +415,62 @@ def test_an_input_held_on_its_range_end_is_lost_not_trusted(tmp_path: Path) -> N
             assert 0.8 * beyond < clipped <= beyond, (clipped, beyond)
         else:
             assert clipped == 0 and valid.mean() > 0.97, name
+
+
+def test_csv2log_says_which_values_the_layout_cannot_carry(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The race car's a_y beyond the Hyundai's LAT_ACCEL (+-10.23 m/s^2): csv2log writes the
+    frames clamped, as the sender would, and says how many values and what the signal
+    carries (it wrote them silently, as make_capture did a magnitude without its sign)."""
+    (tmp_path / "sonata.toml").write_text(HYUNDAI.replace(
+        'counter = "ESP12_AliveCounter"', 'counter = "ESP12_AliveCounter"\nperiod = 0.01')
+        + "[messages.SAS11]\nperiod = 0.01\n[messages.WHL_SPD11]\nperiod = 0.02\n")
+    drive = library_drive("race_laps_dry").rows(slice(0, 4001))
+    write_drive_csv(drive, tmp_path / "race.csv")
+    capsys.readouterr()
+    assert main(["csv2log", str(tmp_path / "race.csv"), "--config", str(tmp_path / "sonata.toml"),
+                 "-o", str(tmp_path / "race.log")]) == 0
+    err = capsys.readouterr().err
+    beyond = int(np.count_nonzero((drive.lateral_acceleration < -10.23)
+                                  | (drive.lateral_acceleration > 10.24)))
+    assert beyond > 100
+    assert (f"warning: lateral_acceleration: {beyond} of 4001 values (" in err
+            and "outside what ESP12.LAT_ACCEL carries through the mapping (-10.23 .. 10.24 "
+                "m/s^2): written clamped; the drive goes beyond the signal's range" in err), err
+    assert err.count("csv2log: warning") == 1, err  # (a_y only)
+
+
+def test_inspect_names_the_alive_counters_a_mapping_leaves_unchecked(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A counter is what tells a frozen sender (its last frame repeated) from one that
+    measures; opendbc checks none on this Hyundai, so the draft sets none. On a capture
+    whose ESP12 and SAS11 count, inspect names both with the line to add; where they do not
+    count (a sender without them), or the mapping checks them, it names none."""
+    periods = {"ESP12": 0.02, "SAS11": 0.01, "WHL_SPD11": 0.02}
+    counting = tmp_path / "counting.toml"
+    counting.write_text(HYUNDAI + '[messages.SAS11]\ncounter = "MsgCount"\n')
+    plain = tmp_path / "plain.toml"
+    plain.write_text(HYUNDAI.replace('[messages.ESP12]\ncounter = "ESP12_AliveCounter"\n', ""))
+    assert main(["simulate", "track_laps_dry", "-d", str(tmp_path)]) == 0
+    vehicle = str(tmp_path / "track_laps_dry.toml")
+    lines = {}
+    for truth in (counting, plain):
+        log = tmp_path / f"{truth.stem}.log"
+        write_capture(bus_frames(first_minute("track_laps_dry"), with_periods(truth, periods)),
+                      log)
+        for mapping in (plain, counting):
+            capsys.readouterr()
+            main(["inspect", str(log), "--config", str(mapping), "--vehicle", vehicle])
+            lines[truth.stem, mapping.stem] = [
+                line.strip() for line in capsys.readouterr().out.splitlines()
+                if "tells a frozen sender" in line]
+    assert lines["counting", "plain"] == [
+        "ESP12.ESP12_AliveCounter counts by one (modulo 16) on 399 of the 399 steps of the "
+        "first 400 frames: check it, it tells a frozen sender: [messages.ESP12] counter = "
+        '"ESP12_AliveCounter"',
+        "SAS11.MsgCount counts by one (modulo 16) on 399 of the 399 steps of the first 400 "
+        'frames: check it, it tells a frozen sender: [messages.SAS11] counter = "MsgCount"']
+    assert lines["counting", "counting"] == [] and lines["plain", "plain"] == []
 
 
 def test_a_stale_input_last_seen_on_its_range_end_is_counted_stale_not_clipped(

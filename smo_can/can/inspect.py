@@ -14,15 +14,18 @@ that pins it.
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 import can
 import numpy as np
 from cantools.database.can import Message
+from cantools.database.errors import Error as CantoolsError
 
 from smo_can.can.checksums import ALGORITHMS, make_checksum
 from smo_can.can.config import CanConfig, SignalMapping
@@ -32,7 +35,13 @@ from smo_can.can.ranges import dbc_range, decorative_reason
 from smo_can.can.replay import ReplayResult, complete_rows, log_filter, replay
 from smo_can.can.tick import TickProcessor
 from smo_can.errors import ConfigError
-from smo_can.estimation.consistency import WHEELS, MappingConsistency, PairCheck, findings
+from smo_can.estimation.consistency import (
+    WHEELS,
+    MappingConsistency,
+    PairCheck,
+    findings,
+    sign_witnesses,
+)
 from smo_can.estimation.records import SensorSample
 from smo_can.estimation.registry import make_estimator
 from smo_can.estimation.roles import ROLE_UNITS, SENSOR_ROLES
@@ -235,10 +244,33 @@ def _percentiles(values: np.ndarray) -> tuple[float, float, float, float, float]
     return float(low), float(p1), float(p50), float(p99), float(high)
 
 
+def _page_stamps(message: Message, signal: str, stamps: list[float], frames: list[bytes]
+                 ) -> list[float]:
+    """The frame times of ``signal``'s page of a multiplexed ``message`` (a page's period is
+    the mapping's, the message's own is shorter: other_layout's CHASSIS_SENSORS sends each of
+    its two pages every 10 ms, the message every 5 ms), over the frames kept; all ``stamps``
+    for a message without pages."""
+    field = message.get_signal_by_name(signal)
+    if not field.multiplexer_ids or field.multiplexer_signal is None:
+        return stamps
+    pages = [(_raw(message, data) or {}).get(field.multiplexer_signal) for data in frames]
+    return [t for t, page in zip(stamps, pages, strict=False) if page in field.multiplexer_ids]
+
+
+def _raw(message: Message, data: bytes) -> dict[str, int] | None:
+    """The raw values of a frame of ``message`` (None: a frame cantools cannot decode)."""
+    try:
+        return cast("dict[str, int]", message.decode(data, decode_choices=False, scaling=False))
+    except (CantoolsError, ValueError, KeyError):
+        return None
+
+
 def _period(role: str, mapping: SignalMapping, config: CanConfig, tee: _Tee
             ) -> MeasuredPeriod | None:
     settings = config.messages[mapping.message]
-    stamps = tee.times.get((settings.frame_id, settings.extended), [])
+    key = (settings.frame_id, settings.extended)
+    stamps = _page_stamps(config.database.get_message_by_name(mapping.message),
+                          mapping.signals[0], tee.times.get(key, []), tee.kept.get(key, []))
     if len(stamps) < 2:
         return None
     period, jitter = period_of(np.diff(np.asarray(stamps)).tolist())
@@ -298,16 +330,22 @@ def _fix(config: CanConfig, role: str, kind: str, factor: float) -> str:
     """What to change for one role of a finding."""
     mapping = config.inputs.get(role)
     if role == WHEELS:
-        return ("check the rear wheel speeds: left and right swapped? (found by name in the "
-                "DBC, they may not be what they say; or steering, yaw rate and a_y are all "
-                "flipped)")
+        found = ("mapped" if "wheel_speed_rear_left" in config.inputs else
+                 "found by name in the DBC, they may not be what they say")
+        return (f"check the rear wheel speeds: left and right swapped? ({found}; or steering, "
+                "yaw rate and a_y are all flipped)")
+    if mapping is None and role == "vehicle_speed" and config.uses_wheel_speeds:
+        # the speed is the rear wheels' mean: their scales are the speed's
+        return " and ".join(_fix(config, wheel, kind, factor)
+                            for wheel in ("wheel_speed_rear_left", "wheel_speed_rear_right"))
     if mapping is None:
         return f"map {role}"
     if kind == "gain":
-        unit = _unit_factor(factor)
+        unit = _unit_factor(role, abs(factor))
         if unit is not None:
-            return (f"scale = {mapping.scale * unit[0]!r} in [signals.{role}] (now "
-                    f"{mapping.scale!r}: {unit[1]})")
+            sign, flipped = (-1.0, ", and its sign flipped") if factor < 0.0 else (1.0, "")
+            return (f"scale = {mapping.scale * unit[0] * sign!r} in [signals.{role}] (now "
+                    f"{mapping.scale!r}: {unit[1]}{flipped})")
     if kind in ("sign", "gain"):
         return (f"scale = {mapping.scale * factor!r} in [signals.{role}] (now "
                 f"{mapping.scale!r})")
@@ -324,33 +362,75 @@ def _wheels_settle(checks: dict[str, PairCheck], role: str) -> bool:
     return wheels.verdict == (-1 if role == "yaw_rate" else 1)
 
 
-UNIT_FACTORS = {"km/h -> m/s": 1.0 / 3.6, "m/s -> km/h": 3.6, "mph -> m/s": 0.44704,
-                "m/s -> mph": 1.0 / 0.44704, "deg -> rad": math.pi / 180.0,
-                "rad -> deg": 180.0 / math.pi, "g -> m/s^2": 9.80665, "m/s^2 -> g": 1.0 / 9.80665}
-"""Unit conversions a gain finding is snapped to (the factor the scale needs)."""
-UNIT_FACTOR_TOLERANCE = 0.03
+_SPEED_UNITS = {
+    "the signal is in km/h, read as m/s": 1.0 / 3.6,
+    "the signal is in m/s, read as km/h": 3.6,
+    "the signal is in mph, read as m/s": 0.44704,
+    "the signal is in m/s, read as mph": 1.0 / 0.44704,
+    "the signal is in mph, read as km/h": 1.609344,
+    "the signal is in km/h, read as mph": 1.0 / 1.609344,
+}
+_ANGLE_UNITS = {
+    "the signal is in degrees, read as radians": math.pi / 180.0,
+    "the signal is in radians, read as degrees": 180.0 / math.pi,
+}
+_ACCELERATION_UNITS = {
+    "the signal is in g, read as m/s^2": 9.80665,
+    "the signal is in m/s^2, read as g": 1.0 / 9.80665,
+}
+UNIT_FACTORS = {
+    "steering_wheel_angle": _ANGLE_UNITS, "yaw_rate": _ANGLE_UNITS,
+    "lateral_acceleration": _ACCELERATION_UNITS,
+    "longitudinal_acceleration": _ACCELERATION_UNITS,
+    "vehicle_speed": _SPEED_UNITS, "wheel_speed_rear_left": _SPEED_UNITS,
+    "wheel_speed_rear_right": _SPEED_UNITS,
+}
+"""Per role, the unit conversions of its quantity a gain finding is snapped to (the factor
+the scale needs), each with what it says of the mapping."""
+UNIT_FACTOR_TOLERANCE = {"steering_wheel_angle": 0.4}
 """Relative distance [-] of a measured factor from a conversion within which it is taken as
-that conversion (the measured one carries the sensors' gains and the fit's noise)."""
+that conversion, per role (default DEFAULT_UNIT_TOLERANCE). A measured factor carries the
+fit's bias (bank, the v_dot in a_y - u r, noise: a yaw rate in rad/s read as deg/s measured
+3.6% off the 57.3, a_y in g 3.8% off the 9.81, on a probe's race laps); the steering's,
+through the vehicle model's steering ratio and understeer, 25%. A role's conversions lie
+1.39x apart or more (mph / km/h against mph / m/s), deg / rad 57x: no factor is within
+reach of two."""
+DEFAULT_UNIT_TOLERANCE = 0.1
 
 
-def _unit_factor(factor: float) -> tuple[float, str] | None:
-    """The unit conversion ``factor`` [-] is within UNIT_FACTOR_TOLERANCE of, if any."""
-    for name, known in UNIT_FACTORS.items():
-        if abs(factor / known - 1.0) <= UNIT_FACTOR_TOLERANCE:
+def _unit_factor(role: str, factor: float) -> tuple[float, str] | None:
+    """The unit conversion of ``role``'s quantity ``factor`` [-] is within its tolerance of
+    (UNIT_FACTOR_TOLERANCE), if any."""
+    tolerance = UNIT_FACTOR_TOLERANCE.get(role, DEFAULT_UNIT_TOLERANCE)
+    for name, known in UNIT_FACTORS.get(role, {}).items():
+        if abs(factor / known - 1.0) <= tolerance:
             return known, name
     return None
 
 
-def _sign_issues(config: CanConfig, checks: dict[str, PairCheck]) -> list[Issue]:
+def _sign_issues(config: CanConfig, checks: dict[str, PairCheck],
+                 passed_over: tuple[str, ...] = ()) -> list[Issue]:
+    """The consistency findings as issues, each with its fix (those of the kinds
+    ``passed_over`` left out)."""
     issues = []
     for finding in findings(checks):
-        roles = finding.role.split(" or ")
-        fixes = [_fix(config, role, finding.kind, finding.factor) for role in roles]
-        joined = " or ".join(fixes)
-        what = _WHAT_IS_WRONG.get(finding.kind,
-                                  f"its gain is off by a factor {1.0 / finding.factor:.3g}")
-        hint = ("; the checks cannot tell which (map the rear wheel speeds, or drive with "
-                "more steering in linear handling)") if len(roles) > 1 else ""
+        if finding.kind in passed_over:
+            continue
+        alternatives = finding.alternatives or tuple((r,) for r in finding.roles())
+        roles = finding.roles()
+        joined = ("; or " if finding.alternatives else " or ").join(
+            " and ".join(_fix(config, role, finding.kind, finding.factor) for role in alternative)
+            for alternative in alternatives)
+        what = "two signs are flipped" if finding.alternatives else _WHAT_IS_WRONG.get(
+            finding.kind, f"its gain is off by a factor {1.0 / finding.factor:.3g}")
+        if finding.alternatives:  # two flipped together, more than one way
+            hint = ("; the checks cannot tell which two: check one sign on a known left turn "
+                    "(the steering wheel turned left reads positive)")
+        elif len(alternatives) > 1:
+            hint = ("; the checks cannot tell which (map the rear wheel speeds, or drive with "
+                    "more steering in linear handling)")
+        else:
+            hint = ""
         if finding.kind == "sign" and len(roles) == 1 and roles[0] in _OTHER_TWO and not (
                 _wheels_settle(checks, roles[0])):
             first, second = _OTHER_TWO[roles[0]]
@@ -407,6 +487,52 @@ def _checksum_notes(config: CanConfig, tee: _Tee) -> tuple[list[Issue], list[str
     return issues, notes
 
 
+_COUNTER_NAME = re.compile(r"(?i)(counter|alive|msgcount|rolling|(^|_)cnt$|_no_cnt$|cnt\d*$)")
+COUNTER_SHARE = 0.98
+"""Share of a candidate's steps between kept frames that must be +1 (modulo its bits) for
+inspect to name it as the message's alive counter (a capture may drop a frame or two)."""
+
+
+def _count_steps(message: Message, signal: str, frames: list[bytes]) -> tuple[int, int]:
+    """(steps by one modulo its bits, steps) of ``signal`` of ``message`` from frame to
+    frame; (0, 0) unless it takes every value of its bits."""
+    modulo = 1 << message.get_signal_by_name(signal).length
+    decoded = [_raw(message, data) for data in frames if len(data) == message.length]
+    if any(d is None or signal not in d for d in decoded):  # a frame cantools cannot decode
+        return 0, 0
+    values = [int(d[signal]) for d in decoded if d is not None]
+    if len(set(values)) != modulo:
+        return 0, 0
+    steps = [(b - a) % modulo for a, b in itertools.pairwise(values)]
+    return steps.count(1), len(steps)
+
+
+def _counter_notes(config: CanConfig, tee: _Tee) -> tuple[list[Issue], list[str]]:
+    """Alive counters a mapped message carries but the mapping leaves unchecked, with the
+    line that checks them: a counter is what tells a sender that repeats its last frame
+    (frozen) from one that measures."""
+    notes = []
+    for name, settings in config.messages.items():
+        if settings.counter is not None:
+            continue
+        message = config.database.get_message_by_name(name)
+        frames = tee.kept.get((settings.frame_id, settings.extended), [])
+        if len(frames) < 20:
+            continue
+        for signal in message.signals:
+            if not (2 <= signal.length <= 8 and not signal.is_signed
+                    and signal.name != settings.crc and _COUNTER_NAME.search(signal.name)):
+                continue
+            ones, steps = _count_steps(message, signal.name, frames)
+            if steps >= 19 and ones >= COUNTER_SHARE * steps:
+                notes.append(f"{name}.{signal.name} counts by one (modulo {1 << signal.length}) "
+                             f"on {ones} of the {steps} steps of the first {len(frames)} "
+                             f"frames: check it, it tells a frozen sender: [messages.{name}] "
+                             f'counter = "{signal.name}"')
+                break
+    return [], notes
+
+
 def _reject_issues(processor: TickProcessor, config: CanConfig, tee: _Tee
                    ) -> tuple[list[Issue], list[str]]:
     issues, notes = [], []
@@ -452,6 +578,40 @@ def _range_end_notes(config: CanConfig, processor: TickProcessor
                      f"{where} on {ticks} ticks, each lost (an input fault): the sender clips "
                      "there, and the input reads less than the car does")
     return [], notes
+
+
+BOTH_WAYS = {"steering_wheel_angle": 0.05, "yaw_rate": 0.02, "lateral_acceleration": 0.5}
+"""|value| [SI] that a role's 1st and 99th percentiles must pass, one on each side, for the
+capture to be driven both ways (corners left and right)."""
+_SIGN_BIT = re.compile(r"(?i)(^|_)(vz|sign|vorzeichen)(_|$)")
+
+
+def _one_sided_issues(config: CanConfig, reports: list[RoleReport]) -> list[Issue]:
+    """A role that never changes sign on a capture that another role says was driven both
+    ways: a magnitude whose sign bit is not mapped (MEB's ESC_50.Yaw_Rate beside
+    Yaw_Rate_Sign), or a range that cuts one side off. The pairs cannot say so: a yaw rate
+    that is 0 in right turns agrees with the rest in left ones."""
+    values = {r.role: r.values for r in reports if r.role in BOTH_WAYS and r.values}
+    both = [role for role, (_, p1, _, p99, _) in values.items()
+            if p1 <= -BOTH_WAYS[role] and p99 >= BOTH_WAYS[role]]
+    issues = []
+    for role, (low, *_, high) in values.items():
+        if not both or role in both or not (low >= 0.0 or high <= 0.0) or low == high:
+            continue
+        mapping = config.inputs[role]
+        message = config.database.get_message_by_name(mapping.message)
+        bits = [s.name for s in message.signals if s.length == 1 and _SIGN_BIT.search(s.name)
+                and s.name not in mapping.signals and s.name != mapping.reverse_signal]
+        fix = (f'reverse_signal = "{bits[0]}" in [signals.{role}] (with reverse_value = 1, '
+               "forward_value = 0: its sign bit?)" if bits else
+               f"check [signals.{role}]: a sign bit the DBC has elsewhere, or its min / max")
+        side = "negative" if low >= 0.0 else "positive"
+        other = both[0]
+        issues.append(Issue(role, f"never {side} (min {low:.4g}, max {high:.4g}) while "
+                                  f"{other} goes both ways (p1 {values[other][1]:.4g}, p99 "
+                                  f"{values[other][3]:.4g}): a magnitude without its sign",
+                            fix))
+    return issues
 
 
 def _offset_notes(result: ReplayResult, vehicle: VehicleConfig) -> tuple[list[Issue], list[str]]:
@@ -531,12 +691,15 @@ def inspect_log(log: str | Path, config: CanConfig, vehicle: VehicleConfig, *,
     inspection = Inspection(result, processor, _role_reports(config, result, tee), checks)
     issues = inspection.issues
     notes = inspection.notes
-    issues += _sign_issues(config, checks)
+    one_sided = _one_sided_issues(config, inspection.roles)
+    # (a magnitude without its sign is half a signal: what the pairs say of it follows)
+    issues += _sign_issues(config, checks, ("unrelated", "stuck") if one_sided else ())
+    issues += one_sided
     wheel = checks["wheel_yaw"]
     if wheel.verdict > 0 and wheel.slope > 0.0:
         notes.append(f"the rear wheel-speed difference divided by the yaw rate gives a rear "
                      f"track width of {1.0 / wheel.slope:.2f} m (1/track = {wheel.slope:.3f} 1/m)")
-    lateral = checks["lateral_acceleration"]
+    lateral = sign_witnesses(checks)["lateral_acceleration"]
     if lateral.verdict == 0:
         inspection.unjudged = (f"the signs were not judged, too little driving: "
                                f"{lateral.describe()}; capture a drive with corners both ways "
@@ -560,6 +723,7 @@ def inspect_log(log: str | Path, config: CanConfig, vehicle: VehicleConfig, *,
                                 f"[messages.{report.message}] period = "
                                 f"{round(report.period.period, 4):g}"))
     for group in (_reject_issues(processor, config, tee), _checksum_notes(config, tee),
+                  _counter_notes(config, tee),
                   _range_end_notes(config, processor), _offset_notes(result, vehicle),
                   _speed_notes(result, at_ticks, "" if wheels is None else wheels.how)):
         issues += group[0]

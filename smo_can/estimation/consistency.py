@@ -70,6 +70,17 @@ _EXCITATION = {"steering_yaw": 0.03, "lateral_acceleration": 0.5,
                "longitudinal_acceleration": 0.3, "wheel_yaw": 0.03, "lateral_gain": 0.5,
                "steering_gain": 0.03}
 """Smallest standard deviation of a pair's reference [its unit] that tells anything."""
+_EITHER_SIDE = frozenset({"lateral_gain", "steering_gain"})
+"""The gain pairs, judged when either side varies that much (both sides in one unit): an
+input read in the wrong unit (a yaw rate in deg/s read as rad/s, 57x small) leaves its side,
+or the reference it makes, all but flat."""
+
+
+def _excited(name: str, excitation: float, spread: float) -> bool:
+    """The pair ``name`` varies enough to tell anything (reference std ``excitation``,
+    input std ``spread``, in their units)."""
+    need = _EXCITATION[name]
+    return excitation >= need or (name in _EITHER_SIDE and spread >= need)
 _WHAT = {
     "steering_yaw": ("yaw rate", "the steering's steady-state yaw rate"),
     "lateral_acceleration": ("low-passed a_y", "u r"),
@@ -147,7 +158,7 @@ class PairCheck:
         if self.verdict == 0 and self.time < MINIMUM_TIME:
             return (f"{judged} against {reference}: not judged ({self.time:.0f} s of driving "
                     f"that excites it, {MINIMUM_TIME:.0f} s needed)")
-        if self.verdict == 0 and self.excitation < _EXCITATION[self.name]:
+        if self.verdict == 0 and not _excited(self.name, self.excitation, self.spread):
             return (f"{judged} against {reference}: not judged ({reference} hardly varies "
                     f"over {self.time:.0f} s: standard deviation {self.excitation:.3g}, "
                     f"{_EXCITATION[self.name]:.3g} needed)")
@@ -175,6 +186,15 @@ class Finding:
     """What its scale must be multiplied by: -1 for a sign, 1/slope for a gain."""
     evidence: str
     """The pair(s) that say so (:meth:`PairCheck.describe`)."""
+    alternatives: tuple[tuple[str, ...], ...] = ()
+    """Where the pairs cannot tell which: each set of roles that explains them alone (two
+    flipped together: steering and a_y, or yaw rate and the rear wheel speeds); empty: the
+    roles of ``role``, one each."""
+
+    def roles(self) -> tuple[str, ...]:
+        """Every role the finding names."""
+        return tuple(sorted({r for a in self.alternatives for r in a})) if (
+            self.alternatives) else tuple(self.role.split(" or "))
 
 
 def _judge(name: str, moments: _Moments, track_width: float | None = None) -> PairCheck:
@@ -185,7 +205,7 @@ def _judge(name: str, moments: _Moments, track_width: float | None = None) -> Pa
     correlation = cov / math.sqrt(var_x * var_y) if var_x > 0.0 and var_y > 0.0 else 0.0
     slope = cov / var_x if var_x > 0.0 else 0.0
     verdict = 0
-    if time >= MINIMUM_TIME and excitation >= _EXCITATION[name]:
+    if time >= MINIMUM_TIME and _excited(name, excitation, math.sqrt(var_y)):
         verdict = 1 if correlation >= AGREEMENT else -1 if correlation <= -AGREEMENT else 0
     return PairCheck(name, time, excitation, correlation, slope, math.sqrt(var_y), verdict,
                      track_width if name == "wheel_yaw" else None)
@@ -311,21 +331,60 @@ def findings(checks: dict[str, PairCheck]) -> list[Finding]:
     contradicts all three; one of the others only its own pair). Several explanations of
     one flip give one finding naming both ("lateral_acceleration or yaw_rate")."""
     longitudinal = checks["longitudinal_acceleration"]
-    verdicts = {name: checks[name].verdict for name, _ in _WITNESSES}
+    witnesses = sign_witnesses(checks)
+    verdicts = {name: check.verdict for name, check in witnesses.items()}
     found = []
     if any(v < 0 for v in verdicts.values()):
         explanations = _flips(verdicts)
-        evidence = "; ".join(checks[name].describe() for name, _ in _WITNESSES
-                             if verdicts[name] != 0)
+        evidence = "; ".join(check.describe() for check in witnesses.values()
+                             if check.verdict != 0)
         if len(explanations) == 1:
             found += [Finding(role, "sign", -1.0, evidence) for role in sorted(explanations[0])]
-        elif explanations:
+        elif explanations and max(len(e) for e in explanations) == 1:
             roles = sorted({role for flipped in explanations for role in flipped})
             found.append(Finding(" or ".join(roles), "sign", -1.0, evidence))
+        elif explanations:  # two flipped together, more than one way
+            alternatives = tuple(sorted(tuple(sorted(e)) for e in explanations))
+            found.append(Finding(", or ".join(" and ".join(a) for a in alternatives), "sign",
+                                 -1.0, evidence, alternatives))
     if longitudinal.verdict < 0:
         found.append(Finding("longitudinal_acceleration", "sign", -1.0, longitudinal.describe()))
-    signs = {part for f in found for part in f.role.split(" or ")}
-    return found + _unfollowed(checks, signs) + _gains(checks, signs)
+    signs = {part for f in found for part in f.roles()}
+    return _merged(found + _unfollowed(checks, signs), _gains(checks))
+
+
+_GAIN_PAIRS = {"steering_yaw": "steering_gain", "lateral_acceleration": "lateral_gain"}
+"""The every-sample pair of each sign pair that takes only samples whose sides agree in
+magnitude."""
+
+
+def _clear(check: PairCheck) -> bool:
+    """A gain pair that says clearly how its sides go together (either sign)."""
+    return (check.verdict != 0 and abs(check.correlation) >= GAIN_CORRELATION
+            and check.time >= FOLLOW_TIME)
+
+
+def sign_witnesses(checks: dict[str, PairCheck]) -> dict[str, PairCheck]:
+    """The pair that tells each witness's sign: the sign pair, or where it is not judged
+    because a gain off by a unit keeps its sides from ever agreeing in magnitude (a yaw rate
+    in rad/s read as deg/s), its every-sample gain pair where that says so (clear, and off:
+    never in place of a sign pair that lacks linear handling only, as in a drift)."""
+    chosen = {}
+    for name, _ in _WITNESSES:
+        check = checks[name]
+        gain = checks.get(_GAIN_PAIRS.get(name, ""))
+        chosen[name] = gain if check.verdict == 0 and gain is not None and _off(gain) else check
+    return chosen
+
+
+def _merged(found: list[Finding], gains: list[Finding]) -> list[Finding]:
+    """The findings with each gain error of a role whose sign is flipped too made one: its
+    factor negative (a_y in g and positive right: one scale fixes both)."""
+    signs = {f.role: f for f in found if f.kind == "sign"}
+    merged = [Finding(g.role, "gain", -g.factor, f"{g.evidence}; {signs[g.role].evidence}")
+              if g.role in signs else g for g in gains]
+    both = {g.role for g in gains if g.role in signs}
+    return [f for f in found if not (f.kind == "sign" and f.role in both)] + merged
 
 
 def _unfollowed(checks: dict[str, PairCheck], signs: set[str]) -> list[Finding]:
@@ -355,38 +414,67 @@ def _unfollowed(checks: dict[str, PairCheck], signs: set[str]) -> list[Finding]:
 
 
 def _off(check: PairCheck) -> bool:
+    """A clear gain pair (either sign) whose slope's magnitude is beyond GAIN_LIMITS."""
     low, high = GAIN_LIMITS
-    return (check.verdict > 0 and check.correlation >= GAIN_CORRELATION
-            and check.time >= FOLLOW_TIME and not low <= check.slope <= high)
+    return _clear(check) and not low <= abs(check.slope) <= high
 
 
-def _gains(checks: dict[str, PairCheck], signs: set[str]) -> list[Finding]:
-    """Gain errors, by the input the off slopes share: the speed is in both u r and du/dt
-    (both slopes off alike); the yaw rate in u r and against the steering (slopes off
-    reciprocally); else a_y's or a_x's own scale."""
+def _gains(checks: dict[str, PairCheck]) -> list[Finding]:
+    """Gain errors (factors > 0: the magnitude; a sign beside it is the sign findings'), by
+    the input the off slopes share: the speed is in both u r and du/dt (both slopes off
+    alike); the yaw rate in u r and against the steering (slopes off reciprocally); else
+    a_y's or a_x's own scale."""
     lateral, longitudinal = checks["lateral_gain"], checks["longitudinal_acceleration"]
     steering = checks["steering_gain"]
-    if _off(lateral) and _off(longitudinal) and 0.85 <= lateral.slope / longitudinal.slope <= (
-            1.0 / 0.85) and "vehicle_speed" not in signs:
-        return [Finding("vehicle_speed", "gain", lateral.slope,
+    if _off(lateral) and _off(longitudinal) and 0.85 <= abs(lateral.slope / longitudinal.slope) <= (
+            1.0 / 0.85):
+        return [Finding("vehicle_speed", "gain", abs(lateral.slope),
                         f"{lateral.describe()}; {longitudinal.describe()}")]
     found = []
-    if _off(lateral) and "lateral_acceleration" not in signs:
-        if (steering.verdict > 0 and not 0.5 <= steering.slope <= 2.0
-                and 0.5 <= steering.slope * lateral.slope <= 2.0 and "yaw_rate" not in signs):
-            found.append(Finding("yaw_rate", "gain", lateral.slope,
+    if _off(lateral):
+        if (steering.verdict != 0 and not 0.5 <= abs(steering.slope) <= 2.0
+                and 0.5 <= abs(steering.slope * lateral.slope) <= 2.0):
+            found.append(Finding("yaw_rate", "gain", abs(lateral.slope),
                                  f"{lateral.describe()}; {steering.describe()}"))
         else:
-            found.append(Finding("lateral_acceleration", "gain", 1.0 / lateral.slope,
+            found.append(Finding("lateral_acceleration", "gain", 1.0 / abs(lateral.slope),
                                  lateral.describe()))
-    if _off(longitudinal) and "longitudinal_acceleration" not in signs:
-        found.append(Finding("longitudinal_acceleration", "gain", 1.0 / longitudinal.slope,
+    if _off(longitudinal):
+        found.append(Finding("longitudinal_acceleration", "gain", 1.0 / abs(longitudinal.slope),
                              longitudinal.describe()))
-    if (not found and steering.verdict > 0 and steering.correlation >= GAIN_CORRELATION
-            and steering.time >= FOLLOW_TIME and not 0.5 <= steering.slope <= 2.0
-            and not signs):
-        # the yaw rate agrees with a_y (no lateral gain): the steering's scale, or the
-        # vehicle TOML's steering ratio, is off
-        found.append(Finding("steering_wheel_angle", "gain", steering.slope,
+    if not any(f.role in ("yaw_rate", "lateral_acceleration") for f in found):
+        found += _wheel_gain(checks["wheel_yaw"])
+    if (not found and steering.verdict != 0 and lateral.verdict != 0
+            and abs(steering.correlation) >= GAIN_CORRELATION
+            and steering.time >= FOLLOW_TIME and not 0.5 <= abs(steering.slope) <= 2.0):
+        # the yaw rate agrees with a_y (a lateral gain judged, and not off): the steering's
+        # scale, or the vehicle TOML's steering ratio, is off
+        found.append(Finding("steering_wheel_angle", "gain", abs(steering.slope),
                              f"{steering.describe()} (or the vehicle's steering_ratio)"))
     return found
+
+
+TRACK_LIMITS = (0.8, 2.6)
+"""Rear track widths [m] a car has (a city car 1.2, a truck 2.1): a wheel-speed difference
+per yaw rate beyond them, with no track width given, is a yaw rate (or wheel speeds) off by
+a unit."""
+TYPICAL_TRACK = 1.6
+"""The rear track [m] a gain from the wheel speeds is told against when none is given."""
+
+
+def _wheel_gain(wheels: PairCheck) -> list[Finding]:
+    """A yaw-rate gain the rear wheel speeds alone tell (a drive too short for the a_y pair,
+    as a J-turn on snow): the yaw rate against their difference with a clear correlation
+    (either sign) and a slope beyond GAIN_LIMITS with the track given, or a track beyond
+    TRACK_LIMITS without it (then the factor is told against TYPICAL_TRACK)."""
+    if wheels.verdict == 0 or abs(wheels.correlation) < GAIN_CORRELATION or wheels.slope == 0.0:
+        return []
+    low, high = GAIN_LIMITS
+    if wheels.track_width is not None:
+        off, factor = not low <= abs(wheels.slope) <= high, 1.0 / abs(wheels.slope)
+    else:
+        track = 1.0 / abs(wheels.slope)
+        off, factor = not TRACK_LIMITS[0] <= track <= TRACK_LIMITS[1], track / TYPICAL_TRACK
+    return [Finding("yaw_rate", "gain", factor, wheels.describe() + (
+        "" if wheels.track_width is not None else f" (told against a {TYPICAL_TRACK} m track)"))
+            ] if off else []
