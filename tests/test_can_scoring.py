@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 from pathlib import Path
 
 import can
@@ -216,6 +217,55 @@ def test_log2csv_estimates_and_the_score_verb(tmp_path: Path,
     row = [line for line in capsys.readouterr().out.splitlines() if line.endswith("%")][-1]
     assert row.split()[2:7] == direct.split()[2:7]  # the same rows: exactly the same score
     assert main(["score", str(tmp_path / "e.csv")]) == 3  # no reference anywhere
+
+
+def test_score_warns_when_the_estimate_and_the_drive_are_not_one_drive(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A newcomer's probe scored a 110 s estimate against another car's 180 s drive, and got
+    numbers without a word. The spans, and the speeds where the estimate CSV has them, now
+    say so (a warning: the scores are still printed)."""
+    from smo_can.cli.subparsers.score import _same_drive_warnings
+    from smo_can.scoring.evaluate import drive_at
+
+    for name in ("step_steer", "track_laps_dry"):
+        assert main(["simulate", name, "-d", str(tmp_path)]) == 0
+    own = tmp_path / "step_steer.csv"
+    assert main(["estimate", str(own), "--csv", str(tmp_path / "e.csv")]) == 0
+    capsys.readouterr()
+    assert main(["score", str(tmp_path / "e.csv"), str(own)]) == 0
+    assert "warning" not in capsys.readouterr().err
+    assert main(["score", str(tmp_path / "e.csv"), str(tmp_path / "track_laps_dry.csv")]) == 0
+    captured = capsys.readouterr()
+    assert re.search(r"warning: \S+e.csv spans [\d.]+ s, \S+track_laps_dry.csv 180.0 s: not the "
+                     r"same drive\?", captured.err), captured.err
+    assert captured.out.rstrip().endswith("%")
+    whole = read_drive_csv(own)
+    at = drive_at(whole, whole.time)
+    assert _same_drive_warnings("e.csv", whole.time, whole.vehicle_speed + 0.1, "d", whole,
+                                at) == []
+    found = _same_drive_warnings("e.csv", whole.time, whole.vehicle_speed + 2.0, "d", whole, at)
+    assert len(found) == 1 and "vehicle_speed is 2 m/s (median) from d's" in found[0], found
+
+
+def test_score_against_a_log_it_cannot_score_says_why(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A newcomer's probe scored against make_capture's log (no reference frames) without
+    --config: 'no tick with every input role received'. Both refusals now say what to do."""
+    from conftest import load_tool
+
+    mapping = Path(__file__).resolve().parents[1] / "dbc" / "examples" / "toyota_new_mc_pt.toml"
+    periods = ["--period", "KINEMATICS=0.0125", "--period", "STEER_ANGLE_SENSOR=0.0125",
+               "--period", "SPEED=0.025"]
+    log = tmp_path / "cap.log"
+    assert load_tool("make_capture").main(["step_steer", "--config", str(mapping), *periods,
+                                           "-o", str(log)]) == 0
+    assert main(["estimate", str(tmp_path / "cap.csv"), "--csv", str(tmp_path / "e.csv")]) == 0
+    capsys.readouterr()
+    assert main(["score", str(tmp_path / "e.csv"), str(log)]) == 3
+    assert ("decoded with the bundled mapping (dbc/smo_can.toml); nothing to score (a capture "
+            "of another layout: --config its mapping;") in capsys.readouterr().err
+    assert main(["score", str(tmp_path / "e.csv"), str(log), "--config", str(mapping)]) == 3
+    assert "score against the drive CSV beside a simulated capture" in capsys.readouterr().err
 
 
 def test_stdout_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

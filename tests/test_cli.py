@@ -277,3 +277,10 @@ def test_ctrl_c_in_a_batch_verb_is_exit_130_without_a_traceback(
     assert main(["replay", str(bundled / "slow_j_turn_snow.log")]) == EXIT_INTERRUPTED == 130
     err = capsys.readouterr().err
     assert err == "smo-can replay: interrupted\n"
+
+
+def test_a_negative_seed_is_a_usage_error(tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    """A probe: simulate --seed -5 was an internal error (numpy takes no negative seed)."""
+    assert main(["simulate", "step_steer", "--seed", "-5", "-d", str(tmp_path)]) == 2
+    assert "argument --seed: '-5': expected a whole number >= 0" in capsys.readouterr().err

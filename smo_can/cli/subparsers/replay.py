@@ -249,7 +249,11 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
         f"input-fault ticks {processor.counters.input_fault_ticks}{lost}, "
         f"valid ticks {scoring.valid_rows}")]
     if learned is not None:
-        lines.append(f"{log}: {describe(learned)}")
+        faults = processor.counters.mapping_fault_ticks
+        lines.append(f"{log}: {describe(learned)}" + (
+            f" (but the inputs contradicted each other on {faults} ticks: fix the mapping "
+            "first, smo-can inspect; what a wrong mapping teaches is not the car's stiffness)"
+            if faults else ""))
     if learned_toml is not None:
         load_vehicle_config(learned_toml)  # reads back (checked in learned_vehicle_toml too)
         lines.append(f"{log}: wrote {learned_toml} (the vehicle with the learned stiffnesses)")

@@ -14,6 +14,8 @@ estimate and replay score.
 from __future__ import annotations
 
 import argparse
+import math
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -57,15 +59,54 @@ def load_drive(path: str, config_path: str | None) -> Drive:
     result = replay(read_log(path), processor, name=Path(path).stem, max_gap=MAX_GAP)
     drive = result.drive.rows(slice(first_complete_row(result.drive), None))
     if len(drive) == 0:
-        raise ConfigError(f"{path}: no tick with every input role received; nothing to score")
+        mapping = config_path or "the bundled mapping (dbc/smo_can.toml)"
+        raise ConfigError(f"{path}: no tick with every input role received, decoded with "
+                          f"{mapping}; nothing to score (a capture of another layout: --config "
+                          "its mapping; a capture without reference frames: score against its "
+                          "drive CSV)")
     return drive
+
+
+SAME_DRIVE_SPEED = 0.5
+"""Median |estimate CSV's vehicle_speed - the drive's| [m/s] at the same times beyond which
+the two are not one drive (the same speed sensor: they agree to its resolution)."""
+SAME_DRIVE_SPAN = 0.9
+"""Share of the longer of the two time spans (estimate rows, drive rows) the shorter must
+cover for the two to be one drive."""
+
+
+def _same_drive_warnings(estimates: str, times: np.ndarray, speed: np.ndarray | None,
+                         source: str, whole: Drive, drive: Drive) -> list[str]:
+    """Why the estimate CSV and the drive may not be one drive (a newcomer's probe scored a
+    110 s estimate against another car's 180 s drive, and got numbers): their time spans
+    differ, or (where the CSV has it) their speeds do."""
+    warnings = []
+    spans = (float(times[-1] - times[0]) if times.size else 0.0,
+             float(whole.time[-1] - whole.time[0]) if len(whole) else 0.0)
+    if min(spans) < SAME_DRIVE_SPAN * max(spans):
+        warnings.append(f"{estimates} spans {spans[0]:.1f} s, {source} {spans[1]:.1f} s: not "
+                        "the same drive?")
+    if speed is not None:
+        shared = np.isfinite(speed) & (drive.vehicle_speed > 0.0)
+        off = (float(np.median(np.abs(speed[shared] - drive.vehicle_speed[shared])))
+               if np.count_nonzero(shared) else math.inf)
+        if off > SAME_DRIVE_SPEED:
+            warnings.append(f"{estimates}'s vehicle_speed is {off:.3g} m/s (median) from "
+                            f"{source}'s at the same times: not the same drive, or not on one "
+                            "time base?")
+    return warnings
 
 
 def _run(args: argparse.Namespace) -> int:
     trace, own_reference, speed = read_estimate_csv(args.estimates)
     if args.drive is not None:
-        drive = drive_at(load_drive(args.drive, args.config), trace.time, args.max_age)
+        whole = load_drive(args.drive, args.config)
+        drive = drive_at(whole, trace.time, args.max_age)
         source = args.drive
+        for warning in _same_drive_warnings(args.estimates, trace.time, speed, source, whole,
+                                            drive):
+            print(f"smo-can score: warning: {warning} The scores compare them as they are.",
+                  file=sys.stderr)
     elif own_reference:
         n = len(trace.time)
         nan = np.full(n, np.nan)
@@ -79,7 +120,9 @@ def _run(args: argparse.Namespace) -> int:
                           "(a drive CSV or a CAN log with reference frames) to score against")
     if not {"rear_slip_angle", "body_slip_angle"} & set(drive.reference):
         raise ConfigError(f"{source}: no rear_slip_angle or body_slip_angle reference; "
-                          "nothing to score")
+                          "nothing to score (a CAN log has them only as reference frames, "
+                          "which csv2log writes and a car's capture has not: score against "
+                          "the drive CSV beside a simulated capture)")
     drive.name = Path(args.estimates).stem
     print(f"{args.estimates}: {len(trace.time)} estimate rows scored against {source}")
     print(score_table([score_trace(drive, trace, args.estimator)]))
