@@ -155,6 +155,22 @@ def test_a_period_of_a_message_not_mapped_names_the_option(
     assert list(tmp_path.iterdir()) == []
 
 
+def test_every_message_without_a_period_is_named_at_once(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """opendbc's Toyota DBC gives no cycle times: the first run named STEER_ANGLE_SENSOR, the
+    second KINEMATICS, the third SPEED. One run names all three, then only what is left."""
+    pytest.importorskip("opendbc")
+    assert make_capture.main(["step_steer", "--config", TOYOTA, "-o",
+                              str(tmp_path / "c.log")]) == 3
+    err = capsys.readouterr().err
+    assert "STEER_ANGLE_SENSOR, KINEMATICS, SPEED have no GenMsgCycleTime and no period" in err
+    assert "--period MESSAGE=SECONDS" in err
+    assert make_capture.main(["step_steer", "--config", TOYOTA, *TOYOTA_PERIODS[:4], "-o",
+                              str(tmp_path / "c.log")]) == 3
+    assert "[messages.SPEED]: SPEED has no GenMsgCycleTime" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_a_standstill_with_mapped_wheel_speeds_is_written(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """A probe: at a standstill u - r t / 2 went negative on the yaw rate's noise, and the

@@ -74,7 +74,7 @@ def _track_width(text: str) -> float:
 
 def _with_flag(text: str) -> str:
     """A config error about a missing period, with the option that gives one here."""
-    if "no GenMsgCycleTime and no period" in text:
+    if "no GenMsgCycleTime and no period" in text:  # (InputEncoder.periods)
         return text + " (here: --period MESSAGE=SECONDS)"
     return text
 

@@ -99,18 +99,25 @@ class InputEncoder:
             )
 
     def periods(self) -> dict[tuple[int, bool], float]:
-        """Transmit period [s] per frame key (GenMsgCycleTime, else the configured period)."""
+        """Transmit period [s] per frame key (GenMsgCycleTime, else the configured period);
+        a ConfigError naming every message that has neither (a car's DBC often gives none:
+        one run names them all, not one per run)."""
         out = {}
+        missing = []
         for key, entry in self._messages.items():
             cycle = entry.encoder.message.cycle_time
             period = entry.encoder.settings.period
             if not cycle and period is None:
-                name = entry.encoder.message.name
-                raise ConfigError(f"[messages.{name}]: {name} has no GenMsgCycleTime and no "
-                                  "period; frames cannot be sent without one: give period [s]")
+                missing.append(entry.encoder.message.name)
+                continue
             out[key] = (
                 cycle / 1000.0 if cycle else period / max(1, len(entry.pages))  # type: ignore[operator]
             )
+        if missing:
+            tables = ", ".join(f"[messages.{name}]" for name in missing)
+            has = "has" if len(missing) == 1 else "have"
+            raise ConfigError(f"{tables}: {', '.join(missing)} {has} no GenMsgCycleTime and no "
+                              "period; frames cannot be sent without one: give period [s]")
         return out
 
     def frame_keys(self, *, references: bool) -> list[tuple[int, bool]]:
