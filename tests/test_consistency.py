@@ -292,6 +292,25 @@ def test_the_wheel_speeds_alone_tell_a_yaw_rate_off_by_a_unit(known: bool) -> No
     assert found[0].factor == pytest.approx(1.0 / factor, rel=0.1)
 
 
+@pytest.mark.parametrize("known", [False, True])
+def test_wheel_speeds_off_never_blame_a_yaw_rate_that_a_y_agrees_with(known: bool) -> None:
+    """A review's probe: with yaw rate, a_y, steering and speed all right and the rear wheel
+    speeds 3.6x too large (km/h read as m/s), the wheels' slope was a 'yaw_rate gain 3.6'
+    finding. The a_y and steering pairs agree with the yaw rate: no finding blames it."""
+    drive = library_drive("track_laps_dry").rows(slice(0, 12001))
+    monitor = MappingConsistency(vehicle_config_for("track_laps_dry").vehicle,
+                                 track_width=1.6 if known else None)
+    rows = np.column_stack([drive.column(r) for r in ROLES]).tolist()
+    half = (0.8 * drive.yaw_rate).tolist()
+    t, speed = drive.time.tolist(), drive.vehicle_speed.tolist()
+    for k in range(1, len(t)):
+        monitor.update(SensorSample(*rows[k]), t[k] - t[k - 1],
+                       ((speed[k] - half[k]) * 3.6, (speed[k] + half[k]) * 3.6))
+    checks = monitor.checks()
+    assert checks["wheel_yaw"].verdict != 0 and abs(checks["wheel_yaw"].slope) < 0.3
+    assert [f for f in findings(checks) if f.role == "yaw_rate"] == []
+
+
 def test_wheel_speeds_that_never_differ_are_not_judged_for_that_reason() -> None:
     """Both rear wheels at the speed over 40 s of driving: not judged because the wheels'
     difference does not vary, not for want of driving time (it said "40 s of driving that

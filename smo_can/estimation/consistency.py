@@ -442,7 +442,10 @@ def _gains(checks: dict[str, PairCheck]) -> list[Finding]:
     if _off(longitudinal):
         found.append(Finding("longitudinal_acceleration", "gain", 1.0 / abs(longitudinal.slope),
                              longitudinal.describe()))
-    if not any(f.role in ("yaw_rate", "lateral_acceleration") for f in found):
+    agrees = [c for c in (lateral, steering) if _clear(c) and not _off(c)]
+    if not agrees and not any(f.role in ("yaw_rate", "lateral_acceleration") for f in found):
+        # (a yaw rate that a_y or the steering agrees with is right: wheel speeds off
+        # against it are the wheels' scale or the track, never the yaw rate's)
         found += _wheel_gain(checks["wheel_yaw"])
     if (not found and steering.verdict != 0 and lateral.verdict != 0
             and abs(steering.correlation) >= GAIN_CORRELATION
@@ -464,7 +467,8 @@ TYPICAL_TRACK = 1.6
 
 def _wheel_gain(wheels: PairCheck) -> list[Finding]:
     """A yaw-rate gain the rear wheel speeds alone tell (a drive too short for the a_y pair,
-    as a J-turn on snow): the yaw rate against their difference with a clear correlation
+    as a J-turn on snow; consulted only when neither a_y nor the steering agrees with the
+    yaw rate): the yaw rate against their difference with a clear correlation
     (either sign) and a slope beyond GAIN_LIMITS with the track given, or a track beyond
     TRACK_LIMITS without it (then the factor is told against TYPICAL_TRACK)."""
     if wheels.verdict == 0 or abs(wheels.correlation) < GAIN_CORRELATION or wheels.slope == 0.0:
