@@ -3,7 +3,11 @@ open_log_writer (can.Logger), read back by read_log, frame for frame."""
 
 from __future__ import annotations
 
+import gzip
 import importlib.util
+import os
+import threading
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +15,7 @@ import pytest
 
 from smo_can.can.config import load_default_can_config
 from smo_can.can.drive_log import frames_from_drive
+from smo_can.cli.common import check_replaceable
 from smo_can.cli.main import main
 from smo_can.errors import ConfigError
 from smo_can.io.drive_csv import Drive
@@ -129,6 +134,23 @@ def test_a_last_line_cut_off_says_so_and_how_to_read_the_rest(tmp_path: Path) ->
         assert "the last line" not in str(error.value)
 
 
+def test_the_cut_off_hint_is_a_command_that_works_on_the_name(tmp_path: Path) -> None:
+    """A review's probe: the hint's ``sed -i '$d' PATH`` left a name with a space unquoted,
+    and on a gzip-compressed log would have edited its compressed bytes."""
+    cut = "(1.000000) can0 0C5#0011223344556677\n(29.990407) can0 086#DD076D010"
+    spaced = tmp_path / "cut off.log"
+    spaced.write_text(cut)
+    with pytest.raises(ConfigError) as error:
+        list(read_log(spaced))
+    assert str(error.value).endswith(f"sed -i '$d' '{spaced}')")
+    packed = tmp_path / "cut.log.gz"
+    packed.write_bytes(gzip.compress(cut.encode()))
+    with pytest.raises(ConfigError) as error:
+        list(read_log(packed))
+    assert str(error.value).endswith(
+        f"zcat {packed} | sed '$d' | gzip > {tmp_path / 'fixed-cut.log.gz'})")
+
+
 def test_smo_cans_own_csvs_are_no_can_logs(tmp_path: Path) -> None:
     """A newcomer's probe: inspect on a drive CSV said 'ValueError: too many values to
     unpack (expected 7)' (python-can's CSV rows). smo-can's own CSVs are named, with the
@@ -214,3 +236,47 @@ def test_writing_mf4_without_asammdf_is_refused_before_any_work(
     err = capsys.readouterr().err
     assert f"{tmp_path / 'x.mf4'}: cannot write .mf4 logs without the asammdf package" in err
     assert "pip install 'smo-can[mf4]'" in err and not list(tmp_path.iterdir())
+
+
+def _finishes(work: Callable[[], object], seconds: float = 20.0) -> list[object]:
+    """``work``'s result in a list, empty when it had not finished after ``seconds`` (a read
+    of a FIFO whose writer is gone blocks for ever: the test fails instead of hanging)."""
+    done: list[object] = []
+    thread = threading.Thread(target=lambda: done.append(work()), daemon=True)
+    thread.start()
+    thread.join(seconds)
+    return done
+
+
+def _feed(fifo: Path, data: bytes) -> threading.Thread:
+    """A writer that opens ``fifo`` (blocking until a reader does) and writes ``data``."""
+    def write() -> None:
+        with fifo.open("wb") as handle:
+            handle.write(data)
+    thread = threading.Thread(target=write, daemon=True)
+    thread.start()
+    return thread
+
+
+def test_a_csv_log_through_a_fifo_is_read_whole(tmp_path: Path) -> None:
+    """A review's probe: the check that a .csv is not one of smo-can's own CSVs opened the
+    file once before the reader did; through a FIFO it took the writer's data, and the
+    reader then waited for ever."""
+    plain = tmp_path / "plain.csv"
+    writer = open_log_writer(plain)
+    for k in range(5):
+        writer.on_message_received(frame(0x0C5, bytes(8), 0.01 * k, "can0"))
+    writer.stop()
+    fifo = tmp_path / "f.csv"
+    os.mkfifo(fifo)
+    _feed(fifo, plain.read_bytes())
+    assert _finishes(lambda: len(list(read_log(fifo)))) == [5]
+
+
+def test_a_fifo_at_an_output_is_not_read_to_tell_whether_it_is_ours(tmp_path: Path) -> None:
+    """``check_replaceable`` read any existing path; a FIFO given as ``draft -o`` hung there
+    (atomic_output writes through a FIFO, so it is no file of the user's to keep)."""
+    fifo = tmp_path / "draft.toml"
+    os.mkfifo(fifo)
+    assert _finishes(lambda: check_replaceable(fifo, "text", "this draft", "name another")) \
+        == [None]

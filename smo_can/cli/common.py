@@ -277,9 +277,12 @@ def check_outputs(outputs: Iterable[str | Path | None],
 def check_replaceable(path: str | Path, text: str, what: str, otherwise: str) -> None:
     """Before any work: refuse to replace a file at ``path`` unless it holds ``text``, what
     would be written there (``what``: a re-run's own output); another content is a user's
-    (an edited mapping, their vehicle TOML). ``otherwise``: what to do instead."""
+    (an edited mapping, their vehicle TOML). ``otherwise``: what to do instead. A FIFO or a
+    device is not read (reading one hung; :func:`atomic_output` writes through it)."""
     path = Path(path)
     try:
+        if not path.is_file():  # (missing, a FIFO, a device: nothing of the user's replaced)
+            return
         existing = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         return

@@ -138,8 +138,11 @@ _OWN_CSVS = {
 
 def _check_not_own_csv(path: Path, compressed: bool) -> None:
     """Refuse one of smo-can's own CSVs named as a CAN log, saying which verb reads it (its
-    rows read as python-can's said 'too many values to unpack')."""
+    rows read as python-can's said 'too many values to unpack'). A FIFO is not sniffed: what
+    this read took, the reader would miss."""
     try:
+        if not path.is_file():
+            return
         with _open(path, compressed) as handle:
             head = handle.readline(256)
     except (OSError, EOFError, zlib.error):
