@@ -440,6 +440,32 @@ def test_csv2log_says_which_values_the_layout_cannot_carry(
     assert err.count("csv2log: warning") == 1, err  # (a_y only)
 
 
+@pytest.mark.parametrize("dbc_range", ["[0|51]", "[0|0]"])
+def test_csv2log_names_a_missing_sign_bit_under_a_negative_scale(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], dbc_range: str) -> None:
+    """A review's probe: a clockwise yaw-rate magnitude (unsigned, mapped with a negative
+    scale) carries no positive value; the warning blamed the drive's range, not the missing
+    sign bit. Without a DBC range ([0|0]: none) nothing was clamped, and csv2log ended in an
+    OverflowError (exit 70): the bits' span is the range then."""
+    examples = Path(__file__).resolve().parents[1] / "dbc" / "examples"
+    dbc = (examples / "other_layout.dbc").read_text()
+    old = 'YAW_RATE_CW m0 : 15|16@0- (0.01,0) [-250|250]'
+    assert old in dbc
+    (tmp_path / "other_layout.dbc").write_text(
+        dbc.replace(old, f"YAW_RATE_CW m0 : 15|8@0+ (0.2,0) {dbc_range}"))
+    (tmp_path / "other_layout.toml").write_text((examples / "other_layout.toml").read_text())
+    drive = library_drive("step_steer")
+    write_drive_csv(drive, tmp_path / "drive.csv")
+    capsys.readouterr()
+    assert main(["csv2log", str(tmp_path / "drive.csv"), "--config",
+                 str(tmp_path / "other_layout.toml"), "-o", str(tmp_path / "drive.log")]) == 0
+    err = capsys.readouterr().err
+    positive = int(np.count_nonzero(drive.yaw_rate > 0.0))
+    assert (f"warning: yaw_rate: {positive} of {drive.time.size} values" in err
+            and "it carries no positive value: a sign bit the mapping lacks?" in err), err
+    assert len(list(read_log(tmp_path / "drive.log"))) > 1000
+
+
 def test_inspect_names_the_alive_counters_a_mapping_leaves_unchecked(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """A counter is what tells a frozen sender (its last frame repeated) from one that

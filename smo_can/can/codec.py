@@ -39,12 +39,17 @@ from smo_can.estimation.records import Estimate
 
 def encodable_range(message: Message, name: str) -> tuple[float, float]:
     """The range [DBC unit] a value of ``message.name`` is clamped into before encoding: the
-    DBC's, or the raw bits' span where the DBC's is decoration (:mod:`smo_can.can.ranges`)."""
+    DBC's, or the raw bits' span where the DBC's is decoration or absent at an end
+    (:mod:`smo_can.can.ranges`; without one, a value beyond the bits was an OverflowError)."""
     signal = message.get_signal_by_name(name)
     span = raw_span(signal)
-    if span is not None and decorative_reason(signal) is not None:
+    if span is None:
+        return dbc_range(signal)
+    if decorative_reason(signal) is not None:
         return span.low - RANGE_TOLERANCE, span.high + RANGE_TOLERANCE
-    return dbc_range(signal)
+    low, high = dbc_range(signal)
+    return (span.low - RANGE_TOLERANCE if math.isinf(low) else low,
+            span.high + RANGE_TOLERANCE if math.isinf(high) else high)
 
 
 class FrameEncoder:

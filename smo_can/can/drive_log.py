@@ -352,10 +352,13 @@ def uncarried_inputs(drive: Drive, truth: CanConfig) -> list[str]:
             mapping = truth.inputs[role]
             unit = ROLE_UNITS[role]
             low, high = (f"{round(v, 9) + 0.0:.4g}" for v in carried)  # (not -1.7e-11)
-            why = ("it carries no negative value: a sign bit the mapping lacks?"
-                   if carried[0] >= -1e-9 and np.nanmin(values) < 0.0 else
-                   "the drive goes beyond the signal's range, and its sender clips there "
-                   "too (inspect notes an input held on its range end)")
+            if carried[0] >= -1e-9 and np.nanmin(values) < 0.0:
+                why = "it carries no negative value: a sign bit the mapping lacks?"
+            elif carried[1] <= 1e-9 and np.nanmax(values) > 0.0:  # (a negative scale)
+                why = "it carries no positive value: a sign bit the mapping lacks?"
+            else:
+                why = ("the drive goes beyond the signal's range, and its sender clips there "
+                       "too (inspect notes an input held on its range end)")
             warnings.append(
                 f"{role}: {outside} of {values.size} values ({np.nanmin(values):.4g} .. "
                 f"{np.nanmax(values):.4g} {unit}) outside what {mapping.message}.{mapping.signal} "
