@@ -124,6 +124,7 @@ def test_a_unit_the_dbc_does_not_give_is_the_one_its_span_says(tmp_path: Path) -
     ("yaw_rate", 0.01, 13, True, "deg/s"), ("yaw_rate", 0.0002, 16, True, "rad/s"),
     ("steering_wheel_angle", 0.1, 16, True, "deg"), ("steering_wheel_angle", 0.001, 15, True,
                                                      "rad"),
+    ("steering_wheel_angle", 0.00175, 16, True, "rad"),  # +-57.3 rad: 9 turns each way
     ("lateral_acceleration", 0.01, 12, True, "m/s^2"),
     ("lateral_acceleration", 0.001, 12, True, "g"),
     ("yaw_rate", 0.1, 16, True, None),  # +-3277: neither deg/s nor rad/s

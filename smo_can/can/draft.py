@@ -102,7 +102,7 @@ DIMENSIONS: dict[str, tuple[float, ...]] = {
 
 FULL_SCALES: dict[str, tuple[tuple[str, float, float, float], ...]] = {
     # role: (unit, SI factor, smallest and largest full scale a sensor has in that unit)
-    "steering_wheel_angle": (("deg", DEG, 90.0, 10000.0), ("rad", 1.0, 2.0, 40.0)),
+    "steering_wheel_angle": (("deg", DEG, 90.0, 10000.0), ("rad", 1.0, 2.0, 60.0)),
     "yaw_rate": (("deg/s", DEG, 20.0, 1000.0), ("rad/s", 1.0, 0.5, 10.0)),
     "lateral_acceleration": (("m/s^2", 1.0, 5.0, 400.0), ("g", G, 0.8, 4.0)),
     "longitudinal_acceleration": (("m/s^2", 1.0, 5.0, 400.0), ("g", G, 0.8, 4.0)),

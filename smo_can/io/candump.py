@@ -13,6 +13,7 @@ both), never parsed into a message.
 from __future__ import annotations
 
 import re
+import shlex
 from collections.abc import Generator, Iterator
 from pathlib import Path
 from typing import IO
@@ -61,8 +62,14 @@ def candump_error(path: Path, number: int, raw: bytes) -> ConfigError:
 def cut_off(error: ConfigError, path: Path) -> ConfigError:
     """``error`` of a log's last line, which has no newline: said so, with how to read the
     rest (a capture stopped as it was written ends in half a line)."""
+    quoted = shlex.quote(str(path))
+    if path.name.endswith(".gz"):  # (sed -i would edit the compressed bytes)
+        fixed = shlex.quote(str(path.with_name(f"fixed-{path.name}")))
+        drop = f"zcat {quoted} | sed '$d' | gzip > {fixed}"
+    else:
+        drop = f"sed -i '$d' {quoted}"
     return ConfigError(f"{error} (the last line, without its newline: a capture cut off as it "
-                       f"was written? Drop it to read the rest: sed -i '$d' {path})")
+                       f"was written? Drop it to read the rest: {drop})")
 
 
 def _decision(frames: FrameFilter, path: Path, head: bytes) -> int | None:
