@@ -200,6 +200,7 @@ def test_a_gain_snaps_to_a_unit_of_its_own_quantity_within_the_fits_bias() -> No
         "scale = 1.0 in [signals.steering_wheel_angle]")
     assert _fix(config, "lateral_acceleration", "gain", -9.80665 * 1.038) == (
         f"scale = {9.80665 * 9.80665 * -1.0!r} in [signals.lateral_acceleration] (now 9.80665: "
-        "the signal is in g, read as m/s^2, and its sign flipped)")
+        "the scale is off by the g / m/s^2 factor 9.807, and its sign flipped)")
+    # (mapped as g already: the signal is not 'in g, read as m/s^2', a review found)
     assert "read as" not in _fix(config, "steering_wheel_angle", "gain", 3.6)
     assert "read as" not in _fix(config, "yaw_rate", "gain", 57.29577951308232 * 1.15)

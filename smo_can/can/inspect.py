@@ -345,7 +345,8 @@ def _fix(config: CanConfig, role: str, kind: str, factor: float) -> str:
         if unit is not None:
             sign, flipped = (-1.0, ", and its sign flipped") if factor < 0.0 else (1.0, "")
             return (f"scale = {mapping.scale * unit[0] * sign!r} in [signals.{role}] (now "
-                    f"{mapping.scale!r}: {unit[1]}{flipped})")
+                    f"{mapping.scale!r}: {_unit_label(unit[1], unit[0], mapping.scale)}"
+                    f"{flipped})")
     if kind in ("sign", "gain"):
         return (f"scale = {mapping.scale * factor!r} in [signals.{role}] (now "
                 f"{mapping.scale!r})")
@@ -360,6 +361,21 @@ def _wheels_settle(checks: dict[str, PairCheck], role: str) -> bool:
     if wheels is None or wheels.verdict == 0:
         return False
     return wheels.verdict == (-1 if role == "yaw_rate" else 1)
+
+
+_READ_AS = {"km/h": 1.0 / 3.6, "m/s": 1.0, "mph": 0.44704, "degrees": math.pi / 180.0,
+            "radians": 1.0, "g": 9.80665, "m/s^2": 1.0}
+"""The SI factor [-] a mapping's scale has when it reads a signal in each unit."""
+
+
+def _unit_label(label: str, factor: float, scale: float) -> str:
+    """``label`` ("the signal is in X, read as Y") where the mapping's ``scale`` is the one
+    that reads Y (within 1%); else only the conversion ``factor`` the scale is off by (a
+    signal mapped as X already and off by the X / Y factor again is not "read as Y")."""
+    source, read_as = label.removeprefix("the signal is in ").split(", read as ")
+    if abs(abs(scale) / _READ_AS[read_as] - 1.0) <= 0.01:
+        return label
+    return f"the scale is off by the {source} / {read_as} factor {factor:.4g}"
 
 
 _SPEED_UNITS = {
