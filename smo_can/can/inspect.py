@@ -344,8 +344,9 @@ def _fix(config: CanConfig, role: str, kind: str, factor: float) -> str:
         unit = _unit_factor(role, abs(factor))
         if unit is not None:
             sign, flipped = (-1.0, ", and its sign flipped") if factor < 0.0 else (1.0, "")
-            return (f"scale = {mapping.scale * unit[0] * sign!r} in [signals.{role}] (now "
-                    f"{mapping.scale!r}: {_unit_label(unit[1], unit[0], mapping.scale)}"
+            known, (source, read_as) = unit
+            return (f"scale = {mapping.scale * known * sign!r} in [signals.{role}] (now "
+                    f"{mapping.scale!r}: {_unit_label(source, read_as, known, mapping.scale)}"
                     f"{flipped})")
     if kind in ("sign", "gain"):
         return (f"scale = {mapping.scale * factor!r} in [signals.{role}] (now "
@@ -368,31 +369,31 @@ _READ_AS = {"km/h": 1.0 / 3.6, "m/s": 1.0, "mph": 0.44704, "degrees": math.pi / 
 """The SI factor [-] a mapping's scale has when it reads a signal in each unit."""
 
 
-def _unit_label(label: str, factor: float, scale: float) -> str:
-    """``label`` ("the signal is in X, read as Y") where the mapping's ``scale`` is the one
-    that reads Y (within 1%); else only the conversion ``factor`` the scale is off by (a
-    signal mapped as X already and off by the X / Y factor again is not "read as Y")."""
-    source, read_as = label.removeprefix("the signal is in ").split(", read as ")
+def _unit_label(source: str, read_as: str, factor: float, scale: float) -> str:
+    """"the signal is in ``source``, read as ``read_as``" where the mapping's ``scale`` is
+    the one that reads ``read_as`` (within 1%); else only the conversion ``factor`` the scale
+    is off by (a signal mapped as ``source`` already and off by that factor again is not
+    "read as" the other)."""
     if abs(abs(scale) / _READ_AS[read_as] - 1.0) <= 0.01:
-        return label
+        return f"the signal is in {source}, read as {read_as}"
     return f"the scale is off by the {source} / {read_as} factor {factor:.4g}"
 
 
 _SPEED_UNITS = {
-    "the signal is in km/h, read as m/s": 1.0 / 3.6,
-    "the signal is in m/s, read as km/h": 3.6,
-    "the signal is in mph, read as m/s": 0.44704,
-    "the signal is in m/s, read as mph": 1.0 / 0.44704,
-    "the signal is in mph, read as km/h": 1.609344,
-    "the signal is in km/h, read as mph": 1.0 / 1.609344,
+    ("km/h", "m/s"): 1.0 / 3.6,
+    ("m/s", "km/h"): 3.6,
+    ("mph", "m/s"): 0.44704,
+    ("m/s", "mph"): 1.0 / 0.44704,
+    ("mph", "km/h"): 1.609344,
+    ("km/h", "mph"): 1.0 / 1.609344,
 }
 _ANGLE_UNITS = {
-    "the signal is in degrees, read as radians": math.pi / 180.0,
-    "the signal is in radians, read as degrees": 180.0 / math.pi,
+    ("degrees", "radians"): math.pi / 180.0,
+    ("radians", "degrees"): 180.0 / math.pi,
 }
 _ACCELERATION_UNITS = {
-    "the signal is in g, read as m/s^2": 9.80665,
-    "the signal is in m/s^2, read as g": 1.0 / 9.80665,
+    ("g", "m/s^2"): 9.80665,
+    ("m/s^2", "g"): 1.0 / 9.80665,
 }
 UNIT_FACTORS = {
     "steering_wheel_angle": _ANGLE_UNITS, "yaw_rate": _ANGLE_UNITS,
@@ -402,7 +403,7 @@ UNIT_FACTORS = {
     "wheel_speed_rear_right": _SPEED_UNITS,
 }
 """Per role, the unit conversions of its quantity a gain finding is snapped to (the factor
-the scale needs), each with what it says of the mapping."""
+the scale needs), each by (the unit the signal is in, the unit the mapping reads it as)."""
 UNIT_FACTOR_TOLERANCE = {"steering_wheel_angle": 0.4}
 """Relative distance [-] of a measured factor from a conversion within which it is taken as
 that conversion, per role (default DEFAULT_UNIT_TOLERANCE). A measured factor carries the
@@ -414,7 +415,7 @@ reach of two."""
 DEFAULT_UNIT_TOLERANCE = 0.1
 
 
-def _unit_factor(role: str, factor: float) -> tuple[float, str] | None:
+def _unit_factor(role: str, factor: float) -> tuple[float, tuple[str, str]] | None:
     """The unit conversion of ``role``'s quantity ``factor`` [-] is within its tolerance of
     (UNIT_FACTOR_TOLERANCE), if any."""
     tolerance = UNIT_FACTOR_TOLERANCE.get(role, DEFAULT_UNIT_TOLERANCE)
