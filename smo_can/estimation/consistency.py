@@ -81,6 +81,8 @@ def _excited(name: str, excitation: float, spread: float) -> bool:
     input std ``spread``, in their units)."""
     need = _EXCITATION[name]
     return excitation >= need or (name in _EITHER_SIDE and spread >= need)
+
+
 _WHAT = {
     "steering_yaw": ("yaw rate", "the steering's steady-state yaw rate"),
     "lateral_acceleration": ("low-passed a_y", "u r"),
@@ -447,9 +449,8 @@ def _gains(checks: dict[str, PairCheck]) -> list[Finding]:
         # (a yaw rate that a_y or the steering agrees with is right: wheel speeds off
         # against it are the wheels' scale or the track, never the yaw rate's)
         found += _wheel_gain(checks["wheel_yaw"])
-    if (not found and steering.verdict != 0 and lateral.verdict != 0
-            and abs(steering.correlation) >= GAIN_CORRELATION
-            and steering.time >= FOLLOW_TIME and not 0.5 <= abs(steering.slope) <= 2.0):
+    if (not found and _clear(steering) and lateral.verdict != 0
+            and not 0.5 <= abs(steering.slope) <= 2.0):
         # the yaw rate agrees with a_y (a lateral gain judged, and not off): the steering's
         # scale, or the vehicle TOML's steering ratio, is off
         found.append(Finding("steering_wheel_angle", "gain", abs(steering.slope),
