@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from cantools.database.can import Database, Message, Signal
 
 from smo_can.can.dbc import OPENDBC_PREFIX
+from smo_can.can.ranges import raw_span
 
 G = 9.80665
 """Standard gravity [m/s^2]: a signal in g."""
@@ -232,21 +233,22 @@ def unit_scale(signal: Signal) -> float | None:
     return UNIT_SCALES.get((signal.unit or "").strip().lower())
 
 
-def full_scale(signal: Signal) -> float:
-    """The largest magnitude ``signal``'s bits carry [DBC value]."""
-    low, high = (-(2 ** (signal.length - 1)), 2 ** (signal.length - 1) - 1) if (
-        signal.is_signed) else (0, 2 ** signal.length - 1)
-    return max(abs(low * signal.scale + signal.offset), abs(high * signal.scale + signal.offset))
+def full_scale(signal: Signal) -> float | None:
+    """The largest magnitude ``signal``'s bits carry [DBC value] (None: a float signal)."""
+    span = raw_span(signal)
+    return None if span is None else max(abs(span.low), abs(span.high))
 
 
 def assumed_unit(role: str, signal: Signal) -> tuple[str, float, float] | None:
     """(unit, SI factor, full scale) of a signal of ``role`` the DBC gives no unit, from its
     full scale (FULL_SCALES); None: the DBC gives a unit, the signal is raw counts (factor
-    1: Toyota's older KINEMATICS.YAW_RATE, 0.244 deg/s per count), or its full scale is in
-    no window or the role has none."""
+    1: Toyota's older KINEMATICS.YAW_RATE, 0.244 deg/s per count), a float, or its full
+    scale is in no window or the role has none."""
     if (signal.unit or "").strip() or signal.scale == 1:
         return None
     top = full_scale(signal)
+    if top is None:
+        return None
     return next(((unit, factor, top) for unit, factor, low, high in FULL_SCALES.get(role, ())
                  if low <= top <= high), None)
 
