@@ -30,6 +30,8 @@ import can
 
 from smo_can.errors import ConfigError
 from smo_can.io.candump import CANDUMP_FORMAT, read_candump
+from smo_can.io.drive_csv import SENSOR_COLUMNS
+from smo_can.io.estimate_csv import ESTIMATE_COLUMNS
 from smo_can.io.frame_filter import FrameFilter
 
 __all__ = ["COMPRESSED", "READ_SUFFIXES", "WRITE_SUFFIXES", "FrameFilter", "check_log_writable",
@@ -127,13 +129,14 @@ def _open(path: Path, compressed: bool) -> IO[bytes]:
 
 
 _OWN_CSVS = {
-    b"time,steering_wheel_angle,": "a drive CSV (smo-can's inputs and truth), not a CAN log: "
-                                   "smo-can estimate and score read it, smo-can csv2log "
-                                   "--config CAN.toml writes the CAN log of it",
-    b"time,lateral_velocity,": "an estimate CSV (smo-can's estimates), not a CAN log: smo-can "
-                               "score reads it",
+    f"{','.join(SENSOR_COLUMNS[:2])},".encode():
+        "a drive CSV (smo-can's inputs and truth), not a CAN log: smo-can estimate and score "
+        "read it, smo-can csv2log --config CAN.toml writes the CAN log of it",
+    f"{','.join(ESTIMATE_COLUMNS[:2])},".encode():
+        "an estimate CSV (smo-can's estimates), not a CAN log: smo-can score reads it",
 }
-"""The headers of smo-can's own CSVs, which are no CAN logs (python-can's CSV has frames)."""
+"""The starts of the headers of smo-can's own CSVs (their first two columns), which are no
+CAN logs (python-can's CSV has frames)."""
 
 
 def _check_not_own_csv(path: Path, compressed: bool) -> None:
