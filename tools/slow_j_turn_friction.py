@@ -1,0 +1,72 @@
+"""Why the slow J-turns' trust bound misses on some noise seeds (a diagnosis, not a test).
+
+Per drive and seed, the SMO stepped over the drive (as tools/trust_benchmark.py runs it):
+the largest |learned bias - the simulator's true bias| [m/s^2] at each whole second from 3
+to 15 s, and over 5-9 s (the slow build-up before the slide) the mean of the more gripping
+axle's adapted friction (against the road's), of |lateral velocity error| [m/s] and of the
+trust estimator's lateral velocity bound [m/s]. docs/accuracy.md ("The slow J-turns,
+measured again") quotes it.
+
+  .venv/bin/python tools/slow_j_turn_friction.py                 # seeds 1-8, both J-turns
+  .venv/bin/python tools/slow_j_turn_friction.py --seeds 4 --drives slow_j_turn_snow
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from smo_can.estimation.observer import SlidingModeObserver
+from smo_can.estimation.registry import make_estimator
+from smo_can.sim.maneuvers import make_drive, vehicle_config_for
+
+DRIVES = ("slow_j_turn_snow", "suv_slow_j_turn_snow")
+BUILD_UP = (5.0, 9.0)
+"""Window [s] of the build-up before the slide."""
+BIAS_SECONDS = range(3, 16)
+"""Whole seconds [s] at which the learned bias is compared with the truth."""
+
+
+def diagnose(name: str, seed: int) -> str:
+    """One line of the diagnosis of drive ``name`` with noise ``seed``."""
+    drive = make_drive(name, seed)
+    estimator = make_estimator("smo", vehicle_config_for(name))
+    assert isinstance(estimator, SlidingModeObserver)
+    true_bias = drive.extra["true_lateral_acceleration_bias"]
+    frictions, errors, bounds, bias_errors = [], [], [], []
+    previous = None
+    for k, (t, sample) in enumerate(drive.samples()):
+        dt = 0.01 if previous is None else t - previous
+        previous = t
+        estimate = estimator.step(sample, dt)
+        if BUILD_UP[0] <= t <= BUILD_UP[1]:
+            frictions.append(max(estimator.front_friction, estimator.rear_friction))
+            errors.append(abs(estimate.lateral_velocity
+                              - drive.reference["lateral_velocity"][k]))
+            bounds.append(estimator.trust.velocity_bound)
+        if any(abs(t - second) < 0.005 for second in BIAS_SECONDS):
+            bias_errors.append(abs(estimate.lateral_acceleration_bias - true_bias[k]))
+    road = float(np.median(drive.extra["mu"]))
+    return (f"{name} seed {seed}: bias error at most {max(bias_errors):.3f} m/s^2; "
+            f"{BUILD_UP[0]:g}-{BUILD_UP[1]:g} s: adapted friction {np.mean(frictions):.2f} "
+            f"(road {road:.2f}), |e_v| {np.mean(errors):.3f} m/s, velocity bound "
+            f"{np.mean(bounds):.3f} m/s")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--drives", nargs="+", choices=DRIVES, default=list(DRIVES))
+    parser.add_argument("--seeds", default="1,2,3,4,5,6,7,8",
+                        help="noise seeds, comma-separated (default 1-8)")
+    args = parser.parse_args(argv)
+    for name in args.drives:
+        for seed in (int(s) for s in args.seeds.split(",")):
+            print(diagnose(name, seed))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
