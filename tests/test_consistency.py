@@ -271,18 +271,22 @@ def test_a_gain_and_a_sign_wrong_together_are_both_named(
         assert finding.factor == pytest.approx(factor, rel=0.03), finding
 
 
-@pytest.mark.parametrize("known", [False, True])
-def test_the_wheel_speeds_alone_tell_a_yaw_rate_off_by_a_unit(known: bool) -> None:
+@pytest.mark.parametrize(("known", "track"), [(False, 1.6), (True, 1.6), (False, 1.2),
+                                              (False, 2.1), (True, 1.2)])
+def test_the_wheel_speeds_alone_tell_a_yaw_rate_off_by_a_unit(known: bool, track: float
+                                                              ) -> None:
     """A probe: a yaw rate in deg/s read as rad/s (57x) on the slow J-turn on snow, too short
     for the a_y pair: inspect said 'not judged', though the wheel speeds gave a track of
-    0.03 m at correlation 1.00. Their slope (or the track it gives) is now a gain finding."""
+    0.03 m at correlation 1.00. Their slope (or the track it gives) is now a gain finding.
+    A review: with no track given, a 1.2 m car's factor read 43x (told against a 1.6 m
+    track), beyond the unit snap; the deg/rad factor that gives a car's track is the one."""
     drive = library_drive("slow_j_turn_snow")
     monitor = MappingConsistency(vehicle_config_for("slow_j_turn_snow").vehicle,
-                                 track_width=1.6 if known else None)
+                                 track_width=track if known else None)
     factor = 57.29577951308232
     rows = np.column_stack([drive.column(r) * (factor if r == "yaw_rate" else 1.0)
                             for r in ROLES]).tolist()
-    half = (0.8 * drive.yaw_rate).tolist()
+    half = (0.5 * track * drive.yaw_rate).tolist()
     t, speed = drive.time.tolist(), drive.vehicle_speed.tolist()
     for k in range(1, len(t)):
         monitor.update(SensorSample(*rows[k]), t[k] - t[k - 1],

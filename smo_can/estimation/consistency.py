@@ -463,7 +463,12 @@ TRACK_LIMITS = (0.8, 2.6)
 per yaw rate beyond them, with no track width given, is a yaw rate (or wheel speeds) off by
 a unit."""
 TYPICAL_TRACK = 1.6
-"""The rear track [m] a gain from the wheel speeds is told against when none is given."""
+"""The rear track [m] a gain from the wheel speeds is told against when none is given and no
+unit conversion gives a car's track."""
+YAW_RATE_UNIT_GAINS = (math.pi / 180.0, 180.0 / math.pi)
+"""The gains [-] a yaw rate read in the other angle unit is off by (deg/s read as rad/s and
+back): the factor a wheel-speed track beyond TRACK_LIMITS is told as where one of them puts
+the track within them (a 1.2 m car's 57x read 43x against TYPICAL_TRACK)."""
 
 
 def _wheel_gain(wheels: PairCheck) -> list[Finding]:
@@ -471,15 +476,19 @@ def _wheel_gain(wheels: PairCheck) -> list[Finding]:
     as a J-turn on snow; consulted only when neither a_y nor the steering agrees with the
     yaw rate): the yaw rate against their difference with a clear correlation
     (either sign) and a slope beyond GAIN_LIMITS with the track given, or a track beyond
-    TRACK_LIMITS without it (then the factor is told against TYPICAL_TRACK)."""
+    TRACK_LIMITS without it (then the factor is the deg/rad gain that gives a track within
+    them, else told against TYPICAL_TRACK)."""
     if wheels.verdict == 0 or abs(wheels.correlation) < GAIN_CORRELATION or wheels.slope == 0.0:
         return []
     low, high = GAIN_LIMITS
     if wheels.track_width is not None:
         off, factor = not low <= abs(wheels.slope) <= high, 1.0 / abs(wheels.slope)
+        told = ""
     else:
         track = 1.0 / abs(wheels.slope)
         off, factor = not TRACK_LIMITS[0] <= track <= TRACK_LIMITS[1], track / TYPICAL_TRACK
-    return [Finding("yaw_rate", "gain", factor, wheels.describe() + (
-        "" if wheels.track_width is not None else f" (told against a {TYPICAL_TRACK} m track)"))
-            ] if off else []
+        told = f" (told against a {TYPICAL_TRACK} m track)"
+        for gain in YAW_RATE_UNIT_GAINS:
+            if TRACK_LIMITS[0] <= track / gain <= TRACK_LIMITS[1]:
+                factor, told = gain, f" (a {track / gain:.2f} m track at that factor)"
+    return [Finding("yaw_rate", "gain", factor, wheels.describe() + told)] if off else []
