@@ -4,6 +4,7 @@ as they are. The drafts are held against the example mappings written by hand
 
 from __future__ import annotations
 
+import hashlib
 import math
 import tomllib
 from pathlib import Path
@@ -13,7 +14,14 @@ from cantools.database.can import Signal
 
 from smo_can.can.config import load_can_config, parse_can_config
 from smo_can.can.dbc import load_dbc
-from smo_can.can.draft import assumed_unit, draft_mapping, draft_toml, wheel_position
+from smo_can.can.draft import (
+    FINGERPRINT_MARK,
+    assumed_unit,
+    draft_mapping,
+    draft_toml,
+    is_unedited_draft,
+    wheel_position,
+)
 from smo_can.cli.main import main
 from smo_can.testing.capture import bus_frames, with_periods, write_capture
 
@@ -343,6 +351,32 @@ def test_a_mapping_of_your_own_is_never_replaced(
     assert "my-can.toml: exists and is not this draft (edited, or a file of your own?)" in (
         capsys.readouterr().err)
     assert mapping.read_text() == edited
+
+
+def test_an_unedited_draft_of_an_older_version_is_replaced(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A review: after an upgrade that drafts differently, draft -o refused the user's
+    untouched old draft as 'edited?'. A draft signs its text (its last line); one whose text
+    still matches its signature is replaced, one edited after it was written is not."""
+    mapping = tmp_path / "my-can.toml"
+    args = ["draft", "opendbc:toyota_new_mc_pt_generated", "-o", str(mapping)]
+    assert main(args) == 0
+    new = mapping.read_text()
+    assert is_unedited_draft(new)
+    body = new.rpartition(FINGERPRINT_MARK)[0]
+    older = body.replace("# or: ", "# or (an older wording): ")  # what an older version wrote
+    assert older != body
+    older += f"{FINGERPRINT_MARK}{hashlib.sha256(older.encode()).hexdigest()[:16]}\n"
+    assert is_unedited_draft(older)
+    mapping.write_text(older)
+    assert main(args) == 0 and mapping.read_text() == new
+    edited = older.replace("scale = ", "scale = -", 1)  # edited after it was written
+    assert not is_unedited_draft(edited)
+    mapping.write_text(edited)
+    capsys.readouterr()
+    assert main(args) == 3 and mapping.read_text() == edited
+    assert "exists and is not this draft (edited, or a file of your own?)" in (
+        capsys.readouterr().err)
 
 
 def test_the_verb_refuses_a_missing_dbc_and_writes_to_stdout(

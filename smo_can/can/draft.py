@@ -11,6 +11,7 @@ and every sign, are for ``smo-can inspect`` to confirm on a capture.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import re
@@ -428,7 +429,25 @@ def draft_toml(draft: Draft) -> str:
             continue
         lines += [f"[signals.{role.role}]", *_signal_lines(role.chosen)]
         lines += [f"# or: {c.where} [{c.unit_said}]" for c in role.others]
-    return "\n".join(lines) + "\n"
+    body = "\n".join(lines) + "\n"
+    return body + f"{FINGERPRINT_MARK}{_fingerprint(body)}\n"
+
+
+FINGERPRINT_MARK = "# unedited draft: "
+"""The start of a draft's last line, followed by a digest of everything before it: a draft an
+older smo-can wrote and nobody edited may be replaced by a new draft (its text differs)."""
+
+
+def _fingerprint(body: str) -> str:
+    """The digest [16 hex digits] a draft's last line carries of its ``body``."""
+    return hashlib.sha256(body.encode("utf-8")).hexdigest()[:16]
+
+
+def is_unedited_draft(text: str) -> bool:
+    """Whether ``text`` is a draft exactly as :func:`draft_toml` wrote it (any version that
+    signs its drafts): its last line's digest is that of the lines before it."""
+    body, mark, rest = text.rpartition(FINGERPRINT_MARK)
+    return bool(mark) and body.endswith("\n") and rest == f"{_fingerprint(body)}\n"
 
 
 def _string(text: str) -> str:

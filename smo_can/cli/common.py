@@ -274,11 +274,14 @@ def check_outputs(outputs: Iterable[str | Path | None],
             raise ConfigError(f"{path}: output directory {directory} does not exist")
 
 
-def check_replaceable(path: str | Path, text: str, what: str, otherwise: str) -> None:
+def check_replaceable(path: str | Path, text: str, what: str, otherwise: str,
+                      written_before: Callable[[str], bool] | None = None) -> None:
     """Before any work: refuse to replace a file at ``path`` unless it holds ``text``, what
-    would be written there (``what``: a re-run's own output); another content is a user's
-    (an edited mapping, their vehicle TOML). ``otherwise``: what to do instead. A FIFO or a
-    device is not read (reading one hung; :func:`atomic_output` writes through it)."""
+    would be written there (``what``: a re-run's own output), or a content
+    ``written_before`` says is this verb's own, untouched (a draft an older version wrote);
+    another content is a user's (an edited mapping, their vehicle TOML). ``otherwise``: what
+    to do instead. A FIFO or a device is not read (reading one hung; :func:`atomic_output`
+    writes through it)."""
     path = Path(path)
     try:
         if not path.is_file():  # (missing, a FIFO, a device: nothing of the user's replaced)
@@ -289,7 +292,7 @@ def check_replaceable(path: str | Path, text: str, what: str, otherwise: str) ->
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{path}: {what} would replace it, and it cannot be read to tell "
                           f"whether it is one written before ({exc})") from None
-    if existing != text:
+    if existing != text and not (written_before is not None and written_before(existing)):
         raise ConfigError(f"{path}: exists and is not {what} (edited, or a file of your own?): "
                           f"refusing to replace it; {otherwise}")
 
