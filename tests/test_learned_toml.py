@@ -104,9 +104,13 @@ def test_only_the_smo_with_saturating_tires_learns_a_stiffness() -> None:
 
 
 def _replay(log: Path, vehicle: Path, capsys: pytest.CaptureFixture[str],
-            *extra: str) -> tuple[float, float, int, str, float]:
+            *extra: str, said: list[str] | None = None) -> tuple[float, float, int, str, float]:
+    """(front, rear factor, corners, verdict, rear slip RMS) a replay's summary says (its
+    whole output appended to ``said``)."""
     assert main(["replay", str(log), "--vehicle", str(vehicle), *extra]) == 0
     out = capsys.readouterr().out
+    if said is not None:
+        said.append(out)
     found = LEARNED.search(out)
     rms = RMS.search(out)
     assert found is not None and rms is not None, out
@@ -179,12 +183,16 @@ def test_any_log_name_is_safe_in_the_header(tmp_path: Path,
     vehicle = tmp_path / "ice.toml"
     vehicle.write_text(vehicle_config_to_toml(vehicle_config_for("lane_change_ice")))
     out = tmp_path / "learned.toml"
-    *_, verdict, _ = _replay(log, vehicle, capsys, "--learned-toml", str(out))
+    said: list[str] = []
+    *_, verdict, _ = _replay(log, vehicle, capsys, "--learned-toml", str(out), said=said)
     assert verdict.startswith("too few to tell")  # snow and ice: no dry corner
     learned = load_vehicle_config(out)
     assert learned.observer.saturating_tires
     given = load_vehicle_config(vehicle).vehicle
     assert learned.vehicle.mass == given.mass
-    ratio = learned.vehicle.rear_cornering_stiffness / given.rear_cornering_stiffness
-    assert 0.95 < ratio < 1.05  # no dry corner moves k
+    # too few corners: the TOML's own stiffnesses (a review: it wrote the run's noise)
+    assert learned.vehicle.rear_cornering_stiffness == round(given.rear_cornering_stiffness)
+    assert learned.vehicle.front_cornering_stiffness == round(given.front_cornering_stiffness)
+    assert "the stiffnesses written are the TOML's" in out.read_text()
+    assert "(the vehicle as given: too few corners to learn its stiffnesses from)" in said[0]
     assert "\\n[observer]\\nsaturating_tires = false\\x01.log" in out.read_text()

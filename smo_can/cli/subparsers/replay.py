@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import math
 import os
 import sys
@@ -256,7 +257,9 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
             if faults else ""))
     if learned_toml is not None:
         load_vehicle_config(learned_toml)  # reads back (checked in learned_vehicle_toml too)
-        lines.append(f"{log}: wrote {learned_toml} (the vehicle with the learned stiffnesses)")
+        lines.append(f"{log}: wrote {learned_toml} " + (
+            "(the vehicle with the learned stiffnesses)" if learned is None or learned.settled
+            else "(the vehicle as given: too few corners to learn its stiffnesses from)"))
     score = scoring.score() if "rear_slip_angle" in scoring.received else None
     return "\n".join(lines), score, ticks, seconds
 
@@ -284,14 +287,21 @@ def _check_learned_toml(path: str, logs: list[str], estimator: str,
 def _learned_text(log: str, vehicle_path: str | None, vehicle: VehicleConfig,
                   explicit: dict[str, Any], learned: LearnedStiffness | None) -> str:
     """The vehicle TOML with the learned stiffnesses, its header saying where they come from
-    and what the summary made of them."""
+    and what the summary made of them; with too few corners to tell, the TOML's own
+    stiffnesses (what a run that measured nothing learned is its noise, not the car)."""
     if learned is None:  # (refused before the replay: _check_learned_toml)
         raise ConfigError("--learned-toml: this estimator learns no linear-range stiffness")
+    kept = not learned.settled
     header = [f"{vehicle_path or 'the embedded default vehicle'} with the cornering "
               f"stiffnesses learned by smo-can replay {log}:",
               f"front x{learned.front_factor:.3f}, rear x{learned.rear_factor:.3f} over "
-              f"{corners_text(learned)}: {verdict(learned)}.",
+              f"{corners_text(learned)}: {verdict(learned)}"
+              + ("; the stiffnesses written are the TOML's." if kept else "."),
               "Only the keys smo-can reads are written (no comments, no other tools' keys)."]
+    if kept:
+        learned = dataclasses.replace(
+            learned, front_cornering_stiffness=vehicle.vehicle.front_cornering_stiffness,
+            rear_cornering_stiffness=vehicle.vehicle.rear_cornering_stiffness)
     try:
         return learned_vehicle_toml(vehicle, explicit, learned, header)
     except ConfigError as exc:  # (a learned stiffness outside its physical range)
