@@ -466,6 +466,31 @@ def test_csv2log_names_a_missing_sign_bit_under_a_negative_scale(
     assert len(list(read_log(tmp_path / "drive.log"))) > 1000
 
 
+def test_csv2log_warns_of_wheel_speeds_the_mapping_cannot_carry(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A review: the warning of values written clamped checked the five sensors only; mapped
+    rear wheel speeds whose signal ends at 100 km/h were clamped on the race car's straights
+    (to 60 m/s) without a word."""
+    examples = Path(__file__).resolve().parents[1] / "dbc" / "examples"
+    dbc = (examples / "other_layout.dbc").read_text()
+    old = 'WHL_SPD_RL : 39|16@0+ (0.01,0) [0|400]'
+    assert old in dbc
+    (tmp_path / "other_layout.dbc").write_text(dbc.replace(old, old.replace("400", "100")))
+    (tmp_path / "other_layout.toml").write_text((examples / "other_layout.toml").read_text())
+    drive = library_drive("race_laps_dry").rows(slice(0, 4001))
+    write_drive_csv(drive, tmp_path / "race.csv")
+    capsys.readouterr()
+    assert main(["csv2log", str(tmp_path / "race.csv"), "--config",
+                 str(tmp_path / "other_layout.toml"), "-o", str(tmp_path / "race.log")]) == 0
+    err = capsys.readouterr().err
+    beyond = int(np.count_nonzero(drive.vehicle_speed > 100.0 / 3.6))
+    assert beyond > 100
+    assert (f"warning: wheel_speed_rear_left: {beyond} of 4001 values (" in err
+            and "outside what WHEEL_SPEED.WHL_SPD_RL carries through the mapping (0 .. 27.78 "
+                "m/s): written clamped; the drive goes beyond the signal's range" in err), err
+    assert "wheel_speed_rear_right" not in err  # (its signal carries 400 km/h)
+
+
 def test_inspect_names_the_alive_counters_a_mapping_leaves_unchecked(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """A counter is what tells a frozen sender (its last frame repeated) from one that

@@ -142,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:  # (OutputError too: it names the file)
         print(f"make_capture: {exc}", file=sys.stderr)
         return EXIT_CONFIG
-    for warning in uncarried_inputs(drive, truth):
+    for warning in uncarried_inputs(drive, truth, args.track_width):
         print(f"make_capture: warning: {warning}", file=sys.stderr)
     print(f"{output}: {len(frames)} frames of {args.maneuver} (seed {args.seed}); "
           f"{beside(output, '.csv')}: its truth; {beside(output, '.toml')}: the vehicle")

@@ -26,7 +26,7 @@ from smo_can.can.schema import (
     TRUST_SIGNALS,
 )
 from smo_can.estimation.records import SensorSample
-from smo_can.estimation.roles import REFERENCE_ROLES, ROLE_UNITS, SENSOR_ROLES
+from smo_can.estimation.roles import REFERENCE_ROLES, ROLE_UNITS, SENSOR_ROLES, WHEEL_ROLES
 from smo_can.io.drive_csv import Drive, FloatArray
 from smo_can.io.estimate_csv import TRACE_COLUMNS, EstimateTrace
 
@@ -336,17 +336,20 @@ def score_capture(messages: Iterable[can.Message], config: CanConfig
     return drive, estimates
 
 
-def uncarried_inputs(drive: Drive, truth: CanConfig) -> list[str]:
+def uncarried_inputs(drive: Drive, truth: CanConfig, track_width: float = 0.0) -> list[str]:
     """The inputs of ``drive`` that frames in ``truth``'s layout cannot carry, each with
     how many values are written clamped (a yaw rate whose sign bit the mapping lacks is 0 in
-    every right turn: the log is not the drive then, and a writer says so)."""
+    every right turn: the log is not the drive then, and a writer says so); mapped wheel
+    speeds as :func:`drive_frames` writes them with ``track_width`` [m]."""
     encoder = InputEncoder(truth)
     warnings = []
-    for role in SENSOR_ROLES:
+    wheels = [role for role in WHEEL_ROLES if encoder.carried(role) is not None]
+    written = _wheel_speeds(drive, wheels, track_width) if wheels else {}
+    for role in (*SENSOR_ROLES, *wheels):
         carried = encoder.carried(role)
         if carried is None:
             continue
-        values = drive.column(role)
+        values = written[role] if role in written else drive.column(role)
         outside = int(np.count_nonzero((values < carried[0]) | (values > carried[1])))
         if outside:
             mapping = truth.inputs[role]
@@ -364,3 +367,10 @@ def uncarried_inputs(drive: Drive, truth: CanConfig) -> list[str]:
                 f"{np.nanmax(values):.4g} {unit}) outside what {mapping.message}.{mapping.signal} "
                 f"carries through the mapping ({low} .. {high} {unit}): written clamped; {why}")
     return warnings
+
+
+def _wheel_speeds(drive: Drive, roles: list[str], track_width: float) -> dict[str, FloatArray]:
+    """The values [m/s] of the wheel-speed ``roles`` a drive's frames carry, row by row as
+    :func:`role_values` gives them (the speed -+ the yaw rate times half ``track_width``)."""
+    rows = [role_values(sample, track_width=track_width) for _, sample in drive.samples()]
+    return {role: np.array([row[role] for row in rows]) for role in roles}
