@@ -4,8 +4,10 @@ Per drive and seed, the SMO stepped over the drive (as tools/trust_benchmark.py 
 the largest |learned bias - the simulator's true bias| [m/s^2] at each whole second from 3
 to 15 s, and over 5-9 s (the slow build-up before the slide) the mean of the more gripping
 axle's adapted friction (against the road's), of |lateral velocity error| [m/s] and of the
-trust estimator's lateral velocity bound [m/s]. docs/accuracy.md ("The slow J-turns,
-measured again") quotes it.
+trust estimator's lateral velocity bound [m/s]; then the learned bias's error integrated
+over 3.5-8.5 s (from the turn-in to the slide) [m/s] against the signed mean lateral
+velocity error over 7-9 s [m/s]: the one is minus the other where the model gave way to it.
+docs/accuracy.md ("The slow J-turns, measured again") quotes it.
 
   .venv/bin/python tools/slow_j_turn_friction.py                 # seeds 1-8, both J-turns
   .venv/bin/python tools/slow_j_turn_friction.py --seeds 4 --drives slow_j_turn_snow
@@ -23,6 +25,10 @@ from smo_can.estimation.registry import make_estimator
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
 
 DRIVES = ("slow_j_turn_snow", "suv_slow_j_turn_snow")
+TURN_IN = (3.5, 8.5)
+"""Window [s] over which the bias error is integrated: the turn-in and build-up."""
+LATE_BUILD_UP = (7.0, 9.0)
+"""Window [s] of the signed lateral velocity error compared with that integral."""
 BUILD_UP = (5.0, 9.0)
 """Window [s] of the build-up before the slide."""
 BIAS_SECONDS = range(3, 16)
@@ -35,16 +41,21 @@ def diagnose(name: str, seed: int) -> str:
     estimator = make_estimator("smo", vehicle_config_for(name))
     assert isinstance(estimator, SlidingModeObserver)
     true_bias = drive.extra["true_lateral_acceleration_bias"]
-    frictions, errors, bounds, bias_errors = [], [], [], []
+    frictions, errors, bounds, bias_errors, late = [], [], [], [], []
+    integrated = 0.0  # the bias error over TURN_IN [m/s]
     previous = None
     for k, (t, sample) in enumerate(drive.samples()):
         dt = 0.01 if previous is None else t - previous
         previous = t
         estimate = estimator.step(sample, dt)
+        velocity_error = estimate.lateral_velocity - drive.reference["lateral_velocity"][k]
+        if TURN_IN[0] <= t <= TURN_IN[1]:
+            integrated += dt * (estimate.lateral_acceleration_bias - true_bias[k])
+        if LATE_BUILD_UP[0] <= t <= LATE_BUILD_UP[1]:
+            late.append(velocity_error)
         if BUILD_UP[0] <= t <= BUILD_UP[1]:
             frictions.append(max(estimator.front_friction, estimator.rear_friction))
-            errors.append(abs(estimate.lateral_velocity
-                              - drive.reference["lateral_velocity"][k]))
+            errors.append(abs(velocity_error))
             bounds.append(estimator.trust.velocity_bound)
         if any(abs(t - second) < 0.005 for second in BIAS_SECONDS):
             bias_errors.append(abs(estimate.lateral_acceleration_bias - true_bias[k]))
@@ -52,7 +63,9 @@ def diagnose(name: str, seed: int) -> str:
     return (f"{name} seed {seed}: bias error at most {max(bias_errors):.3f} m/s^2; "
             f"{BUILD_UP[0]:g}-{BUILD_UP[1]:g} s: adapted friction {np.mean(frictions):.2f} "
             f"(road {road:.2f}), |e_v| {np.mean(errors):.3f} m/s, velocity bound "
-            f"{np.mean(bounds):.3f} m/s")
+            f"{np.mean(bounds):.3f} m/s; bias error over {TURN_IN[0]:g}-{TURN_IN[1]:g} s "
+            f"{integrated:+.3f} m/s, e_v over {LATE_BUILD_UP[0]:g}-{LATE_BUILD_UP[1]:g} s "
+            f"{np.mean(late):+.3f} m/s")
 
 
 def main(argv: list[str] | None = None) -> int:
