@@ -27,7 +27,7 @@ from smo_can.estimation.vehicle import parse_vehicle_config
 from smo_can.scoring.evaluate import run_estimator, score_mask
 from smo_can.scoring.trust import score_trust
 from smo_can.sim.faults import with_dropout, with_spike
-from smo_can.sim.maneuvers import vehicle_config_for
+from smo_can.sim.maneuvers import make_drive, vehicle_config_for
 
 LOW_MU = ("wide_lane_change_low_mu", "continuous_lane_changes_snow", "lane_change_ice",
           "slow_j_turn_snow")
@@ -149,6 +149,58 @@ def _settled_bound(straight_yaw_residual: float = 0.0,
                      straight_yaw_residual=straight_yaw_residual,
                      accelerometer_gain_error=accelerometer_gain_error)
     return trust.rear_slip_angle_bound
+
+
+def _low_mu_bound(friction: float, force_coefficient: float, dry_force: float,
+                  swing: float = 0.0) -> float:
+    """The velocity bound [m/s] after 4 s of a snow road's build-up (11 m/s, 3 m/s^2, both
+    axles at ``force_coefficient`` with the slip that gives at the adapted ``friction``) on a
+    car whose dry road's force is ``dry_force`` (0: the unshown-friction term off); with a
+    ``swing``, at that force coefficient over 2.5-3.5 s instead (a lane change's swing)."""
+    trust = TrustEstimator(dataclasses.replace(CAR, dry_force=dry_force))
+    for k in range(400):
+        coefficient = swing if 250 <= k < 350 and swing else force_coefficient
+        slips = []
+        for stiffness, load in ((FRONT_STIFFNESS, CAR.front_load),
+                                (REAR_STIFFNESS, CAR.rear_load)):
+            used = coefficient / friction  # 1 - (1 - x)^3 of the brush axle
+            slips.append(3.0 * friction * load * (1.0 - (1.0 - used) ** (1.0 / 3.0)) / stiffness)
+        trust.update(0.01, speed=11.0, front_linear_stiffness=FRONT_STIFFNESS,
+                     rear_linear_stiffness=REAR_STIFFNESS, front_abs_slip=slips[0],
+                     rear_abs_slip=slips[1], front_friction=friction, rear_friction=friction,
+                     front_force=coefficient * CAR.front_load,
+                     rear_force=coefficient * CAR.rear_load, longitudinal_acceleration=0.0,
+                     lateral_acceleration=3.0, virtual_error=0.0, excitation_derivative=0.0)
+    return trust.velocity_bound
+
+
+def test_a_friction_the_road_has_not_shown_widens_the_bound() -> None:
+    """The slow J-turn on snow, seed 4: the friction learned 0.47 in the build-up (road 0.35,
+    the axles carrying ~0.3) made the model pin v hard, the bound 0.028 m/s against an error of
+    0.073, 86% covered. Below a dry road's force the gap between the adapted friction and the
+    force carried is a force error the model may make: the bound now widens with it."""
+    dry = 0.4
+    learned_high = _low_mu_bound(0.47, 0.30, dry)
+    # measured 0.025 -> 0.034 m/s (0.043 without the term at the road's 0.35)
+    assert learned_high > 1.25 * _low_mu_bound(0.47, 0.30, 0.0)
+    # nothing unshown: a friction the axles use in full (a slide: the widest), or a dry
+    # road's force
+    sliding = _low_mu_bound(0.30, 0.30, dry)
+    assert sliding == _low_mu_bound(0.30, 0.30, 0.0) and sliding > learned_high
+    assert _low_mu_bound(1.0, 0.45, dry) == _low_mu_bound(1.0, 0.45, 0.0)
+    # a friction the axles carried a moment ago has been shown (a lane change on snow)
+    # (measured 0.0390 against 0.0413 m/s without the swing; 0.0323 without the term)
+    assert _low_mu_bound(0.40, 0.30, dry, swing=0.38) < 0.97 * _low_mu_bound(0.40, 0.30, dry)
+
+
+def test_the_slow_j_turn_that_learned_its_friction_high_is_covered() -> None:
+    """Seed 4's slow J-turn on snow (above): 86.3% of its rear slip samples were inside the
+    bound, now 97.4% (and its mean bound still within 2.5 x its RMS error + 0.15 deg)."""
+    d = make_drive("slow_j_turn_snow", 4)
+    rear = score_trust(d, run_estimator(make_estimator(
+        "smo", vehicle_config_for("slow_j_turn_snow")), d)).rear
+    assert rear.coverage >= 0.93
+    assert rear.non_vacuity <= 1.0
 
 
 def test_a_yaw_offset_seen_on_the_straights_widens_the_bound() -> None:

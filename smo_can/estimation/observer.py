@@ -270,7 +270,7 @@ class SlidingModeObserver(EstimatorBase):
             vehicle.mass, self._front_load, self._rear_load, tuning.minimum_friction,
             tuning.maximum_friction, tuning.dry_road_friction,
             tuning.virtual_measurement_bandwidth, tuning.excitation_acceleration,
-            tuning.initial_friction))
+            tuning.initial_friction, tuning.linear_margin_onset_force))
         """Bounds on the slip angles, road friction and utilization (saturating tires)."""
         super().__init__(config)  # reset() sets the state below (_reset_state)
 

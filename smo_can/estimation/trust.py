@@ -15,11 +15,15 @@ stiffness falls as (1 - x)^2 and is 0 in a slide), plus a share for excitation (
 transient makes the parameters observable) and a floor. The bound on e_v follows the same
 equation with ``d`` replaced by its envelope ``beta = VELOCITY_GROWTH + (ACCELERATION_GROWTH
 + GAIN_GROWTH |g|) |a_y| + RESIDUAL_GROWTH lambda |z| + YAW_OFFSET_GROWTH u max(0, |r_s| -
-YAW_OFFSET_DEADBAND)`` (|z| low-passed: the virtual measurement's residual, z settles at the
-bias error / lambda, is direct evidence of an error; g the accelerometer gain error the
-observer has learned, evidence of a gain error it has not yet learned in full; r_s the yaw
-drift check's baseline of ``r - r_ref`` on near-straights, evidence of a yaw-rate or
-steering offset that nothing takes out), integrated by backward Euler. The angle bounds are
+YAW_OFFSET_DEADBAND) + UNSHOWN_FRICTION_GROWTH sum dF/dmu (mu - c) / m`` (|z|
+low-passed: the virtual measurement's residual, z settles at the bias error / lambda, is
+direct evidence of an error; g the accelerometer gain error the observer has learned,
+evidence of a gain error it has not yet learned in full; r_s the yaw drift check's baseline
+of ``r - r_ref`` on near-straights, evidence of a yaw-rate or steering offset that nothing
+takes out; the last term over the axles below a dry road's force, the model's force error
+if the road's friction were only what the axles have carried lately: nothing has shown
+more),
+integrated by backward Euler. The angle bounds are
 ``COVERAGE_FACTOR e_v_bound / u + ANGLE_FLOOR`` (the yaw rate is measured, so rear and body
 slip share the lateral velocity's error). Where the coverage and the width conflict the
 bound covers (docs/decisions/0005-the-bound-covers-at-the-limit.md).
@@ -71,6 +75,13 @@ YAW_OFFSET_GROWTH = 0.35
 """Weight [-] in the drive of u times the near-straight yaw residual beyond the deadband
 [m/s^2]: a yaw-rate offset puts u times itself into v_dot_m (the bias learner takes most of
 it while the speed holds), a steering offset biases the model's front slip."""
+UNSHOWN_FRICTION_GROWTH = 0.25
+"""Weight [-] in the drive of the axles' force error ``dF/dmu (mu - c)`` [N] / m, c the
+largest force coefficient an axle has carried (fading over FRICTION_MEMORY): below a dry
+road's force (``TrustVehicle.dry_force``) that is all the road has shown of its friction,
+and an adapted friction above it is the sign law's guess, which the integrated bias error
+walks where the model gives way (the slow J-turn on snow's build-up; docs/decisions/0004,
+'UNSHOWN_FRICTION_GROWTH')."""
 RESIDUAL_TIME = 0.5
 """Low-pass time constant [s] of |z|."""
 PINNING_FLOOR = 1.0
@@ -106,6 +117,26 @@ observer updates the trust estimator again: 0.02 s at 100 Hz (the step after the
 row's own sample)."""
 
 
+def _unshown_force(linear_stiffness: float, abs_slip: float, friction: float, force: float,
+                   load: float, dry_force: float, carried: float) -> float:
+    """The brush axle's force error [N] ``dF/dmu (mu - c)`` if the road's friction were only
+    c, the larger of the force coefficient the axle carries and ``carried`` [-] (what the
+    axles have carried lately), for an axle below ``dry_force`` [-] (else 0): linear-range
+    stiffness [N/rad], |slip| [rad], adapted friction [-], measured force [N], axle load Fz
+    [N]. With x = C |alpha| / (3 mu Fz), ``F = mu Fz (1 - (1 - x)^3)`` and
+    ``dF/dmu = Fz (1 - (1 - x)^2 (1 + 2 x))``: 0 in linear handling (x -> 0), Fz in a slide
+    (x >= 1)."""
+    coefficient = abs(force) / load
+    gap = friction - (carried if carried > coefficient else coefficient)
+    if gap <= 0.0 or coefficient >= dry_force:
+        return 0.0
+    x = linear_stiffness * abs_slip / (3.0 * friction * load)
+    if x >= 1.0:
+        return gap * load
+    unused = 1.0 - x
+    return gap * load * (1.0 - unused * unused * (1.0 + 2.0 * x))
+
+
 @mypyc_attr(serializable=True)
 @dataclass(frozen=True, slots=True)
 class TrustState:
@@ -125,6 +156,8 @@ class TrustState:
     """Time [s] passed since the last update (not yet integrated)."""
     update_after: float = 0.0
     """Time passed [s] from which the next update is due."""
+    carried_force_coefficient: float = 0.0
+    """Largest |F| / Fz carried, fading over FRICTION_MEMORY [-]."""
 
 
 @mypyc_attr(serializable=True)
@@ -153,6 +186,10 @@ class TrustVehicle:
     """The friction coefficient [-] the observer's adaptation starts from
     (``initial_friction``): the utilization's reference at least while none is identified
     (0: no such floor)."""
+    dry_force: float = 0.0
+    """Axle force coefficient |F| / Fz [-] from which the road has shown a dry road's grip
+    (the observer's ``linear_margin_onset_force``): below it an adapted friction above the
+    force carried is unshown and widens the bound (UNSHOWN_FRICTION_GROWTH); 0: never."""
 
 
 @mypyc_attr(serializable=True)
@@ -161,6 +198,7 @@ class TrustEstimator:
 
     __slots__ = (
         "_bandwidth",
+        "_dry_force",
         "_excitation_scale",
         "_friction_range",
         "_front_load",
@@ -169,6 +207,7 @@ class TrustEstimator:
         "_rear_load",
         "_start",
         "body_slip_angle_bound",
+        "carried_force_coefficient",
         "elapsed",
         "friction_utilization",
         "longitudinal_acceleration",
@@ -191,6 +230,7 @@ class TrustEstimator:
         self._prior = vehicle.friction_prior
         self._start = vehicle.friction_start
         self._bandwidth = vehicle.bandwidth
+        self._dry_force = vehicle.dry_force
         self._excitation_scale = (1.0 / vehicle.excitation_acceleration
                                   if vehicle.excitation_acceleration > 0.0 else 0.0)
         self.reset()
@@ -206,6 +246,9 @@ class TrustEstimator:
         (re)start (its first step updates: the outputs at once)."""
         self.residual = 0.0
         self.peak_force_coefficient = 0.0
+        self.carried_force_coefficient = 0.0
+        """Largest |F| / Fz either axle has carried, fading over FRICTION_MEMORY [-]: the
+        least friction the road has shown."""
         self.longitudinal_acceleration = 0.0
         self.rear_slip_angle_bound = math.nan
         """Half-width [rad] of the 95% band around the rear slip angle."""
@@ -222,6 +265,7 @@ class TrustEstimator:
         if self.velocity_bound < RESTART_VELOCITY_BOUND:
             self.velocity_bound = RESTART_VELOCITY_BOUND
         self.peak_force_coefficient = 0.0
+        self.carried_force_coefficient = 0.0
         self.longitudinal_acceleration = longitudinal_acceleration
         self.elapsed = 0.0  # (time before the restart is not integrated)
         self.update_after = 0.0  # the outputs at once
@@ -230,7 +274,7 @@ class TrustEstimator:
         """The state as a frozen record."""
         return TrustState(self.velocity_bound, self.residual, self.peak_force_coefficient,
                           self.longitudinal_acceleration, self.outputs(), self.elapsed,
-                          self.update_after)
+                          self.update_after, self.carried_force_coefficient)
 
     def outputs(self) -> tuple[float, float, float, float]:
         """(rear_slip_angle_bound [rad], body_slip_angle_bound [rad], road_friction [-],
@@ -243,6 +287,7 @@ class TrustEstimator:
         self.velocity_bound = state.velocity_bound
         self.residual = state.residual
         self.peak_force_coefficient = state.peak_force_coefficient
+        self.carried_force_coefficient = state.carried_force_coefficient
         self.longitudinal_acceleration = state.longitudinal_acceleration
         self.elapsed = state.elapsed
         self.update_after = state.update_after
@@ -288,6 +333,14 @@ class TrustEstimator:
         offset = abs(straight_yaw_residual) - YAW_OFFSET_DEADBAND
         if offset > 0.0:  # (an offset seen on the straights: u times it enters v_dot_m)
             drive += YAW_OFFSET_GROWTH * speed * offset
+        dry = self._dry_force
+        if dry > 0.0:  # (the friction the road has not shown)
+            carried = self._carried(dt, front_force, rear_force)
+            drive += UNSHOWN_FRICTION_GROWTH * (
+                _unshown_force(front_linear_stiffness, front_abs_slip, front_friction,
+                               front_force, self._front_load, dry, carried)
+                + _unshown_force(rear_linear_stiffness, rear_abs_slip, rear_friction,
+                                 rear_force, self._rear_load, dry, carried)) / self._mass
         bound = (self.velocity_bound + dt * drive) / (1.0 + dt * pinning)
         self.velocity_bound = bound
         angle = COVERAGE_FACTOR * bound / speed + ANGLE_FLOOR
@@ -320,6 +373,21 @@ class TrustEstimator:
                                         rear_friction, identifiable)
         self.friction_utilization = utilization
         return (angle, angle, self.road_friction, utilization)
+
+    def _carried(self, dt: float, front_force: float, rear_force: float) -> float:
+        """The largest force coefficient |F| / Fz [-] either axle has carried, fading over
+        FRICTION_MEMORY (sets :attr:`carried_force_coefficient`): the road has shown at
+        least that much friction."""
+        carried = self.carried_force_coefficient
+        carried -= dt / (FRICTION_MEMORY + dt) * carried
+        front = abs(front_force) / self._front_load
+        rear = abs(rear_force) / self._rear_load
+        if front > carried:
+            carried = front
+        if rear > carried:
+            carried = rear
+        self.carried_force_coefficient = carried
+        return carried
 
     def _pinning(self, speed: float, front_ratio: float, rear_ratio: float,
                  linear_stiffness: float, excitation_derivative: float) -> float:
