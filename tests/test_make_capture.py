@@ -75,6 +75,26 @@ def test_mapped_wheel_speeds_carry_the_yaw_rate(tmp_path: Path,
     assert float(found[1]) > 0.95 and abs(float(found[2]) - 1.5) < 0.05
 
 
+def test_a_pages_period_is_timed_over_the_whole_capture(tmp_path: Path) -> None:
+    """A review: a multiplexed message's page was timed over the first 400 frames kept for
+    the checksum trials (2 s of a 5 ms message), however long the capture. Every frame of a
+    mapped multiplexed message is kept now: the yaw rate's page (every 10 ms) is timed over
+    the whole slalom."""
+    from smo_can.can.config import load_can_config
+    from smo_can.can.inspect import inspect_log
+    from smo_can.io.vehicle_toml import load_vehicle_config
+
+    capture = tmp_path / "c.log"
+    assert make_capture.main(["slalom_and_turn", "--config", OTHER, "-o", str(capture)]) == 0
+    inspection = inspect_log(capture, load_can_config(OTHER),
+                             load_vehicle_config(capture.with_suffix(".toml")))
+    period = next(r.period for r in inspection.roles if r.role == "yaw_rate")
+    assert period is not None and period.period == pytest.approx(0.01, rel=0.05)
+    pages = sum(1 for line in capture.read_text().splitlines() if " 091#" in line)
+    assert pages > 1000
+    assert period.intervals > 0.9 * pages / 2, (period.intervals, pages)
+
+
 def test_wheels_in_a_mapped_message_is_refused(tmp_path: Path,
                                                capsys: pytest.CaptureFixture[str]) -> None:
     """--wheels naming a mapped message wrote a second stream of it, silently."""

@@ -130,9 +130,11 @@ class Inspection:
 @dataclass
 class _Tee:
     """What inspect keeps of the frames on their way to the replay: every frame time per
-    ID, the first frames of each (checksum trials), every frame of ``whole`` (wheels)."""
+    ID, the first frames of each (checksum trials), every frame of the IDs in ``whole`` (the
+    wheels; a mapped multiplexed message, whose pages are told apart frame by frame to time
+    each page over the whole capture)."""
 
-    whole: tuple[int, bool] | None = None
+    whole: frozenset[tuple[int, bool]] = frozenset()
     times: dict[tuple[int, bool], list[float]] = field(default_factory=dict)
     kept: dict[tuple[int, bool], list[bytes]] = field(default_factory=dict)
 
@@ -143,7 +145,7 @@ class _Tee:
                 key = (message.arbitration_id, message.is_extended_id)
                 times.setdefault(key, []).append(message.timestamp)
                 frames = kept.setdefault(key, [])
-                if key == whole or len(frames) < KEPT_FRAMES:
+                if key in whole or len(frames) < KEPT_FRAMES:
                     frames.append(bytes(message.data))
             yield message
 
@@ -683,6 +685,17 @@ def _speed_notes(result: ReplayResult, wheels: tuple[np.ndarray, np.ndarray] | N
     return [], [text]
 
 
+def _kept_whole(config: CanConfig, wheels: _Wheels | None) -> frozenset[tuple[int, bool]]:
+    """The IDs :class:`_Tee` keeps every frame of: the rear wheels', and each mapped message
+    with pages (multiplexed)."""
+    keys = {wheels.key} if wheels is not None else set()
+    for mapping in config.inputs.values():
+        if config.database.get_message_by_name(mapping.message).is_multiplexed():
+            settings = config.messages[mapping.message]
+            keys.add((settings.frame_id, settings.extended))
+    return frozenset(keys)
+
+
 def inspect_log(log: str | Path, config: CanConfig, vehicle: VehicleConfig, *,
                 rate: float = 100.0, input_channel: str | None = None,
                 max_gap: float = 10.0) -> Inspection:
@@ -691,7 +704,7 @@ def inspect_log(log: str | Path, config: CanConfig, vehicle: VehicleConfig, *,
     frames = log_filter(config, input_channel)
     if wheels is not None and frames.ids is not None:
         frames.ids = frozenset(frames.ids) | {wheels.key}
-    tee = _Tee(whole=None if wheels is None else wheels.key)
+    tee = _Tee(whole=_kept_whole(config, wheels))
     processor = TickProcessor(config, make_estimator("linear", vehicle), rate=rate,
                               minimum_speed=vehicle.observer.minimum_speed, encode_frames=False)
     result = replay(tee.watch(read_log(log, frames)), processor, name=Path(log).stem,
