@@ -272,7 +272,7 @@ def test_a_gain_and_a_sign_wrong_together_are_both_named(
 
 
 @pytest.mark.parametrize(("known", "track"), [(False, 1.6), (True, 1.6), (False, 1.2),
-                                              (False, 2.1), (True, 1.2)])
+                                              (False, 2.0), (True, 1.2)])
 def test_the_wheel_speeds_alone_tell_a_yaw_rate_off_by_a_unit(known: bool, track: float
                                                               ) -> None:
     """A probe: a yaw rate in deg/s read as rad/s (57x) on the slow J-turn on snow, too short
@@ -294,6 +294,26 @@ def test_the_wheel_speeds_alone_tell_a_yaw_rate_off_by_a_unit(known: bool, track
     found = findings(monitor.checks())
     assert [(f.role, f.kind) for f in found] == [("yaw_rate", "gain")], found
     assert found[0].factor == pytest.approx(1.0 / factor, rel=0.1)
+
+
+@pytest.mark.parametrize("gain", [100.0, 40.0])
+def test_a_yaw_rate_off_by_another_factor_is_not_told_as_a_unit(gain: float) -> None:
+    """A review's probe: with no track given, a yaw rate 100x or 40x off on a 1.6 m car was
+    told as the 57x unit fix (tracks of 0.92 and 2.29 m at that factor). Beyond a car's
+    track at the deg/rad gain the factor is the one against a 1.6 m track."""
+    drive = library_drive("slow_j_turn_snow")
+    monitor = MappingConsistency(vehicle_config_for("slow_j_turn_snow").vehicle)
+    rows = np.column_stack([drive.column(r) * (gain if r == "yaw_rate" else 1.0)
+                            for r in ROLES]).tolist()
+    half = (0.8 * drive.yaw_rate).tolist()
+    t, speed = drive.time.tolist(), drive.vehicle_speed.tolist()
+    for k in range(1, len(t)):
+        monitor.update(SensorSample(*rows[k]), t[k] - t[k - 1],
+                       (speed[k] - half[k], speed[k] + half[k]))
+    found = findings(monitor.checks())
+    assert [(f.role, f.kind) for f in found] == [("yaw_rate", "gain")], found
+    assert found[0].factor == pytest.approx(1.0 / gain, rel=0.05)
+    assert "told against a 1.6 m track" in found[0].evidence
 
 
 @pytest.mark.parametrize("known", [False, True])

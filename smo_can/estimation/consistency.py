@@ -468,7 +468,12 @@ unit conversion gives a car's track."""
 YAW_RATE_UNIT_GAINS = (math.pi / 180.0, 180.0 / math.pi)
 """The gains [-] a yaw rate read in the other angle unit is off by (deg/s read as rad/s and
 back): the factor a wheel-speed track beyond TRACK_LIMITS is told as where one of them puts
-the track within them (a 1.2 m car's 57x read 43x against TYPICAL_TRACK)."""
+the track within UNIT_TRACK_LIMITS (a 1.2 m car's 57x read 43x against TYPICAL_TRACK)."""
+UNIT_TRACK_LIMITS = (1.1, 2.1)
+"""Rear tracks [m] (a city car's to a pick-up's) within which a deg/rad gain is taken as the
+wheel speeds' reading; narrower than TRACK_LIMITS, since any gain within their 3.25x would
+pass: a yaw rate 100x off on a 1.6 m car implies a 0.92 m track at 57x, and is told as
+100x. The evidence gives both readings."""
 
 
 def _wheel_gain(wheels: PairCheck) -> list[Finding]:
@@ -477,7 +482,7 @@ def _wheel_gain(wheels: PairCheck) -> list[Finding]:
     yaw rate): the yaw rate against their difference with a clear correlation
     (either sign) and a slope beyond GAIN_LIMITS with the track given, or a track beyond
     TRACK_LIMITS without it (then the factor is the deg/rad gain that gives a track within
-    them, else told against TYPICAL_TRACK)."""
+    UNIT_TRACK_LIMITS, else told against TYPICAL_TRACK)."""
     if wheels.verdict == 0 or abs(wheels.correlation) < GAIN_CORRELATION or wheels.slope == 0.0:
         return []
     low, high = GAIN_LIMITS
@@ -489,6 +494,8 @@ def _wheel_gain(wheels: PairCheck) -> list[Finding]:
         off, factor = not TRACK_LIMITS[0] <= track <= TRACK_LIMITS[1], track / TYPICAL_TRACK
         told = f" (told against a {TYPICAL_TRACK} m track)"
         for gain in YAW_RATE_UNIT_GAINS:
-            if TRACK_LIMITS[0] <= track / gain <= TRACK_LIMITS[1]:
-                factor, told = gain, f" (a {track / gain:.2f} m track at that factor)"
+            if UNIT_TRACK_LIMITS[0] <= track / gain <= UNIT_TRACK_LIMITS[1]:
+                told = (f" (a {track / gain:.2f} m track at that factor; {factor:.3g}x against "
+                        f"a {TYPICAL_TRACK} m track)")
+                factor = gain
     return [Finding("yaw_rate", "gain", factor, wheels.describe() + told)] if off else []
