@@ -356,8 +356,9 @@ def test_a_mapping_of_your_own_is_never_replaced(
 def test_an_unedited_draft_of_an_older_version_is_replaced(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """A review: after an upgrade that drafts differently, draft -o refused the user's
-    untouched old draft as 'edited?'. A draft signs its text (its last line); one whose text
-    still matches its signature is replaced, one edited after it was written is not."""
+    untouched old draft as 'edited?'. A draft signs its text (its last line); one of the same
+    DBC whose text still matches its signature is replaced, one edited after it was written
+    is not, nor one of another DBC (a review: a kept draft of another car was replaced)."""
     mapping = tmp_path / "my-can.toml"
     args = ["draft", "opendbc:toyota_new_mc_pt_generated", "-o", str(mapping)]
     assert main(args) == 0
@@ -370,6 +371,12 @@ def test_an_unedited_draft_of_an_older_version_is_replaced(
     assert is_unedited_draft(older)
     mapping.write_text(older)
     assert main(args) == 0 and mapping.read_text() == new
+    other = tmp_path / "other.toml"  # an unedited draft of another car's DBC: its own
+    assert main(["draft", "opendbc:hyundai_canfd_generated", "-o", str(other)]) == 0
+    kept = other.read_text()
+    capsys.readouterr()
+    assert main(["draft", "opendbc:toyota_new_mc_pt_generated", "-o", str(other)]) == 3
+    assert other.read_text() == kept and "is not this draft" in capsys.readouterr().err
     edited = older.replace("scale = ", "scale = -", 1)  # edited after it was written
     assert not is_unedited_draft(edited)
     mapping.write_text(edited)

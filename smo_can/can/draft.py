@@ -450,6 +450,13 @@ def is_unedited_draft(text: str) -> bool:
     return bool(mark) and body.endswith("\n") and rest == f"{_fingerprint(body)}\n"
 
 
+def replaces_draft(new: str, old: str) -> bool:
+    """Whether the draft ``new`` may replace the file text ``old``: an unedited draft of the
+    same DBC (its first line names it), written by another version (a draft of another
+    car's DBC is a mapping of its own: a kept draft inspect confirmed)."""
+    return is_unedited_draft(old) and old.partition("\n")[0] == new.partition("\n")[0]
+
+
 def _string(text: str) -> str:
     """A TOML basic string (JSON's escapes are TOML's)."""
     return json.dumps(text, ensure_ascii=False)

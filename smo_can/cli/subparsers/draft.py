@@ -10,8 +10,8 @@ which candidate is your car's sensor, and every sign, are for ``smo-can inspect`
 capture of the car, which names each fix. Bits a DBC names otherwise are drafted where they
 are known (a Honda's yaw rate in KINEMATICS.LAT_ACCEL); a role no signal is named as is
 left for you.
-A file at -o that is not this same draft, nor a draft left as written (your edited mapping),
-is never replaced.
+A file at -o that is not this same draft, nor a draft of the same DBC left as written (your
+edited mapping, a kept draft of another car), is never replaced.
 
   smo-can draft opendbc:hyundai_canfd_generated -o my-can.toml
   smo-can inspect capture.log --config my-can.toml --vehicle my-car.toml
@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from smo_can.can.dbc import OPENDBC_PREFIX, load_dbc
-from smo_can.can.draft import draft_mapping, draft_toml, is_unedited_draft
+from smo_can.can.draft import draft_mapping, draft_toml, replaces_draft
 from smo_can.cli.common import STDOUT, add_verb, check_outputs, check_replaceable, output_file
 from smo_can.exit_codes import EXIT_CONFIG, EXIT_OK, EXIT_USAGE
 
@@ -50,7 +50,8 @@ def _run(args: argparse.Namespace) -> int:
     text = draft_toml(draft)
     if args.output != STDOUT:
         check_replaceable(args.output, text, "this draft", "remove it first, or draft to "
-                          "another -o (then diff the two)", written_before=is_unedited_draft)
+                          "another -o (then diff the two)",
+                          written_before=lambda old: replaces_draft(text, old))
     with output_file(args.output, ".toml") as temporary:
         temporary.write_text(text, encoding="utf-8")
     report = sys.stderr if args.output == STDOUT else sys.stdout
