@@ -292,8 +292,9 @@ def _learned_text(log: str, vehicle_path: str | None, vehicle: VehicleConfig,
     if learned is None:  # (refused before the replay: _check_learned_toml)
         raise ConfigError("--learned-toml: this estimator learns no linear-range stiffness")
     kept = not learned.settled
-    header = [f"{vehicle_path or 'the embedded default vehicle'} with the cornering "
-              f"stiffnesses learned by smo-can replay {log}:",
+    header = [f"{vehicle_path or 'the embedded default vehicle'} " + (
+              f"as given (its cornering stiffnesses): smo-can replay {log} learned" if kept
+              else f"with the cornering stiffnesses learned by smo-can replay {log}:"),
               f"front x{learned.front_factor:.3f}, rear x{learned.rear_factor:.3f} over "
               f"{corners_text(learned)}: {verdict(learned)}"
               + ("; the stiffnesses written are the TOML's." if kept else "."),
