@@ -4,6 +4,7 @@ summaries, log2csv's gaps and inspect's verdicts."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 import tomllib
@@ -17,11 +18,14 @@ from opendbc import get_generated_dbcs
 from conftest import drive as library_drive
 from conftest import first_minute
 from smo_can.can.config import load_can_config, parse_can_config
+from smo_can.can.drive_log import wheel_speeds
+from smo_can.can.input_encoder import role_values
 from smo_can.can.replay import replay_log
 from smo_can.can.tick import TickProcessor
 from smo_can.cli.main import main
 from smo_can.errors import ConfigError
 from smo_can.estimation.registry import make_estimator
+from smo_can.estimation.roles import WHEEL_ROLES
 from smo_can.io.drive_csv import Drive, read_drive_csv, write_drive_csv
 from smo_can.io.logs import read_log
 from smo_can.sim.maneuvers import vehicle_config_for
@@ -489,6 +493,24 @@ def test_csv2log_warns_of_wheel_speeds_the_mapping_cannot_carry(
             and "outside what WHEEL_SPEED.WHL_SPD_RL carries through the mapping (0 .. 27.78 "
                 "m/s): written clamped; the drive goes beyond the signal's range" in err), err
     assert "wheel_speed_rear_right" not in err  # (its signal carries 400 km/h)
+
+
+def test_the_wheel_speeds_checked_are_those_written() -> None:
+    """uncarried_inputs checks the wheel speeds the frames carry, computed for the whole drive
+    at once (row by row it took 1 s and 205 MB for an hour): the same values as the tick's
+    role_values, NaN and the clamp at 0 included."""
+    base = library_drive("standstill_drive_off_stop")  # (the session's: not changed)
+    drive = dataclasses.replace(base, yaw_rate=base.yaw_rate.copy(),
+                                vehicle_speed=base.vehicle_speed.copy())
+    drive.yaw_rate[5] = math.nan
+    drive.vehicle_speed[7] = math.nan
+    at_once = wheel_speeds(drive, WHEEL_ROLES, 1.5)
+    for k, (_, sample) in enumerate(drive.samples()):
+        row = role_values(sample, track_width=1.5)
+        for role in WHEEL_ROLES:
+            assert at_once[role][k] == row[role] or (math.isnan(at_once[role][k])
+                                                     and math.isnan(row[role])), (k, role)
+    assert np.any(at_once["wheel_speed_rear_left"] == 0.0)  # (a standstill's noise: clamped)
 
 
 def test_inspect_names_the_alive_counters_a_mapping_leaves_unchecked(

@@ -344,7 +344,7 @@ def uncarried_inputs(drive: Drive, truth: CanConfig, track_width: float = 0.0) -
     encoder = InputEncoder(truth)
     warnings = []
     wheels = [role for role in WHEEL_ROLES if encoder.carried(role) is not None]
-    written = _wheel_speeds(drive, wheels, track_width) if wheels else {}
+    written = wheel_speeds(drive, wheels, track_width) if wheels else {}
     for role in (*SENSOR_ROLES, *wheels):
         carried = encoder.carried(role)
         if carried is None:
@@ -369,8 +369,14 @@ def uncarried_inputs(drive: Drive, truth: CanConfig, track_width: float = 0.0) -
     return warnings
 
 
-def _wheel_speeds(drive: Drive, roles: list[str], track_width: float) -> dict[str, FloatArray]:
-    """The values [m/s] of the wheel-speed ``roles`` a drive's frames carry, row by row as
-    :func:`role_values` gives them (the speed -+ the yaw rate times half ``track_width``)."""
-    rows = [role_values(sample, track_width=track_width) for _, sample in drive.samples()]
-    return {role: np.array([row[role] for row in rows]) for role in roles}
+def wheel_speeds(drive: Drive, roles: Iterable[str], track_width: float
+                 ) -> dict[str, FloatArray]:
+    """The values [m/s] of the wheel-speed ``roles`` a drive's frames carry: what
+    :func:`role_values` gives row by row (the speed -+ the yaw rate times half
+    ``track_width``, never below 0, NaN kept), for the whole drive at once."""
+    half = 0.5 * track_width * drive.yaw_rate
+    speeds = {}
+    for role in roles:
+        speed = drive.vehicle_speed + (half if role.endswith("_right") else -half)
+        speeds[role] = np.where(speed < 0.0, 0.0, speed)
+    return speeds
