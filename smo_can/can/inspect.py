@@ -20,7 +20,7 @@ import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import cast
+from typing import Literal, cast
 
 import can
 import numpy as np
@@ -30,6 +30,7 @@ from cantools.database.errors import Error as CantoolsError
 from smo_can.can.checksums import ALGORITHMS, make_checksum
 from smo_can.can.config import CanConfig, SignalMapping
 from smo_can.can.draft import DIMENSIONS, unit_scale, wheel_position
+from smo_can.can.layout import bit_field
 from smo_can.can.periods import MeasuredPeriod, period_of
 from smo_can.can.ranges import dbc_range, decorative_reason
 from smo_can.can.replay import ReplayResult, complete_rows, log_filter, replay
@@ -255,8 +256,15 @@ def _page_stamps(message: Message, signal: str, stamps: list[float], frames: lis
     field = message.get_signal_by_name(signal)
     if not field.multiplexer_ids or field.multiplexer_signal is None:
         return stamps
-    pages = [(_raw(message, data) or {}).get(field.multiplexer_signal) for data in frames]
-    return [t for t, page in zip(stamps, pages, strict=False) if page in field.multiplexer_ids]
+    # (the multiplexer's bits alone, not a cantools decode per frame: every frame is kept)
+    selector = message.get_signal_by_name(field.multiplexer_signal)
+    bits = bit_field(selector, message.length)
+    order: Literal["little", "big"] = (
+        "little" if selector.byte_order == "little_endian" else "big")
+    pages, length = frozenset(field.multiplexer_ids), message.length
+    return [t for t, data in zip(stamps, frames, strict=False)
+            if len(data) == length and (int.from_bytes(data, order) >> bits.start) & bits.mask
+            in pages]
 
 
 def _raw(message: Message, data: bytes) -> dict[str, int] | None:
@@ -480,7 +488,7 @@ def _checksum_notes(config: CanConfig, tee: _Tee) -> tuple[list[Issue], list[str
     issues, notes = [], []
     for name, settings in config.messages.items():
         message = config.database.get_message_by_name(name)
-        frames = tee.kept.get((settings.frame_id, settings.extended), [])
+        frames = tee.kept.get((settings.frame_id, settings.extended), [])[:KEPT_FRAMES]
         if len(frames) < 20:
             continue
         if settings.crc is not None and settings.checksum is not None:
@@ -535,7 +543,7 @@ def _counter_notes(config: CanConfig, tee: _Tee) -> tuple[list[Issue], list[str]
         if settings.counter is not None:
             continue
         message = config.database.get_message_by_name(name)
-        frames = tee.kept.get((settings.frame_id, settings.extended), [])
+        frames = tee.kept.get((settings.frame_id, settings.extended), [])[:KEPT_FRAMES]
         if len(frames) < 20:
             continue
         for signal in message.signals:
