@@ -195,7 +195,8 @@ def test_a_friction_the_road_has_not_shown_widens_the_bound() -> None:
 
 def test_the_slow_j_turn_that_learned_its_friction_high_is_covered() -> None:
     """Seed 4's slow J-turn on snow (above): 86.3% of its rear slip samples were inside the
-    bound, now 97.4% (and its mean bound still within 2.5 x its RMS error + 0.15 deg)."""
+    bound, now 94.6% (the SUV's 84.4 -> 91.8%; its mean bound still within 2.5 x its RMS
+    error + 0.15 deg)."""
     d = make_drive("slow_j_turn_snow", 4)
     rear = score_trust(d, run_estimator(make_estimator(
         "smo", vehicle_config_for("slow_j_turn_snow")), d)).rear

@@ -206,7 +206,9 @@ class ObserverTuning:
     linear_margin_onset_force: float = field(
         default=0.4,
         metadata=_spec("-", "measured axle force / axle load below which "
-                            "linear_friction_margin does not apply (low-mu roads)", limits=(0.01, 3.0)),
+                            "linear_friction_margin does not apply (low-mu roads); also where "
+                            "the trust bound stops widening on a friction the road has not "
+                            "shown", limits=(0.01, 3.0)),
     )
     linear_margin_full_force: float = field(
         default=0.6,
