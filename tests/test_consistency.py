@@ -15,7 +15,7 @@ import pytest
 from conftest import drive as library_drive
 from smo_can.can.config import load_can_config
 from smo_can.daemon.loop import DaemonSettings
-from smo_can.estimation.consistency import WHEELS, MappingConsistency, findings
+from smo_can.estimation.consistency import WHEELS, Finding, MappingConsistency, findings
 from smo_can.estimation.records import SensorSample
 from smo_can.io.drive_csv import Drive
 from smo_can.io.vehicle_toml import vehicle_config_to_toml
@@ -271,6 +271,25 @@ def test_a_gain_and_a_sign_wrong_together_are_both_named(
         assert finding.factor == pytest.approx(factor, rel=0.03), finding
 
 
+def _yaw_rate_gain_findings(gain: float, track: float, known: bool) -> list[Finding]:
+    """The findings on the slow J-turn on snow (too short for the a_y pair) with its yaw rate
+    ``gain`` x off and rear wheel speeds of a ``track`` [m] car (given to the monitor if
+    ``known``)."""
+    drive = library_drive("slow_j_turn_snow")
+    monitor = MappingConsistency(vehicle_config_for("slow_j_turn_snow").vehicle,
+                                 track_width=track if known else None)
+    rows = np.column_stack([drive.column(r) * (gain if r == "yaw_rate" else 1.0)
+                            for r in ROLES]).tolist()
+    half = (0.5 * track * drive.yaw_rate).tolist()
+    t, speed = drive.time.tolist(), drive.vehicle_speed.tolist()
+    for k in range(1, len(t)):
+        monitor.update(SensorSample(*rows[k]), t[k] - t[k - 1],
+                       (speed[k] - half[k], speed[k] + half[k]))
+    found = findings(monitor.checks())
+    assert [(f.role, f.kind) for f in found] == [("yaw_rate", "gain")], found
+    return found
+
+
 @pytest.mark.parametrize(("known", "track"), [(False, 1.6), (True, 1.6), (False, 1.2),
                                               (False, 2.0), (True, 1.2)])
 def test_the_wheel_speeds_alone_tell_a_yaw_rate_off_by_a_unit(known: bool, track: float
@@ -280,19 +299,8 @@ def test_the_wheel_speeds_alone_tell_a_yaw_rate_off_by_a_unit(known: bool, track
     0.03 m at correlation 1.00. Their slope (or the track it gives) is now a gain finding.
     A review: with no track given, a 1.2 m car's factor read 43x (told against a 1.6 m
     track), beyond the unit snap; the deg/rad factor that gives a car's track is the one."""
-    drive = library_drive("slow_j_turn_snow")
-    monitor = MappingConsistency(vehicle_config_for("slow_j_turn_snow").vehicle,
-                                 track_width=track if known else None)
     factor = 57.29577951308232
-    rows = np.column_stack([drive.column(r) * (factor if r == "yaw_rate" else 1.0)
-                            for r in ROLES]).tolist()
-    half = (0.5 * track * drive.yaw_rate).tolist()
-    t, speed = drive.time.tolist(), drive.vehicle_speed.tolist()
-    for k in range(1, len(t)):
-        monitor.update(SensorSample(*rows[k]), t[k] - t[k - 1],
-                       (speed[k] - half[k], speed[k] + half[k]))
-    found = findings(monitor.checks())
-    assert [(f.role, f.kind) for f in found] == [("yaw_rate", "gain")], found
+    found = _yaw_rate_gain_findings(factor, track, known)
     assert found[0].factor == pytest.approx(1.0 / factor, rel=0.1)
 
 
@@ -301,17 +309,7 @@ def test_a_yaw_rate_off_by_another_factor_is_not_told_as_a_unit(gain: float) -> 
     """A review's probe: with no track given, a yaw rate 100x or 40x off on a 1.6 m car was
     told as the 57x unit fix (tracks of 0.92 and 2.29 m at that factor). Beyond a car's
     track at the deg/rad gain the factor is the one against a 1.6 m track."""
-    drive = library_drive("slow_j_turn_snow")
-    monitor = MappingConsistency(vehicle_config_for("slow_j_turn_snow").vehicle)
-    rows = np.column_stack([drive.column(r) * (gain if r == "yaw_rate" else 1.0)
-                            for r in ROLES]).tolist()
-    half = (0.8 * drive.yaw_rate).tolist()
-    t, speed = drive.time.tolist(), drive.vehicle_speed.tolist()
-    for k in range(1, len(t)):
-        monitor.update(SensorSample(*rows[k]), t[k] - t[k - 1],
-                       (speed[k] - half[k], speed[k] + half[k]))
-    found = findings(monitor.checks())
-    assert [(f.role, f.kind) for f in found] == [("yaw_rate", "gain")], found
+    found = _yaw_rate_gain_findings(gain, 1.6, known=False)
     assert found[0].factor == pytest.approx(1.0 / gain, rel=0.05)
     assert "told against a 1.6 m track" in found[0].evidence
 
