@@ -187,7 +187,9 @@ class ObserverTuning:
         default=0.05, metadata=_spec("-", "lower bound of the axle friction coefficient", limits=(0.01, 3.0))
     )
     maximum_friction: float = field(
-        default=1.6, metadata=_spec("-", "upper bound of the axle friction coefficient", limits=(0.01, 3.0))
+        default=1.6, metadata=_spec("-", "upper bound of the axle friction coefficient (keep "
+                                         "1.6 on race tires too: docs/observer.md, Projection)",
+                                    limits=(0.01, 3.0))
     )
     friction_floor_margin: float = field(
         default=0.9,
