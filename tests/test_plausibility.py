@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from smo_can.estimation.observer import brush_gradients, brush_secant
+from smo_can.estimation.bicycle import brush_gradients, brush_secant
 from smo_can.estimation.plausibility import InputPlausibility, PlausibilityLimits
 from smo_can.estimation.records import SensorSample
 from smo_can.estimation.registry import make_estimator

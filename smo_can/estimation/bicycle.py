@@ -1,4 +1,5 @@
-"""Linear single-track (bicycle) model pieces shared by the estimators.
+"""Single-track (bicycle) model pieces shared by the estimators and the trust bound: the
+linear model's step and the brush (Fiala) axle curve.
 
 Pure float arithmetic: a 2x2 step in CPython is several times faster with
 floats than with numpy arrays (see ``tools/bench_step.py``).
@@ -126,3 +127,33 @@ def build_estimate(
         trust[2],  # road_friction
         trust[3],  # friction_utilization
     ))
+
+
+def brush_secant(linear_stiffness: float, friction_force: float, slip_angle: float) -> float:
+    """Brush (Fiala) axle curve's secant stiffness F / alpha [N/rad].
+
+    ``linear_stiffness`` C [N/rad], ``friction_force`` mu Fz [N], ``slip_angle`` [rad]: C at
+    small slip, mu Fz / |alpha| beyond the full-sliding slip 3 mu Fz / C.
+    """
+    magnitude = slip_angle if slip_angle >= 0.0 else -slip_angle
+    x = linear_stiffness * magnitude / (3.0 * friction_force)
+    if x >= 1.0:
+        return friction_force / magnitude
+    return linear_stiffness * (1.0 - x + x * x / 3.0)
+
+
+def brush_gradients(
+    linear_stiffness: float, friction_force: float, slip_angle: float
+) -> tuple[float, float]:
+    """The brush curve's (dF/d(mu) / Fz [-], dF/dC [rad]), with the sign of alpha.
+
+    Arguments as :func:`brush_secant`'s; beyond full sliding (0 over C, +-1 over mu).
+    """
+    magnitude = slip_angle if slip_angle >= 0.0 else -slip_angle
+    x = linear_stiffness * magnitude / (3.0 * friction_force)
+    sign = 1.0 if slip_angle >= 0.0 else -1.0
+    if x >= 1.0:
+        return sign, 0.0
+    w = 1.0 - x
+    ww = w * w
+    return sign * (1.0 - ww * w - 3.0 * x * ww), ww * slip_angle

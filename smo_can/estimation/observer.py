@@ -45,7 +45,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from smo_can.estimation.base import NO_TRUST, EstimatorBase
-from smo_can.estimation.bicycle import observer_state_step
+from smo_can.estimation.bicycle import brush_gradients, brush_secant, observer_state_step
 from smo_can.estimation.records import SensorSample
 from smo_can.estimation.state import KinematicState, LearnedState, SlidingModeState, StateRejected
 from smo_can.estimation.trust import TrustEstimator, TrustVehicle
@@ -100,36 +100,6 @@ def _switch(error: float, boundary: float) -> float:
         ratio = error / boundary
         return 1.0 if ratio > 1.0 else -1.0 if ratio < -1.0 else ratio
     return 1.0 if error > 0.0 else -1.0 if error < 0.0 else 0.0
-
-
-def brush_secant(linear_stiffness: float, friction_force: float, slip_angle: float) -> float:
-    """Brush (Fiala) axle curve's secant stiffness F / alpha [N/rad].
-
-    ``linear_stiffness`` C [N/rad], ``friction_force`` mu Fz [N], ``slip_angle`` [rad]: C at
-    small slip, mu Fz / |alpha| beyond the full-sliding slip 3 mu Fz / C.
-    """
-    magnitude = slip_angle if slip_angle >= 0.0 else -slip_angle
-    x = linear_stiffness * magnitude / (3.0 * friction_force)
-    if x >= 1.0:
-        return friction_force / magnitude
-    return linear_stiffness * (1.0 - x + x * x / 3.0)
-
-
-def brush_gradients(
-    linear_stiffness: float, friction_force: float, slip_angle: float
-) -> tuple[float, float]:
-    """The brush curve's (dF/d(mu) / Fz [-], dF/dC [rad]), with the sign of alpha.
-
-    Arguments as :func:`brush_secant`'s; beyond full sliding (0 over C, +-1 over mu).
-    """
-    magnitude = slip_angle if slip_angle >= 0.0 else -slip_angle
-    x = linear_stiffness * magnitude / (3.0 * friction_force)
-    sign = 1.0 if slip_angle >= 0.0 else -1.0
-    if x >= 1.0:
-        return sign, 0.0
-    w = 1.0 - x
-    ww = w * w
-    return sign * (1.0 - ww * w - 3.0 * x * ww), ww * slip_angle
 
 
 class SlidingModeObserver(EstimatorBase):

@@ -51,6 +51,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from smo_can.estimation.bicycle import brush_gradients
 from smo_can.estimation.compiled import mypyc_attr
 from smo_can.estimation.vehicle import GRAVITY
 
@@ -123,18 +124,13 @@ def _unshown_force(linear_stiffness: float, abs_slip: float, friction: float, fo
     c, the larger of the force coefficient the axle carries and ``carried`` [-] (what the
     axles have carried lately), for an axle below ``dry_force`` [-] (else 0): linear-range
     stiffness [N/rad], |slip| [rad], adapted friction [-], measured force [N], axle load Fz
-    [N]. With x = C |alpha| / (3 mu Fz), ``F = mu Fz (1 - (1 - x)^3)`` and
-    ``dF/dmu = Fz (1 - (1 - x)^2 (1 + 2 x))``: 0 in linear handling (x -> 0), Fz in a slide
-    (x >= 1)."""
+    [N]. ``dF/dmu`` is the observer's own (:func:`~smo_can.estimation.bicycle.brush_gradients`):
+    0 in linear handling, Fz in a slide."""
     coefficient = abs(force) / load
     gap = friction - (carried if carried > coefficient else coefficient)
     if gap <= 0.0 or coefficient >= dry_force:
         return 0.0
-    x = linear_stiffness * abs_slip / (3.0 * friction * load)
-    if x >= 1.0:
-        return gap * load
-    unused = 1.0 - x
-    return gap * load * (1.0 - unused * unused * (1.0 + 2.0 * x))
+    return gap * load * brush_gradients(linear_stiffness, friction * load, abs_slip)[0]
 
 
 @mypyc_attr(serializable=True)
