@@ -343,10 +343,9 @@ def uncarried_inputs(drive: Drive, truth: CanConfig, track_width: float = 0.0) -
     speeds as :func:`drive_frames` writes them with ``track_width`` [m]."""
     encoder = InputEncoder(truth)
     warnings = []
-    wheels = [role for role in WHEEL_ROLES if encoder.carried(role) is not None]
-    written = wheel_speeds(drive, wheels, track_width) if wheels else {}
-    for role in (*SENSOR_ROLES, *wheels):
-        carried = encoder.carried(role)
+    ranges = {role: encoder.carried(role) for role in (*SENSOR_ROLES, *WHEEL_ROLES)}
+    written = wheel_speeds(drive, [r for r in WHEEL_ROLES if ranges[r] is not None], track_width)
+    for role, carried in ranges.items():
         if carried is None:
             continue
         values = written[role] if role in written else drive.column(role)

@@ -29,7 +29,7 @@ from cantools.database.errors import Error as CantoolsError
 
 from smo_can.can.checksums import ALGORITHMS, make_checksum
 from smo_can.can.config import CanConfig, SignalMapping
-from smo_can.can.draft import DIMENSIONS, unit_scale, wheel_position
+from smo_can.can.draft import DIMENSIONS, UNIT_SCALES, unit_scale, wheel_position
 from smo_can.can.layout import bit_field
 from smo_can.can.periods import MeasuredPeriod, period_of
 from smo_can.can.ranges import dbc_range, decorative_reason
@@ -374,9 +374,10 @@ def _wheels_settle(checks: dict[str, PairCheck], role: str) -> bool:
     return wheels.verdict == (-1 if role == "yaw_rate" else 1)
 
 
-_READ_AS = {"km/h": 1.0 / 3.6, "m/s": 1.0, "mph": 0.44704, "degrees": math.pi / 180.0,
-            "radians": 1.0, "g": 9.80665, "m/s^2": 1.0}
-"""The SI factor [-] a mapping's scale has when it reads a signal in each unit."""
+_READ_AS = {unit: UNIT_SCALES[unit] for unit in ("km/h", "m/s", "mph", "degrees", "radians", "g",
+                                                 "m/s^2")}
+"""The SI factor [-] a mapping's scale has when it reads a signal in each unit (the draft's:
+the units UNIT_FACTORS converts between)."""
 
 
 def _unit_label(source: str, read_as: str, factor: float, scale: float) -> str:
