@@ -11,7 +11,7 @@ errors (speed 2% high, a_y 3% low or 5% high, a_y 0.3 m/s^2 high in left turns o
 with the yaw rate's offset 0.5 deg/s instead of 0.15 (the v_dot_m bias then changes with
 speed: u times it), with simulated tires whose cornering stiffness does not drop on a low-mu
 road (friction scaled as Magic Formula's lambda_mu does) or drops by a third at mu 0.35 (the
-library's: 23%),
+library's: 23%), with tires of 10% less or more grip (the same stiffness),
 with a_y or the yaw rate 20 ms behind the other (two clusters, or frames of other phases),
 and with single impossible input samples (spikes at
 the top of the DBC's ranges, valid frames otherwise) and a 0.5 s gap of lost frames, all
@@ -72,6 +72,8 @@ VARIANTS: dict[str, dict[str, float]] = {
     "tire stiffness kept on low mu": {},
     "tire stiffness -33% at mu 0.35": {},
     "yaw rate offset 0.5 deg/s": {},
+    "tire grip x0.9": {},
+    "tire grip x1.1": {},
 }
 FAULT_TIME = 5.0
 """Start of the spikes and the dropout [s]."""
@@ -104,6 +106,11 @@ LOW_MU_STIFFNESS_LOSS = {"tire stiffness kept on low mu": 0.0,
 """Tire variants: the simulated tires' ``low_mu_stiffness_factor`` (the share of cornering
 stiffness lost from mu 1 to mu 0; the library's tires lose 0.35, 23% at mu 0.35). Whether an
 unseen tire model loses stiffness on snow is not known; the observer assumes nothing."""
+TIRE_GRIP = {"tire grip x0.9": 0.9, "tire grip x1.1": 1.1}
+"""Grip variants: the simulated tires' ``grip`` scaled (their friction on the road, with the same
+linear-range stiffness, so the same vehicle TOML). The race car's slicks at x0.9 (1.71) corner
+at 1.25 g at 73% of their limit instead of 66%: how much the race car's accuracy owes to the
+observer's friction cap matching its tires (docs/accuracy.md, "The race car's friction")."""
 YAW_RATE_OFFSET = {"yaw rate offset 0.5 deg/s": math.radians(0.5)}
 """Offset variants: the simulated yaw rate sensor's constant offset [rad/s] (library: 0.15
 deg/s). An ESC compensates its yaw rate at standstill; a bias of u times the offset in
@@ -127,7 +134,7 @@ def _simulated(name: str, variant: str) -> Drive:
     accelerometer mounted otherwise, another yaw rate offset, other tires (simulated once per
     worker process)."""
     if variant not in MOUNTING and variant not in YAW_RATE_OFFSET and (
-            variant not in LOW_MU_STIFFNESS_LOSS):
+            variant not in LOW_MU_STIFFNESS_LOSS) and variant not in TIRE_GRIP:
         return _drive(name, 2 if variant == "noise seed 2" else 1)
     scenario = getattr(maneuvers, name)(1)
     vehicle = scenario.vehicle
@@ -137,6 +144,11 @@ def _simulated(name: str, variant: str) -> Drive:
     elif variant in YAW_RATE_OFFSET:
         scenario = dataclasses.replace(scenario, sensors=dataclasses.replace(
             scenario.sensors, yaw_rate_offset=YAW_RATE_OFFSET[variant]))
+    elif variant in TIRE_GRIP:
+        vehicle = dataclasses.replace(vehicle, **{
+            axle: dataclasses.replace(tire, grip=TIRE_GRIP[variant] * tire.grip)
+            for axle, tire in (("front_tire", vehicle.front_tire),
+                               ("rear_tire", vehicle.rear_tire))})
     else:
         loss = LOW_MU_STIFFNESS_LOSS[variant]
         vehicle = dataclasses.replace(
