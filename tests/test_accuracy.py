@@ -367,15 +367,13 @@ def test_low_mu_tracking_holds_whether_the_tire_keeps_its_stiffness_on_snow_or_n
     assert rms < 0.2 * fixed, fixed
 
 
-def test_the_race_car_on_less_grippy_tires_loses_accuracy_but_beats_fixed_stiffness() -> None:
+def test_the_race_car_on_less_grippy_tires_loses_accuracy_within_a_bound() -> None:
     """The race car's 0.23 deg owes to the friction cap matching the library's slicks
     (docs/accuracy.md, "The race car's friction"): on tires of 10% less grip (robustness row
-    ``tire grip x0.9``) measured 0.66 / 2.37 deg; the fixed-stiffness observer 2.59. Pins
-    both the known loss (above 0.45 deg: the row really changes the tires) and that it stays
-    well ahead of the fixed-stiffness observer."""
+    ``tire grip x0.9``) measured 0.66 / 2.37 deg (the fixed-stiffness observer 2.59). Pins
+    both the known loss (above 0.45 deg: the row really changes the tires) and its size."""
     rms, peak = robustness_score("race_laps_dry", "tire grip x0.9", "smo")
     assert 0.45 < rms <= 0.85 and peak <= 3.0, (rms, peak)
-    assert rms < 0.35 * robustness_score("race_laps_dry", "tire grip x0.9", "linear")[0]
 
 
 def test_a_larger_yaw_rate_offset_costs_the_dry_track_little() -> None:

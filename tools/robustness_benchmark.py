@@ -109,7 +109,8 @@ unseen tire model loses stiffness on snow is not known; the observer assumes not
 TIRE_GRIP = {"tire grip x0.9": 0.9, "tire grip x1.1": 1.1}
 """Grip variants: the simulated tires' ``grip`` scaled (their friction on the road, with the same
 linear-range stiffness, so the same vehicle TOML). The race car's slicks at x0.9 (1.71) corner
-at 1.25 g at 73% of their limit instead of 66%: how much the race car's accuracy owes to the
+at 1.25 g / 1.71 = 73% of their friction at the nominal load instead of 66% (the loaded
+tires more): how much the race car's accuracy owes to the
 observer's friction cap matching its tires (docs/accuracy.md, "The race car's friction")."""
 YAW_RATE_OFFSET = {"yaw rate offset 0.5 deg/s": math.radians(0.5)}
 """Offset variants: the simulated yaw rate sensor's constant offset [rad/s] (library: 0.15
