@@ -38,11 +38,7 @@ def diagnose(job: tuple[int, float, float, float]) -> str:
     ``linear_friction_margin`` and ``maximum_friction`` [-] as given."""
     seed, grip, margin, cap = job
     scenario = race_laps_dry(seed)
-    vehicle = scenario.vehicle
-    vehicle = dataclasses.replace(
-        vehicle, front_tire=dataclasses.replace(vehicle.front_tire, grip=grip),
-        rear_tire=dataclasses.replace(vehicle.rear_tire, grip=grip))
-    drive = simulate(dataclasses.replace(scenario, vehicle=vehicle))
+    drive = simulate(dataclasses.replace(scenario, vehicle=scenario.vehicle.with_tires(grip=grip)))
     config = vehicle_config_for("race_laps_dry")
     config = dataclasses.replace(config, observer=dataclasses.replace(
         config.observer, linear_friction_margin=margin, maximum_friction=cap))

@@ -134,8 +134,8 @@ def _simulated(name: str, variant: str) -> Drive:
     """The variant's drive: the library's, or the same maneuver (seed 1) on another car: the
     accelerometer mounted otherwise, another yaw rate offset, other tires (simulated once per
     worker process)."""
-    if variant not in MOUNTING and variant not in YAW_RATE_OFFSET and (
-            variant not in LOW_MU_STIFFNESS_LOSS) and variant not in TIRE_GRIP:
+    if not any(variant in table for table in (MOUNTING, YAW_RATE_OFFSET, LOW_MU_STIFFNESS_LOSS,
+                                              TIRE_GRIP)):
         return _drive(name, 2 if variant == "noise seed 2" else 1)
     scenario = getattr(maneuvers, name)(1)
     vehicle = scenario.vehicle
@@ -145,17 +145,14 @@ def _simulated(name: str, variant: str) -> Drive:
     elif variant in YAW_RATE_OFFSET:
         scenario = dataclasses.replace(scenario, sensors=dataclasses.replace(
             scenario.sensors, yaw_rate_offset=YAW_RATE_OFFSET[variant]))
-    elif variant in TIRE_GRIP:
-        vehicle = dataclasses.replace(vehicle, **{
-            axle: dataclasses.replace(tire, grip=TIRE_GRIP[variant] * tire.grip)
-            for axle, tire in (("front_tire", vehicle.front_tire),
-                               ("rear_tire", vehicle.rear_tire))})
-    else:
-        loss = LOW_MU_STIFFNESS_LOSS[variant]
+    elif variant in TIRE_GRIP:  # (each tire's own grip scaled)
+        factor = TIRE_GRIP[variant]
         vehicle = dataclasses.replace(
-            vehicle,
-            front_tire=dataclasses.replace(vehicle.front_tire, low_mu_stiffness_factor=loss),
-            rear_tire=dataclasses.replace(vehicle.rear_tire, low_mu_stiffness_factor=loss))
+            vehicle, front_tire=dataclasses.replace(vehicle.front_tire,
+                                                    grip=factor * vehicle.front_tire.grip),
+            rear_tire=dataclasses.replace(vehicle.rear_tire, grip=factor * vehicle.rear_tire.grip))
+    else:
+        vehicle = vehicle.with_tires(low_mu_stiffness_factor=LOW_MU_STIFFNESS_LOSS[variant])
     return simulate(dataclasses.replace(scenario, vehicle=vehicle))
 
 

@@ -348,10 +348,7 @@ SUV = SimVehicleParameters(
 """A second, different car: heavier, taller, longer, other tires and steering."""
 
 
-SUV_TRACK = replace(
-    SUV, roll_stiffness_front_share=0.5,
-    front_tire=replace(SUV.front_tire, grip=1.6), rear_tire=replace(SUV.rear_tire, grip=1.6),
-)
+SUV_TRACK = replace(SUV, roll_stiffness_front_share=0.5).with_tires(grip=1.6)
 """The SUV prepared for a track day: performance tires (same linear-range stiffness, so
 the same vehicle TOML) and a rear anti-roll bar that balances its load transfer."""
 

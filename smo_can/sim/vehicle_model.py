@@ -9,7 +9,7 @@ fixed-step RK4. Deliberately richer than the observer's bicycle model.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from smo_can.estimation.vehicle import GRAVITY, VehicleParameters
 from smo_can.sim.tire import TireParameters
@@ -56,6 +56,11 @@ class SimVehicleParameters:
     """Front share of brake force [-]."""
     front_tire: TireParameters = field(default_factory=TireParameters)
     rear_tire: TireParameters = field(default_factory=TireParameters)
+
+    def with_tires(self, **changes: float) -> SimVehicleParameters:
+        """The same car with these :class:`TireParameters` fields set on both axles' tires."""
+        return replace(self, front_tire=replace(self.front_tire, **changes),
+                       rear_tire=replace(self.rear_tire, **changes))
 
     @property
     def wheelbase(self) -> float:
