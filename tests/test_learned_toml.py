@@ -142,9 +142,17 @@ def test_a_toml_40_percent_too_stiff_is_corrected_by_one_replay(
         ratio = getattr(learned.vehicle, axle) / getattr(truth.vehicle, axle)
         assert 0.9 < ratio < 1.1, (axle, ratio)
     assert "learned by smo-can replay" in corrected.read_text()
-    *_, verdict, corrected_rms = _replay(tmp_path / "track.log", corrected, capsys)
+    kept = tmp_path / "kept.toml"
+    said: list[str] = []
+    *_, verdict, corrected_rms = _replay(tmp_path / "track.log", corrected, capsys,
+                                         "--learned-toml", str(kept), said=said)
     assert verdict.startswith("within 15%")
     assert wrong_rms > 0.3 and corrected_rms < 0.2
+    # "keep": the file keeps the TOML's stiffnesses (it wrote the learned ones, which on
+    # this drive's true TOML score 0.14 deg against the TOML's 0.11: docs/accuracy.md)
+    assert load_vehicle_config(kept) == load_vehicle_config(corrected)
+    assert "keep it; the stiffnesses written are the TOML's" in kept.read_text()
+    assert "(the vehicle as given: what the replay learned is within the band" in said[0]
 
 
 def test_learned_toml_is_refused_before_any_work(

@@ -3,7 +3,7 @@
 A user's TOML stiffness is a guess (openpilot's scaling, a data sheet), often 30% off. Per
 library drive and TOML factor (both stiffnesses x1.0, x0.7, x1.4), this runs the SMO once,
 takes the linear-range stiffness factors it ended with (what ``smo-can replay`` prints and
-``--learned-toml`` writes, with too few corners the TOML's own instead), runs it again on
+``--learned-toml`` writes, with too few corners or within the band the TOML's own instead), runs it again on
 the TOML corrected by them and prints the rear slip RMS
 [deg] of both runs, the factors, the drive's dry corners (smo_can.tuning.learned) and the
 summary's verdict. Nothing in it is tuned. It runs the loop a user runs on the numerics
@@ -81,8 +81,8 @@ def main() -> None:
           f"RMS [deg] with the TOML's stiffnesses x the factor, the factors learned (verdict: "
           f">= {ENOUGH_CORNERS} corners, >= {ENOUGH_CORNERING:.0f} s in them and one factor outside 1 +- "
           f"{KEEP_BAND}: apply), and on the "
-          "TOML corrected by them (relative to the true stiffness; with too few corners "
-          "`--learned-toml` writes the TOML's own, and these columns show what applying the "
+          "TOML corrected by them (relative to the true stiffness; with too few corners or "
+          "\"keep\" `--learned-toml` writes the TOML's own, and these columns show what applying the "
           "factors anyway would give).\n")
     print("| drive | TOML | dry corners, time in them | learned k front / rear | verdict | rear slip RMS "
           "[deg] | corrected TOML | rear slip RMS corrected [deg] |")

@@ -119,6 +119,14 @@ class LearnedStiffness:
         return any(abs(f - 1.0) > KEEP_BAND for f in (self.front_factor, self.rear_factor))
 
     @property
+    def applies(self) -> bool:
+        """True when the summary says to correct the TOML (:attr:`advice` "apply" or "apply,
+        replay again"): only then does ``--learned-toml`` write the learned stiffnesses. With
+        too few corners they are the run's noise; within the band, applying them is as likely
+        to hurt as to help (docs/accuracy.md: the dry track's "keep" 0.11 -> 0.14 deg)."""
+        return self.settled and self.worth_applying
+
+    @property
     def advice(self) -> str:
         """What to do with the factors, in a word: one of :data:`VERDICTS`' keys."""
         if not self.settled:

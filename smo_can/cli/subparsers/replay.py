@@ -257,9 +257,7 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
             if faults else ""))
     if learned_toml is not None:
         load_vehicle_config(learned_toml)  # reads back (checked in learned_vehicle_toml too)
-        lines.append(f"{log}: wrote {learned_toml} " + (
-            "(the vehicle with the learned stiffnesses)" if learned is None or learned.settled
-            else "(the vehicle as given: too few corners to learn its stiffnesses from)"))
+        lines.append(f"{log}: wrote {learned_toml} " + _written(learned))
     score = scoring.score() if "rear_slip_angle" in scoring.received else None
     return "\n".join(lines), score, ticks, seconds
 
@@ -287,11 +285,12 @@ def _check_learned_toml(path: str, logs: list[str], estimator: str,
 def _learned_text(log: str, vehicle_path: str | None, vehicle: VehicleConfig,
                   explicit: dict[str, Any], learned: LearnedStiffness | None) -> str:
     """The vehicle TOML with the learned stiffnesses, its header saying where they come from
-    and what the summary made of them; with too few corners to tell, the TOML's own
-    stiffnesses (what a run that measured nothing learned is its noise, not the car)."""
+    and what the summary made of them; unless the summary says to correct the TOML (too few
+    corners to tell, or within the band: "keep"), the TOML's own stiffnesses
+    (:attr:`~smo_can.tuning.learned.LearnedStiffness.applies`)."""
     if learned is None:  # (refused before the replay: _check_learned_toml)
         raise ConfigError("--learned-toml: this estimator learns no linear-range stiffness")
-    kept = not learned.settled
+    kept = not learned.applies
     header = [f"{vehicle_path or 'the embedded default vehicle'} " + (
               f"as given (its cornering stiffnesses): smo-can replay {log} learned" if kept
               else f"with the cornering stiffnesses learned by smo-can replay {log}:"),
@@ -307,6 +306,15 @@ def _learned_text(log: str, vehicle_path: str | None, vehicle: VehicleConfig,
         return learned_vehicle_toml(vehicle, explicit, learned, header)
     except ConfigError as exc:  # (a learned stiffness outside its physical range)
         raise ConfigError(f"--learned-toml: not written: {exc}") from None
+
+
+def _written(learned: LearnedStiffness | None) -> str:
+    """What the summary says of the TOML ``--learned-toml`` wrote (:func:`_learned_text`)."""
+    if learned is None or learned.applies:
+        return "(the vehicle with the learned stiffnesses)"
+    if not learned.settled:
+        return "(the vehicle as given: too few corners to learn its stiffnesses from)"
+    return "(the vehicle as given: what the replay learned is within the band of its stiffnesses)"
 
 
 def _findings(findings: EstimatorFindings, clipped: dict[str, int]) -> str:
