@@ -8,6 +8,10 @@ Where the vectors come from:
   opendbc/can/packer.py, which calls toyota_checksum / honda_checksum of
   opendbc/car/toyota/toyotacan.py and opendbc/car/honda/hondacan.py), and opendbc's
   published Honda vectors (opendbc/can/tests/test_checksums.py, test_honda_checksum).
+- hyundai: frames of opendbc's hyundai_kia_generic DBC made by its CANPacker, their checksum
+  written by the reference function opendbc's safety tests use (``checksum`` in
+  opendbc/safety/tests/test_hyundai.py, read from the installed file; the Python twin of
+  ``hyundai_compute_checksum`` in opendbc/safety/modes/hyundai.h, which its safety checks).
 - autosar-p2: opendbc's published VW MQB frames (opendbc/can/tests/test_checksums.py,
   the verify_volkswagen_mqb_crc cases, read from the installed file) with
   VOLKSWAGEN_MQB_MEB_CONSTANTS (opendbc/car/volkswagen/mqbcan.py) as the data ID lists;
@@ -47,6 +51,7 @@ from smo_can.can.checksums import (
     FcaGiorgioChecksum,
     HondaChecksum,
     HyundaiCanFdChecksum,
+    HyundaiChecksum,
     J1850Checksum,
     ToyotaChecksum,
     make_checksum,
@@ -67,6 +72,7 @@ HONDA = "honda_civic_touring_2016_can_generated"
 HONDA_EXTENDED = "honda_civic_hatchback_ex_2017_can_generated"  # LKAS_HUD_A/B: 29-bit IDs
 HYUNDAI_CANFD = "hyundai_canfd_generated"  # Ioniq 5, EV6, ...: 8 to 64-byte CAN FD frames
 FCA_GIORGIO = "fca_giorgio"  # Alfa Romeo Giulia / Stelvio (a plain file, not generated)
+HYUNDAI = "hyundai_kia_generic"  # Hyundai / Kia on classic CAN (a plain file, not generated)
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -92,11 +98,12 @@ def message(signals: str, length: int = 8, frame_id: int = 0x123, extended: bool
 @cache
 def opendbc_database(name: str) -> Database:
     """A generated opendbc DBC as cantools reads it: comments without a signal name
-    (``CM_ SG_ 304 "..."``) dropped, and the 29-bit IDs that opendbc writes without the
-    DBC extended flag (opendbc's rule: an address above 0x7FF is extended) flagged."""
+    (``CM_ SG_ 304 "..."``) or a BO_ (``CM_ 145 "..."``, hyundai_kia_generic) dropped, and
+    the 29-bit IDs that opendbc writes without the DBC extended flag (opendbc's rule: an
+    address above 0x7FF is extended) flagged."""
     generated = get_generated_dbcs()
     text = generated[name] if name in generated else (OPENDBC / "dbc" / f"{name}.dbc").read_text()
-    lines = [line for line in text.splitlines() if not re.match(r'CM_ SG_ \d+ "', line)]
+    lines = [line for line in text.splitlines() if not re.match(r'CM_ (SG_ )?\d+ "', line)]
 
     def flag(match: re.Match[str]) -> str:
         frame_id = int(match.group(2))
@@ -213,8 +220,8 @@ def crc16_ccitt_false(data: bytes, initial: int = 0xFFFF) -> int:
 
 
 def test_the_algorithms() -> None:
-    assert ALGORITHMS == ("j1850", "toyota", "honda", "hyundai-canfd", "fca-giorgio", "autosar-p1",
-                          "autosar-p2", "autosar-p5")
+    assert ALGORITHMS == ("j1850", "toyota", "honda", "hyundai", "hyundai-canfd", "fca-giorgio",
+                          "autosar-p1", "autosar-p2", "autosar-p5")
     assert DEFAULT_ALGORITHM == "j1850"
 
 
@@ -364,6 +371,87 @@ def test_honda_published_vectors_standard_and_extended() -> None:
             ours[-1] &= 0xF0
             checksum.fill(ours)
             assert ours[-1] & 0x0F == value
+
+
+@cache
+def opendbc_hyundai_checksum() -> Any:
+    """``checksum((address, data, bus))`` of opendbc/safety/tests/test_hyundai.py, read from
+    the installed file (the module itself imports opendbc's compiled safety library)."""
+    path = OPENDBC / "safety" / "tests" / "test_hyundai.py"
+    tree = ast.parse(path.read_text())
+    function = next(node for node in tree.body
+                    if isinstance(node, ast.FunctionDef) and node.name == "checksum")
+    namespace: dict[str, Any] = {}
+    exec(compile(ast.Module([function], []), str(path), "exec"), namespace)
+    return namespace["checksum"]
+
+
+HYUNDAI_CHECKED = {"WHL_SPD11": ("WHL_SPD_Checksum_LSB", "WHL_SPD_Checksum_MSB"),
+                   "TCS13": ("CheckSum_TCS3",), "EMS16": ("Checksum",), "SCC12": ("CR_VSM_ChkSum",)}
+"""The messages of hyundai_kia_generic whose checksum opendbc's safety checks, by the names
+of the checksum's signals (WHL_SPD11's is split in two)."""
+HYUNDAI_UNCOVERED = {"WHL_SPD11": {14, 15, 30, 31}, "TCS13": set(range(56, 64))}
+"""Frame bits the checksum leaves out: WHL_SPD11's split alive counter, TCS13's byte 7."""
+
+
+def test_hyundai_packer_frames_match_opendbc_and_every_covered_corruption_fails() -> None:
+    """Frames of the four messages from opendbc's CANPacker, random values and the checksum
+    bits 0, their checksum written by opendbc's reference: valid, fill writes the same bits,
+    and every single-bit corruption fails but of the bits opendbc leaves out too (the same
+    corruption passes opendbc's function)."""
+    reference = opendbc_hyundai_checksum()
+    database = opendbc_database(HYUNDAI)
+    packer = CANPacker(HYUNDAI)
+    rng = random.Random(23)
+    for name, crc_signals in HYUNDAI_CHECKED.items():
+        msg = database.get_message_by_name(name)
+        for crc_signal in crc_signals:
+            checksum = make_checksum(algorithm="hyundai", message=msg, crc_signal=crc_signal,
+                                     where=f"[messages.{name}]")
+            assert isinstance(checksum, HyundaiChecksum)
+        uncovered = HYUNDAI_UNCOVERED.get(name, set())
+        for _ in range(40):
+            values = {k: v for k, v in random_values(msg, rng).items() if k not in crc_signals}
+            address, data, _bus = packer.make_can_msg(name, 0, values)
+            _, signed, _ = reference((address, data, 0))
+            signed = bytes(signed)
+            assert checksum.valid(signed), (name, signed.hex())
+            refilled = bytearray(data)
+            checksum.fill(refilled)
+            assert refilled == signed, name
+            for bit, corrupted in enumerate(flips(signed)):
+                assert checksum.valid(corrupted) == (bit in uncovered), (name, bit)
+
+
+def test_hyundai_wheel_speed_frame_by_hand() -> None:
+    """WHL_SPD11 all zeros but a front-left speed of raw 1 (one set bit): 1 XOR 9 = 8, binary
+    10, 00: 0 in the top of byte 5, 2 in the top of byte 7."""
+    msg = opendbc_database(HYUNDAI).get_message_by_name("WHL_SPD11")
+    checksum = make_checksum(algorithm="hyundai", message=msg, crc_signal="WHL_SPD_Checksum_LSB",
+                             where="[w]")
+    frame = bytearray(8)
+    frame[0] = 1
+    frame[1] = 0xC0  # the counter's low half: not counted
+    checksum.fill(frame)
+    assert frame == bytearray((1, 0xC0, 0, 0, 0, 0, 0, 0x80))
+    assert bytes(reference_frame := opendbc_hyundai_checksum()(
+        (0x386, bytes((1, 0xC0, 0, 0, 0, 0, 0, 0)), 0))[1]) == frame, reference_frame
+
+
+def test_hyundai_layouts_it_cannot_check_are_refused() -> None:
+    wheels = opendbc_database(HYUNDAI).get_message_by_name("WHL_SPD11")
+    text = refusal(algorithm="hyundai", message=wheels, crc_signal="WHL_SPD_AliveCounter_LSB")
+    assert "on frame 0x386 (WHL_SPD11) hyundai needs an 8-byte frame" in text
+    assert "top 2 bits of bytes 5 and 7" in text
+    overlapped = message("CRC : 46|2@1+ (1,0) [0|3]\nOTHER : 60|4@1+ (1,0) [0|15]", frame_id=0x386)
+    text = refusal(algorithm="hyundai", message=overlapped, crc_signal="CRC")
+    assert "signal OTHER (the high nibble of byte 7) overlaps the checksum" in text
+    whole_byte = message("CRC : 56|8@1+ (1,0) [0|255]")
+    text = refusal(algorithm="hyundai", message=whole_byte, crc_signal="CRC")
+    assert "is at byte 7; hyundai needs it 4 bits in one nibble of a byte" in text
+    skipped = message("CRC : 56|4@1+ (1,0) [0|15]", frame_id=0x394)
+    text = refusal(algorithm="hyundai", message=skipped, crc_signal="CRC")
+    assert "one nibble of a byte other than byte 7" in text
 
 
 def test_hyundai_canfd_packer_frames_are_valid_and_every_single_bit_corruption_is_not() -> None:
@@ -690,6 +778,8 @@ def all_families() -> list[tuple[Checksum, bytes]]:
     honda = make_checksum(algorithm="honda", message=honda_msg, crc_signal="CHECKSUM", where="[h]")
     hyundai = make_checksum(algorithm="hyundai-canfd", crc_signal="CHECKSUM", where="[k]",
                             message=message("CHECKSUM : 0|16@1+ (1,0) [0|65535]"))
+    wheels = make_checksum(algorithm="hyundai", crc_signal="WHL_SPD_Checksum_MSB", where="[w]",
+                           message=opendbc_database(HYUNDAI).get_message_by_name("WHL_SPD11"))
     fca = make_checksum(algorithm="fca-giorgio", crc_signal="CHECKSUM", where="[f]",
                         message=message("CHECKSUM : 63|8@0+ (1,0) [0|255]"))
     p1 = make_checksum(algorithm="autosar-p1", message=message(P1_SIGNALS), crc_signal="CRC",
@@ -700,7 +790,7 @@ def all_families() -> list[tuple[Checksum, bytes]]:
     p5 = make_checksum(algorithm="autosar-p5", message=message(P5_SIGNALS), crc_signal="CRC",
                        data_id=0x1234, where="[m]")
     out = []
-    for checksum in (j1850, toyota, honda, hyundai, fca, p1, p2, p5):
+    for checksum in (j1850, toyota, honda, wheels, hyundai, fca, p1, p2, p5):
         frame = bytearray(rng.randbytes(8))
         frame[1] &= 0xFE  # a Profile 1 counter below 15
         checksum.fill(frame)
@@ -859,7 +949,7 @@ def test_a_signal_overlapping_the_header_or_the_checksum() -> None:
 
 def test_data_id_options_that_do_not_belong() -> None:
     msg = message("CHECKSUM : 63|8@0+ (1,0) [0|255]")
-    for algorithm in ("toyota", "honda", "hyundai-canfd", "fca-giorgio"):
+    for algorithm in ("toyota", "honda", "hyundai", "hyundai-canfd", "fca-giorgio"):
         text = refusal(algorithm=algorithm, message=msg, crc_signal="CHECKSUM", data_id=0x123)
         assert f'crc_algorithm = "{algorithm}" has no data ID' in text and "meaningless" in text
     text = refusal(algorithm="j1850", message=msg, crc_signal="CHECKSUM", data_id_list=[0] * 16)

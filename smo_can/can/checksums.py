@@ -20,6 +20,14 @@ the family needs once, at load time, so the hot path only computes.
   (polynomial 0x1021, start 0; ``binascii.crc_hqx``) over every byte after the first two,
   then the frame ID's low and high byte, XORed with a constant of the frame length (8, 16,
   24 and 32 bytes; none for another length), little-endian in bytes 0 and 1.
+- ``"hyundai"``: opendbc's Hyundai/Kia/Genesis checksum of classic CAN frames, the one its
+  safety checks (``opendbc/safety/modes/hyundai.h``, ``hyundai_compute_checksum``; the same in
+  Python as ``checksum`` in ``opendbc/safety/tests/test_hyundai.py``). On WHL_SPD11 (frame
+  0x386, the wheel speeds): the count of the frame's set bits but the top two of bytes 1, 3,
+  5 and 7 (its alive counter's and its own), XOR 9, mod 16; its low two bits at the top of
+  byte 5 and its high two at the top of byte 7 (the DBC's ``WHL_SPD_Checksum_LSB`` / ``_MSB``:
+  ``crc`` names either). On any other frame: 16 minus the sum of every nibble but its own,
+  mod 16, in one nibble (TCS13, frame 0x394, leaves byte 7 out of the sum, as opendbc does).
 - ``"fca-giorgio"``: opendbc's FCA Giorgio checksum (Alfa Romeo Giulia and Stelvio;
   ``opendbc/car/chrysler/chryslercan.py``, ``fca_giorgio_checksum``): CRC-8 with the SAE
   J1850 polynomial (0x1D) from 0 over every byte but the last, XORed with a constant of the
@@ -64,8 +72,8 @@ from smo_can.errors import ConfigError
 if TYPE_CHECKING:
     from cantools.database.can import Message, Signal
 
-ALGORITHMS: tuple[str, ...] = ("j1850", "toyota", "honda", "hyundai-canfd", "fca-giorgio",
-                               "autosar-p1", "autosar-p2", "autosar-p5")
+ALGORITHMS: tuple[str, ...] = ("j1850", "toyota", "honda", "hyundai", "hyundai-canfd",
+                               "fca-giorgio", "autosar-p1", "autosar-p2", "autosar-p5")
 """The values of ``crc_algorithm``."""
 
 DEFAULT_ALGORITHM = "j1850"
@@ -176,6 +184,64 @@ class HondaChecksum:
             raise _length_error(data, self.length, self.algorithm)
         others = sum(data.translate(_NIBBLE_SUMS)) - (data[-1] & 0x0F)
         data[-1] = (data[-1] & 0xF0) | ((self.base - others) & 0x0F)
+
+
+HYUNDAI_BIT_COUNT_FRAME = 0x386
+"""The frame (WHL_SPD11) whose ``"hyundai"`` checksum counts bits; the others sum nibbles."""
+HYUNDAI_BIT_COUNT_PLACE = (46, 47, 62, 63)
+"""Its checksum's frame bits (``8 * byte + bit``), least significant first."""
+_HYUNDAI_BIT_COUNT_MASK = int.from_bytes(bytes((0xFF, 0x3F) * 4), "little")
+"""The bits it counts: all but the top two of bytes 1, 3, 5 and 7 (the counter and itself)."""
+HYUNDAI_CHECKED_FRAMES = (0x260, 0x386, 0x394, 0x421)
+"""The frames whose ``"hyundai"`` checksum opendbc's safety checks (EMS16, WHL_SPD11, TCS13,
+SCC12: ``hyundai_get_checksum``); it knows no other Hyundai classic CAN checksum (ESP12's,
+SAS11's)."""
+HYUNDAI_SKIPPED_BYTE: dict[int, int] = {0x394: 7}
+"""A byte the nibble sum leaves out, by frame ID (opendbc: TCS13's byte 7)."""
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class HyundaiChecksum:
+    """opendbc's ``hyundai_compute_checksum`` (opendbc/safety/modes/hyundai.h): on WHL_SPD11
+    the frame's set bits but the counter's and its own, XOR 9, mod 16, split over the tops of
+    bytes 5 and 7; on another frame (16 - the sum of the other nibbles) mod 16 in its nibble.
+    """
+
+    length: int
+    """Frame length [bytes]."""
+    frame_id: int
+    nibble: int
+    """The checksum's nibble, ``2 * byte`` (+1 for the high one); -1: WHL_SPD11's bit count."""
+    skipped: int
+    """The byte the nibble sum leaves out (:data:`HYUNDAI_SKIPPED_BYTE`); -1: none."""
+    algorithm: str = field(default="hyundai", init=False)
+
+    def _nibbles(self, data: bytes | bytearray) -> int:
+        """The sum of the frame's nibbles the checksum covers, its own included."""
+        total = sum(data.translate(_NIBBLE_SUMS))
+        return total - _NIBBLE_SUMS[data[self.skipped]] if self.skipped >= 0 else total
+
+    def valid(self, data: bytes | bytearray) -> bool:
+        if len(data) != self.length:
+            return False
+        if self.nibble < 0:
+            count = (int.from_bytes(data, "little") & _HYUNDAI_BIT_COUNT_MASK).bit_count()
+            return (count ^ 9) & 0x0F == (data[7] >> 6) << 2 | data[5] >> 6
+        # checksum == (16 - the others) mod 16 <=> all of them sum to 0 mod 16
+        return self._nibbles(data) & 0x0F == 0
+
+    def fill(self, data: bytearray) -> None:
+        if len(data) != self.length:
+            raise _length_error(data, self.length, self.algorithm)
+        if self.nibble < 0:
+            count = (int.from_bytes(data, "little") & _HYUNDAI_BIT_COUNT_MASK).bit_count()
+            value = (count ^ 9) & 0x0F
+            data[5] = (data[5] & 0x3F) | (value & 0x03) << 6
+            data[7] = (data[7] & 0x3F) | (value >> 2) << 6
+            return
+        byte, shift = self.nibble >> 1, 4 * (self.nibble & 1)
+        data[byte] &= ~(0x0F << shift) & 0xFF
+        data[byte] |= (-self._nibbles(data) & 0x0F) << shift
 
 
 HYUNDAI_CANFD_XOR: dict[int, int] = {8: 0x5F29, 16: 0x041D, 24: 0x819D, 32: 0x9F5B}
@@ -458,7 +524,8 @@ def _data_id_list(values: object, where: str) -> tuple[int, ...]:
 
 def _refuse_options(algorithm: str, data_id: object, data_id_list: object,
                     data_id_mode: object, where: str) -> None:
-    if data_id is not None and algorithm in ("toyota", "honda", "hyundai-canfd", "fca-giorgio"):
+    if data_id is not None and algorithm in ("toyota", "honda", "hyundai", "hyundai-canfd",
+                                             "fca-giorgio"):
         raise ConfigError(f"{where}: {_quoted(algorithm)} has no data ID: data_id = {data_id!r} "
                           "is meaningless here; remove it")
     if data_id is not None and algorithm == "autosar-p2":
@@ -535,6 +602,32 @@ def _honda(message: Message, crc: Signal, where: str) -> Checksum:
     if extended:
         base += 3
     return HondaChecksum(length=last + 1, frame_id=frame_id, extended=extended, base=base & 0x0F)
+
+
+def _hyundai(message: Message, crc: Signal, where: str) -> Checksum:
+    algorithm = "hyundai"
+    frame_id, length = int(message.frame_id), int(message.length)
+    bits = signal_bits(crc)
+    if frame_id == HYUNDAI_BIT_COUNT_FRAME:
+        place = HYUNDAI_BIT_COUNT_PLACE
+        if length != 8 or bits not in (place[:2], place[2:]):
+            raise ConfigError(
+                f"{where}: {_quoted(algorithm)}: CRC signal {crc.name} is at {_place(crc)} of "
+                f"the {length}-byte frame; on frame 0x{frame_id:X} (WHL_SPD11) {algorithm} needs "
+                "an 8-byte frame and the checksum's halves at the top 2 bits of bytes 5 and 7")
+        halves = {s.name for s in message.signals if set(signal_bits(s)) <= set(place)}
+        _no_overlap(message, place, halves, where, algorithm,
+                    "checksum (the top 2 bits of bytes 5 and 7)")
+        return HyundaiChecksum(length=length, frame_id=frame_id, nibble=-1, skipped=-1)
+    low = min(bits) // 8
+    skipped = HYUNDAI_SKIPPED_BYTE.get(frame_id, -1)
+    if bits not in (_low_nibble(low), _high_nibble(low)) or low == skipped:
+        raise ConfigError(f"{where}: {_quoted(algorithm)}: CRC signal {crc.name} is at "
+                          f"{_place(crc)}; {algorithm} needs it 4 bits in one nibble of a byte"
+                          + (f" other than byte {skipped}" if skipped >= 0 else ""))
+    _no_overlap(message, bits, {crc.name}, where, algorithm, f"checksum ({_place(crc)})")
+    return HyundaiChecksum(length=length, frame_id=frame_id,
+                           nibble=2 * low + (bits == _high_nibble(low)), skipped=skipped)
 
 
 def _hyundai_canfd(message: Message, crc: Signal, where: str) -> Checksum:
@@ -677,6 +770,8 @@ def make_checksum(
         return _toyota(message, crc, where)
     if algorithm == "honda":
         return _honda(message, crc, where)
+    if algorithm == "hyundai":
+        return _hyundai(message, crc, where)
     if algorithm == "hyundai-canfd":
         return _hyundai_canfd(message, crc, where)
     if algorithm == "fca-giorgio":

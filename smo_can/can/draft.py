@@ -20,8 +20,10 @@ from dataclasses import dataclass
 
 from cantools.database.can import Database, Message, Signal
 
+from smo_can.can.checksums import HYUNDAI_BIT_COUNT_FRAME, HYUNDAI_CHECKED_FRAMES, make_checksum
 from smo_can.can.dbc import OPENDBC_PREFIX
 from smo_can.can.ranges import raw_span
+from smo_can.errors import ConfigError
 
 G = 9.80665
 """Standard gravity [m/s^2]: a signal in g."""
@@ -120,11 +122,14 @@ CHECKSUM_FAMILIES: tuple[tuple[tuple[str, ...], str], ...] = (
     (("honda_", "acura_"), "honda"),
     (("toyota_", "lexus_"), "toyota"),
     (("hyundai_canfd_generated",), "hyundai-canfd"),
+    (("hyundai_kia_generic", "hyundai_2015_ccan"), "hyundai"),
     (("fca_giorgio",), "fca-giorgio"),
     (("vw_mqb", "vw_mqbevo", "vw_meb"), "autosar-p2"),
 )
 """opendbc's checksum of a DBC by its name's start, for its signals named CHECKSUM (as
-opendbc/can/dbc.py picks it); VW's data ID lists are opendbc's own
+opendbc/can/dbc.py picks it; Hyundai's classic CAN checksums are not its parser's but its
+safety's, on the frames ``HYUNDAI_CHECKED_FRAMES``, their checksum signals named otherwise);
+VW's data ID lists are opendbc's own
 (``VOLKSWAGEN_MQB_MEB_CONSTANTS``, opendbc/car/volkswagen/mqbcan.py)."""
 
 
@@ -209,6 +214,8 @@ class MessageDraft:
     """The family (None: a CHECKSUM whose family is not known from the DBC's name)."""
     data_id_list: tuple[int, ...] = ()
     """autosar-p2's 16 data IDs."""
+    note: str = ""
+    """A comment on what is left unchecked (none: empty)."""
 
 
 @dataclass(frozen=True)
@@ -339,6 +346,8 @@ def _vw_data_ids(frame_id: int) -> tuple[int, ...]:
 
 
 def _message_draft(message: Message, family: str | None) -> MessageDraft | None:
+    if family == "hyundai":
+        return _hyundai_message_draft(message)
     names = {s.name for s in message.signals}
     crc = next((n for n in ("CHECKSUM", "Checksum", "CRC") if n in names), None)
     counter = next((n for n in ("COUNTER", "Counter") if n in names), None)
@@ -349,6 +358,33 @@ def _message_draft(message: Message, family: str | None) -> MessageDraft | None:
         family = None
     return MessageDraft(message.name, crc, counter if family not in (None, "toyota") else None,
                         family, data_ids if family == "autosar-p2" else ())
+
+
+_HYUNDAI_CHECKSUM_NAME = re.compile(r"(?i)ch(ec)?k_?sum")
+"""Hyundai's checksum signals: ``Checksum``, ``CheckSum_TCS3``, ``CR_VSM_ChkSum``,
+``WHL_SPD_Checksum_LSB`` / ``_MSB``."""
+
+
+def _hyundai_message_draft(message: Message) -> MessageDraft | None:
+    """The ``"hyundai"`` checksum of a frame opendbc's safety checks, on the first of its
+    checksum signals that fits (WHL_SPD11's low half); another frame's checksum is left as a
+    comment (opendbc knows its family no more than we do). WHL_SPD11's alive counter is split
+    over two signals, which a mapping's ``counter`` cannot name: said, not drafted."""
+    names = [s.name for s in message.signals if _HYUNDAI_CHECKSUM_NAME.search(s.name)]
+    if not names:
+        return None
+    if int(message.frame_id) not in HYUNDAI_CHECKED_FRAMES:
+        return MessageDraft(message.name, names[0], None, None)
+    for name in names:
+        try:
+            make_checksum(algorithm="hyundai", message=message, crc_signal=name, where="draft")
+        except ConfigError:
+            continue
+        split = int(message.frame_id) == HYUNDAI_BIT_COUNT_FRAME
+        return MessageDraft(message.name, name, None, "hyundai", note=(
+            "its alive counter is split in two (the tops of bytes 1 and 3): not checked")
+            if split else "")
+    return MessageDraft(message.name, names[0], None, None)
 
 
 def known_decoding(database: Database, dbc: str, role: str) -> Candidate | None:
@@ -421,6 +457,8 @@ def draft_toml(draft: Draft) -> str:
         else:
             lines.append(f"# crc = {_string(message.crc)}   # its family: smo-can inspect "
                          "names it on a capture")
+        if message.note:
+            lines.append(f"# {message.note}")
     for role in draft.roles:
         lines.append("")
         if role.chosen is None:

@@ -512,6 +512,7 @@ def _checksum_notes(config: CanConfig, tee: _Tee) -> tuple[list[Issue], list[str
                 notes.append(f"{name}.{signal.name} passes the {best[0]} checksum on all "
                              f"{len(frames)} frames tried; check it: [messages.{name}] crc = "
                              f'"{signal.name}", crc_algorithm = "{best[0]}"')
+                break  # (one checksum a message: WHL_SPD11's other half passes as well)
     return issues, notes
 
 

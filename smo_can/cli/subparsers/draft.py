@@ -4,12 +4,12 @@ For each input role the signal whose name says what it is (STEER_ANGLE, SAS_Angl
 LWI_Lenkradwinkel; YAW_RATE, ESP_Gierrate; LAT_ACCEL, ACCEL_Y ...) with the scale its unit
 gives (deg, deg/s, g, km/h to SI), a sign bit beside it as reverse_signal (VW's VZ), the
 speed from the rear wheels where no vehicle speed is named, and for opendbc's DBCs the
-checksum family and counter opendbc itself checks (Toyota, Honda, Hyundai CAN FD, FCA
-Giorgio, VW MQB with its data IDs). Other candidates are listed as comments. It is a draft:
-which candidate is your car's sensor, and every sign, are for ``smo-can inspect`` on a
-capture of the car, which names each fix. Bits a DBC names otherwise are drafted where they
-are known (a Honda's yaw rate in KINEMATICS.LAT_ACCEL); a role no signal is named as is
-left for you.
+checksum family and counter opendbc itself checks (Toyota, Honda, Hyundai / Kia CAN's wheel
+speeds, Hyundai CAN FD, FCA Giorgio, VW MQB with its data IDs). Other candidates are listed
+as comments. It is a draft: which candidate is your car's sensor, and every sign, are for
+``smo-can inspect`` on a capture of the car, which names each fix. Bits a DBC names
+otherwise are drafted where they are known (a Honda's yaw rate in KINEMATICS.LAT_ACCEL); a
+role no signal is named as is left for you.
 A file at -o that is not this same draft, nor a draft of the same DBC left as written (your
 edited mapping, a kept draft of another car), is never replaced.
 
