@@ -57,11 +57,12 @@ def _replay(mapping: Path, log: Path):  # type: ignore[no-untyped-def]
 
 
 def test_the_draft_checks_the_wheel_speeds_checksum(drafted: Path, capture: Path) -> None:
-    """The draft maps WHL_SPD11's checksum to the hyundai family; every frame passes it and
-    the estimate is valid."""
+    """The draft maps WHL_SPD11's checksum to the hyundai family and its alive counter's low
+    half as the counter; every frame passes both and the estimate is valid."""
     table = tomllib.loads(drafted.read_text())["messages"]["WHL_SPD11"]
-    assert table == {"crc": "WHL_SPD_Checksum_LSB", "crc_algorithm": "hyundai"}
-    assert "its alive counter is split in two" in drafted.read_text()
+    assert table == {"crc": "WHL_SPD_Checksum_LSB", "crc_algorithm": "hyundai",
+                     "counter": "WHL_SPD_AliveCounter_LSB"}
+    assert "a repeated frame is refused" in drafted.read_text()
     config = load_can_config(drafted)
     assert config.messages["WHL_SPD11"].checksum.algorithm == "hyundai"  # type: ignore[union-attr]
     result, processor = _replay(drafted, capture)
@@ -91,6 +92,24 @@ def test_each_corrupted_wheel_speed_frame_fails_the_checksum(drafted: Path, capt
     assert counters.rejects["crc"] == expected == counters.rejected > 2900
     assert "fails its hyundai checksum (WHL_SPD_Checksum_LSB)" in counters.details[
         ("crc", "WHL_SPD11")].example
+
+
+def test_a_repeated_wheel_speed_frame_is_refused_by_the_counters_low_half(
+        drafted: Path, capture: Path, tmp_path: Path) -> None:
+    """Every 10th WHL_SPD11 frame sent twice (a sender that repeats itself; the copy 1 ms
+    later, its checksum still good): each copy is a counter reject, nothing else is."""
+    repeated, copies = [], 0
+    for k, message in enumerate(read_log(capture)):
+        repeated.append(message)
+        if message.arbitration_id == WHEELS and k % 10 == 0:
+            repeated.append(can.Message(timestamp=message.timestamp + 0.001,
+                                        arbitration_id=WHEELS, is_extended_id=False,
+                                        data=message.data, channel=message.channel))
+            copies += 1
+    write_capture(repeated, tmp_path / "repeated.log")
+    _, processor = _replay(drafted, tmp_path / "repeated.log")
+    counters = processor.decoder.counters
+    assert counters.rejects["counter"] == copies == counters.rejected > 250
 
 
 def test_inspect_names_the_family_a_mapping_without_it_leaves_unchecked(

@@ -20,7 +20,12 @@ from dataclasses import dataclass
 
 from cantools.database.can import Database, Message, Signal
 
-from smo_can.can.checksums import HYUNDAI_BIT_COUNT_FRAME, HYUNDAI_CHECKED_FRAMES, make_checksum
+from smo_can.can.checksums import (
+    HYUNDAI_BIT_COUNT_FRAME,
+    HYUNDAI_CHECKED_FRAMES,
+    make_checksum,
+    signal_bits,
+)
 from smo_can.can.dbc import OPENDBC_PREFIX
 from smo_can.can.ranges import raw_span
 from smo_can.errors import ConfigError
@@ -369,7 +374,8 @@ def _hyundai_message_draft(message: Message) -> MessageDraft | None:
     """The ``"hyundai"`` checksum of a frame opendbc's safety checks, on the first of its
     checksum signals that fits (WHL_SPD11's low half); another frame's checksum is left as a
     comment (opendbc knows its family no more than we do). WHL_SPD11's alive counter is split
-    over two signals, which a mapping's ``counter`` cannot name: said, not drafted."""
+    over two signals, which a mapping's ``counter`` cannot join: its low half, a 2-bit count
+    of its own, is the counter (a repeated frame is caught, not a jump of 4)."""
     names = [s.name for s in message.signals if _HYUNDAI_CHECKSUM_NAME.search(s.name)]
     if not names:
         return None
@@ -380,10 +386,14 @@ def _hyundai_message_draft(message: Message) -> MessageDraft | None:
             make_checksum(algorithm="hyundai", message=message, crc_signal=name, where="draft")
         except ConfigError:
             continue
-        split = int(message.frame_id) == HYUNDAI_BIT_COUNT_FRAME
-        return MessageDraft(message.name, name, None, "hyundai", note=(
-            "its alive counter is split in two (the tops of bytes 1 and 3): not checked")
-            if split else "")
+        if int(message.frame_id) != HYUNDAI_BIT_COUNT_FRAME:
+            return MessageDraft(message.name, name, None, "hyundai")
+        low = next((s.name for s in message.signals if signal_bits(s) == (14, 15)), None)
+        return MessageDraft(message.name, name, low, "hyundai", note=(
+            "the alive counter's low 2 bits (its high 2, at the top of byte 3, are not "
+            "joined to them):\n# a repeated frame is refused, and so is the first after 3 "
+            "lost in a row")
+            if low is not None else "")
     return MessageDraft(message.name, names[0], None, None)
 
 
