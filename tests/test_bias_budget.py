@@ -38,9 +38,9 @@ def test_after_a_standstill_the_true_bias_counts_the_learned_yaw_rate_offset(
     truth = d.extra["true_lateral_acceleration_bias"]
     estimator = budget_tool.with_true_bias(vehicle_config_for("standstill_drive_off_stop"),
                                            truth)
-    recorder = budget_tool.LearningRows(estimator, estimator.bank, estimator.yaw_offset)
-    reported = run_estimator(recorder, d).columns["lateral_acceleration_bias"]
-    offset = np.array(recorder.yaw_rate_offset)
+    trace = run_estimator(estimator, d, probes=budget_tool.probes(estimator))
+    reported = trace.columns["lateral_acceleration_bias"]
+    offset = trace.probed["yaw_rate_offset"]
     assert np.max(np.abs(offset)) > 1e-3  # it did learn one (the drive's 0.15 deg/s)
     moving = d.vehicle_speed > 5.0
     np.testing.assert_allclose(reported[moving], (truth + d.vehicle_speed * offset)[moving],

@@ -187,6 +187,28 @@ def test_boundary_layer_option_reduces_chattering() -> None:
     assert sat_rms < 2.0 * sign_rms
 
 
+def test_probes_read_the_state_after_each_step() -> None:
+    """run_estimator's probes: the observer's adapted friction after each step, as a loop of
+    one's own reads it (the diagnoses in tools/ rely on it), and the estimates unchanged."""
+    drive = section4_drive(CONFIG.vehicle, "step_steer")
+    probed = SlidingModeObserver(CONFIG)
+    trace = run_estimator(probed, drive, probes={"friction": lambda: probed.rear_friction,
+                                                 "k": lambda: probed.rear_stiffness_factor})
+    stepped = SlidingModeObserver(CONFIG)
+    friction, previous = [], None
+    for t, sample in drive.samples():
+        stepped.step(sample, 0.01 if previous is None else t - previous)
+        previous = t
+        friction.append(stepped.rear_friction)
+    assert set(trace.probed) == {"friction", "k"}
+    assert np.array_equal(trace.probed["friction"], friction)
+    assert np.ptp(trace.probed["friction"]) > 0.01  # (it moves: the test can fail)
+    plain = run_estimator(SlidingModeObserver(CONFIG), drive)
+    assert plain.probed == {}
+    for name, column in plain.columns.items():
+        assert np.array_equal(column, trace.columns[name], equal_nan=True), name
+
+
 def test_unknown_estimator_name_lists_the_choices() -> None:
     with pytest.raises(ConfigError, match="smo, fw, linear, integration"):
         make_estimator("kalman", CONFIG)

@@ -23,13 +23,14 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from typing import NamedTuple
 
 import numpy as np
 
 from smo_can.estimation.bank import BankBiasEstimator
-from smo_can.estimation.records import Estimate, Estimator, SensorSample
+from smo_can.estimation.records import Estimator
 from smo_can.estimation.registry import make_estimator
 from smo_can.estimation.vehicle import VehicleConfig
 from smo_can.estimation.yaw_offset import YawRateOffsetEstimator
@@ -65,29 +66,11 @@ class TrueBias(BankBiasEstimator):
         return self.bias
 
 
-class LearningRows:
-    """An estimator wrapped to record, per step, whether its bank estimator was learning and
-    the yaw-rate offset [rad/s] it had learned."""
-
-    def __init__(self, estimator: Estimator, bank: BankBiasEstimator,
-                 yaw_offset: YawRateOffsetEstimator) -> None:
-        self.name = estimator.name
-        self._estimator = estimator
-        self._bank = bank
-        self._yaw_offset = yaw_offset
-        self.learning: list[bool] = []
-        self.yaw_rate_offset: list[float] = []
-
-    def step(self, sample: SensorSample, dt: float) -> Estimate:
-        estimate = self._estimator.step(sample, dt)
-        self.learning.append(self._bank.learning)
-        self.yaw_rate_offset.append(self._yaw_offset.offset)
-        return estimate
-
-    def reset(self) -> None:
-        self._estimator.reset()
-        self.learning.clear()
-        self.yaw_rate_offset.clear()
+def probes(estimator: Estimator) -> dict[str, Callable[[], float]]:
+    """run_estimator's probes of whether the SMO's bank estimator was learning (1.0 / 0.0)
+    and the yaw-rate offset [rad/s] it had learned, per step."""
+    bank, yaw_offset = estimator.bank, estimator.yaw_offset  # type: ignore[attr-defined]
+    return {"learning": lambda: float(bank.learning), "yaw_rate_offset": lambda: yaw_offset.offset}
 
 
 class Budget(NamedTuple):
@@ -129,14 +112,13 @@ def budget(job: tuple[str, int]) -> Budget:
     truth = drive.extra["true_lateral_acceleration_bias"]
     config = vehicle_config_for(name)
     smo = make_estimator("smo", config)
-    recorder = LearningRows(smo, smo.bank, smo.yaw_offset)  # type: ignore[attr-defined]
-    learned_trace = run_estimator(recorder, drive)
+    learned_trace = run_estimator(smo, drive, probes=probes(smo))
     learned = score_trace(drive, learned_trace, "smo")
     mask = score_mask(drive, learned_trace)
     # the bias of a_y - u (r_m - the learned yaw-rate offset), which the observer estimates
-    offset_term = drive.vehicle_speed * np.array(recorder.yaw_rate_offset)
+    offset_term = drive.vehicle_speed * learned_trace.probed["yaw_rate_offset"]
     bias_error = learned_trace.columns["lateral_acceleration_bias"] - (truth + offset_term)
-    learning = np.array(recorder.learning, dtype=bool)
+    learning = learned_trace.probed["learning"] > 0.5
     raw = drive.lateral_acceleration - drive.vehicle_speed * drive.yaw_rate + offset_term
     quasi_steady = (float(np.mean(raw[learning]) - np.mean((truth + offset_term)[learning]))
                     if learning.any() else float("nan"))

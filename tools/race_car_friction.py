@@ -26,6 +26,7 @@ import numpy as np
 
 from smo_can.estimation.observer import SlidingModeObserver
 from smo_can.estimation.registry import make_estimator
+from smo_can.scoring.evaluate import run_estimator
 from smo_can.sim.maneuvers import race_laps_dry, vehicle_config_for
 from smo_can.sim.simulate import simulate
 
@@ -44,22 +45,18 @@ def diagnose(job: tuple[int, float, float, float]) -> str:
         config.observer, linear_friction_margin=margin, maximum_friction=cap))
     estimator = make_estimator("smo", config)
     assert isinstance(estimator, SlidingModeObserver)
-    body, friction = [], []
-    previous = None
-    for t, sample in drive.samples():
-        estimate = estimator.step(sample, 0.01 if previous is None else t - previous)
-        previous = t
-        body.append(estimate.body_slip_angle if estimate.valid else np.nan)
-        friction.append(estimator.rear_friction)
+    trace = run_estimator(estimator, drive, probes={"friction": lambda: estimator.rear_friction})
+    body = np.where(trace.valid > 0.5, trace.columns["body_slip_angle"], np.nan)
+    friction = trace.probed["friction"]
     truth = np.degrees(drive.reference["body_slip_angle"])
-    error = np.degrees(np.array(body)) - truth
+    error = np.degrees(body) - truth
     valid = np.isfinite(error)
     hard = valid & (np.abs(drive.extra["true_lateral_acceleration"]) > HARD_CORNER)
     signed = np.mean(error[hard] * np.sign(truth[hard])) / np.mean(np.abs(truth[hard]))
     return (f"seed {seed}  grip {grip:4.2f}  margin {margin:3.1f}  cap {cap:3.1f}: body slip RMS "
             f"{np.sqrt(np.mean(error[valid] ** 2)):.2f}, hard corners "
             f"{np.sqrt(np.mean(error[hard] ** 2)):.2f} deg, signed {100.0 * signed:+4.0f}% of "
-            f"|truth|, rear friction {np.median(np.asarray(friction)[hard]):.2f}")
+            f"|truth|, rear friction {np.median(friction[hard]):.2f}")
 
 
 def _floats(text: str) -> list[float]:

@@ -22,6 +22,7 @@ import numpy as np
 
 from smo_can.estimation.observer import SlidingModeObserver
 from smo_can.estimation.registry import make_estimator
+from smo_can.scoring.evaluate import run_estimator
 from smo_can.sim.maneuvers import make_drive, vehicle_config_for
 
 DRIVES = ("slow_j_turn_snow", "suv_slow_j_turn_snow")
@@ -41,31 +42,27 @@ def diagnose(name: str, seed: int) -> str:
     estimator = make_estimator("smo", vehicle_config_for(name))
     assert isinstance(estimator, SlidingModeObserver)
     true_bias = drive.extra["true_lateral_acceleration_bias"]
-    frictions, errors, bounds, bias_errors, late = [], [], [], [], []
-    integrated = 0.0  # the bias error over TURN_IN [m/s]
-    previous = None
-    for k, (t, sample) in enumerate(drive.samples()):
-        dt = 0.01 if previous is None else t - previous
-        previous = t
-        estimate = estimator.step(sample, dt)
-        velocity_error = estimate.lateral_velocity - drive.reference["lateral_velocity"][k]
-        if TURN_IN[0] <= t <= TURN_IN[1]:
-            integrated += dt * (estimate.lateral_acceleration_bias - true_bias[k])
-        if LATE_BUILD_UP[0] <= t <= LATE_BUILD_UP[1]:
-            late.append(velocity_error)
-        if BUILD_UP[0] <= t <= BUILD_UP[1]:
-            frictions.append(max(estimator.front_friction, estimator.rear_friction))
-            errors.append(abs(velocity_error))
-            bounds.append(estimator.trust.velocity_bound)
-        if any(abs(t - second) < 0.005 for second in BIAS_SECONDS):
-            bias_errors.append(abs(estimate.lateral_acceleration_bias - true_bias[k]))
+    trace = run_estimator(estimator, drive, probes={
+        "friction": lambda: max(estimator.front_friction, estimator.rear_friction),
+        "bound": lambda: estimator.trust.velocity_bound})
+    t = drive.time
+    dt = np.diff(t, prepend=t[0] - 0.01)
+    velocity_error = trace.columns["lateral_velocity"] - drive.reference["lateral_velocity"]
+    bias_error = trace.columns["lateral_acceleration_bias"] - true_bias
+    turn_in = (TURN_IN[0] <= t) & (t <= TURN_IN[1])
+    late = (LATE_BUILD_UP[0] <= t) & (t <= LATE_BUILD_UP[1])
+    build_up = (BUILD_UP[0] <= t) & (t <= BUILD_UP[1])
+    seconds = np.any([np.abs(t - second) < 0.005 for second in BIAS_SECONDS], axis=0)
+    frictions, bounds = trace.probed["friction"][build_up], trace.probed["bound"][build_up]
+    errors, bias_errors = np.abs(velocity_error[build_up]), np.abs(bias_error[seconds])
+    integrated = float(np.sum(dt[turn_in] * bias_error[turn_in]))  # over TURN_IN [m/s]
     road = float(np.median(drive.extra["mu"]))
     return (f"{name} seed {seed}: bias error at most {max(bias_errors):.3f} m/s^2; "
             f"{BUILD_UP[0]:g}-{BUILD_UP[1]:g} s: adapted friction {np.mean(frictions):.2f} "
             f"(road {road:.2f}), |e_v| {np.mean(errors):.3f} m/s, velocity bound "
             f"{np.mean(bounds):.3f} m/s; bias error over {TURN_IN[0]:g}-{TURN_IN[1]:g} s "
             f"{integrated:+.3f} m/s, e_v over {LATE_BUILD_UP[0]:g}-{LATE_BUILD_UP[1]:g} s "
-            f"{np.mean(late):+.3f} m/s")
+            f"{np.mean(velocity_error[late]):+.3f} m/s")
 
 
 def main(argv: list[str] | None = None) -> int:

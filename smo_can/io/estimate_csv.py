@@ -7,7 +7,7 @@ import csv
 import io
 import math
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +27,9 @@ class EstimateTrace:
     time: FloatArray
     columns: dict[str, FloatArray]
     valid: FloatArray
+    probed: dict[str, FloatArray] = field(default_factory=dict)
+    """What :func:`~smo_can.scoring.evaluate.run_estimator`'s ``probes`` read after each step,
+    by their names (an estimator's internal state for a diagnosis; never written to a CSV)."""
 
 
 ESTIMATE_COLUMNS = (

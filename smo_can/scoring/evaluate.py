@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from operator import attrgetter
 
@@ -25,14 +26,20 @@ ROWS_AT_ONCE = 4096
 numpy store per value and row cost as much as a compiled step)."""
 
 
-def run_estimator(estimator: Estimator, drive: Drive) -> EstimateTrace:
-    """Step ``estimator`` once per row of ``drive`` with the row's own dt."""
+def run_estimator(estimator: Estimator, drive: Drive, *,
+                  probes: Mapping[str, Callable[[], float]] | None = None) -> EstimateTrace:
+    """Step ``estimator`` once per row of ``drive`` with the row's own dt. ``probes``: values
+    read after each step, in the trace's ``probed`` by their names (the estimator's internal
+    state, e.g. ``lambda: observer.rear_friction``: a diagnosis reads it without a loop of
+    its own)."""
     n = len(drive)
     out = np.zeros((len(TRACE_COLUMNS), n))
     valid = np.zeros(n)
     pick = attrgetter(*TRACE_COLUMNS)
     rows: list[tuple[float, ...]] = []
     flags: list[bool] = []
+    read = tuple((probes or {}).values())
+    probed: list[tuple[float, ...]] = []
     done = 0
     previous_time: float | None = None
     for t, sample in drive.samples():
@@ -41,10 +48,14 @@ def run_estimator(estimator: Estimator, drive: Drive) -> EstimateTrace:
         e = estimator.step(sample, dt)
         rows.append(pick(e))
         flags.append(e.valid)
+        if read:
+            probed.append(tuple(probe() for probe in read))
         if len(rows) == ROWS_AT_ONCE:
             done = _store_rows(out, valid, done, rows, flags)
     _store_rows(out, valid, done, rows, flags)
-    return EstimateTrace(drive.time, dict(zip(TRACE_COLUMNS, out, strict=True)), valid)
+    columns = np.array(probed, dtype=np.float64).reshape(n, len(read)).T
+    return EstimateTrace(drive.time, dict(zip(TRACE_COLUMNS, out, strict=True)), valid,
+                         dict(zip(probes or {}, columns, strict=True)))
 
 
 def _store_rows(out: FloatArray, valid: FloatArray, done: int, rows: list[tuple[float, ...]],
