@@ -405,10 +405,10 @@ def test_hyundai_packer_frames_match_opendbc_and_every_covered_corruption_fails(
     rng = random.Random(23)
     for name, crc_signals in HYUNDAI_CHECKED.items():
         msg = database.get_message_by_name(name)
-        for crc_signal in crc_signals:
-            checksum = make_checksum(algorithm="hyundai", message=msg, crc_signal=crc_signal,
-                                     where=f"[messages.{name}]")
-            assert isinstance(checksum, HyundaiChecksum)
+        # (either half of WHL_SPD11's checksum names the same one)
+        checksum, *others = {make_checksum(algorithm="hyundai", message=msg, crc_signal=crc,
+                                           where=f"[messages.{name}]") for crc in crc_signals}
+        assert isinstance(checksum, HyundaiChecksum) and not others
         uncovered = HYUNDAI_UNCOVERED.get(name, set())
         for _ in range(40):
             values = {k: v for k, v in random_values(msg, rng).items() if k not in crc_signals}

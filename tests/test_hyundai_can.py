@@ -112,20 +112,92 @@ def test_a_repeated_wheel_speed_frame_is_refused_by_the_counters_low_half(
     assert counters.rejects["counter"] == copies == counters.rejected > 250
 
 
-def test_inspect_names_the_family_a_mapping_without_it_leaves_unchecked(
-        drafted: Path, capture: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """The draft without its WHL_SPD11 table: inspect finds the checksum (once, though both of
-    its halves pass) and names the lines that check it."""
-    text = drafted.read_text()
-    bare = tmp_path / "bare.toml"
-    bare.write_text(re.sub(r"\[messages.WHL_SPD11\]\n(.*\n)*?\n", "", text))
-    assert "WHL_SPD11" not in tomllib.loads(bare.read_text())["messages"]
-    assert main(["simulate", MANEUVER, "-d", str(tmp_path)]) == 0
+@pytest.fixture(scope="module")
+def bare(drafted: Path) -> Path:
+    """The draft without its WHL_SPD11 table (a newcomer's own first mapping)."""
+    path = drafted.parent / "bare.toml"
+    path.write_text(re.sub(r"\[messages.WHL_SPD11\]\n(.*\n)*?\n", "", drafted.read_text()))
+    assert "WHL_SPD11" not in tomllib.loads(path.read_text())["messages"]
+    return path
+
+
+@pytest.fixture(scope="module")
+def vehicle(drafted: Path) -> Path:
+    """The simulated car's vehicle TOML."""
+    assert main(["simulate", MANEUVER, "-d", str(drafted.parent)]) == 0
+    return drafted.parent / f"{MANEUVER}.toml"
+
+
+def _inspect(log: Path, mapping: Path, vehicle: Path, capsys: pytest.CaptureFixture[str]) -> str:
     capsys.readouterr()
-    main(["inspect", str(capture), "--config", str(bare), "--vehicle",
-          str(tmp_path / f"{MANEUVER}.toml")])
-    out = capsys.readouterr().out
-    found = re.findall(r"WHL_SPD11.WHL_SPD_Checksum_\w+ passes the (\S+) checksum on all \d+ "
-                       r'frames tried; check it: \[messages.WHL_SPD11\] crc = '
-                       r'"WHL_SPD_Checksum_LSB", crc_algorithm = "hyundai"', out)
-    assert found == ["hyundai"], out
+    main(["inspect", str(log), "--config", str(mapping), "--vehicle", str(vehicle)])
+    return capsys.readouterr().out
+
+
+def test_inspect_names_the_family_a_mapping_without_it_leaves_unchecked(
+        bare: Path, capture: Path, vehicle: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Inspect finds WHL_SPD11's checksum (once, though both of its halves pass) and names
+    the lines that check it; the wheel speeds' values are shown, and the speed, their mean,
+    is not held against them."""
+    out = _inspect(capture, bare, vehicle, capsys)
+    found = re.findall(r"WHL_SPD11\.\S+ passes the (\S+) checksum on all \d+ distinct frames "
+                       r"tried; check it: \[messages.WHL_SPD11\] crc = \"(\w+)\", "
+                       r'crc_algorithm = "hyundai"', out)
+    assert found == [("hyundai", "WHL_SPD_Checksum_LSB")], out
+    # SAS11's first frames on the straight are all alike (all zero): they pass a nibble sum
+    # and say nothing of its CheckSum (which the capture leaves 0: it is not a checksum)
+    assert "SAS11.CheckSum passes" not in out, out
+    assert re.search(r"wheel_speed_rear_left: WHL_SPD11.WHL_SPD_RL: \d+ frames, .*, "
+                     r"min/p1/p50/p99/max [\d.]+/.* m/s\n", out), out
+    assert "not judged (the speed is the rear wheels' mean" in out, out
+
+
+def test_inspect_tells_a_car_that_sends_no_checksum_to_drop_it(
+        drafted: Path, bare: Path, vehicle: Path, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """A legacy Hyundai (opendbc checks neither there) leaves WHL_SPD11's checksum and
+    counter 0, as a capture made with the bare mapping does: the drafted checksum fails on
+    every frame, and inspect says to remove it, not to look for another family."""
+    write_capture(bus_frames(first_minute(MANEUVER), with_periods(bare, PERIODS)),
+                  tmp_path / "legacy.log")
+    out = _inspect(tmp_path / "legacy.log", drafted, vehicle, capsys)
+    assert re.search(r"WHL_SPD11: \d+ of \d+ distinct frames fail the hyundai checksum", out), out
+    assert ("remove crc (and a counter that stands still too) from [messages.WHL_SPD11]: "
+            "WHL_SPD_Checksum_LSB is 0 in all") in out, out
+
+
+def test_inspect_says_a_repeated_count_is_no_skip_to_allow(
+        drafted: Path, capture: Path, vehicle: Path, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """Every 10th WHL_SPD11 frame sent twice: the counter's finding names the repeats, and
+    does not advise raising max_counter_skips (no tolerance forgives a repeat)."""
+    repeated = []
+    for k, message in enumerate(read_log(capture)):
+        repeated.append(message)
+        if message.arbitration_id == WHEELS and k % 10 == 0:
+            repeated.append(can.Message(timestamp=message.timestamp + 0.001,
+                                        arbitration_id=WHEELS, is_extended_id=False,
+                                        data=message.data, channel=message.channel))
+    write_capture(repeated, tmp_path / "repeated.log")
+    out = _inspect(tmp_path / "repeated.log", drafted, vehicle, capsys)
+    assert "WHL_SPD_AliveCounter_LSB repeats its count (" in out, out
+    assert "raise [can] max_counter_skips" not in out, out
+
+
+def test_inspect_names_a_message_that_came_with_the_other_id_format(
+        drafted: Path, capture: Path, vehicle: Path, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """Every WHL_SPD11 frame as a 29-bit ID: inspect's finding says so, with the DBC's
+    format, and so does replay's error (nothing estimated without the speed)."""
+    frames = [can.Message(timestamp=m.timestamp, arbitration_id=m.arbitration_id,
+                          is_extended_id=m.arbitration_id == WHEELS, data=m.data,
+                          channel=m.channel) for m in read_log(capture)]
+    write_capture(frames, tmp_path / "extended.log")
+    out = _inspect(tmp_path / "extended.log", drafted, vehicle, capsys)
+    assert re.search(r"no frame of WHL_SPD11 \(0x386, 11-bit in the DBC\) in the log, but "
+                     r"0x386 as a 29-bit ID \(of the log's 3001 look-alike frames\)", out), out
+    assert main(["replay", str(tmp_path / "extended.log"), "--config", str(drafted),
+                 "--vehicle", str(vehicle)]) == 3
+    error = capsys.readouterr().err
+    assert "; WHL_SPD11 (0x386) came as a 29-bit ID: check its extended flag in the DBC" in (
+        error), error

@@ -127,8 +127,8 @@ def test_inspect_names_the_checksum_family_a_bare_mapping_leaves_unchecked(
     assert main(["inspect", str(capture), "--config", str(bare), "--vehicle", str(vehicle)]) == 0
     out = capsys.readouterr().out
     for name in ("STEERING_SENSORS", "WHEEL_SPEEDS"):  # (the wheels' frames all kept)
-        assert re.search(rf"{name}.CHECKSUM passes the hyundai-canfd checksum on all \d+ frames "
-                         rf'tried; check it: \[messages.{name}\] crc = "CHECKSUM", '
+        assert re.search(rf"{name}.CHECKSUM passes the hyundai-canfd checksum on all \d+ distinct "
+                         rf'frames tried; check it: \[messages.{name}\] crc = "CHECKSUM", '
                          r'crc_algorithm = "hyundai-canfd"', out), out
 
 

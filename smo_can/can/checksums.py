@@ -61,6 +61,7 @@ changes the caller's frame.
 
 from __future__ import annotations
 
+import re
 from binascii import crc_hqx
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -76,8 +77,14 @@ ALGORITHMS: tuple[str, ...] = ("j1850", "toyota", "honda", "hyundai", "hyundai-c
                                "fca-giorgio", "autosar-p1", "autosar-p2", "autosar-p5")
 """The values of ``crc_algorithm``."""
 
+CHECKSUM_NAME = re.compile(r"(?i)(checksum|chksum|crc|(^|_)sum$|^.*sum$)")
+"""The names DBCs give checksum signals (CHECKSUM, CRC, CheckSum_TCS3, CR_VSM_ChkSum, ...)."""
+
 DEFAULT_ALGORITHM = "j1850"
 """The algorithm of a message whose configuration names none (today's behaviour)."""
+
+WITHOUT_DATA_ID: tuple[str, ...] = ("toyota", "honda", "hyundai", "hyundai-canfd", "fca-giorgio")
+"""The families whose checksum covers no data ID (``data_id`` is refused for them)."""
 
 DATA_ID_MODES: tuple[str, ...] = ("both", "alt", "low", "nibble")
 """The values of ``data_id_mode`` (AUTOSAR E2E Profile 1 only; default ``"both"``)."""
@@ -190,8 +197,12 @@ HYUNDAI_BIT_COUNT_FRAME = 0x386
 """The frame (WHL_SPD11) whose ``"hyundai"`` checksum counts bits; the others sum nibbles."""
 HYUNDAI_BIT_COUNT_PLACE = (46, 47, 62, 63)
 """Its checksum's frame bits (``8 * byte + bit``), least significant first."""
-_HYUNDAI_BIT_COUNT_MASK = int.from_bytes(bytes((0xFF, 0x3F) * 4), "little")
-"""The bits it counts: all but the top two of bytes 1, 3, 5 and 7 (the counter and itself)."""
+HYUNDAI_BIT_COUNT_COUNTER = (14, 15, 30, 31)
+"""Its alive counter's frame bits, least significant first (opendbc's ``hyundai_get_counter``):
+the low half at the top of byte 1, the high half at the top of byte 3."""
+_HYUNDAI_BIT_COUNT_MASK = (1 << 64) - 1 - sum(
+    1 << bit for bit in HYUNDAI_BIT_COUNT_COUNTER + HYUNDAI_BIT_COUNT_PLACE)
+"""The bits it counts: all but the counter's and its own."""
 HYUNDAI_CHECKED_FRAMES = (0x260, 0x386, 0x394, 0x421)
 """The frames whose ``"hyundai"`` checksum opendbc's safety checks (EMS16, WHL_SPD11, TCS13,
 SCC12: ``hyundai_get_checksum``); it knows no other Hyundai classic CAN checksum (ESP12's,
@@ -524,8 +535,7 @@ def _data_id_list(values: object, where: str) -> tuple[int, ...]:
 
 def _refuse_options(algorithm: str, data_id: object, data_id_list: object,
                     data_id_mode: object, where: str) -> None:
-    if data_id is not None and algorithm in ("toyota", "honda", "hyundai", "hyundai-canfd",
-                                             "fca-giorgio"):
+    if data_id is not None and algorithm in WITHOUT_DATA_ID:
         raise ConfigError(f"{where}: {_quoted(algorithm)} has no data ID: data_id = {data_id!r} "
                           "is meaningless here; remove it")
     if data_id is not None and algorithm == "autosar-p2":

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 from cantools.database.can import Database, Message, Signal
 
 from smo_can.can.checksums import (
+    CHECKSUM_NAME,
+    HYUNDAI_BIT_COUNT_COUNTER,
     HYUNDAI_BIT_COUNT_FRAME,
     HYUNDAI_CHECKED_FRAMES,
     make_checksum,
@@ -365,18 +367,14 @@ def _message_draft(message: Message, family: str | None) -> MessageDraft | None:
                         family, data_ids if family == "autosar-p2" else ())
 
 
-_HYUNDAI_CHECKSUM_NAME = re.compile(r"(?i)ch(ec)?k_?sum")
-"""Hyundai's checksum signals: ``Checksum``, ``CheckSum_TCS3``, ``CR_VSM_ChkSum``,
-``WHL_SPD_Checksum_LSB`` / ``_MSB``."""
-
-
 def _hyundai_message_draft(message: Message) -> MessageDraft | None:
     """The ``"hyundai"`` checksum of a frame opendbc's safety checks, on the first of its
     checksum signals that fits (WHL_SPD11's low half); another frame's checksum is left as a
     comment (opendbc knows its family no more than we do). WHL_SPD11's alive counter is split
     over two signals, which a mapping's ``counter`` cannot join: its low half, a 2-bit count
-    of its own, is the counter (a repeated frame is caught, not a jump of 4)."""
-    names = [s.name for s in message.signals if _HYUNDAI_CHECKSUM_NAME.search(s.name)]
+    of its own, is the counter (a repeated frame is caught, not a jump of 4). opendbc checks
+    neither on its legacy cars (``hyundaiLegacy``): the note says so."""
+    names = [s.name for s in message.signals if CHECKSUM_NAME.search(s.name)]
     if not names:
         return None
     if int(message.frame_id) not in HYUNDAI_CHECKED_FRAMES:
@@ -388,11 +386,14 @@ def _hyundai_message_draft(message: Message) -> MessageDraft | None:
             continue
         if int(message.frame_id) != HYUNDAI_BIT_COUNT_FRAME:
             return MessageDraft(message.name, name, None, "hyundai")
-        low = next((s.name for s in message.signals if signal_bits(s) == (14, 15)), None)
+        low = next((s.name for s in message.signals
+                    if signal_bits(s) == HYUNDAI_BIT_COUNT_COUNTER[:2]), None)
         return MessageDraft(message.name, name, low, "hyundai", note=(
             "the alive counter's low 2 bits (its high 2, at the top of byte 3, are not "
             "joined to them):\n# a repeated frame is refused, and so is the first after 3 "
-            "lost in a row")
+            "lost in a row.\n# opendbc's legacy cars (LEGACY_SAFETY_MODE_CAR: Elantra, "
+            "Genesis, G70, G80, Ioniq EV Ltd,\n# Ioniq HEV 2022, Veloster, Ceed, Optima) send "
+            "neither: if inspect finds them standing still,\n# remove counter and crc")
             if low is not None else "")
     return MessageDraft(message.name, names[0], None, None)
 

@@ -14,6 +14,7 @@ that pins it.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import re
@@ -27,7 +28,7 @@ import numpy as np
 from cantools.database.can import Message
 from cantools.database.errors import Error as CantoolsError
 
-from smo_can.can.checksums import ALGORITHMS, make_checksum
+from smo_can.can.checksums import ALGORITHMS, CHECKSUM_NAME, WITHOUT_DATA_ID, make_checksum
 from smo_can.can.config import CanConfig, SignalMapping
 from smo_can.can.draft import DIMENSIONS, UNIT_SCALES, unit_scale, wheel_position
 from smo_can.can.layout import bit_field
@@ -47,7 +48,7 @@ from smo_can.estimation.records import SensorSample
 from smo_can.estimation.registry import make_estimator
 from smo_can.estimation.roles import ROLE_UNITS, SENSOR_ROLES
 from smo_can.estimation.vehicle import VehicleConfig
-from smo_can.io.logs import read_log
+from smo_can.io.logs import FrameFilter, read_log
 
 REJECT_SHARE = 0.01
 """A kind of reject on more than this share of its message's frames is a finding."""
@@ -64,8 +65,11 @@ STANDSTILL_SPEED = 0.05
 """Rows below this speed [m/s] are standstill (the yaw-rate offset)."""
 KEPT_FRAMES = 400
 """Frames kept per message for the checksum trials."""
+TRIAL_FRAMES = 20
+"""Distinct frames of the DBC's length a checksum trial needs to name a family: 20 frames
+pass a 4-bit checksum by chance once in 16^20; frames all alike say nothing (a steering
+sensor's all-zero frames on a straight pass a nibble sum)."""
 
-_CHECKSUM_NAME = re.compile(r"(?i)(checksum|chksum|crc|(^|_)sum$|^.*sum$)")
 _TRIED = tuple(a for a in ALGORITHMS if not a.startswith("autosar-"))
 """Checksum families a trial can check without a data ID (the AUTOSAR profiles need one, or
 P2 a list of 16)."""
@@ -83,8 +87,8 @@ class RoleReport:
     period: MeasuredPeriod | None
     """Over the whole log (None: fewer than two frames)."""
     values: tuple[float, float, float, float, float] | None
-    """min, 1st, 50th, 99th percentile, max [SI] over the ticks it was fresh (None: none,
-    or a role with no per-tick column: a wheel speed)."""
+    """min, 1st, 50th, 99th percentile, max [SI] over the ticks it was fresh (a mapped wheel
+    speed, which has no per-tick column: over its frames in range; None: none)."""
     stale_ticks: int | None
 
     def describe(self) -> str:
@@ -483,34 +487,53 @@ def _trials(message: Message, signal: str, frames: list[bytes]) -> dict[str, int
     return passed
 
 
+def _constant_crc_fix(message: Message, crc: str, frames: list[bytes]) -> str:
+    """The fix for a checksum that fails on frames whose CRC signal never changes while the
+    rest does (empty: it changes): the car sends none there (opendbc's "legacy" Hyundais
+    leave WHL_SPD11's 0)."""
+    values = {d[crc] for d in (_raw(message, data) for data in frames) if d is not None}
+    if len(values) != 1:
+        return ""
+    return (f"remove crc (and a counter that stands still too) from [messages.{message.name}]: "
+            f"{crc} is {values.pop()} in all {len(frames)} distinct frames, so the car sends "
+            "no checksum there (as opendbc's legacy Hyundais in WHL_SPD11)")
+
+
 def _checksum_notes(config: CanConfig, tee: _Tee) -> tuple[list[Issue], list[str]]:
     """Checksums that fail, with the family that passes; checksums the mapping leaves
     unchecked, with the lines that check them."""
     issues, notes = [], []
     for name, settings in config.messages.items():
         message = config.database.get_message_by_name(name)
-        frames = tee.kept.get((settings.frame_id, settings.extended), [])[:KEPT_FRAMES]
-        if len(frames) < 20:
+        # (a frame of another length is the DLC check's; the same frame twice tells no more)
+        frames = list(dict.fromkeys(
+            data for data in tee.kept.get((settings.frame_id, settings.extended), [])[:KEPT_FRAMES]
+            if len(data) == message.length))
+        if len(frames) < TRIAL_FRAMES:
             continue
         if settings.crc is not None and settings.checksum is not None:
             failing = sum(1 for data in frames if not settings.checksum.valid(data))
             if failing > REJECT_SHARE * len(frames):
                 passed = _trials(message, settings.crc, frames)
                 best = [a for a, n in passed.items() if n == len(frames)]
+                keys = ("crc and crc_algorithm" if settings.checksum.algorithm in WITHOUT_DATA_ID
+                        else "crc, crc_algorithm and data_id")
                 fix = (f'crc_algorithm = "{best[0]}" in [messages.{name}]' if best else
-                       f"check crc, crc_algorithm and data_id in [messages.{name}] (or an "
-                       "AUTOSAR profile with its data ID)")
-                issues.append(Issue(name, f"{failing} of its first {len(frames)} frames fail "
+                       _constant_crc_fix(message, settings.crc, frames) or
+                       f"check {keys} in [messages.{name}] (or an AUTOSAR profile with its "
+                       "data ID)")
+                issues.append(Issue(name, f"{failing} of {len(frames)} distinct frames fail "
                                           f"the {settings.checksum.algorithm} checksum", fix))
             continue
         for signal in message.signals:
-            if not _CHECKSUM_NAME.search(signal.name):
+            if not CHECKSUM_NAME.search(signal.name):
                 continue
             passed = _trials(message, signal.name, frames)
             best = [a for a, n in passed.items() if n == len(frames)]
             if best:
                 notes.append(f"{name}.{signal.name} passes the {best[0]} checksum on all "
-                             f"{len(frames)} frames tried; check it: [messages.{name}] crc = "
+                             f"{len(frames)} distinct frames tried; check it: "
+                             f"[messages.{name}] crc = "
                              f'"{signal.name}", crc_algorithm = "{best[0]}"')
                 break  # (one checksum a message: WHL_SPD11's other half passes as well)
     return issues, notes
@@ -585,12 +608,35 @@ def _reject_issues(processor: TickProcessor, config: CanConfig, tee: _Tee
                      f"DBC's unit) in [signals.{role}]",
             "counter": (f"fix {message}'s checksum first: a frame it rejects leaves a gap in "
                         "the counter's sequence" if message in failing_crc else
-                        f"check counter in [messages.{message}] or raise [can] max_counter_skips"),
+                        _counter_fix(config, message, tee)),
             "dlc": f"check that {message} is this car's message (its length in the DBC)",
             "status": f"check status / usable in [messages.{message}]",
         }.get(reason, "check the mapping of this message")
         issues.append(Issue(where, text, fix))
     return issues, notes
+
+
+def _counter_fix(config: CanConfig, name: str, tee: _Tee) -> str:
+    """What to do of a message's counter rejects: a repeated count is a sender that repeats
+    its frame (a frozen ECU, or two on one ID), which no tolerance fixes; a jump is missed
+    frames, up to the counter's ``max_counter_skips`` limit."""
+    settings = config.messages[name]
+    message = config.database.get_message_by_name(name)
+    assert settings.counter is not None
+    modulo = 1 << message.get_signal_by_name(settings.counter).length
+    decoded = [_raw(message, data) for data in
+               tee.kept.get((settings.frame_id, settings.extended), [])[:KEPT_FRAMES]]
+    values = [int(d[settings.counter]) for d in decoded if d is not None]
+    steps = [(b - a) % modulo for a, b in itertools.pairwise(values)]
+    repeats = steps.count(0)
+    if repeats and repeats >= sum(1 for step in steps if step > 1 + config.max_counter_skips):
+        return (f"{settings.counter} repeats its count ({repeats} of the first {len(steps)} "
+                f"steps): the sender repeats frames (frozen, or two senders on one ID), which "
+                f"no max_counter_skips forgives; check counter in [messages.{name}]")
+    if config.max_counter_skips >= modulo - 2:
+        return (f"check counter in [messages.{name}] (its {modulo} values allow no more "
+                "max_counter_skips)")
+    return f"check counter in [messages.{name}] or raise [can] max_counter_skips"
 
 
 def _range_end_notes(config: CanConfig, processor: TickProcessor
@@ -678,10 +724,14 @@ def _offset_notes(result: ReplayResult, vehicle: VehicleConfig) -> tuple[list[Is
 
 
 def _speed_notes(result: ReplayResult, wheels: tuple[np.ndarray, np.ndarray] | None,
-                 how: str) -> tuple[list[Issue], list[str]]:
+                 how: str, config: CanConfig) -> tuple[list[Issue], list[str]]:
+    if "vehicle_speed" not in config.inputs:
+        return [], ["speed against the wheel speeds: not judged (the speed is the rear "
+                    "wheels' mean: no vehicle speed is mapped to hold them against)"]
     if wheels is None:
-        return [], ["speed against the wheel speeds: not judged (no rear wheel speeds mapped "
-                    "or found in the DBC)"]
+        return [], ["speed against the wheel speeds: not judged (" + (
+            f"no wheel-speed frame in range: {how}" if how else
+            "no rear wheel speeds mapped or found in the DBC") + ")"]
     speed = result.drive.vehicle_speed
     mean = 0.5 * (wheels[0] + wheels[1])
     moving = np.isfinite(speed) & np.isfinite(mean) & (mean > 5.0)
@@ -706,6 +756,22 @@ def _kept_whole(config: CanConfig, wheels: _Wheels | None) -> frozenset[tuple[in
     return frozenset(keys)
 
 
+def _no_frame_issue(report: RoleReport, config: CanConfig, frames: FrameFilter | None
+                    ) -> Issue:
+    """A role whose message never came: its ID in the other 11/29-bit format is named (a DBC
+    whose extended flag is not the car's)."""
+    settings = config.messages[report.message]
+    bits = ("29-bit", "11-bit") if settings.extended else ("11-bit", "29-bit")
+    if frames is not None and (settings.frame_id, not settings.extended) in frames.lookalike_ids:
+        return Issue(report.role, f"no frame of {report.message} (0x{settings.frame_id:X}, "
+                     f"{bits[0]} in the DBC) in the log, but 0x{settings.frame_id:X} as a "
+                     f"{bits[1]} ID (of the log's {frames.lookalikes} look-alike frames)",
+                     f"check the DBC's ID of {report.message} (its extended flag: an ID above "
+                     "0x7FF, or 0x80000000 added in BO_, is 29-bit)")
+    return Issue(report.role, f"no frame of {report.message} in the log",
+                 "check the message, or --input-channel for a capture of several buses")
+
+
 def inspect_log(log: str | Path, config: CanConfig, vehicle: VehicleConfig, *,
                 rate: float = 100.0, input_channel: str | None = None,
                 max_gap: float = 10.0) -> Inspection:
@@ -728,7 +794,13 @@ def inspect_log(log: str | Path, config: CanConfig, vehicle: VehicleConfig, *,
                     _at_ticks(result.drive.time, series[0], series[2], fresh))
     track = None
     checks = _consistency(vehicle, result, at_ticks, track)
-    inspection = Inspection(result, processor, _role_reports(config, result, tee), checks)
+    roles = _role_reports(config, result, tee)
+    if series is not None and wheels is not None and wheels.how == "mapped":
+        # (the wheel roles have no per-tick column: their values from their frames)
+        values = {"wheel_speed_rear_left": series[1], "wheel_speed_rear_right": series[2]}
+        roles = [dataclasses.replace(r, values=_percentiles(values[r.role]))
+                 if r.role in values else r for r in roles]
+    inspection = Inspection(result, processor, roles, checks)
     issues = inspection.issues
     notes = inspection.notes
     one_sided = _one_sided_issues(config, inspection.roles)
@@ -746,9 +818,7 @@ def inspect_log(log: str | Path, config: CanConfig, vehicle: VehicleConfig, *,
                                "(a minute above 20 km/h)")
     for report in inspection.roles:
         if report.frames == 0:
-            issues.append(Issue(report.role, f"no frame of {report.message} in the log",
-                                "check the message, or --input-channel for a capture of "
-                                "several buses"))
+            issues.append(_no_frame_issue(report, config, result.log_frames))
         elif report.values is None and report.stale_ticks is not None:
             issues.append(Issue(report.role, f"{report.frames} frames of {report.message}, "
                                 "but no tick with its value fresh", "see its rejects and "
@@ -765,7 +835,8 @@ def inspect_log(log: str | Path, config: CanConfig, vehicle: VehicleConfig, *,
     for group in (_reject_issues(processor, config, tee), _checksum_notes(config, tee),
                   _counter_notes(config, tee),
                   _range_end_notes(config, processor), _offset_notes(result, vehicle),
-                  _speed_notes(result, at_ticks, "" if wheels is None else wheels.how)):
+                  _speed_notes(result, at_ticks, "" if wheels is None else wheels.how,
+                               config)):
         issues += group[0]
         notes += group[1]
     notes += list(config.warnings)

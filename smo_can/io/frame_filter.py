@@ -35,6 +35,9 @@ class FrameFilter:
     """Of ``other_ids``: a kept ID number in the other format (11/29-bit)."""
     other_channels: int = 0
     """Frames left out for their channel."""
+    lookalike_ids: set[tuple[int, bool]] = field(default_factory=set)
+    """(ID, 29-bit flag) of the look-alikes, as the log has them (a kept ID that only ever
+    came in the other format: a DBC whose extended flag is not the car's)."""
     seen_channels: set[str] = field(default_factory=set)
     _channel_of: dict[tuple[int, bool], str] = field(default_factory=dict)
 
@@ -51,7 +54,10 @@ class FrameFilter:
             return KEEP
         key = (can_id, extended)
         if key not in ids:
-            return LOOKALIKE if (can_id, not extended) in ids else OTHER_ID
+            if (can_id, not extended) in ids:
+                self.lookalike_ids.add(key)
+                return LOOKALIKE
+            return OTHER_ID
         if self.channel is None:
             first = self._channel_of.setdefault(key, name)
             if first != name:

@@ -65,7 +65,10 @@ def _run(args: argparse.Namespace) -> int:
         print(f"{role.role}: {found}", file=report)
     checked = [m.message for m in draft.messages if m.algorithm is not None]
     if checked:
-        print(f"checksums as opendbc checks them: {', '.join(checked)}", file=report)
+        legacy = any(m.algorithm == "hyundai" for m in draft.messages)
+        print(f"checksums as opendbc checks them: {', '.join(checked)}"
+              + (" (but not on its legacy cars: see the mapping's comment)" if legacy else ""),
+              file=report)
     mapping = "THIS.toml" if args.output == STDOUT else args.output
     print(f"{'the mapping' if args.output == STDOUT else args.output}: drafted; its signs are "
           f"not checked: smo-can inspect CAPTURE.log --config {mapping} --vehicle YOUR-CAR.toml",

@@ -176,6 +176,22 @@ class _CornerSink:
                          block.trace.valid)
 
 
+def _other_format(run: ReplayRun, config: CanConfig, missing: list[str]) -> str:
+    """``; WHL_SPD11 (0x386) came as a 29-bit ID ...`` for each message of a ``missing``
+    role whose ID the log had in the other 11/29-bit format."""
+    frames = run.log_frames
+    if frames is None or not frames.lookalike_ids:
+        return ""
+    names = dict.fromkeys(config.inputs[role].message for role in missing)
+    wrong = [(name, config.messages[name]) for name in names
+             if (config.messages[name].frame_id, not config.messages[name].extended)
+             in frames.lookalike_ids]
+    return "".join(
+        f"; {name} (0x{settings.frame_id:X}) came as a "
+        f"{'11' if settings.extended else '29'}-bit ID: check its extended flag in the DBC"
+        for name, settings in wrong)
+
+
 def _check_replayed(log: str, run: ReplayRun, processor: TickProcessor) -> None:
     """Raise :class:`ConfigError` for a log of which no frame was usable or no tick had
     every input role."""
@@ -191,6 +207,7 @@ def _check_replayed(log: str, run: ReplayRun, processor: TickProcessor) -> None:
             f"rejected: {'; '.join(d.describe_rejects(limit=3)) or 'none'}"
             + (f"; no period measured for {', '.join(processor.decoder.unmeasured_roles())}"
                if processor.decoder.unmeasured_roles() else "")
+            + _other_format(run, processor.config, missing)
             + (f"; held on an end of its signal's range, so lost: "
                f"{', '.join(f'{role} ({n} ticks)' for role, n in processor.counters.clipped.items())}"
                if processor.counters.clipped else "")
