@@ -201,3 +201,29 @@ def test_inspect_names_a_message_that_came_with_the_other_id_format(
     error = capsys.readouterr().err
     assert "; WHL_SPD11 (0x386) came as a 29-bit ID: check its extended flag in the DBC" in (
         error), error
+
+
+def test_replay_names_the_implausible_values_it_held(drafted: Path, capture: Path,
+                                                     vehicle: Path, tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    """Every 50th SAS11 frame with an angle of 2867 deg (SAS11 has no checksum opendbc knows;
+    the DBC's range passes it): the frames are accepted, the plausibility gate holds the
+    values, and replay's summary says how many (a newcomer saw valid ticks fall with no
+    reason given)."""
+    spiked, spikes = [], 0
+    for k, message in enumerate(read_log(capture)):
+        if message.arbitration_id == 0x2B0 and k % 50 == 0:
+            data = bytearray(message.data)
+            data[0], data[1] = 0x00, 0x70  # raw 0x7000 x 0.1 deg
+            message = can.Message(timestamp=message.timestamp, arbitration_id=0x2B0,
+                                  is_extended_id=False, data=data, channel=message.channel)
+            spikes += 1
+        spiked.append(message)
+    write_capture(spiked, tmp_path / "spiked.log")
+    capsys.readouterr()
+    assert main(["replay", str(tmp_path / "spiked.log"), "--config", str(drafted),
+                 "--vehicle", str(vehicle)]) == 0
+    out = capsys.readouterr().out
+    found = re.search(r"rejected 0;.*\(implausible: steering_wheel_angle (\d+)\)", out)
+    assert found is not None, out
+    assert 0.9 * spikes <= int(found[1]) <= spikes, (spikes, out)  # (one before the start)

@@ -502,12 +502,11 @@ class Daemon:
         c = processor.counters
         b = self.bus.counters
         rejects = {k: v for k, v in processor.decoder.counters.rejects.items() if v}
-        plausibility = getattr(processor.estimator, "plausibility", None)
-        if plausibility is not None:  # values that passed E2E and the DBC but no car makes
-            rejects.update({f"implausible_{k}": v for k, v in plausibility.counts.items() if v})
-            if plausibility.inconsistent:
-                rejects["inconsistent_ay_ur"] = plausibility.inconsistent
         findings = estimator_findings(processor.estimator)
+        # values that passed E2E and the DBC but no car makes
+        rejects.update({f"implausible_{k}": v for k, v in findings.implausible})
+        if findings.inconsistent_ticks:
+            rejects["inconsistent_ay_ur"] = findings.inconsistent_ticks
         # ticks an input was stuck (fresh frames, a frozen value)
         rejects.update({f"stuck_{k}": v for k, v in findings.stuck})
         if findings.drifting_ticks:  # a yaw rate walking away from steering and a_y

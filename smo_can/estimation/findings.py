@@ -1,7 +1,8 @@
 """What an estimator found over a run, as plain values read where it ran (no I/O, no CAN).
 
 A replay's summary and the daemon's health line name the inputs that stayed stuck while
-the car moved and the yaw rate that drifted from steering and a_y; a replay's summary also
+the car moved, the values no car makes (the plausibility gate's) and the yaw rate that
+drifted from steering and a_y; a replay's summary also
 gives the stiffness factors learned. A replay on a Dask worker ships its results back by
 pickle, and an estimator pickled by a worker of the other build (pure Python or compiled,
 docs/compiled.md) does not unpickle whole: its attributes are undefined on the client, where
@@ -29,6 +30,11 @@ class EstimatorFindings:
     stiffness_factors: tuple[float, float] | None = None
     """The (front, rear) linear-range stiffness factors [-] learned, or None
     (:func:`stiffness_factors`)."""
+    implausible: tuple[tuple[str, int], ...] = ()
+    """(input, samples) of each input with > 0 values no car makes (a level or a jump the
+    plausibility gate held), in the gate's order."""
+    inconsistent_ticks: int = 0
+    """Ticks on which a_y and u r disagreed beyond the gate's allowance."""
 
 
 def stiffness_factors(estimator: Estimator) -> tuple[float, float] | None:
@@ -46,8 +52,12 @@ def estimator_findings(estimator: Estimator) -> EstimatorFindings:
     baselines) has none of those."""
     watch = getattr(estimator, "sensor_watch", None)
     drift = getattr(estimator, "yaw_drift", None)
+    gate = getattr(estimator, "plausibility", None)
     return EstimatorFindings(
         stuck=tuple((k, v) for k, v in watch.counts.items() if v) if watch is not None else (),
         drifting_ticks=drift.ticks if drift is not None else 0,
         stiffness_factors=stiffness_factors(estimator),
+        implausible=tuple((k, v) for k, v in gate.counts.items() if v) if gate is not None
+        else (),
+        inconsistent_ticks=gate.inconsistent if gate is not None else 0,
     )

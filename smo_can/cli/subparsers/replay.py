@@ -336,9 +336,14 @@ def _written(learned: LearnedStiffness | None) -> str:
 
 def _findings(findings: EstimatorFindings, clipped: dict[str, int]) -> str:
     """`` (stuck: yaw_rate 120)`` when an input's value stayed while the car moved, ``clipped:
-    lateral_acceleration N`` when it sat on its signal's range end, ``drifting: yaw_rate N``
-    when the yaw rate walked away from steering and a_y."""
+    lateral_acceleration N`` when it sat on its signal's range end, ``implausible:
+    lateral_acceleration N`` for values no car makes (``inconsistent: a_y / u r N`` ticks),
+    ``drifting: yaw_rate N`` when the yaw rate walked away from steering and a_y."""
     parts = [f"stuck: {', '.join(f'{k} {v}' for k, v in findings.stuck)}"] if findings.stuck else []
+    if findings.implausible:
+        parts.append(f"implausible: {', '.join(f'{k} {v}' for k, v in findings.implausible)}")
+    if findings.inconsistent_ticks:
+        parts.append(f"inconsistent: a_y / u r {findings.inconsistent_ticks}")
     if clipped:
         parts.append(f"clipped: {', '.join(f'{k} {v}' for k, v in clipped.items())}")
     if findings.drifting_ticks:
