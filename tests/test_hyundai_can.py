@@ -94,20 +94,28 @@ def test_each_corrupted_wheel_speed_frame_fails_the_checksum(drafted: Path, capt
         ("crc", "WHL_SPD11")].example
 
 
-def test_a_repeated_wheel_speed_frame_is_refused_by_the_counters_low_half(
-        drafted: Path, capture: Path, tmp_path: Path) -> None:
-    """Every 10th WHL_SPD11 frame sent twice (a sender that repeats itself; the copy 1 ms
-    later, its checksum still good): each copy is a counter reject, nothing else is."""
-    repeated, copies = [], 0
+@pytest.fixture(scope="module")
+def repeated(capture: Path) -> tuple[Path, int]:
+    """The capture with every 10th WHL_SPD11 frame sent twice (a sender that repeats itself;
+    the copy 1 ms later, its checksum still good), and the number of copies."""
+    frames, copies = [], 0
     for k, message in enumerate(read_log(capture)):
-        repeated.append(message)
+        frames.append(message)
         if message.arbitration_id == WHEELS and k % 10 == 0:
-            repeated.append(can.Message(timestamp=message.timestamp + 0.001,
-                                        arbitration_id=WHEELS, is_extended_id=False,
-                                        data=message.data, channel=message.channel))
+            frames.append(can.Message(timestamp=message.timestamp + 0.001,
+                                      arbitration_id=WHEELS, is_extended_id=False,
+                                      data=message.data, channel=message.channel))
             copies += 1
-    write_capture(repeated, tmp_path / "repeated.log")
-    _, processor = _replay(drafted, tmp_path / "repeated.log")
+    path = capture.parent / "repeated.log"
+    write_capture(frames, path)
+    return path, copies
+
+
+def test_a_repeated_wheel_speed_frame_is_refused_by_the_counters_low_half(
+        drafted: Path, repeated: tuple[Path, int]) -> None:
+    """Each copy is a counter reject, nothing else is."""
+    log, copies = repeated
+    _, processor = _replay(drafted, log)
     counters = processor.decoder.counters
     assert counters.rejects["counter"] == copies == counters.rejected > 250
 
@@ -167,19 +175,11 @@ def test_inspect_tells_a_car_that_sends_no_checksum_to_drop_it(
 
 
 def test_inspect_says_a_repeated_count_is_no_skip_to_allow(
-        drafted: Path, capture: Path, vehicle: Path, tmp_path: Path,
+        drafted: Path, repeated: tuple[Path, int], vehicle: Path,
         capsys: pytest.CaptureFixture[str]) -> None:
     """Every 10th WHL_SPD11 frame sent twice: the counter's finding names the repeats, and
     does not advise raising max_counter_skips (no tolerance forgives a repeat)."""
-    repeated = []
-    for k, message in enumerate(read_log(capture)):
-        repeated.append(message)
-        if message.arbitration_id == WHEELS and k % 10 == 0:
-            repeated.append(can.Message(timestamp=message.timestamp + 0.001,
-                                        arbitration_id=WHEELS, is_extended_id=False,
-                                        data=message.data, channel=message.channel))
-    write_capture(repeated, tmp_path / "repeated.log")
-    out = _inspect(tmp_path / "repeated.log", drafted, vehicle, capsys)
+    out = _inspect(repeated[0], drafted, vehicle, capsys)
     assert "WHL_SPD_AliveCounter_LSB repeats its count (" in out, out
     assert "raise [can] max_counter_skips" not in out, out
 

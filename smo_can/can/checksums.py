@@ -232,12 +232,16 @@ class HyundaiChecksum:
         total = sum(data.translate(_NIBBLE_SUMS))
         return total - _NIBBLE_SUMS[data[self.skipped]] if self.skipped >= 0 else total
 
+    @staticmethod
+    def _bit_count(data: bytes | bytearray) -> int:
+        """WHL_SPD11's checksum of ``data``: its counted bits, XOR 9, mod 16."""
+        return ((int.from_bytes(data, "little") & _HYUNDAI_BIT_COUNT_MASK).bit_count() ^ 9) & 0x0F
+
     def valid(self, data: bytes | bytearray) -> bool:
         if len(data) != self.length:
             return False
         if self.nibble < 0:
-            count = (int.from_bytes(data, "little") & _HYUNDAI_BIT_COUNT_MASK).bit_count()
-            return (count ^ 9) & 0x0F == (data[7] >> 6) << 2 | data[5] >> 6
+            return self._bit_count(data) == (data[7] >> 6) << 2 | data[5] >> 6
         # checksum == (16 - the others) mod 16 <=> all of them sum to 0 mod 16
         return self._nibbles(data) & 0x0F == 0
 
@@ -245,8 +249,7 @@ class HyundaiChecksum:
         if len(data) != self.length:
             raise _length_error(data, self.length, self.algorithm)
         if self.nibble < 0:
-            count = (int.from_bytes(data, "little") & _HYUNDAI_BIT_COUNT_MASK).bit_count()
-            value = (count ^ 9) & 0x0F
+            value = self._bit_count(data)
             data[5] = (data[5] & 0x3F) | (value & 0x03) << 6
             data[7] = (data[7] & 0x3F) | (value >> 2) << 6
             return
