@@ -766,8 +766,8 @@ def _no_frame_issue(report: RoleReport, config: CanConfig, frames: FrameFilter |
         return Issue(report.role, f"no frame of {report.message} (0x{settings.frame_id:X}, "
                      f"{bits[0]} in the DBC) in the log, but 0x{settings.frame_id:X} as a "
                      f"{bits[1]} ID (of the log's {frames.lookalikes} look-alike frames)",
-                     f"check the DBC's ID of {report.message} (its extended flag: an ID above "
-                     "0x7FF, or 0x80000000 added in BO_, is 29-bit)")
+                     f"check {report.message}'s BO_ ID in the DBC (a 29-bit ID is written "
+                     "with 0x80000000 added)")
     return Issue(report.role, f"no frame of {report.message} in the log",
                  "check the message, or --input-channel for a capture of several buses")
 

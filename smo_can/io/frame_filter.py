@@ -36,8 +36,9 @@ class FrameFilter:
     other_channels: int = 0
     """Frames left out for their channel."""
     lookalike_ids: set[tuple[int, bool]] = field(default_factory=set)
-    """(ID, 29-bit flag) of the look-alikes, as the log has them (a kept ID that only ever
-    came in the other format: a DBC whose extended flag is not the car's)."""
+    """(ID, 29-bit flag), as the log has them, of the frames left out as look-alikes (a kept
+    ID number in the other format: all of a message's frames so, a DBC whose extended flag is
+    not the car's)."""
     seen_channels: set[str] = field(default_factory=set)
     _channel_of: dict[tuple[int, bool], str] = field(default_factory=dict)
 
