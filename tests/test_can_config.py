@@ -34,9 +34,13 @@ def write(tmp_path: Path, text: str) -> Path:
     ("old", "new", "pattern"),
     [
         ('message = "SAS_Steering"', 'message = "SAS_Steer"',
-         r"no message 'SAS_Steer' in smo_can.dbc; it has: .*SAS_Steering"),
+         r"no message 'SAS_Steer' in smo_can.dbc; did you mean SAS_Steering\? it has: "
+         r".*SAS_Steering"),
         ('signal = "SteeringWheelAngle"', 'signal = "SWA"',
          r"no signal 'SWA' in message SAS_Steering; it has: SteeringWheelAngle, SteeringWheelRate"),
+        ('signal = "SteeringWheelAngle"', 'signal = "SteeringWheelAngel"',  # (a newcomer's)
+         r"no signal 'SteeringWheelAngel' in message SAS_Steering; did you mean "
+         r"SteeringWheelAngle, SteeringWheelRate\? it has: "),
         ('[signals.yaw_rate]\nmessage = "YRS_Inertial"\nsignal = "YawRate"\n'
          "scale = 0.017453292519943295   # deg/s -> rad/s\n", "",
          r"role\(s\) not mapped in \[signals\]: yaw_rate"),

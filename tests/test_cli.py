@@ -5,6 +5,7 @@ import math
 import re
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -93,6 +94,27 @@ def test_demo_on_a_short_log(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert "demo: the log ended, so the daemon stopped" in out
     assert figure.stat().st_size > 10000
     assert main(["demo", "--log", str(tmp_path / "none.log")]) == 3
+
+
+def test_a_demo_stopped_early_says_so(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                      capsys: pytest.CaptureFixture[str]) -> None:
+    """Stopped 0.5 s into a 4 s log (as Ctrl-C stops it): not "the log ended" (a newcomer's
+    Ctrl-C read so)."""
+    root = Path(__file__).resolve().parents[1] / "smo_can" / "data" / "drives"
+    lines = (root / "slow_j_turn_snow.log").read_text().splitlines(keepends=True)
+    log = tmp_path / "short.log"
+    log.write_text("".join(lines[: 350 * 4]))  # the first 4 s
+    real = demo.run_virtual
+
+    def stopped_early(messages: Any, settings: Any, **kwargs: Any) -> Any:
+        stop = (0.5, lambda daemon: setattr(daemon, "stop_requested", True))
+        return real(messages, settings, actions=[stop], **kwargs)
+
+    monkeypatch.setattr(demo, "run_virtual", stopped_early)
+    assert main(["demo", "--log", str(log), "--no-figure"]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"demo: stopped before the log ended, after \d+ of its 1400 frames", out), out
+    assert "the log ended, so" not in out
 
 
 def test_demo_line_without_a_reference_reads_dashes() -> None:

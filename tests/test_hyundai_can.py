@@ -227,3 +227,47 @@ def test_replay_names_the_implausible_values_it_held(drafted: Path, capture: Pat
     found = re.search(r"rejected 0;.*\(implausible: steering_wheel_angle (\d+)\)", out)
     assert found is not None, out
     assert 0.9 * spikes <= int(found[1]) <= spikes, (spikes, out)  # (one before the start)
+
+
+def test_a_wrong_period_is_one_finding_for_the_message(
+        drafted: Path, capture: Path, vehicle: Path, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """ESP12 pinned at 10 ms, sent every 20: one finding naming its three roles, with the
+    fix (a newcomer saw it three times, once per role)."""
+    wrong = tmp_path / "wrong.toml"
+    wrong.write_text(drafted.read_text().replace("[messages.ESP12]\n",
+                                                 "[messages.ESP12]\nperiod = 0.01\n"))
+    out = _inspect(capture, wrong, vehicle, capsys)
+    found = re.findall(r"ESP12 \((.*)\): period 20 ms measured .*, but 10 ms expected", out)
+    assert found == ["yaw_rate, lateral_acceleration, longitudinal_acceleration"], out
+    assert "fix: [messages.ESP12] period = 0.02" in out, out
+
+
+def test_inspect_takes_the_vehicle_toml_beside_the_log_as_replay_does(
+        drafted: Path, capture: Path, vehicle: Path, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """Without --vehicle, car.log's car.toml (a newcomer saw inspect take the sedan where
+    replay took the TOML beside the log)."""
+    log = tmp_path / "car.log"
+    log.write_bytes(capture.read_bytes())
+    (tmp_path / "car.toml").write_text(vehicle.read_text())
+    capsys.readouterr()
+    main(["inspect", str(log), "--config", str(drafted)])
+    assert f"vehicle {tmp_path / 'car.toml'};" in capsys.readouterr().out
+
+
+def test_replay_names_a_unit_as_inspect_does(drafted: Path, capture: Path, vehicle: Path,
+                                             tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    """The steering's scale to SI left out (degrees read as radians): replay's mapping line
+    gives the degree's factor, as inspect does, not the 1/60 it measured (a newcomer)."""
+    text = drafted.read_text()
+    assert "scale = 0.017453292519943295   # [Deg]" in text
+    raw = tmp_path / "raw.toml"
+    raw.write_text(text.replace("scale = 0.017453292519943295   # [Deg]", "# [Deg]", 1))
+    capsys.readouterr()
+    main(["replay", str(capture), "--config", str(raw), "--vehicle", str(vehicle)])
+    out = capsys.readouterr().out
+    assert ("steering_wheel_angle: gain contradicted by the data" in out
+            and "multiply its scale by 0.0174533 (the signal is in degrees, read as radians" in
+            out), out

@@ -30,6 +30,7 @@ from pathlib import Path
 
 from smo_can.can.config import CanConfig, load_can_config
 from smo_can.can.drive_log import uncarried_inputs
+from smo_can.can.input_encoder import InputEncoder
 from smo_can.cli.common import atomic_output, check_outputs, check_replaceable, seed_type
 from smo_can.errors import ConfigError
 from smo_can.exit_codes import EXIT_CONFIG, EXIT_OK
@@ -112,6 +113,7 @@ def main(argv: list[str] | None = None) -> int:
                       [args.config, truth.dbc_path])
         if args.wheels is not None:
             _check_wheels(truth, args.wheels)
+        InputEncoder(truth).periods()  # (a period missing: refused before the drive is made)
         check_replaceable(beside(output, ".toml"), vehicle, "this maneuver's vehicle TOML",
                           "name the capture otherwise (-o), its .csv and .toml go beside it")
         drive = make_drive(args.maneuver, args.seed)

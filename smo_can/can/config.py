@@ -209,11 +209,13 @@ LISTED_NAMES = 20
 
 
 def _known(name: str, names: list[str], what: str) -> str:
-    """What an error says of the ``names`` there are, ``name`` not among them."""
-    if len(names) <= LISTED_NAMES:
-        return f"it has: {', '.join(names)}"
+    """What an error says of the ``names`` there are, ``name`` not among them: the close
+    matches, and every name where there are few."""
     lower = {n.lower(): n for n in names}
     close = [lower[n] for n in difflib.get_close_matches(name.lower(), lower, n=5, cutoff=0.6)]
+    if len(names) <= LISTED_NAMES:
+        return (f"did you mean {', '.join(close)}? " if close else "") + (
+            f"it has: {', '.join(names)}")
     if not close:
         close = [n for n in names if name.lower() in n.lower()][:5]
     if close:
@@ -351,7 +353,7 @@ def _mapping(role: str, table: object, database: Database, dbc: str, section: st
         raise ConfigError(f"{where}: offset = {offset!r}: expected -1e6 to 1e6 {unit}")
     reverse_signal = table.get("reverse_signal")
     if reverse_signal is not None:
-        reverse_signal = _signal_name(message, reverse_signal, where)
+        reverse_signal = _signal_name(message, reverse_signal, f"{where} reverse_signal")
         if "reverse_value" not in table:
             raise ConfigError(f"{where}: reverse_signal needs reverse_value")
     _check_pages(message, names, [] if reverse_signal is None else [reverse_signal], where)

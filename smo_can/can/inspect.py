@@ -355,7 +355,7 @@ def _fix(config: CanConfig, role: str, kind: str, factor: float) -> str:
     if mapping is None:
         return f"map {role}"
     if kind == "gain":
-        unit = _unit_factor(role, abs(factor))
+        unit = unit_factor(role, abs(factor))
         if unit is not None:
             sign, flipped = (-1.0, ", and its sign flipped") if factor < 0.0 else (1.0, "")
             known, (source, read_as) = unit
@@ -430,7 +430,7 @@ reach of two."""
 DEFAULT_UNIT_TOLERANCE = 0.1
 
 
-def _unit_factor(role: str, factor: float) -> tuple[float, tuple[str, str]] | None:
+def unit_factor(role: str, factor: float) -> tuple[float, tuple[str, str]] | None:
     """The unit conversion of ``role``'s quantity ``factor`` [-] is within its tolerance of
     (UNIT_FACTOR_TOLERANCE), if any."""
     tolerance = UNIT_FACTOR_TOLERANCE.get(role, DEFAULT_UNIT_TOLERANCE)
@@ -828,8 +828,10 @@ def inspect_log(log: str | Path, config: CanConfig, vehicle: VehicleConfig, *,
             issues.append(Issue(report.role, f"stale on {report.stale_ticks} of "
                                 f"{len(result.drive)} ticks", "see its rejects; check period "
                                 f"in [messages.{report.message}]"))
-        if report.period is not None and report.period.mismatch:
-            issues.append(Issue(report.message, report.period.describe([report.role]),
+        if report.period is not None and report.period.mismatch and report.message not in {
+                issue.subject for issue in issues}:  # (once a message, not once a role)
+            shared = [r.role for r in inspection.roles if r.message == report.message]
+            issues.append(Issue(report.message, report.period.describe(shared),
                                 f"[messages.{report.message}] period = "
                                 f"{round(report.period.period, 4):g}"))
     for group in (_reject_issues(processor, config, tee), _checksum_notes(config, tee),

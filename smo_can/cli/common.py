@@ -15,6 +15,7 @@ from typing import Any
 
 from smo_can.can import config as can_config
 from smo_can.can.config import CanConfig
+from smo_can.can.inspect import unit_factor
 from smo_can.can.periods import by_message
 from smo_can.can.replay import MAX_GAP_LIMIT, ReplayRun, describe_discontinuities
 from smo_can.can.tick import TickProcessor
@@ -233,8 +234,21 @@ def decoding_lines(log: str, result: ReplayRun, processor: TickProcessor) -> lis
                      "inputs contradict each other (run smo-can inspect on this log)")
     for finding in processor.mapping_findings:
         lines.append(f"{log}: mapping: {finding.role}: {finding.kind} contradicted by the data "
-                     f"({finding.evidence}); multiply its scale by {finding.factor:.3g}")
+                     f"({finding.evidence}); {_scale_fix(finding.role, finding.kind, finding.factor)}")
     return lines
+
+
+def _scale_fix(role: str, kind: str, factor: float) -> str:
+    """What to do of a mapping finding's factor: a gain near a unit conversion is that
+    conversion (as inspect snaps it: a steering in degrees read as radians measured 1/60,
+    which left 4.5% if followed)."""
+    unit = unit_factor(role, abs(factor)) if kind == "gain" else None
+    if unit is None:
+        return f"multiply its scale by {factor:.3g}"
+    known, (source, read_as) = unit
+    sign = -1.0 if factor < 0.0 else 1.0
+    return (f"multiply its scale by {known * sign:.6g} (the signal is in {source}, read as "
+            f"{read_as}; smo-can inspect names the scale)")
 
 
 def check_csv_output(path: str | Path | None, option: str) -> None:

@@ -155,7 +155,12 @@ def _run(args: argparse.Namespace) -> int:
                              tail=DEMO_TAIL)
     finally:
         sys.setswitchinterval(switch_interval)
-    print(f"demo: the log ended, so the daemon stopped ({DEMO_TAIL:g} s after its last frame)")
+    if result.player_frames < len(messages):  # (Ctrl-C or SIGTERM stopped the daemon first)
+        print(f"demo: stopped before the log ended, after {result.player_frames} of its "
+              f"{len(messages)} frames")
+    else:
+        print(f"demo: the log ended, so the daemon stopped ({DEMO_TAIL:g} s after its last "
+              "frame)")
     if result.score is not None:
         print(score_table([result.score]))
     if not args.no_figure:

@@ -32,18 +32,20 @@ from smo_can.cli.common import (
 )
 from smo_can.cli.subparsers.replay import no_usable_frame
 from smo_can.exit_codes import COMMON_EXITS, EXIT_FINDINGS, EXIT_OK
+from smo_can.io.vehicle_toml import vehicle_beside
 
 
 def _run(args: argparse.Namespace) -> int:
     config = load_can(args.config, warn=False)  # (its warnings are among the notes)
-    vehicle = load_vehicle(args.vehicle)
+    vehicle_path = vehicle_beside(args.log, args.vehicle)  # (as replay finds it)
+    vehicle = load_vehicle(vehicle_path)
     found = inspect_log(args.log, config, vehicle, rate=args.rate,
                         input_channel=args.input_channel, max_gap=args.max_gap)
     result = found.result
     if found.processor.decoder.counters.accepted == 0:
         raise no_usable_frame(args.log, result, found.processor)
     print(f"{args.log}: {config.source} ({config.dbc_source or 'smo_can.dbc'}), vehicle "
-          f"{args.vehicle or '<embedded default>'}; {len(result.drive)} ticks at "
+          f"{vehicle_path or '<embedded default>'}; {len(result.drive)} ticks at "
           f"{args.rate:g} Hz, {frames_summary(result, found.processor)}")
     print("roles:")
     for report in found.roles:
@@ -76,8 +78,9 @@ def add_subparser(subparsers: Any) -> None:
                       __doc__, exits=(*COMMON_EXITS, EXIT_FINDINGS))
     parser.add_argument("log", help="CAN log of the car's bus, any format python-can reads")
     add_can_arguments(parser)
-    parser.add_argument("--vehicle", help="vehicle TOML (default: the embedded sedan; the "
-                                          "checks use its wheelbase and steering ratio)")
+    parser.add_argument("--vehicle", help="vehicle TOML (default: LOG.toml beside the log, as "
+                                          "replay takes it, else the embedded sedan; the checks "
+                                          "use its wheelbase and steering ratio)")
     parser.add_argument("--rate", type=rate_type, default=100.0,
                         help="tick rate [Hz], 1 to 1000")
     parser.add_argument("--max-gap", type=gap_type, default=MAX_GAP,
