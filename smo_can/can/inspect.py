@@ -44,6 +44,7 @@ from smo_can.estimation.consistency import (
     findings,
     sign_witnesses,
 )
+from smo_can.estimation.plausibility import INPUTS, PlausibilityLimits
 from smo_can.estimation.records import SensorSample
 from smo_can.estimation.registry import make_estimator
 from smo_can.estimation.roles import ROLE_UNITS, SENSOR_ROLES
@@ -359,14 +360,29 @@ def _fix(config: CanConfig, role: str, kind: str, factor: float) -> str:
         if unit is not None:
             sign, flipped = (-1.0, ", and its sign flipped") if factor < 0.0 else (1.0, "")
             known, (source, read_as) = unit
-            return (f"scale = {mapping.scale * known * sign!r} in [signals.{role}] (now "
-                    f"{mapping.scale!r}: {_unit_label(source, read_as, known, mapping.scale)}"
+            return (f"{_rescaled(mapping, known * sign)} in [signals.{role}] (now "
+                    f"{_now(mapping)}: {_unit_label(source, read_as, known, mapping.scale)}"
                     f"{flipped})")
     if kind in ("sign", "gain"):
-        return (f"scale = {mapping.scale * factor!r} in [signals.{role}] (now "
-                f"{mapping.scale!r})")
+        return f"{_rescaled(mapping, factor)} in [signals.{role}] (now {_now(mapping)})"
     return (f"check [signals.{role}] ({mapping.message}.{'+'.join(mapping.signals)}): the "
             "sensor, or another signal")
+
+
+def _rescaled(mapping: SignalMapping, factor: float) -> str:
+    """The lines that multiply the role's SI value by ``factor`` [-]: its scale, and its
+    offset too where it has one (SI = DBC value x scale + offset: a sign flipped by the
+    scale alone leaves the offset's sign, as a Honda's yaw rate at -214 rad/s)."""
+    if mapping.offset == 0.0:
+        return f"scale = {mapping.scale * factor!r}"
+    return f"scale = {mapping.scale * factor!r} and offset = {mapping.offset * factor!r}"
+
+
+def _now(mapping: SignalMapping) -> str:
+    """The role's scale (and offset, where it has one) as the mapping has them."""
+    if mapping.offset == 0.0:
+        return f"{mapping.scale!r}"
+    return f"{mapping.scale!r}, offset {mapping.offset!r}"
 
 
 def _wheels_settle(checks: dict[str, PairCheck], role: str) -> bool:
@@ -441,12 +457,15 @@ def unit_factor(role: str, factor: float) -> tuple[float, tuple[str, str]] | Non
 
 
 def _sign_issues(config: CanConfig, checks: dict[str, PairCheck],
-                 passed_over: tuple[str, ...] = ()) -> list[Issue]:
+                 passed_over: tuple[str, ...] = (), beyond: frozenset[str] = frozenset(),
+                 ) -> list[Issue]:
     """The consistency findings as issues, each with its fix (those of the kinds
-    ``passed_over`` left out)."""
+    ``passed_over`` left out, and all but a gain on a role ``beyond`` any car's values: a
+    sign read there is the offset's, not the car's)."""
     issues = []
     for finding in findings(checks):
-        if finding.kind in passed_over:
+        if finding.kind in passed_over or (
+                finding.kind != "gain" and beyond.intersection(finding.roles())):
             continue
         alternatives = finding.alternatives or tuple((r,) for r in finding.roles())
         roles = finding.roles()
@@ -661,6 +680,37 @@ capture to be driven both ways (corners left and right)."""
 _SIGN_BIT = re.compile(r"(?i)(^|_)(vz|sign|vorzeichen)(_|$)")
 
 
+def _beyond_issues(config: CanConfig, reports: list[RoleReport],
+                   limits: PlausibilityLimits | None = None) -> list[Issue]:
+    """A role whose median lies beyond what any car does (the plausibility maximum): the
+    observer refuses every such tick, so it is the mapping's scale or offset, not the car.
+    A nonzero offset that, negated, brings the median within reach is named: a scale
+    negated to flip a sign without its offset (a Honda's yaw rate read -214 rad/s)."""
+    limits = limits or PlausibilityLimits()
+    issues = []
+    for report in reports:
+        mapping = config.inputs.get(report.role)
+        if report.values is None or mapping is None or report.role not in INPUTS:
+            continue
+        maximum = getattr(limits, report.role).maximum
+        median = report.values[2]
+        if abs(median) <= maximum:
+            continue
+        unit = ROLE_UNITS[report.role]
+        fix = (f"check [signals.{report.role}]: its scale ({mapping.scale!r}) and offset "
+               f"({mapping.offset!r}) against the DBC's unit, or another signal")
+        if mapping.offset != 0.0 and abs(median - 2.0 * mapping.offset) <= maximum:
+            fix = (f"offset = {-mapping.offset!r} in [signals.{report.role}] (now "
+                   f"{mapping.offset!r}: a sign flipped by the scale alone? SI = DBC value x "
+                   "scale + offset: both change sign)")
+        issues.append(Issue(report.role, f"beyond any car's: median {median:.4g} {unit} "
+                                         f"(min {report.values[0]:.4g}, max "
+                                         f"{report.values[4]:.4g}) where the observer takes at "
+                                         f"most {maximum:g} {unit}: every tick refused as "
+                                         "implausible", fix))
+    return issues
+
+
 def _one_sided_issues(config: CanConfig, reports: list[RoleReport]) -> list[Issue]:
     """A role that never changes sign on a capture that another role says was driven both
     ways: a magnitude whose sign bit is not mapped (MEB's ESC_50.Yaw_Rate beside
@@ -803,9 +853,16 @@ def inspect_log(log: str | Path, config: CanConfig, vehicle: VehicleConfig, *,
     inspection = Inspection(result, processor, roles, checks)
     issues = inspection.issues
     notes = inspection.notes
-    one_sided = _one_sided_issues(config, inspection.roles)
+    beyond = _beyond_issues(config, inspection.roles)
+    beyond_roles = frozenset(issue.subject for issue in beyond)
+    one_sided = _one_sided_issues(
+        config, [r for r in inspection.roles if r.role not in beyond_roles])
     # (a magnitude without its sign is half a signal: what the pairs say of it follows)
-    issues += _sign_issues(config, checks, ("unrelated", "stuck") if one_sided else ())
+    pairs = _sign_issues(config, checks, ("unrelated", "stuck") if one_sided else (),
+                         beyond_roles)
+    # (a gain the pairs measure brings a role beyond reach back: km/h read as m/s)
+    gained = {issue.subject for issue in pairs if issue.text.startswith("gain")}
+    issues += [issue for issue in beyond if issue.subject not in gained] + pairs
     issues += one_sided
     wheel = checks["wheel_yaw"]
     if wheel.verdict > 0 and wheel.slope > 0.0:

@@ -233,21 +233,31 @@ def decoding_lines(log: str, result: ReplayRun, processor: TickProcessor) -> lis
         lines.append(f"{log}: {processor.counters.mapping_fault_ticks} ticks flagged invalid: the "
                      "inputs contradict each other (run smo-can inspect on this log)")
     for finding in processor.mapping_findings:
+        fix = _scale_fix(finding.role, finding.kind, finding.factor,
+                         _offset(processor, finding.role))
         lines.append(f"{log}: mapping: {finding.role}: {finding.kind} contradicted by the data "
-                     f"({finding.evidence}); {_scale_fix(finding.role, finding.kind, finding.factor)}")
+                     f"({finding.evidence}); {fix}")
     return lines
 
 
-def _scale_fix(role: str, kind: str, factor: float) -> str:
+def _offset(processor: TickProcessor, role: str) -> float:
+    """The mapping's offset of ``role`` [SI unit] (0 where it maps none)."""
+    mapping = processor.config.inputs.get(role)
+    return 0.0 if mapping is None else mapping.offset
+
+
+def _scale_fix(role: str, kind: str, factor: float, offset: float = 0.0) -> str:
     """What to do of a mapping finding's factor: a gain near a unit conversion is that
     conversion (as inspect snaps it: a steering in degrees read as radians measured 1/60,
-    which left 4.5% if followed)."""
+    which left 4.5% if followed); the role's nonzero ``offset`` is multiplied with it (SI =
+    DBC value x scale + offset)."""
     unit = unit_factor(role, abs(factor)) if kind == "gain" else None
+    what = "its scale" if offset == 0.0 else "its scale and its offset"
     if unit is None:
-        return f"multiply its scale by {factor:.3g}"
+        return f"multiply {what} by {factor:.3g}"
     known, (source, read_as) = unit
     sign = -1.0 if factor < 0.0 else 1.0
-    return (f"multiply its scale by {known * sign:.6g} (the signal is in {source}, read as "
+    return (f"multiply {what} by {known * sign:.6g} (the signal is in {source}, read as "
             f"{read_as}; smo-can inspect names the scale)")
 
 

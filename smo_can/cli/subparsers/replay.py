@@ -48,7 +48,7 @@ from smo_can.can.config import CanConfig
 from smo_can.can.drive_log import output_extended_ids
 from smo_can.can.replay import MAX_GAP, ReplayBlock, ReplayRun, ReplaySink, emit, replay_log_into
 from smo_can.can.replay_sinks import ScoreSink, estimate_csv_sink, frame_log_sink
-from smo_can.can.tick import TickProcessor
+from smo_can.can.tick import TickCounters, TickProcessor
 from smo_can.cli.common import (
     STDOUT,
     add_can_arguments,
@@ -266,6 +266,8 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
         f"{frames_summary(run, processor)}, out {processor.counters.frames_out}, "
         f"input-fault ticks {processor.counters.input_fault_ticks}{lost}, "
         f"valid ticks {scoring.valid_rows}")]
+    if ticks and not scoring.valid_rows:
+        lines.append(f"{log}: no tick valid: {_why_none_valid(findings, processor.counters)}")
     if learned is not None:
         faults = processor.counters.mapping_fault_ticks
         lines.append(f"{log}: {describe(learned)}" + (
@@ -332,6 +334,26 @@ def _written(learned: LearnedStiffness | None) -> str:
     if not learned.settled:
         return "(the vehicle as given: too few corners to learn its stiffnesses from)"
     return "(the vehicle as given: what the replay learned is within the band of its stiffnesses)"
+
+
+def _why_none_valid(findings: EstimatorFindings, counters: TickCounters) -> str:
+    """The likeliest reason a replay flagged every tick invalid, with what to run: an input
+    implausible on most ticks (a scale or an offset), inputs that contradict each other (a
+    sign), inputs lost (rejects, staleness), else the driving itself."""
+    ticks = counters.ticks
+    worst = max(findings.implausible, key=lambda item: item[1], default=None)
+    if worst is not None and worst[1] > ticks / 2:
+        return (f"{worst[0]} implausible on {worst[1]} of {ticks} ticks, values no car makes: "
+                f"its scale or offset in [signals.{worst[0]}] (smo-can inspect on this log "
+                "names the fix)")
+    if counters.mapping_fault_ticks > ticks / 2:
+        return (f"the inputs contradict each other on {counters.mapping_fault_ticks} of {ticks} "
+                "ticks: a sign or a scale (smo-can inspect on this log names the fix)")
+    if counters.input_fault_ticks > ticks / 2:
+        return (f"inputs lost on {counters.input_fault_ticks} of {ticks} ticks (the rejects and "
+                "periods above say which; smo-can inspect on this log)")
+    return ("the observer never had the driving it needs to converge (above its minimum speed, "
+            "some straight or steady driving); smo-can inspect on this log checks the inputs")
 
 
 def _findings(findings: EstimatorFindings, clipped: dict[str, int]) -> str:
