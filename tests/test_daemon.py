@@ -7,6 +7,7 @@ figures (tick cost, jitter, latency) are in tools/bench_daemon.py.
 """
 
 import dataclasses
+import errno
 import gc
 import itertools
 import json
@@ -462,6 +463,31 @@ def test_a_socketcan_reopen_waits_for_the_interface_to_exist() -> None:
     present.maintain()
     assert len(calls) == 1 and calls[0]["channel"] == "lo" and present.is_open
     present.close()
+
+
+@pytest.mark.parametrize(("error", "hint"), [
+    (errno.EAFNOSUPPORT, "hint=\"this kernel has no SocketCAN (AF_CAN): modprobe can_raw"),
+    (errno.ENODEV, "hint=\"no network interface can0: ip link add dev can0 type vcan"),
+    (errno.ENETDOWN, "hint=\"can0 is down: ip link set up can0\""),
+])
+def test_a_bus_that_does_not_open_says_what_to_do(
+        error: int, hint: str, caplog: pytest.LogCaptureFixture) -> None:
+    """The kernel's errno text alone ("[Errno 97] Address family not supported by
+    protocol") names neither the module to load nor the interface to create."""
+    def factory(**kwargs: object) -> can.BusABC:
+        raise OSError(error, os.strerror(error))
+
+    caplog.set_level(logging.ERROR)
+    clock = FakeClock()
+    manager = BusManager("socketcan", "can0", [0xC5], EventLog(clock=clock), factory=factory,
+                         clock=clock, background_reopen=False)
+    assert not manager.open()
+    assert "event=bus_open_failed" in caplog.text and hint in caplog.text, caplog.text
+    other = BusManager("virtual", "can0", [0xC5], EventLog(clock=clock), factory=factory,
+                       clock=clock, background_reopen=False)
+    caplog.clear()
+    assert not other.open()
+    assert "event=bus_open_failed" in caplog.text and "hint=" not in caplog.text
 
 
 def input_frames(messages: list[can.Message]) -> list[can.Message]:

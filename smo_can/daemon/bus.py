@@ -306,8 +306,10 @@ class BusManager:
     def _open_failed(self, exc: BaseException) -> None:
         self.bus = None
         self._retry_at = self._attempt_at + self._retry_delay
+        hint = open_hint(exc, self.interface, self.channel)
         self.events.error("bus_open_failed", interface=self.interface, channel=self.channel,
-                          error=str(exc), retry_in_s=self._retry_delay)
+                          error=str(exc), retry_in_s=self._retry_delay,
+                          **({"hint": hint} if hint else {}))
         self._retry_delay = min(5.0, self._retry_delay * 2.0)
 
     def _adopt(self, bus: can.BusABC, filters: object) -> None:
@@ -474,3 +476,20 @@ class BusManager:
             with contextlib.suppress(can.CanError, OSError):
                 self.bus.shutdown()
             self.bus = None
+
+
+def open_hint(exc: BaseException, interface: str, channel: str) -> str:
+    """What to do of a bus that did not open, where the error says it (empty else): the
+    kernel's errno text alone ("Address family not supported") names neither the module nor
+    the interface to create."""
+    if interface != "socketcan" or not isinstance(exc, OSError):
+        return ""
+    if exc.errno == errno.EAFNOSUPPORT:
+        return ("this kernel has no SocketCAN (AF_CAN): modprobe can_raw (and vcan for a "
+                "bench), or pick another python-can interface with --interface")
+    if exc.errno == errno.ENODEV:
+        return (f"no network interface {channel}: ip link add dev {channel} type vcan && ip "
+                f"link set up {channel} for a bench, or name the car's with --channel")
+    if exc.errno == errno.ENETDOWN:
+        return f"{channel} is down: ip link set up {channel}"
+    return ""
