@@ -1,4 +1,7 @@
-"""Exception types shared across smo-can."""
+"""Exception types shared across smo-can, and how their messages show a value."""
+
+import json
+import math
 
 
 class SmoCanError(Exception):
@@ -24,3 +27,31 @@ class InputFileMissing(ConfigError):
 class InputFileTooLarge(ConfigError):
     """An input file is larger than what is read of its kind (a symlink to /dev/zero, a log
     given as a config)."""
+
+
+def toml_literal(value: object, limit: int = 120) -> str:
+    """``value`` as a TOML file spells it (``true``, ``"heavy"``, ``nan``, ``[1, 2]``), cut
+    to ``limit`` characters: an error quotes what the user wrote, not Python's repr of it
+    (``True``, ``'heavy'``)."""
+    text = _literal(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def _literal(value: object) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value, ensure_ascii=False)
+    if isinstance(value, float) and not math.isfinite(value):
+        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_literal(item) for item in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{_key(key)} = {_literal(item)}"
+                               for key, item in value.items()) + "}"
+    return repr(value) if isinstance(value, int | float) else str(value)
+
+
+def _key(key: object) -> str:
+    text = str(key)
+    return text if text and all(c.isalnum() or c in "-_" for c in text) else json.dumps(text)

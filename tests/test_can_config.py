@@ -57,7 +57,7 @@ def write(tmp_path: Path, text: str) -> Path:
         ("[messages.SAS_Steering]\n", "[messages.SAS_Steering]\nperiod = 1e-300\n",
          r"period = 1e-300: expected 0.0001 to 10 s"),
         ('dbc = "smo_can.dbc"', 'dbc = "missing.dbc"', "DBC file 'missing.dbc' not found"),
-        ("scale = 0.2777777777777778", 'scale = "kmh"', r"scale = 'kmh': expected a finite"),
+        ("scale = 0.2777777777777778", 'scale = "kmh"', r'scale = "kmh": expected a finite'),
     ],
 )
 def test_mapping_errors_name_what_exists(tmp_path: Path, old: str, new: str, pattern: str) -> None:

@@ -58,7 +58,7 @@ from smo_can.can.checksums import (
     signal_bits,
 )
 from smo_can.can.e2e import crc8_j1850, frame_checksum
-from smo_can.errors import ConfigError
+from smo_can.errors import ConfigError, toml_literal
 
 opendbc = pytest.importorskip("opendbc")
 e2e = pytest.importorskip("e2e")
@@ -859,7 +859,7 @@ def test_unknown_algorithm_lists_the_known_ones() -> None:
     msg = message("CRC : 0|8@1+ (1,0) [0|255]")
     for algorithm in ("crc16", "J1850", 3):
         text = refusal(algorithm=algorithm, message=msg, crc_signal="CRC")
-        assert f"crc_algorithm = {algorithm!r}" in text and ", ".join(ALGORITHMS) in text
+        assert f"crc_algorithm = {toml_literal(algorithm)}" in text and ", ".join(ALGORITHMS) in text
 
 
 def test_unknown_crc_signal_lists_the_message_signals() -> None:
@@ -971,7 +971,7 @@ def test_bad_data_id_list() -> None:
     assert "data_id_list[3] = 256: expected an integer 0..255" in text
     text = refusal(algorithm="autosar-p2", message=msg, crc_signal="CRC",
                    data_id_list=[True] + [0] * 15)
-    assert "data_id_list[0] = True" in text
+    assert "data_id_list[0] = true" in text
     text = refusal(algorithm="autosar-p2", message=msg, crc_signal="CRC", data_id_list="0" * 16)
     assert "expected a list of 16 integers" in text
     text = refusal(algorithm="autosar-p2", message=msg, crc_signal="CRC")
@@ -984,14 +984,14 @@ def test_bad_data_id_and_data_id_mode() -> None:
         text = refusal(algorithm=algorithm, message=msg, crc_signal="CRC", data_id=0x10000)
         assert f'crc_algorithm = "{algorithm}": data_id = 65536: expected an integer 0..65535' in text
         text = refusal(algorithm=algorithm, message=msg, crc_signal="CRC", data_id=True)
-        assert "data_id = True" in text
+        assert "data_id = true" in text
     wide = message("CRC : 0|8@1+ (1,0) [0|255]\nCounter : 8|4@1+ (1,0) [0|15]",
                    frame_id=0x18FF0001, extended=True)
     text = refusal(algorithm="j1850", message=wide, crc_signal="CRC")
     assert "data_id (the frame ID, by default) = 419364865: expected an integer 0..65535" in text
     text = refusal(algorithm="autosar-p1", message=msg, crc_signal="CRC", data_id=1,
                    data_id_mode="high")
-    assert "data_id_mode = 'high': expected one of both, alt, low, nibble" in text
+    assert "data_id_mode = \"high\": expected one of both, alt, low, nibble" in text
     text = refusal(algorithm="autosar-p1", message=msg, crc_signal="CRC", data_id=0x1123,
                    data_id_mode="nibble")
     assert '"nibble" carries 12 bits' in text and "0..4095" in text

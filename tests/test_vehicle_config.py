@@ -1,10 +1,11 @@
 import math
 import re
+import tomllib
 from pathlib import Path
 
 import pytest
 
-from smo_can.errors import ConfigError
+from smo_can.errors import ConfigError, toml_literal
 from smo_can.estimation.vehicle import parse_vehicle_config
 from smo_can.io.vehicle_toml import load_default_vehicle_config, load_vehicle_config, vehicle_config_to_toml
 
@@ -45,9 +46,9 @@ def test_missing_key_names_key_and_unit(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("line", "replacement", "pattern"),
     [
-        ("mass = 1500.0", 'mass = "heavy"', r"mass = 'heavy': expected a number in kg"),
+        ("mass = 1500.0", 'mass = "heavy"', r'mass = "heavy": expected a number in kg'),
         ("mass = 1500.0", "mass = -3.0", r"mass = -3.0: expected a positive number in kg"),
-        ("mass = 1500.0", "mass = true", r"mass = True: expected a number in kg"),
+        ("mass = 1500.0", "mass = true", r"mass = true: expected a number in kg"),
         ("mass = 1500.0", "mass = nan", r"must be finite"),
         ("steering_ratio = 15.0", "steering_ration = 15.0",
          r"missing key\(s\) 'steering_ratio'; unknown key\(s\) 'steering_ration'"),
@@ -56,6 +57,17 @@ def test_missing_key_names_key_and_unit(tmp_path: Path) -> None:
 def test_bad_values_are_named(tmp_path: Path, line: str, replacement: str, pattern: str) -> None:
     with pytest.raises(ConfigError, match=pattern):
         load_vehicle_config(write(tmp_path, GOOD.replace(line, replacement)))
+
+
+@pytest.mark.parametrize("value", [True, False, "heavy", 'a "quoted" \\ path', 1500, -3.5,
+                                   1e-9, [1, 2.5, "x"], {"a": 1, "b c": [True]}, float("inf")])
+def test_an_error_shows_a_value_as_toml_spells_it(value: object) -> None:
+    """What an error quotes parses back, as TOML, to the value the file gave (not Python's
+    ``True`` or ``'heavy'``)."""
+    shown = toml_literal(value)
+    assert tomllib.loads(f"key = {shown}")["key"] == value, shown
+    assert toml_literal(float("nan")) == "nan" and toml_literal(list(range(100)), 20) == (
+        "[0, 1, 2, 3, 4, 5...")
 
 
 def test_optional_tables_and_their_errors(tmp_path: Path) -> None:

@@ -68,7 +68,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol
 
 from smo_can.can.e2e import checksum_seed, checksum_with_seed
-from smo_can.errors import ConfigError
+from smo_can.errors import ConfigError, toml_literal
 
 if TYPE_CHECKING:
     from cantools.database.can import Message, Signal
@@ -515,7 +515,7 @@ def _data_id(data_id: object, default: int, where: str, algorithm: str, bits: in
     value = default if data_id is None else data_id
     if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < 1 << bits:
         given = "" if data_id is not None else " (the frame ID, by default)"
-        raise ConfigError(f"{where}: {_quoted(algorithm)}: data_id{given} = {value!r}: expected "
+        raise ConfigError(f"{where}: {_quoted(algorithm)}: data_id{given} = {toml_literal(value)}: expected "
                           f"an integer 0..{(1 << bits) - 1}")
     return value
 
@@ -526,20 +526,20 @@ def _data_id_list(values: object, where: str) -> tuple[int, ...]:
         raise ConfigError(f"{head} is missing; expected 16 integers 0..255 (the data ID of "
                           "each counter value 0..15)")
     if isinstance(values, str | bytes) or not isinstance(values, Sequence):
-        raise ConfigError(f"{head} = {values!r}: expected a list of 16 integers 0..255")
+        raise ConfigError(f"{head} = {toml_literal(values)}: expected a list of 16 integers 0..255")
     if len(values) != 16:
         raise ConfigError(f"{head} has {len(values)} entries; expected 16 integers 0..255 "
                           "(one data ID per counter value 0..15)")
     for index, value in enumerate(values):
         if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 0xFF:
-            raise ConfigError(f"{head}[{index}] = {value!r}: expected an integer 0..255")
+            raise ConfigError(f"{head}[{index}] = {toml_literal(value)}: expected an integer 0..255")
     return tuple(values)
 
 
 def _refuse_options(algorithm: str, data_id: object, data_id_list: object,
                     data_id_mode: object, where: str) -> None:
     if data_id is not None and algorithm in WITHOUT_DATA_ID:
-        raise ConfigError(f"{where}: {_quoted(algorithm)} has no data ID: data_id = {data_id!r} "
+        raise ConfigError(f"{where}: {_quoted(algorithm)} has no data ID: data_id = {toml_literal(data_id)} "
                           "is meaningless here; remove it")
     if data_id is not None and algorithm == "autosar-p2":
         raise ConfigError(f"{where}: {_quoted(algorithm)} takes data_id_list (16 data IDs, one "
@@ -683,7 +683,7 @@ def _autosar_p1(message: Message, crc: Signal, counter_signal: str | None, data_
                           "in the low nibble of the byte after the CRC")
     mode = "both" if data_id_mode is None else data_id_mode
     if mode not in DATA_ID_MODES:
-        raise ConfigError(f"{where}: {_quoted(algorithm)}: data_id_mode = {mode!r}: expected one "
+        raise ConfigError(f"{where}: {_quoted(algorithm)}: data_id_mode = {toml_literal(mode)}: expected one "
                           f"of {', '.join(DATA_ID_MODES)}")
     needed = f"in the low nibble of byte {offset + 1} (the CRC is at byte {offset})"
     counter = _counter(message, counter_signal, _low_nibble(offset + 1), needed, where, algorithm)
@@ -697,7 +697,7 @@ def _autosar_p1(message: Message, crc: Signal, counter_signal: str | None, data_
                 f"E2E header (bytes {offset}, {offset + 1})")
     value = _data_id(data_id, int(message.frame_id), where, algorithm)
     if mode == "nibble" and value > 0x0FFF:
-        raise ConfigError(f"{where}: {_quoted(algorithm)}: data_id = {value!r}: data_id_mode = "
+        raise ConfigError(f"{where}: {_quoted(algorithm)}: data_id = {toml_literal(value)}: data_id_mode = "
                           '"nibble" carries 12 bits of the data ID; expected 0..4095')
     check, protect, modes = _import_profile(algorithm, where)
     return AutosarP1Checksum(length=length, offset=offset, data_id=value, data_id_mode=str(mode),
@@ -772,7 +772,7 @@ def make_checksum(
     The frame ID, its 29-bit flag and the length are the message's.
     """
     if not isinstance(algorithm, str) or algorithm not in ALGORITHMS:
-        raise ConfigError(f"{where}: crc_algorithm = {algorithm!r}: expected one of "
+        raise ConfigError(f"{where}: crc_algorithm = {toml_literal(algorithm)}: expected one of "
                           f"{', '.join(ALGORITHMS)}")
     _refuse_options(algorithm, data_id, data_id_list, data_id_mode, where)
     crc = _signal(message, crc_signal, where, "CRC")

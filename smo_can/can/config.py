@@ -61,7 +61,7 @@ from smo_can.can.schema import (
     TRUST_MESSAGE,
     TRUST_SIGNALS,
 )
-from smo_can.errors import ConfigError
+from smo_can.errors import ConfigError, toml_literal
 from smo_can.estimation.roles import REFERENCE_ROLES, ROLE_UNITS, SENSOR_ROLES, WHEEL_ROLES
 from smo_can.io.toml_files import read_toml
 
@@ -237,7 +237,7 @@ def _signal_name(message: Message, name: object, where: str) -> str:
 def _number(table: Mapping[str, Any], key: str, default: float, where: str, unit: str) -> float:
     value = table.get(key, default)
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ConfigError(f"{where}: {key} = {value!r}: expected a finite number ({unit})")
+        raise ConfigError(f"{where}: {key} = {toml_literal(value)}: expected a finite number ({unit})")
     return float(value)
 
 
@@ -246,7 +246,7 @@ def _signal_names(message: Message, table: Mapping[str, Any], where: str) -> lis
     names = table.get("signal")
     if isinstance(names, list):
         if not names or len(set(map(str, names))) != len(names):
-            raise ConfigError(f"{where}: signal = {names!r}: expected a signal name or a "
+            raise ConfigError(f"{where}: signal = {toml_literal(names)}: expected a signal name or a "
                               "non-empty list of distinct signal names (summed)")
         return [_signal_name(message, name, where) for name in names]
     return [_signal_name(message, names, where)]
@@ -282,7 +282,7 @@ def _weights(table: Mapping[str, Any], count: int, where: str) -> list[float]:
     if count == 1 or not isinstance(weights, list) or len(weights) != count or any(
             isinstance(w, bool) or not isinstance(w, int | float) or not math.isfinite(w)
             or not 1e-9 <= abs(w) <= 1e9 for w in weights):
-        raise ConfigError(f"{where}: signal_scales = {weights!r}: expected a list of {count} "
+        raise ConfigError(f"{where}: signal_scales = {toml_literal(weights)}: expected a list of {count} "
                           "factors of magnitude 1e-9 to 1e9, one per signal of signal = [...]"
                           if count > 1 else
                           f"{where}: signal_scales needs signal = [a list of signals]")
@@ -346,11 +346,11 @@ def _mapping(role: str, table: object, database: Database, dbc: str, section: st
     unit = ROLE_UNITS[role]
     scale = _number(table, "scale", 1.0, where, f"{unit} per DBC unit")
     if not 1e-9 <= abs(scale) <= 1e9:
-        raise ConfigError(f"{where}: scale = {scale!r}: expected a factor of magnitude 1e-9 to "
+        raise ConfigError(f"{where}: scale = {toml_literal(scale)}: expected a factor of magnitude 1e-9 to "
                           f"1e9 ({unit} per DBC unit; negative flips the sign)")
     offset = _number(table, "offset", 0.0, where, unit)
     if abs(offset) > 1e6:
-        raise ConfigError(f"{where}: offset = {offset!r}: expected -1e6 to 1e6 {unit}")
+        raise ConfigError(f"{where}: offset = {toml_literal(offset)}: expected -1e6 to 1e6 {unit}")
     reverse_signal = table.get("reverse_signal")
     if reverse_signal is not None:
         reverse_signal = _signal_name(message, reverse_signal, f"{where} reverse_signal")
@@ -419,7 +419,7 @@ def _check_output_message(message: Message, where: str) -> None:
 
 def _table(value: object, where: str, what: str) -> Mapping[str, Any]:
     if not isinstance(value, Mapping):
-        raise ConfigError(f"{where} = {value!r}: expected a table ({what})")
+        raise ConfigError(f"{where} = {toml_literal(value)}: expected a table ({what})")
     return value
 
 
@@ -458,7 +458,7 @@ def _status(message: Message, table: Mapping[str, Any], where: str
     if (not isinstance(values, list) or not values or any(
             isinstance(v, bool) or not isinstance(v, int) or not low <= v <= high
             for v in values)):
-        raise ConfigError(f"{where}: usable = {values!r}: expected a non-empty list of the "
+        raise ConfigError(f"{where}: usable = {toml_literal(values)}: expected a non-empty list of the "
                           f"integers {low}..{high} of {status} that mean usable")
     return status, frozenset(values)
 
@@ -600,7 +600,7 @@ def _timing(can_table: Mapping[str, Any], source: str, database: Database,
     if not 1.0 <= stale <= 100.0:
         raise ConfigError(f"{source}: [can] stale_periods = {stale}: expected 1 to 100 periods")
     if isinstance(skips, bool) or not isinstance(skips, int) or not 0 <= skips <= 14:
-        raise ConfigError(f"{source}: [can] max_counter_skips = {skips!r}: expected an integer "
+        raise ConfigError(f"{source}: [can] max_counter_skips = {toml_literal(skips)}: expected an integer "
                           "0 to 14")
     for name, settings in messages.items():
         if settings.counter is None:
@@ -636,7 +636,7 @@ def _parse_can_config(document: Mapping[str, Any], source: str, base: Path) -> C
                           f"{', '.join(sorted(_CAN_KEYS))}")
     for key in ("dbc", "output_dbc"):
         if not isinstance(can_table.get(key, ""), str):
-            raise ConfigError(f"{source}: [can] {key} = {can_table[key]!r}: expected a file name")
+            raise ConfigError(f"{source}: [can] {key} = {toml_literal(can_table[key])}: expected a file name")
     dbc_name = str(can_table.get("dbc", "smo_can.dbc"))
     output_name = str(can_table.get("output_dbc", "smo_can.dbc"))
     outputs = set(REQUIRED_OUTPUT_MESSAGES) | set(OPTIONAL_OUTPUT_MESSAGES)

@@ -17,7 +17,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
-from smo_can.errors import ConfigError
+from smo_can.errors import ConfigError, toml_literal
 
 LOGGER = logging.getLogger(__name__)
 
@@ -408,32 +408,33 @@ def _parse_table(cls: type[_T], table: object, table_name: str, source: str) -> 
                 )
             continue
         raw = table[name]
+        given = f"{source}: [{table_name}] {name} = {toml_literal(raw)}"
         if isinstance(f.default, bool):
             if not isinstance(raw, bool):
                 raise ConfigError(
-                    f"{source}: [{table_name}] {name} = {raw!r}: expected true or false ({doc})"
+                    f"{given}: expected true or false ({doc})"
                 )
             values[name] = raw
             continue
         if isinstance(raw, bool) or not isinstance(raw, int | float):
             raise ConfigError(
-                f"{source}: [{table_name}] {name} = {raw!r}: expected a number in {unit} ({doc})"
+                f"{given}: expected a number in {unit} ({doc})"
             )
         value = float(raw)
         if not math.isfinite(value):
-            raise ConfigError(f"{source}: [{table_name}] {name} = {raw!r}: must be finite ({unit})")
+            raise ConfigError(f"{given}: must be finite ({unit})")
         if f.metadata["positive"] and value <= 0.0:
             raise ConfigError(
-                f"{source}: [{table_name}] {name} = {raw!r}: expected a positive number in {unit}"
+                f"{given}: expected a positive number in {unit}"
             )
         if value < 0.0 and not f.metadata["signed"]:
             raise ConfigError(
-                f"{source}: [{table_name}] {name} = {raw!r}: expected a non-negative number in {unit}"
+                f"{given}: expected a non-negative number in {unit}"
             )
         limits = f.metadata["limits"]
         if limits is not None and not limits[0] <= value <= limits[1]:
             raise ConfigError(
-                f"{source}: [{table_name}] {name} = {raw!r}: outside its physical range "
+                f"{given}: outside its physical range "
                 f"{limits[0]:g} to {limits[1]:g} {unit} ({doc})"
             )
         values[name] = value
@@ -456,7 +457,7 @@ def parse_vehicle_config(document: Mapping[str, Any], source: str = "<config>") 
         raise ConfigError(f"{source}: [vehicle] must be a table")
     name = vehicle_table.pop("name", document.get("name", "vehicle"))
     if not isinstance(name, str):
-        raise ConfigError(f"{source}: [vehicle] name = {name!r}: expected a string")
+        raise ConfigError(f"{source}: [vehicle] name = {toml_literal(name)}: expected a string")
     # A vehicle file written by another tool may describe more of the car (track,
     # CG height, ...): extra keys are ignored with a warning, the observer's are checked.
     fields = dataclasses.fields(VehicleParameters)
