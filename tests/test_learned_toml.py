@@ -73,7 +73,8 @@ def test_corners_count_through_vibration_and_each_turn_of_a_slalom() -> None:
 
 def test_the_verdict_needs_enough_corners_and_a_factor_outside_the_band() -> None:
     off = LearnedStiffness(0.70, 0.74, 7.0e4, 7.4e4, corners=9, cornering_time=75.0)
-    assert "the TOML is off" in describe(off)
+    assert "the TOML is off: correct it (--learned-toml)" in describe(off)
+    assert describe(off, writing=True).endswith("the TOML is off: correct it")  # (it is)
     assert "keep it" in describe(dataclasses.replace(off, front_factor=0.9, rear_factor=1.1))
     assert "not yet a measurement" in describe(dataclasses.replace(off, corners=3))
     assert "not yet a measurement" in describe(dataclasses.replace(off, cornering_time=20.0))
@@ -135,7 +136,7 @@ def test_a_toml_40_percent_too_stiff_is_corrected_by_one_replay(
     front, rear, corners, verdict, wrong_rms = _replay(
         tmp_path / "track.log", tmp_path / "wrong.toml", capsys, "--learned-toml", str(corrected))
     assert front < 0.85 and rear < 0.85 and corners >= 8
-    assert verdict.startswith("the TOML is off")
+    assert verdict.startswith("the TOML is off") and "--learned-toml" not in verdict, verdict
     learned = load_vehicle_config(corrected)
     assert learned.observer == truth.observer and learned.vehicle.mass == truth.vehicle.mass
     for axle in ("front_cornering_stiffness", "rear_cornering_stiffness"):

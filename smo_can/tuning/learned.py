@@ -163,9 +163,11 @@ VERDICTS = {
 """The summary's sentence for each :attr:`LearnedStiffness.advice`."""
 
 
-def verdict(learned: LearnedStiffness) -> str:
-    """What to make of the factors: too few corners, keep the TOML, or correct it."""
-    return VERDICTS[learned.advice]
+def verdict(learned: LearnedStiffness, writing: bool = False) -> str:
+    """What to make of the factors: too few corners, keep the TOML, or correct it (without
+    the flag that does it when ``writing``: the run is already doing it)."""
+    text = VERDICTS[learned.advice]
+    return text.replace(" (--learned-toml)", "") if writing else text
 
 
 def corners_text(learned: LearnedStiffness) -> str:
@@ -174,12 +176,13 @@ def corners_text(learned: LearnedStiffness) -> str:
     return f"{learned.corners} dry corner{plural} ({learned.cornering_time:.0f} s)"
 
 
-def describe(learned: LearnedStiffness) -> str:
-    """One summary line: the factors, the stiffnesses, the corners and what to make of it."""
+def describe(learned: LearnedStiffness, writing: bool = False) -> str:
+    """One summary line: the factors, the stiffnesses, the corners and what to make of it
+    (``writing``: --learned-toml was given)."""
     return (f"learned linear-range stiffness x{learned.front_factor:.2f} front, "
             f"x{learned.rear_factor:.2f} rear of the TOML's, i.e. "
             f"{learned.front_cornering_stiffness:.0f} / {learned.rear_cornering_stiffness:.0f}"
-            f" N/rad per axle, over {corners_text(learned)}: {verdict(learned)}")
+            f" N/rad per axle, over {corners_text(learned)}: {verdict(learned, writing)}")
 
 
 def _comment(text: str) -> str:

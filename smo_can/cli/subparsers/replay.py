@@ -270,7 +270,7 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
         lines.append(f"{log}: no tick valid: {_why_none_valid(findings, processor.counters)}")
     if learned is not None:
         faults = processor.counters.mapping_fault_ticks
-        lines.append(f"{log}: {describe(learned)}" + (
+        lines.append(f"{log}: {describe(learned, learned_toml is not None)}" + (
             f" (but the inputs contradicted each other on {faults} ticks: fix the mapping "
             "first, smo-can inspect; what a wrong mapping teaches is not the car's stiffness)"
             if faults else ""))
