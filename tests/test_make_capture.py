@@ -242,3 +242,23 @@ def test_an_fd_mapping_is_refused_in_a_format_that_drops_fd_frames(
     assert "give period [s] (here: --period MESSAGE=SECONDS)" in capsys.readouterr().err
     assert make_capture.main(["step_steer", "--config", mapping, "-o", str(tmp_path / "c.blf"),
                               *periods]) == 0
+
+
+def test_a_lapping_capture_lasts_its_duration(tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    """--duration makes a lapping drive that long (a minute, as a first real capture); a
+    maneuver with an end of its own refuses it, a usage error naming the lapping drives."""
+    capture = tmp_path / "minute.log"
+    assert make_capture.main(["track_laps_dry", "--config", TOYOTA, *TOYOTA_PERIODS, "-o",
+                              str(capture), "--duration", "20"]) == 0
+    assert "(seed 1, 20 s)" in capsys.readouterr().out
+    stamps = [float(line.split()[0].strip("()")) for line in
+              capture.read_text().splitlines()]
+    assert 19.9 < stamps[-1] - stamps[0] <= 20.01
+    truth = capture.with_suffix(".csv").read_text().splitlines()
+    assert len(truth) == 1 + 2001  # (a header, 100 Hz for 20 s and its last row)
+    with pytest.raises(SystemExit) as exit_info:
+        make_capture.main(["step_steer", "--config", TOYOTA, "-o", str(tmp_path / "s.log"),
+                           "--duration", "20"])
+    assert exit_info.value.code == 2
+    assert "has an end of its own" in capsys.readouterr().err

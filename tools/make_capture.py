@@ -18,7 +18,8 @@ the capture): exit 3 before any work.
       --wheels WHEEL_SPEEDS,WHEEL_SPEED_RL,WHEEL_SPEED_RR --filler 14 -o capture.log
 
 writes capture.log (candump -L; any python-can format by its suffix), capture.csv and
-capture.toml. Exit 0 written, 2 usage, 3 a bad file or name.
+capture.toml. ``--duration SECONDS`` makes a lapping drive that long (smo-can simulate's).
+Exit 0 written, 2 usage, 3 a bad file or name.
 """
 
 from __future__ import annotations
@@ -32,12 +33,13 @@ from smo_can.can.config import CanConfig, load_can_config
 from smo_can.can.drive_log import uncarried_inputs
 from smo_can.can.input_encoder import InputEncoder
 from smo_can.cli.common import atomic_output, check_outputs, check_replaceable, seed_type
+from smo_can.cli.subparsers.simulate import duration_type
 from smo_can.errors import ConfigError
 from smo_can.exit_codes import EXIT_CONFIG, EXIT_OK
 from smo_can.io.drive_csv import write_drive_csv
 from smo_can.io.logs import beside, check_fd_log
 from smo_can.io.vehicle_toml import vehicle_config_to_toml
-from smo_can.sim.maneuvers import MANEUVERS, make_drive, vehicle_config_for
+from smo_can.sim.maneuvers import MANEUVERS, check_duration, make_drive, vehicle_config_for
 from smo_can.testing.capture import Traffic, WheelSpeeds, bus_frames, with_periods, write_capture
 
 
@@ -99,7 +101,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--filler", type=int, default=0, metavar="N",
                         help="other messages of the DBC with random payloads (default 0)")
     parser.add_argument("--seed", type=seed_type, default=1, help="the drive's noise seed (>= 0)")
+    parser.add_argument("--duration", type=duration_type, default=None, metavar="SECONDS",
+                        help="a lapping drive this long (as smo-can simulate --duration: a "
+                             "minute as a first capture, an hour as a test day)")
     args = parser.parse_args(argv)
+    if args.duration is not None:
+        try:
+            check_duration(args.maneuver, args.duration)
+        except ValueError as exc:
+            parser.error(f"--duration: {exc}")
     output = Path(args.output)
     if output in (beside(output, ".csv"), beside(output, ".toml")):
         print(f"make_capture: {output}: the truth CSV and the vehicle TOML are written beside "
@@ -116,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
         InputEncoder(truth).periods()  # (a period missing: refused before the drive is made)
         check_replaceable(beside(output, ".toml"), vehicle, "this maneuver's vehicle TOML",
                           "name the capture otherwise (-o), its .csv and .toml go beside it")
-        drive = make_drive(args.maneuver, args.seed)
+        drive = make_drive(args.maneuver, args.seed, args.duration)
         frames = bus_frames(drive, truth, Traffic(args.wheels, max(0, args.filler), 0.025,
                                                   args.track_width),
                             seed=args.seed)
@@ -146,7 +156,8 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_CONFIG
     for warning in uncarried_inputs(drive, truth, args.track_width):
         print(f"make_capture: warning: {warning}", file=sys.stderr)
-    print(f"{output}: {len(frames)} frames of {args.maneuver} (seed {args.seed}); "
+    print(f"{output}: {len(frames)} frames of {args.maneuver} (seed {args.seed}, "
+          f"{drive.time[-1] - drive.time[0]:.0f} s); "
           f"{beside(output, '.csv')}: its truth; {beside(output, '.toml')}: the vehicle")
     return EXIT_OK
 
