@@ -18,6 +18,7 @@ from types import ModuleType
 import numpy as np
 import pytest
 
+from smo_can.cli.main import main as smo_can_main
 from smo_can.estimation.registry import make_estimator
 from smo_can.io.drive_csv import Drive
 from smo_can.io.estimate_csv import EstimateTrace
@@ -56,6 +57,14 @@ def drive(name: str, seed: int = 1) -> Drive:
 def first_minute(name: str) -> Drive:
     """The first 60 s of a library drive (a real capture's length)."""
     return drive(name).rows(slice(0, 6001))
+
+
+def simulated_vehicle(tmp_path_factory: pytest.TempPathFactory, name: str) -> Path:
+    """The vehicle TOML ``smo-can simulate`` writes for the library drive ``name`` (what a
+    capture of that drive is replayed with)."""
+    directory = tmp_path_factory.mktemp("vehicle")
+    assert smo_can_main(["simulate", name, "-d", str(directory)]) == 0
+    return directory / f"{name}.toml"
 
 
 def worst_rear_slip_error(drive: Drive, trace: EstimateTrace, rows: np.ndarray) -> float:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import first_minute
+from conftest import first_minute, simulated_vehicle
 from smo_can.cli.main import main
 from smo_can.testing.capture import Traffic, WheelSpeeds, bus_frames, with_periods, write_capture
 
@@ -36,9 +36,7 @@ def capture(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def vehicle_toml(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    directory = tmp_path_factory.mktemp("vehicle")
-    assert main(["simulate", MANEUVER, "-d", str(directory)]) == 0
-    return directory / f"{MANEUVER}.toml"
+    return simulated_vehicle(tmp_path_factory, MANEUVER)
 
 
 def _yaw(tmp_path: Path, scale_factor: float, offset_factor: float) -> tuple[Path, float, float]:

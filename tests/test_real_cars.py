@@ -16,7 +16,7 @@ import pytest
 from opendbc import get_generated_dbcs
 
 from conftest import drive as library_drive
-from conftest import first_minute
+from conftest import first_minute, simulated_vehicle
 from smo_can.can.config import load_can_config, parse_can_config
 from smo_can.can.drive_log import wheel_speeds
 from smo_can.can.input_encoder import role_values
@@ -57,9 +57,7 @@ def capture(drive: Drive, tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def vehicle_toml(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    directory = tmp_path_factory.mktemp("vehicle")
-    assert main(["simulate", MANEUVER, "-d", str(directory)]) == 0
-    return directory / f"{MANEUVER}.toml"
+    return simulated_vehicle(tmp_path_factory, MANEUVER)
 
 
 def _replay(log: Path, config_path: Path | None = None, *, document: dict | None = None,
