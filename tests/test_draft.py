@@ -106,7 +106,7 @@ def test_raw_counts_are_a_scale_to_give_and_the_draft_refused_until_then(
     assert role is not None and role.chosen is not None and role.chosen.scale is None
     path = tmp_path / "m.toml"
     path.write_text(draft_toml(draft))
-    with pytest.raises(ConfigError, match=r"\[signals.yaw_rate\]: scale = 'SI per DBC unit"):
+    with pytest.raises(ConfigError, match=r"\[signals.yaw_rate\]: scale = \"SI per DBC unit"):
         load_can_config(path)
 
 
