@@ -248,6 +248,24 @@ def test_a_stuck_unrelated_or_mis_scaled_input_is_named(change: dict[str, float]
     assert [(f.role, f.kind) for f in findings(monitor.checks())] == expected
 
 
+def test_a_constant_yaw_rate_is_stuck_whatever_a_y_correlates_with() -> None:
+    """A newcomer's Ford: a constant yaw request (0.0003 rad/s) mapped as the yaw rate. u r
+    is then the speed scaled, and its correlation with a_y (-0.62 there) passed a_y's follow
+    check: inspect said 'not judged, too little driving' and replay flagged estimates 3 deg
+    off valid. The steering and a_y move, the yaw rate does not: stuck."""
+    drive = library_drive("track_laps_dry")
+    monitor = MappingConsistency(vehicle_config_for("track_laps_dry").vehicle)
+    columns = {role: drive.column(role) for role in ROLES}
+    columns["yaw_rate"] = np.full(len(drive), 0.000318)
+    rows = np.column_stack([columns[role] for role in ROLES]).tolist()
+    t = drive.time.tolist()
+    for k in range(1, len(t)):
+        monitor.update(SensorSample(*rows[k]), t[k] - t[k - 1])
+    found = findings(monitor.checks())
+    assert [(f.role, f.kind) for f in found] == [("yaw_rate", "stuck")]
+    assert "where the steering's steady-state yaw rate varies by 0.18 rad/s" in found[0].evidence
+
+
 @pytest.mark.parametrize(("change", "expected"), [
     # a newcomer's Hyundai: the yaw rate in rad/s read as deg/s, a_y positive right: the sign
     # pairs never saw a sample whose sides agree, and inspect said 'not judged'

@@ -62,6 +62,29 @@ def test_clean_drives_and_coarse_signals_are_never_stuck(name: str, coarse: bool
         "yaw_rate": 0, "lateral_acceleration": 0}
 
 
+@pytest.mark.parametrize(("column", "value"), [("yaw_rate", 0.000318),
+                                              ("lateral_acceleration", 0.2)])
+def test_an_input_that_never_changed_is_stuck_once_the_car_moves(column: str,
+                                                                  value: float) -> None:
+    """A signal constant from the first sample has no quantum to judge it by (a Ford's
+    constant yaw request mapped as the yaw rate: never stuck, every estimate valid and 3 deg
+    off); before its first change the coarsest ESC resolution stands for it."""
+    name = "track_laps_dry"
+    clean = library_drive(name)
+    drive = faults.copy_drive(clean)
+    drive.column(column)[:] = value
+    estimator = make_estimator("smo", vehicle_config_for(name))
+    trace = run_estimator(estimator, drive)
+    assert estimator.sensor_watch.counts[column] > 0  # type: ignore[attr-defined]
+    # (measured: invalid from 13.6 s (yaw rate) and 3.3 s (a_y) on; the steady corner the
+    # drive starts in does not move the references)
+    assert not np.any(trace.valid[drive.time >= clean.time[0] + 15.0] > 0.5)
+    everything = np.ones(len(drive), dtype=bool)
+    worst_clean = worst_rear_slip_error(clean, run_estimator(make_estimator(
+        "smo", vehicle_config_for(name)), clean), everything)
+    assert worst_rear_slip_error(drive, trace, everything) <= worst_clean + 1.0
+
+
 def test_an_estimate_beyond_any_slip_a_road_car_reaches_is_never_valid() -> None:
     """With the watch blinded, a frozen a_y on the dry track runs the estimate away (80 deg
     of rear slip before): past 30 deg it is invalid, whatever the inputs say."""

@@ -402,11 +402,22 @@ def _unfollowed(checks: dict[str, PairCheck], signs: set[str]) -> list[Finding]:
         kind = "stuck" if longitudinal.spread < FLAT["longitudinal_acceleration"] else (
             "unrelated")
         found.append(Finding("longitudinal_acceleration", kind, 1.0, longitudinal.describe()))
+    evidence = f"{lateral.describe()}; {steering.describe()}"
+    yaw_flat = (steering.excitation >= _EXCITATION["steering_gain"]
+                and steering.spread < FLAT["yaw_rate"])
+    if (yaw_flat and steering.time >= FOLLOW_TIME and lateral.spread >= FOLLOW_EXCITATION
+            and abs(steering.correlation) < FOLLOW_CORRELATION):  # (not rad/s read as deg/s)
+        # (the steering and a_y both move, the yaw rate does not: stuck, whatever a_y's
+        # correlation with u r, which a constant r leaves to the speed: a Ford's constant
+        # yaw request mapped as the yaw rate correlated -0.62 and was not judged)
+        return [*found, Finding("yaw_rate", "stuck", 1.0, (
+            f"the yaw rate low-passed varies by {steering.spread:.2g} rad/s (std) where the "
+            f"steering's steady-state yaw rate varies by {steering.excitation:.2g} rad/s and "
+            f"a_y by {lateral.spread:.2g} m/s^2, over {steering.time:.0f} s"))]
     if (lateral.time < FOLLOW_TIME or max(lateral.excitation, lateral.spread) < FOLLOW_EXCITATION
             or abs(lateral.correlation) >= FOLLOW_CORRELATION or signs):
         return found
-    evidence = f"{lateral.describe()}; {steering.describe()}"
-    if steering.excitation >= _EXCITATION["steering_gain"] and steering.spread < FLAT["yaw_rate"]:
+    if yaw_flat:
         return [*found, Finding("yaw_rate", "stuck", 1.0, evidence)]
     if lateral.excitation >= FOLLOW_EXCITATION and lateral.spread < FLAT["lateral_acceleration"]:
         return [*found, Finding("lateral_acceleration", "stuck", 1.0, evidence)]

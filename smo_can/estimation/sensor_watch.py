@@ -16,7 +16,9 @@ moved in that time:
   ``lateral_acceleration_motion``.
 
 Each motion limit is at least QUANTA times the input's quantum, the smallest change it has
-shown (on a real bus its resolution: 0.24 deg/s for a Toyota's YAW_RATE), and counts only
+shown (on a real bus its resolution: 0.24 deg/s for a Toyota's YAW_RATE; before its first
+change, the coarsest resolution an ESC sends, ``*_quantum_unknown``: a signal that has never
+moved is not a coarse one, it is stuck or not the sensor), and counts only
 above MINIMUM_SPEED and after ``minimum_time`` unchanged (an ECU that repeats a value for a
 frame or two). Motion alone misses a sensor frozen in a steady drift, where the quantities
 it is tied to hardly move while the one it measures does; so an input whose noise spans
@@ -76,6 +78,12 @@ class WatchLimits:
     the settling of a noise-free signal is not noise)."""
     lateral_acceleration_noise: float = 0.01
     """[m/s^2], likewise for a_y."""
+    yaw_rate_quantum_unknown: float = 0.0175
+    """[rad/s] the yaw rate's quantum before it has changed once (1 deg/s: coarser than any
+    ESC's, a Toyota's 0.24 deg/s; a Ford's constant yaw request mapped as the yaw rate was
+    never judged, its quantum unknown, and gave estimates valid and 3 deg off)."""
+    lateral_acceleration_quantum_unknown: float = 0.1
+    """[m/s^2], likewise for a_y (a Toyota's 0.036)."""
     repeat_time: float = 0.15
     """[s] a noisy input may repeat one value (15 samples at 100 Hz: a live sensor whose noise
     spans NOISE_QUANTA quanta does so with a probability far below 1e-9)."""
@@ -86,11 +94,13 @@ class _Unchanged:
     """One input: how long its value has been unchanged, and its references' range since."""
 
     __slots__ = ("floor", "high", "high2", "learned", "low", "low2", "motion", "quantum",
-                 "square", "time", "value")
+                 "square", "time", "unknown", "value")
 
-    def __init__(self, motion: float, noise: float) -> None:
+    def __init__(self, motion: float, noise: float, unknown: float) -> None:
         self.motion = motion
         """The motion limit [the references' unit] before quanta."""
+        self.unknown = unknown
+        """The quantum the motion limit takes before the input's first change [unit]."""
         self.floor = noise * noise
         """The smallest mean square change per sample that is noise [unit^2]."""
         self.quantum = math.inf
@@ -159,7 +169,8 @@ class _Unchanged:
             self.high2 = second
         if self.time < minimum_time:
             return False
-        limit = max(self.motion, QUANTA * self.quantum)
+        quantum = self.quantum if self.quantum < math.inf else self.unknown
+        limit = max(self.motion, QUANTA * quantum)
         return self.high - self.low > limit and self.high2 - self.low2 > limit
 
 
@@ -183,9 +194,11 @@ class SensorWatch:
         """Forget the inputs' history (after a gap nothing is known of what they did)."""
         limits = self._limits
         quanta = getattr(self, "_inputs", None)
-        self._inputs = (_Unchanged(limits.yaw_rate_motion, limits.yaw_rate_noise),
+        self._inputs = (_Unchanged(limits.yaw_rate_motion, limits.yaw_rate_noise,
+                                   limits.yaw_rate_quantum_unknown),
                         _Unchanged(limits.lateral_acceleration_motion,
-                                   limits.lateral_acceleration_noise))
+                                   limits.lateral_acceleration_noise,
+                                   limits.lateral_acceleration_quantum_unknown))
         if quanta is not None:  # a sensor's resolution and noise outlive a gap
             for new, old in zip(self._inputs, quanta, strict=True):
                 new.quantum, new.square, new.learned = old.quantum, old.square, old.learned
