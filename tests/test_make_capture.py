@@ -262,3 +262,32 @@ def test_a_lapping_capture_lasts_its_duration(tmp_path: Path,
                            "--duration", "20"])
     assert exit_info.value.code == 2
     assert "has an end of its own" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("wheel", ["wheel_speed_rear_left", "wheel_speed_rear_right"])
+def test_a_rear_wheel_in_km_h_read_as_m_s_is_named_alone(
+        wheel: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A probe's rear wheel in km/h read as m/s beside a right one: inspect decoded both with
+    the left's scale, blamed the yaw rate's gain (the wheel-speed difference) and gave both
+    wheels the mean's factor (the speed made of them). Now the wheels' ratio names the one
+    whose scale is not its DBC unit's, with that unit's scale, and nothing else."""
+    capture = tmp_path / "c.log"
+    assert make_capture.main(["slalom_and_turn", "--config", OTHER, "-o", str(capture),
+                              "--track-width", "1.5"]) == 0
+    examples = Path(OTHER).parent
+    text = (Path(OTHER).read_text()
+            .replace('dbc = "other_layout.dbc"', f'dbc = "{examples / "other_layout.dbc"}"')
+            .replace('output_dbc = "smo_can.dbc"',
+                     f'output_dbc = "{examples.parent / "smo_can.dbc"}"'))
+    table = f"[signals.{wheel}]"
+    head, tail = text.split(table)
+    mapping = tmp_path / "wheel.toml"
+    mapping.write_text(head + table + tail.replace("scale = 0.2777777777777778", "scale = 1.0", 1))
+    capsys.readouterr()
+    assert smo_can(["inspect", str(capture), "--config", str(mapping), "--vehicle",
+                    str(capture.with_suffix(".toml"))]) == 1
+    out = capsys.readouterr().out
+    findings = out[out.index("findings"):]
+    assert findings.startswith("findings (1):\n  rear wheel speeds: the rear wheels disagree: "
+                               "right / left = "), findings
+    assert f"fix: scale = 0.2777777777777778 in [signals.{wheel}] (now 1.0)\n" in findings

@@ -163,9 +163,12 @@ class _Wheels:
     message: Message
     left: str
     right: str
-    scale: float
-    """SI per DBC unit."""
-    offset: float
+    scale: tuple[float, float]
+    """SI per DBC unit, (rear left, rear right): each mapped wheel its own (a probe's left
+    wheel in mph beside a right one in km/h was decoded with the left's, and its fix was a
+    wrong scale for the right)."""
+    offset: tuple[float, float]
+    """[m/s], likewise."""
     how: str
 
     @property
@@ -183,7 +186,8 @@ def find_rear_wheels(config: CanConfig) -> _Wheels | None:
         if left.message != right.message:
             return None
         return _Wheels(config.database.get_message_by_name(left.message), left.signal,
-                       right.signal, left.scale, left.offset, "mapped")
+                       right.signal, (left.scale, right.scale), (left.offset, right.offset),
+                       "mapped")
     for message in config.database.messages:
         speeds = [s for s in message.signals if re.search(r"(?i)(wheel|whl|rad)", s.name)
                   and re.search(r"(?i)(speed|spd|geschw|vel)", s.name)]
@@ -193,7 +197,7 @@ def find_rear_wheels(config: CanConfig) -> _Wheels | None:
             continue
         scale = unit_scale(lefts[0])
         if scale in DIMENSIONS["vehicle_speed"]:
-            return _Wheels(message, lefts[0].name, rights[0].name, scale, 0.0,
+            return _Wheels(message, lefts[0].name, rights[0].name, (scale, scale), (0.0, 0.0),
                            f"found by name in the DBC: {message.name}.{lefts[0].name} / "
                            f"{rights[0].name} [{lefts[0].unit}]")
     return None
@@ -225,8 +229,8 @@ def _wheel_series(wheels: _Wheels, tee: _Tee) -> tuple[np.ndarray, np.ndarray, n
         if not (left_low <= left <= left_high and right_low <= right <= right_high):
             continue
         times.append(t)
-        lefts.append(left * wheels.scale + wheels.offset)
-        rights.append(right * wheels.scale + wheels.offset)
+        lefts.append(left * wheels.scale[0] + wheels.offset[0])
+        rights.append(right * wheels.scale[1] + wheels.offset[1])
     return np.asarray(times), np.asarray(lefts), np.asarray(rights)
 
 
@@ -458,13 +462,14 @@ def unit_factor(role: str, factor: float) -> tuple[float, tuple[str, str]] | Non
 
 def _sign_issues(config: CanConfig, checks: dict[str, PairCheck],
                  passed_over: tuple[str, ...] = (), beyond: frozenset[str] = frozenset(),
-                 ) -> list[Issue]:
+                 untold: frozenset[str] = frozenset()) -> list[Issue]:
     """The consistency findings as issues, each with its fix (those of the kinds
-    ``passed_over`` left out, and all but a gain on a role ``beyond`` any car's values: a
-    sign read there is the offset's, not the car's)."""
+    ``passed_over`` left out, all but a gain on a role ``beyond`` any car's values: a sign
+    read there is the offset's, not the car's; and every one on a role ``untold``, whose
+    values another finding explains)."""
     issues = []
     for finding in findings(checks):
-        if finding.kind in passed_over or (
+        if finding.kind in passed_over or untold.intersection(finding.roles()) or (
                 finding.kind != "gain" and beyond.intersection(finding.roles())):
             continue
         alternatives = finding.alternatives or tuple((r,) for r in finding.roles())
@@ -711,6 +716,50 @@ def _beyond_issues(config: CanConfig, reports: list[RoleReport],
     return issues
 
 
+WHEEL_RATIO_LIMITS = (0.9, 1.11)
+"""The median ratio of the rear wheel speeds (right / left) a car makes at speed, the
+tightest corner and a worn tire included; outside it one wheel's scale is wrong."""
+WHEEL_ROLES = ("wheel_speed_rear_left", "wheel_speed_rear_right")
+
+
+def _wheel_ratio_issue(config: CanConfig, wheels: _Wheels | None,
+                       series: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> Issue | None:
+    """Mapped rear wheel speeds that disagree by a factor (one in km/h read as m/s): the
+    wheel whose scale is not its DBC unit's is named, else both ways. Without it the pairs
+    blamed the yaw rate's gain (the wheel-speed difference) and gave both wheels the
+    mean's factor (the speed)."""
+    if wheels is None or series is None or wheels.how != "mapped":
+        return None
+    _, left, right = series
+    moving = (np.abs(left) > 5.0) & (np.abs(right) > 5.0)
+    if np.count_nonzero(moving) < 100:
+        return None
+    ratio = float(np.median(right[moving] / left[moving]))
+    low, high = WHEEL_RATIO_LIMITS
+    if low <= ratio <= high:
+        return None
+    fixes = {"wheel_speed_rear_left": ratio, "wheel_speed_rear_right": 1.0 / ratio}
+    # (a wheel whose scale is not its DBC unit's by more than 5%: the one to fix, to that)
+    units = {role: _unit_scale_of(config, role) for role in WHEEL_ROLES}
+    off = {role: unit for role, unit in units.items() if unit is not None
+           and abs(abs(config.inputs[role].scale) / unit - 1.0) > 0.05}
+    chosen = list(off) if len(off) == 1 else list(WHEEL_ROLES)
+    for role, unit in off.items():  # (its unit's scale exactly, the sign the ratio says)
+        fixes[role] = math.copysign(unit / abs(config.inputs[role].scale), fixes[role])
+    fix = " or ".join(f"{_rescaled(config.inputs[role], fixes[role])} in [signals.{role}] (now "
+                      f"{_now(config.inputs[role])})" for role in chosen)
+    return Issue("rear wheel speeds", f"the rear wheels disagree: right / left = {ratio:.3g} "
+                 f"(median over {np.count_nonzero(moving)} frames above 5 m/s), where a car "
+                 f"makes {low:g}-{high:g}: one wheel's scale or sign", fix)
+
+
+def _unit_scale_of(config: CanConfig, role: str) -> float | None:
+    """SI per DBC unit that ``role``'s DBC signal's unit says (None: not known here)."""
+    mapping = config.inputs[role]
+    message = config.database.get_message_by_name(mapping.message)
+    return unit_scale(message.get_signal_by_name(mapping.signals[0]))
+
+
 def _one_sided_issues(config: CanConfig, reports: list[RoleReport]) -> list[Issue]:
     """A role that never changes sign on a capture that another role says was driven both
     ways: a magnitude whose sign bit is not mapped (MEB's ESC_50.Yaw_Rate beside
@@ -855,11 +904,20 @@ def inspect_log(log: str | Path, config: CanConfig, vehicle: VehicleConfig, *,
     notes = inspection.notes
     beyond = _beyond_issues(config, inspection.roles)
     beyond_roles = frozenset(issue.subject for issue in beyond)
+    untold: frozenset[str] = frozenset()
+    ratio = _wheel_ratio_issue(config, wheels, series)
+    judged = checks
+    if ratio is not None:  # (what the pairs say of the wheels, and of a speed made of them)
+        issues.append(ratio)
+        untold = frozenset({"rear wheel speeds", *WHEEL_ROLES} | (
+            set() if "vehicle_speed" in config.inputs else {"vehicle_speed"}))
+        judged = {**checks, "wheel_yaw": dataclasses.replace(
+            checks["wheel_yaw"], verdict=0, correlation=0.0, time=0.0)}
     one_sided = _one_sided_issues(
         config, [r for r in inspection.roles if r.role not in beyond_roles])
     # (a magnitude without its sign is half a signal: what the pairs say of it follows)
-    pairs = _sign_issues(config, checks, ("unrelated", "stuck") if one_sided else (),
-                         beyond_roles)
+    pairs = _sign_issues(config, judged, ("unrelated", "stuck") if one_sided else (),
+                         beyond_roles, untold)
     # (a gain the pairs measure brings a role beyond reach back: km/h read as m/s)
     gained = {issue.subject for issue in pairs if issue.text.startswith("gain")}
     issues += [issue for issue in beyond if issue.subject not in gained] + pairs
