@@ -6,6 +6,8 @@ so, and name both lines that flip a sign there."""
 
 from __future__ import annotations
 
+import math
+import re
 import tomllib
 from pathlib import Path
 
@@ -111,3 +113,27 @@ def test_an_offset_off_by_far_is_beyond_any_car_without_a_sign_to_blame(
     assert code == 1 and findings.startswith("findings (1):"), findings
     assert "yaw_rate: beyond any car's" in findings
     assert "fix: check [signals.yaw_rate]: its scale (" in findings
+
+
+@pytest.mark.parametrize("error", [2.0, -3.0])
+def test_a_yaw_rate_offset_is_named_not_blamed_on_a_y(
+        error: float, capture: Path, vehicle_toml: Path, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """Two probes: the offset a few deg/s off (a capture without a stop, where the observer
+    learns none). Inspect said 'the mapping and the capture agree', or blamed a_y's offset
+    on straights (its straights were picked by |r| small, which the offset moves); replay's
+    valid estimates were 5-9 deg off. Straights picked by the steering and a_y show it
+    against both a_y / u and the steering: the yaw rate's, with the offset to use."""
+    text = HONDA.read_text()
+    offset = tomllib.loads(text)["signals"]["yaw_rate"]["offset"]
+    mapping = tmp_path / "civic.toml"
+    mapping.write_text(text.replace(f"offset = {offset!r}",
+                                    f"offset = {offset + math.radians(error)!r}", 1))
+    code, findings = _inspect(capture, mapping, vehicle_toml, capsys)
+    assert code == 1 and findings.startswith("findings (1):\n  yaw_rate: offset while driving "
+                                             "straight "), findings
+    found = re.search(r"straight ([-+.0-9]+) deg/s.*\n      fix: offset = ([-.0-9]+) in "
+                      r"\[signals.yaw_rate\]", findings)
+    assert found is not None, findings
+    assert abs(float(found[1]) - error) < 0.3
+    assert abs(float(found[2]) - offset) < math.radians(0.3)

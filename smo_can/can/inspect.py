@@ -48,7 +48,8 @@ from smo_can.estimation.plausibility import INPUTS, PlausibilityLimits
 from smo_can.estimation.records import SensorSample
 from smo_can.estimation.registry import make_estimator
 from smo_can.estimation.roles import ROLE_UNITS, SENSOR_ROLES
-from smo_can.estimation.vehicle import VehicleConfig
+from smo_can.estimation.vehicle import VehicleConfig, steady_state_yaw_rate
+from smo_can.io.drive_csv import Drive
 from smo_can.io.logs import FrameFilter, read_log
 
 REJECT_SHARE = 0.01
@@ -59,6 +60,9 @@ SPEED_GAIN_TOLERANCE = 0.05
 """The speed against the rear wheels' mean: a finding beyond this relative gain error."""
 STRAIGHT_YAW_RATE = 0.01
 """|r| [rad/s] below which a row at speed counts as straight driving (a_y offset)."""
+YAW_OFFSET_LIMIT = math.radians(0.5)
+"""[rad/s] a yaw-rate offset on straights beyond which it is a finding: the observer learns
+one only at a stop, and a probe's 2-3 deg/s gave valid estimates 5-9 deg off."""
 LATERAL_OFFSET_LIMIT = 0.5
 """|a_y - u r| [m/s^2] on straights beyond which the offset is a finding (a bank of 3 deg:
 a sensor's zero or its mounting, worth a look)."""
@@ -788,7 +792,38 @@ def _one_sided_issues(config: CanConfig, reports: list[RoleReport]) -> list[Issu
     return issues
 
 
-def _offset_notes(result: ReplayResult, vehicle: VehicleConfig) -> tuple[list[Issue], list[str]]:
+def _yaw_offset_driving(drive: Drive, vehicle: VehicleConfig
+                        ) -> tuple[float, float, float, int] | None:
+    """The yaw rate's offset on straights picked by the steering and a_y, not by the yaw rate
+    itself (an offset takes it out of any |r| window): (offset, against a_y / u, against the
+    steering's steady-state yaw rate [rad/s], rows), or None unless both agree beyond
+    YAW_OFFSET_LIMIT. A bank moves only the first, a steering offset only the second (the
+    library's drives: both within 0.27 deg/s; a 7 deg bank 0.54 and 0.10)."""
+    parameters = vehicle.vehicle
+    speed, yaw = drive.vehicle_speed, drive.yaw_rate
+    lateral = drive.lateral_acceleration
+    delta = drive.steering_wheel_angle / parameters.steering_ratio
+    with np.errstate(invalid="ignore"):
+        rows = (np.isfinite(speed) & np.isfinite(yaw) & np.isfinite(lateral) & (speed > 10.0)
+                & (np.abs(delta) < math.radians(0.5)) & (np.abs(lateral) < 1.0))
+    if np.count_nonzero(rows) < 100:
+        return None
+    u, r = speed[rows], yaw[rows]
+    kinematic = float(np.mean(r - lateral[rows] / u))
+    steady = np.array([steady_state_yaw_rate(parameters.wheelbase,
+                                             parameters.understeer_gradient, d, v)
+                       for d, v in zip(delta[rows].tolist(), u.tolist(), strict=True)])
+    steering = float(np.mean(r - steady))
+    if min(abs(kinematic), abs(steering)) < YAW_OFFSET_LIMIT or kinematic * steering < 0.0:
+        return None
+    return 0.5 * (kinematic + steering), kinematic, steering, int(np.count_nonzero(rows))
+
+
+def _offset_notes(result: ReplayResult, vehicle: VehicleConfig, config: CanConfig,
+                  found: list[Issue]) -> tuple[list[Issue], list[str]]:
+    """The yaw rate's offsets (at standstill, while driving) and a_y's on straights; the
+    offset while driving only where no finding of ``found`` names the yaw rate already (a
+    magnitude without its sign, or one beyond any car's, reads as an offset too)."""
     drive = result.drive
     issues, notes = [], []
     speed, yaw = drive.vehicle_speed, drive.yaw_rate
@@ -807,6 +842,20 @@ def _offset_notes(result: ReplayResult, vehicle: VehicleConfig) -> tuple[list[Is
     else:
         notes.append("yaw-rate offset at standstill: not judged (no stop in the log)")
     ratio = vehicle.vehicle.steering_ratio
+    driving = None if any("yaw_rate" in issue.subject for issue in found) else (
+        _yaw_offset_driving(drive, vehicle))
+    if driving is not None:
+        offset, kinematic, steering, rows = driving
+        mapping = config.inputs["yaw_rate"]
+        issues.append(Issue("yaw_rate", f"offset while driving straight {math.degrees(offset):+.2f} "
+                            f"deg/s over {rows} ticks (against a_y / u {math.degrees(kinematic):+.2f}, "
+                            f"against the steering {math.degrees(steering):+.2f}: both, so not a "
+                            "bank or a steering offset); the observer learns a yaw-rate offset "
+                            "only at a stop", f"offset = {mapping.offset - offset!r} in "
+                            f"[signals.yaw_rate] (now {mapping.offset!r}), or the sensor's zero"))
+        notes.append("a_y offset on straights: not judged (the yaw rate's offset above is in "
+                     "a_y - u r)")
+        return issues, notes
     straight = (np.isfinite(speed) & (speed > 10.0) & (np.abs(yaw) < STRAIGHT_YAW_RATE)
                 & (np.abs(drive.steering_wheel_angle / ratio) < math.radians(0.5)))
     if np.count_nonzero(straight) >= 100:
@@ -951,7 +1000,7 @@ def inspect_log(log: str | Path, config: CanConfig, vehicle: VehicleConfig, *,
                                 f"{round(report.period.period, 4):g}"))
     for group in (_reject_issues(processor, config, tee), _checksum_notes(config, tee),
                   _counter_notes(config, tee),
-                  _range_end_notes(config, processor), _offset_notes(result, vehicle),
+                  _range_end_notes(config, processor), _offset_notes(result, vehicle, config, issues),
                   _speed_notes(result, at_ticks, "" if wheels is None else wheels.how,
                                config)):
         issues += group[0]
