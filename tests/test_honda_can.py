@@ -81,7 +81,11 @@ def test_a_flipped_yaw_rate_with_an_offset_is_fixed_by_scale_and_offset(
             f"{-scale!r}, offset {-offset!r})") in findings
     assert main(["replay", str(capture), "--config", str(mapping), "--vehicle",
                  str(vehicle_toml)]) == 0
-    assert "multiply its scale and its offset by -1" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "multiply its scale and its offset by -1" in out
+    # (inspect's caveat, which a newcomer missed in replay's line: no rear wheels settle it)
+    assert ("by -1; unless steering_wheel_angle and lateral_acceleration are both flipped "
+            "instead: check one sign on a known left turn") in out
 
 
 def test_a_sign_flipped_by_the_scale_alone_is_named_with_the_offset_to_use(

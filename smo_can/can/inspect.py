@@ -343,7 +343,7 @@ _WHAT_IS_WRONG = {
              "that is not it",
     "unrelated": "it does not follow the car at all: the wrong signal (a_x and a_y swapped?)",
 }
-_OTHER_TWO = {"steering_wheel_angle": ("yaw_rate", "lateral_acceleration"),
+OTHER_TWO = {"steering_wheel_angle": ("yaw_rate", "lateral_acceleration"),
               "lateral_acceleration": ("yaw_rate", "steering_wheel_angle"),
               "yaw_rate": ("steering_wheel_angle", "lateral_acceleration")}
 """A flipped sign of one of three reads like the other two flipped together."""
@@ -393,7 +393,7 @@ def _now(mapping: SignalMapping) -> str:
     return f"{mapping.scale!r}, offset {mapping.offset!r}"
 
 
-def _wheels_settle(checks: dict[str, PairCheck], role: str) -> bool:
+def wheels_settle(checks: dict[str, PairCheck], role: str) -> bool:
     """True when the rear wheel speeds say that ``role`` alone is flipped, not the other two
     (the yaw rate against them: contradicting when it is the flipped one, agreeing else)."""
     wheels = checks.get("wheel_yaw")
@@ -491,9 +491,9 @@ def _sign_issues(config: CanConfig, checks: dict[str, PairCheck],
                     "more steering in linear handling)")
         else:
             hint = ""
-        if finding.kind == "sign" and len(roles) == 1 and roles[0] in _OTHER_TWO and not (
-                _wheels_settle(checks, roles[0])):
-            first, second = _OTHER_TWO[roles[0]]
+        if finding.kind == "sign" and len(roles) == 1 and roles[0] in OTHER_TWO and not (
+                wheels_settle(checks, roles[0])):
+            first, second = OTHER_TWO[roles[0]]
             hint += (f"; unless {first} and {second} are both flipped instead: check one sign "
                      "on a known left turn")
         issues.append(Issue(finding.role, f"{finding.kind}: {what}: {finding.evidence}{hint}",

@@ -15,11 +15,12 @@ from typing import Any
 
 from smo_can.can import config as can_config
 from smo_can.can.config import CanConfig
-from smo_can.can.inspect import unit_factor
+from smo_can.can.inspect import OTHER_TWO, unit_factor, wheels_settle
 from smo_can.can.periods import by_message
 from smo_can.can.replay import MAX_GAP_LIMIT, ReplayRun, describe_discontinuities
 from smo_can.can.tick import TickProcessor
 from smo_can.errors import ConfigError
+from smo_can.estimation.consistency import Finding
 from smo_can.exit_codes import (
     COMMON_EXITS,
     DAEMON_STOPPED,
@@ -236,8 +237,21 @@ def decoding_lines(log: str, result: ReplayRun, processor: TickProcessor) -> lis
         fix = _scale_fix(finding.role, finding.kind, finding.factor,
                          _offset(processor, finding.role))
         lines.append(f"{log}: mapping: {finding.role}: {finding.kind} contradicted by the data "
-                     f"({finding.evidence}); {fix}")
+                     f"({finding.evidence}); {fix}{_unless(processor, finding)}")
     return lines
+
+
+def _unless(processor: TickProcessor, finding: Finding) -> str:
+    """inspect's caveat on one sign of three flipped, which reads as the other two flipped
+    together unless the rear wheels settle it (a newcomer followed replay's 'multiply its
+    scale by -1' on a yaw rate whose steering and a_y were the flipped ones)."""
+    consistency = processor.consistency
+    if finding.kind != "sign" or finding.role not in OTHER_TWO or consistency is None or (
+            wheels_settle(consistency.checks(), finding.role)):
+        return ""
+    first, second = OTHER_TWO[finding.role]
+    return (f"; unless {first} and {second} are both flipped instead: check one sign on a "
+            "known left turn (the steering wheel turned left reads positive)")
 
 
 def _offset(processor: TickProcessor, role: str) -> float:
