@@ -349,9 +349,12 @@ OTHER_TWO = {"steering_wheel_angle": ("yaw_rate", "lateral_acceleration"),
 """A flipped sign of one of three reads like the other two flipped together."""
 
 
-def _fix(config: CanConfig, role: str, kind: str, factor: float) -> str:
-    """What to change for one role of a finding."""
+def _fix(config: CanConfig, role: str, kind: str, factor: float,
+         medians: dict[str, float] | None = None) -> str:
+    """What to change for one role of a finding (``medians``: each role's median SI value,
+    which tells whether an offset goes with the scale: :func:`_rescaled`)."""
     mapping = config.inputs.get(role)
+    median = (medians or {}).get(role)
     if role == WHEELS:
         found = ("mapped" if "wheel_speed_rear_left" in config.inputs else
                  "found by name in the DBC, they may not be what they say")
@@ -359,7 +362,7 @@ def _fix(config: CanConfig, role: str, kind: str, factor: float) -> str:
                 "yaw rate and a_y are all flipped)")
     if mapping is None and role == "vehicle_speed" and config.uses_wheel_speeds:
         # the speed is the rear wheels' mean: their scales are the speed's
-        return " and ".join(_fix(config, wheel, kind, factor)
+        return " and ".join(_fix(config, wheel, kind, factor, medians)
                             for wheel in ("wheel_speed_rear_left", "wheel_speed_rear_right"))
     if mapping is None:
         return f"map {role}"
@@ -368,22 +371,35 @@ def _fix(config: CanConfig, role: str, kind: str, factor: float) -> str:
         if unit is not None:
             sign, flipped = (-1.0, ", and its sign flipped") if factor < 0.0 else (1.0, "")
             known, (source, read_as) = unit
-            return (f"{_rescaled(mapping, known * sign)} in [signals.{role}] (now "
+            return (f"{_rescaled(mapping, known * sign, median)} in [signals.{role}] (now "
                     f"{_now(mapping)}: {_unit_label(source, read_as, known, mapping.scale)}"
                     f"{flipped})")
     if kind in ("sign", "gain"):
-        return f"{_rescaled(mapping, factor)} in [signals.{role}] (now {_now(mapping)})"
+        return f"{_rescaled(mapping, factor, median)} in [signals.{role}] (now {_now(mapping)})"
     return (f"check [signals.{role}] ({mapping.message}.{'+'.join(mapping.signals)}): the "
             "sensor, or another signal")
 
 
-def _rescaled(mapping: SignalMapping, factor: float) -> str:
+ZERO_CENTRED = frozenset({"steering_wheel_angle", "yaw_rate", "lateral_acceleration",
+                          "longitudinal_acceleration"})
+"""Roles whose median over a drive lies near 0 (corners both ways, accelerating and braking)."""
+
+
+def _rescaled(mapping: SignalMapping, factor: float, median: float | None = None) -> str:
     """The lines that multiply the role's SI value by ``factor`` [-]: its scale, and its
     offset too where it has one (SI = DBC value x scale + offset: a sign flipped by the
-    scale alone leaves the offset's sign, as a Honda's yaw rate at -214 rad/s)."""
+    scale alone leaves the offset's sign, as a Honda's yaw rate at -214 rad/s). Where the
+    role's ``median`` [SI] lies nearer 0 with the scale alone multiplied, the offset stays: it
+    was right, the scale a typo (a probe's yaw scale 12.2 with the offset right: both
+    multiplied, the median went to 108 rad/s)."""
     if mapping.offset == 0.0:
         return f"scale = {mapping.scale * factor!r}"
-    return f"scale = {mapping.scale * factor!r} and offset = {mapping.offset * factor!r}"
+    both = f"scale = {mapping.scale * factor!r} and offset = {mapping.offset * factor!r}"
+    if median is None or mapping.role not in ZERO_CENTRED:
+        return both
+    scale_alone = factor * (median - mapping.offset) + mapping.offset
+    return f"scale = {mapping.scale * factor!r}" if abs(scale_alone) < abs(
+        factor * median) else both
 
 
 def _now(mapping: SignalMapping) -> str:
@@ -466,7 +482,8 @@ def unit_factor(role: str, factor: float) -> tuple[float, tuple[str, str]] | Non
 
 def _sign_issues(config: CanConfig, checks: dict[str, PairCheck],
                  passed_over: tuple[str, ...] = (), beyond: frozenset[str] = frozenset(),
-                 untold: frozenset[str] = frozenset()) -> list[Issue]:
+                 untold: frozenset[str] = frozenset(),
+                 medians: dict[str, float] | None = None) -> list[Issue]:
     """The consistency findings as issues, each with its fix (those of the kinds
     ``passed_over`` left out, all but a gain on a role ``beyond`` any car's values: a sign
     read there is the offset's, not the car's; and every one on a role ``untold``, whose
@@ -479,7 +496,8 @@ def _sign_issues(config: CanConfig, checks: dict[str, PairCheck],
         alternatives = finding.alternatives or tuple((r,) for r in finding.roles())
         roles = finding.roles()
         joined = ("; or " if finding.alternatives else " or ").join(
-            " and ".join(_fix(config, role, finding.kind, finding.factor) for role in alternative)
+            " and ".join(_fix(config, role, finding.kind, finding.factor, medians)
+                         for role in alternative)
             for alternative in alternatives)
         what = "two signs are flipped" if finding.alternatives else _WHAT_IS_WRONG.get(
             finding.kind, f"its gain is off by a factor {1.0 / finding.factor:.3g}")
@@ -965,8 +983,9 @@ def inspect_log(log: str | Path, config: CanConfig, vehicle: VehicleConfig, *,
     one_sided = _one_sided_issues(
         config, [r for r in inspection.roles if r.role not in beyond_roles])
     # (a magnitude without its sign is half a signal: what the pairs say of it follows)
+    medians = {r.role: r.values[2] for r in inspection.roles if r.values is not None}
     pairs = _sign_issues(config, judged, ("unrelated", "stuck") if one_sided else (),
-                         beyond_roles, untold)
+                         beyond_roles, untold, medians)
     # (a gain the pairs measure brings a role beyond reach back: km/h read as m/s)
     gained = {issue.subject for issue in pairs if issue.text.startswith("gain")}
     issues += [issue for issue in beyond if issue.subject not in gained] + pairs
