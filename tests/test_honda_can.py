@@ -149,7 +149,7 @@ def test_a_scale_typo_with_the_offset_right_keeps_the_offset(
     """A probe's yaw scale 57x (rad/s taken for deg/s) with the offset right: the gain fix
     multiplied the offset too, and applied it read 108 rad/s. The median says which: here the
     scale alone."""
-    mapping, scale, offset = _yaw(tmp_path, 180.0 / math.pi, 1.0)
+    mapping, scale, _ = _yaw(tmp_path, 180.0 / math.pi, 1.0)
     code, findings = _inspect(capture, mapping, vehicle_toml, capsys)
     assert code == 1 and "yaw_rate: gain: its gain is off by a factor 57.3" in findings, findings
     assert f"fix: scale = {scale!r} in [signals.yaw_rate]" in findings

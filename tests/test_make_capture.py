@@ -264,6 +264,21 @@ def test_a_lapping_capture_lasts_its_duration(tmp_path: Path,
     assert "has an end of its own" in capsys.readouterr().err
 
 
+def _other_layout_with(tmp_path: Path, wheel: str, line: str) -> Path:
+    """other_layout's mapping (its DBCs by absolute path) with ``wheel``'s scale line made
+    ``line``."""
+    examples = Path(OTHER).parent
+    text = (Path(OTHER).read_text()
+            .replace('dbc = "other_layout.dbc"', f'dbc = "{examples / "other_layout.dbc"}"')
+            .replace('output_dbc = "smo_can.dbc"',
+                     f'output_dbc = "{examples.parent / "smo_can.dbc"}"'))
+    table = f"[signals.{wheel}]"
+    head, tail = text.split(table)
+    mapping = tmp_path / "wheel.toml"
+    mapping.write_text(head + table + tail.replace("scale = 0.2777777777777778", line, 1))
+    return mapping
+
+
 @pytest.mark.parametrize("wheel", ["wheel_speed_rear_left", "wheel_speed_rear_right"])
 def test_a_rear_wheel_in_km_h_read_as_m_s_is_named_alone(
         wheel: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -274,15 +289,7 @@ def test_a_rear_wheel_in_km_h_read_as_m_s_is_named_alone(
     capture = tmp_path / "c.log"
     assert make_capture.main(["slalom_and_turn", "--config", OTHER, "-o", str(capture),
                               "--track-width", "1.5"]) == 0
-    examples = Path(OTHER).parent
-    text = (Path(OTHER).read_text()
-            .replace('dbc = "other_layout.dbc"', f'dbc = "{examples / "other_layout.dbc"}"')
-            .replace('output_dbc = "smo_can.dbc"',
-                     f'output_dbc = "{examples.parent / "smo_can.dbc"}"'))
-    table = f"[signals.{wheel}]"
-    head, tail = text.split(table)
-    mapping = tmp_path / "wheel.toml"
-    mapping.write_text(head + table + tail.replace("scale = 0.2777777777777778", "scale = 1.0", 1))
+    mapping = _other_layout_with(tmp_path, wheel, "scale = 1.0")
     capsys.readouterr()
     assert smo_can(["inspect", str(capture), "--config", str(mapping), "--vehicle",
                     str(capture.with_suffix(".toml"))]) == 1
@@ -291,3 +298,24 @@ def test_a_rear_wheel_in_km_h_read_as_m_s_is_named_alone(
     assert findings.startswith("findings (1):\n  rear wheel speeds: the rear wheels disagree: "
                                "right / left = "), findings
     assert f"fix: scale = 0.2777777777777778 in [signals.{wheel}] (now 1.0)\n" in findings
+
+
+def test_a_rear_wheel_beyond_any_car_is_named_by_inspect_and_replay(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A probe's rear wheel offset by -1e5: inspect said only 'the signs were not judged, too
+    little driving', and replay sent the user to [signals.vehicle_speed], a table the mapping
+    has not (its speed is the rear wheels' mean)."""
+    capture = tmp_path / "c.log"
+    assert make_capture.main(["slalom_and_turn", "--config", OTHER, "-o", str(capture)]) == 0
+    mapping = _other_layout_with(tmp_path, "wheel_speed_rear_left",
+                                 "scale = 0.2777777777777778\noffset = -100000.0")
+    capsys.readouterr()
+    vehicle = str(capture.with_suffix(".toml"))
+    assert smo_can(["inspect", str(capture), "--config", str(mapping), "--vehicle", vehicle]) == 1
+    out = capsys.readouterr().out
+    findings = out[out.index("findings"):]
+    assert findings.startswith("findings (1):\n  wheel_speed_rear_left: beyond any car's: "
+                               "median -9.99"), findings
+    assert smo_can(["replay", str(capture), "--config", str(mapping), "--vehicle", vehicle]) == 0
+    assert ("its scale or offset in [signals.wheel_speed_rear_left] / "
+            "[signals.wheel_speed_rear_right]") in capsys.readouterr().out

@@ -717,9 +717,10 @@ def _beyond_issues(config: CanConfig, reports: list[RoleReport],
     issues = []
     for report in reports:
         mapping = config.inputs.get(report.role)
-        if report.values is None or mapping is None or report.role not in INPUTS:
+        limited = "vehicle_speed" if report.role in WHEEL_ROLES else report.role
+        if report.values is None or mapping is None or limited not in INPUTS:
             continue
-        maximum = getattr(limits, report.role).maximum
+        maximum = getattr(limits, limited).maximum
         median = report.values[2]
         if abs(median) <= maximum:
             continue
@@ -972,7 +973,8 @@ def inspect_log(log: str | Path, config: CanConfig, vehicle: VehicleConfig, *,
     beyond = _beyond_issues(config, inspection.roles)
     beyond_roles = frozenset(issue.subject for issue in beyond)
     untold: frozenset[str] = frozenset()
-    ratio = _wheel_ratio_issue(config, wheels, series)
+    ratio = None if beyond_roles.intersection(WHEEL_ROLES) else (
+        _wheel_ratio_issue(config, wheels, series))  # (a wheel beyond any car's: that alone)
     judged = checks
     if ratio is not None:  # (what the pairs say of the wheels, and of a speed made of them)
         issues.append(ratio)

@@ -267,7 +267,8 @@ def replay_one(log: str, args: argparse.Namespace, csv_path: str | None,
         f"input-fault ticks {processor.counters.input_fault_ticks}{lost}, "
         f"valid ticks {scoring.valid_rows}")]
     if ticks and not scoring.valid_rows:
-        lines.append(f"{log}: no tick valid: {_why_none_valid(findings, processor.counters)}")
+        why = _why_none_valid(findings, processor.counters, processor.config)
+        lines.append(f"{log}: no tick valid: {why}")
     if learned is not None:
         faults = processor.counters.mapping_fault_ticks
         lines.append(f"{log}: {describe(learned, learned_toml is not None)}" + (
@@ -336,16 +337,20 @@ def _written(learned: LearnedStiffness | None) -> str:
     return "(the vehicle as given: what the replay learned is within the band of its stiffnesses)"
 
 
-def _why_none_valid(findings: EstimatorFindings, counters: TickCounters) -> str:
+def _why_none_valid(findings: EstimatorFindings, counters: TickCounters,
+                    config: CanConfig) -> str:
     """The likeliest reason a replay flagged every tick invalid, with what to run: an input
     implausible on most ticks (a scale or an offset), inputs that contradict each other (a
     sign), inputs lost (rejects, staleness), else the driving itself."""
     ticks = counters.ticks
     worst = max(findings.implausible, key=lambda item: item[1], default=None)
     if worst is not None and worst[1] > ticks / 2:
+        tables = ("[signals.wheel_speed_rear_left] / [signals.wheel_speed_rear_right]"
+                  if worst[0] == "vehicle_speed" and "vehicle_speed" not in config.inputs
+                  else f"[signals.{worst[0]}]")  # (a speed made of the rear wheels)
         return (f"{worst[0]} implausible on {worst[1]} of {ticks} ticks, values no car makes: "
-                f"its scale or offset in [signals.{worst[0]}] (smo-can inspect on this log "
-                "names the fix)")
+                f"its scale or offset in {tables} (smo-can inspect on this log names the "
+                "fix)")
     if counters.mapping_fault_ticks > ticks / 2:
         return (f"the inputs contradict each other on {counters.mapping_fault_ticks} of {ticks} "
                 "ticks: a sign or a scale (smo-can inspect on this log names the fix)")
