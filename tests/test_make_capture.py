@@ -319,3 +319,14 @@ def test_a_rear_wheel_beyond_any_car_is_named_by_inspect_and_replay(
     assert smo_can(["replay", str(capture), "--config", str(mapping), "--vehicle", vehicle]) == 0
     assert ("its scale or offset in [signals.wheel_speed_rear_left] / "
             "[signals.wheel_speed_rear_right]") in capsys.readouterr().out
+
+
+def test_wheels_that_are_not_speeds_are_refused(tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    """A newcomer's Ford wheel speeds in rad/s were written as km/h, silently: its inspect
+    then said 'no rear wheel speeds' beside a wheel check it had not judged."""
+    assert make_capture.main(["step_steer", "--config", TOYOTA, *TOYOTA_PERIODS, "-o",
+                              str(tmp_path / "c.log"), "--wheels",
+                              "STEER_ANGLE_SENSOR,STEER_ANGLE,STEER_RATE"]) == 3
+    assert ("--wheels STEER_ANGLE_SENSOR,STEER_ANGLE,STEER_RATE: STEER_ANGLE is in deg, not a "
+            "speed (km/h, m/s or mph)") in capsys.readouterr().err

@@ -25,11 +25,13 @@ Exit 0 written, 2 usage, 3 a bad file or name.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import difflib
 import sys
 from pathlib import Path
 
 from smo_can.can.config import CanConfig, load_can_config
+from smo_can.can.draft import DIMENSIONS, unit_scale
 from smo_can.can.drive_log import uncarried_inputs
 from smo_can.can.input_encoder import InputEncoder
 from smo_can.cli.common import atomic_output, check_outputs, check_replaceable, seed_type
@@ -94,7 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--period", type=_period, action="append", default=[],
                         metavar="MESSAGE=SECONDS", help="how the car sends a mapped message")
     parser.add_argument("--wheels", type=_wheels, metavar="MESSAGE,REAR_LEFT,REAR_RIGHT",
-                        help="the DBC message and signals (km/h) of the rear wheel speeds")
+                        help="the DBC message and signals of the rear wheel speeds (in their "
+                             "DBC unit: km/h, m/s or mph; km/h where it has none)")
     parser.add_argument("--track-width", type=_track_width, default=1.6, metavar="M",
                         help="the track [m] of the wheel speeds, mapped or --wheels: u -+ r t / 2 "
                              "(default 1.6)")
@@ -122,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
         check_outputs([output, beside(output, ".csv"), beside(output, ".toml")],
                       [args.config, truth.dbc_path])
         if args.wheels is not None:
-            _check_wheels(truth, args.wheels)
+            args.wheels = _check_wheels(truth, args.wheels)
         InputEncoder(truth).periods()  # (a period missing: refused before the drive is made)
         check_replaceable(beside(output, ".toml"), vehicle, "this maneuver's vehicle TOML",
                           "name the capture otherwise (-o), its .csv and .toml go beside it")
@@ -162,9 +165,11 @@ def main(argv: list[str] | None = None) -> int:
     return EXIT_OK
 
 
-def _check_wheels(truth: CanConfig, wheels: WheelSpeeds) -> None:
+def _check_wheels(truth: CanConfig, wheels: WheelSpeeds) -> WheelSpeeds:
     """--wheels names a message of the DBC and two of its signals (a misspelt one was left
-    at 0: half the speed, and a false finding of inspect's)."""
+    at 0: half the speed, and a false finding of inspect's) in a speed's unit, which the
+    wheels are written in (a Ford's rad/s were written as km/h: a newcomer's inspect then
+    said 'no rear wheel speeds' beside a wheel check it had not judged)."""
     where = f"--wheels {wheels.message},{wheels.rear_left},{wheels.rear_right}"
     try:
         message = truth.database.get_message_by_name(wheels.message)
@@ -174,10 +179,19 @@ def _check_wheels(truth: CanConfig, wheels: WheelSpeeds) -> None:
         raise ConfigError(f"{where}: the DBC has no message {wheels.message!r}"
                           + (f"; did you mean {', '.join(close)}?" if close else "")) from None
     names = [s.name for s in message.signals]
+    scales = set()
     for signal in (wheels.rear_left, wheels.rear_right):
         if signal not in names:
             raise ConfigError(f"{where}: message {wheels.message} has no signal {signal!r}; it "
                               f"has: {', '.join(names)}")
+        unit = (message.get_signal_by_name(signal).unit or "").strip()
+        scale = unit_scale(message.get_signal_by_name(signal))
+        if unit and scale not in DIMENSIONS["vehicle_speed"]:
+            raise ConfigError(f"{where}: {signal} is in {unit}, not a speed (km/h, m/s or mph): "
+                              "an angular wheel speed needs the tire's radius, which smo-can "
+                              "does not take; leave --wheels out, or name speed signals")
+        scales.add(3.6 if scale is None else 1.0 / scale)  # (no unit: km/h, as most cars)
+    return dataclasses.replace(wheels, scale=scales.pop()) if len(scales) == 1 else wheels
 
 
 def _mapped_periods(mapping: str, periods: dict[str, float]) -> dict[str, float]:
