@@ -50,6 +50,8 @@ def test_missing_key_names_key_and_unit(tmp_path: Path) -> None:
         ("mass = 1500.0", "mass = -3.0", r"mass = -3.0: expected a positive number in kg"),
         ("mass = 1500.0", "mass = true", r"mass = true: expected a number in kg"),
         ("mass = 1500.0", "mass = nan", r"must be finite"),
+        ('name = "test"', 'name = "a\\u0007b\\n"',
+         r'name = "a\\u0007b\\n": expected a string of printable characters'),
         ("steering_ratio = 15.0", "steering_ration = 15.0",
          r"missing key\(s\) 'steering_ratio'; unknown key\(s\) 'steering_ration'"),
     ],

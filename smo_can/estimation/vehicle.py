@@ -456,8 +456,10 @@ def parse_vehicle_config(document: Mapping[str, Any], source: str = "<config>") 
     if vehicle_table is None:
         raise ConfigError(f"{source}: [vehicle] must be a table")
     name = vehicle_table.pop("name", document.get("name", "vehicle"))
-    if not isinstance(name, str):
-        raise ConfigError(f"{source}: [vehicle] name = {toml_literal(name)}: expected a string")
+    if not isinstance(name, str) or not name.isprintable() or len(name) > 200:
+        # (a control character in it split replay's summary line and the daemon's log)
+        raise ConfigError(f"{source}: [vehicle] name = {toml_literal(name)}: expected a string "
+                          "of printable characters, at most 200")
     # A vehicle file written by another tool may describe more of the car (track,
     # CG height, ...): extra keys are ignored with a warning, the observer's are checked.
     fields = dataclasses.fields(VehicleParameters)
