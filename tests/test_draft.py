@@ -93,6 +93,15 @@ def test_units_signs_and_parts_as_the_names_say() -> None:
     assert {"wheel_speed_rear_left", "wheel_speed_rear_right"} <= set(other)
 
 
+def test_an_accelerometers_axes_named_alone_are_drafted() -> None:
+    """A newcomer's Subaru: G_Sensor.Lateral / Longitudinal [m/s2] were 'none named so'."""
+    subaru = drafted("opendbc:subaru_global_2017_generated")["signals"]
+    for role, signal in (("lateral_acceleration", "Lateral"),
+                         ("longitudinal_acceleration", "Longitudinal")):
+        assert (subaru[role]["message"], subaru[role]["signal"]) == ("G_Sensor", signal)
+        assert subaru[role].get("scale", 1.0) == 1.0  # (m/s2: SI already)
+
+
 def test_raw_counts_are_a_scale_to_give_and_the_draft_refused_until_then(
         tmp_path: Path) -> None:
     """The 2010 Prius's KINEMATICS.YAW_RATE has no unit and a factor 1 (raw counts; the

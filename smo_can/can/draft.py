@@ -84,6 +84,10 @@ _ROLE_NAMES: dict[str, tuple[str, str]] = {
 them that are not the role (a rate, a request, a status, a quality bit ...). Ford names an
 acceleration ``_A_`` (``VehLat_A_Actl``), an angular rate ``_W_``. A cluster's
 displayed speed (Hyundai's CF_Clu_Vanz) is not among them: it reads a few percent high."""
+_ACCELEROMETER = r"g_?sensor|(^|_)accel(_|$)|imu"
+"""Messages of an accelerometer, whose signals may be named by their axis alone."""
+_AXIS = {"lateral_acceleration": r"^lat(eral)?$", "longitudinal_acceleration": r"^lon(g|gitudinal)?$"}
+"""An accelerometer's signal names by axis alone (Subaru's G_Sensor.Lateral / Longitudinal)."""
 _NEVER = r"crc|checksum|chksum|counter|alive|reserv|unknown|new_signal|accumul"
 """Names no role has."""
 _OTHER_SENDERS = r"radar|object|point|target|navi|ascm|(^|_)(acc|scc|lkas?|adas|cam)(_|$)"
@@ -312,8 +316,10 @@ def role_candidates(database: Database, role: str) -> list[Candidate]:
     for message in database.messages:
         if _is(_OTHER_SENDERS, message.name):
             continue
+        by_axis = role in _AXIS and _is(_ACCELEROMETER, message.name)
         for signal in message.signals:
-            if (signal.length < 6 or not _is(wanted, signal.name) or _is(other, signal.name)
+            named = _is(wanted, signal.name) or (by_axis and _is(_AXIS[role], signal.name))
+            if (signal.length < 6 or not named or _is(other, signal.name)
                     or _is(_NEVER, signal.name)):
                 continue
             candidate = _candidate(message, signal, role)
