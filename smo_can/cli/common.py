@@ -267,12 +267,15 @@ def _scale_fix(role: str, kind: str, factor: float, offset: float = 0.0) -> str:
     DBC value x scale + offset)."""
     unit = unit_factor(role, abs(factor)) if kind == "gain" else None
     what = "its scale" if offset == 0.0 else "its scale and its offset"
+    # (a gain's offset may have been right, a scale typo: the median tells, which inspect has)
+    which = "" if offset == 0.0 or kind != "gain" else (
+        " (its offset too unless it was right: smo-can inspect on this log says which)")
     if unit is None:
-        return f"multiply {what} by {factor:.3g}"
+        return f"multiply {what} by {factor:.3g}{which}"
     known, (source, read_as) = unit
     sign = -1.0 if factor < 0.0 else 1.0
     return (f"multiply {what} by {known * sign:.6g} (the signal is in {source}, read as "
-            f"{read_as}; smo-can inspect names the scale)")
+            f"{read_as}; smo-can inspect names the scale){which}")
 
 
 def check_csv_output(path: str | Path | None, option: str) -> None:
