@@ -51,9 +51,28 @@ def test_a_walking_yaw_offset_never_gives_a_valid_estimate_far_off(name: str) ->
     assert estimator.yaw_drift.ticks > 0  # type: ignore[attr-defined]
 
 
+@pytest.mark.parametrize("name", ["track_laps_dry", "suv_track_laps_dry", "race_laps_dry"])
+@pytest.mark.parametrize("offset", [-1.5, 2.0])
+def test_a_constant_yaw_offset_while_driving_is_a_fault(name: str, offset: float) -> None:
+    """Two probes' yaw offset a few deg/s off on a drive without a stop (where none is
+    learned): every tick valid, 1-9 deg RMS off (seed 3: 18001 of 18001 valid on the dry
+    track at -1.5 deg/s). The steering's and a_y / u's witnesses both see it once 3 s of
+    straights are learned (measured, seeds 1, 3, 4 at -3 to +2 deg/s: valid until 6-12 s in,
+    the race car once again 20-21.5 s in; never after)."""
+    drive = faults.copy_drive(library_drive(name, seed=3))
+    drive.yaw_rate[:] += math.radians(offset)
+    estimator = make_estimator("smo", vehicle_config_for(name))
+    trace = run_estimator(estimator, drive)
+    assert estimator.yaw_drift.ticks > 0  # type: ignore[attr-defined]
+    valid = trace.valid > 0.5
+    assert np.count_nonzero(valid) < 0.15 * len(drive)
+    assert not np.any(valid[drive.time >= drive.time[0] + 25.0])
+
+
 @pytest.mark.parametrize("name", [
     "bank_straight", "circle_to_limit", "lane_change_ice", "sensor_offset",
     "standstill_drive_off_stop", "slalom_bank_ramp_dry", "continuous_lane_changes_snow",
+    "slalom_bank_high_mu",  # (a_y / u's witness at -1.85 deg/s: the bank, the steering's 0.15)
 ])
 def test_clean_drives_never_look_drifting(name: str) -> None:
     """Banks, a steering-angle offset, ice and the limit: no drift verdict, and so no valid

@@ -228,6 +228,8 @@ class YawDriftState:
     """[rad/s] the steady-state yaw rate, lagged (NaN: none since a gap)."""
     reference_rate: float = math.inf
     """[rad/s^2] its low-passed rate of change (infinite: none since a gap)."""
+    kinematic: float = 0.0
+    """[rad/s] the slow mean of ``r - a_y / u`` on the same samples as the baseline."""
 
 
 @dataclass(frozen=True, slots=True)

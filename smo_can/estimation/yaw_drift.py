@@ -67,6 +67,12 @@ BASELINE_TIME = 30.0
 """[s] (of qualifying samples) time constant of the baseline: sensor offsets that stay."""
 LEARNING_TIME = 3.0
 """[s] of qualifying samples before a verdict (the baseline is their mean until then)."""
+OFFSET_LIMIT = math.radians(1.0)
+"""[rad/s] (1 deg/s) a constant offset beyond which the yaw rate is faulted like a drifting
+one: the baseline (against the steering) and the kinematic mean (against a_y / u) both
+beyond it, same sign. Either alone is something else: a steering offset moves only the
+first, a bank only the second. A probe's 2-3 deg/s mapped wrong on a drive without a stop,
+where the observer learns none: valid estimates 5-9 deg RMS off."""
 LIMIT = math.radians(0.7)
 """[rad/s] (0.7 deg/s) the fast residual may leave the baseline: above what clean drives
 show, below the walk at which an offset puts the estimate 1 deg off (docs/decisions/0001;
@@ -78,7 +84,7 @@ class YawRateDriftCheck:
     """The residual's baseline and fast filter, and the verdict (:attr:`drifting`)."""
 
     __slots__ = ("_gain_understeer", "_ratio", "_wheelbase", "baseline", "drifting", "fast",
-                 "learned", "offset", "reference", "reference_rate", "steering",
+                 "kinematic", "learned", "offset", "reference", "reference_rate", "steering",
                  "steering_rate", "ticks")
 
     def __init__(self, wheelbase: float, understeer_gradient: float, steering_ratio: float
@@ -94,6 +100,8 @@ class YawRateDriftCheck:
         """Start over: nothing learned, not drifting."""
         self.baseline = 0.0
         """[rad/s] the residual's slow mean."""
+        self.kinematic = 0.0
+        """[rad/s] the slow mean of ``r - a_y / u`` on the same samples (:data:`OFFSET_LIMIT`)."""
         self.fast = 0.0
         """[rad/s] the residual's fast mean."""
         self.learned = 0.0
@@ -114,14 +122,16 @@ class YawRateDriftCheck:
         """The check's state as a frozen record (:meth:`restore` continues from it)."""
         return YawDriftState(self.baseline, self.fast, self.learned, self.steering,
                              self.steering_rate, self.offset, self.drifting, self.ticks,
-                             self.reference, self.reference_rate)
+                             self.reference, self.reference_rate, self.kinematic)
 
     def restore(self, state: YawDriftState) -> None:
         """Continue from ``state``."""
         (self.baseline, self.fast, self.learned, self.steering, self.steering_rate,
-         self.offset, self.drifting, self.ticks, self.reference, self.reference_rate) = (
+         self.offset, self.drifting, self.ticks, self.reference, self.reference_rate,
+         self.kinematic) = (
             state.baseline, state.fast, state.learned, state.steering, state.steering_rate,
-            state.offset, state.drifting, state.ticks, state.reference, state.reference_rate)
+            state.offset, state.drifting, state.ticks, state.reference, state.reference_rate,
+            state.kinematic)
 
     def seen_offset(self) -> float:
         """[rad/s] the residual's baseline once :data:`LEARNING_TIME` of qualifying samples
@@ -143,9 +153,12 @@ class YawRateDriftCheck:
         """One sample (SI, ISO 8855; ``yaw_rate`` with ``offset`` taken out; ``linear``: the
         tyres are far from the friction the observer has learned): True while drifting."""
         if offset != self.offset:  # re-learned at a standstill
-            if not self.drifting:  # a residual that was fine stays so (a drifting one is
-                self.baseline -= offset - self.offset  # left to show the repair)
+            # a residual that was fine stays so, a drifting one is left to show the repair;
+            # a constant offset's repair is this re-learning (its witnesses follow it)
+            if not self.drifting or self._offset_seen():
+                self.baseline -= offset - self.offset
                 self.fast -= offset - self.offset
+            self.kinematic -= offset - self.offset
             self.offset = offset
         previous = self.steering
         self.steering = steering_wheel_angle
@@ -188,12 +201,22 @@ class YawRateDriftCheck:
             return False
         residual = yaw_rate - reference
         self._learn(residual, dt)
+        span = self.learned if self.learned <= LEARNING_TIME else BASELINE_TIME
+        self.kinematic += dt / span * (yaw_rate - lateral_acceleration / speed - self.kinematic)
         if self.learned >= LEARNING_TIME:
             deviation = abs(self.fast - self.baseline)
-            self.drifting = deviation > (0.5 * LIMIT if self.drifting else LIMIT)
+            self.drifting = deviation > (0.5 * LIMIT if self.drifting else LIMIT) or (
+                self._offset_seen())
         if self.drifting:
             self.ticks += 1
         return self.drifting
+
+    def _offset_seen(self) -> bool:
+        """True when both witnesses see one constant offset beyond :data:`OFFSET_LIMIT` (a
+        fault ends at half of it, as a drifting one does)."""
+        limit = 0.5 * OFFSET_LIMIT if self.drifting else OFFSET_LIMIT
+        baseline, kinematic = self.baseline, self.kinematic
+        return baseline * kinematic > 0.0 and min(abs(baseline), abs(kinematic)) > limit
 
     def _learn(self, residual: float, dt: float) -> None:
         """Both filters take ``residual`` [rad/s]; the baseline is frozen while drifting."""
