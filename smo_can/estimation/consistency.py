@@ -402,7 +402,6 @@ def _unfollowed(checks: dict[str, PairCheck], signs: set[str]) -> list[Finding]:
         kind = "stuck" if longitudinal.spread < FLAT["longitudinal_acceleration"] else (
             "unrelated")
         found.append(Finding("longitudinal_acceleration", kind, 1.0, longitudinal.describe()))
-    evidence = f"{lateral.describe()}; {steering.describe()}"
     yaw_flat = (steering.excitation >= _EXCITATION["steering_gain"]
                 and steering.spread < FLAT["yaw_rate"])
     if (yaw_flat and steering.time >= FOLLOW_TIME and lateral.spread >= FOLLOW_EXCITATION
@@ -417,6 +416,7 @@ def _unfollowed(checks: dict[str, PairCheck], signs: set[str]) -> list[Finding]:
     if (lateral.time < FOLLOW_TIME or max(lateral.excitation, lateral.spread) < FOLLOW_EXCITATION
             or abs(lateral.correlation) >= FOLLOW_CORRELATION or signs):
         return found
+    evidence = f"{lateral.describe()}; {steering.describe()}"
     if yaw_flat:
         return [*found, Finding("yaw_rate", "stuck", 1.0, evidence)]
     if lateral.excitation >= FOLLOW_EXCITATION and lateral.spread < FLAT["lateral_acceleration"]:

@@ -199,10 +199,7 @@ class YawRateDriftCheck:
                 return True
         elif not linear:
             return False
-        residual = yaw_rate - reference
-        self._learn(residual, dt)
-        span = self.learned if self.learned <= LEARNING_TIME else BASELINE_TIME
-        self.kinematic += dt / span * (yaw_rate - lateral_acceleration / speed - self.kinematic)
+        self._learn(yaw_rate - reference, yaw_rate - lateral_acceleration / speed, dt)
         if self.learned >= LEARNING_TIME:
             deviation = abs(self.fast - self.baseline)
             self.drifting = deviation > (0.5 * LIMIT if self.drifting else LIMIT) or (
@@ -218,14 +215,16 @@ class YawRateDriftCheck:
         baseline, kinematic = self.baseline, self.kinematic
         return baseline * kinematic > 0.0 and min(abs(baseline), abs(kinematic)) > limit
 
-    def _learn(self, residual: float, dt: float) -> None:
-        """Both filters take ``residual`` [rad/s]; the baseline is frozen while drifting."""
+    def _learn(self, residual: float, kinematic: float, dt: float) -> None:
+        """Both filters take ``residual`` [rad/s], the baseline frozen while drifting; the
+        kinematic mean takes ``kinematic`` (``r - a_y / u`` [rad/s]) as the baseline would."""
         learned = self.learned + dt
-        # both are the plain mean until their time constant has passed
+        # all are the plain mean until their time constant has passed
         self.fast += dt / min(learned, FAST_TIME) * (residual - self.fast)
+        # the mean of the learning time, then a slow follower (a baseline that kept the mean
+        # of all the drive so far would take in a walk that starts early)
+        span = learned if learned <= LEARNING_TIME else BASELINE_TIME
         if not self.drifting:
-            # the mean of the learning time, then a slow follower (a baseline that kept
-            # the mean of all the drive so far would take in a walk that starts early)
-            span = learned if learned <= LEARNING_TIME else BASELINE_TIME
             self.baseline += dt / span * (residual - self.baseline)
+        self.kinematic += dt / span * (kinematic - self.kinematic)
         self.learned = learned
