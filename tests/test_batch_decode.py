@@ -25,10 +25,11 @@ from smo_can.sim.maneuvers import make_drive
 from smo_can.testing.capture import bus_frames, with_periods
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "dbc" / "examples"
-CONFIGS = ["smo_can", "toyota_new_mc_pt", "honda_civic_hatchback_ex_2017_can", "vw_mqb",
+CONFIGS = ["smo_can", "toyota_new_mc_pt", "honda_civic_hatchback_ex_2017_can", "vw_mqb", "vw_pq",
            "other_layout"]
-"""Our DBC (J1850, counters, status), and four published or foreign layouts: big-endian
-signals, the Toyota, Honda and AUTOSAR profile 2 checksums, a message off the batch path."""
+"""Our DBC (J1850, counters, status), and five published or foreign layouts: big-endian
+signals, the Toyota, Honda, AUTOSAR profile 2 and VW PQ's XOR checksums, sign bits, a
+message off the batch path."""
 DRIVE = make_drive("slow_j_turn_snow")
 
 

@@ -175,7 +175,7 @@ def test_bad_composite_and_range_keys_are_refused(tmp_path: Path, text: str, pat
     ('crc_algorithm = "toyota"', r"crc_algorithm needs crc"),
     ("data_id = 5", r"data_id needs crc"),
     ('crc = "FRACTION"\ncrc_algorithm = "sum"',
-     r"j1850, toyota, honda, hyundai, hyundai-canfd, fca-giorgio, autosar-p1"),
+     r"j1850, toyota, honda, hyundai, hyundai-canfd, fca-giorgio, xor, autosar-p1"),
 ])
 def test_bad_checksum_keys_are_refused(tmp_path: Path, text: str, pattern: str) -> None:
     with pytest.raises(ConfigError, match=pattern):

@@ -54,6 +54,7 @@ from smo_can.can.checksums import (
     HyundaiChecksum,
     J1850Checksum,
     ToyotaChecksum,
+    XorChecksum,
     make_checksum,
     signal_bits,
 )
@@ -73,6 +74,7 @@ HONDA_EXTENDED = "honda_civic_hatchback_ex_2017_can_generated"  # LKAS_HUD_A/B: 
 HYUNDAI_CANFD = "hyundai_canfd_generated"  # Ioniq 5, EV6, ...: 8 to 64-byte CAN FD frames
 FCA_GIORGIO = "fca_giorgio"  # Alfa Romeo Giulia / Stelvio (a plain file, not generated)
 HYUNDAI = "hyundai_kia_generic"  # Hyundai / Kia on classic CAN (a plain file, not generated)
+VW_PQ = "vw_pq"  # VW PQ35/46 (Passat B6/B7, Golf 6, ...): opendbc's xor_checksum
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -221,7 +223,7 @@ def crc16_ccitt_false(data: bytes, initial: int = 0xFFFF) -> int:
 
 def test_the_algorithms() -> None:
     assert ALGORITHMS == ("j1850", "toyota", "honda", "hyundai", "hyundai-canfd", "fca-giorgio",
-                          "autosar-p1", "autosar-p2", "autosar-p5")
+                          "xor", "autosar-p1", "autosar-p2", "autosar-p5")
     assert DEFAULT_ALGORITHM == "j1850"
 
 
@@ -513,6 +515,43 @@ def test_fca_giorgio_packer_frames_are_valid_and_every_single_bit_corruption_is_
                         count=4, seed=5)
 
 
+def test_xor_packer_frames_of_vw_pq_are_valid_and_every_single_bit_corruption_is_not() -> None:
+    """Every message of opendbc's vw_pq DBC with a CHECKSUM (its CANPacker calls
+    xor_checksum on them): 4- to 8-byte frames, the checksum in byte 0, 3 or 7."""
+    database = opendbc_database(VW_PQ)
+    names = checksum_messages(database)
+    places = {signal_bits(database.get_message_by_name(n).get_signal_by_name("CHECKSUM"))[0] // 8
+              for n in names}
+    assert len(names) >= 10 and {"Bremse_5", "Lenkhilfe_3"} <= set(names)
+    assert places == {0, 3, 7}
+    for msg, data in packer_frames(VW_PQ, names, count=4, seed=7):
+        byte = signal_bits(msg.get_signal_by_name("CHECKSUM"))[0] // 8
+        check_packer_frame("xor", XorChecksum, msg, data, (byte, 0x81))
+
+
+def test_xor_by_hand_and_its_refusals() -> None:
+    """Bremse_5 (the yaw rate, 0x4A8) as opendbc's packer writes it: bytes 0-6 XORed, in
+    byte 7. A checksum that is not one whole byte, or that another signal overlaps, is
+    refused with where it is."""
+    msg = opendbc_database(VW_PQ).get_message_by_name("Bremse_5")
+    address, data, _ = CANPacker(VW_PQ).make_can_msg("Bremse_5", 0, {"BR5_Giergeschw": 12.34,
+                                                                     "COUNTER": 5})
+    assert address == 0x4A8 and len(data) == 8
+    total = 0
+    for byte in data[:7]:
+        total ^= byte
+    assert data[7] == total and total != 0
+    checksum = make_checksum(algorithm="xor", message=msg, crc_signal="CHECKSUM", where="[x]")
+    assert checksum.valid(data) and not checksum.valid(data[:7] + bytes((total ^ 1,)))
+    assert not checksum.valid(data[:7])
+    nibble = refusal(algorithm="xor", message=message("CHECKSUM : 56|4@1+ (1,0) [0|15]"),
+                     crc_signal="CHECKSUM")
+    assert "is at the low nibble of byte 7; xor needs it one whole byte" in nibble
+    overlapped = refusal(algorithm="xor", crc_signal="CHECKSUM", message=message(
+        "CHECKSUM : 56|8@1+ (1,0) [0|255]\n A : 60|4@1+ (1,0) [0|15]", strict=False))
+    assert "signal A" in overlapped and "overlaps the checksum (byte 7)" in overlapped
+
+
 def test_fca_giorgio_steering_frame_by_hand() -> None:
     """EPS_1 (0xDE, 6 bytes) as opendbc's packer writes it: CRC-8 (0x1D from 0, bitwise
     here) of the first 5 bytes, XOR 0x10 (0xDE's own constant, not the default 0x0A)."""
@@ -782,6 +821,8 @@ def all_families() -> list[tuple[Checksum, bytes]]:
                            message=opendbc_database(HYUNDAI).get_message_by_name("WHL_SPD11"))
     fca = make_checksum(algorithm="fca-giorgio", crc_signal="CHECKSUM", where="[f]",
                         message=message("CHECKSUM : 63|8@0+ (1,0) [0|255]"))
+    xor = make_checksum(algorithm="xor", crc_signal="CHECKSUM", where="[x]",
+                        message=message("CHECKSUM : 0|8@1+ (1,0) [0|255]"))
     p1 = make_checksum(algorithm="autosar-p1", message=message(P1_SIGNALS), crc_signal="CRC",
                        data_id=0x123, data_id_mode="nibble", where="[m]")
     p2 = make_checksum(algorithm="autosar-p2", message=vw_mqb().get_message_by_name("LWI_01"),
@@ -790,7 +831,7 @@ def all_families() -> list[tuple[Checksum, bytes]]:
     p5 = make_checksum(algorithm="autosar-p5", message=message(P5_SIGNALS), crc_signal="CRC",
                        data_id=0x1234, where="[m]")
     out = []
-    for checksum in (j1850, toyota, honda, wheels, hyundai, fca, p1, p2, p5):
+    for checksum in (j1850, toyota, honda, wheels, hyundai, fca, xor, p1, p2, p5):
         frame = bytearray(rng.randbytes(8))
         frame[1] &= 0xFE  # a Profile 1 counter below 15
         checksum.fill(frame)
@@ -949,7 +990,7 @@ def test_a_signal_overlapping_the_header_or_the_checksum() -> None:
 
 def test_data_id_options_that_do_not_belong() -> None:
     msg = message("CHECKSUM : 63|8@0+ (1,0) [0|255]")
-    for algorithm in ("toyota", "honda", "hyundai", "hyundai-canfd", "fca-giorgio"):
+    for algorithm in ("toyota", "honda", "hyundai", "hyundai-canfd", "fca-giorgio", "xor"):
         text = refusal(algorithm=algorithm, message=msg, crc_signal="CHECKSUM", data_id=0x123)
         assert f'crc_algorithm = "{algorithm}" has no data ID' in text and "meaningless" in text
     text = refusal(algorithm="j1850", message=msg, crc_signal="CHECKSUM", data_id_list=[0] * 16)

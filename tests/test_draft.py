@@ -43,7 +43,7 @@ def chosen(document: dict) -> dict[str, tuple[str, object]]:
 
 
 @pytest.mark.parametrize("example", ["toyota_new_mc_pt", "vw_mqb", "fca_giorgio",
-                                     "hyundai_canfd"])
+                                     "hyundai_canfd", "vw_pq"])
 def test_the_draft_picks_the_example_mappings_messages_and_checksums(example: str) -> None:
     """The hand-written example's every role is drafted from the same message (the signal
     too, but where the DBC has two sensors: Hyundai's ESC_02 and IMU_01 carry the same
@@ -91,6 +91,29 @@ def test_units_signs_and_parts_as_the_names_say() -> None:
     assert other["lateral_acceleration"]["scale"] == pytest.approx(-9.80665)
     assert other["longitudinal_acceleration"]["scale"] == pytest.approx(9.80665)
     assert {"wheel_speed_rear_left", "wheel_speed_rear_right"} <= set(other)
+
+
+def test_german_french_and_bmw_names_and_a_magnitudes_sign_bit() -> None:
+    """Found reading the DBCs that drafted nothing for a role: VW PQ's steering angle is
+    LW1_LRW [°Grad] with LW1_LRW_Sign, its yaw rate an unsigned magnitude whose sign is
+    BR5_Vorzeichen (without it the yaw rate never turns right); BMW's SteeringPosition
+    (not its ComplementLow); PSA's VITESSE_LACET [Degré/s] (not the _BRUTE one); GM's
+    YawRate2 [grad/s] before YawRate of the same message, whose factor has no unit."""
+    pq = drafted("opendbc:vw_pq")
+    steering, yaw = pq["signals"]["steering_wheel_angle"], pq["signals"]["yaw_rate"]
+    assert (steering["signal"], steering["scale"]) == ("LW1_LRW", pytest.approx(DEG))
+    assert steering["reverse_signal"] == "LW1_LRW_Sign"
+    assert (yaw["signal"], yaw["reverse_signal"]) == ("BR5_Giergeschw", "BR5_Vorzeichen")
+    assert pq["messages"]["Bremse_5"] == {"counter": "COUNTER", "crc": "CHECKSUM",
+                                          "crc_algorithm": "xor"}
+    bmw = drafted("opendbc:bmw_e9x_e8x")["signals"]["steering_wheel_angle"]
+    assert (bmw["message"], bmw["signal"]) == ("SteeringWheelAngle_DSC", "SteeringPosition")
+    psa = drafted("opendbc:psa_aee2010_r3")["signals"]["yaw_rate"]
+    assert (psa["signal"], psa["scale"]) == ("VITESSE_LACET", pytest.approx(DEG))
+    gm = drafted("opendbc:gm_global_a_powertrain_generated")["signals"]["yaw_rate"]
+    assert (gm["signal"], gm["scale"]) == ("YawRate2", pytest.approx(DEG))
+    fca = drafted("opendbc:fca_giorgio")["signals"]  # a unit in another message: no reorder
+    assert "vehicle_speed" not in fca and "wheel_speed_rear_left" in fca
 
 
 def test_an_accelerometers_axes_named_alone_are_drafted() -> None:

@@ -12,7 +12,7 @@ a replay frame by frame.
 
 Messages on the fast path (plain integers of one byte order) of at most 8 bytes, without
 composite roles, are batched; every other frame goes through ``decode``. Checksums: the
-J1850 and Toyota families are computed here, the others by their own ``valid``.
+J1850, Toyota and XOR families are computed here, the others by their own ``valid``.
 
 Pure: no bus, no loop, no clock.
 """
@@ -25,7 +25,7 @@ from typing import Protocol
 
 import numpy as np
 
-from smo_can.can.checksums import J1850Checksum, ToyotaChecksum
+from smo_can.can.checksums import J1850Checksum, ToyotaChecksum, XorChecksum
 from smo_can.can.decoder import _NO_RAW, InputDecoder, _Handler
 from smo_can.can.e2e import _J1850
 from smo_can.can.layout import BitField
@@ -112,6 +112,8 @@ def _checksums_ok(handler: _Handler, rows: np.ndarray, datas: list[bytearray]) -
     if isinstance(checksum, ToyotaChecksum) and checksum.length == handler.length:
         total = checksum.base + rows.sum(axis=1, dtype=np.int64) - 2 * rows[:, -1].astype(np.int64)
         return _bools(total & 0xFF == 0)
+    if isinstance(checksum, XorChecksum) and checksum.length == handler.length:
+        return _bools(np.bitwise_xor.reduce(rows[:, :handler.length], axis=1) == 0)
     return np.fromiter((checksum.valid(d) for d in datas), dtype=bool, count=len(datas))
 
 

@@ -32,6 +32,9 @@ the family needs once, at load time, so the hot path only computes.
   ``opendbc/car/chrysler/chryslercan.py``, ``fca_giorgio_checksum``): CRC-8 with the SAE
   J1850 polynomial (0x1D) from 0 over every byte but the last, XORed with a constant of the
   frame ID (0x10 for 0xDE, 0xF6 for 0x106, 0xF1 for 0x122, else 0x0A), in the last byte.
+- ``"xor"``: opendbc's XOR checksum (VW PQ: Passat B6/B7, Golf 6, Jetta 6, ...;
+  ``opendbc/car/volkswagen/mqbcan.py``, ``xor_checksum``, as opendbc/can/dbc.py picks it
+  for ``vw_pq``): every byte but the checksum XORed together, in one whole byte anywhere.
 - ``"autosar-p1"``, ``"autosar-p2"``, ``"autosar-p5"``: AUTOSAR E2E profiles 1,
   2 and 5 (AUTOSAR_FO_PRS_E2EProtocol, "Specification of E2E Profile 1/2/5")
   through the ``autosar-e2e`` package (import name ``e2e``, imported only when
@@ -74,7 +77,7 @@ if TYPE_CHECKING:
     from cantools.database.can import Message, Signal
 
 ALGORITHMS: tuple[str, ...] = ("j1850", "toyota", "honda", "hyundai", "hyundai-canfd",
-                               "fca-giorgio", "autosar-p1", "autosar-p2", "autosar-p5")
+                               "fca-giorgio", "xor", "autosar-p1", "autosar-p2", "autosar-p5")
 """The values of ``crc_algorithm``."""
 
 CHECKSUM_NAME = re.compile(r"(?i)(checksum|chksum|crc|(^|_)sum$|^.*sum$)")
@@ -83,7 +86,8 @@ CHECKSUM_NAME = re.compile(r"(?i)(checksum|chksum|crc|(^|_)sum$|^.*sum$)")
 DEFAULT_ALGORITHM = "j1850"
 """The algorithm of a message whose configuration names none (today's behaviour)."""
 
-WITHOUT_DATA_ID: tuple[str, ...] = ("toyota", "honda", "hyundai", "hyundai-canfd", "fca-giorgio")
+WITHOUT_DATA_ID: tuple[str, ...] = ("toyota", "honda", "hyundai", "hyundai-canfd", "fca-giorgio",
+                                    "xor")
 """The families whose checksum covers no data ID (``data_id`` is refused for them)."""
 
 DATA_ID_MODES: tuple[str, ...] = ("both", "alt", "low", "nibble")
@@ -319,6 +323,36 @@ class FcaGiorgioChecksum:
             raise _length_error(data, self.length, self.algorithm)
         last = self.length - 1
         data[last] = checksum_with_seed(0, data, last) ^ self.final_xor
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class XorChecksum:
+    """opendbc's ``xor_checksum`` (opendbc/car/volkswagen/mqbcan.py; VW PQ): every byte but
+    the checksum XORed together, from 0. A valid frame's bytes, the checksum's among them,
+    XOR to 0: that is the check (one pass, no byte skipped)."""
+
+    length: int
+    """Frame length [bytes]."""
+    checksum_byte: int
+    """Index of the checksum byte."""
+    algorithm: str = field(default="xor", init=False)
+
+    def valid(self, data: bytes | bytearray) -> bool:
+        if len(data) != self.length:
+            return False
+        total = 0
+        for byte in data:
+            total ^= byte
+        return total == 0
+
+    def fill(self, data: bytearray) -> None:
+        if len(data) != self.length:
+            raise _length_error(data, self.length, self.algorithm)
+        data[self.checksum_byte] = 0
+        total = 0
+        for byte in data:
+            total ^= byte
+        data[self.checksum_byte] = total
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -667,6 +701,14 @@ def _fca_giorgio(message: Message, crc: Signal, where: str) -> Checksum:
         frame_id, FCA_GIORGIO_DEFAULT_XOR))
 
 
+def _xor(message: Message, crc: Signal, where: str) -> Checksum:
+    bits = signal_bits(crc)
+    byte = min(bits) // 8
+    _check_place(crc, _byte(byte), "one whole byte", where, "xor", "CRC")
+    _no_overlap(message, _byte(byte), {crc.name}, where, "xor", f"checksum (byte {byte})")
+    return XorChecksum(length=int(message.length), checksum_byte=byte)
+
+
 def _autosar_p1(message: Message, crc: Signal, counter_signal: str | None, data_id: object,
                 data_id_mode: object, where: str) -> Checksum:
     algorithm = "autosar-p1"
@@ -789,6 +831,8 @@ def make_checksum(
         return _hyundai_canfd(message, crc, where)
     if algorithm == "fca-giorgio":
         return _fca_giorgio(message, crc, where)
+    if algorithm == "xor":
+        return _xor(message, crc, where)
     if algorithm == "autosar-p1":
         return _autosar_p1(message, crc, counter_signal, data_id, data_id_mode, where)
     if algorithm == "autosar-p2":

@@ -41,8 +41,9 @@ UNIT_SCALES: dict[str, float] = {
     "radians": 1.0, "rad/sec": 1.0,
     "deg/s": DEG, "degree/s": DEG, "°/s": DEG, "º/s": DEG, "deg/sec": DEG, "degs": DEG,
     "deg/sek": DEG, "grad/s": DEG, "grad/sec": DEG, "unit_degreofarcpersecon": DEG,
-    "unit_degreepersecond": DEG, "unit_degree": DEG,
-    "rad": 1.0, "rad/s": 1.0,
+    "unit_degreepersecond": DEG, "unit_degree": DEG, "°grad": DEG, "°grad/s": DEG,
+    "degrees/second": DEG, "degrees/sec": DEG, "degré/s": DEG,
+    "rad": 1.0, "rad/s": 1.0, "radians/second": 1.0, "radians/sec": 1.0,
     "g": G, "unit_forceofgravi": G,
     "m/s^2": 1.0, "m/s2": 1.0, "m/s²": 1.0, "m/s/s": 1.0, "mps2": 1.0, "m/s**2": 1.0,
     "unit_meterpersecondsquar": 1.0, "unit_meterpersecsquar": 1.0,
@@ -50,21 +51,24 @@ UNIT_SCALES: dict[str, float] = {
     "unit_meterpersecon2": 1.0, "unit_meterperseconsquar": 1.0,
     "unit_meterpersquaresecond": 1.0, "meters/sec/sec": 1.0,
     "km/h": 1 / 3.6, "kph": 1 / 3.6, "kmh": 1 / 3.6, "km^h": 1 / 3.6,
-    "unit_kilometerperhour": 1 / 3.6, "unit_kilometerperhou": 1 / 3.6,
+    "unit_kilometerperhour": 1 / 3.6, "unit_kilometerperhou": 1 / 3.6, "km / h": 1 / 3.6,
+    "km/hr": 1 / 3.6,
     "m/s": 1.0, "mph": 0.44704,
 }
-"""SI factor of the units DBCs write (lower case), by what the unit is of."""
+"""SI factor of the units DBCs write (lower case), by what the unit is of. German DBCs
+write degrees as "Grad" (VW PQ's ``°Grad``, GM's ``grad/s``), French ones as "degré"."""
 
 _ROLE_NAMES: dict[str, tuple[str, str]] = {
     # role: (a name that is it, a name that is something else beside it)
     "steering_wheel_angle": (
         r"(steer|str|sas|lwi|wheel).*(angle|angl|winkel)|^sas_angle$|lenkradwinkel"
-        r"|^stepincomp_an_est$",
+        r"|^stepincomp_an_est$|(^|_)(lrw|blw)(_|$)|steer\w*position",
         r"rate|speed|spd|geschw|req|cmd|target|torque|trq|desired|limit|fraction|offset|ofs"
+        r"|complement"
         r"|vz|qbit|qf|stat|sta$|valid|sign|max|min|delta|road|tire|lka|lkas|eps_|hud|_v$"),
     "yaw_rate": (
-        r"yaw|gier",
-        r"acc|req|cmd|target|offset|ofs|bias|stat|sta$|qf|qbit|valid|_v$|_ub$|vz|raw|sanity"
+        r"yaw|gier|lacet",
+        r"acc|req|cmd|target|offset|ofs|bias|stat|sta$|qf|qbit|valid|_v$|_ub$|vz|raw|brut|sanity"
         r"|plaus|msalgn|trlr|hitch|stability|index|lin|comp|desired|calc|cnt|_no_|roll"),
     "lateral_acceleration": (
         r"lat\w*acc|(^|_)acc(el)?_?lat|accel_?y$|acc_?y$|querbeschl|^veh_?lat\w*_a_actl$",
@@ -135,6 +139,7 @@ CHECKSUM_FAMILIES: tuple[tuple[tuple[str, ...], str], ...] = (
     (("hyundai_canfd_generated",), "hyundai-canfd"),
     (("hyundai_kia_generic", "hyundai_2015_ccan"), "hyundai"),
     (("fca_giorgio",), "fca-giorgio"),
+    (("vw_pq",), "xor"),
     (("vw_mqb", "vw_mqbevo", "vw_meb"), "autosar-p2"),
 )
 """opendbc's checksum of a DBC by its name's start, for its signals named CHECKSUM (as
@@ -183,8 +188,9 @@ class Candidate:
     """SI per DBC unit (None: a unit not known here)."""
     reverse_signal: str | None = None
     """The sign bit beside it (1 is negative), if any: VW's ``VZ_<name>``,
-    ``<ECU>_VZ_<name>``, ``<name>_VZ`` (EML_06.Yaw_Rate_VZ) or ``<name>_Sign``
-    (ESC_50.Yaw_Rate_Sign, MEB)."""
+    ``<ECU>_VZ_<name>``, ``<name>_VZ`` (EML_06.Yaw_Rate_VZ), ``<name>_Sign``
+    (ESC_50.Yaw_Rate_Sign, MEB), ``<name>Sign`` (PQ's LH3_BLWSign); beside an unsigned one,
+    also ``<ECU>_Vorzeichen`` (PQ's BR5_Vorzeichen, one bit) or ``Vorzeichen_<name>``."""
     fraction: str | None = None
     """A finer part beside it, summed with it (Toyota's STEER_ANGLE + STEER_FRACTION)."""
     negated: bool = False
@@ -276,11 +282,26 @@ def _is(pattern: str, name: str) -> bool:
     return re.search(pattern, name, re.IGNORECASE) is not None
 
 
-def _candidate(message: Message, signal: Signal, role: str | None = None) -> Candidate:
+def _sign_bit(message: Message, signal: Signal) -> str | None:
+    """The sign bit beside ``signal`` (see :attr:`Candidate.reverse_signal`), if any."""
     names = {s.name for s in message.signals}
     signs = (f"VZ_{signal.name}", re.sub(r"^([A-Z]+_)", r"\1VZ_", signal.name),
-             f"{signal.name}_VZ", f"{signal.name}_Sign")
-    reverse = next((n for n in signs if n in names and n != signal.name), None)
+             f"{signal.name}_VZ", f"{signal.name}_Sign", f"{signal.name}Sign")
+    named = next((n for n in signs if n in names and n != signal.name), None)
+    if named is not None or signal.is_signed:
+        return named
+    prefix = re.match(r"^[A-Za-z0-9]+_", signal.name)
+    for other in message.signals:
+        lone = prefix is not None and other.name == f"{prefix.group(0)}Vorzeichen"
+        if other.length == 1 and (lone or re.fullmatch(
+                rf"(?i)vorzeichen_{re.escape(signal.name)}_*", other.name)):
+            return str(other.name)
+    return None
+
+
+def _candidate(message: Message, signal: Signal, role: str | None = None) -> Candidate:
+    names = {s.name for s in message.signals}
+    reverse = _sign_bit(message, signal)
     fraction: str | None = re.sub(r"(?i)angle", "FRACTION", signal.name)
     if fraction not in names or fraction == signal.name:
         fraction = None
@@ -325,7 +346,11 @@ def role_candidates(database: Database, role: str) -> list[Candidate]:
             candidate = _candidate(message, signal, role)
             if _fits(role, candidate):
                 found.append((_rank(role, message, signal, candidate), candidate))
-    return [c for _, c in sorted(found, key=lambda item: item[0])]
+    decoded = {c.message for _, c in found if c.scale is not None}
+    # of two in one message, the one the DBC gives a unit (GM's YawRate2 [grad/s], not
+    # YawRate, whose factor 0.625 spans +-1280)
+    return [c for _, c in sorted(found, key=lambda item: (
+        item[1].scale is None and item[1].message in decoded, item[0]))]
 
 
 def rear_wheel_candidates(database: Database) -> list[tuple[Candidate, Candidate]]:
