@@ -15,7 +15,14 @@ import pytest
 from conftest import drive as library_drive
 from smo_can.can.config import load_can_config
 from smo_can.daemon.loop import DaemonSettings
-from smo_can.estimation.consistency import WHEELS, Finding, MappingConsistency, findings
+from smo_can.estimation.consistency import (
+    CONTRADICTED_ROLES,
+    FAST_TIME,
+    WHEELS,
+    Finding,
+    MappingConsistency,
+    findings,
+)
 from smo_can.estimation.records import SensorSample
 from smo_can.io.drive_csv import Drive
 from smo_can.io.vehicle_toml import vehicle_config_to_toml
@@ -44,7 +51,10 @@ def judged(drive: Drive, vehicle_name: str, *, factors: dict[str, float] | None 
         pair = (speed[k] - half[k], speed[k] + half[k]) if wheels else None
         monitor.update(SensorSample(*rows[k]), t[k] - t[k - 1], pair)
         if k % every == 0:
-            yield t[k] - t[0], [f.role for f in findings(monitor.checks())]
+            checks = monitor.checks()
+            found = [f.role for f in findings(checks)]
+            fast = monitor.confirm(checks)  # (as the tick: only where the pairs say nothing)
+            yield t[k] - t[0], found or ([CONTRADICTED_ROLES] if fast is not None else [])
 
 
 NAMES = [name for name in MANEUVERS if not name.startswith("lti")]
@@ -71,6 +81,29 @@ def test_a_flipped_sign_is_named_within_a_minute(role: str, wheels: bool, expect
     assert first <= 60.0
     settled = [found for when, found in verdicts if when >= 60.0]
     assert all(found == [expected] for found in settled), settled[:3]
+
+
+@pytest.mark.parametrize("role", ["yaw_rate", "lateral_acceleration"])
+@pytest.mark.parametrize("name", ["track_laps_dry", "suv_track_laps_dry", "race_laps_dry"])
+def test_a_flipped_yaw_rate_or_a_y_is_contradicted_at_the_first_corner(name: str, role: str
+                                                                      ) -> None:
+    """Before the pairs can judge (10 s of excited driving), a_y mirroring u r is enough:
+    within 1.2 s of the first corner (0.5 s of |a_y| > 1 m/s^2 on average), where the
+    pairs took 14 s and a flipped yaw rate's estimates were valid and 7 deg off by then."""
+    drive = library_drive(name)
+    monitor = MappingConsistency(vehicle_config_for(name).vehicle)
+    rows = np.column_stack([drive.column(r) * (-1.0 if r == role else 1.0)
+                            for r in ROLES]).tolist()
+    t = drive.time.tolist()
+    window = round(0.5 / float(np.median(np.diff(drive.time))))
+    mean = np.convolve(np.asarray(drive.lateral_acceleration), np.ones(window) / window, "same")
+    corner = next(t[k] for k in range(len(t)) if abs(mean[k]) > 1.0)
+    seen = next(t[k] for k in range(1, len(t))
+                if monitor.update(SensorSample(*rows[k]), t[k] - t[k - 1]))
+    assert seen - t[0] >= FAST_TIME and seen - corner <= 1.2, (seen, corner)
+    assert monitor.contradiction is not None and "against u r" in monitor.contradiction
+    assert findings(monitor.checks()) == []  # (the pairs: not yet)
+    assert monitor.confirm(monitor.checks()) == monitor.contradiction  # held
 
 
 def test_swapped_wheel_speeds_are_the_finding_not_the_three_others() -> None:
@@ -195,9 +228,11 @@ def test_the_daemon_logs_the_role_and_flags_the_estimate(tmp_path: Path,
         config=str(tmp_path / "flipped.toml"), vehicle=str(vehicle), interface="virtual",
         channel=virtual_channel(), health_interval=5.0))
     contradicted = [line for line in events_logged if line.startswith("event=mapping_contradicted ")]
-    # first "lateral_acceleration or yaw_rate" (a_y against u r), then the steering says which
+    # first a_y mirroring u r at the first corner (the fast check), then the pairs: "a_y or
+    # yaw_rate" (a_y against u r), then the steering says which
     assert [line.split()[1] for line in contradicted] == [
-        'role="lateral_acceleration', "role=lateral_acceleration"]
+        'role="lateral_acceleration', 'role="lateral_acceleration', "role=lateral_acceleration"]
+    assert "kind=contradiction" in contradicted[0] and "kind=sign" in contradicted[1]
     assert "kind=sign" in contradicted[-1] and "scale_factor=-1" in contradicted[-1]
     measured = [line for line in events_logged if line.startswith("event=period_measured ")]
     messages = [line.split("message=")[1].split()[0] for line in measured]
@@ -367,3 +402,13 @@ def test_wheel_speeds_that_never_differ_are_not_judged_for_that_reason() -> None
     assert check.verdict == 0 and check.time >= 10.0
     assert ("not judged (the rear wheel-speed difference hardly varies over "
             f"{check.time:.0f} s: standard deviation 0, 0.03 needed)") in check.describe()
+
+
+@pytest.mark.parametrize("kind", ["stuck", "unrelated", "contradiction"])
+def test_a_finding_no_factor_fixes_is_not_told_as_one(kind: str) -> None:
+    """A newcomer's a_x found unrelated: replay said 'multiply its scale by 1'."""
+    from smo_can.cli.common import _scale_fix
+
+    text = _scale_fix("longitudinal_acceleration", kind, 1.0)
+    assert "multiply" not in text and "smo-can inspect on this log" in text
+    assert _scale_fix("yaw_rate", "sign", -1.0) == "multiply its scale by -1"

@@ -14,7 +14,8 @@ way while it stays there.
 
 The inputs are also checked against each other (:mod:`smo_can.estimation.consistency`):
 once the data say a role is mapped wrong (its sign, its gain, a stuck or swapped signal:
-a minute of driving at most), the
+a minute of driving at most; before that, from the first half second of low-passed a_y and
+u r no car makes: ``contradiction``), the
 estimator goes on but every frame says InputFault = 1, EstimateValid = 0 until they agree
 again; :attr:`TickProcessor.mapping_findings` names the role.
 """
@@ -27,7 +28,12 @@ from dataclasses import dataclass, field
 from smo_can.can.codec import OutputEncoder
 from smo_can.can.config import CanConfig
 from smo_can.can.decoder import InputDecoder
-from smo_can.estimation.consistency import Finding, MappingConsistency, findings
+from smo_can.estimation.consistency import (
+    CONTRADICTED_ROLES,
+    Finding,
+    MappingConsistency,
+    findings,
+)
 from smo_can.estimation.records import Estimate, Estimator, SensorSample
 from smo_can.estimation.roles import SENSOR_ROLES
 from smo_can.estimation.vehicle import VehicleParameters
@@ -162,9 +168,9 @@ class TickProcessor:
                 counters.input_fault_ticks += 1
             consistency = self.consistency
             if consistency is not None:
-                consistency.update(sample, dt, decoder.rear_wheels())
+                seen = consistency.update(sample, dt, decoder.rear_wheels())
                 self._until_judged -= 1
-                if self._until_judged <= 0:
+                if self._until_judged <= 0 or seen:
                     self._judge_mapping()
                 if self.mapping_findings:  # the inputs contradict each other: not valid
                     if not input_fault:
@@ -215,7 +221,12 @@ class TickProcessor:
     def _judge_mapping(self) -> None:
         """Once a second: what the pairs of inputs say of the mapping now."""
         self._until_judged = self._judge_every
-        found = findings(self.consistency.checks())  # type: ignore[union-attr]
+        consistency = self.consistency
+        checks = consistency.checks()  # type: ignore[union-attr]
+        found = findings(checks)
+        contradiction = consistency.confirm(checks)  # type: ignore[union-attr]
+        if contradiction is not None and not found:  # before the pairs can judge
+            found = [Finding(CONTRADICTED_ROLES, "contradiction", 1.0, contradiction)]
         if [(f.role, f.kind) for f in found] != [(f.role, f.kind)
                                                    for f in self.mapping_findings]:
             self.mapping_revision += 1  # another verdict (not just new numbers behind it)

@@ -265,6 +265,8 @@ def _scale_fix(role: str, kind: str, factor: float, offset: float = 0.0) -> str:
     conversion (as inspect snaps it: a steering in degrees read as radians measured 1/60,
     which left 4.5% if followed); the role's nonzero ``offset`` is multiplied with it (SI =
     DBC value x scale + offset)."""
+    if kind not in ("sign", "gain"):  # stuck, unrelated, contradiction: no factor fixes it
+        return "find which signal is wrong: smo-can inspect on this log names it"
     unit = unit_factor(role, abs(factor)) if kind == "gain" else None
     what = "its scale" if offset == 0.0 else "its scale and its offset"
     # (a gain's offset may have been right, a scale typo: the median tells, which inspect has)

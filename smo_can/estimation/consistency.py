@@ -19,6 +19,13 @@ flipped steering only the first, a flipped a_y only the second; the wheel speeds
 present, are a third witness. Beyond signs: a_y that does not follow u r at all (a stuck
 input, or a_x and a_y swapped) and slopes off by a unit's factor, named by the input the off
 pairs share. Pure numerics: samples in, verdicts out.
+
+The pairs need 10-20 s of excited driving; until a_y's pair has agreed, one contradiction
+no car makes is enough (:attr:`MappingConsistency.contradiction`): a_y and u r low-passed
+over FAST_FILTER_TIME, alike in magnitude but of opposite signs, for FAST_TIME: a flipped
+yaw rate or a_y. Their difference is v_dot: 2.5 m/s^2 of it or more held for 0.3 s with
+a_y mirroring u r is no car's motion. A flipped yaw rate gave valid estimates 7 deg off at
+the first corner, before the pairs had judged.
 """
 
 from __future__ import annotations
@@ -64,6 +71,16 @@ docs/decisions/0004, 'FOLLOW_TIME')."""
 FOLLOW_CORRELATION = 0.3
 FOLLOW_EXCITATION = 1.0
 """Standard deviation [m/s^2] of a_y or of u r that a drive must have for the follow check."""
+FAST_LEVEL = 1.5
+"""The larger of |a_y| and |u r| [m/s^2], low-passed, at least this for the fast
+contradiction; their magnitudes agree within LINEAR_TOLERANCE and their signs are opposite
+(so |v_dot| >= 2.5 m/s^2). Magnitudes a factor apart are not one: a slide on snow holds
+u r at 3-5x a_y for most of a second (tools/contradiction_benchmark.py)."""
+FAST_TIME = 0.3
+"""How long [s of samples in a row] the contradiction must last."""
+FAST_FILTER_TIME = 0.1
+"""Low-pass time constant [s] of a_y and u r for the fast contradiction (FILTER_TIME's
+0.5 s lagged a flipped yaw rate's first corner by 0.8 s, its error 4 deg by then)."""
 FLAT = {"lateral_acceleration": 0.05, "yaw_rate": 0.005, "longitudinal_acceleration": 0.05}
 """Standard deviation [SI] below which a low-passed input that its pair excites is stuck."""
 _EXCITATION = {"steering_yaw": 0.03, "lateral_acceleration": 0.5,
@@ -241,16 +258,48 @@ class MappingConsistency:
         self._moments = {name: _Moments() for name in _EXCITATION}
         self._filtered: tuple[float, ...] | None = None
         self._pending = 0.0
+        self._against = 0.0
+        self._quick: tuple[float, float] | None = None
+        self._confirmed = False
+        self.contradiction: str | None = None
+        """What the fast check saw (evidence), held until a_y's pair agrees; None: nothing
+        (or the pair agreed: the mapping is confirmed and the fast check is over)."""
+
+    def _fast(self, lateral: float, centripetal: float, dt: float) -> bool:
+        """The fast contradiction of low-passed a_y and u r [m/s^2] after ``dt`` [s]; True
+        when it has just been seen."""
+        if (lateral * centripetal < 0.0 and max(abs(lateral), abs(centripetal)) >= FAST_LEVEL
+                and _agree(lateral, centripetal)):
+            self._against += dt
+        else:
+            self._against = 0.0
+        if self._against < FAST_TIME or self.contradiction is not None:
+            return False
+        self.contradiction = (
+            f"low-passed a_y {lateral:+.1f} m/s^2 against u r {centripetal:+.1f} m/s^2 for "
+            f"{self._against:.1f} s: no car's v_dot (their difference) holds "
+            f"{abs(lateral - centripetal):.1f} m/s^2")
+        return True
+
+    def confirm(self, checks: dict[str, PairCheck]) -> str | None:
+        """:attr:`contradiction`, given the pairs now: over for good once a_y's pair and its
+        gain agree (a spin after that is the car's, not the mapping's)."""
+        lateral, gain = checks["lateral_acceleration"], checks["lateral_gain"]
+        if not self._confirmed and lateral.verdict > 0 and not _off(gain):
+            self._confirmed = True
+            self.contradiction = None
+        return self.contradiction
 
     def update(self, sample: SensorSample, dt: float,
-               rear_wheels: tuple[float, float] | None = None) -> None:
+               rear_wheels: tuple[float, float] | None = None) -> bool:
         """One sample (SI, ISO 8855) after ``dt`` [s]; ``rear_wheels``: (left, right) [m/s]
         where mapped; taken once SAMPLE_PERIOD has passed since the last one taken. A
-        non-finite sample or dt restarts the filters."""
+        non-finite sample or dt restarts the filters. True when the fast contradiction has
+        just been seen (:attr:`contradiction`)."""
         pending = self._pending + dt
         if pending < SAMPLE_PERIOD:  # (also NaN: not counted)
             self._pending = pending if pending == pending else 0.0
-            return
+            return False
         self._pending = 0.0
         dt = pending
         speed = sample.vehicle_speed
@@ -259,8 +308,9 @@ class MappingConsistency:
         total = speed + yaw + steering + sample.lateral_acceleration + (
             sample.longitudinal_acceleration) + dt
         if total - total != 0.0 or not dt > 0.0:  # NaN or inf somewhere (or a sum overflow)
-            self._filtered = None
-            return
+            self._filtered = self._quick = None
+            self._against = 0.0
+            return False
         steady = (steady_state_yaw_rate(self._wheelbase, self._understeer,
                                         steering / self._ratio, speed) if speed > 0.0 else 0.0)
         wheel = (math.nan if rear_wheels is None
@@ -270,7 +320,7 @@ class MappingConsistency:
         previous = self._filtered
         if previous is None:
             self._filtered = raw
-            return
+            return False
         k = dt / (FILTER_TIME + dt)
         y0, a0, c0, x0, u0, s0, w0 = previous
         now = (y0 + k * (yaw - y0), a0 + k * (raw[1] - a0), c0 + k * (raw[2] - c0),
@@ -279,7 +329,9 @@ class MappingConsistency:
         self._filtered = now
         yaw_f, lateral, centripetal, longitudinal, low_speed, steady_f, wheel_f = now
         if low_speed < MINIMUM_SPEED:
-            return
+            self._against = 0.0
+            self._quick = None
+            return False
         last_dt, keep = self._keep
         if dt != last_dt:
             keep = math.exp(-dt / self._memory) if self._memory != math.inf else 1.0
@@ -294,6 +346,16 @@ class MappingConsistency:
         moments["steering_gain"].add(steady_f, yaw_f, dt, keep)
         if wheel_f == wheel_f:
             moments["wheel_yaw"].add(wheel_f, yaw_f, dt, keep)
+        if self._confirmed:
+            return False
+        quick = self._quick
+        if quick is None:
+            self._quick = (raw[1], raw[2])
+            return False
+        q = dt / (FAST_FILTER_TIME + dt)
+        self._quick = quick = (quick[0] + q * (raw[1] - quick[0]),
+                               quick[1] + q * (raw[2] - quick[1]))
+        return self._fast(quick[0], quick[1], dt)
 
     def checks(self) -> dict[str, PairCheck]:
         """Every pair's verdict now."""
@@ -301,6 +363,8 @@ class MappingConsistency:
                 for name, moments in self._moments.items()}
 
 
+CONTRADICTED_ROLES = "lateral_acceleration or yaw_rate or vehicle_speed"
+"""The roles of a fast contradiction (:attr:`MappingConsistency.contradiction`): a_y, or u r."""
 WHEELS = "rear wheel speeds"
 """What a finding calls the rear wheel speeds (left and right swapped, or one of them wrong)."""
 _WITNESSES = (("steering_yaw", "steering_wheel_angle"), ("lateral_acceleration",
