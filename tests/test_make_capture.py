@@ -300,6 +300,45 @@ def test_a_rear_wheel_in_km_h_read_as_m_s_is_named_alone(
     assert f"fix: scale = 0.2777777777777778 in [signals.{wheel}] (now 1.0)\n" in findings
 
 
+def test_a_rear_wheel_that_never_turns_is_named_not_a_gain_of_both(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A newcomer's rear right mapped to a wheel the capture left at 0: inspect said the
+    speed's gain was off by 0.505 and scaled both wheels by 1.98."""
+    capture = tmp_path / "c.log"
+    assert make_capture.main(["slalom_and_turn", "--config", OTHER, "-o", str(capture)]) == 0
+    mapping = _other_layout_with(tmp_path, "wheel_speed_rear_right", "scale = 1e-9")
+    capsys.readouterr()
+    assert smo_can(["inspect", str(capture), "--config", str(mapping), "--vehicle",
+                    str(capture.with_suffix(".toml"))]) == 1
+    findings = capsys.readouterr().out.split("findings")[1]
+    assert findings.startswith(" (1):\n  rear wheel speeds: wheel_speed_rear_right ("), findings
+    assert re.search(r"\) stays at [-0-9.e+]+ m/s where the other rear wheel moves", findings)
+    assert "fix: map the rear right wheel's speed in [signals.wheel_speed_rear_right]" in findings
+
+
+def test_a_speed_against_the_wheels_is_fixed_the_way_back(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A newcomer's speed read as km/h where it was m/s: the speed-against-wheels finding
+    said 'km/h -> m/s: 0.2778', the scale it already had. Here the RAV4's km/h speed read as
+    m/s: the fix is km/h's scale, named so, as the pairs' gain finding says."""
+    capture = tmp_path / "c.log"
+    assert make_capture.main(["slalom_and_turn", "--config", TOYOTA, "-o", str(capture),
+                              *TOYOTA_PERIODS, "--wheels",
+                              "WHEEL_SPEEDS,WHEEL_SPEED_RL,WHEEL_SPEED_RR"]) == 0
+    mapping = tmp_path / "kmh.toml"
+    mapping.write_text(Path(TOYOTA).read_text().replace(
+        "scale = 0.2777777777777778     # km/h -> m/s", "scale = 1.0", 1))
+    capsys.readouterr()
+    assert smo_can(["inspect", str(capture), "--config", str(mapping), "--vehicle",
+                    str(capture.with_suffix(".toml"))]) == 1
+    out = capsys.readouterr().out
+    line = next(x for x in out.splitlines() if "rear wheels' mean speed = 3.6" in x)
+    fix = out.splitlines()[out.splitlines().index(line) + 1]
+    assert fix.strip() == ("fix: scale = 0.2777777777777778 in [signals.vehicle_speed] (now 1.0: "
+                           "the signal is in km/h, read as m/s), if the wheel speeds are right "
+                           "(else theirs)"), fix
+
+
 def test_a_rear_wheel_beyond_any_car_is_named_by_inspect_and_replay(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """A probe's rear wheel offset by -1e5: inspect said only 'the signs were not judged, too

@@ -482,6 +482,17 @@ def test_fca_giorgio_warns_of_its_raw_limit_ranges() -> None:
         "fca-giorgio"}
 
 
+def test_a_dbc_range_wider_than_the_bits_is_clamped_at_the_bits() -> None:
+    """A newcomer's capture of FCA's ABS_6.VEHICLE_SPEED (11 bits of 0.017 m/s, DBC range
+    [0|2047]): 56.6 m/s went out wrapped, read back as 21.8. The encoder clamps at what the
+    bits carry."""
+    from smo_can.can.codec import encodable_range
+
+    database = config(FCA.toml).database
+    low, high = encodable_range(database.get_message_by_name("ABS_6"), "VEHICLE_SPEED")
+    assert low == pytest.approx(0.0, abs=1e-6) and high == pytest.approx(2047 * 0.017, abs=1e-6)
+
+
 # ----------------------------------------------------------------------------- 2. decoding
 
 

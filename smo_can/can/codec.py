@@ -39,8 +39,9 @@ from smo_can.estimation.records import Estimate
 
 def encodable_range(message: Message, name: str) -> tuple[float, float]:
     """The range [DBC unit] a value of ``message.name`` is clamped into before encoding: the
-    DBC's, or the raw bits' span where the DBC's is decoration or absent at an end
-    (:mod:`smo_can.can.ranges`; without one, a value beyond the bits was an OverflowError)."""
+    DBC's within the raw bits' span, the span where the DBC's is decoration or absent at an
+    end (:mod:`smo_can.can.ranges`; without one, a value beyond the bits was an
+    OverflowError)."""
     signal = message.get_signal_by_name(name)
     span = raw_span(signal)
     if span is None:
@@ -48,8 +49,9 @@ def encodable_range(message: Message, name: str) -> tuple[float, float]:
     if decorative_reason(signal) is not None:
         return span.low - RANGE_TOLERANCE, span.high + RANGE_TOLERANCE
     low, high = dbc_range(signal)
-    return (span.low - RANGE_TOLERANCE if math.isinf(low) else low,
-            span.high + RANGE_TOLERANCE if math.isinf(high) else high)
+    # (a DBC range wider than the bits carry, FCA's [0|2047] on an 11-bit speed of 0.017 m/s
+    # per count: the bits' end, else a value beyond it wrapped around, 56.6 m/s sent as 21.8)
+    return (max(low, span.low - RANGE_TOLERANCE), min(high, span.high + RANGE_TOLERANCE))
 
 
 class FrameEncoder:

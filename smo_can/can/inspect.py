@@ -743,6 +743,10 @@ WHEEL_RATIO_LIMITS = (0.9, 1.11)
 """The median ratio of the rear wheel speeds (right / left) a car makes at speed, the
 tightest corner and a worn tire included; outside it one wheel's scale is wrong."""
 WHEEL_ROLES = ("wheel_speed_rear_left", "wheel_speed_rear_right")
+STUCK_WHEEL = 0.5
+"""A mapped rear wheel whose speed varies less than this [m/s] (max - min) while the other
+turns above 5 m/s is stuck: a newcomer's rear right mapped to a wheel the capture left at 0
+was told 'gain off by 0.505' on both wheels."""
 
 
 def _wheel_ratio_issue(config: CanConfig, wheels: _Wheels | None,
@@ -754,6 +758,16 @@ def _wheel_ratio_issue(config: CanConfig, wheels: _Wheels | None,
     if wheels is None or series is None or wheels.how != "mapped":
         return None
     _, left, right = series
+    for role, own, other in ((WHEEL_ROLES[0], left, right), (WHEEL_ROLES[1], right, left)):
+        going = np.abs(other) > 5.0
+        if np.count_nonzero(going) >= 100 and float(np.ptp(own[going])) < STUCK_WHEEL:
+            mapping = config.inputs[role]
+            side = "left" if role == WHEEL_ROLES[0] else "right"
+            return Issue("rear wheel speeds", f"{role} ({mapping.message}."
+                         f"{'+'.join(mapping.signals)}) stays at {float(own[going][0]):.3g} m/s "
+                         f"where the other rear wheel moves ({np.count_nonzero(going)} frames "
+                         "above 5 m/s): another wheel's signal, or a dead sensor",
+                         f"map the rear {side} wheel's speed in [signals.{role}]")
     moving = (np.abs(left) > 5.0) & (np.abs(right) > 5.0)
     if np.count_nonzero(moving) < 100:
         return None
@@ -907,9 +921,25 @@ def _speed_notes(result: ReplayResult, wheels: tuple[np.ndarray, np.ndarray] | N
     gain = float(np.median(speed[moving] / mean[moving]))
     text = f"vehicle speed / rear wheels' mean speed = {gain:.4f} (wheel speeds {how})"
     if abs(gain - 1.0) > SPEED_GAIN_TOLERANCE:
-        return [Issue("vehicle_speed", text, "check the speed's scale in "
-                      "[signals.vehicle_speed] (km/h -> m/s: 0.2777777777777778)")], []
+        return [Issue("vehicle_speed", text, _speed_fix(config.inputs["vehicle_speed"], gain))], []
     return [], [text]
+
+
+def _speed_fix(mapping: SignalMapping, gain: float) -> str:
+    """The speed's scale that makes it the rear wheels' mean (``gain``: speed / mean), as a
+    unit where the factor is one (a newcomer's speed already at km/h's 0.2778 was told
+    'km/h -> m/s: 0.2778', the way it had come)."""
+    factor = 1.0 / gain
+    unit = unit_factor("vehicle_speed", factor)
+    if unit is None:
+        new = _rescaled(mapping, factor)
+        why = ""
+    else:
+        known, (source, read_as) = unit
+        new = _rescaled(mapping, known)
+        why = f": {_unit_label(source, read_as, known, mapping.scale)}"
+    return (f"{new} in [signals.vehicle_speed] (now {_now(mapping)}{why}), if the wheel "
+            "speeds are right (else theirs)")
 
 
 def _kept_whole(config: CanConfig, wheels: _Wheels | None) -> frozenset[tuple[int, bool]]:
