@@ -116,6 +116,21 @@ def test_german_french_and_bmw_names_and_a_magnitudes_sign_bit() -> None:
     assert "vehicle_speed" not in fca and "wheel_speed_rear_left" in fca
 
 
+def test_a_scale_the_dbc_doubts_is_said_so(capsys: pytest.CaptureFixture[str]) -> None:
+    """A newcomer's Giulia: fca_giorgio comments ABS_2's accelerations 'scale TBD' and its
+    yaw rate 'scale estimated'; the draft wrote them 'SI already' without a word."""
+    database = load_dbc("opendbc:fca_giorgio", base=EXAMPLES, used=()).database
+    draft = draft_mapping(database, "opendbc:fca_giorgio")
+    doubts = {role: draft.role(role).chosen.doubt for role in (  # type: ignore[union-attr]
+        "yaw_rate", "lateral_acceleration", "longitudinal_acceleration", "steering_wheel_angle")}
+    assert doubts == {"yaw_rate": "scale estimated", "lateral_acceleration": "scale TBD",
+                      "longitudinal_acceleration": "scale TBD", "steering_wheel_angle": None}
+    assert "# the DBC's comment on it: 'scale TBD': its author was not sure" in draft_toml(draft)
+    assert main(["draft", "opendbc:fca_giorgio", "-o", "-"]) == 0
+    assert "yaw_rate: ABS_2.YAW_RATE [rad/s]; the DBC doubts it: 'scale estimated'" in (
+        capsys.readouterr().err)
+
+
 def test_an_accelerometers_axes_named_alone_are_drafted() -> None:
     """A newcomer's Subaru: G_Sensor.Lateral / Longitudinal [m/s2] were 'none named so'."""
     subaru = drafted("opendbc:subaru_global_2017_generated")["signals"]

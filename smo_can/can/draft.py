@@ -202,6 +202,9 @@ class Candidate:
     """SI offset (a known decoding of bits the DBC names otherwise: KNOWN_DECODINGS)."""
     note: str | None = None
     """Where the decoding comes from, for a comment (KNOWN_DECODINGS)."""
+    doubt: str | None = None
+    """The DBC's own comment on the signal where it doubts its scale (fca_giorgio's
+    ``"scale TBD"``, ``"scale estimated"``): said beside the scale, and in the summary."""
 
     @property
     def unit_said(self) -> str:
@@ -282,6 +285,10 @@ def _is(pattern: str, name: str) -> bool:
     return re.search(pattern, name, re.IGNORECASE) is not None
 
 
+_DOUBT = r"(?i)\b(tbd|todo|estimated?|guess(ed)?|unknown|unsure|not sure|unverified|maybe|probably)\b|\?"
+"""A DBC comment that doubts its signal's decoding."""
+
+
 def _sign_bit(message: Message, signal: Signal) -> str | None:
     """The sign bit beside ``signal`` (see :attr:`Candidate.reverse_signal`), if any."""
     names = {s.name for s in message.signals}
@@ -306,12 +313,15 @@ def _candidate(message: Message, signal: Signal, role: str | None = None) -> Can
     if fraction not in names or fraction == signal.name:
         fraction = None
     negated = _is(r"(^|_)(cw|right|rechts)(_|$)", signal.name)
+    comment = " ".join(str(signal.comment or "").split())
+    doubt = comment[:120] if re.search(_DOUBT, comment) else None
     assumed = None if role is None else assumed_unit(role, signal)
     if assumed is not None:
         unit, factor, top = assumed
-        return Candidate(message.name, signal.name, unit, factor, reverse, fraction, negated, top)
+        return Candidate(message.name, signal.name, unit, factor, reverse, fraction, negated, top,
+                         doubt=doubt)
     return Candidate(message.name, signal.name, signal.unit or "", unit_scale(signal), reverse,
-                     fraction, negated)
+                     fraction, negated, doubt=doubt)
 
 
 def _fits(role: str, candidate: Candidate) -> bool:
@@ -573,6 +583,10 @@ def _signal_lines(candidate: Candidate) -> list[str]:
                      "says if it is not")
     if candidate.note is not None:
         lines += [f"# {line}" for line in textwrap.wrap(candidate.note, 88)]
+    if candidate.doubt is not None:
+        lines += [f"# {line}" for line in textwrap.wrap(
+            f"the DBC's comment on it: {candidate.doubt!r}: its author was not sure of the "
+            "decoding; smo-can inspect's gain check on a capture tells", 88)]
     if candidate.reverse_signal is not None:
         lines += [f"reverse_signal = {_string(candidate.reverse_signal)}",
                   "reverse_value = 1   # 1: negative (a sign bit); not checked",

@@ -61,6 +61,7 @@ def _run(args: argparse.Namespace) -> int:
                  f"{chosen.where}" + (f" + {chosen.fraction}" if chosen.fraction else "")
                  + f" [{chosen.unit_said}]"
                  + ("; its scale to give (unit unknown)" if chosen.scale is None else "")
+                 + (f"; the DBC doubts it: {chosen.doubt!r}" if chosen.doubt else "")
                  + (f", {len(role.others)} other candidate(s) in comments" if role.others else ""))
         print(f"{role.role}: {found}", file=report)
     checked = [m.message for m in draft.messages if m.algorithm is not None]
