@@ -106,6 +106,40 @@ def test_a_flipped_yaw_rate_or_a_y_is_contradicted_at_the_first_corner(name: str
     assert monitor.confirm(monitor.checks()) == monitor.contradiction  # held
 
 
+def test_a_y_in_g_read_as_si_is_a_unit_apart_at_the_first_corner() -> None:
+    """a_y in g read as m/s^2 while the yaw rate follows the steering: flagged within 1.5 s
+    of the first corner (the pairs: 12 s; its estimates valid up to 26 deg off until then)."""
+    drive = library_drive("track_laps_dry")
+    monitor = MappingConsistency(vehicle_config_for("track_laps_dry").vehicle)
+    rows = np.column_stack([drive.column(r) / (9.80665 if r == "lateral_acceleration" else 1.0)
+                            for r in ROLES]).tolist()
+    t = drive.time.tolist()
+    window = round(0.5 / float(np.median(np.diff(drive.time))))
+    mean = np.convolve(np.asarray(drive.lateral_acceleration), np.ones(window) / window, "same")
+    corner = next(t[k] for k in range(len(t)) if abs(mean[k]) > 1.0)
+    seen = next(t[k] for k in range(1, len(t))
+                if monitor.update(SensorSample(*rows[k]), t[k] - t[k - 1]))
+    assert seen - corner <= 1.5, (seen, corner)
+    assert monitor.contradiction is not None and "a unit apart" in monitor.contradiction
+
+
+def test_a_reversing_turn_read_without_its_sign_is_no_contradiction() -> None:
+    """A speed signal without its sign reads a reversing turn as a_y mirroring u r (a
+    review's case: 6 m/s, 0.3 rad/s): below FAST_SPEED the fast checks do not run; and a
+    loss of the inputs starts them over."""
+    monitor = MappingConsistency(vehicle_config_for("track_laps_dry").vehicle)
+    for _ in range(500):  # 5 s of a reversing turn, the speed unsigned
+        assert not monitor.update(SensorSample(-0.5, 0.3, -1.8, 0.0, 6.0), 0.01)
+    assert monitor.contradiction is None
+    for _ in range(200):  # 2 s straight at 20 m/s
+        monitor.update(SensorSample(0.0, 0.0, 0.0, 0.0, 20.0), 0.01)
+    mirrored = SensorSample(0.0, 0.15, -3.0, 0.0, 20.0)
+    assert not any(monitor.update(mirrored, 0.01) for _ in range(25))  # 0.25 s of it ...
+    monitor.interrupt()  # ... then the inputs lost: those 0.25 s do not count after it
+    seen = [monitor.update(mirrored, 0.01) for _ in range(60)]
+    assert not any(seen[:25]) and any(seen)
+
+
 def test_swapped_wheel_speeds_are_the_finding_not_the_three_others() -> None:
     """The wheel speeds are one witness of three: swapped, they alone are named."""
     verdicts = list(judged(library_drive("track_laps_dry"), "track_laps_dry", wheels=True,
@@ -410,5 +444,7 @@ def test_a_finding_no_factor_fixes_is_not_told_as_one(kind: str) -> None:
     from smo_can.cli.common import _scale_fix
 
     text = _scale_fix("longitudinal_acceleration", kind, 1.0)
-    assert "multiply" not in text and "smo-can inspect on this log" in text
+    assert "multiply" not in text and "smo-can inspect on" in text
+    if kind == "contradiction":  # (inspect's pairs need the corners the fast check does not)
+        assert "a capture with corners both ways (10 s of them)" in text
     assert _scale_fix("yaw_rate", "sign", -1.0) == "multiply its scale by -1"

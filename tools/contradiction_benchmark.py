@@ -2,10 +2,11 @@
 margin on every library drive mapped right, and how soon it sees the mistakes it is for.
 
 Right mapping: per drive and seed, the longest run of samples [s] in which low-passed a_y
-and u r contradict each other as FAST_* says (the check fires at FAST_TIME; it is counted
-here whether or not a_y's pair has confirmed the mapping, so the margin is the whole
-drive's, not only its first seconds'), and the time the check would fire before that
-confirmation (the one that flags estimates invalid; "-": never).
+and u r are mirrored (FAST_*; fires at FAST_TIME) and apart by a unit while the yaw rate
+follows the steering (APART_*; fires at APART_TIME), counted whether or not a_y's pair has
+confirmed the mapping (the margin is the whole drive's, not only its first seconds'), and
+the time a check would fire before that confirmation (the one that flags estimates
+invalid; "-": never).
 
 Wrong mapping: on the lapping drives, per mistake, the time from the first corner (0.5 s of
 |a_y| > 1 m/s^2 on average) to the fast flag (or to the pairs' first finding, if sooner), in
@@ -47,21 +48,22 @@ def _rows(drive: Drive, factors: dict[str, float]) -> tuple[list[list[float]], l
     return np.column_stack(columns).tolist(), drive.time.tolist()
 
 
-def right_mapping(name: str, seed: int) -> tuple[float, float | None]:
-    """(longest contradiction [s], the time it fires before confirmation or None)."""
+def right_mapping(name: str, seed: int) -> tuple[float, float, float | None]:
+    """(longest mirror [s], longest unit apart [s], the time one fires before confirmation
+    or None)."""
     drive = make_drive(name, seed)
     monitor = MappingConsistency(vehicle_config_for(name).vehicle)
     rows, t = _rows(drive, {})
-    longest, fired = 0.0, None
+    mirror, apart, fired = 0.0, 0.0, None
     for k in range(1, len(t)):
         if monitor.update(SensorSample(*rows[k]), t[k] - t[k - 1]) and fired is None:
             fired = t[k] - t[0]
-        longest = max(longest, monitor._against)
+        mirror, apart = max(mirror, monitor._against), max(apart, monitor._apart)
         if k % 100 == 0:
             monitor.confirm(monitor.checks())
         if monitor._confirmed:  # keep measuring the margin past the confirmation
             monitor._confirmed, monitor.contradiction = False, "measured"
-    return longest, fired
+    return mirror, apart, fired
 
 
 def wrong_mapping(name: str, seed: int, factors: dict[str, float]) -> float | None:
@@ -84,19 +86,22 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4])
     args = parser.parse_args()
-    print(f"FAST_LEVEL {module.FAST_LEVEL} m/s^2, FAST_TIME {module.FAST_TIME} s, "
-          f"FAST_FILTER_TIME {module.FAST_FILTER_TIME} s")
-    print("\nright mapping: longest contradiction [s] (fires at FAST_TIME) / fired at [s]")
+    print(f"mirror: FAST_LEVEL {module.FAST_LEVEL} m/s^2 for FAST_TIME {module.FAST_TIME} s; "
+          f"apart: APART_RATIO {module.APART_RATIO} above {module.APART_LEVEL} m/s^2 for "
+          f"APART_TIME {module.APART_TIME} s; low-passed over {module.FAST_FILTER_TIME} s, "
+          f"above {module.FAST_SPEED} m/s")
+    print("\nright mapping, per seed: longest mirror [s] / longest apart [s] / fired at [s]")
     names = [n for n in MANEUVERS if not n.startswith("lti")]
-    worst = 0.0
+    worst = [0.0, 0.0]
     for name in names:
         cells = []
         for seed in args.seeds:
-            longest, fired = right_mapping(name, seed)
-            worst = max(worst, longest)
-            cells.append(f"{longest:4.2f}/{'-' if fired is None else f'{fired:.1f}'}")
-        print(f"  {name:34s} " + "  ".join(cells))
-    print(f"  longest over every drive and seed: {worst:.2f} s (FAST_TIME {module.FAST_TIME} s)")
+            mirror, apart, fired = right_mapping(name, seed)
+            worst = [max(worst[0], mirror), max(worst[1], apart)]
+            cells.append(f"{mirror:4.2f}/{apart:4.2f}/{'-' if fired is None else f'{fired:.1f}'}")
+        print(f"  {name:34s} " + "  ".join(cells), flush=True)
+    print(f"  longest over every drive and seed: mirror {worst[0]:.2f} s (fires at "
+          f"{module.FAST_TIME} s), apart {worst[1]:.2f} s (fires at {module.APART_TIME} s)")
     print("\nwrong mapping: s from the first corner (0.5 s of |a_y| > 1 m/s^2) to the first flag")
     for mistake, factors in MISTAKES.items():
         cells = []
@@ -104,7 +109,7 @@ def main() -> int:
             for seed in args.seeds:
                 found = wrong_mapping(name, seed, factors)
                 cells.append("never" if found is None else f"{found:.2f}")
-        print(f"  {mistake:34s} " + "  ".join(cells))
+        print(f"  {mistake:34s} " + "  ".join(cells), flush=True)
     return 0
 
 

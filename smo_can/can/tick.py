@@ -179,6 +179,8 @@ class TickProcessor:
                     counters.mapping_fault_ticks += 1
         else:  # the fresh inputs, NaN for the stale (and the clipped): with the steering angle
             # alone lost the estimator propagates v (degraded, invalid), else it holds
+            if self.consistency is not None:
+                self.consistency.interrupt()
             fresh_inputs = decoder.fresh_sample(now)
             estimate = self.estimator.step(
                 self._without(fresh_inputs, clipped) if clipped else fresh_inputs, dt)

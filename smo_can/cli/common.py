@@ -236,8 +236,10 @@ def decoding_lines(log: str, result: ReplayRun, processor: TickProcessor) -> lis
     for finding in processor.mapping_findings:
         fix = _scale_fix(finding.role, finding.kind, finding.factor,
                          _offset(processor, finding.role))
-        lines.append(f"{log}: mapping: {finding.role}: {finding.kind} contradicted by the data "
-                     f"({finding.evidence}); {fix}{_unless(processor, finding)}")
+        what = ("the data contradict themselves" if finding.kind == "contradiction" else
+                f"{finding.kind} contradicted by the data")
+        lines.append(f"{log}: mapping: {finding.role}: {what} ({finding.evidence}); {fix}"
+                     f"{_unless(processor, finding)}")
     return lines
 
 
@@ -265,7 +267,10 @@ def _scale_fix(role: str, kind: str, factor: float, offset: float = 0.0) -> str:
     conversion (as inspect snaps it: a steering in degrees read as radians measured 1/60,
     which left 4.5% if followed); the role's nonzero ``offset`` is multiplied with it (SI =
     DBC value x scale + offset)."""
-    if kind not in ("sign", "gain"):  # stuck, unrelated, contradiction: no factor fixes it
+    if kind == "contradiction":  # (the fast check: inspect's pairs need 10 s of corners)
+        return ("a sign flipped, or a unit: smo-can inspect on a capture with corners both "
+                "ways (10 s of them) names which")
+    if kind not in ("sign", "gain"):  # stuck, unrelated: no factor fixes it
         return "find which signal is wrong: smo-can inspect on this log names it"
     unit = unit_factor(role, abs(factor)) if kind == "gain" else None
     what = "its scale" if offset == 0.0 else "its scale and its offset"

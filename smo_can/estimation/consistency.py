@@ -23,9 +23,11 @@ pairs share. Pure numerics: samples in, verdicts out.
 The pairs need 10-20 s of excited driving; until a_y's pair has agreed, one contradiction
 no car makes is enough (:attr:`MappingConsistency.contradiction`): a_y and u r low-passed
 over FAST_FILTER_TIME, alike in magnitude but of opposite signs, for FAST_TIME: a flipped
-yaw rate or a_y. Their difference is v_dot: 2.5 m/s^2 of it or more held for 0.3 s with
-a_y mirroring u r is no car's motion. A flipped yaw rate gave valid estimates 7 deg off at
-the first corner, before the pairs had judged.
+yaw rate or a_y (their difference is v_dot: 2.5 m/s^2 of it or more held for 0.3 s with a_y
+mirroring u r is no car's motion); or a factor APART_RATIO apart while the yaw rate follows
+the steering, for APART_TIME: a unit (a_y in g read as m/s^2). Both above FAST_SPEED only.
+A flipped yaw rate, and a_y in g, gave valid estimates 7 and 26 deg off from the first
+corner on, before the pairs had judged.
 """
 
 from __future__ import annotations
@@ -72,12 +74,26 @@ FOLLOW_CORRELATION = 0.3
 FOLLOW_EXCITATION = 1.0
 """Standard deviation [m/s^2] of a_y or of u r that a drive must have for the follow check."""
 FAST_LEVEL = 1.5
-"""The larger of |a_y| and |u r| [m/s^2], low-passed, at least this for the fast
-contradiction; their magnitudes agree within LINEAR_TOLERANCE and their signs are opposite
-(so |v_dot| >= 2.5 m/s^2). Magnitudes a factor apart are not one: a slide on snow holds
-u r at 3-5x a_y for most of a second (tools/contradiction_benchmark.py)."""
+"""The mirror: the larger of |a_y| and |u r| [m/s^2], low-passed, at least this, their
+magnitudes alike within LINEAR_TOLERANCE and their signs opposite (so |v_dot| >= 2.5
+m/s^2), for FAST_TIME."""
 FAST_TIME = 0.3
-"""How long [s of samples in a row] the contradiction must last."""
+"""How long [s of samples in a row] the mirror must last."""
+FAST_SPEED = 10.0
+"""Low-passed speed [m/s] above which the fast checks run: no car reverses that fast (a
+speed signal without its sign reads a reversing turn as a mirror)."""
+APART_LEVEL = 3.0
+"""A unit apart: the larger of |a_y| and |u r| [m/s^2] at least this, APART_RATIO times the
+smaller or more (the same sign or not), while the yaw rate follows the steering's
+steady-state yaw rate (same sign, within LINEAR_TOLERANCE, at least APART_STEADY), for
+APART_TIME: a_y in g read as m/s^2 (9.8x), a speed in km/h read as m/s. Without the
+steering's word a slide on snow holds u r at 3-5x a_y for most of a second; with it the
+library's drives hold it 0.19 s at most (tools/contradiction_benchmark.py). A bank of 20
+deg and more at its design speed (a proving ground's bowl) reads so too."""
+APART_RATIO = 3.0
+APART_TIME = 0.5
+APART_STEADY = 0.05
+"""[rad/s]"""
 FAST_FILTER_TIME = 0.1
 """Low-pass time constant [s] of a_y and u r for the fast contradiction (FILTER_TIME's
 0.5 s lagged a flipped yaw rate's first corner by 0.8 s, its error 4 deg by then)."""
@@ -259,27 +275,37 @@ class MappingConsistency:
         self._filtered: tuple[float, ...] | None = None
         self._pending = 0.0
         self._against = 0.0
+        self._apart = 0.0
         self._quick: tuple[float, float] | None = None
         self._confirmed = False
         self.contradiction: str | None = None
         """What the fast check saw (evidence), held until a_y's pair agrees; None: nothing
         (or the pair agreed: the mapping is confirmed and the fast check is over)."""
 
-    def _fast(self, lateral: float, centripetal: float, dt: float) -> bool:
-        """The fast contradiction of low-passed a_y and u r [m/s^2] after ``dt`` [s]; True
-        when it has just been seen."""
-        if (lateral * centripetal < 0.0 and max(abs(lateral), abs(centripetal)) >= FAST_LEVEL
-                and _agree(lateral, centripetal)):
-            self._against += dt
-        else:
-            self._against = 0.0
-        if self._against < FAST_TIME or self.contradiction is not None:
+    def _fast(self, lateral: float, centripetal: float, dt: float, linear: bool) -> bool:
+        """The fast contradictions of low-passed a_y and u r [m/s^2] after ``dt`` [s]
+        (``linear``: the yaw rate follows the steering); True when one has just been seen."""
+        small, large = sorted((abs(lateral), abs(centripetal)))
+        mirrored = (lateral * centripetal < 0.0 and large >= FAST_LEVEL
+                    and _agree(lateral, centripetal))
+        self._against = self._against + dt if mirrored else 0.0
+        apart = linear and large >= APART_LEVEL and small * APART_RATIO <= large
+        self._apart = self._apart + dt if apart else 0.0
+        if self.contradiction is not None:
             return False
-        self.contradiction = (
-            f"low-passed a_y {lateral:+.1f} m/s^2 against u r {centripetal:+.1f} m/s^2 for "
-            f"{self._against:.1f} s: no car's v_dot (their difference) holds "
-            f"{abs(lateral - centripetal):.1f} m/s^2")
-        return True
+        where = f"low-passed a_y {lateral:+.1f} m/s^2 against u r {centripetal:+.1f} m/s^2 for "
+        if self._against >= FAST_TIME:
+            self.contradiction = (f"{where}{self._against:.1f} s: mirrored, a v_dot of "
+                                  f"{abs(lateral - centripetal):.1f} m/s^2 no car holds")
+        elif self._apart >= APART_TIME:
+            self.contradiction = (f"{where}{self._apart:.1f} s while the yaw rate follows the "
+                                  "steering: a unit apart")
+        return self.contradiction is not None
+
+    def interrupt(self) -> None:
+        """Inputs lost for a while (stale, a silence): the fast checks start over."""
+        self._quick = None
+        self._against = self._apart = 0.0
 
     def confirm(self, checks: dict[str, PairCheck]) -> str | None:
         """:attr:`contradiction`, given the pairs now: over for good once a_y's pair and its
@@ -355,7 +381,12 @@ class MappingConsistency:
         q = dt / (FAST_FILTER_TIME + dt)
         self._quick = quick = (quick[0] + q * (raw[1] - quick[0]),
                                quick[1] + q * (raw[2] - quick[1]))
-        return self._fast(quick[0], quick[1], dt)
+        if low_speed < FAST_SPEED:
+            self._against = self._apart = 0.0
+            return False
+        linear = (abs(steady_f) >= APART_STEADY and yaw_f * steady_f > 0.0
+                  and _agree(yaw_f, steady_f))
+        return self._fast(quick[0], quick[1], dt, linear)
 
     def checks(self) -> dict[str, PairCheck]:
         """Every pair's verdict now."""
@@ -363,8 +394,10 @@ class MappingConsistency:
                 for name, moments in self._moments.items()}
 
 
-CONTRADICTED_ROLES = "lateral_acceleration or yaw_rate or vehicle_speed"
-"""The roles of a fast contradiction (:attr:`MappingConsistency.contradiction`): a_y, or u r."""
+CONTRADICTED_ROLES = "lateral_acceleration or yaw_rate"
+"""The roles of a fast contradiction (:attr:`MappingConsistency.contradiction`): a_y, or the
+yaw rate in u r (a speed off by a unit is seen by the unit check too, but a_y in g is the
+likelier; a flipped speed never gets above MINIMUM_SPEED)."""
 WHEELS = "rear wheel speeds"
 """What a finding calls the rear wheel speeds (left and right swapped, or one of them wrong)."""
 _WITNESSES = (("steering_yaw", "steering_wheel_angle"), ("lateral_acceleration",
