@@ -6,6 +6,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from conftest import load_tool
@@ -339,6 +340,46 @@ def test_a_speed_against_the_wheels_is_fixed_the_way_back(
                            "(else theirs)"), fix
 
 
+def test_a_speed_with_its_sign_flipped_is_named_not_too_little_driving(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A probe's speed scale negated: inspect said 'too little driving', replay 'never had
+    the driving'. The speed's sign is the finding, with the scale that undoes it."""
+    capture = tmp_path / "c.log"
+    assert make_capture.main(["slalom_and_turn", "--config", TOYOTA, "-o", str(capture),
+                              *TOYOTA_PERIODS]) == 0
+    mapping = tmp_path / "negative.toml"
+    mapping.write_text(Path(TOYOTA).read_text().replace(
+        "scale = 0.2777777777777778     # km/h -> m/s", "scale = -0.2777777777777778", 1))
+    capsys.readouterr()
+    assert smo_can(["inspect", str(capture), "--config", str(mapping), "--vehicle",
+                    str(capture.with_suffix(".toml"))]) == 1
+    findings = capsys.readouterr().out.split("findings")[1]
+    assert findings.startswith(" (1):\n  vehicle_speed: negative while the car drives: "
+                               "median -"), findings
+    assert ("fix: scale = 0.2777777777777778 in [signals.vehicle_speed] (now "
+            "-0.2777777777777778)") in findings
+
+
+def test_a_steering_offset_on_straights_is_named(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    """A probe's steering offset of 0.5 rad (29 deg at the wheel) read 'agree'."""
+    capture = tmp_path / "c.log"
+    assert make_capture.main(["slalom_and_turn", "--config", TOYOTA, "-o", str(capture),
+                              *TOYOTA_PERIODS]) == 0
+    mapping = tmp_path / "offset.toml"
+    mapping.write_text(Path(TOYOTA).read_text().replace(
+        "scale = 0.017453292519943295   # deg -> rad, positive left",
+        "scale = 0.017453292519943295\noffset = 0.5", 1))
+    capsys.readouterr()
+    assert smo_can(["inspect", str(capture), "--config", str(mapping), "--vehicle",
+                    str(capture.with_suffix(".toml"))]) == 1
+    out = capsys.readouterr().out
+    assert re.search(r"steering_wheel_angle: offset while driving straight \+28\.[5-7] deg", out)
+    assert "fix: offset = 0.0 in [signals.steering_wheel_angle] (now 0.5)" in out
+    assert smo_can(["inspect", str(capture), "--config", TOYOTA, "--vehicle",
+                    str(capture.with_suffix(".toml"))]) == 0  # (right: no such finding)
+
+
 def test_a_rear_wheel_beyond_any_car_is_named_by_inspect_and_replay(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """A probe's rear wheel offset by -1e5: inspect said only 'the signs were not judged, too
@@ -369,3 +410,23 @@ def test_wheels_that_are_not_speeds_are_refused(tmp_path: Path,
                               "STEER_ANGLE_SENSOR,STEER_ANGLE,STEER_RATE"]) == 3
     assert ("--wheels STEER_ANGLE_SENSOR,STEER_ANGLE,STEER_RATE: STEER_ANGLE is in deg, not a "
             "speed (km/h, m/s or mph)") in capsys.readouterr().err
+
+
+def test_wheels_at_a_steady_cruise_are_not_stuck() -> None:
+    """A review's case: 20 s at 27.8 +- 0.1 m/s, both rear wheels right, read as the left
+    one stuck; a wheel at 0 beside a steady 27.8 still is."""
+    from smo_can.can import inspect as inspection
+    from smo_can.can.config import load_can_config
+
+    config = load_can_config(Path(OTHER).parent / "vw_pq.toml")
+
+    class Mapped:
+        how = "mapped"
+
+    rng = np.random.default_rng(1)
+    left = 27.8 + 0.1 * np.sin(np.linspace(0.0, 6.0, 2000)) + rng.normal(0.0, 0.02, 2000)
+    times = np.arange(2000) / 100.0
+    assert inspection._wheel_ratio_issue(config, Mapped(), (times, left, left * 1.001)) is None
+    issue = inspection._wheel_ratio_issue(config, Mapped(), (times, left, 0.0 * left))
+    assert issue is not None and "wheel_speed_rear_right (Bremse_3.Radgeschw__HR_4_1) stays" in (
+        issue.text)

@@ -66,6 +66,11 @@ one only at a stop, and a probe's 2-3 deg/s gave valid estimates 5-9 deg off."""
 LATERAL_OFFSET_LIMIT = 0.5
 """|a_y - u r| [m/s^2] on straights beyond which the offset is a finding (a bank of 3 deg:
 a sensor's zero or its mounting, worth a look)."""
+STEERING_OFFSET_LIMIT = math.radians(10.0)
+"""[rad] the steering wheel's median on straights (picked by the yaw rate and a_y) beyond
+which it is an offset: a car's wheel sits within a few degrees of centre driving straight
+(the library's drives: 0.0, the sensor_offset drive -0.85 deg); a probe's 0.5 rad (29 deg)
+offset read 'agree'."""
 STANDSTILL_SPEED = 0.05
 """Rows below this speed [m/s] are standstill (the yaw-rate offset)."""
 KEPT_FRAMES = 400
@@ -739,14 +744,38 @@ def _beyond_issues(config: CanConfig, reports: list[RoleReport],
     return issues
 
 
+REVERSED_MEDIAN = 3.0
+"""A speed (or rear wheel speed) whose median over a capture is below minus this [m/s] has
+its sign flipped: a car reverses seldom and at walking pace. Without it a negative scale
+read as a car that never drove ('too little driving'; replay: 'never had the driving')."""
+
+
+def _reversed_issues(config: CanConfig, reports: list[RoleReport]) -> list[Issue]:
+    """A speed that reads negative over most of the capture: its sign."""
+    issues = []
+    for report in reports:
+        mapping = config.inputs.get(report.role)
+        if (report.role not in ("vehicle_speed", *WHEEL_ROLES) or mapping is None
+                or report.values is None or report.values[2] >= -REVERSED_MEDIAN):
+            continue
+        low, _, median, _, high = report.values
+        issues.append(Issue(report.role, f"negative while the car drives: median {median:.4g} "
+                            f"m/s (min {low:.4g}, max {high:.4g}): its sign is flipped",
+                            f"{_rescaled(mapping, -1.0)} in [signals.{report.role}] (now "
+                            f"{_now(mapping)})"))
+    return issues
+
+
 WHEEL_RATIO_LIMITS = (0.9, 1.11)
 """The median ratio of the rear wheel speeds (right / left) a car makes at speed, the
 tightest corner and a worn tire included; outside it one wheel's scale is wrong."""
 WHEEL_ROLES = ("wheel_speed_rear_left", "wheel_speed_rear_right")
 STUCK_WHEEL = 0.5
 """A mapped rear wheel whose speed varies less than this [m/s] (max - min) while the other
-turns above 5 m/s is stuck: a newcomer's rear right mapped to a wheel the capture left at 0
-was told 'gain off by 0.505' on both wheels."""
+turns above 5 m/s and varies 10 times as much, or reads half of it or less (not a steady
+cruise, where both stand still) is stuck: a
+newcomer's rear right mapped to a wheel the capture left at 0 was told 'gain off by
+0.505' on both wheels."""
 
 
 def _wheel_ratio_issue(config: CanConfig, wheels: _Wheels | None,
@@ -760,7 +789,11 @@ def _wheel_ratio_issue(config: CanConfig, wheels: _Wheels | None,
     _, left, right = series
     for role, own, other in ((WHEEL_ROLES[0], left, right), (WHEEL_ROLES[1], right, left)):
         going = np.abs(other) > 5.0
-        if np.count_nonzero(going) >= 100 and float(np.ptp(own[going])) < STUCK_WHEEL:
+        if np.count_nonzero(going) < 100 or float(np.ptp(own[going])) >= STUCK_WHEEL:
+            continue
+        typical = float(np.median(np.abs(other[going])))
+        if (float(np.ptp(other[going])) >= 10.0 * STUCK_WHEEL
+                or abs(float(np.median(own[going])) - typical) > 0.5 * typical):
             mapping = config.inputs[role]
             side = "left" if role == WHEEL_ROLES[0] else "right"
             return Issue("rear wheel speeds", f"{role} ({mapping.message}."
@@ -852,13 +885,35 @@ def _yaw_offset_driving(drive: Drive, vehicle: VehicleConfig
     return 0.5 * (kinematic + steering), kinematic, steering, int(np.count_nonzero(rows))
 
 
+def _steering_offset_issues(drive: Drive, config: CanConfig) -> list[Issue]:
+    """The steering wheel's offset on straights picked by a_y and the yaw rate, beyond
+    STEERING_OFFSET_LIMIT."""
+    speed, yaw, lateral = drive.vehicle_speed, drive.yaw_rate, drive.lateral_acceleration
+    with np.errstate(invalid="ignore"):
+        rows = (np.isfinite(speed) & (speed > 10.0) & (np.abs(lateral) < 0.5)
+                & (np.abs(yaw) < 2.0 * STRAIGHT_YAW_RATE)
+                & np.isfinite(drive.steering_wheel_angle))
+    if np.count_nonzero(rows) < 100 or "steering_wheel_angle" not in config.inputs:
+        return []
+    offset = float(np.median(drive.steering_wheel_angle[rows]))
+    if abs(offset) <= STEERING_OFFSET_LIMIT:
+        return []
+    mapping = config.inputs["steering_wheel_angle"]
+    return [Issue("steering_wheel_angle", f"offset while driving straight "
+                  f"{math.degrees(offset):+.1f} deg (median over {np.count_nonzero(rows)} ticks "
+                  "where a_y and the yaw rate say straight), where a car's wheel sits within "
+                  f"{math.degrees(STEERING_OFFSET_LIMIT):.0f} deg of centre",
+                  f"offset = {mapping.offset - offset!r} in [signals.steering_wheel_angle] (now "
+                  f"{mapping.offset!r}), or the sensor's zero")]
+
+
 def _offset_notes(result: ReplayResult, vehicle: VehicleConfig, config: CanConfig,
                   found: list[Issue]) -> tuple[list[Issue], list[str]]:
     """The yaw rate's offsets (at standstill, while driving) and a_y's on straights; the
     offset while driving only where no finding of ``found`` names the yaw rate already (a
     magnitude without its sign, or one beyond any car's, reads as an offset too)."""
     drive = result.drive
-    issues, notes = [], []
+    issues, notes = _steering_offset_issues(drive, config), []
     speed, yaw = drive.vehicle_speed, drive.yaw_rate
     still = np.isfinite(speed) & np.isfinite(yaw) & (np.abs(speed) < STANDSTILL_SPEED)
     if np.count_nonzero(still) >= 100:
@@ -1001,6 +1056,8 @@ def inspect_log(log: str | Path, config: CanConfig, vehicle: VehicleConfig, *,
     issues = inspection.issues
     notes = inspection.notes
     beyond = _beyond_issues(config, inspection.roles)
+    beyond += [issue for issue in _reversed_issues(config, inspection.roles)
+               if issue.subject not in {b.subject for b in beyond}]
     beyond_roles = frozenset(issue.subject for issue in beyond)
     untold: frozenset[str] = frozenset()
     ratio = None if beyond_roles.intersection(WHEEL_ROLES) else (
