@@ -116,6 +116,24 @@ def test_german_french_and_bmw_names_and_a_magnitudes_sign_bit() -> None:
     assert "vehicle_speed" not in fca and "wheel_speed_rear_left" in fca
 
 
+def test_a_unit_first_reorders_one_messages_candidates_only() -> None:
+    """A review's DBC: ESP_1 has YawRate (no unit: its factor spans +-1280) and YawRate2
+    [deg/s], CHASSIS_INFO a YAW_RATE [deg/s]. ESP_1's own pair swaps in ESP_1's place (a
+    sensor's message first); the unit-less one is not pushed behind every other message."""
+    import cantools
+
+    from smo_can.can.draft import role_candidates
+
+    database = cantools.database.load_string(
+        'VERSION ""\nNS_ :\nBS_:\nBU_: X\nBO_ 100 ESP_1: 8 X\n'
+        ' SG_ YawRate : 0|16@1- (0.625,0) [-1280|1280] "" X\n'
+        ' SG_ YawRate2 : 16|16@1- (0.01,0) [-327|327] "deg/s" X\n'
+        'BO_ 200 CHASSIS_INFO: 8 X\n SG_ YAW_RATE : 0|16@1- (0.01,0) [-327|327] "deg/s" X\n')
+    found = [(c.message, c.signal) for c in role_candidates(database, "yaw_rate")]
+    assert found[0] == ("ESP_1", "YawRate2") and set(found[1:]) == {
+        ("ESP_1", "YawRate"), ("CHASSIS_INFO", "YAW_RATE")}
+
+
 def test_a_scale_the_dbc_doubts_is_said_so(capsys: pytest.CaptureFixture[str]) -> None:
     """A newcomer's Giulia: fca_giorgio comments ABS_2's accelerations 'scale TBD' and its
     yaw rate 'scale estimated'; the draft wrote them 'SI already' without a word."""

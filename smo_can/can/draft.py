@@ -356,11 +356,18 @@ def role_candidates(database: Database, role: str) -> list[Candidate]:
             candidate = _candidate(message, signal, role)
             if _fits(role, candidate):
                 found.append((_rank(role, message, signal, candidate), candidate))
-    decoded = {c.message for _, c in found if c.scale is not None}
-    # of two in one message, the one the DBC gives a unit (GM's YawRate2 [grad/s], not
-    # YawRate, whose factor 0.625 spans +-1280)
-    return [c for _, c in sorted(found, key=lambda item: (
-        item[1].scale is None and item[1].message in decoded, item[0]))]
+    ranked = [c for _, c in sorted(found, key=lambda item: item[0])]
+    # of two in one message, the one the DBC gives a unit first, in the place the first of
+    # them had (GM's YawRate2 [grad/s] before YawRate, whose factor 0.625 spans +-1280)
+    places: dict[str, list[int]] = {}
+    for place, candidate in enumerate(ranked):
+        places.setdefault(candidate.message, []).append(place)
+    out = list(ranked)
+    for spots in places.values():
+        own = sorted((ranked[k] for k in spots), key=lambda c: c.scale is None)
+        for spot, candidate in zip(spots, own, strict=True):
+            out[spot] = candidate
+    return out
 
 
 def rear_wheel_candidates(database: Database) -> list[tuple[Candidate, Candidate]]:
