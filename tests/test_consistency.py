@@ -83,6 +83,22 @@ def test_a_flipped_sign_is_named_within_a_minute(role: str, wheels: bool, expect
     assert all(found == [expected] for found in settled), settled[:3]
 
 
+def _first_corner_and_flag(name: str, factors: dict[str, float]
+                           ) -> tuple[float, float, MappingConsistency]:
+    """(the first corner's start: 0.5 s of |a_y| > 1 m/s^2 on average, the time the fast
+    check flags, the monitor then) along a library drive with its columns scaled."""
+    drive = library_drive(name)
+    monitor = MappingConsistency(vehicle_config_for(name).vehicle)
+    rows = np.column_stack([drive.column(r) * factors.get(r, 1.0) for r in ROLES]).tolist()
+    t = drive.time.tolist()
+    window = round(0.5 / float(np.median(np.diff(drive.time))))
+    mean = np.convolve(np.asarray(drive.lateral_acceleration), np.ones(window) / window, "same")
+    corner = next(t[k] for k in range(len(t)) if abs(mean[k]) > 1.0)
+    seen = next(t[k] - t[0] for k in range(1, len(t))
+                if monitor.update(SensorSample(*rows[k]), t[k] - t[k - 1]))
+    return corner - t[0], seen, monitor
+
+
 @pytest.mark.parametrize("role", ["yaw_rate", "lateral_acceleration"])
 @pytest.mark.parametrize("name", ["track_laps_dry", "suv_track_laps_dry", "race_laps_dry"])
 def test_a_flipped_yaw_rate_or_a_y_is_contradicted_at_the_first_corner(name: str, role: str
@@ -90,17 +106,8 @@ def test_a_flipped_yaw_rate_or_a_y_is_contradicted_at_the_first_corner(name: str
     """Before the pairs can judge (10 s of excited driving), a_y mirroring u r is enough:
     within 1.2 s of the first corner (0.5 s of |a_y| > 1 m/s^2 on average), where the
     pairs took 14 s and a flipped yaw rate's estimates were valid and 7 deg off by then."""
-    drive = library_drive(name)
-    monitor = MappingConsistency(vehicle_config_for(name).vehicle)
-    rows = np.column_stack([drive.column(r) * (-1.0 if r == role else 1.0)
-                            for r in ROLES]).tolist()
-    t = drive.time.tolist()
-    window = round(0.5 / float(np.median(np.diff(drive.time))))
-    mean = np.convolve(np.asarray(drive.lateral_acceleration), np.ones(window) / window, "same")
-    corner = next(t[k] for k in range(len(t)) if abs(mean[k]) > 1.0)
-    seen = next(t[k] for k in range(1, len(t))
-                if monitor.update(SensorSample(*rows[k]), t[k] - t[k - 1]))
-    assert seen - t[0] >= FAST_TIME and seen - corner <= 1.2, (seen, corner)
+    corner, seen, monitor = _first_corner_and_flag(name, {role: -1.0})
+    assert seen >= FAST_TIME and seen - corner <= 1.2, (seen, corner)
     assert monitor.contradiction is not None and "against u r" in monitor.contradiction
     assert findings(monitor.checks()) == []  # (the pairs: not yet)
     assert monitor.confirm(monitor.checks()) == monitor.contradiction  # held
@@ -109,16 +116,8 @@ def test_a_flipped_yaw_rate_or_a_y_is_contradicted_at_the_first_corner(name: str
 def test_a_y_in_g_read_as_si_is_a_unit_apart_at_the_first_corner() -> None:
     """a_y in g read as m/s^2 while the yaw rate follows the steering: flagged within 1.5 s
     of the first corner (the pairs: 12 s; its estimates valid up to 26 deg off until then)."""
-    drive = library_drive("track_laps_dry")
-    monitor = MappingConsistency(vehicle_config_for("track_laps_dry").vehicle)
-    rows = np.column_stack([drive.column(r) / (9.80665 if r == "lateral_acceleration" else 1.0)
-                            for r in ROLES]).tolist()
-    t = drive.time.tolist()
-    window = round(0.5 / float(np.median(np.diff(drive.time))))
-    mean = np.convolve(np.asarray(drive.lateral_acceleration), np.ones(window) / window, "same")
-    corner = next(t[k] for k in range(len(t)) if abs(mean[k]) > 1.0)
-    seen = next(t[k] for k in range(1, len(t))
-                if monitor.update(SensorSample(*rows[k]), t[k] - t[k - 1]))
+    corner, seen, monitor = _first_corner_and_flag("track_laps_dry",
+                                                   {"lateral_acceleration": 1 / 9.80665})
     assert seen - corner <= 1.5, (seen, corner)
     assert monitor.contradiction is not None and "a unit apart" in monitor.contradiction
 

@@ -317,22 +317,29 @@ def test_a_rear_wheel_that_never_turns_is_named_not_a_gain_of_both(
     assert "fix: map the rear right wheel's speed in [signals.wheel_speed_rear_right]" in findings
 
 
+def _toyota_inspected(tmp_path: Path, capsys: pytest.CaptureFixture[str], line: str,
+                      changed: str, *extra: str) -> str:
+    """inspect's output on a slalom_and_turn capture of the RAV4 mapping (``extra``:
+    make_capture's options beside its periods), with the mapping's ``line`` made
+    ``changed``: one finding or more (exit 1)."""
+    capture = tmp_path / "c.log"
+    assert make_capture.main(["slalom_and_turn", "--config", TOYOTA, "-o", str(capture),
+                              *TOYOTA_PERIODS, *extra]) == 0
+    mapping = tmp_path / "changed.toml"
+    mapping.write_text(Path(TOYOTA).read_text().replace(line, changed, 1))
+    capsys.readouterr()
+    assert smo_can(["inspect", str(capture), "--config", str(mapping), "--vehicle",
+                    str(capture.with_suffix(".toml"))]) == 1
+    return capsys.readouterr().out
+
+
 def test_a_speed_against_the_wheels_is_fixed_the_way_back(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """A newcomer's speed read as km/h where it was m/s: the speed-against-wheels finding
     said 'km/h -> m/s: 0.2778', the scale it already had. Here the RAV4's km/h speed read as
     m/s: the fix is km/h's scale, named so, as the pairs' gain finding says."""
-    capture = tmp_path / "c.log"
-    assert make_capture.main(["slalom_and_turn", "--config", TOYOTA, "-o", str(capture),
-                              *TOYOTA_PERIODS, "--wheels",
-                              "WHEEL_SPEEDS,WHEEL_SPEED_RL,WHEEL_SPEED_RR"]) == 0
-    mapping = tmp_path / "kmh.toml"
-    mapping.write_text(Path(TOYOTA).read_text().replace(
-        "scale = 0.2777777777777778     # km/h -> m/s", "scale = 1.0", 1))
-    capsys.readouterr()
-    assert smo_can(["inspect", str(capture), "--config", str(mapping), "--vehicle",
-                    str(capture.with_suffix(".toml"))]) == 1
-    out = capsys.readouterr().out
+    out = _toyota_inspected(tmp_path, capsys, "scale = 0.2777777777777778     # km/h -> m/s",
+                            "scale = 1.0", "--wheels", "WHEEL_SPEEDS,WHEEL_SPEED_RL,WHEEL_SPEED_RR")
     line = next(x for x in out.splitlines() if "rear wheels' mean speed = 3.6" in x)
     fix = out.splitlines()[out.splitlines().index(line) + 1]
     assert fix.strip() == ("fix: scale = 0.2777777777777778 in [signals.vehicle_speed] (now 1.0: "
@@ -344,16 +351,8 @@ def test_a_speed_with_its_sign_flipped_is_named_not_too_little_driving(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """A probe's speed scale negated: inspect said 'too little driving', replay 'never had
     the driving'. The speed's sign is the finding, with the scale that undoes it."""
-    capture = tmp_path / "c.log"
-    assert make_capture.main(["slalom_and_turn", "--config", TOYOTA, "-o", str(capture),
-                              *TOYOTA_PERIODS]) == 0
-    mapping = tmp_path / "negative.toml"
-    mapping.write_text(Path(TOYOTA).read_text().replace(
-        "scale = 0.2777777777777778     # km/h -> m/s", "scale = -0.2777777777777778", 1))
-    capsys.readouterr()
-    assert smo_can(["inspect", str(capture), "--config", str(mapping), "--vehicle",
-                    str(capture.with_suffix(".toml"))]) == 1
-    findings = capsys.readouterr().out.split("findings")[1]
+    findings = _toyota_inspected(tmp_path, capsys, "scale = 0.2777777777777778     # km/h -> m/s",
+                                 "scale = -0.2777777777777778").split("findings")[1]
     assert findings.startswith(" (1):\n  vehicle_speed: negative while the car drives: "
                                "median -"), findings
     assert ("fix: scale = 0.2777777777777778 in [signals.vehicle_speed] (now "
@@ -363,17 +362,9 @@ def test_a_speed_with_its_sign_flipped_is_named_not_too_little_driving(
 def test_a_steering_offset_on_straights_is_named(tmp_path: Path,
                                                  capsys: pytest.CaptureFixture[str]) -> None:
     """A probe's steering offset of 0.5 rad (29 deg at the wheel) read 'agree'."""
+    out = _toyota_inspected(tmp_path, capsys, "scale = 0.017453292519943295   # deg -> rad, "
+                            "positive left", "scale = 0.017453292519943295\noffset = 0.5")
     capture = tmp_path / "c.log"
-    assert make_capture.main(["slalom_and_turn", "--config", TOYOTA, "-o", str(capture),
-                              *TOYOTA_PERIODS]) == 0
-    mapping = tmp_path / "offset.toml"
-    mapping.write_text(Path(TOYOTA).read_text().replace(
-        "scale = 0.017453292519943295   # deg -> rad, positive left",
-        "scale = 0.017453292519943295\noffset = 0.5", 1))
-    capsys.readouterr()
-    assert smo_can(["inspect", str(capture), "--config", str(mapping), "--vehicle",
-                    str(capture.with_suffix(".toml"))]) == 1
-    out = capsys.readouterr().out
     assert re.search(r"steering_wheel_angle: offset while driving straight \+28\.[5-7] deg", out)
     assert "fix: offset = 0.0 in [signals.steering_wheel_angle] (now 0.5)" in out
     assert smo_can(["inspect", str(capture), "--config", TOYOTA, "--vehicle",
