@@ -135,7 +135,7 @@ def test_a_reversing_turn_read_without_its_sign_is_no_contradiction() -> None:
     mirrored = SensorSample(0.0, 0.15, -3.0, 0.0, 20.0)
     assert not any(monitor.update(mirrored, 0.01) for _ in range(25))  # 0.25 s of it ...
     monitor.interrupt()  # ... then the inputs lost: those 0.25 s do not count after it
-    seen = [monitor.update(mirrored, 0.01) for _ in range(60)]
+    seen = [monitor.update(mirrored, 0.01) for _ in range(80)]
     assert not any(seen[:25]) and any(seen)
 
 

@@ -371,6 +371,16 @@ def test_a_steering_offset_on_straights_is_named(tmp_path: Path,
                     str(capture.with_suffix(".toml"))]) == 0  # (right: no such finding)
 
 
+def test_a_short_capture_with_its_yaw_rate_flipped_is_named_by_the_fast_check(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A review's case: replay flags a short log by the fast check and sends to inspect,
+    whose pairs lacked the 10 s of corners to say anything."""
+    out = _toyota_inspected(tmp_path, capsys, "scale = 0.017453292519943295   # deg/s -> "
+                            "rad/s, positive left", "scale = -0.017453292519943295")
+    assert "  lateral_acceleration or yaw_rate: contradicted by the data: low-passed a_y " in out
+    assert "mirrored" in out and "a capture with 10 s of corners both ways" in out
+
+
 def test_a_rear_wheel_beyond_any_car_is_named_by_inspect_and_replay(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """A probe's rear wheel offset by -1e5: inspect said only 'the signs were not judged, too

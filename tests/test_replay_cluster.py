@@ -6,6 +6,7 @@ or a missing cluster extra is a clear exit 3."""
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import gzip
 import re
 import socket
@@ -95,6 +96,28 @@ def test_cluster_replay_reports_a_stuck_sensor_as_a_local_replay(
         reports.append(_untimed(capsys.readouterr().out))
     found = re.search(r"\(stuck: yaw_rate (\d+)\)", reports[0])
     assert found is not None and int(found[1]) > 100, reports[0]
+    assert reports[1] == reports[0]
+
+
+def test_cluster_replay_reports_a_flipped_sign_as_a_local_replay(
+        tmp_path: Path, scheduler: str, capsys: pytest.CaptureFixture[str]) -> None:
+    """A yaw rate with its sign flipped: the mapping check's findings, fast and slow, and
+    the caveat on one sign of three cross from a worker of the other build (a Finding and a
+    MappingConsistency came back with their attributes undefined: exit 70)."""
+    name = "track_laps_dry"
+    drive = library_drive(name).rows(slice(0, 4501))
+    flipped = dataclasses.replace(drive, yaw_rate=-drive.yaw_rate)
+    write_drive_csv(flipped, tmp_path / "flipped.csv")
+    assert main(["csv2log", str(tmp_path / "flipped.csv"), "-o",
+                 str(tmp_path / "flipped.log")]) == 0
+    (tmp_path / "flipped.toml").write_text(vehicle_config_to_toml(vehicle_config_for(name)))
+    capsys.readouterr()
+    reports = []
+    for extra in ([], ["--scheduler", scheduler]):
+        assert main(["replay", str(tmp_path / "flipped.log"), *extra]) == 0
+        reports.append(_untimed(capsys.readouterr().out))
+    assert "mapping: yaw_rate: sign contradicted by the data" in reports[0], reports[0]
+    assert "unless steering_wheel_angle and lateral_acceleration are both flipped" in reports[0]
     assert reports[1] == reports[0]
 
 

@@ -2,8 +2,9 @@
 margin on every library drive mapped right, and how soon it sees the mistakes it is for.
 
 Right mapping: per drive and seed, the longest run of samples [s] in which low-passed a_y
-and u r are mirrored (FAST_*; fires at FAST_TIME) and apart by a unit while the yaw rate
-follows the steering (APART_*; fires at APART_TIME), counted whether or not a_y's pair has
+and u r are mirrored (FAST_*; without wheels, as here, it fires at FAST_TIME_ALONE) and
+apart by a unit while the yaw rate follows the steering (APART_*; fires at APART_TIME),
+counted whether or not a_y's pair has
 confirmed the mapping (the margin is the whole drive's, not only its first seconds'), and
 the time a check would fire before that confirmation (the one that flags estimates
 invalid; "-": never).
@@ -86,7 +87,9 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4])
     args = parser.parse_args()
-    print(f"mirror: FAST_LEVEL {module.FAST_LEVEL} m/s^2 for FAST_TIME {module.FAST_TIME} s; "
+    print(f"mirror: FAST_LEVEL {module.FAST_LEVEL} m/s^2 for FAST_TIME_ALONE "
+          f"{module.FAST_TIME_ALONE} s (no wheels here; {module.FAST_TIME} s where they say "
+          "the yaw rate is flipped); "
           f"apart: APART_RATIO {module.APART_RATIO} above {module.APART_LEVEL} m/s^2 for "
           f"APART_TIME {module.APART_TIME} s; low-passed over {module.FAST_FILTER_TIME} s, "
           f"above {module.FAST_SPEED} m/s")
@@ -101,7 +104,7 @@ def main() -> int:
             cells.append(f"{mirror:4.2f}/{apart:4.2f}/{'-' if fired is None else f'{fired:.1f}'}")
         print(f"  {name:34s} " + "  ".join(cells), flush=True)
     print(f"  longest over every drive and seed: mirror {worst[0]:.2f} s (fires at "
-          f"{module.FAST_TIME} s), apart {worst[1]:.2f} s (fires at {module.APART_TIME} s)")
+          f"{module.FAST_TIME_ALONE} s), apart {worst[1]:.2f} s (fires at {module.APART_TIME} s)")
     print("\nwrong mapping: s from the first corner (0.5 s of |a_y| > 1 m/s^2) to the first flag")
     for mistake, factors in MISTAKES.items():
         cells = []

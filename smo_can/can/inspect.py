@@ -325,8 +325,10 @@ def _role_reports(config: CanConfig, result: ReplayResult, tee: _Tee) -> list[Ro
 
 
 def _consistency(vehicle: VehicleConfig, result: ReplayResult, wheels: tuple[np.ndarray, ...]
-                 | None, track_width: float | None) -> dict[str, PairCheck]:
-    """The pairs of inputs over the whole log (every tick with every input fresh)."""
+                 | None, track_width: float | None) -> tuple[dict[str, PairCheck], str | None]:
+    """The pairs of inputs over the whole log (every tick with every input fresh), and the
+    fast contradiction the log showed where a_y's pair does not agree over it (replay and
+    the daemon flag a log by it before the pairs can judge: a short log)."""
     drive = result.drive
     monitor = MappingConsistency(vehicle.vehicle, memory=math.inf, track_width=track_width)
     columns = [drive.steering_wheel_angle, drive.yaw_rate, drive.lateral_acceleration,
@@ -339,7 +341,8 @@ def _consistency(vehicle: VehicleConfig, result: ReplayResult, wheels: tuple[np.
         if pair is not None and not (math.isfinite(pair[0]) and math.isfinite(pair[1])):
             pair = None
         monitor.update(SensorSample(*rows[k]), times[k] - times[k - 1], pair)
-    return monitor.checks()
+    checks = monitor.checks()
+    return checks, monitor.confirm(checks)
 
 
 _WHAT_IS_WRONG = {
@@ -1045,7 +1048,7 @@ def inspect_log(log: str | Path, config: CanConfig, vehicle: VehicleConfig, *,
         at_ticks = (_at_ticks(result.drive.time, series[0], series[1], fresh),
                     _at_ticks(result.drive.time, series[0], series[2], fresh))
     track = None
-    checks = _consistency(vehicle, result, at_ticks, track)
+    checks, contradiction = _consistency(vehicle, result, at_ticks, track)
     roles = _role_reports(config, result, tee)
     if series is not None and wheels is not None and wheels.how == "mapped":
         # (the wheel roles have no per-tick column: their values from their frames)
@@ -1075,6 +1078,12 @@ def inspect_log(log: str | Path, config: CanConfig, vehicle: VehicleConfig, *,
     medians = {r.role: r.values[2] for r in inspection.roles if r.values is not None}
     pairs = _sign_issues(config, judged, ("unrelated", "stuck") if one_sided else (),
                          beyond_roles, untold, medians)
+    if contradiction is not None and not (pairs or beyond or one_sided):  # (too few corners
+        # for the pairs; a magnitude without its sign mirrors a_y too: that one says why)
+        pairs.append(Issue("lateral_acceleration or yaw_rate", f"contradicted by the data: "
+                           f"{contradiction}", "a sign flipped (the yaw rate or a_y) or a unit "
+                           "(a_y in g read as m/s^2): a capture with 10 s of corners both ways "
+                           "lets the pairs say which"))
     # (a gain the pairs measure brings a role beyond reach back: km/h read as m/s)
     gained = {issue.subject for issue in pairs if issue.text.startswith("gain")}
     issues += [issue for issue in beyond if issue.subject not in gained] + pairs

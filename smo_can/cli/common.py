@@ -247,9 +247,9 @@ def _unless(processor: TickProcessor, finding: Finding) -> str:
     """inspect's caveat on one sign of three flipped, which reads as the other two flipped
     together unless the rear wheels settle it (a newcomer followed replay's 'multiply its
     scale by -1' on a yaw rate whose steering and a_y were the flipped ones)."""
-    consistency = processor.consistency
-    if finding.kind != "sign" or finding.role not in OTHER_TWO or consistency is None or (
-            wheels_settle(consistency.checks(), finding.role)):
+    consistency = processor.consistency  # (None from a cluster's worker: the caveat stands)
+    if finding.kind != "sign" or finding.role not in OTHER_TWO or (
+            consistency is not None and wheels_settle(consistency.checks(), finding.role)):
         return ""
     first, second = OTHER_TWO[finding.role]
     return (f"; unless {first} and {second} are both flipped instead: check one sign on a "

@@ -78,10 +78,18 @@ FAST_LEVEL = 1.5
 magnitudes alike within LINEAR_TOLERANCE and their signs opposite (so |v_dot| >= 2.5
 m/s^2), for FAST_TIME."""
 FAST_TIME = 0.3
-"""How long [s of samples in a row] the mirror must last."""
-FAST_SPEED = 10.0
-"""Low-passed speed [m/s] above which the fast checks run: no car reverses that fast (a
-speed signal without its sign reads a reversing turn as a mirror)."""
+"""How long [s of samples in a row] the mirror must last where the rear wheels say the yaw
+rate is the flipped one (their speed difference against it)."""
+FAST_TIME_ALONE = 0.5
+"""How long without the wheels' word: the exit of a wet drift (30-40 deg rear slip) mirrors
+for up to 0.38 s (an attacker's 48 runs)."""
+FAST_WHEELS = 0.02
+"""|rear wheel-speed difference| [rad/s, or m/s without a track width] below which the
+wheels say nothing."""
+FAST_SPEED = 7.0
+"""Low-passed speed [m/s] above which the fast checks run: a speed signal without its sign
+reads a reversing turn as a mirror, and cars seldom reverse at 25 km/h (a flipped yaw rate
+at 9.5 m/s in town was missed by a first 10 m/s)."""
 APART_LEVEL = 3.0
 """A unit apart: the larger of |a_y| and |u r| [m/s^2] at least this, APART_RATIO times the
 smaller or more (the same sign or not), while the yaw rate follows the steering's
@@ -282,19 +290,24 @@ class MappingConsistency:
         """What the fast check saw (evidence), held until a_y's pair agrees; None: nothing
         (or the pair agreed: the mapping is confirmed and the fast check is over)."""
 
-    def _fast(self, lateral: float, centripetal: float, dt: float, linear: bool) -> bool:
+    def _fast(self, lateral: float, centripetal: float, dt: float, linear: bool,
+              wheels: float) -> bool:
         """The fast contradictions of low-passed a_y and u r [m/s^2] after ``dt`` [s]
-        (``linear``: the yaw rate follows the steering); True when one has just been seen."""
+        (``linear``: the yaw rate follows the steering; ``wheels``: the rear wheel-speed
+        difference low-passed, NaN without one or near 0); True when one has just been
+        seen."""
         small, large = sorted((abs(lateral), abs(centripetal)))
         mirrored = (lateral * centripetal < 0.0 and large >= FAST_LEVEL
-                    and _agree(lateral, centripetal))
+                    and _agree(lateral, centripetal)
+                    and not wheels * centripetal > 0.0)  # (NaN: no word from the wheels)
         self._against = self._against + dt if mirrored else 0.0
+        needed = FAST_TIME if wheels == wheels else FAST_TIME_ALONE
         apart = linear and large >= APART_LEVEL and small * APART_RATIO <= large
         self._apart = self._apart + dt if apart else 0.0
         if self.contradiction is not None:
             return False
         where = f"low-passed a_y {lateral:+.1f} m/s^2 against u r {centripetal:+.1f} m/s^2 for "
-        if self._against >= FAST_TIME:
+        if self._against >= needed:
             self.contradiction = (f"{where}{self._against:.1f} s: mirrored, a v_dot of "
                                   f"{abs(lateral - centripetal):.1f} m/s^2 no car holds")
         elif self._apart >= APART_TIME:
@@ -334,8 +347,8 @@ class MappingConsistency:
         total = speed + yaw + steering + sample.lateral_acceleration + (
             sample.longitudinal_acceleration) + dt
         if total - total != 0.0 or not dt > 0.0:  # NaN or inf somewhere (or a sum overflow)
-            self._filtered = self._quick = None
-            self._against = 0.0
+            self._filtered = None
+            self.interrupt()
             return False
         steady = (steady_state_yaw_rate(self._wheelbase, self._understeer,
                                         steering / self._ratio, speed) if speed > 0.0 else 0.0)
@@ -386,7 +399,10 @@ class MappingConsistency:
             return False
         linear = (abs(steady_f) >= APART_STEADY and yaw_f * steady_f > 0.0
                   and _agree(yaw_f, steady_f))
-        return self._fast(quick[0], quick[1], dt, linear)
+        # (the rear wheels, where mapped, say whether the yaw rate is the flipped one: a bowl
+        # below its neutral speed, a drift's exit, mirror a_y too, with the wheels agreeing)
+        wheels = wheel_f if wheel_f == wheel_f and abs(wheel_f) >= FAST_WHEELS else math.nan
+        return self._fast(quick[0], quick[1], dt, linear, wheels)
 
     def checks(self) -> dict[str, PairCheck]:
         """Every pair's verdict now."""

@@ -18,6 +18,7 @@ from smo_can.can.config import CanConfig
 from smo_can.can.replay import MAX_GAP, ReplayResult, log_filter
 from smo_can.can.tick import TickProcessor
 from smo_can.errors import ConfigError, SmoCanError
+from smo_can.estimation.consistency import Finding
 from smo_can.estimation.findings import EstimatorFindings, estimator_findings
 from smo_can.estimation.vehicle import VehicleConfig
 from smo_can.io.logs import read_log
@@ -32,31 +33,45 @@ class ReplayedLog:
     log: str
     result: ReplayResult | None
     processor: TickProcessor | None
-    """The processor after the replay: decoder and tick counters. Not its estimator: one
-    from a worker of the other build (pure or compiled) does not unpickle whole; read
-    ``findings``."""
+    """The processor after the replay: decoder and tick counters. Not its estimator nor its
+    mapping check (``consistency`` is None): one from a worker of the other build (pure or
+    compiled) does not unpickle whole; read ``findings`` and ``mapping_findings``."""
     seconds: float = 0.0
     """The replay's own time on its worker [s]."""
     error: str = ""
     findings: EstimatorFindings = field(default_factory=EstimatorFindings)
     """What the estimator found, read on the worker."""
+    mapping_findings: tuple[tuple[object, ...], ...] = ()
+    """The processor's mapping findings as plain tuples (a Finding of the other build does
+    not unpickle whole either: its attributes came back undefined); ``unpack`` puts them
+    back."""
 
     def unpack(self) -> tuple[ReplayResult, TickProcessor, float]:
         """(result, processor, seconds), as a local replay has them; raises
         :class:`~smo_can.errors.ConfigError` with the reason for a log that failed."""
         if self.result is None or self.processor is None:
             raise ConfigError(self.error)
+        if self.mapping_findings:
+            self.processor.mapping_findings = [
+                Finding(*fields) for fields in self.mapping_findings]  # type: ignore[arg-type]
         return self.result, self.processor, self.seconds
 
 
 def replay_task(log: LogDrive, vehicle: VehicleConfig, estimator: str, encode_frames: bool
-                ) -> tuple[ReplayResult, TickProcessor, float, EstimatorFindings]:
+                ) -> tuple[ReplayResult, TickProcessor, float, EstimatorFindings,
+                           tuple[tuple[object, ...], ...]]:
     """On a worker: one log through the tick code (its output frames encoded when
-    ``encode_frames``); (result, processor, seconds, the estimator's findings)."""
+    ``encode_frames``); (result, processor, seconds, the estimator's findings, the mapping
+    findings as plain tuples, taken off the processor)."""
     start = time.perf_counter()
     result, processor = replay_payload(log, vehicle, estimator, encode_frames=encode_frames)
+    mapping = tuple((f.role, f.kind, f.factor, f.evidence, f.alternatives)
+                    for f in processor.mapping_findings)
+    processor.mapping_findings = []
+    processor.consistency = None  # (nor does a MappingConsistency: its moments came back
+    # undefined; the summary reads only the findings of it)
     return (result, processor, time.perf_counter() - start,
-            estimator_findings(processor.estimator))
+            estimator_findings(processor.estimator), mapping)
 
 
 def replay_logs(logs: Sequence[str], *, vehicles: VehicleConfig | Sequence[VehicleConfig],
@@ -110,6 +125,7 @@ def replay_logs(logs: Sequence[str], *, vehicles: VehicleConfig | Sequence[Vehic
         if isinstance(outcome, Failure):
             replayed.append(ReplayedLog(log, None, None, error=outcome.reason))
         else:
-            result, processor, seconds, findings = outcome
-            replayed.append(ReplayedLog(log, result, processor, seconds, findings=findings))
+            result, processor, seconds, findings, mapping = outcome
+            replayed.append(ReplayedLog(log, result, processor, seconds, findings=findings,
+                                        mapping_findings=mapping))
     return replayed
