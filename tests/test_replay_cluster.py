@@ -20,7 +20,7 @@ import pytest
 from conftest import drive as library_drive
 from smo_can.cli.main import main
 from smo_can.errors import ConfigError
-from smo_can.io.drive_csv import write_drive_csv
+from smo_can.io.drive_csv import Drive, write_drive_csv
 from smo_can.io.vehicle_toml import vehicle_config_to_toml
 from smo_can.sim import faults
 from smo_can.sim.maneuvers import vehicle_config_for
@@ -78,6 +78,27 @@ def test_cluster_replay_writes_and_reports_what_a_local_replay_does(
     assert table[0].startswith("drive ") and "rear slip RMS [deg]" in table[0]
     assert table[1].startswith("first ") and table[2].startswith("second.log ")
 
+def _logged(drive: Drive, name: str, stem: Path) -> Path:
+    """``drive`` written as ``stem``.log by csv2log, the library vehicle ``name`` beside it
+    as ``stem``.toml (the one replay takes for it)."""
+    write_drive_csv(drive, stem.with_suffix(".csv"))
+    assert main(["csv2log", str(stem.with_suffix(".csv")), "-o", str(stem.with_suffix(".log"))]) == 0
+    stem.with_suffix(".toml").write_text(vehicle_config_to_toml(vehicle_config_for(name)))
+    return stem.with_suffix(".log")
+
+
+def _local_and_cluster(capsys: pytest.CaptureFixture[str], scheduler: str, *argv: str
+                       ) -> list[str]:
+    """The summaries, timings masked, of ``smo-can replay ARGV`` run locally, then on the
+    cluster at ``scheduler``; both must exit 0."""
+    capsys.readouterr()
+    reports = []
+    for extra in ([], ["--scheduler", scheduler]):
+        assert main(["replay", *argv, *extra]) == 0, extra
+        reports.append(_untimed(capsys.readouterr().out))
+    return reports
+
+
 def test_cluster_replay_reports_a_stuck_sensor_as_a_local_replay(
         tmp_path: Path, scheduler: str, capsys: pytest.CaptureFixture[str]) -> None:
     """A yaw rate frozen behind fresh frames from 5 s on: the summary names it, and a worker
@@ -86,14 +107,7 @@ def test_cluster_replay_reports_a_stuck_sensor_as_a_local_replay(
     name = "wide_lane_change_low_mu"
     drive = library_drive(name)
     frozen = faults.with_frozen(drive, "yaw_rate", float(drive.time[0]) + 5.0, 1e4)
-    write_drive_csv(frozen, tmp_path / "stuck.csv")
-    assert main(["csv2log", str(tmp_path / "stuck.csv"), "-o", str(tmp_path / "stuck.log")]) == 0
-    (tmp_path / "stuck.toml").write_text(vehicle_config_to_toml(vehicle_config_for(name)))
-    capsys.readouterr()
-    reports = []
-    for extra in ([], ["--scheduler", scheduler]):
-        assert main(["replay", str(tmp_path / "stuck.log"), *extra]) == 0
-        reports.append(_untimed(capsys.readouterr().out))
+    reports = _local_and_cluster(capsys, scheduler, str(_logged(frozen, name, tmp_path / "stuck")))
     found = re.search(r"\(stuck: yaw_rate (\d+)\)", reports[0])
     assert found is not None and int(found[1]) > 100, reports[0]
     assert reports[1] == reports[0]
@@ -107,15 +121,8 @@ def test_cluster_replay_reports_a_flipped_sign_as_a_local_replay(
     name = "track_laps_dry"
     drive = library_drive(name).rows(slice(0, 4501))
     flipped = dataclasses.replace(drive, yaw_rate=-drive.yaw_rate)
-    write_drive_csv(flipped, tmp_path / "flipped.csv")
-    assert main(["csv2log", str(tmp_path / "flipped.csv"), "-o",
-                 str(tmp_path / "flipped.log")]) == 0
-    (tmp_path / "flipped.toml").write_text(vehicle_config_to_toml(vehicle_config_for(name)))
-    capsys.readouterr()
-    reports = []
-    for extra in ([], ["--scheduler", scheduler]):
-        assert main(["replay", str(tmp_path / "flipped.log"), *extra]) == 0
-        reports.append(_untimed(capsys.readouterr().out))
+    reports = _local_and_cluster(capsys, scheduler,
+                                 str(_logged(flipped, name, tmp_path / "flipped")))
     assert "mapping: yaw_rate: sign contradicted by the data" in reports[0], reports[0]
     assert "unless steering_wheel_angle and lateral_acceleration are both flipped" in reports[0]
     assert reports[1] == reports[0]
@@ -134,11 +141,8 @@ def test_cluster_replay_reads_the_input_channel_as_a_local_replay(
         frames.append(f"({float(stamp[1:-1]) - 6.0:.6f}) can1 {rest}")
     frames.sort(key=lambda line: float(line.split(" ", 1)[0][1:-1]))
     (tmp_path / "two.log").write_text("\n".join(frames) + "\n")
-    reports = []
-    for extra in ([], ["--scheduler", scheduler]):
-        assert main(["replay", str(tmp_path / "two.log"), "--input-channel", "can1", "--vehicle",
-                     str(logs / "first.toml"), *extra]) == 0, extra
-        reports.append(_untimed(capsys.readouterr().out))
+    reports = _local_and_cluster(capsys, scheduler, str(tmp_path / "two.log"),
+                                 "--input-channel", "can1", "--vehicle", str(logs / "first.toml"))
     assert reports[1] == reports[0]
     assert main(["replay", str(tmp_path / "two.log"), "--scheduler", scheduler]) == 3
     assert "--input-channel" in capsys.readouterr().err  # two buses, none chosen

@@ -979,25 +979,12 @@ def _speed_notes(result: ReplayResult, wheels: tuple[np.ndarray, np.ndarray] | N
     gain = float(np.median(speed[moving] / mean[moving]))
     text = f"vehicle speed / rear wheels' mean speed = {gain:.4f} (wheel speeds {how})"
     if abs(gain - 1.0) > SPEED_GAIN_TOLERANCE:
-        return [Issue("vehicle_speed", text, _speed_fix(config.inputs["vehicle_speed"], gain))], []
+        # (the scale that makes it their mean, a unit where it is one, as a gain finding
+        # says it: a newcomer's speed already at km/h's 0.2778 was told 'km/h -> m/s: 0.2778')
+        fix = _fix(config, "vehicle_speed", "gain", 1.0 / gain)
+        return [Issue("vehicle_speed", text, f"{fix}, if the wheel speeds are right (else "
+                      "theirs)")], []
     return [], [text]
-
-
-def _speed_fix(mapping: SignalMapping, gain: float) -> str:
-    """The speed's scale that makes it the rear wheels' mean (``gain``: speed / mean), as a
-    unit where the factor is one (a newcomer's speed already at km/h's 0.2778 was told
-    'km/h -> m/s: 0.2778', the way it had come)."""
-    factor = 1.0 / gain
-    unit = unit_factor("vehicle_speed", factor)
-    if unit is None:
-        new = _rescaled(mapping, factor)
-        why = ""
-    else:
-        known, (source, read_as) = unit
-        new = _rescaled(mapping, known)
-        why = f": {_unit_label(source, read_as, known, mapping.scale)}"
-    return (f"{new} in [signals.vehicle_speed] (now {_now(mapping)}{why}), if the wheel "
-            "speeds are right (else theirs)")
 
 
 def _kept_whole(config: CanConfig, wheels: _Wheels | None) -> frozenset[tuple[int, bool]]:

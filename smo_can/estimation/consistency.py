@@ -368,8 +368,7 @@ class MappingConsistency:
         self._filtered = now
         yaw_f, lateral, centripetal, longitudinal, low_speed, steady_f, wheel_f = now
         if low_speed < MINIMUM_SPEED:
-            self._against = 0.0
-            self._quick = None
+            self.interrupt()
             return False
         last_dt, keep = self._keep
         if dt != last_dt:
